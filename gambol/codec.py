@@ -1,0 +1,202 @@
+"""Encode and decode gambol messages, validated against ``messages/schema.yaml``.
+
+A decoded message is a plain ``dict``: header fields (``kind``, ``seq``, ``stamp``, ``source``) plus
+the fields of its kind; ``f64s`` fields come out as read-only ``numpy.ndarray`` of float64 (a view
+on the payload bytes, so decoding a state message does not copy its arrays).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from typing import Any
+
+import msgpack
+import numpy as np
+import yaml
+
+HEADER_FIELDS = ("kind", "seq", "stamp", "source")
+TYPES = ("int", "float", "bool", "str", "f64s", "strs", "ints", "map", "maps", "any")
+
+
+class DecodeError(ValueError):
+    """A payload that does not match the schema. ``field`` names the offending field ('' for the whole payload)."""
+
+    def __init__(self, topic: str, field: str, reason: str) -> None:
+        self.topic = topic
+        self.field = field
+        self.reason = reason
+        where = f"field '{field}'" if field else "payload"
+        super().__init__(f"topic '{topic}': {where}: {reason}")
+
+
+class EncodeError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    type: str
+    required: bool
+    default: Any
+
+
+@dataclass(frozen=True)
+class Kind:
+    name: str
+    fields: tuple[Field, ...]
+
+    @property
+    def names(self) -> frozenset[str]:
+        return frozenset(f.name for f in self.fields)
+
+
+def _default_value(ftype: str, raw: Any) -> Any:
+    if ftype == "f64s":
+        return np.zeros(0) if raw in ("", None) else np.asarray(raw, dtype=np.float64)
+    return raw
+
+
+@cache
+def schema() -> dict[str, Kind]:
+    """The message kinds, parsed once from the packaged schema file."""
+    text = resources.files("gambol.messages").joinpath("schema.yaml").read_text()
+    doc = yaml.safe_load(text)
+    kinds: dict[str, Kind] = {}
+    for kname, kdef in doc["kinds"].items():
+        fields = []
+        for fname, fdef in (kdef.get("fields") or {}).items():
+            if fdef["type"] not in TYPES:
+                raise ValueError(f"schema.yaml: {kname}.{fname}: unknown type {fdef['type']!r}")
+            required = "default" not in fdef
+            fields.append(Field(fname, fdef["type"], required, None if required else fdef["default"]))
+        kinds[kname] = Kind(kname, tuple(fields))
+    return kinds
+
+
+def _check(topic: str, field: Field, value: Any) -> Any:
+    """Validate one decoded value; return it in its Python form."""
+    t = field.type
+    ok: bool
+    if t == "int":
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif t == "float":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        ok = isinstance(value, float)
+    elif t == "bool":
+        ok = isinstance(value, bool)
+    elif t == "str":
+        ok = isinstance(value, str)
+    elif t == "f64s":
+        if not isinstance(value, bytes):
+            raise DecodeError(topic, field.name, f"expected f64s (bin), got {type(value).__name__}")
+        if len(value) % 8:
+            raise DecodeError(topic, field.name, f"f64s length {len(value)} is not a multiple of 8")
+        return np.frombuffer(value, dtype="<f8")
+    elif t == "strs":
+        ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
+    elif t == "ints":
+        ok = isinstance(value, list) and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    elif t == "map":
+        ok = isinstance(value, dict) and all(isinstance(k, str) for k in value)
+    elif t == "maps":
+        ok = isinstance(value, list) and all(isinstance(v, dict) for v in value)
+    else:  # any
+        ok = True
+    if not ok:
+        raise DecodeError(topic, field.name, f"expected {t}, got {type(value).__name__}")
+    return value
+
+
+_HEADER = (
+    Field("kind", "str", True, None),
+    Field("seq", "int", True, None),
+    Field("stamp", "float", True, None),
+    Field("source", "str", True, None),
+)
+
+
+def decode(topic: str, payload: bytes) -> dict[str, Any]:
+    """Decode and validate one payload. Raises :class:`DecodeError` naming topic and field."""
+    try:
+        obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several types for garbage
+        raise DecodeError(topic, "", f"not msgpack ({type(exc).__name__}: {exc})") from None
+    if not isinstance(obj, dict):
+        raise DecodeError(topic, "", f"expected a map, got {type(obj).__name__}")
+    for f in _HEADER:
+        if f.name not in obj:
+            raise DecodeError(topic, f.name, "missing header field")
+        obj[f.name] = _check(topic, f, obj[f.name])
+    kind = schema().get(obj["kind"])
+    if kind is None:
+        raise DecodeError(topic, "kind", f"unknown message kind {obj['kind']!r}")
+    for f in kind.fields:
+        if f.name in obj:
+            obj[f.name] = _check(topic, f, obj[f.name])
+        elif f.required:
+            raise DecodeError(topic, f.name, f"missing required field of {kind.name}")
+        else:
+            obj[f.name] = _default_value(f.type, f.default)
+    if len(obj) != len(kind.fields) + 4:
+        extra = sorted(set(obj) - kind.names - set(HEADER_FIELDS))
+        raise DecodeError(topic, extra[0], f"not a field of {kind.name}")
+    return obj
+
+
+def _pack_value(field: Field, value: Any) -> Any:
+    t = field.type
+    if t == "f64s":
+        if isinstance(value, bytes | bytearray):
+            return bytes(value)
+        if isinstance(value, str):  # the schema writes an empty array's default as ""
+            return b""
+        return np.ascontiguousarray(value, dtype="<f8").tobytes()
+    if t == "float":
+        return float(value)
+    if t == "int":
+        return int(value)
+    if t in ("strs",):
+        return [str(v) for v in value]
+    if t == "ints":
+        return [int(v) for v in value]
+    return value
+
+
+def _plain(value: Any) -> Any:
+    """Make numpy scalars/arrays inside free-form maps msgpack-friendly."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:
+    """Encode one message. Every schema field is written (defaults included) in schema order."""
+    kind = schema().get(kind_name)
+    if kind is None:
+        raise EncodeError(f"unknown message kind {kind_name!r}")
+    extra = set(fields) - kind.names
+    if extra:
+        raise EncodeError(f"{kind_name}: unknown field(s) {sorted(extra)}")
+    out: dict[str, Any] = {"kind": kind_name, "seq": int(seq), "stamp": float(stamp), "source": source}
+    for f in kind.fields:
+        if f.name in fields:
+            v = fields[f.name]
+        elif f.required:
+            raise EncodeError(f"{kind_name}: missing required field {f.name!r}")
+        else:
+            v = f.default
+        v = _pack_value(f, v)
+        if f.type in ("map", "maps", "any"):
+            v = _plain(v)
+        out[f.name] = v
+    return msgpack.packb(out, use_bin_type=True)

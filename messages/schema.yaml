@@ -1,0 +1,136 @@
+# gambol message schema: the one, language-neutral definition of every message on the bus.
+#
+# Wire format (see docs/protocol.md): a ZeroMQ multipart message [topic, payload], where payload is a
+# msgpack map. Every payload carries the header fields `kind`, `seq`, `stamp`, `source`, then the
+# fields of its kind. Field types:
+#   int      msgpack integer (signed 64-bit range)
+#   float    msgpack float (float64); an integer is accepted and widened
+#   bool     msgpack bool
+#   str      msgpack str (UTF-8)
+#   f64s     msgpack bin holding little-endian float64 values (length a multiple of 8)
+#   strs     msgpack array of str
+#   ints     msgpack array of int
+#   map      msgpack map with str keys and any values
+#   maps     msgpack array of map
+#   any      any msgpack value
+# A field with `default` is optional: a decoder fills in the default when it is absent. A field with
+# no default is required. A payload with an unknown kind, a missing required field, a value of the
+# wrong type, or a field its kind does not declare is rejected by the decoder, which names the topic
+# and the field; the receiver counts it as dropped and keeps running.
+
+version: 1
+
+header:
+  kind: {type: str, doc: "message kind, one of the names below"}
+  seq: {type: int, doc: "per (source, topic) sequence number, starting at 1, +1 per message"}
+  stamp: {type: float, doc: "simulation time in seconds when the message was made"}
+  source: {type: str, doc: "id of the publishing node"}
+
+kinds:
+  State:
+    doc: "Character and scene state, published by the simulation node every control tick."
+    fields:
+      tick: {type: int, doc: "control tick number, 0 at start"}
+      time: {type: float, doc: "simulation time in seconds"}
+      joint_names: {type: strs, doc: "actuated joints, in the order of q, dq, target"}
+      q: {type: f64s, doc: "joint angles (rad)"}
+      dq: {type: f64s, doc: "joint velocities (rad/s)"}
+      target: {type: f64s, default: "", doc: "applied (arbitrated, blended) target angle per joint (rad)"}
+      owner: {type: ints, default: [], doc: "per joint: index into `layers` of the layer driving it, -1 = hold"}
+      layers: {type: strs, default: [], doc: "layer names, lowest priority first"}
+      body_names: {type: strs, doc: "bodies, in the order of body_pos and body_quat"}
+      body_pos: {type: f64s, doc: "world positions, 3 per body (m)"}
+      body_quat: {type: f64s, doc: "world orientations, 4 per body (w, x, y, z)"}
+      root_vel: {type: f64s, default: "", doc: "root linear (3) and angular (3) velocity, world frame"}
+      com: {type: f64s, doc: "character centre of mass (3)"}
+      com_vel: {type: f64s, doc: "centre-of-mass velocity (3)"}
+      support: {type: f64s, default: "", doc: "support polygon in the ground plane, 2 per vertex (x, y), convex, CCW"}
+      contacts: {type: maps, default: [], doc: "active contacts: {a: body, b: body, force: N (normal), pos: [x,y,z]}"}
+      attachments: {type: maps, default: [], doc: "active attachments: {link, obj}"}
+      modifiers: {type: map, default: {}, doc: "active physics modifiers by name, with their settings"}
+      standing_height: {type: float, default: 0.0, doc: "pelvis height when standing (m), for fall detection"}
+      barrier: {type: map, default: {}, doc: "lockstep only: {node: {topic: seq}} published before this tick"}
+
+  PoseTarget:
+    doc: "Joint targets on one control layer. Joints not listed are left to lower layers."
+    fields:
+      layer: {type: str, doc: "keyframe | script | reactive | interactive (lowest to highest priority)"}
+      joints: {type: strs, doc: "joint names"}
+      q: {type: f64s, doc: "target angle per joint (rad)"}
+      ks: {type: f64s, default: "", doc: "per-joint gain multiplier ks_joint (empty: the character's default)"}
+      kd: {type: f64s, default: "", doc: "per-joint damping kd (empty: the character's default)"}
+      tau: {type: f64s, default: "", doc: "per-joint feed-forward torque (N m) added to the PD torque"}
+      pose_gain: {type: float, default: 1.0, doc: "ks_pose of paper eq. 3"}
+      blend: {type: float, default: 0.0, doc: "seconds to blend from the current target to this one"}
+      expiry: {type: float, default: 0.5, doc: "seconds after `stamp` when these targets lapse unless renewed; 0 = never"}
+      pose: {type: str, default: "", doc: "name of the pose, for events and overlays"}
+      release: {type: bool, default: false, doc: "true: the layer gives these joints back now (blend applies)"}
+
+  PhysicsCommand:
+    doc: "Change the rules of physics at run time (paper section 4)."
+    fields:
+      op: {type: str, doc: "planar | axis_scale | cut_forces | geometry | gravity | mass_scale | push | reset"}
+      body: {type: str, default: "", doc: "body the command applies to, where it applies to one"}
+      args: {type: map, default: {}, doc: "op-specific settings; see docs/physics.md"}
+
+  Attach:
+    doc: "Dynamic attachment between a link of the character and an object (a weld constraint)."
+    fields:
+      op: {type: str, doc: "attach | detach"}
+      link: {type: str, doc: "character body, e.g. RightHand"}
+      obj: {type: str, doc: "scene body, e.g. Ball"}
+
+  ControllerCommand:
+    doc: "Select, activate or deactivate a controller, pose, sequence or mode."
+    fields:
+      target: {type: str, doc: "who should act: a node id, or * for all"}
+      op: {type: str, doc: "select | activate | deactivate | toggle | mode | command"}
+      name: {type: str, default: "", doc: "controller, sequence, pose or mode name"}
+      args: {type: map, default: {}}
+
+  InputRaw:
+    doc: "Raw state of one input device."
+    fields:
+      device: {type: str, doc: "device name as the OS reports it"}
+      device_id: {type: int, doc: "instance id, stable while plugged in"}
+      backend: {type: str, doc: "sdl | hid | keyboard | replay"}
+      connected: {type: bool}
+      axes: {type: f64s, doc: "axis values in [-1, 1] after deadzone and curve"}
+      buttons: {type: ints, doc: "button states, 0 or 1"}
+      hats: {type: ints, default: [], doc: "hat values, 2 per hat (x, y)"}
+      names: {type: strs, default: [], doc: "standard names of axes then buttons, where known"}
+
+  Action:
+    doc: "A mapped input action."
+    fields:
+      name: {type: str, doc: "action name from the mapping file, e.g. select_pose"}
+      value: {type: float, default: 1.0, doc: "1/0 for buttons, [-1, 1] for axes"}
+      args: {type: map, default: {}, doc: "action arguments from the mapping, e.g. {pose: Punch}"}
+      device_id: {type: int, default: -1}
+
+  Event:
+    doc: "Something happened. Kinds at least: pose, contact_begin, contact_end, attach, detach, physics, controller, sensor, node, fall, error, score, layer, input, transition."
+    fields:
+      event: {type: str, doc: "event kind"}
+      t: {type: float, doc: "simulation time"}
+      data: {type: map, default: {}, doc: "kind-specific fields, merged into the report entry"}
+
+  Heartbeat:
+    doc: "Liveness and counters of a node, published about 5 times a second on topic _hb."
+    fields:
+      node: {type: str}
+      pid: {type: int}
+      status: {type: str, doc: "configuring | active | inactive | finalizing | error"}
+      topics: {type: map, default: {}, doc: "{topic: {published, received, dropped}}"}
+
+  Ack:
+    doc: "Lockstep: this node has finished its work for a control tick (topic _ack)."
+    fields:
+      tick: {type: int}
+      published: {type: map, default: {}, doc: "{topic: last seq} this node published before the ack"}
+
+  Ping:
+    doc: "Benchmarks and tests: an opaque payload to echo."
+    fields:
+      n: {type: int}
+      data: {type: f64s, default: ""}
