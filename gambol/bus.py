@@ -1,0 +1,293 @@
+"""Typed publish/subscribe over ZeroMQ, as docs/protocol.md describes.
+
+One XPUB socket per node for everything it publishes (so subscriptions are visible: the handshake
+and the late-joiner re-send need that), one SUB socket connected to every publisher it listens to.
+Sequence numbers per (source, topic) let a receiver count what it missed; malformed payloads are
+counted as dropped on their topic and logged, never raised.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zmq
+
+from gambol import codec
+
+log = logging.getLogger("gambol.bus")
+
+LATEST = "latest"
+QUEUED = "queued"
+
+# Policies of the well-known topics (docs/protocol.md section 6); anything else is queued.
+DEFAULT_POLICIES: dict[str, str] = {"state": LATEST, "input/raw": LATEST}
+HWM = {LATEST: 64, QUEUED: 100_000}
+
+
+@dataclass
+class TopicStats:
+    published: int = 0
+    received: int = 0
+    dropped: int = 0
+    superseded: int = 0
+    duplicates: int = 0
+    malformed: int = 0
+    restarts: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class CurveConfig:
+    """CURVE keys: every XPUB is a server with ``server_secret``; every SUB a client with its own pair."""
+
+    server_public: bytes
+    server_secret: bytes
+    client_public: bytes
+    client_secret: bytes
+    allowed_clients: list[bytes] = field(default_factory=list)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> CurveConfig:
+        def b(k: str) -> bytes:
+            return d[k].encode() if isinstance(d[k], str) else d[k]
+
+        return cls(b("server_public"), b("server_secret"), b("client_public"), b("client_secret"),
+                   [c.encode() if isinstance(c, str) else c for c in d.get("allowed_clients", [])])
+
+
+class Bus:
+    """The sockets of one node. Not thread-safe: use it from the node's loop only."""
+
+    def __init__(
+        self,
+        node_id: str,
+        bind: str | None,
+        subscribe: dict[str, list[str]] | None = None,
+        *,
+        policies: dict[str, str] | None = None,
+        curve: CurveConfig | None = None,
+        context: zmq.Context | None = None,
+    ) -> None:
+        self.node_id = node_id
+        self.ctx = context or zmq.Context.instance()
+        self.policies = {**DEFAULT_POLICIES, **(policies or {})}
+        self.stats: dict[str, TopicStats] = {}
+        self._seq: dict[str, int] = {}
+        self._last_payload: dict[str, bytes] = {}
+        self._last_seen: dict[tuple[str, str], int] = {}
+        self.peer_last_heard: dict[str, float] = {}
+        self.subscriptions: dict[str, int] = {}
+        self.errors: list[str] = []
+        self._auth = None
+        self.pub: zmq.Socket | None = None
+        self.endpoint = bind
+        if bind:
+            self.pub = self.ctx.socket(zmq.XPUB)
+            self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
+            self.pub.setsockopt(zmq.LINGER, 200)
+            self.pub.setsockopt(zmq.SNDHWM, HWM[QUEUED])
+            if curve is not None:
+                self._start_auth(curve)
+                self.pub.curve_server = True
+                self.pub.curve_publickey = curve.server_public
+                self.pub.curve_secretkey = curve.server_secret
+            self.pub.bind(bind)
+            if bind.startswith("tcp://") and bind.endswith(":0"):
+                self.endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
+        self.sub = self.ctx.socket(zmq.SUB)
+        self.sub.setsockopt(zmq.LINGER, 0)
+        self.sub.setsockopt(zmq.RCVHWM, HWM[QUEUED])
+        if curve is not None:
+            self.sub.curve_serverkey = curve.server_public
+            self.sub.curve_publickey = curve.client_public
+            self.sub.curve_secretkey = curve.client_secret
+        self._connected: set[str] = set()
+        self._topics: set[str] = set()
+        for topic, endpoints in (subscribe or {}).items():
+            self.add_subscription(topic, endpoints)
+        self.poller = zmq.Poller()
+        self.poller.register(self.sub, zmq.POLLIN)
+        if self.pub is not None:
+            self.poller.register(self.pub, zmq.POLLIN)
+
+    # -- setup -------------------------------------------------------------------------------
+    def _start_auth(self, curve: CurveConfig) -> None:
+        from zmq.auth.thread import ThreadAuthenticator
+
+        self._auth = ThreadAuthenticator(self.ctx, log=logging.getLogger("gambol.auth"))
+        self._auth.start()
+        allowed = set(curve.allowed_clients) | {curve.client_public}
+
+        class _Keys:
+            def callback(self, domain: str, key: bytes) -> bool:  # noqa: D401 - zmq.auth interface
+                ok = key in allowed
+                if not ok:
+                    log.warning("refused a CURVE peer with an unknown public key")
+                return ok
+
+        self._auth.configure_curve_callback(domain="*", credentials_provider=_Keys())
+
+    def add_subscription(self, topic: str, endpoints: Iterable[str]) -> None:
+        for ep in endpoints:
+            if ep not in self._connected:
+                self.sub.connect(ep)
+                self._connected.add(ep)
+        if topic not in self._topics:
+            self.sub.setsockopt(zmq.SUBSCRIBE, topic.encode())
+            self._topics.add(topic)
+            self.stats.setdefault(topic, TopicStats())
+
+    # -- publishing ----------------------------------------------------------------------------
+    def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
+        """Encode and send one message; returns its seq."""
+        assert self.pub is not None, f"node {self.node_id} has no publisher socket"
+        seq = self._seq.get(topic, 0) + 1
+        self._seq[topic] = seq
+        payload = codec.encode(kind, seq, stamp, self.node_id, fields)
+        self.send_raw(topic, payload)
+        return seq
+
+    def send_raw(self, topic: str, payload: bytes) -> None:
+        """Send an already encoded payload (counted as published on ``topic``)."""
+        assert self.pub is not None
+        try:
+            self.pub.send_multipart((topic.encode(), payload), copy=False)
+        except zmq.Again:  # cannot happen with blocking XPUB sends, kept for clarity
+            pass
+        st = self.stats.get(topic)
+        if st is None:
+            st = self.stats[topic] = TopicStats()
+        st.published += 1
+        if self.policies.get(topic, QUEUED) == LATEST:
+            self._last_payload[topic] = payload
+
+    def last_seq(self, topic: str) -> int:
+        return self._seq.get(topic, 0)
+
+    def published_seqs(self) -> dict[str, int]:
+        return {t: s for t, s in self._seq.items() if not t.startswith("_")}
+
+    # -- receiving -----------------------------------------------------------------------------
+    def _service_xpub(self) -> None:
+        """Read subscription notices; re-send the last value of latest-value topics to a newcomer."""
+        assert self.pub is not None
+        while True:
+            try:
+                note = self.pub.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            if not note:
+                continue
+            topic = note[1:].decode(errors="replace")
+            if note[0] == 1:
+                self.subscriptions[topic] = self.subscriptions.get(topic, 0) + 1
+                last = self._last_payload.get(topic)
+                if last is not None:
+                    self.pub.send_multipart((topic.encode(), last))
+            elif note[0] == 0:
+                self.subscriptions[topic] = max(0, self.subscriptions.get(topic, 0) - 1)
+
+    def _accept(self, frames: list[bytes], now: float) -> tuple[str, dict[str, Any]] | None:
+        if len(frames) != 2:
+            topic = frames[0].decode(errors="replace") if frames else "?"
+            self._count_malformed(topic, f"expected 2 frames, got {len(frames)}")
+            return None
+        topic = frames[0].decode(errors="replace")
+        if topic not in self._topics:
+            return None  # prefix match of a longer topic name: not ours, not a drop
+        try:
+            msg = codec.decode(topic, frames[1])
+        except codec.DecodeError as exc:
+            self._count_malformed(topic, str(exc))
+            return None
+        src = msg["source"]
+        self.peer_last_heard[src] = now
+        st = self.stats[topic]
+        key = (src, topic)
+        seq = msg["seq"]
+        last = self._last_seen.get(key)
+        if last is not None:
+            if seq == last + 1:
+                pass
+            elif seq > last + 1:
+                st.dropped += seq - last - 1
+            elif seq == 1:
+                st.restarts += 1  # the publisher restarted
+            else:
+                st.duplicates += 1
+                return None
+        self._last_seen[key] = seq
+        st.received += 1
+        return topic, msg
+
+    def _count_malformed(self, topic: str, reason: str) -> None:
+        st = self.stats.setdefault(topic, TopicStats())
+        st.malformed += 1
+        st.dropped += 1
+        if st.malformed <= 5 or st.malformed % 1000 == 0:
+            log.warning("%s: dropped a malformed message (%d so far): %s", self.node_id, st.malformed, reason)
+        self.errors.append(reason)
+        del self.errors[:-50]
+
+    def poll(self, timeout_ms: float) -> list[tuple[str, dict[str, Any]]]:
+        """Wait up to ``timeout_ms`` for traffic; return every decoded message now available.
+
+        Latest-value topics keep only the newest message per (source, topic) in one batch; the older
+        ones count as superseded. Queued topics keep every message, in arrival order.
+        """
+        events = dict(self.poller.poll(timeout_ms))
+        if self.pub is not None and self.pub in events:
+            self._service_xpub()
+        if self.sub not in events:
+            return []
+        out: list[tuple[str, dict[str, Any]]] = []
+        latest_at: dict[tuple[str, str], int] = {}
+        now = time.monotonic()
+        for _ in range(100_000):  # bounded drain
+            try:
+                frames = self.sub.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            got = self._accept(frames, now)
+            if got is None:
+                continue
+            topic, msg = got
+            if self.policies.get(topic, QUEUED) == LATEST:
+                key = (msg["source"], topic)
+                idx = latest_at.get(key)
+                if idx is not None:
+                    out[idx] = None  # type: ignore[call-overload]
+                    self.stats[topic].superseded += 1
+                latest_at[key] = len(out)
+            out.append(got)
+        return [m for m in out if m is not None]
+
+    def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
+        """Block until the XPUB has seen ``expect[topic]`` subscriptions per topic; return the shortfall."""
+        if self.pub is None:
+            return {}
+        deadline = time.monotonic() + timeout_s
+        while True:
+            short = {t: n - self.subscriptions.get(t, 0) for t, n in expect.items()
+                     if self.subscriptions.get(t, 0) < n}
+            left = deadline - time.monotonic()
+            if not short or left <= 0:
+                return short
+            if self.pub.poll(min(50, left * 1000), zmq.POLLIN):
+                self._service_xpub()
+
+    def topic_stats(self) -> dict[str, dict[str, int]]:
+        return {t: s.as_dict() for t, s in self.stats.items()}
+
+    def close(self) -> None:
+        for s in (self.pub, self.sub):
+            if s is not None:
+                s.close(linger=200 if s is self.pub else 0)
+        if self._auth is not None:
+            self._auth.stop()

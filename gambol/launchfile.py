@@ -1,0 +1,249 @@
+"""Launch files: parse, validate every mistake before anything starts, and wire the graph.
+
+A launch file (docs/launch.md) lists nodes with an ``id``, what to run (``node:`` a Python node
+module, or ``exec:`` any executable that speaks docs/protocol.md), ``params``, extra ``inputs``,
+a ``respawn`` policy and flags. Topics are global names; a node's inputs are wired to every node
+that publishes that topic.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from gambol import params as params_mod
+from gambol import yamlio
+from gambol.runner import load_node_class, resolve_module
+from gambol.yamlio import LineDict
+
+IMPLICIT_OUTPUTS = ("events", "_hb")
+NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph"}
+TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
+            "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s"}
+
+
+class LaunchError(ValueError):
+    """A mistake in a launch file, with ``file:line``."""
+
+
+@dataclass
+class Respawn:
+    policy: str = "never"  # never | on-failure | always
+    max_retries: int = 3
+    backoff_s: float = 0.5
+
+
+@dataclass
+class NodeSpec:
+    id: str
+    argv: list[str]
+    executable: str
+    params: dict[str, Any]
+    inputs: list[str]
+    required_inputs: list[str]
+    outputs: list[str]
+    policies: dict[str, str]
+    respawn: Respawn
+    lockstep: bool
+    gui: bool
+    env: dict[str, str]
+    line: int
+    describe: dict[str, Any] = field(default_factory=dict)
+    ends_graph: bool = False
+
+
+@dataclass
+class Graph:
+    name: str
+    file: str
+    nodes: list[NodeSpec]
+    transport: str = "ipc"
+    host: str = "127.0.0.1"
+    curve: dict[str, Any] | None = None
+    duration: float | None = None
+    lockstep: bool = False
+    settings: dict[str, float] = field(default_factory=dict)
+
+    def node(self, node_id: str) -> NodeSpec:
+        for n in self.nodes:
+            if n.id == node_id:
+                return n
+        raise KeyError(node_id)
+
+    def publishers(self, topic: str) -> list[NodeSpec]:
+        return [n for n in self.nodes if topic in n.outputs]
+
+
+def find_launch_file(name: str) -> Path:
+    """A path, or the name of a shipped launch file (``stand`` or ``stand.yaml``)."""
+    p = Path(name)
+    if p.exists():
+        return p
+    stem = p.name if p.suffix else p.name + ".yaml"
+    shipped = resources.files("gambol.launch").joinpath(stem)
+    if shipped.is_file():
+        return Path(str(shipped))
+    raise LaunchError(f"{name}: no such launch file (shipped ones: {', '.join(shipped_launch_files())})")
+
+
+def shipped_launch_files() -> list[str]:
+    return sorted(p.name for p in resources.files("gambol.launch").iterdir() if p.name.endswith(".yaml"))
+
+
+def _describe_exec(path: str, where: str) -> dict[str, Any]:
+    try:
+        out = subprocess.run([path, "--describe"], capture_output=True, text=True, timeout=20)
+    except OSError as exc:
+        raise LaunchError(f"{where}: cannot run '{path}': {exc.strerror}") from None
+    except subprocess.TimeoutExpired:
+        raise LaunchError(f"{where}: '{path} --describe' did not answer in 20 s") from None
+    if out.returncode != 0:
+        raise LaunchError(f"{where}: '{path} --describe' failed: {out.stderr.strip()[-300:]}")
+    try:
+        return json.loads(out.stdout)
+    except json.JSONDecodeError:
+        raise LaunchError(f"{where}: '{path} --describe' did not print JSON") from None
+
+
+def _resolve_exec(raw: str, launch_dir: Path) -> str | None:
+    for cand in (Path(raw), launch_dir / raw, Path.cwd() / raw, launch_dir.parent / raw):
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return str(cand.resolve())
+    return shutil.which(raw)
+
+
+def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Param]:
+    spec = {}
+    for name, d in (desc.get("params") or {}).items():
+        spec[name] = params_mod.Param(d.get("type", "any"), d.get("default"), d.get("doc", ""),
+                                      tuple(d["choices"]) if d.get("choices") else None,
+                                      required=bool(d.get("required")))
+    return spec
+
+
+def parse_set(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``--set NODE.PARAM=YAML_VALUE`` overrides, grouped by node."""
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
+        key, raw = item.split("=", 1)
+        node_id, pname = key.split(".", 1)
+        try:
+            value = yamlio.plain(yamlio.loads(raw, f"--set {key}"))
+        except yamlio.YamlError as exc:
+            raise LaunchError(f"--set {item!r}: not a YAML value: {exc}") from None
+        out.setdefault(node_id, {})[pname] = value
+    return out
+
+
+def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
+         lockstep: bool | None = None) -> Graph:
+    """Parse and validate a launch file; raise :class:`LaunchError` naming file and line."""
+    file = Path(path)
+    try:
+        doc = yamlio.load(file)
+    except yamlio.YamlError as exc:
+        raise LaunchError(str(exc)) from None
+    if not isinstance(doc, LineDict):
+        raise LaunchError(f"{file}:1: a launch file is a mapping with a 'nodes' list")
+    for key in doc:
+        if key not in TOP_KEYS:
+            raise LaunchError(f"{doc.where(key)}: unknown key '{key}' (known: {', '.join(sorted(TOP_KEYS))})")
+    nodes_raw = doc.get("nodes")
+    if not isinstance(nodes_raw, list) or not nodes_raw:
+        raise LaunchError(f"{doc.where('nodes')}: 'nodes' must be a non-empty list")
+    overrides = {k: dict(v) for k, v in (overrides or {}).items()}
+    transport = doc.get("transport", "ipc")
+    if transport not in ("ipc", "tcp"):
+        raise LaunchError(f"{doc.where('transport')}: transport must be ipc or tcp, not {transport!r}")
+    specs: list[NodeSpec] = []
+    seen: dict[str, int] = {}
+    for i, nd in enumerate(nodes_raw):
+        where = f"{file}:{nodes_raw.line_of(i)}"
+        if not isinstance(nd, LineDict):
+            raise LaunchError(f"{where}: each node is a mapping with at least 'id' and 'node' or 'exec'")
+        for key in nd:
+            if key not in NODE_KEYS:
+                raise LaunchError(f"{nd.where(key)}: unknown node key '{key}' (known: {', '.join(sorted(NODE_KEYS))})")
+        node_id = nd.get("id")
+        if not isinstance(node_id, str) or not node_id.replace("_", "").replace("-", "").isalnum():
+            raise LaunchError(f"{nd.where('id')}: node 'id' must be a name like sim or balance_cpp")
+        if node_id in seen:
+            raise LaunchError(f"{nd.where('id')}: duplicate node id '{node_id}' (first at line {seen[node_id]})")
+        seen[node_id] = nd.line_of("id")
+        if ("node" in nd) == ("exec" in nd):
+            raise LaunchError(f"{nd.where()}: node '{node_id}' needs exactly one of 'node' (Python) or 'exec'")
+        if "node" in nd:
+            modname = str(nd["node"])
+            try:
+                cls = load_node_class(modname)
+            except ModuleNotFoundError as exc:
+                raise LaunchError(f"{nd.where('node')}: unknown node '{modname}' ({exc})") from None
+            except (ImportError, AttributeError) as exc:
+                raise LaunchError(f"{nd.where('node')}: cannot load node '{modname}': {exc}") from None
+            desc = cls.describe()
+            spec = cls.PARAMS
+            argv = [sys.executable, "-m", "gambol.runner", modname if ":" in modname else resolve_module(modname)]
+            executable = argv[-1]
+        else:
+            exe = _resolve_exec(str(nd["exec"]), file.parent)
+            if exe is None:
+                raise LaunchError(f"{nd.where('exec')}: executable '{nd['exec']}' not found "
+                                  "(C++ nodes: build them first, see docs/cpp.md)")
+            desc = _describe_exec(exe, nd.where("exec"))
+            spec = _param_spec_from_describe(desc)
+            argv = [exe, *[str(a) for a in (nd.get("args") or [])]]
+            executable = exe
+        given = dict(nd.get("params") or {})
+        if not isinstance(nd.get("params") or {}, dict):
+            raise LaunchError(f"{nd.where('params')}: 'params' must be a mapping")
+        given.update(overrides.pop(node_id, {}))
+        try:
+            resolved = params_mod.resolve(spec, given)
+        except params_mod.ParamError as exc:
+            pmap = nd.get("params")
+            bad = str(exc).split("'")[1] if "'" in str(exc) else None
+            line = pmap.line_of(bad) if isinstance(pmap, LineDict) and bad in pmap else nd.line_of("params")
+            raise LaunchError(f"{file}:{line}: node '{node_id}': {exc}") from None
+        extra_inputs = [str(t) for t in (nd.get("inputs") or [])]
+        inputs = list(dict.fromkeys([*desc.get("inputs", []), *extra_inputs]))
+        required = [*desc.get("required_inputs", []), *extra_inputs]
+        outputs = list(dict.fromkeys([*desc.get("outputs", []), *IMPLICIT_OUTPUTS]))
+        rs = nd.get("respawn", "never")
+        if isinstance(rs, str):
+            rs = {"policy": rs}
+        if not isinstance(rs, dict) or rs.get("policy", "never") not in ("never", "on-failure", "always"):
+            raise LaunchError(f"{nd.where('respawn')}: respawn is never | on-failure | always "
+                              "or {policy, max_retries, backoff_s}")
+        respawn = Respawn(rs.get("policy", "never"), int(rs.get("max_retries", 3)), float(rs.get("backoff_s", 0.5)))
+        env = {str(k): str(v) for k, v in (nd.get("env") or {}).items()}
+        specs.append(NodeSpec(node_id, argv, executable, resolved, inputs, required, outputs,
+                              dict(desc.get("policies") or {}), respawn,
+                              bool(nd.get("lockstep", desc.get("lockstep", True))), bool(nd.get("gui", False)),
+                              env, nd.line, desc, bool(nd.get("ends_graph", node_id == "sim"))))
+    if overrides:
+        bad = sorted(overrides)[0]
+        raise LaunchError(f"--set {bad}.…: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
+    graph = Graph(str(doc.get("name", file.stem)), str(file), specs, transport, str(doc.get("host", "127.0.0.1")),
+                  doc.get("curve"), None if doc.get("duration") is None else float(doc["duration"]),
+                  bool(doc.get("lockstep", False)) if lockstep is None else lockstep,
+                  {k: float(doc[k]) for k in ("lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s",
+                                              "peer_timeout_s") if k in doc})
+    by_id = {n.id: n for n in specs}
+    for n in specs:
+        for topic in n.required_inputs:
+            if not [p for p in specs if topic in p.outputs and p.id != n.id]:
+                raise LaunchError(f"{file}:{n.line}: node '{n.id}' needs topic '{topic}' but no node publishes it")
+    if transport == "tcp" and graph.host not in ("127.0.0.1", "localhost", "::1") and not graph.curve:
+        raise LaunchError(f"{doc.where('host')}: a tcp graph on {graph.host} must set 'curve' keys "
+                          "(gambol keys DIR); unauthenticated remote peers are refused")
+    del by_id
+    return graph

@@ -1,0 +1,244 @@
+"""The node runtime: lifecycle, loop, heartbeats, lockstep participation, clean shutdown.
+
+A node is a small class with one job::
+
+    class Echo(Node):
+        PARAMS = {"gain": Param("float", 1.0, "how much")}
+        INPUTS = {"state": True}            # topic -> required
+        OUTPUTS = {"targets": QUEUED}       # topic -> policy
+
+        def on_state(self, msg):            # or on_message(topic, msg) for anything
+            self.publish("targets", "PoseTarget", layer="script", joints=[...], q=[...])
+
+The lifecycle follows ros2_control's controllers: ``configure`` (params validated before it runs),
+``activate`` (after the bus handshake), callbacks / ``update`` while active, ``deactivate`` and
+``shutdown`` on SIGINT/SIGTERM. ``main()`` is in :mod:`gambol.runner`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import time
+import traceback
+from pathlib import Path
+from typing import Any, ClassVar
+
+from gambol import params as params_mod
+from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
+from gambol.params import Param
+
+__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig"]
+
+
+class NodeConfig(dict):
+    """The JSON config the supervisor writes for a node (docs/protocol.md section 3)."""
+
+    @classmethod
+    def load(cls, path: str | Path) -> NodeConfig:
+        return cls(json.loads(Path(path).read_text()))
+
+
+class Node:
+    PARAMS: ClassVar[dict[str, Param]] = {}
+    INPUTS: ClassVar[dict[str, bool]] = {}
+    OUTPUTS: ClassVar[dict[str, str]] = {}
+    RATE: ClassVar[float | None] = None  # Hz of update() on the wall clock; None: event-driven only
+    LOCKSTEP: ClassVar[bool] = True  # takes part in lockstep when it subscribes to `state`
+    DOC: ClassVar[str] = ""
+
+    def __init__(self, config: dict[str, Any]) -> None:
+        self.config = config
+        self.id: str = config["id"]
+        self.log = logging.getLogger(self.id)
+        self.run_dir = Path(config.get("run_dir") or ".")
+        self.params: dict[str, Any] = params_mod.resolve(self.PARAMS, config.get("params") or {}, self.id)
+        self.lockstep: bool = bool(config.get("lockstep")) and bool(config.get("lockstep_participant"))
+        self.sim_time = 0.0
+        self.bus: Bus | None = None
+        self._running = True
+        self._status = "configuring"
+        self._callback_errors = 0
+        self._pending: list[tuple[str, dict[str, Any]]] = []
+        self.report: dict[str, Any] = {}  # node-specific results, copied into the run report
+
+    # -- the lifecycle hooks a node overrides ----------------------------------------------------
+    def configure(self) -> None:
+        """Params are validated; build what the node needs. Raise to refuse the config."""
+
+    def activate(self) -> None:
+        """The bus is connected and every expected subscriber is there."""
+
+    def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        """Any message on a subscribed topic other than `state`."""
+
+    def on_state(self, msg: dict[str, Any]) -> None:
+        """A `State` message (control tick). In lockstep the runtime acks it after this returns."""
+
+    def update(self, now: float) -> None:
+        """Called at RATE Hz on the wall clock (monotonic seconds), when RATE is set."""
+
+    def deactivate(self) -> None:
+        """Stop acting; flush what the node owes."""
+
+    def shutdown(self) -> None:
+        """Release resources."""
+
+    # -- services for nodes ------------------------------------------------------------------------
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        return {
+            "params": {k: p.describe() for k, p in cls.PARAMS.items()},
+            "inputs": list(cls.INPUTS),
+            "required_inputs": [t for t, req in cls.INPUTS.items() if req],
+            "outputs": list(cls.OUTPUTS),
+            "policies": dict(cls.OUTPUTS),
+            "lockstep": cls.LOCKSTEP,
+            "doc": cls.DOC or (cls.__doc__ or "").strip().split("\n")[0],
+        }
+
+    def publish(self, topic: str, kind: str, stamp: float | None = None, **fields: Any) -> int:
+        assert self.bus is not None
+        return self.bus.publish(topic, kind, self.sim_time if stamp is None else stamp, fields)
+
+    def event(self, kind: str, **data: Any) -> None:
+        """Publish an `Event` (topic `events`); the supervisor puts it in the run report."""
+        if self.bus is None or self.bus.pub is None:
+            self.log.info("event %s %s", kind, data)
+            return
+        self.publish("events", "Event", event=kind, t=self.sim_time, data={"node": self.id, **data})
+
+    def error(self, message: str, **data: Any) -> None:
+        self.log.error("%s", message)
+        self.event("error", message=message, **data)
+
+    def stop(self) -> None:
+        self._running = False
+
+    # -- the loop --------------------------------------------------------------------------------
+    def _make_bus(self) -> Bus:
+        cfg = self.config
+        curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
+        policies = dict(self.OUTPUTS)
+        policies.update(cfg.get("policies") or {})
+        return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve)
+
+    def _heartbeat(self) -> None:
+        if self.bus is not None and self.bus.pub is not None:
+            self.bus.publish("_hb", "Heartbeat", self.sim_time, {
+                "node": self.id, "pid": os.getpid(), "status": self._status,
+                "topics": self.bus.topic_stats()})
+
+    def _dispatch(self, topic: str, msg: dict[str, Any]) -> None:
+        try:
+            if topic == "state":
+                self.sim_time = msg["time"]
+                self.on_state(msg)
+            elif topic == "_hb":
+                return
+            else:
+                self.on_message(topic, msg)
+        except Exception as exc:  # a node's bug must not kill the graph: report it and go on
+            self._callback_errors += 1
+            tb = traceback.format_exc()
+            self.log.error("callback on topic '%s' raised:\n%s", topic, tb)
+            if self._callback_errors <= 20:
+                self.event("error", message=f"{type(exc).__name__}: {exc}", topic=topic, traceback=tb[-2000:])
+
+    def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
+        """Honour the barrier: wait for what the state says was published before it, then deliver in order."""
+        assert self.bus is not None
+        barrier = state.get("barrier") or {}
+        wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
+                  for topic, seq in topics.items() if topic in self.bus.stats and topic != "state"}
+        deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
+        while any(self.bus._last_seen.get(k, 0) < s for k, s in wanted.items()):
+            if time.monotonic() > deadline:
+                missing = [k for k, s in wanted.items() if self.bus._last_seen.get(k, 0) < s]
+                self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
+                break
+            for topic, msg in self.bus.poll(20):
+                if topic == "state":
+                    self.log.warning("a newer state arrived while waiting for a barrier")
+                self._pending.append((topic, msg))
+        pending, self._pending = self._pending, []
+        pending.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
+        for topic, msg in pending:
+            self._dispatch(topic, msg)
+        self._dispatch("state", state)
+        self.bus.publish("_ack", "Ack", self.sim_time,
+                         {"tick": state["tick"], "published": self.bus.published_seqs()})
+
+    def run(self) -> int:
+        """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.stop())
+        self.configure()
+        self.bus = self._make_bus()
+        hb_period = float(self.config.get("heartbeat_s", 0.2))
+        expect = self.config.get("expect") or {}
+        short = self.bus.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
+        if short:
+            self.log.warning("handshake timed out; subscribers missing per topic: %s", short)
+        self._status = "active"
+        self.activate()
+        self._heartbeat()
+        next_hb = time.monotonic() + hb_period
+        period = 1.0 / self.RATE if self.RATE else None
+        next_update = time.monotonic() if period else float("inf")
+        peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
+        lost: set[str] = set()
+        while self._running:
+            now = time.monotonic()
+            wake = min(next_hb, next_update)
+            msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0))
+            for topic, msg in msgs:
+                if self.lockstep and topic == "state":
+                    self._deliver_lockstep_state(msg)
+                elif self.lockstep and topic != "_hb":
+                    self._pending.append((topic, msg))
+                else:
+                    self._dispatch(topic, msg)
+            now = time.monotonic()
+            if now >= next_update:
+                try:
+                    self.update(now)
+                except Exception as exc:
+                    self._callback_errors += 1
+                    self.log.error("update raised:\n%s", traceback.format_exc())
+                    if self._callback_errors <= 20:
+                        self.event("error", message=f"update: {type(exc).__name__}: {exc}")
+                next_update = max(next_update + period, now) if period else float("inf")
+            if now >= next_hb:
+                self._heartbeat()
+                next_hb = now + hb_period
+                for peer, heard in self.bus.peer_last_heard.items():
+                    if now - heard > peer_timeout and peer not in lost:
+                        lost.add(peer)
+                        self.log.warning("peer '%s' silent for %.1f s", peer, now - heard)
+                    elif now - heard <= peer_timeout:
+                        lost.discard(peer)
+        self._status = "finalizing"
+        try:
+            self.deactivate()
+        finally:
+            self._heartbeat()
+            self.write_stats()
+            self.shutdown()
+            self.bus.close()
+        return 0
+
+    def write_stats(self) -> None:
+        if self.bus is None:
+            return
+        out = self.run_dir / "stats"
+        out.mkdir(parents=True, exist_ok=True)
+        data = {"node": self.id, "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
+                "bus_errors": self.bus.errors[-10:]}
+        if self.report:
+            data["report"] = self.report
+        tmp = out / f".{self.id}.json.tmp"
+        tmp.write_text(json.dumps(data))
+        tmp.replace(out / f"{self.id}.json")

@@ -1,0 +1,78 @@
+"""Declared node parameters: types, defaults, validation (unknown or ill-typed is an error at configure)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+_TYPES: dict[str, tuple[type, ...]] = {
+    "int": (int,),
+    "float": (int, float),
+    "bool": (bool,),
+    "str": (str,),
+    "list": (list, tuple),
+    "dict": (dict,),
+    "any": (object,),
+}
+
+
+class ParamError(ValueError):
+    """A parameter that is unknown, of the wrong type or out of range."""
+
+
+@dataclass(frozen=True)
+class Param:
+    type: str
+    default: Any = None
+    doc: str = ""
+    choices: tuple[Any, ...] | None = None
+    min: float | None = None
+    max: float | None = None
+    required: bool = False
+
+    def check(self, name: str, value: Any) -> Any:
+        if value is None and not self.required and self.default is None:
+            return None
+        allowed = _TYPES[self.type]
+        bad_bool = isinstance(value, bool) and self.type in ("int", "float")
+        if bad_bool or not isinstance(value, allowed):
+            raise ParamError(f"param '{name}': expected {self.type}, got {type(value).__name__} ({value!r})")
+        if self.type == "float":
+            value = float(value)
+        if self.type == "list":
+            value = list(value)
+        if self.choices is not None and value not in self.choices:
+            raise ParamError(f"param '{name}': {value!r} is not one of {list(self.choices)}")
+        if self.min is not None and value < self.min:
+            raise ParamError(f"param '{name}': {value!r} is below the minimum {self.min}")
+        if self.max is not None and value > self.max:
+            raise ParamError(f"param '{name}': {value!r} is above the maximum {self.max}")
+        return value
+
+    def describe(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"type": self.type, "default": self.default, "doc": self.doc}
+        if self.choices is not None:
+            d["choices"] = list(self.choices)
+        if self.required:
+            d["required"] = True
+        return d
+
+
+def resolve(spec: dict[str, Param], given: dict[str, Any], where: str = "") -> dict[str, Any]:
+    """Validate ``given`` against ``spec``; return every param with defaults filled in."""
+    prefix = f"{where}: " if where else ""
+    unknown = sorted(set(given) - set(spec))
+    if unknown:
+        raise ParamError(f"{prefix}unknown param '{unknown[0]}' (known: {', '.join(sorted(spec)) or 'none'})")
+    out: dict[str, Any] = {}
+    for name, p in spec.items():
+        if name in given:
+            try:
+                out[name] = p.check(name, given[name])
+            except ParamError as exc:
+                raise ParamError(f"{prefix}{exc}") from None
+        elif p.required:
+            raise ParamError(f"{prefix}param '{name}' is required")
+        else:
+            out[name] = p.default
+    return out

@@ -1,0 +1,74 @@
+"""Run one Python node as a process: ``python -m gambol.runner MODULE[:CLASS] [--config F] [--describe]``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import inspect
+import json
+import logging
+import os
+import sys
+from typing import Any
+
+from gambol.node import Node
+from gambol.params import ParamError
+
+
+def resolve_module(name: str) -> str:
+    """Short node names (``sim``) mean ``gambol.nodes.sim``."""
+    module = name.split(":")[0]
+    return module if "." in module else f"gambol.nodes.{module}"
+
+
+def load_node_class(spec: str) -> type[Node]:
+    """``pkg.module`` (its ``NODE`` attribute or only Node subclass) or ``pkg.module:Class``."""
+    module_name = resolve_module(spec)
+    cls_name = spec.split(":")[1] if ":" in spec else None
+    module = importlib.import_module(module_name)
+    if cls_name:
+        cls = getattr(module, cls_name)
+    elif hasattr(module, "NODE"):
+        cls = module.NODE
+    else:
+        found = [c for _, c in inspect.getmembers(module, inspect.isclass)
+                 if issubclass(c, Node) and c is not Node and c.__module__ == module.__name__]
+        if len(found) != 1:
+            raise ImportError(f"{module_name}: expected one Node subclass or a NODE attribute, found {len(found)}")
+        cls = found[0]
+    if not (isinstance(cls, type) and issubclass(cls, Node)):
+        raise ImportError(f"{spec}: {cls!r} is not a gambol Node")
+    return cls
+
+
+def setup_logging(node_id: str) -> None:
+    level = os.environ.get("GAMBOL_LOG", "INFO").upper()
+    logging.basicConfig(stream=sys.stderr, level=level, format="%(levelname)s %(name)s: %(message)s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="gambol-node")
+    ap.add_argument("node", help="module[:Class], e.g. sim or gambol.nodes.sim")
+    ap.add_argument("--config", default=os.environ.get("GAMBOL_NODE_CONFIG"))
+    ap.add_argument("--describe", action="store_true")
+    args = ap.parse_args(argv)
+    cls = load_node_class(args.node)
+    if args.describe:
+        print(json.dumps(cls.describe()))
+        return 0
+    if not args.config:
+        print("gambol-node: no config (set GAMBOL_NODE_CONFIG or pass --config)", file=sys.stderr)
+        return 2
+    with open(args.config) as fh:
+        config: dict[str, Any] = json.load(fh)
+    setup_logging(config.get("id", "node"))
+    try:
+        node = cls(config)
+    except ParamError as exc:
+        logging.getLogger(config.get("id", "node")).error("bad params: %s", exc)
+        return 2
+    return node.run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,394 @@
+"""Start a validated graph, supervise it (respawn, heartbeats, events), stop it cleanly, report.
+
+Children run in their own process group (a terminal Ctrl-C reaches the supervisor, which then
+stops them in order) and get SIGTERM from the kernel if the supervisor itself dies
+(PR_SET_PDEATHSIG), so no node outlives its graph.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import zmq
+
+from gambol.bus import Bus
+from gambol.launchfile import Graph, NodeSpec
+
+log = logging.getLogger("gambol.supervisor")
+SUPERVISOR_ID = "_supervisor"
+
+
+def default_run_base() -> Path:
+    base = os.environ.get("XDG_RUNTIME_DIR")
+    root = Path(base) / "gambol" if base and os.access(base, os.W_OK) else Path(f"/tmp/gambol-{os.getuid()}")
+    return root
+
+
+def make_run_dir(run_dir: str | None) -> Path:
+    if run_dir:
+        p = Path(run_dir)
+    else:
+        base = default_run_base()
+        base.mkdir(parents=True, exist_ok=True, mode=0o700)
+        p = base / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    p.mkdir(parents=True, exist_ok=True, mode=0o700)
+    os.chmod(p, 0o700)
+    (p / "stats").mkdir(exist_ok=True)
+    if not run_dir:
+        latest = p.parent / "latest"
+        try:
+            if latest.is_symlink() or latest.exists():
+                latest.unlink()
+            latest.symlink_to(p.name)
+        except OSError:
+            pass
+    return p
+
+
+def _free_port(host: str) -> int:
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def _pdeathsig() -> None:
+    """In the child: die with the parent (Linux)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+@dataclass
+class Child:
+    spec: NodeSpec
+    config_path: Path
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    exit_code: int | None = None
+    status: str = "pending"
+    respawn_at: float | None = None
+    reader: threading.Thread | None = None
+    started: float = 0.0
+    history: list[int] = field(default_factory=list)
+
+
+class Supervisor:
+    def __init__(self, graph: Graph, run_dir: Path, *, headless: bool = False, quiet: bool = False,
+                 duration: float | None = None, echo_logs: bool = True) -> None:
+        self.graph = graph
+        self.run_dir = run_dir
+        self.headless = headless
+        self.duration = duration if duration is not None else graph.duration
+        self.quiet = quiet
+        self.echo_logs = echo_logs
+        self.events: list[dict[str, Any]] = []
+        self.children: dict[str, Child] = {}
+        self.sim_time = 0.0
+        self.stopping = False
+        self.interrupted = False
+        self.endpoints: dict[str, str] = {}
+        self.log_lock = threading.Lock()
+        self.log_lines: list[str] = []
+        self.started_wall = 0.0
+        self.heartbeats: dict[str, dict[str, Any]] = {}
+
+    # -- wiring ------------------------------------------------------------------------------------
+    def _active_nodes(self) -> list[NodeSpec]:
+        return [n for n in self.graph.nodes if not (self.headless and n.gui)]
+
+    def _wire(self) -> None:
+        nodes = self._active_nodes()
+        for n in nodes:
+            if self.graph.transport == "tcp":
+                self.endpoints[n.id] = f"tcp://{self.graph.host}:{_free_port(self.graph.host)}"
+            else:
+                ep = f"ipc://{self.run_dir}/{n.id}.pub"
+                if len(ep) - 6 > 100:
+                    raise RuntimeError(f"run dir path too long for ipc sockets ({ep}); use --run-dir with a shorter path")
+                self.endpoints[n.id] = ep
+        participants = [n.id for n in nodes if self.graph.lockstep and n.lockstep and "state" in n.inputs
+                        and n.id != "sim"]
+        subscribers: dict[tuple[str, str], int] = {}
+        for n in nodes:
+            subs: dict[str, list[str]] = {}
+            for topic in n.inputs:
+                eps = [self.endpoints[p.id] for p in nodes if topic in p.outputs and p.id != n.id]
+                if eps:
+                    subs[topic] = eps
+            if n.id == "sim" and self.graph.lockstep:
+                subs["_ack"] = [self.endpoints[p] for p in participants]
+            peers = sorted({p.id for p in nodes for t in subs if t in p.outputs and p.id != n.id}
+                           | ({p for p in participants} if n.id == "sim" else set()))
+            if peers:
+                subs["_hb"] = [self.endpoints[p] for p in peers]
+            for topic, eps in subs.items():
+                for p in nodes:
+                    if self.endpoints[p.id] in eps:
+                        subscribers[(p.id, topic)] = subscribers.get((p.id, topic), 0) + 1
+            n._subs = subs  # type: ignore[attr-defined]
+            n._peers = peers  # type: ignore[attr-defined]
+        for n in nodes:  # the supervisor listens to events and heartbeats of everyone
+            subscribers[(n.id, "events")] = subscribers.get((n.id, "events"), 0) + 1
+            subscribers[(n.id, "_hb")] = subscribers.get((n.id, "_hb"), 0) + 1
+        curve = self._curve()
+        for n in nodes:
+            expect = {t: c for (pid, t), c in subscribers.items() if pid == n.id}
+            params = dict(n.params)
+            if n.id == "sim" and self.duration is not None and "duration" in n.describe.get("params", {}):
+                params["duration"] = self.duration
+            cfg = {
+                "id": n.id, "run_dir": str(self.run_dir), "params": params, "bind": self.endpoints[n.id],
+                "publishes": n.outputs, "subscribe": n._subs, "peers": {p: self.endpoints[p] for p in n._peers},  # type: ignore[attr-defined]
+                "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
+                "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
+                "headless": self.headless, "curve": curve,
+                **{k: v for k, v in self.graph.settings.items()},
+            }
+            path = self.run_dir / f"{n.id}.config.json"
+            path.write_text(json.dumps(cfg, indent=1))
+            os.chmod(path, 0o600)
+            self.children[n.id] = Child(n, path)
+
+    def _curve(self) -> dict[str, Any] | None:
+        c = self.graph.curve
+        if not c:
+            return None
+        keys_dir = Path(c["keys"]) if isinstance(c, dict) and "keys" in c else Path(str(c))
+        if not keys_dir.is_absolute():
+            keys_dir = Path(self.graph.file).parent / keys_dir
+        from gambol.keys import load_curve_config
+
+        return load_curve_config(keys_dir)
+
+    # -- graph.json ----------------------------------------------------------------------------------
+    def write_graph(self) -> None:
+        nodes = {}
+        topics: dict[str, dict[str, Any]] = {}
+        for cid, ch in self.children.items():
+            cfg = json.loads(ch.config_path.read_text())
+            nodes[cid] = {
+                "pid": ch.proc.pid if ch.proc else None, "executable": ch.spec.executable,
+                "argv": ch.spec.argv, "status": ch.status, "restarts": ch.restarts,
+                "publishes": {t: cfg["bind"] for t in ch.spec.outputs}, "subscribes": cfg["subscribe"],
+            }
+            for t in ch.spec.outputs:
+                topics.setdefault(t, {"publishers": [], "subscribers": [], "endpoints": []})
+                topics[t]["publishers"].append(cid)
+                topics[t]["endpoints"].append(cfg["bind"])
+            for t in cfg["subscribe"]:
+                topics.setdefault(t, {"publishers": [], "subscribers": [], "endpoints": []})
+                topics[t]["subscribers"].append(cid)
+        data = {"launch": self.graph.file, "name": self.graph.name, "run_dir": str(self.run_dir),
+                "supervisor_pid": os.getpid(), "lockstep": self.graph.lockstep,
+                "transport": self.graph.transport, "nodes": nodes, "topics": topics}
+        tmp = self.run_dir / ".graph.json.tmp"
+        tmp.write_text(json.dumps(data, indent=1))
+        tmp.replace(self.run_dir / "graph.json")
+
+    # -- processes -----------------------------------------------------------------------------------
+    def _say(self, line: str) -> None:
+        with self.log_lock:
+            self.log_lines.append(line)
+            del self.log_lines[:-2000]
+        if self.echo_logs:
+            print(line, file=sys.stderr, flush=True)
+
+    def _read_output(self, cid: str, stream: Any) -> None:
+        for raw in iter(stream.readline, b""):
+            self._say(f"[{cid}] {raw.decode(errors='replace').rstrip()}")
+        stream.close()
+
+    def _start(self, ch: Child) -> None:
+        env = dict(os.environ)
+        env.update(ch.spec.env)
+        env["GAMBOL_NODE_CONFIG"] = str(ch.config_path)
+        env["GAMBOL_RUN_DIR"] = str(self.run_dir)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        if self.headless or not env.get("DISPLAY"):
+            env.setdefault("MUJOCO_GL", "egl")
+        ch.proc = subprocess.Popen(ch.spec.argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, process_group=0, preexec_fn=_pdeathsig)
+        ch.status = "running"
+        ch.started = time.monotonic()
+        ch.exit_code = None
+        ch.reader = threading.Thread(target=self._read_output, args=(ch.spec.id, ch.proc.stdout), daemon=True)
+        ch.reader.start()
+
+    def _event(self, kind: str, **data: Any) -> None:
+        ev = {"t": self.sim_time, "kind": kind, "source": SUPERVISOR_ID, **data}
+        self.events.append(ev)
+
+    def _check_children(self) -> None:
+        now = time.monotonic()
+        for cid, ch in self.children.items():
+            if ch.proc is not None and ch.status == "running":
+                rc = ch.proc.poll()
+                if rc is None:
+                    continue
+                ch.exit_code = rc
+                ch.history.append(rc)
+                failed = rc != 0
+                ch.status = "failed" if failed else "exited"
+                self._event("node", node=cid, what="exited", exit_code=rc)
+                if not self.stopping:
+                    self._say(f"[supervisor] node '{cid}' exited with code {rc}")
+                pol = ch.spec.respawn
+                if not self.stopping and cid != "sim" and (pol.policy == "always" or (failed and pol.policy == "on-failure")):
+                    if ch.restarts < pol.max_retries:
+                        ch.respawn_at = now + pol.backoff_s * (2 ** ch.restarts)
+                        ch.status = "respawning"
+                    else:
+                        self._event("node", node=cid, what="gave_up", restarts=ch.restarts)
+                        self._say(f"[supervisor] node '{cid}' failed {ch.restarts + 1} times; not respawning")
+                self.write_graph()
+            elif ch.status == "respawning" and ch.respawn_at is not None and now >= ch.respawn_at:
+                ch.restarts += 1
+                ch.respawn_at = None
+                self._start(ch)
+                self._event("node", node=cid, what="respawned", restarts=ch.restarts, pid=ch.proc.pid)
+                self._say(f"[supervisor] respawned '{cid}' (restart {ch.restarts})")
+                self.write_graph()
+
+    def _collect(self, bus: Bus, timeout_ms: float) -> None:
+        for topic, msg in bus.poll(timeout_ms):
+            if msg["stamp"] > self.sim_time and msg["source"] == "sim":
+                self.sim_time = msg["stamp"]
+            if topic == "events":
+                ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **msg["data"]}
+                self.events.append(ev)
+                if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller"):
+                    detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
+                    self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
+            elif topic == "_hb":
+                self.heartbeats[msg["node"]] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"]}
+
+    def run(self) -> int:
+        """Run until the sim ends (duration), every node ended, or SIGINT/SIGTERM. Returns exit code."""
+        self._wire()
+        self.started_wall = time.monotonic()
+        sup_bus = Bus(SUPERVISOR_ID, None, {
+            "events": [self.endpoints[c] for c in self.children],
+            "_hb": [self.endpoints[c] for c in self.children]})
+        prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+
+        def on_signal(*_: Any) -> None:
+            self.interrupted = True
+            self.stopping = True
+
+        for s in prev:
+            signal.signal(s, on_signal)
+        try:
+            for ch in self.children.values():
+                self._start(ch)
+                self._event("node", node=ch.spec.id, what="started", pid=ch.proc.pid)
+            self.write_graph()
+            print(f"gambol: graph '{self.graph.name}' running, run dir {self.run_dir}", file=sys.stderr, flush=True)
+            while not self.stopping:
+                self._collect(sup_bus, 50)
+                self._check_children()
+                if any(c.spec.ends_graph and c.status in ("exited", "failed") for c in self.children.values()):
+                    break
+                if all(c.status in ("exited", "failed") for c in self.children.values()):
+                    break
+            self.stopping = True
+            self._stop_all(sup_bus)
+        finally:
+            for s, h in prev.items():
+                signal.signal(s, h)
+            self._collect(sup_bus, 0)
+            self.supervisor_stats = sup_bus.topic_stats()
+            sup_bus.close()
+        self.wall_time = time.monotonic() - self.started_wall
+        sim = self.children.get("sim")
+        failed = [c for c in self.children.values() if c.exit_code not in (0, None, -signal.SIGTERM)]
+        if sim is not None and sim.exit_code not in (0, None):
+            return 1
+        return 0 if not failed or self.interrupted else 1
+
+    def _stop_all(self, bus: Bus, grace_s: float = 5.0) -> None:
+        order = [c for c in self.children.values() if c.spec.id != "sim"]
+        if "sim" in self.children:
+            order.insert(0, self.children["sim"])  # the sim first: it writes the final state
+        for ch in order:
+            if ch.proc is not None and ch.proc.poll() is None:
+                try:
+                    ch.proc.send_signal(signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline and any(c.proc is not None and c.proc.poll() is None for c in order):
+            self._collect(bus, 20)
+        for ch in order:
+            if ch.proc is not None and ch.proc.poll() is None:
+                self._say(f"[supervisor] node '{ch.spec.id}' did not stop in {grace_s} s; killing it")
+                ch.proc.kill()
+                ch.proc.wait()
+            if ch.proc is not None:
+                rc = ch.proc.returncode
+                if ch.status == "running":
+                    ch.exit_code = rc
+                    ch.status = "stopped" if rc in (0, -signal.SIGTERM) else "failed"
+            if ch.reader is not None:
+                ch.reader.join(timeout=2)
+        self.write_graph()
+
+    # -- the report ------------------------------------------------------------------------------------
+    def report(self) -> dict[str, Any]:
+        final_path = self.run_dir / "sim_final.json"
+        final = json.loads(final_path.read_text()) if final_path.exists() else {}
+        topics: dict[str, dict[str, int]] = {}
+        per_node: dict[str, Any] = {}
+        for cid in self.children:
+            p = self.run_dir / "stats" / f"{cid}.json"
+            stats = json.loads(p.read_text()) if p.exists() else {"topics": self.heartbeats.get(cid, {}).get("topics", {})}
+            per_node[cid] = stats
+            for topic, st in stats.get("topics", {}).items():
+                agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
+                for k in agg:
+                    agg[k] += int(st.get(k, 0))
+        for topic, st in getattr(self, "supervisor_stats", {}).items():
+            agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
+            agg["received"] += st["received"]
+            agg["dropped"] += st["dropped"]
+        sim_time = float(final.get("sim_time", self.sim_time))
+        wall = getattr(self, "wall_time", time.monotonic() - self.started_wall)
+        events = sorted(self.events, key=lambda e: e.get("t", 0.0))
+        return {
+            "launch": self.graph.file, "name": self.graph.name, "run_dir": str(self.run_dir),
+            "lockstep": self.graph.lockstep, "headless": self.headless,
+            "sim_time": sim_time, "wall_time": wall, "steps": int(final.get("steps", 0)),
+            "ticks": int(final.get("ticks", 0)),
+            "realtime_factor": sim_time / wall if wall > 0 else 0.0,
+            "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code}
+                      for cid, c in self.children.items()},
+            "topics": topics,
+            "topic_stats_by_node": {cid: s.get("topics", {}) for cid, s in per_node.items()},
+            "bodies": final.get("bodies", {}),
+            "measurements": final.get("measurements", {}),
+            "node_reports": {cid: s.get("report") for cid, s in per_node.items() if s.get("report")},
+            "events": events,
+        }
+
+
+def run_graph(graph: Graph, run_dir: Path, **kw: Any) -> tuple[int, dict[str, Any]]:
+    sup = Supervisor(graph, run_dir, **kw)
+    rc = sup.run()
+    return rc, sup.report()
+
+
+def zmq_version() -> str:
+    return zmq.zmq_version()

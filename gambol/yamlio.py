@@ -1,0 +1,97 @@
+"""YAML that remembers where things are, so errors can name file and line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class LineDict(dict):
+    """A mapping from a YAML file; ``line_of(key)`` is the 1-based line of that key."""
+
+    file: str = "?"
+    line: int = 0
+    lines: dict[Any, int]
+
+    def line_of(self, key: Any) -> int:
+        return self.lines.get(key, self.line)
+
+    def where(self, key: Any = None) -> str:
+        return f"{self.file}:{self.line if key is None else self.line_of(key)}"
+
+
+class LineList(list):
+    file: str = "?"
+    line: int = 0
+    lines: list[int]
+
+    def line_of(self, index: int) -> int:
+        return self.lines[index] if 0 <= index < len(self.lines) else self.line
+
+    def where(self, index: int | None = None) -> str:
+        return f"{self.file}:{self.line if index is None else self.line_of(index)}"
+
+
+class YamlError(ValueError):
+    """Bad YAML or bad content, with ``file:line`` in the message."""
+
+
+def _loader(file: str) -> type[yaml.SafeLoader]:
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> LineDict:
+        d = LineDict()
+        d.file, d.line, d.lines = file, node.start_mark.line + 1, {}
+        for knode, vnode in node.value:
+            key = loader.construct_object(knode, deep=True)
+            try:
+                hash(key)
+            except TypeError:
+                raise YamlError(f"{file}:{knode.start_mark.line + 1}: unhashable key") from None
+            if key in d:
+                raise YamlError(f"{file}:{knode.start_mark.line + 1}: duplicate key {key!r}")
+            d[key] = loader.construct_object(vnode, deep=True)
+            d.lines[key] = knode.start_mark.line + 1
+        return d
+
+    def sequence(loader: yaml.SafeLoader, node: yaml.SequenceNode) -> LineList:
+        lst = LineList(loader.construct_object(v, deep=True) for v in node.value)
+        lst.file, lst.line = file, node.start_mark.line + 1
+        lst.lines = [v.start_mark.line + 1 for v in node.value]
+        return lst
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, sequence)
+    return Loader
+
+
+def loads(text: str, file: str = "<string>") -> Any:
+    try:
+        return yaml.load(text, Loader=_loader(file))  # noqa: S506 - SafeLoader subclass
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else 0
+        raise YamlError(f"{file}:{line}: {exc.problem or exc}") from None
+    except yaml.YAMLError as exc:
+        raise YamlError(f"{file}: {exc}") from None
+
+
+def load(path: str | Path) -> Any:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise YamlError(f"{p}: cannot read: {exc.strerror}") from None
+    return loads(text, str(p))
+
+
+def plain(obj: Any) -> Any:
+    """Strip the line bookkeeping (for JSON, msgpack)."""
+    if isinstance(obj, dict):
+        return {k: plain(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [plain(v) for v in obj]
+    return obj
