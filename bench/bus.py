@@ -1,0 +1,198 @@
+"""`gambol bench bus`: round trip and throughput of the real node runtime vs bare pyzmq.
+
+A (this process) publishes a state-sized `Ping` (120 float64: 60 joints' angles and velocities),
+B (a separate process running the gambol node runtime) answers on another topic, A receives it.
+The same ping-pong with bare pyzmq PUB/SUB sockets and the same payload bytes runs in the same
+invocation as the baseline. Then A floods B one way and B's counters say how many were lost.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zmq
+
+from gambol.bus import Bus
+from gambol.node import QUEUED, Node, Param
+
+PAYLOAD_FLOATS = 120
+
+
+class EchoNode(Node):
+    """Answers every `ping` with the same payload on `pong` (benchmarks and tests)."""
+
+    PARAMS = {"reply": Param("bool", True, "answer pings (false: only count them)")}
+    INPUTS = {"ping": True}
+    OUTPUTS = {"pong": QUEUED}
+    LOCKSTEP = False
+
+    def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        if self.params["reply"]:
+            self.publish("pong", "Ping", stamp=msg["stamp"], n=msg["n"], data=msg["data"])
+
+
+def _bare_echo(sub_ep: str, pub_ep: str) -> None:
+    """Process B of the baseline: plain pyzmq, no decoding."""
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.XPUB)
+    pub.bind(pub_ep)
+    sub = ctx.socket(zmq.SUB)
+    sub.connect(sub_ep)
+    sub.setsockopt(zmq.SUBSCRIBE, b"ping")
+    pub.recv()  # A's subscription arrived: the handshake
+    print("ready", flush=True)
+    while True:
+        frames = sub.recv_multipart()
+        if frames[1] == b"stop":
+            break
+        pub.send_multipart((b"pong", frames[1]))
+
+
+def _percentiles(us: np.ndarray) -> dict[str, float]:
+    return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)), "max": float(us.max()),
+            "mean": float(us.mean())}
+
+
+def _pingpong(send, recv, n: int, warmup: int = 500) -> np.ndarray:
+    out = np.empty(n)
+    for i in range(-warmup, n):
+        t = time.perf_counter_ns()
+        send(i)
+        recv()
+        if i >= 0:
+            out[i] = (time.perf_counter_ns() - t) / 1e3
+    return out
+
+
+def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
+    a_ep, b_ep = f"ipc://{tmp}/bare_a", f"ipc://{tmp}/bare_b"
+    ctx = zmq.Context()
+    pub = ctx.socket(zmq.XPUB)
+    pub.bind(a_ep)
+    proc = subprocess.Popen([sys.executable, "-c", f"from gambol.benches.bus import _bare_echo; _bare_echo({a_ep!r}, "
+                             f"{b_ep!r})"], stdout=subprocess.PIPE, text=True)
+    try:
+        sub = ctx.socket(zmq.SUB)
+        sub.setsockopt(zmq.SUBSCRIBE, b"pong")
+        sub.connect(b_ep)  # zmq retries until B binds
+        pub.recv()  # B subscribed to us
+        assert proc.stdout is not None
+        proc.stdout.readline()
+        while not sub.poll(10):  # B's XPUB saw our subscription once a probe comes back
+            pub.send_multipart((b"ping", payload))
+        sub.recv_multipart()
+        while sub.poll(50):
+            sub.recv_multipart()
+        return _pingpong(lambda i: pub.send_multipart((b"ping", payload)), sub.recv_multipart, n)
+    finally:
+        pub.send_multipart((b"ping", b"stop"))
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        ctx.destroy(linger=0)
+
+
+def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
+    cfg = {"id": "echo", "run_dir": str(tmp), "params": {"reply": reply}, "bind": f"ipc://{tmp}/echo.pub",
+           "subscribe": {"ping": [a_ep], "_hb": [a_ep]}, "expect": {"pong": 1} if reply else {},
+           "heartbeat_s": 0.2}
+    path = tmp / "echo.json"
+    path.write_text(json.dumps(cfg))
+    return subprocess.Popen([sys.executable, "-m", "gambol.runner", "gambol.benches.bus:EchoNode", "--config",
+                             str(path)], stderr=subprocess.DEVNULL)
+
+
+def runtime_rtt(tmp: Path, n: int, data: np.ndarray) -> np.ndarray:
+    a_ep = f"ipc://{tmp}/a.pub"
+    a = Bus("bench", a_ep, {"pong": [f"ipc://{tmp}/echo.pub"]})
+    proc = _start_echo(tmp, a_ep, True)
+    try:
+        if a.wait_subscribers({"ping": 1}, 30):
+            raise RuntimeError("echo node did not subscribe")
+        got: list[Any] = []
+        while not got:  # the echo waits for our pong subscription before it is active
+            a.publish("ping", "Ping", 0.0, {"n": -1, "data": data})
+            got = a.poll(20)
+        while a.poll(50):
+            pass
+
+        def recv() -> None:
+            while not a.poll(1000):
+                raise RuntimeError("no pong within 1 s")
+
+        return _pingpong(lambda i: a.publish("ping", "Ping", 0.0, {"n": i, "data": data}), recv, n)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        a.close()
+
+
+def flood(tmp: Path, n: int, data: np.ndarray) -> dict[str, Any]:
+    a_ep = f"ipc://{tmp}/flood.pub"
+    a = Bus("bench", a_ep)
+    proc = _start_echo(tmp, a_ep, False)
+    try:
+        if a.wait_subscribers({"ping": 1}, 30):
+            raise RuntimeError("echo node did not subscribe")
+        t = time.perf_counter()
+        for i in range(n):
+            a.publish("ping", "Ping", 0.0, {"n": i, "data": data})
+        elapsed = time.perf_counter() - t
+        # Let B drain, then end it: its stats file has what it received and what it saw missing.
+        time.sleep(0.0)
+        deadline = time.monotonic() + 60
+        stats_path = tmp / "stats" / "echo.json"
+        hb_bus = Bus("bench_hb", None, {"_hb": [f"ipc://{tmp}/echo.pub"]})
+        received = 0
+        while time.monotonic() < deadline and received < n:
+            for _t, msg in hb_bus.poll(200):
+                received = msg["topics"].get("ping", {}).get("received", 0)
+        hb_bus.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        a.close()
+    st = json.loads(stats_path.read_text())["topics"]["ping"]
+    return {"sent": n, "received": st["received"], "lost": n - st["received"], "gaps_counted": st["dropped"],
+            "throughput_msgs_s": n / elapsed}
+
+
+def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    n = 2000 if quick else 20000
+    n_flood = 20000 if quick else 200000
+    data = np.linspace(-1.0, 1.0, PAYLOAD_FLOATS)
+    from gambol import codec
+
+    payload = codec.encode("Ping", 1, 0.0, "bench", {"n": 1, "data": data})
+    with tempfile.TemporaryDirectory(prefix="gb", dir="/tmp") as d:
+        tmp = Path(d)
+        os.makedirs(tmp / "stats", exist_ok=True)
+        if progress:
+            print(f"bare pyzmq ping-pong x{n} ...", file=sys.stderr)
+        bare = bare_rtt(tmp, n, payload)
+        if progress:
+            print(f"gambol runtime ping-pong x{n} ...", file=sys.stderr)
+        rt = runtime_rtt(tmp, n, data)
+        if progress:
+            print(f"one-way flood x{n_flood} ...", file=sys.stderr)
+        fl = flood(tmp, n_flood, data)
+    r, b = _percentiles(rt), _percentiles(bare)
+    return {
+        "bench": "bus", "messages": n, "payload_bytes": len(payload),
+        "rtt_us": r, "bare_rtt_us": b,
+        "ratio_p50": r["p50"] / b["p50"], "ratio_p99": r["p99"] / b["p99"],
+        "throughput_msgs_s": fl["throughput_msgs_s"], "lost": fl["lost"], "flood": fl,
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(quick="--quick" in sys.argv)))
