@@ -44,6 +44,7 @@ def load_node_class(spec: str) -> type[Node]:
 def setup_logging(node_id: str) -> None:
     level = os.environ.get("GAMBOL_LOG", "INFO").upper()
     logging.basicConfig(stream=sys.stderr, level=level, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)
 
 
 def main(argv: list[str] | None = None) -> int:

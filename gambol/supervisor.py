@@ -372,7 +372,8 @@ class Supervisor:
             "lockstep": self.graph.lockstep, "headless": self.headless,
             "sim_time": sim_time, "wall_time": wall, "steps": int(final.get("steps", 0)),
             "ticks": int(final.get("ticks", 0)),
-            "realtime_factor": sim_time / wall if wall > 0 else 0.0,
+            # simulated seconds per wall second of the sim's own loop (startup excluded); total wall above
+            "realtime_factor": sim_time / (final.get("wall_time") or wall) if wall > 0 else 0.0,
             "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code}
                       for cid, c in self.children.items()},
             "topics": topics,

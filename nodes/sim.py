@@ -10,7 +10,6 @@ Two clocks (docs/clocks.md):
 
 from __future__ import annotations
 
-import fnmatch
 import hashlib
 import json
 import signal
@@ -20,8 +19,7 @@ from typing import Any
 import numpy as np
 
 from gambol.node import LATEST, QUEUED, Node, Param
-
-LAYERS = ("keyframe", "script", "reactive", "interactive")
+from gambol.sim.commands import CommandError, apply_command
 
 
 class SimNode(Node):
@@ -79,49 +77,13 @@ class SimNode(Node):
         self.max_lateness = 0.0
 
     # -- commands ----------------------------------------------------------------------------------
-    def _claim_ok(self, source: str, joints: list[str]) -> str | None:
-        patterns = self.params["claims"].get(source)
-        if patterns is None:
-            return None
-        for j in joints:
-            if not any(fnmatch.fnmatchcase(j, pat) for pat in patterns):
-                return j
-        return None
-
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
-        w = self.world
-        src = msg["source"]
         try:
-            if topic == "targets":
-                if msg["layer"] not in LAYERS:
-                    raise ValueError(f"unknown layer '{msg['layer']}' (layers: {', '.join(LAYERS)})")
-                bad = self._claim_ok(src, msg["joints"])
-                if bad is not None:
-                    raise ValueError(f"'{src}' sent a target for joint '{bad}' it does not claim")
-                w.set_targets(msg["layer"], msg["joints"], msg["q"],
-                              ks=msg["ks"] if len(msg["ks"]) else None, kd=msg["kd"] if len(msg["kd"]) else None,
-                              tau=msg["tau"] if len(msg["tau"]) else None, pose_gain=msg["pose_gain"],
-                              blend=msg["blend"], expiry=msg["expiry"], pose=msg["pose"], release=msg["release"],
-                              stamp=msg["stamp"], source=src)
-            elif topic == "physics":
-                if msg["op"] == "push":
-                    a = msg["args"]
-                    w.push(msg["body"] or "Torso", a.get("force", [0, 0, 0]), float(a.get("duration", 0.2)))
-                else:
-                    w.modifiers.apply(msg["op"], msg["body"], msg["args"])
-            elif topic == "attach":
-                if msg["op"] == "attach":
-                    w.attachments.attach(msg["link"], msg["obj"])
-                elif msg["op"] == "detach":
-                    w.attachments.detach(msg["link"], msg["obj"])
-                else:
-                    raise ValueError(f"attach op must be attach or detach, not '{msg['op']}'")
-            elif topic == "commands" and msg["target"] in ("sim", "*"):
-                if msg["op"] == "command" and msg["name"] == "reset":
-                    w.reset()
-        except (ValueError, KeyError, TypeError) as exc:
+            apply_command(self.world, topic, msg, self.params["claims"])
+        except CommandError as exc:
             self.rejected += 1
-            w.emit("error", message=f"{topic} from '{src}' rejected: {exc}", topic=topic, source=src)
+            self.world.emit("error", message=f"{topic} from '{msg['source']}' rejected: {exc}", topic=topic,
+                            source=msg["source"])
 
     # -- the loop ----------------------------------------------------------------------------------
     def _publish_state(self, barrier: dict[str, Any]) -> None:
