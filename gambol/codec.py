@@ -147,27 +147,13 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
     return obj
 
 
-def _pack_value(field: Field, value: Any) -> Any:
-    t = field.type
-    if t == "f64s":
-        if isinstance(value, bytes | bytearray):
-            return bytes(value)
-        if isinstance(value, str):  # the schema writes an empty array's default as ""
-            return b""
-        return np.ascontiguousarray(value, dtype="<f8").tobytes()
-    if t == "float":
-        return float(value)
-    if t == "int":
-        return int(value)
-    if t in ("strs",):
-        return [str(v) for v in value]
-    if t == "ints":
-        return [int(v) for v in value]
-    return value
+_SCALARS = (str, int, float, bool, type(None), bytes)
 
 
 def _plain(value: Any) -> Any:
     """Make numpy scalars/arrays inside free-form maps msgpack-friendly."""
+    if type(value) in _SCALARS:
+        return value
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -179,24 +165,61 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _packer_for(field: Field):
+    """A function turning a Python value into its wire form, chosen once per field."""
+    t = field.type
+
+    def f64s(v: Any) -> bytes:
+        if type(v) is bytes:
+            return v
+        if isinstance(v, bytearray):
+            return bytes(v)
+        if isinstance(v, str):  # the schema writes an empty array's default as ""
+            return b""
+        return np.ascontiguousarray(v, dtype="<f8").tobytes()
+
+    def strs(v: Any) -> list:
+        return v if type(v) is list else [str(x) for x in v]
+
+    def ints(v: Any) -> list:
+        return v if type(v) is list and all(type(x) is int for x in v) else [int(x) for x in v]
+
+    def free(v: Any) -> Any:
+        return _plain(v) if v else v
+
+    return {"f64s": f64s, "float": float, "int": int, "strs": strs, "ints": ints, "map": free, "maps": free,
+            "any": free}.get(t, lambda v: v)
+
+
+@cache
+def _encoder(kind_name: str) -> tuple[Kind, tuple[tuple[str, Any, bool, Any], ...]]:
+    kind = schema()[kind_name]
+    plan = []
+    for f in kind.fields:
+        pack = _packer_for(f)
+        plan.append((f.name, pack, f.required, None if f.required else pack(f.default)))
+    return kind, tuple(plan)
+
+
+_PACKER = msgpack.Packer(use_bin_type=True)
+
+
 def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:
     """Encode one message. Every schema field is written (defaults included) in schema order."""
-    kind = schema().get(kind_name)
-    if kind is None:
-        raise EncodeError(f"unknown message kind {kind_name!r}")
-    extra = set(fields) - kind.names
-    if extra:
-        raise EncodeError(f"{kind_name}: unknown field(s) {sorted(extra)}")
+    try:
+        kind, plan = _encoder(kind_name)
+    except KeyError:
+        raise EncodeError(f"unknown message kind {kind_name!r}") from None
     out: dict[str, Any] = {"kind": kind_name, "seq": int(seq), "stamp": float(stamp), "source": source}
-    for f in kind.fields:
-        if f.name in fields:
-            v = fields[f.name]
-        elif f.required:
-            raise EncodeError(f"{kind_name}: missing required field {f.name!r}")
+    used = 0
+    for name, pack, required, default in plan:
+        if name in fields:
+            out[name] = pack(fields[name])
+            used += 1
+        elif required:
+            raise EncodeError(f"{kind_name}: missing required field {name!r}")
         else:
-            v = f.default
-        v = _pack_value(f, v)
-        if f.type in ("map", "maps", "any"):
-            v = _plain(v)
-        out[f.name] = v
-    return msgpack.packb(out, use_bin_type=True)
+            out[name] = default
+    if used != len(fields):
+        raise EncodeError(f"{kind_name}: unknown field(s) {sorted(set(fields) - kind.names)}")
+    return _PACKER.pack(out)

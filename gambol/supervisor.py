@@ -268,7 +268,10 @@ class Supervisor:
             if msg["stamp"] > self.sim_time and msg["source"] == "sim":
                 self.sim_time = msg["stamp"]
             if topic == "events":
-                ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **msg["data"]}
+                data = dict(msg["data"])
+                if "source" in data:  # who caused it (e.g. the node that sent a pose) vs who reported it
+                    data["by"] = data.pop("source")
+                ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **data}
                 self.events.append(ev)
                 if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller"):
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}

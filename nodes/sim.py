@@ -75,6 +75,7 @@ class SimNode(Node):
         self.rejected = 0
         self.stall_events = 0
         self.max_lateness = 0.0
+        self.crashed = False
 
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
@@ -177,7 +178,13 @@ class SimNode(Node):
                 if topic not in ("_hb", "_ack"):
                     self._apply(topic, msg)
             self.inbox.clear()
-            w.tick()
+            try:
+                w.tick()
+            except Exception as exc:  # a bug or a blow-up the World could not handle: say so, end cleanly
+                self.log.exception("physics tick %d failed", w.tick_count)
+                w.emit("error", message=f"physics tick failed: {type(exc).__name__}: {exc}")
+                self.crashed = True
+                break
             self.ticks_run += 1
             self.sim_time = w.time
             if w.halted:
@@ -195,6 +202,8 @@ class SimNode(Node):
         self._write_final(wall)
         self.write_stats()
         self.bus.close()
+        if self.crashed:
+            return 1
         return 3 if w.halted and self.params["nan_policy"] == "stop" else 0
 
     def _write_final(self, wall: float) -> None:

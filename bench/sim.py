@@ -1,0 +1,54 @@
+"""`gambol bench sim`: the sim node's physics step vs bare mj_step, lockstep and realtime graph speed.
+
+- step_ratio: World.tick() per physics substep (PD, limits, arbitration, checks) / bare mj_step, same
+  model, same run (bench/sim_step.py).
+- lockstep_rtf_100hz / _500hz: simulated seconds per wall second of `launch/hold.yaml` (the sim and
+  one trivial Python controller node answering every tick) in lockstep at 100 / 500 Hz control,
+  500 Hz physics.
+- realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
+  --quick: 10 s). A tick is late when it starts more than half a control period after its time.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from gambol import launchfile, supervisor
+
+
+def _run(duration: float, lockstep: bool, control_rate: float) -> dict[str, Any]:
+    graph = launchfile.load(launchfile.find_launch_file("hold"), {"sim": {"control_rate": control_rate}},
+                            lockstep=lockstep)
+    with tempfile.TemporaryDirectory(prefix="gbs", dir="/tmp") as d:
+        rc, rep = supervisor.run_graph(graph, Path(d), headless=True, duration=duration, quiet=True,
+                                       echo_logs=False)
+    if rc != 0:
+        raise RuntimeError(f"bench graph failed (rc {rc}): {rep['nodes']}")
+    return rep
+
+
+def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    from gambol.benches.sim_step import measure_step_ratio
+
+    def say(msg: str) -> None:
+        if progress:
+            print(msg, file=sys.stderr, flush=True)
+
+    say("physics step vs bare mj_step ...")
+    step = measure_step_ratio(seconds=1.0 if quick else 4.0)
+    out: dict[str, Any] = {"bench": "sim", "step": step, "step_ratio": step["step_ratio"]}
+    for rate in (100, 500):
+        say(f"lockstep graph at {rate} Hz control ...")
+        rep = _run(5.0 if quick else 20.0, True, rate)
+        out[f"lockstep_rtf_{rate}hz"] = rep["realtime_factor"]
+    secs = 10.0 if quick else 60.0
+    say(f"realtime graph for {secs:.0f} s ...")
+    rep = _run(secs, False, 100)
+    m = rep["measurements"]
+    out["realtime_late_fraction"] = m["late_fraction"]
+    out["realtime"] = {"seconds": secs, "ticks": m["ticks"], "late_ticks": m["late_ticks"],
+                       "max_lateness_ms": m["max_lateness_ms"], "realtime_factor": rep["realtime_factor"]}
+    return out

@@ -1,0 +1,78 @@
+"""The simulation node in real graphs: lockstep determinism, lapse of a dead controller, blow-ups."""
+
+from __future__ import annotations
+
+import os
+import signal
+import textwrap
+from pathlib import Path
+
+
+def test_two_lockstep_runs_give_identical_state_streams(launch) -> None:
+    hashes = []
+    for _ in range(2):
+        run = launch("hold", "--headless", "--lockstep", "--duration", "2")
+        assert run.wait(120) == 0, run.output()
+        rep = run.report()
+        hashes.append(rep["measurements"]["state_hash"])
+        assert rep["ticks"] == 200
+        assert rep["topics"]["targets"]["dropped"] == 0
+    assert hashes[0] == hashes[1]
+
+
+def test_killed_controller_lapses_within_expiry_and_character_keeps_standing(launch, tmp_path: Path) -> None:
+    f = tmp_path / "lapse.yaml"
+    f.write_text(textwrap.dedent("""\
+        name: lapse
+        nodes:
+          - id: sim
+            node: sim
+            params: {scene: flat, initial_pose: Stand}
+          - id: base
+            node: hold
+            params: {pose: Stand, layer: keyframe, expiry: 0.3}
+          - id: hold
+            node: hold
+            params: {pose: ArmsUp, layer: script, expiry: 0.3}
+        """))
+    run = launch(str(f), "--headless", "--duration", "6")
+    g = run.wait_graph(predicate=lambda g: g["nodes"]["hold"]["pid"] and g["nodes"]["sim"]["pid"])
+    from gambol.bus import Bus
+
+    probe = Bus("probe", None, {"events": [g["nodes"]["sim"]["publishes"]["events"]]})
+    try:  # wait until the script layer is active, then kill its node
+        active = False
+        for _ in range(600):
+            for _t, m in probe.poll(50):
+                if m["event"] == "layer" and m["data"].get("layer") == "script" and m["data"].get("state") == "active":
+                    active = True
+            if active:
+                break
+        assert active, run.output()
+    finally:
+        probe.close()
+    os.kill(g["nodes"]["hold"]["pid"], signal.SIGKILL)
+    assert run.wait(120) == 1, run.output()  # a node died: the launch says so in its exit code
+    rep = run.report()
+    lay = [e for e in rep["events"] if e["kind"] == "layer" and e.get("layer") == "script"]
+    assert rep["nodes"]["base"]["status"] == "stopped"
+    act = next(e for e in lay if e["state"] == "active")
+    lapse = next(e for e in lay if e["state"] == "lapsed")
+    killed = next(e for e in rep["events"] if e["kind"] == "node" and e.get("node") == "hold"
+                  and e.get("what") == "exited")
+    assert lapse["t"] > act["t"]
+    # lapses within its expiry (0.3 s) of the last targets, plus a control tick, after the kill
+    assert lapse["t"] - killed["t"] <= 0.3 + 0.05, (lapse, killed)
+    assert rep["nodes"]["hold"]["status"] == "failed"
+    pelvis_z = rep["bodies"]["Pelvis"][2]
+    assert pelvis_z > 0.9 * rep["measurements"]["standing_height"], "the keyframe layer below shows through and keeps it standing"
+
+
+def test_blow_up_is_reported_not_hidden(launch) -> None:
+    run = launch("stand", "--headless", "--lockstep", "--duration", "2", "--set",
+                 "sim.pushes=[{t: 0.5, body: Torso, force: [1e12, 0, 0], duration: 0.1}]")
+    rc = run.wait(120)
+    rep = run.report()
+    errors = [e for e in rep["events"] if e["kind"] == "error"]
+    assert errors, rep["events"]
+    assert rep["sim_time"] < 2.0 and rc != 0, "a blown-up run must stop (nan_policy stop) and fail"
