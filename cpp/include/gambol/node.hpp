@@ -1,0 +1,1058 @@
+// gambol node runtime (header-only): one process on the bus, speaking docs/protocol.md.
+//
+// A node subclasses gambol::Node, declares in its constructor what it has (params bound to members,
+// inputs with typed callbacks, outputs), and overrides the lifecycle hooks it needs:
+//
+//   class Echo : public gambol::Node {
+//    public:
+//     Echo() : Node("echo pings back") {
+//       param("gain", gain_, "how much");
+//       subscribe<gambol::msg::Ping>("ping", [this](const gambol::msg::Ping& p) { publish("pong", p); });
+//       advertise("pong");
+//     }
+//    private:
+//     double gain_ = 1.0;
+//   };
+//   GAMBOL_NODE_MAIN(Echo)
+//
+// Lifecycle (after ros2_control): params are validated and stored -> on_configure() -> sockets,
+// handshake -> on_activate() -> callbacks / on_timer() while running -> on_deactivate() ->
+// on_shutdown(). SIGINT/SIGTERM end the loop; the node then publishes a last heartbeat
+// ("finalizing"), writes RUN_DIR/stats/ID.json and exits 0. Bad config or params: exit 2.
+//
+// The loop is single-threaded: callbacks, timers and hooks never run concurrently.
+#pragma once
+
+#include "gambol/codec.hpp"
+#include "gambol/params.hpp"
+
+#include <zmq.hpp>
+#include <zmq_addon.hpp>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/signalfd.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <string>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+namespace gambol {
+
+// ------------------------------------------------------------------------------------------------
+// Topic policies (docs/protocol.md section 6)
+
+enum class Policy { Latest, Queued };
+
+inline const char* policy_name(Policy p) { return p == Policy::Latest ? "latest" : "queued"; }
+
+/// The protocol's table: state, targets and input/raw are latest-value; anything else is queued.
+inline Policy default_policy(const std::string& topic) {
+  return (topic == "state" || topic == "targets" || topic == "input/raw") ? Policy::Latest : Policy::Queued;
+}
+
+/// One ZeroMQ socket carries every topic of a node, so one high-water mark serves all of them; the
+/// queued size is used (as gambol/bus.py does) and latest-value topics stay fresh because receivers
+/// drain the socket and keep only the newest message per (source, topic).
+inline constexpr int kHighWaterMark = 100000;
+
+// ------------------------------------------------------------------------------------------------
+// Logging: "LEVEL id: message" on stderr, the format of the Python nodes. GAMBOL_LOG sets the level.
+
+enum class LogLevel { Debug = 10, Info = 20, Warning = 30, Error = 40 };
+
+inline LogLevel log_level_from_env() {
+  const char* e = std::getenv("GAMBOL_LOG");
+  std::string s = e ? e : "INFO";
+  std::transform(s.begin(), s.end(), s.begin(), ::toupper);
+  if (s == "DEBUG") return LogLevel::Debug;
+  if (s == "WARNING" || s == "WARN") return LogLevel::Warning;
+  if (s == "ERROR") return LogLevel::Error;
+  return LogLevel::Info;
+}
+
+inline void log_line(LogLevel level, const std::string& who, const std::string& text) {
+  static const LogLevel threshold = log_level_from_env();
+  if (level < threshold) return;
+  const char* name = level == LogLevel::Debug ? "DEBUG" : level == LogLevel::Info ? "INFO"
+                     : level == LogLevel::Warning ? "WARNING" : "ERROR";
+  std::string line = std::string(name) + " " + who + ": " + text + "\n";
+  std::fwrite(line.data(), 1, line.size(), stderr);  // one write per line: lines of nodes do not interleave
+  std::fflush(stderr);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Node configuration (docs/protocol.md section 3)
+
+struct NodeConfig {
+  std::string file;  ///< where it was read from, for messages
+  std::string id;
+  std::string run_dir;
+  Value params = Value::object();
+  std::string bind;
+  std::vector<std::string> publishes;
+  std::vector<std::pair<std::string, std::vector<std::string>>> subscribe;  ///< topic -> endpoints
+  std::vector<std::pair<std::string, std::string>> peers;                   ///< node id -> endpoint
+  std::vector<std::pair<std::string, std::int64_t>> expect;                 ///< topic -> subscribers
+  bool lockstep = false;
+  bool lockstep_participant = false;  ///< this node acks ticks and honours barriers
+  std::vector<std::string> lockstep_participants;
+  double heartbeat_s = 0.2;
+  double peer_timeout_s = 1.0;
+  double handshake_timeout_s = 20.0;
+  double lockstep_timeout_s = 2.0;
+  std::map<std::string, Policy> policies;  ///< overrides of topic policies (launch file)
+  Value curve;                             ///< null: no CURVE security
+  Value raw;                               ///< the whole document
+
+  static NodeConfig parse(const Value& j, const std::string& file) {
+    auto fail = [&](const std::string& key, const std::string& what) -> void {
+      throw ConfigError("node config " + file + ": '" + key + "' " + what);
+    };
+    if (!j.is_object()) throw ConfigError("node config " + file + ": expected a JSON object");
+    NodeConfig c;
+    c.file = file;
+    c.raw = j;
+    auto str = [&](const char* key, std::string& out, bool required) {
+      if (!j.contains(key) || j.at(key).is_null()) {
+        if (required) fail(key, "is missing");
+        return;
+      }
+      if (!j.at(key).is_string()) fail(key, "must be a string");
+      out = j.at(key).get<std::string>();
+    };
+    auto num = [&](const char* key, double& out) {
+      if (!j.contains(key) || j.at(key).is_null()) return;
+      if (!j.at(key).is_number() || j.at(key).get<double>() <= 0) fail(key, "must be a number > 0");
+      out = j.at(key).get<double>();
+    };
+    auto strings = [&](const Value& v, const std::string& key) {
+      std::vector<std::string> out;
+      if (!v.is_array()) fail(key, "must be a list of strings");
+      for (const auto& e : v) {
+        if (!e.is_string()) fail(key, "must be a list of strings");
+        out.push_back(e.get<std::string>());
+      }
+      return out;
+    };
+    str("id", c.id, true);
+    if (c.id.empty()) fail("id", "must not be empty");
+    str("run_dir", c.run_dir, false);
+    if (c.run_dir.empty()) c.run_dir = ".";
+    str("bind", c.bind, false);
+    if (j.contains("params") && !j.at("params").is_null()) {
+      if (!j.at("params").is_object()) fail("params", "must be a mapping");
+      c.params = j.at("params");
+    }
+    if (j.contains("publishes") && !j.at("publishes").is_null()) c.publishes = strings(j.at("publishes"), "publishes");
+    if (j.contains("subscribe") && !j.at("subscribe").is_null()) {
+      if (!j.at("subscribe").is_object()) fail("subscribe", "must map topics to lists of endpoints");
+      for (const auto& [t, eps] : j.at("subscribe").items()) c.subscribe.emplace_back(t, strings(eps, "subscribe." + t));
+    }
+    if (j.contains("peers") && !j.at("peers").is_null()) {
+      if (!j.at("peers").is_object()) fail("peers", "must map node ids to endpoints");
+      for (const auto& [p, ep] : j.at("peers").items()) {
+        if (!ep.is_string()) fail("peers." + p, "must be an endpoint string");
+        c.peers.emplace_back(p, ep.get<std::string>());
+      }
+    }
+    if (j.contains("expect") && !j.at("expect").is_null()) {
+      if (!j.at("expect").is_object()) fail("expect", "must map topics to subscriber counts");
+      for (const auto& [t, n] : j.at("expect").items()) {
+        if (!n.is_number_integer() || n.get<std::int64_t>() < 0) fail("expect." + t, "must be an integer >= 0");
+        c.expect.emplace_back(t, n.get<std::int64_t>());
+      }
+    }
+    if (j.contains("lockstep") && !j.at("lockstep").is_null()) {
+      if (!j.at("lockstep").is_boolean()) fail("lockstep", "must be true or false");
+      c.lockstep = j.at("lockstep").get<bool>();
+    }
+    if (j.contains("lockstep_participants") && !j.at("lockstep_participants").is_null())
+      c.lockstep_participants = strings(j.at("lockstep_participants"), "lockstep_participants");
+    if (j.contains("lockstep_participant") && !j.at("lockstep_participant").is_null()) {
+      if (!j.at("lockstep_participant").is_boolean()) fail("lockstep_participant", "must be true or false");
+      c.lockstep_participant = j.at("lockstep_participant").get<bool>();
+    } else {
+      // Without the explicit flag: a lockstep node takes part unless a participant list leaves it out.
+      const auto& ps = c.lockstep_participants;
+      c.lockstep_participant = ps.empty() || std::find(ps.begin(), ps.end(), c.id) != ps.end();
+    }
+    num("heartbeat_s", c.heartbeat_s);
+    num("peer_timeout_s", c.peer_timeout_s);
+    num("handshake_timeout_s", c.handshake_timeout_s);
+    num("lockstep_timeout_s", c.lockstep_timeout_s);
+    if (j.contains("policies") && !j.at("policies").is_null()) {
+      if (!j.at("policies").is_object()) fail("policies", "must map topics to latest | queued");
+      for (const auto& [t, p] : j.at("policies").items()) {
+        if (p == "latest" || p == "latest-value") c.policies[t] = Policy::Latest;
+        else if (p == "queued") c.policies[t] = Policy::Queued;
+        else fail("policies." + t, "must be latest or queued");
+      }
+    }
+    if (j.contains("curve")) c.curve = j.at("curve");
+    return c;
+  }
+
+  static NodeConfig load(const std::string& path) {
+    std::ifstream in(path);
+    if (!in) throw ConfigError("node config " + path + ": cannot read it: " + std::strerror(errno));
+    std::stringstream ss;
+    ss << in.rdbuf();
+    Value j;
+    try {
+      j = Value::parse(ss.str());
+    } catch (const nlohmann::json::parse_error& e) {
+      throw ConfigError("node config " + path + ": not JSON: " + e.what());
+    }
+    return parse(j, path);
+  }
+
+  const std::vector<std::string>* endpoints_of(const std::string& topic) const {
+    for (const auto& [t, eps] : subscribe)
+      if (t == topic) return &eps;
+    return nullptr;
+  }
+};
+
+// ------------------------------------------------------------------------------------------------
+// Counters per topic (the keys of gambol/bus.py's TopicStats)
+
+struct TopicStats {
+  std::int64_t published = 0;
+  std::int64_t received = 0;
+  std::int64_t dropped = 0;     ///< gaps in seq + malformed payloads
+  std::int64_t superseded = 0;  ///< latest-value messages replaced by a newer one before delivery
+  std::int64_t duplicates = 0;
+  std::int64_t malformed = 0;
+  std::int64_t restarts = 0;    ///< a publisher started again at seq 1
+
+  Value to_json() const {
+    Value j = Value::object();
+    j["published"] = published;
+    j["received"] = received;
+    j["dropped"] = dropped;
+    j["superseded"] = superseded;
+    j["duplicates"] = duplicates;
+    j["malformed"] = malformed;
+    j["restarts"] = restarts;
+    return j;
+  }
+};
+
+/// Sequence bookkeeping per (source, topic), docs/protocol.md section 5.
+class SeqTracker {
+ public:
+  /// Count one valid message; false when it is a duplicate (to be ignored).
+  bool accept(const std::string& source, const std::string& topic, std::int64_t seq, TopicStats& st) {
+    auto key = std::make_pair(source, topic);
+    auto it = last_.find(key);
+    if (it != last_.end()) {
+      const std::int64_t last = it->second;
+      if (seq == last + 1) {
+      } else if (seq > last + 1) {
+        st.dropped += seq - last - 1;
+      } else if (seq == 1) {
+        ++st.restarts;  // the publisher restarted
+      } else {
+        ++st.duplicates;
+        return false;
+      }
+      it->second = seq;
+    } else {
+      last_.emplace(std::move(key), seq);  // the first message sets the baseline: nothing counted as lost
+    }
+    ++st.received;
+    return true;
+  }
+  /// The last seq seen from source on topic, 0 if none.
+  std::int64_t last(const std::string& source, const std::string& topic) const {
+    auto it = last_.find({source, topic});
+    return it == last_.end() ? 0 : it->second;
+  }
+
+ private:
+  std::map<std::pair<std::string, std::string>, std::int64_t> last_;
+};
+
+// ------------------------------------------------------------------------------------------------
+// The node
+
+/// A received, validated message.
+struct Received {
+  std::string topic;
+  msg::AnyMessage msg;
+  std::string source;
+  std::int64_t seq = 0;
+};
+
+class Node {
+ public:
+  explicit Node(std::string doc = "") : doc_(std::move(doc)) {}
+  virtual ~Node() {
+    if (sigfd_ >= 0) ::close(sigfd_);
+  }
+  Node(const Node&) = delete;
+  Node& operator=(const Node&) = delete;
+
+  /// The whole life of the process: arguments, --describe, config, params, run. Returns the exit code.
+  int main(int argc, char** argv) {
+    block_signals();  // before any thread exists, so ZeroMQ's threads never take SIGINT/SIGTERM
+    std::string config_path;
+    bool describe_only = false;
+    const std::string prog = argc > 0 ? std::filesystem::path(argv[0]).filename().string() : "node";
+    for (int i = 1; i < argc; ++i) {
+      std::string a = argv[i];
+      if (a == "--describe") describe_only = true;
+      else if (a == "--config" && i + 1 < argc) config_path = argv[++i];
+      else if (a.rfind("--config=", 0) == 0) config_path = a.substr(9);
+      else if (a == "--help" || a == "-h") {
+        std::cout << "usage: " << prog << " [--config FILE] [--describe]\n"
+                  << "  " << doc_ << "\n  The config file may also be named by GAMBOL_NODE_CONFIG (docs/protocol.md).\n";
+        return 0;
+      } else {
+        std::cerr << prog << ": unknown argument '" << a << "' (usage: " << prog << " [--config FILE] [--describe])\n";
+        return 2;
+      }
+    }
+    if (describe_only) {
+      std::cout << describe().dump() << std::endl;
+      return 0;
+    }
+    if (config_path.empty()) {
+      const char* env = std::getenv("GAMBOL_NODE_CONFIG");
+      if (env) config_path = env;
+    }
+    if (config_path.empty()) {
+      log_line(LogLevel::Error, prog, "no config (set GAMBOL_NODE_CONFIG or pass --config FILE)");
+      return 2;
+    }
+    try {
+      cfg_ = NodeConfig::load(config_path);
+    } catch (const ConfigError& e) {
+      log_line(LogLevel::Error, prog, e.what());
+      return 2;
+    }
+    id_ = cfg_.id;
+    try {
+      params_.apply(cfg_.params);
+    } catch (const ParamError& e) {
+      log_error(std::string("bad params: ") + e.what());
+      return 2;
+    }
+    if (!cfg_.curve.is_null() && !(cfg_.curve.is_boolean() && !cfg_.curve.get<bool>())) {
+      log_error("node config " + cfg_.file + ": 'curve' is set, but the C++ runtime has no CURVE support yet");
+      return 2;
+    }
+    try {
+      on_configure();
+    } catch (const std::exception& e) {
+      log_error(std::string("configure failed: ") + e.what());
+      return 2;
+    }
+    try {
+      return run();
+    } catch (const std::exception& e) {
+      log_error(std::string("fatal: ") + e.what());
+      return 1;
+    }
+  }
+
+  /// What --describe prints (docs/protocol.md section 3, plus the keys gambol/node.py adds).
+  Value describe() const {
+    Value d = Value::object();
+    d["params"] = params_.describe();
+    Value inputs = Value::array(), required = Value::array(), outputs = Value::array(), pol = Value::object();
+    for (const auto& in : inputs_) {
+      inputs.push_back(in.topic);
+      if (in.required) required.push_back(in.topic);
+    }
+    for (const auto& [t, p] : outputs_) {
+      outputs.push_back(t);
+      pol[t] = policy_name(p);
+    }
+    d["inputs"] = inputs;
+    d["required_inputs"] = required;
+    d["outputs"] = outputs;
+    d["policies"] = pol;
+    d["lockstep"] = true;
+    d["doc"] = doc_;
+    d["language"] = "c++";
+    return d;
+  }
+
+ protected:
+  using Clock = std::chrono::steady_clock;
+
+  // --- declarations (call them in the constructor) -------------------------------------------
+
+  /// Declare a param bound to `storage`; its current value is the default. T: int, std::int64_t,
+  /// double, bool, std::string, std::vector<std::string|double|std::int64_t>, or gambol::Value
+  /// (an object: type "dict", an array: "list", else "any").
+  template <class T>
+  void param(const std::string& name, T& storage, const std::string& doc, ParamOptions options = {}) {
+    params_.declare(name, storage, doc, std::move(options));
+  }
+
+  /// Declare an input topic whose messages must be of kind M (another kind counts as dropped).
+  template <class M>
+  void subscribe(const std::string& topic, std::function<void(const M&)> callback, bool required = true) {
+    add_input(topic, std::string(M::kKind), required,
+              [cb = std::move(callback)](const Received& r) { cb(std::get<M>(r.msg)); });
+  }
+
+  /// Declare an input topic taking any kind.
+  void subscribe_any(const std::string& topic, std::function<void(const Received&)> callback, bool required = true) {
+    add_input(topic, "", required, std::move(callback));
+  }
+
+  /// Declare an output topic (policy: the protocol's default for the topic unless given).
+  void advertise(const std::string& topic) { advertise(topic, default_policy(topic)); }
+  void advertise(const std::string& topic, Policy policy) {
+    for (auto& o : outputs_)
+      if (o.first == topic) {
+        o.second = policy;
+        return;
+      }
+    outputs_.emplace_back(topic, policy);
+  }
+
+  /// Call on_timer() at this rate (wall clock); 0 turns it off.
+  void set_rate(double hz) { period_s_ = hz > 0 ? 1.0 / hz : 0.0; }
+
+  /// Whether the node activates itself after the handshake (else it waits, "inactive").
+  void set_autostart(bool on) { autostart_ = on; }
+  /// Asked once, after the handshake (ReactiveController answers with its `active` param).
+  virtual bool start_active() const { return autostart_; }
+
+  // --- lifecycle hooks ------------------------------------------------------------------------
+
+  /// Params are validated and stored. Throw (e.g. ParamError) to refuse: the process exits 2.
+  virtual void on_configure() {}
+  /// The bus is up and the expected subscribers are there; publishing is allowed from here on.
+  virtual void on_activate() {}
+  /// Stop acting (a command, or shutdown). Publishing is still allowed.
+  virtual void on_deactivate() {}
+  /// set_rate() ticks; now = monotonic wall seconds.
+  virtual void on_timer(double now) { (void)now; }
+  /// A message on a subscribed topic that has no callback (e.g. a topic only the launch file wires).
+  virtual void on_message(const Received& r) { (void)r; }
+  /// Last hook: after the final heartbeat, before the stats file is written and the sockets close.
+  virtual void on_shutdown() {}
+  /// Base classes add their figures to the stats file's "report" here (nodes use report() directly).
+  virtual void add_to_report(Value& r) { (void)r; }
+  /// A peer has been silent for peer_timeout_s / is heard again.
+  virtual void on_peer_lost(const std::string& peer) { (void)peer; }
+  virtual void on_peer_back(const std::string& peer) { (void)peer; }
+
+  // --- services -------------------------------------------------------------------------------
+
+  /// Publish a message; sets m.seq and m.source, and m.stamp to `stamp` or else the latest sim time.
+  /// Returns the seq. Only from on_activate() on (the handshake must be over).
+  template <class M>
+  std::int64_t publish(const std::string& topic, M m, std::optional<double> stamp = std::nullopt) {
+    if (!pub_) throw std::logic_error("publish('" + topic + "') before the bus is up: publish from on_activate() on");
+    m.seq = ++seq_out_[topic];
+    m.source = id_;
+    m.stamp = stamp ? *stamp : sim_time_;
+    send_raw(topic, encode(m));
+    return m.seq;
+  }
+
+  /// Publish an Event on `events` (the supervisor copies it into the run report).
+  void event(const std::string& kind, Value data = Value::object()) {
+    if (!pub_) {
+      log_info("event " + kind + " " + data.dump());
+      return;
+    }
+    msg::Event ev;
+    ev.event = kind;
+    ev.t = sim_time_;
+    ev.data = Value::object();
+    ev.data["node"] = id_;
+    for (const auto& [k, v] : data.items()) ev.data[k] = v;
+    publish("events", std::move(ev));
+  }
+
+  /// Log an error and publish it as an `error` event.
+  void report_error(const std::string& message, Value data = Value::object()) {
+    log_error(message);
+    data["message"] = message;
+    event("error", std::move(data));
+  }
+
+  /// Lifecycle transition active <-> inactive (calls on_activate / on_deactivate).
+  void set_active(bool on) {
+    if (on == active_) return;
+    try {
+      if (on) {
+        active_ = true;
+        status_ = "active";
+        on_activate();
+      } else {
+        active_ = false;
+        status_ = "inactive";
+        on_deactivate();
+      }
+    } catch (const std::exception& e) {
+      active_ = false;
+      status_ = "inactive";
+      count_callback_error(std::string(on ? "on_activate" : "on_deactivate") + " raised: " + e.what(), "");
+    }
+  }
+
+  bool active() const { return active_; }
+  const std::string& id() const { return id_; }
+  const NodeConfig& config() const { return cfg_; }
+  /// Simulation time of the latest State received (0 before the first).
+  double sim_time() const { return sim_time_; }
+  /// True when this node takes part in lockstep (acks ticks, honours barriers).
+  bool lockstep() const { return cfg_.lockstep && cfg_.lockstep_participant; }
+  /// Monotonic wall seconds.
+  static double now() { return std::chrono::duration<double>(Clock::now().time_since_epoch()).count(); }
+  /// End the loop (as SIGTERM does).
+  void stop() { stop_ = true; }
+  /// Node-specific results, written into the stats file under "report".
+  Value& report() { return report_; }
+  const TopicStats& stats(const std::string& topic) { return stats_[topic]; }
+  /// Did we hear anything from this peer within peer_timeout_s?
+  bool peer_alive(const std::string& peer) const {
+    auto it = peers_.find(peer);
+    return it != peers_.end() && !it->second.lost;
+  }
+
+  void log_debug(const std::string& t) const { log_line(LogLevel::Debug, id_, t); }
+  void log_info(const std::string& t) const { log_line(LogLevel::Info, id_, t); }
+  void log_warning(const std::string& t) const { log_line(LogLevel::Warning, id_, t); }
+  void log_error(const std::string& t) const { log_line(LogLevel::Error, id_, t); }
+
+ private:
+  struct Input {
+    std::string topic;
+    std::string kind;  // "" = any
+    bool required;
+    std::function<void(const Received&)> callback;
+  };
+  struct Peer {
+    double last_heard = 0;
+    bool lost = false;
+  };
+
+  void add_input(const std::string& topic, std::string kind, bool required, std::function<void(const Received&)> cb) {
+    for (const auto& in : inputs_)
+      if (in.topic == topic) throw std::logic_error("input '" + topic + "' declared twice");
+    inputs_.push_back({topic, std::move(kind), required, std::move(cb)});
+  }
+
+  const Input* input(const std::string& topic) const {
+    for (const auto& in : inputs_)
+      if (in.topic == topic) return &in;
+    return nullptr;
+  }
+
+  Policy policy(const std::string& topic) const {
+    auto it = cfg_.policies.find(topic);
+    if (it != cfg_.policies.end()) return it->second;
+    for (const auto& [t, p] : outputs_)
+      if (t == topic) return p;
+    return default_policy(topic);
+  }
+
+  // --- signals: blocked in every thread, read through a signalfd in the poll loop --------------
+  void block_signals() {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGINT);
+    sigaddset(&set, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
+    if (sigfd_ < 0) sigfd_ = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
+  }
+
+  void read_signals() {
+    signalfd_siginfo si;
+    while (::read(sigfd_, &si, sizeof si) == static_cast<ssize_t>(sizeof si)) {
+      log_info(std::string("got ") + (si.ssi_signo == SIGINT ? "SIGINT" : "SIGTERM") + ", stopping");
+      stop_ = true;
+    }
+  }
+
+  // --- sockets --------------------------------------------------------------------------------
+  void open_sockets() {
+    ctx_ = std::make_unique<zmq::context_t>(1);
+    if (cfg_.bind.empty() && !outputs_.empty())
+      throw ConfigError("node config " + cfg_.file + ": 'bind' is missing but this node publishes");
+    if (!cfg_.bind.empty()) {
+      pub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::xpub);
+      pub_->set(zmq::sockopt::xpub_verbose, 1);
+      pub_->set(zmq::sockopt::sndhwm, kHighWaterMark);
+      pub_->set(zmq::sockopt::linger, 200);
+      try {
+        pub_->bind(cfg_.bind);
+      } catch (const zmq::error_t& e) {
+        throw std::runtime_error("cannot bind " + cfg_.bind + ": " + e.what());
+      }
+    }
+    sub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::sub);
+    sub_->set(zmq::sockopt::rcvhwm, kHighWaterMark);
+    sub_->set(zmq::sockopt::linger, 0);
+    sub_->set(zmq::sockopt::reconnect_ivl, 50);
+    std::set<std::string> connected;
+    auto connect = [&](const std::string& ep) {
+      if (connected.insert(ep).second) sub_->connect(ep);
+    };
+    for (const auto& [topic, eps] : cfg_.subscribe) {
+      for (const auto& ep : eps) connect(ep);
+      subscribe_topic(topic);
+      if (!input(topic) && topic != "_hb")
+        log_warning("the config wires topic '" + topic + "', which this node does not declare (on_message gets it)");
+    }
+    for (const auto& [peer, ep] : cfg_.peers) {
+      connect(ep);
+      peers_[peer] = Peer{};
+    }
+    if (!cfg_.peers.empty()) subscribe_topic("_hb");  // heartbeats of every peer (liveness)
+    for (const auto& in : inputs_)
+      if (in.required && !cfg_.endpoints_of(in.topic))
+        log_warning("input '" + in.topic + "' is not wired to any publisher");
+  }
+
+  void subscribe_topic(const std::string& topic) {
+    if (!subscribed_.insert(topic).second) return;
+    sub_->set(zmq::sockopt::subscribe, topic);
+    stats_[topic];
+  }
+
+  void send_raw(const std::string& topic, const std::string& payload) {
+    pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore);
+    pub_->send(zmq::buffer(payload), zmq::send_flags::none);
+    ++stats_[topic].published;
+    if (policy(topic) == Policy::Latest) last_payload_[topic] = payload;
+  }
+
+  /// Subscription notices: count them (handshake); re-send the last value of a latest-value topic.
+  void service_xpub() {
+    if (!pub_) return;
+    while (true) {
+      zmq::message_t note;
+      if (!pub_->recv(note, zmq::recv_flags::dontwait)) return;
+      if (note.size() == 0) continue;
+      const auto* b = static_cast<const unsigned char*>(note.data());
+      std::string topic(reinterpret_cast<const char*>(b + 1), note.size() - 1);
+      if (b[0] == 1) {
+        ++subscriptions_[topic];
+        auto it = last_payload_.find(topic);
+        if (it != last_payload_.end()) {  // a late joiner gets the current value at once
+          pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore);
+          pub_->send(zmq::buffer(it->second), zmq::send_flags::none);
+        }
+      } else if (b[0] == 0) {
+        auto& n = subscriptions_[topic];
+        n = std::max<std::int64_t>(0, n - 1);
+      }
+    }
+  }
+
+  /// Wait for the signal fd, the XPUB (and the SUB unless only_xpub); return what the SUB had.
+  std::vector<Received> poll_once(double timeout_s, bool only_xpub = false) {
+    zmq::pollitem_t items[3] = {
+        {pub_ ? pub_->handle() : nullptr, 0, ZMQ_POLLIN, 0},
+        {nullptr, sigfd_, ZMQ_POLLIN, 0},
+        {sub_->handle(), 0, ZMQ_POLLIN, 0},
+    };
+    const int n = only_xpub ? 2 : 3;
+    zmq::pollitem_t* first = pub_ ? items : items + 1;
+    const int count = pub_ ? n : n - 1;
+    const auto ms = std::chrono::milliseconds(static_cast<long>(std::max(0.0, timeout_s) * 1000.0 + 0.999));
+    try {
+      zmq::poll(first, static_cast<std::size_t>(count), ms);
+    } catch (const zmq::error_t& e) {
+      if (e.num() != EINTR) throw;
+      return {};
+    }
+    if (items[1].revents & ZMQ_POLLIN) read_signals();
+    if (pub_ && (items[0].revents & ZMQ_POLLIN)) service_xpub();
+    if (!only_xpub && (items[2].revents & ZMQ_POLLIN)) return drain();
+    return {};
+  }
+
+  /// Read everything the SUB has; latest-value topics keep only the newest per (source, topic).
+  std::vector<Received> drain() {
+    std::vector<std::optional<Received>> batch;
+    std::map<std::pair<std::string, std::string>, std::size_t> latest_at;
+    const double t = now();
+    for (int i = 0; i < 100000; ++i) {
+      std::vector<zmq::message_t> frames;
+      auto got = zmq::recv_multipart(*sub_, std::back_inserter(frames), zmq::recv_flags::dontwait);
+      if (!got) break;
+      std::optional<Received> r = accept(frames, t);
+      if (!r) continue;
+      if (policy(r->topic) == Policy::Latest) {
+        auto key = std::make_pair(r->source, r->topic);
+        auto it = latest_at.find(key);
+        if (it != latest_at.end()) {
+          batch[it->second].reset();
+          ++stats_[r->topic].superseded;
+        }
+        latest_at[key] = batch.size();
+      }
+      batch.push_back(std::move(r));
+    }
+    std::vector<Received> out;
+    out.reserve(batch.size());
+    for (auto& r : batch)
+      if (r) out.push_back(std::move(*r));
+    return out;
+  }
+
+  std::optional<Received> accept(const std::vector<zmq::message_t>& frames, double t) {
+    if (frames.empty()) return std::nullopt;
+    std::string topic = frames[0].to_string();
+    if (!subscribed_.count(topic)) return std::nullopt;  // a prefix match of a longer name: not ours, not a drop
+    if (frames.size() != 2) {
+      count_malformed(topic, "topic '" + topic + "': expected 2 frames, got " + std::to_string(frames.size()));
+      return std::nullopt;
+    }
+    Received r;
+    r.topic = topic;
+    try {
+      r.msg = decode(topic, frames[1].data(), frames[1].size());
+    } catch (const DecodeError& e) {
+      count_malformed(topic, e.what());
+      return std::nullopt;
+    }
+    const Input* in = input(topic);
+    if (in && !in->kind.empty() && kind_of(r.msg) != in->kind) {
+      count_malformed(topic, DecodeError(topic, "kind", "expected " + in->kind + " on this topic, got " +
+                                                            std::string(kind_of(r.msg))).what());
+      return std::nullopt;
+    }
+    r.source = source_of(r.msg);
+    r.seq = seq_of(r.msg);
+    if (!wired(r.source, topic)) return std::nullopt;
+    auto& peer = peers_[r.source];
+    peer.last_heard = t;
+    if (peer.lost) {
+      peer.lost = false;
+      log_info("peer '" + r.source + "' is back");
+      on_peer_back(r.source);
+    }
+    if (!seqs_.accept(r.source, topic, r.seq, stats_[topic])) return std::nullopt;
+    return r;
+  }
+
+  /// One SUB hears every topic it subscribes from every publisher it is connected to. A message on
+  /// `topic` from a known peer whose endpoint the config does not list for that topic is not ours.
+  bool wired(const std::string& source, const std::string& topic) {
+    if (topic == "_hb") return true;
+    const auto* eps = cfg_.endpoints_of(topic);
+    if (!eps) return true;
+    for (const auto& [peer, ep] : cfg_.peers) {
+      if (peer != source) continue;
+      if (std::find(eps->begin(), eps->end(), ep) != eps->end()) return true;
+      if (unwired_logged_.insert(source + "\n" + topic).second)
+        log_warning("ignoring topic '" + topic + "' from '" + source + "': not wired to this node for that topic");
+      return false;
+    }
+    return true;  // a source the config does not name as a peer: accept it
+  }
+
+  void count_malformed(const std::string& topic, const std::string& reason) {
+    auto& st = stats_[topic];
+    ++st.malformed;
+    ++st.dropped;
+    if (st.malformed <= 5 || st.malformed % 1000 == 0)
+      log_warning("dropped a malformed message (" + std::to_string(st.malformed) + " so far): " + reason);
+    bus_errors_.push_back(reason);
+    if (bus_errors_.size() > 50) bus_errors_.pop_front();
+  }
+
+  void count_callback_error(const std::string& message, const std::string& topic) {
+    ++callback_errors_;
+    log_error(message);
+    if (callback_errors_ <= 20 && pub_) {
+      Value d = Value::object();
+      d["message"] = message;
+      if (!topic.empty()) d["topic"] = topic;
+      try {
+        event("error", d);
+      } catch (const std::exception&) {
+      }
+    }
+  }
+
+  // --- delivery -------------------------------------------------------------------------------
+  void dispatch(const Received& r) {
+    if (r.topic == "_hb") return;  // liveness only (already noted)
+    if (r.topic == "state") {
+      if (const auto* s = std::get_if<msg::State>(&r.msg)) sim_time_ = s->time;
+    }
+    try {
+      const Input* in = input(r.topic);
+      if (in) in->callback(r);
+      else on_message(r);
+    } catch (const std::exception& e) {
+      count_callback_error("callback on topic '" + r.topic + "' raised: " + e.what(), r.topic);
+    }
+  }
+
+  void route(std::vector<Received>& batch) {
+    for (auto& r : batch) {
+      if (r.topic == "_hb") continue;
+      if (lockstep() && r.topic == "state" && std::holds_alternative<msg::State>(r.msg)) {
+        deliver_lockstep_state(std::move(r));
+      } else if (lockstep()) {
+        pending_.push_back(std::move(r));  // delivered in order before the next state
+      } else {
+        dispatch(r);
+      }
+    }
+  }
+
+  /// Lockstep: wait for what the state's barrier says was published before it, deliver that in
+  /// (source, topic, seq) order, then the state, then ack the tick.
+  void deliver_lockstep_state(Received state) {
+    std::deque<Received> states;
+    states.push_back(std::move(state));
+    while (!states.empty() && !stop_) {
+      Received st = std::move(states.front());
+      states.pop_front();
+      const auto& s = std::get<msg::State>(st.msg);
+      struct Want {
+        std::string source, topic;
+        std::int64_t seq;
+      };
+      std::vector<Want> wanted;
+      if (s.barrier.is_object()) {
+        for (const auto& [src, topics] : s.barrier.items()) {
+          if (src == id_ || !topics.is_object()) continue;
+          for (const auto& [topic, seq] : topics.items())
+            if (topic != "state" && subscribed_.count(topic) && seq.is_number_integer())
+              wanted.push_back({src, topic, seq.get<std::int64_t>()});
+        }
+      }
+      auto missing = [&] {
+        std::vector<std::string> out;
+        for (const auto& w : wanted)
+          if (seqs_.last(w.source, w.topic) < w.seq) out.push_back(w.source + "/" + w.topic + "#" + std::to_string(w.seq));
+        return out;
+      };
+      const double deadline = now() + cfg_.lockstep_timeout_s;
+      while (!stop_) {
+        auto miss = missing();
+        if (miss.empty()) break;
+        if (now() > deadline) {
+          std::string list;
+          for (const auto& m : miss) list += (list.empty() ? "" : ", ") + m;
+          log_warning("lockstep barrier: still missing " + list + " at tick " + std::to_string(s.tick));
+          break;
+        }
+        auto more = poll_once(0.02);
+        for (auto& r : more) {
+          if (r.topic == "_hb") continue;
+          if (r.topic == "state" && std::holds_alternative<msg::State>(r.msg)) states.push_back(std::move(r));
+          else pending_.push_back(std::move(r));
+        }
+      }
+      std::stable_sort(pending_.begin(), pending_.end(), [](const Received& a, const Received& b) {
+        return std::tie(a.source, a.topic, a.seq) < std::tie(b.source, b.topic, b.seq);
+      });
+      std::vector<Received> now_due;
+      now_due.swap(pending_);
+      for (const auto& r : now_due) dispatch(r);
+      dispatch(st);
+      msg::Ack ack;
+      ack.tick = s.tick;
+      ack.published = Value::object();
+      for (const auto& [topic, seq] : seq_out_)
+        if (!topic.empty() && topic[0] != '_') ack.published[topic] = seq;
+      publish("_ack", std::move(ack));
+    }
+  }
+
+  // --- phases ---------------------------------------------------------------------------------
+  void handshake() {
+    const double deadline = now() + cfg_.handshake_timeout_s;
+    while (!stop_) {
+      Value short_by = Value::object();
+      for (const auto& [topic, n] : cfg_.expect) {
+        auto have = subscriptions_[topic];
+        if (have < n) short_by[topic] = n - have;
+      }
+      if (short_by.empty()) {
+        log_debug("handshake complete");
+        return;
+      }
+      const double left = deadline - now();
+      if (left <= 0 || !pub_) {
+        log_warning("handshake timed out; subscribers missing per topic: " + short_by.dump());
+        return;
+      }
+      poll_once(std::min(0.05, left), /*only_xpub=*/true);
+    }
+  }
+
+  void heartbeat() {
+    if (!pub_) return;
+    msg::Heartbeat hb;
+    hb.node = id_;
+    hb.pid = static_cast<std::int64_t>(::getpid());
+    hb.status = status_;
+    hb.topics = stats_json();
+    publish("_hb", std::move(hb));
+  }
+
+  void check_peers(double t) {
+    for (auto& [id, p] : peers_) {
+      if (p.lost || t - p.last_heard <= cfg_.peer_timeout_s) continue;
+      p.lost = true;
+      char buf[64];
+      std::snprintf(buf, sizeof buf, "%.1f", t - p.last_heard);
+      log_warning("peer '" + id + "' lost (silent for " + buf + " s)");
+      try {
+        on_peer_lost(id);
+      } catch (const std::exception& e) {
+        count_callback_error(std::string("on_peer_lost raised: ") + e.what(), "");
+      }
+    }
+  }
+
+  Value stats_json() const {
+    Value j = Value::object();
+    for (const auto& [t, s] : stats_) j[t] = s.to_json();
+    return j;
+  }
+
+  void write_stats() {
+    namespace fs = std::filesystem;
+    Value d = Value::object();
+    d["node"] = id_;
+    d["pid"] = static_cast<std::int64_t>(::getpid());
+    d["topics"] = stats_json();
+    d["callback_errors"] = callback_errors_;
+    Value errs = Value::array();
+    for (std::size_t i = bus_errors_.size() > 10 ? bus_errors_.size() - 10 : 0; i < bus_errors_.size(); ++i)
+      errs.push_back(bus_errors_[i]);
+    d["bus_errors"] = errs;
+    if (!report_.is_null() && !report_.empty()) d["report"] = report_;
+    try {
+      fs::path dir = fs::path(cfg_.run_dir) / "stats";
+      fs::create_directories(dir);
+      fs::path tmp = dir / ("." + id_ + ".json.tmp");
+      {
+        std::ofstream out(tmp);
+        out << d.dump() << "\n";
+        if (!out) throw std::runtime_error("write failed");
+      }
+      fs::rename(tmp, dir / (id_ + ".json"));
+    } catch (const std::exception& e) {
+      log_error(std::string("cannot write the stats file: ") + e.what());
+    }
+  }
+
+  int run() {
+    open_sockets();
+    status_ = "configuring";
+    handshake();
+    if (!stop_) {
+      const double t = now();
+      for (auto& [id, p] : peers_) p.last_heard = t;  // peers get peer_timeout_s from now to speak
+      if (start_active()) set_active(true);
+      else status_ = "inactive";
+      heartbeat();
+    }
+    double next_hb = now() + cfg_.heartbeat_s;
+    double next_timer = period_s_ > 0 ? now() : 1e300;
+    while (!stop_) {
+      double t = now();
+      const double wake = std::min(next_hb, next_timer);
+      auto batch = poll_once(std::min(wake - t, 0.25));
+      route(batch);
+      t = now();
+      if (t >= next_timer) {
+        try {
+          on_timer(t);
+        } catch (const std::exception& e) {
+          count_callback_error(std::string("on_timer raised: ") + e.what(), "");
+        }
+        next_timer = std::max(next_timer + period_s_, t);
+      }
+      check_peers(t);
+      if (t >= next_hb) {
+        heartbeat();
+        next_hb = t + cfg_.heartbeat_s;
+      }
+    }
+    // Shutdown: deactivate, last heartbeat, stats, close (docs/protocol.md section 10).
+    if (active_) set_active(false);
+    status_ = "finalizing";
+    heartbeat();
+    try {
+      on_shutdown();
+    } catch (const std::exception& e) {
+      log_error(std::string("on_shutdown raised: ") + e.what());
+    }
+    add_to_report(report_);
+    write_stats();
+    sub_.reset();
+    pub_.reset();  // linger 200 ms: the last heartbeat still goes out
+    ctx_.reset();
+    return 0;
+  }
+
+  std::string doc_;
+  std::string id_ = "node";
+  NodeConfig cfg_;
+  ParamSet params_;
+  std::vector<Input> inputs_;
+  std::vector<std::pair<std::string, Policy>> outputs_;
+  double period_s_ = 0.0;
+  bool autostart_ = true;
+
+  int sigfd_ = -1;
+  bool stop_ = false;
+  bool active_ = false;
+  std::string status_ = "configuring";
+  double sim_time_ = 0.0;
+
+  std::unique_ptr<zmq::context_t> ctx_;
+  std::unique_ptr<zmq::socket_t> pub_, sub_;
+  std::set<std::string> subscribed_;
+  std::map<std::string, std::int64_t> subscriptions_;
+  std::map<std::string, std::string> last_payload_;
+  std::map<std::string, std::int64_t> seq_out_;
+  std::map<std::string, TopicStats> stats_;
+  std::map<std::string, Peer> peers_;
+  std::set<std::string> unwired_logged_;
+  SeqTracker seqs_;
+  std::vector<Received> pending_;
+  std::deque<std::string> bus_errors_;
+  std::int64_t callback_errors_ = 0;
+  Value report_ = Value::object();
+};
+
+}  // namespace gambol
+
+/// The main() of a node executable: `GAMBOL_NODE_MAIN(MyNode)`.
+#define GAMBOL_NODE_MAIN(NodeClass)         \
+  int main(int argc, char** argv) {         \
+    NodeClass node;                         \
+    return node.main(argc, argv);           \
+  }

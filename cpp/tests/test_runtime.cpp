@@ -1,0 +1,156 @@
+// Runtime pieces that need no sockets: sequence bookkeeping, params, node config.
+#include "gambol/node.hpp"
+
+#include <gtest/gtest.h>
+
+using gambol::ParamError;
+using gambol::ParamSet;
+using gambol::SeqTracker;
+using gambol::TopicStats;
+using gambol::Value;
+
+namespace {
+
+TEST(SeqTracker, CountsGapsDuplicatesAndRestarts) {
+  SeqTracker t;
+  TopicStats st;
+  EXPECT_TRUE(t.accept("sim", "state", 5, st));  // baseline: nothing counted as lost before it
+  EXPECT_EQ(st.dropped, 0);
+  EXPECT_TRUE(t.accept("sim", "state", 6, st));
+  EXPECT_TRUE(t.accept("sim", "state", 10, st));  // 7, 8, 9 lost
+  EXPECT_EQ(st.dropped, 3);
+  EXPECT_FALSE(t.accept("sim", "state", 9, st));  // late duplicate: ignored
+  EXPECT_FALSE(t.accept("sim", "state", 10, st));
+  EXPECT_EQ(st.duplicates, 2);
+  EXPECT_TRUE(t.accept("sim", "state", 1, st));  // restarted publisher
+  EXPECT_EQ(st.restarts, 1);
+  EXPECT_EQ(st.dropped, 3);
+  EXPECT_EQ(st.received, 4);
+  EXPECT_EQ(t.last("sim", "state"), 1);
+  EXPECT_EQ(t.last("other", "state"), 0);
+  TopicStats other;
+  EXPECT_TRUE(t.accept("other", "state", 1, other));  // per (source, topic)
+  EXPECT_EQ(other.dropped, 0);
+}
+
+struct Holder {
+  std::vector<std::string> joints;
+  std::vector<double> angles{1.0};
+  double expiry = 0.5;
+  std::int64_t count = 3;
+  bool on = true;
+  std::string mode = "a";
+  Value extra = Value::object();
+  ParamSet ps;
+  Holder() {
+    ps.declare("joints", joints, "j");
+    ps.declare("angles", angles, "a", gambol::between(-180.0, 180.0));
+    ps.declare("expiry", expiry, "e", gambol::at_least(0.0));
+    ps.declare("count", count, "c");
+    ps.declare("on", on, "o");
+    ps.declare("mode", mode, "m", gambol::one_of({"a", "b"}));
+    ps.declare("extra", extra, "x");
+  }
+};
+
+std::string error_of(const Value& given) {
+  Holder h;
+  try {
+    h.ps.apply(given);
+  } catch (const ParamError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Params, AppliesAndWidens) {
+  Holder h;
+  h.ps.apply(Value::parse(R"({"joints": ["a", "b"], "angles": [10, 20.5], "expiry": 1, "count": 7,
+                              "on": false, "mode": "b", "extra": {"k": 1}})"));
+  EXPECT_EQ(h.joints, (std::vector<std::string>{"a", "b"}));
+  EXPECT_EQ(h.angles, (std::vector<double>{10.0, 20.5}));
+  EXPECT_DOUBLE_EQ(h.expiry, 1.0);
+  EXPECT_EQ(h.count, 7);
+  EXPECT_FALSE(h.on);
+  EXPECT_EQ(h.mode, "b");
+  EXPECT_EQ(h.extra["k"], 1);
+}
+
+TEST(Params, DefaultsStayWhenAbsent) {
+  Holder h;
+  h.ps.apply(Value::object());
+  EXPECT_DOUBLE_EQ(h.expiry, 0.5);
+  EXPECT_EQ(h.angles, (std::vector<double>{1.0}));
+}
+
+TEST(Params, ErrorsNameTheParam) {
+  EXPECT_NE(error_of(Value::parse(R"({"bogus": 1})")).find("unknown param 'bogus'"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"expiry": "x"})")).find("param 'expiry': expected float, got str"),
+            std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"expiry": true})")).find("param 'expiry'"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"count": 2.5})")).find("param 'count': expected int, got float"),
+            std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"joints": ["a", 3]})")).find("param 'joints': item 1: expected str"),
+            std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"angles": [0, 200]})")).find("above the maximum"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"expiry": -1})")).find("below the minimum"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"mode": "c"})")).find("param 'mode'"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"extra": [1]})")).find("param 'extra': expected dict"), std::string::npos);
+  EXPECT_NE(error_of(Value::parse(R"({"on": 1})")).find("param 'on': expected bool"), std::string::npos);
+}
+
+TEST(Params, FailedApplyLeavesTheValue) {
+  Holder h;
+  EXPECT_THROW(h.ps.apply(Value::parse(R"({"angles": [1, "x"]})")), ParamError);
+  EXPECT_EQ(h.angles, (std::vector<double>{1.0}));
+}
+
+TEST(Params, DescribeHasTypeDefaultDoc) {
+  Holder h;
+  Value d = h.ps.describe();
+  EXPECT_EQ(d["joints"]["type"], "list");
+  EXPECT_EQ(d["expiry"]["type"], "float");
+  EXPECT_EQ(d["expiry"]["default"], 0.5);
+  EXPECT_EQ(d["count"]["type"], "int");
+  EXPECT_EQ(d["on"]["type"], "bool");
+  EXPECT_EQ(d["mode"]["choices"], Value::parse(R"(["a", "b"])"));
+  EXPECT_EQ(d["extra"]["type"], "dict");
+  EXPECT_EQ(d["angles"]["doc"], "a");
+}
+
+TEST(NodeConfig, ParsesTheProtocolExample) {
+  auto c = gambol::NodeConfig::parse(Value::parse(R"({
+    "id": "sim", "run_dir": "/tmp/x", "params": {"seed": 0}, "bind": "ipc:///tmp/x/sim.pub",
+    "publishes": ["state", "events"], "subscribe": {"targets": ["ipc:///a", "ipc:///b"]},
+    "peers": {"sequencer": "ipc:///a"}, "expect": {"state": 3, "events": 1}, "lockstep": false,
+    "lockstep_participants": ["sequencer", "balance"], "heartbeat_s": 0.2, "peer_timeout_s": 1.0,
+    "handshake_timeout_s": 20.0, "curve": null})"), "x.json");
+  EXPECT_EQ(c.id, "sim");
+  EXPECT_EQ(c.subscribe.size(), 1u);
+  EXPECT_EQ(c.subscribe[0].second.size(), 2u);
+  EXPECT_EQ(c.expect[0], (std::pair<std::string, std::int64_t>{"state", 3}));
+  EXPECT_FALSE(c.lockstep);
+  EXPECT_FALSE(c.lockstep_participant);  // not in the participant list
+  EXPECT_TRUE(c.curve.is_null());
+  EXPECT_DOUBLE_EQ(c.lockstep_timeout_s, 2.0);
+}
+
+TEST(NodeConfig, ErrorsNameTheKey) {
+  auto err = [](const char* text) {
+    try {
+      gambol::NodeConfig::parse(Value::parse(text), "f.json");
+    } catch (const gambol::ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(err(R"({"run_dir": "."})").find("'id' is missing"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "heartbeat_s": -1})").find("'heartbeat_s'"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "expect": {"x": "two"}})").find("'expect.x'"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "subscribe": {"state": "ipc:///x"}})").find("'subscribe.state'"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "policies": {"x": "fast"}})").find("'policies.x'"), std::string::npos);
+  EXPECT_NE(err(R"({"id": 5})").find("f.json"), std::string::npos);
+  EXPECT_EQ(err(R"({"id": "a"})"), "");
+}
+
+}  // namespace

@@ -1,0 +1,96 @@
+"""Inverse kinematics by damped least squares on a scratch MjData (the live simulation is never touched).
+
+dq = J^T (J J^T + lambda^2 I)^-1 e, steps clipped to `max_step` rad, joints clipped to their ranges after
+every step. An unreachable target ends with the chain stretched toward it: the damping keeps the steps
+bounded near the straight-arm singularity instead of blowing up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+_SCRATCH: dict[int, tuple[mujoco.MjModel, mujoco.MjData]] = {}
+
+
+@dataclass
+class IKResult:
+    angles: dict[str, float]     # joint -> rad
+    error: float                 # remaining distance site -> target (m)
+    iterations: int
+    reached: bool
+
+
+def _scratch(model: mujoco.MjModel) -> mujoco.MjData:
+    entry = _SCRATCH.get(id(model))
+    if entry is None or entry[0] is not model:
+        if len(_SCRATCH) > 16:
+            _SCRATCH.clear()
+        entry = (model, mujoco.MjData(model))
+        _SCRATCH[id(model)] = entry
+    return entry[1]
+
+
+def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: str, target_xyz,
+             joints: list[str], *, ranges: dict[str, tuple[float, float]] | None = None, iterations: int = 100,
+             tol: float = 1e-3, damping: float = 0.05, max_step: float = 0.2,
+             data: mujoco.MjData | None = None) -> IKResult:
+    """Move the chain `joints` so the site reaches `target_xyz`; every other joint stays at q_current_full."""
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, effector_site)
+    if site < 0:
+        raise KeyError(f"unknown site {effector_site!r}")
+    jids = []
+    for name in joints:
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            raise KeyError(f"unknown joint {name!r} in IK chain")
+        if model.jnt_type[jid] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            raise ValueError(f"IK chain joint {name!r} is not a hinge or slide")
+        jids.append(jid)
+    qadr = model.jnt_qposadr[jids]
+    dadr = model.jnt_dofadr[jids]
+    lo = np.full(len(jids), -np.inf)
+    hi = np.full(len(jids), np.inf)
+    for k, (name, jid) in enumerate(zip(joints, jids, strict=True)):
+        if ranges is not None and name in ranges:
+            lo[k], hi[k] = ranges[name]
+        elif model.jnt_limited[jid]:
+            lo[k], hi[k] = model.jnt_range[jid]
+    target = np.asarray(target_xyz, dtype=float).reshape(3)
+    d = data if data is not None else _scratch(model)
+    d.qpos[:] = q_current_full
+    d.qpos[qadr] = np.clip(d.qpos[qadr], lo, hi)
+    jacp = np.zeros((3, model.nv))
+    lam2 = damping * damping
+    err_norm = np.inf
+    it = 0
+    for it in range(1, iterations + 1):
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        err = target - d.site_xpos[site]
+        err_norm = float(np.linalg.norm(err))
+        if err_norm < tol:
+            break
+        mujoco.mj_jacSite(model, d, jacp, None, site)
+        J = jacp[:, dadr]
+        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), err)
+        biggest = float(np.abs(dq).max()) if dq.size else 0.0
+        if biggest > max_step:
+            dq *= max_step / biggest
+        q_new = np.clip(d.qpos[qadr] + dq, lo, hi)
+        if np.allclose(q_new, d.qpos[qadr], atol=1e-9):
+            break   # stuck against limits or converged as far as it goes
+        d.qpos[qadr] = q_new
+    else:
+        mujoco.mj_kinematics(model, d)
+        err_norm = float(np.linalg.norm(target - d.site_xpos[site]))
+    angles = {name: float(d.qpos[a]) for name, a in zip(joints, qadr, strict=True)}
+    return IKResult(angles=angles, error=err_norm, iterations=it, reached=err_norm < tol)
+
+
+def solve_ik(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: str, target_xyz,
+             joints: list[str], **options) -> dict[str, float]:
+    """{joint: rad} for the chain; see `ik_solve` for the options and the reached error."""
+    return ik_solve(model, q_current_full, effector_site, target_xyz, joints, **options).angles

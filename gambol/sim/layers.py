@@ -1,0 +1,303 @@
+"""Layer arbitration and target blending (paper section 6), vectorised over joints.
+
+Per joint the highest layer with live (unexpired, unreleased) targets wins; when none drives a joint it holds
+its last applied target with the hold gains. Whenever the winner of a joint changes, or its winning layer sends
+different values, the applied target (and gains, feed-forward) blend linearly from the currently applied
+values to the new ones over the blend time of that change: the target's own `blend`, or `handback` seconds
+when a layer lapses or releases a joint (a release may carry its own blend).
+
+Cost matters (this runs every control tick): renewing identical targets only moves their expiry; new values
+from the layer that already owns the joints skip the arbitration; blending math runs only while a blend is on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+HOLD = -1
+
+
+@dataclass
+class Applied:
+    """What the PD actuators get, per joint."""
+
+    q: np.ndarray
+    ks: np.ndarray      # final stiffness N m/rad (ks_joint * ks_global * ks_pose)
+    kd: np.ndarray      # final damping N m s/rad
+    tau: np.ndarray     # feed-forward N m
+
+    def copy(self) -> Applied:
+        return Applied(self.q.copy(), self.ks.copy(), self.kd.copy(), self.tau.copy())
+
+
+class LayerStack:
+    def __init__(self, layers: tuple[str, ...], n: int, *, ks_joint: np.ndarray, kd_joint: np.ndarray,
+                 ks_global: float, kd_scaling: str, hold_gain: float, hold_damping: float, handback: float,
+                 q0: np.ndarray):
+        self.layers = layers
+        self.n = n
+        L = len(layers)
+        self.ks_joint = ks_joint.astype(float)
+        self.kd_joint = kd_joint.astype(float)
+        self.ks_global = float(ks_global)
+        self.sqrt_kd = kd_scaling == "sqrt"
+        self.handback = float(handback)
+        self.hold_ks, hold_kd = self.final_gains(self.ks_joint, self.kd_joint, float(hold_gain))
+        self.hold_kd = hold_kd * float(hold_damping)
+        # per-layer targets, stored with their final gains
+        self.q = np.zeros((L, n))
+        self.ks = np.zeros((L, n))
+        self.kd = np.zeros((L, n))
+        self.tau = np.zeros((L, n))
+        self.expire = np.full((L, n), np.inf)
+        self.live = np.zeros((L, n), dtype=bool)
+        self.pose_id = np.zeros((L, n), dtype=int)    # index into pose_names
+        self.pose_names: list[str] = [""]
+        self.owner = np.full(n, HOLD, dtype=int)
+        hold = Applied(q0.astype(float).copy(), self.hold_ks.copy(), self.hold_kd.copy(), np.zeros(n))
+        self.applied = hold
+        self.src = hold.copy()
+        self.goal = hold.copy()
+        self.blend_t0 = np.zeros(n)
+        self.blend_dur = np.zeros(n)
+        self.blending = np.zeros(0, dtype=int)        # joints with a blend in progress
+        self.next_expiry = np.inf
+        # (layer, joints, blend, gains unchanged) for targets with new values since the last update
+        self._pending: list[tuple[int, np.ndarray, object, float, bool]] = []
+        self._release_blend = np.full(n, np.nan)
+        self._live_changed = False
+        self._fingerprint: list[tuple | None] = [None] * L
+        self.gains_dirty = True      # applied ks/kd/tau changed since the World last wrote them
+        self._gain_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._ix_cache: dict[tuple, object] = {}
+
+    # ------------------------------------------------------------------------------------------------
+    def final_gains(self, ks_joint: np.ndarray, kd_joint: np.ndarray, pose_gain: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        mult = self.ks_global * pose_gain
+        ks = ks_joint * mult
+        kd = kd_joint * np.sqrt(mult) if self.sqrt_kd else kd_joint.copy()
+        return ks, kd
+
+    def _pose_index(self, pose: str) -> int:
+        try:
+            return self.pose_names.index(pose)
+        except ValueError:
+            self.pose_names.append(pose)
+            return len(self.pose_names) - 1
+
+    def set(self, layer: int, idx: np.ndarray, q: np.ndarray, ks_joint: np.ndarray | None,
+            kd_joint: np.ndarray | None, tau: np.ndarray | None, pose_gain: float, blend: float,
+            expire_at: float, pose: str, key: tuple | None = None) -> None:
+        """Store targets for joints `idx` on `layer`. NaN ks/kd entries mean the character default.
+        `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised."""
+        fp = (key, q.tobytes(), None if ks_joint is None else ks_joint.tobytes(),
+              None if kd_joint is None else kd_joint.tobytes(), None if tau is None else tau.tobytes(),
+              pose_gain, pose)
+        ix = self._indexer(idx, key)       # a slice when all joints in order: row writes are much cheaper
+        live = self.live[layer, ix]
+        if key is not None and fp == self._fingerprint[layer] and live.all():
+            self.expire[layer, ix] = expire_at          # a renewal: same values, later expiry
+            if expire_at < self.next_expiry:
+                self.next_expiry = expire_at
+            return
+        last = self._fingerprint[layer]
+        same_gains = last is not None and key is not None and last[0] == key and last[2:] == fp[2:]
+        self._fingerprint[layer] = fp if key is not None else None
+        if ks_joint is None and kd_joint is None and key is not None:
+            gk = (key, pose_gain)
+            gains = self._gain_cache.get(gk)
+            if gains is None:
+                if len(self._gain_cache) > 256:
+                    self._gain_cache.clear()
+                gains = self.final_gains(self.ks_joint[idx], self.kd_joint[idx], pose_gain)
+                self._gain_cache[gk] = gains
+            ks, kd = gains
+        else:
+            ksj = self.ks_joint[idx] if ks_joint is None else np.where(np.isnan(ks_joint), self.ks_joint[idx],
+                                                                          ks_joint)
+            kdj = self.kd_joint[idx] if kd_joint is None else np.where(np.isnan(kd_joint), self.kd_joint[idx],
+                                                                          kd_joint)
+            ks, kd = self.final_gains(ksj, kdj, pose_gain)
+        qrow = self.q[layer]
+        if not live.all():
+            self._live_changed = True
+            self.live[layer, ix] = True
+        elif (not same_gains or len(self.blending)) and np.array_equal(qrow[ix], q) \
+                and np.array_equal(self.ks[layer][ix], ks) and np.array_equal(self.kd[layer][ix], kd) \
+                and np.array_equal(self.tau[layer][ix], 0.0 if tau is None else tau):
+            self.expire[layer, ix] = expire_at          # same values sent another way: still a renewal
+            self.next_expiry = min(self.next_expiry, expire_at)
+            return
+        qrow[ix] = q
+        if not same_gains:
+            self.ks[layer][ix] = ks
+            self.kd[layer][ix] = kd
+            self.tau[layer][ix] = 0.0 if tau is None else tau
+        self.expire[layer, ix] = expire_at
+        pid = self._pose_index(pose)
+        self.pose_id[layer, ix] = pid
+        self._pending.append((layer, idx, ix, blend, same_gains))
+        if expire_at < self.next_expiry:
+            self.next_expiry = expire_at
+
+    def _indexer(self, idx: np.ndarray, key: tuple | None):
+        if key is None:
+            return idx
+        ix = self._ix_cache.get(key)
+        if ix is None:
+            ix = slice(None) if len(idx) == self.n and np.array_equal(idx, np.arange(self.n)) else idx
+            if len(self._ix_cache) > 256:
+                self._ix_cache.clear()
+            self._ix_cache[key] = ix
+        return ix
+
+    def release(self, layer: int, idx: np.ndarray, blend: float) -> None:
+        was = self.live[layer, idx]
+        if not was.any():
+            return
+        gone = idx[was]
+        self.live[layer, gone] = False
+        self.expire[layer, gone] = np.inf
+        self._release_blend[gone] = blend if blend > 0 else self.handback
+        self._live_changed = True
+        self._fingerprint[layer] = None
+
+    # ------------------------------------------------------------------------------------------------
+    def update(self, now: float) -> tuple[bool, dict[int, np.ndarray]]:
+        """Arbitrate and blend at time `now`. Returns (applied values changed, {layer: joints that lapsed})."""
+        lapsed: dict[int, np.ndarray] = {}
+        if now >= self.next_expiry:
+            dead = self.live & (self.expire <= now)
+            if dead.any():
+                for layer in np.nonzero(dead.any(axis=1))[0]:
+                    joints = np.nonzero(dead[layer])[0]
+                    lapsed[int(layer)] = joints
+                    rel = self._release_blend[joints]
+                    self._release_blend[joints] = np.where(np.isnan(rel), self.handback, rel)
+                    self._fingerprint[int(layer)] = None
+                self.live &= ~dead
+                self.expire[dead] = np.inf
+                self._live_changed = True
+            finite = self.expire[self.live]
+            self.next_expiry = float(finite.min()) if finite.size else np.inf
+        if not self._pending and not self._live_changed and not len(self.blending):
+            return False, lapsed
+
+        if self._live_changed:
+            self._arbitrate(now)
+        else:
+            owner = self.owner
+            for layer, idx, ix, blend, same_gains in self._pending:
+                mine = owner[ix] == layer
+                full = mine.all()
+                sel = ix if full else idx[mine]
+                if not full and not len(sel):
+                    continue
+                if blend <= 0 and not len(self.blending):
+                    # the layer already drives these joints and nothing blends: apply at once
+                    ap = self.applied
+                    ap.q[sel] = self.q[layer][sel]
+                    if not same_gains:
+                        ap.ks[sel] = self.ks[layer][sel]
+                        ap.kd[sel] = self.kd[layer][sel]
+                        ap.tau[sel] = self.tau[layer][sel]
+                        self.gains_dirty = True
+                else:
+                    self.gains_dirty = True
+                    j = idx if full else sel
+                    self._restart(j, np.full(len(j), blend), now)
+        self._pending.clear()
+        if len(self.blending):
+            self._blend(now)
+        return True, lapsed
+
+    def _arbitrate(self, now: float) -> None:
+        L = len(self.layers)
+        rev = self.live[::-1]
+        owner = np.where(rev.any(axis=0), L - 1 - rev.argmax(axis=0), HOLD)
+        moved = owner != self.owner
+        fresh = np.zeros(self.n, dtype=bool)
+        fresh_blend = np.zeros(self.n)
+        self.gains_dirty = True
+        for layer, idx, _ix, blend, _same in self._pending:
+            sel = idx[owner[idx] == layer]
+            fresh[sel] = True
+            fresh_blend[sel] = blend
+        restart = moved | fresh
+        self.owner = owner
+        if restart.any():
+            j = np.nonzero(restart)[0]
+            # blend time: the new values' own blend; a lapse or release hands back over its blend (the longer
+            # of the two when both happen at once); any other change of winner uses the handback time
+            rel = self._release_blend[j]
+            dur = np.where(fresh[j], fresh_blend[j], 0.0)
+            dur = np.where(np.isnan(rel), dur, np.maximum(dur, rel))
+            dur = np.where(moved[j] & ~fresh[j] & np.isnan(rel), self.handback, dur)
+            self._restart(j, dur, now)
+        self._release_blend[:] = np.nan
+        self._live_changed = False
+
+    def _restart(self, j: np.ndarray, dur: np.ndarray, now: float) -> None:
+        """Joints j blend from what is applied now to their winner's values (or hold) over dur seconds."""
+        owner = self.owner[j]
+        held = owner == HOLD
+        goal, ap = self.goal, self.applied
+        if held.any():
+            h = j[held]
+            goal.q[h] = ap.q[h]                  # hold: keep the last applied target, hold gains, no feed-forward
+            goal.ks[h] = self.hold_ks[h]
+            goal.kd[h] = self.hold_kd[h]
+            goal.tau[h] = 0.0
+            d = j[~held]
+            lay = owner[~held]
+        else:
+            d, lay = j, owner
+        if len(d):
+            goal.q[d] = self.q[lay, d]
+            goal.ks[d] = self.ks[lay, d]
+            goal.kd[d] = self.kd[lay, d]
+            goal.tau[d] = self.tau[lay, d]
+        slow = dur > 0
+        if slow.all():
+            s = j
+        else:
+            now_j = j[~slow]                     # no blend: the goal applies at once
+            ap.q[now_j] = goal.q[now_j]
+            ap.ks[now_j] = goal.ks[now_j]
+            ap.kd[now_j] = goal.kd[now_j]
+            ap.tau[now_j] = goal.tau[now_j]
+            if len(self.blending):
+                self.blending = np.setdiff1d(self.blending, now_j, assume_unique=True)
+            if not slow.any():
+                return
+            s = j[slow]
+            dur = dur[slow]
+        self.src.q[s] = ap.q[s]
+        self.src.ks[s] = ap.ks[s]
+        self.src.kd[s] = ap.kd[s]
+        self.src.tau[s] = ap.tau[s]
+        self.blend_t0[s] = now
+        self.blend_dur[s] = dur
+        self.blending = np.union1d(self.blending, s)
+
+    def _blend(self, now: float) -> None:
+        self.gains_dirty = True
+        b = self.blending
+        frac = np.clip((now - self.blend_t0[b]) / self.blend_dur[b], 0.0, 1.0)
+        for arr, a, g in ((self.applied.q, self.src.q, self.goal.q), (self.applied.ks, self.src.ks, self.goal.ks),
+                          (self.applied.kd, self.src.kd, self.goal.kd),
+                          (self.applied.tau, self.src.tau, self.goal.tau)):
+            arr[b] = a[b] + (g[b] - a[b]) * frac
+        done = frac >= 1.0
+        if done.any():
+            self.blending = b[~done]
+
+    def live_counts(self) -> np.ndarray:
+        return self.live.sum(axis=1)
+
+    def owner_pose(self, i: int) -> str:
+        o = self.owner[i]
+        return "" if o == HOLD else self.pose_names[self.pose_id[o, i]]

@@ -1,0 +1,279 @@
+"""Pose files (YAML a person edits) and the pose library.
+
+A pose file holds either one pose (a mapping with `joints:`; its name is `name:` or the file stem) or a
+library (each top-level key is a pose name). A pose entry:
+
+    Punch:
+      doc: right straight punch           # optional text
+      base: Stand                         # optional: start from another pose's joints
+      mirror_of: LeftPunch                # optional: the mirror image of another pose (see mirror map)
+      pose_gain: 1.5                      # optional ks_pose (paper eq. 3), default 1
+      blend: 0.15                         # optional seconds to blend into this pose
+      joints:                             # angles in degrees
+        right_shoulder_y: 85
+        right_elbow: {angle: 5, ks: 200, kd: 10}   # optional per-joint ks_joint (N m/rad) and kd (N m s/rad)
+
+Validation: bad YAML, an unknown key, an unknown joint, a non-number, an unknown base/mirror pose or a cycle is
+a `PoseError` naming file and line. An angle outside the joint's range is clamped to the range and recorded
+as a warning naming file and line (`PoseLibrary.warnings`; with `strict=True` it is an error instead).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gambol.yamlio import LineDict, YamlError
+from gambol.yamlio import load as load_yaml_file
+from gambol.yamlio import loads as load_yaml_text
+
+log = logging.getLogger(__name__)
+
+POSE_KEYS = {"name", "doc", "base", "mirror_of", "pose_gain", "blend", "joints"}
+JOINT_VALUE_KEYS = {"angle", "ks", "kd"}
+
+
+class PoseError(YamlError):
+    """A pose file is malformed; the message starts with `file:line:`."""
+
+    def __init__(self, path: str, line: int | None, message: str):
+        self.path, self.line, self.detail = str(path), line, message
+        super().__init__(f"{path}:{line}: {message}" if line else f"{path}: {message}")
+
+
+class UnknownPoseError(KeyError):
+    def __init__(self, name: str, known: list[str]):
+        self.name = name
+        super().__init__(f"unknown pose {name!r}; known poses: {', '.join(known) or '(none)'}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A dynamic pose (theta_d, ks, kd) of paper section 3. Arrays follow `joints`; NaN ks/kd = default."""
+
+    name: str
+    joints: tuple[str, ...]
+    q_rad: np.ndarray
+    ks: np.ndarray
+    kd: np.ndarray
+    pose_gain: float = 1.0
+    blend: float | None = None
+    doc: str = ""
+    source: str = ""
+    base: str | None = None
+    mirror_of: str | None = None
+
+    def degrees(self) -> dict[str, float]:
+        return {j: math.degrees(q) for j, q in zip(self.joints, self.q_rad, strict=True)}
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(zip(self.joints, (float(q) for q in self.q_rad), strict=True))
+
+
+@dataclass
+class _RawPose:
+    name: str
+    entry: LineDict
+    path: str
+    line: int | None
+
+
+@dataclass
+class PoseLibrary:
+    """Named poses for one character. `joint_names`, `lo`, `hi` (rad) come from the model."""
+
+    joint_names: list[str]
+    lo: np.ndarray
+    hi: np.ndarray
+    mirror: dict[str, tuple[str, float]] = field(default_factory=dict)
+    strict: bool = False
+    poses: dict[str, Pose] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+
+    # ---- queries -------------------------------------------------------------------------------------
+    def get(self, name: str) -> Pose:
+        try:
+            return self.poses[name]
+        except KeyError:
+            raise UnknownPoseError(name, sorted(self.poses)) from None
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.poses
+
+    def names(self) -> list[str]:
+        return sorted(self.poses)
+
+    # ---- loading -------------------------------------------------------------------------------------
+    def load_dir(self, folder: str | Path) -> PoseLibrary:
+        folder = Path(folder)
+        files = sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
+        return self.load_files(files)
+
+    def load_files(self, files: list[str | Path]) -> PoseLibrary:
+        raw: dict[str, _RawPose] = {}
+        for path in files:
+            data = load_yaml_file(path)
+            self._collect(data, str(path), raw)
+            self.files.append(str(path))
+        self._resolve_all(raw)
+        return self
+
+    def load_text(self, text: str, path: str = "<string>") -> PoseLibrary:
+        raw: dict[str, _RawPose] = {}
+        self._collect(load_yaml_text(text, path), path, raw)
+        self._resolve_all(raw)
+        return self
+
+    def _collect(self, data: Any, path: str, raw: dict[str, _RawPose]) -> None:
+        if data is None:
+            return
+        if not isinstance(data, LineDict):
+            raise PoseError(path, getattr(data, "line", 1), "a pose file must be a mapping")
+        if "joints" in data or "mirror_of" in data or "base" in data:
+            name = str(data.get("name", Path(path).stem))
+            entries = [(name, data, data.line)]
+        else:
+            entries = [(str(k), v, data.line_of(k)) for k, v in data.items()]
+        for name, entry, line in entries:
+            if not isinstance(entry, LineDict):
+                raise PoseError(path, line, f"pose {name!r}: expected a mapping with `joints:`")
+            if name in raw or name in self.poses:
+                where = raw[name].path if name in raw else self.poses[name].source
+                raise PoseError(path, line, f"pose {name!r} is defined twice (also in {where})")
+            for key in entry:
+                if key not in POSE_KEYS:
+                    raise PoseError(path, entry.line_of(key),
+                                    f"pose {name!r}: unknown key {key!r} (known: {', '.join(sorted(POSE_KEYS))})")
+            raw[name] = _RawPose(name, entry, path, line)
+
+    def _resolve_all(self, raw: dict[str, _RawPose]) -> None:
+        resolving: list[str] = []
+
+        def resolve(name: str, ref_path: str, ref_line: int | None) -> Pose:
+            if name in self.poses:
+                return self.poses[name]
+            if name not in raw:
+                raise PoseError(ref_path, ref_line, f"unknown pose {name!r} (known: {', '.join(sorted(raw))})")
+            if name in resolving:
+                raise PoseError(ref_path, ref_line, f"pose cycle: {' -> '.join(resolving + [name])}")
+            resolving.append(name)
+            pose = self._build(raw[name], resolve)
+            resolving.pop()
+            self.poses[name] = pose
+            return pose
+
+        for name, item in raw.items():
+            resolve(name, item.path, item.line)
+
+    def _build(self, item: _RawPose, resolve) -> Pose:
+        entry, path, name = item.entry, item.path, item.name
+        index = {j: i for i, j in enumerate(self.joint_names)}
+        q: dict[str, float] = {}
+        ks: dict[str, float] = {}
+        kd: dict[str, float] = {}
+        base_name = entry.get("base")
+        mirror_name = entry.get("mirror_of")
+        if base_name is not None:
+            base = resolve(str(base_name), path, entry.line_of("base"))
+            for j, v, s, d in zip(base.joints, base.q_rad, base.ks, base.kd, strict=True):
+                q[j], ks[j], kd[j] = float(v), float(s), float(d)
+        if mirror_name is not None:
+            other = resolve(str(mirror_name), path, entry.line_of("mirror_of"))
+            for j, v, s, d in zip(other.joints, other.q_rad, other.ks, other.kd, strict=True):
+                target, sign = self.mirror.get(j, (j, 1.0))
+                q[target], ks[target], kd[target] = sign * float(v), float(s), float(d)
+        joints = entry.get("joints", _empty())
+        if joints is None:
+            joints = _empty()
+        if not isinstance(joints, LineDict):
+            raise PoseError(path, entry.line_of("joints"), f"pose {name!r}: `joints:` must map joint -> degrees")
+        for joint, value in joints.items():
+            line = joints.line_of(joint)
+            if joint not in index:
+                raise PoseError(path, line, f"pose {name!r}: unknown joint {joint!r}"
+                                f" (joints: {', '.join(self.joint_names)})")
+            j_ks = j_kd = math.nan
+            if isinstance(value, LineDict):
+                for key in value:
+                    if key not in JOINT_VALUE_KEYS:
+                        raise PoseError(path, value.line_of(key), f"pose {name!r}, joint {joint!r}: unknown key"
+                                        f" {key!r} (known: angle, ks, kd)")
+                if "angle" not in value:
+                    raise PoseError(path, line, f"pose {name!r}, joint {joint!r}: needs `angle:` (degrees)")
+                angle = value["angle"]
+                j_ks = _number(value.get("ks", math.nan), path, value.line_of("ks"), name, joint, "ks", nonneg=True)
+                j_kd = _number(value.get("kd", math.nan), path, value.line_of("kd"), name, joint, "kd", nonneg=True)
+            else:
+                angle = value
+            deg = _number(angle, path, line, name, joint, "angle")
+            rad = math.radians(deg)
+            i = index[joint]
+            if rad < self.lo[i] - 1e-9 or rad > self.hi[i] + 1e-9:
+                lo_d, hi_d = math.degrees(self.lo[i]), math.degrees(self.hi[i])
+                msg = (f"{path}:{line}: pose {name!r}: {joint} = {deg:g} deg is outside its range "
+                       f"[{lo_d:g}, {hi_d:g}]")
+                if self.strict:
+                    raise PoseError(path, line, msg.split(": ", 1)[1])
+                rad = min(max(rad, self.lo[i]), self.hi[i])
+                self.warnings.append(msg + f"; clamped to {math.degrees(rad):g}")
+                log.warning("%s; clamped", msg)
+            q[joint] = rad
+            ks[joint] = j_ks if not math.isnan(j_ks) else ks.get(joint, math.nan)
+            kd[joint] = j_kd if not math.isnan(j_kd) else kd.get(joint, math.nan)
+        if not q:
+            raise PoseError(path, item.line, f"pose {name!r} sets no joints")
+        order = [j for j in self.joint_names if j in q]
+        gain = _number(entry.get("pose_gain", 1.0), path, entry.line_of("pose_gain"), name, None, "pose_gain",
+                       nonneg=True)
+        blend = entry.get("blend")
+        if blend is not None:
+            blend = _number(blend, path, entry.line_of("blend"), name, None, "blend", nonneg=True)
+        return Pose(name=name, joints=tuple(order), q_rad=np.array([q[j] for j in order]),
+                    ks=np.array([ks.get(j, math.nan) for j in order]),
+                    kd=np.array([kd.get(j, math.nan) for j in order]),
+                    pose_gain=gain, blend=blend, doc=str(entry.get("doc", "")),
+                    source=f"{path}:{item.line}", base=None if base_name is None else str(base_name),
+                    mirror_of=None if mirror_name is None else str(mirror_name))
+
+
+def _empty() -> LineDict:
+    d = LineDict()
+    d.lines = {}
+    return d
+
+
+def _number(value: Any, path: str, line: int | None, pose: str, joint: str | None, what: str,
+            nonneg: bool = False) -> float:
+    where = f"pose {pose!r}" + (f", joint {joint!r}" if joint else "")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PoseError(path, line, f"{where}: {what} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) and not (math.isnan(value) and what in ("ks", "kd")):
+        raise PoseError(path, line, f"{where}: {what} must be finite, got {value!r}")
+    if nonneg and value < 0:
+        raise PoseError(path, line, f"{where}: {what} must be >= 0, got {value:g}")
+    return value
+
+
+def pose_to_yaml(name: str, angles_rad: dict[str, float], *, pose_gain: float | None = None,
+                 doc: str = "", base: str | None = None, decimals: int = 2) -> str:
+    """YAML text of one pose (degrees), in the format the loader reads."""
+    entry: dict[str, Any] = {}
+    if doc:
+        entry["doc"] = doc
+    if base:
+        entry["base"] = base
+    if pose_gain is not None:
+        entry["pose_gain"] = float(pose_gain)
+    entry["joints"] = {j: round(math.degrees(q), decimals) for j, q in angles_rad.items()}
+    return yaml.safe_dump({name: entry}, sort_keys=False, default_flow_style=False)

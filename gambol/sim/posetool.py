@@ -1,0 +1,305 @@
+"""`gambol pose ...`: look at joints and poses, check static balance, make poses by IK, render snapshots.
+
+Mounted by the CLI with `add_arguments(parser)` / `run(args)`; every function is usable on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .contacts import convex_hull
+from .ik import ik_solve
+from .poses import Pose, pose_to_yaml
+from .world import World
+
+
+def _world(character: str = "humanoid", scene: str = "flat") -> World:
+    return World(scene, character, initial_pose="")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# joints and poses
+# ---------------------------------------------------------------------------------------------------------
+
+def list_joints(character: str = "humanoid") -> list[dict[str, Any]]:
+    """Every actuated joint: name, range (deg), ks, kd, torque limit, limb."""
+    w = _world(character)
+    limb_of = {j: limb for limb, joints in w.joints.limbs.items() for j in joints}
+    rows = []
+    for j in w.describe()["joints"]:
+        j["limb"] = limb_of.get(j["name"], "")
+        rows.append(j)
+    return rows
+
+
+def list_poses(character: str = "humanoid") -> list[dict[str, Any]]:
+    w = _world(character)
+    return [{"name": p.name, "doc": p.doc, "joints": len(p.joints), "source": p.source,
+             "pose_gain": p.pose_gain} for p in (w.poses.get(n) for n in w.poses.names())]
+
+
+def show_pose(name: str, character: str = "humanoid") -> dict[str, Any]:
+    w = _world(character)
+    pose = w.poses.get(name)
+    joints = {}
+    for j, q, ks, kd in zip(pose.joints, pose.q_rad, pose.ks, pose.kd, strict=True):
+        entry: dict[str, Any] = {"deg": round(math.degrees(q), 3)}
+        if not math.isnan(ks):
+            entry["ks"] = float(ks)
+        if not math.isnan(kd):
+            entry["kd"] = float(kd)
+        joints[j] = entry
+    return {"name": pose.name, "doc": pose.doc, "pose_gain": pose.pose_gain, "blend": pose.blend,
+            "base": pose.base, "mirror_of": pose.mirror_of, "source": pose.source, "joints": joints,
+            "warnings": [m for m in w.poses.warnings if f"pose {name!r}" in m]}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# static placement and balance
+# ---------------------------------------------------------------------------------------------------------
+
+def place_static(world: World, angles: dict[str, float], flat_feet: bool = True) -> None:
+    """Put the character kinematically in a pose: joint angles (rad), root turned so the feet are flat
+    (mean orientation of the `feet:` bodies), lowest point on the floor, standing at the origin."""
+    m, d = world.model, world.data
+    d.qpos[:] = m.qpos0
+    d.qvel[:] = 0
+    for j, q in angles.items():
+        d.qpos[world.joints.qadr[world.joint_index(j)]] = q
+    qa = world._root_free_qadr
+    if qa is not None:
+        d.qpos[qa:qa + 3] = 0.0
+        d.qpos[qa + 3:qa + 7] = [1, 0, 0, 0]
+        feet = [b for b in world.character_cfg.get("feet", []) if b in world.body_names]
+        if flat_feet and feet:
+            mujoco.mj_kinematics(m, d)
+            root_mat = d.xmat[world.root_id].reshape(3, 3)
+            rel = sum(root_mat.T @ d.xmat[world.body_id(b)].reshape(3, 3) for b in feet) / len(feet)
+            u, _, vt = np.linalg.svd(rel)
+            foot_in_root = u @ vt
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, foot_in_root.T.reshape(-1))
+            d.qpos[qa + 3:qa + 7] = quat
+        world._place_on_ground()
+    mujoco.mj_forward(m, d)
+
+
+def support_polygon_static(world: World, tolerance: float = 0.005) -> np.ndarray:
+    """Convex hull (xy) of the corners and ends of character geoms within `tolerance` of the floor."""
+    m, d = world.model, world.data
+    pts = []
+    for g in np.nonzero(world._char_mask[m.geom_bodyid])[0]:
+        if m.geom_conaffinity[g] == 0:      # dormant geoms (the skis) do not carry weight
+            continue
+        pos, mat, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    for sz in (-1, 1):
+                        pts.append(pos + mat @ (size * [sx, sy, sz]))
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            for s in (-1, 1):
+                end = pos + mat[:, 2] * size[1] * s
+                pts.append(end - [0, 0, size[0]])
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            pts.append(pos - [0, 0, size[0]])
+    pts = np.array(pts) if pts else np.zeros((0, 3))
+    low = pts[pts[:, 2] < tolerance, :2] if len(pts) else np.zeros((0, 2))
+    return convex_hull(low) if len(low) else np.zeros((0, 2))
+
+
+def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
+    """Signed distance (m) from a point to the edges of a CCW convex polygon; > 0 inside."""
+    if len(hull) < 3:
+        return -math.inf
+    margin = math.inf
+    for i in range(len(hull)):
+        a, b = hull[i], hull[(i + 1) % len(hull)]
+        edge = b - a
+        normal = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)   # inward for CCW
+        margin = min(margin, float(normal @ (point - a)))
+    return margin
+
+
+def static_balance(name_or_angles: str | dict[str, float], character: str = "humanoid",
+                   world: World | None = None) -> dict[str, Any]:
+    """Where the COM of a pose falls over its feet when placed flat-footed: margin > 0 = statically stable."""
+    w = world or _world(character)
+    if isinstance(name_or_angles, str):
+        base = w.poses.get("Stand").as_dict() if "Stand" in w.poses else {}
+        angles = {**base, **w.poses.get(name_or_angles).as_dict()}
+    else:
+        angles = dict(name_or_angles)
+    place_static(w, angles)
+    hull = support_polygon_static(w)
+    com = w.data.subtree_com[w.root_id].copy()
+    centre = hull.mean(axis=0) if len(hull) else np.zeros(2)
+    root_mat = w.data.xmat[w.root_id].reshape(3, 3)
+    pitch = math.degrees(math.atan2(root_mat[0, 2], root_mat[2, 2]))
+    return {"com": [float(v) for v in com], "support": hull.tolist(), "margin": polygon_margin(com[:2], hull),
+            "com_offset_from_centre": [float(v) for v in com[:2] - centre], "root_pitch_deg": pitch,
+            "root_height": float(w.root_height())}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# IK into a pose file
+# ---------------------------------------------------------------------------------------------------------
+
+def ik_pose(name: str, effector: str, target_xyz, base: str = "Stand", character: str = "humanoid",
+            joints: list[str] | None = None, doc: str = "") -> tuple[str, dict[str, Any]]:
+    """Solve IK for `effector` to reach `target_xyz` (world frame, the character placed flat-footed in the
+    base pose at the origin) and return (YAML text of the new pose, info). The pose lists the base's joints
+    with the chain's solved angles."""
+    w = _world(character)
+    base_pose = w.poses.get(base) if base else None
+    angles = base_pose.as_dict() if base_pose else {}
+    place_static(w, angles)
+    site, chain = w.effector(effector)
+    chain = chain if joints is None else joints
+    ranges = {n: (float(w.joints.lo[i]), float(w.joints.hi[i])) for n, i in w._joint_index.items()}
+    result = ik_solve(w.model, w.data.qpos.copy(), site, target_xyz, chain, ranges=ranges)
+    angles.update(result.angles)
+    text = pose_to_yaml(name, angles, doc=doc or f"IK: {effector} to {list(map(float, target_xyz))}",
+                        base=None)
+    return text, {"error_m": result.error, "reached": result.reached, "iterations": result.iterations,
+                  "site": site, "chain": chain}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# snapshots
+# ---------------------------------------------------------------------------------------------------------
+
+CAMERAS = {  # azimuth, elevation, distance
+    "side": (90.0, -10.0, 3.2),
+    "front": (180.0, -10.0, 3.2),
+    "iso": (135.0, -20.0, 3.5),
+}
+
+
+def render_pose(name: str, out: str | Path, character: str = "humanoid", scene: str = "flat",
+                width: int = 640, height: int = 480, camera: str = "iso") -> Path:
+    """Render a PNG of a pose placed flat-footed (MuJoCo offscreen renderer; MUJOCO_GL=egl headless)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import imageio.v3 as iio
+
+    w = World(scene, character, initial_pose="")
+    pose: Pose = w.poses.get(name)
+    angles = w.poses.get("Stand").as_dict() if "Stand" in w.poses else {}
+    angles.update(pose.as_dict())
+    place_static(w, angles)
+    cam = mujoco.MjvCamera()
+    az, el, dist = CAMERAS.get(camera, CAMERAS["iso"])
+    cam.azimuth, cam.elevation, cam.distance = az, el, dist
+    cam.lookat[:] = [w.data.subtree_com[w.root_id][0], 0.0, 0.9]
+    width = min(width, int(w.model.vis.global_.offwidth))
+    height = min(height, int(w.model.vis.global_.offheight))
+    with mujoco.Renderer(w.model, height=height, width=width) as renderer:
+        renderer.update_scene(w.data, camera=cam)
+        pixels = renderer.render()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(out, pixels)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# CLI
+# ---------------------------------------------------------------------------------------------------------
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--character", default="humanoid", help="character name or path (default humanoid)")
+    sub = parser.add_subparsers(dest="pose_cmd", required=True)
+    sub.add_parser("joints", help="list joints with limits (deg), gains and torque limits")
+    sub.add_parser("list", help="list the poses of the character")
+    p = sub.add_parser("show", help="print a pose (degrees)")
+    p.add_argument("name")
+    p = sub.add_parser("check", help="validate the pose files and report static balance of each pose")
+    p.add_argument("names", nargs="*", help="poses to check (default: all)")
+    p = sub.add_parser("ik", help="solve IK for an effector and print/write a pose file")
+    p.add_argument("name", help="name of the new pose")
+    p.add_argument("--effector", required=True, help="effector (right_hand, left_hand, ...), link or site")
+    p.add_argument("--target", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"))
+    p.add_argument("--base", default="Stand", help="pose to start from (default Stand)")
+    p.add_argument("--out", help="write the pose file here (refuses to overwrite without --force)")
+    p.add_argument("--force", action="store_true")
+    p = sub.add_parser("snapshot", help="render a PNG of a pose")
+    p.add_argument("name")
+    p.add_argument("--out", required=True)
+    p.add_argument("--camera", choices=sorted(CAMERAS), default="iso")
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def _print(obj: Any, as_json: bool, text: str) -> None:
+    print(json.dumps(obj, indent=1) if as_json else text)
+
+
+def run(args: argparse.Namespace) -> int:
+    cmd = args.pose_cmd
+    as_json = getattr(args, "json", False)
+    if cmd == "joints":
+        rows = list_joints(args.character)
+        text = "\n".join(f"{r['name']:20s} [{r['lo_deg']:7.1f}, {r['hi_deg']:7.1f}] deg  ks {r['ks']:7.1f}  "
+                         f"kd {r['kd']:6.1f}  torque {r['torque']:6.1f}  {r['limb']}" for r in rows)
+        _print(rows, as_json, text)
+    elif cmd == "list":
+        rows = list_poses(args.character)
+        _print(rows, as_json, "\n".join(f"{r['name']:14s} {r['doc']}" for r in rows))
+    elif cmd == "show":
+        info = show_pose(args.name, args.character)
+        lines = [f"{info['name']}: {info['doc']}  (pose_gain {info['pose_gain']}, from {info['source']})"]
+        lines += [f"  {j:20s} {v['deg']:8.2f}" + "".join(f"  {k} {v[k]}" for k in ("ks", "kd") if k in v)
+                  for j, v in info["joints"].items()]
+        lines += [f"  warning: {m}" for m in info["warnings"]]
+        _print(info, as_json, "\n".join(lines))
+    elif cmd == "check":
+        w = _world(args.character)
+        names = args.names or w.poses.names()
+        rows = []
+        for n in names:
+            b = static_balance(n, world=w)
+            rows.append({"name": n, "margin_m": b["margin"], "root_pitch_deg": b["root_pitch_deg"]})
+        text = "\n".join(f"{r['name']:14s} COM margin {r['margin_m'] * 100:6.1f} cm "
+                         f"({'statically stable' if r['margin_m'] > 0 else 'needs balance control'})"
+                         for r in rows)
+        text += "".join(f"\nwarning: {m}" for m in w.poses.warnings)
+        _print({"poses": rows, "warnings": w.poses.warnings}, as_json, text)
+    elif cmd == "ik":
+        text, info = ik_pose(args.name, args.effector, args.target, base=args.base, character=args.character)
+        if args.out:
+            out = Path(args.out)
+            if out.exists() and not args.force:
+                print(f"error: {out} exists (use --force to overwrite)", file=sys.stderr)
+                return 2
+            out.write_text(text)
+        summary = f"# IK {info['site']} error {info['error_m'] * 1000:.1f} mm ({'reached' if info['reached'] else 'not reached'})"
+        _print({**info, "yaml": text}, as_json, text if not args.out else summary)
+        if not args.out and not as_json:
+            print(summary, file=sys.stderr)
+    elif cmd == "snapshot":
+        path = render_pose(args.name, args.out, args.character, width=args.width, height=args.height,
+                           camera=args.camera)
+        _print({"png": str(path)}, as_json, str(path))
+    else:  # pragma: no cover - argparse guards this
+        return 2
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="gambol pose", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

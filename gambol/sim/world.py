@@ -1,0 +1,996 @@
+"""The physics engine of gambol: a scene, a character, PD pose control in layers, limit springs, pushes,
+contacts, sensors and events. Plain Python over MuJoCo; the simulation node wraps it (docs/sim.md).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from . import sensors as sensor_kinds
+from .character import (
+    CharacterError,
+    build_joint_table,
+    compile_spec,
+    compose,
+    limit_spring_params,
+    lowest_point,
+    mirror_map,
+    resolve_character,
+    resolve_scene,
+)
+from .contacts import body_pair_contacts, convex_hull, support_points
+from .layers import HOLD, LayerStack
+from .poses import Pose, PoseLibrary, UnknownPoseError
+
+try:  # written by another helper; the World works without them
+    from . import modifiers as _modifiers_mod
+except ModuleNotFoundError as exc:  # pragma: no cover - depends on the tree
+    if exc.name != f"{__package__}.modifiers":
+        raise
+    _modifiers_mod = None
+try:
+    from . import attach as _attach_mod
+except ModuleNotFoundError as exc:  # pragma: no cover
+    if exc.name != f"{__package__}.attach":
+        raise
+    _attach_mod = None
+
+LAYERS = ("keyframe", "script", "reactive", "interactive")
+FALL_FRACTION = 0.6      # fall: root below 60 % of the standing height (SPEC)
+REARM_FRACTION = 0.8     # a fall re-arms when the root is back above 80 %
+SENSOR_TEXT_PREFIX = "gambol_sensor_"
+INTERNAL_PREFIX = "gambol_"
+_BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                 mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+class UnknownJointError(KeyError):
+    """A target names a joint the character does not have."""
+
+    def __init__(self, joint: str, known: list[str], where: str = ""):
+        self.joint = joint
+        msg = f"unknown joint {joint!r}{where}; joints: {', '.join(known)}"
+        super().__init__(msg)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+class UnknownBodyError(KeyError):
+    def __init__(self, body: str, known: list[str], where: str = ""):
+        self.body = body
+        super().__init__(f"unknown body {body!r}{where}; bodies: {', '.join(known)}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+class InstabilityError(RuntimeError):
+    """tick() was called after the physics blew up under nan_policy='stop'."""
+
+
+class _NoModifiers:
+    """Stands in when gambol.sim.modifiers is not there."""
+
+    def apply(self, op: str, body: str = "", args: dict | None = None) -> None:
+        raise ValueError(f"physics modifier {op!r} unavailable: gambol.sim.modifiers is not installed")
+
+    def state(self) -> dict:
+        return {}
+
+
+class _NoAttachments:
+    def attach(self, link: str, obj: str) -> None:
+        raise ValueError("attachments unavailable: gambol.sim.attach is not installed")
+
+    detach = attach
+
+    def state(self) -> list:
+        return []
+
+
+class _Push:
+    __slots__ = ("body", "body_id", "force", "start", "end", "state")
+
+    def __init__(self, body: str, body_id: int, force: np.ndarray, start: float, duration: float):
+        self.body, self.body_id, self.force = body, body_id, force
+        self.start, self.end = start, start + duration
+        self.state = 0   # 0 pending, 1 active, 2 done
+
+
+def _as_slice(index: np.ndarray):
+    """A slice when the indices are consecutive (views, cheaper than fancy indexing), else the array."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
+class World:
+    """Scene + character + PD pose control. See docs/sim.md for the contract."""
+
+    layers = LAYERS
+
+    def __init__(self, scene: str | Path = "flat", character: str | Path = "humanoid", *, physics_dt: float = 0.002,
+                 control_dt: float = 0.01, ks_global: float = 1.0, seed: int = 0, limit_springs: bool = True,
+                 hold_damping: float | None = None, hold_gain: float | None = None,
+                 pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
+                 initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
+                 gravity: list[float] | None = None):
+        if nan_policy not in ("stop", "reset"):
+            raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
+        ratio = control_dt / physics_dt
+        if physics_dt <= 0 or abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_dt {control_dt} must be a whole multiple of physics_dt {physics_dt}")
+        self.physics_dt = float(physics_dt)
+        self.control_dt = float(control_dt)
+        self.substeps = int(round(ratio))
+        self.ks_global = float(ks_global)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.nan_policy = nan_policy
+        self.limit_springs_on = bool(limit_springs)
+        self.max_speed = float(max_speed)
+        self._max_speed2 = self.max_speed ** 2
+
+        # ---- compose and compile ------------------------------------------------------------------
+        self.scene_path = resolve_scene(scene)
+        self.source = resolve_character(character)
+        self.character_cfg: dict[str, Any] = self.source.cfg
+        comp = compose(self.scene_path, self.source, self.physics_dt)
+        self.load_warnings: list[str] = list(comp.warnings)
+        if gravity is not None:
+            comp.spec.option.gravity = list(map(float, gravity))
+        if _modifiers_mod is not None and hasattr(_modifiers_mod, "prepare_spec"):
+            _modifiers_mod.prepare_spec(comp.spec, self.character_cfg)
+        if _attach_mod is not None and hasattr(_attach_mod, "prepare_spec"):
+            _attach_mod.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
+        self.spec = comp.spec
+        self.model, msgs = compile_spec(comp.spec)
+        self.load_warnings += msgs
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+
+        # ---- names and ids --------------------------------------------------------------------------
+        self.character_root: str = comp.root_body
+        self.root_id = self._body_id(self.character_root)
+        # bodies named gambol_* are toolkit machinery (the modifiers' planar rail): not part of any report
+        all_named = [(i, m.body(i).name) for i in range(1, m.nbody)
+                     if m.body(i).name and not m.body(i).name.startswith(INTERNAL_PREFIX)]
+        self.body_names: list[str] = [n for _, n in all_named]
+        self._body_ids = np.array([i for i, _ in all_named], dtype=int)
+        self.character_bodies: list[str] = [n for n in comp.character_bodies if n]
+        self.prop_bodies: list[str] = [n for n in self.body_names if n not in set(self.character_bodies)]
+        self._char_mask = np.zeros(m.nbody, dtype=bool)
+        self._char_mask[[self._body_id(n) for n in self.character_bodies]] = True
+        # body class: 0 world, 1 character, 2 scene body (prop or static part of the scene)
+        self._body_class = np.where(self._char_mask, 1, 2)
+        self._body_class[0] = 0
+        self._root_free_qadr = None
+        jnt = m.body_jntadr[self.root_id]
+        if jnt >= 0 and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE:
+            self._root_free_qadr = int(m.jnt_qposadr[jnt])
+            self._root_free_dadr = int(m.jnt_dofadr[jnt])
+
+        # ---- joints, gains, limits ------------------------------------------------------------------
+        self.joints = build_joint_table(m, comp, self.source)
+        jt = self.joints
+        self.joint_names: list[str] = list(jt.names)
+        self._joint_index = {n: i for i, n in enumerate(jt.names)}
+        self._index_cache: dict[tuple, np.ndarray] = {}
+        self.n_joints = len(jt.names)
+        m.actuator_forcerange[jt.act_ids] = np.stack([-jt.torque, jt.torque], axis=1)
+        m.actuator_forcelimited[jt.act_ids] = 1
+        self.spring = limit_spring_params(self.character_cfg)
+        margin = math.radians(self.spring["margin_deg"]) if self.limit_springs_on else 0.0
+        lim = jt.jnt_ids[jt.limited]
+        m.jnt_range[lim, 0] = jt.lo[jt.limited] - margin     # MuJoCo's hard limit becomes the backstop
+        m.jnt_range[lim, 1] = jt.hi[jt.limited] + margin
+        self.mirror = mirror_map(self.character_cfg, self.joint_names)
+        self._qsel = _as_slice(jt.qadr)
+        self._dsel = _as_slice(jt.dadr)
+        self._mid = np.where(jt.limited, 0.5 * (jt.lo + jt.hi), 0.0)
+        self._half = np.where(jt.limited, 0.5 * (jt.hi - jt.lo), np.inf)
+        a = jt.act_ids
+        self._act = slice(int(a[0]), int(a[0]) + len(a)) if len(a) and np.array_equal(
+            a, np.arange(a[0], a[0] + len(a))) else a
+
+        # ---- poses and the initial state ------------------------------------------------------------
+        self.poses = PoseLibrary(self.joint_names, jt.lo, jt.hi, self.mirror, strict=strict_poses)
+        if self.source.poses_dir is not None and self.source.poses_dir.is_dir():
+            self.poses.load_dir(self.source.poses_dir)
+        pose_name = self.character_cfg.get("initial_pose") if initial_pose is None else initial_pose
+        self.initial_pose_name = ""
+        if pose_name:
+            if pose_name in self.poses:
+                self.initial_pose_name = str(pose_name)
+                pose = self.poses.get(str(pose_name))
+                self.data.qpos[jt.qadr[[self._joint_index[j] for j in pose.joints]]] = pose.q_rad
+            elif self.poses.poses:
+                raise UnknownPoseError(str(pose_name), self.poses.names())
+            else:
+                self.load_warnings.append(f"initial pose {pose_name!r} skipped: {self.source.name} has no poses")
+        self._place_on_ground()
+        mujoco.mj_forward(m, self.data)
+        measured = float(self.data.xpos[self.root_id, 2])
+        self.measured_standing_height = measured
+        self.standing_height = float(self.character_cfg.get("standing_height", measured))
+        self._init_qpos = self.data.qpos.copy()
+        self._init_qvel = self.data.qvel.copy()
+
+        hold = self.character_cfg.get("hold") or {}
+        self._hold_gain = float(hold.get("gain", 1.0) if hold_gain is None else hold_gain)
+        self._hold_damping = float(hold.get("damping", 1.0) if hold_damping is None else hold_damping)
+        self.layer_stack = self._new_layer_stack()
+        self._written = None
+        self.gain_writes = 0
+        self.layer_stack.update(0.0)
+        self._write_actuators()
+
+        # ---- bookkeeping ----------------------------------------------------------------------------
+        self.tick_count = 0
+        self.step_count = 0
+        self.halted = False
+        self.halt_reason = ""
+        self._events: list[dict[str, Any]] = []
+        self._layer_live = np.zeros(len(LAYERS), dtype=int)
+        self._layer_pose = [""] * len(LAYERS)
+        self._pushes: list[_Push] = []
+        self._watches: list[tuple[str, str, str]] = []
+        self._watch_ids: list[tuple[int | None, int | None, str]] = []
+        self._active_pairs: dict[tuple[int, int], str] = {}
+        self._contacts_cache = None
+        self._contacts_tick = -1
+        self._sensors: list[sensor_kinds.Sensor] = []
+        self._geom_body = m.geom_bodyid.tolist()
+        self._refresh_event_geoms()
+        self._fallen = False
+        self._warning_stats = [self.data.warning[i] for i in _BAD_WARNINGS]
+        self._bad_count = self._bad_warnings()
+        self._armed: list[list] = []
+        self._armed_mask = np.zeros(self.n_joints, dtype=bool)
+        self._arm_horizon = 2.0 * self.control_dt
+        self._stats = {"falls": 0, "min_root_height": measured, "max_limit_excess_deg": 0.0,
+                       "stale_targets": 0, "instabilities": 0, "pushes": 0, "resets": 0}
+        for push in pushes:
+            self.push(push.get("body", ""), push.get("force", [0, 0, 0]), float(push.get("duration", 0.2)),
+                      start=float(push.get("t", 0.0)))
+        self._add_scene_sensors()
+
+        self.modifiers = _modifiers_mod.Modifiers(self) if _modifiers_mod is not None else _NoModifiers()
+        self.attachments = _attach_mod.Attachments(self) if _attach_mod is not None else _NoAttachments()
+        self._mod_before = getattr(self.modifiers, "before_substep", None)
+        self._mod_after = getattr(self.modifiers, "after_substep", None)
+
+    # =============================================================================================
+    # names
+    # =============================================================================================
+    def _body_id(self, name: str, where: str = "") -> int:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
+        if bid < 0:
+            known = [self.model.body(i).name for i in range(1, self.model.nbody)]
+            raise UnknownBodyError(name, known, where)
+        return bid
+
+    def body_id(self, name: str) -> int:
+        """Body id by name; character link aliases (`RightArm` -> RightHand) are NOT applied here."""
+        return self._body_id(name)
+
+    def link_body(self, link: str) -> str:
+        """A character link name with its alias resolved (character.yaml `links:`)."""
+        return str((self.character_cfg.get("link_aliases") or {}).get(link, link))
+
+    def joint_index(self, name: str) -> int:
+        try:
+            return self._joint_index[name]
+        except KeyError:
+            raise UnknownJointError(name, self.joint_names) from None
+
+    @property
+    def time(self) -> float:
+        return round(self.tick_count * self.control_dt, 9)
+
+    # =============================================================================================
+    # set-up helpers
+    # =============================================================================================
+    def _place_on_ground(self) -> None:
+        """Shift a free-floating character vertically so its lowest collision geom touches z = 0."""
+        if self._root_free_qadr is None:
+            return
+        m, d = self.model, self.data
+        world_geoms = np.nonzero(m.geom_bodyid == 0)[0]
+        if len(world_geoms) == 0:
+            return
+        w_type = np.bitwise_or.reduce(m.geom_contype[world_geoms])
+        w_aff = np.bitwise_or.reduce(m.geom_conaffinity[world_geoms])
+        char_geoms = np.nonzero(self._char_mask[m.geom_bodyid])[0]
+        touches = ((m.geom_contype[char_geoms] & w_aff) | (m.geom_conaffinity[char_geoms] & w_type)) != 0
+        geoms = char_geoms[touches]
+        if len(geoms) == 0:
+            return
+        mujoco.mj_kinematics(m, d)
+        low = lowest_point(m, d, geoms)
+        d.qpos[self._root_free_qadr + 2] -= low
+
+    def _add_scene_sensors(self) -> None:
+        m = self.model
+        for i in range(m.ntext):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_TEXT, i) or ""
+            if not name.startswith(SENSOR_TEXT_PREFIX):
+                continue
+            text = m.text_data[m.text_adr[i]: m.text_adr[i] + m.text_size[i]].decode().rstrip("\0")
+            params = sensor_kinds.parse_text_spec(text)
+            self.add_sensor(name[len(SENSOR_TEXT_PREFIX):], params.pop("kind"), **params)
+
+    def _new_layer_stack(self) -> LayerStack:
+        jt = self.joints
+        return LayerStack(
+            LAYERS, self.n_joints, ks_joint=jt.ks, kd_joint=jt.kd, ks_global=self.ks_global,
+            kd_scaling=str(self.character_cfg.get("kd_scaling", "none")), hold_gain=self._hold_gain,
+            hold_damping=self._hold_damping, handback=float(self.character_cfg.get("handback_blend", 0.2)),
+            q0=self.data.qpos[jt.qadr].copy())
+
+    # =============================================================================================
+    # targets
+    # =============================================================================================
+    def _layer_index(self, layer: str) -> int:
+        try:
+            return LAYERS.index(layer)
+        except ValueError:
+            raise ValueError(f"unknown layer {layer!r}; layers: {', '.join(LAYERS)}") from None
+
+    def _vector(self, value, n: int, field: str) -> np.ndarray | None:
+        if value is None:
+            return None
+        arr = value if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1 else \
+            np.asarray(value, dtype=float).reshape(-1)
+        if arr.size == 0:
+            return None
+        if arr.size != n:
+            raise ValueError(f"{field}: {arr.size} values for {n} joints")
+        return arr
+
+    def set_targets(self, layer: str, joints: list[str], q, ks=None, kd=None, tau=None, pose_gain: float = 1.0,
+                    blend: float = 0.0, expiry: float = 0.5, pose: str = "", release: bool = False,
+                    stamp: float | None = None, source: str = "") -> None:
+        """Targets (rad) for some joints on one layer. ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
+        replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
+        `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
+        li = self._layer_index(layer)
+        key = tuple(joints)
+        idx = self._index_cache.get(key)
+        if idx is None:
+            idx = np.empty(len(key), dtype=int)
+            for k, name in enumerate(key):
+                i = self._joint_index.get(name)
+                if i is None:
+                    raise UnknownJointError(name, self.joint_names, f" in targets for layer {layer!r}")
+                idx[k] = i
+            if len(self._index_cache) > 256:
+                self._index_cache.clear()
+            self._index_cache[key] = idx
+        joints = list(key)
+        if release:
+            self.layer_stack.release(li, idx, float(blend))
+            self._layer_activity(li, "released", joints)
+            return
+        n = len(joints)
+        qv = self._vector(q, n, "q")
+        if qv is None:
+            if n == 0:
+                return
+            raise ValueError(f"q: 0 values for {n} joints")
+        if not math.isfinite(float(qv.sum())):
+            bad = joints[int(np.nonzero(~np.isfinite(qv))[0][0])]
+            raise ValueError(f"q: target for joint {bad!r} is not finite")
+        ksv = None if ks is None else self._vector(ks, n, "ks")
+        kdv = None if kd is None else self._vector(kd, n, "kd")
+        tauv = None if tau is None else self._vector(tau, n, "tau")
+        for field, arr in (("ks", ksv), ("kd", kdv)):
+            if arr is not None and np.any(arr < 0):
+                raise ValueError(f"{field}: gains must be >= 0")
+        if tauv is not None and not math.isfinite(float(tauv.sum())):
+            raise ValueError("tau: feed-forward torques must be finite")
+        if not (pose_gain >= 0 and math.isfinite(pose_gain)):
+            raise ValueError(f"pose_gain must be a finite number >= 0, got {pose_gain!r}")
+        now = self.time
+        t0 = now if stamp is None else float(stamp)
+        expire_at = t0 + float(expiry) if expiry and expiry > 0 else math.inf
+        if expire_at <= now:
+            self._stats["stale_targets"] += 1
+            return
+        self.layer_stack.set(li, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
+                             str(pose), key=key)
+        if pose and pose != self._layer_pose[li]:
+            self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
+        self._layer_pose[li] = str(pose)
+        self._layer_activity(li, "active", joints)
+
+    def set_pose(self, layer: str, name: str, blend: float | None = None, expiry: float = 0.0,
+                 pose_gain: float | None = None, source: str = "") -> Pose:
+        """Apply a library pose on a layer (default: never expires; blend from the pose file or 0)."""
+        pose = self.poses.get(name)
+        self.set_targets(layer, list(pose.joints), pose.q_rad, ks=pose.ks, kd=pose.kd,
+                         pose_gain=pose.pose_gain if pose_gain is None else pose_gain,
+                         blend=(pose.blend or 0.0) if blend is None else blend, expiry=expiry, pose=name,
+                         source=source)
+        return pose
+
+    def release(self, layer: str, joints: list[str] | None = None, blend: float = 0.0) -> None:
+        """Give joints (default: all) of a layer back to the layers below."""
+        self.set_targets(layer, self.joint_names if joints is None else joints, [], release=True, blend=blend)
+
+    def _layer_activity(self, li: int, state: str, joints: list[str]) -> None:
+        before = self._layer_live[li]
+        if state == "active" and before > 0:
+            return          # already active: nothing to report (the common case, keep it cheap)
+        count = int(self.layer_stack.live[li].sum())
+        self._layer_live[li] = count
+        if state == "active" and count > 0:
+            self.emit("layer", layer=LAYERS[li], state="active", joints=count)
+        elif state != "active" and before > 0 and count == 0:
+            self.emit("layer", layer=LAYERS[li], state=state, joints=len(joints))
+
+    def _write_actuators(self) -> None:
+        """Applied targets to ctrl; gains to the model (kp, -kp, -kv, feed-forward) only when they changed."""
+        ap = self.layer_stack.applied
+        m, d, a = self.model, self.data, self._act
+        d.ctrl[a] = ap.q
+        ls = self.layer_stack
+        if ls.gains_dirty:
+            ls.gains_dirty = False
+            w = self._written
+            if w is not None and np.array_equal(w[0], ap.ks) and np.array_equal(w[1], ap.kd) \
+                    and np.array_equal(w[2], ap.tau):
+                return
+            m.actuator_gainprm[a, 0] = ap.ks
+            m.actuator_biasprm[a, 0] = ap.tau
+            m.actuator_biasprm[a, 1] = -ap.ks
+            m.actuator_biasprm[a, 2] = -ap.kd
+            self._written = (ap.ks.copy(), ap.kd.copy(), ap.tau.copy())
+            self.gain_writes += 1
+
+    # =============================================================================================
+    # pushes
+    # =============================================================================================
+    def push(self, body: str, force_xyz, duration: float, start: float | None = None) -> None:
+        """Apply a world-frame force (N) at the body's centre of mass for `duration` s, from `start` (default:
+        the next tick). Emits a `physics` event {kind: push} when it starts."""
+        bid = self._body_id(self.link_body(body) if body not in self.body_names else body, " in push")
+        force = np.asarray(force_xyz, dtype=float).reshape(-1)
+        if force.size != 3 or not np.all(np.isfinite(force)):
+            raise ValueError(f"push force must be three finite numbers, got {force_xyz!r}")
+        if duration <= 0:
+            raise ValueError(f"push duration must be > 0, got {duration}")
+        t = self.time if start is None else max(float(start), self.time)
+        self._pushes.append(_Push(self.model.body(bid).name, bid, force, t, float(duration)))
+
+    def _push_plan(self, now: float) -> dict[int, list[tuple[_Push, int]]]:
+        """Substep index -> push starts (+1) and ends (-1) falling in the tick that begins at `now`."""
+        plan: dict[int, list[tuple[_Push, int]]] = {}
+        end_of_tick = now + self.control_dt - 1e-9
+        dt = self.physics_dt
+        for p in self._pushes:
+            if p.state == 0 and p.start <= end_of_tick:
+                k = max(0, math.ceil((p.start - now) / dt - 1e-6))
+                plan.setdefault(k, []).append((p, 1))
+                p.state = 1
+                p.start = now + k * dt          # when it really starts
+            if p.state == 1 and p.end <= end_of_tick:
+                k_start = math.ceil((p.start - now) / dt - 1e-6)
+                k = max(0, k_start + 1, math.ceil((p.end - now) / dt - 1e-6))   # at least one substep
+                if k < self.substeps:
+                    plan.setdefault(k, []).append((p, -1))
+                    p.state = 2
+        self._pushes = [p for p in self._pushes if p.state != 2]
+        return plan
+
+    def _apply_push_changes(self, changes: list[tuple[_Push, int]], t: float) -> None:
+        xf = self.data.xfrc_applied
+        for p, sign in changes:
+            xf[p.body_id, :3] += sign * p.force
+            if sign > 0:
+                self._stats["pushes"] += 1
+                self._stats["max_push_N"] = max(self._stats.get("max_push_N", 0.0), float(np.linalg.norm(p.force)))
+                self.emit("physics", kind="push", body=p.body, force=[float(f) for f in p.force],
+                          duration=round(p.end - p.start, 9), start=round(t, 9))
+
+    # =============================================================================================
+    # the loop
+    # =============================================================================================
+    def tick(self) -> None:
+        """One control period: arbitrate layers, then control_dt/physics_dt physics substeps."""
+        if self.halted:
+            raise InstabilityError(f"physics halted: {self.halt_reason}")
+        now = self.time
+        changed, lapsed = self.layer_stack.update(now)
+        for li, joints in lapsed.items():
+            self._layer_activity(li, "lapsed", [self.joint_names[j] for j in joints])
+        if changed:
+            self._write_actuators()
+        plan = self._push_plan(now) if self._pushes else {}
+        if self.limit_springs_on:
+            self._arm_limit_springs()
+        m, d = self.model, self.data
+        step = mujoco.mj_step
+        before, after = self._mod_before, self._mod_after
+        armed = self._armed
+        springs = self._limit_springs
+        for k in range(self.substeps):
+            if plan and k in plan:
+                self._apply_push_changes(plan[k], now + k * self.physics_dt)
+            if armed:
+                springs(armed)
+            if before is not None:
+                before()
+            step(m, d)
+            if after is not None:
+                after()
+        self.step_count += self.substeps
+        self.tick_count += 1
+        if self._check_stability():
+            self._after_tick()
+
+    def _arm_limit_springs(self) -> None:
+        """Once per tick, pick the joints that could pass a limit within two ticks; only those get the
+        per-substep spring computation (cheap when nothing is near a limit)."""
+        jt, d = self.joints, self.data
+        q = d.qpos[self._qsel]
+        pad = np.abs(d.qvel[self._dsel])
+        pad *= self._arm_horizon
+        pad += 0.02
+        dist = np.abs(q - self._mid)
+        dist += pad
+        mask = dist > self._half
+        if not mask.any() and not self._armed:
+            return
+        if np.array_equal(mask, self._armed_mask):
+            return
+        keep = []
+        for entry in self._armed:
+            if mask[entry[0]]:
+                keep.append(entry)
+            else:  # leaving the armed set: take its spring torque back out
+                d.qfrc_applied[entry[2]] -= entry[5]
+        have = {entry[0] for entry in keep}
+        for i in np.nonzero(mask)[0]:
+            i = int(i)
+            if i not in have:
+                keep.append([i, int(jt.qadr[i]), int(jt.dadr[i]), float(jt.lo[i]), float(jt.hi[i]), 0.0])
+        self._armed[:] = keep
+        self._armed_mask = mask
+
+    def _limit_springs(self, armed: list[list]) -> None:
+        """Paper eq. 4 for armed joints: tau = -+ (kse*(exp(min(kse2*d, clip)) - 1)) - kde*dq once past a limit."""
+        qpos, qvel, qfrc = self.data.qpos, self.data.qvel, self.data.qfrc_applied
+        sp = self.spring
+        kse, kse2, kde, clip = sp["kse"], sp["kse2"], sp["kde"], sp["exp_clip"]
+        exp = math.exp
+        for entry in armed:
+            q = qpos[entry[1]]
+            if q > entry[4]:
+                dist = q - entry[4]
+                tau = -kse * (exp(min(kse2 * dist, clip)) - 1.0) - kde * qvel[entry[2]]
+            elif q < entry[3]:
+                dist = entry[3] - q
+                tau = kse * (exp(min(kse2 * dist, clip)) - 1.0) - kde * qvel[entry[2]]
+            else:
+                dist = 0.0
+                tau = 0.0
+            if tau != entry[5]:
+                qfrc[entry[2]] += tau - entry[5]
+                entry[5] = tau
+            if dist > self._max_excess:
+                self._max_excess = dist
+
+    _max_excess = 0.0
+
+    def _bad_warnings(self) -> int:
+        w = self._warning_stats
+        return w[0].number + w[1].number + w[2].number
+
+    def _check_stability(self) -> bool:
+        d = self.data
+        bad = self._bad_warnings()
+        reason = ""
+        if bad != self._bad_count:
+            self._bad_count = bad
+            names = [mujoco.mjtWarning(i).name for i in _BAD_WARNINGS if d.warning[i].number > 0]
+            reason = f"MuJoCo reported {', '.join(names)} (NaN/Inf or huge values; MuJoCo reset the state)"
+        else:
+            # one dot product checks both: NaN/Inf propagate into it, and it bounds the speed
+            v2 = float(d.qvel @ d.qvel)
+            if not math.isfinite(v2):
+                reason = "NaN/Inf in the state"
+            elif v2 > self._max_speed2:
+                vmax = float(np.abs(d.qvel).max())
+                if vmax > self.max_speed:
+                    reason = f"velocity {vmax:.3g} exceeds max_speed {self.max_speed:g} (diverging)"
+        if not reason:
+            return True
+        self._stats["instabilities"] += 1
+        self.emit("error", kind="instability", message=f"physics unstable at t={self.time:.3f}: {reason}",
+                  policy=self.nan_policy)
+        if self.nan_policy == "stop":
+            self.halted = True
+            self.halt_reason = reason
+        else:
+            self.reset(reason="instability")
+        return False
+
+    def _after_tick(self) -> None:
+        if self._watch_ids or self._has_scene_pairs or self._active_pairs:
+            self._contact_events()
+        for s in self._sensors:
+            on, value = sensor_kinds.evaluate(s, self)
+            if on != s.active:
+                s.active = on
+                if on or s.on_exit:
+                    if on:
+                        s.fired += 1
+                    self.emit(s.event, name=s.name, kind=s.kind, body=s.body, value=round(value, 6), active=on)
+        z = self.root_height()
+        if z < self._stats["min_root_height"]:
+            self._stats["min_root_height"] = z
+        if not self._fallen and z < FALL_FRACTION * self.standing_height:
+            self._fallen = True
+            self._stats["falls"] += 1
+            self.emit("fall", body=self.character_root, height=round(z, 6),
+                      threshold=round(FALL_FRACTION * self.standing_height, 6))
+        elif self._fallen and z > REARM_FRACTION * self.standing_height:
+            self._fallen = False
+
+    @property
+    def _has_scene_pairs(self) -> bool:
+        return bool(self.prop_bodies)
+
+    def root_height(self) -> float:
+        if self._root_free_qadr is not None:
+            return float(self.data.qpos[self._root_free_qadr + 2])
+        return float(self.data.xpos[self.root_id, 2])
+
+    # =============================================================================================
+    # reset
+    # =============================================================================================
+    def reset(self, reason: str = "command") -> None:
+        """Back to the initial state and pose (time keeps running); active pushes are cancelled."""
+        m, d = self.model, self.data
+        t = d.time
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = self._init_qpos
+        d.qvel[:] = self._init_qvel
+        d.time = t
+        for p in self._pushes:
+            if p.state == 1:
+                p.state = 2
+        self._pushes = [p for p in self._pushes if p.state == 0]
+        d.qfrc_applied[:] = 0.0
+        d.xfrc_applied[:] = 0.0
+        self._armed.clear()
+        self._armed_mask = np.zeros(self.n_joints, dtype=bool)
+        self.layer_stack = self._new_layer_stack()
+        self.layer_stack.update(self.time)
+        self._layer_live[:] = 0
+        self._written = None
+        self.layer_stack.gains_dirty = True
+        self._write_actuators()
+        for obj in (self.modifiers, self.attachments):
+            if hasattr(obj, "reset"):
+                obj.reset()
+        mujoco.mj_forward(m, d)
+        self._bad_count = self._bad_warnings()
+        self._fallen = False
+        self._active_pairs.clear()
+        self._stats["resets"] += 1
+        self.emit("physics", kind="reset", reason=reason)
+
+    # =============================================================================================
+    # contacts, sensors
+    # =============================================================================================
+    def contacts(self) -> dict:
+        """Body-pair contacts of the last physics step (cached per tick)."""
+        if self._contacts_tick != self.step_count:
+            self._contacts_cache = body_pair_contacts(self.model, self.data)
+            self._contacts_tick = self.step_count
+        return self._contacts_cache
+
+    def _resolve_watch_name(self, name: str) -> int | None:
+        if name in ("*", ""):
+            return None
+        if name in ("@character", "skeleton"):
+            return -2
+        return self._body_id(self.link_body(name) if name not in self.body_names else name, " in watch_contact")
+
+    def watch_contact(self, a: str, b: str, name: str | None = None) -> None:
+        """Report contact_begin / contact_end for bodies a and b (`*` = any body, `skeleton` = any character
+        body). Contacts of scene bodies with the character or with each other are reported anyway."""
+        ia, ib = self._resolve_watch_name(a), self._resolve_watch_name(b)
+        label = name or f"{a}|{b}"
+        self._watches.append((a, b, label))
+        self._watch_ids.append((ia, ib, label))
+        self._refresh_event_geoms()
+
+    def _match(self, want: int | None, body: int) -> bool:
+        if want is None:
+            return True
+        if want == -2:
+            return bool(self._char_mask[body])
+        return want == body
+
+    def _event_label(self, key: tuple[int, int]) -> str | None:
+        a, b = key
+        for ia, ib, label in self._watch_ids:
+            if (self._match(ia, a) and self._match(ib, b)) or (self._match(ia, b) and self._match(ib, a)):
+                return label
+        ca, cb = self._body_class[a], self._body_class[b]
+        if (ca == 2 and cb in (1, 2)) or (cb == 2 and ca in (1, 2)):
+            return ""
+        return None
+
+    def _refresh_event_geoms(self) -> None:
+        """Which geoms can be part of an event-worthy contact (scene bodies, watched bodies)."""
+        m = self.model
+        body_flag = self._body_class == 2
+        for ia, ib, _label in self._watch_ids:
+            for want, other in ((ia, ib), (ib, ia)):
+                if want is None:
+                    if other is None:
+                        body_flag[:] = True
+                    elif other == -2:
+                        body_flag |= self._char_mask
+                    else:
+                        body_flag[other] = True
+                elif want == -2:
+                    body_flag |= self._char_mask
+                else:
+                    body_flag[want] = True
+        self._geom_flag = body_flag[m.geom_bodyid].tolist()
+        self._label_cache: dict[tuple[int, int], str | None] = {}
+
+    def _contact_events(self) -> None:
+        d = self.data
+        n = d.ncon
+        current: dict[tuple[int, int], str] = {}
+        if n:
+            flags, gb, cache = self._geom_flag, self._geom_body, self._label_cache
+            for g1, g2 in d.contact.geom[:n].tolist():
+                if flags[g1] or flags[g2]:
+                    b1, b2 = gb[g1], gb[g2]
+                    key = (b1, b2) if b1 < b2 else (b2, b1)
+                    if key in current:
+                        continue
+                    if key in cache:
+                        label = cache[key]
+                    else:
+                        label = cache[key] = self._event_label(key)
+                    if label is not None:
+                        current[key] = label
+        if current.keys() == self._active_pairs.keys():
+            self._active_pairs = current
+            return
+        pairs = self.contacts()
+        for key in sorted(set(current) - set(self._active_pairs)):
+            c = pairs[key]
+            data = {"a": self.model.body(key[0]).name, "b": self.model.body(key[1]).name,
+                    "force": round(c.force, 6), "pos": [round(float(v), 6) for v in c.pos]}
+            if current[key]:
+                data["name"] = current[key]
+            self.emit("contact_begin", **data)
+        for key in sorted(set(self._active_pairs) - set(current)):
+            data = {"a": self.model.body(key[0]).name, "b": self.model.body(key[1]).name}
+            if self._active_pairs[key]:
+                data["name"] = self._active_pairs[key]
+            self.emit("contact_end", **data)
+        self._active_pairs = current
+
+    def bodies_touching(self, a: int | str | None, b: int | str | None) -> bool:
+        """True if the bodies touch (None or `*` = any body, -2 / `skeleton` = any character body)."""
+        ia = self._resolve_watch_name(a) if isinstance(a, str) else a
+        ib = self._resolve_watch_name(b) if isinstance(b, str) else b
+        for x, y in self.contacts():
+            if (self._match(ia, x) and self._match(ib, y)) or (self._match(ia, y) and self._match(ib, x)):
+                return True
+        return False
+
+    def body_contact_force(self, body: int | str) -> float:
+        bid = self._body_id(body) if isinstance(body, str) else body
+        return float(sum(c.force for (x, y), c in self.contacts().items() if bid in (x, y)))
+
+    def add_sensor(self, name: str, kind: str, body: str = "", event: str = "sensor", on_exit: bool = False,
+                   **params: Any) -> None:
+        """A named sensor (see gambol.sim.sensors); raises ValueError naming what is wrong."""
+        if kind not in sensor_kinds.KINDS:
+            raise ValueError(f"sensor {name!r}: unknown kind {kind!r} (kinds: {', '.join(sensor_kinds.KINDS)})")
+        s = sensor_kinds.Sensor(name=name, kind=kind, event=event, body=body, on_exit=bool(on_exit),
+                                params=dict(params))
+        where = f" in sensor {name!r}"
+        if kind == "contact":
+            if "a" not in params or "b" not in params:
+                raise ValueError(f"sensor {name!r}: kind contact needs a and b")
+            s.params["a_id"] = self._resolve_watch_name(str(params["a"]))
+            s.params["b_id"] = self._resolve_watch_name(str(params["b"]))
+        else:
+            if not body:
+                raise ValueError(f"sensor {name!r}: kind {kind} needs body")
+            s.body_id = self._body_id(self.link_body(body) if body not in self.body_names else body, where)
+        if kind in ("height_below", "height_above") and "height" not in params:
+            raise ValueError(f"sensor {name!r}: kind {kind} needs height (m)")
+        if kind == "region":
+            if "site" in params:
+                sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, str(params["site"]))
+                if sid < 0:
+                    raise ValueError(f"sensor {name!r}: unknown site {params['site']!r}")
+                s.params["site_id"] = sid
+                s.params["radius2"] = float(self.model.site_size[sid] @ self.model.site_size[sid])
+            elif "lo" in params and "hi" in params:
+                s.params["lo"] = np.asarray(params["lo"], dtype=float)
+                s.params["hi"] = np.asarray(params["hi"], dtype=float)
+            else:
+                raise ValueError(f"sensor {name!r}: kind region needs site or lo and hi")
+        self._sensors.append(s)
+
+    # =============================================================================================
+    # events
+    # =============================================================================================
+    def emit(self, kind: str, **data: Any) -> None:
+        """Queue an event {event, t, data}; modifiers and attachments use this too."""
+        self._events.append({"event": kind, "t": self.time, "data": data})
+
+    def drain_events(self) -> list[dict[str, Any]]:
+        events, self._events = self._events, []
+        return events
+
+    # =============================================================================================
+    # state
+    # =============================================================================================
+    def _refresh_kinematics(self) -> None:
+        """Positions, COM and velocities for the current qpos/qvel (mj_step leaves them one substep old).
+        Does not change the trajectory: mj_step recomputes all of it."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
+
+    def state(self) -> dict[str, Any]:
+        """The fields of `State` in messages/schema.yaml (without header and barrier)."""
+        self._refresh_kinematics()
+        m, d, jt = self.model, self.data, self.joints
+        ids = self._body_ids
+        root = self.root_id
+        if self._root_free_qadr is not None:
+            lin = d.qvel[self._root_free_dadr:self._root_free_dadr + 3]
+            ang = d.xmat[root].reshape(3, 3) @ d.qvel[self._root_free_dadr + 3:self._root_free_dadr + 6]
+            root_vel = np.concatenate([lin, ang])
+        else:
+            root_vel = np.zeros(6)
+        pts = support_points(m, d, self._char_mask)
+        hull = convex_hull(pts) if len(pts) else np.zeros((0, 2))
+        contacts = [{"a": m.body(a).name, "b": m.body(b).name, "force": float(c.force),
+                     "pos": [float(v) for v in c.pos]} for (a, b), c in self.contacts().items()]
+        return {
+            "tick": self.tick_count,
+            "time": self.time,
+            "joint_names": list(self.joint_names),
+            "q": d.qpos[jt.qadr].astype(np.float64),
+            "dq": d.qvel[jt.dadr].astype(np.float64),
+            "target": self.layer_stack.applied.q.copy(),
+            "owner": [int(o) for o in self.layer_stack.owner],
+            "layers": list(LAYERS),
+            "body_names": list(self.body_names),
+            "body_pos": d.xpos[ids].reshape(-1).copy(),
+            "body_quat": d.xquat[ids].reshape(-1).copy(),
+            "root_vel": root_vel.astype(np.float64),
+            "com": d.subtree_com[root].copy(),
+            "com_vel": d.subtree_linvel[root].copy(),
+            "support": hull.reshape(-1).astype(np.float64),
+            "contacts": contacts,
+            "attachments": list(self.attachments.state()),
+            "modifiers": dict(self.modifiers.state()),
+            "standing_height": float(self.standing_height),
+        }
+
+    def final_bodies(self) -> dict[str, list[float]]:
+        """{body: [x, y, z]} for every named body of the character and the scene, now."""
+        mujoco.mj_kinematics(self.model, self.data)
+        return {name: [float(v) for v in self.data.xpos[i]] for name, i in zip(self.body_names, self._body_ids,
+                                                                                  strict=True)}
+
+    def measurements(self) -> dict[str, Any]:
+        """Numbers worth a report: falls, lowest root height, deepest limit excursion, pushes, instabilities."""
+        out = dict(self._stats)
+        out["max_limit_excess_deg"] = math.degrees(self._max_excess)
+        out["sensor_fired"] = {s.name: s.fired for s in self._sensors}
+        return out
+
+    # =============================================================================================
+    # convenience for controllers
+    # =============================================================================================
+    def joint_angles(self, joints: list[str] | None = None) -> dict[str, float]:
+        q = self.data.qpos[self.joints.qadr]
+        names = self.joint_names if joints is None else joints
+        return {n: float(q[self.joint_index(n)]) for n in names}
+
+    def body_position(self, name: str) -> np.ndarray:
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.xpos[self._body_id(name)].copy()
+
+    def site_position(self, name: str) -> np.ndarray:
+        sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        if sid < 0:
+            raise KeyError(f"unknown site {name!r}")
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.site_xpos[sid].copy()
+
+    def set_velocity(self, body: str, linear, angular=(0.0, 0.0, 0.0)) -> None:
+        """Set the world-frame velocity of a free body (e.g. throw the Ball)."""
+        bid = self._body_id(body)
+        jnt = self.model.body_jntadr[bid]
+        if jnt < 0 or self.model.jnt_type[jnt] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError(f"body {body!r} has no free joint")
+        dadr = self.model.jnt_dofadr[jnt]
+        self.data.qvel[dadr:dadr + 3] = np.asarray(linear, dtype=float)
+        rot = self.data.xmat[bid].reshape(3, 3)
+        self.data.qvel[dadr + 3:dadr + 6] = rot.T @ np.asarray(angular, dtype=float)
+        self.emit("physics", kind="set_velocity", body=body, linear=[float(v) for v in linear])
+
+    def effector(self, name: str) -> tuple[str, list[str]]:
+        """(site, chain) of an effector: a name from character.yaml `effectors:`, a link or its alias
+        (`RightArm`), or a site name (chain: every joint between the site's body and the root)."""
+        effectors = self.character_cfg.get("effectors") or {}
+        if name in effectors:
+            e = effectors[name]
+            return str(e["site"]), list(e["chain"])
+        body = self.link_body(name)
+        for e in effectors.values():
+            if str(e.get("link", "")) == body:
+                return str(e["site"]), list(e["chain"])
+        sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        if sid < 0:
+            raise KeyError(f"unknown effector {name!r}; effectors: {', '.join(effectors)}")
+        chain = []
+        b = int(self.model.site_bodyid[sid])
+        while b > 0:
+            for j in range(self.model.body_jntnum[b]):
+                jid = self.model.body_jntadr[b] + j
+                nm = self.model.joint(jid).name
+                if nm in self._joint_index:
+                    chain.insert(0, nm)
+            b = int(self.model.body_parentid[b])
+        return name, chain
+
+    def solve_ik(self, effector: str, target_xyz, joints: list[str] | None = None,
+                 q: dict[str, float] | None = None, **options: Any) -> dict[str, float]:
+        """IK from the current pose (or `q` overrides): {joint: rad} for the chain, within joint ranges."""
+        from .ik import solve_ik
+
+        site, chain = self.effector(effector)
+        chain = chain if joints is None else list(joints)
+        for j in chain:
+            self.joint_index(j)
+        qfull = self.data.qpos.copy()
+        if q:
+            for name, value in q.items():
+                qfull[self.joints.qadr[self.joint_index(name)]] = value
+        ranges = {n: (float(self.joints.lo[i]), float(self.joints.hi[i])) for n, i in self._joint_index.items()}
+        return solve_ik(self.model, qfull, site, target_xyz, chain, ranges=ranges, **options)
+
+    def describe(self) -> dict[str, Any]:
+        """Static facts: joints with limits (deg) and gains, bodies, layers."""
+        jt = self.joints
+        return {
+            "character": self.source.name, "scene": self.scene_path.stem, "root": self.character_root,
+            "mass": float(self.model.body_subtreemass[self.root_id]), "standing_height": self.standing_height,
+            "joints": [{"name": n, "lo_deg": math.degrees(jt.lo[i]), "hi_deg": math.degrees(jt.hi[i]),
+                        "ks": float(jt.ks[i]), "kd": float(jt.kd[i]), "torque": float(jt.torque[i])}
+                       for i, n in enumerate(jt.names)],
+            "character_bodies": self.character_bodies, "prop_bodies": self.prop_bodies, "layers": list(LAYERS),
+        }
+
+
+__all__ = ["World", "LAYERS", "UnknownJointError", "UnknownBodyError", "InstabilityError", "CharacterError",
+           "HOLD"]

@@ -1,0 +1,422 @@
+"""The C++ node runtime against Python: gambol_hold on a bus where pyzmq + gambol.codec play the sim.
+
+Covers docs/protocol.md from the C++ side: --describe, params refused at configure, the handshake
+(no publishing before the expected subscribers are there), State in -> PoseTarget out, heartbeats
+with counters, malformed / wrong-schema / wrong-kind payloads and seq gaps counted as dropped while
+the node keeps running, the stats file after SIGTERM, the late-joiner re-send, lockstep acks and the
+State barrier, handshake timeout and peer loss.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+import zmq
+
+from gambol import codec
+
+ROOT = Path(__file__).resolve().parents[1]
+WAIT = 10.0  # generous upper bound for things that normally take milliseconds
+
+
+def _build_helper():
+    name = "gambol_cpp_build"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "cpp" / "tools" / "build.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+@pytest.fixture(scope="session")
+def cpp_bin() -> Path:
+    helper = _build_helper()
+    why = helper.missing_tools()
+    if why:
+        pytest.skip(f"C++ toolchain missing: {why}")
+    return helper.ensure_built()
+
+
+@pytest.fixture
+def run_dir() -> Iterator[Path]:
+    # Short paths: ipc:// endpoints must fit in a unix socket address (~107 bytes).
+    d = Path(tempfile.mkdtemp(prefix="gbcpp-", dir="/tmp"))
+    os.chmod(d, 0o700)
+    try:
+        yield d
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.fixture
+def ctx() -> Iterator[zmq.Context]:
+    c = zmq.Context()
+    try:
+        yield c
+    finally:
+        c.destroy(linger=0)
+
+
+def ep(run_dir: Path, node: str) -> str:
+    return f"ipc://{run_dir}/{node}.pub"
+
+
+class Peer:
+    """A Python stand-in for another node: one bound XPUB, one SUB, its own seq numbers."""
+
+    def __init__(self, ctx: zmq.Context, node_id: str, bind: str) -> None:
+        self.id = node_id
+        self.pub = ctx.socket(zmq.XPUB)
+        self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
+        self.pub.setsockopt(zmq.LINGER, 0)
+        self.pub.bind(bind)
+        self.sub = ctx.socket(zmq.SUB)
+        self.sub.setsockopt(zmq.LINGER, 0)
+        self.seq: dict[str, int] = {}
+        self.subscriptions: dict[str, int] = {}
+
+    def connect(self, endpoint: str, *topics: str) -> None:
+        self.sub.connect(endpoint)
+        for t in topics:
+            self.sub.setsockopt(zmq.SUBSCRIBE, t.encode())
+
+    def subscribe(self, topic: str) -> None:
+        self.sub.setsockopt(zmq.SUBSCRIBE, topic.encode())
+
+    def wait_subscription(self, topic: str, count: int = 1, timeout: float = WAIT) -> None:
+        deadline = time.monotonic() + timeout
+        while self.subscriptions.get(topic, 0) < count:
+            left = deadline - time.monotonic()
+            assert left > 0, f"{self.id}: no subscription to '{topic}' within {timeout} s ({self.subscriptions})"
+            if self.pub.poll(left * 1000, zmq.POLLIN):
+                note = self.pub.recv()
+                if note[:1] == b"\x01":
+                    t = note[1:].decode()
+                    self.subscriptions[t] = self.subscriptions.get(t, 0) + 1
+
+    def publish(self, topic: str, kind: str, stamp: float = 0.0, seq: int | None = None, **fields: Any) -> int:
+        s = self.seq.get(topic, 0) + 1 if seq is None else seq
+        self.seq[topic] = s
+        self.pub.send_multipart([topic.encode(), codec.encode(kind, s, stamp, self.id, fields)])
+        return s
+
+    def send_raw(self, *frames: bytes) -> None:
+        self.pub.send_multipart(list(frames))
+
+    def recv(self, timeout: float = WAIT, topic: str | None = None) -> tuple[str, dict[str, Any]] | None:
+        """The next message (on `topic`, skipping others), or None after `timeout` seconds."""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not self.sub.poll(left * 1000, zmq.POLLIN):
+                return None
+            t, payload = self.sub.recv_multipart()
+            msg = codec.decode(t.decode(), payload)
+            if topic is None or t.decode() == topic:
+                return t.decode(), msg
+
+    def expect(self, topic: str, timeout: float = WAIT) -> dict[str, Any]:
+        got = self.recv(timeout, topic)
+        assert got is not None, f"nothing on '{topic}' within {timeout} s"
+        return got[1]
+
+
+def state_fields(tick: int, joints: tuple[str, ...] = ("right_knee", "left_knee", "neck")) -> dict[str, Any]:
+    n = len(joints)
+    return {
+        "tick": tick, "time": 0.01 * tick, "joint_names": list(joints), "q": np.zeros(n), "dq": np.zeros(n),
+        "body_names": ["Pelvis"], "body_pos": np.array([0.0, 0.0, 1.0]), "body_quat": np.array([1.0, 0, 0, 0]),
+        "com": np.array([0.0, 0.0, 0.9]), "com_vel": np.zeros(3),
+    }
+
+
+def hold_config(run_dir: Path, **over: Any) -> dict[str, Any]:
+    cfg: dict[str, Any] = {
+        "id": "hold", "run_dir": str(run_dir),
+        "params": {"joints": ["right_knee", "left_knee"], "angles_deg": [10.0, -20.0], "ks": [1.0, 2.0],
+                   "expiry": 0.3},
+        "bind": ep(run_dir, "hold"), "publishes": ["targets"],
+        "subscribe": {"state": [ep(run_dir, "sim")], "_hb": [ep(run_dir, "sim")]},
+        "peers": {"sim": ep(run_dir, "sim")},
+        "expect": {"targets": 1, "_hb": 1},
+        "lockstep": False, "heartbeat_s": 0.05, "peer_timeout_s": 5.0, "handshake_timeout_s": WAIT,
+        "curve": None,
+    }
+    cfg.update(over)
+    return cfg
+
+
+class NodeProc:
+    def __init__(self, proc: subprocess.Popen, log: Path) -> None:
+        self.proc = proc
+        self.log = log
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def wait_output(self, text: str, timeout: float = WAIT) -> str:
+        deadline = time.monotonic() + timeout
+        while text not in self.output():
+            assert time.monotonic() < deadline, f"'{text}' not logged within {timeout} s:\n{self.output()}"
+            assert self.proc.poll() is None or text in self.output(), f"node exited:\n{self.output()}"
+            time.sleep(0.01)  # polling a file: there is nothing to block on
+        return self.output()
+
+    def terminate(self, timeout: float = WAIT) -> int:
+        self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(timeout)
+
+
+@contextmanager
+def node_process(binary: Path, config: dict[str, Any], run_dir: Path) -> Iterator[NodeProc]:
+    cfg_path = run_dir / f"{config['id']}.config.json"
+    cfg_path.write_text(json.dumps(config))
+    log = run_dir / f"{config['id']}.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([str(binary), "--config", str(cfg_path)], stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)
+        try:
+            yield NodeProc(proc, log)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(WAIT)
+
+
+def read_stats(run_dir: Path, node: str = "hold") -> dict[str, Any]:
+    return json.loads((run_dir / "stats" / f"{node}.json").read_text())
+
+
+# ---------------------------------------------------------------------------------------------------
+
+
+def test_describe_lists_params_inputs_outputs(cpp_bin: Path) -> None:
+    out = subprocess.run([str(cpp_bin / "gambol_hold"), "--describe"], capture_output=True, text=True, timeout=WAIT)
+    assert out.returncode == 0, out.stderr
+    d = json.loads(out.stdout)
+    params = d["params"]
+    assert params["joints"] == {"type": "list", "default": [], "doc": params["joints"]["doc"]}
+    assert params["angles_deg"]["type"] == "list"
+    assert params["expiry"]["type"] == "float" and params["expiry"]["default"] == 0.5
+    assert params["active"]["type"] == "bool" and params["active"]["default"] is True
+    assert all(p["doc"] for p in params.values())
+    assert d["inputs"] == ["state", "commands"]
+    assert d["required_inputs"] == ["state"]
+    assert d["outputs"] == ["targets"]
+    assert d["policies"] == {"targets": "latest"}
+
+
+@pytest.mark.parametrize(("params", "needle"), [
+    ({"bogus": 1}, "unknown param 'bogus'"),
+    ({"expiry": "soon"}, "param 'expiry': expected float, got str"),
+    ({"expiry": -1.0}, "param 'expiry'"),
+    ({"joints": ["a", 5], "angles_deg": [0, 0]}, "param 'joints': item 1: expected str"),
+    ({"joints": ["a", "b"], "angles_deg": [0]}, "param 'angles_deg': 1 values for 2 joints"),
+    ({"joints": ["a"], "angles_deg": [0], "ks": [1, 2]}, "param 'ks'"),
+])
+def test_bad_params_exit_nonzero_naming_the_param(cpp_bin: Path, run_dir: Path, params: dict, needle: str) -> None:
+    cfg = hold_config(run_dir, params=params)
+    path = run_dir / "bad.json"
+    path.write_text(json.dumps(cfg))
+    out = subprocess.run([str(cpp_bin / "gambol_hold"), "--config", str(path)], capture_output=True, text=True,
+                         timeout=WAIT)
+    assert out.returncode == 2
+    assert needle in out.stderr, out.stderr
+
+
+def test_bad_config_file_names_file_and_key(cpp_bin: Path, run_dir: Path) -> None:
+    path = run_dir / "c.json"
+    path.write_text(json.dumps({**hold_config(run_dir), "heartbeat_s": "fast"}))
+    out = subprocess.run([str(cpp_bin / "gambol_hold")], env={**os.environ, "GAMBOL_NODE_CONFIG": str(path)},
+                         capture_output=True, text=True, timeout=WAIT)
+    assert out.returncode == 2
+    assert str(path) in out.stderr and "'heartbeat_s'" in out.stderr, out.stderr
+    path.write_text("{not json")
+    out = subprocess.run([str(cpp_bin / "gambol_hold"), "--config", str(path)], capture_output=True, text=True,
+                         timeout=WAIT)
+    assert out.returncode == 2 and "not JSON" in out.stderr, out.stderr
+
+
+def test_hold_against_a_python_sim(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    sim.connect(ep(run_dir, "hold"), "_hb")  # heartbeats only: `targets` not yet subscribed
+    with node_process(cpp_bin / "gambol_hold", hold_config(run_dir), run_dir) as node:
+        sim.wait_subscription("state")
+        sim.wait_subscription("_hb")
+        # Handshake: the node expects a subscriber for targets too, so it publishes nothing yet.
+        assert sim.recv(timeout=0.4) is None, "the node published before its expected subscribers were there"
+        sim.subscribe("targets")
+        hb = sim.expect("_hb")
+        assert hb["seq"] == 1, "the first heartbeat must be the first message the node ever sent"
+        assert hb["node"] == "hold" and hb["status"] == "active" and hb["pid"] == node.proc.pid
+
+        # State in, PoseTarget out, one per state.
+        for tick in range(5):
+            sim.publish("state", "State", stamp=0.01 * tick, **state_fields(tick))
+            t = sim.expect("targets")
+            assert t["kind"] == "PoseTarget" and t["source"] == "hold" and t["seq"] == tick + 1
+            assert t["layer"] == "reactive" and t["joints"] == ["right_knee", "left_knee"]
+            assert np.allclose(t["q"], [math.radians(10.0), math.radians(-20.0)], atol=1e-15)
+            assert list(t["ks"]) == [1.0, 2.0] and len(t["kd"]) == 0
+            assert t["expiry"] == 0.3 and t["pose"] == "hold" and not t["release"]
+            assert t["stamp"] == pytest.approx(0.01 * tick)
+
+        # Garbage, a payload that breaks the schema, a valid message of the wrong kind: all dropped.
+        sim.send_raw(b"state", b"\xc1\xc1\xc1")
+        no_q = {"kind": "State", "seq": 99, "stamp": 0.0, "source": "sim",
+                **{k: v for k, v in state_fields(0).items() if k != "q"}}
+        no_q = {k: (v.tobytes() if isinstance(v, np.ndarray) else v) for k, v in no_q.items()}
+        sim.send_raw(b"state", msgpack.packb(no_q, use_bin_type=True))
+        sim.publish("ping", "Ping", n=1)  # a topic the node does not subscribe: not its business
+        sim.send_raw(b"state", codec.encode("Ping", 1, 0.0, "sim", {"n": 1}))
+        sim.send_raw(b"state", b"one", b"frame too many")
+        # The last state had seq 5: seq 9 is a gap of 3 (6, 7, 8 lost).
+        sim.publish("state", "State", seq=9, stamp=0.5, **state_fields(50))
+        t = sim.expect("targets")
+        assert t["seq"] == 6 and t["stamp"] == pytest.approx(0.5), "the node must keep running after bad input"
+
+        def counters(hb: dict[str, Any]) -> dict[str, int]:
+            return hb["topics"].get("state", {})
+
+        deadline = time.monotonic() + WAIT
+        while True:
+            hb = sim.expect("_hb")
+            c = counters(hb)
+            if c.get("received") == 6 or time.monotonic() > deadline:
+                break
+        assert c["received"] == 6 and c["malformed"] == 4 and c["dropped"] == 4 + 3, c
+        assert hb["topics"]["targets"]["published"] == 6
+
+        assert node.terminate() == 0
+        # Deactivation gives the joints back, then the last heartbeat says finalizing.
+        release = sim.expect("targets")
+        assert release["release"] is True and release["joints"] == ["right_knee", "left_knee"]
+        while (hb := sim.expect("_hb"))["status"] != "finalizing":
+            pass
+    stats = read_stats(run_dir)
+    assert stats["node"] == "hold"
+    st = stats["topics"]["state"]
+    assert (st["received"], st["dropped"], st["malformed"]) == (6, 7, 4)
+    assert stats["topics"]["targets"]["published"] == 7  # 6 targets + the release
+    assert stats["report"]["claimed_joints"] == ["right_knee", "left_knee"]
+    assert stats["report"]["updates"] == 6
+    assert "malformed" in node.output()
+
+
+def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets")
+    with node_process(cpp_bin / "gambol_hold", hold_config(run_dir), run_dir) as node:
+        sim.wait_subscription("state")
+        sim.expect("_hb")
+        sim.publish("state", "State", **state_fields(0))
+        first = sim.expect("targets")
+        late = ctx.socket(zmq.SUB)
+        late.setsockopt(zmq.LINGER, 0)
+        try:
+            late.connect(ep(run_dir, "hold"))
+            late.setsockopt(zmq.SUBSCRIBE, b"targets")
+            assert late.poll(WAIT * 1000, zmq.POLLIN), "a late subscriber must get the current value at once"
+            topic, payload = late.recv_multipart()
+            again = codec.decode("targets", payload)
+            assert topic == b"targets" and again["seq"] == first["seq"] and list(again["q"]) == list(first["q"])
+        finally:
+            late.close()
+        # The others see the re-send as a duplicate seq (the receiver drops it).
+        dup = sim.expect("targets")
+        assert dup["seq"] == first["seq"]
+        assert node.terminate() == 0
+
+
+def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    director = Peer(ctx, "director", ep(run_dir, "director"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets", "_ack")
+    cfg = hold_config(
+        run_dir, lockstep=True, lockstep_participant=True,
+        subscribe={"state": [ep(run_dir, "sim")], "commands": [ep(run_dir, "director")],
+                   "_hb": [ep(run_dir, "sim"), ep(run_dir, "director")]},
+        peers={"sim": ep(run_dir, "sim"), "director": ep(run_dir, "director")},
+        expect={"targets": 1, "_ack": 1, "_hb": 1})
+
+    def next_of(*topics: str) -> tuple[str, dict[str, Any]]:
+        while True:
+            got = sim.recv()
+            assert got is not None, f"nothing on {topics}"
+            if got[0] in topics:
+                return got
+
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        sim.wait_subscription("state")
+        director.wait_subscription("commands")
+        assert sim.expect("_hb")["status"] == "active"
+
+        # Tick 0: the target, then the ack naming it (one socket keeps them in order).
+        sim.publish("state", "State", **state_fields(0))
+        topic, t = next_of("targets", "_ack")
+        assert topic == "targets" and t["seq"] == 1
+        topic, ack = next_of("targets", "_ack")
+        assert topic == "_ack" and ack["tick"] == 0 and ack["published"] == {"targets": 1}
+
+        # Tick 1 says director published commands#1 before it: the node must wait for that message.
+        sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(1))
+        got = sim.recv(timeout=0.4, topic="_ack")
+        assert got is None, "the state was delivered before the message its barrier names"
+        director.publish("commands", "ControllerCommand", target="hold", op="deactivate")
+        topic, rel = next_of("targets", "_ack")
+        assert topic == "targets" and rel["release"] is True, "the command must be delivered before the state"
+        topic, ack = next_of("targets", "_ack")
+        assert topic == "_ack" and ack["tick"] == 1 and ack["published"] == {"targets": 2}
+
+        # Tick 2, inactive: an ack and no target.
+        sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(2))
+        topic, ack = next_of("targets", "_ack")
+        assert topic == "_ack" and ack["tick"] == 2 and ack["published"] == {"targets": 2}
+
+        # Tick 3 after activate: targets again.
+        director.publish("commands", "ControllerCommand", target="*", op="activate")
+        sim.publish("state", "State", barrier={"director": {"commands": 2}}, **state_fields(3))
+        topic, t = next_of("targets", "_ack")
+        assert topic == "targets" and t["seq"] == 3 and not t["release"]
+        topic, ack = next_of("targets", "_ack")
+        assert topic == "_ack" and ack["tick"] == 3 and ack["published"] == {"targets": 3}
+        assert node.terminate() == 0
+    st = read_stats(run_dir)["topics"]
+    assert st["commands"]["received"] == 2 and st["state"]["received"] == 4
+    assert st["_ack"]["published"] == 4
+
+
+def test_handshake_timeout_and_peer_loss_are_logged(cpp_bin: Path, run_dir: Path) -> None:
+    # Nobody subscribes and the sim never speaks: the node goes on after the handshake timeout, notices
+    # the silent peer, and still ends cleanly with a stats file.
+    cfg = hold_config(run_dir, handshake_timeout_s=0.2, peer_timeout_s=0.3)
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        out = node.wait_output("handshake timed out")
+        assert '"targets":1' in out and '"_hb":1' in out, out
+        node.wait_output("peer 'sim' lost")
+        assert node.terminate() == 0
+    assert read_stats(run_dir)["topics"]["state"]["received"] == 0
+
+
+def test_ctest_passes(cpp_bin: Path) -> None:
+    out = subprocess.run(["ctest", "--test-dir", str(cpp_bin.parent), "--output-on-failure"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert "100% tests passed" in out.stdout

@@ -1,0 +1,163 @@
+"""The Modifiers command surface: errors, state, reset, events, and the cost of the hooks."""
+
+from __future__ import annotations
+
+import time
+
+import msgpack
+import mujoco
+import pytest
+
+try:
+    from test_modifiers_support import gambol_world
+except ImportError:  # tests run as a package
+    from tests.test_modifiers_support import gambol_world
+
+from gambol.sim import modifiers
+from gambol.sim.modifiers import ModifierError
+
+
+def test_bad_commands_raise_clear_errors_and_change_nothing():
+    world = gambol_world()
+    mods = world.modifiers
+    cases = [
+        ("fly", "", {}, "unknown physics op 'fly'"),
+        ("gravity", "", {"scale": "half"}, "args.scale must be a number"),
+        ("gravity", "", {"scale": 50}, "outside"),
+        ("gravity", "", {"scale": True}, "must be a number"),
+        ("gravity", "", {"scale": 0.5, "sclae": 1}, "unknown args sclae"),
+        ("gravity", "", [1, 2], "args must be a map"),
+        ("mass_scale", "Wheel", {"scale": 2}, "unknown mass_scale body 'Wheel'"),
+        ("axis_scale", "Ball", {"axes": "y"}, "unknown axis_scale body 'Ball'"),  # not the character
+        ("planar", "", {"on": 1}, "true or false"),
+        ("geometry", "", {"variant": 3}, "not one of"),
+        ("push", "Torso", {"force": [1, 0, 0]}, "World"),
+        ("reset", "", {"now": True}, "unknown args"),
+        ("mass_scale", "Torso", {"body": "Head", "scale": 2}, "disagree"),
+        ("cut_forces", 7, {}, "body must be a string"),
+    ]
+    for op, body, args, needle in cases:
+        with pytest.raises(ModifierError, match=needle):
+            mods.apply(op, body, args)
+    assert issubclass(ModifierError, ValueError)
+    assert mods.state() == {}
+    assert not any(kind == "physics" for kind, _ in world.events)
+
+
+def test_state_is_plain_and_reset_turns_everything_off():
+    world = gambol_world()
+    mods = world.modifiers
+    m = world.model
+    world.step(100)
+    mods.apply("planar", "", {"on": True})
+    mods.apply("axis_scale", "", {"axes": "y", "scale": 0.0})
+    mods.apply("cut_forces", "", {"duration": 5.0, "on_impact": {"by": "Ball", "min_force": 10}})
+    mods.apply("geometry", "", {"variant": "ski"})
+    mods.apply("gravity", "", {"scale": 0.5})
+    mods.apply("mass_scale", "", {"body": "Head", "scale": 1.5})
+    world.step(50)
+    state = mods.state()
+    assert set(state) == set(modifiers.OPS) - {"push", "reset"}
+    assert msgpack.unpackb(msgpack.packb(state)) == state  # plain types only
+    assert [k for k, e in world.events if k == "physics"] == ["physics"] * 6
+    assert world.events[0][1]["op"] == "planar" and world.events[0][1]["on"] is True
+
+    mods.apply("reset", "", {})
+    assert mods.state() == {}
+    assert not any(world.data.eq_active)  # no planar, hold or attachment weld left on
+    assert m.opt.gravity[2] == pytest.approx(-9.81)
+    assert m.body_mass[world.body("Head")] == pytest.approx(5.0)
+    skis = mods.geometry.skis
+    assert all(m.geom_conaffinity[g] == 0 for g in skis)
+    world.step(200)
+    assert not world.blew_up()
+
+
+def test_internal_helpers_are_marked():
+    world = gambol_world()
+    internal = world.modifiers.internal_bodies()
+    assert "gambol_planar_rail" in internal and "gambol_planar_base" in internal
+    assert all(modifiers.is_internal_name(n) for n in internal)
+    assert not any(modifiers.is_internal_name(n) for n in world.character_bodies)
+
+
+def test_prepare_spec_finds_the_root_without_config():
+    spec = mujoco.MjSpec.from_file(str(world_path()))
+    spec.worldbody.add_body(name="Crate").add_freejoint()  # a prop with a free joint too
+    assert modifiers.character_root_name(spec, {}) == "Pelvis"
+    assert modifiers.character_root_name(spec, {"root": "Pelvis"}) == "Pelvis"
+    with pytest.raises(ModifierError, match="root"):
+        modifiers.prepare_spec(mujoco.MjSpec(), {})
+
+
+def world_path():
+    try:
+        from test_modifiers_support import GAMBOL_HUMANOID
+    except ImportError:
+        from tests.test_modifiers_support import GAMBOL_HUMANOID
+    return GAMBOL_HUMANOID
+
+
+def _best_time(fn, reps: int = 5) -> float:
+    """Best CPU time of a few runs (CPU time, not wall time: other processes on the box don't count)."""
+    best = float("inf")
+    for _ in range(reps):
+        t = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t)
+    return best
+
+
+def test_idle_hooks_are_near_free():
+    """With no modifier on, the two hooks cost well under a microsecond next to a ~20 us mj_step."""
+    world = gambol_world()
+    m, d, mods = world.model, world.data, world.modifiers
+    world.step(200)
+    n = 2000
+
+    def bare():
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+
+    def hooked():
+        for _ in range(n):
+            mods.before_substep()
+            mujoco.mj_step(m, d)
+            mods.after_substep()
+
+    def hooks_only():
+        for _ in range(n):
+            mods.before_substep()
+            mods.after_substep()
+
+    t_bare, t_hooked, t_hooks = _best_time(bare), _best_time(hooked), _best_time(hooks_only)
+    print(f"\nmj_step {t_bare / n * 1e6:.1f} us, with idle hooks {t_hooked / n * 1e6:.1f} us, "
+          f"hooks alone {t_hooks / n * 1e9:.0f} ns per substep")
+    assert t_hooks / n < 1e-6
+    assert t_hooks < 0.05 * t_bare
+
+
+def test_prepared_model_steps_about_as_fast():
+    """The rail (3 DoF) and the inactive welds cost little in mj_step."""
+    spec = mujoco.MjSpec.from_file(str(world_path()))
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[10, 10, 0.1], contype=1, conaffinity=2)
+    plain = spec.copy().compile()
+    modifiers.prepare_spec(spec, {})
+    prepared = spec.compile()
+    runs = {}
+    for name, model in (("plain", plain), ("prepared", prepared)):
+        data = mujoco.MjData(model)
+
+        def run(model=model, data=data):
+            mujoco.mj_resetData(model, data)  # both replay the same collapse from qpos0
+            for _ in range(1000):
+                mujoco.mj_step(model, data)
+
+        runs[name] = run
+    times = {"plain": float("inf"), "prepared": float("inf")}
+    for _ in range(7):  # interleaved, best of 7: robust to a busy machine
+        for name, run in runs.items():
+            times[name] = min(times[name], _best_time(run, reps=1))
+    print(f"\nmj_step plain {times['plain'] * 1e3:.1f} us -> prepared {times['prepared'] * 1e3:.1f} us: "
+          f"x{times['prepared'] / times['plain']:.3f}")
+    assert times["prepared"] < 1.2 * times["plain"]
