@@ -300,9 +300,13 @@ class Supervisor:
                 self._event("node", node=ch.spec.id, what="started", pid=ch.proc.pid)
             self.write_graph()
             print(f"gambol: graph '{self.graph.name}' running, run dir {self.run_dir}", file=sys.stderr, flush=True)
+            next_progress = time.monotonic() + 5.0
             while not self.stopping:
                 self._collect(sup_bus, 50)
                 self._check_children()
+                if not self.quiet and time.monotonic() >= next_progress:
+                    next_progress += 5.0
+                    self._progress()
                 if any(c.spec.ends_graph and c.status in ("exited", "failed") for c in self.children.values()):
                     break
                 if all(c.status in ("exited", "failed") for c in self.children.values()):
@@ -321,6 +325,14 @@ class Supervisor:
         if sim is not None and sim.exit_code not in (0, None):
             return 1
         return 0 if not failed or self.interrupted else 1
+
+    def _progress(self) -> None:
+        """A status line every few seconds on long runs: sim time, speed, nodes."""
+        wall = time.monotonic() - self.started_wall
+        total = f"/{self.duration:.0f}" if self.duration else ""
+        running = sum(c.status == "running" for c in self.children.values())
+        self._say(f"[supervisor] t={self.sim_time:.1f}{total} s simulated in {wall:.0f} s wall "
+                  f"({self.sim_time / wall:.2f}x), {running}/{len(self.children)} nodes running")
 
     def _stop_all(self, bus: Bus, grace_s: float = 5.0) -> None:
         order = [c for c in self.children.values() if c.spec.id != "sim"]

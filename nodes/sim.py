@@ -112,9 +112,10 @@ class SimNode(Node):
                     if msg["tick"] == tick:
                         barrier[src] = msg["published"]
                         waiting.discard(src)
-                        if src in self.stalled:
-                            self.stalled.discard(src)
-                            self.world.emit("node", node=src, what="lockstep_rejoined", tick=tick)
+                    if src in self.stalled and msg["tick"] >= tick - 1:
+                        # answering the current (or the previous) tick again: wait for it from the next tick on
+                        self.stalled.discard(src)
+                        self.world.emit("node", node=src, what="lockstep_rejoined", tick=tick)
                 elif topic != "_hb":
                     self.inbox.append((topic, msg))
             if not waiting:

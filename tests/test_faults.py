@@ -1,0 +1,79 @@
+"""Faults in a running graph: a stalled lockstep participant, garbage on a topic, introspection."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+
+def _graph(tmp_path: Path, chaos: str, extra: str = "") -> Path:
+    f = tmp_path / "chaos.yaml"
+    f.write_text(textwrap.dedent(f"""\
+        name: chaos
+        nodes:
+          - id: sim
+            node: sim
+            params: {{scene: flat, initial_pose: Stand, lockstep_timeout_s: 0.3}}
+          - id: hold
+            node: hold
+            params: {{pose: Stand, layer: keyframe, expiry: 0.5}}
+          - id: chaos
+            node: chaos
+            params: {chaos}
+        {extra}"""))
+    return f
+
+
+def test_stalled_lockstep_participant_is_marked_and_the_run_goes_on(launch, tmp_path: Path) -> None:
+    run = launch(str(_graph(tmp_path, "{hang_at: 0.5, hang_s: 0.6}")), "--headless", "--lockstep", "--duration", "20")
+    assert run.wait(120) == 0, run.output()
+    rep = run.report()
+    assert rep["sim_time"] >= 20.0 - 1e-6
+    stalls = [e for e in rep["events"] if e["kind"] == "error" and e.get("node") == "chaos"]
+    assert stalls and "did not answer" in stalls[0]["message"]
+    assert rep["measurements"]["lockstep_stalls"] >= 1
+    rejoined = [e for e in rep["events"] if e["kind"] == "node" and e.get("what") == "lockstep_rejoined"]
+    assert rejoined, "the participant rejoins once it answers again"
+    assert rep["bodies"]["Pelvis"][2] > 0.9 * rep["measurements"]["standing_height"]
+
+
+def test_garbage_on_a_topic_is_counted_and_the_sim_keeps_running(launch, tmp_path: Path) -> None:
+    run = launch(str(_graph(tmp_path, "{garbage_at: 0.3, garbage_count: 4}")), "--headless", "--lockstep",
+                 "--duration", "1")
+    assert run.wait(120) == 0, run.output()
+    rep = run.report()
+    sim_targets = rep["topic_stats_by_node"]["sim"]["targets"]
+    assert sim_targets["malformed"] == 8
+    assert rep["ticks"] == 100
+    out = run.output()
+    assert "topic 'targets'" in out and "field 'layer'" in out
+
+
+def test_introspection_of_a_running_graph(launch, tmp_path: Path) -> None:
+    run = launch("hold", "--headless", "--duration", "30")
+    g = run.wait_graph(predicate=lambda g: all(n["pid"] for n in g["nodes"].values()))
+    rd = str(run.run_dir)
+
+    def gambol(*args: str) -> str:
+        out = subprocess.run([sys.executable, "-m", "gambol.cli", *args, "--run-dir", rd], capture_output=True,
+                             text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    nodes = gambol("node", "list")
+    assert "sim" in nodes and "hold" in nodes and "True" in nodes
+    topics = gambol("topic", "list")
+    assert "state" in topics and "targets" in topics
+    echo = gambol("topic", "echo", "state", "--count", "2").strip().splitlines()
+    first = json.loads(echo[0])
+    assert first["kind"] == "State" and "Pelvis" in first["body_names"]
+    hz = json.loads(gambol("topic", "hz", "state", "--window", "2"))
+    assert 60 < hz["rate_hz"] < 140, hz  # 100 Hz control in realtime
+    mermaid = gambol("graph", "--format", "mermaid")
+    assert "sim -->|state| hold" in mermaid and "hold -->|targets| sim" in mermaid
+    assert g["nodes"]["sim"]["publishes"]["state"].startswith("ipc://")
+    run.stop()
+    assert run.leftover() == []
