@@ -105,7 +105,7 @@ def lateral_push_response(world, scale: float | None, axes="y", force=(0.0, 600.
     d = world.data
     root = world.body("Pelvis")
     v0 = d.subtree_com[root].copy()
-    for k in range(50):
+    for _ in range(50):
         d.xfrc_applied[world.body("Torso"), :3] = force
         world.step()
     d.xfrc_applied[world.body("Torso"), :3] = 0.0
@@ -144,6 +144,9 @@ def test_axis_scale_state_and_bad_input():
     assert entry == {"body": "Torso", "axes": ["y"], "scale": 0.25, "subtree": False,
                      "sources": ["applied", "contacts"]}
     mods.apply("axis_scale", "Torso", {"axes": "y", "scale": 1.0})
+    assert "axis_scale" not in mods.state()
+    mods.apply("axis_scale", "", {"axes": "x"})
+    mods.apply("axis_scale", "", {"on": False})
     assert "axis_scale" not in mods.state()
     for args, needle in (({"axes": "w"}, "axes"), ({"axes": "y", "scale": 2}, "scale"), ({}, "required"),
                          ({"axes": [0, 0]}, "3 numbers"), ({"axes": "y", "sources": ["gravity"]}, "sources")):

@@ -122,7 +122,7 @@ def test_mass_scale_keeps_the_model_consistent():
     world = gambol_world()
     world.step(200)
     m, d = world.model, world.data
-    ball, torso, pelvis = world.body("Ball"), world.body("Torso"), world.body("Pelvis")
+    ball, pelvis = world.body("Ball"), world.body("Pelvis")
     qpos = d.qpos.copy()
     total = float(m.body_subtreemass[pelvis])
     world.modifiers.apply("mass_scale", "Ball", {"scale": 3.0})

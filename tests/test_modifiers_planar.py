@@ -95,6 +95,7 @@ def test_planar_explicit_normal_and_bad_values():
     world = gambol_world(ball=False)
     world.step(100)
     world.modifiers.apply("planar", "", {"on": True, "normal": [1.0, 1.0, 0.0]})
+    assert world.events[-1][1]["ramp"] == 0.0  # automatic ramp: standing still, so stiff at once
     n = world.modifiers.state()["planar"]["normal"]
     assert n == pytest.approx([0.7071, 0.7071, 0.0], abs=1e-3)
     world.step(400)
@@ -106,6 +107,8 @@ def test_planar_explicit_normal_and_bad_values():
         world.step()
     moved = world.data.xpos[pb] - p0
     assert abs(moved @ np.array(n)) < 0.01
+    # The plane is diagonal to the facing: the character keeps its heading, it is not twisted round.
+    assert world.data.xmat[pb].reshape(3, 3)[:, 0] @ np.array([1.0, 0.0, 0.0]) > 0.99
     from gambol.sim.modifiers import ModifierError
 
     for bad in ({"on": "yes"}, {}, {"on": True, "normal": [0, 0, 0]}, {"on": True, "normal": [1, 2]},

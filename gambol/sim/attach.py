@@ -80,6 +80,9 @@ class Attachments:
             aliases = {k: v for k, v in PAPER_ALIASES.items() if v in names}
         self.aliases = {k: v for k, v in aliases.items() if v in names}
         self.poses = Poses(m)
+        # What we switched on, tracked here too: World.reset runs mj_resetData (clearing eq_active)
+        # before calling reset(), which still owes the detach events.
+        self.attached: dict[tuple[int, int], str] = {}  # (link body, prop) -> link name as asked
         self.timeconst = max(ATTACH_TIMECONST, 2.0 * float(m.opt.timestep))
 
     def resolve_link(self, link: str) -> int:
@@ -127,15 +130,17 @@ class Attachments:
         self.model.eq_data[eq] = data
         self.model.eq_solref[eq, 0] = self.timeconst
         self.data.eq_active[eq] = 1
+        self.attached[(lb, ob)] = link
         self._emit("attach", link=link, obj=obj, body=self.model.body(lb).name, distance=round(distance, 4))
         return True
 
     def detach(self, link: str, obj: str) -> bool:
         """Switch the weld off. Returns False if it was not attached."""
         lb, ob, eq = self._eq(link, obj)
-        if not self.data.eq_active[eq]:
+        if not self.data.eq_active[eq] and (lb, ob) not in self.attached:
             return False
         self.data.eq_active[eq] = 0
+        self.attached.pop((lb, ob), None)
         self._emit("detach", link=link, obj=obj, body=self.model.body(lb).name)
         return True
 
@@ -144,15 +149,14 @@ class Attachments:
         return bool(self.data.eq_active[eq])
 
     def detach_all(self) -> None:
+        """Every attachment off, each with its detach event."""
         for (lb, ob), eq in self.pairs.items():
-            if self.data.eq_active[eq]:
-                self.detach(self.model.body(lb).name, self.model.body(ob).name)
+            if self.data.eq_active[eq] or (lb, ob) in self.attached:
+                self.detach(self.attached.get((lb, ob), self.model.body(lb).name), self.model.body(ob).name)
 
     def reset(self) -> None:
-        """World.reset: every attachment off (each one still emits its detach event)."""
+        """World.reset: every attachment off (detach events included)."""
         self.detach_all()
-        for eq in self.pairs.values():  # mj_resetData may already have cleared them silently
-            self.data.eq_active[eq] = 0
 
     def state(self) -> list[dict]:
         m = self.model

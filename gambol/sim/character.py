@@ -28,7 +28,7 @@ PD_PREFIX = "pd_"
 
 # Keys of character.yaml with their meaning; anything else is reported as an error with its line.
 CONFIG_KEYS = {
-    "name", "mjcf", "root", "standing_height", "initial_pose", "poses", "kd_scaling", "defaults", "joints",
+    "name", "mjcf", "root", "standing_height", "initial_pose", "settle", "poses", "kd_scaling", "defaults", "joints",
     "link_aliases", "effectors", "mirror", "feet", "hands", "skis", "collision", "limit_springs", "hold",
     "handback_blend", "notes",
 }

@@ -46,7 +46,7 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
         if jid < 0:
             raise KeyError(f"unknown joint {name!r} in IK chain")
-        if model.jnt_type[jid] not in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+        if int(model.jnt_type[jid]) not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
             raise ValueError(f"IK chain joint {name!r} is not a hinge or slide")
         jids.append(jid)
     qadr = model.jnt_qposadr[jids]
@@ -66,24 +66,34 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
     lam2 = damping * damping
     err_norm = np.inf
     it = 0
-    for it in range(1, iterations + 1):
+    converged = False
+    while it < iterations:
+        it += 1
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
         err = target - d.site_xpos[site]
         err_norm = float(np.linalg.norm(err))
         if err_norm < tol:
+            converged = True
             break
         mujoco.mj_jacSite(model, d, jacp, None, site)
         J = jacp[:, dadr]
         dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), err)
+        q = d.qpos[qadr]
+        blocked = ((q <= lo + 1e-9) & (dq < 0)) | ((q >= hi - 1e-9) & (dq > 0))
+        if blocked.any() and not blocked.all():
+            # a joint pinned at its limit: solve again without it so the others keep making progress
+            Jf = J * ~blocked
+            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), err)
         biggest = float(np.abs(dq).max()) if dq.size else 0.0
         if biggest > max_step:
             dq *= max_step / biggest
         q_new = np.clip(d.qpos[qadr] + dq, lo, hi)
         if np.allclose(q_new, d.qpos[qadr], atol=1e-9):
-            break   # stuck against limits or converged as far as it goes
+            converged = True   # stuck against limits or as close as it gets
+            break
         d.qpos[qadr] = q_new
-    else:
+    if not converged:
         mujoco.mj_kinematics(model, d)
         err_norm = float(np.linalg.norm(target - d.site_xpos[site]))
     angles = {name: float(d.qpos[a]) for name, a in zip(joints, qadr, strict=True)}

@@ -35,7 +35,7 @@ from gambol.sim.modifiers_forces import (
     add_hold_welds,
 )
 from gambol.sim.modifiers_geometry import DEFAULT_BLEND, VARIANTS, Geometry, add_skis
-from gambol.sim.modifiers_planar import DEFAULT_RAMP, Planar, add_rail
+from gambol.sim.modifiers_planar import Planar, add_rail
 
 __all__ = ["OPS", "ModifierError", "Modifiers", "prepare_spec", "is_internal_name", "INTERNAL_PREFIX",
            "character_root_name", "link_aliases"]
@@ -255,7 +255,7 @@ class Modifiers:
             raise ModifierError(f"planar: applies to the character root {self.model.body(self.root).name!r} only")
         on = a.boolean("on")
         normal = a.vector("normal")
-        ramp = a.number("ramp", DEFAULT_RAMP, 0.0, 10.0)
+        ramp = a.number("ramp", None, 0.0, 10.0) if a.has("ramp") else None
         a.finish()
         if not on:
             was = self.planar.available and self.planar.on
@@ -266,6 +266,10 @@ class Modifiers:
 
     def _op_axis_scale(self, body: str, a: Args) -> dict:
         b = self._character_body("axis_scale", body)
+        if a.has("on") and not a.boolean("on") and not a.has("axes"):
+            a.finish()
+            self.axis.remove(b)
+            return {"on": False}
         axes_raw = a.raw("axes")
         if axes_raw is None:
             raise ModifierError("axis_scale: args.axes is required ('xyz' subset or [x, y, z])")

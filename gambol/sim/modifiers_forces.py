@@ -5,8 +5,9 @@ substep that just ran, tau = sum_i J_i^T F_i (J_i: translational Jacobian of the
 the contact point or at the body's centre of mass for xfrc_applied, F_i: the force on that body,
 world frame). The velocity change it caused is dq = M^-1 tau dt (mj_solveM with the factorisation
 of that same step), and the modifier takes back all or part of it. Unlike cancelling a contact with
-an opposite xfrc_applied (the solver answers with more contact force), this edits the outcome, so it
-is exact for applied forces and for the step's contact impulse.
+an opposite xfrc_applied (the solver answers with more contact force), this edits the outcome. It
+is exact but for the integrator: implicitfast divides by M - dt*D (implicit damping), not M
+(measured: a push removed along y leaves 1 % of its effect).
 
 Model side: `add_hold_welds` adds, per character body, an inactive weld body -> world that
 `cut_forces` mode "hold" switches on with the body's pose at that moment as the target.
@@ -59,26 +60,47 @@ class ContactForces:
         self.f6 = np.zeros(6)
         self.jacp = np.zeros((3, model.nv))
 
-    def contacts(self):
-        """Yield (contact index, character body, other body, force on the character body, world)."""
-        m, d = self.model, self.data
-        if d.ncon == 0:
-            return
-        geoms = d.contact.geom[:d.ncon]
-        bodies = m.geom_bodyid[geoms]
-        char = self.character[bodies]
-        rows = np.flatnonzero(char[:, 0] != char[:, 1])  # character vs not-character only
+    def geom_classes(self, others: np.ndarray, chars: np.ndarray | None = None) -> np.ndarray:
+        """Per geom: 1 = a character geom we look at, 2 = a non-character geom we look at, 0 = neither.
+        others / chars: boolean masks over bodies. Precomputed once per setting, so the per-step
+        filter is one table lookup (the feet on the floor cost next to nothing when only props
+        matter)."""
+        cls = np.zeros(self.model.nbody, dtype=np.int8)
+        cls[self.character if chars is None else (self.character & chars)] = 1
+        cls[~self.character & others] = 2
+        return cls[np.asarray(self.model.geom_bodyid)]
+
+    def contacts(self, gcls: np.ndarray) -> list[tuple[int, int, int, np.ndarray]]:
+        """[(contact index, character body, other body, force on the character body, world)] for the
+        contacts of the last step between a class-1 and a class-2 geom (see geom_classes)."""
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return []
+        geoms = d.contact.geom[:n]
+        # A plain-Python scan of the (few) class pairs is faster here than more numpy calls.
+        c = gcls.take(geoms)
+        rows = [i for i, (a, b) in enumerate(c.tolist()) if a * b == 2]
+        if not rows:
+            return []
+        m = self.model
+        out = []
         for i in rows:
             if d.contact.efc_address[i] < 0:  # excluded by margin/gap: no force
                 continue
             mujoco.mj_contactForce(m, d, int(i), self.f6)
-            frame = d.contact.frame[i].reshape(3, 3)
-            force = frame.T @ self.f6[:3]  # world frame, exerted by geom[0] on geom[1]
-            b0, b1 = int(bodies[i, 0]), int(bodies[i, 1])
-            if char[i, 1]:
-                yield int(i), b1, b0, force
+            force = d.contact.frame[i].reshape(3, 3).T @ self.f6[:3]  # world, exerted by geom[0] on geom[1]
+            b0, b1 = int(m.geom_bodyid[geoms[i, 0]]), int(m.geom_bodyid[geoms[i, 1]])
+            if c[i, 1] == 1:
+                out.append((int(i), b1, b0, force))
             else:
-                yield int(i), b0, b1, -force
+                out.append((int(i), b0, b1, -force))
+        return out
+
+    def body_mask(self, ids) -> np.ndarray:
+        mask = np.zeros(self.model.nbody, dtype=bool)
+        mask[list(ids)] = True
+        return mask
 
     def add_point_force(self, tau: np.ndarray, body: int, point: np.ndarray, force: np.ndarray) -> None:
         mujoco.mj_jac(self.model, self.data, self.jacp, None, point, body)
@@ -123,6 +145,8 @@ class AxisScale:
         self.ground_for: set[int] = set()
         self.applied_for: set[int] = set()
         self.contact_for: set[int] = set()
+        self.gcls = np.zeros(helper.model.ngeom, dtype=np.int8)
+        self.applied_idx = np.zeros(0, dtype=int)
 
     @staticmethod
     def projector(axes) -> tuple[np.ndarray, list]:
@@ -152,6 +176,10 @@ class AxisScale:
         self.entries.clear()
         self._rebuild()
 
+    def remove(self, body: int) -> None:
+        self.entries.pop(body, None)
+        self._rebuild()
+
     def _rebuild(self) -> None:
         """Per affected body, the setting of its nearest ancestor-or-self entry."""
         self.proj.clear()
@@ -172,6 +200,15 @@ class AxisScale:
                 self.contact_for.add(b)
             if "ground" in e["sources"]:
                 self.ground_for.add(b)
+        h = self.h
+        # Which other bodies matter: props if any entry takes contacts, static ones if any takes ground.
+        others = np.zeros(h.model.nbody, dtype=bool)
+        if self.contact_for:
+            others |= ~h.static
+        if self.ground_for:
+            others |= h.static
+        self.gcls = h.geom_classes(others, h.body_mask(self.contact_for | self.ground_for))
+        self.applied_idx = np.array(sorted(self.applied_for), dtype=int)
 
     def active(self) -> bool:
         return bool(self.entries)
@@ -179,14 +216,14 @@ class AxisScale:
     def after_substep(self) -> None:
         h, d = self.h, self.data
         tau = None
-        for b in self.applied_for:
-            f = d.xfrc_applied[b, :3]
-            if f[0] or f[1] or f[2]:
+        if self.applied_idx.size and d.xfrc_applied.any():  # fast path: nobody is being pushed
+            pushed = self.applied_idx[np.flatnonzero(d.xfrc_applied[self.applied_idx, :3].any(axis=1))]
+            for b in pushed:
                 if tau is None:
                     tau = np.zeros(h.model.nv)
-                h.add_point_force(tau, b, d.xipos[b], self.proj[b] @ f)
+                h.add_point_force(tau, int(b), d.xipos[b], self.proj[int(b)] @ d.xfrc_applied[b, :3])
         if self.contact_for or self.ground_for:
-            for i, b, other, force in h.contacts():
+            for i, b, other, force in h.contacts(self.gcls):
                 if b not in self.proj:
                     continue
                 if h.static[other] and b not in self.ground_for:
@@ -216,9 +253,11 @@ class CutForces:
     mode "impulse": after each substep of the window, the velocity change of the body's own DoFs
       (for the root: its free joint) caused by those contacts is removed; the other joints keep
       theirs, so the limbs still react. Forces the joints pass on later are not touched.
-    mode "hold" (default): the same, plus the body is held in place by a weld to the world at the
-      pose it had when the window opened: nothing moves it during the window, including what the
-      joints transmit from the hit upper body; the weld is then released over `release` seconds.
+    mode "hold" (default): the body is held in place by a weld to the world at the pose it had
+      when the window opened: nothing moves it during the window, including what the joints pass
+      on from the hit upper body, which reacts as a chain fixed there (so it shows the hit more);
+      the step that brought the hit (before the weld was on) is given that same held outcome. The
+      weld is released over `release` seconds.
     """
 
     def __init__(self, helper: ContactForces, poses: Poses, emit):
@@ -232,6 +271,9 @@ class CutForces:
             if name.startswith(HOLD_EQ_PREFIX):
                 self.hold_eq[int(m.eq_obj1id[e])] = e
         self.entries: dict[int, dict] = {}
+        self._gcls: np.ndarray | None = None
+        self._gcls_key: tuple | None = None
+        self._watching: list | None = None  # cached (body, entry) that look at contacts; None = stale
 
     @property
     def data(self) -> mujoco.MjData:
@@ -250,6 +292,7 @@ class CutForces:
         entry = {"duration": duration, "mode": mode, "by": by, "min_force": min_force, "dofs": dofs,
                  "release": release, "phase": "armed" if armed else "active", "t0": float(self.data.time)}
         self.entries[body] = entry
+        self._watching = None
         if not armed:
             self._open(body, entry)
         return self._public(body, entry)
@@ -271,6 +314,7 @@ class CutForces:
 
     def _open(self, body: int, e: dict) -> None:
         e["phase"] = "active"
+        self._watching = None
         e["t0"] = float(self.data.time)
         if e["mode"] == "hold":
             eq = self.hold_eq[body]
@@ -287,6 +331,7 @@ class CutForces:
 
     def _end(self, body: int, quiet: bool = False) -> None:
         e = self.entries.pop(body, None)
+        self._watching = None
         if e is None:
             return
         eq = self.hold_eq.get(body)
@@ -315,13 +360,14 @@ class CutForces:
         h = self.h
         # Only armed entries (waiting for the hit) and impulse-mode entries look at contacts; an open
         # hold is the weld's job.
-        watching = [(body, e) for body, e in self.entries.items()
-                    if e["phase"] == "armed" or e["mode"] == "impulse"]
+        if self._watching is None:
+            self._refresh()
+        watching = self._watching
         if not watching:
             return
         tau: dict[int, np.ndarray] = {}
         triggered: list[tuple[int, float, str]] = []
-        for i, b, other, force in h.contacts():
+        for i, b, other, force in h.contacts(self._gcls):
             for body, e in watching:
                 if e["by"] is not None:
                     if other != e["by"]:
@@ -352,6 +398,21 @@ class CutForces:
         for body, force, other in triggered:
             self.emit("physics", op="cut_forces", body=h.model.body(body).name, phase="triggered",
                       by=other, force=round(force, 2))
+
+    def _refresh(self) -> None:
+        """Which entries look at contacts, and the geom table for the bodies they count as impacting."""
+        h = self.h
+        self._watching = [(body, e) for body, e in self.entries.items()
+                          if e["phase"] == "armed" or e["mode"] == "impulse"]
+        key = tuple(e["by"] for _, e in self._watching)
+        if key != self._gcls_key:
+            others = np.zeros(h.model.nbody, dtype=bool)
+            for by in key:
+                if by is not None:
+                    others[by] = True
+                else:
+                    others |= ~h.static
+            self._gcls, self._gcls_key = h.geom_classes(others), key
 
     def settings(self) -> list[dict]:
         return [self._public(b, e) for b, e in self.entries.items()]

@@ -8,7 +8,7 @@ To switch without popping, the change is a cross-fade over `blend` seconds: the 
 collide at once but start with a soft contact time constant that stiffens to their own, the geoms
 going out soften and are switched off at the end. Load moves over gradually (measured on the gambol
 humanoid standing still: peak total contact force 1.94x body weight for an instant switch to skis,
-1.02x with the default 0.2 s blend), and a geom that comes in embedded is pushed out gently.
+1.03x with the default 0.2 s blend), and a geom that comes in embedded is pushed out gently.
 """
 
 from __future__ import annotations
@@ -83,7 +83,9 @@ def add_skis(spec: mujoco.MjSpec, cfg: dict) -> list[str]:
     model = spec.copy().compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    bit = spare_bit(model)
+    collision = cfg.get("collision") if isinstance(cfg, dict) else None
+    spare = collision.get("spare") if isinstance(collision, dict) else None
+    bit = int(spare) if isinstance(spare, int) and spare > 0 else spare_bit(model)
     added = []
     for foot in feet:
         b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, foot)

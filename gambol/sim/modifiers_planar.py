@@ -8,8 +8,9 @@ along the plane normal, roll or yaw out of it: a sideways push cannot topple the
 Switching on while tilted: the weld targets the upright in-plane pose, but starts soft (time
 constant `SOFT_TIMECONST`) and stiffens geometrically to `STIFF_TIMECONST` over `ramp` seconds, so
 the out-of-plane tilt and velocity are taken out smoothly instead of in one step (measured on the
-dm_control humanoid switched on at 12 degrees of roll while falling at 1.4 rad/s: peak weld force
-5.4 kN / root acceleration 400 m/s^2 for an instant stiff switch, about 0.85 kN / 20 m/s^2 ramped).
+dm_control humanoid switched on at 12 degrees of roll while falling sideways: peak weld force
+5.4 kN / root acceleration 821 m/s^2 for an instant stiff switch, 0.43 kN / 19 m/s^2 with the 0.6 s
+ramp). The target keeps the root's heading relative to the plane and makes it upright in it.
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ from gambol.sim.modifiers_base import (
 STIFF_TIMECONST = 0.005  # s; at least 2 substeps (MuJoCo clamps to 2*timestep anyway)
 SOFT_TIMECONST = 0.2  # s, the weld's time constant at the moment of switching on
 DEFAULT_RAMP = 0.6  # s to go from soft to stiff
+AUTO_TILT_DEG = 2.0  # automatic ramp: below these the root counts as upright and still
+AUTO_SPEED = 0.05  # m/s along the normal
+AUTO_SPIN = 0.2  # rad/s out of the plane
 RAIL_MASS = 0.1  # kg: small next to a character, so planar mode hardly changes in-plane dynamics
 RAIL_INERTIA = 1e-3  # kg m^2
 
@@ -90,9 +94,10 @@ class Planar:
         if self.root_adr is None:
             raise ModifierError(f"planar: the root body {self.model.body(self.root).name!r} has no free joint")
 
-    def switch_on(self, normal: np.ndarray | None, ramp: float) -> dict:
+    def switch_on(self, normal: np.ndarray | None, ramp: float | None) -> dict:
         """Place the plane through the root (normal given, or the root's facing rotated 90 degrees
-        about z), start the rail in the root's in-plane state and turn the weld on, soft."""
+        about z), start the rail in the root's in-plane state and turn the weld on, soft.
+        ramp None = automatic: DEFAULT_RAMP if the root is tilted or moving out of the plane, else 0."""
         self.check()
         m, d = self.model, self.data
         qa, va = self.root_adr
@@ -130,14 +135,25 @@ class Planar:
         pitch = math.atan2(up_local[0], up_local[2])
         d.qpos[self.rail_q:self.rail_q + 3] = (0.0, 0.0, pitch)
         d.qvel[self.rail_v:self.rail_v + 3] = (lin_vel @ frame[:, 0], lin_vel @ frame[:, 2], ang_vel @ n)
-        # Target: root frame = rail frame (upright in the plane), root origin on the rail origin.
+        rail_quat = quat_mul(d.mocap_quat[self.mocap], quat_axis_angle(np.array([0.0, 1.0, 0.0]), pitch))
+        # The target keeps the root's heading relative to the plane (zero for the default normal,
+        # which is built from the facing) and straightens the rest: a given normal constrains the
+        # motion to that plane, it does not twist the character round to face along it.
+        fwd = quat_to_mat(rail_quat).T @ (rot @ self.forward)
+        heading = math.atan2(float(fwd[1]), float(fwd[0])) if math.hypot(fwd[0], fwd[1]) > 1e-6 else 0.0
+        target = quat_axis_angle(np.array([0.0, 0.0, 1.0]), heading)
+        off = quat_mul(quat_conj(quat_mul(rail_quat, target)), quat)  # what the weld has to take out
+        out_of_plane = 2.0 * math.degrees(math.acos(min(1.0, abs(float(off[0])))))
+        if ramp is None:  # upright and still: nothing to take out, so stiff at once
+            spin = math.hypot(float(ang_vel @ frame[:, 0]), float(ang_vel @ frame[:, 2]))
+            calm = out_of_plane < AUTO_TILT_DEG and abs(float(lin_vel @ n)) < AUTO_SPEED and spin < AUTO_SPIN
+            ramp = 0.0 if calm else DEFAULT_RAMP
+        # Target: root frame = rail frame turned by the heading (upright), root origin on the rail origin.
         m.eq_data[self.eq] = WELD_IDENTITY
+        m.eq_data[self.eq, 6:10] = target
         m.eq_solref[self.eq, 0] = SOFT_TIMECONST if ramp > 0 else self.stiff
         d.eq_active[self.eq] = 1
         self.on, self.normal, self.ramp, self.t_on = True, n, ramp, float(d.time)
-        rail_quat = quat_mul(d.mocap_quat[self.mocap], quat_axis_angle(np.array([0.0, 1.0, 0.0]), pitch))
-        rel = quat_mul(quat_conj(rail_quat), quat)
-        out_of_plane = 2.0 * math.degrees(math.acos(min(1.0, abs(float(rel[0])))))
         return {"normal": [round(float(x), 6) + 0.0 for x in n], "ramp": ramp, "tilt_deg": round(out_of_plane, 2)}
 
     def switch_off(self) -> None:

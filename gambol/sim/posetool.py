@@ -6,6 +6,8 @@ Mounted by the CLI with `add_arguments(parser)` / `run(args)`; every function is
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
 import json
 import math
 import os
@@ -185,10 +187,35 @@ CAMERAS = {  # azimuth, elevation, distance
 }
 
 
+@contextlib.contextmanager
+def _headless_gl():
+    """MuJoCo picks its GL backend when it is first imported (MUJOCO_GL). If that was GLFW and there is no
+    display, use EGL (or OSMesa) for this render instead of failing, whoever imported mujoco first."""
+    try:
+        from mujoco.rendering.classic import gl_context
+    except ImportError:  # pragma: no cover - other mujoco layouts
+        yield
+        return
+    chosen = getattr(gl_context, "_MUJOCO_GL", "")
+    if chosen not in ("", "glfw", "enable", "enabled", "on", "true", "1") or os.environ.get("DISPLAY"):
+        yield
+        return
+    old = gl_context.GLContext
+    for backend in ("egl", "osmesa"):
+        try:
+            gl_context.GLContext = importlib.import_module(f"mujoco.{backend}").GLContext
+            break
+        except (ImportError, OSError, AttributeError):
+            continue
+    try:
+        yield
+    finally:
+        gl_context.GLContext = old
+
+
 def render_pose(name: str, out: str | Path, character: str = "humanoid", scene: str = "flat",
                 width: int = 640, height: int = 480, camera: str = "iso") -> Path:
-    """Render a PNG of a pose placed flat-footed (MuJoCo offscreen renderer; MUJOCO_GL=egl headless)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    """Render a PNG of a pose placed flat-footed (MuJoCo offscreen renderer; headless: EGL)."""
     import imageio.v3 as iio
 
     w = World(scene, character, initial_pose="")
@@ -202,7 +229,7 @@ def render_pose(name: str, out: str | Path, character: str = "humanoid", scene: 
     cam.lookat[:] = [w.data.subtree_com[w.root_id][0], 0.0, 0.9]
     width = min(width, int(w.model.vis.global_.offwidth))
     height = min(height, int(w.model.vis.global_.offheight))
-    with mujoco.Renderer(w.model, height=height, width=width) as renderer:
+    with _headless_gl(), mujoco.Renderer(w.model, height=height, width=width) as renderer:
         renderer.update_scene(w.data, camera=cam)
         pixels = renderer.render()
     out = Path(out)
@@ -282,7 +309,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"error: {out} exists (use --force to overwrite)", file=sys.stderr)
                 return 2
             out.write_text(text)
-        summary = f"# IK {info['site']} error {info['error_m'] * 1000:.1f} mm ({'reached' if info['reached'] else 'not reached'})"
+        reached = "reached" if info["reached"] else "not reached"
+        summary = f"# IK {info['site']} error {info['error_m'] * 1000:.1f} mm ({reached})"
         _print({**info, "yaml": text}, as_json, text if not args.out else summary)
         if not args.out and not as_json:
             print(summary, file=sys.stderr)

@@ -6,7 +6,7 @@ Kinds (parameters):
 - `foot_loaded`: body, force (N normal contact force on the body, default 100)
 - `contact`: a, b (body names, `*` = any other body)
 
-Each sensor emits `event` (default `sensor`) with {name, kind, body, value, active: true} when it turns on,
+Each sensor emits `event` (default `sensor`) with {name, type (its kind), body, value, active: true} when it turns on,
 and, with `on_exit: true`, an event with active false when it turns off.
 """
 

@@ -120,7 +120,7 @@ class World:
                  hold_damping: float | None = None, hold_gain: float | None = None,
                  pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
                  initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
-                 gravity: list[float] | None = None):
+                 gravity: list[float] | None = None, settle: float | None = None):
         if nan_policy not in ("stop", "reset"):
             raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
         ratio = control_dt / physics_dt
@@ -216,12 +216,6 @@ class World:
                 self.load_warnings.append(f"initial pose {pose_name!r} skipped: {self.source.name} has no poses")
         self._place_on_ground()
         mujoco.mj_forward(m, self.data)
-        measured = float(self.data.xpos[self.root_id, 2])
-        self.measured_standing_height = measured
-        self.standing_height = float(self.character_cfg.get("standing_height", measured))
-        self._init_qpos = self.data.qpos.copy()
-        self._init_qvel = self.data.qvel.copy()
-
         hold = self.character_cfg.get("hold") or {}
         self._hold_gain = float(hold.get("gain", 1.0) if hold_gain is None else hold_gain)
         self._hold_damping = float(hold.get("damping", 1.0) if hold_damping is None else hold_damping)
@@ -230,6 +224,14 @@ class World:
         self.gain_writes = 0
         self.layer_stack.update(0.0)
         self._write_actuators()
+        self.settle_time = float(self.character_cfg.get("settle", 0.0) if settle is None else settle)
+        if self.settle_time > 0:
+            self._settle(self.settle_time)
+        measured = float(self.data.xpos[self.root_id, 2])
+        self.measured_standing_height = measured
+        self.standing_height = float(self.character_cfg.get("standing_height", measured))
+        self._init_qpos = self.data.qpos.copy()
+        self._init_qvel = self.data.qvel.copy()
 
         # ---- bookkeeping ----------------------------------------------------------------------------
         self.tick_count = 0
@@ -315,6 +317,29 @@ class World:
         mujoco.mj_kinematics(m, d)
         low = lowest_point(m, d, geoms)
         d.qpos[self._root_free_qadr + 2] -= low
+
+    def _settle(self, seconds: float) -> None:
+        """Let the character sag into its PD equilibrium before t = 0, so it starts at rest: step the
+        physics, then put every non-character joint back and zero all velocities. Deterministic."""
+        m, d = self.model, self.data
+        char_q = np.zeros(m.nq, dtype=bool)
+        char_v = np.zeros(m.nv, dtype=bool)
+        for j in range(m.njnt):
+            if self._char_mask[m.jnt_bodyid[j]]:
+                size_q = {0: 7, 1: 4}.get(int(m.jnt_type[j]), 1)
+                size_v = {0: 6, 1: 3}.get(int(m.jnt_type[j]), 1)
+                char_q[m.jnt_qposadr[j]:m.jnt_qposadr[j] + size_q] = True
+                char_v[m.jnt_dofadr[j]:m.jnt_dofadr[j] + size_v] = True
+        q_other = d.qpos[~char_q].copy()
+        for _ in range(int(round(seconds / self.physics_dt))):
+            mujoco.mj_step(m, d)
+        d.qpos[~char_q] = q_other
+        d.qvel[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        d.time = 0.0
+        for i in range(len(d.warning)):
+            d.warning[i].number = 0
+        mujoco.mj_forward(m, d)
 
     def _add_scene_sensors(self) -> None:
         m = self.model
@@ -480,10 +505,10 @@ class World:
                 plan.setdefault(k, []).append((p, 1))
                 p.state = 1
                 p.start = now + k * dt          # when it really starts
-            if p.state == 1 and p.end <= end_of_tick:
+            if p.state == 1 and p.end <= end_of_tick + 2e-9:
                 k_start = math.ceil((p.start - now) / dt - 1e-6)
                 k = max(0, k_start + 1, math.ceil((p.end - now) / dt - 1e-6))   # at least one substep
-                if k < self.substeps:
+                if k <= self.substeps:      # k == substeps: ends with this tick, cleared after its last step
                     plan.setdefault(k, []).append((p, -1))
                     p.state = 2
         self._pushes = [p for p in self._pushes if p.state != 2]
@@ -496,7 +521,7 @@ class World:
             if sign > 0:
                 self._stats["pushes"] += 1
                 self._stats["max_push_N"] = max(self._stats.get("max_push_N", 0.0), float(np.linalg.norm(p.force)))
-                self.emit("physics", kind="push", body=p.body, force=[float(f) for f in p.force],
+                self.emit("physics", op="push", body=p.body, force=[float(f) for f in p.force],
                           duration=round(p.end - p.start, 9), start=round(t, 9))
 
     # =============================================================================================
@@ -530,6 +555,8 @@ class World:
             step(m, d)
             if after is not None:
                 after()
+        if plan and self.substeps in plan:
+            self._apply_push_changes(plan[self.substeps], now + self.control_dt)
         self.step_count += self.substeps
         self.tick_count += 1
         if self._check_stability():
@@ -613,7 +640,7 @@ class World:
         if not reason:
             return True
         self._stats["instabilities"] += 1
-        self.emit("error", kind="instability", message=f"physics unstable at t={self.time:.3f}: {reason}",
+        self.emit("error", what="instability", message=f"physics unstable at t={self.time:.3f}: {reason}",
                   policy=self.nan_policy)
         if self.nan_policy == "stop":
             self.halted = True
@@ -632,7 +659,7 @@ class World:
                 if on or s.on_exit:
                     if on:
                         s.fired += 1
-                    self.emit(s.event, name=s.name, kind=s.kind, body=s.body, value=round(value, 6), active=on)
+                    self.emit(s.event, name=s.name, type=s.kind, body=s.body, value=round(value, 6), active=on)
         z = self.root_height()
         if z < self._stats["min_root_height"]:
             self._stats["min_root_height"] = z
@@ -686,7 +713,7 @@ class World:
         self._fallen = False
         self._active_pairs.clear()
         self._stats["resets"] += 1
-        self.emit("physics", kind="reset", reason=reason)
+        self.emit("physics", op="reset", reason=reason)
 
     # =============================================================================================
     # contacts, sensors
@@ -836,7 +863,7 @@ class World:
     # =============================================================================================
     # events
     # =============================================================================================
-    def emit(self, kind: str, **data: Any) -> None:
+    def emit(self, kind: str, /, **data: Any) -> None:
         """Queue an event {event, t, data}; modifiers and attachments use this too."""
         self._events.append({"event": kind, "t": self.time, "data": data})
 
@@ -936,7 +963,7 @@ class World:
         self.data.qvel[dadr:dadr + 3] = np.asarray(linear, dtype=float)
         rot = self.data.xmat[bid].reshape(3, 3)
         self.data.qvel[dadr + 3:dadr + 6] = rot.T @ np.asarray(angular, dtype=float)
-        self.emit("physics", kind="set_velocity", body=body, linear=[float(v) for v in linear])
+        self.emit("physics", op="set_velocity", body=body, linear=[float(v) for v in linear])
 
     def effector(self, name: str) -> tuple[str, list[str]]:
         """(site, chain) of an effector: a name from character.yaml `effectors:`, a link or its alias

@@ -865,6 +865,7 @@ class Node {
           break;
         }
         auto more = poll_once(0.02);
+        housekeeping(now());  // heartbeats go on while we wait, so peers do not think us dead
         for (auto& r : more) {
           if (r.topic == "_hb") continue;
           if (r.topic == "state" && std::holds_alternative<msg::State>(r.msg)) states.push_back(std::move(r));
@@ -917,6 +918,15 @@ class Node {
     hb.status = status_;
     hb.topics = stats_json();
     publish("_hb", std::move(hb));
+  }
+
+  /// Heartbeats and peer liveness; called from the loop and while waiting for a lockstep barrier.
+  void housekeeping(double t) {
+    check_peers(t);
+    if (running_ && t >= next_hb_) {
+      heartbeat();
+      next_hb_ = t + cfg_.heartbeat_s;
+    }
   }
 
   void check_peers(double t) {
@@ -976,13 +986,14 @@ class Node {
       for (auto& [id, p] : peers_) p.last_heard = t;  // peers get peer_timeout_s from now to speak
       if (start_active()) set_active(true);
       else status_ = "inactive";
+      running_ = true;
       heartbeat();
     }
-    double next_hb = now() + cfg_.heartbeat_s;
+    next_hb_ = now() + cfg_.heartbeat_s;
     double next_timer = period_s_ > 0 ? now() : 1e300;
     while (!stop_) {
       double t = now();
-      const double wake = std::min(next_hb, next_timer);
+      const double wake = std::min(next_hb_, next_timer);
       auto batch = poll_once(std::min(wake - t, 0.25));
       route(batch);
       t = now();
@@ -994,11 +1005,7 @@ class Node {
         }
         next_timer = std::max(next_timer + period_s_, t);
       }
-      check_peers(t);
-      if (t >= next_hb) {
-        heartbeat();
-        next_hb = t + cfg_.heartbeat_s;
-      }
+      housekeeping(t);
     }
     // Shutdown: deactivate, last heartbeat, stats, close (docs/protocol.md section 10).
     if (active_) set_active(false);
@@ -1031,6 +1038,8 @@ class Node {
   bool active_ = false;
   std::string status_ = "configuring";
   double sim_time_ = 0.0;
+  double next_hb_ = 0.0;
+  bool running_ = false;  // past the handshake: heartbeats are due
 
   std::unique_ptr<zmq::context_t> ctx_;
   std::unique_ptr<zmq::socket_t> pub_, sub_;

@@ -30,7 +30,7 @@
 //     go to on_command()); on deactivation (and shutdown) it publishes a `release` target for the
 //     joints it drove, so the layer below takes over at once instead of after `expiry`;
 //   * in lockstep the runtime acks each tick after update() has published;
-//   * joint_index() maps joint names to their index in State.joint_names / q / dq (cached).
+//   * joint_index() / body_index() map names to indices in the State's arrays (cached per name list).
 // If you override on_activate / on_deactivate, call ReactiveController's version too.
 #pragma once
 
@@ -76,6 +76,12 @@ class ReactiveController : public Node {
     return it == index_.end() ? -1 : it->second;
   }
 
+  /// Index of a body in the current State's body_names (body_pos[3*i..], body_quat[4*i..]), -1 if absent.
+  int body_index(const std::string& name) const {
+    auto it = body_index_.find(name);
+    return it == body_index_.end() ? -1 : it->second;
+  }
+
   /// Number of update() calls so far, and the seconds they took (for reports).
   std::int64_t updates() const { return updates_; }
 
@@ -113,8 +119,16 @@ class ReactiveController : public Node {
       if (!index_.count(j)) log_warning("claimed joint '" + j + "' is not among the state's joint_names");
   }
 
+  void reindex_bodies(const msg::State& s) {
+    if (s.body_names == body_names_) return;
+    body_names_ = s.body_names;
+    body_index_.clear();
+    for (std::size_t i = 0; i < s.body_names.size(); ++i) body_index_[s.body_names[i]] = static_cast<int>(i);
+  }
+
   void handle_state(const msg::State& s) {
     reindex(s);
+    reindex_bodies(s);
     if (!active()) return;
     const double t0 = now();
     msg::PoseTarget t = update(s);
@@ -168,6 +182,8 @@ class ReactiveController : public Node {
   std::set<std::string> claimed_set_;
   std::vector<std::string> index_names_;
   std::unordered_map<std::string, int> index_;
+  std::vector<std::string> body_names_;
+  std::unordered_map<std::string, int> body_index_;
   std::vector<std::string> last_joints_;
   std::vector<double> last_q_;
   std::int64_t updates_ = 0;

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <deque>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -159,6 +160,11 @@ class Reader {
     for (std::uint32_t i = 0; i < root.via.map.size; ++i) {
       const auto& kv = root.via.map.ptr[i];
       std::string_view key = as_view(kv.key);
+      if (kv.key.type == msgpack::type::BIN) {
+        // Python keeps a bytes key as bytes: it never equals a field name, and it is an undeclared field.
+        bin_keys_.push_back("b'" + std::string(key) + "'");
+        key = bin_keys_.back();
+      }
       auto it = std::find_if(entries_.begin(), entries_.end(), [&](const auto& e) { return e.first == key; });
       if (it != entries_.end()) it->second = &kv.val;  // a repeated key: the last one wins, as in a dict
       else entries_.emplace_back(key, &kv.val);
@@ -393,6 +399,7 @@ class Reader {
 
   std::string topic_;
   msgpack::object_handle handle_;
+  std::deque<std::string> bin_keys_;  // stable storage for the names of bytes keys
   std::vector<std::pair<std::string_view, const msgpack::object*>> entries_;
   std::string kind_, source_;
   std::int64_t seq_ = 0;

@@ -5,8 +5,9 @@
 name: humanoid
 mjcf: humanoid.xml
 root: Pelvis
-standing_height: 0.963      # pelvis height (m) in the Stand pose, measured by test_sim_character
+standing_height: 0.966      # pelvis height (m) standing in Stand after settling; checked by test_sim_character
 initial_pose: Stand         # applied at load and held until a layer drives the joints
+settle: 1.5                 # s of physics at load so the character starts at rest in its PD equilibrium
 poses: poses                # folder of pose files, relative to this file
 kd_scaling: none            # none | sqrt
 

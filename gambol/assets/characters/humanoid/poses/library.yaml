@@ -17,13 +17,13 @@ Stand:
     right_hip_x: 0
     right_hip_z: 0
     right_knee: 8
-    right_ankle_y: 6
+    right_ankle_y: 5.5
     right_ankle_x: 0
     left_hip_y: 4
     left_hip_x: 0
     left_hip_z: 0
     left_knee: 8
-    left_ankle_y: 6
+    left_ankle_y: 5.5
     left_ankle_x: 0
     right_shoulder_y: 4
     right_shoulder_x: 8
@@ -38,15 +38,15 @@ Crouch:
   doc: deep crouch (before a jump, to pick something up); torso forward to keep the COM over the feet
   base: Stand
   joints:
-    waist_y: 30
-    right_hip_y: 55
+    waist_y: 50
+    right_hip_y: 60
     right_knee: 90
     right_ankle_y: 30
-    left_hip_y: 55
+    left_hip_y: 60
     left_knee: 90
     left_ankle_y: 30
-    right_shoulder_y: 35
-    left_shoulder_y: 35
+    right_shoulder_y: 60
+    left_shoulder_y: 60
     right_elbow: 20
     left_elbow: 20
 
@@ -66,8 +66,8 @@ ArmsUp:
     left_knee: 15
     right_hip_y: 8
     left_hip_y: 8
-    right_ankle_y: 9
-    left_ankle_y: 9
+    right_ankle_y: 7.5
+    left_ankle_y: 7.5
 
 PrepareDunk:
   doc: ball held high in the right hand, left arm up, ready to reach for the rim
@@ -107,10 +107,10 @@ Landing:
     waist_y: 20
     right_hip_y: 40
     right_knee: 60
-    right_ankle_y: 20
+    right_ankle_y: 23
     left_hip_y: 40
     left_knee: 60
-    left_ankle_y: 20
+    left_ankle_y: 23
     right_shoulder_y: 45
     right_shoulder_x: 30
     left_shoulder_y: 45
@@ -133,8 +133,8 @@ Punch:
     left_elbow: 120
     right_knee: 12
     left_knee: 12
-    right_ankle_y: 8
-    left_ankle_y: 8
+    right_ankle_y: 6.5
+    left_ankle_y: 6.5
 
 LeftPunch:
   doc: the mirror image of Punch
@@ -172,8 +172,8 @@ LeanBack:
     left_hip_y: -8
     right_knee: 25
     left_knee: 25
-    right_ankle_y: 18
-    left_ankle_y: 18
+    right_ankle_y: 25
+    left_ankle_y: 25
     right_shoulder_y: -25
     left_shoulder_y: -25
     right_shoulder_x: 20
@@ -190,8 +190,8 @@ Reach:
     left_shoulder_y: -10
     right_hip_y: 0
     left_hip_y: 0
-    right_ankle_y: 2
-    left_ankle_y: 2
+    right_ankle_y: 4
+    left_ankle_y: 4
 
 PickUp:
   doc: reach down to an object on the floor in front of the feet

@@ -1,0 +1,111 @@
+# ruff: noqa: F821  (the host injects the API globals)
+"""The run-up to the paper's dunk: palm the ball, crouch, jump toward the hoop, then hand over to the
+DunkController of appendix A (controllers/dunk.py) near the top of the jump, as the paper says its script
+"runs after the character has jumped toward the goal". After the landing it restores gravity.
+
+Modified physics, as the paper allows: gravity is scaled down from the take-off to the landing
+(`gravity`) so a 1.70 m character gets its hand well above a 2.20 m rim, and the character is kept in its
+sagittal plane (`planar`) while it jumps.
+"""
+
+import math
+
+import numpy as np
+
+from gambol.scripting.helpers import crouch
+
+
+class JumpToDunk:
+    # tunables (a launch file may override them: controllers: [{..., params: {gravity: 0.4}}])
+    hover = 0.10            # m above the ball's top where the palm starts coming down
+    grab_speed = 0.3        # m/s the palm comes down onto the ball
+    grab_timeout = 2.0      # s: give up (error event) if the ball was not palmed by then
+    lift_time = 0.8         # s to bring the ball up and crouch
+    crouch_angles = {"hip_y": 50.0, "knee": 70.0, "ankle_y": 30.0}   # degrees, both legs
+    lean_deg = 30.0         # torso lean in the crouch (the extension then pushes toward the hoop)
+    takeoff_angles = {"hip_y": 0.0, "knee": 0.0, "ankle_y": -40.0}
+    takeoff_gain = 2.0      # ks_pose of the take-off extension
+    gravity = 0.3           # gravity scale from the take-off to the landing
+    planar = True           # keep the character in its sagittal plane while it jumps
+    apex_speed = 0.3        # m/s: the dunk controller starts when the COM rises slower than this
+    restore_after = 0.6     # s after the landing when gravity goes back to normal
+    dunk = "DunkController"
+
+    def start(self):
+        self.phase = "reach"
+        self.t_phase = getTime()
+        skeleton.setTargetPose("Stand")
+
+    def goto(self, phase):
+        self.phase = phase
+        self.t_phase = getTime()
+        self.entering = True
+        emitEvent("jump_phase", phase=phase)
+
+    def legs(self, angles, blend, gain=1.0):
+        q = {}
+        for side in ("right_", "left_"):
+            for joint, value in angles.items():
+                q[side + joint] = math.radians(value)
+        skeleton.setJointAngles(q, blend=blend)
+
+    def step(self):
+        t = getTime() - self.t_phase
+        entering, self.entering = getattr(self, "entering", True), False
+        if self.phase == "reach":
+            # up beside the ball first (not through it), then over its top, then down onto it
+            ball = getPosition("Ball")
+            palm = getPosition("right_hand_site")
+            if not hasattr(self, "lift_point"):
+                self.lift_point = np.array([palm[0], palm[1] + 0.08, ball[2] + 0.35])
+            if t < 0.4:
+                skeleton.setIKTarget(self.lift_point)
+                return
+            if t < 0.8:
+                skeleton.setIKTarget(ball + np.array([0.0, 0.0, 0.12 + 0.06 + self.hover]))
+                return
+            height = max(-0.03, self.hover - self.grab_speed * (t - 0.8))
+            skeleton.setIKTarget(ball + np.array([0.0, 0.0, 0.12 + 0.06 + height]))
+            if isColliding("RightHand", "Ball") and palm[2] > ball[2] + 0.1:
+                skeleton.attachLink("RightArm", "Ball")
+                self.goto("lift")
+            elif t > self.grab_timeout:
+                emitEvent("error", message="JumpToDunk: could not palm the ball", palm=list(palm), ball=list(ball))
+                self.goto("failed")
+        elif self.phase == "lift":
+            if entering:
+                if self.planar:
+                    setPlanar(True)
+                skeleton.setTargetPose("PrepareDunk", blend=self.lift_time * 0.7)
+                self.legs(self.crouch_angles, blend=self.lift_time * 0.7)
+                skeleton.setJointAngle("waist_y", math.radians(self.lean_deg), blend=self.lift_time * 0.7)
+            if t >= self.lift_time:
+                setGravity(self.gravity)
+                skeleton.setJointAngle("waist_y", 0.0)
+                self.legs(self.takeoff_angles, blend=0.0)
+                skeleton.setGain("*_hip_y", ks=None)
+                skeleton.setPoseGain(self.takeoff_gain)
+                self.goto("takeoff")
+        elif self.phase == "takeoff":
+            if not skeleton.isOnGround():
+                self.goto("air")
+        elif self.phase == "air":
+            if skeleton.getCOMVelocity()[2] < self.apex_speed:
+                skeleton.releaseJoints()
+                skeleton.resetGains()
+                selectController(self.dunk, keep=True)
+                self.goto("dunk")
+        elif self.phase == "dunk":
+            if t > 0.1 and skeleton.isOnGround():
+                self.goto("landed")
+        elif self.phase == "landed":
+            if t >= self.restore_after:
+                setGravity(1.0)
+                self.goto("stand")
+        elif self.phase == "stand":
+            if t >= 0.5 and self.planar:
+                setPlanar(False)
+                self.planar = False
+
+
+_ = crouch  # the helper library is available to scripts; the run-up uses explicit angles

@@ -1,0 +1,163 @@
+"""Plots of a recorded log: ``gambol plot LOG --out plot.png`` (matplotlib, Agg, no display needed).
+
+Panels, sharing the simulated-time axis: target vs actual angle for the chosen joints (State.target
+and State.q), the centre of mass (x, y and its height z), and the pelvis (root) height with the fall
+threshold (60 % of the standing height). Events are vertical markers with their kind as label.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEFAULT_JOINTS = ("right_hip_y", "right_knee", "right_ankle_y", "waist_y")
+NOISY_EVENTS = ("contact_begin", "contact_end")
+FALL_FRACTION = 0.6  # SPEC: `fall` when the pelvis drops below 60 % of its standing height
+
+
+def load_series(log_path: str | Path, joints: list[str] | None = None, root: str | None = None,
+                start: float | None = None, end: float | None = None) -> dict[str, Any]:
+    """Time series from a log: t, q/target per joint (rad), com (n, 3), root height, standing height, events."""
+    from gambol.recording import LogReader, sim_node
+
+    with LogReader(log_path) as reader:
+        found = sim_node(reader.header)
+        sim_id = found[0] if found else None
+        t: list[float] = []
+        q: list[np.ndarray] = []
+        target: list[np.ndarray] = []
+        com: list[np.ndarray] = []
+        root_z: list[float] = []
+        events: list[dict[str, Any]] = []
+        names: list[str] = []
+        standing = 0.0
+        root_idx: int | None = None
+        root_name = root
+        for rec in reader.records(topics=["state", "events"], start=start, end=end):
+            msg = rec.decode()
+            if rec.topic == "events":
+                events.append({"t": msg["t"], "kind": msg["event"], "source": msg["source"], **msg["data"]})
+                continue
+            if sim_id is not None and msg["source"] != sim_id:
+                continue
+            if not names:
+                names = list(msg["joint_names"])
+                bodies = list(msg["body_names"])
+                if root_name is None:
+                    root_name = "Pelvis" if "Pelvis" in bodies else bodies[0]
+                if root_name not in bodies:
+                    raise ValueError(f"--root {root_name!r}: not a body of the state (bodies: {', '.join(bodies)})")
+                root_idx = bodies.index(root_name)
+            t.append(msg["time"])
+            q.append(np.asarray(msg["q"]))
+            tg = np.asarray(msg["target"])
+            target.append(tg if len(tg) == len(names) else np.full(len(names), np.nan))
+            com.append(np.asarray(msg["com"]))
+            assert root_idx is not None
+            root_z.append(float(np.asarray(msg["body_pos"])[3 * root_idx + 2]))
+            standing = float(msg["standing_height"]) or standing
+        damage = reader.damage
+    if not t:
+        raise ValueError(f"{log_path}: no state messages to plot")
+    chosen = list(joints) if joints else [j for j in DEFAULT_JOINTS if j in names] or names[:4]
+    unknown = [j for j in chosen if j not in names]
+    if unknown:
+        raise ValueError(f"--joints: unknown joint(s) {', '.join(unknown)} (joints: {', '.join(names)})")
+    qa, ta = np.array(q), np.array(target)
+    idx = [names.index(j) for j in chosen]
+    return {"t": np.array(t), "joints": chosen, "q": qa[:, idx], "target": ta[:, idx], "com": np.array(com),
+            "root": root_name, "root_z": np.array(root_z), "standing_height": standing, "events": events,
+            "damage": None if damage is None else str(damage)}
+
+
+def plot_series(series: dict[str, Any], out: str | Path, *, event_kinds: list[str] | None = None,
+                title: str = "", dpi: int = 110) -> dict[str, Any]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = series["t"]
+    joints = series["joints"]
+    n = len(joints) + 2
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 0.8), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    for ax, name, k in zip(axes, joints, range(len(joints)), strict=False):
+        ax.plot(t, np.degrees(series["target"][:, k]), color="tab:orange", lw=1.2, ls="--", label="target")
+        ax.plot(t, np.degrees(series["q"][:, k]), color="tab:blue", lw=1.2, label="actual")
+        ax.set_ylabel(f"{name}\n(deg)", fontsize=8)
+        ax.legend(loc="upper right", fontsize=7, ncol=2)
+    ax_com = axes[len(joints)]
+    for c, label, color in zip(range(3), ("x", "y", "z (height)"), ("tab:red", "tab:green", "tab:purple"),
+                               strict=True):
+        ax_com.plot(t, series["com"][:, c], lw=1.2, label=f"COM {label}", color=color)
+    ax_com.set_ylabel("COM (m)", fontsize=8)
+    ax_com.legend(loc="upper right", fontsize=7, ncol=3)
+    ax_root = axes[-1]
+    ax_root.plot(t, series["root_z"], color="tab:blue", lw=1.4, label=f"{series['root']} height")
+    if series["standing_height"] > 0:
+        thr = FALL_FRACTION * series["standing_height"]
+        ax_root.axhline(thr, color="tab:red", ls=":", lw=1.2, label=f"fall threshold {thr:.2f} m")
+        ax_root.axhline(series["standing_height"], color="0.6", ls="--", lw=0.8, label="standing")
+    ax_root.set_ylabel("height (m)", fontsize=8)
+    ax_root.set_xlabel("simulated time (s)")
+    ax_root.legend(loc="lower left", fontsize=7, ncol=3)
+
+    kinds = None if event_kinds in (None, ["all"]) else set(event_kinds)
+    shown = [e for e in series["events"]
+             if (kinds is None and (event_kinds == ["all"] or e["kind"] not in NOISY_EVENTS))
+             or (kinds is not None and e["kind"] in kinds)]
+    shown = [e for e in shown if t[0] - 1e-9 <= e["t"] <= t[-1] + 1e-9]
+    cmap = plt.get_cmap("tab10")
+    colors: dict[str, Any] = {}
+    for e in shown:
+        color = colors.setdefault(e["kind"], cmap(len(colors) % 10))
+        for ax in axes:
+            ax.axvline(e["t"], color=color, lw=0.9, alpha=0.7)
+        label = e["kind"] + (f": {e['pose']}" if e.get("pose") else "") + (f" {e['name']}" if e.get("name") else "")
+        axes[0].annotate(label[:28], (e["t"], 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=6,
+                         va="bottom", ha="center", color=color, annotation_clip=False)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(title, fontsize=10, y=0.995)
+    fig.tight_layout(rect=(0, 0, 1, 0.975 if not shown else 0.955))
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return {"out": str(out), "states": len(t), "events_shown": len(shown), "joints": joints}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="a log written by 'gambol launch --record'")
+    p.add_argument("--out", required=True, help="the PNG to write")
+    p.add_argument("--joints", nargs="+", help=f"joints to plot (default: {', '.join(DEFAULT_JOINTS)})")
+    p.add_argument("--root", help="body whose height is plotted (default: Pelvis)")
+    p.add_argument("--events", nargs="+", metavar="KIND",
+                   help="event kinds to mark (default: all but contact_begin/contact_end; 'all': every one)")
+    p.add_argument("--start", type=float, help="first simulated second")
+    p.add_argument("--end", type=float, help="last simulated second")
+    p.add_argument("--dpi", type=int, default=110)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gambol.recording import LogError
+
+    try:
+        series = load_series(args.log, args.joints, args.root, args.start, args.end)
+        title = f"{Path(args.log).name}: {series['t'][0]:.2f}-{series['t'][-1]:.2f} s"
+        res = plot_series(series, args.out, event_kinds=args.events, title=title, dpi=args.dpi)
+    except (OSError, ValueError, LogError) as exc:
+        print(f"gambol plot: {exc}", file=sys.stderr)
+        return 2
+    print(f"gambol plot: wrote {res['out']} ({res['states']} states, {res['events_shown']} events, joints "
+          f"{', '.join(res['joints'])})", file=sys.stderr)
+    if series["damage"]:
+        print(f"gambol plot: log damaged, plotted up to it: {series['damage']}", file=sys.stderr)
+    return 0
+
+
+__all__ = ["load_series", "plot_series", "add_arguments", "run"]

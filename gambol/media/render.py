@@ -1,0 +1,330 @@
+"""Offscreen video of a recorded log: ``gambol render LOG --out run.mp4``.
+
+The scene and character are rebuilt from the simulation node's params in the log header (the same
+``gambol.sim.World`` the sim node built), every frame's pose comes from the `State` message at or just
+before the frame's simulated time (joint angles by name, free bodies such as the root and the props
+from their world poses), and frames are drawn by ``mujoco.Renderer`` (EGL offscreen) and encoded by
+imageio-ffmpeg with libx264. The viewer node uses :func:`world_from_sim_params` and :class:`StatePoser`
+to show live state the same way.
+"""
+
+from __future__ import annotations
+
+import os
+
+# EGL is the offscreen GL that works without a display; it must be chosen before mujoco is imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import logging  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Iterator  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any, TextIO  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+log = logging.getLogger("gambol.render")
+
+# sim params that shape the model (the rest: pushes, claims, ... only matter while simulating)
+_WORLD_PARAMS = ("scene", "character", "initial_pose", "seed")
+
+
+def world_from_sim_params(params: dict[str, Any]):
+    """A ``gambol.sim.World`` built like the sim node builds it from its params (pushes left out).
+
+    Start-up physics modifiers (``modifiers``) are applied too, since some change what is drawn (ski
+    feet); one that fails is logged and skipped: a picture is still better than none.
+    """
+    from gambol.sim.world import World
+
+    physics_rate = float(params.get("physics_rate", 500.0))
+    control_rate = float(params.get("control_rate", 100.0))
+    kw = {k: params[k] for k in _WORLD_PARAMS if params.get(k) is not None}
+    world = World(physics_dt=1.0 / physics_rate, control_dt=1.0 / control_rate, **kw,
+                  **(params.get("world") or {}))
+    for cmd in params.get("modifiers") or []:
+        try:
+            world.modifiers.apply(cmd["op"], cmd.get("body", ""), cmd.get("args", {}))
+        except Exception as exc:  # the picture does not depend on it
+            log.warning("start-up modifier %s skipped for drawing: %s", cmd.get("op"), exc)
+    return world
+
+
+class StatePoser:
+    """Writes a `State` message into an ``MjData``: joint angles by name, free bodies from their poses."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._layout: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+        self._joint_dst = self._joint_src = np.zeros(0, dtype=int)
+        self._free: list[tuple[int, int]] = []  # (state body index, qpos address of its free joint)
+
+    def _build(self, joint_names: list[str], body_names: list[str]) -> None:
+        m = self.model
+        dst, src = [], []
+        for i, name in enumerate(joint_names):
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid >= 0 and m.jnt_type[jid] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+                dst.append(int(m.jnt_qposadr[jid]))
+                src.append(i)
+        self._joint_dst, self._joint_src = np.array(dst, dtype=int), np.array(src, dtype=int)
+        self._free = []
+        for i, name in enumerate(body_names):
+            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+            if bid < 0:
+                continue
+            jnt = m.body_jntadr[bid]
+            if jnt >= 0 and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE:
+                self._free.append((i, int(m.jnt_qposadr[jnt])))
+        self._layout = (tuple(joint_names), tuple(body_names))
+
+    def apply(self, data: mujoco.MjData, state: dict[str, Any]) -> None:
+        layout = (tuple(state["joint_names"]), tuple(state["body_names"]))
+        if layout != self._layout:
+            self._build(list(layout[0]), list(layout[1]))
+        q = np.asarray(state["q"])
+        data.qpos[self._joint_dst] = q[self._joint_src]
+        pos = np.asarray(state["body_pos"]).reshape(-1, 3)
+        quat = np.asarray(state["body_quat"]).reshape(-1, 4)
+        for i, adr in self._free:
+            data.qpos[adr:adr + 3] = pos[i]
+            data.qpos[adr + 3:adr + 7] = quat[i]
+        m = self.model
+        mujoco.mj_kinematics(m, data)
+        mujoco.mj_comPos(m, data)
+        mujoco.mj_camlight(m, data)
+
+
+def make_renderer(model: mujoco.MjModel, width: int, height: int, *, nice: bool = False) -> mujoco.Renderer:
+    """An offscreen renderer; without ``nice``, shadows and reflections are off (4-6x faster on llvmpipe)."""
+    from mujoco.rendering.classic import gl_context
+
+    if getattr(gl_context, "_MUJOCO_GL", "egl") not in ("egl", "osmesa") and not os.environ.get("DISPLAY"):
+        # mujoco was imported before MUJOCO_GL=egl could be set and there is no display for GLFW
+        from mujoco.egl import GLContext
+
+        gl_context.GLContext = GLContext
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+    renderer = mujoco.Renderer(model, height=height, width=width)
+    if not nice:
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+    return renderer
+
+
+@dataclass
+class CameraSpec:
+    """``track`` (follow the root body, default), ``fixed`` (look at where it started) or a model camera name."""
+
+    mode: str = "track"
+    azimuth: float = 135.0
+    elevation: float = -12.0
+    distance: float = 3.2
+    height: float | None = None  # lookat height; default: 0.85 x the standing height of the root
+
+
+class Framer:
+    """Poses a model from states and draws frames with a tracking (or fixed, or named) camera."""
+
+    def __init__(self, world: Any, width: int, height: int, camera: CameraSpec | None = None,
+                 nice: bool = False) -> None:
+        self.world = world
+        self.model: mujoco.MjModel = world.model
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:] = world.data.qpos
+        self.poser = StatePoser(self.model)
+        self.renderer = make_renderer(self.model, width, height, nice=nice)
+        self.spec = camera or CameraSpec()
+        self.root_id = int(world.root_id)
+        self.cam: mujoco.MjvCamera | int
+        mujoco.mj_kinematics(self.model, self.data)
+        start = self.data.xpos[self.root_id].copy()
+        self._lookat_z = self.spec.height if self.spec.height is not None else 0.85 * float(start[2])
+        if self.spec.mode in ("track", "fixed"):
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.azimuth, cam.elevation, cam.distance = self.spec.azimuth, self.spec.elevation, self.spec.distance
+            cam.lookat[:] = [start[0], start[1], self._lookat_z]
+            self.cam = cam
+        else:
+            cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, self.spec.mode)
+            if cid < 0:
+                names = [self.model.camera(i).name for i in range(self.model.ncam)]
+                raise ValueError(f"--camera {self.spec.mode!r}: not track, fixed or a camera of the model "
+                                 f"(cameras: {', '.join(names) or 'none'})")
+            self.cam = cid
+
+    def frame(self, state: dict[str, Any] | None) -> np.ndarray:
+        """An RGB frame (height, width, 3) of ``state`` (None: the model as it is)."""
+        if state is not None:
+            self.poser.apply(self.data, state)
+        if isinstance(self.cam, mujoco.MjvCamera) and self.spec.mode == "track":
+            root = self.data.xpos[self.root_id]
+            self.cam.lookat[:] = [root[0], root[1], self._lookat_z]  # height fixed: no bobbing with the hips
+        self.renderer.update_scene(self.data, camera=self.cam)
+        return self.renderer.render()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+# =================================================================================================
+# frames of a log
+# =================================================================================================
+def state_index(reader: Any, source: str | None = None, start: float | None = None,
+                end: float | None = None) -> list[tuple[float, int]]:
+    """(sim time, byte offset) of every `state` record from ``source`` (None: any) in [start, end]."""
+    from gambol.recording import _source_of
+
+    out = []
+    for rec in reader.records(topics=["state"], start=start, end=end):
+        if source is None or _source_of(rec.payload) == source:
+            out.append((rec.stamp, rec.offset))
+    return out
+
+
+def frame_times(states: list[tuple[float, int]], fps: float, start: float | None,
+                end: float | None) -> np.ndarray:
+    if not states:
+        return np.zeros(0)
+    t0 = states[0][0] if start is None else max(start, states[0][0])
+    t1 = states[-1][0] if end is None else min(end, states[-1][0])
+    if t1 < t0:
+        return np.zeros(0)
+    n = int(math.floor((t1 - t0) * fps + 1e-9)) + 1
+    return t0 + np.arange(n) / fps
+
+
+def states_for_frames(reader: Any, states: list[tuple[float, int]], times: np.ndarray) -> Iterator[dict[str, Any]]:
+    """The decoded state at or just before each frame time."""
+    stamps = np.array([s for s, _ in states])
+    picks = np.clip(np.searchsorted(stamps, times + 1e-9, side="right") - 1, 0, len(states) - 1)
+    cached: tuple[int, dict[str, Any]] | None = None
+    for k in picks:
+        if cached is None or cached[0] != k:
+            cached = (int(k), reader.read_at(states[int(k)][1]).decode())
+        yield cached[1]
+
+
+class Progress:
+    """frames done/total with an ETA on stderr: one updating line on a terminal, a line per 10 % otherwise."""
+
+    def __init__(self, total: int, label: str = "render", stream: TextIO | None = None) -> None:
+        self.total, self.label = total, label
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.t0 = time.monotonic()
+        self._last_decile = -1
+
+    def update(self, done: int) -> None:
+        frac = done / self.total if self.total else 1.0
+        elapsed = time.monotonic() - self.t0
+        eta = elapsed / done * (self.total - done) if done else float("nan")
+        bar = "#" * int(frac * 24)
+        line = (f"{self.label} [{bar:<24}] {done}/{self.total} frames {frac * 100:3.0f}%  "
+                f"{elapsed:.1f} s, ETA {eta:.1f} s")
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if done >= self.total else ""))
+            self.stream.flush()
+        elif int(frac * 10) > self._last_decile or done >= self.total:
+            self._last_decile = int(frac * 10)
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+
+def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, width: int = 640, height: int = 480,
+               camera: CameraSpec | None = None, start: float | None = None, end: float | None = None,
+               nice: bool = False, progress: bool = True,
+               on_frame: Callable[[int, np.ndarray], None] | None = None) -> dict[str, Any]:
+    """Render a log to an mp4 (libx264); returns {frames, seconds, ms_per_frame, ...}."""
+    import imageio_ffmpeg
+
+    from gambol.recording import LogReader, sim_node
+
+    if width % 2 or height % 2:
+        raise ValueError(f"--width/--height must be even for H.264 (got {width}x{height})")
+    with LogReader(log_path) as reader:
+        found = sim_node(reader.header)
+        if found is None:
+            raise ValueError(f"{log_path}: the log header names no simulation node (id 'sim'): cannot rebuild "
+                             "the scene")
+        sim_id, params = found
+        states = state_index(reader, sim_id, start, end)
+        if not states:
+            raise ValueError(f"{log_path}: no state messages from '{sim_id}'"
+                             + (f" between {start} and {end} s" if start is not None or end is not None else ""))
+        times = frame_times(states, fps, start, end)
+        framer = Framer(world_from_sim_params(params), width, height, camera, nice=nice)
+        bar = Progress(len(times)) if progress else None
+        writer = imageio_ffmpeg.write_frames(str(out), (width, height), fps=fps, codec="libx264",
+                                             macro_block_size=2, quality=7)
+        writer.send(None)
+        t0 = time.monotonic()
+        render_s = 0.0
+        try:
+            for i, st in enumerate(states_for_frames(reader, states, times)):
+                r0 = time.monotonic()
+                img = framer.frame(st)
+                render_s += time.monotonic() - r0
+                writer.send(np.ascontiguousarray(img))
+                if on_frame is not None:
+                    on_frame(i, img)
+                if bar:
+                    bar.update(i + 1)
+        finally:
+            writer.close()
+            framer.close()
+        damage = reader.damage
+    wall = time.monotonic() - t0
+    n = len(times)
+    return {"out": str(out), "frames": n, "fps": fps, "width": width, "height": height,
+            "sim_span": [float(times[0]), float(times[-1])], "wall_time": wall,
+            "ms_per_frame": 1e3 * wall / max(1, n), "render_ms_per_frame": 1e3 * render_s / max(1, n),
+            "log_damage": None if damage is None else str(damage)}
+
+
+# =================================================================================================
+# CLI
+# =================================================================================================
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="a log written by 'gambol launch --record'")
+    p.add_argument("--out", required=True, help="the mp4 to write")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--camera", default="track",
+                   help="track (follow the pelvis, default) | fixed | the name of a camera in the model")
+    p.add_argument("--azimuth", type=float, default=135.0, help="camera azimuth (deg) for track/fixed")
+    p.add_argument("--elevation", type=float, default=-12.0, help="camera elevation (deg)")
+    p.add_argument("--distance", type=float, default=3.2, help="camera distance (m)")
+    p.add_argument("--start", type=float, help="first simulated second")
+    p.add_argument("--end", type=float, help="last simulated second")
+    p.add_argument("--nice", action="store_true", help="shadows and reflections (several times slower)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from gambol.recording import LogError
+
+    if args.fps <= 0 or args.width <= 0 or args.height <= 0:
+        print("gambol render: --fps, --width and --height must be positive", file=sys.stderr)
+        return 2
+    cam = CameraSpec(args.camera, args.azimuth, args.elevation, args.distance)
+    try:
+        res = render_log(args.log, args.out, fps=args.fps, width=args.width, height=args.height, camera=cam,
+                         start=args.start, end=args.end, nice=args.nice, progress=not args.quiet)
+    except (OSError, ValueError, LogError) as exc:
+        print(f"gambol render: {exc}", file=sys.stderr)
+        return 2
+    print(f"gambol render: wrote {res['out']}: {res['frames']} frames {res['width']}x{res['height']} at "
+          f"{res['fps']:g} fps, {res['ms_per_frame']:.1f} ms/frame ({res['render_ms_per_frame']:.1f} ms drawing)",
+          file=sys.stderr)
+    if res["log_damage"]:
+        print(f"gambol render: log damaged, rendered up to it: {res['log_damage']}", file=sys.stderr)
+    return 0

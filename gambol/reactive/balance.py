@@ -1,0 +1,340 @@
+"""Standing balance with ankle, hip and stepping strategies (docs/reactive.md gives every equation).
+
+Per tick, from the State only:
+  1. heading yaw of the pelvis; feet on the ground (contacts); support reference r = mean sole centre of the
+     loaded feet; COM error e = H^T (com_xy - r) - com_offset and velocity v = H^T com_vel_xy (heading frame);
+  2. capture point xi = com_xy + com_vel_xy / omega, omega = sqrt(g / (com_z - ground_z));
+  3. STAND: desired pelvis position p* = pelvis + H (-kp_com e - kd_com v) (ankle strategy), height
+     pelvis_height * standing_height above the ground, orientation upright at the heading plus a hip-strategy
+     pitch/roll (hip_p e + hip_d v, clamped); both legs solved by analytic IK with the soles kept flat;
+     if xi is outside the support polygon by more than step_margin: SWING;
+  4. SWING: the swing foot follows a raised path from lift-off to a landing point near the capture point
+     (re-planned every tick, kept within max_step and never crossing the stance foot); the stance leg holds
+     the pelvis up and upright; touchdown (after half the swing time) or a time-out returns to STAND;
+  5. lost: pelvis tilt > lost_tilt_deg, pelvis below lost_height * standing_height, or (out of steps) the
+     capture point farther than lost_cp_distance from the support: event `controller {what: lost_balance}`;
+     with automatic activation it then releases its joints (the fall controller's cue).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gambol.params import Param
+
+from .base import ReactiveController, Targets
+from .geometry import (
+    GRAVITY,
+    clamp,
+    convex_hull,
+    polygon_signed_distance,
+    rot2,
+    rot_x,
+    rot_y,
+    rot_z,
+    smoothstep,
+    tilt_of,
+    yaw_of,
+)
+from .legs import LegModel, LegNames
+from .stateview import StateView
+
+STAND_POSTURE_DEG = {"waist_y": 0.0, "waist_x": 0.0, "waist_z": 0.0}
+
+STAND, SWING = "stand", "swing"
+
+
+class BalanceController(ReactiveController):
+    """COM-over-support balance: ankle and hip strategies, capture-point stepping."""
+
+    name: ClassVar[str] = "balance"
+    CLAIMS: ClassVar[tuple[str, ...]] = ("*_hip_*", "*_knee", "*_ankle_*", "waist_*")
+    PARAMS: ClassVar[dict[str, Param]] = {
+        # character
+        "pelvis": Param("str", "Pelvis", "root body"),
+        "sole_center": Param("list", [0.05, 0.0, -0.08], "sole centre in the foot frame (m)"),
+        "sole_half": Param("list", [0.12, 0.05], "sole half length, half width (m)"),
+        "posture": Param("dict", dict(STAND_POSTURE_DEG), "targets (deg) of claimed non-leg joints"),
+        # ankle strategy
+        "pelvis_height": Param("float", 0.985, "pelvis height target as a fraction of standing_height",
+                               min=0.5, max=1.05),
+        "com_offset": Param("list", [0.0, 0.0], "COM set-point relative to the support centre, heading frame (m)"),
+        "kp_com": Param("float", 1.0, "pelvis shift per metre of COM error (1)", min=0.0),
+        "max_shift": Param("float", 0.08, "limit of that pelvis shift (m)", min=0.0),
+        "kd_com": Param("float", 0.3, "pelvis shift per m/s of COM velocity (s)", min=0.0),
+        # hip strategy
+        "hip_p": Param("float", 2.0, "pelvis pitch/roll target per metre of COM error (rad/m)", min=0.0),
+        "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)", min=0.0),
+        "hip_max_deg": Param("float", 25.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
+        # stepping
+        "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
+        "swing_kd": Param("float", 0.1, "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"),
+        "stepping": Param("bool", True, "take a step when the capture point leaves the support"),
+        "step_margin": Param("float", 0.02, "capture point this far outside the support triggers a step (m)"),
+        "swing_time": Param("float", 0.35, "swing duration (s)", min=0.1, max=2.0),
+        "swing_height": Param("float", 0.07, "foot clearance at mid-swing (m)", min=0.0, max=0.3),
+        "step_bias": Param("float", 0.05, "land this far beyond the capture point (m)"),
+        "max_step": Param("float", 0.55, "largest step from the stance foot (m)", min=0.05),
+        "min_width": Param("float", 0.12, "smallest lateral distance between the feet (m)", min=0.0),
+        "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
+        "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
+        # lost balance
+        "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
+        "lost_height": Param("float", 0.7, "pelvis below this fraction of standing_height: lost"),
+        "lost_cp_distance": Param("float", 0.45, "capture point this far outside the support with no step left (m)"),
+        "rearm_height": Param("float", 0.9, "automatic re-activation: pelvis above this fraction of standing"),
+    }
+
+    # -- setup ------------------------------------------------------------------------------------------
+    def configure(self) -> None:
+        p = self.params
+        self.legs_names = {s: LegNames.humanoid(s) for s in ("right", "left")}
+        self.leg_bodies = frozenset(b for n in self.legs_names.values() for b in (n.thigh, n.shin, n.foot))
+        self.sole_center = np.asarray(p["sole_center"], dtype=float)
+        self.sole_half = np.asarray(p["sole_half"], dtype=float)
+        if self.sole_center.shape != (3,) or self.sole_half.shape != (2,):
+            raise ValueError(f"{self.label}: sole_center needs 3 numbers and sole_half 2")
+        self.posture = {j: math.radians(float(v)) for j, v in p["posture"].items()}
+        self.legs: dict[str, LegModel] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.mode = STAND
+        self.steps = 0
+        self.swing_side = ""
+        self.swing_t0 = 0.0
+        self.swing_from = np.zeros(3)
+        self.land_target = np.zeros(3)
+        self.stand_since = -math.inf
+        self.lost = False
+        self.last: dict[str, Any] = {}
+
+    def on_activate(self, view: StateView | None, reason: str) -> None:
+        self.reset()
+        if view is not None:
+            self.stand_since = view.time
+
+    # -- helpers ------------------------------------------------------------------------------------------
+    def _model(self, view: StateView) -> None:
+        if not self.legs:
+            for s, n in self.legs_names.items():
+                self.legs[s] = LegModel.from_state(view, n, self.params["pelvis"])
+
+    def feet_down(self, view: StateView) -> list[str]:
+        return [s for s, n in self.legs_names.items() if view.touching(n.foot, self.leg_bodies)]
+
+    def sole_world(self, view: StateView, side: str) -> np.ndarray:
+        foot = self.legs_names[side].foot
+        return view.pos(foot) + view.rot(foot) @ self.sole_center
+
+    def sole_polygon(self, view: StateView, sides: list[str]) -> np.ndarray:
+        """Support polygon from the sole rectangles of the given feet (when the State has none)."""
+        pts = []
+        hx, hy = self.sole_half
+        for s in sides:
+            foot = self.legs_names[s].foot
+            R, p = view.rot(foot), view.pos(foot)
+            for dx in (-hx, hx):
+                for dy in (-hy, hy):
+                    pts.append((p + R @ (self.sole_center + np.array([dx, dy, 0.0])))[:2])
+        return convex_hull(np.array(pts)) if pts else np.zeros((0, 2))
+
+    def lost_reason(self, view: StateView, cp_out: float) -> str:
+        p = self.params
+        pel = p["pelvis"]
+        tilt = math.degrees(tilt_of(view.rot(pel)))
+        h = view.standing_height or 1.0
+        if tilt > p["lost_tilt_deg"]:
+            return f"pelvis tilt {tilt:.0f} deg"
+        if view.pos(pel)[2] < p["lost_height"] * h:
+            return f"pelvis height {view.pos(pel)[2]:.2f} m"
+        if self.mode == STAND and cp_out > p["lost_cp_distance"] and (
+                not p["stepping"] or self.steps >= p["max_steps"]):
+            return f"capture point {cp_out:.2f} m outside the support"
+        return ""
+
+    # -- activation -----------------------------------------------------------------------------------------
+    def auto_condition(self, view: StateView) -> str | None:
+        if self.active:
+            return "deactivate" if self.lost else None
+        pel = self.params["pelvis"]
+        h = view.standing_height or 1.0
+        upright = tilt_of(view.rot(pel)) < math.radians(15.0)
+        high = view.pos(pel)[2] > self.params["rearm_height"] * h
+        slow = float(np.linalg.norm(view.com_vel)) < 0.3
+        if upright and high and slow and len(self.feet_down(view)) == 2 and \
+                not (view.bodies_touching_ground(self._nonfeet(view)) - {"RightFoot", "LeftFoot"}):
+            return "activate"
+        return None
+
+    def _nonfeet(self, view: StateView) -> set[str]:
+        # every body of the character but the feet: the character's bodies are those named in the legs
+        # plus the upper body chain (State lists props too, so we name ours)
+        return set(self.leg_bodies) | {self.params["pelvis"], "Torso", "Head", "RightArm", "RightForearm",
+                                       "RightHand", "LeftArm", "LeftForearm", "LeftHand"}
+
+    # -- the control law ----------------------------------------------------------------------------------
+    def update(self, view: StateView) -> Targets | None:
+        self._model(view)
+        p = self.params
+        pel = p["pelvis"]
+        Rp = view.rot(pel)
+        pelvis = view.pos(pel)
+        yaw = yaw_of(Rp)
+        H2 = rot2(yaw)
+        Hz = rot_z(yaw)
+        down = self.feet_down(view)
+        soles = {s: self.sole_world(view, s) for s in self.legs_names}
+        ground_z = min(sole[2] for sole in soles.values())
+        # the reference is the middle of the soles that are on (or within near_ground of) the ground
+        ref_sides = [s for s in self.legs_names if s in down or soles[s][2] < ground_z + p["near_ground"]]
+        ref = np.mean([soles[s] for s in ref_sides], axis=0)
+        e = H2.T @ (view.com[:2] - ref[:2]) - np.asarray(p["com_offset"], dtype=float)
+        v = H2.T @ view.com_vel[:2]
+        height = max(0.2, float(view.com[2] - ground_z))
+        omega = math.sqrt(GRAVITY / height)
+        cp = view.com[:2] + view.com_vel[:2] / omega
+        poly = view.support if len(view.support) >= 3 else self.sole_polygon(view, ref_sides)
+        cp_out = polygon_signed_distance(poly, cp)
+        self.last = {"mode": self.mode, "cp": cp, "cp_out": cp_out, "e": e, "v": v, "down": down, "omega": omega}
+
+        reason = self.lost_reason(view, cp_out)
+        if reason and not self.lost:
+            self.lost = True
+            self.lost_why = reason
+        if self.lost:
+            return None     # auto_condition releases next tick; interactive mode keeps the last targets alive
+
+        q: dict[str, float] = {}
+        for j, v_ in self.posture.items():
+            q[j] = v_
+        stand_h = (view.standing_height or pelvis[2]) * p["pelvis_height"]
+
+        if self.mode == STAND:
+            settled = view.time - self.stand_since >= p["settle_time"]
+            if (p["stepping"] and settled and self.steps < p["max_steps"] and cp_out > p["step_margin"]
+                    and len(down) >= 1):
+                self._start_swing(view, cp, down, H2)
+        if self.mode == SWING:
+            self._swing(view, q, cp, H2, Hz, Rp, pelvis, ground_z, stand_h)
+        else:
+            self._stand(view, q, e, v, H2, yaw, pelvis, ground_z, stand_h)
+        return Targets(q=q, pose="balance")
+
+    # STAND: both legs hold the pelvis at p*, upright plus the hip strategy -----------------------------
+    def _stand(self, view: StateView, q: dict[str, float], e: np.ndarray, v: np.ndarray, H2: np.ndarray,
+               yaw: float, pelvis: np.ndarray, ground_z: float, stand_h: float) -> None:
+        p = self.params
+        shift = -p["kp_com"] * e - p["kd_com"] * v
+        n = float(np.linalg.norm(shift))
+        if n > p["max_shift"]:
+            shift *= p["max_shift"] / n
+        target = pelvis.copy()
+        target[:2] += H2 @ shift
+        target[2] = self._reachable_height(view, target, ground_z, stand_h, list(self.legs))
+        lim = math.radians(p["hip_max_deg"])
+        pitch = clamp(p["hip_p"] * e[0] + p["hip_d"] * v[0], -lim, lim)
+        roll = clamp(p["hip_p"] * e[1] + p["hip_d"] * v[1], -lim, lim)
+        R_des = rot_z(yaw) @ rot_y(pitch) @ rot_x(-roll)
+        for side, leg in self.legs.items():
+            self._leg_to(view, q, leg, view.pos(leg.names.foot), target, R_des)
+
+    def _leg_to(self, view: StateView, q: dict[str, float], leg: LegModel, ankle_world: np.ndarray,
+                pelvis_pos: np.ndarray, R_pelvis: np.ndarray) -> None:
+        d = R_pelvis.T @ (ankle_world - pelvis_pos)
+        hy, hx, kn = leg.solve(d)
+        ay, ax = leg.flat_ankle(R_pelvis, hy, hx, 0.0, kn)
+        n = leg.names
+        q[n.hip_y], q[n.hip_x], q[n.hip_z], q[n.knee] = hy, hx, 0.0, kn
+        q[n.ankle_y], q[n.ankle_x] = clamp(ay, -0.87, 0.52), clamp(ax, -0.44, 0.52)
+
+    # SWING ---------------------------------------------------------------------------------------------
+    def _start_swing(self, view: StateView, cp: np.ndarray, down: list[str], H2: np.ndarray) -> None:
+        # the foot on the side the capture point went; straight ahead/behind: the less loaded foot
+        mid = np.mean([self.sole_world(view, s)[:2] for s in self.legs_names], axis=0)
+        lateral = float((H2.T @ (cp - mid))[1])
+        if abs(lateral) > 0.04:
+            side = "left" if lateral > 0 else "right"
+        else:
+            loads = {s: view.contact_force(self.legs_names[s].foot, self.leg_bodies) for s in self.legs_names}
+            side = "right" if loads["right"] <= loads["left"] else "left"
+        other = "left" if side == "right" else "right"
+        if other not in down:           # cannot stand on a foot that is in the air
+            side, other = other, side
+            if other not in down:
+                return
+        self.mode = SWING
+        self.swing_side = side
+        self.swing_t0 = view.time
+        self.swing_from = view.pos(self.legs_names[side].foot)
+        self.steps += 1
+        self.land_target = self.swing_from.copy()
+
+    def _plan_landing(self, view: StateView, cp: np.ndarray, H2: np.ndarray, ground_z: float, s: float,
+                      omega: float) -> np.ndarray:
+        p = self.params
+        stance = "left" if self.swing_side == "right" else "right"
+        st = self.sole_world(view, stance)
+        # where the capture point will be at touchdown: it diverges from the stance sole centre as
+        # xi(t) = c + (xi - c) exp(omega t) (linear inverted pendulum with the COP at c)
+        t_left = max(0.0, (1.0 - s)) * p["swing_time"]
+        cp = st[:2] + (cp - st[:2]) * math.exp(omega * t_left)
+        rel = H2.T @ (cp - st[:2])                       # capture point from the stance sole, heading frame
+        dist = float(np.linalg.norm(rel))
+        if dist > 1e-6:
+            rel = rel * ((dist + p["step_bias"]) / dist)
+        n = float(np.linalg.norm(rel))
+        if n > p["max_step"]:
+            rel *= p["max_step"] / n
+        w = p["min_width"]
+        rel[1] = min(rel[1], -w) if self.swing_side == "right" else max(rel[1], w)
+        sole = st[:2] + H2 @ rel
+        # ankle above the sole centre (foot flat, heading yaw)
+        off = H2 @ self.sole_center[:2]
+        return np.array([sole[0] - off[0], sole[1] - off[1], ground_z - self.sole_center[2]])
+
+    def _swing(self, view: StateView, q: dict[str, float], cp: np.ndarray, H2: np.ndarray, Hz: np.ndarray,
+               Rp: np.ndarray, pelvis: np.ndarray, ground_z: float, stand_h: float) -> None:
+        p = self.params
+        s = (view.time - self.swing_t0) / p["swing_time"]
+        swing = self.legs[self.swing_side]
+        stance_side = "left" if self.swing_side == "right" else "right"
+        stance = self.legs[stance_side]
+        touched = view.touching(swing.names.foot, self.leg_bodies)
+        if (s >= 0.5 and touched) or s >= 1.6:
+            self.mode = STAND
+            self.stand_since = view.time
+            self._stand(view, q, *self._errors(view), H2, yaw_of(Rp), pelvis, ground_z, stand_h)
+            return
+        if s < 1.0:
+            self.land_target = self._plan_landing(view, cp, H2, ground_z, s, self.last["omega"])
+        k = smoothstep((s - 0.1) / 0.8)
+        foot = self.swing_from + (self.land_target - self.swing_from) * k
+        lift = p["swing_height"] * math.sin(math.pi * min(s, 1.0))
+        foot[2] = self.land_target[2] + lift - (0.03 if s >= 1.0 else 0.0)
+        self._leg_to(view, q, swing, foot, pelvis, Rp)
+        # stance: hold the pelvis up and upright, damping the COM velocity a little
+        target = pelvis.copy()
+        target[:2] -= p["swing_kd"] * view.com_vel[:2]
+        target[2] = self._reachable_height(view, target, ground_z, stand_h, [stance_side])
+        self._leg_to(view, q, stance, view.pos(stance.names.foot), target, Hz)
+
+    def _reachable_height(self, view: StateView, pelvis_target: np.ndarray, ground_z: float, stand_h: float,
+                          sides: list[str]) -> float:
+        """Pelvis height: standing height, lowered so every listed leg reaches its foot with a bent knee."""
+        z = ground_z + stand_h
+        for s in sides:
+            leg = self.legs[s]
+            hip = pelvis_target + rot_z(view.yaw(self.params["pelvis"])) @ leg.hip    # upright pelvis
+            ankle = view.pos(leg.names.foot)
+            reach = 0.97 * (leg.l1 + leg.l2)
+            dxy = float(np.linalg.norm(ankle[:2] - hip[:2]))
+            if dxy < reach:
+                z = min(z, ankle[2] + math.sqrt(reach * reach - dxy * dxy) - leg.hip[2])
+        return z
+
+    def _errors(self, view: StateView) -> tuple[np.ndarray, np.ndarray]:
+        return self.last["e"], self.last["v"]

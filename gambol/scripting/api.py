@@ -1,0 +1,852 @@
+"""The controller-script API of the paper (section 5, appendix A).
+
+Every controller script gets these globals in its module namespace:
+
+- ``skeleton``: its character (:class:`Skeleton`): target poses, IK, attachments, joints, gains, sensors;
+- module functions: ``getPosition``, ``isColliding``, time, input actions, events, physics modifiers,
+  sequence and controller selection (see :func:`build_namespace`).
+
+The paper's camelCase names are the primary ones; each has a snake_case twin (the same function, with
+its docstring): ``skeleton.setTargetPose`` is ``skeleton.set_target_pose``. Everything a script asks for
+becomes a bus message sent after its ``start()``/``step()`` returns: joint targets on the ``script``
+layer, ``PhysicsCommand``, ``Attach``, ``ControllerCommand``, ``Event``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import math
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .targets import TargetBook
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .mirror import IKSolution, ModelMirror
+
+WORLD_BODY = "world"
+
+# ------------------------------------------------------------------------------------------------------
+# camelCase <-> snake_case twins
+# ------------------------------------------------------------------------------------------------------
+_TWIN_ATTR = "_gambol_camel"
+
+
+def twin(camel: str) -> Callable:
+    """Mark a snake_case method or function with its camelCase (paper) name."""
+
+    def mark(fn: Callable) -> Callable:
+        setattr(fn, _TWIN_ATTR, camel)
+        return fn
+
+    return mark
+
+
+def with_twins(cls: type) -> type:
+    """Class decorator: bind every method marked with @twin under its camelCase name too."""
+    for fn in list(vars(cls).values()):
+        camel = getattr(fn, _TWIN_ATTR, None)
+        if camel:
+            setattr(cls, camel, fn)
+    return cls
+
+
+def twin_pairs(cls: type) -> list[tuple[str, str]]:
+    """(camelCase, snake_case) names of a class's API, for docs and tests."""
+    return sorted((getattr(fn, _TWIN_ATTR), name) for name, fn in vars(cls).items()
+                  if getattr(fn, _TWIN_ATTR, None) and (name != getattr(fn, _TWIN_ATTR) or name.islower()))
+
+
+class ScriptAPIError(ValueError):
+    """A script called the API with something it cannot do (unknown name, bad value)."""
+
+
+def _vec3(value: Any, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ScriptAPIError(f"{what}: expected three numbers [x, y, z], got {value!r}") from None
+    if arr.size != 3 or not np.all(np.isfinite(arr)):
+        raise ScriptAPIError(f"{what}: expected three finite numbers [x, y, z], got {value!r}")
+    return arr
+
+
+# ------------------------------------------------------------------------------------------------------
+# the per-controller context
+# ------------------------------------------------------------------------------------------------------
+class ScriptContext:
+    """What one controller sees and sends. The host fills `state`, `events` and `actions` before each
+    call and takes `outgoing` after it."""
+
+    PENDING_TICKS = 3   # an attach/detach a script sent counts until a State this many ticks later denies it
+
+    def __init__(self, name: str, character: str, mirror: ModelMirror, host_id: str = "scripts",
+                 default_blend: float = 0.1, ik_gravity: bool = True):
+        self.name = name
+        self.character = character
+        self.mirror = mirror
+        self.host_id = host_id
+        self.default_blend = float(default_blend)
+        self.ik_gravity = bool(ik_gravity)
+        self.book = TargetBook(len(mirror.joint_names))
+        self.state: dict[str, Any] = {}
+        self.prev_time: float | None = None
+        self.events: list[dict[str, Any]] = []        # events since the previous step
+        self.actions: list[dict[str, Any]] = []       # actions since the previous step
+        self.action_values: dict[str, float] = {}
+        self.began: set[frozenset[str]] = set()       # body pairs whose contact began since the previous step
+        self.outgoing: list[tuple[str, str, dict[str, Any]]] = []
+        self.local_commands: list[dict[str, Any]] = []  # controller selection inside this host
+        self.pending: dict[tuple[str, str], tuple[bool, int]] = {}   # (link body, obj) -> (attached?, tick)
+        self.ik_targets: dict[str, tuple[np.ndarray, str]] = {}      # effector -> (target, site)
+        self.last_ik: IKSolution | None = None
+        self.phase = "step"                           # start | step | reload: what the host is calling
+        self.skeleton = Skeleton(self)
+
+    # ---- the host's side ---------------------------------------------------------------------------
+    def begin(self, state: dict[str, Any]) -> None:
+        if self.state:
+            self.prev_time = float(self.state.get("time", 0.0))
+        self.state = state
+        tick = int(state.get("tick", 0))
+        live = {(a.get("link", ""), a.get("obj", "")) for a in state.get("attachments") or ()}
+        for key, (want, sent) in list(self.pending.items()):
+            if (key in live) == want or tick - sent >= self.PENDING_TICKS:
+                del self.pending[key]
+
+    def end_step(self) -> None:
+        self.events.clear()
+        self.actions.clear()
+        self.began.clear()
+
+    def add_event(self, ev: dict[str, Any]) -> None:
+        self.events.append(ev)
+        if ev.get("event") == "contact_begin":
+            data = ev.get("data") or {}
+            self.began.add(frozenset((str(data.get("a", "")), str(data.get("b", "")))))
+
+    def add_action(self, action: dict[str, Any]) -> None:
+        self.actions.append(action)
+        self.action_values[str(action.get("name", ""))] = float(action.get("value", 1.0))
+
+    def send(self, topic: str, kind: str, **fields: Any) -> None:
+        self.outgoing.append((topic, kind, fields))
+
+    @property
+    def now(self) -> float:
+        return float(self.state.get("time", 0.0))
+
+    @property
+    def tick(self) -> int:
+        return int(self.state.get("tick", 0))
+
+    def applied_targets(self) -> np.ndarray | None:
+        t = self.state.get("target")
+        if t is None or len(t) != len(self.mirror.joint_names):
+            return None
+        return np.asarray(t, dtype=float)
+
+    # ---- names ---------------------------------------------------------------------------------------
+    def joint(self, name: str) -> int:
+        i = self.mirror.joint_index.get(name)
+        if i is None:
+            raise ScriptAPIError(f"unknown joint {name!r}; joints: {', '.join(self.mirror.joint_names)}")
+        return i
+
+    def joints_matching(self, pattern: str | Iterable[str]) -> np.ndarray:
+        pats = [pattern] if isinstance(pattern, str) else list(pattern)
+        idx = [i for i, n in enumerate(self.mirror.joint_names) if any(fnmatch.fnmatchcase(n, p) for p in pats)]
+        if not idx:
+            raise ScriptAPIError(f"no joint matches {pattern!r}; joints: {', '.join(self.mirror.joint_names)}")
+        return np.array(idx, dtype=int)
+
+    def attach_body(self, link: str) -> str:
+        """The body an attachment link names (aliases first, as the sim resolves them)."""
+        if not isinstance(link, str) or not link:
+            raise ScriptAPIError(f"link must be a body name, got {link!r}")
+        return self.mirror.world.link_body(link)
+
+    def body_set(self, who: Any, what: str) -> tuple[set[str] | None, set[int]]:
+        """(body names or None for any body, geom ids) named by a skeleton, a body, a link alias or a geom."""
+        if isinstance(who, Skeleton):
+            return set(self.mirror.character_bodies), set()
+        if not isinstance(who, str) or not who:
+            raise ScriptAPIError(f"{what}: expected a body name, a geom name or skeleton, got {who!r}")
+        if who in ("*", "any"):
+            return None, set()
+        m = self.mirror
+        if m.body_id(who) >= 0:
+            return {who}, set()
+        gid = m.geom_id(who)
+        if gid >= 0:
+            return set(), {gid}
+        alias = m.world.link_body(who)
+        if alias != who and m.body_id(alias) >= 0:
+            return {alias}, set()
+        raise ScriptAPIError(f"{what}: unknown body or geom {who!r}; bodies: {', '.join(m.known_names())}")
+
+    # ---- queries used by the API -----------------------------------------------------------------------
+    def contacts(self) -> list[dict[str, Any]]:
+        return list(self.state.get("contacts") or ())
+
+    def body_pos(self, name: str) -> np.ndarray:
+        return self.mirror.position(self.state, name)
+
+    def supported(self) -> bool:
+        """The character touches the ground or a fixed part of the scene. (State.support counts any
+        contact that pushes up, a held ball included, so it is not used here.)"""
+        mine = self.mirror.character_set
+        free = self.mirror.free_bodies
+        for c in self.state.get("contacts") or ():
+            a, b = str(c.get("a")), str(c.get("b"))
+            if (a in mine) != (b in mine):
+                other = b if a in mine else a
+                if other not in free:
+                    return True
+        return False
+
+
+# ------------------------------------------------------------------------------------------------------
+# the skeleton
+# ------------------------------------------------------------------------------------------------------
+@with_twins
+class Skeleton:
+    """The character a controller drives (the paper's ``skeleton`` global)."""
+
+    def __init__(self, ctx: ScriptContext):
+        self._ctx = ctx
+
+    def __repr__(self) -> str:
+        return f"<skeleton {self._ctx.character}>"
+
+    @property
+    def name(self) -> str:
+        """The character's name (e.g. humanoid)."""
+        return self._ctx.character
+
+    @property
+    def joints(self) -> list[str]:
+        """Names of the actuated joints."""
+        return list(self._ctx.mirror.joint_names)
+
+    @property
+    def bodies(self) -> list[str]:
+        """Names of the character's bodies (links)."""
+        return list(self._ctx.mirror.character_bodies)
+
+    # ---- poses -----------------------------------------------------------------------------------------
+    @twin("setTargetPose")
+    def set_target_pose(self, name: str, blend: float | None = None, gain: float | None = None) -> None:
+        """Make the named pose (from the character's pose library) the target of every joint it lists.
+
+        blend: seconds to ramp from the current targets (default: the pose file's blend, else the host's
+        default_blend). gain: ks_pose (default: the pose file's pose_gain)."""
+        ctx = self._ctx
+        poses = ctx.mirror.world.poses
+        if name not in poses:
+            raise ScriptAPIError(f"setTargetPose: unknown pose {name!r}; poses: {', '.join(poses.names())}")
+        pose = poses.get(name)
+        idx = np.array([ctx.joint(j) for j in pose.joints], dtype=int)
+        pg = float(pose.pose_gain if gain is None else gain)
+        if not (pg >= 0 and math.isfinite(pg)):
+            raise ScriptAPIError(f"setTargetPose: gain must be a finite number >= 0, got {gain!r}")
+        m = ctx.mirror
+        ks_j = np.where(np.isnan(pose.ks), m.ks_joint[idx], pose.ks)
+        kd_j = np.where(np.isnan(pose.kd), m.kd_joint[idx], pose.kd)
+        kd = np.array([m.final_kd(int(i), float(k), pg) for i, k in zip(idx, kd_j, strict=True)])
+        b = pose.blend if blend is None else blend
+        b = ctx.default_blend if b is None else float(b)
+        ctx.book.set(idx, pose.q_rad, ks_j * pg, kd, ctx.now, b, ctx.applied_targets())
+        ctx.book.pose = name
+        for eff in [e for e, (_t, _s) in ctx.ik_targets.items()]:
+            _site, chain = m.world.effector(eff)
+            if set(chain) & set(pose.joints):
+                del ctx.ik_targets[eff]
+
+    @twin("getPoseNames")
+    def get_pose_names(self) -> list[str]:
+        """Names of the poses in the character's library."""
+        return self._ctx.mirror.world.poses.names()
+
+    @twin("getTargetPose")
+    def get_target_pose(self) -> str:
+        """Name of the pose last set by this controller ('' if none)."""
+        return self._ctx.book.pose
+
+    @twin("releaseJoints")
+    def release_joints(self, joints: str | Iterable[str] | None = None) -> None:
+        """Stop driving joints (glob patterns; default: all) so the layers below take them back."""
+        ctx = self._ctx
+        idx = None if joints is None else ctx.joints_matching(joints)
+        ctx.book.release(idx)
+
+    # ---- IK --------------------------------------------------------------------------------------------
+    @twin("setIKTarget")
+    def set_ik_target(self, position: Any, effector: str = "RightHand", chain: list[str] | None = None,
+                      blend: float = 0.0, gravity: bool | None = None) -> float:
+        """Solve IK so the effector (a link like RightHand, an effector from character.yaml, or a site)
+        reaches `position`, from the current pose, and make the solution the target of the chain's joints.
+
+        gravity: add the torques that hold the chain against gravity (and the weight of attached objects)
+        while the character is supported (default: the host's ik_gravity). Returns the remaining distance
+        (m) of the solution in the host's model: > 0 when the target is out of reach (the chain ends
+        stretched toward it)."""
+        ctx = self._ctx
+        target = _vec3(position, "setIKTarget position")
+        try:
+            sol = ctx.mirror.solve_ik(ctx.state, effector, target, chain=chain)
+        except KeyError as exc:
+            raise ScriptAPIError(f"setIKTarget: {exc.args[0] if exc.args else exc}") from None
+        idx = np.array([ctx.joint(j) for j in sol.chain], dtype=int)
+        q = np.array([sol.angles[j] for j in sol.chain])
+        book, m = ctx.book, ctx.mirror
+        ks = np.where(book.driven[idx], book.ks[idx], m.ks_joint[idx])
+        kd = np.where(book.driven[idx], book.kd[idx], m.kd_joint[idx])
+        tau = None
+        use_gravity = ctx.ik_gravity if gravity is None else bool(gravity)
+        if use_gravity and ctx.supported():
+            loads = []
+            for a in ctx.state.get("attachments") or ():
+                loads.append((str(a.get("link", "")), str(a.get("obj", ""))))
+            scale = float((ctx.state.get("modifiers") or {}).get("gravity", {}).get("scale", 1.0))
+            tau = m.gravity_torques(ctx.state, sol.chain, sol.angles, scale, loads)
+        book.set(idx, q, ks, kd, ctx.now, blend, ctx.applied_targets(), tau)
+        ctx.ik_targets[effector] = (target, sol.site)
+        ctx.last_ik = sol
+        return float(sol.error)
+
+    @twin("getIKError")
+    def get_ik_error(self, effector: str = "RightHand") -> float:
+        """Distance (m) in the live simulation from the effector to its last IK target (nan: no target)."""
+        ctx = self._ctx
+        entry = ctx.ik_targets.get(effector)
+        if entry is None:
+            return math.nan
+        target, site = entry
+        return float(np.linalg.norm(ctx.mirror.position(ctx.state, site) - target))
+
+    # ---- attachments -----------------------------------------------------------------------------------
+    @twin("attachLink")
+    def attach_link(self, link: str, obj: str) -> None:
+        """Attach the object to the link with a dynamic weld at their current relative pose (palming a
+        ball): the object then moves with the link through the physics, its weight loads the link."""
+        ctx = self._ctx
+        body = ctx.attach_body(link)
+        ctx.send("attach", "Attach", op="attach", link=link, obj=str(obj))
+        ctx.pending[(body, str(obj))] = (True, ctx.tick)
+
+    @twin("detachLink")
+    def detach_link(self, link: str, obj: str) -> None:
+        """Switch the attachment off; the object keeps the velocity it has."""
+        ctx = self._ctx
+        body = ctx.attach_body(link)
+        ctx.send("attach", "Attach", op="detach", link=link, obj=str(obj))
+        ctx.pending[(body, str(obj))] = (False, ctx.tick)
+
+    @twin("isLinkAttached")
+    def is_link_attached(self, link: str, obj: str) -> bool:
+        """True if the object is attached to the link (as the simulation reports it, or as this controller
+        asked for it in the last few ticks)."""
+        ctx = self._ctx
+        key = (ctx.attach_body(link), str(obj))
+        if key in ctx.pending:
+            return ctx.pending[key][0]
+        return any((a.get("link"), a.get("obj")) == key for a in ctx.state.get("attachments") or ())
+
+    @twin("getAttachments")
+    def get_attachments(self) -> list[tuple[str, str]]:
+        """(link body, object) of every active attachment."""
+        return [(str(a.get("link")), str(a.get("obj"))) for a in self._ctx.state.get("attachments") or ()]
+
+    # ---- joints and gains ------------------------------------------------------------------------------
+    @twin("getJointAngle")
+    def get_joint_angle(self, name: str, degrees: bool = False) -> float:
+        """Current angle of a joint (radians, or degrees)."""
+        ctx = self._ctx
+        v = float(np.asarray(ctx.state.get("q"), dtype=float)[ctx.joint(name)])
+        return math.degrees(v) if degrees else v
+
+    @twin("getJointAngles")
+    def get_joint_angles(self, degrees: bool = False) -> dict[str, float]:
+        """{joint: current angle} for every joint (radians, or degrees)."""
+        q = np.asarray(self._ctx.state.get("q"), dtype=float)
+        f = math.degrees if degrees else float
+        return {n: f(float(v)) for n, v in zip(self._ctx.mirror.joint_names, q, strict=False)}
+
+    @twin("getJointVelocity")
+    def get_joint_velocity(self, name: str) -> float:
+        """Current angular velocity of a joint (rad/s)."""
+        ctx = self._ctx
+        return float(np.asarray(ctx.state.get("dq"), dtype=float)[ctx.joint(name)])
+
+    @twin("getJointTarget")
+    def get_joint_target(self, name: str, degrees: bool = False) -> float:
+        """The target the simulation applies to a joint now (whichever layer drives it)."""
+        ctx = self._ctx
+        t = ctx.applied_targets()
+        if t is None:
+            raise ScriptAPIError("getJointTarget: the state carries no targets")
+        v = float(t[ctx.joint(name)])
+        return math.degrees(v) if degrees else v
+
+    @twin("setJointAngle")
+    def set_joint_angle(self, name: str, angle: float, degrees: bool = False, blend: float = 0.0) -> None:
+        """Set the target angle of one joint (radians, or degrees)."""
+        self.set_joint_angles({name: angle}, degrees=degrees, blend=blend)
+
+    @twin("setJointAngles")
+    def set_joint_angles(self, angles: dict[str, float], degrees: bool = False, blend: float = 0.0) -> None:
+        """Set target angles {joint: angle} (radians, or degrees); other joints keep their targets."""
+        ctx = self._ctx
+        if not isinstance(angles, dict) or not angles:
+            raise ScriptAPIError(f"setJointAngles: expected {{joint: angle}}, got {angles!r}")
+        idx = np.array([ctx.joint(j) for j in angles], dtype=int)
+        q = np.array([float(v) for v in angles.values()])
+        if not np.all(np.isfinite(q)):
+            raise ScriptAPIError(f"setJointAngles: angles must be finite, got {angles!r}")
+        if degrees:
+            q = np.radians(q)
+        m, book = ctx.mirror, ctx.book
+        q = np.clip(q, m.lo[idx], m.hi[idx])
+        ks = np.where(book.driven[idx], book.ks[idx], m.ks_joint[idx])
+        kd = np.where(book.driven[idx], book.kd[idx], m.kd_joint[idx])
+        book.set(idx, q, ks, kd, ctx.now, blend, ctx.applied_targets())
+
+    @twin("setGain")
+    def set_gain(self, joints: str | Iterable[str], ks: float | None = None, kd: float | None = None) -> None:
+        """Override ks_joint (N m/rad) and/or kd (N m s/rad) of joints (glob patterns like 'right_*') for
+        this controller's targets; None leaves that gain alone. Use resetGains() to go back."""
+        ctx = self._ctx
+        idx = ctx.joints_matching(joints)
+        for what, v in (("ks", ks), ("kd", kd)):
+            if v is not None and not (float(v) >= 0 and math.isfinite(float(v))):
+                raise ScriptAPIError(f"setGain: {what} must be a finite number >= 0, got {v!r}")
+        if ks is not None:
+            ctx.book.ks_override[idx] = float(ks)
+        if kd is not None:
+            ctx.book.kd_override[idx] = float(kd)
+
+    @twin("getGain")
+    def get_gain(self, joint: str) -> tuple[float, float]:
+        """(ks, kd) this controller sends for a joint (its pose's gains, overrides, times the pose gain)."""
+        ctx = self._ctx
+        i = ctx.joint(joint)
+        b = ctx.book
+        ks = b.ks[i] if b.driven[i] else ctx.mirror.ks_joint[i]
+        kd = b.kd[i] if b.driven[i] else ctx.mirror.kd_joint[i]
+        ks = ks if np.isnan(b.ks_override[i]) else b.ks_override[i]
+        kd = kd if np.isnan(b.kd_override[i]) else b.kd_override[i]
+        return float(ks) * b.gain_scale, float(kd)
+
+    @twin("setPoseGain")
+    def set_pose_gain(self, scale: float) -> None:
+        """Scale the stiffness of all this controller's targets (ks_pose of paper eq. 3; 1 = as posed)."""
+        s = float(scale)
+        if not (s >= 0 and math.isfinite(s)):
+            raise ScriptAPIError(f"setPoseGain: expected a finite number >= 0, got {scale!r}")
+        self._ctx.book.gain_scale = s
+
+    @twin("resetGains")
+    def reset_gains(self) -> None:
+        """Drop every setGain override and the pose gain scale."""
+        b = self._ctx.book
+        b.ks_override[:] = np.nan
+        b.kd_override[:] = np.nan
+        b.gain_scale = 1.0
+
+    # ---- sensors ----------------------------------------------------------------------------------------
+    @twin("getLinkPosition")
+    def get_link_position(self, link: str) -> np.ndarray:
+        """World position [x, y, z] of a link (body) of the character, or of one of its sites."""
+        return self._ctx.body_pos(link)
+
+    @twin("getLinkOrientation")
+    def get_link_orientation(self, link: str) -> np.ndarray:
+        """World orientation of a link as a quaternion [w, x, y, z]."""
+        ctx = self._ctx
+        names = list(ctx.state.get("body_names") or ())
+        body = link if link in names else ctx.mirror.world.link_body(link)
+        if body not in names:
+            raise ScriptAPIError(f"getLinkOrientation: unknown link {link!r}")
+        i = names.index(body)
+        return np.asarray(ctx.state["body_quat"], dtype=float)[4 * i:4 * i + 4].copy()
+
+    @twin("getLimbPositions")
+    def get_limb_positions(self) -> dict[str, np.ndarray]:
+        """{link: [x, y, z]} for every body of the character (the paper's limb locations)."""
+        ctx = self._ctx
+        return {b: ctx.body_pos(b) for b in ctx.mirror.character_bodies}
+
+    @twin("getCOM")
+    def get_com(self) -> np.ndarray:
+        """Centre of mass of the character [x, y, z]."""
+        return np.asarray(self._ctx.state.get("com"), dtype=float).copy()
+
+    @twin("getCOMVelocity")
+    def get_com_velocity(self) -> np.ndarray:
+        """Velocity of the centre of mass [vx, vy, vz] (m/s)."""
+        return np.asarray(self._ctx.state.get("com_vel"), dtype=float).copy()
+
+    @twin("getRootHeight")
+    def get_root_height(self) -> float:
+        """Height of the root (pelvis) above z = 0 (m)."""
+        return float(self._ctx.body_pos(self._ctx.mirror.root)[2])
+
+    @twin("getStandingHeight")
+    def get_standing_height(self) -> float:
+        """Root height when standing (m), as the simulation reports it."""
+        return float(self._ctx.state.get("standing_height") or self._ctx.mirror.world.standing_height)
+
+    @twin("hasFallen")
+    def has_fallen(self) -> bool:
+        """True while the root is below 60 % of the standing height (the `fall` criterion)."""
+        return self.get_root_height() < 0.6 * self.get_standing_height()
+
+    @twin("getSupportPolygon")
+    def get_support_polygon(self) -> np.ndarray:
+        """Support polygon in the ground plane, an (n, 2) array of x, y vertices (empty in the air)."""
+        return np.asarray(self._ctx.state.get("support", ()), dtype=float).reshape(-1, 2).copy()
+
+    @twin("isOnGround")
+    def is_on_ground(self) -> bool:
+        """True if the character touches the ground or a fixed part of the scene (not a loose object)."""
+        return self._ctx.supported()
+
+    @twin("isTouching")
+    def is_touching(self, link: str, other: str = "*") -> bool:
+        """True if a link of the character is in contact with `other` (a body name, '*' = anything)."""
+        return is_colliding_impl(self._ctx, link, other)
+
+    @twin("getImpacts")
+    def get_impacts(self, min_force: float = 0.0) -> list[dict[str, Any]]:
+        """Contacts of the character with other objects or characters (not the ground): a list of
+        {link, by, force (N), pos}, strongest first."""
+        ctx = self._ctx
+        mine = ctx.mirror.character_set
+        out = []
+        for c in ctx.contacts():
+            a, b = str(c.get("a")), str(c.get("b"))
+            if (a in mine) == (b in mine):
+                continue
+            link, other = (a, b) if a in mine else (b, a)
+            if other == WORLD_BODY:
+                continue
+            f = float(c.get("force", 0.0))
+            if f >= min_force:
+                out.append({"link": link, "by": other, "force": f, "pos": list(c.get("pos", ()))})
+        out.sort(key=lambda e: -e["force"])
+        return out
+
+    @twin("isImpacted")
+    def is_impacted(self, by: str | None = None, min_force: float = 1.0) -> bool:
+        """True if another object or character (`by`: a body name, default any) pushes on the character
+        with at least `min_force` newtons."""
+        return any(by is None or e["by"] == by for e in self.get_impacts(min_force))
+
+    @twin("getImpactForce")
+    def get_impact_force(self, by: str | None = None) -> float:
+        """Total normal force (N) other objects (or `by`) exert on the character now."""
+        return float(sum(e["force"] for e in self.get_impacts() if by is None or e["by"] == by))
+
+    @twin("getFacing")
+    def get_facing(self) -> np.ndarray:
+        """Unit vector of the root's forward (+x) axis projected on the ground, [x, y, 0]."""
+        qw, qx, qy, qz = self.get_link_orientation(self._ctx.mirror.root)
+        fwd = np.array([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 0.0])
+        n = float(np.linalg.norm(fwd))
+        return fwd / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+
+# ------------------------------------------------------------------------------------------------------
+# module functions
+# ------------------------------------------------------------------------------------------------------
+def is_colliding_impl(ctx: ScriptContext, a: Any, b: Any) -> bool:
+    bodies_a, geoms_a = ctx.body_set(a, "isColliding")
+    bodies_b, geoms_b = ctx.body_set(b, "isColliding")
+    if not geoms_a and not geoms_b:
+        def hit(x: str, y: str) -> bool:
+            return ((bodies_a is None or x in bodies_a) and (bodies_b is None or y in bodies_b)) or \
+                ((bodies_a is None or y in bodies_a) and (bodies_b is None or x in bodies_b))
+
+        for c in ctx.contacts():
+            if hit(str(c.get("a")), str(c.get("b"))):
+                return True
+        for pair in ctx.began:      # a contact that began (and maybe ended) since the previous step
+            x, *rest = tuple(pair)
+            y = rest[0] if rest else x
+            if hit(x, y):
+                return True
+        return False
+    m = ctx.mirror
+    model = m.model
+
+    def geoms_of(bodies: set[str] | None, geoms: set[int]) -> set[int] | None:
+        if bodies is None:
+            return None
+        ids = {m.body_id(n) for n in bodies}
+        return set(geoms) | {g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in ids}
+
+    ga, gb = geoms_of(bodies_a, geoms_a), geoms_of(bodies_b, geoms_b)
+    def inside(g: int, group: set[int] | None) -> bool:
+        return group is None or g in group
+
+    for g1, g2 in m.geom_contacts(ctx.state):
+        if (inside(g1, ga) and inside(g2, gb)) or (inside(g2, ga) and inside(g1, gb)):
+            return True
+    return False
+
+
+class _Functions:
+    """Module-level API functions bound to one controller's context (see build_namespace)."""
+
+    def __init__(self, ctx: ScriptContext):
+        self._ctx = ctx
+
+    # ---- world queries ---------------------------------------------------------------------------------
+    @twin("getPosition")
+    def get_position(self, name: str) -> np.ndarray:
+        """World position [x, y, z] of any body or site, of the character or the scene (e.g. "Rim")."""
+        try:
+            return self._ctx.body_pos(name)
+        except KeyError as exc:
+            raise ScriptAPIError(str(exc.args[0]) if exc.args else str(exc)) from None
+
+    @twin("getVelocity")
+    def get_velocity(self, name: str) -> np.ndarray:
+        """Linear velocity [vx, vy, vz] of a body, estimated from its positions in the last two states
+        (zeros on the first state)."""
+        ctx = self._ctx
+        p = ctx.body_pos(name)
+        prev = ctx.__dict__.setdefault("_prev_pos", {})
+        key = name
+        last = prev.get(key)
+        prev[key] = (ctx.now, p)
+        if last is None or ctx.now <= last[0]:
+            return np.zeros(3)
+        return (p - last[1]) / (ctx.now - last[0])
+
+    @twin("isColliding")
+    def is_colliding(self, a: Any, b: Any) -> bool:
+        """True if a and b touch now (or began touching since the previous step). Each may be a body
+        name, a geom name or `skeleton` (any body of the character); '*' means anything."""
+        return is_colliding_impl(self._ctx, a, b)
+
+    @twin("getContacts")
+    def get_contacts(self, name: Any = "*") -> list[dict[str, Any]]:
+        """Active contacts {a, b, force (N), pos} involving `name` (a body or skeleton; '*' = all)."""
+        ctx = self._ctx
+        bodies, _ = ctx.body_set(name, "getContacts")
+        return [dict(c) for c in ctx.contacts()
+                if bodies is None or str(c.get("a")) in bodies or str(c.get("b")) in bodies]
+
+    @twin("isPresent")
+    def is_present(self, name: str, within: float | None = None, of: Any = None) -> bool:
+        """True if the scene has a body called `name` and, with `within` (m), it is that close to `of`
+        (a body name, default the character's root)."""
+        ctx = self._ctx
+        if name not in (ctx.state.get("body_names") or ()):
+            return False
+        if within is None:
+            return True
+        ref = ctx.mirror.root if of is None or isinstance(of, Skeleton) else str(of)
+        return float(np.linalg.norm(ctx.body_pos(name) - ctx.body_pos(ref))) <= float(within)
+
+    @twin("getNearbyObjects")
+    def get_nearby_objects(self, radius: float = 1.0, of: Any = None) -> list[str]:
+        """Scene bodies (not the character) whose origin is within `radius` m of `of` (default: any
+        body of the character), nearest first."""
+        ctx = self._ctx
+        mine = ctx.mirror.character_set
+        if of is None or isinstance(of, Skeleton):
+            refs = [ctx.body_pos(b) for b in ctx.mirror.character_bodies]
+        else:
+            refs = [ctx.body_pos(str(of))]
+        out = []
+        for n in ctx.state.get("body_names") or ():
+            if n in mine:
+                continue
+            p = ctx.body_pos(n)
+            d = min(float(np.linalg.norm(p - r)) for r in refs)
+            if d <= radius:
+                out.append((d, n))
+        return [n for _d, n in sorted(out)]
+
+    @twin("getDistance")
+    def get_distance(self, a: str, b: str) -> float:
+        """Distance (m) between two bodies or sites."""
+        return float(np.linalg.norm(self._ctx.body_pos(a) - self._ctx.body_pos(b)))
+
+    # ---- time, input, events ---------------------------------------------------------------------------
+    @twin("getTime")
+    def get_time(self) -> float:
+        """Simulation time (s)."""
+        return self._ctx.now
+
+    @twin("getTimeStep")
+    def get_time_step(self) -> float:
+        """Simulated seconds since the previous step (0 on the first)."""
+        ctx = self._ctx
+        return 0.0 if ctx.prev_time is None else ctx.now - ctx.prev_time
+
+    @twin("getAction")
+    def get_action(self, name: str) -> float:
+        """Latest value of an input action (1/0 for buttons, [-1, 1] for axes; 0 if never seen)."""
+        return float(self._ctx.action_values.get(name, 0.0))
+
+    @twin("wasActionPressed")
+    def was_action_pressed(self, name: str) -> bool:
+        """True if the action arrived with a value >= 0.5 since the previous step."""
+        return any(a.get("name") == name and float(a.get("value", 1.0)) >= 0.5 for a in self._ctx.actions)
+
+    @twin("getActions")
+    def get_actions(self) -> list[dict[str, Any]]:
+        """Actions {name, value, args} that arrived since the previous step."""
+        return [{"name": a.get("name"), "value": a.get("value"), "args": dict(a.get("args") or {})}
+                for a in self._ctx.actions]
+
+    @twin("getEvents")
+    def get_events(self, kind: str | None = None) -> list[dict[str, Any]]:
+        """Events {kind, t, ...} (contacts, sensors, score, pose, ...) since the previous step."""
+        out = []
+        for e in self._ctx.events:
+            if kind is None or e.get("event") == kind:
+                out.append({"kind": e.get("event"), "t": e.get("t"), "source": e.get("source", ""),
+                            **(e.get("data") or {})})
+        return out
+
+    @twin("emitEvent")
+    def emit_event(self, kind: str, **data: Any) -> None:
+        """Publish an event of your own (it lands in the run report)."""
+        self._ctx.send("events", "Event", event=str(kind), t=self._ctx.now,
+                       data={"controller": self._ctx.name, **_plain(data)})
+
+    # ---- physics modifiers (paper section 4) ----------------------------------------------------------
+    @twin("setPlanar")
+    def set_planar(self, on: bool = True, ramp: float | None = None, normal: Any = None) -> None:
+        """Constrain the character to its sagittal plane (2D) or release it (3D)."""
+        args: dict[str, Any] = {"on": bool(on)}
+        if ramp is not None:
+            args["ramp"] = float(ramp)
+        if normal is not None:
+            args["normal"] = [float(v) for v in _vec3(normal, "setPlanar normal")]
+        self._physics("planar", "", args)
+
+    @twin("cutForces")
+    def cut_forces(self, body: str = "Pelvis", duration: float = 0.3, **args: Any) -> None:
+        """Eliminate the forces that impact a body (default the root) for `duration` s (figure 3)."""
+        self._physics("cut_forces", body, {"duration": float(duration), **args})
+
+    @twin("swapGeometry")
+    def swap_geometry(self, variant: str = "ski", blend: float | None = None) -> None:
+        """Change the collision geometry: 'ski' (long feet) or 'normal' (figure 4)."""
+        args: dict[str, Any] = {"variant": str(variant)}
+        if blend is not None:
+            args["blend"] = float(blend)
+        self._physics("geometry", "", args)
+
+    @twin("setGravity")
+    def set_gravity(self, scale: float) -> None:
+        """Scale gravity (1 = normal, 0.5 = half); applies to the whole scene."""
+        self._physics("gravity", "", {"scale": float(scale)})
+
+    @twin("scaleMass")
+    def scale_mass(self, body: str, scale: float) -> None:
+        """Scale the mass (and inertia) of a body."""
+        self._physics("mass_scale", body, {"scale": float(scale)})
+
+    @twin("scaleAxis")
+    def scale_axis(self, body: str, axes: str, scale: float = 0.0, **args: Any) -> None:
+        """Reduce (0..1) the accelerations of a body along some axes ('xyz' letters), e.g. sideways."""
+        self._physics("axis_scale", body, {"axes": axes, "scale": float(scale), **args})
+
+    @twin("push")
+    def push(self, body: str, force: Any, duration: float = 0.2) -> None:
+        """Push a body with a world-frame force [fx, fy, fz] (N) for `duration` s."""
+        f = _vec3(force, "push force")
+        self._physics("push", body, {"force": [float(v) for v in f], "duration": float(duration)})
+
+    @twin("resetPhysics")
+    def reset_physics(self) -> None:
+        """Switch every physics modifier off (3D, normal feet, normal gravity and masses)."""
+        self._physics("reset", "", {})
+
+    @twin("physics")
+    def physics(self, op: str, body: str = "", **args: Any) -> None:
+        """Any PhysicsCommand (docs/physics.md): physics("cut_forces", "Pelvis", duration=0.5)."""
+        self._physics(op, body, args)
+
+    def _physics(self, op: str, body: str, args: dict[str, Any]) -> None:
+        self._ctx.send("physics", "PhysicsCommand", op=str(op), body=str(body or ""), args=_plain(args))
+
+    # ---- sequences and controllers ---------------------------------------------------------------------
+    @twin("playSequence")
+    def play_sequence(self, name: str, target: str = "sequencer", **args: Any) -> None:
+        """Start a pose sequence on the sequencer node (ControllerCommand select)."""
+        self._ctx.send("commands", "ControllerCommand", target=target, op="select", name=str(name), args=_plain(args))
+
+    @twin("stopSequence")
+    def stop_sequence(self, name: str = "", target: str = "sequencer") -> None:
+        """Stop a pose sequence (or the running one) on the sequencer node."""
+        self._ctx.send("commands", "ControllerCommand", target=target, op="deactivate", name=str(name), args={})
+
+    @twin("sendCommand")
+    def send_command(self, target: str, op: str, name: str = "", **args: Any) -> None:
+        """Any ControllerCommand {target, op, name, args} to another node (or '*')."""
+        ctx = self._ctx
+        if target in (ctx.host_id, "scripts") and op in ("select", "activate", "deactivate"):
+            ctx.local_commands.append({"op": op, "name": str(name), "args": _plain(args), "by": ctx.name})
+            return
+        ctx.send("commands", "ControllerCommand", target=str(target), op=str(op), name=str(name), args=_plain(args))
+
+    @twin("selectController")
+    def select_controller(self, name: str, keep: bool = False, **args: Any) -> None:
+        """Apply another controller of this host (a class name, a file name or a library entry) to this
+        character. keep=False stops the character's other controllers (this one too); keep=True runs it
+        alongside them."""
+        self._ctx.local_commands.append({"op": "activate" if keep else "select", "name": str(name),
+                                         "args": _plain(args), "by": self._ctx.name})
+
+    @twin("stopController")
+    def stop_controller(self, name: str | None = None) -> None:
+        """Stop a controller of this host (default: this one); its targets are released."""
+        self._ctx.local_commands.append({"op": "deactivate", "name": name or self._ctx.name, "args": {},
+                                         "by": self._ctx.name})
+
+    @twin("log")
+    def log(self, *parts: Any) -> None:
+        """Write a line to the host's log (shown by gambol launch)."""
+        self._ctx.send("log", "", text=" ".join(str(p) for p in parts))
+
+
+def _plain(value: Any) -> Any:
+    """msgpack-friendly copy: numpy arrays and scalars become lists and floats."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+with_twins(_Functions)
+
+
+def function_names() -> list[tuple[str, str]]:
+    """(camelCase, snake_case) of the module functions scripts get."""
+    return twin_pairs(_Functions)
+
+
+def build_namespace(ctx: ScriptContext) -> dict[str, Any]:
+    """The globals injected into a controller script's module."""
+    fns = _Functions(ctx)
+    ns: dict[str, Any] = {"skeleton": ctx.skeleton}
+    for camel, snake in twin_pairs(_Functions):
+        bound = getattr(fns, snake)
+        ns[camel] = bound
+        ns[snake] = bound
+    return ns

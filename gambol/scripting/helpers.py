@@ -1,0 +1,203 @@
+"""Expert helpers (paper section 5): parameterised motions an animator calls without knowing how they work.
+
+    from gambol.scripting.helpers import crouch, keep_com_over_feet, look_at, orient_for_fall, reach_toward
+
+    class Duck:
+        def step(self):
+            crouch(skeleton, 0.6)                 # 0 = standing, 1 = the library's deep Crouch
+            keep_com_over_feet(skeleton)          # ankle/hip feedback on the centre of mass
+            look_at(skeleton, getPosition("Ball"))
+
+Every helper takes the controller's ``skeleton`` first and writes targets through the public skeleton API
+(setJointAngles, setIKTarget), so it composes with poses: call it after setTargetPose in a step. Angles
+follow the sign conventions of the humanoid (see characters/humanoid/humanoid.xml): `*_y` + is flexion,
+`ankle_y` + is toes up. The camelCase twins (`crouchBy`, `keepCOMOverFeet`, ...) are the same functions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+LEG_JOINTS = ("hip_y", "knee", "ankle_y")
+SIDES = ("right_", "left_")
+
+
+def _pose_angles(skeleton: Any, name: str) -> dict[str, float]:
+    poses = skeleton._ctx.mirror.world.poses
+    return poses.get(name).as_dict() if name in poses else {}
+
+
+def _clip(skeleton: Any, name: str, value: float) -> float:
+    m = skeleton._ctx.mirror
+    i = m.joint_index[name]
+    return float(np.clip(value, m.lo[i], m.hi[i]))
+
+
+# ---- crouch ----------------------------------------------------------------------------------------------
+def crouch(skeleton: Any, factor: float, blend: float = 0.2, lean_deg: float | None = None,
+           stand: str = "Stand", deep: str = "Crouch") -> dict[str, float]:
+    """Bend the legs (and lean the torso) by `factor`: 0 = the `stand` pose, 1 = the `deep` pose of the
+    library (values in between interpolate, up to 1.2 extrapolates a little). Arms are left alone.
+    lean_deg overrides the torso's forward lean (waist_y). Returns the angles set (rad)."""
+    f = float(np.clip(factor, 0.0, 1.2))
+    a, b = _pose_angles(skeleton, stand), _pose_angles(skeleton, deep)
+    names = [s + j for s in SIDES for j in LEG_JOINTS] + ["waist_y"]
+    out = {}
+    for n in names:
+        if n in a and n in b:
+            out[n] = _clip(skeleton, n, a[n] + f * (b[n] - a[n]))
+    if lean_deg is not None and "waist_y" in out:
+        out["waist_y"] = _clip(skeleton, "waist_y", math.radians(lean_deg))
+    if out:
+        skeleton.set_joint_angles(out, blend=blend)
+    return out
+
+
+# ---- balance ---------------------------------------------------------------------------------------------
+def support_center(skeleton: Any) -> np.ndarray:
+    """Centre of the support polygon (x, y), or the midpoint of the feet when nothing supports them."""
+    poly = skeleton.get_support_polygon()
+    if len(poly):
+        return poly.mean(axis=0)
+    feet = [skeleton.get_link_position(f)[:2] for f in ("RightFoot", "LeftFoot") if f in skeleton.bodies]
+    if not feet:
+        return skeleton.get_com()[:2]
+    # the ankle bodies sit behind the middle of the sole: aim a little forward of them
+    return np.mean(feet, axis=0) + 0.05 * skeleton.get_facing()[:2]
+
+
+def keep_com_over_feet(skeleton: Any, cd: float = 1.2, cv: float = 0.25, hip_share: float = 0.5,
+                       max_deg: float = 20.0, base: dict[str, float] | None = None) -> np.ndarray:
+    """Balance by feedback on the centre of mass: tilt the ankles (and hips) so the COM comes back over
+    the middle of the feet. theta = theta0 - (cd * d + cv * v), d and v the COM offset and velocity in the
+    character's heading frame, split between ankles and hips (`hip_share`), clipped to `max_deg`.
+    base: the angles (rad) to correct around (default: the controller's current pose, else Stand).
+    Returns d (m, forward and left)."""
+    fwd = skeleton.get_facing()
+    left = np.array([-fwd[1], fwd[0]])
+    off = skeleton.get_com()[:2] - support_center(skeleton)
+    vel = skeleton.get_com_velocity()[:2]
+    d = np.array([off @ fwd[:2], off @ left])
+    v = np.array([vel @ fwd[:2], vel @ left])
+    lim = math.radians(max_deg)
+    corr = np.clip(cd * d + cv * v, -lim, lim)     # rad per m: COM ahead -> lean back
+    # correct around the pose the controller set (not around the corrected targets: that would integrate)
+    posed = {**_pose_angles(skeleton, "Stand"), **_pose_angles(skeleton, skeleton.get_target_pose())}
+    out = {}
+    for side in SIDES:
+        def b(n: str) -> float:
+            if base is not None and n in base:
+                return base[n]
+            return posed.get(n, 0.0)
+
+        out[side + "ankle_y"] = _clip(skeleton, side + "ankle_y", b(side + "ankle_y") - corr[0] * (1 - hip_share) * 2)
+        out[side + "hip_y"] = _clip(skeleton, side + "hip_y", b(side + "hip_y") - corr[0] * hip_share * 2)
+        # sideways: COM to the left -> push with the left leg: hip abduction out on the left, in on the right
+        sign = 1.0 if side == "left_" else -1.0
+        out[side + "hip_x"] = _clip(skeleton, side + "hip_x", b(side + "hip_x") + sign * corr[1])
+    skeleton.set_joint_angles(out)
+    return d
+
+
+# ---- falling -----------------------------------------------------------------------------------------------
+def fall_direction(skeleton: Any) -> np.ndarray:
+    """Unit horizontal direction the character is falling in (COM velocity, else COM offset from support)."""
+    v = skeleton.get_com_velocity()[:2]
+    if float(np.linalg.norm(v)) < 0.05:
+        v = skeleton.get_com()[:2] - support_center(skeleton)
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-6 else skeleton.get_facing()[:2]
+
+
+def orient_for_fall(skeleton: Any, toward_ground: bool = True, amount: float = 1.0, blend: float = 0.15,
+                    arms: bool = True) -> dict[str, float]:
+    """Orient the upper body during a fall: toward the ground (bend into the fall, arms reaching ahead to
+    take the impact) or away from it (arch against the fall, chin tucked, arms back). amount in [0, 1]
+    scales the motion. Returns the angles set (rad)."""
+    a = float(np.clip(amount, 0.0, 1.0))
+    fwd = skeleton.get_facing()[:2]
+    left = np.array([-fwd[1], fwd[0]])
+    fall = fall_direction(skeleton)
+    ahead, side = float(fall @ fwd), float(fall @ left)
+    s = 1.0 if toward_ground else -1.0
+    deg = {
+        "waist_y": s * 45.0 * ahead,
+        "waist_x": s * 25.0 * side,        # + leans left
+        "neck_y": 30.0 if not toward_ground else -20.0 * ahead,   # away: tuck the chin; toward: look ahead
+    }
+    if arms:
+        reach = 110.0 if toward_ground else -40.0
+        for sd, sign in (("right_", -1.0), ("left_", 1.0)):
+            deg[sd + "shoulder_y"] = reach * max(ahead, 0.3) if toward_ground else reach
+            deg[sd + "shoulder_x"] = 20.0 + 30.0 * max(0.0, sign * side)
+            deg[sd + "elbow"] = 15.0 if toward_ground else 60.0
+    out = {n: _clip(skeleton, n, math.radians(v * a)) for n, v in deg.items() if n in skeleton.joints}
+    skeleton.set_joint_angles(out, blend=blend)
+    return out
+
+
+# ---- looking and reaching -----------------------------------------------------------------------------------
+def look_at(skeleton: Any, position: Any, blend: float = 0.1, turn_waist: bool = True) -> dict[str, float]:
+    """Turn the head toward a position: pitch with neck_y, yaw with waist_z (the neck has no yaw).
+    Returns the angles set (rad)."""
+    p = np.asarray(position, dtype=float).reshape(3)
+    head = skeleton.get_link_position("Head")
+    fwd = skeleton.get_facing()
+    left = np.array([-fwd[1], fwd[0], 0.0])
+    d = p - head
+    x, y, z = float(d @ fwd), float(d @ left), float(d[2])
+    out = {}
+    if turn_waist and "waist_z" in skeleton.joints:
+        out["waist_z"] = _clip(skeleton, "waist_z", math.atan2(y, max(x, 1e-6)))
+    horiz = math.hypot(x, y)
+    if "neck_y" in skeleton.joints:
+        out["neck_y"] = _clip(skeleton, "neck_y", -math.atan2(z, max(horiz, 1e-6)))   # + flexion looks down
+    skeleton.set_joint_angles(out, blend=blend)
+    return out
+
+
+def reach_toward(skeleton: Any, position: Any, effector: str = "RightHand", reach: float | None = None,
+                 shoulder: str | None = None) -> float:
+    """Reach a hand toward a position: IK to it if within reach, else to the nearest reachable point on
+    the line toward it (the arm ends stretched, never blows up). Returns the distance left (m)."""
+    p = np.asarray(position, dtype=float).reshape(3)
+    sh = shoulder or ("RightArm" if effector.lower().startswith("right") else "LeftArm")
+    origin = skeleton.get_link_position(sh)
+    if reach is None:
+        reach = _arm_length(skeleton, sh, effector)
+    d = p - origin
+    n = float(np.linalg.norm(d))
+    goal = p if n <= reach or n < 1e-9 else origin + d * (reach * 0.98 / n)
+    skeleton.set_ik_target(goal, effector=effector)
+    return float(np.linalg.norm(p - goal))
+
+
+def _arm_length(skeleton: Any, shoulder: str, effector: str) -> float:
+    ctx = skeleton._ctx
+    site, _chain = ctx.mirror.world.effector(effector)
+    m = ctx.mirror
+    total = 0.0
+    b = int(m.model.site_bodyid[m.site_id(site)])
+    total += float(np.linalg.norm(m.model.site_pos[m.site_id(site)]))
+    stop = m.body_id(shoulder)
+    while b > 0 and b != stop:
+        total += float(np.linalg.norm(m.model.body_pos[b]))
+        b = int(m.model.body_parentid[b])
+    return total
+
+
+# camelCase twins, as for the rest of the script API
+crouchBy = crouch  # noqa: N816
+keepCOMOverFeet = keep_com_over_feet  # noqa: N816
+orientForFall = orient_for_fall  # noqa: N816
+lookAt = look_at  # noqa: N816
+reachToward = reach_toward  # noqa: N816
+supportCenter = support_center  # noqa: N816
+fallDirection = fall_direction  # noqa: N816
+
+__all__ = ["crouch", "keep_com_over_feet", "orient_for_fall", "look_at", "reach_toward", "support_center",
+           "fall_direction", "crouchBy", "keepCOMOverFeet", "orientForFall", "lookAt", "reachToward",
+           "supportCenter", "fallDirection"]

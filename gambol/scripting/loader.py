@@ -1,0 +1,110 @@
+"""Load controller scripts: a Python file, its module namespace with the API globals, one class.
+
+A script file is executed in a fresh namespace (one per controller instance) that already holds the
+API globals of :func:`gambol.scripting.api.build_namespace`, so the paper's script runs unmodified:
+`skeleton`, `getPosition`, `isColliding` are simply there. Errors name the file and line.
+"""
+
+from __future__ import annotations
+
+import builtins
+import inspect
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+
+class ScriptError(Exception):
+    """A controller script failed to load or raised; `where` is "file:line"."""
+
+    def __init__(self, message: str, where: str = "", tb: str = "", phase: str = "load"):
+        self.message, self.where, self.tb, self.phase = message, where, tb, phase
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+@dataclass
+class LoadedScript:
+    path: Path
+    mtime_ns: int
+    namespace: dict[str, Any]
+    cls: type
+    class_name: str
+
+
+def script_location(tb: TracebackType | None, path: Path) -> str:
+    """The innermost traceback frame inside the script file as "file:line" (else the innermost frame)."""
+    frames = traceback.extract_tb(tb)
+    target = str(path)
+    for fr in reversed(frames):
+        if fr.filename == target:
+            return f"{fr.filename}:{fr.lineno}"
+    if frames:
+        return f"{frames[-1].filename}:{frames[-1].lineno}"
+    return target
+
+
+def describe_exception(exc: BaseException, path: Path, phase: str) -> ScriptError:
+    if isinstance(exc, SyntaxError) and exc.filename == str(path):
+        where = f"{exc.filename}:{exc.lineno}"
+        text = (exc.text or "").strip()
+        msg = f"SyntaxError: {exc.msg}" + (f" ({text})" if text else "")
+        return ScriptError(msg, where, "".join(traceback.format_exception_only(type(exc), exc)), phase)
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return ScriptError(f"{type(exc).__name__}: {exc}", script_location(exc.__traceback__, path), tb, phase)
+
+
+def controller_classes(namespace: dict[str, Any], module_name: str) -> list[type]:
+    """Classes defined in the script itself that have a step() method (imports are left out)."""
+    out = []
+    for value in namespace.values():
+        if inspect.isclass(value) and getattr(value, "__module__", None) == module_name \
+                and callable(getattr(value, "step", None)):
+            out.append(value)
+    return out
+
+
+def load_script(path: Path, class_name: str | None, api_globals: dict[str, Any]) -> LoadedScript:
+    """Execute the file in a new namespace with the API globals and return its controller class.
+    Raises ScriptError (file:line) for a missing file, a syntax error, an exception at import time,
+    or a missing/ambiguous class."""
+    path = Path(path).resolve()
+    try:
+        source = path.read_text()
+        mtime = path.stat().st_mtime_ns
+    except OSError as exc:
+        raise ScriptError(f"cannot read controller script: {exc.strerror}", str(path)) from None
+    module_name = f"gambol_script.{path.stem}"
+    try:
+        code = compile(source, str(path), "exec")
+    except SyntaxError as exc:
+        raise describe_exception(exc, path, "load") from None
+    ns: dict[str, Any] = {"__name__": module_name, "__file__": str(path), "__builtins__": builtins}
+    ns.update(api_globals)
+    try:
+        exec(code, ns)  # noqa: S102 - running the user's controller script is the point
+    except Exception as exc:
+        raise describe_exception(exc, path, "load") from None
+    classes = controller_classes(ns, module_name)
+    if class_name:
+        cls = ns.get(class_name)
+        if not inspect.isclass(cls):
+            found = ", ".join(c.__name__ for c in classes) or "none"
+            raise ScriptError(f"no class {class_name!r} in the script (controller classes: {found})", f"{path}:1")
+        if not callable(getattr(cls, "step", None)):
+            raise ScriptError(f"class {class_name!r} has no step() method", _class_where(cls, path))
+    else:
+        if len(classes) != 1:
+            found = ", ".join(c.__name__ for c in classes) or "none"
+            raise ScriptError(f"say which class to run: the script defines {len(classes)} controller classes "
+                              f"({found})", f"{path}:1")
+        cls = classes[0]
+    return LoadedScript(path, mtime, ns, cls, cls.__name__)
+
+
+def _class_where(cls: type, path: Path) -> str:
+    try:
+        return f"{path}:{inspect.getsourcelines(cls)[1]}"
+    except (OSError, TypeError):
+        return f"{path}:1"

@@ -1,0 +1,111 @@
+"""What a sequence file may name: the character's joints, poses and bodies, the scene's bodies.
+
+Built once from a `World` (the sequencer node makes a World of its own at configure time just to read
+these; the in-process harness passes its World), then used for validation and, at run time, for the
+joint order, the pose library and the mirror map. Nothing here touches MuJoCo after construction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gambol.sim.poses import Pose, PoseLibrary
+
+GROUND_NAMES = ("world", "ground", "floor")   # all mean MuJoCo's world body (the floor plane lives there)
+ANY_BODY = "*"
+ANY_CHARACTER = ("skeleton", "@character")
+
+
+@dataclass
+class Catalog:
+    character: str
+    joint_names: list[str]
+    lo: np.ndarray                    # rad
+    hi: np.ndarray
+    ks_joint: np.ndarray              # the character's ks per joint (N m/rad)
+    pitch_sign: dict[str, float]      # +1 / -1: a positive angle pitches the child about +y (lateral axis); 0: no
+    poses: PoseLibrary
+    mirror: dict[str, tuple[str, float]]
+    body_names: list[str]
+    character_bodies: list[str]
+    root: str
+    standing_height: float
+    mirror_pairs: tuple[tuple[str, str], ...] = (("right_", "left_"),)
+    link_aliases: dict[str, str] | None = None
+
+    @classmethod
+    def from_world(cls, world: Any) -> Catalog:
+        m = world.model
+        signs: dict[str, float] = {}
+        for name in world.joint_names:
+            jid = m.joint(name).id
+            axis = np.asarray(m.jnt_axis[jid], dtype=float)
+            signs[name] = float(np.sign(axis[1])) if abs(axis[1]) > 0.9 else 0.0
+        mirror_cfg = (world.character_cfg.get("mirror") or {}) if isinstance(world.character_cfg, dict) else {}
+        pairs = tuple(tuple(p) for p in mirror_cfg.get("swap", [["right_", "left_"]]))
+        return cls(character=str(world.source.name), joint_names=list(world.joint_names),
+                   lo=np.asarray(world.joints.lo, dtype=float), hi=np.asarray(world.joints.hi, dtype=float),
+                   ks_joint=np.asarray(world.joints.ks, dtype=float), pitch_sign=signs, poses=world.poses,
+                   mirror=dict(world.mirror), body_names=list(world.body_names),
+                   character_bodies=list(world.character_bodies), root=str(world.character_root),
+                   standing_height=float(world.standing_height), mirror_pairs=pairs,  # type: ignore[arg-type]
+                   link_aliases={str(k): str(v) for k, v in (world.character_cfg.get("link_aliases") or {}).items()})
+
+    @classmethod
+    def build(cls, scene: str = "flat", character: str = "humanoid") -> Catalog:
+        from gambol.sim.world import World
+
+        return cls.from_world(World(scene, character))
+
+    # -- names -----------------------------------------------------------------------------------------
+    def joint_index(self, name: str) -> int:
+        return self.joint_names.index(name)
+
+    def is_body(self, name: str) -> bool:
+        return name in self.body_names or name in GROUND_NAMES or name == ANY_BODY or name in ANY_CHARACTER
+
+    def link_body(self, name: str) -> str:
+        """A link alias (RightArm) resolved to its body (RightHand)."""
+        return (self.link_aliases or {}).get(name, name)
+
+    def is_character_link(self, name: str) -> bool:
+        return self.link_body(name) in self.character_bodies
+
+    def mirror_joint(self, name: str) -> tuple[str, float]:
+        return self.mirror.get(name, (name, 1.0))
+
+    def mirror_name(self, name: str) -> str:
+        """Right <-> left in a body or link name (RightFoot <-> LeftFoot, right_hand <-> left_hand)."""
+        if name in self.mirror:
+            return self.mirror[name][0]
+        for a, b in self.mirror_pairs:
+            for x, y in ((a, b), (b, a), (a.capitalize().rstrip("_"), b.capitalize().rstrip("_")),
+                         (b.capitalize().rstrip("_"), a.capitalize().rstrip("_"))):
+                if x and name.startswith(x):
+                    return y + name[len(x):]
+        return name
+
+    def mirror_pose_arrays(self, joints: tuple[str, ...], q: np.ndarray, ks: np.ndarray, kd: np.ndarray
+                           ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+        out: dict[str, tuple[float, float, float]] = {}
+        for j, v, s, d in zip(joints, q, ks, kd, strict=True):
+            other, sign = self.mirror_joint(j)
+            out[other] = (sign * float(v), float(s), float(d))
+        order = tuple(j for j in self.joint_names if j in out)
+        return (order, np.array([out[j][0] for j in order]), np.array([out[j][1] for j in order]),
+                np.array([out[j][2] for j in order]))
+
+    def pose(self, name: str) -> Pose:
+        return self.poses.get(name)
+
+    def clamp(self, joint: str, rad: float) -> float:
+        i = self.joint_index(joint)
+        return min(max(rad, float(self.lo[i])), float(self.hi[i]))
+
+    def degrees_range(self, joint: str) -> tuple[float, float]:
+        i = self.joint_index(joint)
+        return math.degrees(self.lo[i]), math.degrees(self.hi[i])

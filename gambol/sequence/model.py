@@ -1,0 +1,174 @@
+"""The parsed form of a sequence file: plain dataclasses, built and checked by gambol.sequence.loader.
+
+Names (poses, joints, bodies, sensors, states) are already resolved and known to exist when these are
+built; mirrored states are expanded into full states. Angles are radians here (files say degrees).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+# trigger kinds of a transition (one per transition, or none: then `after` alone is a timer)
+TRIGGERS = ("contact", "sensor", "action", "command", "event")
+CONTACT_PHASES = ("begin", "end", "touching", "apart")
+
+
+@dataclass(frozen=True)
+class Guard:
+    """`if: flag` / `if: not flag`: the action or transition counts only when the flag has that value."""
+
+    flag: str
+    value: bool = True
+
+
+@dataclass
+class Action:
+    """Something sent on entering or leaving a state (or a sequence)."""
+
+    kind: str                       # physics | attach | detach | push | command | event
+    fields: dict[str, Any]          # message fields (PhysicsCommand: op, body, args; Attach: link, obj; ...)
+    where: str = ""
+    guard: Guard | None = None
+
+
+@dataclass
+class Contact:
+    a: str                          # body name, `*`, `world` (the ground) or `skeleton` (any character body)
+    b: str
+    min_force: float = 0.0          # N: "in contact" means the summed normal force is at least this (and > 0)
+    phase: str = "begin"            # begin | end (edges) | touching | apart (levels)
+
+
+@dataclass
+class Trigger:
+    kind: str                       # one of TRIGGERS
+    name: str = ""                  # sensor / action / command / event name
+    contact: Contact | None = None
+    level: bool = False             # sensors: fire while active (True) or when it becomes active (False)
+    active: bool = True             # sensors: wait for active (True) or inactive (False)
+    match: dict[str, Any] = field(default_factory=dict)   # action args / event data that must match
+
+    @property
+    def instant(self) -> bool:
+        """Can this trigger be true on the very first tick in a state (a level condition)?"""
+        if self.kind == "contact":
+            return self.contact is not None and self.contact.phase in ("touching", "apart")
+        if self.kind == "sensor":
+            return self.level
+        return False
+
+
+@dataclass
+class Transition:
+    to: str                         # state name in the same sequence ("" when `sequence` is set)
+    sequence: str = ""              # switch to this sequence (its start state) instead
+    after: float | None = None      # seconds in the state before it may fire (alone: a timer)
+    trigger: Trigger | None = None
+    guard: Guard | None = None
+    where: str = ""
+
+    @property
+    def instant(self) -> bool:
+        if self.after is not None and self.after > 0:
+            return False
+        return self.trigger is None or self.trigger.instant
+
+    def describe(self) -> str:
+        t = self.trigger
+        if t is None:
+            return f"timer {self.after:g} s"
+        if t.kind == "contact" and t.contact is not None:
+            c = t.contact
+            return f"contact {c.phase} {c.a}/{c.b}" + (f" >= {c.min_force:g} N" if c.min_force else "")
+        return f"{t.kind} {t.name}"
+
+
+@dataclass
+class Balance:
+    """SIMBICON balance feedback on one joint: theta_d = theta_d0 + cd*d + cv*v (rad, m, m/s).
+
+    d: COM minus the reference point (mean of `ref` bodies) along `axis` of the root's heading frame,
+    v: COM velocity along it. frame world: theta_d is the child link's angle in the world (pitch
+    compensated), as SIMBICON's swing hip; joint: the joint angle itself (e.g. an ankle strategy)."""
+
+    joint: str
+    ref: tuple[str, ...]
+    cd: float
+    cv: float
+    axis: str = "forward"           # forward | left
+    frame: str = "world"            # world | joint
+    lo: float = -np.inf             # clamp theta_d (rad)
+    hi: float = np.inf
+
+
+@dataclass
+class Upright:
+    """Hold the root (pelvis) pitch in the world through one joint (SIMBICON's stance hip):
+    target = q + s*((pitch - pitch_d) + kd/kp * pitch_rate), |target - q| <= max_torque / (kp*pose_gain)."""
+
+    joint: str
+    pitch: float = 0.0              # desired forward lean of the root (rad)
+    kp: float = 800.0               # N m/rad, becomes the joint's ks_joint in this state
+    kd: float = 100.0               # N m s/rad on the pitch rate
+    joint_kd: float = 10.0          # the joint's own damping while upright control runs
+    max_torque: float = 300.0       # N m
+
+
+@dataclass
+class StateSpec:
+    name: str
+    where: str
+    pose: str = ""                  # pose library name (for events); may be empty when only `joints` are set
+    joints: tuple[str, ...] = ()    # joints this state sets
+    q: np.ndarray = field(default_factory=lambda: np.zeros(0))      # rad, per `joints`
+    ks: np.ndarray = field(default_factory=lambda: np.zeros(0))     # ks_joint per `joints` (NaN: default)
+    kd: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pose_gain: float = 1.0
+    blend: float = 0.1
+    feedback: list[Balance | Upright] = field(default_factory=list)
+    enter: list[Action] = field(default_factory=list)
+    exit: list[Action] = field(default_factory=list)
+    transitions: list[Transition] = field(default_factory=list)
+    stop: bool = False
+    release: bool = False
+    key: tuple[str, ...] = ()       # joints whose tracking is measured in the report
+    mirror_of: str = ""
+    pose_label: str = ""            # what the PoseTarget's `pose` field says
+
+
+@dataclass
+class SensorSpec:
+    name: str
+    kind: str                       # sequencer-side kinds (gambol.sequence.conditions.KINDS) or `sim`
+    where: str
+    params: dict[str, Any] = field(default_factory=dict)
+    event: str = "sensor"           # kind of the sim's event for `from: sim` sensors
+
+
+@dataclass
+class SequenceSpec:
+    name: str
+    where: str
+    file: str
+    start: str
+    states: dict[str, StateSpec]
+    transitions: list[Transition] = field(default_factory=list)   # checked in every state, after its own
+    enter: list[Action] = field(default_factory=list)
+    exit: list[Action] = field(default_factory=list)
+    sensors: dict[str, SensorSpec] = field(default_factory=dict)
+    expiry: float = 0.3
+    layer: str = "keyframe"
+    doc: str = ""
+
+
+@dataclass
+class Book:
+    """Every sequence loaded for one sequencer, with the flags that guard actions and transitions."""
+
+    sequences: dict[str, SequenceSpec]
+    flags: dict[str, bool]
+    files: list[str]
+    first: str = ""

@@ -1,0 +1,613 @@
+"""The director: turns pad actions into commands for the graph and holds the interactive/autonomous
+mode (paper section 6). docs/play.md has the full table; in short:
+
+interactive mode (the user drives):
+  select_pose {pose}        -> PoseTarget of that library pose on the `interactive` layer (blended in,
+                               lapses after `pose_hold` s so the layers below show through again)
+  select_sequence {sequence}-> ControllerCommand{target: sequencer, op: select, name}
+  select_script {controller}-> ControllerCommand{target: scripts, op: select, name}
+  lean (stick)              -> waist (and compensating ankle) offsets on the interactive layer
+  steer (stick)             -> ControllerCommand{target: sequencer, op: command, name: steer, args: {speed, turn}}
+  ik_target (stick)         -> moves a hand's IK target; the director solves IK (gambol.sim.ik) from the
+                               current pose with gravity feed-forward and sends the arm targets
+autonomous mode: runs the configured behaviour (`autonomous: {sequence, script}`) and ignores the
+  user's selections; only the actions in `autonomous_allows` (world actions) and toggle_mode pass.
+both modes:
+  select_reactive / toggle_reactive -> ControllerCommand activate/deactivate to the reactive nodes
+  push {direction, force}   -> PhysicsCommand push (default body Torso)
+  toggle_planar / toggle_skis / toggle_force_cut -> PhysicsCommand planar / geometry / cut_forces
+  reset                     -> ControllerCommand{target: sim, op: command, name: reset}
+
+Every mode change, selection and effect is a `controller` event {what, name, mode, ...}: the run
+report has them and a viewer can show them as an overlay.
+
+Lockstep: actions are applied in the tick after the one they were polled in (those stamped before the
+current state's time, sorted by source, topic, seq): the barrier guarantees exactly those have arrived,
+so runs are reproducible however the processes are scheduled. Realtime: applied the moment they arrive.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from gambol.control import Controller, ControllerNode, Outbox
+from gambol.node import QUEUED, Param
+
+SELECTIONS = ("select_pose", "select_sequence", "select_script", "lean", "steer", "ik_target")
+WORLD_ACTIONS = ("push", "reset", "select_reactive", "toggle_reactive", "toggle_planar", "toggle_skis",
+                 "toggle_force_cut")
+TOGGLES = ("toggle_mode", "toggle_reactive", "toggle_planar", "toggle_skis", "toggle_force_cut")
+PUSH_DIRECTIONS = {"forward": (1.0, 0.0, 0.0), "back": (-1.0, 0.0, 0.0), "left": (0.0, 1.0, 0.0),
+                   "right": (0.0, -1.0, 0.0), "up": (0.0, 0.0, 1.0), "down": (0.0, 0.0, -1.0)}
+LEAN_JOINTS = ("waist_y", "waist_x", "right_ankle_y", "left_ankle_y")
+MODES = ("interactive", "autonomous")
+STICK_STALE_S = 0.5  # a stick action not refreshed for this long is stale (the mapping refreshes every 0.25 s)
+
+
+def _push_vector(direction: Any) -> np.ndarray:
+    if isinstance(direction, str):
+        if direction not in PUSH_DIRECTIONS:
+            raise ValueError(f"push direction {direction!r} is not one of {', '.join(PUSH_DIRECTIONS)} or [x, y, z]")
+        v = np.array(PUSH_DIRECTIONS[direction])
+    else:
+        v = np.asarray(direction, dtype=float).reshape(3)
+    n = float(np.linalg.norm(v))
+    if not n > 0 or not math.isfinite(n):
+        raise ValueError(f"push direction {direction!r} has no length")
+    return v / n
+
+
+class _ArmIK:
+    """Moving IK target for one hand: the target follows the stick in the character's frontal plane
+    (stick right = world -y, the character's right, since it faces +x; stick up = +z); the arm chain is
+    re-solved from the current pose every few ticks, with the gravity torque of the solved arm as
+    feed-forward so PD does not sag below the target."""
+
+    def __init__(self, hand: str, effector: str, site: str, chain: list[str], start: np.ndarray) -> None:
+        self.hand, self.effector, self.site, self.chain = hand, effector, site, chain
+        self.start = start.copy()
+        self.target = start.copy()
+        self.velocity = np.zeros(3)
+        self.last_move_t = -math.inf
+        self.hold_until = -math.inf
+        self.ticks = 0
+        self.moved = 0.0
+        self.error = float("nan")
+        self.announced = False
+
+
+class Director(Controller):
+    """Interactive/autonomous mode and the mapping of actions to graph commands (see module doc)."""
+
+    name = "director"
+
+    def __init__(self, *, character: str = "humanoid", scene: str = "flat", mode: str = "interactive",
+                 autonomous: dict[str, Any] | None = None, autonomous_allows: list[str] | tuple = WORLD_ACTIONS,
+                 pose_layer: str = "interactive", pose_blend: float = 0.15, pose_hold: float = 1.5,
+                 rest_pose: str = "Stand", rest_blend: float = 0.3,
+                 lean_forward_deg: float = 25.0, lean_side_deg: float = 15.0, lean_ankle_ratio: float = 0.17,
+                 ik_speed: float = 0.4, ik_range: float = 0.6, ik_hold: float = 2.0, ik_every: int = 2,
+                 ik_effectors: dict[str, str] | None = None, sequencer: str = "sequencer", scripts: str = "scripts",
+                 reactive: list[str] | tuple = ("balance", "fall"), reactive_selected: str = "balance",
+                 reactive_on: bool = True, push_body: str = "Torso", push_duration: float = 0.2,
+                 force_cut: dict[str, Any] | None = None, sim: str = "sim", source: str = "director") -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
+        self.character, self.scene = character, scene
+        self.mode = mode
+        self.autonomous = dict(autonomous or {})
+        unknown = set(self.autonomous) - {"sequence", "script"}
+        if unknown:
+            raise ValueError(f"autonomous: unknown key(s) {sorted(unknown)} (sequence, script)")
+        self.allows = set(autonomous_allows)
+        self.pose_layer, self.pose_blend, self.pose_hold = pose_layer, pose_blend, pose_hold
+        self.rest_pose, self.rest_blend = rest_pose, rest_blend
+        self.rest_at: float | None = None
+        self.lean_gain = (math.radians(lean_forward_deg), math.radians(lean_side_deg), lean_ankle_ratio)
+        self.ik_speed, self.ik_range, self.ik_hold, self.ik_every = ik_speed, ik_range, ik_hold, max(1, ik_every)
+        self.ik_effectors = dict(ik_effectors or {"left": "left_hand", "right": "right_hand"})
+        self.sequencer, self.scripts, self.sim = sequencer, scripts, sim
+        self.reactive = list(reactive)
+        self.reactive_selected = reactive_selected
+        self.reactive_on = reactive_on
+        self.push_body, self.push_duration = push_body, push_duration
+        self.force_cut_args = dict(force_cut or {"duration": 0.3, "on_impact": {"min_force": 5.0}})
+        self.source = source
+        # live state
+        self.time = 0.0
+        self.state: dict[str, Any] | None = None
+        self.poses = None
+        self.world = None          # a private World for IK (model only; never stepped)
+        self.lean = np.zeros(2)    # stick (x, y) * scale
+        self.lean_base: np.ndarray | None = None
+        self.lean_live = False     # lean targets are being sent
+        self.lean_on = False       # the stick is off-centre (for events)
+        self.ignoring: set[str] = set()
+        self.prev_time: float | None = None
+        self.ik: dict[str, _ArmIK] = {}
+        self.steering = False
+        self.planar = self.skis = self.force_cut = False
+        self.force_cut_sent_tick = -10
+        self.auto_running: list[tuple[str, str]] = []
+        self.counts: dict[str, int] = {}
+        self.ignored = 0
+        self.last: dict[str, Any] = {}
+        self.ik_report: dict[str, Any] = {}
+        self.pending_mode_start = mode == "autonomous"
+
+    # -- helpers ---------------------------------------------------------------------------------
+    def _event(self, out: Outbox, what: str, name: str = "", **data: Any) -> None:
+        self.counts[what] = self.counts.get(what, 0) + 1
+        self.last = {"what": what, "name": name, "mode": self.mode, "t": round(self.time, 6)}
+        out.event("controller", self.time, what=what, name=name, mode=self.mode, **data)
+
+    def _joint_index(self, name: str) -> int:
+        assert self.state is not None
+        return list(self.state["joint_names"]).index(name)
+
+    def _ensure_world(self):
+        if self.world is None:
+            from gambol.sim.world import World
+
+            self.world = World(self.scene, self.character)
+        return self.world
+
+    def _sync_world(self, state: dict[str, Any]) -> None:
+        """Put the private World's qpos at the pose the state reports (root from the root body)."""
+        w = self._ensure_world()
+        qpos = w.data.qpos
+        names = list(state["body_names"])
+        root = names.index(w.character_root)
+        pos = np.asarray(state["body_pos"]).reshape(-1, 3)[root]
+        quat = np.asarray(state["body_quat"]).reshape(-1, 4)[root]
+        if w._root_free_qadr is not None:
+            a = w._root_free_qadr
+            qpos[a:a + 3] = pos
+            qpos[a + 3:a + 7] = quat
+        q = np.asarray(state["q"])
+        order = [w.joint_index(j) for j in state["joint_names"]]
+        qpos[w.joints.qadr[order]] = q
+
+    # -- Controller hooks ------------------------------------------------------------------------
+    def start(self, state: dict[str, Any], out: Outbox) -> None:
+        from gambol.nodes.hold import load_pose_library
+
+        self.poses = load_pose_library(self.character, list(state["joint_names"]))
+        self.time = float(state["time"])
+        self.state = state
+        self._event(out, "mode", self.mode, initial=True)
+        if self.pending_mode_start:
+            self.pending_mode_start = False
+            self._start_autonomous(out)
+
+    def observe(self, state: dict[str, Any]) -> None:
+        """The latest state, before the actions of this tick are applied."""
+        self.time = float(state["time"])
+        self.state = state
+
+    def step(self, state: dict[str, Any], out: Outbox) -> None:
+        self.observe(state)
+        self._step_rest(out)
+        self._step_lean(out)
+        self._step_ik(state, out)
+        if self.force_cut and "cut_forces" not in (state.get("modifiers") or {}) and \
+                state["tick"] > self.force_cut_sent_tick + 1:
+            # the armed cut fired and ended: arm it again while the toggle is on
+            self._send_force_cut(out, state["tick"], rearm=True)
+
+    def on_command(self, msg: dict[str, Any], out: Outbox) -> None:
+        if "op" in msg:  # a ControllerCommand for the director: {op: mode, name: interactive|autonomous|toggle}
+            if msg["op"] == "mode":
+                want = msg.get("name") or "toggle"
+                if want == "toggle" or (want in MODES and want != self.mode):
+                    self._toggle_mode(out, by=msg.get("source", ""))
+            return
+        self.on_action(msg, out)
+
+    # -- actions ---------------------------------------------------------------------------------
+    def on_action(self, a: dict[str, Any], out: Outbox) -> None:
+        name = a["name"]
+        value = float(a.get("value", 1.0))
+        args = dict(a.get("args") or {})
+        if name in TOGGLES and value < 0.5:
+            return  # toggles flip on value 1; a 0 is the release of a hold/toggle binding
+        if name == "toggle_mode":
+            self._toggle_mode(out, by="pad")
+            return
+        if self.mode == "autonomous" and name not in self.allows:
+            stick = name in ("lean", "steer", "ik_target")
+            if stick and value == 0.0:
+                self.ignoring.discard(name)
+            elif not (stick and name in self.ignoring):  # a held stick repeats: say it once
+                self.ignored += 1
+                self._event(out, "ignored", name, action=name)
+                if stick:
+                    self.ignoring.add(name)
+            return
+        handler = getattr(self, f"_a_{name}", None)
+        if handler is None:
+            self._event(out, "ignored", name, action=name, reason="unknown action")
+            return
+        try:
+            handler(value, args, out)
+        except (KeyError, ValueError) as exc:  # a name the pose library or the world does not know
+            out.event("error", self.time, message=f"director: {name} {args}: {exc}", action=name)
+
+    def _a_select_pose(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        assert self.poses is not None
+        name = str(args["pose"])
+        pose = self.poses.get(name)
+        blend = float(args.get("blend", pose.blend if pose.blend is not None else self.pose_blend))
+        self._clear_ik(out, blend=blend)
+        out.target(self.pose_layer, list(pose.joints), pose.q_rad, ks=pose.ks, kd=pose.kd, pose_gain=pose.pose_gain,
+                   blend=blend, expiry=self.pose_hold, pose=name)
+        self.rest_at = self.time + self.pose_hold if self.pose_hold > 0 and self.rest_pose else None
+        self._event(out, "select_pose", name, layer=self.pose_layer, blend=blend, hold=self.pose_hold,
+                    **({"t_press": args["t_press"]} if "t_press" in args else {}))
+
+    def _a_select_sequence(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        name = str(args["sequence"])
+        out.command(self.sequencer, "select", name)
+        self._event(out, "select_sequence", name, target=self.sequencer)
+
+    def _a_select_script(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        name = str(args["controller"])
+        out.command(self.scripts, "select", name)
+        self._event(out, "select_script", name, target=self.scripts)
+
+    def _a_select_reactive(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        name = str(args["controller"])
+        for other in self.reactive:
+            if other != name:
+                out.command(other, "deactivate")
+        out.command(name, "activate")
+        self.reactive_selected, self.reactive_on = name, True
+        self._event(out, "select_reactive", name, on=True)
+
+    def _a_toggle_reactive(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        self.reactive_on = not self.reactive_on
+        out.command(self.reactive_selected, "activate" if self.reactive_on else "deactivate")
+        self._event(out, "reactive", self.reactive_selected, on=self.reactive_on)
+
+    def _a_push(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        force = _push_vector(args["direction"]) * float(args["force"])
+        body = str(args.get("body") or self.push_body)
+        duration = float(args.get("duration", self.push_duration))
+        out.push(body, [float(f) for f in force], duration)
+        self._event(out, "push", body, force=[round(float(f), 6) for f in force], duration=duration)
+
+    def _a_toggle_planar(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        self.planar = not self.planar
+        out.physics("planar", on=self.planar)
+        self._event(out, "planar", "planar", on=self.planar)
+
+    def _a_toggle_skis(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        self.skis = not self.skis
+        out.physics("geometry", variant="ski" if self.skis else "normal")
+        self._event(out, "skis", "ski" if self.skis else "normal", on=self.skis)
+
+    def _a_toggle_force_cut(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        self.force_cut = not self.force_cut
+        if self.force_cut:
+            self._send_force_cut(out, self.state["tick"] if self.state else 0)
+        else:
+            out.physics("cut_forces", on=False)
+        self._event(out, "force_cut", "cut_forces", on=self.force_cut)
+
+    def _send_force_cut(self, out: Outbox, tick: int, rearm: bool = False) -> None:
+        out.physics("cut_forces", **self.force_cut_args)
+        self.force_cut_sent_tick = tick
+        if rearm:
+            self.counts["force_cut_rearmed"] = self.counts.get("force_cut_rearmed", 0) + 1
+
+    def _a_reset(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        out.command(self.sim, "command", "reset")
+        # World.reset clears layers and modifiers: forget what the director holds
+        self.planar = self.skis = self.force_cut = False
+        self.ik.clear()
+        self.lean[:] = 0.0
+        self.lean_base = None
+        self.lean_live = self.lean_on = False
+        self._event(out, "reset", self.sim)
+
+    def _a_steer(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        speed = float(args.get("y", 0.0)) * float(args.get("max_speed", 0.8))
+        turn = -float(args.get("x", 0.0)) * float(args.get("max_turn", 1.0))  # stick right = turn right (-z)
+        out.command(self.sequencer, "command", "steer", speed=speed, turn=turn)
+        moving = value > 0.0
+        if moving != self.steering:
+            self.steering = moving
+            self._event(out, "steer", "steer", speed=round(speed, 4), turn=round(turn, 4), on=moving)
+
+    def _a_lean(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        scale = float(args.get("scale", 1.0))
+        self.lean = np.array([float(args.get("x", 0.0)), float(args.get("y", 0.0))]) * scale
+        active = value > 0.0
+        if active != self.lean_on:
+            self.lean_on = active
+            self._event(out, "lean", "lean", on=active, x=round(float(self.lean[0]), 4),
+                        y=round(float(self.lean[1]), 4))
+
+    def _a_ik_target(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        hand = str(args["hand"])
+        if hand not in self.ik_effectors:
+            raise ValueError(f"no IK effector for hand {hand!r} (ik_effectors: {self.ik_effectors})")
+        x, y = float(args.get("x", 0.0)), float(args.get("y", 0.0))
+        speed = float(args.get("speed", self.ik_speed))
+        arm = self.ik.get(hand)
+        if arm is None:
+            if value == 0.0 or self.state is None:
+                return
+            w = self._ensure_world()
+            self._sync_world(self.state)
+            effector = self.ik_effectors[hand]
+            site, chain = w.effector(effector)
+            start = np.array(w.site_position(site))
+            arm = self.ik[hand] = _ArmIK(hand, effector, site, chain, start)
+        arm.velocity = np.array([0.0, -x, y]) * speed
+        arm.last_move_t = self.time
+
+    # -- continuous outputs (every tick) ---------------------------------------------------------
+    def _step_rest(self, out: Outbox) -> None:
+        """A selected pose has been held long enough: blend to the rest pose, then let it lapse, so the
+        layers below show through (or, with none, the character holds the rest pose, not the move)."""
+        if self.rest_at is None or self.time < self.rest_at - 1e-9:
+            return
+        self.rest_at = None
+        assert self.poses is not None
+        pose = self.poses.get(self.rest_pose)
+        busy = {j for arm in self.ik.values() for j in arm.chain} | (set(LEAN_JOINTS) if self.lean_live else set())
+        keep = [i for i, j in enumerate(pose.joints) if j not in busy]
+        joints = [pose.joints[i] for i in keep]
+        out.target(self.pose_layer, joints, pose.q_rad[keep], ks=pose.ks[keep], kd=pose.kd[keep],
+                   pose_gain=pose.pose_gain, blend=self.rest_blend, expiry=self.rest_blend + 0.1, pose=self.rest_pose)
+        self._event(out, "rest", self.rest_pose, blend=self.rest_blend)
+
+    def _step_lean(self, out: Outbox) -> None:
+        state = self.state
+        assert state is not None
+        active = bool(np.any(self.lean != 0.0))
+        if not active:
+            if self.lean_live:
+                out.release(self.pose_layer if self.pose_layer == "interactive" else "interactive",
+                            list(LEAN_JOINTS), blend=0.3)
+                self.lean_live = False
+                self.lean_base = None
+            return
+        if self.lean_base is None:
+            target = np.asarray(state.get("target") if len(state.get("target", [])) else state["q"])
+            self.lean_base = np.array([target[self._joint_index(j)] for j in LEAN_JOINTS])
+        fwd, side, ratio = self.lean_gain
+        dx, dy = float(self.lean[0]), float(self.lean[1])
+        waist_y = fwd * dy                      # + forward flexion
+        waist_x = -side * dx                    # + leans left: stick right leans right
+        ankle = -ratio * waist_y                # keep the centre of mass over the feet
+        q = self.lean_base + np.array([waist_y, waist_x, ankle, ankle])
+        out.target("interactive", list(LEAN_JOINTS), q, blend=0.0 if self.lean_live else 0.2, expiry=0.3,
+                   pose="lean")
+        self.lean_live = True
+
+    def _step_ik(self, state: dict[str, Any], out: Outbox) -> None:
+        if not self.ik:
+            return
+        dt = self._dt(state)
+        done = []
+        for hand, arm in self.ik.items():
+            if self.time - arm.last_move_t > STICK_STALE_S:  # no stick refresh: a stale command, stop
+                arm.velocity[:] = 0.0
+            if np.any(arm.velocity != 0.0):
+                new = arm.target + arm.velocity * dt
+                off = new - arm.start
+                dist = float(np.linalg.norm(off))
+                if dist > self.ik_range:
+                    new = arm.start + off * (self.ik_range / dist)
+                arm.moved += float(np.linalg.norm(new - arm.target))
+                arm.target = new
+                arm.hold_until = self.time + self.ik_hold
+            if arm.hold_until == -math.inf:
+                arm.hold_until = self.time + self.ik_hold
+            if self.time > arm.hold_until and not np.any(arm.velocity):
+                done.append(hand)
+                continue
+            if arm.ticks % self.ik_every == 0:
+                self._solve_arm(arm, state, out)
+            arm.ticks += 1
+        for hand in done:
+            arm = self.ik.pop(hand)
+            out.release("interactive", arm.chain, blend=0.3)
+            self._ik_report(arm, state)
+            self._event(out, "ik_target", arm.effector, on=False, target=[round(float(v), 4) for v in arm.target],
+                        error=round(arm.error, 4))
+
+    def _dt(self, state: dict[str, Any]) -> float:
+        prev, self.prev_time = self.prev_time, float(state["time"])
+        return 0.0 if prev is None else max(0.0, self.prev_time - prev)
+
+    def _solve_arm(self, arm: _ArmIK, state: dict[str, Any], out: Outbox) -> None:
+        import mujoco
+
+        w = self._ensure_world()
+        self._sync_world(state)
+        angles = w.solve_ik(arm.effector, arm.target, iterations=30)
+        q = np.array([angles[j] for j in arm.chain])
+        # gravity feed-forward of the solved arm: qfrc_bias with zero velocity is the gravity torque
+        d = w.data
+        for j, v in zip(arm.chain, q, strict=True):
+            d.qpos[w.joints.qadr[w.joint_index(j)]] = v
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(w.model, d)
+        dadr = w.joints.dadr[[w.joint_index(j) for j in arm.chain]]
+        tau = np.array(d.qfrc_bias[dadr])
+        # where the hand will be with these angles (the IK error), from the same kinematics
+        sid = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_SITE, arm.site)
+        arm.error = float(np.linalg.norm(d.site_xpos[sid] - arm.target))
+        out.target("interactive", arm.chain, q, tau=tau, blend=0.0 if arm.announced else 0.15, expiry=0.3,
+                   pose=f"ik:{arm.effector}")
+        if not arm.announced:
+            arm.announced = True
+            self._event(out, "ik_target", arm.effector, on=True, start=[round(float(v), 4) for v in arm.start])
+        self._ik_report(arm, state)
+
+    def _ik_report(self, arm: _ArmIK, state: dict[str, Any]) -> None:
+        self.ik_report[arm.hand] = {"effector": arm.effector, "start": [float(v) for v in arm.start],
+                                    "target": [float(v) for v in arm.target], "moved": arm.moved,
+                                    "ik_error": arm.error, "t": self.time}
+
+    def _clear_ik(self, out: Outbox, blend: float) -> None:
+        for arm in self.ik.values():
+            self._ik_report(arm, self.state or {})
+        self.ik.clear()
+
+    # -- mode ------------------------------------------------------------------------------------
+    def _toggle_mode(self, out: Outbox, by: str) -> None:
+        if self.mode == "interactive":
+            self.mode = "autonomous"
+            self._stop_interactive(out)
+            self._event(out, "mode", "autonomous", by=by)
+            self._start_autonomous(out)
+        else:
+            self._stop_autonomous(out)
+            self.mode = "interactive"
+            self._event(out, "mode", "interactive", by=by)
+
+    def _stop_interactive(self, out: Outbox) -> None:
+        """Hand the character to the autonomous behaviour: release what the user holds."""
+        if self.state is not None:
+            out.release("interactive", list(self.state["joint_names"]), blend=0.3)
+            if self.pose_layer != "interactive":
+                out.release(self.pose_layer, list(self.state["joint_names"]), blend=0.3)
+        for arm in self.ik.values():
+            self._ik_report(arm, self.state or {})
+        self.ik.clear()
+        self.lean[:] = 0.0
+        self.lean_live = self.lean_on = False
+        self.lean_base = None
+        if self.steering:
+            out.command(self.sequencer, "command", "steer", speed=0.0, turn=0.0)
+            self.steering = False
+
+    def _start_autonomous(self, out: Outbox) -> None:
+        seq, script = self.autonomous.get("sequence"), self.autonomous.get("script")
+        if seq:
+            out.command(self.sequencer, "select", str(seq))
+            self.auto_running.append((self.sequencer, str(seq)))
+        if script:
+            out.command(self.scripts, "select", str(script))
+            self.auto_running.append((self.scripts, str(script)))
+        self._event(out, "autonomous", str(seq or script or ""), sequence=seq or "", script=script or "")
+
+    def _stop_autonomous(self, out: Outbox) -> None:
+        for target, name in self.auto_running:
+            out.command(target, "deactivate", name)
+        self.auto_running.clear()
+
+    # -- report ----------------------------------------------------------------------------------
+    def summary(self) -> dict[str, Any]:
+        return {"mode": self.mode, "events": dict(sorted(self.counts.items())), "ignored": self.ignored,
+                "last": self.last, "ik": self.ik_report, "reactive": {"selected": self.reactive_selected,
+                                                                        "on": self.reactive_on},
+                "planar": self.planar, "skis": self.skis, "force_cut": self.force_cut}
+
+
+class DirectorNode(ControllerNode):
+    """Pad actions -> poses, sequences, scripts, reactive control, physics; interactive/autonomous mode."""
+
+    PARAMS = {
+        "character": Param("str", "humanoid", "character (its pose library and IK model)"),
+        "scene": Param("str", "flat", "scene (for the IK model: same as the sim's)"),
+        "mode": Param("str", "interactive", "mode at start", choices=MODES),
+        "autonomous": Param("dict", {}, "what autonomous mode runs: {sequence: NAME, script: NAME}"),
+        "autonomous_allows": Param("list", list(WORLD_ACTIONS), "actions still obeyed in autonomous mode"),
+        "pose_layer": Param("str", "interactive", "layer for select_pose", choices=("keyframe", "script",
+                                                                                     "interactive")),
+        "pose_blend": Param("float", 0.15, "s to blend into a selected pose (when the pose and action give none)",
+                            min=0.0),
+        "pose_hold": Param("float", 1.5, "s a selected pose is held (0: until replaced); then the rest pose "
+                           "blends in and lapses", min=0.0),
+        "rest_pose": Param("str", "Stand", "pose blended to when a selected pose's hold ends (empty: none)"),
+        "rest_blend": Param("float", 0.3, "s of that blend (the rest targets lapse right after it)", min=0.0),
+        "lean_forward_deg": Param("float", 25.0, "waist_y at full forward stick", min=0.0, max=90.0),
+        "lean_side_deg": Param("float", 15.0, "waist_x at full sideways stick", min=0.0, max=60.0),
+        "lean_ankle_ratio": Param("float", 0.17, "ankle_y counter-rotation per waist_y (keeps the COM over the feet)",
+                                  min=0.0, max=1.0),
+        "ik_speed": Param("float", 0.4, "m/s of the IK target at full stick", min=0.0),
+        "ik_range": Param("float", 0.6, "m the IK target may move from where it started", min=0.0),
+        "ik_hold": Param("float", 2.0, "s the arm holds the IK target after the stick is released", min=0.0),
+        "ik_every": Param("int", 2, "re-solve the arm every N control ticks", min=1),
+        "ik_effectors": Param("dict", {"left": "left_hand", "right": "right_hand"}, "hand -> effector"),
+        "sequencer": Param("str", "sequencer", "node id of the pose sequencer"),
+        "scripts": Param("str", "scripts", "node id of the script host"),
+        "reactive": Param("list", ["balance", "fall"], "node ids of the reactive controllers"),
+        "reactive_selected": Param("str", "balance", "reactive controller toggle_reactive switches at start"),
+        "reactive_on": Param("bool", True, "whether that controller is active at start"),
+        "push_body": Param("str", "Torso", "body a push without a body hits"),
+        "push_duration": Param("float", 0.2, "s of a push without a duration", min=0.0),
+        "force_cut": Param("dict", {"duration": 0.3, "on_impact": {"min_force": 5.0}},
+                           "cut_forces args while toggle_force_cut is on (re-armed after each cut)"),
+    }
+    INPUTS = {"state": True, "actions": False, "commands": False}
+    OUTPUTS = {"targets": QUEUED, "physics": QUEUED, "commands": QUEUED}
+
+    def make_controller(self) -> Controller:
+        p = self.params
+        return Director(character=p["character"], scene=p["scene"], mode=p["mode"], autonomous=p["autonomous"],
+                        autonomous_allows=p["autonomous_allows"], pose_layer=p["pose_layer"],
+                        pose_blend=p["pose_blend"], pose_hold=p["pose_hold"], rest_pose=p["rest_pose"],
+                        rest_blend=p["rest_blend"],
+                        lean_forward_deg=p["lean_forward_deg"], lean_side_deg=p["lean_side_deg"],
+                        lean_ankle_ratio=p["lean_ankle_ratio"], ik_speed=p["ik_speed"], ik_range=p["ik_range"],
+                        ik_hold=p["ik_hold"], ik_every=p["ik_every"], ik_effectors=p["ik_effectors"],
+                        sequencer=p["sequencer"], scripts=p["scripts"], reactive=p["reactive"],
+                        reactive_selected=p["reactive_selected"], reactive_on=p["reactive_on"],
+                        push_body=p["push_body"], push_duration=p["push_duration"], force_cut=p["force_cut"],
+                        source=self.id)
+
+    def configure(self) -> None:
+        super().configure()
+        self.inbox: list[tuple[str, dict[str, Any]]] = []
+
+    def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        if topic == "commands" and msg.get("target") not in (self.id, "*"):
+            return
+        if not self.lockstep and self.started:
+            super().on_message(topic, msg)  # realtime: act at once (latency)
+            return
+        self.inbox.append((topic, msg))  # lockstep, or before the first state (no pose library yet)
+
+    def on_state(self, msg: dict[str, Any]) -> None:
+        if not self.started:
+            self.started = True
+            self.controller.start(msg, self.outbox)
+        self.controller.observe(msg)
+        if self.inbox:
+            if self.lockstep:
+                # Exactly the messages stamped before this state's time: the barrier guarantees they are
+                # all here whatever the scheduling (later ones may or may not have arrived: they wait).
+                due = [tm for tm in self.inbox if tm[1]["stamp"] < msg["time"] - 1e-9]
+                self.inbox = [tm for tm in self.inbox if tm[1]["stamp"] >= msg["time"] - 1e-9]
+                due.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
+            else:
+                due, self.inbox = self.inbox, []
+            for _topic, m in due:
+                self.controller.on_command(m, self.outbox)
+        self.controller.step(msg, self.outbox)
+        self.flush()
+
+    def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
+        # Work-around for gambol/node.py (reported): its barrier also waits for topics this node only
+        # publishes (e.g. another participant's `events`), which never arrive, so it stalls for
+        # lockstep_timeout_s. Keep only the topics this node subscribes to; a no-op once fixed there.
+        assert self.bus is not None
+        subscribed = self.bus._topics
+        barrier = {src: {t: s for t, s in topics.items() if t in subscribed}
+                   for src, topics in (state.get("barrier") or {}).items()}
+        super()._deliver_lockstep_state({**state, "barrier": barrier})
+
+    def deactivate(self) -> None:
+        self.report.update(self.controller.summary())
+
+
+NODE = DirectorNode
