@@ -18,14 +18,17 @@ from gambol.scripting.helpers import crouch
 class JumpToDunk:
     # tunables (a launch file may override them: controllers: [{..., params: {gravity: 0.4}}])
     hover = 0.10            # m above the ball's top where the palm starts coming down
+    reach_crouch = 0.3      # knee bend while palming the ball (0 standing .. 1 the library Crouch)
     grab_speed = 0.3        # m/s the palm comes down onto the ball
     grab_timeout = 2.0      # s: give up (error event) if the ball was not palmed by then
+    raise_time = 0.3        # s to lift the palmed ball off its stand
     lift_time = 0.8         # s to bring the ball up and crouch
     crouch_angles = {"hip_y": 50.0, "knee": 70.0, "ankle_y": 30.0}   # degrees, both legs
-    lean_deg = 30.0         # torso lean in the crouch (the extension then pushes toward the hoop)
+    lean_deg = 10.0         # torso lean in the crouch (the extension then pushes toward the hoop)
+    carry_shoulder_deg = 180.0   # right shoulder flexion while the ball is carried up
     takeoff_angles = {"hip_y": 0.0, "knee": 0.0, "ankle_y": -40.0}
     takeoff_gain = 2.0      # ks_pose of the take-off extension
-    gravity = 0.3           # gravity scale from the take-off to the landing
+    gravity = 0.22          # gravity scale from the take-off to the landing
     planar = True           # keep the character in its sagittal plane while it jumps
     apex_speed = 0.3        # m/s: the dunk controller starts when the COM rises slower than this
     restore_after = 0.6     # s after the landing when gravity goes back to normal
@@ -58,6 +61,7 @@ class JumpToDunk:
             palm = getPosition("right_hand_site")
             if not hasattr(self, "lift_point"):
                 self.lift_point = np.array([palm[0], palm[1] + 0.08, ball[2] + 0.35])
+                crouch(skeleton, self.reach_crouch, blend=0.6)     # bend the knees: a straight arm palms the top
             if t < 0.4:
                 skeleton.setIKTarget(self.lift_point)
                 return
@@ -68,15 +72,24 @@ class JumpToDunk:
             skeleton.setIKTarget(ball + np.array([0.0, 0.0, 0.12 + 0.06 + height]))
             if isColliding("RightHand", "Ball") and palm[2] > ball[2] + 0.1:
                 skeleton.attachLink("RightArm", "Ball")
-                self.goto("lift")
+                self.raise_point = palm + np.array([0.05, 0.08, 0.25])
+                self.goto("raise")
             elif t > self.grab_timeout:
                 emitEvent("error", message="JumpToDunk: could not palm the ball", palm=list(palm), ball=list(ball))
                 self.goto("failed")
+        elif self.phase == "raise":
+            # lift the ball off its stand before the body goes down (else the stand pushes the character)
+            skeleton.setIKTarget(self.raise_point)
+            if t >= self.raise_time:
+                self.goto("lift")
         elif self.phase == "lift":
             if entering:
                 if self.planar:
                     setPlanar(True)
                 skeleton.setTargetPose("PrepareDunk", blend=self.lift_time * 0.7)
+                # the ball straight overhead, so it rises past the rim instead of under it
+                skeleton.setJointAngle("right_shoulder_y", math.radians(self.carry_shoulder_deg),
+                                       blend=self.lift_time * 0.7)
                 self.legs(self.crouch_angles, blend=self.lift_time * 0.7)
                 skeleton.setJointAngle("waist_y", math.radians(self.lean_deg), blend=self.lift_time * 0.7)
             if t >= self.lift_time:
@@ -108,4 +121,3 @@ class JumpToDunk:
                 self.planar = False
 
 
-_ = crouch  # the helper library is available to scripts; the run-up uses explicit angles

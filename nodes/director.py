@@ -73,9 +73,10 @@ class _ArmIK:
         self.velocity = np.zeros(3)
         self.last_move_t = -math.inf
         self.hold_until = -math.inf
-        self.ticks = 0
+        self.next_solve = -math.inf
         self.moved = 0.0
         self.error = float("nan")
+        self.measured = start.copy()
         self.announced = False
 
 
@@ -89,7 +90,7 @@ class Director(Controller):
                  pose_layer: str = "interactive", pose_blend: float = 0.15, pose_hold: float = 1.5,
                  rest_pose: str = "Stand", rest_blend: float = 0.3,
                  lean_forward_deg: float = 25.0, lean_side_deg: float = 15.0, lean_ankle_ratio: float = 0.17,
-                 ik_speed: float = 0.4, ik_range: float = 0.6, ik_hold: float = 2.0, ik_every: int = 2,
+                 ik_speed: float = 0.4, ik_range: float = 0.6, ik_hold: float = 2.0, ik_period: float = 0.02,
                  ik_effectors: dict[str, str] | None = None, sequencer: str = "sequencer", scripts: str = "scripts",
                  reactive: list[str] | tuple = ("balance", "fall"), reactive_selected: str = "balance",
                  reactive_on: bool = True, push_body: str = "Torso", push_duration: float = 0.2,
@@ -107,7 +108,7 @@ class Director(Controller):
         self.rest_pose, self.rest_blend = rest_pose, rest_blend
         self.rest_at: float | None = None
         self.lean_gain = (math.radians(lean_forward_deg), math.radians(lean_side_deg), lean_ankle_ratio)
-        self.ik_speed, self.ik_range, self.ik_hold, self.ik_every = ik_speed, ik_range, ik_hold, max(1, ik_every)
+        self.ik_speed, self.ik_range, self.ik_hold, self.ik_period = ik_speed, ik_range, ik_hold, ik_period
         self.ik_effectors = dict(ik_effectors or {"left": "left_hand", "right": "right_hand"})
         self.sequencer, self.scripts, self.sim = sequencer, scripts, sim
         self.reactive = list(reactive)
@@ -412,9 +413,9 @@ class Director(Controller):
             if self.time > arm.hold_until and not np.any(arm.velocity):
                 done.append(hand)
                 continue
-            if arm.ticks % self.ik_every == 0:
+            if self.time >= arm.next_solve - 1e-9:
+                arm.next_solve = self.time + self.ik_period
                 self._solve_arm(arm, state, out)
-            arm.ticks += 1
         for hand in done:
             arm = self.ik.pop(hand)
             out.release("interactive", arm.chain, blend=0.3)
@@ -431,6 +432,7 @@ class Director(Controller):
 
         w = self._ensure_world()
         self._sync_world(state)
+        arm.measured = np.array(w.site_position(arm.site))  # where the simulated hand is now
         angles = w.solve_ik(arm.effector, arm.target, iterations=30)
         q = np.array([angles[j] for j in arm.chain])
         # gravity feed-forward of the solved arm: qfrc_bias with zero velocity is the gravity torque
@@ -452,9 +454,11 @@ class Director(Controller):
         self._ik_report(arm, state)
 
     def _ik_report(self, arm: _ArmIK, state: dict[str, Any]) -> None:
-        self.ik_report[arm.hand] = {"effector": arm.effector, "start": [float(v) for v in arm.start],
-                                    "target": [float(v) for v in arm.target], "moved": arm.moved,
-                                    "ik_error": arm.error, "t": self.time}
+        self.ik_report[arm.hand] = {
+            "effector": arm.effector, "start": [float(v) for v in arm.start],
+            "target": [float(v) for v in arm.target], "target_moved": arm.moved, "ik_error": arm.error,
+            "hand": [float(v) for v in arm.measured],   # measured from the simulation state
+            "tracking_error": float(np.linalg.norm(arm.measured - arm.target)), "t": self.time}
 
     def _clear_ik(self, out: Outbox, blend: float) -> None:
         for arm in self.ik.values():
@@ -536,7 +540,7 @@ class DirectorNode(ControllerNode):
         "ik_speed": Param("float", 0.4, "m/s of the IK target at full stick", min=0.0),
         "ik_range": Param("float", 0.6, "m the IK target may move from where it started", min=0.0),
         "ik_hold": Param("float", 2.0, "s the arm holds the IK target after the stick is released", min=0.0),
-        "ik_every": Param("int", 2, "re-solve the arm every N control ticks", min=1),
+        "ik_period": Param("float", 0.02, "s between IK solves of a moving/held arm", min=0.0),
         "ik_effectors": Param("dict", {"left": "left_hand", "right": "right_hand"}, "hand -> effector"),
         "sequencer": Param("str", "sequencer", "node id of the pose sequencer"),
         "scripts": Param("str", "scripts", "node id of the script host"),
@@ -559,7 +563,7 @@ class DirectorNode(ControllerNode):
                         rest_blend=p["rest_blend"],
                         lean_forward_deg=p["lean_forward_deg"], lean_side_deg=p["lean_side_deg"],
                         lean_ankle_ratio=p["lean_ankle_ratio"], ik_speed=p["ik_speed"], ik_range=p["ik_range"],
-                        ik_hold=p["ik_hold"], ik_every=p["ik_every"], ik_effectors=p["ik_effectors"],
+                        ik_hold=p["ik_hold"], ik_period=p["ik_period"], ik_effectors=p["ik_effectors"],
                         sequencer=p["sequencer"], scripts=p["scripts"], reactive=p["reactive"],
                         reactive_selected=p["reactive_selected"], reactive_on=p["reactive_on"],
                         push_body=p["push_body"], push_duration=p["push_duration"], force_cut=p["force_cut"],

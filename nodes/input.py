@@ -79,6 +79,7 @@ class _BenchPresser:
         self.consumed = threading.Event()
         self.stop_flag = threading.Event()
         self.done = False
+        self.done_at: float | None = None
         self.sent = 0
         self.thread = threading.Thread(target=self._run, name="bench-presser", daemon=True)
 
@@ -283,16 +284,23 @@ class InputNode(Node):
         self.polls += 1
         self.poll_s += dt
         self.max_poll_us = max(self.max_poll_us, dt * 1e6)
-        if self.presser is not None and actions:
-            self.presser.stamp(actions, time.monotonic())
+        if self.presser is not None:
+            if actions:
+                self.presser.stamp(actions, time.monotonic())
+            if self.presser.done and self.params["bench"].get("stop_when_done", True):
+                if self.presser.done_at is None:
+                    self.presser.done_at = now
+                elif now - self.presser.done_at > 0.5:  # the last press has reached the sim by now
+                    self.log.info("bench: %d presses done", self.presser.sent)
+                    self.stop()
+        for a in actions:  # actions first: they are what the latency is about
+            self.publish("actions", "Action", **a)
+            self.counts[a["name"]] = self.counts.get(a["name"], 0) + 1
         for ev in events:
             self._input_event(ev["data"])
         for item in raw:
             self.publish("input/raw", "InputRaw", **item)
             self.published_raw += 1
-        for a in actions:
-            self.publish("actions", "Action", **a)
-            self.counts[a["name"]] = self.counts.get(a["name"], 0) + 1
         if self.t_first is None:
             self.t_first = now
         if not self.no_pad_said and not self.devices_seen and now - self.t_first >= NO_PAD_AFTER_S:

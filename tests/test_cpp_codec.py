@@ -94,7 +94,7 @@ def rand_value(rng: random.Random, ftype: str) -> Any:
         return rand_text(rng)
     if ftype == "f64s":
         n = rng.choice([0, 1, 3, 28, 31, 32, 8191, 8192])  # bin8 / bin16 / bin32 boundaries
-        return np.asarray([rng.uniform(-5, 5) for _ in range(n)])
+        return np.random.default_rng(rng.randrange(2**32)).uniform(-5, 5, n)
     if ftype == "strs":
         return [rand_text(rng) for _ in range(rng.choice([0, 1, 15, 16, 20]))]
     if ftype == "ints":

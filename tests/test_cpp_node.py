@@ -323,11 +323,14 @@ def test_hold_against_a_python_sim(cpp_bin: Path, run_dir: Path, ctx: zmq.Contex
 def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
     sim = Peer(ctx, "sim", ep(run_dir, "sim"))
     sim.connect(ep(run_dir, "hold"), "_hb", "targets")
-    with node_process(cpp_bin / "gambol_hold", hold_config(run_dir), run_dir) as node:
+    cfg = hold_config(run_dir, params={"joints": ["right_knee", "tail"], "angles_deg": [5.0, 0.0]})
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
         sim.wait_subscription("state")
         sim.expect("_hb")
         sim.publish("state", "State", **state_fields(0))
         first = sim.expect("targets")
+        # A claimed joint the character lacks is reported (the sim decides what to do with it).
+        node.wait_output("claimed joint 'tail' is not among the state's joint_names")
         late = ctx.socket(zmq.SUB)
         late.setsockopt(zmq.LINGER, 0)
         try:

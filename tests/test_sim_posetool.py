@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +12,6 @@ import pytest
 from gambol.sim import posetool
 from gambol.sim.poses import PoseLibrary
 from gambol.sim.world import World
-
-BENCH = Path(__file__).resolve().parent.parent / "bench"
 
 
 def _run(argv: list[str], capsys) -> tuple[int, str]:
@@ -74,12 +71,9 @@ def test_snapshot_png(tmp_path: Path) -> None:
 
 
 def test_step_benchmark_reports_ratio() -> None:
-    sys.path.insert(0, str(BENCH))
-    try:
-        import sim_step
-    finally:
-        sys.path.pop(0)
-    result = sim_step.measure_step_ratio(seconds=0.2, repeats=1)
+    from gambol.benches.sim_step import measure_step_ratio
+
+    result = measure_step_ratio(seconds=0.2, repeats=1)
     assert {"step_us", "bare_step_us", "step_ratio"} <= set(result)
     assert result["bare_step_us"] > 0
     # loose bound for a shared 2-core machine; the documented figure is measured with more time

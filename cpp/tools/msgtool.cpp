@@ -1,7 +1,7 @@
 // gambol_msgtool: the C++ codec on the command line.
 //
-//   gambol_msgtool reencode            stdin: one "TOPIC<TAB>HEX" per line; stdout: one JSON per line,
-//                                      {"ok": true, "hex": re-encoded bytes, "kind", "decoded"} or
+//   gambol_msgtool reencode [--decoded]  stdin: one "TOPIC<TAB>HEX" per line; stdout: one JSON per line,
+//                                      {"ok": true, "hex": re-encoded bytes, "kind"[, "decoded"]} or
 //                                      {"ok": false, "field", "error"}. The pytest interop tests feed it
 //                                      payloads made by gambol/codec.py and compare.
 //   gambol_msgtool bench FILE [N]      time decode and encode of the payload in FILE (e.g. a vector),
@@ -46,7 +46,7 @@ bool from_hex(const std::string& h, std::string& out) {
   return true;
 }
 
-int reencode() {
+int reencode(bool with_decoded) {
   std::string line, payload;
   while (std::getline(std::cin, line)) {
     auto tab = line.find('\t');
@@ -62,7 +62,7 @@ int reencode() {
         out["ok"] = true;
         out["hex"] = to_hex(gambol::encode(m));
         out["kind"] = std::string(gambol::kind_of(m));
-        out["decoded"] = gambol::to_json(m);
+        if (with_decoded) out["decoded"] = gambol::to_json(m);
       } catch (const gambol::DecodeError& e) {
         out["ok"] = false;
         out["field"] = e.field();
@@ -114,8 +114,8 @@ int bench(const std::string& file, int n) {
 
 int main(int argc, char** argv) {
   const std::string mode = argc > 1 ? argv[1] : "";
-  if (mode == "reencode") return reencode();
+  if (mode == "reencode") return reencode(argc > 2 && std::string(argv[2]) == "--decoded");
   if (mode == "bench" && argc > 2) return bench(argv[2], argc > 3 ? std::max(1, std::atoi(argv[3])) : 2000);
-  std::cerr << "usage: gambol_msgtool reencode < lines | gambol_msgtool bench FILE [N]\n";
+  std::cerr << "usage: gambol_msgtool reencode [--decoded] < lines | gambol_msgtool bench FILE [N]\n";
   return 2;
 }

@@ -109,6 +109,7 @@ class BalanceController(ReactiveController):
         self.swing_from = np.zeros(3)
         self.land_target = np.zeros(3)
         self.stand_since = -math.inf
+        self.anchor: dict[str, np.ndarray] = {}
         self.lost = False
         self.last: dict[str, Any] = {}
 
@@ -192,6 +193,7 @@ class BalanceController(ReactiveController):
         # the reference is the middle of the soles that are on (or within near_ground of) the ground
         ref_sides = [s for s in self.legs_names if s in down or soles[s][2] < ground_z + p["near_ground"]]
         ref = np.mean([soles[s] for s in ref_sides], axis=0)
+        self._update_anchors(view, down, ground_z)
         e = H2.T @ (view.com[:2] - ref[:2]) - np.asarray(p["com_offset"], dtype=float)
         v = H2.T @ view.com_vel[:2]
         height = max(0.2, float(view.com[2] - ground_z))
@@ -240,7 +242,7 @@ class BalanceController(ReactiveController):
         roll = clamp(p["hip_p"] * e[1] + p["hip_d"] * v[1], -lim, lim)
         R_des = rot_z(yaw) @ rot_y(pitch) @ rot_x(-roll)
         for side, leg in self.legs.items():
-            self._leg_to(view, q, leg, view.pos(leg.names.foot), target, R_des)
+            self._leg_to(view, q, leg, self.anchor[side], target, R_des)
 
     def _leg_to(self, view: StateView, q: dict[str, float], leg: LegModel, ankle_world: np.ndarray,
                 pelvis_pos: np.ndarray, R_pelvis: np.ndarray) -> None:
@@ -320,7 +322,7 @@ class BalanceController(ReactiveController):
         target = pelvis.copy()
         target[:2] -= p["swing_kd"] * view.com_vel[:2]
         target[2] = self._reachable_height(view, target, ground_z, stand_h, [stance_side])
-        self._leg_to(view, q, stance, view.pos(stance.names.foot), target, Hz)
+        self._leg_to(view, q, stance, self.anchor[stance_side], target, Hz)
 
     def _reachable_height(self, view: StateView, pelvis_target: np.ndarray, ground_z: float, stand_h: float,
                           sides: list[str]) -> float:
@@ -329,12 +331,25 @@ class BalanceController(ReactiveController):
         for s in sides:
             leg = self.legs[s]
             hip = pelvis_target + rot_z(view.yaw(self.params["pelvis"])) @ leg.hip    # upright pelvis
-            ankle = view.pos(leg.names.foot)
+            ankle = self.anchor[s]
             reach = 0.97 * (leg.l1 + leg.l2)
             dxy = float(np.linalg.norm(ankle[:2] - hip[:2]))
             if dxy < reach:
                 z = min(z, ankle[2] + math.sqrt(reach * reach - dxy * dxy) - leg.hip[2])
         return z
+
+    def _update_anchors(self, view: StateView, down: list[str], ground_z: float) -> None:
+        """Where each foot should stand: its place on the ground while it touches it, else where it last did
+        (a lifted or rolled foot is pressed back flat onto that spot)."""
+        z = ground_z - self.sole_center[2]
+        for side, n in self.legs_names.items():
+            if side == self.swing_side and self.mode == SWING:
+                continue
+            if side in down or side not in self.anchor:
+                pos = view.pos(n.foot)
+                self.anchor[side] = np.array([pos[0], pos[1], z])
+            else:
+                self.anchor[side][2] = z
 
     def _errors(self, view: StateView) -> tuple[np.ndarray, np.ndarray]:
         return self.last["e"], self.last["v"]

@@ -90,7 +90,8 @@ class ReactiveController(Controller):
         self.claims: list[str] = list(self.params["claims"] or self.CLAIMS)
         self.active = bool(self.params["active"])
         self.faulted = False
-        self._engage = self.active
+        self._engage = self.active          # blend in from the lower layers at the first targets
+        self._engage_until = -1.0
         self._driven: list[str] = []        # joints we sent targets for (released on deactivate)
         self._claim_cache: dict[str, bool] = {}
         self._index_cache: dict = {}
@@ -233,10 +234,13 @@ class ReactiveController(Controller):
         if not np.all(np.isfinite(q)):
             bad = joints[int(np.nonzero(~np.isfinite(q))[0][0])]
             raise ValueError(f"non-finite target for joint {bad!r}")
-        blend = targets.blend
+        # Each tick's targets restart the layer's blend, so the engage ramp is carried by every target sent
+        # until it is over: the blend left is what remains of engage_blend since activation.
         if self._engage:
-            blend = max(blend, self.params["engage_blend"])
             self._engage = False
+            self._engage_until = view.time + self.params["engage_blend"]
+        blend = max(targets.blend, self._engage_until - view.time)
+        blend = blend if blend > 1e-9 else 0.0
         out.target(LAYER, joints, q, ks=ks, kd=kd, tau=tau, pose_gain=targets.pose_gain, blend=blend,
                    expiry=self.params["expiry"], pose=targets.pose or self.label)
         if joints != self._driven:

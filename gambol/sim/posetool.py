@@ -265,6 +265,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     parser.add_argument("--json", action="store_true", help="machine-readable output")
+    for sp in sub.choices.values():   # also accepted after the subcommand
+        sp.add_argument("--json", action="store_true", default=argparse.SUPPRESS, help="machine-readable output")
 
 
 def _print(obj: Any, as_json: bool, text: str) -> None:

@@ -283,7 +283,7 @@ class World:
         return self._body_id(name)
 
     def link_body(self, link: str) -> str:
-        """A character link name with its alias resolved (character.yaml `links:`)."""
+        """A character link name with its alias resolved (character.yaml `link_aliases:`)."""
         return str((self.character_cfg.get("link_aliases") or {}).get(link, link))
 
     def joint_index(self, name: str) -> int:
@@ -702,6 +702,7 @@ class World:
         self.layer_stack = self._new_layer_stack()
         self.layer_stack.update(self.time)
         self._layer_live[:] = 0
+        self._layer_pose = [""] * len(LAYERS)
         self._written = None
         self.layer_stack.gains_dirty = True
         self._write_actuators()
@@ -712,6 +713,7 @@ class World:
         self._bad_count = self._bad_warnings()
         self._fallen = False
         self._active_pairs.clear()
+        self._contacts_tick = -1
         self._stats["resets"] += 1
         self.emit("physics", op="reset", reason=reason)
 

@@ -1,0 +1,179 @@
+"""`gambol bench input`: pad-to-target latency of the live graph in realtime mode.
+
+The graph is the play graph's core: the sim (realtime), the input node and the director, plus a probe.
+The input node runs in bench mode: a thread in its process presses buttons `a` / `b` of a virtual SDL
+pad at random moments (as a real pad does, asynchronously to the poll loop) and notes
+`time.monotonic()` just before each press (CLOCK_MONOTONIC is one clock for all processes of the
+machine). The press goes through SDL, conditioning and the mapping to a `select_pose` action (Punch /
+Kick, alternately) that carries the press time; the director turns it into a PoseTarget on the
+interactive layer (blend 0); the sim applies it at its next control tick and publishes the State
+whose `target` holds it. The probe node (here) receives the actions, the director's PoseTargets and
+every State, and matches each press to the first State whose target of `right_shoulder_y` moved to
+the pressed pose.
+
+latency_ms (p50, p99, max): press -> that State received by the probe (the whole path, including the
+wait for the next control tick). stages_ms: press -> action out of InputSource.poll (sdl), press ->
+PoseTarget received (director). Run for each control rate in `rates` (the first is the headline).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from gambol.node import Node, Param
+
+WATCH_JOINT = "right_shoulder_y"
+POSES = {"a": "Punch", "b": "Kick"}
+
+
+class LatencyProbe(Node):
+    """Bench probe: times pad presses (from action args) to the State that carries the new target."""
+
+    PARAMS = {"joint": Param("str", WATCH_JOINT, "joint whose target tells the poses apart"),
+              "character": Param("str", "humanoid", "character (its pose library)")}
+    INPUTS = {"state": True, "actions": True, "targets": False}
+    OUTPUTS: dict[str, str] = {}
+    LOCKSTEP = False
+
+    def configure(self) -> None:
+        self.presses: list[tuple[str, float, float, float]] = []   # (pose, t_press, t_poll, t_action_rx)
+        self.target_rx: list[tuple[str, float]] = []                 # (pose, t_rx)
+        self.changes: list[tuple[float, float, float, int]] = []     # (t_rx, value, sim time, tick)
+        self.j: int | None = None
+        self.last: float | None = None
+        self.pose_q: dict[str, float] = {}
+
+    def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if topic == "actions":
+            a = msg["args"]
+            if msg["name"] == "select_pose" and "t_press" in a:
+                self.presses.append((str(a["pose"]), float(a["t_press"]), float(a["t_poll"]), now))
+        elif topic == "targets" and msg["pose"] in POSES.values():
+            self.target_rx.append((msg["pose"], now))
+
+    def on_state(self, msg: dict[str, Any]) -> None:
+        now = time.monotonic()
+        if self.j is None:
+            names = list(msg["joint_names"])
+            self.j = names.index(self.params["joint"])
+            from gambol.nodes.hold import load_pose_library
+
+            lib = load_pose_library(self.params["character"], names)
+            self.pose_q = {p: float(lib.get(p).as_dict()[self.params["joint"]]) for p in POSES.values()}
+        target = msg["target"]
+        if len(target) == 0:
+            return
+        v = float(target[self.j])
+        if self.last is None or v != self.last:
+            self.changes.append((now, v, float(msg["time"]), int(msg["tick"])))
+            self.last = v
+
+    def deactivate(self) -> None:
+        self.report.update(match(self.presses, self.target_rx, self.changes, self.pose_q))
+
+
+def match(presses: list[tuple[str, float, float, float]], target_rx: list[tuple[str, float]],
+          changes: list[tuple[float, float, float, int]], pose_q: dict[str, float]) -> dict[str, Any]:
+    """Per press: the first target change after it that lands on the pressed pose's angle."""
+    total, sdl, director = [], [], []
+    unmatched = 0
+    ci = ti = 0
+    for pose, t_press, t_poll, _t_rx in presses:
+        want = pose_q.get(pose)
+        while ci < len(changes) and (changes[ci][0] < t_press or abs(changes[ci][1] - want) > 1e-6):
+            ci += 1
+        if want is None or ci >= len(changes):
+            unmatched += 1
+            continue
+        total.append(changes[ci][0] - t_press)
+        sdl.append(t_poll - t_press)
+        while ti < len(target_rx) and (target_rx[ti][1] < t_press or target_rx[ti][0] != pose):
+            ti += 1
+        if ti < len(target_rx):
+            director.append(target_rx[ti][1] - t_press)
+    return {"presses": len(presses), "matched": len(total), "unmatched": unmatched,
+            "total_s": total, "sdl_s": sdl, "director_s": director}
+
+
+def _pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, math.ceil(q * len(s)) - 1))]
+
+
+def _summary(values_s: list[float]) -> dict[str, float]:
+    ms = [v * 1e3 for v in values_s]
+    if not ms:
+        return {"n": 0}
+    return {"n": len(ms), "p50": round(_pct(ms, 0.5), 3), "p99": round(_pct(ms, 0.99), 3),
+            "max": round(max(ms), 3), "mean": round(sum(ms) / len(ms), 3)}
+
+
+LAUNCH = """\
+name: bench_input
+nodes:
+  - id: sim
+    node: sim
+    params: {{scene: flat, initial_pose: Stand, control_rate: {rate}, physics_rate: {physics}}}
+  - id: input
+    node: input
+    ends_graph: true
+    params:
+      backends: [sdl]
+      rate: {poll}
+      raw_period: 0
+      bench: {{presses: {presses}, period: {period}, hold: 0.004, buttons: [a, b], start_after: 1.5, seed: 1}}
+  - id: director
+    node: director
+    params: {{pose_blend: 0.0, pose_hold: 0.0, rest_pose: ""}}
+  - id: probe
+    node: gambol.benches.input:LatencyProbe
+"""
+
+
+def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.02) -> dict[str, Any]:
+    """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures."""
+    from gambol import launchfile, supervisor
+
+    physics = 1000.0 if 1000.0 % rate == 0 else rate
+    with tempfile.TemporaryDirectory(prefix="gbi", dir="/tmp") as d:
+        path = Path(d) / "bench_input.yaml"
+        path.write_text(LAUNCH.format(rate=rate, physics=physics, poll=poll, presses=presses, period=period))
+        graph = launchfile.load(path)
+        run_dir = Path(d) / "run"
+        run_dir.mkdir()
+        cap = 1.5 + presses * (period + 0.02) + 10.0
+        rc, rep = supervisor.run_graph(graph, run_dir, headless=True, duration=cap, quiet=True, echo_logs=False)
+    probe = (rep.get("node_reports") or {}).get("probe") or {}
+    if not probe.get("total_s"):
+        raise RuntimeError(f"bench graph measured nothing (rc {rc}): nodes {rep['nodes']}, "
+                           f"errors {[e for e in rep['events'] if e['kind'] == 'error'][:3]}")
+    m = rep.get("measurements") or {}
+    return {
+        "control_rate_hz": rate, "poll_hz": poll, "presses": probe["presses"], "matched": probe["matched"],
+        "latency_ms": _summary(probe["total_s"]),
+        "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
+        "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
+        "tick_period_ms": round(1e3 / rate, 3),
+    }
+
+
+def run(quick: bool = False, progress: bool = True, presses: int | None = None,
+        rates: tuple[float, ...] | None = None) -> dict[str, Any]:
+    n = presses if presses is not None else (200 if quick else 500)
+    rates = rates if rates is not None else ((500.0,) if quick else (500.0, 1000.0, 200.0, 100.0))
+    runs = []
+    for rate in rates:
+        if progress:
+            print(f"input -> target latency, control {rate:g} Hz, {n} presses ...", file=sys.stderr, flush=True)
+        runs.append(measure(rate, n))
+    head = runs[0]
+    return {"bench": "input", "latency_ms": {k: head["latency_ms"][k] for k in ("p50", "p99", "max")},
+            "n": head["latency_ms"]["n"], "control_rate_hz": head["control_rate_hz"],
+            "target_p99_ms": 5.0, "p99_under_target": head["latency_ms"]["p99"] < 5.0,
+            "runs": runs}

@@ -1,0 +1,169 @@
+"""Protective falling: once balance is lost, land on hands and knees instead of the head (docs/reactive.md).
+
+Per tick while active:
+  1. fall direction d (heading frame) from the COM velocity (helpers.fall_direction), latched when the fall
+     is detected and then followed slowly (so the arms do not flail when the body turns on impact);
+  2. a protective pose = a blend of four direction poses (forward, backward, left, right) with weights
+     w_f = max(0, d_x)^2, w_b = max(0, -d_x)^2, w_l = max(0, d_y)^2, w_r = max(0, -d_y)^2 (sum 1): arms reach
+     toward the fall, knees and hips bend (lower the fall height, knees land first forward);
+  3. waist and neck from helpers.orient_upper_body (chest against the fall, head flexed away from the ground);
+  4. targets blend in over `engage_blend` seconds (torques ramped, not stepped) and stay compliant (`pose_gain`);
+  5. settled (COM speed below settle_speed for settle_time, pelvis low): event `controller {what:
+     fall_settled, lying: prone|supine|side}`; the chain then starts the get up.
+Automatic activation: pelvis tilt > tilt_deg, or the capture point farther than cp_distance outside the
+support, or the pelvis below drop_height * standing_height and falling faster than drop_speed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from gambol.params import Param
+
+from .base import ReactiveController, Targets
+from .geometry import GRAVITY, polygon_signed_distance, tilt_of
+from .helpers import fall_direction, orient_upper_body
+from .stateview import StateView
+
+SIDES = ("right", "left")
+
+# Degrees. Arms: shoulder_y + forward, shoulder_x + out, elbow + bend. Legs: hip_y + flex, knee + bend.
+FORWARD = {"shoulder_y": 75.0, "shoulder_x": 20.0, "shoulder_z": 0.0, "elbow": 25.0,
+           "hip_y": 45.0, "hip_x": 5.0, "hip_z": 0.0, "knee": 80.0, "ankle_y": 0.0, "ankle_x": 0.0}
+BACKWARD = {"shoulder_y": -45.0, "shoulder_x": 35.0, "shoulder_z": 0.0, "elbow": 10.0,
+            "hip_y": 80.0, "hip_x": 10.0, "hip_z": 0.0, "knee": 95.0, "ankle_y": 10.0, "ankle_x": 0.0}
+# sideways: the arm on the falling side reaches out and down, the other arm crosses in front
+SIDE_NEAR = {"shoulder_y": 30.0, "shoulder_x": 70.0, "shoulder_z": 0.0, "elbow": 15.0,
+             "hip_y": 40.0, "hip_x": 0.0, "hip_z": 0.0, "knee": 70.0, "ankle_y": 0.0, "ankle_x": 0.0}
+SIDE_FAR = {"shoulder_y": 60.0, "shoulder_x": 10.0, "shoulder_z": 0.0, "elbow": 40.0,
+            "hip_y": 40.0, "hip_x": 10.0, "hip_z": 0.0, "knee": 70.0, "ankle_y": 0.0, "ankle_x": 0.0}
+
+
+def lying_side(view: StateView, torso: str = "Torso") -> str:
+    """prone (chest down), supine (back down) or side, from the torso's forward axis."""
+    fwd_z = float(view.rot(torso)[2, 0])
+    if fwd_z < -0.5:
+        return "prone"
+    if fwd_z > 0.5:
+        return "supine"
+    return "side"
+
+
+class ProtectiveFallController(ReactiveController):
+    """Arms toward the fall, knees bent, upper body and head turned away from the ground."""
+
+    name: ClassVar[str] = "fall"
+    CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "pelvis": Param("str", "Pelvis", "root body"),
+        "torso": Param("str", "Torso", "upper body"),
+        "tilt_deg": Param("float", 35.0, "automatic: pelvis tilt that means a fall (deg)", min=1.0, max=90.0),
+        "cp_distance": Param("float", 0.3, "automatic: capture point this far outside the support (m)", min=0.0),
+        "drop_height": Param("float", 0.8, "automatic: pelvis below this fraction of standing_height ...",
+                             min=0.0, max=1.0),
+        "drop_speed": Param("float", 0.6, "... and falling faster than this (m/s)", min=0.0),
+        "engage_blend": Param("float", 0.15, "s over which the protective targets blend in (ramped torques)",
+                              min=0.0),
+        "pose_gain": Param("float", 0.6, "ks_pose of the protective pose (compliant landing)", min=0.05),
+        "turn_rate": Param("float", 2.0, "how fast the latched fall direction follows the COM (1/s)", min=0.0),
+        "waist_deg": Param("float", 25.0, "orient_upper_body: chest lean against the fall (deg)"),
+        "neck_deg": Param("float", 35.0, "orient_upper_body: head flexed away from the ground (deg)"),
+        "settle_speed": Param("float", 0.15, "COM speed below which the body counts as still (m/s)", min=0.0),
+        "settle_time": Param("float", 0.4, "s of stillness that ends the fall", min=0.0),
+        "lying_height": Param("float", 0.45, "pelvis below this fraction of standing_height counts as lying"),
+    }
+
+    def configure(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.direction = np.array([1.0, 0.0])
+        self.t_start = 0.0
+        self.still_since: float | None = None
+        self.settled = False
+        self.lying = ""
+        self.first_ground: dict[str, float] = {}
+
+    # -- detection ------------------------------------------------------------------------------------------
+    def fall_reason(self, view: StateView) -> str:
+        p = self.params
+        pel = p["pelvis"]
+        tilt = math.degrees(tilt_of(view.rot(pel)))
+        if tilt > p["tilt_deg"]:
+            return f"pelvis tilt {tilt:.0f} deg"
+        h = view.standing_height or 1.0
+        z = float(view.pos(pel)[2])
+        if z < p["drop_height"] * h and view.com_vel[2] < -p["drop_speed"]:
+            return f"pelvis dropping ({z:.2f} m, {view.com_vel[2]:.2f} m/s)"
+        if len(view.support) >= 3:
+            omega = math.sqrt(GRAVITY / max(0.2, float(view.com[2])))
+            cp = view.com[:2] + view.com_vel[:2] / omega
+            out = polygon_signed_distance(view.support, cp)
+            if out > p["cp_distance"]:
+                return f"capture point {out:.2f} m outside the support"
+        return ""
+
+    def auto_condition(self, view: StateView) -> str | None:
+        if not self.active:
+            return "activate" if self.fall_reason(view) else None
+        return "deactivate" if self.settled else None
+
+    def on_activate(self, view: StateView | None, reason: str) -> None:
+        self.reset()
+        if view is not None:
+            self.t_start = view.time
+            self.direction = fall_direction(view, self.params["pelvis"])
+
+    # -- control ----------------------------------------------------------------------------------------------
+    def pose_weights(self) -> dict[str, float]:
+        d = self.direction
+        w = {"forward": max(0.0, d[0]) ** 2, "backward": max(0.0, -d[0]) ** 2,
+             "left": max(0.0, d[1]) ** 2, "right": max(0.0, -d[1]) ** 2}
+        total = sum(w.values()) or 1.0
+        return {k: v / total for k, v in w.items()}
+
+    def update(self, view: StateView) -> Targets | None:
+        p = self.params
+        dt = 0.01
+        # follow the fall direction slowly (the COM velocity turns around at impact)
+        now_dir = fall_direction(view, p["pelvis"])
+        a = min(1.0, p["turn_rate"] * dt)
+        d = (1.0 - a) * self.direction + a * now_dir
+        n = float(np.linalg.norm(d))
+        self.direction = d / n if n > 1e-9 else self.direction
+        w = self.pose_weights()
+        q: dict[str, float] = {}
+        for side in SIDES:
+            near_w = w["left"] if side == "left" else w["right"]
+            far_w = w["right"] if side == "left" else w["left"]
+            for key in FORWARD:
+                deg = (w["forward"] * FORWARD[key] + w["backward"] * BACKWARD[key] + near_w * SIDE_NEAR[key]
+                       + far_w * SIDE_FAR[key])
+                q[f"{side}_{key}"] = math.radians(deg)
+        q.update(orient_upper_body(view, None if self.direction is None else self._world_dir(view),
+                                   waist_deg=p["waist_deg"], neck_deg=p["neck_deg"], pelvis=p["pelvis"],
+                                   torso=p["torso"]))
+        q["waist_z"] = 0.0
+        self._watch_settle(view)
+        return Targets(q=q, pose_gain=p["pose_gain"], pose="protective_fall")
+
+    def _world_dir(self, view: StateView) -> np.ndarray:
+        from .geometry import rot2, yaw_of
+        return rot2(yaw_of(view.rot(self.params["pelvis"]))) @ self.direction
+
+    def _watch_settle(self, view: StateView) -> None:
+        p = self.params
+        h = view.standing_height or 1.0
+        low = float(view.pos(p["pelvis"])[2]) < p["lying_height"] * h
+        still = float(np.linalg.norm(view.com_vel)) < p["settle_speed"]
+        if low and still:
+            if self.still_since is None:
+                self.still_since = view.time
+            elif view.time - self.still_since >= p["settle_time"] and not self.settled:
+                self.settled = True
+                self.lying = lying_side(view, p["torso"])
+        else:
+            self.still_since = None

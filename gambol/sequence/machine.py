@@ -1,0 +1,452 @@
+"""The sequencer's state machine: runs a `Book` of sequences against the `State` of every control tick.
+
+A `Sequencer` is a `gambol.control.Controller`: the node `gambol.nodes.sequencer` runs it on the bus, the
+in-process `Harness` runs it against a World. Per tick it checks the transitions of the active state (at most
+one fires), blends from the previous targets to the state's pose, adds SIMBICON feedback (gambol.sequence.
+simbicon), and sends one `PoseTarget` for every joint it drives. What it sends on entering and leaving states
+(physics modifiers, attachments, pushes, commands) goes out in the same tick.
+
+Events it emits: `transition` {sequence, from, to, why}, `controller` {what: select | sequence_done |
+activate | deactivate, sequence}, `error` (a bad select). Its `summary()` (the node's report) holds what it
+measured: transitions by kind, every state visit with the key joints' tracking and the lowest root height.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gambol.control import Controller, Outbox
+
+from . import conditions
+from .catalog import Catalog
+from .model import Action, Book, SequenceSpec, StateSpec, Transition, Trigger
+from .simbicon import apply_feedback
+from .view import Names, StateView
+
+MAX_VISITS = 400           # state visits kept in the report (the rest are counted)
+
+
+@dataclass
+class _Visit:
+    sequence: str
+    state: str
+    t: float
+    why: str
+    root_min: float = math.inf
+    key_best: dict[str, tuple[float, float]] = field(default_factory=dict)   # joint -> (|err| rad, q rad)
+
+    def as_dict(self, standing: float, spec: StateSpec | None, end: float) -> dict[str, Any]:
+        d: dict[str, Any] = {"sequence": self.sequence, "state": self.state, "t": round(self.t, 4),
+                             "duration": round(end - self.t, 4), "why": self.why}
+        if math.isfinite(self.root_min):
+            d["root_min"] = round(self.root_min, 4)
+            d["root_min_frac"] = round(self.root_min / standing, 4) if standing > 0 else None
+        if self.key_best and spec is not None:
+            d["key"] = {}
+            for j, (err, q) in self.key_best.items():
+                target = float(spec.q[spec.joints.index(j)])
+                d["key"][j] = {"target_deg": round(math.degrees(target), 2), "closest_deg": round(math.degrees(q), 2),
+                               "error_deg": round(math.degrees(err), 2)}
+        return d
+
+
+class Sequencer(Controller):
+    name = "sequencer"
+
+    def __init__(self, book: Book, catalog: Catalog, *, ident: str = "sequencer", sequence: str | None = None,
+                 active: bool = True) -> None:
+        self.book = book
+        self.cat = catalog
+        self.ident = ident
+        self.flags = dict(book.flags)
+        start = sequence or book.first
+        if start not in book.sequences:
+            raise ValueError(f"unknown sequence {start!r} (sequences: {', '.join(book.sequences)})")
+        self.initial = start
+        self.active = active
+        self.names = Names()
+        n = len(catalog.joint_names)
+        self.cmd = np.full(n, np.nan)          # last commanded target per joint (rad), NaN: never driven
+        self.ks = np.full(n, np.nan)
+        self.kd = np.full(n, np.nan)
+        self.driven = np.zeros(n, dtype=bool)
+        self._driven_names: list[str] = []
+        self._driven_idx = np.zeros(0, dtype=int)
+        self.seq: SequenceSpec | None = None
+        self.state: StateSpec | None = None
+        self.t_enter = 0.0
+        self.q_from = np.zeros(n)
+        self.q_to = np.zeros(n)
+        self.publishing = False
+        self.occurrences: list[tuple[str, str, dict[str, Any]]] = []   # (kind, name, data) since the last tick
+        self.memory: dict[int, bool] = {}     # id(transition) -> last "in contact" / sensor value, for edges
+        self.sensor_active: dict[str, bool] = {}
+        self.pending: list[tuple[str, str, dict[str, Any]]] = []        # select / activate / deactivate
+        self._joint_pos: np.ndarray | None = None
+        # measurements
+        self.counts: dict[str, int] = {}
+        self.visits: list[_Visit] = []
+        self.visits_dropped = 0
+        self.visit: _Visit | None = None
+        self.root_min = math.inf
+        self.start_pos: np.ndarray | None = None
+        self.last_pos: np.ndarray | None = None
+        self.ticks = 0
+        self.now = 0.0
+
+    # =============================================================================================
+    # inputs other than state
+    # =============================================================================================
+    def on_event(self, event: dict[str, Any], out: Outbox) -> None:
+        kind = event.get("event", "")
+        if event.get("source") == self.ident:
+            return
+        data = dict(event.get("data") or {})
+        if "name" in data and "active" in data:     # a sensor event of the sim: remember its state
+            self.sensor_active[str(data["name"])] = bool(data["active"])
+        self.occurrences.append(("event", kind, data))
+
+    def on_command(self, command: dict[str, Any], out: Outbox) -> None:
+        if command.get("kind") == "Action" or ("op" not in command and "name" in command):
+            name = str(command.get("name", ""))
+            args = dict(command.get("args") or {})
+            if name == "select_sequence":
+                self.pending.append(("select", str(args.get("sequence", "")), args))
+            self.occurrences.append(("action", name, args))
+            return
+        op = command.get("op", "")
+        name = str(command.get("name", ""))
+        args = dict(command.get("args") or {})
+        if op == "command":
+            self.occurrences.append(("command", name, args))
+        elif op in ("select", "activate", "deactivate", "toggle"):
+            self.pending.append((op, name, args))
+        else:
+            self.pending.append(("bad", op, args))
+
+    # =============================================================================================
+    # the tick
+    # =============================================================================================
+    def start(self, state: dict[str, Any], out: Outbox) -> None:
+        self.names.update(state, self.cat.character_bodies)
+        q = np.asarray(state["q"], dtype=float)
+        target = np.asarray(state.get("target") if state.get("target") is not None else [], dtype=float)
+        pos = np.array([self.names.joint_index.get(j, -1) for j in self.cat.joint_names])
+        self._joint_pos = pos
+        base = target if len(target) == len(q) else q
+        self.cmd = np.where(pos >= 0, base[np.maximum(pos, 0)], 0.0)
+        view = StateView(state, self.names, self.cat.root)
+        self.start_pos = view.pos(self.cat.root).copy()
+        if self.active:
+            self._select(self.initial, None, view, out, why="start")
+
+    def step(self, state: dict[str, Any], out: Outbox) -> None:
+        self.names.update(state, self.cat.character_bodies)
+        view = StateView(state, self.names, self.cat.root)
+        self.now = view.time
+        self.ticks += 1
+        for op, name, args in self.pending:
+            self._control(op, name, args, view, out)
+        self.pending.clear()
+        if self.active and self.state is not None:
+            fired = self._check(view)
+            if fired is not None:
+                t, why = fired
+                self._follow(t, why, view, out)
+            if self.publishing:
+                self._publish(view, out)
+        self._measure(view)
+        self.occurrences.clear()
+
+    # =============================================================================================
+    # selecting, entering and leaving
+    # =============================================================================================
+    def _control(self, op: str, name: str, args: dict[str, Any], view: StateView, out: Outbox) -> None:
+        if op == "select":
+            if name not in self.book.sequences:
+                out.event("error", view.time, message=f"select: unknown sequence {name!r} "
+                          f"(sequences: {', '.join(self.book.sequences)})", source=self.ident)
+                return
+            state = args.get("state")
+            if state is not None and state not in self.book.sequences[name].states:
+                out.event("error", view.time, message=f"select: sequence {name!r} has no state {state!r}",
+                          source=self.ident)
+                return
+            self.active = True
+            self._select(name, state, view, out, why=f"select {name}")
+        elif op == "activate" or (op == "toggle" and not self.active):
+            if not self.active:
+                self.active = True
+                out.event("controller", view.time, what="activate", sequence=self.initial if self.seq is None
+                          else self.seq.name, node=self.ident)
+                self._select(self.seq.name if self.seq else self.initial, None, view, out, why="activate")
+        elif op == "deactivate" or op == "toggle":
+            if self.active:
+                self._leave(out, view, leaving_sequence=True)
+                self.active = False
+                self.state = None
+                if self._driven_names:
+                    out.release(self._layer(), self._driven_names, blend=0.2)
+                self.publishing = False
+                out.event("controller", view.time, what="deactivate", node=self.ident)
+        else:
+            out.event("error", view.time, message=f"sequencer: unknown command op {name!r}", source=self.ident)
+
+    def _layer(self) -> str:
+        return self.seq.layer if self.seq is not None else "keyframe"
+
+    def _select(self, name: str, state: str | None, view: StateView, out: Outbox, why: str) -> None:
+        old_seq, old_state = (self.seq.name if self.seq else ""), (self.state.name if self.state else "")
+        if self.state is not None:
+            self._leave(out, view, leaving_sequence=True)
+        self.seq = self.book.sequences[name]
+        self._run_actions(self.seq.enter, out, view)
+        out.event("controller", view.time, what="select", sequence=name, node=self.ident)
+        self._enter(self.seq.states[state or self.seq.start], view, out, why,
+                    from_label=f"{old_seq}/{old_state}" if old_state else "")
+
+    def _leave(self, out: Outbox, view: StateView, leaving_sequence: bool) -> None:
+        if self.state is not None:
+            self._run_actions(self.state.exit, out, view)
+        if leaving_sequence and self.seq is not None:
+            self._run_actions(self.seq.exit, out, view)
+
+    def _follow(self, t: Transition, why: str, view: StateView, out: Outbox) -> None:
+        assert self.seq is not None and self.state is not None
+        kind = t.trigger.kind if t.trigger is not None else "timer"
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        if t.sequence:
+            self._select(t.sequence, None, view, out, why=why)
+            return
+        frm = self.state.name
+        self._leave(out, view, leaving_sequence=False)
+        self._enter(self.seq.states[t.to], view, out, why, from_label=frm)
+
+    def _enter(self, st: StateSpec, view: StateView, out: Outbox, why: str, from_label: str) -> None:
+        assert self.seq is not None
+        now = view.time
+        self._close_visit(now)
+        self.state = st
+        self.t_enter = now
+        self._run_actions(st.enter, out, view)
+        out.event("transition", now, sequence=self.seq.name, to=st.name, why=why, pose=st.pose_label,
+                  **{"from": from_label})
+        # blend from what was commanded to the state's pose; joints driven for the first time start where
+        # the simulation has them now
+        self.q_from = self.cmd.copy()
+        if len(st.joints):
+            idx = np.array([self.cat.joint_index(j) for j in st.joints])
+            new = ~self.driven[idx]
+            if new.any():
+                self.q_from[idx[new]] = self.cmd[idx[new]]
+                self.driven[idx] = True
+                self._driven_idx = np.nonzero(self.driven)[0]
+                self._driven_names = [self.cat.joint_names[i] for i in self._driven_idx]
+            self.q_to = self.q_from.copy()
+            self.q_to[idx] = st.q
+            self.ks[idx] = st.ks
+            self.kd[idx] = st.kd
+        else:
+            self.q_to = self.q_from.copy()
+        # edge triggers remember how things were when the state began
+        self.memory.clear()
+        for t in self._transitions():
+            if t.trigger is not None and t.trigger.kind in ("contact", "sensor"):
+                self.memory[id(t)] = self._level(t.trigger, view)
+        self.visit = _Visit(self.seq.name, st.name, now, why)
+        self.publishing = bool(self._driven_names)
+        if st.stop:
+            out.event("controller", now, what="sequence_done", sequence=self.seq.name, state=st.name, node=self.ident)
+            if st.release:
+                if self._driven_names:
+                    out.release(self.seq.layer, self._driven_names, blend=st.blend)
+                self.publishing = False
+
+    def _run_actions(self, actions: list[Action], out: Outbox, view: StateView) -> None:
+        for a in actions:
+            if a.guard is not None and self.flags.get(a.guard.flag, False) != a.guard.value:
+                continue
+            f = a.fields
+            if a.kind == "physics":
+                out.physics(f["op"], f.get("body", ""), **f.get("args", {}))
+            elif a.kind == "attach":
+                out.attach(f["link"], f["obj"])
+            elif a.kind == "detach":
+                out.detach(f["link"], f["obj"])
+            elif a.kind == "push":
+                out.push(f["body"], f["force"], f["duration"])
+            elif a.kind == "command":
+                out.command(f["target"], f["op"], f.get("name", ""), **f.get("args", {}))
+
+    # =============================================================================================
+    # transitions
+    # =============================================================================================
+    def _transitions(self) -> list[Transition]:
+        assert self.state is not None and self.seq is not None
+        return self.state.transitions + self.seq.transitions if self.seq.transitions else self.state.transitions
+
+    def _level(self, trig: Trigger, view: StateView) -> bool:
+        """The level value behind a contact or sequencer-side sensor trigger."""
+        if trig.kind == "contact":
+            c = trig.contact
+            assert c is not None
+            if not view.touching(c.a, c.b):
+                return False
+            return c.min_force <= 0 or view.contact_force(c.a, c.b) >= c.min_force
+        assert self.seq is not None
+        spec = self.seq.sensors[trig.name]
+        if spec.kind == "sim":
+            return self.sensor_active.get(trig.name, False)
+        on, _value = conditions.evaluate(spec.kind, spec.params, view, self.sensor_active.get(trig.name, False),
+                                         self.cat.standing_height)
+        self.sensor_active[trig.name] = on
+        return on
+
+    def _check(self, view: StateView) -> tuple[Transition, str] | None:
+        elapsed = view.time - self.t_enter
+        for t in self._transitions():
+            trig = t.trigger
+            # edge memories keep updating while the guard waits, so an edge is a change seen in this state
+            fired_why = None
+            if trig is None:
+                ok = t.after is not None and elapsed >= t.after - 1e-9
+                fired_why = f"timer {t.after:g} s" if ok else None
+            else:
+                fired_why = self._trigger(t, trig, view)
+                if fired_why is not None and t.after is not None and elapsed < t.after - 1e-9:
+                    fired_why = None
+            if fired_why is None:
+                continue
+            if t.guard is not None and self.flags.get(t.guard.flag, False) != t.guard.value:
+                continue
+            return t, fired_why
+        return None
+
+    def _trigger(self, t: Transition, trig: Trigger, view: StateView) -> str | None:
+        kind = trig.kind
+        if kind == "contact":
+            c = trig.contact
+            assert c is not None
+            now = self._level(trig, view)
+            before = self.memory.get(id(t), False)
+            self.memory[id(t)] = now
+            hit = {"begin": now and not before, "end": before and not now, "touching": now, "apart": not now}[c.phase]
+            if not hit:
+                return None
+            force = view.contact_force(c.a, c.b)
+            return f"contact {c.phase} {c.a}/{c.b} {force:.0f} N"
+        if kind == "sensor":
+            assert self.seq is not None
+            spec = self.seq.sensors[trig.name]
+            if spec.kind == "sim":
+                for k, name, data in self.occurrences:
+                    if k == "event" and name == spec.event and data.get("name") == trig.name and data.get("active",
+                                                                                                           True):
+                        return f"sensor {trig.name} (sim)"
+                return None
+            now = self._level(trig, view)
+            before = self.memory.get(id(t), False)
+            self.memory[id(t)] = now
+            want = trig.active
+            if now == want and (trig.level or before != want):
+                return f"sensor {trig.name}" + ("" if want else " off")
+            return None
+        for k, name, data in self.occurrences:
+            if k != kind or name != trig.name:
+                continue
+            if any(data.get(key) != value for key, value in trig.match.items()):
+                continue
+            return f"{kind} {name}"
+        return None
+
+    # =============================================================================================
+    # targets
+    # =============================================================================================
+    def _publish(self, view: StateView, out: Outbox) -> None:
+        st, seq = self.state, self.seq
+        assert st is not None and seq is not None
+        idx = self._driven_idx
+        if st.blend > 0:
+            a = min(1.0, (view.time - self.t_enter) / st.blend)
+            q = self.q_from + (self.q_to - self.q_from) * a if a < 1.0 else self.q_to.copy()
+        else:
+            q = self.q_to.copy()
+        ks, kd = self.ks, self.kd
+        if st.feedback:
+            ks, kd = ks.copy(), kd.copy()
+            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain)
+        np.clip(q, self.cat.lo, self.cat.hi, out=q)
+        self.cmd = q
+        ksv = ks[idx]
+        kdv = kd[idx]
+        out.target(seq.layer, self._driven_names, q[idx],
+                   ks=None if np.isnan(ksv).all() else ksv, kd=None if np.isnan(kdv).all() else kdv,
+                   pose_gain=st.pose_gain, blend=0.0, expiry=seq.expiry, pose=st.pose_label)
+
+    # =============================================================================================
+    # measurements
+    # =============================================================================================
+    def _measure(self, view: StateView) -> None:
+        z = view.root_height()
+        if z < self.root_min:
+            self.root_min = z
+        self.last_pos = view.pos(self.cat.root)
+        v = self.visit
+        if v is None:
+            return
+        if z < v.root_min:
+            v.root_min = z
+        st = self.state
+        if st is not None and st.key:
+            for j in st.key:
+                target = float(st.q[st.joints.index(j)])
+                q = view.q(j)
+                err = abs(q - target)
+                best = v.key_best.get(j)
+                if best is None or err < best[0]:
+                    v.key_best[j] = (err, q)
+
+    def _close_visit(self, now: float) -> None:
+        if self.visit is None:
+            return
+        if len(self.visits) < MAX_VISITS:
+            self.visits.append(self.visit)
+            self._visit_end = getattr(self, "_visit_end", {})
+            self._visit_end[id(self.visit)] = now
+        else:
+            self.visits_dropped += 1
+        self.visit = None
+
+    def summary(self) -> dict[str, Any]:
+        """What the sequencer measured (the node's report)."""
+        standing = self.cat.standing_height
+        ends = getattr(self, "_visit_end", {})
+        visits = list(self.visits) + ([self.visit] if self.visit is not None else [])
+        specs = {(s, n): st for s, seq in self.book.sequences.items() for n, st in seq.states.items()}
+        out_visits = [v.as_dict(standing, specs.get((v.sequence, v.state)), ends.get(id(v), self.now)) for v in visits]
+        per_state: dict[str, dict[str, Any]] = {}
+        for v in out_visits:
+            key = f"{v['sequence']}/{v['state']}"
+            e = per_state.setdefault(key, {"visits": 0})
+            e["visits"] += 1
+            if "root_min_frac" in v:
+                e["root_min_frac"] = min(e.get("root_min_frac", math.inf), v["root_min_frac"])
+            for j, k in (v.get("key") or {}).items():
+                worst = e.setdefault("key_error_deg", {})
+                worst[j] = max(worst.get(j, 0.0), k["error_deg"])
+        moved = None
+        if self.start_pos is not None and self.last_pos is not None:
+            moved = [round(float(x), 4) for x in (self.last_pos - self.start_pos)]
+        return {
+            "sequence": self.seq.name if self.seq else "", "state": self.state.name if self.state else "",
+            "active": self.active, "ticks": self.ticks,
+            "transitions": sum(self.counts.values()), "transitions_by_kind": dict(self.counts),
+            "root_min": round(self.root_min, 4) if math.isfinite(self.root_min) else None,
+            "root_min_frac": round(self.root_min / standing, 4) if math.isfinite(self.root_min) and standing else None,
+            "root_moved": moved, "flags": dict(self.flags), "states": per_state, "visits": out_visits,
+            "visits_dropped": self.visits_dropped,
+        }
