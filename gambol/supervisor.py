@@ -118,7 +118,8 @@ class Supervisor:
             else:
                 ep = f"ipc://{self.run_dir}/{n.id}.pub"
                 if len(ep) - 6 > 100:
-                    raise RuntimeError(f"run dir path too long for ipc sockets ({ep}); use --run-dir with a shorter path")
+                    raise RuntimeError(f"run dir path too long for ipc sockets ({ep}); "
+                                       "use --run-dir with a shorter path")
                 self.endpoints[n.id] = ep
         participants = [n.id for n in nodes if self.graph.lockstep and n.lockstep and "state" in n.inputs
                         and n.id != "sim"]
@@ -247,7 +248,8 @@ class Supervisor:
                 if not self.stopping:
                     self._say(f"[supervisor] node '{cid}' exited with code {rc}")
                 pol = ch.spec.respawn
-                if not self.stopping and cid != "sim" and (pol.policy == "always" or (failed and pol.policy == "on-failure")):
+                wants = pol.policy == "always" or (failed and pol.policy == "on-failure")
+                if not self.stopping and cid != "sim" and wants:
                     if ch.restarts < pol.max_retries:
                         ch.respawn_at = now + pol.backoff_s * (2 ** ch.restarts)
                         ch.status = "respawning"
@@ -369,7 +371,8 @@ class Supervisor:
         per_node: dict[str, Any] = {}
         for cid in self.children:
             p = self.run_dir / "stats" / f"{cid}.json"
-            stats = json.loads(p.read_text()) if p.exists() else {"topics": self.heartbeats.get(cid, {}).get("topics", {})}
+            last_hb = self.heartbeats.get(cid, {}).get("topics", {})
+            stats = json.loads(p.read_text()) if p.exists() else {"topics": last_hb}
             per_node[cid] = stats
             for topic, st in stats.get("topics", {}).items():
                 agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})

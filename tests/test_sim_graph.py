@@ -65,7 +65,8 @@ def test_killed_controller_lapses_within_expiry_and_character_keeps_standing(lau
     assert lapse["t"] - killed["t"] <= 0.3 + 0.05, (lapse, killed)
     assert rep["nodes"]["hold"]["status"] == "failed"
     pelvis_z = rep["bodies"]["Pelvis"][2]
-    assert pelvis_z > 0.9 * rep["measurements"]["standing_height"], "the keyframe layer below shows through and keeps it standing"
+    # the keyframe layer below shows through and keeps it standing
+    assert pelvis_z > 0.9 * rep["measurements"]["standing_height"]
 
 
 def test_blow_up_is_reported_not_hidden(launch) -> None:
