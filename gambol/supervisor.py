@@ -105,6 +105,7 @@ class Supervisor:
         self.log_lines: list[str] = []
         self.started_wall = 0.0
         self.heartbeats: dict[str, dict[str, Any]] = {}
+        self.silent: set[str] = set()
 
     # -- wiring ------------------------------------------------------------------------------------
     def _active_nodes(self) -> list[NodeSpec]:
@@ -279,7 +280,12 @@ class Supervisor:
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
                     self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
             elif topic == "_hb":
-                self.heartbeats[msg["node"]] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"]}
+                self.heartbeats[msg["node"]] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"],
+                                                "heard": time.monotonic()}
+                if msg["node"] in self.silent:
+                    self.silent.discard(msg["node"])
+                    self._event("node", node=msg["node"], what="heard_again")
+                    self._say(f"[supervisor] node '{msg['node']}' is answering again")
 
     def run(self) -> int:
         """Run until the sim ends (duration), every node ended, or SIGINT/SIGTERM. Returns exit code."""
@@ -306,6 +312,7 @@ class Supervisor:
             while not self.stopping:
                 self._collect(sup_bus, 50)
                 self._check_children()
+                self._check_silence()
                 if not self.quiet and time.monotonic() >= next_progress:
                     next_progress += 5.0
                     self._progress()
@@ -327,6 +334,19 @@ class Supervisor:
         if sim is not None and sim.exit_code not in (0, None):
             return 1
         return 0 if not failed or self.interrupted else 1
+
+    def _check_silence(self) -> None:
+        """A node that is alive but sends no heartbeat (hung, blocked) is reported once, within peer_timeout."""
+        limit = float(self.graph.settings.get("peer_timeout_s", 1.0))
+        now = time.monotonic()
+        for cid, ch in self.children.items():
+            hb = self.heartbeats.get(cid)
+            if ch.status != "running" or hb is None or cid in self.silent or hb.get("pid") != ch.proc.pid:
+                continue
+            if now - hb["heard"] > limit:
+                self.silent.add(cid)
+                self._event("node", node=cid, what="silent", seconds=round(now - hb["heard"], 3))
+                self._say(f"[supervisor] node '{cid}' sent no heartbeat for {now - hb['heard']:.1f} s")
 
     def _progress(self) -> None:
         """A status line every few seconds on long runs: sim time, speed, nodes."""

@@ -37,7 +37,18 @@ def test_stalled_lockstep_participant_is_marked_and_the_run_goes_on(launch, tmp_
     assert rep["measurements"]["lockstep_stalls"] >= 1
     rejoined = [e for e in rep["events"] if e["kind"] == "node" and e.get("what") == "lockstep_rejoined"]
     assert rejoined, "the participant rejoins once it answers again"
+
     assert rep["bodies"]["Pelvis"][2] > 0.9 * rep["measurements"]["standing_height"]
+
+
+def test_a_hung_node_is_noticed_by_its_missing_heartbeats(launch, tmp_path: Path) -> None:
+    run = launch(str(_graph(tmp_path, "{hang_at: 0.5, hang_s: 1.8}")), "--headless", "--duration", "4")
+    assert run.wait(120) == 0, run.output()
+    rep = run.report()
+    node_events = [(e.get("what"), e["t"]) for e in rep["events"] if e["kind"] == "node" and e.get("node") == "chaos"]
+    whats = [w for w, _ in node_events]
+    assert "silent" in whats and "heard_again" in whats, node_events
+    assert whats.index("silent") < whats.index("heard_again")
 
 
 def test_garbage_on_a_topic_is_counted_and_the_sim_keeps_running(launch, tmp_path: Path) -> None:
