@@ -13,12 +13,16 @@ the pressed pose.
 
 latency_ms (p50, p99, max): press -> that State received by the probe (the whole path, including the
 wait for the next control tick). stages_ms: press -> action out of InputSource.poll (sdl), press ->
-PoseTarget received (director). Run for each control rate in `rates` (the first is the headline).
+PoseTarget received (director). Run for each control rate in `rates` (the first, 500 Hz, is the
+headline; launch/play.yaml runs at 200 Hz). The probe is a process like the others: on an overloaded
+machine its own lag in taking States off the socket is part of the figure (`probe_states_superseded`,
+`load_avg` say how busy things were).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import tempfile
 import time
@@ -76,6 +80,8 @@ class LatencyProbe(Node):
 
     def deactivate(self) -> None:
         self.report.update(match(self.presses, self.target_rx, self.changes, self.pose_q))
+        # states this probe drained at once (it lagged): its own lag is part of what it measures
+        self.report["superseded"] = self.bus.stats["state"].superseded if self.bus else 0
 
 
 def match(presses: list[tuple[str, float, float, float]], target_rx: list[tuple[str, float]],
@@ -140,6 +146,7 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
     """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures."""
     from gambol import launchfile, supervisor
 
+    load_before = os.getloadavg()[0]
     physics = 1000.0 if 1000.0 % rate == 0 else rate
     with tempfile.TemporaryDirectory(prefix="gbi", dir="/tmp") as d:
         path = Path(d) / "bench_input.yaml"
@@ -160,13 +167,16 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
         "tick_period_ms": round(1e3 / rate, 3),
+        # the machine's 1-minute load average (2 cores here): latency tails grow with it
+        "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
+        "probe_states_superseded": probe.get("superseded", 0),
     }
 
 
 def run(quick: bool = False, progress: bool = True, presses: int | None = None,
         rates: tuple[float, ...] | None = None) -> dict[str, Any]:
     n = presses if presses is not None else (200 if quick else 500)
-    rates = rates if rates is not None else ((500.0,) if quick else (500.0, 1000.0, 200.0, 100.0))
+    rates = rates if rates is not None else ((500.0,) if quick else (500.0, 200.0, 100.0))
     runs = []
     for rate in rates:
         if progress:

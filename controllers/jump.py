@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from gambol.scripting.helpers import crouch
+from gambol.scripting.helpers import crouch, keep_com_over_feet, place_feet_under_com
 
 
 class JumpToDunk:
@@ -31,7 +31,13 @@ class JumpToDunk:
     gravity = 0.22          # gravity scale from the take-off to the landing
     planar = True           # keep the character in its sagittal plane while it jumps
     apex_speed = 0.3        # m/s: the dunk controller starts when the COM rises slower than this
+    landing_lead = 0.05     # m the feet land ahead of the centre of mass
+    landing_knee = 30.0     # degrees of knee bend the legs reach for the ground with
+    restore_on_release = False   # True: normal gravity as soon as the ball is released
+    cut_time = 0.6          # s the rim's forces on the character do not move its root after the release
     restore_after = 0.6     # s after the landing when gravity goes back to normal
+    stand_time = 0.8        # s to rise from the landing crouch to Stand
+    planar_off_after = 1.5  # s after standing up when the character goes back to 3D
     dunk = "DunkController"
 
     def start(self):
@@ -106,18 +112,37 @@ class JumpToDunk:
             if skeleton.getCOMVelocity()[2] < self.apex_speed:
                 skeleton.releaseJoints()
                 skeleton.resetGains()
-                selectController(self.dunk, keep=True)
+                # the dunk controller runs under this one: its targets rule until this one sets joints again
+                selectController(self.dunk, keep=True, below=True)
                 self.goto("dunk")
         elif self.phase == "dunk":
+            if entering:
+                self.released = False
+            if not self.released and not skeleton.isLinkAttached("RightArm", "Ball"):
+                # the dunk controller let go: the arm may still brush the rim on the way down; as in the
+                # paper's figure 3, the rim's pushes on the arm do not get to tip the root over
+                self.released = True
+                if self.restore_on_release:
+                    setGravity(1.0)
+                if self.cut_time > 0:
+                    cutForces("Pelvis", duration=self.cut_time, by="Rim", mode="impulse")
+            if self.released:
+                # on the way down, keep the feet coming down under the centre of mass
+                place_feet_under_com(skeleton, lead=self.landing_lead, knee_deg=self.landing_knee)
             if t > 0.1 and skeleton.isOnGround():
                 self.goto("landed")
         elif self.phase == "landed":
+            if entering:
+                skeleton.releaseJoints()
+            keep_com_over_feet(skeleton, base=skeleton.getPoseAngles("Landing"))
             if t >= self.restore_after:
+                # the dunk is over: take the character back from the dunk controller and stand up
                 setGravity(1.0)
+                stopController(self.dunk)
+                skeleton.setTargetPose("Stand", blend=self.stand_time)
                 self.goto("stand")
         elif self.phase == "stand":
-            if t >= 0.5 and self.planar:
+            keep_com_over_feet(skeleton)
+            if t >= self.planar_off_after and self.planar:
                 setPlanar(False)
                 self.planar = False
-
-

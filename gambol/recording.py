@@ -308,7 +308,8 @@ class LogReader:
                                                  "left of it)")
                 break
             except Exception as exc:
-                self.damage = Damage(at, number, f"corrupt record ({type(exc).__name__}: {exc})")
+                detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                self.damage = Damage(at, number, f"corrupt record, not readable msgpack ({detail})")
                 break
             problem = _check_record(obj)
             if problem:

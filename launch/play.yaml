@@ -17,6 +17,7 @@ nodes:
       seed: 0
   - id: input
     node: input
+    ends_graph: true              # a bad mapping ends the graph (file:line in the log and the report)
     params:
       mapping: default            # gambol/assets/input/default.yaml
       backends: [sdl, hid, keyboard]
@@ -29,6 +30,12 @@ nodes:
       autonomous: {script: JumpToDunk}    # start: the character runs up to the hoop by itself
       pose_layer: interactive
       pose_hold: 1.5
+  - id: sequencer
+    node: sequencer
+    params:
+      sequences: [walk2d, block, skis]   # pad x selects `walk` (gambol/assets/sequences)
+      active: false               # nothing runs until selected
+      scene: dunk
   - id: scripts
     node: scripts
     params:

@@ -28,6 +28,7 @@ from typing import Any
 from gambol.node import LATEST, QUEUED, Node, Param
 
 NO_PAD_AFTER_S = 1.0  # seconds without any device before the node says it runs without a pad
+REFUSE_WAIT_S = 30.0  # with a bad config: longest wait for the sim's first state before ending anyway
 
 
 def _assets_input() -> Path:
@@ -191,6 +192,7 @@ class InputNode(Node):
         self.no_pad_said = False
         self.t_first: float | None = None
         self.seen_state = False
+        self.activated_at = 0.0
         self.lockstep_polling = self.lockstep
         self.RATE = None if self.lockstep else float(p["rate"])  # lockstep: one poll per State
         headless = bool(self.config.get("headless"))
@@ -209,6 +211,7 @@ class InputNode(Node):
                 self.config_error = f"{type(exc).__name__}: {exc}"
         if self.config_error is not None:
             self.log.error("cannot start: %s", self.config_error)
+            self.RATE = 10.0  # only to time the refusal out
             return
         want_window = p["window"] == "always" or (
             p["window"] == "auto" and "keyboard" in backends and not headless and p["replay"] is None
@@ -225,22 +228,31 @@ class InputNode(Node):
                             else f"realtime {p['rate']:g} Hz", "keyboard_window": self.window is not None})
 
     def activate(self) -> None:
-        if self.config_error is not None:
-            # Say it on the bus too (the run report's events), then end: a bad mapping is not run.
-            self.error(f"input: {self.config_error}", what="config")
-            self.stop()
-            return
+        self.activated_at = time.monotonic()
         if self.presser is not None:
             self.presser.start()
 
+    def _refuse(self) -> None:
+        """A bad mapping or session is not run: say so on the bus (the run report's events) and end.
+        Only once the sim is past its handshake (its first state), so it is not left waiting for us;
+        a launch file that cannot do without the pad sets `ends_graph: true` on this node."""
+        self.error(f"input: {self.config_error}", what="config")
+        self.stop()
+
     def update(self, now: float) -> None:
+        if self.config_error is not None:
+            if now - self.activated_at > REFUSE_WAIT_S:
+                self._refuse()
+            return
         # a replay starts with the simulation (its first state), not with this process
         if self.source is not None and not self.lockstep_polling and (self.seen_state or not self.params["replay"]):
             self._poll(now)
 
     def on_state(self, msg: dict[str, Any]) -> None:
         self.seen_state = True
-        if self.source is not None and self.lockstep_polling:
+        if self.config_error is not None:
+            self._refuse()
+        elif self.source is not None and self.lockstep_polling:
             self._poll(msg["time"])
 
     def deactivate(self) -> None:

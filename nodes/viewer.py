@@ -210,7 +210,8 @@ class Viewer(Node):
             (top, n), = owners.most_common(1)
             left.append(limb)
             right.append(top if n == len(joints) else "/".join(f"{k}:{v}" for k, v in owners.most_common()))
-        for layer, pose in self.pose_by_layer.items():
+        # copies first: the node's thread updates these while the drawing thread builds the text
+        for layer, pose in dict(self.pose_by_layer).items():
             left.append(f"pose {layer}")
             right.append(pose)
         mods = st.get("modifiers") or {}
@@ -219,11 +220,11 @@ class Viewer(Node):
         if st.get("attachments"):
             left.append("attached")
             right.append(", ".join(f"{a.get('link')}+{a.get('obj')}" for a in st["attachments"]))
-        for i, c in enumerate(self.controllers):
+        for i, c in enumerate(list(self.controllers)):
             left.append("controller" if i == 0 else "")
             right.append(c[:48])
         if self.params["actions_shown"]:
-            for i, a in enumerate(self.actions):
+            for i, a in enumerate(list(self.actions)):
                 left.append("actions" if i == 0 else "")
                 right.append(a[:40])
         return "\n".join(left), "\n".join(right)

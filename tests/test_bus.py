@@ -20,7 +20,6 @@ from gambol.bus import Bus, CurveConfig
 from gambol.keys import load_curve_config, make_keys
 
 
-
 @pytest.fixture
 def tmp(short_tmp: Path) -> Path:
     return short_tmp

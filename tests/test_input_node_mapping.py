@@ -6,7 +6,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from gambol.nodes.input import InputNode
 
 GOOD = """\
@@ -64,10 +63,11 @@ nodes:
     params: {{scene: flat}}
   - id: input
     node: input
+    ends_graph: true          # as in launch/play.yaml: no pad mapping, no play
     params: {{mapping: {path}, backends: [sdl]}}
 """)
     run = launch(str(launch_file), "--headless", "--lockstep", "--duration", "0.5", env={"SDL_VIDEODRIVER": "dummy"})
-    run.wait(120)
+    assert run.wait(120) != 0
     rep = run.report()
     assert rep["nodes"]["input"]["exit_code"] == 2 and rep["nodes"]["input"]["status"] == "failed"
     errors = [e for e in rep["events"] if e["kind"] == "error" and e["source"] == "input"]

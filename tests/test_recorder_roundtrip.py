@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -43,6 +44,7 @@ def recorded():
         yield {"log": log, "report": run.report(), "base": base}
     finally:
         run.stop()
+        shutil.rmtree(base, ignore_errors=True)
 
 
 def test_recorder_wrote_every_published_message(recorded) -> None:
@@ -135,3 +137,22 @@ def test_topic_echo_works_against_a_replay(recorded, short_tmp: Path) -> None:
         if replay.poll() is None:
             os.kill(replay.pid, signal.SIGKILL)
             replay.wait()
+
+
+def test_a_killed_recorder_leaves_a_log_readable_to_its_last_complete_record(launch, short_tmp: Path) -> None:
+    log = short_tmp / "killed.log"
+    run = launch("stand", "--headless", "--duration", "30", "--record", str(log))
+    g = run.wait_graph(predicate=lambda g: g["nodes"].get("recorder", {}).get("pid") and g["nodes"]["sim"]["pid"])
+    deadline = time.monotonic() + 30
+    while not (log.exists() and log.stat().st_size > 60_000):  # ~20 states on disk
+        assert time.monotonic() < deadline, "the recorder wrote nothing"
+        time.sleep(0.05)  # polling a file another process writes
+    os.kill(g["nodes"]["recorder"]["pid"], signal.SIGKILL)
+    run.stop()
+    with LogReader(log) as r:
+        recs = list(r.records(topics=["state"]))
+        assert not r.closed_cleanly
+        assert r.damage is None or "truncated" in r.damage.reason
+    assert len(recs) >= 20
+    seqs = [rec.decode()["seq"] for rec in recs]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every state up to the kill, none lost

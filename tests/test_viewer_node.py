@@ -136,3 +136,32 @@ def test_viewer_without_a_display_can_exit_at_once(short_tmp: Path) -> None:
     finally:
         v.close()
     assert "no display" in v.stats()["report"]["headless"]
+
+
+def test_overlay_shows_layers_per_joint_group_poses_modifiers_controllers_and_actions(short_tmp: Path) -> None:
+    from gambol.nodes.viewer import Viewer
+
+    from gambol.sim.world import World
+
+    v = Viewer({"id": "viewer", "run_dir": str(short_tmp), "params": {"scene": "flat"}})
+    v.configure()
+    world = World("flat", "humanoid", initial_pose="Stand")
+    legs = [j for j in world.joint_names if j.startswith("right_") and ("hip" in j or "knee" in j or "ankle" in j)]
+    world.set_targets("reactive", legs[:2], [0.1, 0.1], expiry=0)  # two right-leg joints on the reactive layer
+    world.set_targets("keyframe", [j for j in world.joint_names if j.startswith("left_")],
+                      [0.0] * sum(j.startswith("left_") for j in world.joint_names), expiry=0, pose="Crouch")
+    world.tick()
+    st = world.state()
+    st["modifiers"] = {"planar": {"axis": "y"}}
+    v.on_message("events", {"event": "controller", "t": 1.0, "source": "balance", "data": {"name": "balance on"}})
+    v.on_message("actions", {"name": "select_pose", "value": 1.0})
+    v.on_message("targets", {"layer": "keyframe", "pose": "Crouch"})
+    v.on_state({**st, "source": "sim"})
+    left, right = (col.split("\n") for col in v.overlay(st))
+    rows = dict(zip(left, right, strict=True))
+    assert rows["left_leg"] == "keyframe" and rows["left_arm"] == "keyframe"
+    n_right_leg = len(v.limbs["right_leg"])
+    assert n_right_leg > 4 and rows["right_leg"] == f"hold:{n_right_leg - 2}/reactive:2"  # most first
+    assert rows["spine"] == "hold"
+    assert rows["pose keyframe"] == "Crouch" and rows["physics"] == "planar"
+    assert "balance on" in rows["controller"] and rows["actions"] == "select_pose +1.00"

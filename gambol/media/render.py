@@ -10,25 +10,38 @@ to show live state the same way.
 
 from __future__ import annotations
 
+import argparse
+import logging
+import math
 import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
 
-# EGL is the offscreen GL that works without a display; it must be chosen before mujoco is imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import argparse  # noqa: E402
-import logging  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable, Iterator  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-from typing import Any, TextIO  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
 
 log = logging.getLogger("gambol.render")
+
+def _mujoco():
+    """mujoco, imported with EGL as its GL when nothing chose one yet: offscreen pictures need no display.
+
+    MuJoCo picks its GL once, at import, from MUJOCO_GL; the variable is set only around the import so the
+    processes this one starts choose for themselves. Imported lazily: `gambol --help` stays fast.
+    """
+    if "mujoco" in sys.modules or os.environ.get("MUJOCO_GL"):
+        import mujoco
+
+        return mujoco
+    os.environ["MUJOCO_GL"] = "egl"
+    try:
+        import mujoco
+    finally:
+        del os.environ["MUJOCO_GL"]
+    return mujoco
+
 
 # sim params that shape the model (the rest: pushes, claims, ... only matter while simulating)
 _WORLD_PARAMS = ("scene", "character", "initial_pose", "seed")
@@ -58,14 +71,15 @@ def world_from_sim_params(params: dict[str, Any]):
 class StatePoser:
     """Writes a `State` message into an ``MjData``: joint angles by name, free bodies from their poses."""
 
-    def __init__(self, model: mujoco.MjModel) -> None:
+    def __init__(self, model: Any) -> None:
+        self.mj = _mujoco()
         self.model = model
         self._layout: tuple[tuple[str, ...], tuple[str, ...]] | None = None
         self._joint_dst = self._joint_src = np.zeros(0, dtype=int)
         self._free: list[tuple[int, int]] = []  # (state body index, qpos address of its free joint)
 
     def _build(self, joint_names: list[str], body_names: list[str]) -> None:
-        m = self.model
+        m, mujoco = self.model, self.mj
         dst, src = [], []
         for i, name in enumerate(joint_names):
             jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -83,7 +97,7 @@ class StatePoser:
                 self._free.append((i, int(m.jnt_qposadr[jnt])))
         self._layout = (tuple(joint_names), tuple(body_names))
 
-    def apply(self, data: mujoco.MjData, state: dict[str, Any]) -> None:
+    def apply(self, data: Any, state: dict[str, Any]) -> None:
         layout = (tuple(state["joint_names"]), tuple(state["body_names"]))
         if layout != self._layout:
             self._build(list(layout[0]), list(layout[1]))
@@ -94,14 +108,15 @@ class StatePoser:
         for i, adr in self._free:
             data.qpos[adr:adr + 3] = pos[i]
             data.qpos[adr + 3:adr + 7] = quat[i]
-        m = self.model
+        m, mujoco = self.model, self.mj
         mujoco.mj_kinematics(m, data)
         mujoco.mj_comPos(m, data)
         mujoco.mj_camlight(m, data)
 
 
-def make_renderer(model: mujoco.MjModel, width: int, height: int, *, nice: bool = False) -> mujoco.Renderer:
-    """An offscreen renderer; without ``nice``, shadows and reflections are off (4-6x faster on llvmpipe)."""
+def make_renderer(model: Any, width: int, height: int, *, nice: bool = False) -> Any:
+    """An offscreen ``mujoco.Renderer``; without ``nice``, shadows and reflections are off (~4x faster on llvmpipe)."""
+    mujoco = _mujoco()
     from mujoco.rendering.classic import gl_context
 
     if getattr(gl_context, "_MUJOCO_GL", "egl") not in ("egl", "osmesa") and not os.environ.get("DISPLAY"):
@@ -134,15 +149,16 @@ class Framer:
 
     def __init__(self, world: Any, width: int, height: int, camera: CameraSpec | None = None,
                  nice: bool = False) -> None:
+        mujoco = self.mj = _mujoco()
         self.world = world
-        self.model: mujoco.MjModel = world.model
+        self.model = world.model
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = world.data.qpos
         self.poser = StatePoser(self.model)
         self.renderer = make_renderer(self.model, width, height, nice=nice)
         self.spec = camera or CameraSpec()
         self.root_id = int(world.root_id)
-        self.cam: mujoco.MjvCamera | int
+        self.cam: Any  # an MjvCamera (track, fixed) or a model camera id
         mujoco.mj_kinematics(self.model, self.data)
         start = self.data.xpos[self.root_id].copy()
         self._lookat_z = self.spec.height if self.spec.height is not None else 0.85 * float(start[2])
@@ -164,7 +180,7 @@ class Framer:
         """An RGB frame (height, width, 3) of ``state`` (None: the model as it is)."""
         if state is not None:
             self.poser.apply(self.data, state)
-        if isinstance(self.cam, mujoco.MjvCamera) and self.spec.mode == "track":
+        if self.spec.mode == "track":
             root = self.data.xpos[self.root_id]
             self.cam.lookat[:] = [root[0], root[1], self._lookat_z]  # height fixed: no bobbing with the hips
         self.renderer.update_scene(self.data, camera=self.cam)
@@ -249,6 +265,7 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
 
     if width % 2 or height % 2:
         raise ValueError(f"--width/--height must be even for H.264 (got {width}x{height})")
+    _mujoco()  # before gambol.sim imports it: EGL offscreen
     with LogReader(log_path) as reader:
         found = sim_node(reader.header)
         if found is None:

@@ -59,16 +59,16 @@ class BalanceController(ReactiveController):
         "sole_half": Param("list", [0.12, 0.05], "sole half length, half width (m)"),
         "posture": Param("dict", dict(STAND_POSTURE_DEG), "targets (deg) of claimed non-leg joints"),
         # ankle strategy
-        "pelvis_height": Param("float", 0.985, "pelvis height target as a fraction of standing_height",
+        "pelvis_height": Param("float", 0.963, "pelvis height target as a fraction of standing_height",
                                min=0.5, max=1.05),
         "com_offset": Param("list", [0.0, 0.0], "COM set-point relative to the support centre, heading frame (m)"),
-        "kp_com": Param("float", 1.0, "pelvis shift per metre of COM error (1)", min=0.0),
-        "max_shift": Param("float", 0.08, "limit of that pelvis shift (m)", min=0.0),
-        "kd_com": Param("float", 0.3, "pelvis shift per m/s of COM velocity (s)", min=0.0),
+        "kp_com": Param("float", 2.5, "pelvis shift per metre of COM error (1)", min=0.0),
+        "max_shift": Param("float", 0.16, "limit of that pelvis shift (m)", min=0.0),
+        "kd_com": Param("float", 0.8, "pelvis shift per m/s of COM velocity (s)", min=0.0),
         # hip strategy
-        "hip_p": Param("float", 2.0, "pelvis pitch/roll target per metre of COM error (rad/m)", min=0.0),
+        "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)", min=0.0),
         "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)", min=0.0),
-        "hip_max_deg": Param("float", 25.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
+        "hip_max_deg": Param("float", 30.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
         # stepping
         "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
         "swing_kd": Param("float", 0.1, "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"),

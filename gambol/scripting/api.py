@@ -83,13 +83,14 @@ class ScriptContext:
     PENDING_TICKS = 3   # an attach/detach a script sent counts until a State this many ticks later denies it
 
     def __init__(self, name: str, character: str, mirror: ModelMirror, host_id: str = "scripts",
-                 default_blend: float = 0.1, ik_gravity: bool = True):
+                 default_blend: float = 0.1, ik_gravity: bool = True, ik_rate: float = 0.0):
         self.name = name
         self.character = character
         self.mirror = mirror
         self.host_id = host_id
         self.default_blend = float(default_blend)
         self.ik_gravity = bool(ik_gravity)
+        self.ik_rate = float(ik_rate)
         self.book = TargetBook(len(mirror.joint_names))
         self.state: dict[str, Any] = {}
         self.prev_time: float | None = None
@@ -195,16 +196,23 @@ class ScriptContext:
         return self.mirror.position(self.state, name)
 
     def supported(self) -> bool:
-        """The character touches the ground or a fixed part of the scene. (State.support counts any
-        contact that pushes up, a held ball included, so it is not used here.)"""
+        """The character stands or lies on the ground (the world body: floor), or stands on a fixed part
+        of the scene (a contact well below its centre of mass: a box, not a rim it grabs). A loose object
+        such as a held ball never counts. (State.support counts any contact that pushes up, a held ball
+        included, so it is not used here.)"""
         mine = self.mirror.character_set
         free = self.mirror.free_bodies
+        com_z = float(np.asarray(self.state.get("com", (0, 0, 0)), dtype=float)[2])
         for c in self.state.get("contacts") or ():
             a, b = str(c.get("a")), str(c.get("b"))
-            if (a in mine) != (b in mine):
-                other = b if a in mine else a
-                if other not in free:
-                    return True
+            if (a in mine) == (b in mine):
+                continue
+            other = b if a in mine else a
+            if other == WORLD_BODY:
+                return True
+            pos = c.get("pos") or (0.0, 0.0, com_z)
+            if other not in free and float(pos[2]) < com_z - 0.3:
+                return True
         return False
 
 
@@ -259,7 +267,7 @@ class Skeleton:
         b = pose.blend if blend is None else blend
         b = ctx.default_blend if b is None else float(b)
         ctx.book.set(idx, pose.q_rad, ks_j * pg, kd, ctx.now, b, ctx.applied_targets())
-        ctx.book.pose = name
+        ctx.book.name_pose(name, ctx.now)
         for eff in [e for e, (_t, _s) in ctx.ik_targets.items()]:
             _site, chain = m.world.effector(eff)
             if set(chain) & set(pose.joints):
@@ -269,6 +277,15 @@ class Skeleton:
     def get_pose_names(self) -> list[str]:
         """Names of the poses in the character's library."""
         return self._ctx.mirror.world.poses.names()
+
+    @twin("getPoseAngles")
+    def get_pose_angles(self, name: str, degrees: bool = False) -> dict[str, float]:
+        """{joint: angle} of a pose in the library (radians, or degrees)."""
+        poses = self._ctx.mirror.world.poses
+        if name not in poses:
+            raise ScriptAPIError(f"getPoseAngles: unknown pose {name!r}; poses: {', '.join(poses.names())}")
+        angles = poses.get(name).as_dict()
+        return {j: math.degrees(v) for j, v in angles.items()} if degrees else angles
 
     @twin("getTargetPose")
     def get_target_pose(self) -> str:
@@ -302,6 +319,15 @@ class Skeleton:
         idx = np.array([ctx.joint(j) for j in sol.chain], dtype=int)
         q = np.array([sol.angles[j] for j in sol.chain])
         book, m = ctx.book, ctx.mirror
+        if ctx.ik_rate > 0:
+            # move the targets toward the solution at most ik_rate rad/s: a reach, not a jerk
+            applied = ctx.applied_targets()
+            now_q = book.values(ctx.now)[idx]
+            if applied is not None:
+                now_q = np.where(book.driven[idx], now_q, applied[idx])
+            dt = ctx.now - ctx.prev_time if ctx.prev_time is not None else 0.0
+            step = ctx.ik_rate * max(dt, 1e-3)
+            q = now_q + np.clip(q - now_q, -step, step)
         ks = np.where(book.driven[idx], book.ks[idx], m.ks_joint[idx])
         kd = np.where(book.driven[idx], book.kd[idx], m.kd_joint[idx])
         tau = None
@@ -511,7 +537,8 @@ class Skeleton:
 
     @twin("isOnGround")
     def is_on_ground(self) -> bool:
-        """True if the character touches the ground or a fixed part of the scene (not a loose object)."""
+        """True if the character stands or lies on the ground, or stands on a fixed part of the scene
+        (not when it only holds on to something above, like a rim, or touches a loose object)."""
         return self._ctx.supported()
 
     @twin("isTouching")
@@ -801,12 +828,13 @@ class _Functions:
         ctx.send("commands", "ControllerCommand", target=str(target), op=str(op), name=str(name), args=_plain(args))
 
     @twin("selectController")
-    def select_controller(self, name: str, keep: bool = False, **args: Any) -> None:
+    def select_controller(self, name: str, keep: bool = False, below: bool = False, **args: Any) -> None:
         """Apply another controller of this host (a class name, a file name or a library entry) to this
         character. keep=False stops the character's other controllers (this one too); keep=True runs it
-        alongside them."""
+        alongside them, and on joints both drive the newer one wins, unless below=True (then this
+        controller keeps the last word on the joints it sets)."""
         self._ctx.local_commands.append({"op": "activate" if keep else "select", "name": str(name),
-                                         "args": _plain(args), "by": self._ctx.name})
+                                         "args": {**_plain(args), "below": bool(below)}, "by": self._ctx.name})
 
     @twin("stopController")
     def stop_controller(self, name: str | None = None) -> None:

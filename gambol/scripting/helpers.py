@@ -102,6 +102,57 @@ def keep_com_over_feet(skeleton: Any, cd: float = 1.2, cv: float = 0.25, hip_sha
     return d
 
 
+# ---- landing -----------------------------------------------------------------------------------------------
+def root_pitch(skeleton: Any) -> float:
+    """Forward tilt of the root (rad, + = leaning forward) in the character's heading frame."""
+    qw, qx, qy, qz = skeleton.get_link_orientation(skeleton._ctx.mirror.root)
+    up = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)])
+    return math.atan2(float(up[:2] @ skeleton.get_facing()[:2]), float(up[2]))
+
+
+def _segment(skeleton: Any, joint: str) -> tuple[str, float]:
+    """(body the joint moves, length from that body's origin to its child's) for a leg joint."""
+    m = skeleton._ctx.mirror
+    jid = m.model.joint(joint).id
+    body = int(m.model.jnt_bodyid[jid])
+    children = [b for b in range(m.model.nbody) if int(m.model.body_parentid[b]) == body]
+    length = float(np.linalg.norm(m.model.body_pos[children[0]])) if children else 0.0
+    return m.model.body(body).name, length
+
+
+def place_feet_under_com(skeleton: Any, lead: float = 0.05, knee_deg: float | None = None, blend: float = 0.05,
+                         flat_feet: bool = True) -> dict[str, float]:
+    """While in the air, swing the legs so the feet come down under the centre of mass (`lead` m ahead
+    of it), whatever the body's tilt: for a landing that does not tip over. Sets hip_y (and ankle_y for
+    feet level with the ground; knee_deg, default the current target). Returns the angles set (rad)."""
+    fwd = skeleton.get_facing()[:2]
+    pitch = root_pitch(skeleton)
+    com = skeleton.get_com()
+    out: dict[str, float] = {}
+    for side in SIDES:
+        hip_j, knee_j, ankle_j = side + "hip_y", side + "knee", side + "ankle_y"
+        if not all(j in skeleton.joints for j in (hip_j, knee_j, ankle_j)):
+            continue
+        thigh, l1 = _segment(skeleton, hip_j)
+        _shin, l2 = _segment(skeleton, knee_j)
+        k = math.radians(knee_deg) if knee_deg is not None else skeleton.get_joint_target(knee_j)
+        want = float((com[:2] - skeleton.get_link_position(thigh)[:2]) @ fwd) + lead
+        m = skeleton._ctx.mirror
+        i = m.joint_index[hip_j]
+        lo, hi = float(m.lo[i]), float(m.hi[i])
+        grid = np.linspace(lo, hi, 181)
+        # thigh angle from straight down, forward positive: hip flexion minus the root's forward tilt
+        reach = l1 * np.sin(grid - pitch) + l2 * np.sin(grid - pitch - k)
+        h = float(grid[int(np.argmin(np.abs(reach - want)))])
+        out[hip_j] = h
+        out[knee_j] = _clip(skeleton, knee_j, k)
+        if flat_feet:
+            out[ankle_j] = _clip(skeleton, ankle_j, pitch - h + k)
+    if out:
+        skeleton.set_joint_angles(out, blend=blend)
+    return out
+
+
 # ---- falling -----------------------------------------------------------------------------------------------
 def fall_direction(skeleton: Any) -> np.ndarray:
     """Unit horizontal direction the character is falling in (COM velocity, else COM offset from support)."""
@@ -197,7 +248,9 @@ lookAt = look_at  # noqa: N816
 reachToward = reach_toward  # noqa: N816
 supportCenter = support_center  # noqa: N816
 fallDirection = fall_direction  # noqa: N816
+placeFeetUnderCOM = place_feet_under_com  # noqa: N816
+rootPitch = root_pitch  # noqa: N816
 
 __all__ = ["crouch", "keep_com_over_feet", "orient_for_fall", "look_at", "reach_toward", "support_center",
            "fall_direction", "crouchBy", "keepCOMOverFeet", "orientForFall", "lookAt", "reachToward",
-           "supportCenter", "fallDirection"]
+           "supportCenter", "fallDirection", "place_feet_under_com", "root_pitch", "placeFeetUnderCOM", "rootPitch"]

@@ -129,7 +129,7 @@ class ScriptHost(Controller):
     def __init__(self, mirror: ModelMirror, specs: list[ControllerSpec] = (), *, library: list[ControllerSpec] = (),
                  host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 5.0,
                  reload_check_s: float = 0.5, synchronous: bool = True, default_blend: float = 0.1,
-                 release_blend: float = 0.2, ik_gravity: bool = True, search: list[Path] = (),
+                 release_blend: float = 0.2, ik_gravity: bool = True, ik_rate: float = 0.0, search: list[Path] = (),
                  clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None):
         self.mirror = mirror
         self.character = mirror.world.source.name
@@ -142,6 +142,7 @@ class ScriptHost(Controller):
         self.default_blend = float(default_blend)
         self.release_blend = float(release_blend)
         self.ik_gravity = bool(ik_gravity)
+        self.ik_rate = float(ik_rate)
         self.search = [Path(p) for p in search] + [controllers_dir(), controllers_dir().parent, Path.cwd()]
         self.clock = clock
         self.log = logger or log
@@ -169,7 +170,7 @@ class ScriptHost(Controller):
 
     def _new_slot(self, spec: ControllerSpec) -> Slot:
         ctx = ScriptContext(spec.label(), self.character, self.mirror, self.host_id, self.default_blend,
-                            self.ik_gravity)
+                            self.ik_gravity, self.ik_rate)
         slot = Slot(spec, ctx)
         self.slots.append(slot)
         return slot
@@ -448,7 +449,8 @@ class ScriptHost(Controller):
         return None, ControllerSpec(path, args.get("class") or None, self.character, str(args.get("as", "")))
 
     def apply_command(self, op: str, name: str, args: dict[str, Any] | None = None, by: str = "") -> bool:
-        """select (this controller only, on its character), activate (alongside), deactivate, toggle."""
+        """select (this controller only, on its character), activate (alongside), deactivate, toggle.
+        args.below: the new controller ranks under controller `by` (which then wins shared joints)."""
         args = args or {}
         slot, spec = self.find_spec(name, args)
         if spec is None:
@@ -471,7 +473,12 @@ class ScriptHost(Controller):
         if slot.status != "running":
             if slot in self.slots:
                 self.slots.remove(slot)
-            self.slots.append(slot)         # the newest controller wins shared joints
+            # the newest controller wins shared joints, unless it is asked in `below` the one that asks
+            caller = next((s for s in self.slots if s.name == by), None)
+            if args.get("below") and caller is not None:
+                self.slots.insert(self.slots.index(caller), slot)
+            else:
+                self.slots.append(slot)
             slot.ctx.book.release()
             slot.ctx.ik_targets.clear()
             slot.next_step = -np.inf

@@ -33,7 +33,7 @@ class TargetBook:
         self.kd_override = np.full(n, np.nan)
         self.gain_scale = 1.0
         self.pose = ""
-        self.changed_at = -math.inf     # sim time of the last change (the newest book names the pose)
+        self.pose_at = -math.inf        # sim time the pose was named (the most recently posed book names it)
         self.version = 0
 
     def values(self, now: float) -> np.ndarray:
@@ -72,8 +72,11 @@ class TargetBook:
         self.kd[idx] = kd
         self.tau[idx] = 0.0 if tau is None else tau
         self.driven[idx] = True
-        self.changed_at = now
         self.version += 1
+
+    def name_pose(self, name: str, now: float) -> None:
+        self.pose = name
+        self.pose_at = now
 
     def set_tau(self, idx: np.ndarray, tau: np.ndarray) -> None:
         self.tau[np.asarray(idx, dtype=int)] = tau
@@ -124,6 +127,6 @@ def merge(books: list[TargetBook], names: list[str], now: float) -> Merged | Non
         ks[mine] = np.where(np.isnan(book.ks_override[j]), book.ks[j], book.ks_override[j]) * book.gain_scale
         kd[mine] = np.where(np.isnan(book.kd_override[j]), book.kd[j], book.kd_override[j])
         tau[mine] = book.tau[j]
-        if book.pose and book.changed_at >= newest:
-            pose, newest = book.pose, book.changed_at
+        if book.pose and book.pose_at >= newest:
+            pose, newest = book.pose, book.pose_at
     return Merged([names[i] for i in idx], q, ks, kd, tau, pose)

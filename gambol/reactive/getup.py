@@ -1,0 +1,301 @@
+"""Get up from prone or supine to standing: a sequence of poses with feedback (docs/reactive.md).
+
+A sequence is a list of phases. Each phase has a pose (deg; a key without a side prefix such as `knee` sets
+both sides), a `blend` (s) to move there, a `hold` (s, minimum time), a `timeout` (s) and an `until` condition
+read from the State:
+    pelvis_above  pelvis higher than this fraction of standing_height
+    torso_up      the torso's z axis has at least this vertical component (1 = upright)
+    feet_down     both feet touch the ground
+    only_feet     nothing but the feet touches the ground
+    com_over_feet the COM (plus 0.3 s of its velocity) within this distance of the middle of the feet (m)
+    still         COM speed below this (m/s)
+Feedback inside a phase: `balance: k` adds k * (COM behind the feet, heading frame, m) to hip and ankle
+flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off).
+Physics help, where an animator would bend physics: `gravity: s` scales gravity while the phase runs (a
+`gravity` PhysicsCommand; 1 = normal). Every change is an Event `controller {what: help, op: gravity, scale}`
+and the controller's report sums the help: seconds spent at each scale.
+A phase that times out without meeting its condition moves on anyway (`on_timeout: next`) or restarts the
+sequence (`on_timeout: restart`); the sequence is chosen at activation from the torso orientation
+(prone: chest down, supine: back down, side: prone).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gambol.params import Param
+
+from .base import ReactiveController, Targets
+from .fall import lying_side
+from .geometry import clamp, rot2, yaw_of
+from .stateview import StateView
+
+SIDES = ("right", "left")
+
+STAND_DEG = {"waist_y": 0.0, "waist_x": 0.0, "waist_z": 0.0, "neck_y": 0.0, "neck_x": 0.0,
+             "shoulder_y": 4.0, "shoulder_x": 8.0, "shoulder_z": 0.0, "elbow": 12.0,
+             "hip_y": 4.0, "hip_x": 0.0, "hip_z": 0.0, "knee": 8.0, "ankle_y": 6.0, "ankle_x": 0.0}
+
+PRONE: list[dict[str, Any]] = [
+    {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0,
+     "pose": {"shoulder_y": 15, "shoulder_x": 35, "elbow": 110, "hip_y": 0, "knee": 0, "neck_y": -25}},
+    {"name": "push_up", "blend": 0.8, "hold": 0.8, "timeout": 2.5, "until": {"torso_up": -0.6},
+     "pose": {"shoulder_y": 70, "shoulder_x": 20, "elbow": 5, "hip_y": 100, "knee": 130, "ankle_y": 20,
+              "waist_y": 20, "neck_y": -25}},
+    {"name": "squat_back", "blend": 1.0, "hold": 0.8, "timeout": 3.0, "until": {"feet_down": True},
+     "pose": {"shoulder_y": 90, "shoulder_x": 15, "elbow": 0, "hip_y": 120, "knee": 140, "ankle_y": 30,
+              "waist_y": 40, "neck_y": -20}},
+    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 4.0, "balance": 2.0,
+     "until": {"pelvis_above": 0.9, "torso_up": 0.9, "feet_down": True},
+     "pose": dict(STAND_DEG)},
+]
+
+SUPINE: list[dict[str, Any]] = [
+    {"name": "sit_up", "blend": 0.8, "hold": 0.8, "timeout": 2.5, "until": {"torso_up": 0.5},
+     "pose": {"waist_y": 80, "neck_y": 40, "shoulder_y": 90, "shoulder_x": 15, "elbow": 10,
+              "hip_y": 60, "knee": 120, "ankle_y": 20}},
+    {"name": "tuck", "blend": 1.0, "hold": 0.8, "timeout": 3.0, "until": {"feet_down": True},
+     "pose": {"waist_y": 85, "neck_y": 40, "shoulder_y": 110, "shoulder_x": 15, "elbow": 10,
+              "hip_y": 120, "knee": 145, "ankle_y": 30}},
+    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 4.0, "balance": 2.0,
+     "until": {"pelvis_above": 0.9, "torso_up": 0.9, "feet_down": True},
+     "pose": dict(STAND_DEG)},
+]
+
+
+class GetUpController(ReactiveController):
+    """From lying (prone or supine) to standing by a sequence of poses with feedback."""
+
+    name: ClassVar[str] = "getup"
+    CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "pelvis": Param("str", "Pelvis", "root body"),
+        "torso": Param("str", "Torso", "upper body"),
+        "feet": Param("list", ["RightFoot", "LeftFoot"], "foot bodies"),
+        "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
+        "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
+        "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
+        "max_attempts": Param("int", 3, "restarts before giving up", min=1),
+        "lying_height": Param("float", 0.45, "automatic: pelvis below this fraction of standing_height ...",
+                              min=0.0, max=1.0),
+        "still_speed": Param("float", 0.15, "... and the COM slower than this (m/s) for still_time", min=0.0),
+        "still_time": Param("float", 0.5, "s", min=0.0),
+        "engage_blend": Param("float", 0.2, "s to blend in from the lower layers", min=0.0),
+    }
+
+    _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
+                   "help_push"}
+    _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet"}
+
+    def configure(self) -> None:
+        for which in ("prone", "supine"):
+            for i, ph in enumerate(self.params[which]):
+                if not isinstance(ph, dict) or "pose" not in ph:
+                    raise ValueError(f"{self.label}: {which}[{i}] must be a map with a pose")
+                bad = set(ph) - self._PHASE_KEYS
+                if bad:
+                    raise ValueError(f"{self.label}: {which}[{i}] ({ph.get('name', '?')}): unknown key "
+                                     f"{sorted(bad)[0]!r} (known: {', '.join(sorted(self._PHASE_KEYS))})")
+                bad = set(ph.get("until") or {}) - self._UNTIL_KEYS
+                if bad:
+                    raise ValueError(f"{self.label}: {which}[{i}] until: unknown condition {sorted(bad)[0]!r} "
+                                     f"(known: {', '.join(sorted(self._UNTIL_KEYS))})")
+        self.reset()
+
+    def reset(self) -> None:
+        self.sequence: list[dict[str, Any]] = []
+        self.which = ""
+        self.phase = 0
+        self.phase_t0 = 0.0
+        self.t_start = 0.0
+        self.done = False
+        self.failed = False
+        self.attempts = 0
+        self.gravity = 1.0
+        self.gravity_since = 0.0
+        self.help_s: dict[str, float] = {}
+        self.still_since: float | None = None
+        self.log: list[dict[str, Any]] = []
+        self._pending_events: list[tuple[str, dict[str, Any]]] = []
+        self._pending_physics: list[float] = []
+        self._pending_pushes: list[tuple[str, list[float], float]] = []
+
+    # -- activation ---------------------------------------------------------------------------------------
+    def lying_still(self, view: StateView) -> bool:
+        p = self.params
+        h = view.standing_height or 1.0
+        low = float(view.pos(p["pelvis"])[2]) < p["lying_height"] * h
+        still = float(np.linalg.norm(view.com_vel)) < p["still_speed"]
+        if low and still:
+            if self.still_since is None:
+                self.still_since = view.time
+            return view.time - self.still_since >= p["still_time"]
+        self.still_since = None
+        return False
+
+    def auto_condition(self, view: StateView) -> str | None:
+        if not self.active:
+            return "activate" if self.lying_still(view) else None
+        return "deactivate" if (self.done or self.failed) else None
+
+    def on_activate(self, view: StateView | None, reason: str) -> None:
+        self.reset()
+        if view is not None:
+            self.t_start = view.time
+            self.start_sequence(view)
+
+    def on_deactivate(self, view: StateView | None, reason: str) -> None:
+        if self.gravity != 1.0:
+            self._set_gravity(1.0, view.time if view else 0.0)
+
+    def start_sequence(self, view: StateView) -> None:
+        side = lying_side(view, self.params["torso"])
+        self.which = "supine" if side == "supine" else "prone"
+        self.sequence = self.params[self.which]
+        self.attempts += 1
+        self._enter(0, view)
+
+    def _enter(self, i: int, view: StateView) -> None:
+        self.phase = i
+        self.phase_t0 = view.time
+        ph = self.sequence[i]
+        self.log.append({"t": view.time, "phase": ph.get("name", str(i)), "sequence": self.which})
+        self._pending_events.append(("phase", {"phase": ph.get("name", str(i)), "sequence": self.which,
+                                               "attempt": self.attempts}))
+        g = float(ph.get("gravity", 1.0))
+        if g != self.gravity:
+            self._set_gravity(g, view.time)
+        hp = ph.get("help_push")
+        if hp:
+            # a helper force given in the heading frame (x forward), applied once for its duration
+            f = np.asarray(hp.get("force", [0.0, 0.0, 0.0]), dtype=float)
+            H = rot2(yaw_of(view.rot(self.params["pelvis"])))
+            fw = [*(H @ f[:2]), float(f[2])]
+            dur = float(hp.get("duration", 0.3))
+            body = str(hp.get("body", self.params["pelvis"]))
+            self._pending_pushes.append((body, fw, dur))
+            key = f"push_{body}_Ns"
+            self.help_s[key] = round(self.help_s.get(key, 0.0) + float(np.linalg.norm(fw)) * dur, 6)
+            self._pending_events.append(("help", {"op": "push", "body": body, "force": [round(x, 3) for x in fw],
+                                                  "duration": dur}))
+
+    def _set_gravity(self, scale: float, t: float) -> None:
+        if self.gravity != 1.0:
+            key = f"gravity_{self.gravity:g}"
+            self.help_s[key] = round(self.help_s.get(key, 0.0) + (t - self.gravity_since), 6)
+        self.gravity = scale
+        self.gravity_since = t
+        self._pending_physics.append(scale)
+        self._pending_events.append(("help", {"op": "gravity", "scale": scale}))
+
+    # -- conditions ---------------------------------------------------------------------------------------
+    def condition_met(self, view: StateView, until: dict[str, Any]) -> bool:
+        p = self.params
+        h = view.standing_height or 1.0
+        if "pelvis_above" in until and float(view.pos(p["pelvis"])[2]) < float(until["pelvis_above"]) * h:
+            return False
+        if "torso_up" in until and float(view.rot(p["torso"])[2, 2]) < float(until["torso_up"]):
+            return False
+        if until.get("feet_down") and not all(view.touching(f, self._own_legs()) for f in p["feet"]):
+            return False
+        if "still" in until and float(np.linalg.norm(view.com_vel)) > float(until["still"]):
+            return False
+        if "com_over_feet" in until and abs(self._com_behind_feet(view)) > float(until["com_over_feet"]):
+            return False
+        if until.get("only_feet"):
+            touching = view.bodies_touching_ground(self._character(view))
+            if not touching or not touching <= set(p["feet"]):
+                return False
+        return True
+
+    def _character(self, view: StateView) -> frozenset[str]:
+        return frozenset(n for n in view.body_names if n in self._BODIES)
+
+    _BODIES = frozenset({"Pelvis", "Torso", "Head", "RightArm", "RightForearm", "RightHand", "LeftArm", "LeftForearm",
+                         "LeftHand", "RightThigh", "RightShin", "RightFoot", "LeftThigh", "LeftShin", "LeftFoot"})
+
+    def _own_legs(self) -> frozenset[str]:
+        return frozenset({"RightThigh", "RightShin", "RightFoot", "LeftThigh", "LeftShin", "LeftFoot"})
+
+    # -- control ------------------------------------------------------------------------------------------
+    def update(self, view: StateView) -> Targets | None:
+        if not self.sequence:
+            self.start_sequence(view)
+        ph = self.sequence[self.phase]
+        t_in = view.time - self.phase_t0
+        if t_in >= float(ph.get("hold", 0.5)) and self.condition_met(view, ph.get("until") or {}):
+            if self.phase + 1 < len(self.sequence):
+                self._enter(self.phase + 1, view)
+            else:
+                self.done = True
+                self._pending_events.append(("getup_done", {"sequence": self.which,
+                                                            "seconds": round(view.time - self.t_start, 3)}))
+        elif t_in > float(ph.get("timeout", 5.0)):
+            if ph.get("on_timeout", "next") == "restart" or self.phase + 1 >= len(self.sequence):
+                if self.attempts >= self.params["max_attempts"]:
+                    self.failed = True
+                    self._pending_events.append(("getup_failed", {"sequence": self.which,
+                                                                  "phase": ph.get("name", "")}))
+                else:
+                    self.start_sequence(view)
+            else:
+                self._enter(self.phase + 1, view)
+        ph = self.sequence[self.phase]
+        q = self.pose_targets(view, ph)
+        left = float(ph.get("blend", 0.5)) - (view.time - self.phase_t0)
+        return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])), blend=max(0.0, left),
+                       pose=f"getup:{ph.get('name', self.phase)}")
+
+    def pose_targets(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
+        deg = dict(STAND_DEG)
+        deg.update({k: float(v) for k, v in (ph.get("pose") or {}).items()})
+        q: dict[str, float] = {}
+        for key, value in deg.items():
+            if view.has_joint(key):
+                q[key] = math.radians(value)
+            else:
+                for side in SIDES:
+                    name = f"{side}_{key}"
+                    if view.has_joint(name):
+                        q[name] = math.radians(value)
+        k = float(ph.get("balance", 0.0))
+        if k:
+            e = self._com_behind_feet(view)
+            lean = clamp(-k * e, -0.5, 0.5)
+            for side in SIDES:
+                for j in (f"{side}_hip_y", f"{side}_ankle_y"):
+                    if j in q:
+                        q[j] += lean
+        return q
+
+    def _com_behind_feet(self, view: StateView) -> float:
+        p = self.params
+        feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
+        H = rot2(yaw_of(view.rot(p["pelvis"])))
+        e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([0.05, 0.0]))
+        v = H.T @ view.com_vel[:2]
+        return float(e[0] + 0.3 * v[0])
+
+    # -- Controller protocol: flush events and physics after the base sent the targets ---------------------
+    def step(self, state: dict[str, Any], out) -> None:
+        super().step(state, out)
+        t = float(state["time"])
+        for scale in self._pending_physics:
+            out.physics("gravity", scale=scale)
+        self._pending_physics.clear()
+        for body, force, duration in self._pending_pushes:
+            out.push(body, force, duration)
+        self._pending_pushes.clear()
+        for what, data in self._pending_events:
+            out.event("controller", t, controller=self.label, what=what, **data)
+        self._pending_events.clear()
+
+    def stats(self) -> dict[str, Any]:
+        out = super().stats()
+        out.update({"sequence": self.which, "phases": self.log[-20:], "help_s": dict(self.help_s),
+                    "done": self.done, "failed": self.failed, "attempts": self.attempts})
+        return out
