@@ -98,6 +98,7 @@ def match(presses: list[tuple[str, float, float, float]], target_rx: list[tuple[
             unmatched += 1
             continue
         total.append(changes[ci][0] - t_press)
+        ci += 1  # one change answers one press
         sdl.append(t_poll - t_press)
         while ti < len(target_rx) and (target_rx[ti][1] < t_press or target_rx[ti][0] != pose):
             ti += 1

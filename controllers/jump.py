@@ -24,6 +24,10 @@ class JumpToDunk:
     raise_time = 0.3        # s to lift the palmed ball off its stand
     lift_time = 0.8         # s to bring the ball up and crouch
     crouch_angles = {"hip_y": 50.0, "knee": 70.0, "ankle_y": 30.0}   # degrees, both legs
+    crouch_com_ahead = 0.0  # m: where the crouch holds the COM, ahead of the middle of the feet
+    crouch_cv = 0.6         # velocity gain of the balance loop while crouched (damps the sway)
+    settle_offset = 0.03    # m: the take-off waits (up to 1.5 s) until the crouched COM is this close to
+    settle_speed = 0.04     # its place and this still (m/s)
     lean_deg = 10.0         # torso lean in the crouch (the extension then pushes toward the hoop)
     carry_shoulder_deg = 180.0   # right shoulder flexion while the ball is carried up
     takeoff_angles = {"hip_y": 0.0, "knee": 0.0, "ankle_y": -40.0}
@@ -33,11 +37,18 @@ class JumpToDunk:
     apex_speed = 0.3        # m/s: the dunk controller starts when the COM rises slower than this
     landing_lead = 0.05     # m the feet land ahead of the centre of mass
     landing_knee = 30.0     # degrees of knee bend the legs reach for the ground with
+    hang_time = 0.25        # s the root hangs still after the release (0: not)
+    hang_release = 0.1      # s over which the hang lets go
+    landing_hold = 0.0      # s the root is held against the landing impact (0: not)
+    landing_release = 0.2   # s over which that hold lets go
+    absorb_time = 0.15      # s to blend into the landing crouch after the touchdown
+    upright_gain = 1.0      # hip offset per radian of root tilt while landing and standing up
     restore_on_release = False   # True: normal gravity as soon as the ball is released
+    clear_time = 0.35       # s the dunking arm is held up after the release, to clear the rim
     cut_time = 0.6          # s the rim's forces on the character do not move its root after the release
     restore_after = 0.6     # s after the landing when gravity goes back to normal
     stand_time = 0.8        # s to rise from the landing crouch to Stand
-    planar_off_after = 1.5  # s after standing up when the character goes back to 3D
+    planar_off_after = 0.0  # s after standing up when the character goes back to 3D (0: stays planar)
     dunk = "DunkController"
 
     def start(self):
@@ -98,7 +109,12 @@ class JumpToDunk:
                                        blend=self.lift_time * 0.7)
                 self.legs(self.crouch_angles, blend=self.lift_time * 0.7)
                 skeleton.setJointAngle("waist_y", math.radians(self.lean_deg), blend=self.lift_time * 0.7)
-            if t >= self.lift_time:
+            d = keep_com_over_feet(skeleton, target=(self.crouch_com_ahead, 0.0), cv=self.crouch_cv)
+            # jump from the same place every time: COM where it should be and still
+            settled = abs(float(d[0])) < self.settle_offset and \
+                float(np.linalg.norm(skeleton.getCOMVelocity()[:2])) < self.settle_speed
+            if t >= self.lift_time and (settled or t >= self.lift_time + 1.5):
+                skeleton.clearJointOffsets()
                 setGravity(self.gravity)
                 skeleton.setJointAngle("waist_y", 0.0)
                 self.legs(self.takeoff_angles, blend=0.0)
@@ -118,31 +134,56 @@ class JumpToDunk:
         elif self.phase == "dunk":
             if entering:
                 self.released = False
+                if self.cut_time > 0:
+                    # as in the paper's figure 3: when the rim hits the ball or the arm, its push does not
+                    # get to the root (the arm still shows the hit), so the dunk does not tip the jumper over
+                    cutForces("Pelvis", duration=self.cut_time, mode="impulse", on_impact={"by": "Rim", "min_force": 1.0})
             if not self.released and not skeleton.isLinkAttached("RightArm", "Ball"):
+                self.t_release = t
+                self.arm_back = False
                 # the dunk controller let go: the arm may still brush the rim on the way down; as in the
                 # paper's figure 3, the rim's pushes on the arm do not get to tip the root over
                 self.released = True
+                if self.hang_time > 0:
+                    # hang on the rim for a moment (the root is held still: cut_forces mode hold), which also
+                    # takes out the spin the dunk gave the body, so it drops and lands straight
+                    cutForces("Pelvis", duration=self.hang_time, mode="hold", release=self.hang_release)
                 if self.restore_on_release:
                     setGravity(1.0)
-                if self.cut_time > 0:
-                    cutForces("Pelvis", duration=self.cut_time, by="Rim", mode="impulse")
             if self.released:
                 # on the way down, keep the feet coming down under the centre of mass
+                # with the trunk kept straight over the hips (no pike: that would tip the pelvis back)
+                skeleton.setJointAngle("waist_y", 0.0, blend=0.1)
                 place_feet_under_com(skeleton, lead=self.landing_lead, knee_deg=self.landing_knee)
+                # and get the dunking arm up and out of the ring before the body drops past the rim
+                if t - self.t_release < self.clear_time:
+                    skeleton.setJointAngles({"right_shoulder_y": math.radians(175.0), "right_elbow": 0.0,
+                                             "right_shoulder_x": math.radians(10.0)})
+                elif not self.arm_back:
+                    self.arm_back = True
+                    skeleton.releaseJoints(["right_shoulder_*", "right_elbow"])
             if t > 0.1 and skeleton.isOnGround():
                 self.goto("landed")
         elif self.phase == "landed":
             if entering:
-                skeleton.releaseJoints()
-            keep_com_over_feet(skeleton, base=skeleton.getPoseAngles("Landing"))
-            if t >= self.restore_after:
+                if self.landing_hold > 0:
+                    # the paper's figure 3 again: the landing impact does not get to bounce or tip the root
+                    cutForces("Pelvis", duration=self.landing_hold, mode="hold", release=self.landing_release)
+                # hold the dunk controller's landing crouch (this controller ranks above it), the arms in
+                # front (the ball's stand is beside the character)
+                skeleton.setTargetPose("Landing", blend=self.absorb_time)
+                skeleton.setJointAngles({"right_shoulder_x": math.radians(10.0), "left_shoulder_x": math.radians(10.0)},
+                                        blend=0.1)
+            # the hips stop the trunk tipping, the ankles bring the COM over the feet
+            keep_com_over_feet(skeleton, upright_gain=self.upright_gain)
+            if t >= max(self.restore_after, self.absorb_time + 0.3):
                 # the dunk is over: take the character back from the dunk controller and stand up
                 setGravity(1.0)
                 stopController(self.dunk)
                 skeleton.setTargetPose("Stand", blend=self.stand_time)
                 self.goto("stand")
         elif self.phase == "stand":
-            keep_com_over_feet(skeleton)
-            if t >= self.planar_off_after and self.planar:
+            keep_com_over_feet(skeleton, upright_gain=self.upright_gain)
+            if self.planar_off_after > 0 and t >= self.planar_off_after and self.planar:
                 setPlanar(False)
                 self.planar = False

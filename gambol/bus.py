@@ -167,6 +167,10 @@ class Bus:
         if self.policies.get(topic, QUEUED) == LATEST:
             self._last_payload[topic] = payload
 
+    @property
+    def subscribed_topics(self) -> frozenset[str]:
+        return frozenset(self._topics)
+
     def last_seq(self, topic: str) -> int:
         return self._seq.get(topic, 0)
 

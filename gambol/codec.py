@@ -125,6 +125,32 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
         obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several types for garbage
         raise DecodeError(topic, "", f"not msgpack ({type(exc).__name__}: {exc})") from None
+    # Fast path for well-formed messages (every message in a healthy graph): exact-type checks compiled
+    # per kind. Anything unusual, valid or not, goes through the full checks below, which give the same
+    # result for valid input and name the offending field otherwise.
+    kind = obj.get("kind") if type(obj) is dict else None
+    if type(kind) is str:
+        plan = _decoders().get(kind)
+        if plan is not None and len(obj) <= plan[0]:
+            try:
+                for name, check, default in plan[1]:
+                    value = obj.get(name, _MISSING)
+                    if value is _MISSING:
+                        if default is _MISSING:
+                            raise _Slow
+                        obj[name] = default() if callable(default) else default
+                    else:
+                        obj[name] = check(value)
+            except _Slow:
+                pass
+            else:
+                if len(obj) == plan[0]:
+                    return obj
+            obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)  # undo the partial conversions
+    return _decode_checked(topic, obj)
+
+
+def _decode_checked(topic: str, obj: Any) -> dict[str, Any]:
     if not isinstance(obj, dict):
         raise DecodeError(topic, "", f"expected a map, got {type(obj).__name__}")
     for f in _HEADER:
@@ -145,6 +171,106 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
         extra = sorted(set(obj) - kind.names - set(HEADER_FIELDS))
         raise DecodeError(topic, extra[0], f"not a field of {kind.name}")
     return obj
+
+
+# -- the fast decoding path: exact msgpack types only (msgpack never returns subclasses) ----------------
+class _Slow(Exception):
+    """Not a plain well-typed value: let the full checks decide."""
+
+
+_MISSING = object()
+_STR, _INT, _DICT = frozenset({str}), frozenset({int}), frozenset({dict})
+
+
+def _fast_int(v: Any) -> Any:
+    if type(v) is int:
+        return v
+    raise _Slow
+
+
+def _fast_float(v: Any) -> Any:
+    t = type(v)
+    if t is float:
+        return v
+    if t is int:
+        return float(v)
+    raise _Slow
+
+
+def _fast_bool(v: Any) -> Any:
+    if type(v) is bool:
+        return v
+    raise _Slow
+
+
+def _fast_str(v: Any) -> Any:
+    if type(v) is str:
+        return v
+    raise _Slow
+
+
+def _fast_f64s(v: Any) -> Any:
+    if type(v) is bytes and not len(v) % 8:
+        return np.frombuffer(v, dtype="<f8")
+    raise _Slow
+
+
+def _elements_are(v: Any, container: type, types: frozenset) -> bool:
+    return type(v) is container and (not v or set(map(type, v)) == types)
+
+
+def _fast_strs(v: Any) -> Any:
+    if _elements_are(v, list, _STR):
+        return v
+    raise _Slow
+
+
+def _fast_ints(v: Any) -> Any:
+    if _elements_are(v, list, _INT):  # bool is its own type, so it is not let through here
+        return v
+    raise _Slow
+
+
+def _fast_map(v: Any) -> Any:
+    if _elements_are(v, dict, _STR):  # iterating a dict gives its keys
+        return v
+    raise _Slow
+
+
+def _fast_maps(v: Any) -> Any:
+    if _elements_are(v, list, _DICT):
+        return v
+    raise _Slow
+
+
+def _fast_any(v: Any) -> Any:
+    return v
+
+
+_FAST = {"int": _fast_int, "float": _fast_float, "bool": _fast_bool, "str": _fast_str, "f64s": _fast_f64s,
+         "strs": _fast_strs, "ints": _fast_ints, "map": _fast_map, "maps": _fast_maps, "any": _fast_any}
+
+
+def _fast_default(f: Field) -> Any:
+    """What the full path puts in for an absent optional field (a factory where it makes a new array)."""
+    if f.required:
+        return _MISSING
+    if f.type == "f64s":
+        return lambda: _default_value(f.type, f.default)
+    return f.default
+
+
+@cache
+def _decoders() -> dict[str, tuple[int, tuple[tuple[str, Any, Any], ...]]]:
+    """kind -> (number of keys of a complete message, ((field, fast check, default), ...)), header first."""
+    out = {}
+    for name, kind in schema().items():
+        plan = [(f.name, _FAST[f.type], _MISSING) for f in _HEADER]
+        plan += [(f.name, _FAST[f.type], _fast_default(f)) for f in kind.fields]
+        out[name] = (len(plan), tuple(plan))
+    return out
+
+
 
 
 _SCALARS = (str, int, float, bool, type(None), bytes)

@@ -151,8 +151,9 @@ class Node:
         """Honour the barrier: wait for what the state says was published before it, then deliver in order."""
         assert self.bus is not None
         barrier = state.get("barrier") or {}
+        subscribed = self.bus.subscribed_topics
         wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
-                  for topic, seq in topics.items() if topic in self.bus.stats and topic != "state"}
+                  for topic, seq in topics.items() if topic in subscribed and topic != "state"}
         deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
         while any(self.bus._last_seen.get(k, 0) < s for k, s in wanted.items()):
             if time.monotonic() > deadline:
@@ -163,9 +164,13 @@ class Node:
                 if topic == "state":
                     self.log.warning("a newer state arrived while waiting for a barrier")
                 self._pending.append((topic, msg))
-        pending, self._pending = self._pending, []
-        pending.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
-        for topic, msg in pending:
+        # Only what was made before this state belongs to it: a message stamped at this state's time (another
+        # participant's answer to it) waits for the next state, whether it arrived before or after this one.
+        now = state["time"]
+        ready = [tm for tm in self._pending if tm[1]["stamp"] < now]
+        self._pending = [tm for tm in self._pending if tm[1]["stamp"] >= now]
+        ready.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
+        for topic, msg in ready:
             self._dispatch(topic, msg)
         self._dispatch("state", state)
         self.bus.publish("_ack", "Ack", self.sim_time,

@@ -63,7 +63,7 @@ def _push_vector(direction: Any) -> np.ndarray:
 class _ArmIK:
     """Moving IK target for one hand: the target follows the stick in the character's frontal plane
     (stick right = world -y, the character's right, since it faces +x; stick up = +z); the arm chain is
-    re-solved from the current pose every few ticks, with the gravity torque of the solved arm as
+    re-solved from the current pose every `ik_period` s, with the gravity torque of the solved arm as
     feed-forward so PD does not sag below the target."""
 
     def __init__(self, hand: str, effector: str, site: str, chain: list[str], start: np.ndarray) -> None:
@@ -94,7 +94,8 @@ class Director(Controller):
                  ik_effectors: dict[str, str] | None = None, sequencer: str = "sequencer", scripts: str = "scripts",
                  reactive: list[str] | tuple = ("balance", "fall"), reactive_selected: str = "balance",
                  reactive_on: bool = True, push_body: str = "Torso", push_duration: float = 0.2,
-                 force_cut: dict[str, Any] | None = None, sim: str = "sim", source: str = "director") -> None:
+                 force_cut: dict[str, Any] | None = None, sim: str = "sim", source: str = "director",
+                 graph_nodes: Any = None, log: Any = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
         self.character, self.scene = character, scene
@@ -117,6 +118,9 @@ class Director(Controller):
         self.push_body, self.push_duration = push_body, push_duration
         self.force_cut_args = dict(force_cut or {"duration": 0.3, "on_impact": {"min_force": 5.0}})
         self.source = source
+        self.graph_nodes = graph_nodes   # () -> set of node ids in the graph, or None when unknown
+        self.log = log or (lambda msg: None)
+        self.absent_warned: set[str] = set()
         # live state
         self.time = 0.0
         self.state: dict[str, Any] | None = None
@@ -144,6 +148,16 @@ class Director(Controller):
         self.counts[what] = self.counts.get(what, 0) + 1
         self.last = {"what": what, "name": name, "mode": self.mode, "t": round(self.time, 6)}
         out.event("controller", self.time, what=what, name=name, mode=self.mode, **data)
+
+    def _absent(self, node_id: str) -> dict[str, Any]:
+        """{"absent": node_id} when the graph has no such node (a command nobody will hear), else {}."""
+        known = self.graph_nodes() if self.graph_nodes is not None else None
+        if known is None or node_id in known:
+            return {}
+        if node_id not in self.absent_warned:
+            self.absent_warned.add(node_id)
+            self.log(f"no node '{node_id}' in this graph: its commands go unanswered")
+        return {"absent": node_id}
 
     def _joint_index(self, name: str) -> int:
         assert self.state is not None
@@ -242,7 +256,7 @@ class Director(Controller):
         name = str(args["pose"])
         pose = self.poses.get(name)
         blend = float(args.get("blend", pose.blend if pose.blend is not None else self.pose_blend))
-        self._clear_ik(out, blend=blend)
+        self._clear_ik()  # the pose takes the arms; the IK targets stop being renewed and lapse
         out.target(self.pose_layer, list(pose.joints), pose.q_rad, ks=pose.ks, kd=pose.kd, pose_gain=pose.pose_gain,
                    blend=blend, expiry=self.pose_hold, pose=name)
         self.rest_at = self.time + self.pose_hold if self.pose_hold > 0 and self.rest_pose else None
@@ -252,12 +266,12 @@ class Director(Controller):
     def _a_select_sequence(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["sequence"])
         out.command(self.sequencer, "select", name)
-        self._event(out, "select_sequence", name, target=self.sequencer)
+        self._event(out, "select_sequence", name, target=self.sequencer, **self._absent(self.sequencer))
 
     def _a_select_script(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["controller"])
         out.command(self.scripts, "select", name)
-        self._event(out, "select_script", name, target=self.scripts)
+        self._event(out, "select_script", name, target=self.scripts, **self._absent(self.scripts))
 
     def _a_select_reactive(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["controller"])
@@ -266,12 +280,13 @@ class Director(Controller):
                 out.command(other, "deactivate")
         out.command(name, "activate")
         self.reactive_selected, self.reactive_on = name, True
-        self._event(out, "select_reactive", name, on=True)
+        self._event(out, "select_reactive", name, on=True, **self._absent(name))
 
     def _a_toggle_reactive(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         self.reactive_on = not self.reactive_on
         out.command(self.reactive_selected, "activate" if self.reactive_on else "deactivate")
-        self._event(out, "reactive", self.reactive_selected, on=self.reactive_on)
+        name = self.reactive_selected
+        self._event(out, "reactive", name, on=self.reactive_on, **self._absent(name))
 
     def _a_push(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         force = _push_vector(args["direction"]) * float(args["force"])
@@ -460,7 +475,7 @@ class Director(Controller):
             "hand": [float(v) for v in arm.measured],   # measured from the simulation state
             "tracking_error": float(np.linalg.norm(arm.measured - arm.target)), "t": self.time}
 
-    def _clear_ik(self, out: Outbox, blend: float) -> None:
+    def _clear_ik(self) -> None:
         for arm in self.ik.values():
             self._ik_report(arm, self.state or {})
         self.ik.clear()
@@ -501,7 +516,8 @@ class Director(Controller):
         if script:
             out.command(self.scripts, "select", str(script))
             self.auto_running.append((self.scripts, str(script)))
-        self._event(out, "autonomous", str(seq or script or ""), sequence=seq or "", script=script or "")
+        absent = {**(self._absent(self.sequencer) if seq else {}), **(self._absent(self.scripts) if script else {})}
+        self._event(out, "autonomous", str(seq or script or ""), sequence=seq or "", script=script or "", **absent)
 
     def _stop_autonomous(self, out: Outbox) -> None:
         for target, name in self.auto_running:
@@ -567,9 +583,21 @@ class DirectorNode(ControllerNode):
                         sequencer=p["sequencer"], scripts=p["scripts"], reactive=p["reactive"],
                         reactive_selected=p["reactive_selected"], reactive_on=p["reactive_on"],
                         push_body=p["push_body"], push_duration=p["push_duration"], force_cut=p["force_cut"],
-                        source=self.id)
+                        source=self.id, graph_nodes=self._graph_nodes, log=self.log.warning)
+
+    def _graph_nodes(self) -> set[str] | None:
+        """Node ids of the running graph (RUN_DIR/graph.json, written by the supervisor), None if unknown."""
+        import json
+
+        if self._known is None:
+            try:
+                self._known = set(json.loads((self.run_dir / "graph.json").read_text())["nodes"])
+            except (OSError, ValueError, KeyError, TypeError):
+                return None
+        return self._known
 
     def configure(self) -> None:
+        self._known: set[str] | None = None
         super().configure()
         self.inbox: list[tuple[str, dict[str, Any]]] = []
 

@@ -184,6 +184,7 @@ class InputNode(Node):
         self.counts: dict[str, int] = {}
         self.input_events: dict[str, int] = {}
         self.devices_seen: dict[int, str] = {}
+        self.pads_seen = 0
         self.connected: set[int] = set()
         self.published_raw = 0
         self.max_poll_us = 0.0
@@ -213,19 +214,23 @@ class InputNode(Node):
             self.log.error("cannot start: %s", self.config_error)
             self.RATE = 10.0  # only to time the refusal out
             return
-        want_window = p["window"] == "always" or (
-            p["window"] == "auto" and "keyboard" in backends and not headless and p["replay"] is None
-            and not p["bench"] and bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")))
-        if want_window:
-            try:
-                self.window = _KeyWindow()
-            except Exception as exc:  # no usable display after all: keyboard keys cannot reach us
-                self.log.warning("no keyboard window (%s)", exc)
+        # The keyboard window: `always` now; `auto` once no pad showed up (with a display, not headless)
+        self.window_auto = p["window"] == "auto" and "keyboard" in backends and not headless and \
+            p["replay"] is None and not p["bench"] and bool(os.environ.get("DISPLAY") or
+                                                             os.environ.get("WAYLAND_DISPLAY"))
+        if p["window"] == "always":
+            self._open_window()
         if p["bench"]:
             self.presser = _BenchPresser(p["bench"], self.log)
         self.report.update({"mapping": str(self.source.mapping.path), "backends": list(backends),
                             "replay": str(replay) if replay else None, "clock": "lockstep" if self.lockstep
-                            else f"realtime {p['rate']:g} Hz", "keyboard_window": self.window is not None})
+                            else f"realtime {p['rate']:g} Hz"})
+
+    def _open_window(self) -> None:
+        try:
+            self.window = _KeyWindow()
+        except Exception as exc:  # no usable display after all: keyboard keys cannot reach us
+            self.log.warning("no keyboard window (%s)", exc)
 
     def activate(self) -> None:
         self.activated_at = time.monotonic()
@@ -267,7 +272,8 @@ class InputNode(Node):
                 self.report["recorded"] = str(Path(saved).resolve())
                 self.log.info("pad session recorded to %s", saved)
             self.source = None
-        self.report.update({"polls": self.polls, "actions": dict(sorted(self.counts.items())),
+        self.report.update({"keyboard_window": self.window is not None,
+                            "polls": self.polls, "actions": dict(sorted(self.counts.items())),
                             "input_events": dict(sorted(self.input_events.items())),
                             "devices": {str(k): v for k, v in self.devices_seen.items()},
                             "raw_published": self.published_raw, "max_poll_us": round(self.max_poll_us, 1),
@@ -315,9 +321,11 @@ class InputNode(Node):
             self.published_raw += 1
         if self.t_first is None:
             self.t_first = now
-        if not self.no_pad_said and not self.devices_seen and now - self.t_first >= NO_PAD_AFTER_S:
+        if not self.no_pad_said and not self.pads_seen and now - self.t_first >= NO_PAD_AFTER_S:
             self.no_pad_said = True
-            kb = "keyboard keys work in the input window" if self.window is not None else \
+            if self.window is None and self.window_auto:
+                self._open_window()
+            kb = "keyboard keys work in the 'gambol input' window" if self.window is not None else \
                 "no keyboard window (headless or no display)"
             self.log.warning("no gamepad found: running without one (%s); plug a pad in at any time", kb)
             self.event("input", what="no_pad", keyboard_window=self.window is not None)
@@ -330,6 +338,8 @@ class InputNode(Node):
         dev = data.get("device_id")
         if what == "connected" and dev is not None:
             self.devices_seen[int(dev)] = str(data.get("device", ""))
+            if data.get("backend") != "keyboard":
+                self.pads_seen += 1
             self.connected.add(int(dev))
             self.log.info("pad %s connected: %s (%s)%s", dev, data.get("device"), data.get("backend"),
                           " again" if data.get("reconnect") else "")

@@ -77,7 +77,9 @@ def runs(tmp_path_factory):
     session = write_session(d / "session.yaml")
     base = Path(tempfile_short())
     out = {}
-    for name, replay in (("a", f"replay: {session}"), ("b", f"replay: {session}"), ("none", "raw_period: 0.1")):
+    recorded = d / "recorded.yaml"
+    for name, replay in (("a", f"replay: {session}, record: {recorded}"), ("b", f"replay: {session}"),
+                         ("none", "raw_period: 0.1")):
         launch_file = d / f"graph_{name}.yaml"
         launch_file.write_text(GRAPH.format(replay=replay))
         run = Launched([str(launch_file), "--headless", "--lockstep", "--duration", str(DURATION)], base / name,
@@ -89,6 +91,7 @@ def runs(tmp_path_factory):
             assert not run.leftover()
         finally:
             run.stop()
+    out["recorded"] = recorded
     return out
 
 
@@ -169,3 +172,17 @@ def test_same_replay_in_lockstep_gives_identical_state_streams(runs):
 
     assert trace(runs["a"]) == trace(runs["b"])
     assert runs["a"]["bodies"] == runs["b"]["bodies"]
+
+
+def test_the_node_records_the_pad_session_it_saw(runs):
+    from gambol.input import load_session
+
+    assert runs["a"]["node_reports"]["input"]["recorded"] == str(runs["recorded"].resolve())
+    _devices, entries = load_session(runs["recorded"])
+    kinds = [(e[2], e[3], e[4]) for e in entries]
+    a = CONTROLLER_BUTTONS.index("a")
+    press = [e[0] for e in entries if e[2:] == ["button", a, 1]]
+    assert len(press) == 1 and press[0] == pytest.approx(0.20, abs=TICK + 1e-9)
+    assert [k for k in kinds if k[0] in ("plug", "unplug")] == [("plug", 0, 0), ("unplug", 0, 0), ("plug", 0, 0)]
+    unplug = [e[0] for e in entries if e[2] == "unplug"][0]
+    assert unplug == pytest.approx(2.20, abs=TICK + 1e-9)

@@ -54,6 +54,7 @@ class BalanceController(ReactiveController):
     CLAIMS: ClassVar[tuple[str, ...]] = ("*_hip_*", "*_knee", "*_ankle_*", "waist_*")
     PARAMS: ClassVar[dict[str, Param]] = {
         # character
+        "character": Param("str", "humanoid", "character (name or character.yaml) whose joint gains it scales"),
         "pelvis": Param("str", "Pelvis", "root body"),
         "sole_center": Param("list", [0.05, 0.0, -0.08], "sole centre in the foot frame (m)"),
         "sole_half": Param("list", [0.12, 0.05], "sole half length, half width (m)"),
@@ -66,8 +67,8 @@ class BalanceController(ReactiveController):
         "max_shift": Param("float", 0.16, "limit of that pelvis shift (m)", min=0.0),
         "kd_com": Param("float", 0.8, "pelvis shift per m/s of COM velocity (s)", min=0.0),
         # hip strategy
-        "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)", min=0.0),
-        "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)", min=0.0),
+        "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)"),
+        "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)"),
         "hip_max_deg": Param("float", 30.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
         # stepping
         "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
@@ -75,15 +76,25 @@ class BalanceController(ReactiveController):
         "stepping": Param("bool", True, "take a step when the capture point leaves the support"),
         "step_margin": Param("float", 0.02, "capture point this far outside the support triggers a step (m)"),
         "swing_time": Param("float", 0.35, "swing duration (s)", min=0.1, max=2.0),
+        "swing_gain": Param("float", 2.0, "stiffness multiplier of the swing leg's hip and knee (1)", min=0.1),
         "swing_height": Param("float", 0.07, "foot clearance at mid-swing (m)", min=0.0, max=0.3),
         "step_bias": Param("float", 0.05, "land this far beyond the capture point (m)"),
-        "max_step": Param("float", 0.55, "largest step from the stance foot (m)", min=0.05),
+        "max_step": Param("float", 0.55, "largest forward step from the stance sole (m)", min=0.05),
+        "max_step_back": Param("float", 0.45, "largest backward step from the stance sole (m)", min=0.05),
+        "max_width": Param("float", 0.45, "largest lateral distance between the soles (m)", min=0.05),
         "min_width": Param("float", 0.12, "smallest lateral distance between the feet (m)", min=0.0),
+        "close_distance": Param("float", 0.3, "feet farther apart than this (fore-aft, m) after a step: the rear "
+                                "foot steps up beside the front one", min=0.0),
+        "close_width": Param("float", 0.32, "feet farther apart sideways than this after a step: closing step (m)",
+                             min=0.0),
+        "close_speed": Param("float", 1.0, "closing step only when the COM is slower than this (m/s)", min=0.0),
+        "lunge_hold": Param("bool", True, "in a lunge, hold the COM over the foot that caught it"),
+        "stance_width": Param("float", 0.18, "lateral distance of the soles after a closing step (m)", min=0.05),
         "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
         "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
         # lost balance
         "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
-        "lost_height": Param("float", 0.7, "pelvis below this fraction of standing_height: lost"),
+        "lost_height": Param("float", 0.6, "pelvis below this fraction of standing_height: lost"),
         "lost_cp_distance": Param("float", 0.45, "capture point this far outside the support with no step left (m)"),
         "rearm_height": Param("float", 0.9, "automatic re-activation: pelvis above this fraction of standing"),
     }
@@ -98,6 +109,8 @@ class BalanceController(ReactiveController):
         if self.sole_center.shape != (3,) or self.sole_half.shape != (2,):
             raise ValueError(f"{self.label}: sole_center needs 3 numbers and sole_half 2")
         self.posture = {j: math.radians(float(v)) for j, v in p["posture"].items()}
+        from .character import joint_gains
+        self.gains = joint_gains(p["character"])
         self.legs: dict[str, LegModel] = {}
         self.reset()
 
@@ -111,6 +124,7 @@ class BalanceController(ReactiveController):
         self.stand_since = -math.inf
         self.anchor: dict[str, np.ndarray] = {}
         self.lost = False
+        self.closing = False
         self.last: dict[str, Any] = {}
 
     def on_activate(self, view: StateView | None, reason: str) -> None:
@@ -192,6 +206,9 @@ class BalanceController(ReactiveController):
         ground_z = min(sole[2] for sole in soles.values())
         # the reference is the middle of the soles that are on (or within near_ground of) the ground
         ref_sides = [s for s in self.legs_names if s in down or soles[s][2] < ground_z + p["near_ground"]]
+        if len(ref_sides) == 2 and p["lunge_hold"] and self._far_apart(soles, H2):
+            # a lunge after a long step: hold the COM over the foot that caught it until the closing step
+            ref_sides = [min(ref_sides, key=lambda s: float(np.linalg.norm(soles[s][:2] - view.com[:2])))]
         ref = np.mean([soles[s] for s in ref_sides], axis=0)
         self._update_anchors(view, down, ground_z)
         e = H2.T @ (view.com[:2] - ref[:2]) - np.asarray(p["com_offset"], dtype=float)
@@ -217,14 +234,20 @@ class BalanceController(ReactiveController):
 
         if self.mode == STAND:
             settled = view.time - self.stand_since >= p["settle_time"]
-            if (p["stepping"] and settled and self.steps < p["max_steps"] and cp_out > p["step_margin"]
-                    and len(down) >= 1):
-                self._start_swing(view, cp, down, H2)
+            if p["stepping"] and settled and self.steps < p["max_steps"] and len(down) >= 1:
+                if cp_out > p["step_margin"]:
+                    self._start_swing(view, cp, down, H2)
+                else:
+                    self._maybe_close(view, cp, down, H2, soles)
+        ks = None
         if self.mode == SWING:
             self._swing(view, q, cp, H2, Hz, Rp, pelvis, ground_z, stand_h)
         else:
             self._stand(view, q, e, v, H2, yaw, pelvis, ground_z, stand_h)
-        return Targets(q=q, pose="balance")
+        if self.mode == SWING and p["swing_gain"] != 1.0:
+            n = self.legs_names[self.swing_side]
+            ks = {j: p["swing_gain"] * self.gains[j][0] for j in (n.hip_y, n.hip_x, n.knee) if j in self.gains}
+        return Targets(q=q, ks=ks, pose="balance")
 
     # STAND: both legs hold the pelvis at p*, upright plus the hip strategy -----------------------------
     def _stand(self, view: StateView, q: dict[str, float], e: np.ndarray, v: np.ndarray, H2: np.ndarray,
@@ -254,6 +277,35 @@ class BalanceController(ReactiveController):
         q[n.ankle_y], q[n.ankle_x] = clamp(ay, -0.87, 0.52), clamp(ax, -0.44, 0.52)
 
     # SWING ---------------------------------------------------------------------------------------------
+    def _far_apart(self, soles: dict[str, np.ndarray], H2: np.ndarray) -> bool:
+        apart = np.abs(H2.T @ (soles["right"][:2] - soles["left"][:2]))
+        return bool(apart[0] >= self.params["close_distance"] or apart[1] >= self.params["close_width"])
+
+    def _maybe_close(self, view: StateView, cp: np.ndarray, down: list[str], H2: np.ndarray,
+                     soles: dict[str, np.ndarray]) -> None:
+        """After a long step the feet are far apart: once the capture point is over one foot, bring the other
+        up beside it (a closing step), so the character ends in a normal stance."""
+        p = self.params
+        rel = {s: H2.T @ (soles[s][:2] - cp) for s in soles}
+        apart = np.abs(rel["right"] - rel["left"])
+        if apart[0] < p["close_distance"] and apart[1] < p["close_width"]:
+            return
+        if float(np.linalg.norm(view.com_vel[:2])) > p["close_speed"]:
+            return
+        planted = min(rel, key=lambda s: float(np.linalg.norm(rel[s])))
+        if planted not in down or polygon_signed_distance(self.sole_polygon(view, [planted]), cp) > 0.0:
+            return
+        self._begin(view, "left" if planted == "right" else "right", closing=True)
+
+    def _begin(self, view: StateView, side: str, closing: bool = False) -> None:
+        self.mode = SWING
+        self.closing = closing
+        self.swing_side = side
+        self.swing_t0 = view.time
+        self.swing_from = view.pos(self.legs_names[side].foot)
+        self.steps += 1
+        self.land_target = self.swing_from.copy()
+
     def _start_swing(self, view: StateView, cp: np.ndarray, down: list[str], H2: np.ndarray) -> None:
         # the foot on the side the capture point went; straight ahead/behind: the less loaded foot
         mid = np.mean([self.sole_world(view, s)[:2] for s in self.legs_names], axis=0)
@@ -268,12 +320,7 @@ class BalanceController(ReactiveController):
             side, other = other, side
             if other not in down:
                 return
-        self.mode = SWING
-        self.swing_side = side
-        self.swing_t0 = view.time
-        self.swing_from = view.pos(self.legs_names[side].foot)
-        self.steps += 1
-        self.land_target = self.swing_from.copy()
+        self._begin(view, side)
 
     def _plan_landing(self, view: StateView, cp: np.ndarray, H2: np.ndarray, ground_z: float, s: float,
                       omega: float) -> np.ndarray:
@@ -285,14 +332,19 @@ class BalanceController(ReactiveController):
         t_left = max(0.0, (1.0 - s)) * p["swing_time"]
         cp = st[:2] + (cp - st[:2]) * math.exp(omega * t_left)
         rel = H2.T @ (cp - st[:2])                       # capture point from the stance sole, heading frame
+        if self.closing:
+            # a closing step lands level with the capture point, at the nominal stance width
+            rel = np.array([clamp(float(rel[0]), -p["max_step_back"], p["max_step"]),
+                            -p["stance_width"] if self.swing_side == "right" else p["stance_width"]])
+            sole = st[:2] + H2 @ rel
+            off = H2 @ self.sole_center[:2]
+            return np.array([sole[0] - off[0], sole[1] - off[1], ground_z - self.sole_center[2]])
         dist = float(np.linalg.norm(rel))
         if dist > 1e-6:
             rel = rel * ((dist + p["step_bias"]) / dist)
-        n = float(np.linalg.norm(rel))
-        if n > p["max_step"]:
-            rel *= p["max_step"] / n
-        w = p["min_width"]
-        rel[1] = min(rel[1], -w) if self.swing_side == "right" else max(rel[1], w)
+        rel[0] = clamp(rel[0], -p["max_step_back"], p["max_step"])
+        w, wmax = p["min_width"], p["max_width"]
+        rel[1] = clamp(rel[1], -wmax, -w) if self.swing_side == "right" else clamp(rel[1], w, wmax)
         sole = st[:2] + H2 @ rel
         # ankle above the sole centre (foot flat, heading yaw)
         off = H2 @ self.sole_center[:2]
@@ -306,7 +358,8 @@ class BalanceController(ReactiveController):
         stance_side = "left" if self.swing_side == "right" else "right"
         stance = self.legs[stance_side]
         touched = view.touching(swing.names.foot, self.leg_bodies)
-        if (s >= 0.5 and touched) or s >= 1.6:
+        near = float(np.linalg.norm(view.pos(swing.names.foot)[:2] - self.land_target[:2])) < 0.06
+        if (touched and ((s >= 0.5 and near) or s >= 0.9)) or s >= 1.6:
             self.mode = STAND
             self.stand_since = view.time
             self._stand(view, q, *self._errors(view), H2, yaw_of(Rp), pelvis, ground_z, stand_h)

@@ -440,6 +440,35 @@ class Skeleton:
         kd = np.where(book.driven[idx], book.kd[idx], m.kd_joint[idx])
         book.set(idx, q, ks, kd, ctx.now, blend, ctx.applied_targets())
 
+    @twin("setJointOffsets")
+    def set_joint_offsets(self, offsets: dict[str, float], degrees: bool = False) -> None:
+        """Add {joint: angle} on top of this controller's targets (poses, blends and IK go on underneath):
+        what a feedback loop should use, so its corrections never pile up. A joint this controller does not
+        drive yet is taken at the target it has now. clearJointOffsets() removes them."""
+        ctx = self._ctx
+        if not isinstance(offsets, dict):
+            raise ScriptAPIError(f"setJointOffsets: expected {{joint: angle}}, got {offsets!r}")
+        idx = np.array([ctx.joint(j) for j in offsets], dtype=int)
+        d = np.array([float(v) for v in offsets.values()])
+        if not np.all(np.isfinite(d)):
+            raise ScriptAPIError(f"setJointOffsets: offsets must be finite, got {offsets!r}")
+        if degrees:
+            d = np.radians(d)
+        book, m = ctx.book, ctx.mirror
+        fresh = idx[~book.driven[idx]]
+        if len(fresh):
+            applied = ctx.applied_targets()
+            base = applied[fresh] if applied is not None else np.asarray(ctx.state.get("q"), dtype=float)[fresh]
+            book.set(fresh, base, m.ks_joint[fresh], m.kd_joint[fresh], ctx.now, 0.0, None)
+        book.offset[idx] = d
+
+    @twin("clearJointOffsets")
+    def clear_joint_offsets(self, joints: str | Iterable[str] | None = None) -> None:
+        """Remove joint offsets (glob patterns; default: all)."""
+        ctx = self._ctx
+        idx = np.arange(len(ctx.mirror.joint_names)) if joints is None else ctx.joints_matching(joints)
+        ctx.book.offset[idx] = 0.0
+
     @twin("setGain")
     def set_gain(self, joints: str | Iterable[str], ks: float | None = None, kd: float | None = None) -> None:
         """Override ks_joint (N m/rad) and/or kd (N m s/rad) of joints (glob patterns like 'right_*') for

@@ -58,47 +58,63 @@ def crouch(skeleton: Any, factor: float, blend: float = 0.2, lean_deg: float | N
 
 # ---- balance ---------------------------------------------------------------------------------------------
 def support_center(skeleton: Any) -> np.ndarray:
-    """Centre of the support polygon (x, y), or the midpoint of the feet when nothing supports them."""
+    """Middle of the feet (x, y): the mean of the feet's effector sites (mid-sole), else of the feet
+    bodies. (Not the support polygon: it jumps to the toes the moment the heels lift, which would make a
+    balance loop chase its own tail.)"""
+    ctx = skeleton._ctx
+    feet = [str(f) for f in (ctx.mirror.world.character_cfg.get("feet") or ("RightFoot", "LeftFoot"))]
+    points = []
+    for foot in feet:
+        try:
+            site, _chain = ctx.mirror.world.effector(foot)
+            points.append(skeleton.get_link_position(site)[:2])
+        except (KeyError, ValueError):
+            if foot in skeleton.bodies:
+                points.append(skeleton.get_link_position(foot)[:2])
+    if points:
+        return np.mean(points, axis=0)
     poly = skeleton.get_support_polygon()
-    if len(poly):
-        return poly.mean(axis=0)
-    feet = [skeleton.get_link_position(f)[:2] for f in ("RightFoot", "LeftFoot") if f in skeleton.bodies]
-    if not feet:
-        return skeleton.get_com()[:2]
-    # the ankle bodies sit behind the middle of the sole: aim a little forward of them
-    return np.mean(feet, axis=0) + 0.05 * skeleton.get_facing()[:2]
+    return poly.mean(axis=0) if len(poly) else skeleton.get_com()[:2]
 
 
 def keep_com_over_feet(skeleton: Any, cd: float = 1.2, cv: float = 0.25, hip_share: float = 0.5,
-                       max_deg: float = 20.0, base: dict[str, float] | None = None) -> np.ndarray:
+                       max_deg: float = 20.0, target: Any = (0.0, 0.0), upright_gain: float = 0.0,
+                       upright_pitch_deg: float = 0.0) -> np.ndarray:
     """Balance by feedback on the centre of mass: tilt the ankles (and hips) so the COM comes back over
-    the middle of the feet. theta = theta0 - (cd * d + cv * v), d and v the COM offset and velocity in the
-    character's heading frame, split between ankles and hips (`hip_share`), clipped to `max_deg`.
-    base: the angles (rad) to correct around (default: the controller's current pose, else Stand).
-    Returns d (m, forward and left)."""
+    the middle of the feet. The correction theta = -(cd * d + cv * v), with d and v the COM offset and
+    velocity in the character's heading frame, split between ankles and hips (`hip_share`) and clipped
+    to `max_deg`, is added on top of the controller's targets as joint offsets (setJointOffsets), so
+    poses and blends go on underneath. `target`: where the COM should be relative to the middle of the
+    feet (m, forward and left). upright_gain > 0: the hips hold the root at `upright_pitch_deg` instead
+    (hip offset = gain * pitch error: the stance-hip strategy that stops a trunk tipping over after a
+    landing) and the ankles alone move the COM. Call it every step. Returns d (m, forward and left, from
+    the target)."""
     fwd = skeleton.get_facing()
     left = np.array([-fwd[1], fwd[0]])
-    off = skeleton.get_com()[:2] - support_center(skeleton)
+    tgt = np.asarray(target, dtype=float).reshape(2)
+    off = skeleton.get_com()[:2] - support_center(skeleton) - tgt[0] * fwd[:2] - tgt[1] * left
     vel = skeleton.get_com_velocity()[:2]
     d = np.array([off @ fwd[:2], off @ left])
     v = np.array([vel @ fwd[:2], vel @ left])
     lim = math.radians(max_deg)
     corr = np.clip(cd * d + cv * v, -lim, lim)     # rad per m: COM ahead -> lean back
-    # correct around the pose the controller set (not around the corrected targets: that would integrate)
-    posed = {**_pose_angles(skeleton, "Stand"), **_pose_angles(skeleton, skeleton.get_target_pose())}
     out = {}
+    if upright_gain > 0:
+        pitch_err = math.radians(upright_pitch_deg) - root_pitch(skeleton)
+        hip = float(np.clip(upright_gain * pitch_err, -2 * lim, 2 * lim))
+        ankle = -corr[0] * 2
+    else:
+        hip = -corr[0] * hip_share * 2
+        ankle = -corr[0] * (1 - hip_share) * 2
     for side in SIDES:
-        def b(n: str) -> float:
-            if base is not None and n in base:
-                return base[n]
-            return posed.get(n, 0.0)
-
-        out[side + "ankle_y"] = _clip(skeleton, side + "ankle_y", b(side + "ankle_y") - corr[0] * (1 - hip_share) * 2)
-        out[side + "hip_y"] = _clip(skeleton, side + "hip_y", b(side + "hip_y") - corr[0] * hip_share * 2)
-        # sideways: COM to the left -> push with the left leg: hip abduction out on the left, in on the right
-        sign = 1.0 if side == "left_" else -1.0
-        out[side + "hip_x"] = _clip(skeleton, side + "hip_x", b(side + "hip_x") + sign * corr[1])
-    skeleton.set_joint_angles(out)
+        if side + "ankle_y" in skeleton.joints:
+            out[side + "ankle_y"] = ankle
+        if side + "hip_y" in skeleton.joints:
+            out[side + "hip_y"] = hip
+        # sideways: COM to the left -> the left leg pushes out (abduction), the right one comes in
+        if side + "hip_x" in skeleton.joints:
+            out[side + "hip_x"] = (1.0 if side == "left_" else -1.0) * corr[1]
+    skeleton.set_joint_offsets(out)
     return d
 
 
@@ -136,18 +152,20 @@ def place_feet_under_com(skeleton: Any, lead: float = 0.05, knee_deg: float | No
         thigh, l1 = _segment(skeleton, hip_j)
         _shin, l2 = _segment(skeleton, knee_j)
         k = math.radians(knee_deg) if knee_deg is not None else skeleton.get_joint_target(knee_j)
+        # the knee may lag its target: place the foot with the knee as it is now, re-solved every step
+        k_now = skeleton.get_joint_angle(knee_j)
         want = float((com[:2] - skeleton.get_link_position(thigh)[:2]) @ fwd) + lead
         m = skeleton._ctx.mirror
         i = m.joint_index[hip_j]
         lo, hi = float(m.lo[i]), float(m.hi[i])
         grid = np.linspace(lo, hi, 181)
         # thigh angle from straight down, forward positive: hip flexion minus the root's forward tilt
-        reach = l1 * np.sin(grid - pitch) + l2 * np.sin(grid - pitch - k)
+        reach = l1 * np.sin(grid - pitch) + l2 * np.sin(grid - pitch - k_now)
         h = float(grid[int(np.argmin(np.abs(reach - want)))])
         out[hip_j] = h
         out[knee_j] = _clip(skeleton, knee_j, k)
         if flat_feet:
-            out[ankle_j] = _clip(skeleton, ankle_j, pitch - h + k)
+            out[ankle_j] = _clip(skeleton, ankle_j, pitch - h + k_now)
     if out:
         skeleton.set_joint_angles(out, blend=blend)
     return out

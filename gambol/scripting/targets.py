@@ -29,6 +29,7 @@ class TargetBook:
         self.ks = np.zeros(n)
         self.kd = np.zeros(n)
         self.tau = np.zeros(n)
+        self.offset = np.zeros(n)          # added to the (blended) goals: helpers' feedback corrections
         self.ks_override = np.full(n, np.nan)
         self.kd_override = np.full(n, np.nan)
         self.gain_scale = 1.0
@@ -87,6 +88,7 @@ class TargetBook:
         was = sel[self.driven[sel]]
         self.driven[was] = False
         self.dur[was] = 0.0
+        self.offset[sel] = 0.0
         self.version += 1
         return was
 
@@ -123,7 +125,7 @@ def merge(books: list[TargetBook], names: list[str], now: float) -> Merged | Non
             continue
         j = idx[mine]
         vals = book.values(now)
-        q[mine] = vals[j]
+        q[mine] = vals[j] + book.offset[j]
         ks[mine] = np.where(np.isnan(book.ks_override[j]), book.ks[j], book.ks_override[j]) * book.gain_scale
         kd[mine] = np.where(np.isnan(book.kd_override[j]), book.kd[j], book.kd_override[j])
         tau[mine] = book.tau[j]

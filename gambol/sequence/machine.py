@@ -37,6 +37,7 @@ class _Visit:
     t: float
     why: str
     root_min: float = math.inf
+    root_max: float = -math.inf
     key_best: dict[str, tuple[float, float]] = field(default_factory=dict)   # joint -> (|err| rad, q rad)
 
     def as_dict(self, standing: float, spec: StateSpec | None, end: float) -> dict[str, Any]:
@@ -45,6 +46,7 @@ class _Visit:
         if math.isfinite(self.root_min):
             d["root_min"] = round(self.root_min, 4)
             d["root_min_frac"] = round(self.root_min / standing, 4) if standing > 0 else None
+            d["root_max"] = round(self.root_max, 4)
         if self.key_best and spec is not None:
             d["key"] = {}
             for j, (err, q) in self.key_best.items():
@@ -82,6 +84,7 @@ class Sequencer(Controller):
         self.q_from = np.zeros(n)
         self.q_to = np.zeros(n)
         self.publishing = False
+        self.release_pending = False
         self.occurrences: list[tuple[str, str, dict[str, Any]]] = []   # (kind, name, data) since the last tick
         self.memory: dict[int, bool] = {}     # id(transition) -> last "in contact" / sensor value, for edges
         self.sensor_active: dict[str, bool] = {}
@@ -159,6 +162,8 @@ class Sequencer(Controller):
                 self._follow(t, why, view, out)
             if self.publishing:
                 self._publish(view, out)
+                if self.release_pending and view.time - self.t_enter >= self.state.blend - 1e-9:
+                    self._release_now(out)
         self._measure(view)
         self.occurrences.clear()
 
@@ -259,12 +264,18 @@ class Sequencer(Controller):
                 self.memory[id(t)] = self._level(t.trigger, view)
         self.visit = _Visit(self.seq.name, st.name, now, why)
         self.publishing = bool(self._driven_names)
+        self.release_pending = st.stop and st.release
         if st.stop:
             out.event("controller", now, what="sequence_done", sequence=self.seq.name, state=st.name, node=self.ident)
-            if st.release:
-                if self._driven_names:
-                    out.release(self.seq.layer, self._driven_names, blend=st.blend)
-                self.publishing = False
+        if self.release_pending and (not len(st.joints) or st.blend <= 0):
+            self._release_now(out)
+
+    def _release_now(self, out: Outbox) -> None:
+        """A stop state with `release: true`, once its pose has blended in: give the joints back (they hold)."""
+        self.release_pending = False
+        if self._driven_names:
+            out.release(self._layer(), self._driven_names, blend=0.2)
+        self.publishing = False
 
     def _run_actions(self, actions: list[Action], out: Outbox, view: StateView) -> None:
         for a in actions:
@@ -337,8 +348,9 @@ class Sequencer(Controller):
             hit = {"begin": now and not before, "end": before and not now, "touching": now, "apart": not now}[c.phase]
             if not hit:
                 return None
-            force = view.contact_force(c.a, c.b)
-            return f"contact {c.phase} {c.a}/{c.b} {force:.0f} N"
+            if c.phase in ("end", "apart"):
+                return f"contact {c.phase} {c.a}/{c.b}"
+            return f"contact {c.phase} {c.a}/{c.b} {view.contact_force(c.a, c.b):.0f} N"
         if kind == "sensor":
             assert self.seq is not None
             spec = self.seq.sensors[trig.name]
@@ -400,6 +412,8 @@ class Sequencer(Controller):
             return
         if z < v.root_min:
             v.root_min = z
+        if z > v.root_max:
+            v.root_max = z
         st = self.state
         if st is not None and st.key:
             for j in st.key:

@@ -7,7 +7,7 @@ doc: block a thrown ball (paper figure 3)
 flags:
   cut_forces: true
 sensors:
-  ball_coming: {kind: near, a: Ball, b: Torso, distance: 2.1}
+  ball_coming: {kind: near, a: Ball, b: Torso, distance: 2.4}   # the ball starts 2.5 m away
 sequences:
   block:
     start: Guard
@@ -19,10 +19,10 @@ sequences:
         transitions:
           - {sensor: ball_coming, to: Block}
       Block:
-        doc: hands up in front of the chest; arm the root-force cut
-        pose: ArmsUp
+        doc: forearms up in front of chest and face; arm the root-force cut
+        pose: BlockBall
         blend: 0.12
-        key: [right_shoulder_y, left_shoulder_y, right_elbow]
+        key: [right_shoulder_y, left_shoulder_y, right_elbow, left_elbow]
         enter:
           - physics: cut_forces
             body: Pelvis
@@ -33,7 +33,8 @@ sequences:
           - {after: 3.0, to: Recover}
       Impact:
         doc: the ball hit; hold the block for 2 s (measured from here)
-        pose: ArmsUp
+        pose: BlockBall
+        key: [right_shoulder_y, right_elbow]
         transitions:
           - {after: 2.0, to: Recover}
       Recover:

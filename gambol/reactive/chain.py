@@ -1,0 +1,162 @@
+"""One reactive node that hands the character from balance to protective fall to get up and back.
+
+The stages never drive the layer at the same time (two writers on one layer would fight): the chain runs
+exactly one, chosen by this state machine (checked every tick, before the stage's update):
+
+    balance  --lost_balance-->  fall      (balance: capture point / tilt / pelvis height beyond recovery)
+    fall     --settled------->  getup     (lying still)
+    getup    --done---------->  balance   (standing: pelvis high, only the feet on the ground)
+    getup    --failed-------->  idle      (max_attempts used up)
+    idle     --fall detected->  fall,  --lying still--> getup,  --standing--> balance
+A stage missing from `stages` is skipped (its transition goes to idle). Leaving a stage releases its joints
+with its release_blend; the next stage blends in with its engage_blend, in the same tick.
+Commands: ControllerCommand {op: select, name: <stage>} forces a stage; activate/deactivate/toggle switch the
+whole chain; Action select_reactive {controller: <stage>} selects a stage.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from typing import Any, ClassVar
+
+from gambol.control import Outbox
+from gambol.params import Param
+
+from .balance import BalanceController
+from .base import ReactiveController
+from .fall import ProtectiveFallController
+from .getup import GetUpController
+from .stateview import StateView
+
+STAGES: dict[str, type[ReactiveController]] = {"balance": BalanceController, "fall": ProtectiveFallController,
+                                               "getup": GetUpController}
+IDLE = "idle"
+
+
+class ReactiveChain(ReactiveController):
+    """balance -> protective fall -> get up -> balance, one stage at a time."""
+
+    name: ClassVar[str] = "reactive"
+    CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "stages": Param("list", ["balance", "fall", "getup"], "stages in use, from balance, fall, getup"),
+        "balance": Param("dict", {}, "params of the balance stage (gambol.reactive.balance)"),
+        "fall": Param("dict", {}, "params of the protective-fall stage (gambol.reactive.fall)"),
+        "getup": Param("dict", {}, "params of the get-up stage (gambol.reactive.getup)"),
+    }
+
+    def configure(self) -> None:
+        names = list(self.params["stages"])
+        bad = [n for n in names if n not in STAGES]
+        if bad or not names or len(set(names)) != len(names):
+            raise ValueError(f"{self.label}: stages must be distinct names from {', '.join(STAGES)}; got {names}")
+        self.stages: dict[str, ReactiveController] = {}
+        for n in names:
+            given = dict(self.params[n])
+            given.update({"activation": "interactive", "active": False})
+            self.stages[n] = STAGES[n](given, label=f"{self.label}.{n}")
+        self.stage = IDLE
+        self.history: list[dict[str, Any]] = []
+        self._forced: str | None = None
+
+    # -- the state machine ---------------------------------------------------------------------------------
+    def _next(self, view: StateView) -> tuple[str, str]:
+        s = self.stages
+        cur = self.stage
+        if self._forced is not None:
+            forced, self._forced = self._forced, None
+            return forced, "selected"
+        if cur != IDLE and not s[cur].active:
+            return IDLE, f"{cur} stopped" + (" (error)" if s[cur].faulted else "")
+        if cur == "balance" and s["balance"].lost:
+            return ("fall" if "fall" in s else IDLE), "lost_balance"
+        if cur == "fall" and s["fall"].settled:
+            return ("getup" if "getup" in s else IDLE), "fall_settled"
+        if cur == "getup":
+            if s["getup"].done:
+                return ("balance" if "balance" in s else IDLE), "getup_done"
+            if s["getup"].failed:
+                return IDLE, "getup_failed"
+        if cur == IDLE:
+            if "fall" in s and s["fall"].fall_reason(view) and not self._lying(view):
+                return "fall", "fall detected"
+            if "getup" in s and s["getup"].lying_still(view):
+                return "getup", "lying still"
+            if "balance" in s and s["balance"].auto_condition(view) == "activate":
+                return "balance", "standing"
+        return cur, ""
+
+    def _lying(self, view: StateView) -> bool:
+        h = view.standing_height or 1.0
+        return float(view.pos(self.stages.get("fall", self).params.get("pelvis", "Pelvis"))[2]) < 0.45 * h
+
+    def _switch(self, to: str, reason: str, out: Outbox, t: float) -> None:
+        if to == self.stage:
+            return
+        old = self.stage
+        if old != IDLE and self.stages[old].active:
+            self.stages[old].set_active(False, reason, out, t)
+        self.stage = to
+        if to != IDLE:
+            self.stages[to].faulted = False
+            self.stages[to].set_active(True, reason, out, t)
+        entry = {"controller": self.label, "what": "stage", "stage": to, "from": old, "reason": reason}
+        self.history.append({"t": t, **entry})
+        out.event("controller", t, **entry)
+
+    # -- Controller protocol -------------------------------------------------------------------------------
+    def step(self, state: dict[str, Any], out: Outbox) -> None:
+        view = StateView(state, self._index_cache)
+        self.view = view
+        if not self.active:
+            return
+        t0 = time.perf_counter()
+        try:
+            to, why = self._next(view)
+            if to != self.stage:
+                self._switch(to, why, out, view.time)
+            if self.stage != IDLE:
+                self.stages[self.stage].step(state, out)
+        except Exception as exc:
+            self.faulted = True
+            out.event("error", view.time, controller=self.label, message=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc()[-2000:])
+            self.set_active(False, "error", out, view.time)
+        finally:
+            dt = time.perf_counter() - t0
+            self.updates += 1
+            self.update_s_total += dt
+            self.update_s_max = max(self.update_s_max, dt)
+
+    def release(self, out: Outbox, blend: float | None = None) -> None:
+        if self.stage != IDLE:
+            self.stages[self.stage].release(out, blend)
+
+    def on_deactivate(self, view: StateView | None, reason: str) -> None:
+        if self.stage != IDLE:
+            self.stages[self.stage].set_active(False, reason, Outbox(self.label), view.time if view else 0.0)
+        self.stage = IDLE
+
+    def on_command(self, command: dict[str, Any], out: Outbox) -> None:
+        if not self.interactive:
+            return
+        name = command.get("name") or ""
+        if command.get("op") == "select" or (command.get("op") is None and name == "select_reactive"):
+            stage = name if command.get("op") == "select" else (command.get("args") or {}).get("controller", "")
+            if stage in self.stages or stage == IDLE:
+                self.active = True
+                self._forced = stage
+            return
+        if command.get("op") in ("activate", "deactivate", "toggle") and name in self.stages:
+            self._forced = name if command["op"] != "deactivate" else IDLE
+            self.active = True
+            return
+        super().on_command(command, out)
+
+    def stats(self) -> dict[str, Any]:
+        out = super().stats()
+        out["stage"] = self.stage
+        out["history"] = self.history[-30:]
+        out["stages"] = {n: c.stats() for n, c in self.stages.items()}
+        return out
