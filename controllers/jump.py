@@ -41,6 +41,8 @@ class JumpToDunk:
     hang_release = 0.1      # s over which the hang lets go
     landing_hold = 0.0      # s the root is held against the landing impact (0: not)
     landing_release = 0.2   # s over which that hold lets go
+    landing_gain = 1.0      # ks_pose of the legs for `soft_time` s after the touchdown
+    soft_time = 0.3
     absorb_time = 0.15      # s to blend into the landing crouch after the touchdown
     upright_gain = 1.0      # hip offset per radian of root tilt while landing and standing up
     restore_on_release = False   # True: normal gravity as soon as the ball is released
@@ -172,8 +174,11 @@ class JumpToDunk:
                 # hold the dunk controller's landing crouch (this controller ranks above it), the arms in
                 # front (the ball's stand is beside the character)
                 skeleton.setTargetPose("Landing", blend=self.absorb_time)
+                skeleton.setPoseGain(self.landing_gain)     # soft legs take the impact instead of bouncing
                 skeleton.setJointAngles({"right_shoulder_x": math.radians(10.0), "left_shoulder_x": math.radians(10.0)},
                                         blend=0.1)
+            if t >= self.soft_time:
+                skeleton.setPoseGain(1.0)
             # the hips stop the trunk tipping, the ankles bring the COM over the feet
             keep_com_over_feet(skeleton, upright_gain=self.upright_gain)
             if t >= max(self.restore_after, self.absorb_time + 0.3):

@@ -26,6 +26,7 @@ QUEUED = "queued"
 # Policies of the well-known topics (docs/protocol.md section 6); anything else is queued.
 DEFAULT_POLICIES: dict[str, str] = {"state": LATEST, "input/raw": LATEST}
 HWM = {LATEST: 64, QUEUED: 100_000}
+_EVENTS, _POLLIN, _NOBLOCK = zmq.EVENTS, zmq.POLLIN, zmq.NOBLOCK
 
 
 @dataclass
@@ -80,6 +81,7 @@ class Bus:
         self.stats: dict[str, TopicStats] = {}
         self._seq: dict[str, int] = {}
         self._last_payload: dict[str, bytes] = {}
+        self._topic_bytes: dict[str, bytes] = {}
         self._last_seen: dict[tuple[str, str], int] = {}
         self.peer_last_heard: dict[str, float] = {}
         self.subscriptions: dict[str, int] = {}
@@ -109,6 +111,8 @@ class Bus:
             self.sub.curve_secretkey = curve.client_secret
         self._connected: set[str] = set()
         self._topics: set[str] = set()
+        self._topic_names: dict[bytes, str] = {}  # subscribed topic bytes -> name (no decode per message)
+        self._latest: set[str] = set()  # subscribed latest-value topics
         for topic, endpoints in (subscribe or {}).items():
             self.add_subscription(topic, endpoints)
         self.poller = zmq.Poller()
@@ -141,6 +145,9 @@ class Bus:
         if topic not in self._topics:
             self.sub.setsockopt(zmq.SUBSCRIBE, topic.encode())
             self._topics.add(topic)
+            self._topic_names[topic.encode()] = topic
+            if self.policies.get(topic, QUEUED) == LATEST:
+                self._latest.add(topic)
             self.stats.setdefault(topic, TopicStats())
 
     # -- publishing ----------------------------------------------------------------------------
@@ -155,11 +162,15 @@ class Bus:
 
     def send_raw(self, topic: str, payload: bytes) -> None:
         """Send an already encoded payload (counted as published on ``topic``)."""
-        assert self.pub is not None
-        try:
-            self.pub.send_multipart((topic.encode(), payload), copy=False)
-        except zmq.Again:  # cannot happen with blocking XPUB sends, kept for clarity
-            pass
+        pub = self.pub
+        assert pub is not None
+        tb = self._topic_bytes.get(topic)
+        if tb is None:
+            tb = self._topic_bytes[topic] = topic.encode()
+        # two plain sends instead of send_multipart (whose per-frame Python checks cost ~1.5 us a message);
+        # blocking XPUB sends never raise zmq.Again
+        pub.send(tb, zmq.SNDMORE)
+        pub.send(payload)
         st = self.stats.get(topic)
         if st is None:
             st = self.stats[topic] = TopicStats()
@@ -202,8 +213,8 @@ class Bus:
             topic = frames[0].decode(errors="replace") if frames else "?"
             self._count_malformed(topic, f"expected 2 frames, got {len(frames)}")
             return None
-        topic = frames[0].decode(errors="replace")
-        if topic not in self._topics:
+        topic = self._topic_names.get(frames[0])  # type: ignore[call-overload]
+        if topic is None:
             return None  # prefix match of a longer topic name: not ours, not a drop
         try:
             msg = codec.decode(topic, frames[1])
@@ -239,38 +250,73 @@ class Bus:
         self.errors.append(reason)
         del self.errors[:-50]
 
-    def poll(self, timeout_ms: float) -> list[tuple[str, dict[str, Any]]]:
+    def poll(self, timeout_ms: float, spin_us: float = 0.0) -> list[tuple[str, dict[str, Any]]]:
         """Wait up to ``timeout_ms`` for traffic; return every decoded message now available.
 
         Latest-value topics keep only the newest message per (source, topic) in one batch; the older
         ones count as superseded. Queued topics keep every message, in arrival order.
+
+        ``spin_us``: when nothing is waiting yet, check without blocking for up to this many microseconds
+        before blocking. An answer that comes within the spin is picked up without a thread wake-up (which
+        costs ~50-100 us on a busy machine); a quiet socket costs at most ``spin_us`` of CPU per call.
         """
-        events = dict(self.poller.poll(timeout_ms))
-        if self.pub is not None and self.pub in events:
+        sub, pub = self.sub, self.pub
+        if pub is not None and pub.getsockopt(_EVENTS) & _POLLIN:
             self._service_xpub()
-        if self.sub not in events:
-            return []
-        out: list[tuple[str, dict[str, Any]]] = []
-        latest_at: dict[tuple[str, str], int] = {}
+        if not sub.getsockopt(_EVENTS) & _POLLIN:
+            ready = False
+            if spin_us > 0.0 and timeout_ms > 0.0:
+                spin_s = min(spin_us * 1e-6, timeout_ms * 1e-3)
+                t0 = time.perf_counter()
+                ready = self._spin(t0 + spin_s)
+                timeout_ms -= (time.perf_counter() - t0) * 1e3
+            if not ready:
+                if timeout_ms <= 0.0 and spin_us > 0.0:
+                    return []
+                events = dict(self.poller.poll(max(0.0, timeout_ms)))
+                if pub is not None and pub in events:
+                    self._service_xpub()
+                if sub not in events:
+                    return []
+        out: list[tuple[str, dict[str, Any]] | None] = []
+        latest_at: dict[tuple[str, str], int] | None = None
         now = time.monotonic()
+        latest = self._latest
         for _ in range(100_000):  # bounded drain
             try:
-                frames = self.sub.recv_multipart(zmq.NOBLOCK)
+                frames = sub.recv_multipart(_NOBLOCK)
             except zmq.Again:
                 break
             got = self._accept(frames, now)
-            if got is None:
-                continue
-            topic, msg = got
-            if self.policies.get(topic, QUEUED) == LATEST:
-                key = (msg["source"], topic)
-                idx = latest_at.get(key)
-                if idx is not None:
-                    out[idx] = None  # type: ignore[call-overload]
-                    self.stats[topic].superseded += 1
-                latest_at[key] = len(out)
-            out.append(got)
+            if got is not None:
+                topic, msg = got
+                if topic in latest:
+                    key = (msg["source"], topic)
+                    if latest_at is None:
+                        latest_at = {}
+                    idx = latest_at.get(key)
+                    if idx is not None:
+                        out[idx] = None
+                        self.stats[topic].superseded += 1
+                    latest_at[key] = len(out)
+                out.append(got)
+            if not sub.getsockopt(_EVENTS) & _POLLIN:  # cheaper than ending on zmq.Again for small batches
+                break
+        if latest_at is None:
+            return out  # type: ignore[return-value]
         return [m for m in out if m is not None]
+
+    def _spin(self, until: float) -> bool:
+        """Non-blocking checks until ``until`` (perf_counter seconds); True as soon as the SUB has a message."""
+        get, pub = self.sub.getsockopt, self.pub
+        clock = time.perf_counter
+        while True:
+            if get(_EVENTS) & _POLLIN:
+                return True
+            if pub is not None and pub.getsockopt(_EVENTS) & _POLLIN:
+                self._service_xpub()
+            if clock() >= until:
+                return False
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
         """Block until the XPUB has seen ``expect[topic]`` subscriptions per topic; return the shortfall."""

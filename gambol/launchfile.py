@@ -213,6 +213,13 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             bad = str(exc).split("'")[1] if "'" in str(exc) else None
             line = pmap.line_of(bad) if isinstance(pmap, LineDict) and bad in pmap else nd.line_of("params")
             raise LaunchError(f"{file}:{line}: node '{node_id}': {exc}") from None
+        check = getattr(cls, "check", None) if "node" in nd else None
+        if callable(check):  # a node may validate its files (poses, sequences, mappings) before anything starts
+            try:
+                check(resolved)
+            except Exception as exc:
+                where = nd.where("params" if "params" in nd else "node")
+                raise LaunchError(f"{where}: node '{node_id}': {exc}") from None
         extra_inputs = [str(t) for t in (nd.get("inputs") or [])]
         inputs = list(dict.fromkeys([*desc.get("inputs", []), *extra_inputs]))
         required = [*desc.get("required_inputs", []), *extra_inputs]

@@ -30,7 +30,30 @@ from gambol import params as params_mod
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
 from gambol.params import Param
 
-__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig"]
+__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "spin_setting"]
+
+
+# Microseconds a lockstep participant keeps checking for the next state without blocking (docs/performance.md):
+# the sim answers within a few hundred microseconds, and a blocked receiver pays a thread wake-up per message.
+DEFAULT_SPIN_US = 500.0
+SPIN_ENV = "GAMBOL_SPIN_US"
+
+
+def spin_setting(config: dict[str, Any], default: float) -> float:
+    """``spin_us`` from the node config, else the GAMBOL_SPIN_US environment variable, else ``default``."""
+    raw = config.get("spin_us")
+    where = "config key spin_us"
+    if raw is None:
+        raw, where = os.environ.get(SPIN_ENV), f"environment variable {SPIN_ENV}"
+    if raw is None or raw == "":
+        return default
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a number of microseconds, got {raw!r}") from None
+    if not 0.0 <= value <= 1e6:
+        raise ValueError(f"{where} must be between 0 and 1000000 microseconds, got {value:g}")
+    return value
 
 
 class NodeConfig(dict):
@@ -56,6 +79,7 @@ class Node:
         self.run_dir = Path(config.get("run_dir") or ".")
         self.params: dict[str, Any] = params_mod.resolve(self.PARAMS, config.get("params") or {}, self.id)
         self.lockstep: bool = bool(config.get("lockstep")) and bool(config.get("lockstep_participant"))
+        self.spin_us: float = spin_setting(config, DEFAULT_SPIN_US if self.lockstep else 0.0)
         self.sim_time = 0.0
         self.bus: Bus | None = None
         self._running = True
@@ -160,7 +184,7 @@ class Node:
                 missing = [k for k, s in wanted.items() if self.bus._last_seen.get(k, 0) < s]
                 self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
                 break
-            for topic, msg in self.bus.poll(20):
+            for topic, msg in self.bus.poll(20, self.spin_us):
                 if topic == "state":
                     self.log.warning("a newer state arrived while waiting for a barrier")
                 self._pending.append((topic, msg))
@@ -198,7 +222,7 @@ class Node:
         while self._running:
             now = time.monotonic()
             wake = min(next_hb, next_update)
-            msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0))
+            msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin_us)
             for topic, msg in msgs:
                 if self.lockstep and topic == "state":
                     self._deliver_lockstep_state(msg)

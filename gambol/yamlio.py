@@ -34,6 +34,9 @@ class LineList(list):
         return f"{self.file}:{self.line if index is None else self.line_of(index)}"
 
 
+_WORD_BOOLS = {"on", "off", "yes", "no", "y", "n"}
+
+
 class YamlError(ValueError):
     """Bad YAML or bad content, with ``file:line`` in the message."""
 
@@ -46,7 +49,10 @@ def _loader(file: str) -> type[yaml.SafeLoader]:
         d = LineDict()
         d.file, d.line, d.lines = file, node.start_mark.line + 1, {}
         for knode, vnode in node.value:
-            key = loader.construct_object(knode, deep=True)
+            if isinstance(knode, yaml.ScalarNode) and knode.style is None and knode.value.lower() in _WORD_BOOLS:
+                key: Any = knode.value  # YAML 1.1 would make `on:` the key True; as a key it is always a word
+            else:
+                key = loader.construct_object(knode, deep=True)
             try:
                 hash(key)
             except TypeError:

@@ -133,3 +133,39 @@ def test_supervisor_killed_hard_takes_its_nodes_with_it(launch, tmp_path: Path) 
     while run.leftover() and time.monotonic() < deadline:
         time.sleep(0.05)  # waiting for the kernel to deliver the death signal
     assert run.leftover() == []
+
+
+def test_a_broken_sequence_file_fails_the_launch_naming_both_files(tmp_path: Path) -> None:
+    seq = tmp_path / "bad_seq.yaml"
+    seq.write_text(textwrap.dedent("""\
+        sequences:
+          wave:
+            start: up
+            states:
+              up:
+                pose: NoSuchPose
+                transitions:
+                  - {after: 1.0, to: up}
+        """))
+    f = tmp_path / "g.yaml"
+    f.write_text(textwrap.dedent(f"""\
+        nodes:
+          - id: sim
+            node: sim
+          - id: sequencer
+            node: sequencer
+            params:
+              sequences: [{seq}]
+        """))
+    with pytest.raises(launchfile.LaunchError) as err:
+        launchfile.load(f)
+    msg = str(err.value)
+    assert f"{f}:6:" in msg and "bad_seq.yaml:" in msg and "NoSuchPose" in msg, msg
+
+
+def test_yaml_word_keys_stay_words(tmp_path: Path) -> None:
+    f = tmp_path / "g.yaml"
+    f.write_text(GOOD.replace("params: {rate: 20}", "params: {rate: 20}") +
+                 "  - id: sim\n    node: sim\n    params:\n      modifiers: [{op: planar, args: {on: true}}]\n")
+    g = launchfile.load(f)
+    assert g.node("sim").params["modifiers"][0]["args"] == {"on": True}

@@ -70,6 +70,7 @@ class BalanceController(ReactiveController):
         "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)"),
         "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)"),
         "hip_max_deg": Param("float", 30.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
+        "hip_after_step": Param("float", 0.0, "scale of the hip strategy once a step was taken (1)"),
         # stepping
         "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
         "swing_kd": Param("float", 0.1, "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"),
@@ -260,9 +261,12 @@ class BalanceController(ReactiveController):
         target = pelvis.copy()
         target[:2] += H2 @ shift
         target[2] = self._reachable_height(view, target, ground_z, stand_h, list(self.legs))
+        # the hip strategy throws the trunk toward the fall (its reaction slows the COM); after a step the
+        # character stands in a new, wider stance and the trunk is kept upright (hip_after_step scales it)
         lim = math.radians(p["hip_max_deg"])
-        pitch = clamp(p["hip_p"] * e[0] + p["hip_d"] * v[0], -lim, lim)
-        roll = clamp(p["hip_p"] * e[1] + p["hip_d"] * v[1], -lim, lim)
+        k = 1.0 if self.steps == 0 else p["hip_after_step"]
+        pitch = clamp(k * (p["hip_p"] * e[0] + p["hip_d"] * v[0]), -lim, lim)
+        roll = clamp(k * (p["hip_p"] * e[1] + p["hip_d"] * v[1]), -lim, lim)
         R_des = rot_z(yaw) @ rot_y(pitch) @ rot_x(-roll)
         for side, leg in self.legs.items():
             self._leg_to(view, q, leg, self.anchor[side], target, R_des)
