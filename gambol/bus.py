@@ -26,7 +26,8 @@ QUEUED = "queued"
 # Policies of the well-known topics (docs/protocol.md section 6); anything else is queued.
 DEFAULT_POLICIES: dict[str, str] = {"state": LATEST, "input/raw": LATEST}
 HWM = {LATEST: 64, QUEUED: 100_000}
-_EVENTS, _POLLIN, _NOBLOCK = zmq.EVENTS, zmq.POLLIN, zmq.NOBLOCK
+# plain ints: zmq.POLLIN is an enum.Flag, and `int & Flag` runs enum code in Python (~1.5 us a test)
+_EVENTS, _POLLIN, _NOBLOCK = zmq.EVENTS, int(zmq.POLLIN), int(zmq.NOBLOCK)
 
 
 @dataclass

@@ -276,14 +276,19 @@ def _decoders() -> dict[str, tuple[int, tuple[tuple[str, Any, Any], ...]]]:
 _SCALARS = (str, int, float, bool, type(None), bytes)
 
 
+_SCALAR_TYPES = frozenset(_SCALARS)
+
+
 def _plain(value: Any) -> Any:
     """Make numpy scalars/arrays inside free-form maps msgpack-friendly."""
-    if type(value) in _SCALARS:
+    if type(value) in _SCALAR_TYPES:
         return value
+    # scalar members are kept inline (no call per leaf: this runs on every State's contacts)
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {(k if type(k) is str else str(k)): (v if type(v) in _SCALAR_TYPES else _plain(v))
+                for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return [v if type(v) in _SCALAR_TYPES else _plain(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -291,11 +296,16 @@ def _plain(value: Any) -> Any:
     return value
 
 
+_LE_F8 = np.dtype("<f8")
+
+
 def _packer_for(field: Field):
     """A function turning a Python value into its wire form, chosen once per field."""
     t = field.type
 
     def f64s(v: Any) -> bytes:
+        if type(v) is np.ndarray and v.dtype == _LE_F8:
+            return v.tobytes()  # C order whatever the strides: what ascontiguousarray(v).tobytes() gives
         if type(v) is bytes:
             return v
         if isinstance(v, bytearray):
@@ -308,7 +318,7 @@ def _packer_for(field: Field):
         return v if type(v) is list else [str(x) for x in v]
 
     def ints(v: Any) -> list:
-        return v if type(v) is list and all(type(x) is int for x in v) else [int(x) for x in v]
+        return v if type(v) is list and (not v or set(map(type, v)) == _INT) else [int(x) for x in v]
 
     def free(v: Any) -> Any:
         return _plain(v) if v else v
@@ -339,8 +349,9 @@ def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str
     out: dict[str, Any] = {"kind": kind_name, "seq": int(seq), "stamp": float(stamp), "source": source}
     used = 0
     for name, pack, required, default in plan:
-        if name in fields:
-            out[name] = pack(fields[name])
+        value = fields.get(name, _MISSING)
+        if value is not _MISSING:
+            out[name] = pack(value)
             used += 1
         elif required:
             raise EncodeError(f"{kind_name}: missing required field {name!r}")

@@ -38,7 +38,8 @@ class ScriptsNode(ControllerNode):
         "world": Param("dict", None, "World keyword arguments of the mirror (default: the sim node's `world`)"),
         "rate": Param("float", 0.0, "step() calls per simulated second (0: every state message)", min=0.0),
         "expiry": Param("float", 0.3, "seconds the script layer's targets live unless renewed", min=0.0),
-        "step_budget_ms": Param("float", 5.0, "a start()/step() longer than this is reported (0: never)", min=0.0),
+        "step_budget_ms": Param("float", 10.0, "a start()/step() longer than this is reported; off lockstep the host "
+                                "waits no longer for it (0: no budget)", min=0.0),
         "reload_check_s": Param("float", 0.5, "wall seconds between checks of the script files (0: no reload)",
                                 min=0.0),
         "threads": Param("str", "auto", "run each controller in a worker thread so an overrun does not stall the "
@@ -47,6 +48,8 @@ class ScriptsNode(ControllerNode):
         "release_blend": Param("float", 0.2, "seconds over which released joints go back to lower layers",
                                min=0.0),
         "ik_gravity": Param("bool", True, "setIKTarget adds gravity feed-forward while the character is supported"),
+        "ik_rate": Param("float", 0.0, "setIKTarget moves joint targets at most this fast toward the solution "
+                         "(rad/s; 0: at once)", min=0.0),
         "search": Param("list", [], "extra folders to look for controller scripts in"),
     }
     INPUTS = {"state": True, "events": False, "commands": False, "actions": False}
@@ -106,7 +109,8 @@ class ScriptsNode(ControllerNode):
                               host_id=self.id, rate=p["rate"], expiry=p["expiry"], step_budget_ms=p["step_budget_ms"],
                               reload_check_s=p["reload_check_s"], synchronous=not threads,
                               default_blend=p["default_blend"], release_blend=p["release_blend"],
-                              ik_gravity=p["ik_gravity"], search=self._bases(), logger=self.log)
+                              ik_gravity=p["ik_gravity"], ik_rate=p["ik_rate"], search=self._bases(),
+                              logger=self.log)
         except ScriptError as exc:
             raise ValueError(str(exc)) from None
         return host

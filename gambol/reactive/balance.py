@@ -57,6 +57,8 @@ class BalanceController(ReactiveController):
         "character": Param("str", "humanoid", "character (name or character.yaml) whose joint gains it scales"),
         "pelvis": Param("str", "Pelvis", "root body"),
         "sole_center": Param("list", [0.05, 0.0, -0.08], "sole centre in the foot frame (m)"),
+        "toe_length": Param("float", 0.19, "ankle to toe tip (m), for heel rise when a leg is out of reach",
+                            min=0.05),
         "sole_half": Param("list", [0.12, 0.05], "sole half length, half width (m)"),
         "posture": Param("dict", dict(STAND_POSTURE_DEG), "targets (deg) of claimed non-leg joints"),
         # ankle strategy
@@ -70,15 +72,17 @@ class BalanceController(ReactiveController):
         "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)"),
         "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)"),
         "hip_max_deg": Param("float", 30.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
+        "hip_max_back_deg": Param("float", 10.0, "limit of the hip-strategy backward lean (deg)", min=0.0,
+                                  max=60.0),
         "hip_after_step": Param("float", 0.0, "scale of the hip strategy once a step was taken (1)"),
         # stepping
         "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
         "swing_kd": Param("float", 0.1, "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"),
         "stepping": Param("bool", True, "take a step when the capture point leaves the support"),
-        "step_margin": Param("float", 0.02, "capture point this far outside the support triggers a step (m)"),
+        "step_margin": Param("float", 0.08, "capture point this far outside the support triggers a step (m)"),
         "swing_time": Param("float", 0.35, "swing duration (s)", min=0.1, max=2.0),
         "swing_gain": Param("float", 2.0, "stiffness multiplier of the swing leg's hip and knee (1)", min=0.1),
-        "swing_height": Param("float", 0.07, "foot clearance at mid-swing (m)", min=0.0, max=0.3),
+        "swing_height": Param("float", 0.1, "foot clearance at mid-swing (m)", min=0.0, max=0.3),
         "step_bias": Param("float", 0.05, "land this far beyond the capture point (m)"),
         "max_step": Param("float", 0.55, "largest forward step from the stance sole (m)", min=0.05),
         "max_step_back": Param("float", 0.45, "largest backward step from the stance sole (m)", min=0.05),
@@ -89,12 +93,12 @@ class BalanceController(ReactiveController):
         "close_width": Param("float", 0.32, "feet farther apart sideways than this after a step: closing step (m)",
                              min=0.0),
         "close_speed": Param("float", 1.0, "closing step only when the COM is slower than this (m/s)", min=0.0),
-        "lunge_hold": Param("bool", True, "in a lunge, hold the COM over the foot that caught it"),
+        "lunge_hold": Param("bool", False, "in a lunge, hold the COM over the foot that caught it"),
         "stance_width": Param("float", 0.18, "lateral distance of the soles after a closing step (m)", min=0.05),
         "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
         "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
         # lost balance
-        "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
+        "lost_tilt_deg": Param("float", 40.0, "pelvis tilt beyond which balance is lost (deg)"),
         "lost_height": Param("float", 0.6, "pelvis below this fraction of standing_height: lost"),
         "lost_cp_distance": Param("float", 0.45, "capture point this far outside the support with no step left (m)"),
         "rearm_height": Param("float", 0.9, "automatic re-activation: pelvis above this fraction of standing"),
@@ -265,17 +269,22 @@ class BalanceController(ReactiveController):
         # character stands in a new, wider stance and the trunk is kept upright (hip_after_step scales it)
         lim = math.radians(p["hip_max_deg"])
         k = 1.0 if self.steps == 0 else p["hip_after_step"]
-        pitch = clamp(k * (p["hip_p"] * e[0] + p["hip_d"] * v[0]), -lim, lim)
+        pitch = clamp(k * (p["hip_p"] * e[0] + p["hip_d"] * v[0]), -math.radians(p["hip_max_back_deg"]), lim)
         roll = clamp(k * (p["hip_p"] * e[1] + p["hip_d"] * v[1]), -lim, lim)
         R_des = rot_z(yaw) @ rot_y(pitch) @ rot_x(-roll)
         for side, leg in self.legs.items():
             self._leg_to(view, q, leg, self.anchor[side], target, R_des)
 
     def _leg_to(self, view: StateView, q: dict[str, float], leg: LegModel, ankle_world: np.ndarray,
-                pelvis_pos: np.ndarray, R_pelvis: np.ndarray) -> None:
+                pelvis_pos: np.ndarray, R_pelvis: np.ndarray, toe_off: bool = True) -> None:
         d = R_pelvis.T @ (ankle_world - pelvis_pos)
         hy, hx, kn = leg.solve(d)
         ay, ax = leg.flat_ankle(R_pelvis, hy, hx, 0.0, kn)
+        if toe_off:
+            # out of reach: the straight leg ends short of the ground; keep the toe down instead (heel rise)
+            excess = float(np.linalg.norm(d - leg.hip)) - 0.995 * (leg.l1 + leg.l2)
+            if excess > 0.0:
+                ay -= math.asin(min(1.0, excess / self.params["toe_length"]))
         n = leg.names
         q[n.hip_y], q[n.hip_x], q[n.hip_z], q[n.knee] = hy, hx, 0.0, kn
         q[n.ankle_y], q[n.ankle_x] = clamp(ay, -0.87, 0.52), clamp(ax, -0.44, 0.52)
@@ -374,7 +383,7 @@ class BalanceController(ReactiveController):
         foot = self.swing_from + (self.land_target - self.swing_from) * k
         lift = p["swing_height"] * math.sin(math.pi * min(s, 1.0))
         foot[2] = self.land_target[2] + lift - (0.03 if s >= 1.0 else 0.0)
-        self._leg_to(view, q, swing, foot, pelvis, Rp)
+        self._leg_to(view, q, swing, foot, pelvis, Rp, toe_off=False)
         # stance: hold the pelvis up and upright, damping the COM velocity a little
         target = pelvis.copy()
         target[:2] -= p["swing_kd"] * view.com_vel[:2]

@@ -99,8 +99,10 @@ class ReactiveChain(ReactiveController):
             self.stages[old].set_active(False, reason, out, t)
         self.stage = to
         if to != IDLE:
-            self.stages[to].faulted = False
-            self.stages[to].set_active(True, reason, out, t)
+            stage = self.stages[to]
+            stage.faulted = False
+            stage.view = self.view          # on_activate sees the current state
+            stage.set_active(True, reason, out, t)
         entry = {"controller": self.label, "what": "stage", "stage": to, "from": old, "reason": reason}
         self.history.append({"t": t, **entry})
         out.event("controller", t, **entry)

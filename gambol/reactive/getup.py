@@ -40,30 +40,37 @@ STAND_DEG = {"waist_y": 0.0, "waist_x": 0.0, "waist_z": 0.0, "neck_y": 0.0, "nec
              "shoulder_y": 4.0, "shoulder_x": 8.0, "shoulder_z": 0.0, "elbow": 12.0,
              "hip_y": 4.0, "hip_x": 0.0, "hip_z": 0.0, "knee": 8.0, "ankle_y": 6.0, "ankle_x": 0.0}
 
+# The default sequences (docs/reactive.md). Degrees; keys without a side prefix set both sides. The `assist`
+# entries are the animator's hand (see the module doc); they are measured and reported as help.
+_LIFT_ASSIST = [{"body": "Pelvis", "height": 0.6, "kp": 2500, "kd": 300, "kp_xy": 1500, "kd_xy": 300, "max": 600},
+                {"body": "Head", "height": 1.3, "kp": 600, "kd": 60, "over_feet": False, "max": 150}]
+_RISE_ASSIST = [{"body": "Pelvis", "height": 0.96, "kp": 600, "kd": 200, "kp_xy": 1000, "kd_xy": 300, "max": 250}]
+_CROUCH = {"waist_y": 30, "shoulder_y": 35, "elbow": 20, "hip_y": 55, "knee": 90, "ankle_y": 30}
+_STANDING = {"pelvis_above": 0.9, "torso_up": 0.9, "only_feet": True}
+_TAIL: list[dict[str, Any]] = [
+    {"name": "lift", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0, "assist": _LIFT_ASSIST,
+     "until": {"only_feet": True, "com_over_feet": 0.06}, "pose": _CROUCH},
+    {"name": "rise", "blend": 0.5, "hold": 1.0, "timeout": 5.0, "stand": {"to": 0.963, "seconds": 2.5},
+     "assist": _RISE_ASSIST, "until": _STANDING, "pose": {}},
+    {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
+     "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
+]
 PRONE: list[dict[str, Any]] = [
     {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0,
-     "pose": {"shoulder_y": 15, "shoulder_x": 35, "elbow": 110, "hip_y": 0, "knee": 0, "neck_y": -25}},
-    {"name": "push_up", "blend": 0.8, "hold": 0.8, "timeout": 2.5, "until": {"torso_up": -0.6},
-     "pose": {"shoulder_y": 70, "shoulder_x": 20, "elbow": 5, "hip_y": 100, "knee": 130, "ankle_y": 20,
-              "waist_y": 20, "neck_y": -25}},
-    {"name": "squat_back", "blend": 1.0, "hold": 0.8, "timeout": 3.0, "until": {"feet_down": True},
-     "pose": {"shoulder_y": 90, "shoulder_x": 15, "elbow": 0, "hip_y": 120, "knee": 140, "ankle_y": 30,
-              "waist_y": 40, "neck_y": -20}},
-    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 4.0, "balance": 2.0,
-     "until": {"pelvis_above": 0.9, "torso_up": 0.9, "feet_down": True},
-     "pose": dict(STAND_DEG)},
+     "pose": {"shoulder_y": 30, "shoulder_x": 25, "elbow": 100, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
+    {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0,
+     "pose": {"shoulder_y": 80, "shoulder_x": 20, "elbow": 10, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": 20,
+              "neck_y": -30}},
+    *_TAIL,
 ]
-
 SUPINE: list[dict[str, Any]] = [
-    {"name": "sit_up", "blend": 0.8, "hold": 0.8, "timeout": 2.5, "until": {"torso_up": 0.5},
-     "pose": {"waist_y": 80, "neck_y": 40, "shoulder_y": 90, "shoulder_x": 15, "elbow": 10,
-              "hip_y": 60, "knee": 120, "ankle_y": 20}},
-    {"name": "tuck", "blend": 1.0, "hold": 0.8, "timeout": 3.0, "until": {"feet_down": True},
-     "pose": {"waist_y": 85, "neck_y": 40, "shoulder_y": 110, "shoulder_x": 15, "elbow": 10,
-              "hip_y": 120, "knee": 145, "ankle_y": 30}},
-    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 4.0, "balance": 2.0,
-     "until": {"pelvis_above": 0.9, "torso_up": 0.9, "feet_down": True},
-     "pose": dict(STAND_DEG)},
+    {"name": "sit_up", "blend": 1.0, "hold": 1.0, "timeout": 2.5, "until": {"torso_up": 0.6},
+     "pose": {"waist_y": 80, "neck_y": 40, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 70, "knee": 100,
+              "ankle_y": 20}},
+    {"name": "tuck", "blend": 1.0, "hold": 1.0, "timeout": 3.0,
+     "pose": {"waist_y": 60, "neck_y": 30, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 110, "knee": 140,
+              "ankle_y": 30}},
+    *_TAIL,
 ]
 
 
@@ -79,6 +86,8 @@ class GetUpController(ReactiveController):
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
+        "stand_params": Param("dict", {},
+                              "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
         "max_attempts": Param("int", 3, "restarts before giving up", min=1),
         "lying_height": Param("float", 0.45, "automatic: pelvis below this fraction of standing_height ...",
                               min=0.0, max=1.0),
@@ -88,7 +97,7 @@ class GetUpController(ReactiveController):
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push"}
+                   "help_push", "planar", "assist", "stand"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet"}
 
     def configure(self) -> None:
@@ -117,6 +126,13 @@ class GetUpController(ReactiveController):
         self.attempts = 0
         self.gravity = 1.0
         self.gravity_since = 0.0
+        self.planar = False
+        self.planar_since = 0.0
+        self.assist_t: dict[int, float] = {}
+        self.stand_ctl = None
+        self.stand_phase = -1
+        self.stand_from = 0.0
+        self._pending_planar: list[bool] = []
         self.help_s: dict[str, float] = {}
         self.still_since: float | None = None
         self.log: list[dict[str, Any]] = []
@@ -151,6 +167,8 @@ class GetUpController(ReactiveController):
     def on_deactivate(self, view: StateView | None, reason: str) -> None:
         if self.gravity != 1.0:
             self._set_gravity(1.0, view.time if view else 0.0)
+        if self.planar:
+            self._set_planar(False, view.time if view else 0.0)
 
     def start_sequence(self, view: StateView) -> None:
         side = lying_side(view, self.params["torso"])
@@ -169,6 +187,8 @@ class GetUpController(ReactiveController):
         g = float(ph.get("gravity", 1.0))
         if g != self.gravity:
             self._set_gravity(g, view.time)
+        if "planar" in ph and bool(ph["planar"]) != self.planar:
+            self._set_planar(bool(ph["planar"]), view.time)
         hp = ph.get("help_push")
         if hp:
             # a helper force given in the heading frame (x forward), applied once for its duration
@@ -182,6 +202,69 @@ class GetUpController(ReactiveController):
             self.help_s[key] = round(self.help_s.get(key, 0.0) + float(np.linalg.norm(fw)) * dur, 6)
             self._pending_events.append(("help", {"op": "push", "body": body, "force": [round(x, 3) for x in fw],
                                                   "duration": dur}))
+
+    def _stand_targets(self, view: StateView, spec: dict[str, Any]) -> dict[str, float]:
+        """Rise with the balance controller's stance (feet flat, pelvis upright over the support) while its
+        pelvis height goes from where it is at the phase start to `to` (fraction of standing) in `seconds`."""
+        from .balance import BalanceController
+
+        if self.stand_ctl is None:
+            self.stand_ctl = BalanceController({"stepping": False, "activation": "interactive", "hip_p": 0.0,
+                                                "hip_d": 0.0, **self.params["stand_params"]},
+                                               label=f"{self.label}.stand")
+        bc = self.stand_ctl
+        h = view.standing_height or 1.0
+        if self.stand_phase != self.phase:
+            self.stand_phase = self.phase
+            self.stand_from = float(view.pos(self.params["pelvis"])[2]) / h
+            bc.reset()
+        frac = min(1.0, (view.time - self.phase_t0) / max(1e-6, float(spec.get("seconds", 2.0))))
+        to = float(spec.get("to", 0.963))
+        bc.params["pelvis_height"] = self.stand_from + (to - self.stand_from) * frac
+        t = bc.update(view)
+        return dict(t.q) if t is not None else {}
+
+    def _assist(self, view: StateView, a: dict[str, Any], slot: int = 0) -> None:
+        """A helper force (the animator's hand) on one body, as short pushes every `period` seconds:
+        vertical PD toward `height` * standing_height, horizontal PD moving the body over the feet,
+        clamped to `max` N. The impulse is summed in the report (help_s: assist_<body>_Ns)."""
+        period = float(a.get("period", 0.05))
+        if view.time - self.assist_t.get(slot, -1e9) < period - 1e-9:
+            return
+        self.assist_t[slot] = view.time
+        body = str(a.get("body", self.params["pelvis"]))
+        h = view.standing_height or 1.0
+        pos = view.pos(body)
+        vel = view.com_vel
+        fz = float(a.get("kp", 1500.0)) * (float(a.get("height", 0.5)) * h - pos[2]) \
+            - float(a.get("kd", 200.0)) * vel[2]
+        fz = max(0.0, fz)
+        fxy = np.zeros(2)
+        if a.get("over_feet", True):
+            feet = np.mean([view.pos(f) for f in self.params["feet"]], axis=0)
+            H = rot2(yaw_of(view.rot(self.params["pelvis"])))
+            target = feet[:2] + H @ np.array([float(a.get("ahead", 0.05)), 0.0])
+            fxy = float(a.get("kp_xy", 800.0)) * (target - view.com[:2]) - float(a.get("kd_xy", 150.0)) * vel[:2]
+        f = np.array([fxy[0], fxy[1], fz])
+        n = float(np.linalg.norm(f))
+        fmax = float(a.get("max", 300.0))
+        if n > fmax:
+            f *= fmax / n
+            n = fmax
+        if n < 1.0:
+            return
+        self._pending_pushes.append((body, [float(x) for x in f], period))
+        key = f"assist_{body}_Ns"
+        self.help_s[key] = round(self.help_s.get(key, 0.0) + n * period, 6)
+        self.help_s["assist_peak_N"] = round(max(self.help_s.get("assist_peak_N", 0.0), n), 3)
+
+    def _set_planar(self, on: bool, t: float) -> None:
+        if self.planar:
+            self.help_s["planar"] = round(self.help_s.get("planar", 0.0) + (t - self.planar_since), 6)
+        self.planar = on
+        self.planar_since = t
+        self._pending_planar.append(on)
+        self._pending_events.append(("help", {"op": "planar", "on": on}))
 
     def _set_gravity(self, scale: float, t: float) -> None:
         if self.gravity != 1.0:
@@ -245,7 +328,12 @@ class GetUpController(ReactiveController):
             else:
                 self._enter(self.phase + 1, view)
         ph = self.sequence[self.phase]
+        assists = ph.get("assist") or []
+        for i, a in enumerate(assists if isinstance(assists, list) else [assists]):
+            self._assist(view, a, i)
         q = self.pose_targets(view, ph)
+        if ph.get("stand"):
+            q.update(self._stand_targets(view, ph["stand"]))
         left = float(ph.get("blend", 0.5)) - (view.time - self.phase_t0)
         return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])), blend=max(0.0, left),
                        pose=f"getup:{ph.get('name', self.phase)}")
@@ -287,6 +375,9 @@ class GetUpController(ReactiveController):
         for scale in self._pending_physics:
             out.physics("gravity", scale=scale)
         self._pending_physics.clear()
+        for on in self._pending_planar:
+            out.physics("planar", on=on)
+        self._pending_planar.clear()
         for body, force, duration in self._pending_pushes:
             out.push(body, force, duration)
         self._pending_pushes.clear()

@@ -52,7 +52,8 @@ def orient_upper_body(state: StateView | dict[str, Any], direction_xy=None, *, t
     chin tucked in a backward fall, head lifted in a forward fall, tilted to the other side in a sideways
     fall. ``toward_ground=True`` does the opposite (e.g. to roll over a shoulder). ``feedback`` adds the
     torso's own lean toward the fall to the waist lean (gain 1 + feedback * lean in rad, at most 2), so the
-    helper works harder the more the torso has already turned toward the ground. Returns {waist_y, waist_x, neck_y, neck_x: rad}, within
+    helper works harder the more the torso has already turned toward the ground.
+    Returns {waist_y, waist_x, neck_y, neck_x: rad}, within
     the humanoid's joint ranges (waist_y -30..90, waist_x -35..35, neck_y -45..60, neck_x -40..40 deg).
 
     Sign conventions (humanoid.xml): waist_y/neck_y + bend forward; waist_x/neck_x + lean/tilt left.

@@ -104,6 +104,7 @@ class ScriptContext:
         self.ik_targets: dict[str, tuple[np.ndarray, str]] = {}      # effector -> (target, site)
         self.last_ik: IKSolution | None = None
         self.phase = "step"                           # start | step | reload: what the host is calling
+        self.prev_positions: dict[str, tuple[float, np.ndarray]] = {}   # getVelocity's last samples
         self.skeleton = Skeleton(self)
 
     # ---- the host's side ---------------------------------------------------------------------------
@@ -671,14 +672,12 @@ class _Functions:
 
     @twin("getVelocity")
     def get_velocity(self, name: str) -> np.ndarray:
-        """Linear velocity [vx, vy, vz] of a body, estimated from its positions in the last two states
-        (zeros on the first state)."""
+        """Linear velocity [vx, vy, vz] of a body: its displacement since this function last looked at it,
+        over the time between (zeros the first time)."""
         ctx = self._ctx
         p = ctx.body_pos(name)
-        prev = ctx.__dict__.setdefault("_prev_pos", {})
-        key = name
-        last = prev.get(key)
-        prev[key] = (ctx.now, p)
+        last = ctx.prev_positions.get(name)
+        ctx.prev_positions[name] = (ctx.now, p)
         if last is None or ctx.now <= last[0]:
             return np.zeros(3)
         return (p - last[1]) / (ctx.now - last[0])

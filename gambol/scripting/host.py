@@ -127,7 +127,7 @@ class ScriptHost(Controller):
     name = "scripts"
 
     def __init__(self, mirror: ModelMirror, specs: list[ControllerSpec] = (), *, library: list[ControllerSpec] = (),
-                 host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 5.0,
+                 host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 10.0,
                  reload_check_s: float = 0.5, synchronous: bool = True, default_blend: float = 0.1,
                  release_blend: float = 0.2, ik_gravity: bool = True, ik_rate: float = 0.0, search: list[Path] = (),
                  clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None):
@@ -242,8 +242,10 @@ class ScriptHost(Controller):
                     slot.next_step = max(slot.next_step + 1.0 / self.rate, t) if slot.started else t + 1.0 / self.rate
                 self._run(slot)
         self._process_local_commands()
-        self._publish_targets(t, out)
+        # what the scripts asked for, in the order they asked, then the merged targets (a script that
+        # detaches and then sets a pose gets the detach applied first, as the sim orders them too)
         self._flush(out)
+        self._publish_targets(t, out)
 
     def on_event(self, event: dict[str, Any], out: Outbox) -> None:
         if event.get("source") == self.host_id:
@@ -438,8 +440,13 @@ class ScriptHost(Controller):
             path = resolve_script(file, self.search)
         except ScriptError:
             # a class name: look for it in the scripts of the search folders
-            for base in self.search[:2]:
-                for candidate in sorted(Path(base).glob("*.py")):
+            seen: set[Path] = set()
+            for base in self.search:
+                base = Path(base)
+                if base in seen or not base.is_dir():
+                    continue
+                seen.add(base)
+                for candidate in sorted(base.glob("*.py")):
                     try:
                         if f"class {name}" in candidate.read_text():
                             return None, ControllerSpec(candidate.resolve(), name, self.character, name)

@@ -186,7 +186,9 @@ class ModelMirror:
         if seed:
             for name, value in seed.items():
                 q0[self.qadr[self.joint_index[name]]] = value
-        opts = {"iterations": 60, "tol": 5e-4, "damping": 0.05, "max_step": 0.2}
+        # re-solved every step from the current pose, so a few dozen iterations per step are plenty (an
+        # unreachable target would otherwise cost the full count every step)
+        opts = {"iterations": 30, "tol": 5e-4, "damping": 0.05, "max_step": 0.2}
         opts.update(options)
         res = ik_solve(self.model, q0, site, np.asarray(target, dtype=float), joints, ranges=self.ranges,
                        data=self.scratch, **opts)

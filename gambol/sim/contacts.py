@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import accumulate
 
 import mujoco
 import numpy as np
@@ -17,24 +18,48 @@ class PairContact:
     count: int
 
 
+_PYRAMIDAL = int(mujoco.mjtCone.mjCONE_PYRAMIDAL)  # model.opt.cone is a plain int; comparing it to the enum is slow
+
+
 def normal_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """Normal force (N) of every active contact, straight from efc_force (what mj_contactForce returns as
     its first component: the sum of the pyramid edges, or the normal row of an elliptic cone)."""
+    return np.array(_normal_forces(model, data), dtype=float)
+
+
+def _normal_forces(model: mujoco.MjModel, data: mujoco.MjData) -> list[float]:
+    """normal_forces as a list. Plain Python: for the ~10 contacts of a character it is several times faster
+    than the numpy version was, and gives the same bits (prefix sums in the same order as np.cumsum)."""
     n = data.ncon
+    if n == 0:
+        return []
     con = data.contact
-    adr = con.efc_address[:n]
-    valid = adr >= 0
-    start = np.where(valid, adr, 0)
+    adr = con.efc_address[:n].tolist()
     force = data.efc_force
-    if model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL:
-        dim = con.dim[:n]
-        count = np.where(dim > 1, 2 * (dim - 1), 1)
-        csum = np.concatenate(([0.0], np.cumsum(force)))
-        out = csum[start + count] - csum[start]
+    out: list[float] = []
+    if model.opt.cone == _PYRAMIDAL:
+        csum = list(accumulate(force.tolist(), initial=0.0))
+        for a, dim in zip(adr, con.dim[:n].tolist(), strict=True):
+            if a < 0:
+                out.append(0.0)
+            else:
+                f = csum[a + (2 * (dim - 1) if dim > 1 else 1)] - csum[a]
+                out.append(f if not f < 0.0 else 0.0)
     else:
-        out = force[start].copy()
-    out[~valid] = 0.0
-    return np.maximum(out, 0.0)
+        fl = force.tolist()
+        for a in adr:
+            f = fl[a] if a >= 0 else 0.0
+            out.append(f if not f < 0.0 else 0.0)
+    return out
+
+
+def _numpy_sum(values: list[float]) -> float:
+    """Sum in numpy's order for arrays shorter than 8 (sequential; numpy goes pairwise from 8 on), so the
+    pair forces keep the exact bits they had when they were computed with numpy."""
+    total = values[0]
+    for v in values[1:]:
+        total += v
+    return total
 
 
 def body_pair_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> dict[tuple[int, int], PairContact]:
@@ -44,22 +69,38 @@ def body_pair_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> dict[tuple
     if n == 0:
         return out
     con = data.contact
-    bodies = model.geom_bodyid[con.geom[:n]].tolist()
-    pos = con.pos[:n]
-    forces = normal_forces(model, data)
-    weights = np.maximum(forces, 1e-9)
-    sums: dict[tuple[int, int], list] = {}
-    for i, (b1, b2) in enumerate(bodies):
+    gb = model.geom_bodyid.tolist()
+    forces = _normal_forces(model, data)
+    sums: dict[tuple[int, int], list[int]] = {}
+    for i, (g1, g2) in enumerate(con.geom[:n].tolist()):
+        b1, b2 = gb[g1], gb[g2]
         key = (b1, b2) if b1 < b2 else (b2, b1)
         entry = sums.get(key)
         if entry is None:
             sums[key] = [i]
         else:
             entry.append(i)
+    pos = con.pos[:n]
+    pos_l = pos.tolist()
     for key, rows in sums.items():
-        w = weights[rows]
-        f = float(forces[rows].sum())
-        out[key] = PairContact(key[0], key[1], f, (pos[rows] * w[:, None]).sum(axis=0) / w.sum(), len(rows))
+        if len(rows) >= 8:  # numpy sums long arrays pairwise: keep its result for these (rare) pairs
+            f_arr = np.array([forces[r] for r in rows])
+            w = np.maximum(f_arr, 1e-9)
+            out[key] = PairContact(key[0], key[1], float(f_arr.sum()),
+                                   (pos[rows] * w[:, None]).sum(axis=0) / w.sum(), len(rows))
+            continue
+        fs = [forces[r] for r in rows]
+        ws = [f if f > 1e-9 else 1e-9 for f in fs]
+        wsum = _numpy_sum(ws)
+        p0 = pos_l[rows[0]]
+        x, y, z = p0[0] * ws[0], p0[1] * ws[0], p0[2] * ws[0]
+        for r, w_r in zip(rows[1:], ws[1:], strict=True):
+            p = pos_l[r]
+            x += p[0] * w_r
+            y += p[1] * w_r
+            z += p[2] * w_r
+        out[key] = PairContact(key[0], key[1], _numpy_sum(fs), np.array([x / wsum, y / wsum, z / wsum]),
+                               len(rows))
     return out
 
 
@@ -68,13 +109,14 @@ def support_points(model: mujoco.MjModel, data: mujoco.MjData, character_body_ma
     n = data.ncon
     if n == 0:
         return np.zeros((0, 2))
-    geom = data.contact.geom[:n]
-    bodies = model.geom_bodyid[geom]
-    in_char = character_body_mask[bodies]
-    one_side = in_char[:, 0] ^ in_char[:, 1]
-    upright = np.abs(data.contact.frame[:n, 2]) > 0.5        # contact normal mostly vertical: ground-like
-    keep = one_side & upright
-    return data.contact.pos[:n][keep, :2].copy()
+    con = data.contact
+    gb = model.geom_bodyid.tolist()
+    upright = con.frame[:n, 2].tolist()       # contact normal mostly vertical: ground-like
+    keep = [i for i, (g1, g2) in enumerate(con.geom[:n].tolist())
+            if bool(character_body_mask[gb[g1]]) != bool(character_body_mask[gb[g2]]) and abs(upright[i]) > 0.5]
+    if len(keep) == n:
+        return con.pos[:n, :2].copy()
+    return con.pos[:n][keep, :2]
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -183,6 +183,10 @@ class Modifiers:
             for task in tuple(self._post):
                 task()
 
+    def substep_hooks_idle(self) -> bool:
+        """True while neither hook has work (World then runs a tick's substeps in one mj_step call)."""
+        return not self._pre and not self._post
+
     def _emit(self, kind: str, **data: Any) -> None:
         emit = getattr(self.world, "emit", None)
         if emit is not None:

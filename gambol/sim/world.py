@@ -267,6 +267,9 @@ class World:
         self.attachments = _attach_mod.Attachments(self) if _attach_mod is not None else _NoAttachments()
         self._mod_before = getattr(self.modifiers, "before_substep", None)
         self._mod_after = getattr(self.modifiers, "after_substep", None)
+        # True while the modifiers have no per-substep work (then tick() steps all substeps in one call)
+        self._substep_hooks_idle = getattr(self.modifiers, "substep_hooks_idle",
+                                           None if self._mod_before or self._mod_after else (lambda: True))
 
     # =============================================================================================
     # names
@@ -545,16 +548,21 @@ class World:
         before, after = self._mod_before, self._mod_after
         armed = self._armed
         springs = self._limit_springs
-        for k in range(self.substeps):
-            if plan and k in plan:
-                self._apply_push_changes(plan[k], now + k * self.physics_dt)
-            if armed:
-                springs(armed)
-            if before is not None:
-                before()
-            step(m, d)
-            if after is not None:
-                after()
+        hooks_idle = self._substep_hooks_idle
+        if not plan and not armed and (hooks_idle is None or hooks_idle()):
+            # nothing to do between substeps: one call runs them all (bit-identical to stepping one by one)
+            step(m, d, self.substeps)
+        else:
+            for k in range(self.substeps):
+                if plan and k in plan:
+                    self._apply_push_changes(plan[k], now + k * self.physics_dt)
+                if armed:
+                    springs(armed)
+                if before is not None:
+                    before()
+                step(m, d)
+                if after is not None:
+                    after()
         if plan and self.substeps in plan:
             self._apply_push_changes(plan[self.substeps], now + self.control_dt)
         self.step_count += self.substeps
@@ -573,7 +581,7 @@ class World:
         dist = np.abs(q - self._mid)
         dist += pad
         mask = dist > self._half
-        if not mask.any() and not self._armed:
+        if not self._armed and not np.count_nonzero(mask):  # count_nonzero: a C call, ndarray.any() is ~1 us
             return
         if np.array_equal(mask, self._armed_mask):
             return
@@ -899,8 +907,9 @@ class World:
             root_vel = np.zeros(6)
         pts = support_points(m, d, self._char_mask)
         hull = convex_hull(pts) if len(pts) else np.zeros((0, 2))
-        contacts = [{"a": m.body(a).name, "b": m.body(b).name, "force": float(c.force),
-                     "pos": [float(v) for v in c.pos]} for (a, b), c in self.contacts().items()]
+        names = self._names_by_id()
+        contacts = [{"a": names[a], "b": names[b], "force": float(c.force), "pos": c.pos.tolist()}
+                    for (a, b), c in self.contacts().items()]
         return {
             "tick": self.tick_count,
             "time": self.time,
@@ -908,7 +917,7 @@ class World:
             "q": d.qpos[jt.qadr].astype(np.float64),
             "dq": d.qvel[jt.dadr].astype(np.float64),
             "target": self.layer_stack.applied.q.copy(),
-            "owner": [int(o) for o in self.layer_stack.owner],
+            "owner": self.layer_stack.owner.tolist(),
             "layers": list(LAYERS),
             "body_names": list(self.body_names),
             "body_pos": d.xpos[ids].reshape(-1).copy(),
@@ -922,6 +931,13 @@ class World:
             "modifiers": dict(self.modifiers.state()),
             "standing_height": float(self.standing_height),
         }
+
+    def _names_by_id(self) -> list[str]:
+        """Every body's name by id (fixed once compiled; m.body(i).name costs ~1 us a call)."""
+        names = self.__dict__.get("_body_name_by_id")
+        if names is None:
+            names = self._body_name_by_id = [self.model.body(i).name for i in range(self.model.nbody)]
+        return names
 
     def final_bodies(self) -> dict[str, list[float]]:
         """{body: [x, y, z]} for every named body of the character and the scene, now."""

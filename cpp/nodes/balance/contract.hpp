@@ -1,0 +1,355 @@
+// The reactive-controller contract of gambol/reactive/base.py (ReactiveController + ReactiveNode), in C++.
+//
+// gambol::ReactiveController (cpp/include/gambol/reactive.hpp) is a smaller contract (an `active` param and
+// ControllerCommand switches only). A C++ controller that must be a drop-in for a Python one needs the
+// Python contract exactly: the same common params (active, activation, expiry, engage_blend, release_blend,
+// claims), automatic and interactive activation (ControllerCommand and the Actions toggle_reactive /
+// select_reactive), `controller` events, the engage blend carried by every target until it is over,
+// releases of joints it stops driving, faulting on an exception in update(). This class is that contract
+// on top of gambol::Node; a subclass overrides the hooks the way a Python subclass does.
+#pragma once
+
+#include "state_view.hpp"
+
+#include "gambol/node.hpp"
+
+#include <fnmatch.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <optional>
+#include <string>
+#include <typeinfo>
+#include <utility>
+#include <vector>
+
+namespace balance {
+
+/// Joint -> value, in insertion order (a Python dict: the order of the targets' joints on the wire).
+class OrderedValues {
+ public:
+  void set(const std::string& joint, double v) {
+    for (auto& kv : items_)
+      if (kv.first == joint) {
+        kv.second = v;
+        return;
+      }
+    items_.emplace_back(joint, v);
+  }
+  const double* find(const std::string& joint) const {
+    for (const auto& kv : items_)
+      if (kv.first == joint) return &kv.second;
+    return nullptr;
+  }
+  bool empty() const { return items_.empty(); }
+  const std::vector<std::pair<std::string, double>>& items() const { return items_; }
+
+ private:
+  std::vector<std::pair<std::string, double>> items_;
+};
+
+/// What a controller wants this tick (gambol.reactive.base.Targets).
+struct Targets {
+  OrderedValues q;
+  OrderedValues ks, kd, tau;   // empty: not sent (the character's defaults)
+  double pose_gain = 1.0;
+  double blend = 0.0;
+  std::string pose;
+};
+
+enum class Want { Nothing, Activate, Deactivate };
+
+class ContractController : public gambol::Node {
+ public:
+  ContractController(std::string doc, std::string name, std::vector<std::string> default_claims)
+      : Node(std::move(doc)), name_(std::move(name)), default_claims_(std::move(default_claims)) {
+    param("active", active_param_, "start active (false: wait for a command or the automatic condition)");
+    param("activation", activation_, "who switches it: automatic (sensor conditions), interactive "
+                                     "(commands, actions) or both",
+          gambol::one_of({"automatic", "interactive", "both"}));
+    param("expiry", expiry_, "s after its stamp a target lapses unless renewed", gambol::between(0.02, 5.0));
+    param("engage_blend", engage_blend_, "s to blend from the lower layer's targets when taking over",
+          gambol::at_least(0.0));
+    param("release_blend", release_blend_, "s to blend back to the lower layers when letting go",
+          gambol::at_least(0.0));
+    param("claims", claims_, "joints (names or globs) it may drive; default (empty): the controller's own list");
+    subscribe<gambol::msg::State>("state", [this](const gambol::msg::State& s) { handle_state(s); });
+    subscribe_any("events", [](const gambol::Received&) {}, /*required=*/false);
+    subscribe_any("commands", [this](const gambol::Received& r) { handle_command(r, false); }, false);
+    subscribe_any("actions", [this](const gambol::Received& r) { handle_command(r, true); }, false);
+    for (const char* t : {"targets", "physics", "attach", "commands"}) advertise(t, gambol::Policy::Queued);
+  }
+
+ protected:
+  // -- hooks (the Python subclass hooks) ------------------------------------------------------------
+  virtual void configure() {}
+  virtual Want auto_condition(const StateView&) { return Want::Nothing; }
+  /// `view_time`: the time of the State at hand, if there is one (the Python hooks get `self.view`).
+  virtual void on_controller_activate(std::optional<double> view_time, const std::string& reason) {
+    (void)view_time;
+    (void)reason;
+  }
+  virtual void on_controller_deactivate(std::optional<double> view_time, const std::string& reason) {
+    (void)view_time;
+    (void)reason;
+  }
+  /// The control law: targets for this tick (nullopt: send nothing). Throwing faults the controller.
+  virtual std::optional<Targets> update(const StateView& view) = 0;
+
+  bool controller_active() const { return active_; }
+  bool faulted() const { return faulted_; }
+  const std::string& label() const { return id(); }
+  const std::string& controller_name() const { return name_; }
+  double expiry() const { return expiry_; }
+
+  // -- gambol::Node ---------------------------------------------------------------------------------
+  void on_configure() final {
+    claims_in_use_ = claims_.empty() ? default_claims_ : claims_;
+    active_ = active_param_;
+    engage_ = active_;
+    configure();
+  }
+
+  void on_activate() override {
+    std::string list;
+    for (const auto& c : claims_in_use_) list += (list.empty() ? "" : ", ") + c;
+    log_info(std::string("running (") + (active_ ? "active" : "inactive") + ", activation " + activation_ +
+             "); claims " + list);
+  }
+
+  // Node shutdown (or the runtime stopping us): hand the joints back at once instead of after `expiry`.
+  void on_deactivate() override { release(release_blend_); }
+
+  void on_shutdown() override { fill_report(); }
+
+ private:
+  bool automatic() const { return activation_ == "automatic" || activation_ == "both"; }
+  bool interactive() const { return activation_ == "interactive" || activation_ == "both"; }
+
+  bool claims_joint(const std::string& joint) {
+    auto it = claim_cache_.find(joint);
+    if (it != claim_cache_.end()) return it->second;
+    bool ok = false;
+    for (const auto& pat : claims_in_use_)
+      if (::fnmatch(pat.c_str(), joint.c_str(), FNM_NOESCAPE) == 0) {
+        ok = true;
+        break;
+      }
+    claim_cache_[joint] = ok;
+    return ok;
+  }
+
+  void set_controller_active(bool on, const std::string& reason, std::optional<double> t) {
+    if (on == active_) return;
+    const double when = t ? *t : have_view_ ? view_time_ : 0.0;
+    active_ = on;
+    gambol::Value entry = gambol::Value::object();
+    entry["controller"] = label();
+    entry["what"] = on ? "activated" : "deactivated";
+    entry["reason"] = reason;
+    gambol::Value sw = gambol::Value::object();
+    sw["t"] = when;
+    for (const auto& [k, v] : entry.items()) sw[k] = v;
+    switches_.push_back(sw);
+    event("controller", entry);
+    const std::optional<double> vt = have_view_ ? std::optional<double>(view_time_) : std::nullopt;
+    if (on) {
+      engage_ = true;
+      on_controller_activate(vt, reason);
+    } else {
+      release(release_blend_);
+      on_controller_deactivate(vt, reason);
+    }
+  }
+
+  void release(double blend) {
+    if (driven_.empty()) return;
+    publish_release(driven_, blend);
+    driven_.clear();
+  }
+
+  void publish_release(const std::vector<std::string>& joints, double blend) {
+    gambol::msg::PoseTarget t;   // Outbox.release: zeros, default expiry and pose, release: true
+    t.layer = "reactive";
+    t.joints = joints;
+    t.q.assign(joints.size(), 0.0);
+    t.blend = blend;
+    t.release = true;
+    publish("targets", std::move(t));
+  }
+
+  void command(const std::string& op, const std::string& reason, std::optional<double> t) {
+    if (op == "activate") {
+      faulted_ = false;
+      set_controller_active(true, reason, t);
+    } else if (op == "deactivate") {
+      set_controller_active(false, reason, t);
+    } else if (op == "toggle") {
+      if (!active_) faulted_ = false;
+      set_controller_active(!active_, reason, t);
+    }
+  }
+
+  // ControllerNode.on_message + ReactiveController.on_command
+  void handle_command(const gambol::Received& r, bool from_actions) {
+    if (const auto* c = std::get_if<gambol::msg::ControllerCommand>(&r.msg)) {
+      if (!from_actions && c->target != id() && c->target != "*") return;
+      if (!interactive()) return;
+      if (c->op != "activate" && c->op != "deactivate" && c->op != "toggle") return;
+      if (!c->name.empty() && c->name != label() && c->name != name_) return;
+      command(c->op, "command from " + c->source, c->stamp);
+    } else if (const auto* a = std::get_if<gambol::msg::Action>(&r.msg)) {
+      if (!from_actions) return;   // an Action on `commands` has no target: not addressed to us
+      if (!interactive()) return;
+      if (a->name == "toggle_reactive" && a->value > 0.5) {
+        command("toggle", "action toggle_reactive", a->stamp);
+      } else if (a->name == "select_reactive") {
+        std::string chosen;
+        if (a->args.is_object() && a->args.contains("controller") && a->args["controller"].is_string())
+          chosen = a->args["controller"].get<std::string>();
+        command(chosen == label() || chosen == name_ ? "activate" : "deactivate",
+                "action select_reactive " + chosen, a->stamp);
+      }
+    }
+  }
+
+  // ReactiveController.step
+  void handle_state(const gambol::msg::State& s) {
+    StateView view(s, index_);
+    have_view_ = true;
+    view_time_ = view.time;
+    if (automatic() && !faulted_) {
+      const Want want = auto_condition(view);
+      if (want == Want::Activate) set_controller_active(true, "automatic", view.time);
+      else if (want == Want::Deactivate) set_controller_active(false, "automatic", view.time);
+    }
+    if (!active_) return;
+    const auto t0 = std::chrono::steady_clock::now();
+    try {
+      std::optional<Targets> targets = update(view);
+      if (targets) send(*targets, view);
+    } catch (const std::exception& e) {   // a controller bug must not take the character with it
+      faulted_ = true;
+      gambol::Value d = gambol::Value::object();
+      d["controller"] = label();
+      d["message"] = std::string(kind_of(e)) + ": " + e.what();
+      log_error("update failed: " + d["message"].get<std::string>());
+      event("error", d);
+      set_controller_active(false, "error", view.time);
+    }
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ++updates_;
+    update_s_total_ += dt;
+    update_s_max_ = std::max(update_s_max_, dt);
+  }
+
+  static const char* kind_of(const std::exception& e) {
+    if (dynamic_cast<const std::invalid_argument*>(&e) || dynamic_cast<const std::domain_error*>(&e))
+      return "ValueError";
+    if (dynamic_cast<const std::out_of_range*>(&e)) return "KeyError";
+    return "RuntimeError";
+  }
+
+  // ReactiveController._send
+  void send(const Targets& targets, const StateView& view) {
+    std::vector<std::string> joints;
+    std::vector<double> q;
+    for (const auto& [j, v] : targets.q.items()) {
+      joints.push_back(j);
+      q.push_back(v);
+    }
+    if (joints.empty()) return;
+    for (const auto& j : joints)
+      if (!claims_joint(j)) {
+        std::string list;
+        for (const auto& c : claims_in_use_) list += (list.empty() ? "" : ", ") + c;
+        throw std::runtime_error("target for joint '" + j + "', which " + label() + " does not claim (claims: " +
+                                 list + ")");
+      }
+    for (std::size_t i = 0; i < q.size(); ++i)
+      if (!std::isfinite(q[i])) throw std::invalid_argument("non-finite target for joint '" + joints[i] + "'");
+    // Each tick's targets restart the layer's blend, so the engage ramp is carried by every target sent
+    // until it is over: the blend left is what remains of engage_blend since activation.
+    if (engage_) {
+      engage_ = false;
+      engage_until_ = view.time + engage_blend_;
+    }
+    double blend = pymax(targets.blend, engage_until_ - view.time);
+    blend = blend > 1e-9 ? blend : 0.0;
+    gambol::msg::PoseTarget t;
+    t.layer = "reactive";
+    t.joints = joints;
+    t.q = q;
+    auto column = [&](const OrderedValues& d, double missing) {
+      std::vector<double> out;
+      if (d.empty()) return out;
+      for (const auto& j : joints) {
+        const double* v = d.find(j);
+        out.push_back(v ? *v : missing);
+      }
+      return out;
+    };
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    t.ks = column(targets.ks, nan);
+    t.kd = column(targets.kd, nan);
+    t.tau = column(targets.tau, 0.0);
+    t.pose_gain = targets.pose_gain;
+    t.blend = blend;
+    t.expiry = expiry_;
+    t.pose = targets.pose.empty() ? label() : targets.pose;
+    t.release = false;
+    publish("targets", std::move(t));
+    if (joints != driven_) {
+      std::vector<std::string> missing;
+      for (const auto& j : driven_)
+        if (std::find(joints.begin(), joints.end(), j) == joints.end()) missing.push_back(j);
+      if (!missing.empty()) publish_release(missing, release_blend_);   // joints we stopped driving go back now
+      driven_ = joints;
+    }
+  }
+
+  void fill_report() {
+    auto& r = report();
+    const double n = static_cast<double>(std::max<std::int64_t>(1, updates_));
+    r["controller"] = label();
+    r["active"] = active_;
+    r["faulted"] = faulted_;
+    r["updates"] = updates_;
+    r["update_us_mean"] = std::round(100.0 * 1e6 * update_s_total_ / n) / 100.0;
+    r["update_us_max"] = std::round(100.0 * 1e6 * update_s_max_) / 100.0;
+    r["claims"] = claims_in_use_;
+    gambol::Value sw = gambol::Value::array();
+    for (std::size_t i = switches_.size() > 20 ? switches_.size() - 20 : 0; i < switches_.size(); ++i)
+      sw.push_back(switches_[i]);
+    r["switches"] = sw;
+    r["language"] = "c++";
+  }
+
+  std::string name_;
+  std::vector<std::string> default_claims_;
+  // common params
+  bool active_param_ = true;
+  std::string activation_ = "both";
+  double expiry_ = 0.1;
+  double engage_blend_ = 0.1;
+  double release_blend_ = 0.2;
+  std::vector<std::string> claims_;
+  // contract state
+  std::vector<std::string> claims_in_use_;
+  std::map<std::string, bool> claim_cache_;
+  bool active_ = true;
+  bool faulted_ = false;
+  bool engage_ = true;
+  double engage_until_ = -1.0;
+  std::vector<std::string> driven_;
+  StateView::Index index_;
+  bool have_view_ = false;
+  double view_time_ = 0.0;
+  std::int64_t updates_ = 0;
+  double update_s_total_ = 0.0, update_s_max_ = 0.0;
+  std::vector<gambol::Value> switches_;
+};
+
+}  // namespace balance

@@ -1,0 +1,177 @@
+"""gambol_balance (C++) against gambol.reactive.balance (Python): the same params, and tick by tick the same
+outputs for the same recorded States.
+
+The States come from the in-process sim with pushes (the Python controller in the loop, so the sequence holds
+quiet stance, steps, a fall); both controllers then get exactly the same encoded payloads: the Python one
+in-process, the C++ one as a real process over the bus in lockstep (publish a State, collect what it sends up
+to that tick's Ack).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gambol.params import ParamError
+from gambol.reactive.balance import BalanceController
+from gambol.reactive.scenarios import push_spec
+
+from test_cpp_balance_support import (  # noqa: F401  (balance_bin is a fixture)
+    WAIT,
+    balance_bin,
+    command_fields,
+    compare,
+    cpp_balance,
+    default_recording,
+    encode_states,
+    python_replay,
+    record_states,
+)
+
+
+@pytest.fixture(scope="module")
+def recording() -> list[dict[str, Any]]:
+    return default_recording()
+
+
+@pytest.fixture(scope="module")
+def lunge_recording() -> list[dict[str, Any]]:
+    # a hard forward push: a long step, a lunge held over the front foot, then a closing step
+    return record_states([push_spec("+x", 260.0, t=0.5)], 2.5, {"lunge_hold": True})
+
+
+def _with_commands(ticks: dict[int, list[str]]) -> tuple[dict[int, list[dict]], dict[int, dict]]:
+    """ControllerCommands per tick, and the State barriers that name them (lockstep delivers them first)."""
+    commands: dict[int, list[dict]] = {}
+    barriers: dict[int, dict] = {}
+    n = 0
+    for tick, ops in sorted(ticks.items()):
+        commands[tick] = [command_fields(op) for op in ops]
+        n += len(ops)
+        barriers[tick] = {"director": {"commands": n}}
+    return commands, barriers
+
+
+def _run_both(binary: Path, states: list[dict[str, Any]], params: dict[str, Any],
+              ops: dict[int, list[str]] | None = None):
+    commands, barriers = _with_commands(ops or {})
+    payloads = encode_states(states, barriers)
+    py, ctrl = python_replay(payloads, commands, params)
+    with cpp_balance(binary, params) as node:
+        cpp = node.replay(payloads, commands)
+        stats = node.stop()
+    return compare(py, cpp), py, ctrl, stats
+
+
+def test_describe_matches_the_python_params(balance_bin: Path) -> None:
+    out = subprocess.run([str(balance_bin), "--describe"], capture_output=True, text=True, timeout=WAIT)
+    assert out.returncode == 0, out.stderr
+    cpp = json.loads(out.stdout)
+    spec = BalanceController.all_params()
+    assert list(cpp["params"]) == list(spec), "same params in the same order"
+    for name, p in spec.items():
+        c = cpp["params"][name]
+        assert c["type"] == p.type, name
+        # Python's `claims` default None means "the controller's list"; C++ says that with an empty list
+        assert c["default"] == (p.default if p.default is not None else []), name
+        assert c.get("choices") == (list(p.choices) if p.choices else None), name
+        assert (c.get("min"), c.get("max")) == (p.min, p.max), name
+    from nodes.balance import BalanceNode
+    py = BalanceNode.describe()
+    for key in ("inputs", "required_inputs", "outputs", "policies", "lockstep"):
+        assert cpp[key] == py[key], key
+
+
+@pytest.mark.parametrize(("params", "needle"), [
+    ({"bogus": 1}, "unknown param 'bogus'"),
+    ({"expiry": 0.01}, "param 'expiry'"),
+    ({"activation": "sometimes"}, "param 'activation'"),
+    ({"max_steps": 1.5}, "param 'max_steps'"),
+    ({"swing_time": 5.0}, "param 'swing_time'"),
+    ({"stepping": "yes"}, "param 'stepping'"),
+    ({"sole_center": [0.05, 0.0]}, "sole_center needs 3 numbers"),
+    ({"character": "nobody"}, "unknown character 'nobody'"),
+])
+def test_bad_params_are_refused_by_both(balance_bin: Path, tmp_path: Path, params: dict, needle: str) -> None:
+    with pytest.raises((ParamError, ValueError)) as exc:
+        BalanceController(params, label="balance")
+    assert needle.split("'")[0] in str(exc.value)
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"id": "balance", "run_dir": str(tmp_path), "params": params,
+                               "bind": f"ipc://{tmp_path}/b.pub"}))
+    out = subprocess.run([str(balance_bin), "--config", str(cfg)], capture_output=True, text=True, timeout=WAIT)
+    assert out.returncode == 2, out.stderr
+    assert needle in out.stderr, out.stderr
+
+
+def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: list) -> None:
+    par, py, ctrl, stats = _run_both(balance_bin, recording, {})
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    # the sequence exercised what it should (so the parity is not vacuous)
+    assert sum(1 for t in py for m in t.targets if len(m["ks"])) >= 20, "no swing ticks (ks of the swing leg)"
+    assert any(m["blend"] > 0 for t in py for m in t.targets if not m["release"]), "no engage blend"
+    assert any(m["release"] for t in py for m in t.targets), "no release"
+    assert par.python_switches == par.cpp_switches
+    assert par.python_switches[-1][1:] == ("deactivated", "automatic"), "the fall must switch it off"
+    report = stats["report"]
+    assert report["updates"] == ctrl.updates and report["active"] == ctrl.active
+    assert [s["what"] for s in report["switches"]] == [s["what"] for s in ctrl.switches]
+
+
+def test_parity_with_lunge_closing_step_and_other_params(balance_bin: Path, lunge_recording: list) -> None:
+    params = {"lunge_hold": True, "posture": {"waist_y": 4.0, "waist_x": -2.0}, "swing_gain": 1.5,
+              "kp_com": 3.0, "com_offset": [0.01, -0.005], "expiry": 0.15, "engage_blend": 0.05}
+    begun: list[bool] = []      # closing flag of every step the Python controller begins
+    orig = BalanceController._begin
+
+    def spy(self, view, side, closing=False):
+        begun.append(closing)
+        return orig(self, view, side, closing)
+
+    BalanceController._begin = spy
+    try:
+        par, py, _ctrl, _stats = _run_both(balance_bin, lunge_recording, params)
+    finally:
+        BalanceController._begin = orig
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert True in begun and False in begun, f"the recording needs a step and a closing step: {begun}"
+    sent = [m for t in py for m in t.targets if not m["release"]]
+    assert sent and all(m["expiry"] == 0.15 for m in sent)
+    assert all(m["joints"][:2] == ["waist_y", "waist_x"] for m in sent)
+
+
+def test_parity_of_interactive_switching(balance_bin: Path, recording: list) -> None:
+    # interactive only: commands switch it; toggles; a deactivated controller stays off; reactivation resets it
+    ops = {30: ["deactivate"], 50: ["activate"], 80: ["toggle"], 81: ["toggle"], 120: ["deactivate", "activate"]}
+    par, py, _ctrl, _stats = _run_both(balance_bin, recording[:200], {"activation": "interactive"}, ops)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    whats = [(i, w) for i, w, _r in par.cpp_switches]
+    assert whats == [(30, "deactivated"), (50, "activated"), (80, "deactivated"), (81, "activated"),
+                     (120, "deactivated"), (120, "activated")]
+    silent = [i for i in range(31, 50) if py[i].targets]
+    assert not silent, f"targets while deactivated at ticks {silent}"
+    blends = [m["blend"] for m in py[50].targets]
+    assert blends and blends[0] == pytest.approx(0.1), "engage blend after activation"
+
+
+def test_a_state_it_cannot_use_faults_both_the_same_way(balance_bin: Path, recording: list) -> None:
+    # a State without the pelvis body: both report an error, release their joints and stay off
+    states = [dict(s) for s in recording[:30]]
+    bad = dict(states[20])
+    names = list(bad["body_names"])
+    i = names.index("Pelvis")
+    names[i] = "Hips"
+    bad["body_names"] = names
+    states[20] = bad
+    par, py, ctrl, stats = _run_both(balance_bin, states, {})
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert [k for k, _ in py[20].events] == ["error", "controller"]
+    assert py[20].targets and py[20].targets[-1]["release"]
+    assert all(not t.targets for t in py[21:]), "a faulted controller stays off"
+    assert ctrl.faulted and stats["report"]["faulted"] is True
+
