@@ -96,14 +96,14 @@ def test_actions_commands_and_select_over_the_bus(launch, tmp_path):
     assert report["sim_time"] >= 2.0 - 1e-6
 
 
-def test_a_bad_sequence_file_fails_the_node_with_file_and_line(launch, tmp_path):
+def test_a_bad_sequence_file_fails_the_launch_with_file_and_line(launch, tmp_path):
     seq = tmp_path / "bad_seq.yaml"
     seq.write_text(SEQUENCES.replace("pose: Punch", "pose: Punchh"))
     run = launch(launch_file(tmp_path, seq, "[]"), "--headless", "--lockstep")
     rc = run.wait(60)
     out = run.output()
-    assert rc != 0
+    assert rc == 2  # refused by the launch validation (SequencerNode.check), before anything starts
     line = next(i for i, text in enumerate(seq.read_text().splitlines(), 1) if "Punchh" in text)
     assert f"{seq}:{line}: state 'Wave': unknown pose 'Punchh'" in out, out
     assert "Traceback" not in out
-    assert run.report()["nodes"]["sequencer"]["exit_code"] == 2
+    assert not (run.run_dir / "graph.json").exists()
