@@ -1,4 +1,3 @@
-# ruff: noqa: F821  (the host injects the API globals)
 # The dunk controller of the paper's Appendix A, pasted as is (SPEC.md section 1). The script host injects
 # `skeleton`, `getPosition` and `isColliding`; launch/dunk.yaml runs it after the jump (controllers/jump.py).
 

@@ -1,4 +1,3 @@
-# ruff: noqa: F821  (the host injects the API globals: skeleton, getPosition, isColliding, ...)
 """The run-up and the aftermath of the paper's dunk (launch/dunk.yaml).
 
 The paper's DunkController (controllers/dunk.py, appendix A) "runs after the character has jumped toward

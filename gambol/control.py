@@ -83,6 +83,9 @@ class Controller:
         """A `ControllerCommand` or `Action` addressed to this controller."""
 
 
+SELECT_FROM_ACTIONS = Param("bool", True, "act on select_* pad actions directly (false when a director selects)")
+
+
 class ControllerNode(Node):
     """A node that runs one :class:`Controller`; subclasses set ``make_controller``.
 
@@ -120,7 +123,12 @@ class ControllerNode(Node):
         if topic == "events":
             if msg["source"] != self.id:
                 self.controller.on_event(msg, self.outbox)
-        elif topic in ("commands", "actions"):
-            if topic == "actions" or msg.get("target") in (self.id, "*"):
+        elif topic == "actions":
+            # With a director in the graph, selections go through it (it holds interactive/autonomous mode);
+            # a node with `select_from_actions: false` still sees every other action (transitions, sticks).
+            if self.params.get("select_from_actions", True) or not str(msg["name"]).startswith("select_"):
+                self.controller.on_command(msg, self.outbox)
+        elif topic == "commands":
+            if msg.get("target") in (self.id, "*"):
                 self.controller.on_command(msg, self.outbox)
         self.flush()

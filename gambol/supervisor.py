@@ -153,7 +153,8 @@ class Supervisor:
             if n.id == "sim" and self.duration is not None and "duration" in n.describe.get("params", {}):
                 params["duration"] = self.duration
             cfg = {
-                "id": n.id, "run_dir": str(self.run_dir), "params": params, "bind": self.endpoints[n.id],
+                "id": n.id, "run_dir": str(self.run_dir), "launch_file": str(Path(self.graph.file).resolve()),
+                "params": params, "bind": self.endpoints[n.id],
                 "publishes": n.outputs, "subscribe": n._subs, "peers": {p: self.endpoints[p] for p in n._peers},  # type: ignore[attr-defined]
                 "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,

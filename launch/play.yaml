@@ -35,10 +35,12 @@ nodes:
     params:
       sequences: [walk2d, block, skis]   # pad x selects `walk` (gambol/assets/sequences)
       active: false               # nothing runs until selected
+      select_from_actions: false  # selections come from the director (it holds the mode)
       scene: dunk
   - id: scripts
     node: scripts
     params:
+      select_from_actions: false
       library:                    # started when selected (pad y, or the director in autonomous mode)
         - {file: dunk.py, class: DunkController}
         - {file: jump.py, class: JumpToDunk}

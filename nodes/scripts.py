@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gambol.control import ControllerNode
+from gambol.control import SELECT_FROM_ACTIONS, ControllerNode
 from gambol.node import QUEUED, Param
 from gambol.scripting.host import ControllerSpec, ScriptHost, controllers_dir, resolve_script
 from gambol.scripting.loader import ScriptError
@@ -32,6 +32,7 @@ class ScriptsNode(ControllerNode):
 
     PARAMS = {
         "controllers": Param("list", [], "controllers started at launch: [{file, class, character, name, params}]"),
+        "select_from_actions": SELECT_FROM_ACTIONS,
         "library": Param("list", [], "controllers started only when selected: same format"),
         "scene": Param("str", "", "scene the host mirrors for IK and sites (default: the sim node's)"),
         "character": Param("str", "", "character (default: the sim node's)"),
@@ -48,7 +49,7 @@ class ScriptsNode(ControllerNode):
         "release_blend": Param("float", 0.2, "seconds over which released joints go back to lower layers",
                                min=0.0),
         "ik_gravity": Param("bool", True, "setIKTarget adds gravity feed-forward while the character is supported"),
-        "ik_rate": Param("float", 0.0, "setIKTarget moves joint targets at most this fast toward the solution "
+        "ik_rate": Param("float", 3.0, "setIKTarget moves joint targets at most this fast toward the solution "
                          "(rad/s; 0: at once)", min=0.0),
         "search": Param("list", [], "extra folders to look for controller scripts in"),
     }

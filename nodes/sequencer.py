@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from gambol.control import Controller, ControllerNode
+from gambol.control import SELECT_FROM_ACTIONS, Controller, ControllerNode
 from gambol.node import Param
 from gambol.yamlio import YamlError
 
@@ -47,6 +47,7 @@ class SequencerNode(ControllerNode):
         "flags": Param("dict", {}, "values for the flags the sequence files declare (`if:` guards)"),
         "scene": Param("str", "flat", "scene the sim runs (the sequence files may name its bodies)"),
         "character": Param("str", "humanoid", "character the sim runs (its poses, joints and bodies)"),
+        "select_from_actions": SELECT_FROM_ACTIONS,
         "active": Param("bool", True, "start running at once (false: wait for activate or select)"),
     }
 

@@ -1,0 +1,42 @@
+"""ControllerNode routing: commands by target, actions, and selections left to a director."""
+
+from __future__ import annotations
+
+from gambol.control import SELECT_FROM_ACTIONS, Controller, ControllerNode
+
+
+class Recorder(Controller):
+    def __init__(self) -> None:
+        self.seen: list[str] = []
+
+    def on_command(self, command, out) -> None:
+        self.seen.append(command.get("name", ""))
+
+
+class Node(ControllerNode):
+    PARAMS = {"select_from_actions": SELECT_FROM_ACTIONS}
+
+    def make_controller(self) -> Controller:
+        return Recorder()
+
+
+def _node(select: bool) -> Node:
+    n = Node({"id": "seq", "params": {"select_from_actions": select}})
+    n.configure()
+    return n
+
+
+def test_selections_from_actions_can_be_left_to_a_director() -> None:
+    for select, want in ((True, ["select_sequence", "steer"]), (False, ["steer"])):
+        n = _node(select)
+        n.on_message("actions", {"name": "select_sequence", "source": "input", "args": {"sequence": "walk"}})
+        n.on_message("actions", {"name": "steer", "source": "input", "args": {}})
+        assert n.controller.seen == want
+
+
+def test_commands_reach_only_their_target() -> None:
+    n = _node(True)
+    n.on_message("commands", {"target": "other", "op": "select", "name": "a", "source": "director"})
+    n.on_message("commands", {"target": "seq", "op": "select", "name": "b", "source": "director"})
+    n.on_message("commands", {"target": "*", "op": "select", "name": "c", "source": "director"})
+    assert n.controller.seen == ["b", "c"]
