@@ -4,6 +4,8 @@ A (this process) publishes a state-sized `Ping` (120 float64: 60 joints' angles 
 B (a separate process running the gambol node runtime) answers on another topic, A receives it.
 The same ping-pong with bare pyzmq PUB/SUB sockets and the same payload bytes runs in the same
 invocation as the baseline. Then A floods B one way and B's counters say how many were lost.
+Both runtime sides wait with the node runtime's spin policy (`spin` in the output says how often it was on;
+GAMBOL_SPIN_US=0 measures the runtime blocking only, as the bare baseline always does).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 import zmq
 
 from gambol.bus import Bus
-from gambol.node import QUEUED, Node, Param
+from gambol.node import DEFAULT_SPIN_US, QUEUED, Node, Param, Spin, spin_setting
 
 PAYLOAD_FLOATS = 120
 
@@ -111,9 +113,12 @@ def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
                              str(path)], stderr=subprocess.DEVNULL)
 
 
-def runtime_rtt(tmp: Path, n: int, data: np.ndarray) -> np.ndarray:
+def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any] | None = None) -> np.ndarray:
+    """Round trips through the runtime. A waits the way a node's loop does: with the node runtime's spin
+    policy (gambol.node.Spin, GAMBOL_SPIN_US; it spins only while that pays off), like the echo node."""
     a_ep = f"ipc://{tmp}/a.pub"
     a = Bus("bench", a_ep, {"pong": [f"ipc://{tmp}/echo.pub"]})
+    spin = Spin(spin_setting({}, DEFAULT_SPIN_US))
     proc = _start_echo(tmp, a_ep, True)
     try:
         if a.wait_subscribers({"ping": 1}, 30):
@@ -126,7 +131,7 @@ def runtime_rtt(tmp: Path, n: int, data: np.ndarray) -> np.ndarray:
             pass
 
         def recv() -> None:
-            while not a.poll(1000):
+            while not a.poll(1000, spin.us(a)):
                 raise RuntimeError("no pong within 1 s")
 
         return _pingpong(lambda i: a.publish("ping", "Ping", 0.0, {"n": i, "data": data}), recv, n)
@@ -134,6 +139,11 @@ def runtime_rtt(tmp: Path, n: int, data: np.ndarray) -> np.ndarray:
         proc.terminate()
         proc.wait(10)
         a.close()
+        if spin_report is not None:
+            spin_report["bench"] = {**spin.report(), "spins": a.spins, "spin_hits": a.spin_hits}
+            stats = tmp / "stats" / "echo.json"
+            if stats.exists():
+                spin_report["echo"] = json.loads(stats.read_text()).get("spin")
 
 
 def flood(tmp: Path, n: int, data: np.ndarray) -> dict[str, Any]:
@@ -181,7 +191,8 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         bare = bare_rtt(tmp, n, payload)
         if progress:
             print(f"gambol runtime ping-pong x{n} ...", file=sys.stderr)
-        rt = runtime_rtt(tmp, n, data)
+        spin: dict[str, Any] = {}
+        rt = runtime_rtt(tmp, n, data, spin)
         if progress:
             print(f"one-way flood x{n_flood} ...", file=sys.stderr)
         fl = flood(tmp, n_flood, data)
@@ -190,7 +201,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         "bench": "bus", "messages": n, "payload_bytes": len(payload),
         "rtt_us": r, "bare_rtt_us": b,
         "ratio_p50": r["p50"] / b["p50"], "ratio_p99": r["p99"] / b["p99"],
-        "throughput_msgs_s": fl["throughput_msgs_s"], "lost": fl["lost"], "flood": fl,
+        "throughput_msgs_s": fl["throughput_msgs_s"], "lost": fl["lost"], "flood": fl, "spin": spin,
     }
 
 

@@ -87,6 +87,8 @@ class Bus:
         self.peer_last_heard: dict[str, float] = {}
         self.subscriptions: dict[str, int] = {}
         self.errors: list[str] = []
+        self.spins = 0  # polls that spun before blocking, and how many of them got a message while spinning
+        self.spin_hits = 0
         self._auth = None
         self.pub: zmq.Socket | None = None
         self.endpoint = bind
@@ -258,8 +260,9 @@ class Bus:
         ones count as superseded. Queued topics keep every message, in arrival order.
 
         ``spin_us``: when nothing is waiting yet, check without blocking for up to this many microseconds
-        before blocking. An answer that comes within the spin is picked up without a thread wake-up (which
-        costs ~50-100 us on a busy machine); a quiet socket costs at most ``spin_us`` of CPU per call.
+        before blocking. An answer that comes within the spin is picked up without a thread wake-up (~50-100
+        us when the CPU it sleeps on is idle); a quiet socket costs at most ``spin_us`` of CPU per call.
+        Whether to spin is the caller's policy (gambol.node.Spin decides it from measured contention).
         """
         sub, pub = self.sub, self.pub
         if pub is not None and pub.getsockopt(_EVENTS) & _POLLIN:
@@ -271,6 +274,8 @@ class Bus:
                 t0 = time.perf_counter()
                 ready = self._spin(t0 + spin_s)
                 timeout_ms -= (time.perf_counter() - t0) * 1e3
+                self.spins += 1
+                self.spin_hits += ready
             if not ready:
                 if timeout_ms <= 0.0 and spin_us > 0.0:
                     return []

@@ -23,6 +23,7 @@ import os
 import signal
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -30,12 +31,13 @@ from gambol import params as params_mod
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
 from gambol.params import Param
 
-__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "spin_setting"]
+__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "spin_setting"]
 
 
-# Microseconds a lockstep participant keeps checking for the next state without blocking (docs/performance.md):
-# the sim answers within a few hundred microseconds, and a blocked receiver pays a thread wake-up per message.
-DEFAULT_SPIN_US = 500.0
+# Microseconds a node keeps checking for its next message without blocking, while that pays off (see Spin and
+# docs/performance.md): a lockstep peer answers within a few hundred microseconds, a blocked receiver pays a
+# thread wake-up. 0 turns spinning off (config key spin_us, or the GAMBOL_SPIN_US environment variable).
+DEFAULT_SPIN_US = 300.0
 SPIN_ENV = "GAMBOL_SPIN_US"
 
 
@@ -54,6 +56,94 @@ def spin_setting(config: dict[str, Any], default: float) -> float:
     if not 0.0 <= value <= 1e6:
         raise ValueError(f"{where} must be between 0 and 1000000 microseconds, got {value:g}")
     return value
+
+
+class Spin:
+    """When to busy-poll before blocking: up to ``budget_us`` per wait, only while it pays off.
+
+    Spinning saves a thread wake-up (~50-100 us when the core the receiver sleeps on is idle) when the answer
+    comes within the budget, but it costs CPU, and on a machine whose cores are all busy with other processes
+    it takes CPU from the very process that is to answer. So every ``window_s`` two measurements decide the
+    next window:
+
+    - contention: of the time this thread wanted a CPU in the window (Linux /proc/thread-self/schedstat: time
+      on a CPU plus time runnable but waiting for one), the share it waited; above ``max_contention`` the
+      cores are taken by others and spinning pauses;
+    - usefulness: if fewer than half of the last window's spins got their message while spinning, spinning
+      pauses, and is tried again after 1, 2, 4 ... 16 windows (a node fed at 100 Hz never spins for long).
+
+    Without schedstat (not Linux) only usefulness decides.
+    """
+
+    SCHEDSTAT = "/proc/thread-self/schedstat"
+
+    def __init__(self, budget_us: float, window_s: float = 0.25, max_contention: float = 0.1,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        self.budget_us = float(budget_us)
+        self.clock = clock
+        self.window_s = float(window_s)
+        self.max_contention = float(max_contention)
+        self.on = False  # until the first window has been measured
+        self.windows_on = 0
+        self.windows_contended = 0
+        self.windows_useless = 0
+        self.contention_max = 0.0
+        self._next = 0.0
+        self._last: tuple[tuple[int, int] | None, int, int] | None = None
+        self._backoff = 0      # windows to sit out before trying again
+        self._useless_run = 0  # consecutive windows in which spinning did not pay
+
+    @staticmethod
+    def _schedstat() -> tuple[int, int] | None:
+        """(ns on a CPU, ns runnable but waiting for a CPU) of this thread so far."""
+        try:
+            with open(Spin.SCHEDSTAT, "rb") as fh:
+                fields = fh.read().split()
+            return int(fields[0]), int(fields[1])
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def us(self, bus: Bus) -> float:
+        """The spin budget for the next wait on ``bus`` (0: block at once)."""
+        if self.budget_us <= 0.0:
+            return 0.0
+        now = self.clock()
+        if now >= self._next:
+            self._decide(now, bus)
+        return self.budget_us if self.on else 0.0
+
+    def _decide(self, now: float, bus: Bus) -> None:
+        self._next = now + self.window_s
+        sched = self._schedstat()
+        last, self._last = self._last, (sched, bus.spins, bus.spin_hits)
+        if last is None:
+            return
+        if sched is not None and last[0] is not None:
+            ran, waited = sched[0] - last[0][0], sched[1] - last[0][1]
+            share = waited / (ran + waited) if ran + waited > 0 else 0.0
+            self.contention_max = max(self.contention_max, share)
+            if share > self.max_contention:
+                self.on = False
+                self.windows_contended += 1
+                return
+        spins, hits = bus.spins - last[1], bus.spin_hits - last[2]
+        if self.on and spins and 2 * hits < spins:
+            self._useless_run += 1
+            self._backoff = min(2 ** (self._useless_run - 1), 16)
+        elif self.on and spins:
+            self._useless_run = 0
+        if self._backoff > 0:
+            self._backoff -= 1
+            self.on = False
+            self.windows_useless += 1
+            return
+        self.on = True
+        self.windows_on += 1
+
+    def report(self) -> dict[str, Any]:
+        return {"budget_us": self.budget_us, "windows_on": self.windows_on,
+                "windows_contended": self.windows_contended, "windows_useless": self.windows_useless,
+                "contention_max": round(self.contention_max, 3)}
 
 
 class NodeConfig(dict):
@@ -79,7 +169,7 @@ class Node:
         self.run_dir = Path(config.get("run_dir") or ".")
         self.params: dict[str, Any] = params_mod.resolve(self.PARAMS, config.get("params") or {}, self.id)
         self.lockstep: bool = bool(config.get("lockstep")) and bool(config.get("lockstep_participant"))
-        self.spin_us: float = spin_setting(config, DEFAULT_SPIN_US if self.lockstep else 0.0)
+        self.spin = Spin(spin_setting(config, DEFAULT_SPIN_US))
         self.sim_time = 0.0
         self.bus: Bus | None = None
         self._running = True
@@ -184,7 +274,7 @@ class Node:
                 missing = [k for k, s in wanted.items() if self.bus._last_seen.get(k, 0) < s]
                 self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
                 break
-            for topic, msg in self.bus.poll(20, self.spin_us):
+            for topic, msg in self.bus.poll(20, self.spin.us(self.bus)):
                 if topic == "state":
                     self.log.warning("a newer state arrived while waiting for a barrier")
                 self._pending.append((topic, msg))
@@ -222,7 +312,7 @@ class Node:
         while self._running:
             now = time.monotonic()
             wake = min(next_hb, next_update)
-            msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin_us)
+            msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin.us(self.bus))
             for topic, msg in msgs:
                 if self.lockstep and topic == "state":
                     self._deliver_lockstep_state(msg)
@@ -265,7 +355,7 @@ class Node:
         out = self.run_dir / "stats"
         out.mkdir(parents=True, exist_ok=True)
         data = {"node": self.id, "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
-                "bus_errors": self.bus.errors[-10:]}
+                "bus_errors": self.bus.errors[-10:], "spin": self.spin.report()}
         if self.report:
             data["report"] = self.report
         tmp = out / f".{self.id}.json.tmp"

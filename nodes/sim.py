@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, spin_setting
+from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command
 
 
@@ -69,7 +69,7 @@ class SimNode(Node):
         self.participants: list[str] = list(self.config.get("lockstep_participants") or [])
         # lockstep: keep checking for the acks without blocking for a while (their answer comes within a few
         # hundred microseconds); realtime: block (the wait is the rest of the control period)
-        self.spin_us = spin_setting(self.config, DEFAULT_SPIN_US if self.config.get("lockstep") else 0.0)
+        self.spin = Spin(spin_setting(self.config, DEFAULT_SPIN_US if self.config.get("lockstep") else 0.0))
         self.stalled: set[str] = set()
         self.inbox: list[tuple[str, dict[str, Any]]] = []
         self.hash = hashlib.sha256()
@@ -109,7 +109,7 @@ class SimNode(Node):
         barrier: dict[str, Any] = {}
         deadline = time.monotonic() + self.params["lockstep_timeout_s"]
         while self._running:
-            for topic, msg in self.bus.poll(5 if waiting else 0, self.spin_us):
+            for topic, msg in self.bus.poll(5 if waiting else 0, self.spin.us(self.bus)):
                 if topic == "_ack":
                     src = msg["source"]
                     if msg["tick"] == tick:

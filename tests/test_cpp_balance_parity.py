@@ -14,15 +14,11 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-
-from gambol.params import ParamError
-from gambol.reactive.balance import BalanceController
-from gambol.reactive.scenarios import push_spec
-
-from test_cpp_balance_support import (  # noqa: F401  (balance_bin is a fixture)
+from test_cpp_balance_support import (
     WAIT,
-    balance_bin,
+    built_balance_binary,
     command_fields,
     compare,
     cpp_balance,
@@ -31,6 +27,15 @@ from test_cpp_balance_support import (  # noqa: F401  (balance_bin is a fixture)
     python_replay,
     record_states,
 )
+
+from gambol.params import ParamError
+from gambol.reactive.balance import BalanceController
+from gambol.reactive.scenarios import push_spec
+
+
+@pytest.fixture(scope="session")
+def balance_bin() -> Path:
+    return built_balance_binary()
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +59,13 @@ def _with_commands(ticks: dict[int, list[str]]) -> tuple[dict[int, list[dict]], 
         n += len(ops)
         barriers[tick] = {"director": {"commands": n}}
     return commands, barriers
+
+
+def _starts_from_applied(target: dict[str, Any], state: dict[str, Any]) -> bool:
+    """The engage ramp: the first targets after activation are what the joints were driven to (State.target)."""
+    names = list(state["joint_names"])
+    applied = np.array([state["target"][names.index(j)] for j in target["joints"]])
+    return bool(np.allclose(target["q"], applied, atol=1e-12))
 
 
 def _run_both(binary: Path, states: list[dict[str, Any]], params: dict[str, Any],
@@ -114,7 +126,7 @@ def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: li
     assert par.max_q_diff <= 1e-6
     # the sequence exercised what it should (so the parity is not vacuous)
     assert sum(1 for t in py for m in t.targets if len(m["ks"])) >= 20, "no swing ticks (ks of the swing leg)"
-    assert any(m["blend"] > 0 for t in py for m in t.targets if not m["release"]), "no engage blend"
+    assert _starts_from_applied(py[0].targets[0], recording[0]), "the engage ramp starts from State.target"
     assert any(m["release"] for t in py for m in t.targets), "no release"
     assert par.python_switches == par.cpp_switches
     assert par.python_switches[-1][1:] == ("deactivated", "automatic"), "the fall must switch it off"
@@ -155,8 +167,8 @@ def test_parity_of_interactive_switching(balance_bin: Path, recording: list) -> 
                      (120, "deactivated"), (120, "activated")]
     silent = [i for i in range(31, 50) if py[i].targets]
     assert not silent, f"targets while deactivated at ticks {silent}"
-    blends = [m["blend"] for m in py[50].targets]
-    assert blends and blends[0] == pytest.approx(0.1), "engage blend after activation"
+    assert _starts_from_applied(py[50].targets[0], recording[50]), "the engage ramp after activation"
+    assert not _starts_from_applied(py[50 + 11].targets[0], recording[50 + 11]), "the ramp is over after 0.1 s"
 
 
 def test_a_state_it_cannot_use_faults_both_the_same_way(balance_bin: Path, recording: list) -> None:

@@ -48,9 +48,8 @@ def build_helper():
     return sys.modules[name]
 
 
-@pytest.fixture(scope="session")
-def balance_bin() -> Path:
-    """cpp/build/bin/gambol_balance, built (incrementally) for this session."""
+def built_balance_binary() -> Path:
+    """cpp/build/bin/gambol_balance, built (incrementally); skips the test when there is no C++ toolchain."""
     helper = build_helper()
     why = helper.missing_tools()
     if why:
@@ -353,7 +352,7 @@ def compare(py: list[TickOut], cpp: list[TickOut], q_tol: float = 1e-6) -> Parit
         if len(a.targets) != len(b.targets):
             p.mismatches.append(f"tick {i}: {len(a.targets)} targets vs {len(b.targets)}")
             continue
-        for ta, tb in zip(a.targets, b.targets):
+        for ta, tb in zip(a.targets, b.targets, strict=True):
             p.targets += 1
             if ta["joints"] != tb["joints"]:
                 p.mismatches.append(f"tick {i}: joints {ta['joints']} vs {tb['joints']}")

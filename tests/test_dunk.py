@@ -113,15 +113,22 @@ def dunk_once(seed: int, mirror: ModelMirror, sim: dict, scripts: dict) -> dict:
     base = controllers_dir().parent
     specs = [ControllerSpec((base / c["file"]).resolve(), c.get("class")) for c in scripts["controllers"]]
     library = [ControllerSpec((base / c["file"]).resolve(), c.get("class")) for c in scripts["library"]]
-    host = ScriptHost(mirror, specs, library=library, reload_check_s=0, ik_rate=scripts.get("ik_rate", 0.0))
+    from nodes.scripts import ScriptsNode
+
+    ik_rate = scripts.get("ik_rate", ScriptsNode.PARAMS["ik_rate"].default)
+    host = ScriptHost(mirror, specs, library=library, reload_check_s=0, ik_rate=ik_rate)
     w = jittered_world(seed, sim)
     h = Harness(w, [("scripts", host)])
     pelvis_2s = None
+    touchdown = None
     while w.time < 8.0 - 1e-9 and not w.halted:
         h.tick()
-        marks = ordered(h.events)
-        if pelvis_2s is None and "touchdown" in marks and w.time >= marks["touchdown"][0] + 2.0:
+        if touchdown is None:
+            touchdown = next((e["t"] for e in h.events if e["kind"] == "jump_phase" and e.get("phase") == "landed"),
+                             None)
+        elif w.time >= touchdown + 2.0:
             pelvis_2s = float(w.data.xpos[w.root_id][2])
+            break
     h.run(0.0)
     return {"marks": ordered(h.events), "falls": [e for e in h.events if e["kind"] == "fall"],
             "pelvis_2s": pelvis_2s, "halted": w.halted}

@@ -108,33 +108,33 @@ PROBE = textwrap.dedent('''
                 rec("isLinkAttached", skeleton.isLinkAttached("RightArm", "Ball"))
                 rec("getAttachments", skeleton.getAttachments())
                 skeleton.detachLink("RightArm", "Ball")
-            if t > 0.05 and t < 0.8:
+            if t > 0.05 and t < 1.05:
                 skeleton.setIKTarget([0.30, 0.25, 1.20], effector="LeftHand")
             if self.once("t3", t, 0.5):
                 rec("isLinkAttached:after_detach", skeleton.isLinkAttached("RightArm", "Ball"))
                 swapGeometry("ski")
                 cutForces("Pelvis", duration=0.1)
                 scaleMass("Ball", 1.0)
-            if self.once("t4", t, 0.75):
+            if self.once("t4", t, 1.0):
                 rec("getIKError", skeleton.getIKError("LeftHand"))
                 rec("getJointAngle:neck_y", skeleton.getJointAngle("neck_y", degrees=True))
                 swapGeometry("normal")
                 skeleton.releaseJoints(["left_*"])
                 push("Ball", [0.0, 15.0, 0.0], 0.1)
-            if t >= 0.75:
+            if t >= 1.0:
                 f = skeleton.getImpactForce(by="Ball")
                 self.impact_max = max(self.impact_max, f)
                 self.impacted = self.impacted or skeleton.isImpacted(by="Ball", min_force=0.5)
                 if skeleton.getImpacts():
                     self.impact_seen = skeleton.getImpacts()[0]
-            if self.once("t5", t, 1.3):
+            if self.once("t5", t, 1.35):
                 rec("getImpactForce", self.impact_max)
                 rec("isImpacted", self.impacted)
                 rec("getImpacts", getattr(self, "impact_seen", None))
                 rec("getEvents", sorted(self.kinds))
                 resetPhysics()
                 selectController("Helper", keep=True)
-            if self.once("t6", t, 1.4):
+            if self.once("t6", t, 1.45):
                 stopController("Helper")
                 rec("selectController", True)
                 rec("stopController", True)
@@ -145,6 +145,19 @@ PROBE = textwrap.dedent('''
 
         def step(self):
             emitEvent("helper_step")
+
+    class FromAfar:
+        def start(self):
+            emitEvent("from_afar_started")
+
+        def step(self):
+            pass
+
+    class Director:
+        def step(self):
+            if getTime() >= 0.2 and not getattr(self, "sent", False):
+                self.sent = True
+                sendCommand("scripts", "activate", "FromAfar")
 ''')
 
 LAUNCH = """
@@ -158,8 +171,13 @@ nodes:
     node: scripts
     params:
       controllers: [{{file: {probe}, class: Probe}}]
-      library: [{{file: {probe}, class: Helper}}]
+      library: [{{file: {probe}, class: Helper}}, {{file: {probe}, class: FromAfar}}]
       step_budget_ms: 200
+      reload_check_s: 0
+  - id: director2
+    node: scripts
+    params:
+      controllers: [{{file: {probe}, class: Director}}]
       reload_check_s: 0
 """
 
@@ -250,8 +268,11 @@ def test_commands_took_effect_in_the_simulation(probe_report):
     states = [(e.get("controller"), e.get("state")) for e in ev if e["kind"] == "controller"]
     assert ("Helper", "started") in states and ("Helper", "stopped") in states
     assert any(e["kind"] == "helper_step" for e in ev)
-    # commands for other nodes went out on the bus
-    assert probe_report["topics"]["commands"]["published"] >= 3
+    # commands for other nodes went out on the bus, and another node's command reached this host
+    assert probe_report["topics"]["commands"]["published"] >= 4
+    afar = [e for e in ev if e["kind"] == "from_afar_started"]
+    assert afar and afar[0]["source"] == "scripts" and 0.2 <= afar[0]["t"] <= 0.25
+    assert ("FromAfar", "activated") in states
 
 
 def test_snake_case_twins_exist_with_docstrings():

@@ -242,3 +242,28 @@ def test_actions_reach_scripts(tmp_path):
     jumped = kinds(h, "jumped")
     assert len(jumped) == 1 and jumped[0]["value"] == 1.0 and jumped[0]["n"] == 1
     assert math.isclose(jumped[0]["t"], 0.05, abs_tol=0.011)
+
+
+def test_a_script_raising_in_start_is_stopped_and_the_others_go_on(tmp_path):
+    src = """
+class Bad:
+    def start(self):
+        skeleton.setJointAngle("neck_y", 0.5)
+        raise KeyError("no start for you")
+
+    def step(self):
+        emitEvent("bad_step")
+
+
+class Good:
+    def step(self):
+        emitEvent("good_step")
+"""
+    f = tmp_path / "bad.py"
+    f.write_text(src)
+    h, host, world = run([ControllerSpec(f, "Bad"), ControllerSpec(f, "Good")], 0.5)
+    err = kinds(h, "error")[0]
+    assert err["phase"] == "start" and err["where"] == f"{f.resolve()}:5" and "KeyError" in err["message"]
+    assert not kinds(h, "bad_step") and len(kinds(h, "good_step")) == 50
+    assert {s.name: s.status for s in host.slots} == {"Bad": "error", "Good": "running"}
+    assert world.layer_stack.live[world.layers.index("script")].sum() == 0     # its neck target released

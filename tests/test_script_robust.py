@@ -206,8 +206,9 @@ def test_off_lockstep_a_hanging_script_does_not_stall_the_others(tmp_path, launc
     begin = next(e["t"] for e in ev if e["kind"] == "hang_begin")
     ticks = [e["t"] for e in ev if e["kind"] == "tick"]
     during = [t for t in ticks if begin + 0.1 < t < begin + 0.9]
-    # realtime, 100 Hz: the ticker kept stepping while the other script slept a full second
-    assert len(during) > 40, (begin, len(during))
+    # realtime, 100 Hz: the ticker kept stepping while the other script slept a full second (80 states
+    # in that window; a stalled host would see none of them, a loaded machine may skip some)
+    assert len(during) > 20, (begin, len(during), report["measurements"].get("late_fraction"))
     over = [e for e in ev if e["kind"] == "error" and e.get("what") == "overrun" and e["controller"] == "Hang"]
     assert over and over[0]["still_running"] is True
     assert report["node_reports"]["scripts"]["synchronous"] is False

@@ -98,7 +98,7 @@ class BalanceController(ReactiveController):
         "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
         "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
         # lost balance
-        "lost_tilt_deg": Param("float", 40.0, "pelvis tilt beyond which balance is lost (deg)"),
+        "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
         "lost_height": Param("float", 0.6, "pelvis below this fraction of standing_height: lost"),
         "lost_cp_distance": Param("float", 0.45, "capture point this far outside the support with no step left (m)"),
         "rearm_height": Param("float", 0.9, "automatic re-activation: pelvis above this fraction of standing"),

@@ -91,7 +91,9 @@ class ReactiveController(Controller):
         self.active = bool(self.params["active"])
         self.faulted = False
         self._engage = self.active          # blend in from the lower layers at the first targets
-        self._engage_until = -1.0
+        self._ramp_t0 = 0.0
+        self._ramp_s = 0.0
+        self._ramp_from: dict[str, float] = {}
         self._driven: list[str] = []        # joints we sent targets for (released on deactivate)
         self._claim_cache: dict[str, bool] = {}
         self._index_cache: dict = {}
@@ -234,13 +236,11 @@ class ReactiveController(Controller):
         if not np.all(np.isfinite(q)):
             bad = joints[int(np.nonzero(~np.isfinite(q))[0][0])]
             raise ValueError(f"non-finite target for joint {bad!r}")
-        # Each tick's targets restart the layer's blend, so the engage ramp is carried by every target sent
-        # until it is over: the blend left is what remains of engage_blend since activation.
         if self._engage:
             self._engage = False
-            self._engage_until = view.time + self.params["engage_blend"]
-        blend = max(targets.blend, self._engage_until - view.time)
-        blend = blend if blend > 1e-9 else 0.0
+            self.start_ramp(view, self.params["engage_blend"])
+        q = self._ramped(view, joints, q)
+        blend = targets.blend if targets.blend > 1e-9 else 0.0
         out.target(LAYER, joints, q, ks=ks, kd=kd, tau=tau, pose_gain=targets.pose_gain, blend=blend,
                    expiry=self.params["expiry"], pose=targets.pose or self.label)
         if joints != self._driven:
@@ -248,6 +248,29 @@ class ReactiveController(Controller):
             if missing:                                      # joints we stopped driving go back now
                 out.release(LAYER, missing, blend=self.params["release_blend"])
             self._driven = joints
+
+    def start_ramp(self, view: StateView, seconds: float) -> None:
+        """Blend the targets sent from now on in from what the joints are driven to now (State.target), over
+        `seconds`. The ramp is computed here rather than left to the layer's `blend`: targets that change every
+        tick (feedback) would restart the layer's blend each tick and not move until it ran out."""
+        self._engage = False                # an explicit ramp replaces the engage ramp
+        self._ramp_t0 = view.time
+        self._ramp_s = max(0.0, float(seconds))
+        self._ramp_from = {}
+        applied = view.raw.get("target")
+        if self._ramp_s > 0.0 and applied is not None and len(applied) == len(view.joint_names):
+            self._ramp_from = {n: float(a) for n, a in zip(view.joint_names, applied, strict=True)}
+
+    def _ramped(self, view: StateView, joints: list[str], q: np.ndarray) -> np.ndarray:
+        if not self._ramp_from or self._ramp_s <= 0.0:
+            return q
+        frac = (view.time - self._ramp_t0) / self._ramp_s
+        if frac >= 1.0:
+            self._ramp_from = {}
+            return q
+        start = np.fromiter((self._ramp_from.get(j, q[i]) for i, j in enumerate(joints)), dtype=float,
+                            count=len(joints))
+        return start + (q - start) * max(0.0, frac)
 
     def stats(self) -> dict[str, Any]:
         n = max(1, self.updates)

@@ -7,8 +7,9 @@ Per tick while active:
      w_f = max(0, d_x)^2, w_b = max(0, -d_x)^2, w_l = max(0, d_y)^2, w_r = max(0, -d_y)^2 (sum 1): arms reach
      toward the fall, knees and hips bend (lower the fall height, knees land first forward);
   3. waist and neck from helpers.orient_upper_body (chest against the fall, head flexed away from the ground);
-  4. targets blend in over `engage_blend` seconds (torques ramped, not stepped) and stay compliant (`pose_gain`);
-  5. settled (COM speed below settle_speed for settle_time, pelvis low): event `controller {what:
+  4. targets blend in over `engage_blend` seconds (torques ramped, not stepped), at `pose_gain`;
+  5. landed (pelvis below lying_height * standing_height): the last pose is held at landed_gain;
+     settled (COM speed below settle_speed for settle_time, pelvis low): event `controller {what:
      fall_settled, lying: prone|supine|side}`; the chain then starts the get up.
 Automatic activation: pelvis tilt > tilt_deg, or the capture point farther than cp_distance outside the
 support, or the pelvis below drop_height * standing_height and falling faster than drop_speed.
@@ -60,17 +61,18 @@ class ProtectiveFallController(ReactiveController):
     PARAMS: ClassVar[dict[str, Param]] = {
         "pelvis": Param("str", "Pelvis", "root body"),
         "torso": Param("str", "Torso", "upper body"),
-        "tilt_deg": Param("float", 35.0, "automatic: pelvis tilt that means a fall (deg)", min=1.0, max=90.0),
+        "tilt_deg": Param("float", 25.0, "automatic: pelvis tilt that means a fall (deg)", min=1.0, max=90.0),
         "cp_distance": Param("float", 0.3, "automatic: capture point this far outside the support (m)", min=0.0),
         "drop_height": Param("float", 0.8, "automatic: pelvis below this fraction of standing_height ...",
                              min=0.0, max=1.0),
         "drop_speed": Param("float", 0.6, "... and falling faster than this (m/s)", min=0.0),
         "engage_blend": Param("float", 0.15, "s over which the protective targets blend in (ramped torques)",
                               min=0.0),
-        "pose_gain": Param("float", 0.6, "ks_pose of the protective pose (compliant landing)", min=0.05),
+        "pose_gain": Param("float", 1.0, "ks_pose of the protective pose", min=0.05),
         "turn_rate": Param("float", 2.0, "how fast the latched fall direction follows the COM (1/s)", min=0.0),
-        "waist_deg": Param("float", 25.0, "orient_upper_body: chest lean against the fall (deg)"),
-        "neck_deg": Param("float", 35.0, "orient_upper_body: head flexed away from the ground (deg)"),
+        "waist_deg": Param("float", 35.0, "orient_upper_body: chest lean against the fall (deg)"),
+        "neck_deg": Param("float", 50.0, "orient_upper_body: head flexed away from the ground (deg)"),
+        "landed_gain": Param("float", 0.5, "ks_pose once the pelvis is down (lying_height): relax", min=0.05),
         "settle_speed": Param("float", 0.15, "COM speed below which the body counts as still (m/s)", min=0.0),
         "settle_time": Param("float", 0.4, "s of stillness that ends the fall", min=0.0),
         "lying_height": Param("float", 0.45, "pelvis below this fraction of standing_height counts as lying"),
@@ -86,6 +88,8 @@ class ProtectiveFallController(ReactiveController):
         self.settled = False
         self.lying = ""
         self.first_ground: dict[str, float] = {}
+        self.landed: dict[str, float] | None = None
+        self.last_q: dict[str, float] = {}
 
     # -- detection ------------------------------------------------------------------------------------------
     def fall_reason(self, view: StateView) -> str:
@@ -127,6 +131,13 @@ class ProtectiveFallController(ReactiveController):
 
     def update(self, view: StateView) -> Targets | None:
         p = self.params
+        self._watch_settle(view)
+        h = view.standing_height or 1.0
+        if self.landed is not None or float(view.pos(p["pelvis"])[2]) < p["lying_height"] * h:
+            # on the ground: hold the landing pose (following the COM now would rock the body back and forth)
+            if self.landed is None:
+                self.landed = dict(self.last_q)
+            return Targets(q=self.landed, pose_gain=p["landed_gain"], pose="protective_fall")
         dt = 0.01
         # follow the fall direction slowly (the COM velocity turns around at impact)
         now_dir = fall_direction(view, p["pelvis"])
@@ -147,7 +158,7 @@ class ProtectiveFallController(ReactiveController):
                                    waist_deg=p["waist_deg"], neck_deg=p["neck_deg"], pelvis=p["pelvis"],
                                    torso=p["torso"]))
         q["waist_z"] = 0.0
-        self._watch_settle(view)
+        self.last_q = q
         return Targets(q=q, pose_gain=p["pose_gain"], pose="protective_fall")
 
     def _world_dir(self, view: StateView) -> np.ndarray:

@@ -88,6 +88,7 @@ class GetUpController(ReactiveController):
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
+        "flatten_s": Param("float", 1.0, "s to lie flat before the sequence (0: start at once)", min=0.0),
         "max_attempts": Param("int", 3, "restarts before giving up", min=1),
         "lying_height": Param("float", 0.45, "automatic: pelvis below this fraction of standing_height ...",
                               min=0.0, max=1.0),
@@ -171,6 +172,15 @@ class GetUpController(ReactiveController):
             self._set_planar(False, view.time if view else 0.0)
 
     def start_sequence(self, view: StateView) -> None:
+        if self.params["flatten_s"] > 0.0 and self.which != "flatten":
+            # first lie flat (arms along the body, legs straight): whatever the fall left, the get-up then
+            # starts from a plain prone or supine position
+            self.which = "flatten"
+            self.sequence = [{"name": "flatten", "blend": 0.5, "hold": self.params["flatten_s"],
+                              "timeout": self.params["flatten_s"] + 2.0, "until": {"still": 0.2},
+                              "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}]
+            self._enter(0, view)
+            return
         side = lying_side(view, self.params["torso"])
         self.which = "supine" if side == "supine" else "prone"
         self.sequence = self.params[self.which]
@@ -180,6 +190,7 @@ class GetUpController(ReactiveController):
     def _enter(self, i: int, view: StateView) -> None:
         self.phase = i
         self.phase_t0 = view.time
+        self.start_ramp(view, float(self.sequence[i].get("blend", 0.5)))
         ph = self.sequence[i]
         self.log.append({"t": view.time, "phase": ph.get("name", str(i)), "sequence": self.which})
         self._pending_events.append(("phase", {"phase": ph.get("name", str(i)), "sequence": self.which,
@@ -313,12 +324,16 @@ class GetUpController(ReactiveController):
         if t_in >= float(ph.get("hold", 0.5)) and self.condition_met(view, ph.get("until") or {}):
             if self.phase + 1 < len(self.sequence):
                 self._enter(self.phase + 1, view)
+            elif self.which == "flatten":
+                self.start_sequence(view)
             else:
                 self.done = True
                 self._pending_events.append(("getup_done", {"sequence": self.which,
                                                             "seconds": round(view.time - self.t_start, 3)}))
         elif t_in > float(ph.get("timeout", 5.0)):
-            if ph.get("on_timeout", "next") == "restart" or self.phase + 1 >= len(self.sequence):
+            if self.which == "flatten":
+                self.start_sequence(view)
+            elif ph.get("on_timeout", "next") == "restart" or self.phase + 1 >= len(self.sequence):
                 if self.attempts >= self.params["max_attempts"]:
                     self.failed = True
                     self._pending_events.append(("getup_failed", {"sequence": self.which,
@@ -334,8 +349,7 @@ class GetUpController(ReactiveController):
         q = self.pose_targets(view, ph)
         if ph.get("stand"):
             q.update(self._stand_targets(view, ph["stand"]))
-        left = float(ph.get("blend", 0.5)) - (view.time - self.phase_t0)
-        return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])), blend=max(0.0, left),
+        return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])),
                        pose=f"getup:{ph.get('name', self.phase)}")
 
     def pose_targets(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:

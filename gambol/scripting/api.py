@@ -83,7 +83,7 @@ class ScriptContext:
     PENDING_TICKS = 3   # an attach/detach a script sent counts until a State this many ticks later denies it
 
     def __init__(self, name: str, character: str, mirror: ModelMirror, host_id: str = "scripts",
-                 default_blend: float = 0.1, ik_gravity: bool = True, ik_rate: float = 0.0):
+                 default_blend: float = 0.1, ik_gravity: bool = True, ik_rate: float = 3.0):
         self.name = name
         self.character = character
         self.mirror = mirror
@@ -850,7 +850,7 @@ class _Functions:
     def send_command(self, target: str, op: str, name: str = "", **args: Any) -> None:
         """Any ControllerCommand {target, op, name, args} to another node (or '*')."""
         ctx = self._ctx
-        if target in (ctx.host_id, "scripts") and op in ("select", "activate", "deactivate"):
+        if target == ctx.host_id and op in ("select", "activate", "deactivate", "toggle"):
             ctx.local_commands.append({"op": op, "name": str(name), "args": _plain(args), "by": ctx.name})
             return
         ctx.send("commands", "ControllerCommand", target=str(target), op=str(op), name=str(name), args=_plain(args))

@@ -181,29 +181,29 @@ def fall_direction(skeleton: Any) -> np.ndarray:
     return v / n if n > 1e-6 else skeleton.get_facing()[:2]
 
 
-def orient_for_fall(skeleton: Any, toward_ground: bool = True, amount: float = 1.0, blend: float = 0.15,
-                    arms: bool = True) -> dict[str, float]:
-    """Orient the upper body during a fall: toward the ground (bend into the fall, arms reaching ahead to
-    take the impact) or away from it (arch against the fall, chin tucked, arms back). amount in [0, 1]
-    scales the motion. Returns the angles set (rad)."""
+def orient_for_fall(skeleton: Any, toward_ground: bool = False, amount: float = 1.0, blend: float = 0.15,
+                    arms: bool = True, **options: Any) -> dict[str, float]:
+    """Orient the upper body during a fall (the paper's example of an expert helper): away from the ground
+    (the protective default: chest against the fall, head away from the ground) or toward it (e.g. to roll
+    over a shoulder). The trunk and head angles come from gambol.reactive.helpers.orient_upper_body (the
+    reactive controllers use the same helper; `options` go to it); with `arms`, the arms reach toward the
+    ground ahead of the fall to take the impact. amount in [0, 1] scales everything. Returns the angles
+    set (rad)."""
+    from gambol.reactive.helpers import orient_upper_body
+
     a = float(np.clip(amount, 0.0, 1.0))
-    fwd = skeleton.get_facing()[:2]
-    left = np.array([-fwd[1], fwd[0]])
-    fall = fall_direction(skeleton)
-    ahead, side = float(fall @ fwd), float(fall @ left)
-    s = 1.0 if toward_ground else -1.0
-    deg = {
-        "waist_y": s * 45.0 * ahead,
-        "waist_x": s * 25.0 * side,        # + leans left
-        "neck_y": 30.0 if not toward_ground else -20.0 * ahead,   # away: tuck the chin; toward: look ahead
-    }
+    out = {n: _clip(skeleton, n, v * a) for n, v in
+           orient_upper_body(skeleton._ctx.state, toward_ground=toward_ground, **options).items()
+           if n in skeleton.joints}
     if arms:
-        reach = 110.0 if toward_ground else -40.0
+        fwd = skeleton.get_facing()[:2]
+        left = np.array([-fwd[1], fwd[0]])
+        fall = fall_direction(skeleton)
+        ahead, side = float(fall @ fwd), float(fall @ left)
         for sd, sign in (("right_", -1.0), ("left_", 1.0)):
-            deg[sd + "shoulder_y"] = reach * max(ahead, 0.3) if toward_ground else reach
-            deg[sd + "shoulder_x"] = 20.0 + 30.0 * max(0.0, sign * side)
-            deg[sd + "elbow"] = 15.0 if toward_ground else 60.0
-    out = {n: _clip(skeleton, n, math.radians(v * a)) for n, v in deg.items() if n in skeleton.joints}
+            deg = {sd + "shoulder_y": 100.0 * max(ahead, 0.2) - 40.0 * max(-ahead, 0.0),
+                   sd + "shoulder_x": 15.0 + 40.0 * max(0.0, sign * side), sd + "elbow": 15.0}
+            out.update({n: _clip(skeleton, n, math.radians(v) * a) for n, v in deg.items() if n in skeleton.joints})
     skeleton.set_joint_angles(out, blend=blend)
     return out
 
@@ -239,7 +239,7 @@ def reach_toward(skeleton: Any, position: Any, effector: str = "RightHand", reac
         reach = _arm_length(skeleton, sh, effector)
     d = p - origin
     n = float(np.linalg.norm(d))
-    goal = p if n <= reach or n < 1e-9 else origin + d * (reach * 0.98 / n)
+    goal = p if n <= reach or n < 1e-9 else origin + d * (reach * 0.999 / n)
     skeleton.set_ik_target(goal, effector=effector)
     return float(np.linalg.norm(p - goal))
 

@@ -129,7 +129,7 @@ class ScriptHost(Controller):
     def __init__(self, mirror: ModelMirror, specs: list[ControllerSpec] = (), *, library: list[ControllerSpec] = (),
                  host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 10.0,
                  reload_check_s: float = 0.5, synchronous: bool = True, default_blend: float = 0.1,
-                 release_blend: float = 0.2, ik_gravity: bool = True, ik_rate: float = 0.0, search: list[Path] = (),
+                 release_blend: float = 0.2, ik_gravity: bool = True, ik_rate: float = 3.0, search: list[Path] = (),
                  clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None):
         self.mirror = mirror
         self.character = mirror.world.source.name

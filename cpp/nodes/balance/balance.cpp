@@ -465,7 +465,7 @@ class Balance : public ContractController {
   double pelvis_height_ = 0.963;
   std::vector<double> com_offset_p_{0.0, 0.0};
   double kp_com_ = 2.5, max_shift_ = 0.16, kd_com_ = 0.8;
-  double hip_p_ = 4.0, hip_d_ = 0.6, hip_max_deg_ = 30.0, hip_max_back_deg_ = 30.0, hip_after_step_ = 0.0;
+  double hip_p_ = 4.0, hip_d_ = 0.6, hip_max_deg_ = 30.0, hip_max_back_deg_ = 10.0, hip_after_step_ = 0.0;
   double near_ground_ = 0.03, swing_kd_ = 0.1;
   bool stepping_ = true;
   double step_margin_ = 0.08, swing_time_ = 0.35, swing_gain_ = 2.0, swing_height_ = 0.1, step_bias_ = 0.05;

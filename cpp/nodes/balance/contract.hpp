@@ -270,14 +270,12 @@ class ContractController : public gambol::Node {
       }
     for (std::size_t i = 0; i < q.size(); ++i)
       if (!std::isfinite(q[i])) throw std::invalid_argument("non-finite target for joint '" + joints[i] + "'");
-    // Each tick's targets restart the layer's blend, so the engage ramp is carried by every target sent
-    // until it is over: the blend left is what remains of engage_blend since activation.
     if (engage_) {
       engage_ = false;
-      engage_until_ = view.time + engage_blend_;
+      start_ramp(view, engage_blend_);
     }
-    double blend = pymax(targets.blend, engage_until_ - view.time);
-    blend = blend > 1e-9 ? blend : 0.0;
+    ramped(view, joints, q);
+    const double blend = targets.blend > 1e-9 ? targets.blend : 0.0;
     gambol::msg::PoseTarget t;
     t.layer = "reactive";
     t.joints = joints;
@@ -307,6 +305,36 @@ class ContractController : public gambol::Node {
         if (std::find(joints.begin(), joints.end(), j) == joints.end()) missing.push_back(j);
       if (!missing.empty()) publish_release(missing, release_blend_);   // joints we stopped driving go back now
       driven_ = joints;
+    }
+  }
+
+  // Blend the targets sent from now on in from what the joints are driven to now (State.target), over
+  // `seconds`. Computed here rather than left to the layer's `blend`: targets that change every tick
+  // (feedback) would restart the layer's blend each tick and not move until it ran out.
+ protected:
+  void start_ramp(const StateView& view, double seconds) {
+    engage_ = false;   // an explicit ramp replaces the engage ramp
+    ramp_t0_ = view.time;
+    ramp_s_ = pymax(0.0, seconds);
+    ramp_from_.clear();
+    const auto& s = view.raw();
+    if (ramp_s_ > 0.0 && s.target.size() == s.joint_names.size())
+      for (std::size_t i = 0; i < s.joint_names.size(); ++i) ramp_from_[s.joint_names[i]] = s.target[i];
+  }
+
+ private:
+  void ramped(const StateView& view, const std::vector<std::string>& joints, std::vector<double>& q) {
+    if (ramp_from_.empty() || ramp_s_ <= 0.0) return;
+    const double frac = (view.time - ramp_t0_) / ramp_s_;
+    if (frac >= 1.0) {
+      ramp_from_.clear();
+      return;
+    }
+    const double f = pymax(0.0, frac);
+    for (std::size_t i = 0; i < joints.size(); ++i) {
+      auto it = ramp_from_.find(joints[i]);
+      const double start = it == ramp_from_.end() ? q[i] : it->second;
+      q[i] = start + (q[i] - start) * f;
     }
   }
 
@@ -342,7 +370,8 @@ class ContractController : public gambol::Node {
   bool active_ = true;
   bool faulted_ = false;
   bool engage_ = true;
-  double engage_until_ = -1.0;
+  double ramp_t0_ = 0.0, ramp_s_ = 0.0;
+  std::map<std::string, double> ramp_from_;
   std::vector<std::string> driven_;
   StateView::Index index_;
   bool have_view_ = false;

@@ -64,6 +64,9 @@ class StateView {
   std::vector<Contact> contacts;
   double standing_height = 0.0;
 
+  /// The State itself (joint_names, q, target, ...).
+  const gambol::msg::State& raw() const { return s_; }
+
   int body(const std::string& name) const {
     auto it = index_.body.find(name);
     if (it == index_.body.end()) throw std::runtime_error("State has no body '" + name + "'");

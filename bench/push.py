@@ -1,0 +1,156 @@
+"""Benchmark: the largest 0.2 s torso push the standing humanoid survives, in 8 horizontal directions.
+
+Modes: `off` (no reactive controller: PD on the held Stand pose), `python` (gambol.reactive.balance) and `cpp`
+(cpp/build/bin/gambol_balance, when that binary exists). python and off run in the in-process lockstep Harness
+(the same command application as the sim node); cpp runs through a real lockstep graph
+(`gambol launch launch/balance_cpp.yaml --lockstep --headless`), one launch per trial.
+
+Survived = within `window` s after the push starts, the pelvis never drops below 60 % of the standing height
+(the sim's `fall`) and nothing but the feet touches the ground. Survival is not monotonic in the force (a
+mid-size push can trigger an awkward step that a bigger one does not), so the search is: scan upward in
+`step` N increments until the first failure, then bisect the last interval down to `resolution` N; the
+result is the largest force survived with every scanned force below it also survived.
+
+Run: gambol bench push [--json] [--quick]   (prints one JSON object)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from gambol.reactive.balance import BalanceController
+from gambol.reactive.scenarios import DIRECTIONS, push_spec
+from gambol.reactive.stateview import StateView
+from gambol.sim.harness import Harness
+from gambol.sim.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+CPP_BINARY = ROOT / "cpp" / "build" / "bin" / "gambol_balance"
+CPP_LAUNCH = ROOT / "launch" / "balance_cpp.yaml"
+PUSH_T = 2.0          # s: the push starts after the stance has settled
+DURATION = 0.2        # s
+
+
+def survives(force: float, direction: str, mode: str, window: float = 3.0, seed: int = 0,
+             params: dict[str, Any] | None = None, stats: dict[str, Any] | None = None) -> bool:
+    """One in-process lockstep trial (mode python or off)."""
+    world = World("flat", seed=seed, pushes=[push_spec(direction, force, t=PUSH_T, duration=DURATION)])
+    controllers = []
+    ctl = None
+    if mode == "python":
+        ctl = BalanceController(params or {})
+        controllers.append(("balance", ctl))
+    harness = Harness(world, controllers)
+    character = frozenset(world.character_bodies)
+    feet = {"RightFoot", "LeftFoot"}
+    low = 0.6 * world.standing_height
+    ok = True
+    while world.time < PUSH_T + window - 1e-9:
+        state = harness.tick()
+        if world.time < PUSH_T:
+            continue
+        view = StateView(state)
+        if view.pos("Pelvis")[2] < low or (view.bodies_touching_ground(character) - feet):
+            ok = False
+            break
+    if stats is not None and ctl is not None:
+        stats["updates"] = stats.get("updates", 0) + ctl.updates
+        stats["seconds"] = stats.get("seconds", 0.0) + ctl.update_s_total
+    return ok
+
+
+def largest_survived(trial, step: float, resolution: float, limit: float) -> float:
+    """Scan 0, step, 2 step, ... until the first failure, then bisect that interval to `resolution`."""
+    good = 0.0
+    f = step
+    while f <= limit + 1e-9:
+        if not trial(f):
+            bad = f
+            while bad - good > resolution:
+                mid = 0.5 * (good + bad)
+                if trial(mid):
+                    good = mid
+                else:
+                    bad = mid
+            return round(good, 1)
+        good = f
+        f += step
+    return round(good, 1)
+
+
+# -- the C++ hook --------------------------------------------------------------------------------------
+def cpp_available() -> bool:
+    return CPP_BINARY.is_file() and os.access(CPP_BINARY, os.X_OK) and CPP_LAUNCH.is_file()
+
+
+def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[str, Any] | None = None) -> bool:
+    """One trial through the real graph: launch/balance_cpp.yaml in lockstep with the push set by --set."""
+    push = push_spec(direction, force, t=PUSH_T, duration=DURATION)
+    with tempfile.TemporaryDirectory(prefix="gbp", dir="/tmp") as tmp:
+        report = Path(tmp) / "report.json"
+        cmd = [sys.executable, "-m", "gambol.cli", "launch", str(CPP_LAUNCH), "--headless", "--lockstep",
+               "--quiet", "--duration", str(PUSH_T + window), "--report", str(report), "--run-dir",
+               str(Path(tmp) / "run"), "--set", f"sim.pushes={json.dumps([push])}",
+               "--set", 'sim.watch=[["skeleton", "world"]]']
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        if not report.exists():
+            raise RuntimeError(f"cpp trial: no report (rc {proc.returncode}): {proc.stdout[-2000:]}")
+        r = json.loads(report.read_text())
+    node = next((v for k, v in (r.get("node_reports") or {}).items() if k != "sim"), {})
+    if stats is not None and node.get("updates"):
+        stats["updates"] = stats.get("updates", 0) + int(node["updates"])
+        stats["seconds"] = stats.get("seconds", 0.0) + float(node.get("update_us_mean", 0.0)) * 1e-6 * int(
+            node["updates"])
+    fell = any(e.get("kind") == "fall" for e in r.get("events", []))
+    feet = {"RightFoot", "LeftFoot"}
+    touched = any(e.get("kind") == "contact_begin" and {e.get("a"), e.get("b")} & {"world"} and
+                  ({e.get("a"), e.get("b")} - {"world"}) - feet for e in r.get("events", []))
+    return not fell and not touched
+
+
+def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    step, resolution, limit = (50.0, 12.5, 400.0) if quick else (25.0, 5.0, 600.0)
+    t0 = time.monotonic()
+    out: dict[str, Any] = {"benchmark": "push", "quick": quick, "push_duration_s": DURATION, "body": "Torso",
+                           "window_s": 3.0, "search": {"step_N": step, "resolution_N": resolution, "limit_N": limit},
+                           "mode": {"off": "in-process lockstep Harness, PD on the held Stand pose",
+                                    "python": "in-process lockstep Harness, gambol.reactive.balance",
+                                    "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
+                                            else f"absent ({CPP_BINARY.relative_to(ROOT)} not built)")},
+                           "survived_n": {}, "tick_us": {}}
+    modes = ["off", "python"] + (["cpp"] if cpp_available() else [])
+    for mode in modes:
+        stats: dict[str, Any] = {}
+        row: dict[str, float] = {}
+        for name in DIRECTIONS:
+            if mode == "cpp":
+                def trial(f, name=name, stats=stats):
+                    return cpp_survives(f, name, stats=stats)
+            else:
+                def trial(f, name=name, mode=mode, stats=stats):
+                    return survives(f, name, mode, stats=stats)
+            row[name] = largest_survived(trial, step, resolution, limit)
+            if progress:
+                print(f"push {mode:6s} {name:5s} {row[name]:6.1f} N  ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
+        out["survived_n"][mode] = row
+        if mode != "off":
+            n = stats.get("updates", 0)
+            out["tick_us"][mode] = round(1e6 * stats.get("seconds", 0.0) / n, 2) if n else None
+    if "cpp" not in out["survived_n"]:
+        out["survived_n"]["cpp"] = None
+        out["tick_us"]["cpp"] = None
+    out["min_survived_n"] = {m: (min(r.values()) if r else None) for m, r in out["survived_n"].items()}
+    out["wall_s"] = round(time.monotonic() - t0, 1)
+    return out
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    print(json.dumps(run(quick=quick, progress="--json" not in sys.argv)))

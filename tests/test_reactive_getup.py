@@ -1,0 +1,61 @@
+"""Get up from prone and supine to standing within 15 s simulated, twice, identically; help is reported."""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+from gambol.reactive.chain import ReactiveChain
+from gambol.reactive.getup import GetUpController
+from gambol.reactive.metrics import standing
+from gambol.reactive.scenarios import lay_down
+from gambol.reactive.stateview import StateView
+from gambol.sim.harness import Harness
+from gambol.sim.world import World
+
+FEET = ("RightFoot", "LeftFoot")
+
+
+def _get_up(how: str, seconds: float = 15.0) -> dict:
+    world = World("flat", seed=0)
+    lay_down(world, how)
+    chain = ReactiveChain({})
+    harness = Harness(world, [("reactive", chain)])
+    character = frozenset(world.character_bodies)
+    t0 = world.time
+    digest = hashlib.sha256()
+    first = None
+    still_standing = False
+    while world.time < t0 + seconds - 1e-9:
+        state = harness.tick()
+        digest.update(state["q"].tobytes())
+        digest.update(state["body_pos"].tobytes())
+        up = standing(StateView(state), FEET, character, 0.9)
+        if up and first is None:
+            first = world.time - t0
+        still_standing = up
+    getup = chain.stages["getup"]
+    return {"first_standing_s": first, "standing_at_end": still_standing, "hash": digest.hexdigest(),
+            "help": dict(getup.help_s), "events": [e for e in harness.events if e["kind"] == "controller"],
+            "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage}
+
+
+@pytest.mark.parametrize("how", ["prone", "supine"])
+def test_get_up_within_15_s_twice_identically(how: str) -> None:
+    a = _get_up(how)
+    b = _get_up(how)
+    assert a["first_standing_s"] is not None and a["first_standing_s"] < 15.0, a
+    assert a["standing_at_end"] and a["stage"] == "balance", (a["first_standing_s"], a["stage"])
+    assert a["hash"] == b["hash"] and a["events"] == b["events"], "two runs of the same get-up differ"
+    # the help is measured and reported: an event per help, and its size in the controller's report
+    helps = [e for e in a["events"] if e.get("what") == "help"] + a["physics"]
+    assert helps and a["help"].get("assist_Pelvis_Ns", 0.0) > 0.0, a["help"]
+    assert any(e.get("what") == "getup_done" for e in a["events"])
+
+
+def test_phase_validation_names_the_phase() -> None:
+    with pytest.raises(ValueError, match=r"prone\[0\] \(x\): unknown key 'hodl'"):
+        GetUpController({"prone": [{"name": "x", "pose": {}, "hodl": 1}]})
+    with pytest.raises(ValueError, match="unknown condition 'pelvis_abve'"):
+        GetUpController({"supine": [{"name": "x", "pose": {}, "until": {"pelvis_abve": 0.5}}]})

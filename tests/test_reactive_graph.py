@@ -1,0 +1,72 @@
+"""The reactive nodes in real graphs: balance.yaml with a push, a claims mismatch, a killed node, fall.yaml."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+PUSH = "sim.pushes=[{t: 1.5, body: Torso, force: [0, -150, 0], duration: 0.2}]"
+
+
+def _events(report: dict, kind: str) -> list[dict]:
+    return [e for e in report["events"] if e["kind"] == kind]
+
+
+def test_balance_launch_takes_a_push_in_lockstep(launch) -> None:
+    run = launch("launch/balance.yaml", "--lockstep", "--headless", "--duration", "4", "--set", PUSH)
+    assert run.wait(120) == 0, run.output(tail=True)
+    r = run.report()
+    assert r["sim_time"] >= 4.0 - 1e-6
+    assert r["nodes"]["balance"]["exit_code"] == 0
+    pushes = [e for e in _events(r, "physics") if e.get("kind") == "push" or e.get("force")]
+    assert pushes, "the push from --set did not happen"
+    assert not _events(r, "fall") and not _events(r, "error"), (_events(r, "fall"), _events(r, "error"))
+    node = r["node_reports"]["balance"]
+    assert node["updates"] >= 390 and node["update_us_mean"] > 0
+    assert r["bodies"]["Pelvis"][2] > 0.9 * r["measurements"]["standing_height"]
+    assert not run.leftover()
+
+
+def test_claims_mismatch_is_rejected_and_reported(launch) -> None:
+    run = launch("launch/balance.yaml", "--lockstep", "--headless", "--duration", "1",
+                 "--set", "sim.claims={balance: ['*_ankle_*']}")
+    assert run.wait(120) == 0, run.output(tail=True)
+    r = run.report()
+    errors = _events(r, "error")
+    assert errors and any("does not claim" in e.get("message", "") for e in errors)
+    assert r["measurements"]["rejected_commands"] > 0
+    assert r["measurements"]["falls"] == 0        # the hold layer (PD on Stand) keeps standing
+
+
+def test_a_killed_balance_node_lapses_to_the_lower_layers(launch) -> None:
+    # realtime clock: the sim does not wait for the dead node; its targets lapse by expiry (0.1 s)
+    run = launch("launch/balance.yaml", "--headless", "--duration", "4", "--set", "sim.pushes=[]")
+    g = run.wait_graph(60, lambda g: g["nodes"].get("balance", {}).get("pid"))
+    # synchronise on messages, not on time: once 50 states went by, the balance node is driving the joints
+    echo = subprocess.run([sys.executable, "-m", "gambol.cli", "topic", "echo", "targets", "--run-dir",
+                           str(run.run_dir), "--count", "50"], capture_output=True, text=True, timeout=60)
+    assert echo.returncode == 0, echo.stderr[-2000:]
+    os.kill(g["nodes"]["balance"]["pid"], signal.SIGKILL)
+    assert run.wait(120) == 1, run.output(tail=True)      # a node failed: the graph says so, and ran to the end
+    r = run.report()
+    assert r["sim_time"] >= 4.0 - 1e-6
+    assert r["nodes"]["balance"]["status"] == "failed" and r["nodes"]["balance"]["exit_code"] == -signal.SIGKILL
+    layer = [e for e in _events(r, "layer") if e.get("layer") == "reactive"]
+    active = [e for e in layer if e.get("state") == "active"]
+    lapsed = [e for e in layer if e.get("state") == "lapsed"]
+    assert active and lapsed and lapsed[-1]["t"] > active[0]["t"], layer
+    assert r["measurements"]["falls"] == 0
+
+
+def test_fall_launch_falls_protectively_and_gets_up(launch) -> None:
+    run = launch("launch/fall.yaml", "--lockstep", "--headless")
+    assert run.wait(240) == 0, run.output(tail=True)
+    r = run.report()
+    stages = [e["stage"] for e in _events(r, "controller") if e.get("what") == "stage"]
+    assert stages[:4] == ["balance", "fall", "getup", "balance"], stages
+    assert _events(r, "fall"), "the push should knock it over"
+    helps = [e for e in _events(r, "controller") if e.get("what") == "help"]
+    assert helps or r["node_reports"]["reactive"]["stages"]["getup"]["help_s"]
+    assert r["bodies"]["Pelvis"][2] > 0.9 * r["measurements"]["standing_height"]
