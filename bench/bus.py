@@ -3,7 +3,8 @@
 A (this process) publishes a state-sized `Ping` (120 float64: 60 joints' angles and velocities),
 B (a separate process running the gambol node runtime) answers on another topic, A receives it.
 The same ping-pong with bare pyzmq PUB/SUB sockets and the same payload bytes runs in the same
-invocation as the baseline. Then A floods B one way and B's counters say how many were lost.
+invocation as the baseline, in alternating blocks of 250 round trips with the runtime's (so both see the
+same load on a shared machine). Then A floods B one way and B's counters say how many were lost.
 Both runtime sides wait with the node runtime's spin policy (`spin` in the output says how often it was on;
 GAMBOL_SPIN_US=0 measures the runtime blocking only, as the bare baseline always does).
 """
@@ -16,6 +17,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +77,9 @@ def _pingpong(send, recv, n: int, warmup: int = 500) -> np.ndarray:
     return out
 
 
-def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
+@contextmanager
+def bare_session(tmp: Path, payload: bytes) -> Iterator[tuple[Callable[[int], None], Callable[[], Any]]]:
+    """(send, recv) of the baseline: plain pyzmq PUB/SUB to a plain pyzmq echo process, blocking receives."""
     a_ep, b_ep = f"ipc://{tmp}/bare_a", f"ipc://{tmp}/bare_b"
     ctx = zmq.Context()
     pub = ctx.socket(zmq.XPUB)
@@ -93,7 +98,7 @@ def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
         sub.recv_multipart()
         while sub.poll(50):
             sub.recv_multipart()
-        return _pingpong(lambda i: pub.send_multipart((b"ping", payload)), sub.recv_multipart, n)
+        yield (lambda i: pub.send_multipart((b"ping", payload))), sub.recv_multipart
     finally:
         pub.send_multipart((b"ping", b"stop"))
         try:
@@ -101,6 +106,11 @@ def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
         except subprocess.TimeoutExpired:
             proc.kill()
         ctx.destroy(linger=0)
+
+
+def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
+    with bare_session(tmp, payload) as (send, recv):
+        return _pingpong(send, recv, n)
 
 
 def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
@@ -113,9 +123,12 @@ def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
                              str(path)], stderr=subprocess.DEVNULL)
 
 
-def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any] | None = None) -> np.ndarray:
-    """Round trips through the runtime. A waits the way a node's loop does: with the node runtime's spin
-    policy (gambol.node.Spin, GAMBOL_SPIN_US; it spins only while that pays off), like the echo node."""
+@contextmanager
+def runtime_session(tmp: Path, data: np.ndarray, spin_report: dict[str, Any] | None = None
+                    ) -> Iterator[tuple[Callable[[int], None], Callable[[], Any]]]:
+    """(send, recv) through the runtime: a Bus here, the EchoNode in a node process. A waits the way a node's
+    loop does: with the node runtime's spin policy (gambol.node.Spin, GAMBOL_SPIN_US; it spins only while
+    that pays off), like the echo node."""
     a_ep = f"ipc://{tmp}/a.pub"
     a = Bus("bench", a_ep, {"pong": [f"ipc://{tmp}/echo.pub"]})
     spin = Spin(spin_setting({}, DEFAULT_SPIN_US))
@@ -134,7 +147,7 @@ def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any]
             while not a.poll(1000, spin.us(a)):
                 raise RuntimeError("no pong within 1 s")
 
-        return _pingpong(lambda i: a.publish("ping", "Ping", 0.0, {"n": i, "data": data}), recv, n)
+        yield (lambda i: a.publish("ping", "Ping", 0.0, {"n": i, "data": data})), recv
     finally:
         proc.terminate()
         proc.wait(10)
@@ -144,6 +157,26 @@ def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any]
             stats = tmp / "stats" / "echo.json"
             if stats.exists():
                 spin_report["echo"] = json.loads(stats.read_text()).get("spin")
+
+
+def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any] | None = None) -> np.ndarray:
+    with runtime_session(tmp, data, spin_report) as (send, recv):
+        return _pingpong(send, recv, n)
+
+
+def interleaved_rtt(tmp: Path, n: int, payload: bytes, data: np.ndarray, block: int = 250,
+                    spin_report: dict[str, Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(bare, runtime) round trips, ``n`` each, measured in alternating blocks of ``block``: the load other
+    processes put on a shared machine changes within a second, and both sets should see the same."""
+    bare, rt = np.empty(n), np.empty(n)
+    with bare_session(tmp, payload) as b, runtime_session(tmp, data, spin_report) as r:
+        _pingpong(*b, 0, warmup=500)
+        _pingpong(*r, 0, warmup=500)
+        for start in range(0, n, block):
+            k = min(block, n - start)
+            bare[start:start + k] = _pingpong(*b, k, warmup=20)
+            rt[start:start + k] = _pingpong(*r, k, warmup=20)
+    return bare, rt
 
 
 def flood(tmp: Path, n: int, data: np.ndarray) -> dict[str, Any]:
@@ -187,12 +220,9 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         tmp = Path(d)
         os.makedirs(tmp / "stats", exist_ok=True)
         if progress:
-            print(f"bare pyzmq ping-pong x{n} ...", file=sys.stderr)
-        bare = bare_rtt(tmp, n, payload)
-        if progress:
-            print(f"gambol runtime ping-pong x{n} ...", file=sys.stderr)
+            print(f"bare pyzmq and gambol runtime ping-pong x{n} each, in alternating blocks ...", file=sys.stderr)
         spin: dict[str, Any] = {}
-        rt = runtime_rtt(tmp, n, data, spin)
+        bare, rt = interleaved_rtt(tmp, n, payload, data, spin_report=spin)
         if progress:
             print(f"one-way flood x{n_flood} ...", file=sys.stderr)
         fl = flood(tmp, n_flood, data)

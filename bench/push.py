@@ -32,7 +32,8 @@ from gambol.sim.harness import Harness
 from gambol.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
-CPP_BINARY = ROOT / "cpp" / "build" / "bin" / "gambol_balance"
+# where the C++ build puts the balance node (launch/balance_cpp.yaml names the first)
+CPP_BINARIES = (ROOT / "cpp" / "build" / "bin" / "gambol_balance", ROOT / "cpp" / "build" / "gambol_balance")
 CPP_LAUNCH = ROOT / "launch" / "balance_cpp.yaml"
 PUSH_T = 2.0          # s: the push starts after the stance has settled
 DURATION = 0.2        # s
@@ -86,8 +87,12 @@ def largest_survived(trial, step: float, resolution: float, limit: float) -> flo
 
 
 # -- the C++ hook --------------------------------------------------------------------------------------
+def cpp_binary() -> Path | None:
+    return next((b for b in CPP_BINARIES if b.is_file() and os.access(b, os.X_OK)), None)
+
+
 def cpp_available() -> bool:
-    return CPP_BINARY.is_file() and os.access(CPP_BINARY, os.X_OK) and CPP_LAUNCH.is_file()
+    return cpp_binary() is not None and CPP_LAUNCH.is_file()
 
 
 def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[str, Any] | None = None) -> bool:
@@ -123,7 +128,7 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                            "mode": {"off": "in-process lockstep Harness, PD on the held Stand pose",
                                     "python": "in-process lockstep Harness, gambol.reactive.balance",
                                     "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
-                                            else f"absent ({CPP_BINARY.relative_to(ROOT)} not built)")},
+                                            else "absent (cpp/build/bin/gambol_balance not built)")},
                            "survived_n": {}, "tick_us": {}}
     modes = ["off", "python"] + (["cpp"] if cpp_available() else [])
     for mode in modes:

@@ -26,8 +26,8 @@ QUEUED = "queued"
 # Policies of the well-known topics (docs/protocol.md section 6); anything else is queued.
 DEFAULT_POLICIES: dict[str, str] = {"state": LATEST, "input/raw": LATEST}
 HWM = {LATEST: 64, QUEUED: 100_000}
-# plain ints: zmq.POLLIN is an enum.Flag, and `int & Flag` runs enum code in Python (~1.5 us a test)
-_EVENTS, _POLLIN, _NOBLOCK = zmq.EVENTS, int(zmq.POLLIN), int(zmq.NOBLOCK)
+_NOBLOCK = int(zmq.NOBLOCK)
+_zmq_poll = zmq.zmq_poll
 
 
 @dataclass
@@ -122,6 +122,8 @@ class Bus:
         self.poller.register(self.sub, zmq.POLLIN)
         if self.pub is not None:
             self.poller.register(self.pub, zmq.POLLIN)
+        self._sub_items = [(self.sub, zmq.POLLIN)]
+        self._poll_items = self._sub_items + ([(self.pub, zmq.POLLIN)] if self.pub is not None else [])
 
     # -- setup -------------------------------------------------------------------------------
     def _start_auth(self, curve: CurveConfig) -> None:
@@ -264,35 +266,48 @@ class Bus:
         us when the CPU it sleeps on is idle); a quiet socket costs at most ``spin_us`` of CPU per call.
         Whether to spin is the caller's policy (gambol.node.Spin decides it from measured contention).
         """
-        sub, pub = self.sub, self.pub
-        if pub is not None and pub.getsockopt(_EVENTS) & _POLLIN:
-            self._service_xpub()
-        if not sub.getsockopt(_EVENTS) & _POLLIN:
-            ready = False
-            if spin_us > 0.0 and timeout_ms > 0.0:
-                spin_s = min(spin_us * 1e-6, timeout_ms * 1e-3)
-                t0 = time.perf_counter()
-                ready = self._spin(t0 + spin_s)
-                timeout_ms -= (time.perf_counter() - t0) * 1e3
-                self.spins += 1
-                self.spin_hits += ready
-            if not ready:
-                if timeout_ms <= 0.0 and spin_us > 0.0:
-                    return []
-                events = dict(self.poller.poll(max(0.0, timeout_ms)))
-                if pub is not None and pub in events:
-                    self._service_xpub()
-                if sub not in events:
-                    return []
+        sub = self.sub
+        # zmq_poll on the raw item list: pyzmq's getsockopt(EVENTS) and recv_multipart look each option up in
+        # a Python enum (~0.5 us a call), which added up to a third of this runtime's per-message cost
+        ready = _zmq_poll(self._poll_items, 0)
+        if not ready and spin_us > 0.0 and timeout_ms > 0.0:
+            t0 = time.perf_counter()
+            ready = self._spin(t0 + min(spin_us * 1e-6, timeout_ms * 1e-3))
+            timeout_ms -= (time.perf_counter() - t0) * 1e3
+            self.spins += 1
+            self.spin_hits += bool(ready)
+            if not ready and timeout_ms <= 0.0:
+                return []
+        if not ready and (timeout_ms >= 1.0 or timeout_ms < 0.0):
+            # whole milliseconds, truncated, and negative = no limit: as zmq.Poller.poll does
+            ready = _zmq_poll(self._poll_items, int(timeout_ms) if timeout_ms >= 0.0 else -1)
+        if not ready:
+            return []
+        have_sub = False
+        for sock, _ev in ready:
+            if sock is sub:
+                have_sub = True
+            else:
+                self._service_xpub()
+        if not have_sub:
+            return []
         out: list[tuple[str, dict[str, Any]] | None] = []
         latest_at: dict[tuple[str, str], int] | None = None
         now = time.monotonic()
         latest = self._latest
+        recv = sub.recv
+        sub_items = self._sub_items
         for _ in range(100_000):  # bounded drain
             try:
-                frames = sub.recv_multipart(_NOBLOCK)
+                first = recv(_NOBLOCK, copy=False)
             except zmq.Again:
                 break
+            frames = [first.bytes]
+            more = first.more
+            while more:  # a gambol message has two frames; anything else is counted as malformed
+                part = recv(_NOBLOCK, copy=False)
+                frames.append(part.bytes)
+                more = part.more
             got = self._accept(frames, now)
             if got is not None:
                 topic, msg = got
@@ -306,23 +321,20 @@ class Bus:
                         self.stats[topic].superseded += 1
                     latest_at[key] = len(out)
                 out.append(got)
-            if not sub.getsockopt(_EVENTS) & _POLLIN:  # cheaper than ending on zmq.Again for small batches
+            if not _zmq_poll(sub_items, 0):  # cheaper than ending on zmq.Again for small batches
                 break
         if latest_at is None:
             return out  # type: ignore[return-value]
         return [m for m in out if m is not None]
 
-    def _spin(self, until: float) -> bool:
-        """Non-blocking checks until ``until`` (perf_counter seconds); True as soon as the SUB has a message."""
-        get, pub = self.sub.getsockopt, self.pub
+    def _spin(self, until: float) -> list:
+        """Non-blocking checks until ``until`` (perf_counter seconds); the ready items once there are any."""
+        items = self._poll_items
         clock = time.perf_counter
         while True:
-            if get(_EVENTS) & _POLLIN:
-                return True
-            if pub is not None and pub.getsockopt(_EVENTS) & _POLLIN:
-                self._service_xpub()
-            if clock() >= until:
-                return False
+            ready = _zmq_poll(items, 0)
+            if ready or clock() >= until:
+                return ready
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
         """Block until the XPUB has seen ``expect[topic]`` subscriptions per topic; return the shortfall."""

@@ -18,8 +18,10 @@ import numpy as np
 import pytest
 from test_cpp_balance_support import (
     WAIT,
+    Message,
+    action,
     built_balance_binary,
-    command_fields,
+    command,
     compare,
     cpp_balance,
     default_recording,
@@ -49,15 +51,17 @@ def lunge_recording() -> list[dict[str, Any]]:
     return record_states([push_spec("+x", 260.0, t=0.5)], 2.5, {"lunge_hold": True})
 
 
-def _with_commands(ticks: dict[int, list[str]]) -> tuple[dict[int, list[dict]], dict[int, dict]]:
-    """ControllerCommands per tick, and the State barriers that name them (lockstep delivers them first)."""
-    commands: dict[int, list[dict]] = {}
+def _with_commands(ticks: dict[int, list[str | Message]]) -> tuple[dict[int, list[Message]], dict[int, dict]]:
+    """Director messages per tick (a str is a ControllerCommand op), and the State barriers that name them
+    (lockstep delivers them before the State)."""
+    commands: dict[int, list[Message]] = {}
     barriers: dict[int, dict] = {}
-    n = 0
-    for tick, ops in sorted(ticks.items()):
-        commands[tick] = [command_fields(op) for op in ops]
-        n += len(ops)
-        barriers[tick] = {"director": {"commands": n}}
+    seqs: dict[str, int] = {}
+    for tick, items in sorted(ticks.items()):
+        commands[tick] = [command(x) if isinstance(x, str) else x for x in items]
+        for topic, _kind, _fields in commands[tick]:
+            seqs[topic] = seqs.get(topic, 0) + 1
+        barriers[tick] = {"director": dict(seqs)}
     return commands, barriers
 
 
@@ -69,7 +73,7 @@ def _starts_from_applied(target: dict[str, Any], state: dict[str, Any]) -> bool:
 
 
 def _run_both(binary: Path, states: list[dict[str, Any]], params: dict[str, Any],
-              ops: dict[int, list[str]] | None = None):
+              ops: dict[int, list[str | Message]] | None = None):
     commands, barriers = _with_commands(ops or {})
     payloads = encode_states(states, barriers)
     py, ctrl = python_replay(payloads, commands, params)
@@ -159,12 +163,16 @@ def test_parity_with_lunge_closing_step_and_other_params(balance_bin: Path, lung
 
 def test_parity_of_interactive_switching(balance_bin: Path, recording: list) -> None:
     # interactive only: commands switch it; toggles; a deactivated controller stays off; reactivation resets it
-    ops = {30: ["deactivate"], 50: ["activate"], 80: ["toggle"], 81: ["toggle"], 120: ["deactivate", "activate"]}
+    ops = {30: ["deactivate"], 50: ["activate"], 80: ["toggle"], 81: ["toggle"], 120: ["deactivate", "activate"],
+           140: [action("toggle_reactive")], 145: [action("toggle_reactive", 0.0)], 150: [action("toggle_reactive")],
+           160: [action("select_reactive", controller="fall")], 170: [action("select_reactive", controller="balance")],
+           180: [command("deactivate", name="fall"), command("deactivate", target="other")]}
     par, py, _ctrl, _stats = _run_both(balance_bin, recording[:200], {"activation": "interactive"}, ops)
     assert not par.mismatches, "\n".join(par.mismatches[:20])
     whats = [(i, w) for i, w, _r in par.cpp_switches]
     assert whats == [(30, "deactivated"), (50, "activated"), (80, "deactivated"), (81, "activated"),
-                     (120, "deactivated"), (120, "activated")]
+                     (120, "deactivated"), (120, "activated"), (140, "deactivated"), (150, "activated"),
+                     (160, "deactivated"), (170, "activated")], "a value-0 toggle and other names are ignored"
     silent = [i for i in range(31, 50) if py[i].targets]
     assert not silent, f"targets while deactivated at ticks {silent}"
     assert _starts_from_applied(py[50].targets[0], recording[50]), "the engage ramp after activation"

@@ -126,26 +126,36 @@ def _norm_event(kind: str, data: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     return kind, {k: v for k, v in data.items() if k not in ("node", "traceback", "message")}
 
 
-def command_fields(op: str, target: str = "balance", name: str = "") -> dict[str, Any]:
-    return {"target": target, "op": op, "name": name, "args": {}}
+Message = tuple[str, str, dict[str, Any]]   # (topic, kind, fields) the director sends before a State
 
 
-def python_replay(payloads: list[bytes], commands: dict[int, list[dict[str, Any]]] | None = None,
+def command(op: str, target: str = "balance", name: str = "") -> Message:
+    return "commands", "ControllerCommand", {"target": target, "op": op, "name": name, "args": {}}
+
+
+def action(name: str, value: float = 1.0, **args: Any) -> Message:
+    return "actions", "Action", {"name": name, "value": value, "args": args}
+
+
+COMMAND_STAMP_LEAD = 0.005   # s before the State's time: made before it (lockstep delivers it with that State)
+
+
+def python_replay(payloads: list[bytes], commands: dict[int, list[Message]] | None = None,
                   params: dict[str, Any] | None = None, label: str = "balance"
                   ) -> tuple[list[TickOut], BalanceController]:
     """The Python controller fed the decoded payloads in-process (commands of tick i delivered before its State,
-    as the lockstep runtime does), its outputs per tick."""
+    as the lockstep runtime does, addressed as gambol.control.ControllerNode addresses them), its outputs per tick."""
     ctrl = BalanceController(params or {}, label=label)
     out = Outbox(label)
     ticks: list[TickOut] = []
-    seq = 0
+    seqs: dict[str, int] = {}
     for i, payload in enumerate(payloads):
         state = codec.decode("state", payload)
-        for cmd in (commands or {}).get(i, []):
-            seq += 1
-            msg = codec.decode("commands", codec.encode("ControllerCommand", seq, state["time"] - 0.005, "director",
-                                                          cmd))
-            if msg["target"] in (label, "*"):
+        for topic, kind, fields in (commands or {}).get(i, []):
+            seqs[topic] = seqs.get(topic, 0) + 1
+            stamp = state["time"] - COMMAND_STAMP_LEAD
+            msg = codec.decode(topic, codec.encode(kind, seqs[topic], stamp, "director", fields))
+            if topic == "actions" or msg.get("target") in (label, "*"):
                 ctrl.on_command(msg, out)
         ctrl.step(state, out)
         tick = TickOut()
@@ -214,7 +224,7 @@ def node_config(run_dir: Path, params: dict[str, Any] | None = None, node_id: st
     return {
         "id": node_id, "run_dir": str(run_dir), "params": dict(params or {}),
         "bind": ep(run_dir, node_id), "publishes": ["targets", "events"],
-        "subscribe": {"state": [sim], "commands": [director], "_hb": [sim, director]},
+        "subscribe": {"state": [sim], "commands": [director], "actions": [director], "_hb": [sim, director]},
         "peers": {"sim": sim, "director": director},
         "expect": {"targets": 1, "events": 1, "_ack": 1, "_hb": 1},
         "lockstep": True, "lockstep_participant": True, "lockstep_timeout_s": WAIT,
@@ -231,18 +241,18 @@ class CppBalance:
     log: Path
     node_id: str = "balance"
     round_trips: list[float] = field(default_factory=list)
-    commands_sent: int = 0
+    sent: dict[str, int] = field(default_factory=dict)
 
     def output(self) -> str:
         return self.log.read_text(errors="replace")
 
-    def tick(self, payload: bytes, tick: int, commands: list[dict[str, Any]] = (), stamp: float = 0.0) -> TickOut:
+    def tick(self, payload: bytes, tick: int, commands: list[Message] = (), stamp: float = 0.0) -> TickOut:
         """Commands first (named by the State's barrier), then the State; everything up to its Ack."""
-        for cmd in commands:
-            self.director.publish("commands", "ControllerCommand", stamp, cmd)
-            self.commands_sent += 1
-        if commands:
-            self._wait_received("commands", self.commands_sent)
+        for topic, kind, fields in commands:
+            self.director.publish(topic, kind, stamp, fields)
+            self.sent[topic] = self.sent.get(topic, 0) + 1
+        for topic in {t for t, _k, _f in commands}:
+            self._wait_received(topic, self.sent[topic])
         t0 = time.perf_counter()
         self.sim.send("state", payload)
         out = TickOut()
@@ -271,12 +281,12 @@ class CppBalance:
                 return
             assert topic_ in ("_hb", "events"), f"{topic_} while waiting for a heartbeat"
 
-    def replay(self, payloads: list[bytes], commands: dict[int, list[dict[str, Any]]] | None = None,
+    def replay(self, payloads: list[bytes], commands: dict[int, list[Message]] | None = None,
                ticks: list[int] | None = None) -> list[TickOut]:
         outs = []
         for i, payload in enumerate(payloads):
             state_tick = ticks[i] if ticks else codec.decode("state", payload)["tick"]
-            stamp = float(codec.decode("state", payload)["time"]) - 0.005   # made before the State
+            stamp = float(codec.decode("state", payload)["time"]) - COMMAND_STAMP_LEAD
             outs.append(self.tick(payload, state_tick, (commands or {}).get(i, []), stamp))
         return outs
 

@@ -10,14 +10,14 @@ import pytest
 from gambol.reactive.fall import ProtectiveFallController, lying_side
 from gambol.reactive.helpers import fall_direction, orient_upper_body
 from gambol.reactive.metrics import FallRecorder
-from gambol.reactive.scenarios import push_spec
+from gambol.reactive.scenarios import DIRECTIONS, push_spec
 from gambol.reactive.stateview import StateView
 from gambol.sim.harness import Harness
 from gambol.sim.world import World
 
-# The falls of the fall demo: 500 N x 0.2 s on the torso (launch/fall.yaml pushes sideways; forward,
-# backward and the other side too here). Balance is not in the loop: the character is knocked over.
-FALLS = ["+x", "-x", "+y", "-y"]
+# The falls of the fall demo: 500 N x 0.2 s on the torso (launch/fall.yaml pushes sideways; here all 8
+# horizontal directions). Balance is not in the loop: the character is knocked over.
+FALLS = list(DIRECTIONS)
 PROTECTIVE = ("RightHand", "LeftHand", "RightForearm", "LeftForearm", "RightShin", "LeftShin")
 
 

@@ -97,6 +97,8 @@ class BalanceController(ReactiveController):
         "stance_width": Param("float", 0.18, "lateral distance of the soles after a closing step (m)", min=0.05),
         "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
         "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
+        "rest_time": Param("float", 1.0, "s standing still (capture point inside, COM < 0.05 m/s) that resets the "
+                           "step count", min=0.0),
         # lost balance
         "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
         "lost_height": Param("float", 0.6, "pelvis below this fraction of standing_height: lost"),
@@ -127,6 +129,7 @@ class BalanceController(ReactiveController):
         self.swing_from = np.zeros(3)
         self.land_target = np.zeros(3)
         self.stand_since = -math.inf
+        self.still_since = math.inf
         self.anchor: dict[str, np.ndarray] = {}
         self.lost = False
         self.closing = False
@@ -230,7 +233,7 @@ class BalanceController(ReactiveController):
             self.lost = True
             self.lost_why = reason
         if self.lost:
-            return None     # auto_condition releases next tick; interactive mode keeps the last targets alive
+            return None     # no targets: automatic mode releases next tick, otherwise they lapse by expiry
 
         q: dict[str, float] = {}
         for j, v_ in self.posture.items():
@@ -238,6 +241,14 @@ class BalanceController(ReactiveController):
         stand_h = (view.standing_height or pelvis[2]) * p["pelvis_height"]
 
         if self.mode == STAND:
+            # standing still again for rest_time: the step count (and the full hip strategy) is restored
+            if cp_out < 0.0 and float(np.linalg.norm(view.com_vel[:2])) < 0.05:
+                if self.still_since == math.inf:
+                    self.still_since = view.time
+                elif view.time - self.still_since >= p["rest_time"]:
+                    self.steps = 0
+            else:
+                self.still_since = math.inf
             settled = view.time - self.stand_since >= p["settle_time"]
             if p["stepping"] and settled and self.steps < p["max_steps"] and len(down) >= 1:
                 if cp_out > p["step_margin"]:

@@ -297,7 +297,8 @@ class ReactiveNode(ControllerNode):
 
     def on_state(self, msg: dict[str, Any]) -> None:
         super().on_state(msg)
-        self.report.update(self.controller.stats())
+        if int(msg.get("tick", 0)) % 50 == 0:       # the report is written at the end; keep it fresh, cheaply
+            self.report.update(self.controller.stats())
 
     def deactivate(self) -> None:
         # a clean shutdown hands the joints back at once instead of waiting for the expiry

@@ -10,13 +10,19 @@ read from the State:
     com_over_feet the COM (plus 0.3 s of its velocity) within this distance of the middle of the feet (m)
     still         COM speed below this (m/s)
 Feedback inside a phase: `balance: k` adds k * (COM behind the feet, heading frame, m) to hip and ankle
-flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off).
-Physics help, where an animator would bend physics: `gravity: s` scales gravity while the phase runs (a
-`gravity` PhysicsCommand; 1 = normal). Every change is an Event `controller {what: help, op: gravity, scale}`
-and the controller's report sums the help: seconds spent at each scale.
+flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off); `stand: {to,
+seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
+its pelvis height goes from where it is to `to` (fraction of standing_height).
+Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
+    assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
+               sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
+    gravity    scale gravity while the phase runs (PhysicsCommand gravity), seconds per scale summed
+    planar     planar mode on/off (PhysicsCommand planar), seconds summed
+    help_push  one push {body, force (heading frame), duration} at the phase start
 A phase that times out without meeting its condition moves on anyway (`on_timeout: next`) or restarts the
-sequence (`on_timeout: restart`); the sequence is chosen at activation from the torso orientation
-(prone: chest down, supine: back down, side: prone).
+sequence (`on_timeout: restart`, and always for the last phase) up to `max_attempts`. Before the sequence the
+character lies flat for `flatten_s`; the sequence is then chosen from the torso orientation (prone: chest
+down, supine: back down, side: prone).
 """
 
 from __future__ import annotations

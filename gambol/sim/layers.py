@@ -208,7 +208,18 @@ class LayerStack:
                 else:
                     self.gains_dirty = True
                     j = idx if full else sel
-                    self._restart(j, np.full(len(j), blend), now)
+                    # A layer streaming new values into a blend already under way retargets it (same start,
+                    # same end): restarting it every tick would freeze the joints until the stream stops.
+                    going = np.isin(j, self.blending)
+                    if going.any():
+                        r = j[going]
+                        self.goal.q[r] = self.q[layer][r]
+                        self.goal.ks[r] = self.ks[layer][r]
+                        self.goal.kd[r] = self.kd[layer][r]
+                        self.goal.tau[r] = self.tau[layer][r]
+                    if not going.all():
+                        rest = j[~going]
+                        self._restart(rest, np.full(len(rest), blend), now)
         self._pending.clear()
         if len(self.blending):
             self._blend(now)

@@ -80,6 +80,8 @@ class Balance : public ContractController {
     param("stance_width", stance_width_, "lateral distance of the soles after a closing step (m)", at_least(0.05));
     param("max_steps", max_steps_, "steps in a row before giving up", at_least(0.0));
     param("settle_time", settle_time_, "double support after a step before the next one (s)", at_least(0.0));
+    param("rest_time", rest_time_,
+          "s standing still (capture point inside, COM < 0.05 m/s) that resets the step count", at_least(0.0));
     // lost balance
     param("lost_tilt_deg", lost_tilt_deg_, "pelvis tilt beyond which balance is lost (deg)");
     param("lost_height", lost_height_, "pelvis below this fraction of standing_height: lost");
@@ -115,6 +117,7 @@ class Balance : public ContractController {
     swing_from_ = {0.0, 0.0, 0.0};
     land_target_ = {0.0, 0.0, 0.0};
     stand_since_ = -INFINITY;
+    still_since_ = INFINITY;
     anchor_.clear();
     lost_ = false;
     closing_ = false;
@@ -244,13 +247,20 @@ class Balance : public ContractController {
       lost_ = true;
       lost_why_ = reason;
     }
-    if (lost_) return std::nullopt;   // auto_condition releases next tick; interactive mode keeps the last targets
+    if (lost_) return std::nullopt;   // no targets: automatic mode releases next tick, otherwise they lapse by expiry
 
     Targets t;
     for (const auto& [j, val] : posture_.items()) t.q.set(j, val);
     const double stand_h = (view.standing_height != 0.0 ? view.standing_height : pelvis[2]) * pelvis_height_;
 
     if (mode_ == Mode::Stand) {
+      // standing still again for rest_time: the step count (and the full hip strategy) is restored
+      if (cp_out < 0.0 && norm(xy(view.com_vel)) < 0.05) {
+        if (still_since_ == INFINITY) still_since_ = view.time;
+        else if (view.time - still_since_ >= rest_time_) steps_ = 0;
+      } else {
+        still_since_ = INFINITY;
+      }
       const bool settled = view.time - stand_since_ >= settle_time_;
       if (stepping_ && settled && steps_ < max_steps_ && !down.empty()) {
         if (cp_out > step_margin_) start_swing(view, cp, down, H2);
@@ -475,6 +485,7 @@ class Balance : public ContractController {
   double stance_width_ = 0.18;
   std::int64_t max_steps_ = 4;
   double settle_time_ = 0.15;
+  double rest_time_ = 1.0;
   double lost_tilt_deg_ = 50.0, lost_height_ = 0.6, lost_cp_distance_ = 0.45, rearm_height_ = 0.9;
 
   // configured
@@ -494,6 +505,7 @@ class Balance : public ContractController {
   double swing_t0_ = 0.0;
   Vec3 swing_from_{}, land_target_{};
   double stand_since_ = -INFINITY;
+  double still_since_ = INFINITY;
   std::map<int, Vec3> anchor_;
   bool lost_ = false;
   std::string lost_why_;
