@@ -30,6 +30,9 @@ nodes:
       autonomous: {script: JumpToDunk}    # start: the character runs up to the hoop by itself
       pose_layer: interactive
       pose_hold: 1.5
+      reactive: [fall]            # RB toggles it, guide selects it (gambol/assets/input/default.yaml)
+      reactive_selected: fall
+      reactive_on: false
   - id: sequencer
     node: sequencer
     params:
@@ -44,6 +47,12 @@ nodes:
       library:                    # started when selected (pad y, or the director in autonomous mode)
         - {file: dunk.py, class: DunkController}
         - {file: jump.py, class: JumpToDunk}
+  - id: fall
+    node: fall                    # reactive layer: balance -> protective fall -> get up (docs/reactive.md)
+    params:
+      stages: [balance, fall, getup]
+      activation: interactive     # off at start so scripts (the dunk) own the legs; RB switches it on
+      active: false
   - id: viewer
     node: viewer
     gui: true                     # skipped with --headless; without a display it says so and goes on
