@@ -5,8 +5,8 @@ B (a separate process running the gambol node runtime) answers on another topic,
 The same ping-pong with bare pyzmq PUB/SUB sockets and the same payload bytes runs in the same
 invocation as the baseline, in alternating blocks of 250 round trips with the runtime's (so both see the
 same load on a shared machine). Then A floods B one way and B's counters say how many were lost.
-Both runtime sides wait with the node runtime's spin policy (`spin` in the output says how often it was on;
-GAMBOL_SPIN_US=0 measures the runtime blocking only, as the bare baseline always does).
+Both runtime sides block while they wait, as the bare baseline does and as nodes outside lockstep do;
+GAMBOL_SPIN_US=N measures them with the spin policy instead (`spin` in the output says how often it was on).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 import zmq
 
 from gambol.bus import Bus
-from gambol.node import DEFAULT_SPIN_US, QUEUED, Node, Param, Spin, spin_setting
+from gambol.node import QUEUED, Node, Param, Spin, spin_setting
 
 PAYLOAD_FLOATS = 120
 
@@ -126,12 +126,11 @@ def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
 @contextmanager
 def runtime_session(tmp: Path, data: np.ndarray, spin_report: dict[str, Any] | None = None
                     ) -> Iterator[tuple[Callable[[int], None], Callable[[], Any]]]:
-    """(send, recv) through the runtime: a Bus here, the EchoNode in a node process. A waits the way a node's
-    loop does: with the node runtime's spin policy (gambol.node.Spin, GAMBOL_SPIN_US; it spins only while
-    that pays off), like the echo node."""
+    """(send, recv) through the runtime: a Bus here, the EchoNode in a node process. A waits the way a node
+    outside lockstep does, like the echo node: blocking, unless GAMBOL_SPIN_US asks for the spin policy."""
     a_ep = f"ipc://{tmp}/a.pub"
     a = Bus("bench", a_ep, {"pong": [f"ipc://{tmp}/echo.pub"]})
-    spin = Spin(spin_setting({}, DEFAULT_SPIN_US))
+    spin = Spin(spin_setting({}, 0.0))
     proc = _start_echo(tmp, a_ep, True)
     try:
         if a.wait_subscribers({"ping": 1}, 30):

@@ -269,8 +269,9 @@ class Bus:
         sub = self.sub
         # zmq_poll on the raw item list: pyzmq's getsockopt(EVENTS) and recv_multipart look each option up in
         # a Python enum (~0.5 us a call), which added up to a third of this runtime's per-message cost
-        ready = _zmq_poll(self._poll_items, 0)
-        if not ready and spin_us > 0.0 and timeout_ms > 0.0:
+        spin = spin_us > 0.0 and timeout_ms > 0.0
+        ready = _zmq_poll(self._poll_items, 0) if spin or timeout_ms < 1.0 else None
+        if not ready and spin:
             t0 = time.perf_counter()
             ready = self._spin(t0 + min(spin_us * 1e-6, timeout_ms * 1e-3))
             timeout_ms -= (time.perf_counter() - t0) * 1e3
@@ -297,7 +298,7 @@ class Bus:
         latest = self._latest
         recv = sub.recv
         sub_items = self._sub_items
-        for _ in range(100_000):  # bounded drain
+        for n in range(100_000):  # bounded drain
             try:
                 first = recv(_NOBLOCK, copy=False)
             except zmq.Again:
@@ -321,7 +322,9 @@ class Bus:
                         self.stats[topic].superseded += 1
                     latest_at[key] = len(out)
                 out.append(got)
-            if not _zmq_poll(sub_items, 0):  # cheaper than ending on zmq.Again for small batches
+            # the usual batch is one or two messages: asking is cheaper than ending on zmq.Again (~3 us); in a
+            # long batch (a flood) the one exception at its end is cheaper than asking after every message
+            if n < 4 and not _zmq_poll(sub_items, 0):
                 break
         if latest_at is None:
             return out  # type: ignore[return-value]

@@ -124,7 +124,7 @@ def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Para
     for name, d in (desc.get("params") or {}).items():
         spec[name] = params_mod.Param(d.get("type", "any"), d.get("default"), d.get("doc", ""),
                                       tuple(d["choices"]) if d.get("choices") else None,
-                                      required=bool(d.get("required")))
+                                      min=d.get("min"), max=d.get("max"), required=bool(d.get("required")))
     return spec
 
 

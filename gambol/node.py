@@ -34,10 +34,11 @@ from gambol.params import Param
 __all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "spin_setting"]
 
 
-# Microseconds a node keeps checking for its next message without blocking, while that pays off (see Spin and
-# docs/performance.md): a lockstep peer answers within a few hundred microseconds, a blocked receiver pays a
-# thread wake-up. 0 turns spinning off (config key spin_us, or the GAMBOL_SPIN_US environment variable).
-DEFAULT_SPIN_US = 300.0
+# Microseconds a lockstep wait (the sim waiting for acks, a participant for the next state) keeps checking for
+# its message without blocking, while that pays off (see Spin and docs/performance.md): the other side answers
+# within a few hundred microseconds, and a blocked receiver pays a thread wake-up. Other waits do not spin by
+# default. Config key spin_us, or the GAMBOL_SPIN_US environment variable, sets it for a node (0: never spin).
+DEFAULT_SPIN_US = 500.0
 SPIN_ENV = "GAMBOL_SPIN_US"
 
 
@@ -169,7 +170,7 @@ class Node:
         self.run_dir = Path(config.get("run_dir") or ".")
         self.params: dict[str, Any] = params_mod.resolve(self.PARAMS, config.get("params") or {}, self.id)
         self.lockstep: bool = bool(config.get("lockstep")) and bool(config.get("lockstep_participant"))
-        self.spin = Spin(spin_setting(config, DEFAULT_SPIN_US))
+        self.spin = Spin(spin_setting(config, DEFAULT_SPIN_US if self.lockstep else 0.0))
         self.sim_time = 0.0
         self.bus: Bus | None = None
         self._running = True
@@ -313,12 +314,15 @@ class Node:
             now = time.monotonic()
             wake = min(next_hb, next_update)
             msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin.us(self.bus))
-            for topic, msg in msgs:
-                if self.lockstep and topic == "state":
-                    self._deliver_lockstep_state(msg)
-                elif self.lockstep and topic != "_hb":
-                    self._pending.append((topic, msg))
-                else:
+            if self.lockstep:
+                # Everything of the batch is pending before any state of it is delivered: a command that
+                # arrived in the same batch, after the state that names it in its barrier, belongs to it.
+                self._pending.extend((t, m) for t, m in msgs if t not in ("state", "_hb"))
+                for topic, msg in msgs:
+                    if topic == "state":
+                        self._deliver_lockstep_state(msg)
+            else:
+                for topic, msg in msgs:
                     self._dispatch(topic, msg)
             now = time.monotonic()
             if now >= next_update:

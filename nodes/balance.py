@@ -1,5 +1,5 @@
 """Balance node: gambol.reactive.balance.BalanceController (ankle, hip and stepping strategies) on the
-`reactive` layer. The C++ port (cpp/build/gambol_balance, launch/balance_cpp.yaml) takes the same params."""
+`reactive` layer. The C++ port (cpp/build/bin/gambol_balance, launch/balance_cpp.yaml) takes the same params."""
 
 from __future__ import annotations
 

@@ -98,7 +98,8 @@ class LayerStack:
               pose_gain, pose)
         ix = self._indexer(idx, key)       # a slice when all joints in order: row writes are much cheaper
         live = self.live[layer, ix]
-        if key is not None and fp == self._fingerprint[layer] and live.all():
+        all_live = np.count_nonzero(live) == live.size  # live.all(), without its Python wrapper (~1 us)
+        if key is not None and fp == self._fingerprint[layer] and all_live:
             self.expire[layer, ix] = expire_at          # a renewal: same values, later expiry
             if expire_at < self.next_expiry:
                 self.next_expiry = expire_at
@@ -122,7 +123,7 @@ class LayerStack:
                                                                           kd_joint)
             ks, kd = self.final_gains(ksj, kdj, pose_gain)
         qrow = self.q[layer]
-        if not live.all():
+        if not all_live:
             self._live_changed = True
             self.live[layer, ix] = True
         elif (not same_gains or len(self.blending)) and np.array_equal(qrow[ix], q) \
@@ -192,7 +193,7 @@ class LayerStack:
             owner = self.owner
             for layer, idx, ix, blend, same_gains in self._pending:
                 mine = owner[ix] == layer
-                full = mine.all()
+                full = np.count_nonzero(mine) == mine.size
                 sel = ix if full else idx[mine]
                 if not full and not len(sel):
                     continue

@@ -412,7 +412,7 @@ class World:
             if n == 0:
                 return
             raise ValueError(f"q: 0 values for {n} joints")
-        if not math.isfinite(float(qv.sum())):
+        if not math.isfinite(float(np.add.reduce(qv))):  # qv.sum() without its Python wrapper
             bad = joints[int(np.nonzero(~np.isfinite(qv))[0][0])]
             raise ValueError(f"q: target for joint {bad!r} is not finite")
         ksv = None if ks is None else self._vector(ks, n, "ks")
@@ -914,18 +914,19 @@ class World:
             "tick": self.tick_count,
             "time": self.time,
             "joint_names": list(self.joint_names),
-            "q": d.qpos[jt.qadr].astype(np.float64),
-            "dq": d.qvel[jt.dadr].astype(np.float64),
+            # indexing with an index array already copies (float64, like MuJoCo's arrays): no second copy
+            "q": d.qpos[jt.qadr],
+            "dq": d.qvel[jt.dadr],
             "target": self.layer_stack.applied.q.copy(),
             "owner": self.layer_stack.owner.tolist(),
             "layers": list(LAYERS),
             "body_names": list(self.body_names),
-            "body_pos": d.xpos[ids].reshape(-1).copy(),
-            "body_quat": d.xquat[ids].reshape(-1).copy(),
-            "root_vel": root_vel.astype(np.float64),
+            "body_pos": d.xpos[ids].reshape(-1),
+            "body_quat": d.xquat[ids].reshape(-1),
+            "root_vel": root_vel,
             "com": d.subtree_com[root].copy(),
             "com_vel": d.subtree_linvel[root].copy(),
-            "support": hull.reshape(-1).astype(np.float64),
+            "support": hull.reshape(-1),
             "contacts": contacts,
             "attachments": list(self.attachments.state()),
             "modifiers": dict(self.modifiers.state()),
