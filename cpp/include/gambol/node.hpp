@@ -302,6 +302,7 @@ struct Received {
   msg::AnyMessage msg;
   std::string source;
   std::int64_t seq = 0;
+  double stamp = 0.0;
 };
 
 class Node {
@@ -746,6 +747,7 @@ class Node {
     }
     r.source = source_of(r.msg);
     r.seq = seq_of(r.msg);
+    r.stamp = std::visit([](const auto& x) { return x.stamp; }, r.msg);
     if (!wired(r.source, topic)) return std::nullopt;
     auto& peer = peers_[r.source];
     peer.last_heard = t;
@@ -814,15 +816,19 @@ class Node {
   }
 
   void route(std::vector<Received>& batch) {
-    for (auto& r : batch) {
-      if (r.topic == "_hb") continue;
-      if (lockstep() && r.topic == "state" && std::holds_alternative<msg::State>(r.msg)) {
-        deliver_lockstep_state(std::move(r));
-      } else if (lockstep()) {
-        pending_.push_back(std::move(r));  // delivered in order before the next state
-      } else {
-        dispatch(r);
+    if (lockstep()) {
+      // Everything of the batch is pending before any state of it is delivered (as gambol/node.py does).
+      std::vector<Received> states;
+      for (auto& r : batch) {
+        if (r.topic == "_hb") continue;
+        if (r.topic == "state" && std::holds_alternative<msg::State>(r.msg)) states.push_back(std::move(r));
+        else pending_.push_back(std::move(r));
       }
+      for (auto& st : states) deliver_lockstep_state(std::move(st));
+      return;
+    }
+    for (auto& r : batch) {
+      if (r.topic != "_hb") dispatch(r);
     }
   }
 
@@ -875,8 +881,11 @@ class Node {
       std::stable_sort(pending_.begin(), pending_.end(), [](const Received& a, const Received& b) {
         return std::tie(a.source, a.topic, a.seq) < std::tie(b.source, b.topic, b.seq);
       });
-      std::vector<Received> now_due;
-      now_due.swap(pending_);
+      // Only what was made before this state belongs to it; a message stamped at its time (another
+      // participant's answer to it) waits for the next state, wherever it arrived.
+      std::vector<Received> now_due, later;
+      for (auto& r : pending_) (r.stamp < s.time ? now_due : later).push_back(std::move(r));
+      pending_.swap(later);
       for (const auto& r : now_due) dispatch(r);
       dispatch(st);
       msg::Ack ack;
