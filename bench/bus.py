@@ -179,33 +179,55 @@ def interleaved_rtt(tmp: Path, n: int, payload: bytes, data: np.ndarray, block: 
 
 
 def flood(tmp: Path, n: int, data: np.ndarray) -> dict[str, Any]:
+    """A publishes ``n`` Pings as fast as it can; B only counts. A drop shows up as a sequence gap at the
+    next message B gets, so once B has drained, A sends one more (the marker): drops at the very end of
+    the flood are counted then too. ``drops_counted``: every lost message was counted as dropped."""
     a_ep = f"ipc://{tmp}/flood.pub"
     a = Bus("bench", a_ep)
     proc = _start_echo(tmp, a_ep, False)
+    stats_path = tmp / "stats" / "echo.json"
     try:
         if a.wait_subscribers({"ping": 1}, 30):
             raise RuntimeError("echo node did not subscribe")
+        hb_bus = Bus("bench_hb", None, {"_hb": [f"ipc://{tmp}/echo.pub"]})
         t = time.perf_counter()
         for i in range(n):
             a.publish("ping", "Ping", 0.0, {"n": i, "data": data})
         elapsed = time.perf_counter() - t
-        # Let B drain, then end it: its stats file has what it received and what it saw missing.
-        time.sleep(0.0)
-        deadline = time.monotonic() + 60
-        stats_path = tmp / "stats" / "echo.json"
-        hb_bus = Bus("bench_hb", None, {"_hb": [f"ipc://{tmp}/echo.pub"]})
-        received = 0
-        while time.monotonic() < deadline and received < n:
+
+        def seen() -> int:
+            """B's received + dropped count on ping, from its heartbeats (-1 until one comes)."""
+            got = -1
             for _t, msg in hb_bus.poll(200):
-                received = msg["topics"].get("ping", {}).get("received", 0)
+                st = msg["topics"].get("ping", {})
+                got = st.get("received", 0) + st.get("dropped", 0)
+            return got
+
+        # Let B drain (until its count stops moving for a second), then send the marker and wait for it.
+        deadline = time.monotonic() + 60
+        last, still_since = -1, time.monotonic()
+        while time.monotonic() < deadline:
+            now_seen = seen()
+            if now_seen < 0:
+                continue
+            if now_seen >= n or (now_seen == last and time.monotonic() - still_since > 1.0):
+                break
+            if now_seen != last:
+                last, still_since = now_seen, time.monotonic()
+        a.publish("ping", "Ping", 0.0, {"n": -1, "data": data})
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and seen() < n + 1:
+            pass
         hb_bus.close()
     finally:
         proc.terminate()
         proc.wait(10)
         a.close()
     st = json.loads(stats_path.read_text())["topics"]["ping"]
-    return {"sent": n, "received": st["received"], "lost": n - st["received"], "gaps_counted": st["dropped"],
-            "throughput_msgs_s": n / elapsed}
+    received = st["received"] - 1 if st["received"] + st["dropped"] >= n + 1 else st["received"]  # minus the marker
+    lost = n - received
+    return {"sent": n, "received": received, "lost": lost, "gaps_counted": st["dropped"],
+            "drops_counted": st["dropped"] == lost, "throughput_msgs_s": n / elapsed}
 
 
 def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
