@@ -68,6 +68,16 @@ def main(argv: list[str] | None = None) -> int:
     except ParamError as exc:
         logging.getLogger(config.get("id", "node")).error("bad params: %s", exc)
         return 2
+    prof_dir = os.environ.get("GAMBOL_PROFILE_DIR")
+    if prof_dir:  # profile this node's whole run: python -m pstats DIR/ID.prof
+        import cProfile
+
+        prof = cProfile.Profile()
+        try:
+            return prof.runcall(node.run)
+        finally:
+            os.makedirs(prof_dir, exist_ok=True)
+            prof.dump_stats(os.path.join(prof_dir, f"{config.get('id', 'node')}.prof"))
     return node.run()
 
 
