@@ -8,13 +8,11 @@ the tick whose State caused it, exactly as in a `gambol launch --lockstep` graph
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -24,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 import zmq
+from cpp_build import build_helper, built_bin_dir
 
 from gambol import codec
 from gambol.control import Outbox
@@ -38,24 +36,12 @@ ROOT = Path(__file__).resolve().parents[1]
 WAIT = 10.0   # upper bound for things that take milliseconds
 
 
-def build_helper():
-    name = "gambol_cpp_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "cpp" / "tools" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
 
 
 def built_balance_binary() -> Path:
     """cpp/build/bin/gambol_balance, built (incrementally); skips the test when there is no C++ toolchain."""
-    helper = build_helper()
-    why = helper.missing_tools()
-    if why:
-        pytest.skip(f"C++ toolchain missing: {why}")
-    helper.ensure_built()
-    return helper.binary("gambol_balance")
+    built_bin_dir()
+    return build_helper().binary("gambol_balance")
 
 
 # -- recording ------------------------------------------------------------------------------------------

@@ -10,18 +10,17 @@ Python's canonical encoding and every refusal must name the field Python names.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import random
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import msgpack
 import numpy as np
 import pytest
+from cpp_build import built_bin_dir
 
 from gambol import codec
 
@@ -32,23 +31,9 @@ FLOATS = [0.0, -0.0, 1.0, -2.0, 0.1, 1e300, -1e-300, math.inf, -math.inf, math.n
 TEXT = ["", "a", "é", "日本", "😀", "x" * 31, "y" * 32, "z" * 255, "w" * 256, "ü" * 40000]
 
 
-def _build_helper():
-    name = "gambol_cpp_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "cpp" / "tools" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
 @pytest.fixture(scope="session")
 def cpp_bin() -> Path:
-    helper = _build_helper()
-    why = helper.missing_tools()
-    if why:
-        pytest.skip(f"C++ toolchain missing: {why}")
-    return helper.ensure_built()
+    return built_bin_dir()
 
 
 def cpp_reencode(cpp_bin: Path, cases: list[tuple[str, bytes]]) -> list[dict[str, Any]]:

@@ -9,14 +9,12 @@ State barrier, handshake timeout and peer loss.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -28,6 +26,7 @@ import msgpack
 import numpy as np
 import pytest
 import zmq
+from cpp_build import built_bin_dir
 
 from gambol import codec
 
@@ -35,23 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 WAIT = 10.0  # generous upper bound for things that normally take milliseconds
 
 
-def _build_helper():
-    name = "gambol_cpp_build"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, ROOT / "cpp" / "tools" / "build.py")
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[name] = mod
-        spec.loader.exec_module(mod)
-    return sys.modules[name]
-
-
 @pytest.fixture(scope="session")
 def cpp_bin() -> Path:
-    helper = _build_helper()
-    why = helper.missing_tools()
-    if why:
-        pytest.skip(f"C++ toolchain missing: {why}")
-    return helper.ensure_built()
+    return built_bin_dir()
 
 
 @pytest.fixture
