@@ -214,15 +214,22 @@ class ReactiveController(Controller):
             if targets is not None:
                 self._send(targets, view, out)
         except Exception as exc:  # a controller bug must not take the character with it
-            self.faulted = True
-            out.event("error", view.time, controller=self.label, message=f"{type(exc).__name__}: {exc}",
-                      traceback=traceback.format_exc()[-2000:])
-            self.set_active(False, "error", out, view.time)
+            self._fault(exc, out, view.time)
         finally:
-            dt = time.perf_counter() - t0
-            self.updates += 1
-            self.update_s_total += dt
-            self.update_s_max = max(self.update_s_max, dt)
+            self._count_update(t0)
+
+    def _fault(self, exc: Exception, out: Outbox, t: float) -> None:
+        """Report a raising update (with its traceback) and switch the controller off."""
+        self.faulted = True
+        out.event("error", t, controller=self.label, message=f"{type(exc).__name__}: {exc}",
+                  traceback=traceback.format_exc()[-2000:])
+        self.set_active(False, "error", out, t)
+
+    def _count_update(self, t0: float) -> None:
+        dt = time.perf_counter() - t0
+        self.updates += 1
+        self.update_s_total += dt
+        self.update_s_max = max(self.update_s_max, dt)
 
     def _send(self, targets: Targets, view: StateView, out: Outbox) -> None:
         joints, q, ks, kd, tau = targets.arrays()

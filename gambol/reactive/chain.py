@@ -17,7 +17,6 @@ whole chain; Action select_reactive {controller: <stage>} selects a stage.
 from __future__ import annotations
 
 import time
-import traceback
 from typing import Any, ClassVar
 
 from gambol.control import Outbox
@@ -121,15 +120,9 @@ class ReactiveChain(ReactiveController):
             if self.stage != IDLE:
                 self.stages[self.stage].step(state, out)
         except Exception as exc:
-            self.faulted = True
-            out.event("error", view.time, controller=self.label, message=f"{type(exc).__name__}: {exc}",
-                      traceback=traceback.format_exc()[-2000:])
-            self.set_active(False, "error", out, view.time)
+            self._fault(exc, out, view.time)
         finally:
-            dt = time.perf_counter() - t0
-            self.updates += 1
-            self.update_s_total += dt
-            self.update_s_max = max(self.update_s_max, dt)
+            self._count_update(t0)
 
     def release(self, out: Outbox, blend: float | None = None) -> None:
         if self.stage != IDLE:
