@@ -11,8 +11,10 @@ whose `target` holds it. The probe node (here) receives the actions, the directo
 every State, and matches each press to the first State whose target of `right_shoulder_y` moved to
 the pressed pose.
 
-latency_ms (p50, p99, max): press -> that State received by the probe (the whole path, including the
-wait for the next control tick). stages_ms: press -> action out of InputSource.poll (sdl), press ->
+latency_ms (p50, p99, max): press -> the sim applying the new target (the `wall` time, CLOCK_MONOTONIC,
+that the sim puts on the `pose` event it emits when it applies the pose: the whole path, including the
+wait for the next control tick). to_state_ms: press -> the State carrying it received by the probe (one
+hop more). stages_ms: press -> action out of InputSource.poll (sdl), press ->
 PoseTarget received (director). Run for each control rate in `rates` (the first, 500 Hz, is the
 headline; launch/play.yaml runs at 200 Hz). The probe is a process like the others: on an overloaded
 machine its own lag in taking States off the socket is part of the figure (`probe_states_superseded`,
@@ -40,7 +42,7 @@ class LatencyProbe(Node):
 
     PARAMS = {"joint": Param("str", WATCH_JOINT, "joint whose target tells the poses apart"),
               "character": Param("str", "humanoid", "character (its pose library)")}
-    INPUTS = {"state": True, "actions": True, "targets": False}
+    INPUTS = {"state": True, "actions": True, "targets": False, "events": False}
     OUTPUTS: dict[str, str] = {}
     LOCKSTEP = False
 
@@ -51,6 +53,7 @@ class LatencyProbe(Node):
         self.j: int | None = None
         self.last: float | None = None
         self.pose_q: dict[str, float] = {}
+        self.applied: list[tuple[str, float]] = []                   # (pose, sim's wall time of applying)
 
     def on_message(self, topic: str, msg: dict[str, Any]) -> None:
         now = time.monotonic()
@@ -60,6 +63,8 @@ class LatencyProbe(Node):
                 self.presses.append((str(a["pose"]), float(a["t_press"]), float(a["t_poll"]), now))
         elif topic == "targets" and msg["pose"] in POSES.values():
             self.target_rx.append((msg["pose"], now))
+        elif topic == "events" and msg["event"] == "pose" and "wall" in msg["data"]:
+            self.applied.append((str(msg["data"].get("pose")), float(msg["data"]["wall"])))
 
     def on_state(self, msg: dict[str, Any]) -> None:
         now = time.monotonic()
@@ -80,6 +85,7 @@ class LatencyProbe(Node):
 
     def deactivate(self) -> None:
         self.report.update(match(self.presses, self.target_rx, self.changes, self.pose_q))
+        self.report["applied_s"] = match_applied(self.presses, self.applied)
         # states this probe drained at once (it lagged): its own lag is part of what it measures
         self.report["superseded"] = self.bus.stats["state"].superseded if self.bus else 0
 
@@ -106,6 +112,19 @@ def match(presses: list[tuple[str, float, float, float]], target_rx: list[tuple[
             director.append(target_rx[ti][1] - t_press)
     return {"presses": len(presses), "matched": len(total), "unmatched": unmatched,
             "total_s": total, "sdl_s": sdl, "director_s": director}
+
+
+def match_applied(presses: list[tuple[str, float, float, float]], applied: list[tuple[str, float]]) -> list[float]:
+    """Per press: the first time after it that the sim applied the pressed pose."""
+    out: list[float] = []
+    ai = 0
+    for pose, t_press, _t_poll, _t_rx in presses:
+        while ai < len(applied) and (applied[ai][1] < t_press or applied[ai][0] != pose):
+            ai += 1
+        if ai < len(applied):
+            out.append(applied[ai][1] - t_press)
+            ai += 1
+    return out
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -164,7 +183,8 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
     m = rep.get("measurements") or {}
     return {
         "control_rate_hz": rate, "poll_hz": poll, "presses": probe["presses"], "matched": probe["matched"],
-        "latency_ms": _summary(probe["total_s"]),
+        "latency_ms": _summary(probe.get("applied_s") or []),
+        "to_state_ms": _summary(probe["total_s"]),
         "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
         "tick_period_ms": round(1e3 / rate, 3),

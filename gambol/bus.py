@@ -9,6 +9,7 @@ counted as dropped on their topic and logged, never raised.
 from __future__ import annotations
 
 import logging
+import select
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -124,6 +125,8 @@ class Bus:
             self.poller.register(self.pub, zmq.POLLIN)
         self._sub_items = [(self.sub, zmq.POLLIN)]
         self._poll_items = self._sub_items + ([(self.pub, zmq.POLLIN)] if self.pub is not None else [])
+        # the sockets' signalling fds, for waits shorter than zmq_poll's whole milliseconds
+        self._fds = [sock.getsockopt(zmq.FD) for sock, _ in self._poll_items]
 
     # -- setup -------------------------------------------------------------------------------
     def _start_auth(self, curve: CurveConfig) -> None:
@@ -279,7 +282,12 @@ class Bus:
             self.spin_hits += bool(ready)
             if not ready and timeout_ms <= 0.0:
                 return []
-        if not ready and (timeout_ms >= 1.0 or timeout_ms < 0.0):
+        if not ready and 0.0 < timeout_ms < 1.0:
+            # zmq_poll counts whole milliseconds (0 would return at once and make the caller spin for the rest
+            # of its wait); select() on the sockets' fds waits microseconds, then zmq_poll says what is there
+            select.select(self._fds, [], [], timeout_ms * 1e-3)
+            ready = _zmq_poll(self._poll_items, 0)
+        elif not ready and (timeout_ms >= 1.0 or timeout_ms < 0.0):
             # whole milliseconds, truncated, and negative = no limit: as zmq.Poller.poll does
             ready = _zmq_poll(self._poll_items, int(timeout_ms) if timeout_ms >= 0.0 else -1)
         if not ready:

@@ -178,10 +178,16 @@ class SimNode(Node):
                 if lateness > 20 * wall_dt:  # far behind (a debugger, a stall): resynchronise, counted
                     w.emit("error", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising")
                     t0 = time.monotonic() - (self.ticks_run + 1) * wall_dt
-            for topic, msg in self.inbox:
-                if topic not in ("_hb", "_ack"):
-                    self._apply(topic, msg)
-            self.inbox.clear()
+            if self.inbox:
+                first_new = len(w._events)
+                for topic, msg in self.inbox:
+                    if topic not in ("_hb", "_ack"):
+                        self._apply(topic, msg)
+                self.inbox.clear()
+                applied_at = time.monotonic()
+                for ev in w._events[first_new:]:  # when the sim applied it (CLOCK_MONOTONIC: latency benches)
+                    if ev["event"] == "pose":
+                        ev["data"]["wall"] = applied_at
             try:
                 w.tick()
             except Exception as exc:  # a bug or a blow-up the World could not handle: say so, end cleanly
