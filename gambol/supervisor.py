@@ -96,6 +96,7 @@ class Supervisor:
         self.quiet = quiet
         self.echo_logs = echo_logs
         self.events: list[dict[str, Any]] = []
+        self._event_seq: list[int] = []  # the reporter's seq of each event, for a canonical order
         self.children: dict[str, Child] = {}
         self.sim_time = 0.0
         self.stopping = False
@@ -234,6 +235,7 @@ class Supervisor:
     def _event(self, kind: str, **data: Any) -> None:
         ev = {"t": self.sim_time, "kind": kind, "source": SUPERVISOR_ID, **data}
         self.events.append(ev)
+        self._event_seq.append(len(self.events))
 
     def _check_children(self) -> None:
         now = time.monotonic()
@@ -277,6 +279,7 @@ class Supervisor:
                     data["by"] = data.pop("source")
                 ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **data}
                 self.events.append(ev)
+                self._event_seq.append(msg["seq"])
                 if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller"):
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
                     self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
@@ -405,7 +408,11 @@ class Supervisor:
             agg["dropped"] += st["dropped"]
         sim_time = float(final.get("sim_time", self.sim_time))
         wall = getattr(self, "wall_time", time.monotonic() - self.started_wall)
-        events = sorted(self.events, key=lambda e: e.get("t", 0.0))
+        # A canonical order (time, then reporter, then its own sequence), not arrival order: events of
+        # different nodes at the same simulated time must not swap between two runs of a lockstep graph.
+        order = sorted(range(len(self.events)), key=lambda i: (self.events[i].get("t", 0.0),
+                                                               self.events[i].get("source", ""), self._event_seq[i]))
+        events = [self.events[i] for i in order]
         return {
             "launch": self.graph.file, "name": self.graph.name, "run_dir": str(self.run_dir),
             "lockstep": self.graph.lockstep, "headless": self.headless,

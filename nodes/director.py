@@ -628,16 +628,6 @@ class DirectorNode(ControllerNode):
         self.controller.step(msg, self.outbox)
         self.flush()
 
-    def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
-        # Work-around for gambol/node.py (reported): its barrier also waits for topics this node only
-        # publishes (e.g. another participant's `events`), which never arrive, so it stalls for
-        # lockstep_timeout_s. Keep only the topics this node subscribes to; a no-op once fixed there.
-        assert self.bus is not None
-        subscribed = self.bus._topics
-        barrier = {src: {t: s for t, s in topics.items() if t in subscribed}
-                   for src, topics in (state.get("barrier") or {}).items()}
-        super()._deliver_lockstep_state({**state, "barrier": barrier})
-
     def deactivate(self) -> None:
         self.report.update(self.controller.summary())
 
