@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 import zmq
-from cpp_build import build_helper, built_bin_dir
+from cpp_support import Peer as BasePeer
+from cpp_support import build_helper, built_bin_dir, ep
 
 from gambol import codec
 from gambol.control import Outbox
@@ -155,35 +156,8 @@ def python_replay(payloads: list[bytes], commands: dict[int, list[Message]] | No
 
 
 # -- the C++ node over the bus ----------------------------------------------------------------------------
-class Peer:
-    """A Python stand-in for a node: one bound XPUB, one SUB, its own seq numbers."""
-
-    def __init__(self, ctx: zmq.Context, node_id: str, bind: str) -> None:
-        self.id = node_id
-        self.pub = ctx.socket(zmq.XPUB)
-        self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
-        self.pub.setsockopt(zmq.LINGER, 0)
-        self.pub.bind(bind)
-        self.sub = ctx.socket(zmq.SUB)
-        self.sub.setsockopt(zmq.LINGER, 0)
-        self.seq: dict[str, int] = {}
-        self.subscriptions: dict[str, int] = {}
-
-    def connect(self, endpoint: str, *topics: str) -> None:
-        self.sub.connect(endpoint)
-        for t in topics:
-            self.sub.setsockopt(zmq.SUBSCRIBE, t.encode())
-
-    def wait_subscription(self, topic: str, timeout: float = WAIT) -> None:
-        deadline = time.monotonic() + timeout
-        while self.subscriptions.get(topic, 0) < 1:
-            left = deadline - time.monotonic()
-            assert left > 0, f"{self.id}: no subscription to '{topic}' within {timeout} s"
-            if self.pub.poll(left * 1000, zmq.POLLIN):
-                note = self.pub.recv()
-                if note[:1] == b"\x01":
-                    t = note[1:].decode()
-                    self.subscriptions[t] = self.subscriptions.get(t, 0) + 1
+class Peer(BasePeer):
+    """The bus peer of tests/cpp_support.py, with the fields-as-a-dict publish and a raising recv."""
 
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         s = self.seq.get(topic, 0) + 1
@@ -199,10 +173,6 @@ class Peer:
             raise AssertionError(f"{self.id}: nothing received within {timeout} s")
         t, payload = self.sub.recv_multipart()
         return t.decode(), codec.decode(t.decode(), payload)
-
-
-def ep(run_dir: Path, node: str) -> str:
-    return f"ipc://{run_dir}/{node}.pub"
 
 
 def node_config(run_dir: Path, params: dict[str, Any] | None = None, node_id: str = "balance") -> dict[str, Any]:

@@ -20,7 +20,7 @@ from typing import Any
 import msgpack
 import numpy as np
 import pytest
-from cpp_build import built_bin_dir
+from cpp_support import built_bin_dir
 
 from gambol import codec
 
