@@ -9,6 +9,7 @@ counted as dropped on their topic and logged, never raised.
 from __future__ import annotations
 
 import logging
+import os
 import select
 import time
 from collections.abc import Iterable
@@ -339,13 +340,20 @@ class Bus:
         return [m for m in out if m is not None]
 
     def _spin(self, until: float) -> list:
-        """Non-blocking checks until ``until`` (perf_counter seconds); the ready items once there are any."""
+        """Non-blocking checks until ``until`` (perf_counter seconds); the ready items once there are any.
+
+        Each miss yields the CPU: the message being waited for has to pass through a ZeroMQ I/O thread, and on
+        a 2-core machine whose other core runs the answering node that thread may be queued behind this very
+        spin. Without the yield it waited out a scheduler slice now and then (ticks of 1-3 ms in the lockstep
+        trace); with it the lockstep graph ran 14.7-17.3x against 10.8-14.1x (docs/performance.md)."""
         items = self._poll_items
         clock = time.perf_counter
+        yield_ = os.sched_yield
         while True:
             ready = _zmq_poll(items, 0)
             if ready or clock() >= until:
                 return ready
+            yield_()
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
         """Block until the XPUB has seen ``expect[topic]`` subscriptions per topic; return the shortfall."""

@@ -125,28 +125,17 @@ def decode(topic: str, payload: bytes) -> dict[str, Any]:
         obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several types for garbage
         raise DecodeError(topic, "", f"not msgpack ({type(exc).__name__}: {exc})") from None
-    # Fast path for well-formed messages (every message in a healthy graph): exact-type checks compiled
-    # per kind. Anything unusual, valid or not, goes through the full checks below, which give the same
-    # result for valid input and name the offending field otherwise.
+    # Fast path for well-formed messages (every message in a healthy graph): exact-type checks generated per
+    # kind (_fast_decoder). Anything unusual, valid or not, goes through the full checks below, which give the
+    # same result for valid input and name the offending field otherwise.
     kind = obj.get("kind") if type(obj) is dict else None
     if type(kind) is str:
-        plan = _decoders().get(kind)
-        if plan is not None and len(obj) <= plan[0]:
+        fast = _fast_decoders().get(kind)
+        if fast is not None:
             try:
-                for name, check, default in plan[1]:
-                    value = obj.get(name, _MISSING)
-                    if value is _MISSING:
-                        if default is _MISSING:
-                            raise _Slow
-                        obj[name] = default() if callable(default) else default
-                    else:
-                        obj[name] = check(value)
+                return fast(obj)
             except _Slow:
-                pass
-            else:
-                if len(obj) == plan[0]:
-                    return obj
-            obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)  # undo the partial conversions
+                obj = msgpack.unpackb(payload, raw=False, strict_map_key=True)  # undo the partial conversions
     return _decode_checked(topic, obj)
 
 
@@ -179,98 +168,54 @@ class _Slow(Exception):
 
 
 _MISSING = object()
+_LE_F8 = np.dtype("<f8")
 _STR, _INT, _DICT = frozenset({str}), frozenset({int}), frozenset({dict})
 
 
-def _fast_int(v: Any) -> Any:
-    if type(v) is int:
-        return v
-    raise _Slow
+_CHECK_SRC = {
+    "int": "elif type(v) is not int: raise _Slow",
+    "bool": "elif type(v) is not bool: raise _Slow",
+    "str": "elif type(v) is not str: raise _Slow",
+    "float": "elif type(v) is not float:\n        if type(v) is int: o[{n!r}] = float(v)\n        else: raise _Slow",
+    "f64s": "elif type(v) is bytes and not len(v) & 7: o[{n!r}] = _frombuffer(v, _LE_F8)\n    else: raise _Slow",
+    "strs": "elif type(v) is not list or (v and set(map(type, v)) != _STR): raise _Slow",
+    "ints": "elif type(v) is not list or (v and set(map(type, v)) != _INT): raise _Slow",
+    "map": "elif type(v) is not dict or (v and set(map(type, v)) != _STR): raise _Slow",
+    "maps": "elif type(v) is not list or (v and set(map(type, v)) != _DICT): raise _Slow",
+    "any": "",
+}
 
 
-def _fast_float(v: Any) -> Any:
-    t = type(v)
-    if t is float:
-        return v
-    if t is int:
-        return float(v)
-    raise _Slow
-
-
-def _fast_bool(v: Any) -> Any:
-    if type(v) is bool:
-        return v
-    raise _Slow
-
-
-def _fast_str(v: Any) -> Any:
-    if type(v) is str:
-        return v
-    raise _Slow
-
-
-def _fast_f64s(v: Any) -> Any:
-    if type(v) is bytes and not len(v) % 8:
-        return np.frombuffer(v, dtype="<f8")
-    raise _Slow
-
-
-def _elements_are(v: Any, container: type, types: frozenset) -> bool:
-    return type(v) is container and (not v or set(map(type, v)) == types)
-
-
-def _fast_strs(v: Any) -> Any:
-    if _elements_are(v, list, _STR):
-        return v
-    raise _Slow
-
-
-def _fast_ints(v: Any) -> Any:
-    if _elements_are(v, list, _INT):  # bool is its own type, so it is not let through here
-        return v
-    raise _Slow
-
-
-def _fast_map(v: Any) -> Any:
-    if _elements_are(v, dict, _STR):  # iterating a dict gives its keys
-        return v
-    raise _Slow
-
-
-def _fast_maps(v: Any) -> Any:
-    if _elements_are(v, list, _DICT):
-        return v
-    raise _Slow
-
-
-def _fast_any(v: Any) -> Any:
-    return v
-
-
-_FAST = {"int": _fast_int, "float": _fast_float, "bool": _fast_bool, "str": _fast_str, "f64s": _fast_f64s,
-         "strs": _fast_strs, "ints": _fast_ints, "map": _fast_map, "maps": _fast_maps, "any": _fast_any}
-
-
-def _fast_default(f: Field) -> Any:
-    """What the full path puts in for an absent optional field (a factory where it makes a new array)."""
-    if f.required:
-        return _MISSING
-    if f.type == "f64s":
-        return lambda: _default_value(f.type, f.default)
-    return f.default
+def _fast_decoder(kind: Kind) -> Any:
+    """A function checking one decoded map of ``kind`` with straight-line exact-type tests (generated once per
+    kind: a loop over the fields, with a call per field, cost about twice as much on a State). It converts in
+    place (f64s to arrays, int to float, absent optional fields to their defaults) and raises _Slow on anything
+    it does not expect; the full checks then decide, so the two give the same result for valid input."""
+    fields = list(_HEADER) + list(kind.fields)
+    env: dict[str, Any] = {"_Slow": _Slow, "_M": _MISSING, "_frombuffer": np.frombuffer, "_LE_F8": _LE_F8,
+                           "_STR": _STR, "_INT": _INT, "_DICT": _DICT, "_dflt": _default_value}
+    lines = ["def check(o):", f"    if len(o) > {len(fields)}: raise _Slow", "    g = o.get"]
+    for i, f in enumerate(fields):
+        lines.append(f"    v = g({f.name!r}, _M)")
+        if f.required:
+            lines.append("    if v is _M: raise _Slow")
+        elif f.type == "f64s":
+            env[f"_d{i}"] = f.default
+            lines.append(f"    if v is _M: o[{f.name!r}] = _dflt('f64s', _d{i})")
+        else:
+            env[f"_d{i}"] = f.default
+            lines.append(f"    if v is _M: o[{f.name!r}] = _d{i}")
+        check = _CHECK_SRC[f.type].format(n=f.name)
+        if check:
+            lines.append("    " + check)
+    lines += [f"    if len(o) != {len(fields)}: raise _Slow", "    return o"]
+    exec("\n".join(lines), env)  # noqa: S102 - source built above from the schema's names and fixed snippets
+    return env["check"]
 
 
 @cache
-def _decoders() -> dict[str, tuple[int, tuple[tuple[str, Any, Any], ...]]]:
-    """kind -> (number of keys of a complete message, ((field, fast check, default), ...)), header first."""
-    out = {}
-    for name, kind in schema().items():
-        plan = [(f.name, _FAST[f.type], _MISSING) for f in _HEADER]
-        plan += [(f.name, _FAST[f.type], _fast_default(f)) for f in kind.fields]
-        out[name] = (len(plan), tuple(plan))
-    return out
-
-
+def _fast_decoders() -> dict[str, Any]:
+    return {name: _fast_decoder(kind) for name, kind in schema().items()}
 
 
 _SCALARS = (str, int, float, bool, type(None), bytes)
@@ -294,9 +239,6 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-_LE_F8 = np.dtype("<f8")
 
 
 def _packer_for(field: Field):
@@ -342,6 +284,16 @@ _PACKER = msgpack.Packer(use_bin_type=True)
 
 def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:
     """Encode one message. Every schema field is written (defaults included) in schema order."""
+    fast = _fast_encoders().get(kind_name)
+    if fast is not None and len(fields) == fast[0]:
+        try:
+            return _PACKER.pack(fast[1](seq, stamp, source, fields))
+        except KeyError:
+            pass  # a field missing and an unknown one given: the checks below name them
+    return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
+
+
+def _encode_checked(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> dict:
     try:
         kind, plan = _encoder(kind_name)
     except KeyError:
@@ -359,4 +311,29 @@ def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str
             out[name] = default
     if used != len(fields):
         raise EncodeError(f"{kind_name}: unknown field(s) {sorted(set(fields) - kind.names)}")
-    return _PACKER.pack(out)
+    return out
+
+
+_PACK_SRC = {"f64s": "_p{i}(f[{n!r}])", "float": "float(f[{n!r}])", "int": "int(f[{n!r}])", "str": "f[{n!r}]",
+             "bool": "f[{n!r}]"}
+
+
+@cache
+def _fast_encoders() -> dict[str, tuple[int, Any]]:
+    """kind -> (number of fields, a function building the wire map when every field is given). Generated once
+    per kind: one dict display instead of a loop with a lookup and a call per field, the same map in the same
+    order as _encode_checked builds."""
+    out = {}
+    for name, kind in schema().items():
+        env: dict[str, Any] = {}
+        items = [f"'kind': {name!r}", "'seq': int(seq)", "'stamp': float(stamp)", "'source': source"]
+        for i, f in enumerate(kind.fields):
+            src = _PACK_SRC.get(f.type)
+            if src is None or f.type == "f64s":
+                env[f"_p{i}"] = _packer_for(f)
+                src = "_p{i}(f[{n!r}])"
+            items.append(f"{f.name!r}: " + src.format(i=i, n=f.name))
+        code = "def build(seq, stamp, source, f):\n    return {" + ", ".join(items) + "}"
+        exec(code, env)  # noqa: S102 - source built above from the schema's names and fixed snippets
+        out[name] = (len(kind.fields), env["build"])
+    return out

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 from gambol import params as params_mod
+from gambol import trace
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
 from gambol.params import Param
 
@@ -287,9 +288,12 @@ class Node:
         ready.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
         for topic, msg in ready:
             self._dispatch(topic, msg)
+        trace.mark("c_ready")
         self._dispatch("state", state)
+        trace.mark("c_done")
         self.bus.publish("_ack", "Ack", self.sim_time,
                          {"tick": state["tick"], "published": self.bus.published_seqs()})
+        trace.mark("c_acked")
 
     def run(self) -> int:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
@@ -349,6 +353,7 @@ class Node:
         finally:
             self._heartbeat()
             self.write_stats()
+            trace.dump(self.id)
             self.shutdown()
             self.bus.close()
         return 0

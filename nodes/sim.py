@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from gambol import trace
 from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command
 
@@ -92,11 +93,12 @@ class SimNode(Node):
     # -- the loop ----------------------------------------------------------------------------------
     def _publish_state(self, barrier: dict[str, Any]) -> None:
         st = self.world.state()
+        st["barrier"] = barrier
+        self.bus.publish("state", "State", self.world.time, st)
+        # after the send: the hash is not on the path the controllers wait on
         self.hash.update(st["q"].tobytes())
         self.hash.update(st["dq"].tobytes())
         self.hash.update(st["body_pos"].tobytes())
-        st["barrier"] = barrier
-        self.bus.publish("state", "State", self.world.time, st)
 
     def _publish_events(self) -> None:
         for ev in self.world.drain_events():
@@ -157,7 +159,9 @@ class SimNode(Node):
             if duration is not None and w.time >= duration - 1e-9:
                 break
             tick = w.tick_count
+            trace.mark("s_state0")
             self._publish_state(barrier)
+            trace.mark("s_sent")
             self._publish_events()
             if lockstep and self.participants:
                 barrier = self._wait_acks(tick)
@@ -178,6 +182,7 @@ class SimNode(Node):
                 if lateness > 20 * wall_dt:  # far behind (a debugger, a stall): resynchronise, counted
                     w.emit("error", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising")
                     t0 = time.monotonic() - (self.ticks_run + 1) * wall_dt
+            trace.mark("s_acked")
             if self.inbox:
                 first_new = len(w._events)
                 for topic, msg in self.inbox:
@@ -188,6 +193,7 @@ class SimNode(Node):
                 for ev in w._events[first_new:]:  # when the sim applied it (CLOCK_MONOTONIC: latency benches)
                     if ev["event"] == "pose":
                         ev["data"]["wall"] = applied_at
+            trace.mark("s_applied")
             try:
                 w.tick()
             except Exception as exc:  # a bug or a blow-up the World could not handle: say so, end cleanly
@@ -210,6 +216,7 @@ class SimNode(Node):
         self._status = "finalizing"
         self._heartbeat()
         self._write_final(wall)
+        trace.dump(self.id)
         self.write_stats()
         self.bus.close()
         if self.crashed:

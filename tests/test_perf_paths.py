@@ -202,3 +202,25 @@ def test_poll_spin_catches_a_message_and_respects_the_timeout(short_tmp: Path) -
     finally:
         a.close()
         b.close()
+
+
+def test_generated_encoders_write_what_the_checked_encoder_writes(fallen_world: World) -> None:
+    st = fallen_world.state()
+    st["barrier"] = {"hold": {"targets": 3}}
+    samples = [("State", st)]
+    for p in sorted(VECTORS.glob("*.msgpack")):
+        try:
+            msg = codec.decode("t", p.read_bytes())
+        except codec.DecodeError:
+            continue
+        samples.append((msg["kind"], {k: v for k, v in msg.items() if k not in codec.HEADER_FIELDS}))
+    assert len(samples) >= 12
+    for kind, fields in samples:
+        fast = codec.encode(kind, 9, 2.5, "src", fields)
+        checked = codec._PACKER.pack(codec._encode_checked(kind, 9, 2.5, "src", fields))
+        assert fast == checked, kind
+    # as many fields as the kind has, but a misspelt one in place of a real one: the checked path names it
+    with pytest.raises(codec.EncodeError, match=r"unknown field.*publishd"):
+        codec.encode("Ack", 1, 0.0, "x", {"tick": 1, "publishd": {}})
+    with pytest.raises(codec.EncodeError, match="missing required field 'tick'"):
+        codec.encode("Ack", 1, 0.0, "x", {"tik": 1, "published": {}})

@@ -62,17 +62,11 @@ def _numpy_sum(values: list[float]) -> float:
     return total
 
 
-def body_pair_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> dict[tuple[int, int], PairContact]:
-    """All active contacts, grouped by body pair (ids sorted), with summed normal forces."""
-    out: dict[tuple[int, int], PairContact] = {}
-    n = data.ncon
-    if n == 0:
-        return out
-    con = data.contact
+def _group_rows(model: mujoco.MjModel, geoms: list[list[int]]) -> dict[tuple[int, int], list[int]]:
+    """Contact rows by body pair (ids sorted), pairs in order of their first row."""
     gb = model.geom_bodyid.tolist()
-    forces = _normal_forces(model, data)
     sums: dict[tuple[int, int], list[int]] = {}
-    for i, (g1, g2) in enumerate(con.geom[:n].tolist()):
+    for i, (g1, g2) in enumerate(geoms):
         b1, b2 = gb[g1], gb[g2]
         key = (b1, b2) if b1 < b2 else (b2, b1)
         entry = sums.get(key)
@@ -80,6 +74,32 @@ def body_pair_contacts(model: mujoco.MjModel, data: mujoco.MjData) -> dict[tuple
             sums[key] = [i]
         else:
             entry.append(i)
+    return sums
+
+
+def body_pair_contacts(model: mujoco.MjModel, data: mujoco.MjData,
+                       groups: dict[bytes, dict[tuple[int, int], list[int]]] | None = None,
+                       ) -> dict[tuple[int, int], PairContact]:
+    """All active contacts, grouped by body pair (ids sorted), with summed normal forces.
+
+    ``groups``: a dict the caller keeps for one model, so the grouping of a contact set seen before (a
+    character standing or walking meets the same geom pairs tick after tick) is looked up, not redone."""
+    out: dict[tuple[int, int], PairContact] = {}
+    n = data.ncon
+    if n == 0:
+        return out
+    con = data.contact
+    forces = _normal_forces(model, data)
+    geom = con.geom[:n]
+    if groups is None:
+        sums = _group_rows(model, geom.tolist())
+    else:
+        gkey = geom.tobytes()
+        sums = groups.get(gkey)  # type: ignore[assignment]
+        if sums is None:
+            if len(groups) > 512:  # a scene that keeps making new contact sets: start over
+                groups.clear()
+            sums = groups[gkey] = _group_rows(model, geom.tolist())
     pos = con.pos[:n]
     pos_l = pos.tolist()
     for key, rows in sums.items():

@@ -247,6 +247,8 @@ class World:
         self._active_pairs: dict[tuple[int, int], str] = {}
         self._contacts_cache = None
         self._contacts_tick = -1
+        # contact rows by body pair, per contact set seen (body_pair_contacts)
+        self._pair_groups: dict[bytes, dict[tuple[int, int], list[int]]] = {}
         self._sensors: list[sensor_kinds.Sensor] = []
         self._geom_body = m.geom_bodyid.tolist()
         self._refresh_event_geoms()
@@ -731,7 +733,7 @@ class World:
     def contacts(self) -> dict:
         """Body-pair contacts of the last physics step (cached per tick)."""
         if self._contacts_tick != self.step_count:
-            self._contacts_cache = body_pair_contacts(self.model, self.data)
+            self._contacts_cache = body_pair_contacts(self.model, self.data, self._pair_groups)
             self._contacts_tick = self.step_count
         return self._contacts_cache
 
@@ -900,9 +902,10 @@ class World:
         ids = self._body_ids
         root = self.root_id
         if self._root_free_qadr is not None:
-            lin = d.qvel[self._root_free_dadr:self._root_free_dadr + 3]
-            ang = d.xmat[root].reshape(3, 3) @ d.qvel[self._root_free_dadr + 3:self._root_free_dadr + 6]
-            root_vel = np.concatenate([lin, ang])
+            # the free joint's linear velocity is in the world frame already; its angular one is in the body
+            # frame, and mj_comVel has put it in the world frame as the first half of cvel
+            a = self._root_free_dadr
+            root_vel = np.concatenate((d.qvel[a:a + 3], d.cvel[root, :3]))
         else:
             root_vel = np.zeros(6)
         pts = support_points(m, d, self._char_mask)
