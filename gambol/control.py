@@ -83,7 +83,10 @@ class Controller:
         """A `ControllerCommand` or `Action` addressed to this controller."""
 
 
-SELECT_FROM_ACTIONS = Param("bool", True, "act on select_* pad actions directly (false when a director selects)")
+SELECT_FROM_ACTIONS = Param("bool", True, "act on the pad's select_* and steer actions directly (false when a "
+                            "director turns them into commands)")
+# actions a director turns into commands: a node with select_from_actions false leaves them to it
+DIRECTED_ACTIONS = ("steer", "lean", "ik_target")
 
 
 class ControllerNode(Node):
@@ -124,9 +127,11 @@ class ControllerNode(Node):
             if msg["source"] != self.id:
                 self.controller.on_event(msg, self.outbox)
         elif topic == "actions":
-            # With a director in the graph, selections go through it (it holds interactive/autonomous mode);
-            # a node with `select_from_actions: false` still sees every other action (transitions, sticks).
-            if self.params.get("select_from_actions", True) or not str(msg["name"]).startswith("select_"):
+            # With a director in the graph, selections and sticks go through it (it holds interactive/autonomous
+            # mode); a node with `select_from_actions: false` still sees every other action (transitions).
+            name = str(msg["name"])
+            if self.params.get("select_from_actions", True) or not (name.startswith("select_")
+                                                                     or name in DIRECTED_ACTIONS):
                 self.controller.on_command(msg, self.outbox)
         elif topic == "commands":
             if msg.get("target") in (self.id, "*"):

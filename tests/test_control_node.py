@@ -26,11 +26,13 @@ def _node(select: bool) -> Node:
     return n
 
 
-def test_selections_from_actions_can_be_left_to_a_director() -> None:
-    for select, want in ((True, ["select_sequence", "steer"]), (False, ["steer"])):
+def test_selections_and_sticks_from_actions_can_be_left_to_a_director() -> None:
+    # a director turns select_* and the steer stick into commands; other actions (transitions) still come through
+    for select, want in ((True, ["select_sequence", "steer", "jump"]), (False, ["jump"])):
         n = _node(select)
         n.on_message("actions", {"name": "select_sequence", "source": "input", "args": {"sequence": "walk"}})
         n.on_message("actions", {"name": "steer", "source": "input", "args": {}})
+        n.on_message("actions", {"name": "jump", "source": "input", "args": {}})
         assert n.controller.seen == want
 
 

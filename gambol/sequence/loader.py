@@ -34,6 +34,7 @@ from .model import (
     SensorSpec,
     SequenceSpec,
     StateSpec,
+    SteerSpec,
     Transition,
     Trigger,
     Upright,
@@ -51,7 +52,8 @@ EVENT_KINDS = ("pose", "contact_begin", "contact_end", "attach", "detach", "phys
                "node", "fall", "error", "score", "layer", "input", "transition")
 
 FILE_KEYS = {"doc", "character", "flags", "sensors", "sequences"}
-SEQUENCE_KEYS = {"doc", "start", "states", "transitions", "enter", "exit", "defaults", "expiry", "layer"}
+SEQUENCE_KEYS = {"doc", "start", "states", "transitions", "enter", "exit", "defaults", "expiry", "layer", "steer"}
+STEER_KEYS = {"lean_per_speed", "lean_range"}
 DEFAULT_KEYS = {"blend", "pose_gain", "feedback", "gains", "key"}
 STATE_KEYS = {"doc", "pose", "mirror_of", "joints", "blend", "pose_gain", "gains", "feedback", "enter", "exit",
               "transitions", "stop", "release", "key"}
@@ -314,9 +316,34 @@ class _FileLoader:
                            transitions=self._transitions(d.get("transitions"), d.where("transitions")),
                            enter=self._actions(d.get("enter"), d.where("enter")),
                            exit=self._actions(d.get("exit"), d.where("exit")), sensors=self.sensors,
-                           expiry=expiry, layer=str(layer), doc=str(d.get("doc", "")))
+                           expiry=expiry, layer=str(layer), doc=str(d.get("doc", "")),
+                           steer=self._steer(d.get("steer"), d.where("steer"), name) if "steer" in d else None)
         self._check_names(seq)
+        if seq.steer is not None:
+            uprights = [(sn, t) for sn, st in ordered.items() for t in st.feedback if isinstance(t, Upright)]
+            if not uprights:
+                raise _fail(seq.steer.where, f"sequence {name!r}: `steer` leans the `upright` feedback terms, and "
+                            "no state of this sequence has one")
+            for sn, t in uprights:
+                if not seq.steer.lean_lo <= t.pitch <= seq.steer.lean_hi:
+                    raise _fail(seq.steer.where, f"sequence {name!r}: state {sn!r} leans {math.degrees(t.pitch):g} "
+                                "deg, outside steer.lean_range")
         return seq
+
+    def _steer(self, value: Any, where: str, name: str) -> SteerSpec:
+        d = _mapping(value, where, "steer")
+        _keys(d, STEER_KEYS, f"sequence {name!r} steer")
+        for key in STEER_KEYS:
+            if key not in d:
+                raise _fail(where, f"sequence {name!r} steer: needs `{key}`")
+        per = _number(d["lean_per_speed"], d.where("lean_per_speed"), "steer.lean_per_speed")
+        rng = _list(d["lean_range"], d.where("lean_range"), "steer.lean_range")
+        if len(rng) != 2:
+            raise _fail(d.where("lean_range"), "steer.lean_range is [lowest, highest] lean in degrees")
+        lo, hi = (_number(v, rng.where(i), "steer.lean_range") for i, v in enumerate(rng))
+        if not lo < hi:
+            raise _fail(d.where("lean_range"), f"steer.lean_range: lowest ({lo:g}) must be below highest ({hi:g})")
+        return SteerSpec(math.radians(per), math.radians(lo), math.radians(hi), where)
 
     # -- a state ---------------------------------------------------------------------------------------
     def _state(self, name: str, d: LineDict, where: str, defaults: LineDict) -> StateSpec:

@@ -56,6 +56,10 @@ class _Visit:
         return d
 
 
+def _numeric(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
 class Sequencer(Controller):
     name = "sequencer"
 
@@ -90,6 +94,8 @@ class Sequencer(Controller):
         self.sensor_active: dict[str, bool] = {}
         self.pending: list[tuple[str, str, dict[str, Any]]] = []        # select / activate / deactivate
         self._joint_pos: np.ndarray | None = None
+        self.steer_speed = 0.0                # the last `steer` request (0: the walk's own speed)
+        self.steer_commands = 0
         # measurements
         self.counts: dict[str, int] = {}
         self.visits: list[_Visit] = []
@@ -119,17 +125,36 @@ class Sequencer(Controller):
             args = dict(command.get("args") or {})
             if name == "select_sequence":
                 self.pending.append(("select", str(args.get("sequence", "")), args))
+            elif name == "steer":  # the stick itself (no director in the graph): the director's formula
+                y, top = args.get("y", 0.0), args.get("max_speed", 0.8)
+                ok = _numeric(y) and _numeric(top)
+                self._steer(float(y) * float(top) if ok else f"y={y!r}, max_speed={top!r}", out)
             self.occurrences.append(("action", name, args))
             return
         op = command.get("op", "")
         name = str(command.get("name", ""))
         args = dict(command.get("args") or {})
         if op == "command":
+            if name == "steer":
+                self._steer(args.get("speed", 0.0), out)
             self.occurrences.append(("command", name, args))
         elif op in ("select", "activate", "deactivate", "toggle"):
             self.pending.append((op, name, args))
         else:
             self.pending.append(("bad", op, args))
+
+    def _steer(self, speed: Any, out: Outbox) -> None:
+        if not _numeric(speed) or not math.isfinite(float(speed)):
+            out.event("error", self.now, message=f"steer: speed must be a finite number, got {speed!r}",
+                      source=self.ident)
+            return
+        self.steer_speed = float(speed)
+        self.steer_commands += 1
+
+    def lean_offset(self) -> float:
+        """Extra forward lean (rad) the current steer request asks of the running sequence (0 without `steer`)."""
+        steer = self.seq.steer if self.seq is not None else None
+        return 0.0 if steer is None else steer.lean_per_speed * self.steer_speed
 
     # =============================================================================================
     # the tick
@@ -390,7 +415,9 @@ class Sequencer(Controller):
         ks, kd = self.ks, self.kd
         if st.feedback:
             ks, kd = ks.copy(), kd.copy()
-            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain)
+            steer = seq.steer
+            lean = None if steer is None else (self.lean_offset(), steer.lean_lo, steer.lean_hi)
+            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean)
         np.clip(q, self.cat.lo, self.cat.hi, out=q)
         self.cmd = q
         ksv = ks[idx]
@@ -463,4 +490,6 @@ class Sequencer(Controller):
             "root_min_frac": round(self.root_min / standing, 4) if math.isfinite(self.root_min) and standing else None,
             "root_moved": moved, "flags": dict(self.flags), "states": per_state, "visits": out_visits,
             "visits_dropped": self.visits_dropped,
+            "steer": {"commands": self.steer_commands, "speed": round(self.steer_speed, 4),
+                      "lean_offset_deg": round(math.degrees(self.lean_offset()), 3)},
         }

@@ -149,6 +149,21 @@ class SensorSpec:
 
 
 @dataclass
+class SteerSpec:
+    """What the `steer` command (the left stick, through the director) changes while a sequence runs.
+
+    The walk's speed follows its forward lean (measured for walk2d: -4 deg 0.15 m/s, 0 deg 0.33, 4 deg 0.48,
+    8 deg 0.66), so a `speed` command leans every `upright` term: pitch_d = pitch + lean_per_speed * speed,
+    kept inside `lean_range`. `speed` is the stick's signed request (y * max_speed): 0 is the walk's own
+    speed, positive faster, negative slower. `turn` has nothing to act on in a planar walk."""
+
+    lean_per_speed: float           # rad of extra lean per unit of `speed`
+    lean_lo: float                  # rad: the lean (the upright term's pitch plus the offset) stays inside
+    lean_hi: float
+    where: str = ""
+
+
+@dataclass
 class SequenceSpec:
     name: str
     where: str
@@ -162,6 +177,7 @@ class SequenceSpec:
     expiry: float = 0.3
     layer: str = "keyframe"
     doc: str = ""
+    steer: SteerSpec | None = None
 
 
 @dataclass

@@ -25,8 +25,12 @@ from .view import StateView
 
 
 def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray, kd: np.ndarray,
-                   view: StateView, cat: Catalog, pose_gain: float) -> None:
-    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick."""
+                   view: StateView, cat: Catalog, pose_gain: float,
+                   lean: tuple[float, float, float] | None = None) -> None:
+    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick.
+
+    ``lean``: (offset, lowest, highest) in rad from the sequence's `steer`: every upright term aims at
+    its pitch plus the offset, kept inside [lowest, highest]."""
     _fwd, _left, pitch, rate = view.frame()
     for term in terms:
         i = cat.joint_index(term.joint)
@@ -40,7 +44,10 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
                 theta -= s * pitch
             q[i] = theta
         else:
-            err = (pitch - term.pitch) + (term.kd / term.kp) * rate
+            pitch_d = term.pitch
+            if lean is not None:
+                pitch_d = min(max(pitch_d + lean[0], lean[1]), lean[2])
+            err = (pitch - pitch_d) + (term.kd / term.kp) * rate
             offset = s * err
             limit = term.max_torque / (term.kp * max(pose_gain, 1e-9))
             offset = min(max(offset, -limit), limit)

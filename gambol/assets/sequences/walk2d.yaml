@@ -11,6 +11,9 @@ sequences:
   walk:
     doc: walk forward until told otherwise
     start: Ready
+    # The left stick (the `steer` command) sets the speed through the lean: speed +0.8 (stick full forward
+    # with the default mapping) leans 8 deg, -0.8 leans 0 deg. Measured: docs/sequences.md.
+    steer: {lean_per_speed: 5, lean_range: [-4, 8]}
     enter:
       - {physics: planar, args: {on: true}, if: planar}
     defaults:
