@@ -135,3 +135,50 @@ def test_steer_on_a_sequence_without_an_upright_term_is_refused(tmp_path: Path) 
     with pytest.raises(SequenceError, match="no state of this sequence has one") as info:
         load_book([p], catalog)
     assert str(info.value).startswith(f"{p}:{_line(p, 'steer:')}:")
+
+
+STEER_GRAPH = """\
+name: steer_test
+nodes:
+  - id: sim
+    node: sim
+    params: {{scene: flat, initial_pose: Stand, seed: 0}}
+  - id: input
+    node: input
+    params: {{backends: [sdl], replay: {session}}}
+  - id: director
+    node: director
+  - id: sequencer
+    node: sequencer
+    params: {{sequences: [walk2d], start: walk, select_from_actions: false}}
+"""
+
+
+@pytest.mark.skipif(__import__("os").environ.get("SDL_VIDEODRIVER") not in (None, "dummy"),
+                    reason="needs SDL's dummy video driver")
+def test_the_left_stick_steers_the_walk_through_the_director_in_a_real_graph(tmp_path: Path) -> None:
+    from tests.conftest import Launched, tempfile_short
+    from tests.test_input_node_replay import write_session
+
+    base = Path(tempfile_short())
+    reports = {}
+    for name, y in (("forward", -1.0), ("back", 1.0)):  # SDL: stick up is -1, which the mapping makes y = +1
+        session = write_session(tmp_path / f"{name}.yaml", [(0.0, "plug", None, None), (1.0, "axis", "lefty", y)])
+        launch_file = tmp_path / f"{name}_graph.yaml"
+        launch_file.write_text(STEER_GRAPH.format(session=session))
+        run = Launched([str(launch_file), "--headless", "--lockstep", "--duration", "12"], base / name,
+                       env={"SDL_VIDEODRIVER": "dummy"})
+        try:
+            assert run.wait(180) == 0, run.output(tail=True)
+            reports[name] = run.report()
+            assert not run.leftover()
+        finally:
+            run.stop()
+    fwd, back = reports["forward"], reports["back"]
+    for rep, speed in ((fwd, 0.8), (back, -0.8)):
+        steer = rep["node_reports"]["sequencer"]["steer"]
+        assert steer["commands"] >= 1 and steer["speed"] == pytest.approx(speed, abs=0.02), steer
+        assert rep["measurements"]["falls"] == 0
+    x_fwd, x_back = fwd["bodies"]["Pelvis"][0], back["bodies"]["Pelvis"][0]
+    print(f"\nsteered walk in the graph, 12 s: stick forward {x_fwd:.2f} m, stick back {x_back:.2f} m")
+    assert x_fwd >= 1.3 * x_back
