@@ -1,4 +1,5 @@
-"""Get up from prone and supine to standing within 15 s simulated, twice, identically; help is reported."""
+"""Get up from prone and supine to standing within 15 s simulated, twice, identically, and after real falls in
+every direction; help is reported."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 from gambol.reactive.chain import ReactiveChain
 from gambol.reactive.getup import GetUpController
 from gambol.reactive.metrics import standing
-from gambol.reactive.scenarios import lay_down
+from gambol.reactive.scenarios import DIRECTIONS, lay_down, push_spec
 from gambol.reactive.stateview import StateView
 from gambol.sim.harness import Harness
 from gambol.sim.world import World
@@ -59,3 +60,31 @@ def test_phase_validation_names_the_phase() -> None:
         GetUpController({"prone": [{"name": "x", "pose": {}, "hodl": 1}]})
     with pytest.raises(ValueError, match="unknown condition 'pelvis_abve'"):
         GetUpController({"supine": [{"name": "x", "pose": {}, "until": {"pelvis_abve": 0.5}}]})
+    with pytest.raises(ValueError, match=r"side\[0\] \(x\): unknown key 'hodl'"):
+        GetUpController({"side": [{"name": "x", "pose": {}, "hodl": 1}]})
+
+
+@pytest.mark.parametrize("direction", sorted(DIRECTIONS))
+def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -> None:
+    """The whole chain after a push the balance controller cannot hold (500 N x 0.2 s at 2 s), in every
+    direction: protective fall, get up (a backward fall leaves it on its side: the roll phase turns it onto
+    its chest first), standing with only the feet on the ground, and balance again, within 15 s of the push."""
+    world = World("flat", seed=0, pushes=[push_spec(direction, 500.0, t=2.0)])
+    chain = ReactiveChain({})
+    harness = Harness(world, [("reactive", chain)])
+    character = frozenset(world.character_bodies)
+    fell = False
+    up_again = None
+    while world.time < 17.0 - 1e-9:
+        state = harness.tick()
+        fell = fell or world.measurements()["falls"] > 0
+        if fell and up_again is None and standing(StateView(state), FEET, character, 0.9):
+            up_again = world.time
+    getup = chain.stages["getup"]
+    print(f"\n{direction}: fell, standing again at {up_again} s with the {getup.which!r} sequence, help {getup.help_s}")
+    assert fell, "500 N should be more than balance holds"
+    assert up_again is not None and up_again < 17.0
+    assert chain.stage == "balance" and standing(StateView(state), FEET, character, 0.9)
+    assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0
+    if getup.which == "side":
+        assert getup.help_s.get("push_Torso_Ns", 0.0) > 0.0  # the roll is help too, and reported

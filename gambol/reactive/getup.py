@@ -9,6 +9,7 @@ read from the State:
     only_feet     nothing but the feet touches the ground
     com_over_feet the COM (plus 0.3 s of its velocity) within this distance of the middle of the feet (m)
     still         COM speed below this (m/s)
+    chest_down    the torso's forward axis points down at least this much (1 = face down)
 Feedback inside a phase: `balance: k` adds k * (COM behind the feet, heading frame, m) to hip and ankle
 flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off); `stand: {to,
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
@@ -22,7 +23,7 @@ Physics help, where an animator would bend physics (all of it measured and repor
 A phase that times out without meeting its condition moves on anyway (`on_timeout: next`) or restarts the
 sequence (`on_timeout: restart`, and always for the last phase) up to `max_attempts`. Before the sequence the
 character lies flat for `flatten_s`; the sequence is then chosen from the torso orientation (prone: chest
-down, supine: back down, side: prone).
+down, supine: back down, side: neither; its sequence rolls onto the chest first).
 """
 
 from __future__ import annotations
@@ -80,6 +81,15 @@ SUPINE: list[dict[str, Any]] = [
 ]
 
 
+# On the side (what a backward fall often leaves): the animator's hand rolls the body onto its chest, then
+# the prone sequence runs. The push is in the heading frame, whose x is where the chest faces when lying on
+# the side.
+ROLL: dict[str, Any] = {"name": "roll", "blend": 0.3, "hold": 0.6, "timeout": 2.0, "until": {"chest_down": 0.6},
+                        "help_push": {"body": "Torso", "force": [220, 0, 0], "duration": 0.3},
+                        "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}
+SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+
+
 class GetUpController(ReactiveController):
     """From lying (prone or supine) to standing by a sequence of poses with feedback."""
 
@@ -91,6 +101,7 @@ class GetUpController(ReactiveController):
         "feet": Param("list", ["RightFoot", "LeftFoot"], "foot bodies"),
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
+        "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
@@ -105,10 +116,10 @@ class GetUpController(ReactiveController):
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
                    "help_push", "planar", "assist", "stand"}
-    _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet"}
+    _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
-        for which in ("prone", "supine"):
+        for which in ("prone", "supine", "side"):
             for i, ph in enumerate(self.params[which]):
                 if not isinstance(ph, dict) or "pose" not in ph:
                     raise ValueError(f"{self.label}: {which}[{i}] must be a map with a pose")
@@ -187,8 +198,7 @@ class GetUpController(ReactiveController):
                               "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}]
             self._enter(0, view)
             return
-        side = lying_side(view, self.params["torso"])
-        self.which = "supine" if side == "supine" else "prone"
+        self.which = lying_side(view, self.params["torso"])  # prone, supine or side
         self.sequence = self.params[self.which]
         self.attempts += 1
         self._enter(0, view)
@@ -301,6 +311,8 @@ class GetUpController(ReactiveController):
         if "torso_up" in until and float(view.rot(p["torso"])[2, 2]) < float(until["torso_up"]):
             return False
         if until.get("feet_down") and not all(view.touching(f, self._own_legs()) for f in p["feet"]):
+            return False
+        if "chest_down" in until and -float(view.rot(p["torso"])[2, 0]) < float(until["chest_down"]):
             return False
         if "still" in until and float(np.linalg.norm(view.com_vel)) > float(until["still"]):
             return False
