@@ -44,14 +44,23 @@ def ep(run_dir: Path, node: str) -> str:
 class Peer:
     """A Python stand-in for another node: one bound XPUB, one SUB, its own seq numbers."""
 
-    def __init__(self, ctx: zmq.Context, node_id: str, bind: str) -> None:
+    def __init__(self, ctx: zmq.Context, node_id: str, bind: str, curve: dict[str, Any] | None = None) -> None:
+        """``curve``: the keys of gambol.keys.load_curve_config; the publisher is then a CURVE server (no
+        allow-list of its own) and the subscriber a client with the host's client keys."""
         self.id = node_id
         self.pub = ctx.socket(zmq.XPUB)
         self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
         self.pub.setsockopt(zmq.LINGER, 0)
-        self.pub.bind(bind)
         self.sub = ctx.socket(zmq.SUB)
         self.sub.setsockopt(zmq.LINGER, 0)
+        if curve is not None:
+            self.pub.curve_server = True
+            self.pub.curve_publickey = curve["server_public"].encode()
+            self.pub.curve_secretkey = curve["server_secret"].encode()
+            self.sub.curve_serverkey = curve["server_public"].encode()
+            self.sub.curve_publickey = curve["client_public"].encode()
+            self.sub.curve_secretkey = curve["client_secret"].encode()
+        self.pub.bind(bind)
         self.seq: dict[str, int] = {}
         self.subscriptions: dict[str, int] = {}
 

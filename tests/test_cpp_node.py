@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -336,6 +337,55 @@ def test_handshake_timeout_and_peer_loss_are_logged(cpp_bin: Path, run_dir: Path
         node.wait_output("peer 'sim' lost")
         assert node.terminate() == 0
     assert read_stats(run_dir)["topics"]["state"]["received"] == 0
+
+
+def test_curve_admits_the_graph_and_refuses_strangers(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    """With `curve` in its config the C++ node talks only CURVE: it subscribes to a CURVE publisher with the
+    host's client keys, and its own publisher admits the allowed client keys only (its ZAP handler)."""
+    from gambol.keys import load_curve_config, make_keys
+
+    keys = load_curve_config(make_keys(run_dir / "keys"))
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"), curve=keys)
+    sim.connect(ep(run_dir, "hold"), "_hb")
+    plain = ctx.socket(zmq.SUB)  # no CURVE at all
+    plain.setsockopt(zmq.LINGER, 0)
+    plain.setsockopt(zmq.SUBSCRIBE, b"")
+    stranger_pub, stranger_sec = zmq.curve_keypair()  # CURVE, but a client key nobody admitted
+    stranger = ctx.socket(zmq.SUB)
+    stranger.setsockopt(zmq.LINGER, 0)
+    stranger.curve_serverkey = keys["server_public"].encode()
+    stranger.curve_publickey = stranger_pub
+    stranger.curve_secretkey = stranger_sec
+    stranger.setsockopt(zmq.SUBSCRIBE, b"")
+    try:
+        with node_process(cpp_bin / "gambol_hold", hold_config(run_dir, curve=keys), run_dir) as node:
+            plain.connect(ep(run_dir, "hold"))
+            stranger.connect(ep(run_dir, "hold"))
+            sim.wait_subscription("state")  # the node's CURVE client got through the sim's CURVE server
+            sim.subscribe("targets")
+            assert sim.expect("_hb")["node"] == "hold"
+            for tick in range(3):
+                sim.publish("state", "State", stamp=0.01 * tick, **state_fields(tick))
+                assert sim.expect("targets")["seq"] == tick + 1
+            assert plain.poll(300) == 0 and stranger.poll(300) == 0
+            assert node.terminate() == 0
+            out = node.output()
+        # the stranger is refused each time it tries (it reconnects), the plain socket fails before ZAP
+        refused = re.search(r"refused (\d+) CURVE peer\(s\) with an unknown public key", out)
+        assert refused and int(refused.group(1)) >= 1, out
+    finally:
+        plain.close(0)
+        stranger.close(0)
+
+
+def test_bad_curve_keys_are_a_config_error_naming_the_key(cpp_bin: Path, run_dir: Path) -> None:
+    from gambol.keys import load_curve_config, make_keys
+
+    keys = load_curve_config(make_keys(run_dir / "keys"))
+    keys["client_secret"] = "not-a-key"
+    with node_process(cpp_bin / "gambol_hold", hold_config(run_dir, curve=keys), run_dir) as node:
+        assert node.proc.wait(WAIT) == 2
+        assert "'curve.client_secret' not a 40-character Z85 CURVE key" in node.output()
 
 
 def test_ctest_passes(cpp_bin: Path) -> None:

@@ -131,7 +131,7 @@ TEST(NodeConfig, ParsesTheProtocolExample) {
   EXPECT_EQ(c.expect[0], (std::pair<std::string, std::int64_t>{"state", 3}));
   EXPECT_FALSE(c.lockstep);
   EXPECT_FALSE(c.lockstep_participant);  // not in the participant list
-  EXPECT_TRUE(c.curve.is_null());
+  EXPECT_FALSE(c.curve.has_value());
   EXPECT_DOUBLE_EQ(c.lockstep_timeout_s, 2.0);
 }
 
@@ -151,6 +151,25 @@ TEST(NodeConfig, ErrorsNameTheKey) {
   EXPECT_NE(err(R"({"id": "a", "policies": {"x": "fast"}})").find("'policies.x'"), std::string::npos);
   EXPECT_NE(err(R"({"id": 5})").find("f.json"), std::string::npos);
   EXPECT_EQ(err(R"({"id": "a"})"), "");
+  // CURVE keys: each one present and a 40-character Z85 key, named when it is not
+  const std::string key = "rq:rM>}U?@Lns47E1%kR.o@n%FcmmsL/@{H8]yf7";  // the Z85 example key of RFC 32
+  auto curve = [&](const std::string& body) { return err((R"({"id": "a", "curve": )" + body + "}").c_str()); };
+  const std::string full = R"({"server_public": ")" + key + R"(", "server_secret": ")" + key +
+                           R"(", "client_public": ")" + key + R"(", "client_secret": ")" + key + R"("})";
+  EXPECT_EQ(curve(full), "");
+  EXPECT_EQ(curve("null"), "");
+  EXPECT_EQ(curve("false"), "");
+  EXPECT_NE(curve(R"("yes")").find("'curve' must be an object"), std::string::npos);
+  EXPECT_NE(curve(R"({"server_public": ")" + key + R"("})").find("'curve.server_secret' is missing"), std::string::npos);
+  std::string bad = full;
+  bad.replace(bad.find(key), key.size(), "short");
+  EXPECT_NE(curve(bad).find("'curve.server_public' not a 40-character Z85 CURVE key"), std::string::npos);
+  std::string listed = full;
+  listed.insert(listed.size() - 1, R"(, "allowed_clients": ["nope"])");
+  EXPECT_NE(curve(listed).find("'curve.allowed_clients[0]'"), std::string::npos);
+  auto parsed = gambol::NodeConfig::parse(Value::parse(R"({"id": "a", "curve": )" + full + "}"), "f.json");
+  ASSERT_TRUE(parsed.curve.has_value());
+  EXPECT_EQ(parsed.curve->admitted().size(), 1u);  // this host's own client key is always admitted
 }
 
 }  // namespace

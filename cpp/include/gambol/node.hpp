@@ -36,8 +36,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <chrono>
+#include <thread>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -103,6 +105,29 @@ inline void log_line(LogLevel level, const std::string& who, const std::string& 
 // ------------------------------------------------------------------------------------------------
 // Node configuration (docs/protocol.md section 3)
 
+/// CURVE keys of a graph that crosses hosts (gambol/keys.py; docs/protocol.md): every publisher is a CURVE
+/// server with the graph's server keypair, every subscriber a client with this host's client keypair, and a
+/// publisher admits only the clients in `allowed` (plus this host's own client key). Z85 text, 40 characters.
+struct CurveKeys {
+  std::string server_public, server_secret, client_public, client_secret;
+  std::vector<std::string> allowed;  ///< z85 public keys of admitted clients
+
+  /// Binary (32-byte) keys the ZAP handler admits.
+  std::set<std::string> admitted() const {
+    std::set<std::string> out;
+    for (const auto* k : {&client_public}) out.insert(decode(*k));
+    for (const auto& k : allowed) out.insert(decode(k));
+    return out;
+  }
+
+  static std::string decode(const std::string& z85) {
+    std::string bin(32, '\0');
+    if (z85.size() != 40 || !zmq_z85_decode(reinterpret_cast<uint8_t*>(bin.data()), z85.c_str()))
+      throw std::invalid_argument("not a 40-character Z85 CURVE key");
+    return bin;
+  }
+};
+
 struct NodeConfig {
   std::string file;  ///< where it was read from, for messages
   std::string id;
@@ -121,7 +146,7 @@ struct NodeConfig {
   double handshake_timeout_s = 20.0;
   double lockstep_timeout_s = 2.0;
   std::map<std::string, Policy> policies;  ///< overrides of topic policies (launch file)
-  Value curve;                             ///< null: no CURVE security
+  std::optional<CurveKeys> curve;          ///< none: no CURVE security
   Value raw;                               ///< the whole document
 
   static NodeConfig parse(const Value& j, const std::string& file) {
@@ -208,7 +233,39 @@ struct NodeConfig {
         else fail("policies." + t, "must be latest or queued");
       }
     }
-    if (j.contains("curve")) c.curve = j.at("curve");
+    if (j.contains("curve") && !j.at("curve").is_null() && !(j.at("curve").is_boolean() && !j.at("curve").get<bool>())) {
+      const Value& cv = j.at("curve");
+      if (!cv.is_object()) fail("curve", "must be an object of keys (gambol keys DIR makes them)");
+      CurveKeys k;
+      auto key = [&](const char* name, std::string& out) {
+        if (!cv.contains(name) || !cv.at(name).is_string()) fail(std::string("curve.") + name, "is missing");
+        out = cv.at(name).get<std::string>();
+        try {
+          CurveKeys::decode(out);
+        } catch (const std::invalid_argument& e) {
+          fail(std::string("curve.") + name, e.what());
+        }
+      };
+      key("server_public", k.server_public);
+      key("server_secret", k.server_secret);
+      key("client_public", k.client_public);
+      key("client_secret", k.client_secret);
+      if (cv.contains("allowed_clients")) {
+        const Value& a = cv.at("allowed_clients");
+        if (!a.is_array()) fail("curve.allowed_clients", "must be a list of public keys");
+        for (std::size_t i = 0; i < a.size(); ++i) {
+          const std::string where = "curve.allowed_clients[" + std::to_string(i) + "]";
+          if (!a[i].is_string()) fail(where, "must be a Z85 public key");
+          try {
+            CurveKeys::decode(a[i].get<std::string>());
+          } catch (const std::invalid_argument& e) {
+            fail(where, e.what());
+          }
+          k.allowed.push_back(a[i].get<std::string>());
+        }
+      }
+      c.curve = std::move(k);
+    }
     return c;
   }
 
@@ -357,10 +414,6 @@ class Node {
       params_.apply(cfg_.params);
     } catch (const ParamError& e) {
       log_error(std::string("bad params: ") + e.what());
-      return 2;
-    }
-    if (!cfg_.curve.is_null() && !(cfg_.curve.is_boolean() && !cfg_.curve.get<bool>())) {
-      log_error("node config " + cfg_.file + ": 'curve' is set, but the C++ runtime has no CURVE support yet");
       return 2;
     }
     try {
@@ -600,11 +653,17 @@ class Node {
     ctx_ = std::make_unique<zmq::context_t>(1);
     if (cfg_.bind.empty() && !outputs_.empty())
       throw ConfigError("node config " + cfg_.file + ": 'bind' is missing but this node publishes");
+    if (cfg_.curve && !cfg_.bind.empty()) start_zap(*cfg_.curve);
     if (!cfg_.bind.empty()) {
       pub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::xpub);
       pub_->set(zmq::sockopt::xpub_verbose, 1);
       pub_->set(zmq::sockopt::sndhwm, kHighWaterMark);
       pub_->set(zmq::sockopt::linger, 200);
+      if (cfg_.curve) {
+        pub_->set(zmq::sockopt::curve_server, 1);
+        pub_->set(zmq::sockopt::curve_publickey, cfg_.curve->server_public);
+        pub_->set(zmq::sockopt::curve_secretkey, cfg_.curve->server_secret);
+      }
       try {
         pub_->bind(cfg_.bind);
       } catch (const zmq::error_t& e) {
@@ -615,6 +674,11 @@ class Node {
     sub_->set(zmq::sockopt::rcvhwm, kHighWaterMark);
     sub_->set(zmq::sockopt::linger, 0);
     sub_->set(zmq::sockopt::reconnect_ivl, 50);
+    if (cfg_.curve) {
+      sub_->set(zmq::sockopt::curve_serverkey, cfg_.curve->server_public);
+      sub_->set(zmq::sockopt::curve_publickey, cfg_.curve->client_public);
+      sub_->set(zmq::sockopt::curve_secretkey, cfg_.curve->client_secret);
+    }
     std::set<std::string> connected;
     auto connect = [&](const std::string& ep) {
       if (connected.insert(ep).second) sub_->connect(ep);
@@ -633,6 +697,52 @@ class Node {
     for (const auto& in : inputs_)
       if (in.required && !cfg_.endpoints_of(in.topic))
         log_warning("input '" + in.topic + "' is not wired to any publisher");
+  }
+
+  /// The ZAP handler (RFC 27) of this process's CURVE publisher: admits the clients whose public key is
+  /// allowed, refuses (and logs) any other. It runs in a thread of its own because libzmq asks it from its
+  /// I/O thread while the node's loop may be busy; it only reads `admitted`, fixed before it starts.
+  void start_zap(const CurveKeys& keys) {
+    zap_admitted_ = keys.admitted();
+    zap_sock_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::rep);
+    zap_sock_->set(zmq::sockopt::linger, 0);
+    zap_sock_->bind("inproc://zeromq.zap.01");  // bound before the publisher exists: no peer goes unchecked
+    zap_thread_ = std::thread([this] {
+      zmq::socket_t& rep = *zap_sock_;
+      while (!zap_stop_.load()) {
+        zmq::pollitem_t item{rep.handle(), 0, ZMQ_POLLIN, 0};
+        try {
+          zmq::poll(&item, 1, std::chrono::milliseconds(100));
+          if (!(item.revents & ZMQ_POLLIN)) continue;
+          std::vector<zmq::message_t> req;
+          if (!zmq::recv_multipart(rep, std::back_inserter(req), zmq::recv_flags::dontwait)) continue;
+          // version, request id, domain, address, identity, mechanism, credentials...
+          const bool curve = req.size() >= 7 && req[5].to_string() == "CURVE";
+          const bool ok = curve && zap_admitted_.count(req[6].to_string()) > 0;
+          if (!ok) zap_refused_.fetch_add(1);
+          std::vector<zmq::const_buffer> reply = {
+              zmq::buffer(req.size() > 0 ? req[0].to_string_view() : std::string_view("1.0")),
+              zmq::buffer(req.size() > 1 ? req[1].to_string_view() : std::string_view("")),
+              zmq::str_buffer("200"), zmq::str_buffer("OK"), zmq::str_buffer(""), zmq::str_buffer("")};
+          if (!ok) {
+            reply[2] = zmq::str_buffer("400");
+            reply[3] = zmq::str_buffer("unknown CURVE key");
+          }
+          zmq::send_multipart(rep, reply);
+        } catch (const zmq::error_t&) {
+          return;  // the context is going away
+        }
+      }
+    });
+  }
+
+  void stop_zap() {
+    if (!zap_thread_.joinable()) return;
+    zap_stop_.store(true);
+    zap_thread_.join();
+    zap_sock_.reset();
+    if (zap_refused_.load() > 0)
+      log_warning("refused " + std::to_string(zap_refused_.load()) + " CURVE peer(s) with an unknown public key");
   }
 
   void subscribe_topic(const std::string& topic) {
@@ -1029,6 +1139,7 @@ class Node {
     write_stats();
     sub_.reset();
     pub_.reset();  // linger 200 ms: the last heartbeat still goes out
+    stop_zap();
     ctx_.reset();
     return 0;
   }
@@ -1052,6 +1163,11 @@ class Node {
 
   std::unique_ptr<zmq::context_t> ctx_;
   std::unique_ptr<zmq::socket_t> pub_, sub_;
+  std::unique_ptr<zmq::socket_t> zap_sock_;  // the ZAP handler's socket and thread (CURVE only)
+  std::thread zap_thread_;
+  std::atomic<bool> zap_stop_{false};
+  std::atomic<int> zap_refused_{0};
+  std::set<std::string> zap_admitted_;
   std::set<std::string> subscribed_;
   std::map<std::string, std::int64_t> subscriptions_;
   std::map<std::string, std::string> last_payload_;
