@@ -52,8 +52,9 @@ def _stats(values_ns: list[int]) -> dict[str, float]:
             "p90_us": round(float(np.percentile(x, 90)), 1), "p99_us": round(float(np.percentile(x, 99)), 1)}
 
 
-def analyse(trace_dir: Path, sim: str = "sim", skip: int = 100) -> dict[str, Any]:
-    """Stage statistics of a traced lockstep run (the first ``skip`` ticks, start-up, left out)."""
+def analyse(trace_dir: Path, sim: str = "sim", skip: int = 100, control_rate: float = 100.0) -> dict[str, Any]:
+    """Stage statistics of a traced lockstep run (the first ``skip`` ticks, start-up, left out); the realtime
+    factor its mean tick gives at ``control_rate`` Hz."""
     sim_file = trace_dir / f"{sim}.trace.json"
     if not sim_file.exists():
         raise FileNotFoundError(f"{sim_file}: no sim trace (was the run started with GAMBOL_TRACE_DIR={trace_dir}?)")
@@ -105,7 +106,7 @@ def analyse(trace_dir: Path, sim: str = "sim", skip: int = 100) -> dict[str, Any
     return {"ticks": used, "participants": sorted(nodes),
             "stages": {k: _stats(v) for k, v in stages.items() if v},
             "ticks_over_1ms": int((total > 1e6).sum()),
-            "rtf_from_mean_tick": None}
+            "rtf_from_mean_tick": round(1.0 / control_rate / (float(total.mean()) * 1e-9), 2)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -117,12 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip", type=int, default=100, help="start-up ticks to leave out")
     args = ap.parse_args(argv)
     try:
-        out = analyse(args.trace_dir, args.sim, args.skip)
+        out = analyse(args.trace_dir, args.sim, args.skip, args.control_rate)
     except (FileNotFoundError, ValueError) as exc:
         print(f"trace_ticks: {exc}", file=sys.stderr)
         return 2
-    mean_tick_s = out["stages"]["total"]["mean_us"] * 1e-6
-    out["rtf_from_mean_tick"] = round(1.0 / args.control_rate / mean_tick_s, 2)
     print(json.dumps(out, indent=1))
     return 0
 

@@ -29,6 +29,7 @@ def test_stages_are_the_differences_between_the_marks(tmp_path: Path) -> None:
     assert s["hold_step"]["mean_us"] == 100.0 and s["hold_ack"]["mean_us"] == 10.0
     assert s["back_from_hold"]["mean_us"] == 140.0 and s["apply"]["mean_us"] == 30.0
     assert s["physics"]["mean_us"] == 570.0 and s["total"]["mean_us"] == 1000.0
+    assert out["rtf_from_mean_tick"] == 10.0  # 1 ms a 10 ms tick
 
 
 def test_a_missing_sim_trace_says_how_to_make_one(tmp_path: Path) -> None:
