@@ -36,7 +36,7 @@ nodes:
   - id: sequencer
     node: sequencer
     params:
-      sequences: [walk2d, block, skis]   # pad x selects `walk` (gambol/assets/sequences)
+      sequences: [walk3d, walk2d, block, skis]   # pad x selects `walk3d` (gambol/assets/sequences)
       active: false               # nothing runs until selected
       select_from_actions: false  # selections come from the director (it holds the mode)
       scene: dunk

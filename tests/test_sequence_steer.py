@@ -13,6 +13,7 @@ from gambol.control import Outbox
 from gambol.sequence import Catalog, SequenceError, Sequencer, load_book
 from gambol.sim.harness import Harness
 from gambol.sim.world import World
+from tests.test_sequence_loader import line_of
 
 
 def _steer(speed: object) -> dict:
@@ -46,8 +47,10 @@ def test_steering_forward_walks_faster_and_back_walks_slower() -> None:
         assert world.measurements()["falls"] == 0, request
         speed[request] = (xs[12] - xs[6]) / 6.0  # m/s once the gait has settled
         if request:
-            assert seq.summary()["steer"] == {"commands": 1, "speed": request,
-                                              "lean_offset_deg": pytest.approx(5.0 * request)}
+            steer = seq.summary()["steer"]
+            assert (steer["commands"], steer["speed"], steer["turn"]) == (1, request, 0.0)
+            assert steer["lean_offset_deg"] == pytest.approx(5.0 * request)
+            assert steer["heading_goal_deg"] is None  # walk2d holds no heading (planar)
     print(f"\nwalk2d speed (m/s, 6-12 s): steer -0.8: {speed[-0.8]:.3f}, none: {speed[0.0]:.3f}, "
           f"+0.8: {speed[0.8]:.3f}")
     assert speed[0.8] >= 1.15 * speed[0.0]
@@ -108,10 +111,6 @@ def _write(tmp_path: Path, steer: str = "", steer_still: str = "") -> Path:
     return p
 
 
-def _line(p: Path, needle: str) -> int:
-    return next(i for i, line in enumerate(p.read_text().splitlines(), 1) if needle in line)
-
-
 @pytest.mark.parametrize("steer, message", [
     ("    steer: {lean_per_speed: 5, lean_range: [8, -4]}", "lowest (8) must be below highest (-4)"),
     ("    steer: {lean_per_speed: 5, lean_range: [-4]}", "[lowest, highest]"),
@@ -125,7 +124,7 @@ def test_bad_steer_blocks_name_file_and_line(tmp_path: Path, steer: str, message
     catalog = Catalog.from_world(World("flat"))
     with pytest.raises(SequenceError) as info:
         load_book([p], catalog)
-    assert str(info.value).startswith(f"{p}:{_line(p, 'steer:')}:"), str(info.value)
+    assert str(info.value).startswith(f"{p}:{line_of(p, 'steer:')}:"), str(info.value)
     assert message in str(info.value)
 
 
@@ -134,7 +133,7 @@ def test_steer_on_a_sequence_without_an_upright_term_is_refused(tmp_path: Path) 
     catalog = Catalog.from_world(World("flat"))
     with pytest.raises(SequenceError, match="no state of this sequence has one") as info:
         load_book([p], catalog)
-    assert str(info.value).startswith(f"{p}:{_line(p, 'steer:')}:")
+    assert str(info.value).startswith(f"{p}:{line_of(p, 'steer:')}:")
 
 
 STEER_GRAPH = """\

@@ -36,15 +36,21 @@ class Catalog:
     standing_height: float
     mirror_pairs: tuple[tuple[str, str], ...] = (("right_", "left_"),)
     link_aliases: dict[str, str] | None = None
+    roll_sign: dict[str, float] | None = None   # the same about +x (forward axis)
+    yaw_sign: dict[str, float] | None = None    # the same about +z (up)
 
     @classmethod
     def from_world(cls, world: Any) -> Catalog:
         m = world.model
         signs: dict[str, float] = {}
+        rolls: dict[str, float] = {}
+        yaws: dict[str, float] = {}
         for name in world.joint_names:
             jid = m.joint(name).id
             axis = np.asarray(m.jnt_axis[jid], dtype=float)
             signs[name] = float(np.sign(axis[1])) if abs(axis[1]) > 0.9 else 0.0
+            rolls[name] = float(np.sign(axis[0])) if abs(axis[0]) > 0.9 else 0.0
+            yaws[name] = float(np.sign(axis[2])) if abs(axis[2]) > 0.9 else 0.0
         mirror_cfg = (world.character_cfg.get("mirror") or {}) if isinstance(world.character_cfg, dict) else {}
         pairs = tuple(tuple(p) for p in mirror_cfg.get("swap", [["right_", "left_"]]))
         return cls(character=str(world.source.name), joint_names=list(world.joint_names),
@@ -53,7 +59,8 @@ class Catalog:
                    mirror=dict(world.mirror), body_names=list(world.body_names),
                    character_bodies=list(world.character_bodies), root=str(world.character_root),
                    standing_height=float(world.standing_height), mirror_pairs=pairs,  # type: ignore[arg-type]
-                   link_aliases={str(k): str(v) for k, v in (world.character_cfg.get("link_aliases") or {}).items()})
+                   link_aliases={str(k): str(v) for k, v in (world.character_cfg.get("link_aliases") or {}).items()},
+                   roll_sign=rolls, yaw_sign=yaws)
 
     @classmethod
     def build(cls, scene: str = "flat", character: str = "humanoid") -> Catalog:
@@ -62,6 +69,11 @@ class Catalog:
         return cls.from_world(World(scene, character))
 
     # -- names -----------------------------------------------------------------------------------------
+    def axis_sign(self, joint: str, axis: str) -> float:
+        """+1 / -1 when the joint turns its child about the root frame's +y (pitch), +x (roll) or +z (yaw), else 0."""
+        table = {"pitch": self.pitch_sign, "roll": self.roll_sign, "yaw": self.yaw_sign}[axis] or {}
+        return float(table.get(joint, 0.0))
+
     def joint_index(self, name: str) -> int:
         return self.joint_names.index(name)
 

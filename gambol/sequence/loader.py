@@ -53,7 +53,8 @@ EVENT_KINDS = ("pose", "contact_begin", "contact_end", "attach", "detach", "phys
 
 FILE_KEYS = {"doc", "character", "flags", "sensors", "sequences"}
 SEQUENCE_KEYS = {"doc", "start", "states", "transitions", "enter", "exit", "defaults", "expiry", "layer", "steer"}
-STEER_KEYS = {"lean_per_speed", "lean_range"}
+STEER_KEYS = {"lean_per_speed", "lean_range", "turn_rate"}
+UPRIGHT_AXES = {"pitch": "sideways", "roll": "forward", "yaw": "vertical"}
 DEFAULT_KEYS = {"blend", "pose_gain", "feedback", "gains", "key"}
 STATE_KEYS = {"doc", "pose", "mirror_of", "joints", "blend", "pose_gain", "gains", "feedback", "enter", "exit",
               "transitions", "stop", "release", "key"}
@@ -320,10 +321,15 @@ class _FileLoader:
                            steer=self._steer(d.get("steer"), d.where("steer"), name) if "steer" in d else None)
         self._check_names(seq)
         if seq.steer is not None:
-            uprights = [(sn, t) for sn, st in ordered.items() for t in st.feedback if isinstance(t, Upright)]
+            uprights = [(sn, t) for sn, st in ordered.items() for t in st.feedback
+                        if isinstance(t, Upright) and t.axis == "pitch"]
             if not uprights:
                 raise _fail(seq.steer.where, f"sequence {name!r}: `steer` leans the `upright` feedback terms, and "
                             "no state of this sequence has one")
+            if seq.steer.turn_rate and not any(isinstance(t, Upright) and t.axis == "yaw"
+                                               for st in ordered.values() for t in st.feedback):
+                raise _fail(seq.steer.where, f"sequence {name!r}: steer.turn_rate turns the heading that `upright` "
+                            "terms with axis yaw hold, and no state of this sequence has one")
             for sn, t in uprights:
                 if not seq.steer.lean_lo <= t.pitch <= seq.steer.lean_hi:
                     raise _fail(seq.steer.where, f"sequence {name!r}: state {sn!r} leans {math.degrees(t.pitch):g} "
@@ -333,7 +339,7 @@ class _FileLoader:
     def _steer(self, value: Any, where: str, name: str) -> SteerSpec:
         d = _mapping(value, where, "steer")
         _keys(d, STEER_KEYS, f"sequence {name!r} steer")
-        for key in STEER_KEYS:
+        for key in ("lean_per_speed", "lean_range"):
             if key not in d:
                 raise _fail(where, f"sequence {name!r} steer: needs `{key}`")
         per = _number(d["lean_per_speed"], d.where("lean_per_speed"), "steer.lean_per_speed")
@@ -343,7 +349,8 @@ class _FileLoader:
         lo, hi = (_number(v, rng.where(i), "steer.lean_range") for i, v in enumerate(rng))
         if not lo < hi:
             raise _fail(d.where("lean_range"), f"steer.lean_range: lowest ({lo:g}) must be below highest ({hi:g})")
-        return SteerSpec(math.radians(per), math.radians(lo), math.radians(hi), where)
+        turn = _number(d.get("turn_rate", 0.0), d.where("turn_rate"), "steer.turn_rate", 0.0)
+        return SteerSpec(math.radians(per), math.radians(lo), math.radians(hi), where, math.radians(turn))
 
     # -- a state ---------------------------------------------------------------------------------------
     def _state(self, name: str, d: LineDict, where: str, defaults: LineDict) -> StateSpec:
@@ -481,16 +488,25 @@ class _FileLoader:
                 terms.append(Balance(joint, ref, _number(p["cd"], p.where("cd"), "cd"),
                                      _number(p["cv"], p.where("cv"), "cv"), str(axis), str(frame), lo, hi))
             else:
-                _keys(p, {"joint", "pitch", "kp", "kd", "joint_kd", "max_torque"}, "upright")
+                _keys(p, {"joint", "axis", "pitch", "roll", "track", "kp", "kd", "joint_kd", "max_torque"}, "upright")
                 joint = self._joint(p.get("joint"), p.where("joint"), "upright joint")
-                if not self.cat.pitch_sign.get(joint):
-                    raise _fail(p.where("joint"), f"upright: joint {joint} does not turn about the sideways axis")
+                axis = p.get("axis", "pitch")
+                if axis not in UPRIGHT_AXES:
+                    raise _fail(p.where("axis"), f"upright axis must be pitch, roll or yaw, got {axis!r}")
+                if not self.cat.axis_sign(joint, axis):
+                    raise _fail(p.where("joint"), f"upright: joint {joint} does not turn about the "
+                                f"{UPRIGHT_AXES[axis]} axis (axis: {axis})")
+                for key, only in (("pitch", "pitch"), ("roll", "roll"), ("track", "yaw")):
+                    if key in p and axis != only:
+                        raise _fail(p.where(key), f"upright: `{key}` is for axis {only}, this term has axis {axis}")
+                goal = p.get("roll", 0.0) if axis == "roll" else p.get("pitch", 0.0)
                 terms.append(Upright(
-                    joint, math.radians(_number(p.get("pitch", 0.0), p.where("pitch"), "pitch")),
+                    joint, math.radians(_number(goal, p.where(axis if axis != "yaw" else "joint"), axis)),
                     _number(p.get("kp", 800.0), p.where("kp"), "kp", 0.0, lo_open=True),
                     _number(p.get("kd", 100.0), p.where("kd"), "kd", 0.0),
                     _number(p.get("joint_kd", 10.0), p.where("joint_kd"), "joint_kd", 0.0),
-                    _number(p.get("max_torque", 300.0), p.where("max_torque"), "max_torque", 0.0, lo_open=True)))
+                    _number(p.get("max_torque", 300.0), p.where("max_torque"), "max_torque", 0.0, lo_open=True),
+                    str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0)))
         joints = [t.joint for t in terms]
         if len(set(joints)) != len(joints):
             raise _fail(where, f"state {state!r}: two feedback terms on the same joint")
@@ -530,11 +546,17 @@ class _FileLoader:
         feedback: list[Balance | Upright] = []
         for term in src.feedback:
             if isinstance(term, Balance):
-                feedback.append(Balance(cat.mirror_joint(term.joint)[0], tuple(mname(r) for r in term.ref), term.cd,
-                                        term.cv, term.axis, term.frame, term.lo, term.hi))
+                joint, sign = cat.mirror_joint(term.joint)
+                # sideways (axis left) distances and speeds change sign in the mirror; so do the joint's angles
+                # where the mirror sign says so
+                flip = -sign if term.axis == "left" else 1.0
+                lo, hi = (term.lo, term.hi) if sign > 0 else (-term.hi, -term.lo)
+                feedback.append(Balance(joint, tuple(mname(r) for r in term.ref), flip * term.cd, flip * term.cv,
+                                        term.axis, term.frame, lo, hi))
             else:
-                feedback.append(Upright(cat.mirror_joint(term.joint)[0], term.pitch, term.kp, term.kd, term.joint_kd,
-                                        term.max_torque))
+                goal = -term.pitch if term.axis == "roll" else term.pitch  # a sideways tilt mirrors
+                feedback.append(Upright(cat.mirror_joint(term.joint)[0], goal, term.kp, term.kd, term.joint_kd,
+                                        term.max_torque, term.axis, term.track))
         label = src.pose_label
         if src.pose:
             twins = [p for p in cat.poses.names() if cat.poses.get(p).mirror_of == src.pose]

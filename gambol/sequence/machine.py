@@ -23,8 +23,8 @@ from gambol.control import Controller, Outbox
 
 from . import conditions
 from .catalog import Catalog
-from .model import Action, Book, SequenceSpec, StateSpec, Transition, Trigger
-from .simbicon import apply_feedback
+from .model import Action, Book, SequenceSpec, StateSpec, Transition, Trigger, Upright
+from .simbicon import Heading, apply_feedback
 from .view import Names, StateView
 
 MAX_VISITS = 400           # state visits kept in the report (the rest are counted)
@@ -95,7 +95,10 @@ class Sequencer(Controller):
         self.pending: list[tuple[str, str, dict[str, Any]]] = []        # select / activate / deactivate
         self._joint_pos: np.ndarray | None = None
         self.steer_speed = 0.0                # the last `steer` request (0: the walk's own speed)
+        self.steer_turn = 0.0                 # ... and its turn (+ left)
         self.steer_commands = 0
+        self.heading: Heading | None = None   # what yaw upright terms hold (set when the first one runs)
+        self._turned_at = 0.0
         # measurements
         self.counts: dict[str, int] = {}
         self.visits: list[_Visit] = []
@@ -127,8 +130,11 @@ class Sequencer(Controller):
                 self.pending.append(("select", str(args.get("sequence", "")), args))
             elif name == "steer":  # the stick itself (no director in the graph): the director's formula
                 y, top = args.get("y", 0.0), args.get("max_speed", 0.8)
-                ok = _numeric(y) and _numeric(top)
-                self._steer(float(y) * float(top) if ok else f"y={y!r}, max_speed={top!r}", out)
+                x, turn_top = args.get("x", 0.0), args.get("max_turn", 1.0)
+                ok = _numeric(y) and _numeric(top) and _numeric(x) and _numeric(turn_top)
+                bad = f"y={y!r}, max_speed={top!r}, x={x!r}, max_turn={turn_top!r}"
+                self._steer(float(y) * float(top) if ok else bad, out,
+                            -float(x) * float(turn_top) if ok else 0.0)
             self.occurrences.append(("action", name, args))
             return
         op = command.get("op", "")
@@ -136,19 +142,21 @@ class Sequencer(Controller):
         args = dict(command.get("args") or {})
         if op == "command":
             if name == "steer":
-                self._steer(args.get("speed", 0.0), out)
+                self._steer(args.get("speed", 0.0), out, args.get("turn", 0.0))
             self.occurrences.append(("command", name, args))
         elif op in ("select", "activate", "deactivate", "toggle"):
             self.pending.append((op, name, args))
         else:
             self.pending.append(("bad", op, args))
 
-    def _steer(self, speed: Any, out: Outbox) -> None:
-        if not _numeric(speed) or not math.isfinite(float(speed)):
-            out.event("error", self.now, message=f"steer: speed must be a finite number, got {speed!r}",
-                      source=self.ident)
-            return
+    def _steer(self, speed: Any, out: Outbox, turn: Any = 0.0) -> None:
+        for what, v in (("speed", speed), ("turn", turn)):
+            if not _numeric(v) or not math.isfinite(float(v)):
+                out.event("error", self.now, message=f"steer: {what} must be a finite number, got {v!r}",
+                          source=self.ident)
+                return
         self.steer_speed = float(speed)
+        self.steer_turn = float(turn)
         self.steer_commands += 1
 
     def lean_offset(self) -> float:
@@ -234,6 +242,7 @@ class Sequencer(Controller):
         if self.state is not None:
             self._leave(out, view, leaving_sequence=True)
         self.seq = self.book.sequences[name]
+        self.heading = None  # a new sequence holds where the body faces when its first yaw term runs
         self._run_actions(self.seq.enter, out, view)
         out.event("controller", view.time, what="select", sequence=name, node=self.ident)
         self._enter(self.seq.states[state or self.seq.start], view, out, why,
@@ -417,7 +426,14 @@ class Sequencer(Controller):
             ks, kd = ks.copy(), kd.copy()
             steer = seq.steer
             lean = None if steer is None else (self.lean_offset(), steer.lean_lo, steer.lean_hi)
-            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean)
+            if self.heading is None and any(isinstance(t, Upright) and t.axis == "yaw" for t in st.feedback):
+                self.heading = Heading(view.attitude()[2])  # hold where the body faces when it starts
+                self._turned_at = view.time
+            if self.heading is not None and steer is not None and steer.turn_rate:
+                self.heading.goal += steer.turn_rate * self.steer_turn * max(0.0, view.time - self._turned_at)
+                self.heading.turning = self.steer_turn != 0.0
+                self._turned_at = view.time
+            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean, self.heading)
         np.clip(q, self.cat.lo, self.cat.hi, out=q)
         self.cmd = q
         ksv = ks[idx]
@@ -491,5 +507,7 @@ class Sequencer(Controller):
             "root_moved": moved, "flags": dict(self.flags), "states": per_state, "visits": out_visits,
             "visits_dropped": self.visits_dropped,
             "steer": {"commands": self.steer_commands, "speed": round(self.steer_speed, 4),
-                      "lean_offset_deg": round(math.degrees(self.lean_offset()), 3)},
+                      "turn": round(self.steer_turn, 4), "lean_offset_deg": round(math.degrees(self.lean_offset()), 3),
+                      "heading_goal_deg": None if self.heading is None else round(math.degrees(self.heading.goal), 3),
+                      "heading_trim_deg": None if self.heading is None else round(math.degrees(self.heading.trim), 3)},
         }

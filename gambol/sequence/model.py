@@ -106,15 +106,22 @@ class Balance:
 
 @dataclass
 class Upright:
-    """Hold the root (pelvis) pitch in the world through one joint (SIMBICON's stance hip):
-    target = q + s*((pitch - pitch_d) + kd/kp * pitch_rate), |target - q| <= max_torque / (kp*pose_gain)."""
+    """Hold the root (pelvis) attitude in the world through one joint (SIMBICON's stance hip):
+    target = q + s*((angle - angle_d) + kd/kp * rate), |target - q| <= max_torque / (kp*pose_gain).
+
+    axis pitch: the forward lean (`pitch` is its goal; a hip_y); roll: the sideways tilt (`pitch` holds the roll
+    goal; a hip_x); yaw: the heading (a hip_z), whose goal is the sequencer's heading: it starts where the root
+    faces, the `steer` turn moves it, and with `track` > 0 it is trimmed so the body travels that way, not only
+    faces it (the gait's sideways drift: rad of trim per rad of travel-direction error per second)."""
 
     joint: str
-    pitch: float = 0.0              # desired forward lean of the root (rad)
+    pitch: float = 0.0              # desired lean (rad): forward for axis pitch, sideways for roll; unused for yaw
     kp: float = 800.0               # N m/rad, becomes the joint's ks_joint in this state
-    kd: float = 100.0               # N m s/rad on the pitch rate
+    kd: float = 100.0               # N m s/rad on the rate
     joint_kd: float = 10.0          # the joint's own damping while upright control runs
     max_torque: float = 300.0       # N m
+    axis: str = "pitch"             # pitch | roll | yaw
+    track: float = 0.0              # yaw only: travel-direction trim gain (1/s); 0 holds the heading alone
 
 
 @dataclass
@@ -161,6 +168,7 @@ class SteerSpec:
     lean_lo: float                  # rad: the lean (the upright term's pitch plus the offset) stays inside
     lean_hi: float
     where: str = ""
+    turn_rate: float = 0.0          # rad/s the heading goal turns per unit of `turn` (a `yaw` upright follows it)
 
 
 @dataclass

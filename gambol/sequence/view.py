@@ -108,6 +108,16 @@ class StateView:
             self._frame = (fwd, left, pitch, rate)
         return self._frame
 
+    def attitude(self) -> tuple[float, float, float, float]:
+        """(roll, roll rate, yaw, yaw rate) of the root, rad and rad/s: roll about the heading's forward axis
+        (+ tilts the left side up), yaw the heading in the world (+ turns left, 0 = facing +x)."""
+        fwd, left, _pitch, _rate = self.frame()
+        up = _quat_to_mat(self.quat(self.root))[:, 2]
+        roll = math.atan2(-float(up @ left), float(up[2]))
+        rv = self.state.get("root_vel")
+        w = np.asarray(rv, dtype=float)[3:6] if rv is not None and len(rv) >= 6 else np.zeros(3)
+        return roll, float(w @ fwd), math.atan2(float(fwd[1]), float(fwd[0])), float(w[2])
+
     def along(self, vec: np.ndarray, axis: str) -> float:
         if axis in ("x", "y", "z"):
             return float(vec["xyz".index(axis)])

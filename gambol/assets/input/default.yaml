@@ -18,7 +18,7 @@ bindings:
   # selecting what drives the character
   - {button: a, action: select_pose, args: {pose: Punch}}
   - {button: b, action: select_pose, args: {pose: Kick}}
-  - {button: x, action: select_sequence, args: {sequence: walk}}
+  - {button: x, action: select_sequence, args: {sequence: walk3d}}
   - {button: y, action: select_script, args: {controller: DunkController}}
   - {button: guide, action: select_reactive, args: {controller: balance}}
   # chords: hold the left shoulder for other poses on the face buttons

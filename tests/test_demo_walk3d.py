@@ -1,0 +1,124 @@
+"""launch/walk3d.yaml: the SIMBICON walk in 3D (no planar mode), balancing sideways and holding its heading;
+the stick's turn turns it; the roll and yaw upright terms and sideways balance are checked at load."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gambol.sequence import Catalog, SequenceError, Sequencer, load_book
+from gambol.sequence.model import Balance, Upright
+from gambol.sim.harness import Harness
+from gambol.sim.world import World
+from tests.test_sequence_loader import line_of
+
+PUSHES = ("[{t: 10, body: Torso, force: [100, 0, 0], duration: 0.2},"
+          " {t: 20, body: Torso, force: [-100, 0, 0], duration: 0.2}]")
+
+
+def test_walk3d_launch_walks_ten_metres_straight_in_3d_through_pushes(launch) -> None:
+    run = launch("walk3d", "--headless", "--lockstep", "--set", f"sim.pushes={PUSHES}")
+    assert run.wait(180) == 0, run.output()
+    report = run.report()
+    m = report["measurements"]
+    seq = report["node_reports"]["sequencer"]
+    pelvis = report["bodies"]["Pelvis"]
+    print(f"\nwalk3d: pelvis at ({pelvis[0]:.2f}, {pelvis[1]:.2f}) after 30 s with 100 N pushes forward at 10 s and "
+          f"back at 20 s; lowest root {m['min_root_height'] / m['standing_height']:.1%}; heading trim "
+          f"{seq['steer']['heading_trim_deg']} deg")
+    assert report["sim_time"] >= 30.0 - 1e-6 and m["pushes"] == 2
+    assert m["falls"] == 0 and m["instabilities"] == 0
+    assert pelvis[0] >= 10.0 and abs(pelvis[1]) <= 1.0  # forward, and straight
+    assert m["min_root_height"] >= 0.7 * m["standing_height"]
+    kinds = seq["transitions_by_kind"]
+    assert kinds["contact"] >= 40 and abs(kinds["contact"] - kinds["timer"]) <= 2  # a real walk: steps land
+    assert not [e for e in report["events"] if e["kind"] == "physics" and e.get("op") == "planar"]
+
+
+def _steer(turn: float) -> dict:
+    return {"kind": "ControllerCommand", "op": "command", "name": "steer", "target": "sequencer",
+            "args": {"speed": 0.0, "turn": turn}, "source": "director"}
+
+
+@pytest.mark.parametrize("turn, seconds, goal_deg", [(1.0, 3.0, 60.0), (-1.0, 6.0, -120.0)])
+def test_the_turn_request_turns_the_walk(turn: float, seconds: float, goal_deg: float) -> None:
+    world = World("flat")
+    catalog = Catalog.from_world(world)
+    seq = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    harness = Harness(world, [("sequencer", seq)])
+    out = harness.controllers[0][2]
+    root = world.body_id("Pelvis")
+    track = []
+    t_start, t_stop, t_end = 8.0, 8.0 + seconds, 8.0 + seconds + 10.0
+    while world.time < t_end - 1e-9:
+        k = int(round(world.time * 100))
+        if k == int(t_start * 100):
+            seq.on_command(_steer(turn), out)
+        if k == int(t_stop * 100):
+            seq.on_command(_steer(0.0), out)
+        harness.tick()
+        track.append(world.data.xpos[root, :2].copy())
+    assert world.measurements()["falls"] == 0
+    steer = seq.summary()["steer"]
+    assert steer["heading_goal_deg"] == pytest.approx(goal_deg, abs=1.0)  # 20 deg/s at full stick
+    # where it travels over the last 5 s, measured from the pelvis track
+    a, b = np.asarray(track[-500]), np.asarray(track[-1])
+    travel = math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
+    print(f"\nturn {turn:+.0f} for {seconds} s: heading goal {steer['heading_goal_deg']} deg, travels at "
+          f"{travel:.1f} deg, {np.linalg.norm(b - a) / 5:.2f} m/s")
+    assert abs((travel - goal_deg + 180) % 360 - 180) <= 15.0
+    assert np.linalg.norm(b - a) / 5.0 >= 0.3  # still walking after the turn
+
+
+def test_mirrored_states_flip_sideways_balance_and_keep_the_other_terms() -> None:
+    catalog = Catalog.from_world(World("flat"))
+    states = load_book(["walk3d"], catalog).sequences["walk3d"].states
+    right = {t.joint: t for t in states["RightSwing"].feedback}
+    left = {t.joint: t for t in states["LeftSwing"].feedback}
+    assert isinstance(right["right_hip_x"], Balance) and isinstance(left["left_hip_x"], Balance)
+    # sideways distances change sign in the mirror (hip_x is abduction on both sides)
+    assert (left["left_hip_x"].cd, left["left_hip_x"].cv) == (-right["right_hip_x"].cd, -right["right_hip_x"].cv)
+    assert left["left_hip_x"].ref == ("RightFoot",)
+    assert (left["left_hip_y"].cd, left["left_hip_y"].cv) == (right["right_hip_y"].cd, right["right_hip_y"].cv)
+    for joint, axis in (("hip_y", "pitch"), ("hip_x", "roll"), ("hip_z", "yaw")):
+        r, lt = right[f"left_{joint}"], left[f"right_{joint}"]
+        assert isinstance(r, Upright) and isinstance(lt, Upright) and r.axis == lt.axis == axis
+        assert (r.kp, r.kd, r.track) == (lt.kp, lt.kd, lt.track)
+
+
+BAD = """
+sequences:
+  walk:
+{steer}
+    states:
+      Lean:
+        pose: Stand
+        feedback:
+          - upright: {{joint: left_hip_y, pitch: 4}}
+          - {term}
+"""
+
+
+@pytest.mark.parametrize("term, steer, needle, message", [
+    ("upright: {joint: left_hip_x, axis: sideways}", "", "axis: sideways", "upright axis must be pitch, roll or yaw"),
+    ("upright: {joint: left_knee, axis: roll}", "", "left_knee", "does not turn about the forward axis"),
+    ("upright: {joint: left_hip_x, axis: roll, pitch: 3}", "", "left_hip_x", "`pitch` is for axis pitch"),
+    ("upright: {joint: left_hip_z, axis: yaw, roll: 3}", "", "left_hip_z", "`roll` is for axis roll"),
+    ("upright: {joint: left_hip_x, axis: roll, track: 1}", "", "left_hip_x", "`track` is for axis yaw"),
+    ("upright: {joint: left_hip_z, axis: yaw, track: -1}", "", "left_hip_z", "track must be"),
+    ("upright: {joint: left_hip_x, axis: roll}", "    steer: {lean_per_speed: 5, lean_range: [-4, 8], turn_rate: 20}",
+     "steer:", "steer.turn_rate turns the heading"),
+])
+def test_bad_roll_and_yaw_terms_name_file_and_line(tmp_path: Path, term: str, steer: str, needle: str,
+                                                   message: str) -> None:
+    p = tmp_path / "bad.yaml"
+    p.write_text(textwrap.dedent(BAD).lstrip("\n").format(term=term, steer=steer))
+    catalog = Catalog.from_world(World("flat"))
+    with pytest.raises(SequenceError) as info:
+        load_book([p], catalog)
+    assert str(info.value).startswith(f"{p}:{line_of(p, needle)}:"), str(info.value)
+    assert message in str(info.value), str(info.value)
