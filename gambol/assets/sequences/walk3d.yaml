@@ -1,7 +1,8 @@
 # A walk in 3D (no planar mode): walk2d's SIMBICON cycle and poses, with the sideways plane and the heading
-# controlled too. Per stance: the stance hip holds the pelvis pitch (hip_y), roll (hip_x) and heading (hip_z);
-# the swing hip places the foot forward (hip_y: cd 0.5, cv 0.2 on the COM ahead of the stance ankle) and
-# sideways (hip_x: cd 0.5, cv 0.5 on the COM beside it). The heading goal is where the body faces when the walk
+# controlled too. Per stance: the stance hip holds the pelvis pitch (hip_y), roll (hip_x) and heading (hip_z),
+# the stance ankle rolls the COM back over the foot (ankle_x: cd 0.3, cv 0.3); the swing hip places the foot
+# forward (hip_y: cd 0.5, cv 0.2 on the COM ahead of the stance ankle) and sideways (hip_x: cd 0.5, cv 0.5 on
+# the COM beside it). The heading goal is where the body faces when the walk
 # starts; the left stick's turn moves it, and a trim learned from where the body actually travels (track)
 # cancels the gait's sideways drift. Measured numbers: docs/sequences.md.
 doc: SIMBICON-style walk in 3D, steerable
@@ -25,6 +26,7 @@ sequences:
           - balance: {joint: right_hip_x, ref: LeftFoot, cd: -0.5, cv: -0.5, axis: left, frame: joint, range: [-30, 45]}
           - upright: {joint: left_hip_y, pitch: 4, kp: 800, kd: 100, joint_kd: 10, max_torque: 300}
           - upright: {joint: left_hip_x, axis: roll, roll: 0, kp: 1200, kd: 120, joint_kd: 10, max_torque: 360}
+          - balance: {joint: left_ankle_x, ref: LeftFoot, cd: 0.3, cv: 0.3, axis: left, frame: joint, range: [-20, 20]}
           - upright: {joint: left_hip_z, axis: yaw, track: 0.5, kp: 300, kd: 30, joint_kd: 5, max_torque: 120}
         transitions:
           - {after: 0.3, to: RightStrike}
