@@ -89,3 +89,60 @@ def test_an_ankle_strategy_takes_a_push_that_the_bare_pose_falls_to():
     print(f"\n120 N x 0.2 s push on the torso: falls with the bare Stand pose {results['Bare']}, "
           f"with the ankle feedback {results['Ankles']}")
     assert results == {"Bare": 1, "Ankles": 0}
+
+
+def _rolled_state(catalog: Catalog, roll: float, yaw: float, roll_rate: float, yaw_rate: float) -> dict:
+    """The Pelvis turned by yaw about z, then rolled by roll about its forward axis."""
+    cz, sz, cx, sx = math.cos(yaw / 2), math.sin(yaw / 2), math.cos(roll / 2), math.sin(roll / 2)
+    quat = [cz * cx, cz * sx, sz * sx, sz * cx]  # q_yaw * q_roll (w, x, y, z)
+    fwd = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    st = synthetic_state(catalog, 0.0, 0.0, 0.0, 0.0)
+    st["body_quat"] = np.array([*quat, 1, 0, 0, 0, 1, 0, 0, 0])
+    st["root_vel"] = np.array([0, 0, 0, *(roll_rate * fwd + np.array([0, 0, yaw_rate]))])
+    return st
+
+
+def test_roll_and_yaw_uprights_match_the_formulas(catalog):
+    from gambol.sequence.simbicon import Heading
+
+    state = _rolled_state(catalog, roll=math.radians(5), yaw=math.radians(30), roll_rate=0.1, yaw_rate=-0.2)
+    names = Names()
+    names.update(state, catalog.character_bodies)
+    view = StateView(state, names, "Pelvis")
+    roll, roll_rate, yaw, yaw_rate = view.attitude()
+    assert (roll, roll_rate) == (pytest.approx(math.radians(5)), pytest.approx(0.1))
+    assert (yaw, yaw_rate) == (pytest.approx(math.radians(30)), pytest.approx(-0.2))
+    n = len(catalog.joint_names)
+    q, ks, kd = np.full(n, 0.3), np.full(n, np.nan), np.full(n, np.nan)
+    heading = Heading(goal=math.radians(20))
+    terms = [Upright("left_hip_x", pitch=math.radians(1), kp=600, kd=60, joint_kd=10, max_torque=300, axis="roll"),
+             Upright("right_hip_z", kp=300, kd=30, joint_kd=5, max_torque=120, axis="yaw")]
+    apply_feedback(terms, q, ks, kd, view, catalog, pose_gain=1.0, heading=heading)
+    # left_hip_x turns its child about +x: s = +1; right_hip_z about -z: s = -1; q of both is 0 in the state
+    want_roll = (math.radians(5) - math.radians(1)) + 60 / 600 * 0.1
+    want_yaw = -((math.radians(30) - math.radians(20)) + 30 / 300 * -0.2)
+    assert q[catalog.joint_index("left_hip_x")] == pytest.approx(want_roll)
+    assert q[catalog.joint_index("right_hip_z")] == pytest.approx(want_yaw)
+    assert (ks[catalog.joint_index("left_hip_x")], kd[catalog.joint_index("right_hip_z")]) == (600, 5)
+
+
+def test_heading_trim_follows_drift_but_not_turns_or_big_gaps():
+    from gambol.sequence.simbicon import Heading
+
+    class View:  # what Heading.track reads
+        def __init__(self, t, vx, vy):
+            self.time, self.com_vel = t, np.array([vx, vy, 0.0])
+
+    drift = math.radians(10)  # travelling 10 deg right of the goal (0)
+    h = Heading(goal=0.0)
+    for k in range(300):
+        h.track(View(k * 0.01, 0.5 * math.cos(-drift), 0.5 * math.sin(-drift)), gain=0.5)
+    assert h.trim > 0.0  # trims left, toward the goal
+    turning = Heading(goal=0.0)
+    turning.turning = True
+    far = Heading(goal=0.0)
+    for k in range(300):
+        v = View(k * 0.01, 0.5 * math.cos(-drift), 0.5 * math.sin(-drift))
+        turning.track(v, gain=0.5)
+        far.track(View(k * 0.01, 0.0, -0.5), gain=0.5)  # 90 deg off: a turn under way, not drift
+    assert turning.trim == 0.0 and far.trim == 0.0
