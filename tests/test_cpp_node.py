@@ -388,6 +388,16 @@ def test_bad_curve_keys_are_a_config_error_naming_the_key(cpp_bin: Path, run_dir
         assert "'curve.client_secret' not a 40-character Z85 CURVE key" in node.output()
 
 
+def test_a_curve_node_whose_bind_fails_exits_1_cleanly(cpp_bin: Path, run_dir: Path) -> None:
+    from gambol.keys import load_curve_config, make_keys
+
+    keys = load_curve_config(make_keys(run_dir / "keys"))
+    cfg = hold_config(run_dir, curve=keys, bind=f"ipc://{run_dir}/no/such/dir/hold.pub")
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        assert node.proc.wait(WAIT) == 1, node.output()  # not an abort from a still-running ZAP thread
+        assert "cannot bind" in node.output()
+
+
 def test_ctest_passes(cpp_bin: Path) -> None:
     out = subprocess.run(["ctest", "--test-dir", str(cpp_bin.parent), "--output-on-failure"], capture_output=True,
                          text=True, timeout=120)

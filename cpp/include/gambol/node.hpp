@@ -366,6 +366,7 @@ class Node {
  public:
   explicit Node(std::string doc = "") : doc_(std::move(doc)) {}
   virtual ~Node() {
+    stop_zap();  // a run that failed half-way (a bind refused) may leave the ZAP thread running
     if (sigfd_ >= 0) ::close(sigfd_);
   }
   Node(const Node&) = delete;
