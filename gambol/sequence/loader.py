@@ -547,9 +547,9 @@ class _FileLoader:
         for term in src.feedback:
             if isinstance(term, Balance):
                 joint, sign = cat.mirror_joint(term.joint)
-                # sideways (axis left) distances and speeds change sign in the mirror; so do the joint's angles
-                # where the mirror sign says so
-                flip = -sign if term.axis == "left" else 1.0
+                # the mirrored joint's angle is sign x the original's, and sideways (axis left) distances and
+                # speeds change sign in the mirror
+                flip = -sign if term.axis == "left" else sign
                 lo, hi = (term.lo, term.hi) if sign > 0 else (-term.hi, -term.lo)
                 feedback.append(Balance(joint, tuple(mname(r) for r in term.ref), flip * term.cd, flip * term.cv,
                                         term.axis, term.frame, lo, hi))
