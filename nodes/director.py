@@ -266,6 +266,10 @@ class Director(Controller):
     def _a_select_sequence(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["sequence"])
         out.command(self.sequencer, "select", name)
+        if self.reactive_on and self.reactive_selected:
+            # the sequence gets the legs: a reactive chain goes idle (it still catches falls) and stays so while
+            # the sequence drives them; a single reactive controller ignores the request
+            out.command(self.reactive_selected, "select", "idle")
         self._event(out, "select_sequence", name, target=self.sequencer, **self._absent(self.sequencer))
 
     def _a_select_script(self, value: float, args: dict[str, Any], out: Outbox) -> None:

@@ -147,6 +147,11 @@ def test_autonomous_runs_its_behaviour_and_ignores_selections():
     d.on_command({"name": "toggle_mode", "value": 1.0, "args": {}}, out)
     assert _commands(out) == [("sequencer", "deactivate", "walk"), ("scripts", "deactivate", "DunkController")]
     d.on_command({"name": "select_sequence", "value": 1.0, "args": {"sequence": "hop"}}, out)
+    # the sequence gets the legs: the reactive controller that is on is asked to go idle
+    assert _commands(out) == [("sequencer", "select", "hop"), ("balance", "select", "idle")]
+    d.on_command({"name": "toggle_reactive", "value": 1.0, "args": {}}, out)  # reactive off
+    out.take()
+    d.on_command({"name": "select_sequence", "value": 1.0, "args": {"sequence": "hop"}}, out)
     assert _commands(out) == [("sequencer", "select", "hop")]
 
 

@@ -88,3 +88,30 @@ def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -
     assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0
     if getup.which == "side":
         assert getup.help_s.get("push_Torso_Ns", 0.0) > 0.0  # the roll is help too, and reported
+
+
+@pytest.mark.parametrize("pushed", [False, True])
+def test_a_walk_keeps_the_legs_and_the_chain_still_catches_its_fall(pushed: bool) -> None:
+    """The director hands the legs to a selected sequence (the chain goes idle); idle, the chain does not take
+    them back while the walk drives them, and a push that fells the walker still gets the protective fall, the
+    get-up and balance."""
+    from gambol.sequence import Catalog, Sequencer, load_book
+
+    push = [{"t": 8.0, "body": "Torso", "force": [0.0, 400.0, 0.0], "duration": 0.2}] if pushed else []
+    world = World("flat", seed=0, pushes=push)
+    catalog = Catalog.from_world(world)
+    walk = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    chain = ReactiveChain({"activation": "interactive"})
+    harness = Harness(world, [("sequencer", walk), ("reactive", chain)])
+    for k in range(2000):
+        if k == 50:  # what the director sends when pad x selects the walk
+            chain.on_command({"op": "select", "name": "idle", "source": "director"}, harness.controllers[1][2])
+        harness.tick()
+    stages = [e["stage"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "stage"]
+    x = float(world.data.xpos[world.body_id("Pelvis"), 0])
+    if not pushed:
+        assert stages == ["balance", "idle"] and world.measurements()["falls"] == 0
+        assert x >= 8.0, x  # it walked: the balance stage did not hold the legs
+    else:
+        assert world.measurements()["falls"] == 1
+        assert stages == ["balance", "idle", "fall", "getup", "balance"], stages

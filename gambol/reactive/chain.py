@@ -82,7 +82,9 @@ class ReactiveChain(ReactiveController):
                 return "fall", "fall detected"
             if "getup" in s and s["getup"].lying_still(view):
                 return "getup", "lying still"
-            if "balance" in s and s["balance"].auto_condition(view) == "activate":
+            # standing, and no sequence or script below drives the legs (a walk keeps them until it stops)
+            if "balance" in s and s["balance"].auto_condition(view) == "activate" \
+                    and not view.driven_below(s["balance"].CLAIMS):
                 return "balance", "standing"
         return cur, ""
 
