@@ -71,7 +71,10 @@ def analyse(trace_dir: Path, sim: str = "sim", skip: int = 100, control_rate: fl
     for node in nodes:
         for k in (f"to_{node}", f"{node}_step", f"{node}_ack", f"back_from_{node}"):
             stages[k] = []
-    # a participant's tick belongs to the sim tick whose state it answered: the first c_ready after s_sent
+    # A participant's tick belongs to the sim tick whose state it answered: its first c_ready after that tick's
+    # s_state0, done before the sim had every ack. (Not "after s_sent", nor "acked before s_acked": a process
+    # preempted between sending and stamping stamps late, so on a loaded machine the answer can be stamped
+    # before s_sent or the ack after s_acked; such a tick then shows a negative hop, not a lost tick.)
     cursors = dict.fromkeys(nodes, 0)
     used = 0
     for i, tk in enumerate(sim_ticks[:-1]):
@@ -80,10 +83,10 @@ def analyse(trace_dir: Path, sim: str = "sim", skip: int = 100, control_rate: fl
         complete = True
         for node, nticks in nodes.items():
             j = cursors[node]
-            while j < len(nticks) and nticks[j]["c_ready"] < tk["s_sent"]:
+            while j < len(nticks) and nticks[j]["c_ready"] < tk["s_state0"]:
                 j += 1
             cursors[node] = j
-            if j >= len(nticks) or nticks[j]["c_acked"] > tk["s_acked"]:
+            if j >= len(nticks) or nticks[j]["c_done"] > tk["s_acked"]:
                 complete = False
                 break
             c = nticks[j]

@@ -32,6 +32,23 @@ def test_stages_are_the_differences_between_the_marks(tmp_path: Path) -> None:
     assert out["rtf_from_mean_tick"] == 10.0  # 1 ms a 10 ms tick
 
 
+def test_a_late_stamp_on_a_loaded_machine_does_not_lose_the_tick(tmp_path: Path) -> None:
+    # a process preempted between sending and stamping: the sim's s_sent after the answer was ready (tick 2),
+    # the participant's c_acked after the sim had the ack (tick 3); both ticks still count
+    us = 1000
+    sim, hold = [], []
+    for k in range(6):
+        t = k * 1000 * us
+        sim += [("s_state0", t), ("s_sent", t + (160 if k == 2 else 100) * us), ("s_acked", t + 400 * us),
+                ("s_applied", t + 430 * us)]
+        hold += [("c_ready", t + 150 * us), ("c_done", t + 250 * us), ("c_acked", t + (420 if k == 3 else 260) * us)]
+    _write(tmp_path, "sim", sim)
+    _write(tmp_path, "hold", hold)
+    out = analyse(tmp_path, skip=0)
+    assert out["ticks"] == 5
+    assert out["stages"]["to_hold"]["mean_us"] == (4 * 50 - 10) / 5  # the late one shows as a negative hop
+
+
 def test_a_missing_sim_trace_says_how_to_make_one(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="GAMBOL_TRACE_DIR"):
         analyse(tmp_path)
