@@ -78,8 +78,9 @@ class ReactiveChain(ReactiveController):
             if s["getup"].failed:
                 return IDLE, "getup_failed"
         if cur == IDLE:
-            if "fall" in s and s["fall"].fall_reason(view) and not self._lying(view):
-                return "fall", "fall detected"
+            why = s["fall"].fall_reason(view) if "fall" in s else ""
+            if why and not self._lying(view):
+                return "fall", f"fall detected: {why}"
             if "getup" in s and s["getup"].lying_still(view):
                 return "getup", "lying still"
             # standing, and no sequence or script below drives the legs (a walk keeps them until it stops)
