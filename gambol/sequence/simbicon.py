@@ -75,39 +75,32 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
     attitude = view.attitude() if any(isinstance(t, Upright) and t.axis != "pitch" for t in terms) else None
     for term in terms:
         i = cat.joint_index(term.joint)
-        s = cat.pitch_sign.get(term.joint, 0.0)
-        if isinstance(term, Upright) and term.axis != "pitch":
-            assert attitude is not None
-            roll, roll_rate, yaw, yaw_rate = attitude
-            s = cat.axis_sign(term.joint, term.axis)
-            if term.axis == "roll":
-                err = (roll - term.pitch) + (term.kd / term.kp) * roll_rate
-            else:
-                if heading is None:
-                    continue  # no heading to hold: the pose's angle stays
-                heading.track(view, term.track)
-                err = _wrap(yaw - (heading.goal + heading.trim)) + (term.kd / term.kp) * yaw_rate
-            limit = term.max_torque / (term.kp * max(pose_gain, 1e-9))
-            q[i] = view.q(term.joint) + min(max(s * err, -limit), limit)
-            ks[i] = term.kp
-            kd[i] = term.joint_kd
-            continue
         if isinstance(term, Balance):
             d = view.along(view.com - view.mean_pos(term.ref), term.axis)
             v = view.along(view.com_vel, term.axis)
             theta = float(q[i]) + term.cd * d + term.cv * v
             theta = min(max(theta, term.lo), term.hi)
             if term.frame == "world":
-                theta -= s * pitch
+                theta -= cat.pitch_sign.get(term.joint, 0.0) * pitch
             q[i] = theta
-        else:
+            continue
+        # upright: the error of the root's attitude about the term's axis, with its rate
+        if term.axis == "pitch":
             pitch_d = term.pitch
             if lean is not None:
                 pitch_d = min(max(pitch_d + lean[0], lean[1]), lean[2])
             err = (pitch - pitch_d) + (term.kd / term.kp) * rate
-            offset = s * err
-            limit = term.max_torque / (term.kp * max(pose_gain, 1e-9))
-            offset = min(max(offset, -limit), limit)
-            q[i] = view.q(term.joint) + offset
-            ks[i] = term.kp
-            kd[i] = term.joint_kd
+        else:
+            assert attitude is not None
+            roll, roll_rate, yaw, yaw_rate = attitude
+            if term.axis == "roll":
+                err = (roll - term.pitch) + (term.kd / term.kp) * roll_rate
+            elif heading is None:
+                continue  # no heading to hold: the pose's angle stays
+            else:
+                heading.track(view, term.track)
+                err = _wrap(yaw - (heading.goal + heading.trim)) + (term.kd / term.kp) * yaw_rate
+        limit = term.max_torque / (term.kp * max(pose_gain, 1e-9))
+        q[i] = view.q(term.joint) + min(max(cat.axis_sign(term.joint, term.axis) * err, -limit), limit)
+        ks[i] = term.kp
+        kd[i] = term.joint_kd
