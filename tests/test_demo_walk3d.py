@@ -4,7 +4,6 @@ the stick's turn turns it; the roll and yaw upright terms and sideways balance a
 from __future__ import annotations
 
 import math
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from gambol.sequence.model import Balance, Upright
 from gambol.sim.harness import Harness
 from gambol.sim.world import World
 from tests.test_sequence_loader import line_of
+from tests.test_sequence_steer import write_walker
 
 PUSHES = ("[{t: 10, body: Torso, force: [100, 0, 0], duration: 0.2},"
           " {t: 20, body: Torso, force: [-100, 0, 0], duration: 0.2}]")
@@ -90,19 +90,6 @@ def test_mirrored_states_flip_sideways_balance_and_keep_the_other_terms() -> Non
         assert (r.kp, r.kd, r.track) == (lt.kp, lt.kd, lt.track)
 
 
-BAD = """
-sequences:
-  walk:
-{steer}
-    states:
-      Lean:
-        pose: Stand
-        feedback:
-          - upright: {{joint: left_hip_y, pitch: 4}}
-          - {term}
-"""
-
-
 @pytest.mark.parametrize("term, steer, needle, message", [
     ("upright: {joint: left_hip_x, axis: sideways}", "", "axis: sideways", "upright axis must be pitch, roll or yaw"),
     ("upright: {joint: left_knee, axis: roll}", "", "left_knee", "does not turn about the forward axis"),
@@ -115,8 +102,7 @@ sequences:
 ])
 def test_bad_roll_and_yaw_terms_name_file_and_line(tmp_path: Path, term: str, steer: str, needle: str,
                                                    message: str) -> None:
-    p = tmp_path / "bad.yaml"
-    p.write_text(textwrap.dedent(BAD).lstrip("\n").format(term=term, steer=steer))
+    p = write_walker(tmp_path, steer=steer, term=term)
     catalog = Catalog.from_world(World("flat"))
     with pytest.raises(SequenceError) as info:
         load_book([p], catalog)

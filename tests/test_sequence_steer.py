@@ -97,6 +97,7 @@ sequences:
         pose: Stand
         feedback:
           - upright: {{joint: left_hip_y, pitch: 4}}
+{term}
   still:
 {steer_still}
     states:
@@ -105,9 +106,12 @@ sequences:
 """
 
 
-def _write(tmp_path: Path, steer: str = "", steer_still: str = "") -> Path:
+def write_walker(tmp_path: Path, steer: str = "", steer_still: str = "", term: str = "") -> Path:
+    """A small sequence file: `walk` (one state with an upright term, and `term` as a second feedback term)
+    and `still`, each with the given `steer:` line (shared with tests/test_demo_walk3d.py)."""
     p = tmp_path / "steer.yaml"
-    p.write_text(textwrap.dedent(WALKER).lstrip("\n").format(steer=steer, steer_still=steer_still))
+    p.write_text(textwrap.dedent(WALKER).lstrip("\n").format(steer=steer, steer_still=steer_still,
+                                                              term=f"          - {term}" if term else ""))
     return p
 
 
@@ -120,7 +124,7 @@ def _write(tmp_path: Path, steer: str = "", steer_still: str = "") -> Path:
     ("    steer: {lean_per_speed: 5, lean_range: [5, 8]}", "state 'Lean' leans 4 deg, outside steer.lean_range"),
 ])
 def test_bad_steer_blocks_name_file_and_line(tmp_path: Path, steer: str, message: str) -> None:
-    p = _write(tmp_path, steer=steer)
+    p = write_walker(tmp_path, steer=steer)
     catalog = Catalog.from_world(World("flat"))
     with pytest.raises(SequenceError) as info:
         load_book([p], catalog)
@@ -129,7 +133,7 @@ def test_bad_steer_blocks_name_file_and_line(tmp_path: Path, steer: str, message
 
 
 def test_steer_on_a_sequence_without_an_upright_term_is_refused(tmp_path: Path) -> None:
-    p = _write(tmp_path, steer_still="    steer: {lean_per_speed: 5, lean_range: [-4, 8]}")
+    p = write_walker(tmp_path, steer_still="    steer: {lean_per_speed: 5, lean_range: [-4, 8]}")
     catalog = Catalog.from_world(World("flat"))
     with pytest.raises(SequenceError, match="no state of this sequence has one") as info:
         load_book([p], catalog)
