@@ -83,8 +83,8 @@ class Controller:
         """A `ControllerCommand` or `Action` addressed to this controller."""
 
 
-SELECT_FROM_ACTIONS = Param("bool", True, "act on the pad's select_* and steer actions directly (false when a "
-                            "director turns them into commands)")
+SELECT_FROM_ACTIONS = Param("bool", True, "act on the pad's select_* and stick actions (steer, lean, ik_target) "
+                            "directly (false when a director turns them into commands)")
 # actions a director turns into commands: a node with select_from_actions false leaves them to it
 DIRECTED_ACTIONS = ("steer", "lean", "ik_target")
 

@@ -85,7 +85,7 @@ class ReactiveChain(ReactiveController):
                 return "getup", "lying still"
             # standing, and no sequence or script below drives the legs (a walk keeps them until it stops)
             if "balance" in s and s["balance"].auto_condition(view) == "activate" \
-                    and not view.driven_below(s["balance"].CLAIMS):
+                    and not view.driven_below(s["balance"].claims_joint):
                 return "balance", "standing"
         return cur, ""
 

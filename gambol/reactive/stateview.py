@@ -7,7 +7,7 @@ standing height. The C++ port builds the same view from its decoded State.
 
 from __future__ import annotations
 
-import fnmatch
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -50,16 +50,15 @@ class StateView:
         self._mats: dict[str, np.ndarray] = {}
 
     # -- joints -------------------------------------------------------------------------------------
-    def driven_below(self, patterns: tuple[str, ...] | list[str], layer: str = "reactive") -> bool:
-        """Whether a layer below ``layer`` (keyframe, script) drives any joint matching the glob patterns now
+    def driven_below(self, claims: Callable[[str], bool], layer: str = "reactive") -> bool:
+        """Whether a layer below ``layer`` (keyframe, script) drives any joint ``claims(joint)`` accepts now
         (the State's `owner`): a sequence or a script has the legs, so a reactive stage should not take them."""
         owner = self.raw.get("owner")
         layers = list(self.raw.get("layers") or [])
         if owner is None or layer not in layers:
             return False
         top = layers.index(layer)
-        return any(0 <= int(o) < top and any(fnmatch.fnmatchcase(j, p) for p in patterns)
-                   for j, o in zip(self.joint_names, owner, strict=False))
+        return any(0 <= int(o) < top and claims(j) for j, o in zip(self.joint_names, owner, strict=False))
 
     def has_joint(self, name: str) -> bool:
         return name in self._jidx
