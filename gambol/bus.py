@@ -163,10 +163,15 @@ class Bus:
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         """Encode and send one message; returns its seq."""
         assert self.pub is not None, f"node {self.node_id} has no publisher socket"
-        seq = self._seq.get(topic, 0) + 1
-        self._seq[topic] = seq
+        seq = self.claim_seq(topic)
         payload = codec.encode(kind, seq, stamp, self.node_id, fields)
         self.send_raw(topic, payload)
+        return seq
+
+    def claim_seq(self, topic: str) -> int:
+        """The seq of the next message on ``topic``, for a payload encoded elsewhere and sent with send_raw."""
+        seq = self._seq.get(topic, 0) + 1
+        self._seq[topic] = seq
         return seq
 
     def send_raw(self, topic: str, payload: bytes) -> None:

@@ -92,13 +92,13 @@ class SimNode(Node):
 
     # -- the loop ----------------------------------------------------------------------------------
     def _publish_state(self, barrier: dict[str, Any]) -> None:
-        st = self.world.state()
-        st["barrier"] = barrier
-        self.bus.publish("state", "State", self.world.time, st)
+        w, bus = self.world, self.bus
+        bus.send_raw("state", w.state_message(bus.claim_seq("state"), w.time, bus.node_id, barrier))
         # after the send: the hash is not on the path the controllers wait on
-        self.hash.update(st["q"].tobytes())
-        self.hash.update(st["dq"].tobytes())
-        self.hash.update(st["body_pos"].tobytes())
+        d, jt = w.data, w.joints
+        self.hash.update(d.qpos[jt.qadr].tobytes())
+        self.hash.update(d.qvel[jt.dadr].tobytes())
+        self.hash.update(d.xpos[w._body_ids].tobytes())
 
     def _publish_events(self) -> None:
         for ev in self.world.drain_events():
@@ -230,6 +230,8 @@ class SimNode(Node):
             "late_fraction": self.late_ticks / max(1, self.ticks_run), "max_lateness_ms": self.max_lateness * 1e3,
             "rejected_commands": self.rejected, "lockstep_stalls": self.stall_events,
             "state_hash": self.hash.hexdigest(), "standing_height": w.standing_height,
+            # how the State messages were packed: "c" (gambol/sim/_statepack.c) or "python" (and why)
+            "state_path": w.state_path, "state_path_note": w.state_path_note,
         })
         final = {
             "sim_time": w.time, "steps": w.step_count, "ticks": self.ticks_run, "wall_time": wall,

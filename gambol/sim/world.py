@@ -11,6 +11,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from gambol import codec
+
 from . import sensors as sensor_kinds
 from .character import (
     CharacterError,
@@ -935,6 +937,35 @@ class World:
             "modifiers": dict(self.modifiers.state()),
             "standing_height": float(self.standing_height),
         }
+
+    def state_message(self, seq: int, stamp: float, source: str, barrier: dict[str, Any]) -> bytes:
+        """The encoded `State` message: ``codec.encode("State", ...)`` of state() plus ``barrier``, packed in C
+        straight from mjData when the extension is built (gambol/sim/statepack.py), the same bytes either way."""
+        packer = self._state_packer
+        if packer is None:
+            packer = self._state_packer = self._make_state_packer()
+        if packer is not False:
+            payload = packer.pack(seq, stamp, source, barrier)
+            if payload is not None:
+                return payload
+            self._stats["state_python_ticks"] = self._stats.get("state_python_ticks", 0) + 1
+        st = self.state()
+        st["barrier"] = barrier
+        return codec.encode("State", seq, stamp, source, st)
+
+    _state_packer: Any = None
+
+    def _make_state_packer(self) -> Any:
+        from . import statepack
+
+        self.state_path = "c" if statepack.available() else "python"
+        if self.state_path == "python":
+            self.state_path_note = statepack.why_not()
+            return False
+        return statepack.StatePayload(self)
+
+    state_path = ""           # "c" or "python" once the first State message was built
+    state_path_note = ""      # why not C
 
     def _names_by_id(self) -> list[str]:
         """Every body's name by id (fixed once compiled; m.body(i).name costs ~1 us a call)."""
