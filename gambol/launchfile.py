@@ -24,9 +24,11 @@ from gambol.runner import load_node_class, resolve_module
 from gambol.yamlio import LineDict
 
 IMPLICIT_OUTPUTS = ("events", "_hb")
-NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph"}
+NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph",
+             "cpus"}
 TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
-            "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s"}
+            "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus"}
+LOCKSTEP_CPUS = ("auto", "off")
 
 
 class LaunchError(ValueError):
@@ -57,6 +59,7 @@ class NodeSpec:
     line: int
     describe: dict[str, Any] = field(default_factory=dict)
     ends_graph: bool = False
+    cpus: list[int] | None = None  # the CPUs its main thread runs on (launch file `cpus:`); None: the OS decides
 
 
 @dataclass
@@ -70,6 +73,7 @@ class Graph:
     duration: float | None = None
     lockstep: bool = False
     settings: dict[str, float] = field(default_factory=dict)
+    lockstep_cpus: str = "auto"  # auto: in lockstep, the sim's main thread on one CPU, the participants' on others
 
     def node(self, node_id: str) -> NodeSpec:
         for n in self.nodes:
@@ -79,6 +83,41 @@ class Graph:
 
     def publishers(self, topic: str) -> list[NodeSpec]:
         return [n for n in self.nodes if topic in n.outputs]
+
+
+def _cpus(raw: Any, where: str) -> list[int]:
+    """A node's `cpus:` list, checked against the CPUs this process may use (the nodes run on this machine)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if not isinstance(raw, list) or not raw or not all(isinstance(c, int) and not isinstance(c, bool) for c in raw):
+        raise LaunchError(f"{where}: 'cpus' must be a non-empty list of CPU numbers, like [0] or [1, 2]")
+    bad = [c for c in raw if c not in allowed]
+    if bad:
+        raise LaunchError(f"{where}: CPU {bad[0]} is not available here (CPUs: {', '.join(map(str, allowed))})")
+    return sorted(set(raw))
+
+
+def _lockstep_cpus(doc: LineDict) -> str:
+    value = doc.get("lockstep_cpus", "auto")
+    if isinstance(value, bool):  # YAML 1.1 reads a bare `off` as false (and `on` as true)
+        value = "auto" if value else "off"
+    if value not in LOCKSTEP_CPUS:
+        raise LaunchError(f"{doc.where('lockstep_cpus')}: lockstep_cpus is auto or off, not {value!r}")
+    return str(value)
+
+
+def place_lockstep(sim: str, participants: list[str], cpus: list[int]) -> dict[str, list[int]]:
+    """Main-thread CPUs for a lockstep graph (lockstep_cpus: auto): the sim on the first CPU, the participants
+    spread over the others. A lockstep tick is a relay (sim, then every participant, then the sim), and on a
+    virtual machine the scheduler moving the relay's threads between CPUs, or stacking two on one, cost more
+    than the work (docs/performance.md). Only main threads are placed: ZeroMQ's I/O threads stay free to run
+    wherever a CPU is idle. Fewer than two CPUs, or no participants: no placement."""
+    if len(cpus) < 2 or not participants:
+        return {}
+    out = {sim: [cpus[0]]}
+    rest = cpus[1:]
+    for i, p in enumerate(participants):
+        out[p] = [rest[i % len(rest)]]
+    return out
 
 
 def find_launch_file(name: str) -> Path:
@@ -232,10 +271,11 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                               "or {policy, max_retries, backoff_s}")
         respawn = Respawn(rs.get("policy", "never"), int(rs.get("max_retries", 3)), float(rs.get("backoff_s", 0.5)))
         env = {str(k): str(v) for k, v in (nd.get("env") or {}).items()}
+        cpus = _cpus(nd.get("cpus"), nd.where("cpus")) if "cpus" in nd else None
         specs.append(NodeSpec(node_id, argv, executable, resolved, inputs, required, outputs,
                               dict(desc.get("policies") or {}), respawn,
                               bool(nd.get("lockstep", desc.get("lockstep", True))), bool(nd.get("gui", False)),
-                              env, nd.line, desc, bool(nd.get("ends_graph", node_id == "sim"))))
+                              env, nd.line, desc, bool(nd.get("ends_graph", node_id == "sim")), cpus))
     if overrides:
         bad = sorted(overrides)[0]
         raise LaunchError(f"--set {bad}.…: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
@@ -243,7 +283,8 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                   doc.get("curve"), None if doc.get("duration") is None else float(doc["duration"]),
                   bool(doc.get("lockstep", False)) if lockstep is None else lockstep,
                   {k: float(doc[k]) for k in ("lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s",
-                                              "peer_timeout_s") if k in doc})
+                                              "peer_timeout_s") if k in doc},
+                  _lockstep_cpus(doc))
     by_id = {n.id: n for n in specs}
     for n in specs:
         for topic in n.required_inputs:

@@ -69,23 +69,27 @@ class Spin:
     next window:
 
     - contention: of the time this thread wanted a CPU in the window (Linux /proc/thread-self/schedstat: time
-      on a CPU plus time runnable but waiting for one), the share it waited; above ``max_contention`` the
-      cores are taken by others and spinning pauses;
+      on a CPU plus time runnable but waiting for one), the share it waited; above ``max_contention`` (half)
+      the cores are taken by others and spinning pauses. Not lower: a spin yields the CPU at every miss
+      (Bus._spin), so it costs others little, and on two CPUs much of the waiting is the graph's own ZeroMQ
+      I/O threads delivering the very message awaited. At 10 % it paused in 2 of 5 windows of a quiet lockstep
+      run, and the graph ran ~25 % slower (docs/performance.md);
     - usefulness: if fewer than half of the last window's spins got their message while spinning, spinning
       pauses, and is tried again after 1, 2, 4 ... 16 windows (a node fed at 100 Hz never spins for long).
 
-    Without schedstat (not Linux) only usefulness decides.
+    Spinning is on from the first wait (a short lockstep run should not pay a window of wake-ups); the first
+    window's measurements decide the second. Without schedstat (not Linux) only usefulness decides.
     """
 
     SCHEDSTAT = "/proc/thread-self/schedstat"
 
-    def __init__(self, budget_us: float, window_s: float = 0.25, max_contention: float = 0.1,
+    def __init__(self, budget_us: float, window_s: float = 0.25, max_contention: float = 0.5,
                  clock: Callable[[], float] = time.perf_counter) -> None:
         self.budget_us = float(budget_us)
         self.clock = clock
         self.window_s = float(window_s)
         self.max_contention = float(max_contention)
-        self.on = False  # until the first window has been measured
+        self.on = True
         self.windows_on = 0
         self.windows_contended = 0
         self.windows_useless = 0
@@ -301,6 +305,7 @@ class Node:
             signal.signal(sig, lambda *_: self.stop())
         self.configure()
         self.bus = self._make_bus()
+        self.place_main_thread()
         hb_period = float(self.config.get("heartbeat_s", 0.2))
         expect = self.config.get("expect") or {}
         short = self.bus.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
@@ -358,13 +363,28 @@ class Node:
             self.bus.close()
         return 0
 
+    def place_main_thread(self) -> None:
+        """Run this node's main thread on the CPUs of config key ``cpus`` (the launch file's, or the lockstep
+        placement). Called after the bus exists, so ZeroMQ's I/O threads, started with the bus, keep the whole
+        machine: on Linux sched_setaffinity(0) moves only the calling thread."""
+        cpus = self.config.get("cpus")
+        if not cpus:
+            return
+        try:
+            os.sched_setaffinity(0, set(int(c) for c in cpus))
+            self.cpus = sorted(os.sched_getaffinity(0))
+        except (OSError, ValueError) as exc:  # a CPU gone offline since the launch file was checked: say so, go on
+            self.log.warning("cannot run on CPUs %s (config key cpus): %s; the OS places this node", cpus, exc)
+
+    cpus: list[int] | None = None  # where the main thread was placed (None: the OS decides)
+
     def write_stats(self) -> None:
         if self.bus is None:
             return
         out = self.run_dir / "stats"
         out.mkdir(parents=True, exist_ok=True)
         data = {"node": self.id, "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
-                "bus_errors": self.bus.errors[-10:], "spin": self.spin.report()}
+                "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus}
         if self.report:
             data["report"] = self.report
         tmp = out / f".{self.id}.json.tmp"

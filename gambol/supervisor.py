@@ -23,6 +23,7 @@ from typing import Any
 
 import zmq
 
+from gambol import launchfile
 from gambol.bus import Bus
 from gambol.launchfile import Graph, NodeSpec
 
@@ -148,6 +149,13 @@ class Supervisor:
             subscribers[(n.id, "events")] = subscribers.get((n.id, "events"), 0) + 1
             subscribers[(n.id, "_hb")] = subscribers.get((n.id, "_hb"), 0) + 1
         curve = self._curve()
+        placement: dict[str, list[int]] = {}
+        if self.graph.lockstep and self.graph.lockstep_cpus == "auto":
+            placement = launchfile.place_lockstep("sim", participants, sorted(os.sched_getaffinity(0)))
+        for n in nodes:
+            if n.cpus is not None:
+                placement[n.id] = n.cpus
+        self.placement = placement
         for n in nodes:
             expect = {t: c for (pid, t), c in subscribers.items() if pid == n.id}
             params = dict(n.params)
@@ -159,7 +167,7 @@ class Supervisor:
                 "publishes": n.outputs, "subscribe": n._subs, "peers": {p: self.endpoints[p] for p in n._peers},  # type: ignore[attr-defined]
                 "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
-                "headless": self.headless, "curve": curve,
+                "headless": self.headless, "curve": curve, "cpus": placement.get(n.id),
                 **{k: v for k, v in self.graph.settings.items()},
             }
             path = self.run_dir / f"{n.id}.config.json"

@@ -139,6 +139,7 @@ class SimNode(Node):
             signal.signal(sig, lambda *_: self.stop())
         self.configure()
         self.bus = self._make_bus()
+        self.place_main_thread()
         short = self.bus.wait_subscribers(self.config.get("expect") or {},
                                           float(self.config.get("handshake_timeout_s", 20.0)))
         if short:

@@ -170,10 +170,13 @@ class _FakeClockSpin(Spin):
 def test_spin_pauses_when_the_cpu_is_contended_and_when_it_does_not_pay() -> None:
     bus = _Counters()
     spin = _FakeClockSpin(300.0)
-    assert spin.us(bus) == 0.0  # type: ignore[arg-type]  # first window: not measured yet, so no spinning
+    assert spin.us(bus) == 300.0  # type: ignore[arg-type]  # first window: spins before anything is measured
     # quiet machine, spins catch their messages: stays on
     assert _windows(spin, bus, [(10, 9)] * 3, [0, 1000, 2000]) == [300.0] * 3
-    # the thread waited on the run queue for far more than 10 % of the window: pause
+    # waiting 29 % of the time (the graph's own I/O threads on a 2-CPU machine): spinning goes on
+    assert _windows(spin, bus, [(10, 9)], [2000 + 10**8]) == [300.0]
+    assert spin.windows_contended == 0
+    # the thread waited on the run queue for far more than half the window: pause
     assert _windows(spin, bus, [(10, 9)], [10**9]) == [0.0]
     assert spin.windows_contended == 1
     # quiet again: back on; then spins that miss their message (a node fed at 100 Hz) pause it, and it is

@@ -150,6 +150,11 @@ TEST(NodeConfig, ErrorsNameTheKey) {
   EXPECT_NE(err(R"({"id": "a", "subscribe": {"state": "ipc:///x"}})").find("'subscribe.state'"), std::string::npos);
   EXPECT_NE(err(R"({"id": "a", "policies": {"x": "fast"}})").find("'policies.x'"), std::string::npos);
   EXPECT_NE(err(R"({"id": 5})").find("f.json"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "cpus": [0, -1]})").find("'cpus'"), std::string::npos);
+  EXPECT_NE(err(R"({"id": "a", "cpus": "0"})").find("'cpus'"), std::string::npos);
+  EXPECT_EQ(gambol::NodeConfig::parse(Value::parse(R"({"id": "a", "cpus": [1, 0]})"), "f.json").cpus,
+            (std::vector<int>{1, 0}));
+  EXPECT_EQ(err(R"({"id": "a", "cpus": null})"), "");
   EXPECT_EQ(err(R"({"id": "a"})"), "");
   // CURVE keys: each one present and a 40-character Z85 key, named when it is not
   const std::string key = "rq:rM>}U?@Lns47E1%kR.o@n%FcmmsL/@{H8]yf7";  // the Z85 example key of RFC 32

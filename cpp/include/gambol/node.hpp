@@ -30,6 +30,7 @@
 #include <zmq_addon.hpp>
 
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/signalfd.h>
 #include <sys/stat.h>
@@ -147,6 +148,7 @@ struct NodeConfig {
   double lockstep_timeout_s = 2.0;
   std::map<std::string, Policy> policies;  ///< overrides of topic policies (launch file)
   std::optional<CurveKeys> curve;          ///< none: no CURVE security
+  std::vector<int> cpus;                   ///< CPUs for the main thread (launch file / lockstep placement)
   Value raw;                               ///< the whole document
 
   static NodeConfig parse(const Value& j, const std::string& file) {
@@ -220,6 +222,15 @@ struct NodeConfig {
       // Without the explicit flag: a lockstep node takes part unless a participant list leaves it out.
       const auto& ps = c.lockstep_participants;
       c.lockstep_participant = ps.empty() || std::find(ps.begin(), ps.end(), c.id) != ps.end();
+    }
+    if (j.contains("cpus") && !j.at("cpus").is_null()) {
+      const Value& v = j.at("cpus");
+      if (!v.is_array()) fail("cpus", "must be a list of CPU numbers");
+      for (const auto& e : v) {
+        if (!e.is_number_integer() || e.get<std::int64_t>() < 0 || e.get<std::int64_t>() >= CPU_SETSIZE)
+          fail("cpus", "must be a list of CPU numbers");
+        c.cpus.push_back(static_cast<int>(e.get<std::int64_t>()));
+      }
     }
     num("heartbeat_s", c.heartbeat_s);
     num("peer_timeout_s", c.peer_timeout_s);
@@ -1081,6 +1092,12 @@ class Node {
     for (std::size_t i = bus_errors_.size() > 10 ? bus_errors_.size() - 10 : 0; i < bus_errors_.size(); ++i)
       errs.push_back(bus_errors_[i]);
     d["bus_errors"] = errs;
+    if (placed_cpus_.empty()) d["cpus"] = nullptr;
+    else {
+      Value cpus = Value::array();
+      for (int c : placed_cpus_) cpus.push_back(static_cast<std::int64_t>(c));
+      d["cpus"] = cpus;
+    }
     if (!report_.is_null() && !report_.empty()) d["report"] = report_;
     try {
       fs::path dir = fs::path(cfg_.run_dir) / "stats";
@@ -1097,8 +1114,24 @@ class Node {
     }
   }
 
+  /// The main thread on the CPUs of config key `cpus`; after open_sockets, so ZeroMQ's I/O threads (and the
+  /// ZAP thread) keep the whole machine: sched_setaffinity(0, ...) moves only the calling thread.
+  void place_main_thread() {
+    if (cfg_.cpus.empty()) return;
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    for (int c : cfg_.cpus) CPU_SET(c, &set);
+    if (sched_setaffinity(0, sizeof set, &set) != 0) {
+      log_error("cannot run on the CPUs of config key cpus (" + std::string(std::strerror(errno)) +
+                "); the OS places this node");
+      return;
+    }
+    placed_cpus_ = cfg_.cpus;
+  }
+
   int run() {
     open_sockets();
+    place_main_thread();
     status_ = "configuring";
     handshake();
     if (!stop_) {
@@ -1163,6 +1196,7 @@ class Node {
   bool running_ = false;  // past the handshake: heartbeats are due
 
   std::unique_ptr<zmq::context_t> ctx_;
+  std::vector<int> placed_cpus_;  ///< where place_main_thread put the main thread (empty: the OS decides)
   std::unique_ptr<zmq::socket_t> pub_, sub_;
   std::unique_ptr<zmq::socket_t> zap_sock_;  // the ZAP handler's socket and thread (CURVE only)
   std::thread zap_thread_;

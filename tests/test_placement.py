@@ -1,0 +1,107 @@
+"""Lockstep CPU placement: the sim's main thread on one CPU, the participants' on others, I/O threads free;
+a node's `cpus:` in the launch file, checked with file:line."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from gambol import launchfile, supervisor
+
+CPUS = sorted(os.sched_getaffinity(0))
+
+
+def test_place_lockstep_spreads_participants_over_the_other_cpus() -> None:
+    assert launchfile.place_lockstep("sim", ["a", "b", "c"], [0, 1, 2]) == {"sim": [0], "a": [1], "b": [2], "c": [1]}
+    assert launchfile.place_lockstep("sim", ["a"], [3, 5]) == {"sim": [3], "a": [5]}
+    assert launchfile.place_lockstep("sim", ["a"], [0]) == {}      # one CPU: nothing to place
+    assert launchfile.place_lockstep("sim", [], [0, 1]) == {}      # no participants: no relay
+
+
+def test_only_the_main_thread_moves() -> None:
+    """ZeroMQ's I/O thread, started before the placement, keeps every CPU."""
+    script = textwrap.dedent(f"""
+        import os, json, zmq
+        from gambol.node import Node
+        n = Node({{"id": "x", "cpus": [{CPUS[-1]}]}})
+        ctx = zmq.Context()
+        s = ctx.socket(zmq.PUB); s.bind("inproc://x")   # the I/O thread exists now
+        n.place_main_thread()
+        out = {{}}
+        for tid in os.listdir("/proc/self/task"):
+            comm = open(f"/proc/self/task/{{tid}}/comm").read().strip()
+            out[comm if int(tid) != os.getpid() else "main"] = sorted(os.sched_getaffinity(int(tid)))
+        print(json.dumps({{"threads": out, "placed": n.cpus}}))
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["placed"] == [CPUS[-1]]
+    assert got["threads"]["main"] == [CPUS[-1]]
+    io = [v for k, v in got["threads"].items() if k.startswith("ZMQbg/IO")]
+    assert io and all(v == CPUS for v in io)
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "g.yaml"
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_bad_cpus_name_file_and_line(tmp_path: Path) -> None:
+    p = _write(tmp_path, """\
+        name: g
+        nodes:
+          - id: sim
+            node: sim
+          - id: hold
+            node: hold
+            cpus: [999]
+    """)
+    with pytest.raises(launchfile.LaunchError, match=r"g\.yaml:7: CPU 999 is not available here"):
+        launchfile.load(p)
+    p = _write(tmp_path, "name: g\nnodes:\n  - id: sim\n    node: sim\n    cpus: one\n")
+    with pytest.raises(launchfile.LaunchError, match=r"g\.yaml:5: 'cpus' must be a non-empty list"):
+        launchfile.load(p)
+    p = _write(tmp_path, "name: g\nlockstep_cpus: always\nnodes:\n  - id: sim\n    node: sim\n")
+    with pytest.raises(launchfile.LaunchError, match=r"g\.yaml:2: lockstep_cpus is auto or off"):
+        launchfile.load(p)
+
+
+def _stats(run_dir: Path) -> dict[str, dict]:
+    return {f.stem: json.loads(f.read_text()) for f in (run_dir / "stats").glob("*.json")}
+
+
+@pytest.mark.skipif(len(CPUS) < 2, reason="placement needs two CPUs")
+@pytest.mark.parametrize("setting", ["auto", "off"])
+def test_a_lockstep_graph_is_placed_unless_off(tmp_path: Path, setting: str) -> None:
+    src = launchfile.find_launch_file("hold").read_text()
+    p = tmp_path / "hold.yaml"
+    p.write_text(src.replace("nodes:", f"lockstep_cpus: {setting}\nnodes:", 1))
+    graph = launchfile.load(p, lockstep=True)
+    (tmp_path / "run").mkdir()
+    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.5, quiet=True, echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    stats = _stats(tmp_path / "run")
+    if setting == "auto":
+        assert stats["sim"]["cpus"] == [CPUS[0]] and stats["hold"]["cpus"] == [CPUS[1]]
+    else:
+        assert stats["sim"]["cpus"] is None and stats["hold"]["cpus"] is None
+
+
+def test_explicit_cpus_apply_in_realtime_too(tmp_path: Path) -> None:
+    src = launchfile.find_launch_file("hold").read_text()
+    p = tmp_path / "hold.yaml"
+    p.write_text(src.replace("    node: hold\n", f"    node: hold\n    cpus: [{CPUS[-1]}]\n", 1))
+    graph = launchfile.load(p, lockstep=False)
+    (tmp_path / "run").mkdir()
+    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.3, quiet=True, echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    stats = _stats(tmp_path / "run")
+    assert stats["hold"]["cpus"] == [CPUS[-1]] and stats["sim"]["cpus"] is None
