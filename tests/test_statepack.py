@@ -21,6 +21,7 @@ from gambol.sim.world import World
 
 pytestmark = pytest.mark.skipif(not statepack.available(), reason=f"C State packer: {statepack.why_not()}")
 
+
 BARRIERS = ({}, {"hold": {"targets": 3}}, {"a": {"targets": 1, "physics": 2}, "b": {}})
 
 
