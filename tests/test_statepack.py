@@ -123,3 +123,24 @@ def test_state_message_is_the_reference_on_both_paths(monkeypatch: pytest.Monkey
     b = slow.state_message(7, slow.time, "sim", {"x": {}})
     assert fast.state_path == "c" and slow.state_path == "python" and "GAMBOL_PY_STATE" in slow.state_path_note
     assert a == b
+
+
+def test_support_points_round_as_python_does() -> None:
+    """The hull merges points a rounding error apart, by Python's round(x, 9): the C one must agree bit for bit,
+    at ties (x * 1e9 ending in .5: ties go to even) and next to them, at zero's sign, and far out."""
+    import math
+    import random
+    import struct
+
+    from gambol.sim import _statepack
+
+    rng = random.Random(7)
+    xs = [0.0, -0.0, 1 / 1024, -1 / 1024, 3 / 2048, 5e-10, -5e-10, 1.5e-9, 2.5e-9, 1e300, -1e300, 1e15 + 0.3]
+    for _ in range(20000):
+        k = rng.randint(-3_000_000_000, 3_000_000_000)
+        tie = (k + 0.5) / 1e9
+        xs += [rng.uniform(-3, 3), rng.uniform(-1e-8, 1e-8), tie, math.nextafter(tie, 1), math.nextafter(tie, -1),
+               k / 1e9]
+    bits = struct.Struct("<d").pack
+    bad = [x for x in xs if bits(round(x, 9)) != bits(_statepack.round9(x))]
+    assert not bad, bad[:5]

@@ -17,6 +17,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -248,6 +249,27 @@ static int normal_forces(const mjModel* m, const mjData* d, double* out) {
   return 0;
 }
 
+/* Python's round(x, 9), bit for bit: the integer k nearest to x * 1e9 (ties to even), then k / 1e9, which IEEE
+   division rounds to the double nearest k * 10^-9, as CPython's strtod of the rounded digits does. The
+   product x * 1e9 is off by at most half an ulp, so k is certain unless the product lies within a few ulps
+   of a half: then (rare) the digits come from printf, which rounds the exact binary value as CPython does. */
+static double round9(double x) {
+  double p = x * 1e9;
+  double ap = fabs(p);
+  if (isfinite(p) && ap < 4503599627370496.0) { /* 2^52: whole numbers still have room for a half */
+    double fl = floor(p);
+    double f = p - fl;                            /* exact for |p| < 2^52 */
+    double ulp = nextafter(ap, INFINITY) - ap;
+    if (fabs(f - 0.5) > 4 * ulp) {
+      double k = f > 0.5 ? fl + 1.0 : fl;
+      return k == 0.0 ? copysign(0.0, x) : k / 1e9;
+    }
+  }
+  char buf[512];
+  snprintf(buf, sizeof buf, "%.9f", x);
+  return strtod(buf, NULL);
+}
+
 /* points as (x, y, index of the contact): ties in x and y go to the earlier contact, the one Python's set keeps */
 static int cmp_pt(const void* pa, const void* pb) {
   const double* a = (const double*)pa;
@@ -286,8 +308,8 @@ static int pack_support(Packer* self, const mjModel* m, const mjData* d, Buf* b)
     int b1 = m->geom_bodyid[c->geom[0]], b2 = m->geom_bodyid[c->geom[1]];
     if (self->char_mask[b1] != self->char_mask[b2] && fabs(c->frame[2]) > 0.5) {
       if (!isfinite(c->pos[0]) || !isfinite(c->pos[1])) return 1;
-      pts[3 * np_] = c->pos[0];
-      pts[3 * np_ + 1] = c->pos[1];
+      pts[3 * np_] = round9(c->pos[0]);
+      pts[3 * np_ + 1] = round9(c->pos[1]);
       pts[3 * np_ + 2] = (double)i;
       np_++;
     }
@@ -523,6 +545,18 @@ static PyObject* Packer_fallbacks(Packer* self, void* closure) {
   return PyLong_FromSsize_t(self->fallbacks);
 }
 
+static PyObject* py_round9(PyObject* self, PyObject* arg) {
+  (void)self;
+  double x = PyFloat_AsDouble(arg);
+  if (x == -1.0 && PyErr_Occurred()) return NULL;
+  return PyFloat_FromDouble(round9(x));
+}
+
+static PyMethodDef module_methods[] = {
+    {"round9", (PyCFunction)py_round9, METH_O, "round9(x): Python's round(x, 9) as the packer computes it (tests)"},
+    {NULL, NULL, 0, NULL},
+};
+
 static PyMethodDef Packer_methods[] = {
     {"pack", (PyCFunction)Packer_pack, METH_VARARGS,
      "pack(model_address, data_address, seq, stamp, source, tick, time, joint_names, target, owner, layers, "
@@ -549,7 +583,8 @@ static PyTypeObject PackerType = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_statepack", "The State message packed in C (gambol/sim/statepack.py).", -1, NULL,
+    PyModuleDef_HEAD_INIT, "_statepack", "The State message packed in C (gambol/sim/statepack.py).", -1,
+    module_methods,
 };
 
 PyMODINIT_FUNC PyInit__statepack(void) {

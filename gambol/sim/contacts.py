@@ -142,9 +142,9 @@ def support_points(model: mujoco.MjModel, data: mujoco.MjData, character_body_ma
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of 2D points, counter-clockwise, no repeated first vertex (Andrew's monotone chain).
     Plain Python on purpose: for the handful of points of two feet it is several times faster than numpy.
-    Exact duplicates are merged (the first one stays); near ones are not rounded together: the chain drops
-    collinear points anyway, and gambol/sim/_statepack.c computes the same hull bit for bit."""
-    pts = sorted(dict.fromkeys(map(tuple, points.tolist())))
+    Points are rounded to 1e-9 m first, so contacts a rounding error apart merge into one vertex;
+    gambol/sim/_statepack.c rounds the same way (Python's round(x, 9)), bit for bit."""
+    pts = sorted({(round(x, 9), round(y, 9)) for x, y in points.tolist()})
     if len(pts) <= 2:
         return np.array(pts, dtype=float).reshape(-1, 2)
 
