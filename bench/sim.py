@@ -4,7 +4,8 @@
   model, same run (bench/sim_step.py).
 - lockstep_rtf_100hz / _500hz: simulated seconds per wall second of `launch/hold.yaml` (the sim and
   one trivial Python controller node answering every tick) in lockstep at 100 / 500 Hz control,
-  500 Hz physics.
+  500 Hz physics: the median of three 20 s runs (all three in lockstep_rtf_*_runs; --quick: one 5 s run),
+  with how they ran (lockstep_*hz: the State packed in C or Python, main-thread CPUs, spin windows).
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
   --quick: 10 s). A tick is late when it starts more than half a control period after its time.
 """
@@ -42,8 +43,15 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     out: dict[str, Any] = {"bench": "sim", "step": step, "step_ratio": step["step_ratio"]}
     for rate in (100, 500):
         say(f"lockstep graph at {rate} Hz control ...")
-        rep = _run(5.0 if quick else 20.0, True, rate)
+        # three runs, the median reported with all of them: this machine's speed moves from one run to the next
+        reps = [_run(5.0 if quick else 20.0, True, rate) for _ in range(1 if quick else 3)]
+        rtfs = [r["realtime_factor"] for r in reps]
+        rep = reps[rtfs.index(sorted(rtfs)[len(rtfs) // 2])]
         out[f"lockstep_rtf_{rate}hz"] = rep["realtime_factor"]
+        out[f"lockstep_rtf_{rate}hz_runs"] = [round(x, 2) for x in rtfs]
+        # how it ran: the State packed in C or Python, main-thread CPUs, spin windows
+        out[f"lockstep_{rate}hz"] = {"state_path": rep["measurements"].get("state_path"),
+                                     "node_runtime": rep.get("node_runtime", {})}
     secs = 10.0 if quick else 60.0
     say(f"realtime graph for {secs:.0f} s ...")
     rep = _run(secs, False, 100)

@@ -110,6 +110,10 @@ class Bus:
         self.sub = self.ctx.socket(zmq.SUB)
         self.sub.setsockopt(zmq.LINGER, 0)
         self.sub.setsockopt(zmq.RCVHWM, HWM[QUEUED])
+        # A peer that binds after this connects (nodes start in parallel) is retried every 10 ms, not ZeroMQ's
+        # 100 ms: in lockstep the first tick waits for it. A peer that stays away backs off to 1 s.
+        self.sub.setsockopt(zmq.RECONNECT_IVL, 10)
+        self.sub.setsockopt(zmq.RECONNECT_IVL_MAX, 1000)
         if curve is not None:
             self.sub.curve_serverkey = curve.server_public
             self.sub.curve_publickey = curve.client_public

@@ -66,9 +66,21 @@ class Outbox:
 
 
 class Controller:
-    """Base for controller logic. Override ``start`` (first state) and ``step`` (every tick)."""
+    """Base for controller logic. Override ``start`` (first state) and ``step`` (every tick), and ``prepare``
+    for set-up that needs no state.
+
+    The lifecycle is ros2_control's: what is expensive (imports, reading and parsing files) belongs in
+    ``prepare``, which the node calls at configure time, before the graph ticks; ``start`` and ``step`` run
+    inside control ticks, and a lockstep graph waits for the slowest controller's tick.
+    """
 
     name: ClassVar[str] = "controller"
+
+    def prepare(self) -> None:
+        """Called once before the first state (`ControllerNode.configure`, `Harness.add`). Optional: a
+        controller built by hand may be started without it, so ``start`` must not depend on it having run.
+        Raising refuses the configuration; errors that used to show on the first state should be kept for
+        ``start`` instead, so they are reported the same way whether or not prepare ran."""
 
     def start(self, state: dict[str, Any], out: Outbox) -> None:
         """Called once with the first state after the controller is applied."""
@@ -105,6 +117,7 @@ class ControllerNode(Node):
 
     def configure(self) -> None:
         self.controller = self.make_controller()
+        self.controller.prepare()  # now, not on the first state: configure runs before the graph ticks
         self.outbox = Outbox(self.id)
         self.started = False
 

@@ -435,6 +435,9 @@ class Supervisor:
             "bodies": final.get("bodies", {}),
             "measurements": final.get("measurements", {}),
             "node_reports": {cid: s.get("report") for cid, s in per_node.items() if s.get("report")},
+            # where each node's main thread ran (lockstep placement, launch file cpus) and its spin policy
+            "node_runtime": {cid: {"cpus": s.get("cpus"), "spin": s.get("spin")} for cid, s in per_node.items()
+                             if "cpus" in s or "spin" in s},
             "events": events,
         }
 

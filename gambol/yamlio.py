@@ -41,15 +41,27 @@ class YamlError(ValueError):
     """Bad YAML or bad content, with ``file:line`` in the message."""
 
 
-def _loader(file: str) -> type[yaml.SafeLoader]:
-    class Loader(yaml.SafeLoader):
+# libyaml's parser (yaml.CSafeLoader) builds the same node graph as the pure-Python one about 10x faster (the
+# pose library of a character is parsed before a controller's first tick). Its error texts and marks differ,
+# though ("did not find expected key" against PyYAML's "expected <block end>, but found ..."), so it is only the
+# fast path: whatever it refuses is parsed again by the pure-Python SafeLoader, whose result or error is the one
+# returned (see `loads`). tests/test_yamlio.py checks that both bases agree, line bookkeeping included.
+REFERENCE_BASE: type = yaml.SafeLoader
+FAST_BASE: type | None = getattr(yaml, "CSafeLoader", None) if getattr(yaml, "__with_libyaml__", False) else None
+
+
+def _loader(file: str, base: type = REFERENCE_BASE) -> type:
+    """A loader class on ``base`` (SafeLoader or CSafeLoader) that builds LineDict / LineList for ``file``."""
+
+    class Loader(base):  # type: ignore[misc, valid-type]  # base is one of two loader classes, chosen at run time
         pass
 
-    def mapping(loader: yaml.SafeLoader, node: yaml.MappingNode) -> LineDict:
+    def mapping(loader: yaml.constructor.SafeConstructor, node: yaml.MappingNode) -> LineDict:
         d = LineDict()
         d.file, d.line, d.lines = file, node.start_mark.line + 1, {}
         for knode, vnode in node.value:
-            if isinstance(knode, yaml.ScalarNode) and knode.style is None and knode.value.lower() in _WORD_BOOLS:
+            # a plain scalar has style None from PyYAML's parser and '' from libyaml's
+            if isinstance(knode, yaml.ScalarNode) and not knode.style and knode.value.lower() in _WORD_BOOLS:
                 key: Any = knode.value  # YAML 1.1 would make `on:` the key True; as a key it is always a word
             else:
                 key = loader.construct_object(knode, deep=True)
@@ -63,7 +75,7 @@ def _loader(file: str) -> type[yaml.SafeLoader]:
             d.lines[key] = knode.start_mark.line + 1
         return d
 
-    def sequence(loader: yaml.SafeLoader, node: yaml.SequenceNode) -> LineList:
+    def sequence(loader: yaml.constructor.SafeConstructor, node: yaml.SequenceNode) -> LineList:
         lst = LineList(loader.construct_object(v, deep=True) for v in node.value)
         lst.file, lst.line = file, node.start_mark.line + 1
         lst.lines = [v.start_mark.line + 1 for v in node.value]
@@ -74,15 +86,32 @@ def _loader(file: str) -> type[yaml.SafeLoader]:
     return Loader
 
 
-def loads(text: str, file: str = "<string>") -> Any:
+def loads_with(base: type, text: str, file: str = "<string>") -> Any:
+    """Parse with one loader base only (no fallback); errors as `YamlError` naming ``file:line``."""
     try:
-        return yaml.load(text, Loader=_loader(file))  # noqa: S506 - SafeLoader subclass
+        return yaml.load(text, Loader=_loader(file, base))  # noqa: S506 - a SafeLoader / CSafeLoader subclass
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else 0
         raise YamlError(f"{file}:{line}: {exc.problem or exc}") from None
     except yaml.YAMLError as exc:
         raise YamlError(f"{file}: {exc}") from None
+
+
+# Characters around which the two parsers disagree on what is valid YAML, libyaml accepting what PyYAML refuses:
+# a tab as white space (`key:<TAB>1`, `a<TAB>b`), a byte-order mark inside the text, and `?` within a plain
+# scalar of a flow collection (`{why? x: 1}`). A text holding any of them is left to the reference parser, so
+# that it is still refused with the same words. (None of the shipped YAML files holds one.)
+_REFERENCE_ONLY = ("\t", "?", "\ufeff")
+
+
+def loads(text: str, file: str = "<string>") -> Any:
+    if FAST_BASE is not None and not any(c in text for c in _REFERENCE_ONLY):
+        try:
+            return loads_with(FAST_BASE, text, file)
+        except Exception:  # not an answer yet: the reference parser decides (and words the error)
+            pass
+    return loads_with(REFERENCE_BASE, text, file)
 
 
 def load(path: str | Path) -> Any:

@@ -125,6 +125,7 @@ class Director(Controller):
         self.time = 0.0
         self.state: dict[str, Any] | None = None
         self.poses = None
+        self.pose_files = None     # read by prepare(); start() resolves them against the state's joints
         self.world = None          # a private World for IK (model only; never stepped)
         self.lean = np.zeros(2)    # stick (x, y) * scale
         self.lean_base: np.ndarray | None = None
@@ -187,10 +188,16 @@ class Director(Controller):
         qpos[w.joints.qadr[order]] = q
 
     # -- Controller hooks ------------------------------------------------------------------------
+    def prepare(self) -> None:
+        from gambol.nodes.hold import read_pose_library
+
+        # the slow part of the pose library (imports, YAML) before the graph ticks; see HoldPose.prepare
+        self.pose_files = read_pose_library(self.character)
+
     def start(self, state: dict[str, Any], out: Outbox) -> None:
         from gambol.nodes.hold import load_pose_library
 
-        self.poses = load_pose_library(self.character, list(state["joint_names"]))
+        self.poses = load_pose_library(self.character, list(state["joint_names"]), self.pose_files)
         self.time = float(state["time"])
         self.state = state
         self._event(out, "mode", self.mode, initial=True)

@@ -27,6 +27,9 @@ class Harness:
             self.add(name, c)
 
     def add(self, name: str, controller: Controller) -> None:
+        prepare = getattr(controller, "prepare", None)  # (tests hand in objects with only start/step)
+        if prepare is not None:
+            prepare()  # as ControllerNode.configure does: before the first tick
         self.controllers.append((name, controller, Outbox(name)))
 
     def _deliver(self, name: str, out: Outbox) -> None:

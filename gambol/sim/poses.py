@@ -87,6 +87,36 @@ class _RawPose:
     line: int | None
 
 
+@dataclass(frozen=True)
+class PoseFile:
+    """One pose file read and parsed, not yet checked against a model's joints (`PoseLibrary.load_parsed`).
+
+    Reading is the slow part of loading a library (YAML parsing), and needs no model: a controller node reads
+    at configure time and resolves against the State's joint names on its first tick. A file that could not
+    be read or parsed keeps its error, raised when the library is loaded, so it is reported as before.
+    """
+
+    path: str
+    data: Any = None
+    error: Exception | None = None
+
+
+def pose_files_in(folder: str | Path) -> list[Path]:
+    """The pose files of a folder, in load order."""
+    folder = Path(folder)
+    return sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
+
+
+def read_pose_files(files: list[str | Path]) -> list[PoseFile]:
+    out: list[PoseFile] = []
+    for path in files:
+        try:
+            out.append(PoseFile(str(path), load_yaml_file(path)))
+        except Exception as exc:  # kept for load_parsed: an earlier file's content error must still come first
+            out.append(PoseFile(str(path), error=exc))
+    return out
+
+
 @dataclass
 class PoseLibrary:
     """Named poses for one character. `joint_names`, `lo`, `hi` (rad) come from the model."""
@@ -115,16 +145,20 @@ class PoseLibrary:
 
     # ---- loading -------------------------------------------------------------------------------------
     def load_dir(self, folder: str | Path) -> PoseLibrary:
-        folder = Path(folder)
-        files = sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
-        return self.load_files(files)
+        return self.load_files(pose_files_in(folder))
 
     def load_files(self, files: list[str | Path]) -> PoseLibrary:
+        return self.load_parsed(read_pose_files(files))
+
+    def load_parsed(self, files: list[PoseFile]) -> PoseLibrary:
+        """Files read by `read_pose_files` (perhaps long before the joints were known), in their order: the
+        first file that could not be read or parsed raises its error when its turn comes, as `load_files`."""
         raw: dict[str, _RawPose] = {}
-        for path in files:
-            data = load_yaml_file(path)
-            self._collect(data, str(path), raw)
-            self.files.append(str(path))
+        for f in files:
+            if f.error is not None:
+                raise f.error
+            self._collect(f.data, f.path, raw)
+            self.files.append(f.path)
         self._resolve_all(raw)
         return self
 

@@ -685,7 +685,10 @@ class Node {
     sub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::sub);
     sub_->set(zmq::sockopt::rcvhwm, kHighWaterMark);
     sub_->set(zmq::sockopt::linger, 0);
-    sub_->set(zmq::sockopt::reconnect_ivl, 50);
+    // a peer that binds after this connects is retried every 10 ms (the first lockstep tick waits for it);
+    // one that stays away backs off to 1 s (as the Python bus does)
+    sub_->set(zmq::sockopt::reconnect_ivl, 10);
+    sub_->set(zmq::sockopt::reconnect_ivl_max, 1000);
     if (cfg_.curve) {
       sub_->set(zmq::sockopt::curve_serverkey, cfg_.curve->server_public);
       sub_->set(zmq::sockopt::curve_publickey, cfg_.curve->client_public);
