@@ -77,9 +77,14 @@ class Bus:
         policies: dict[str, str] | None = None,
         curve: CurveConfig | None = None,
         context: zmq.Context | None = None,
+        io_cpus: list[int] | None = None,
     ) -> None:
         self.node_id = node_id
         self.ctx = context or zmq.Context.instance()
+        # The CPUs ZeroMQ's I/O threads may run on (lockstep placement keeps them off the sim's CPU). Takes effect
+        # only if this context has no socket yet: its I/O threads start with the first one.
+        for cpu in io_cpus or ():
+            self.ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, int(cpu))
         self.policies = {**DEFAULT_POLICIES, **(policies or {})}
         self.stats: dict[str, TopicStats] = {}
         self._seq: dict[str, int] = {}

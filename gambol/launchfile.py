@@ -109,8 +109,7 @@ def place_lockstep(sim: str, participants: list[str], cpus: list[int]) -> dict[s
     """Main-thread CPUs for a lockstep graph (lockstep_cpus: auto): the sim on the first CPU, the participants
     spread over the others. A lockstep tick is a relay (sim, then every participant, then the sim), and on a
     virtual machine the scheduler moving the relay's threads between CPUs, or stacking two on one, cost more
-    than the work (docs/performance.md). Only main threads are placed: ZeroMQ's I/O threads stay free to run
-    wherever a CPU is idle. Fewer than two CPUs, or no participants: no placement."""
+    than the work (docs/performance.md). Fewer than two CPUs, or no participants: no placement."""
     if len(cpus) < 2 or not participants:
         return {}
     out = {sim: [cpus[0]]}
@@ -118,6 +117,13 @@ def place_lockstep(sim: str, participants: list[str], cpus: list[int]) -> dict[s
     for i, p in enumerate(participants):
         out[p] = [rest[i % len(rest)]]
     return out
+
+
+def lockstep_io_cpus(cpus: list[int]) -> list[int]:
+    """Where the lockstep graph's ZeroMQ I/O threads run: every CPU but the sim's. The sim does most of a tick's
+    work (physics, the State); the participants mostly wait, and yield at every check while they do, so an
+    I/O thread there runs at once and never preempts the physics."""
+    return list(cpus[1:]) if len(cpus) >= 2 else []
 
 
 def find_launch_file(name: str) -> Path:

@@ -243,7 +243,8 @@ class Node:
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
         policies = dict(self.OUTPUTS)
         policies.update(cfg.get("policies") or {})
-        return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve)
+        return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve,
+                   io_cpus=cfg.get("io_cpus"))
 
     def _heartbeat(self) -> None:
         if self.bus is not None and self.bus.pub is not None:
@@ -384,7 +385,8 @@ class Node:
         out = self.run_dir / "stats"
         out.mkdir(parents=True, exist_ok=True)
         data = {"node": self.id, "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
-                "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus}
+                "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
+                "io_cpus": self.config.get("io_cpus")}
         if self.report:
             data["report"] = self.report
         tmp = out / f".{self.id}.json.tmp"

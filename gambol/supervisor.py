@@ -150,8 +150,12 @@ class Supervisor:
             subscribers[(n.id, "_hb")] = subscribers.get((n.id, "_hb"), 0) + 1
         curve = self._curve()
         placement: dict[str, list[int]] = {}
+        io_cpus: list[int] = []
         if self.graph.lockstep and self.graph.lockstep_cpus == "auto":
-            placement = launchfile.place_lockstep("sim", participants, sorted(os.sched_getaffinity(0)))
+            allowed = sorted(os.sched_getaffinity(0))
+            placement = launchfile.place_lockstep("sim", participants, allowed)
+            if placement:
+                io_cpus = launchfile.lockstep_io_cpus(allowed)
         for n in nodes:
             if n.cpus is not None:
                 placement[n.id] = n.cpus
@@ -168,6 +172,7 @@ class Supervisor:
                 "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
                 "headless": self.headless, "curve": curve, "cpus": placement.get(n.id),
+                "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }
             path = self.run_dir / f"{n.id}.config.json"
@@ -436,8 +441,8 @@ class Supervisor:
             "measurements": final.get("measurements", {}),
             "node_reports": {cid: s.get("report") for cid, s in per_node.items() if s.get("report")},
             # where each node's main thread ran (lockstep placement, launch file cpus) and its spin policy
-            "node_runtime": {cid: {"cpus": s.get("cpus"), "spin": s.get("spin")} for cid, s in per_node.items()
-                             if "cpus" in s or "spin" in s},
+            "node_runtime": {cid: {"cpus": s.get("cpus"), "io_cpus": s.get("io_cpus"), "spin": s.get("spin")}
+                             for cid, s in per_node.items() if "cpus" in s or "spin" in s},
             "events": events,
         }
 

@@ -22,6 +22,7 @@ def test_place_lockstep_spreads_participants_over_the_other_cpus() -> None:
     assert launchfile.place_lockstep("sim", ["a"], [3, 5]) == {"sim": [3], "a": [5]}
     assert launchfile.place_lockstep("sim", ["a"], [0]) == {}      # one CPU: nothing to place
     assert launchfile.place_lockstep("sim", [], [0, 1]) == {}      # no participants: no relay
+    assert launchfile.lockstep_io_cpus([0, 1, 2]) == [1, 2] and launchfile.lockstep_io_cpus([0]) == []
 
 
 def test_only_the_main_thread_moves() -> None:
@@ -32,6 +33,11 @@ def test_only_the_main_thread_moves() -> None:
         n = Node({{"id": "x", "cpus": [{CPUS[-1]}]}})
         ctx = zmq.Context()
         s = ctx.socket(zmq.PUB); s.bind("inproc://x")   # the I/O thread exists now
+        for _ in range(100000):  # ZeroMQ's threads name themselves once running: until they have
+            names = [open(f"/proc/self/task/{{t}}/comm").read() for t in os.listdir("/proc/self/task")]
+            if any(n.startswith("ZMQbg/IO") for n in names):
+                break
+            os.sched_yield()
         n.place_main_thread()
         out = {{}}
         for tid in os.listdir("/proc/self/task"):
@@ -46,6 +52,27 @@ def test_only_the_main_thread_moves() -> None:
     assert got["threads"]["main"] == [CPUS[-1]]
     io = [v for k, v in got["threads"].items() if k.startswith("ZMQbg/IO")]
     assert io and all(v == CPUS for v in io)
+
+
+def test_io_cpus_place_the_io_threads() -> None:
+    script = textwrap.dedent(f"""
+        import os, json, zmq
+        from gambol.bus import Bus
+        b = Bus("x", "inproc://x", io_cpus=[{CPUS[-1]}])
+        out = []
+        for _ in range(100000):  # ZeroMQ's threads name themselves once running: until they have
+            out = [sorted(os.sched_getaffinity(int(t))) for t in os.listdir("/proc/self/task")
+                   if open(f"/proc/self/task/{{t}}/comm").read().startswith("ZMQbg/IO")]
+            if out:
+                break
+            os.sched_yield()
+        print(json.dumps({{"io": out, "main": sorted(os.sched_getaffinity(0))}}))
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert got["io"] and all(v == [CPUS[-1]] for v in got["io"])
+    assert got["main"] == CPUS
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -91,8 +118,10 @@ def test_a_lockstep_graph_is_placed_unless_off(tmp_path: Path, setting: str) -> 
     stats = _stats(tmp_path / "run")
     if setting == "auto":
         assert stats["sim"]["cpus"] == [CPUS[0]] and stats["hold"]["cpus"] == [CPUS[1]]
+        assert stats["sim"]["io_cpus"] == CPUS[1:] and stats["hold"]["io_cpus"] == CPUS[1:]
     else:
         assert stats["sim"]["cpus"] is None and stats["hold"]["cpus"] is None
+        assert stats["sim"]["io_cpus"] is None and stats["hold"]["io_cpus"] is None
 
 
 def test_explicit_cpus_apply_in_realtime_too(tmp_path: Path) -> None:

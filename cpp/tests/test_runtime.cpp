@@ -155,6 +155,9 @@ TEST(NodeConfig, ErrorsNameTheKey) {
   EXPECT_EQ(gambol::NodeConfig::parse(Value::parse(R"({"id": "a", "cpus": [1, 0]})"), "f.json").cpus,
             (std::vector<int>{1, 0}));
   EXPECT_EQ(err(R"({"id": "a", "cpus": null})"), "");
+  EXPECT_NE(err(R"({"id": "a", "io_cpus": [true]})").find("'io_cpus'"), std::string::npos);
+  EXPECT_EQ(gambol::NodeConfig::parse(Value::parse(R"({"id": "a", "io_cpus": [1]})"), "f.json").io_cpus,
+            (std::vector<int>{1}));
   EXPECT_EQ(err(R"({"id": "a"})"), "");
   // CURVE keys: each one present and a 40-character Z85 key, named when it is not
   const std::string key = "rq:rM>}U?@Lns47E1%kR.o@n%FcmmsL/@{H8]yf7";  // the Z85 example key of RFC 32

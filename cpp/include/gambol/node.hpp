@@ -149,6 +149,7 @@ struct NodeConfig {
   std::map<std::string, Policy> policies;  ///< overrides of topic policies (launch file)
   std::optional<CurveKeys> curve;          ///< none: no CURVE security
   std::vector<int> cpus;                   ///< CPUs for the main thread (launch file / lockstep placement)
+  std::vector<int> io_cpus;                ///< CPUs for ZeroMQ's I/O threads (lockstep placement)
   Value raw;                               ///< the whole document
 
   static NodeConfig parse(const Value& j, const std::string& file) {
@@ -223,15 +224,18 @@ struct NodeConfig {
       const auto& ps = c.lockstep_participants;
       c.lockstep_participant = ps.empty() || std::find(ps.begin(), ps.end(), c.id) != ps.end();
     }
-    if (j.contains("cpus") && !j.at("cpus").is_null()) {
-      const Value& v = j.at("cpus");
-      if (!v.is_array()) fail("cpus", "must be a list of CPU numbers");
+    auto cpu_list = [&](const char* key, std::vector<int>& out) {
+      if (!j.contains(key) || j.at(key).is_null()) return;
+      const Value& v = j.at(key);
+      if (!v.is_array()) fail(key, "must be a list of CPU numbers");
       for (const auto& e : v) {
         if (!e.is_number_integer() || e.get<std::int64_t>() < 0 || e.get<std::int64_t>() >= CPU_SETSIZE)
-          fail("cpus", "must be a list of CPU numbers");
-        c.cpus.push_back(static_cast<int>(e.get<std::int64_t>()));
+          fail(key, "must be a list of CPU numbers");
+        out.push_back(static_cast<int>(e.get<std::int64_t>()));
       }
-    }
+    };
+    cpu_list("cpus", c.cpus);
+    cpu_list("io_cpus", c.io_cpus);
     num("heartbeat_s", c.heartbeat_s);
     num("peer_timeout_s", c.peer_timeout_s);
     num("handshake_timeout_s", c.handshake_timeout_s);
@@ -663,6 +667,8 @@ class Node {
   // --- sockets --------------------------------------------------------------------------------
   void open_sockets() {
     ctx_ = std::make_unique<zmq::context_t>(1);
+    // before the first socket: the I/O thread starts with it (lockstep placement keeps it off the sim's CPU)
+    for (int cpu : cfg_.io_cpus) zmq_ctx_set(ctx_->handle(), ZMQ_THREAD_AFFINITY_CPU_ADD, cpu);
     if (cfg_.bind.empty() && !outputs_.empty())
       throw ConfigError("node config " + cfg_.file + ": 'bind' is missing but this node publishes");
     if (cfg_.curve && !cfg_.bind.empty()) start_zap(*cfg_.curve);
