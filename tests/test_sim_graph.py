@@ -39,12 +39,15 @@ def test_killed_controller_lapses_within_expiry_and_character_keeps_standing(lau
     g = run.wait_graph(predicate=lambda g: g["nodes"]["hold"]["pid"] and g["nodes"]["sim"]["pid"])
     from gambol.bus import Bus
 
-    probe = Bus("probe", None, {"events": [g["nodes"]["sim"]["publishes"]["events"]]})
-    try:  # wait until the script layer is active, then kill its node
+    # Wait until the script layer drives joints, then kill its node. Watched in the State (`owner`), not in the
+    # events: the layer's `active` event comes at the first tick, possibly before this probe has subscribed,
+    # while a State comes every tick (and the latest one is re-sent to a new subscriber).
+    probe = Bus("probe", None, {"state": [g["nodes"]["sim"]["publishes"]["state"]]})
+    try:
         active = False
         for _ in range(600):
             for _t, m in probe.poll(50):
-                if m["event"] == "layer" and m["data"].get("layer") == "script" and m["data"].get("state") == "active":
+                if m["layers"].index("script") in m["owner"]:
                     active = True
             if active:
                 break

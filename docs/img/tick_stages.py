@@ -27,7 +27,7 @@ from gambol.sim.world import World  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STAGES = ["build_send", "to_hold", "hold_step", "hold_ack", "back_from_hold", "apply", "physics"]
-LABELS = {"build_send": "state + encode + send", "to_hold": "hop to the controller + decode",
+LABELS = {"build_send": "State packed + sent", "to_hold": "hop to the controller + decode",
           "hold_step": "controller", "hold_ack": "ack", "back_from_hold": "hop back + decode",
           "apply": "apply targets", "physics": "physics (5 substeps)"}
 
@@ -45,13 +45,12 @@ def in_process_stages(ticks: int = 1500) -> dict[str, float]:
     """The same per-tick work in one loop: what each stage costs with no process switch and no transport."""
     w = World("flat", initial_pose="Stand")
     ctl, out = HoldPose("humanoid", "Stand", "script", 0.3, 1), Outbox("hold")
+    ctl.prepare()
     acc = dict.fromkeys(STAGES, 0.0)
     c = time.perf_counter
     for k in range(ticks + 100):
         t0 = c()
-        st = w.state()
-        st["barrier"] = {}
-        payload = codec.encode("State", k, w.time, "sim", st)
+        payload = w.state_message(k, w.time, "sim", {})  # the sim's path: the C packer when built
         t1 = c()
         msg = codec.decode("state", payload)
         t2 = c()
