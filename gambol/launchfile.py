@@ -87,13 +87,21 @@ class Graph:
 
 def _cpus(raw: Any, where: str) -> list[int]:
     """A node's `cpus:` list, checked against the CPUs this process may use (the nodes run on this machine)."""
-    allowed = sorted(os.sched_getaffinity(0))
+    allowed = available_cpus()
+    if not allowed:
+        raise LaunchError(f"{where}: 'cpus' needs CPU affinity, which this system does not offer (Linux does)")
     if not isinstance(raw, list) or not raw or not all(isinstance(c, int) and not isinstance(c, bool) for c in raw):
         raise LaunchError(f"{where}: 'cpus' must be a non-empty list of CPU numbers, like [0] or [1, 2]")
     bad = [c for c in raw if c not in allowed]
     if bad:
         raise LaunchError(f"{where}: CPU {bad[0]} is not available here (CPUs: {', '.join(map(str, allowed))})")
     return sorted(set(raw))
+
+
+def available_cpus() -> list[int]:
+    """The CPUs this process may run on; [] where the OS has no affinity calls (placement is then skipped)."""
+    getaff = getattr(os, "sched_getaffinity", None)
+    return sorted(getaff(0)) if getaff is not None else []
 
 
 def _lockstep_cpus(doc: LineDict) -> str:

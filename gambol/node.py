@@ -369,7 +369,7 @@ class Node:
         placement). Called after the bus exists, so ZeroMQ's I/O threads, started with the bus, keep the whole
         machine: on Linux sched_setaffinity(0) moves only the calling thread."""
         cpus = self.config.get("cpus")
-        if not cpus:
+        if not cpus or not hasattr(os, "sched_setaffinity"):
             return
         try:
             os.sched_setaffinity(0, set(int(c) for c in cpus))

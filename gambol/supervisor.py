@@ -152,7 +152,7 @@ class Supervisor:
         placement: dict[str, list[int]] = {}
         io_cpus: list[int] = []
         if self.graph.lockstep and self.graph.lockstep_cpus == "auto":
-            allowed = sorted(os.sched_getaffinity(0))
+            allowed = launchfile.available_cpus()
             placement = launchfile.place_lockstep("sim", participants, allowed)
             if placement:
                 io_cpus = launchfile.lockstep_io_cpus(allowed)

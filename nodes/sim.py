@@ -94,11 +94,7 @@ class SimNode(Node):
     def _publish_state(self, barrier: dict[str, Any]) -> None:
         w, bus = self.world, self.bus
         bus.send_raw("state", w.state_message(bus.claim_seq("state"), w.time, bus.node_id, barrier))
-        # after the send: the hash is not on the path the controllers wait on
-        d, jt = w.data, w.joints
-        self.hash.update(d.qpos[jt.qadr].tobytes())
-        self.hash.update(d.qvel[jt.dadr].tobytes())
-        self.hash.update(d.xpos[w._body_ids].tobytes())
+        w.hash_state(self.hash)  # after the send: the hash is not on the path the controllers wait on
 
     def _publish_events(self) -> None:
         for ev in self.world.drain_events():

@@ -105,17 +105,21 @@ def _stats(run_dir: Path) -> dict[str, dict]:
     return {f.stem: json.loads(f.read_text()) for f in (run_dir / "stats").glob("*.json")}
 
 
+def _run_hold(tmp_path: Path, old: str, new: str, lockstep: bool) -> dict[str, dict]:
+    """launch/hold.yaml with one edit, run briefly; each node's stats file."""
+    p = tmp_path / "hold.yaml"
+    p.write_text(launchfile.find_launch_file("hold").read_text().replace(old, new, 1))
+    (tmp_path / "run").mkdir()
+    rc, rep = supervisor.run_graph(launchfile.load(p, lockstep=lockstep), tmp_path / "run", headless=True,
+                                   duration=0.5, quiet=True, echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    return _stats(tmp_path / "run")
+
+
 @pytest.mark.skipif(len(CPUS) < 2, reason="placement needs two CPUs")
 @pytest.mark.parametrize("setting", ["auto", "off"])
 def test_a_lockstep_graph_is_placed_unless_off(tmp_path: Path, setting: str) -> None:
-    src = launchfile.find_launch_file("hold").read_text()
-    p = tmp_path / "hold.yaml"
-    p.write_text(src.replace("nodes:", f"lockstep_cpus: {setting}\nnodes:", 1))
-    graph = launchfile.load(p, lockstep=True)
-    (tmp_path / "run").mkdir()
-    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.5, quiet=True, echo_logs=False)
-    assert rc == 0, rep["nodes"]
-    stats = _stats(tmp_path / "run")
+    stats = _run_hold(tmp_path, "nodes:", f"lockstep_cpus: {setting}\nnodes:", lockstep=True)
     if setting == "auto":
         assert stats["sim"]["cpus"] == [CPUS[0]] and stats["hold"]["cpus"] == [CPUS[1]]
         assert stats["sim"]["io_cpus"] == CPUS[1:] and stats["hold"]["io_cpus"] == CPUS[1:]
@@ -125,12 +129,5 @@ def test_a_lockstep_graph_is_placed_unless_off(tmp_path: Path, setting: str) -> 
 
 
 def test_explicit_cpus_apply_in_realtime_too(tmp_path: Path) -> None:
-    src = launchfile.find_launch_file("hold").read_text()
-    p = tmp_path / "hold.yaml"
-    p.write_text(src.replace("    node: hold\n", f"    node: hold\n    cpus: [{CPUS[-1]}]\n", 1))
-    graph = launchfile.load(p, lockstep=False)
-    (tmp_path / "run").mkdir()
-    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.3, quiet=True, echo_logs=False)
-    assert rc == 0, rep["nodes"]
-    stats = _stats(tmp_path / "run")
+    stats = _run_hold(tmp_path, "    node: hold\n", f"    node: hold\n    cpus: [{CPUS[-1]}]\n", lockstep=False)
     assert stats["hold"]["cpus"] == [CPUS[-1]] and stats["sim"]["cpus"] is None

@@ -955,6 +955,14 @@ class World:
 
     _state_packer: Any = None
 
+    def hash_state(self, h: Any) -> None:
+        """Feed the State's q, dq and body_pos (as of the last state_message or state()) into hashlib object h:
+        the fingerprint two lockstep runs compare."""
+        d, jt = self.data, self.joints
+        h.update(d.qpos[jt.qadr].tobytes())
+        h.update(d.qvel[jt.dadr].tobytes())
+        h.update(d.xpos[self._body_ids].tobytes())
+
     def _make_state_packer(self) -> Any:
         from . import statepack
 
