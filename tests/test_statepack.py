@@ -144,3 +144,15 @@ def test_support_points_round_as_python_does() -> None:
     bits = struct.Struct("<d").pack
     bad = [x for x in xs if bits(round(x, 9)) != bits(_statepack.round9(x))]
     assert not bad, bad[:5]
+
+
+def test_after_a_reset_and_with_streamed_targets() -> None:
+    w = World("flat", "humanoid")
+    names = w.joint_names[:6]
+
+    def drive(world: World, i: int) -> None:
+        world.set_targets("script", names, np.full(len(names), 0.3 * np.sin(i / 10)), expiry=0.2)
+        if i == 60:
+            world.reset()
+
+    assert_same_bytes(w, 120, drive)

@@ -62,7 +62,6 @@ class StatePayload:
     def __init__(self, world: World) -> None:
         if not available():
             raise RuntimeError(f"the C State packer is not available: {why_not()}")
-        m = world.model
         jt = world.joints
         self.world = world
         names = world._names_by_id()
@@ -76,7 +75,6 @@ class StatePayload:
         from gambol.sim.world import LAYERS
 
         self._layers = _pack(list(LAYERS))
-        self._nbody = m.nbody
 
     @property
     def fallbacks(self) -> int:
