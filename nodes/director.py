@@ -94,7 +94,8 @@ class Director(Controller):
                  ik_effectors: dict[str, str] | None = None, sequencer: str = "sequencer", scripts: str = "scripts",
                  reactive: list[str] | tuple = ("balance", "fall"), reactive_selected: str = "balance",
                  reactive_on: bool = True, push_body: str = "Torso", push_duration: float = 0.2,
-                 force_cut: dict[str, Any] | None = None, sim: str = "sim", source: str = "director",
+                 force_cut: dict[str, Any] | None = None, resume_after_getup: float = 1.0, sim: str = "sim",
+                 source: str = "director",
                  graph_nodes: Any = None, log: Any = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
@@ -117,6 +118,7 @@ class Director(Controller):
         self.reactive_on = reactive_on
         self.push_body, self.push_duration = push_body, push_duration
         self.force_cut_args = dict(force_cut or {"duration": 0.3, "on_impact": {"min_force": 5.0}})
+        self.resume_after_getup = float(resume_after_getup)
         self.source = source
         self.graph_nodes = graph_nodes   # () -> set of node ids in the graph, or None when unknown
         self.log = log or (lambda msg: None)
@@ -143,6 +145,8 @@ class Director(Controller):
         self.last: dict[str, Any] = {}
         self.ik_report: dict[str, Any] = {}
         self.pending_mode_start = mode == "autonomous"
+        self.walking: str | None = None       # the sequence the user selected (resumed after a get-up)
+        self.resume_at: float | None = None   # when to select it again
 
     # -- helpers ---------------------------------------------------------------------------------
     def _event(self, out: Outbox, what: str, name: str = "", **data: Any) -> None:
@@ -212,6 +216,7 @@ class Director(Controller):
 
     def step(self, state: dict[str, Any], out: Outbox) -> None:
         self.observe(state)
+        self._step_resume(out)
         self._step_rest(out)
         self._step_lean(out)
         self._step_ik(state, out)
@@ -219,6 +224,25 @@ class Director(Controller):
                 state["tick"] > self.force_cut_sent_tick + 1:
             # the armed cut fired and ended: arm it again while the toggle is on
             self._send_force_cut(out, state["tick"], rearm=True)
+
+    def on_event(self, event: dict[str, Any], out: Outbox) -> None:
+        """The reactive chain stood the character up again (getup -> balance) while a sequence the user selected
+        was on: select that sequence again after ``resume_after_getup`` s of balance, as a press of its button
+        would (the sequence restarts from its first state; the chain goes idle and leaves it the legs)."""
+        data = event.get("data") or {}
+        if (self.resume_after_getup > 0 and self.walking and self.mode == "interactive"
+                and event.get("event") == "controller" and event.get("source") == self.reactive_selected
+                and data.get("what") == "stage" and data.get("stage") == "balance" and data.get("from") == "getup"):
+            self.resume_at = float(event["t"]) + self.resume_after_getup
+
+    def _step_resume(self, out: Outbox) -> None:
+        if self.resume_at is None or self.time < self.resume_at - 1e-9:
+            return
+        self.resume_at = None
+        name = self.walking
+        if name and self.reactive_on:
+            self._event(out, "resume_sequence", name, reason="stood up again")
+            self._a_select_sequence(1.0, {"sequence": name}, out)
 
     def on_command(self, msg: dict[str, Any], out: Outbox) -> None:
         if "op" in msg:  # a ControllerCommand for the director: {op: mode, name: interactive|autonomous|toggle}
@@ -272,6 +296,7 @@ class Director(Controller):
 
     def _a_select_sequence(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["sequence"])
+        self.walking, self.resume_at = name, None
         out.command(self.sequencer, "select", name)
         if self.reactive_on and self.reactive_selected:
             # the sequence gets the legs: a reactive chain goes idle (it still catches falls) and stays so while
@@ -281,6 +306,7 @@ class Director(Controller):
 
     def _a_select_script(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["controller"])
+        self.walking = self.resume_at = None  # a script takes over: no walk to resume
         out.command(self.scripts, "select", name)
         self._event(out, "select_script", name, target=self.scripts, **self._absent(self.scripts))
 
@@ -332,6 +358,7 @@ class Director(Controller):
 
     def _a_reset(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         out.command(self.sim, "command", "reset")
+        self.walking = self.resume_at = None
         # World.reset clears layers and modifiers: forget what the director holds
         self.planar = self.skis = self.force_cut = False
         self.ik.clear()
@@ -493,6 +520,7 @@ class Director(Controller):
 
     # -- mode ------------------------------------------------------------------------------------
     def _toggle_mode(self, out: Outbox, by: str) -> None:
+        self.walking = self.resume_at = None
         if self.mode == "interactive":
             self.mode = "autonomous"
             self._stop_interactive(out)
@@ -578,8 +606,10 @@ class DirectorNode(ControllerNode):
         "push_duration": Param("float", 0.2, "s of a push without a duration", min=0.0),
         "force_cut": Param("dict", {"duration": 0.3, "on_impact": {"min_force": 5.0}},
                            "cut_forces args while toggle_force_cut is on (re-armed after each cut)"),
+        "resume_after_getup": Param("float", 1.0, "s of balance after the reactive chain got the character up "
+                                    "before the sequence the user had selected starts again (0: never)", min=0.0),
     }
-    INPUTS = {"state": True, "actions": False, "commands": False}
+    INPUTS = {"state": True, "actions": False, "commands": False, "events": False}
     OUTPUTS = {"targets": QUEUED, "physics": QUEUED, "commands": QUEUED}
 
     def make_controller(self) -> Controller:
@@ -594,7 +624,8 @@ class DirectorNode(ControllerNode):
                         sequencer=p["sequencer"], scripts=p["scripts"], reactive=p["reactive"],
                         reactive_selected=p["reactive_selected"], reactive_on=p["reactive_on"],
                         push_body=p["push_body"], push_duration=p["push_duration"], force_cut=p["force_cut"],
-                        source=self.id, graph_nodes=self._graph_nodes, log=self.log.warning)
+                        resume_after_getup=p["resume_after_getup"], source=self.id, graph_nodes=self._graph_nodes,
+                        log=self.log.warning)
 
     def _graph_nodes(self) -> set[str] | None:
         """Node ids of the running graph (RUN_DIR/graph.json, written by the supervisor), None if unknown."""
@@ -615,6 +646,8 @@ class DirectorNode(ControllerNode):
     def on_message(self, topic: str, msg: dict[str, Any]) -> None:
         if topic == "commands" and msg.get("target") not in (self.id, "*"):
             return
+        if topic == "events" and (msg.get("source") == self.id or msg.get("event") != "controller"):
+            return  # of all events, only controllers' (the reactive chain's stages) matter here
         if not self.lockstep and self.started:
             super().on_message(topic, msg)  # realtime: act at once (latency)
             return
@@ -634,8 +667,11 @@ class DirectorNode(ControllerNode):
                 due.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
             else:
                 due, self.inbox = self.inbox, []
-            for _topic, m in due:
-                self.controller.on_command(m, self.outbox)
+            for topic, m in due:
+                if topic == "events":
+                    self.controller.on_event(m, self.outbox)
+                else:
+                    self.controller.on_command(m, self.outbox)
         self.controller.step(msg, self.outbox)
         self.flush()
 

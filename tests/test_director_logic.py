@@ -199,3 +199,41 @@ def test_director_node_applies_lockstep_actions_in_the_tick_after_their_stamp(mo
     node.on_state(states[2])
     assert [f["pose"] for t, f in sent if t == "targets"] == ["Punch"]
     assert node.inbox == []
+
+
+def test_director_node_resumes_the_selected_walk_after_the_chain_stood_up(monkeypatch):
+    """Lockstep routing of events: the chain's getup -> balance stage event reaches the director, and after
+    resume_after_getup the director selects the walk again; other events are dropped on arrival."""
+    node = DirectorNode({"id": "director", "params": {"reactive": ["fall"], "reactive_selected": "fall",
+                                                      "resume_after_getup": 0.05},
+                         "lockstep": True, "lockstep_participant": True})
+    node.configure()
+    sent: list = []
+    monkeypatch.setattr(node, "publish", lambda topic, kind, **f: sent.append((topic, f)))
+    monkeypatch.setattr(node, "event", lambda kind, **d: sent.append(("events", {"event": kind, **d})))
+    w = World("flat", "humanoid")
+
+    def state(k: int) -> dict:
+        st = w.state()
+        st.update(time=k * 0.01, tick=k)
+        return st
+
+    def msg(topic: str, stamp: float, seq: int, **f) -> dict:
+        return {"kind": "X", "source": f.pop("source", "input"), "seq": seq, "stamp": stamp, **f}
+
+    node.on_state(state(0))
+    node.on_message("actions", msg("actions", 0.0, 1, name="select_sequence", value=1.0,
+                                   args={"sequence": "walk3d"}, device_id=0))
+    node.on_message("events", msg("events", 0.0, 1, source="sim", event="contact_begin", t=0.0, data={}))
+    assert len(node.inbox) == 1                      # the sim's contact event is not kept
+    node.on_state(state(1))
+    assert ("commands", {"target": "sequencer", "op": "select", "name": "walk3d", "args": {}}) in sent
+    sent.clear()
+    node.on_message("events", msg("events", 0.01, 1, source="fall", event="controller", t=0.01,
+                                  data={"what": "stage", "stage": "balance", "from": "getup"}))
+    node.on_state(state(2))                          # the event arrives: resume is due at t = 0.06
+    node.on_state(state(5))
+    assert not [f for t, f in sent if t == "commands" and f["target"] == "sequencer"]
+    node.on_state(state(6))
+    assert ("commands", {"target": "sequencer", "op": "select", "name": "walk3d", "args": {}}) in sent
+    assert ("commands", {"target": "fall", "op": "select", "name": "idle", "args": {}}) in sent

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 
+import numpy as np
 import pytest
 
 from gambol.reactive.chain import ReactiveChain
@@ -115,3 +116,34 @@ def test_a_walk_keeps_the_legs_and_the_chain_still_catches_its_fall(pushed: bool
     else:
         assert world.measurements()["falls"] == 1
         assert stages == ["balance", "idle", "fall", "getup", "balance"], stages
+
+
+def test_after_the_get_up_the_director_resumes_the_walk() -> None:
+    """A walk the user selected, felled by a push: the chain falls, gets up and balances; after
+    resume_after_getup s of balance the director selects the walk again (as pad x would) and it walks on, in
+    whatever direction the character faces now."""
+    from gambol.nodes.director import Director
+
+    from gambol.sequence import Catalog, Sequencer, load_book
+
+    world = World("flat", seed=0, pushes=[{"t": 8.0, "body": "Torso", "force": [0.0, 400.0, 0.0], "duration": 0.2}])
+    catalog = Catalog.from_world(world)
+    walk = Sequencer(load_book(["walk3d"], catalog), catalog)
+    chain = ReactiveChain({"activation": "interactive"})
+    director = Director(reactive=("reactive",), reactive_selected="reactive", resume_after_getup=1.0)
+    harness = Harness(world, [("director", director), ("sequencer", walk), ("reactive", chain)], route=True)
+    pelvis = world.body_id("Pelvis")
+    resumed_at: np.ndarray | None = None
+    for k in range(4000):
+        if k == 50:  # pad x
+            director.on_command({"name": "select_sequence", "value": 1.0, "args": {"sequence": "walk3d"}},
+                                harness.controllers[0][2])
+        harness.tick()
+        if resumed_at is None and any(e.get("what") == "resume_sequence" for e in harness.events):
+            resumed_at = world.data.xpos[pelvis, :2].copy()
+    stages = [e["stage"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "stage"]
+    assert stages == ["balance", "idle", "fall", "getup", "balance", "idle"], stages  # idle: the walk has the legs
+    assert resumed_at is not None
+    travelled = float(np.linalg.norm(world.data.xpos[pelvis, :2] - resumed_at))
+    assert world.measurements()["falls"] == 1      # it walked on without falling again
+    assert travelled > 2.0, travelled

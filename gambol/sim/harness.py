@@ -16,8 +16,12 @@ from gambol.sim.commands import CommandError, apply_command
 
 class Harness:
     def __init__(self, world: Any, controllers: Iterable[tuple[str, Controller]] = (),
-                 claims: dict[str, list[str]] | None = None) -> None:
+                 claims: dict[str, list[str]] | None = None, route: bool = False) -> None:
+        """``route``: also deliver what controllers send each other, as the graph does, one tick later: a
+        command to the controller it names (``target``), an event to every other controller's ``on_event``."""
         self.world = world
+        self.route = route
+        self._mail: list[tuple[str, str, dict[str, Any]]] = []   # (topic, source, fields) for the next tick
         self.controllers: list[tuple[str, Controller, Outbox]] = []
         self.started: set[str] = set()
         self.claims = claims or {}
@@ -34,6 +38,8 @@ class Harness:
 
     def _deliver(self, name: str, out: Outbox) -> None:
         for topic, _kind, fields in out.take():
+            if self.route and topic in ("events", "commands"):
+                self._mail.append((topic, name, fields))
             if topic == "events":
                 self.events.append({"t": fields["t"], "kind": fields["event"], "source": name, **fields["data"]})
                 continue
@@ -51,6 +57,16 @@ class Harness:
             msg = {"event": ev["event"], "t": ev["t"], "data": ev.get("data", {}), "source": "sim"}
             for _name, c, out in self.controllers:
                 c.on_event(msg, out)
+        mail, self._mail = self._mail, []
+        for topic, src, fields in mail:
+            for name, c, out in self.controllers:
+                if name == src:
+                    continue
+                if topic == "events":
+                    c.on_event({"event": fields["event"], "t": fields["t"], "data": fields["data"], "source": src},
+                               out)
+                elif fields.get("target") in (name, "*"):
+                    c.on_command({**fields, "source": src}, out)
         for name, c, out in self.controllers:
             if name not in self.started:
                 self.started.add(name)
