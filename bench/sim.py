@@ -5,7 +5,8 @@
 - lockstep_rtf_100hz / _500hz: simulated seconds per wall second of `launch/hold.yaml` (the sim and
   one trivial Python controller node answering every tick) in lockstep at 100 / 500 Hz control,
   500 Hz physics: the median of three 20 s runs (all three in lockstep_rtf_*_runs; --quick: one 5 s run),
-  with how they ran (lockstep_*hz: the State packed in C or Python, main-thread CPUs, spin windows).
+  with how they ran (lockstep_*hz: the State packed in C or Python, main-thread CPUs, spin windows) and the
+  bare mj_step time measured just before each (lockstep_*hz_bare_step_us: this machine's speed moves).
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
   --quick: 10 s). A tick is late when it starts more than half a control period after its time.
 """
@@ -31,6 +32,22 @@ def _run(duration: float, lockstep: bool, control_rate: float) -> dict[str, Any]
     return rep
 
 
+def _bare_step_us(steps: int = 2000) -> float:
+    """This minute's machine speed: bare mj_step of the standing humanoid (it moves by 1.5x minute to minute,
+    so each lockstep run is reported with the one measured right before it)."""
+    import time
+
+    import mujoco
+
+    from gambol.sim.world import World
+
+    w = World("flat", initial_pose="Stand")
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(w.model, w.data)
+    return round((time.perf_counter() - t0) / steps * 1e6, 2)
+
+
 def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     from gambol.benches.sim_step import measure_step_ratio
 
@@ -44,11 +61,15 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     for rate in (100, 500):
         say(f"lockstep graph at {rate} Hz control ...")
         # three runs, the median reported with all of them: this machine's speed moves from one run to the next
-        reps = [_run(5.0 if quick else 20.0, True, rate) for _ in range(1 if quick else 3)]
+        reps, bare = [], []
+        for _ in range(1 if quick else 3):
+            bare.append(_bare_step_us())
+            reps.append(_run(5.0 if quick else 20.0, True, rate))
         rtfs = [r["realtime_factor"] for r in reps]
         rep = reps[rtfs.index(sorted(rtfs)[len(rtfs) // 2])]
         out[f"lockstep_rtf_{rate}hz"] = rep["realtime_factor"]
         out[f"lockstep_rtf_{rate}hz_runs"] = [round(x, 2) for x in rtfs]
+        out[f"lockstep_{rate}hz_bare_step_us"] = bare  # the machine's speed just before each run
         # how it ran: the State packed in C or Python, main-thread CPUs, spin windows
         out[f"lockstep_{rate}hz"] = {"state_path": rep["measurements"].get("state_path"),
                                      "node_runtime": rep.get("node_runtime", {})}

@@ -146,6 +146,17 @@ class Spin:
         self.on = True
         self.windows_on += 1
 
+    def rebase(self, bus: Bus) -> None:
+        """Start measuring afresh from now, spinning: called when the ticks begin. A participant ready long before
+        the sim spun in vain while the sim was still configuring, and the first window then judged spinning
+        useless and switched it off for the first ticks."""
+        if self.budget_us <= 0.0:
+            return
+        self.on = True
+        self._backoff = self._useless_run = 0
+        self._last = (self._schedstat(), bus.spins, bus.spin_hits)
+        self._next = self.clock() + self.window_s
+
     def report(self) -> dict[str, Any]:
         return {"budget_us": self.budget_us, "windows_on": self.windows_on,
                 "windows_contended": self.windows_contended, "windows_useless": self.windows_useless,
@@ -271,6 +282,9 @@ class Node:
     def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
         """Honour the barrier: wait for what the state says was published before it, then deliver in order."""
         assert self.bus is not None
+        if not self._ticking:  # the first state: the sim is ticking now, spinning pays from here on
+            self._ticking = True
+            self.spin.rebase(self.bus)
         barrier = state.get("barrier") or {}
         subscribed = self.bus.subscribed_topics
         wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
@@ -378,6 +392,7 @@ class Node:
             self.log.warning("cannot run on CPUs %s (config key cpus): %s; the OS places this node", cpus, exc)
 
     cpus: list[int] | None = None  # where the main thread was placed (None: the OS decides)
+    _ticking = False               # a lockstep state has arrived
 
     def write_stats(self) -> None:
         if self.bus is None:

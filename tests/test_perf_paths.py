@@ -187,6 +187,27 @@ def test_spin_pauses_when_the_cpu_is_contended_and_when_it_does_not_pay() -> Non
     assert Spin(0.0).us(bus) == 0.0  # type: ignore[arg-type]
 
 
+def test_spin_rebase_forgets_the_waits_before_the_ticks() -> None:
+    """Spins that missed while the sim was still configuring do not switch spinning off once ticks begin."""
+    bus = _Counters()
+    spin = _FakeClockSpin(300.0)
+    spin._schedstat = lambda: (int(spin.now * 1e9), 0)  # type: ignore[method-assign]
+    assert spin.us(bus) == 300.0  # type: ignore[arg-type]
+    bus.spins += 40                # waiting for the first state: every spin missed
+    spin.now += 0.1
+    spin.rebase(bus)  # type: ignore[arg-type]
+    bus.spins += 10
+    bus.spin_hits += 9             # ticking: the spins catch the states
+    spin.now += spin.window_s
+    assert spin.us(bus) == 300.0 and spin.windows_useless == 0  # type: ignore[arg-type]
+    fresh = _FakeClockSpin(300.0)  # without the rebase the same history pauses it
+    fresh._schedstat = lambda: (int(fresh.now * 1e9), 0)  # type: ignore[method-assign]
+    fresh.us(bus)  # type: ignore[arg-type]
+    bus.spins += 40
+    fresh.now += fresh.window_s
+    assert fresh.us(bus) == 0.0 and fresh.windows_useless == 1  # type: ignore[arg-type]
+
+
 def test_poll_spin_catches_a_message_and_respects_the_timeout(short_tmp: Path) -> None:
     a = Bus("a", f"ipc://{short_tmp}/a.pub")
     b = Bus("b", None, {"x": [f"ipc://{short_tmp}/a.pub"]})
