@@ -39,33 +39,33 @@ def test_killed_controller_lapses_within_expiry_and_character_keeps_standing(lau
     g = run.wait_graph(predicate=lambda g: g["nodes"]["hold"]["pid"] and g["nodes"]["sim"]["pid"])
     from gambol.bus import Bus
 
-    # Wait until the script layer drives joints, then kill its node. Watched in the State (`owner`), not in the
-    # events: the layer's `active` event comes at the first tick, possibly before this probe has subscribed,
-    # while a State comes every tick (and the latest one is re-sent to a new subscriber).
+    # Wait until the script layer drives joints and the run is half a second in, then kill its node. Watched in
+    # the State (`owner`, `time`), not in the events: the layer's `active` event comes at the first tick,
+    # possibly before this probe has subscribed, while a State comes every tick. The kill's simulated time is
+    # the last State seen before it (the supervisor's own stamp can be a heartbeat period stale).
     probe = Bus("probe", None, {"state": [g["nodes"]["sim"]["publishes"]["state"]]})
     try:
-        active = False
+        killed_at = None
         for _ in range(600):
             for _t, m in probe.poll(50):
-                if m["layers"].index("script") in m["owner"]:
-                    active = True
-            if active:
+                if m["layers"].index("script") in m["owner"] and m["time"] >= 0.5:
+                    killed_at = float(m["time"])
+            if killed_at is not None:
                 break
-        assert active, run.output()
+        assert killed_at is not None, run.output()
+        os.kill(g["nodes"]["hold"]["pid"], signal.SIGKILL)
     finally:
         probe.close()
-    os.kill(g["nodes"]["hold"]["pid"], signal.SIGKILL)
     assert run.wait(120) == 1, run.output()  # a node died: the launch says so in its exit code
     rep = run.report()
     lay = [e for e in rep["events"] if e["kind"] == "layer" and e.get("layer") == "script"]
     assert rep["nodes"]["base"]["status"] == "stopped"
     act = next(e for e in lay if e["state"] == "active")
     lapse = next(e for e in lay if e["state"] == "lapsed")
-    killed = next(e for e in rep["events"] if e["kind"] == "node" and e.get("node") == "hold"
-                  and e.get("what") == "exited")
-    assert lapse["t"] > act["t"]
-    # lapses within its expiry (0.3 s) of the last targets, plus a control tick, after the kill
-    assert lapse["t"] - killed["t"] <= 0.3 + 0.05, (lapse, killed)
+    assert any(e["kind"] == "node" and e.get("node") == "hold" and e.get("what") == "exited" for e in rep["events"])
+    assert lapse["t"] > killed_at > act["t"]
+    # lapses within its expiry (0.3 s) of the last targets, plus a few control ticks, after the kill
+    assert lapse["t"] - killed_at <= 0.3 + 0.05, (lapse, killed_at)
     assert rep["nodes"]["hold"]["status"] == "failed"
     pelvis_z = rep["bodies"]["Pelvis"][2]
     # the keyframe layer below shows through and keeps it standing
