@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -13,15 +14,23 @@ if TYPE_CHECKING:  # the pose modules are imported when the controller prepares,
     from gambol.sim.poses import PoseFile
 
 
+@cache
+def _character_source(character: str):
+    """The character's files and character.yaml, found and read once per process: prepare() and start() both
+    need them, and start() runs inside the first control tick."""
+    from gambol.sim.charconfig import resolve_character  # not gambol.sim.character: that imports MuJoCo
+
+    return resolve_character(character)
+
+
 def read_pose_library(character: str) -> list[PoseFile]:
     """The character's pose files, read and parsed: the slow part of a pose library (YAML), done before the
     joints are known. Never raises for what a file holds, nor for an unknown character: that is reported when
     the library is loaded (`load_pose_library`), where it always was."""
-    from gambol.sim.charconfig import resolve_character  # not gambol.sim.character: that imports MuJoCo
     from gambol.sim.poses import PoseFile, pose_files_in, read_pose_files
 
     try:
-        src = resolve_character(character)
+        src = _character_source(character)
     except Exception as exc:  # reported by load_pose_library, on the first state, as before
         return [PoseFile(str(character), error=exc)]
     return [] if src.poses_dir is None else read_pose_files(pose_files_in(src.poses_dir))
@@ -30,14 +39,14 @@ def read_pose_library(character: str) -> list[PoseFile]:
 def load_pose_library(character: str, joint_names: list[str], files: list[PoseFile] | None = None):
     """The character's pose library, resolved against the joints the sim reports (no MuJoCo model needed).
     ``files`` are what `read_pose_library` returned (at configure time); without them the files are read now."""
-    from gambol.sim.charconfig import mirror_map, resolve_character
+    from gambol.sim.charconfig import mirror_map
     from gambol.sim.poses import PoseLibrary
 
     if files is None:
         files = read_pose_library(character)
     n = len(joint_names)
     try:  # mirrored poses (LeftPunch: mirror_of RightPunch) need the character's mirror map, as in the World
-        mirror = mirror_map(resolve_character(character).cfg, list(joint_names))
+        mirror = mirror_map(_character_source(character).cfg, list(joint_names))
     except Exception:  # an unknown character: the files' error says so below
         mirror = {}
     lib = PoseLibrary(list(joint_names), np.full(n, -np.inf), np.full(n, np.inf), mirror)
