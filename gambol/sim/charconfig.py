@@ -20,7 +20,7 @@ SCENES_DIR = ASSETS / "scenes"
 CONFIG_KEYS = {
     "name", "mjcf", "root", "standing_height", "initial_pose", "settle", "poses", "kd_scaling", "defaults", "joints",
     "link_aliases", "effectors", "mirror", "feet", "hands", "skis", "collision", "limit_springs", "hold",
-    "handback_blend", "notes",
+    "handback_blend", "notes", "roles",
 }
 JOINT_KEYS = {"ks", "kd", "torque", "limb"}
 
@@ -82,7 +82,7 @@ def resolve_character(character: str | Path) -> CharacterSource:
         sibling = path.parent / "character.yaml"
         if sibling.is_file():
             cfg = _load_config(sibling)
-            if (sibling.parent / str(cfg.get("mjcf", ""))).resolve() == path.resolve():
+            if _mjcf_path(sibling, cfg, cfg.get("mjcf", "")) == path.resolve():
                 return _source_from_yaml(sibling, cfg)
         return CharacterSource(name=path.stem, mjcf=path.resolve())
     folder = path if path.is_dir() else CHARACTERS_DIR / str(character)
@@ -98,11 +98,32 @@ def _source_from_yaml(yaml_path: Path, cfg: dict[str, Any] | None = None) -> Cha
     mjcf_rel = cfg.get("mjcf")
     if not mjcf_rel:
         raise yaml_error(yaml_path, None, "character.yaml needs `mjcf:` (the MJCF file of the character)")
-    mjcf = (yaml_path.parent / str(mjcf_rel)).resolve()
+    mjcf = _mjcf_path(yaml_path, cfg, mjcf_rel)
     if not mjcf.is_file():
         raise yaml_error(yaml_path, _line(cfg, "mjcf"), f"mjcf file not found: {mjcf}")
     return CharacterSource(name=str(cfg.get("name", yaml_path.parent.name)), mjcf=mjcf, cfg=cfg,
                            cfg_path=yaml_path.resolve())
+
+
+def _mjcf_path(yaml_path: Path, cfg: dict[str, Any], mjcf: Any) -> Path:
+    """`mjcf: file.xml` (relative to the yaml) or `mjcf: {package: dm_control, path: suite/humanoid.xml}`: a
+    file inside an installed Python package, read from there at run time (never copied)."""
+    if not isinstance(mjcf, dict):
+        return (yaml_path.parent / str(mjcf)).resolve()
+    line = _line(cfg, "mjcf")
+    unknown = set(mjcf) - {"package", "path"}
+    if unknown or "package" not in mjcf or "path" not in mjcf:
+        raise yaml_error(yaml_path, line, "`mjcf:` must be a file name or {package: NAME, path: FILE}")
+    import importlib.util
+
+    try:
+        spec = importlib.util.find_spec(str(mjcf["package"]))
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or not spec.submodule_search_locations:
+        raise yaml_error(yaml_path, line, f"mjcf: Python package {mjcf['package']!r} is not installed "
+                         f"(pip install {mjcf['package']})")
+    return (Path(list(spec.submodule_search_locations)[0]) / str(mjcf["path"])).resolve()
 
 
 def _line(cfg: Any, key: Any) -> int | None:

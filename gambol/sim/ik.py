@@ -37,10 +37,15 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
              joints: list[str], *, ranges: dict[str, tuple[float, float]] | None = None, iterations: int = 100,
              tol: float = 1e-3, damping: float = 0.05, max_step: float = 0.2,
              data: mujoco.MjData | None = None) -> IKResult:
-    """Move the chain `joints` so the site reaches `target_xyz`; every other joint stays at q_current_full."""
+    """Move the chain `joints` so the site (or body) reaches `target_xyz`; every other joint stays at
+    q_current_full."""
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, effector_site)
+    body = -1
     if site < 0:
-        raise KeyError(f"unknown site {effector_site!r}")
+        # a body works as an effector too (its origin reaches the target)
+        body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, effector_site)
+        if body < 0:
+            raise KeyError(f"unknown site or body {effector_site!r}")
     jids = []
     for name in joints:
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -71,12 +76,15 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         it += 1
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
-        err = target - d.site_xpos[site]
+        err = target - (d.site_xpos[site] if body < 0 else d.xpos[body])
         err_norm = float(np.linalg.norm(err))
         if err_norm < tol:
             converged = True
             break
-        mujoco.mj_jacSite(model, d, jacp, None, site)
+        if body < 0:
+            mujoco.mj_jacSite(model, d, jacp, None, site)
+        else:
+            mujoco.mj_jacBody(model, d, jacp, None, body)
         J = jacp[:, dadr]
         dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), err)
         q = d.qpos[qadr]
@@ -95,7 +103,7 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         d.qpos[qadr] = q_new
     if not converged:
         mujoco.mj_kinematics(model, d)
-        err_norm = float(np.linalg.norm(target - d.site_xpos[site]))
+        err_norm = float(np.linalg.norm(target - (d.site_xpos[site] if body < 0 else d.xpos[body])))
     angles = {name: float(d.qpos[a]) for name, a in zip(joints, qadr, strict=True)}
     return IKResult(angles=angles, error=err_norm, iterations=it, reached=err_norm < tol)
 

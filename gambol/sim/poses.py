@@ -126,6 +126,8 @@ class PoseLibrary:
     hi: np.ndarray
     mirror: dict[str, tuple[str, float]] = field(default_factory=dict)
     strict: bool = False
+    # joint roles a pose file may name instead of joints: role -> (joint, sign), from character.yaml `roles:`
+    aliases: dict[str, tuple[str, float]] = field(default_factory=dict)
     poses: dict[str, Pose] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     files: list[str] = field(default_factory=list)
@@ -233,6 +235,9 @@ class PoseLibrary:
             raise PoseError(path, entry.line_of("joints"), f"pose {name!r}: `joints:` must map joint -> degrees")
         for joint, value in joints.items():
             line = joints.line_of(joint)
+            sign = 1.0
+            if joint not in index and joint in self.aliases:
+                joint, sign = self.aliases[joint]      # a role (right_knee_flexion): its joint and sign
             if joint not in index:
                 raise PoseError(path, line, f"pose {name!r}: unknown joint {joint!r}"
                                 f" (joints: {', '.join(self.joint_names)})")
@@ -249,7 +254,7 @@ class PoseLibrary:
                 j_kd = _number(value.get("kd", math.nan), path, value.line_of("kd"), name, joint, "kd", nonneg=True)
             else:
                 angle = value
-            deg = _number(angle, path, line, name, joint, "angle")
+            deg = sign * _number(angle, path, line, name, joint, "angle")
             rad = math.radians(deg)
             i = index[joint]
             if rad < self.lo[i] - 1e-9 or rad > self.hi[i] + 1e-9:

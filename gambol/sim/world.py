@@ -16,18 +16,12 @@ from gambol import codec
 from . import sensors as sensor_kinds
 from .character import (
     CharacterError,
-    build_joint_table,
-    compile_spec,
-    compose,
     limit_spring_params,
-    lowest_point,
-    mirror_map,
-    resolve_character,
-    resolve_scene,
 )
 from .contacts import body_pair_contacts, convex_hull, support_points
 from .layers import HOLD, LayerStack
-from .poses import Pose, PoseLibrary, UnknownPoseError
+from .model import CharacterModel, UnknownBodyError
+from .poses import Pose, UnknownPoseError
 
 try:  # written by another helper; the World works without them
     from . import modifiers as _modifiers_mod
@@ -58,15 +52,6 @@ class UnknownJointError(KeyError):
         self.joint = joint
         msg = f"unknown joint {joint!r}{where}; joints: {', '.join(known)}"
         super().__init__(msg)
-
-    def __str__(self) -> str:
-        return str(self.args[0])
-
-
-class UnknownBodyError(KeyError):
-    def __init__(self, body: str, known: list[str], where: str = ""):
-        self.body = body
-        super().__init__(f"unknown body {body!r}{where}; bodies: {', '.join(known)}")
 
     def __str__(self) -> str:
         return str(self.args[0])
@@ -139,50 +124,40 @@ class World:
         self.max_speed = float(max_speed)
         self._max_speed2 = self.max_speed ** 2
 
-        # ---- compose and compile ------------------------------------------------------------------
-        self.scene_path = resolve_scene(scene)
-        self.source = resolve_character(character)
-        self.character_cfg: dict[str, Any] = self.source.cfg
-        comp = compose(self.scene_path, self.source, self.physics_dt)
-        self.load_warnings: list[str] = list(comp.warnings)
-        if gravity is not None:
-            comp.spec.option.gravity = list(map(float, gravity))
-        if _modifiers_mod is not None and hasattr(_modifiers_mod, "prepare_spec"):
-            _modifiers_mod.prepare_spec(comp.spec, self.character_cfg)
-        if _attach_mod is not None and hasattr(_attach_mod, "prepare_spec"):
-            _attach_mod.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
-        self.spec = comp.spec
-        self.model, msgs = compile_spec(comp.spec)
-        self.load_warnings += msgs
+        # ---- the model: composed, compiled, names, joint table, roles, poses (gambol.sim.model) ------------
+        cm = CharacterModel(scene, character, physics_dt=self.physics_dt, gravity=gravity,
+                            strict_poses=strict_poses)
+        self.character_model = cm
+        self.scene_path = cm.scene_path
+        self.source = cm.source
+        self.character_cfg: dict[str, Any] = cm.character_cfg
+        self.load_warnings: list[str] = cm.load_warnings
+        self.spec = cm.spec
+        self.model = cm.model
+        self.roles = cm.roles
         self.data = mujoco.MjData(self.model)
         m = self.model
 
         # ---- names and ids --------------------------------------------------------------------------
-        self.character_root: str = comp.root_body
-        self.root_id = self._body_id(self.character_root)
-        # bodies named gambol_* are toolkit machinery (the modifiers' planar rail): not part of any report
-        all_named = [(i, m.body(i).name) for i in range(1, m.nbody)
-                     if m.body(i).name and not m.body(i).name.startswith(INTERNAL_PREFIX)]
-        self.body_names: list[str] = [n for _, n in all_named]
-        self._body_ids = np.array([i for i, _ in all_named], dtype=int)
-        self.character_bodies: list[str] = [n for n in comp.character_bodies if n]
-        self.prop_bodies: list[str] = [n for n in self.body_names if n not in set(self.character_bodies)]
-        self._char_mask = np.zeros(m.nbody, dtype=bool)
-        self._char_mask[[self._body_id(n) for n in self.character_bodies]] = True
+        self.character_root: str = cm.character_root
+        self.root_id = cm.root_id
+        self.body_names: list[str] = cm.body_names
+        self._body_ids = cm._body_ids
+        self.character_bodies: list[str] = cm.character_bodies
+        self.prop_bodies: list[str] = cm.prop_bodies
+        self._char_mask = cm._char_mask
         # body class: 0 world, 1 character, 2 scene body (prop or static part of the scene)
         self._body_class = np.where(self._char_mask, 1, 2)
         self._body_class[0] = 0
-        self._root_free_qadr = None
-        jnt = m.body_jntadr[self.root_id]
-        if jnt >= 0 and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE:
-            self._root_free_qadr = int(m.jnt_qposadr[jnt])
-            self._root_free_dadr = int(m.jnt_dofadr[jnt])
+        self._root_free_qadr = cm._root_free_qadr
+        if self._root_free_qadr is not None:
+            self._root_free_dadr = cm._root_free_dadr
 
         # ---- joints, gains, limits ------------------------------------------------------------------
-        self.joints = build_joint_table(m, comp, self.source)
+        self.joints = cm.joints
         jt = self.joints
-        self.joint_names: list[str] = list(jt.names)
-        self._joint_index = {n: i for i, n in enumerate(jt.names)}
+        self.joint_names: list[str] = cm.joint_names
+        self._joint_index = cm._joint_index
         self._index_cache: dict[tuple, np.ndarray] = {}
         self.n_joints = len(jt.names)
         m.actuator_forcerange[jt.act_ids] = np.stack([-jt.torque, jt.torque], axis=1)
@@ -192,7 +167,7 @@ class World:
         lim = jt.jnt_ids[jt.limited]
         m.jnt_range[lim, 0] = jt.lo[jt.limited] - margin     # MuJoCo's hard limit becomes the backstop
         m.jnt_range[lim, 1] = jt.hi[jt.limited] + margin
-        self.mirror = mirror_map(self.character_cfg, self.joint_names)
+        self.mirror = cm.mirror
         self._qsel = _as_slice(jt.qadr)
         self._dsel = _as_slice(jt.dadr)
         self._mid = np.where(jt.limited, 0.5 * (jt.lo + jt.hi), 0.0)
@@ -202,22 +177,19 @@ class World:
             a, np.arange(a[0], a[0] + len(a))) else a
 
         # ---- poses and the initial state ------------------------------------------------------------
-        self.poses = PoseLibrary(self.joint_names, jt.lo, jt.hi, self.mirror, strict=strict_poses)
-        if self.source.poses_dir is not None and self.source.poses_dir.is_dir():
-            self.poses.load_dir(self.source.poses_dir)
+        self.poses = cm.poses
         pose_name = self.character_cfg.get("initial_pose") if initial_pose is None else initial_pose
         self.initial_pose_name = ""
+        angles: dict[str, float] = {}
         if pose_name:
             if pose_name in self.poses:
                 self.initial_pose_name = str(pose_name)
-                pose = self.poses.get(str(pose_name))
-                self.data.qpos[jt.qadr[[self._joint_index[j] for j in pose.joints]]] = pose.q_rad
+                angles = cm.pose_angles(str(pose_name))
             elif self.poses.poses:
                 raise UnknownPoseError(str(pose_name), self.poses.names())
             else:
                 self.load_warnings.append(f"initial pose {pose_name!r} skipped: {self.source.name} has no poses")
-        self._place_on_ground()
-        mujoco.mj_forward(m, self.data)
+        cm.stand_qpos(self.data, angles)       # the same placement the preview tools show
         hold = self.character_cfg.get("hold") or {}
         self._hold_gain = float(hold.get("gain", 1.0) if hold_gain is None else hold_gain)
         self._hold_damping = float(hold.get("damping", 1.0) if hold_damping is None else hold_damping)
@@ -231,7 +203,11 @@ class World:
             self._settle(self.settle_time)
         measured = float(self.data.xpos[self.root_id, 2])
         self.measured_standing_height = measured
-        self.standing_height = float(self.character_cfg.get("standing_height", measured))
+        # the standing height falls are measured against: character.yaml's, else the stand pose's root height
+        # from kinematics (never the height after settling: a character that fell while settling would
+        # otherwise stand "at full height" lying on the floor)
+        configured = self.character_cfg.get("standing_height")
+        self.standing_height = float(configured) if configured is not None else cm.stand_height()
         self._init_qpos = self.data.qpos.copy()
         self._init_qvel = self.data.qvel.copy()
 
@@ -262,6 +238,15 @@ class World:
         self._arm_horizon = 2.0 * self.control_dt
         self._stats = {"falls": 0, "min_root_height": measured, "max_limit_excess_deg": 0.0,
                        "stale_targets": 0, "instabilities": 0, "pushes": 0, "resets": 0}
+        if measured < FALL_FRACTION * self.standing_height:
+            # it fell while settling: that is a fall (t = 0 is not a standing rest state), reported as one
+            self._fallen = True
+            self._stats["falls"] += 1
+            self._stats["fell_while_settling"] = True
+            self.emit("fall", body=self.character_root, height=round(measured, 6),
+                      threshold=round(FALL_FRACTION * self.standing_height, 6), during="settle")
+            self.load_warnings.append(f"{self.source.name} fell while settling: root at {measured:.3f} m, "
+                                      f"standing height {self.standing_height:.3f} m")
         for push in pushes:
             self.push(push.get("body", ""), push.get("force", [0, 0, 0]), float(push.get("duration", 0.2)),
                       start=float(push.get("t", 0.0)))
@@ -290,8 +275,8 @@ class World:
         return self._body_id(name)
 
     def link_body(self, link: str) -> str:
-        """A character link name with its alias resolved (character.yaml `link_aliases:`)."""
-        return str((self.character_cfg.get("link_aliases") or {}).get(link, link))
+        """A character link name with its alias (character.yaml `link_aliases:`) or body role resolved."""
+        return self.character_model.link_body(link)
 
     def joint_index(self, name: str) -> int:
         try:
@@ -308,22 +293,7 @@ class World:
     # =============================================================================================
     def _place_on_ground(self) -> None:
         """Shift a free-floating character vertically so its lowest collision geom touches z = 0."""
-        if self._root_free_qadr is None:
-            return
-        m, d = self.model, self.data
-        world_geoms = np.nonzero(m.geom_bodyid == 0)[0]
-        if len(world_geoms) == 0:
-            return
-        w_type = np.bitwise_or.reduce(m.geom_contype[world_geoms])
-        w_aff = np.bitwise_or.reduce(m.geom_conaffinity[world_geoms])
-        char_geoms = np.nonzero(self._char_mask[m.geom_bodyid])[0]
-        touches = ((m.geom_contype[char_geoms] & w_aff) | (m.geom_conaffinity[char_geoms] & w_type)) != 0
-        geoms = char_geoms[touches]
-        if len(geoms) == 0:
-            return
-        mujoco.mj_kinematics(m, d)
-        low = lowest_point(m, d, geoms)
-        d.qpos[self._root_free_qadr + 2] -= low
+        self.character_model.place_on_ground(self.data)
 
     def _settle(self, seconds: float) -> None:
         """Let the character sag into its PD equilibrium before t = 0, so it starts at rest: step the
@@ -1027,45 +997,18 @@ class World:
         self.emit("physics", op="set_velocity", body=body, linear=[float(v) for v in linear])
 
     def effector(self, name: str) -> tuple[str, list[str]]:
-        """(site, chain) of an effector: a name from character.yaml `effectors:`, a link or its alias
-        (`RightArm`), or a site name (chain: every joint between the site's body and the root)."""
-        effectors = self.character_cfg.get("effectors") or {}
-        if name in effectors:
-            e = effectors[name]
-            return str(e["site"]), list(e["chain"])
-        body = self.link_body(name)
-        for e in effectors.values():
-            if str(e.get("link", "")) == body:
-                return str(e["site"]), list(e["chain"])
-        sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
-        if sid < 0:
-            raise KeyError(f"unknown effector {name!r}; effectors: {', '.join(effectors)}")
-        chain = []
-        b = int(self.model.site_bodyid[sid])
-        while b > 0:
-            for j in range(self.model.body_jntnum[b]):
-                jid = self.model.body_jntadr[b] + j
-                nm = self.model.joint(jid).name
-                if nm in self._joint_index:
-                    chain.insert(0, nm)
-            b = int(self.model.body_parentid[b])
-        return name, chain
+        """(site or body, chain) of an effector: a name from character.yaml `effectors:`, a role, a link or
+        its alias (`RightArm`), a site or a body name (chain: every joint between it and the root)."""
+        return self.character_model.effector(name)
 
     def solve_ik(self, effector: str, target_xyz, joints: list[str] | None = None,
                  q: dict[str, float] | None = None, **options: Any) -> dict[str, float]:
         """IK from the current pose (or `q` overrides): {joint: rad} for the chain, within joint ranges."""
-        from .ik import solve_ik
-
-        site, chain = self.effector(effector)
-        chain = chain if joints is None else list(joints)
-        for j in chain:
-            self.joint_index(j)
         qfull = self.data.qpos.copy()
         if q:
             for name, value in q.items():
                 qfull[self.joints.qadr[self.joint_index(name)]] = value
-        ranges = {n: (float(self.joints.lo[i]), float(self.joints.hi[i])) for n, i in self._joint_index.items()}
-        return solve_ik(self.model, qfull, site, target_xyz, chain, ranges=ranges, **options)
+        return self.character_model.solve_ik(effector, target_xyz, qfull, joints=joints, **options).angles
 
     def describe(self) -> dict[str, Any]:
         """Static facts: joints with limits (deg) and gains, bodies, layers."""

@@ -1,0 +1,275 @@
+"""The model-only half of a character: the composed, compiled scene + character with its names, limits,
+mirror map, roles, poses and kinematics, built without running any simulation (no settle).
+
+`World` builds one and adds the physics on top; the sequencer, the script mirror, the renderer and the pose
+tool use it alone, so that looking at a character never costs a settling simulation (and never differs from
+what the World will start from: both place the initial pose with `stand_qpos`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .character import (
+    build_joint_table,
+    compile_spec,
+    compose,
+    lowest_point,
+    mirror_map,
+    resolve_character,
+    resolve_scene,
+)
+from .poses import PoseLibrary, UnknownPoseError
+from .roles import RoleError, Roles
+
+INTERNAL_PREFIX = "gambol_"
+
+try:  # written by another helper; the model works without them
+    from . import modifiers as _modifiers_mod
+except ModuleNotFoundError as exc:  # pragma: no cover - depends on the tree
+    if exc.name != f"{__package__}.modifiers":
+        raise
+    _modifiers_mod = None
+try:
+    from . import attach as _attach_mod
+except ModuleNotFoundError as exc:  # pragma: no cover
+    if exc.name != f"{__package__}.attach":
+        raise
+    _attach_mod = None
+
+
+class UnknownBodyError(KeyError):
+    def __init__(self, body: str, known: list[str], where: str = ""):
+        self.body = body
+        super().__init__(f"unknown body {body!r}{where}; bodies: {', '.join(known)}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+class CharacterModel:
+    """Scene + character compiled, never stepped. Attribute names match `World`'s for the static facts."""
+
+    def __init__(self, scene: str | Path = "flat", character: str | Path = "humanoid", *,
+                 physics_dt: float = 0.002, gravity: list[float] | None = None, strict_poses: bool = False):
+        self.physics_dt = float(physics_dt)
+        self.scene_path = resolve_scene(scene)
+        self.source = resolve_character(character)
+        self.character_cfg: dict[str, Any] = self.source.cfg
+        comp = compose(self.scene_path, self.source, self.physics_dt)
+        self.composition = comp
+        self.load_warnings: list[str] = list(comp.warnings)
+        if gravity is not None:
+            comp.spec.option.gravity = list(map(float, gravity))
+        if _modifiers_mod is not None and hasattr(_modifiers_mod, "prepare_spec"):
+            _modifiers_mod.prepare_spec(comp.spec, self.character_cfg)
+        if _attach_mod is not None and hasattr(_attach_mod, "prepare_spec"):
+            _attach_mod.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
+        self.spec = comp.spec
+        self.model, msgs = compile_spec(comp.spec)
+        self.load_warnings += msgs
+        m = self.model
+
+        # ---- names and ids ------------------------------------------------------------------------------
+        self.character_root: str = comp.root_body
+        self.root_id = self._body_id(self.character_root)
+        # bodies named gambol_* are toolkit machinery (the modifiers' planar rail): not part of any report
+        all_named = [(i, m.body(i).name) for i in range(1, m.nbody)
+                     if m.body(i).name and not m.body(i).name.startswith(INTERNAL_PREFIX)]
+        self.body_names: list[str] = [n for _, n in all_named]
+        self._body_ids = np.array([i for i, _ in all_named], dtype=int)
+        self.character_bodies: list[str] = [n for n in comp.character_bodies if n]
+        self.prop_bodies: list[str] = [n for n in self.body_names if n not in set(self.character_bodies)]
+        self._char_mask = np.zeros(m.nbody, dtype=bool)
+        self._char_mask[[self._body_id(n) for n in self.character_bodies]] = True
+        self._root_free_qadr: int | None = None
+        self._root_free_dadr: int | None = None
+        jnt = m.body_jntadr[self.root_id]
+        if jnt >= 0 and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE:
+            self._root_free_qadr = int(m.jnt_qposadr[jnt])
+            self._root_free_dadr = int(m.jnt_dofadr[jnt])
+
+        # ---- joints, limits, mirror, roles, poses -----------------------------------------------------
+        self.joints = build_joint_table(m, comp, self.source)
+        self.joint_names: list[str] = list(self.joints.names)
+        self._joint_index = {n: i for i, n in enumerate(self.joint_names)}
+        self.n_joints = len(self.joint_names)
+        self.mirror = mirror_map(self.character_cfg, self.joint_names)
+        self.roles = Roles.from_source(self.source)
+        self.roles.check_names(self.character_bodies, self.joint_names, self._site_names())
+        self.poses = PoseLibrary(self.joint_names, self.joints.lo, self.joints.hi, self.mirror,
+                                 strict=strict_poses, aliases=self.roles.joint_aliases())
+        if self.source.poses_dir is not None and self.source.poses_dir.is_dir():
+            self.poses.load_dir(self.source.poses_dir)
+        self._stand_height: float | None = None
+
+    @classmethod
+    def load(cls, character: str | Path = "humanoid", scene: str | Path = "flat", **kwargs: Any) -> CharacterModel:
+        return cls(scene, character, **kwargs)
+
+    # -- names -------------------------------------------------------------------------------------------
+    def _site_names(self) -> list[str]:
+        return [self.model.site(i).name for i in range(self.model.nsite) if self.model.site(i).name]
+
+    def _body_id(self, name: str, where: str = "") -> int:
+        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
+        if bid < 0:
+            known = [self.model.body(i).name for i in range(1, self.model.nbody)]
+            raise UnknownBodyError(name, known, where)
+        return bid
+
+    def body_id(self, name: str) -> int:
+        return self._body_id(name)
+
+    def site_id(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name) if name else -1
+
+    def joint_index(self, name: str) -> int:
+        from .world import UnknownJointError
+
+        try:
+            return self._joint_index[name]
+        except KeyError:
+            raise UnknownJointError(name, self.joint_names) from None
+
+    def link_body(self, link: str) -> str:
+        """A link name with its alias (`link_aliases:`) or role (`right_hand` -> its body) resolved."""
+        aliased = (self.character_cfg.get("link_aliases") or {}).get(link)
+        if aliased is not None:
+            return str(aliased)
+        if link not in self.body_names and self.roles.has_body(link):
+            return self.roles.body(link)
+        return str(link)
+
+    # -- effectors -----------------------------------------------------------------------------------------
+    def effector(self, name: str) -> tuple[str, list[str]]:
+        """(site or body, chain) of an effector: a name from `effectors:`, a role (`right_hand`), a link or its
+        alias (`RightArm`), a site name or a body name (chain: every joint between it and the root)."""
+        effectors = self.character_cfg.get("effectors") or {}
+        if name in effectors:
+            e = effectors[name]
+            return str(e.get("site") or e.get("body") or e["link"]), list(e["chain"])
+        body = self.link_body(name)
+        for e in effectors.values():
+            if str(e.get("link", "")) == body:
+                return str(e.get("site") or e.get("body") or e["link"]), list(e["chain"])
+        if self.roles.has_site(name):
+            target = self.roles.site(name)
+        elif self.site_id(name) >= 0:
+            target = name
+        elif body in self.character_bodies:
+            target = body
+        else:
+            raise KeyError(f"unknown effector {name!r}; effectors: {', '.join(effectors) or '-'}; roles: "
+                           f"{', '.join(self.roles.body_roles()) or '-'}; or any site or body of the character")
+        return target, self.chain_to(target)
+
+    def chain_to(self, site_or_body: str) -> list[str]:
+        """Every actuated joint between a site's (or a body's) body and the root, root first."""
+        sid = self.site_id(site_or_body)
+        b = int(self.model.site_bodyid[sid]) if sid >= 0 else self._body_id(site_or_body)
+        chain: list[str] = []
+        while b > 0:
+            for j in range(self.model.body_jntnum[b]):
+                nm = self.model.joint(self.model.body_jntadr[b] + j).name
+                if nm in self._joint_index:
+                    chain.insert(0, nm)
+            b = int(self.model.body_parentid[b])
+        return chain
+
+    def ranges(self) -> dict[str, tuple[float, float]]:
+        jt = self.joints
+        return {n: (float(jt.lo[i]), float(jt.hi[i])) for n, i in self._joint_index.items()}
+
+    # -- kinematic placement ---------------------------------------------------------------------------------
+    def place_on_ground(self, data: mujoco.MjData) -> None:
+        """Shift a free-floating character vertically so its lowest collision geom touches z = 0."""
+        if self._root_free_qadr is None:
+            return
+        m, d = self.model, data
+        world_geoms = np.nonzero(m.geom_bodyid == 0)[0]
+        if len(world_geoms) == 0:
+            return
+        w_type = np.bitwise_or.reduce(m.geom_contype[world_geoms])
+        w_aff = np.bitwise_or.reduce(m.geom_conaffinity[world_geoms])
+        char_geoms = np.nonzero(self._char_mask[m.geom_bodyid])[0]
+        touches = ((m.geom_contype[char_geoms] & w_aff) | (m.geom_conaffinity[char_geoms] & w_type)) != 0
+        geoms = char_geoms[touches]
+        if len(geoms) == 0:
+            return
+        mujoco.mj_kinematics(m, d)
+        low = lowest_point(m, d, geoms)
+        d.qpos[self._root_free_qadr + 2] -= low
+
+    def pose_angles(self, name: str | None) -> dict[str, float]:
+        """{joint: rad} of a library pose (empty for none)."""
+        if not name:
+            return {}
+        if name not in self.poses:
+            if self.poses.poses:
+                raise UnknownPoseError(str(name), self.poses.names())
+            return {}
+        return self.poses.get(str(name)).as_dict()
+
+    def stand_qpos(self, data: mujoco.MjData, angles: dict[str, float] | None = None) -> None:
+        """The start placement the World uses: qpos0 (the file's own root orientation), the joint angles
+        set, lowest point on the floor. Writes `data.qpos` and runs mj_forward."""
+        data.qpos[:] = self.model.qpos0
+        data.qvel[:] = 0.0
+        jt = self.joints
+        for j, q in (angles or {}).items():
+            data.qpos[jt.qadr[self.joint_index(j)]] = q
+        self.place_on_ground(data)
+        mujoco.mj_forward(self.model, data)
+
+    def initial_pose_name(self) -> str:
+        return str(self.character_cfg.get("initial_pose") or "")
+
+    def stand_height(self) -> float:
+        """Root height of the initial pose placed on the floor, from kinematics (no settling): the standing
+        height a fall is measured against when character.yaml gives none."""
+        if self._stand_height is None:
+            d = mujoco.MjData(self.model)
+            name = self.initial_pose_name()
+            self.stand_qpos(d, self.pose_angles(name) if name in self.poses else {})
+            self._stand_height = float(d.xpos[self.root_id, 2])
+        return self._stand_height
+
+    def forward_world(self, data: mujoco.MjData) -> np.ndarray:
+        """Unit xy direction the character faces (its `forward` role axis of the root, on the ground)."""
+        R = data.xmat[self.root_id].reshape(3, 3)
+        f = R @ self.roles.forward_axis()
+        f[2] = 0.0
+        n = float(np.linalg.norm(f))
+        return f / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+    def solve_ik(self, effector: str, target_xyz, qfull: np.ndarray, joints: list[str] | None = None,
+                 **options: Any):
+        """IK (gambol.sim.ik.ik_solve) for an effector from the full qpos `qfull`; returns an IKResult."""
+        from .ik import ik_solve
+
+        target, chain = self.effector(effector)
+        chain = chain if joints is None else list(joints)
+        for j in chain:
+            self.joint_index(j)
+        return ik_solve(self.model, qfull, target, target_xyz, chain, ranges=self.ranges(), **options)
+
+    def describe(self) -> dict[str, Any]:
+        import math
+
+        jt = self.joints
+        return {
+            "character": self.source.name, "scene": self.scene_path.stem, "root": self.character_root,
+            "mass": float(self.model.body_subtreemass[self.root_id]),
+            "joints": [{"name": n, "lo_deg": math.degrees(jt.lo[i]), "hi_deg": math.degrees(jt.hi[i]),
+                        "ks": float(jt.ks[i]), "kd": float(jt.kd[i]), "torque": float(jt.torque[i])}
+                       for i, n in enumerate(jt.names)],
+            "character_bodies": self.character_bodies, "prop_bodies": self.prop_bodies,
+        }
+
+
+__all__ = ["CharacterModel", "RoleError", "UnknownBodyError"]
