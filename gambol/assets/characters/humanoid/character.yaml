@@ -63,6 +63,29 @@ mirror:
   swap: [[right_, left_]]
   negate: [waist_x, waist_z, neck_x]
 
+# Roles (gambol.sim.roles, docs/character.md): what controllers, helpers and scripts call the parts of this
+# character. The joints' signs already are anatomical (+ = flexion, abduction, outward rotation), so no `-`.
+roles:
+  forward: +x
+  up: +z
+  bodies: {pelvis: Pelvis, torso: Torso, head: Head, right_hand: RightHand, left_hand: LeftHand,
+           right_foot: RightFoot, left_foot: LeftFoot, right_thigh: RightThigh, left_thigh: LeftThigh,
+           right_shin: RightShin, left_shin: LeftShin, right_upper_arm: RightArm, left_upper_arm: LeftArm,
+           right_forearm: RightForearm, left_forearm: LeftForearm}
+  sites: {right_hand: right_hand_site, left_hand: left_hand_site, right_foot: right_foot_site,
+          left_foot: left_foot_site, head: head_site}
+  chains:
+    right_leg: {hip_flexion: right_hip_y, hip_abduction: right_hip_x, hip_rotation: right_hip_z,
+                knee_flexion: right_knee, ankle_flexion: right_ankle_y, ankle_inversion: right_ankle_x}
+    left_leg:  {hip_flexion: left_hip_y, hip_abduction: left_hip_x, hip_rotation: left_hip_z,
+                knee_flexion: left_knee, ankle_flexion: left_ankle_y, ankle_inversion: left_ankle_x}
+    right_arm: {shoulder_flexion: right_shoulder_y, shoulder_abduction: right_shoulder_x,
+                shoulder_rotation: right_shoulder_z, elbow_flexion: right_elbow}
+    left_arm:  {shoulder_flexion: left_shoulder_y, shoulder_abduction: left_shoulder_x,
+                shoulder_rotation: left_shoulder_z, elbow_flexion: left_elbow}
+    spine: {flexion: waist_y, lateral: waist_x, rotation: waist_z}
+    neck: {flexion: neck_y, lateral: neck_x}
+
 feet: [RightFoot, LeftFoot]
 hands: [RightHand, LeftHand]
 # Dormant long "ski" feet (contype 8, conaffinity 0, no mass) for gambol.sim.modifiers.
