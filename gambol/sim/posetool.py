@@ -20,12 +20,33 @@ import numpy as np
 
 from .contacts import convex_hull
 from .ik import ik_solve
+from .model import CharacterModel
 from .poses import Pose, pose_to_yaml
 from .world import World
 
 
-def _world(character: str = "humanoid", scene: str = "flat") -> World:
-    return World(scene, character, initial_pose="")
+class Preview:
+    """A character to look at: its CharacterModel (no settling simulation) and one MjData to pose.
+    Every attribute of the model (poses, joints, roles, ...) reads through."""
+
+    def __init__(self, character: str = "humanoid", scene: str = "flat"):
+        self.character_model = CharacterModel.load(character, scene)
+        self.data = mujoco.MjData(self.character_model.model)
+        self.character_model.stand_qpos(self.data)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.character_model, name)
+
+    def root_height(self) -> float:
+        return float(self.data.xpos[self.character_model.root_id, 2])
+
+    def site_position(self, name: str) -> np.ndarray:
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.site_xpos[self.character_model.site_id(name)].copy()
+
+
+def _world(character: str = "humanoid", scene: str = "flat") -> Preview:
+    return Preview(character, scene)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -69,30 +90,85 @@ def show_pose(name: str, character: str = "humanoid") -> dict[str, Any]:
 # static placement and balance
 # ---------------------------------------------------------------------------------------------------------
 
-def place_static(world: World, angles: dict[str, float], flat_feet: bool = True) -> None:
-    """Put the character kinematically in a pose: joint angles (rad), root turned so the feet are flat
-    (mean orientation of the `feet:` bodies), lowest point on the floor, standing at the origin."""
-    m, d = world.model, world.data
-    d.qpos[:] = m.qpos0
-    d.qvel[:] = 0
-    for j, q in angles.items():
-        d.qpos[world.joints.qadr[world.joint_index(j)]] = q
-    qa = world._root_free_qadr
-    if qa is not None:
-        d.qpos[qa:qa + 3] = 0.0
-        d.qpos[qa + 3:qa + 7] = [1, 0, 0, 0]
-        feet = [b for b in world.character_cfg.get("feet", []) if b in world.body_names]
-        if flat_feet and feet:
-            mujoco.mj_kinematics(m, d)
-            root_mat = d.xmat[world.root_id].reshape(3, 3)
-            rel = sum(root_mat.T @ d.xmat[world.body_id(b)].reshape(3, 3) for b in feet) / len(feet)
-            u, _, vt = np.linalg.svd(rel)
-            foot_in_root = u @ vt
-            quat = np.zeros(4)
-            mujoco.mju_mat2Quat(quat, foot_in_root.T.reshape(-1))
-            d.qpos[qa + 3:qa + 7] = quat
-        world._place_on_ground()
+def _feet(world: Any) -> list[str]:
+    cm = world.character_model
+    feet = [b for b in cm.character_cfg.get("feet", []) if b in cm.body_names]
+    return feet or [b for b in cm.roles.side_bodies("foot").values() if b in cm.body_names]
+
+
+def place_static(world: World | Preview, angles: dict[str, float], flat_feet: bool = True) -> None:
+    """Put the character kinematically in a pose as the simulation starts it (`CharacterModel.stand_qpos`:
+    the file's own root orientation, lowest point on the floor, at the origin). With `flat_feet`, the root is
+    then tilted (never turned about the vertical, never reset to identity: a root the file turns upright
+    stays upright) so the soles of the feet (`feet:` or the foot roles) lie level: the mean of their sole
+    normals (the plane through the bottoms of each foot's collision geoms) is made vertical."""
+    cm = world.character_model
+    m, d = cm.model, world.data
+    cm.stand_qpos(d, angles)
+    qa = cm._root_free_qadr
+    feet = _feet(world)
+    if qa is None or not flat_feet or not feet:
+        return
+    soles = _sole_normals(cm, feet)
+    if not soles:
+        return
+    n = sum(d.xmat[cm.body_id(b)].reshape(3, 3) @ u for b, u in soles.items())
+    n = n / np.linalg.norm(n)
+    axis = np.cross(n, [0.0, 0.0, 1.0])
+    s_ = float(np.linalg.norm(axis))
+    if s_ > 1e-12:
+        quat = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(quat, axis / s_, math.atan2(s_, float(n[2])))
+        out = np.zeros(4)
+        mujoco.mju_mulQuat(out, quat, d.qpos[qa + 3:qa + 7].copy())
+        d.qpos[qa + 3:qa + 7] = out / np.linalg.norm(out)
+    cm.place_on_ground(d)
     mujoco.mj_forward(m, d)
+
+
+def _sole_normals(cm: CharacterModel, feet: list[str]) -> dict[str, np.ndarray]:
+    """{foot: the sole's upward normal in the foot's frame}, a constant of the model: the plane through the
+    bottoms of the foot's load-bearing geoms, found with the character in its initial pose."""
+    cached = getattr(cm, "_sole_normals", None)
+    if cached is not None:
+        return cached
+    d = mujoco.MjData(cm.model)
+    name = cm.initial_pose_name()
+    cm.stand_qpos(d, cm.pose_angles(name) if name in cm.poses else {})
+    out = {}
+    for b in feet:
+        n = _sole_normal(cm, d, [b])
+        if n is not None:
+            out[b] = d.xmat[cm.body_id(b)].reshape(3, 3).T @ n
+    cm._sole_normals = out
+    return out
+
+
+def _sole_normal(cm: CharacterModel, d: mujoco.MjData, feet: list[str]) -> np.ndarray | None:
+    """Upward normal of the plane through the bottoms of the feet's load-bearing geoms (None: too few)."""
+    m = cm.model
+    ids = {cm.body_id(b) for b in feet}
+    pts = []
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] not in ids or m.geom_conaffinity[g] == 0:
+            continue
+        pos, mat, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        kind = m.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_BOX:
+            corners = [pos + mat @ (size * [sx, sy, sz]) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+            pts += sorted(corners, key=lambda c: c[2])[:4]
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            pts += [pos + mat[:, 2] * size[1], pos - mat[:, 2] * size[1]]
+        elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            pts.append(pos.copy())
+    if len(pts) < 3:
+        return None
+    p = np.array(pts)
+    _, sv, vt = np.linalg.svd(p - p.mean(axis=0))
+    if sv[1] < 1e-6:            # all on one line: no plane
+        return None
+    n = vt[2]
+    return n if n[2] > 0 else -n
 
 
 def support_polygon_static(world: World, tolerance: float = 0.005) -> np.ndarray:
@@ -120,9 +196,16 @@ def support_polygon_static(world: World, tolerance: float = 0.005) -> np.ndarray
 
 
 def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
-    """Signed distance (m) from a point to the edges of a CCW convex polygon; > 0 inside."""
+    """Signed distance (m) from a point to the edges of a CCW convex polygon; > 0 inside. A support that is a
+    line or a point (a foot not flat, a capsule heel) has no inside: minus the distance to it. No support
+    at all: NaN."""
+    if len(hull) == 0:
+        return math.nan
     if len(hull) < 3:
-        return -math.inf
+        a, b = hull[0], hull[-1]
+        ab = b - a
+        t = 0.0 if float(ab @ ab) < 1e-18 else min(1.0, max(0.0, float((point - a) @ ab) / float(ab @ ab)))
+        return -float(np.linalg.norm(point - (a + t * ab)))
     margin = math.inf
     for i in range(len(hull)):
         a, b = hull[i], hull[(i + 1) % len(hull)]
@@ -132,12 +215,22 @@ def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
     return margin
 
 
+def _margin_text(margin: float, support_points: int) -> str:
+    if math.isnan(margin):
+        return "COM margin    n/a   (nothing touches the floor)"
+    kind = "statically stable" if margin > 0 else "needs balance control"
+    if support_points < 3:
+        kind += ", support is a " + ("point" if support_points == 1 else "line")
+    return f"COM margin {margin * 100:6.1f} cm ({kind})"
+
+
 def static_balance(name_or_angles: str | dict[str, float], character: str = "humanoid",
                    world: World | None = None) -> dict[str, Any]:
     """Where the COM of a pose falls over its feet when placed flat-footed: margin > 0 = statically stable."""
     w = world or _world(character)
     if isinstance(name_or_angles, str):
-        base = w.poses.get("Stand").as_dict() if "Stand" in w.poses else {}
+        stand = w.character_model.initial_pose_name() or "Stand"
+        base = w.poses.get(stand).as_dict() if stand in w.poses else {}
         angles = {**base, **w.poses.get(name_or_angles).as_dict()}
     else:
         angles = dict(name_or_angles)
@@ -148,6 +241,7 @@ def static_balance(name_or_angles: str | dict[str, float], character: str = "hum
     root_mat = w.data.xmat[w.root_id].reshape(3, 3)
     pitch = math.degrees(math.atan2(root_mat[0, 2], root_mat[2, 2]))
     return {"com": [float(v) for v in com], "support": hull.tolist(), "margin": polygon_margin(com[:2], hull),
+            "support_points": len(hull),
             "com_offset_from_centre": [float(v) for v in com[:2] - centre], "root_pitch_deg": pitch,
             "root_height": float(w.root_height())}
 
@@ -167,8 +261,7 @@ def ik_pose(name: str, effector: str, target_xyz, base: str = "Stand", character
     place_static(w, angles)
     site, chain = w.effector(effector)
     chain = chain if joints is None else joints
-    ranges = {n: (float(w.joints.lo[i]), float(w.joints.hi[i])) for n, i in w._joint_index.items()}
-    result = ik_solve(w.model, w.data.qpos.copy(), site, target_xyz, chain, ranges=ranges)
+    result = ik_solve(w.model, w.data.qpos.copy(), site, target_xyz, chain, ranges=w.character_model.ranges())
     angles.update(result.angles)
     text = pose_to_yaml(name, angles, doc=doc or f"IK: {effector} to {list(map(float, target_xyz))}",
                         base=None)
@@ -218,15 +311,20 @@ def render_pose(name: str, out: str | Path, character: str = "humanoid", scene: 
     """Render a PNG of a pose placed flat-footed (MuJoCo offscreen renderer; headless: EGL)."""
     import imageio.v3 as iio
 
-    w = World(scene, character, initial_pose="")
+    w = Preview(character, scene)
     pose: Pose = w.poses.get(name)
-    angles = w.poses.get("Stand").as_dict() if "Stand" in w.poses else {}
+    stand = w.character_model.initial_pose_name() or "Stand"
+    angles = w.poses.get(stand).as_dict() if stand in w.poses else {}
     angles.update(pose.as_dict())
     place_static(w, angles)
     cam = mujoco.MjvCamera()
     az, el, dist = CAMERAS.get(camera, CAMERAS["iso"])
-    cam.azimuth, cam.elevation, cam.distance = az, el, dist
-    cam.lookat[:] = [w.data.subtree_com[w.root_id][0], 0.0, 0.9]
+    # the azimuths are for a character facing +x: turn them with the character's forward role
+    fwd = w.character_model.forward_world(w.data)
+    cam.azimuth = az + math.degrees(math.atan2(fwd[1], fwd[0]))
+    cam.elevation, cam.distance = el, dist
+    com = w.data.subtree_com[w.root_id]
+    cam.lookat[:] = [com[0], com[1], 0.9]
     width = min(width, int(w.model.vis.global_.offwidth))
     height = min(height, int(w.model.vis.global_.offheight))
     with _headless_gl(), mujoco.Renderer(w.model, height=height, width=width) as renderer:
@@ -267,6 +365,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="machine-readable output")
     for sp in sub.choices.values():   # also accepted after the subcommand
         sp.add_argument("--json", action="store_true", default=argparse.SUPPRESS, help="machine-readable output")
+        sp.add_argument("--character", default=argparse.SUPPRESS, help="character name or path")
 
 
 def _print(obj: Any, as_json: bool, text: str) -> None:
@@ -297,10 +396,11 @@ def run(args: argparse.Namespace) -> int:
         rows = []
         for n in names:
             b = static_balance(n, world=w)
-            rows.append({"name": n, "margin_m": b["margin"], "root_pitch_deg": b["root_pitch_deg"]})
-        text = "\n".join(f"{r['name']:14s} COM margin {r['margin_m'] * 100:6.1f} cm "
-                         f"({'statically stable' if r['margin_m'] > 0 else 'needs balance control'})"
-                         for r in rows)
+            margin = None if math.isnan(b["margin"]) else b["margin"]
+            rows.append({"name": n, "margin_m": margin, "root_pitch_deg": b["root_pitch_deg"],
+                         "support_points": b["support_points"]})
+        text = "\n".join(f"{r['name']:14s} " + _margin_text(math.nan if r["margin_m"] is None else r["margin_m"],
+                                                           r["support_points"]) for r in rows)
         text += "".join(f"\nwarning: {m}" for m in w.poses.warnings)
         _print({"poses": rows, "warnings": w.poses.warnings}, as_json, text)
     elif cmd == "ik":
