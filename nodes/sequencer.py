@@ -27,9 +27,9 @@ def build(params: dict[str, Any], ident: str = "sequencer", world: Any = None):
     from gambol.sequence import Catalog, Sequencer, load_book
 
     if world is None:
-        from gambol.sim.world import World
+        from gambol.sim.model import CharacterModel   # names, poses, mirror: no settling simulation
 
-        world = World(params.get("scene", "flat"), params.get("character", "humanoid"))
+        world = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"))
     catalog = Catalog.from_world(world)
     book = load_book(list(params.get("sequences") or []), catalog, params.get("flags") or {})
     start = params.get("start") or None

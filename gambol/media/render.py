@@ -48,16 +48,24 @@ _WORLD_PARAMS = ("scene", "character", "initial_pose", "seed")
 
 
 def world_from_sim_params(params: dict[str, Any]):
-    """A ``gambol.sim.World`` built like the sim node builds it from its params (pushes left out).
-
-    Start-up physics modifiers (``modifiers``) are applied too, since some change what is drawn (ski
-    feet); one that fails is logged and skipped: a picture is still better than none.
+    """The model as the sim node builds it from its params, posed in the initial pose: a
+    ``gambol.sim.model.PosedModel`` (no settling simulation), or a ``gambol.sim.World`` when start-up physics
+    modifiers (``modifiers``) are given, since some change what is drawn (ski feet) and they need the physics;
+    one that fails is logged and skipped: a picture is still better than none.
     """
-    from gambol.sim.world import World
-
     physics_rate = float(params.get("physics_rate", 500.0))
     control_rate = float(params.get("control_rate", 100.0))
     kw = {k: params[k] for k in _WORLD_PARAMS if params.get(k) is not None}
+    if not params.get("modifiers"):
+        from gambol.sim.model import CharacterModel, PosedModel
+
+        extra = {k: v for k, v in (params.get("world") or {}).items() if k in ("gravity", "strict_poses")}
+        cm = CharacterModel(kw.get("scene", "flat"), kw.get("character", "humanoid"),
+                            physics_dt=1.0 / physics_rate, **extra)
+        pose = kw.get("initial_pose")
+        return PosedModel(cm, None if pose is None else cm.pose_angles(pose))
+    from gambol.sim.world import World
+
     world = World(physics_dt=1.0 / physics_rate, control_dt=1.0 / control_rate, **kw,
                   **(params.get("world") or {}))
     for cmd in params.get("modifiers") or []:
@@ -144,6 +152,15 @@ class CameraSpec:
     height: float | None = None  # lookat height; default: 0.85 x the standing height of the root
 
 
+def _heading_deg(world: Any, data: Any) -> float:
+    """Heading (deg) of the character's forward role at the start; 0 for one facing +x."""
+    cm = getattr(world, "character_model", None)
+    if cm is None:
+        return 0.0
+    fwd = cm.forward_world(data)
+    return math.degrees(math.atan2(float(fwd[1]), float(fwd[0])))
+
+
 class Framer:
     """Poses a model from states and draws frames with a tracking (or fixed, or named) camera."""
 
@@ -166,6 +183,7 @@ class Framer:
             cam = mujoco.MjvCamera()
             cam.type = mujoco.mjtCamera.mjCAMERA_FREE
             cam.azimuth, cam.elevation, cam.distance = self.spec.azimuth, self.spec.elevation, self.spec.distance
+            cam.azimuth += _heading_deg(world, self.data)   # azimuths are for a character facing +x
             cam.lookat[:] = [start[0], start[1], self._lookat_z]
             self.cam = cam
         else:

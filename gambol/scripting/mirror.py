@@ -1,6 +1,7 @@
 """A kinematic copy of the simulated world inside the script host.
 
-The script host loads the same scene and character as the simulation node (a `World` it never steps) and
+The script host loads the same scene and character as the simulation node (a `CharacterModel`: the model
+without a simulation, gambol.sim.model) and
 poses it from each `State`: character joints from `q`, every free body (the character's root, the Ball)
 from `body_pos`/`body_quat`. That gives scripts what State does not carry (sites, geoms, Jacobians) and
 lets IK run on a scratch `MjData` without touching anything live.
@@ -32,11 +33,12 @@ class ModelMirror:
     """Kinematics of the live world, rebuilt from `State` messages (one pose per state tick)."""
 
     def __init__(self, scene: str = "flat", character: str = "humanoid", world_kwargs: dict[str, Any] | None = None):
-        from gambol.sim.world import World
+        from gambol.sim.model import CharacterModel
 
-        kwargs = dict(world_kwargs or {})
-        kwargs.pop("pushes", None)            # the mirror never steps: pushes and NaN policy do not matter
-        self.world = World(scene, character, **kwargs)
+        # the mirror never steps: only the options that shape the model matter (no settling simulation)
+        kwargs = {k: v for k, v in (world_kwargs or {}).items() if k in ("physics_dt", "gravity", "strict_poses")}
+        self.character_model = CharacterModel(scene, character, **kwargs)
+        self.world = self.character_model          # the static facts, under the name scripts' helpers use
         self.model: mujoco.MjModel = self.world.model
         self.data = mujoco.MjData(self.model)        # posed from State
         self.scratch = mujoco.MjData(self.model)     # IK and dynamics work

@@ -1,7 +1,7 @@
 """What a sequence file may name: the character's joints, poses and bodies, the scene's bodies.
 
-Built once from a `World` (the sequencer node makes a World of its own at configure time just to read
-these; the in-process harness passes its World), then used for validation and, at run time, for the
+Built once from a `CharacterModel` (gambol.sim.model: the sequencer node loads one at configure time, no
+simulation) or a `World` (the in-process harness passes its own), then used for validation and, at run time, for the
 joint order, the pose library and the mirror map. Nothing here touches MuJoCo after construction.
 """
 
@@ -64,9 +64,9 @@ class Catalog:
 
     @classmethod
     def build(cls, scene: str = "flat", character: str = "humanoid") -> Catalog:
-        from gambol.sim.world import World
+        from gambol.sim.model import CharacterModel
 
-        return cls.from_world(World(scene, character))
+        return cls.from_world(CharacterModel(scene, character))
 
     # -- names -----------------------------------------------------------------------------------------
     def axis_sign(self, joint: str, axis: str) -> float:

@@ -239,6 +239,12 @@ class CharacterModel:
             self._stand_height = float(d.xpos[self.root_id, 2])
         return self._stand_height
 
+    @property
+    def standing_height(self) -> float:
+        """character.yaml's `standing_height`, else the initial pose's root height from kinematics."""
+        configured = self.character_cfg.get("standing_height")
+        return float(configured) if configured is not None else self.stand_height()
+
     def forward_world(self, data: mujoco.MjData) -> np.ndarray:
         """Unit xy direction the character faces (its `forward` role axis of the root, on the ground)."""
         R = data.xmat[self.root_id].reshape(3, 3)
@@ -272,4 +278,29 @@ class CharacterModel:
         }
 
 
-__all__ = ["CharacterModel", "RoleError", "UnknownBodyError"]
+class PosedModel:
+    """A CharacterModel with one MjData placed in a pose (default: the initial pose, as the World starts it
+    before settling): what a viewer, renderer or pose tool needs. Other attributes read through to the model."""
+
+    def __init__(self, character_model: CharacterModel, angles: dict[str, float] | None = None):
+        self.character_model = character_model
+        self.data = mujoco.MjData(character_model.model)
+        if angles is None:
+            name = character_model.initial_pose_name()
+            angles = character_model.pose_angles(name) if name in character_model.poses else {}
+        character_model.stand_qpos(self.data, angles)
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "character_model":      # not set yet (copy, pickle): no recursion
+            raise AttributeError(name)
+        return getattr(self.character_model, name)
+
+    def root_height(self) -> float:
+        return float(self.data.xpos[self.character_model.root_id, 2])
+
+    def site_position(self, name: str) -> np.ndarray:
+        mujoco.mj_kinematics(self.model, self.data)
+        return self.data.site_xpos[self.character_model.site_id(name)].copy()
+
+
+__all__ = ["CharacterModel", "PosedModel", "RoleError", "UnknownBodyError"]

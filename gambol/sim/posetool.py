@@ -20,29 +20,16 @@ import numpy as np
 
 from .contacts import convex_hull
 from .ik import ik_solve
-from .model import CharacterModel
+from .model import CharacterModel, PosedModel
 from .poses import Pose, pose_to_yaml
 from .world import World
 
 
-class Preview:
-    """A character to look at: its CharacterModel (no settling simulation) and one MjData to pose.
-    Every attribute of the model (poses, joints, roles, ...) reads through."""
+class Preview(PosedModel):
+    """A character to look at: its CharacterModel (no settling simulation) and one MjData to pose."""
 
     def __init__(self, character: str = "humanoid", scene: str = "flat"):
-        self.character_model = CharacterModel.load(character, scene)
-        self.data = mujoco.MjData(self.character_model.model)
-        self.character_model.stand_qpos(self.data)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.character_model, name)
-
-    def root_height(self) -> float:
-        return float(self.data.xpos[self.character_model.root_id, 2])
-
-    def site_position(self, name: str) -> np.ndarray:
-        mujoco.mj_kinematics(self.model, self.data)
-        return self.data.site_xpos[self.character_model.site_id(name)].copy()
+        super().__init__(CharacterModel.load(character, scene), angles={})
 
 
 def _world(character: str = "humanoid", scene: str = "flat") -> Preview:
