@@ -164,11 +164,38 @@ class ScriptContext:
             raise ScriptAPIError(f"no joint matches {pattern!r}; joints: {', '.join(self.mirror.joint_names)}")
         return np.array(idx, dtype=int)
 
-    def attach_body(self, link: str) -> str:
-        """The body an attachment link names (aliases first, as the sim resolves them)."""
+    def attach_body(self, link: str, what: str = "link") -> str:
+        """The body an attachment link names (aliases first, as the sim resolves them, then body roles such
+        as `right_hand`). A name that is no body of the character is a ScriptAPIError here and now, not a
+        message the simulation rejects later."""
         if not isinstance(link, str) or not link:
-            raise ScriptAPIError(f"link must be a body name, got {link!r}")
-        return self.mirror.world.link_body(link)
+            raise ScriptAPIError(f"{what}: link must be a body name, got {link!r}")
+        body = self.mirror.world.link_body(link)
+        if body not in self.mirror.character_set:
+            cm = self.mirror.world
+            aliases = sorted(cm.character_cfg.get("link_aliases") or {})
+            raise ScriptAPIError(
+                f"{what}: {link!r} is not a link of character {cm.source.name!r} (links: "
+                f"{', '.join(self.mirror.character_bodies)}; aliases: {', '.join(aliases) or 'none'}; roles: "
+                f"{', '.join(cm.roles.body_roles()) or 'none'})")
+        return body
+
+    def attach_check(self, link: str, obj: Any, what: str) -> tuple[str, str]:
+        """(body, name to send) for attach/detach, with the object checked against the mirror model's
+        welds (the same model the sim compiled): unknown objects fail in the script, at once."""
+        body = self.attach_body(link, what)
+        if not isinstance(obj, str) or not obj:
+            raise ScriptAPIError(f"{what}: obj must be a body name, got {obj!r}")
+        import mujoco
+
+        from gambol.sim.attach import eq_name
+
+        if mujoco.mj_name2id(self.mirror.model, mujoco.mjtObj.mjOBJ_EQUALITY, eq_name(body, obj)) < 0:
+            raise ScriptAPIError(f"{what}: {obj!r} cannot be attached to {link!r} (attachable objects: "
+                                 f"{', '.join(self.mirror.prop_bodies) or 'none'})")
+        aliases = self.mirror.world.character_cfg.get("link_aliases") or {}
+        # the sim resolves bodies and link_aliases itself; a role name it would not know goes as the body
+        return body, (link if link == body or link in aliases else body)
 
     def body_set(self, who: Any, what: str) -> tuple[set[str] | None, set[int]]:
         """(body names or None for any body, geom ids) named by a skeleton, a body, a link alias or a geom."""
@@ -360,16 +387,16 @@ class Skeleton:
         """Attach the object to the link with a dynamic weld at their current relative pose (palming a
         ball): the object then moves with the link through the physics, its weight loads the link."""
         ctx = self._ctx
-        body = ctx.attach_body(link)
-        ctx.send("attach", "Attach", op="attach", link=link, obj=str(obj))
+        body, name = ctx.attach_check(link, obj, "attachLink")
+        ctx.send("attach", "Attach", op="attach", link=name, obj=str(obj))
         ctx.pending[(body, str(obj))] = (True, ctx.tick)
 
     @twin("detachLink")
     def detach_link(self, link: str, obj: str) -> None:
         """Switch the attachment off; the object keeps the velocity it has."""
         ctx = self._ctx
-        body = ctx.attach_body(link)
-        ctx.send("attach", "Attach", op="detach", link=link, obj=str(obj))
+        body, name = ctx.attach_check(link, obj, "detachLink")
+        ctx.send("attach", "Attach", op="detach", link=name, obj=str(obj))
         ctx.pending[(body, str(obj))] = (False, ctx.tick)
 
     @twin("isLinkAttached")
@@ -609,9 +636,19 @@ class Skeleton:
 
     @twin("getFacing")
     def get_facing(self) -> np.ndarray:
-        """Unit vector of the root's forward (+x) axis projected on the ground, [x, y, 0]."""
+        """Unit vector of the root's forward axis (character.yaml `roles: forward`, default +x) projected on
+        the ground, [x, y, 0]."""
         qw, qx, qy, qz = self.get_link_orientation(self._ctx.mirror.root)
-        fwd = np.array([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 0.0])
+        axis = self._ctx.mirror.world.roles.forward
+        k = int(np.argmax(np.abs(axis)))
+        sign = float(axis[k])
+        if k == 0:
+            fwd = np.array([1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 0.0])
+        elif k == 1:
+            fwd = np.array([2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz), 0.0])
+        else:
+            fwd = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 0.0])
+        fwd = fwd * sign
         n = float(np.linalg.norm(fwd))
         return fwd / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
 

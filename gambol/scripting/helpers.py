@@ -9,9 +9,11 @@
             look_at(skeleton, getPosition("Ball"))
 
 Every helper takes the controller's ``skeleton`` first and writes targets through the public skeleton API
-(setJointAngles, setIKTarget), so it composes with poses: call it after setTargetPose in a step. Angles
-follow the sign conventions of the humanoid (see characters/humanoid/humanoid.xml): `*_y` + is flexion,
-`ankle_y` + is toes up. The camelCase twins (`crouchBy`, `keepCOMOverFeet`, ...) are the same functions.
+(setJointAngles, setIKTarget), so it composes with poses: call it after setTargetPose in a step. Joints are
+found by role (character.yaml `roles:`, gambol.sim.roles: the legs' hip/knee/ankle flexion, the spine, the
+neck, the arms) with each role's sign, so the helpers work on any humanoid whose file maps them; a helper
+that needs a role the file does not map raises ScriptAPIError naming the file and the role (never a silent
+no-op). The camelCase twins (`crouchBy`, `keepCOMOverFeet`, ...) are the same functions.
 """
 
 from __future__ import annotations
@@ -21,8 +23,40 @@ from typing import Any
 
 import numpy as np
 
-LEG_JOINTS = ("hip_y", "knee", "ankle_y")
+LEG_ROLES = ("hip_flexion", "knee_flexion", "ankle_flexion")
 SIDES = ("right_", "left_")
+# the deep crouch by roles (deg, anatomical) when the library has no `deep` pose: soles kept flat
+ROLE_CROUCH_DEG = {"hip_flexion": 50.0, "knee_flexion": 90.0, "ankle_flexion": 40.0}
+
+
+def _roles(skeleton: Any):
+    return skeleton._ctx.mirror.world.roles
+
+
+def _role(skeleton: Any, chain: str, role: str, who: str = "") -> tuple[str, float] | None:
+    """(joint, sign) of a joint role, None when the file does not map it (or maps an unknown joint)."""
+    roles = _roles(skeleton)
+    table = roles.chains.get(chain) or {}
+    if role not in table:
+        return None
+    joint, sign = table[role]
+    return (joint, sign) if joint in skeleton._ctx.mirror.joint_index else None
+
+
+def _need(skeleton: Any, chain: str, role: str, who: str) -> tuple[str, float]:
+    found = _role(skeleton, chain, role)
+    if found is None:
+        from .api import ScriptAPIError
+
+        roles = _roles(skeleton)
+        raise ScriptAPIError(f"{who}: {roles.path}: character {roles.character!r} maps no role "
+                             f"'chains.{chain}.{role}' (add it under `roles:`, see docs/character.md)")
+    return found
+
+
+def _leg_roles(skeleton: Any, who: str) -> list[tuple[str, str, str, float]]:
+    """(side, role, joint, sign) of the legs' flexion joints, right leg first; every one is required."""
+    return [(side, role, *_need(skeleton, side + "leg", role, who)) for side in SIDES for role in LEG_ROLES]
 
 
 def _pose_angles(skeleton: Any, name: str) -> dict[str, float]:
@@ -40,19 +74,31 @@ def _clip(skeleton: Any, name: str, value: float) -> float:
 def crouch(skeleton: Any, factor: float, blend: float = 0.2, lean_deg: float | None = None,
            stand: str = "Stand", deep: str = "Crouch") -> dict[str, float]:
     """Bend the legs (and lean the torso) by `factor`: 0 = the `stand` pose, 1 = the `deep` pose of the
-    library (values in between interpolate, up to 1.2 extrapolates a little). Arms are left alone.
-    lean_deg overrides the torso's forward lean (waist_y). Returns the angles set (rad)."""
+    library (values in between interpolate, up to 1.2 extrapolates a little); a library without `deep`
+    crouches by roles (hip 50, knee 90, ankle 40 deg of flexion at 1). Arms are left alone. lean_deg
+    overrides the torso's forward lean (the spine's flexion role). Returns the angles set (rad)."""
     f = float(np.clip(factor, 0.0, 1.2))
+    legs = _leg_roles(skeleton, "crouch")
+    spine = _role(skeleton, "spine", "flexion")
     a, b = _pose_angles(skeleton, stand), _pose_angles(skeleton, deep)
-    names = [s + j for s in SIDES for j in LEG_JOINTS] + ["waist_y"]
+    names = [joint for _side, _role_name, joint, _sign in legs] + ([spine[0]] if spine else [])
     out = {}
-    for n in names:
-        if n in a and n in b:
-            out[n] = _clip(skeleton, n, a[n] + f * (b[n] - a[n]))
-    if lean_deg is not None and "waist_y" in out:
-        out["waist_y"] = _clip(skeleton, "waist_y", math.radians(lean_deg))
-    if out:
-        skeleton.set_joint_angles(out, blend=blend)
+    if b:
+        for n in names:
+            if n in a and n in b:
+                out[n] = _clip(skeleton, n, a[n] + f * (b[n] - a[n]))
+    else:
+        # no deep pose: the deep crouch is the stand pose (else the current targets) plus the role angles
+        for _side, role, joint, sign in legs:
+            start = a.get(joint, skeleton.get_joint_target(joint))
+            out[joint] = _clip(skeleton, joint, start + f * sign * math.radians(ROLE_CROUCH_DEG[role]))
+    if lean_deg is not None and spine and spine[0] in out:
+        out[spine[0]] = _clip(skeleton, spine[0], spine[1] * math.radians(lean_deg))
+    if not out:
+        from .api import ScriptAPIError
+
+        raise ScriptAPIError(f"crouch: poses {stand!r} and {deep!r} set none of the leg joints {names}")
+    skeleton.set_joint_angles(out, blend=blend)
     return out
 
 
@@ -62,7 +108,8 @@ def support_center(skeleton: Any) -> np.ndarray:
     bodies. (Not the support polygon: it jumps to the toes the moment the heels lift, which would make a
     balance loop chase its own tail.)"""
     ctx = skeleton._ctx
-    feet = [str(f) for f in (ctx.mirror.world.character_cfg.get("feet") or ("RightFoot", "LeftFoot"))]
+    feet = [str(f) for f in (ctx.mirror.world.character_cfg.get("feet")
+                             or _roles(skeleton).side_bodies("foot").values())]
     points = []
     for foot in feet:
         try:
@@ -107,13 +154,17 @@ def keep_com_over_feet(skeleton: Any, cd: float = 1.2, cv: float = 0.25, hip_sha
         hip = -corr[0] * hip_share * 2
         ankle = -corr[0] * (1 - hip_share) * 2
     for side in SIDES:
-        if side + "ankle_y" in skeleton.joints:
-            out[side + "ankle_y"] = ankle
-        if side + "hip_y" in skeleton.joints:
-            out[side + "hip_y"] = hip
+        chain = side + "leg"
+        ank, hp, ab = (_role(skeleton, chain, r) for r in ("ankle_flexion", "hip_flexion", "hip_abduction"))
+        if ank:
+            out[ank[0]] = ank[1] * ankle
+        if hp:
+            out[hp[0]] = hp[1] * hip
         # sideways: COM to the left -> the left leg pushes out (abduction), the right one comes in
-        if side + "hip_x" in skeleton.joints:
-            out[side + "hip_x"] = (1.0 if side == "left_" else -1.0) * corr[1]
+        if ab:
+            out[ab[0]] = ab[1] * (1.0 if side == "left_" else -1.0) * corr[1]
+    if not out:
+        _need(skeleton, "right_leg", "ankle_flexion", "keepCOMOverFeet")
     skeleton.set_joint_offsets(out)
     return d
 
@@ -146,26 +197,30 @@ def place_feet_under_com(skeleton: Any, lead: float = 0.05, knee_deg: float | No
     com = skeleton.get_com()
     out: dict[str, float] = {}
     for side in SIDES:
-        hip_j, knee_j, ankle_j = side + "hip_y", side + "knee", side + "ankle_y"
-        if not all(j in skeleton.joints for j in (hip_j, knee_j, ankle_j)):
+        found = [_role(skeleton, side + "leg", r) for r in LEG_ROLES]
+        if not all(found):
             continue
+        (hip_j, hs), (knee_j, ks), (ankle_j, as_) = found     # joint names and role signs
         thigh, l1 = _segment(skeleton, hip_j)
         _shin, l2 = _segment(skeleton, knee_j)
-        k = math.radians(knee_deg) if knee_deg is not None else skeleton.get_joint_target(knee_j)
+        # angles below are anatomical (+ = flexion); a joint's value is sign * angle
+        k = math.radians(knee_deg) if knee_deg is not None else ks * skeleton.get_joint_target(knee_j)
         # the knee may lag its target: place the foot with the knee as it is now, re-solved every step
-        k_now = skeleton.get_joint_angle(knee_j)
+        k_now = ks * skeleton.get_joint_angle(knee_j)
         want = float((com[:2] - skeleton.get_link_position(thigh)[:2]) @ fwd) + lead
         m = skeleton._ctx.mirror
         i = m.joint_index[hip_j]
-        lo, hi = float(m.lo[i]), float(m.hi[i])
+        lo, hi = sorted((hs * float(m.lo[i]), hs * float(m.hi[i])))
         grid = np.linspace(lo, hi, 181)
         # thigh angle from straight down, forward positive: hip flexion minus the root's forward tilt
         reach = l1 * np.sin(grid - pitch) + l2 * np.sin(grid - pitch - k_now)
         h = float(grid[int(np.argmin(np.abs(reach - want)))])
-        out[hip_j] = h
-        out[knee_j] = _clip(skeleton, knee_j, k)
+        out[hip_j] = hs * h
+        out[knee_j] = _clip(skeleton, knee_j, ks * k)
         if flat_feet:
-            out[ankle_j] = _clip(skeleton, ankle_j, pitch - h + k_now)
+            out[ankle_j] = _clip(skeleton, ankle_j, as_ * (pitch - h + k_now))
+    if not out:
+        _leg_roles(skeleton, "placeFeetUnderCOM")
     if out:
         skeleton.set_joint_angles(out, blend=blend)
     return out
@@ -201,39 +256,50 @@ def orient_for_fall(skeleton: Any, toward_ground: bool = False, amount: float = 
         fall = fall_direction(skeleton)
         ahead, side = float(fall @ fwd), float(fall @ left)
         for sd, sign in (("right_", -1.0), ("left_", 1.0)):
-            deg = {sd + "shoulder_y": 100.0 * max(ahead, 0.2) - 40.0 * max(-ahead, 0.0),
-                   sd + "shoulder_x": 15.0 + 40.0 * max(0.0, sign * side), sd + "elbow": 15.0}
-            out.update({n: _clip(skeleton, n, math.radians(v) * a) for n, v in deg.items() if n in skeleton.joints})
+            deg = {"shoulder_flexion": 100.0 * max(ahead, 0.2) - 40.0 * max(-ahead, 0.0),
+                   "shoulder_abduction": 15.0 + 40.0 * max(0.0, sign * side), "elbow_flexion": 15.0}
+            for role, v in deg.items():
+                found = _role(skeleton, sd + "arm", role)
+                if found:
+                    out[found[0]] = _clip(skeleton, found[0], found[1] * math.radians(v) * a)
     skeleton.set_joint_angles(out, blend=blend)
     return out
 
 
 # ---- looking and reaching -----------------------------------------------------------------------------------
 def look_at(skeleton: Any, position: Any, blend: float = 0.1, turn_waist: bool = True) -> dict[str, float]:
-    """Turn the head toward a position: pitch with neck_y, yaw with waist_z (the neck has no yaw).
-    Returns the angles set (rad)."""
+    """Turn the head toward a position: pitch with the neck's flexion role (else the spine's), yaw with the
+    spine's rotation role (the humanoid's neck has no yaw). Returns the angles set (rad)."""
     p = np.asarray(position, dtype=float).reshape(3)
-    head = skeleton.get_link_position("Head")
+    roles = _roles(skeleton)
+    head = skeleton.get_link_position(roles.body("head", "lookAt"))
     fwd = skeleton.get_facing()
     left = np.array([-fwd[1], fwd[0], 0.0])
     d = p - head
     x, y, z = float(d @ fwd), float(d @ left), float(d[2])
     out = {}
-    if turn_waist and "waist_z" in skeleton.joints:
-        out["waist_z"] = _clip(skeleton, "waist_z", math.atan2(y, max(x, 1e-6)))
+    turn = _role(skeleton, "spine", "rotation")
+    if turn_waist and turn:
+        out[turn[0]] = _clip(skeleton, turn[0], turn[1] * math.atan2(y, max(x, 1e-6)))
     horiz = math.hypot(x, y)
-    if "neck_y" in skeleton.joints:
-        out["neck_y"] = _clip(skeleton, "neck_y", -math.atan2(z, max(horiz, 1e-6)))   # + flexion looks down
+    nod = _role(skeleton, "neck", "flexion") or _role(skeleton, "spine", "flexion")
+    if nod:
+        out[nod[0]] = _clip(skeleton, nod[0], -nod[1] * math.atan2(z, max(horiz, 1e-6)))   # + flexion looks down
+    if not out:
+        _need(skeleton, "neck", "flexion", "lookAt")
     skeleton.set_joint_angles(out, blend=blend)
     return out
 
 
-def reach_toward(skeleton: Any, position: Any, effector: str = "RightHand", reach: float | None = None,
+def reach_toward(skeleton: Any, position: Any, effector: str = "right_hand", reach: float | None = None,
                  shoulder: str | None = None) -> float:
     """Reach a hand toward a position: IK to it if within reach, else to the nearest reachable point on
-    the line toward it (the arm ends stretched, never blows up). Returns the distance left (m)."""
+    the line toward it (the arm ends stretched, never blows up). `effector`: a hand role (right_hand,
+    left_hand), an effector, link or site; `shoulder`: the body the reach is measured from (default the
+    upper-arm role of that side). Returns the distance left (m)."""
     p = np.asarray(position, dtype=float).reshape(3)
-    sh = shoulder or ("RightArm" if effector.lower().startswith("right") else "LeftArm")
+    side = "right" if effector.lower().startswith("right") else "left"
+    sh = shoulder or _roles(skeleton).body(f"{side}_upper_arm", "reachToward")
     origin = skeleton.get_link_position(sh)
     if reach is None:
         reach = _arm_length(skeleton, sh, effector)
