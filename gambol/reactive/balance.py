@@ -24,7 +24,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gambol.params import Param
+from gambol.sim.roles import roles_of
 
+from .ankle import AnkleStrategy
+from .ankle import required_roles as ankle_roles
 from .base import ReactiveController, Targets
 from .geometry import (
     GRAVITY,
@@ -39,7 +42,7 @@ from .geometry import (
     tilt_of,
     yaw_of,
 )
-from .legs import LegModel, LegNames
+from .legs import FULL_LEG_ROLES, LegModel, LegNames
 from .stateview import StateView
 
 STAND_POSTURE_DEG = {"waist_y": 0.0, "waist_x": 0.0, "waist_z": 0.0}
@@ -54,8 +57,18 @@ class BalanceController(ReactiveController):
     CLAIMS: ClassVar[tuple[str, ...]] = ("*_hip_*", "*_knee", "*_ankle_*", "waist_*")
     PARAMS: ClassVar[dict[str, Param]] = {
         # character
-        "character": Param("str", "humanoid", "character (name or character.yaml) whose joint gains it scales"),
-        "pelvis": Param("str", "Pelvis", "root body"),
+        "character": Param("str", "humanoid", "character (name or character.yaml): its roles name the bodies "
+                           "and joints, its joint gains are scaled"),
+        "pelvis": Param("str", "", "pelvis body (default: the character's `pelvis` role)"),
+        "strategy": Param("str", "auto", "full (analytic leg IK, steps: the gambol humanoid's leg layout), ankle "
+                          "(COM feedback through the leg roles, any humanoid: gambol.reactive.ankle) or auto "
+                          "(full when every leg role keeps the model's sign, else ankle)",
+                          choices=("auto", "full", "ankle")),
+        "ankle_kp": Param("float", 1.5, "ankle strategy: correction per metre of COM error (rad/m)", min=0.0),
+        "ankle_kd": Param("float", 0.4, "ankle strategy: correction per m/s of COM velocity (rad s/m)", min=0.0),
+        "ankle_max_deg": Param("float", 15.0, "ankle strategy: limit of the correction (deg)", min=0.0),
+        "ankle_hip_share": Param("float", 0.0, "ankle strategy: hip flexion per rad of ankle correction (1)"),
+        "ankle_roll": Param("float", 0.0, "ankle strategy: ankle inversion per rad of lateral correction (1)"),
         "sole_center": Param("list", [0.05, 0.0, -0.08], "sole centre in the foot frame (m)"),
         "toe_length": Param("float", 0.19, "ankle to toe tip (m), for heel rise when a leg is out of reach",
                             min=0.05),
@@ -109,8 +122,39 @@ class BalanceController(ReactiveController):
     # -- setup ------------------------------------------------------------------------------------------
     def configure(self) -> None:
         p = self.params
-        self.legs_names = {s: LegNames.humanoid(s) for s in ("right", "left")}
+        # names through the character's roles, checked here: a missing role is a RoleError naming the
+        # character file and the role now, never a KeyError in the middle of a run
+        roles = self.roles = roles_of(p["character"])
+        who = f"controller {self.label!r}"
+        roles.require(["bodies.pelvis", "bodies.right_foot", "bodies.left_foot"], who)
+        p["pelvis"] = p["pelvis"] or roles.body("pelvis", who)
+        self.strategy = p["strategy"]
+        if self.strategy == "auto":
+            full = [f"chains.{s}_leg.{r}" for s in ("right", "left") for r in FULL_LEG_ROLES]
+            mapped = all(r in roles.chains.get(f"{s}_leg", {}) for s in ("right", "left") for r in FULL_LEG_ROLES)
+            self.strategy = "full" if mapped and all(
+                roles.joint(*f.split(".")[1:])[1] > 0 for f in full) else "ankle"
+        self.ankle: AnkleStrategy | None = None
+        if self.strategy == "ankle":
+            roles.require(ankle_roles(), who)
+            self.ankle = AnkleStrategy(roles, p["pelvis"], p["ankle_kp"], p["ankle_kd"],
+                                       math.radians(p["ankle_max_deg"]), p["ankle_hip_share"], p["ankle_roll"],
+                                       p["lost_tilt_deg"], p["lost_height"])
+            if not self.params["claims"]:
+                self.claims = self.ankle.joint_names()
+                self._claim_cache.clear()
+            self.legs_names = {}
+            self.feet_bodies = frozenset(self.ankle.feet)
+            self.leg_bodies = frozenset(roles.bodies[f"{s}_{part}"] for s in ("right", "left")
+                                        for part in ("thigh", "shin", "foot") if f"{s}_{part}" in roles.bodies)
+            self.posture = {}
+            self.reset()
+            return
+        roles.require([f"chains.{s}_leg.{r}" for s in ("right", "left") for r in FULL_LEG_ROLES] +
+                      [f"bodies.{s}_{part}" for s in ("right", "left") for part in ("thigh", "shin", "foot")], who)
+        self.legs_names = {s: LegNames.from_roles(roles, s) for s in ("right", "left")}
         self.leg_bodies = frozenset(b for n in self.legs_names.values() for b in (n.thigh, n.shin, n.foot))
+        self.feet_bodies = frozenset(n.foot for n in self.legs_names.values())
         self.sole_center = np.asarray(p["sole_center"], dtype=float)
         self.sole_half = np.asarray(p["sole_half"], dtype=float)
         if self.sole_center.shape != (3,) or self.sole_half.shape != (2,):
@@ -147,6 +191,9 @@ class BalanceController(ReactiveController):
                 self.legs[s] = LegModel.from_state(view, n, self.params["pelvis"])
 
     def feet_down(self, view: StateView) -> list[str]:
+        if self.ankle is not None:
+            return [s for s, f in zip(("right", "left"), self.ankle.feet, strict=True)
+                    if view.touching(f, self.leg_bodies)]
         return [s for s, n in self.legs_names.items() if view.touching(n.foot, self.leg_bodies)]
 
     def sole_world(self, view: StateView, side: str) -> np.ndarray:
@@ -185,22 +232,27 @@ class BalanceController(ReactiveController):
             return "deactivate" if self.lost else None
         pel = self.params["pelvis"]
         h = view.standing_height or 1.0
-        upright = tilt_of(view.rot(pel)) < math.radians(15.0)
-        high = view.pos(pel)[2] > self.params["rearm_height"] * h
+        if self.ankle is not None:      # the pelvis role need not be the root, nor its z axis up
+            upright = self.ankle.tilt(view) < math.radians(15.0)
+            high = not self.ankle.pelvis0 or view.pos(pel)[2] > self.params["rearm_height"] * self.ankle.pelvis0
+        else:
+            upright = tilt_of(view.rot(pel)) < math.radians(15.0)
+            high = view.pos(pel)[2] > self.params["rearm_height"] * h
         slow = float(np.linalg.norm(view.com_vel)) < 0.3
         if upright and high and slow and len(self.feet_down(view)) == 2 and \
-                not (view.bodies_touching_ground(self._nonfeet(view)) - {"RightFoot", "LeftFoot"}):
+                not (view.bodies_touching_ground(self._nonfeet(view)) - self.feet_bodies):
             return "activate"
         return None
 
     def _nonfeet(self, view: StateView) -> set[str]:
         # every body of the character but the feet: the character's bodies are those named in the legs
         # plus the upper body chain (State lists props too, so we name ours)
-        return set(self.leg_bodies) | {self.params["pelvis"], "Torso", "Head", "RightArm", "RightForearm",
-                                       "RightHand", "LeftArm", "LeftForearm", "LeftHand"}
+        return set(self.leg_bodies) | {self.params["pelvis"]} | set(self.roles.bodies.values())
 
     # -- the control law ----------------------------------------------------------------------------------
     def update(self, view: StateView) -> Targets | None:
+        if self.ankle is not None:
+            return self._update_ankle(view)
         self._model(view)
         p = self.params
         pel = p["pelvis"]
@@ -264,6 +316,19 @@ class BalanceController(ReactiveController):
             n = self.legs_names[self.swing_side]
             ks = {j: p["swing_gain"] * self.gains[j][0] for j in (n.hip_y, n.hip_x, n.knee) if j in self.gains}
         return Targets(q=q, ks=ks, pose="balance")
+
+    def _update_ankle(self, view: StateView) -> Targets | None:
+        """The ankle strategy (gambol.reactive.ankle) for characters the full law does not fit."""
+        assert self.ankle is not None
+        if not self.ankle.q0:
+            self.ankle.start(view)
+        reason = self.ankle.lost_reason(view)
+        if reason and not self.lost:
+            self.lost = True
+            self.lost_why = reason
+        if self.lost:
+            return None
+        return Targets(q=self.ankle.targets(view), pose="balance")
 
     # STAND: both legs hold the pelvis at p*, upright plus the hip strategy -----------------------------
     def _stand(self, view: StateView, q: dict[str, float], e: np.ndarray, v: np.ndarray, H2: np.ndarray,

@@ -20,8 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gambol.sim.roles import Roles
+
 from .geometry import rot_x, rot_y, rot_z
 from .stateview import StateView
+
+# the leg roles the analytic model needs (gambol.sim.roles), in LegNames order
+FULL_LEG_ROLES = ("hip_flexion", "hip_abduction", "hip_rotation", "knee_flexion", "ankle_flexion", "ankle_inversion")
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,15 @@ class LegNames:
     @property
     def joints(self) -> tuple[str, ...]:
         return (self.hip_y, self.hip_x, self.hip_z, self.knee, self.ankle_y, self.ankle_x)
+
+    @classmethod
+    def from_roles(cls, roles: Roles, side: str) -> LegNames:
+        """The leg of one side by role (character.yaml `roles:`): bodies thigh, shin, foot and the joints of
+        the full balance law (their signs must be + : this model's equations are the gambol humanoid's)."""
+        j = {r: roles.joint(f"{side}_leg", r)[0] for r in FULL_LEG_ROLES}
+        return cls(side, roles.body(f"{side}_thigh"), roles.body(f"{side}_shin"), roles.body(f"{side}_foot"),
+                   j["hip_flexion"], j["hip_abduction"], j["hip_rotation"], j["knee_flexion"], j["ankle_flexion"],
+                   j["ankle_inversion"])
 
     @classmethod
     def humanoid(cls, side: str) -> LegNames:
