@@ -318,7 +318,13 @@ class Node:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: self.stop())
-        self.configure()
+        try:
+            self.configure()
+        except ValueError as exc:
+            # bad input found at configure (a missing character role, a bad file: CharacterError, YamlError,
+            # ParamError are ValueErrors): one clear line naming file and what, no traceback; the run fails
+            self.log.error("configure failed: %s", exc)
+            return 2
         self.bus = self._make_bus()
         self.place_main_thread()
         hb_period = float(self.config.get("heartbeat_s", 0.2))

@@ -85,6 +85,7 @@ class Child:
     reader: threading.Thread | None = None
     started: float = 0.0
     history: list[int] = field(default_factory=list)
+    last_error: str = ""          # the node's last ERROR/error line, for the report when it fails
 
 
 class Supervisor:
@@ -226,7 +227,10 @@ class Supervisor:
 
     def _read_output(self, cid: str, stream: Any) -> None:
         for raw in iter(stream.readline, b""):
-            self._say(f"[{cid}] {raw.decode(errors='replace').rstrip()}")
+            line = raw.decode(errors="replace").rstrip()
+            if " ERROR " in line or line.startswith("ERROR"):
+                self.children[cid].last_error = line[-500:]
+            self._say(f"[{cid}] {line}")
         stream.close()
 
     def _start(self, ch: Child) -> None:
@@ -433,7 +437,8 @@ class Supervisor:
             "ticks": int(final.get("ticks", 0)),
             # simulated seconds per wall second of the sim's own loop (startup excluded); total wall above
             "realtime_factor": sim_time / (final.get("wall_time") or wall) if wall > 0 else 0.0,
-            "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code}
+            "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code,
+                            **({"error": c.last_error} if c.status == "failed" and c.last_error else {})}
                       for cid, c in self.children.items()},
             "topics": topics,
             "topic_stats_by_node": {cid: s.get("topics", {}) for cid, s in per_node.items()},

@@ -23,8 +23,10 @@ from typing import ClassVar
 import numpy as np
 
 from gambol.params import Param
+from gambol.sim.roles import roles_of
 
 from .base import ReactiveController, Targets
+from .character import by_roles, role_joint
 from .geometry import GRAVITY, polygon_signed_distance, tilt_of
 from .helpers import fall_direction, orient_upper_body
 from .stateview import StateView
@@ -59,8 +61,9 @@ class ProtectiveFallController(ReactiveController):
     name: ClassVar[str] = "fall"
     CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
     PARAMS: ClassVar[dict[str, Param]] = {
-        "pelvis": Param("str", "Pelvis", "root body"),
-        "torso": Param("str", "Torso", "upper body"),
+        "character": Param("str", "humanoid", "character (name or character.yaml) whose roles name the parts"),
+        "pelvis": Param("str", "", "pelvis body (default: the character's `pelvis` role)"),
+        "torso": Param("str", "", "upper body (default: the `torso` role)"),
         "tilt_deg": Param("float", 25.0, "automatic: pelvis tilt that means a fall (deg)", min=1.0, max=90.0),
         "cp_distance": Param("float", 0.3, "automatic: capture point this far outside the support (m)", min=0.0),
         "drop_height": Param("float", 0.8, "automatic: pelvis below this fraction of standing_height ...",
@@ -79,7 +82,20 @@ class ProtectiveFallController(ReactiveController):
     }
 
     def configure(self) -> None:
+        # bodies and joints by role, checked now: a missing role names the character file and the role
+        p = self.params
+        self.roles = roles_of(p["character"])
+        who = f"controller {self.label!r}"
+        p["pelvis"] = p["pelvis"] or self.roles.body("pelvis", who)
+        p["torso"] = p["torso"] or self.roles.body("torso", who)
+        # the pose tables are in the gambol humanoid's names: identity there, by role elsewhere
+        self.native = all(role_joint(self.roles, n) == (n, 1.0) for n in self._table_names())
         self.reset()
+
+    @staticmethod
+    def _table_names() -> list[str]:
+        return [f"{side}_{key}" for side in SIDES for key in FORWARD] + ["waist_y", "waist_x", "neck_y", "neck_x",
+                                                                         "waist_z"]
 
     def reset(self) -> None:
         self.direction = np.array([1.0, 0.0])
@@ -158,6 +174,8 @@ class ProtectiveFallController(ReactiveController):
                                    waist_deg=p["waist_deg"], neck_deg=p["neck_deg"], pelvis=p["pelvis"],
                                    torso=p["torso"]))
         q["waist_z"] = 0.0
+        if not self.native:
+            q = by_roles(self.roles, q)
         self.last_q = q
         return Targets(q=q, pose_gain=p["pose_gain"], pose="protective_fall")
 

@@ -35,8 +35,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gambol.params import Param
+from gambol.sim.roles import roles_of
 
 from .base import ReactiveController, Targets
+from .character import CENTRAL_ROLES, by_roles, role_joint
 from .fall import lying_side
 from .geometry import clamp, rot2, yaw_of
 from .stateview import StateView
@@ -96,9 +98,10 @@ class GetUpController(ReactiveController):
     name: ClassVar[str] = "getup"
     CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
     PARAMS: ClassVar[dict[str, Param]] = {
-        "pelvis": Param("str", "Pelvis", "root body"),
-        "torso": Param("str", "Torso", "upper body"),
-        "feet": Param("list", ["RightFoot", "LeftFoot"], "foot bodies"),
+        "character": Param("str", "humanoid", "character (name or character.yaml) whose roles name the parts"),
+        "pelvis": Param("str", "", "pelvis body (default: the character's `pelvis` role)"),
+        "torso": Param("str", "", "upper body (default: the `torso` role)"),
+        "feet": Param("list", [], "foot bodies (default: the `right_foot`, `left_foot` roles)"),
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
@@ -131,7 +134,27 @@ class GetUpController(ReactiveController):
                 if bad:
                     raise ValueError(f"{self.label}: {which}[{i}] until: unknown condition {sorted(bad)[0]!r} "
                                      f"(known: {', '.join(sorted(self._UNTIL_KEYS))})")
+        # bodies by role, checked now (a missing role: RoleError naming the character file and the role)
+        p = self.params
+        roles = self.roles = roles_of(p["character"])
+        who = f"controller {self.label!r}"
+        roles.require(["bodies.pelvis", "bodies.torso", "bodies.right_foot", "bodies.left_foot"], who)
+        p["pelvis"] = p["pelvis"] or roles.body("pelvis", who)
+        p["torso"] = p["torso"] or roles.body("torso", who)
+        p["feet"] = list(p["feet"] or (roles.body("right_foot", who), roles.body("left_foot", who)))
+        self._body_set = frozenset(roles.bodies.values()) | {p["pelvis"], p["torso"], *p["feet"]}
+        self._legs = frozenset(roles.bodies[f"{s}_{part}"] for s in SIDES for part in ("thigh", "shin", "foot")
+                               if f"{s}_{part}" in roles.bodies)
+        # the phase tables are in the gambol humanoid's names: identity there, moved by role elsewhere
+        self.native = all(role_joint(roles, f"{side}_{key}") == (f"{side}_{key}", 1.0) for side in SIDES
+                          for key in STAND_DEG if key not in CENTRAL_ROLES) and all(
+            role_joint(roles, k) in (None, (k, 1.0)) for k in CENTRAL_ROLES)
         self.reset()
+
+    def _role_body(self, name: str) -> str:
+        """A body named in a phase table (`Pelvis`, `Head`, `Torso`): its role's body on this character."""
+        role = {"Pelvis": "pelvis", "Torso": "torso", "Head": "head"}.get(name)
+        return self.roles.bodies.get(role, name) if role else name
 
     def reset(self) -> None:
         self.sequence: list[dict[str, Any]] = []
@@ -223,7 +246,7 @@ class GetUpController(ReactiveController):
             H = rot2(yaw_of(view.rot(self.params["pelvis"])))
             fw = [*(H @ f[:2]), float(f[2])]
             dur = float(hp.get("duration", 0.3))
-            body = str(hp.get("body", self.params["pelvis"]))
+            body = self._role_body(str(hp.get("body", self.params["pelvis"])))
             self._pending_pushes.append((body, fw, dur))
             key = f"push_{body}_Ns"
             self.help_s[key] = round(self.help_s.get(key, 0.0) + float(np.linalg.norm(fw)) * dur, 6)
@@ -237,7 +260,8 @@ class GetUpController(ReactiveController):
 
         if self.stand_ctl is None:
             self.stand_ctl = BalanceController({"stepping": False, "activation": "interactive", "hip_p": 0.0,
-                                                "hip_d": 0.0, **self.params["stand_params"]},
+                                                "hip_d": 0.0, "character": self.params["character"],
+                                                **self.params["stand_params"]},
                                                label=f"{self.label}.stand")
         bc = self.stand_ctl
         h = view.standing_height or 1.0
@@ -259,7 +283,7 @@ class GetUpController(ReactiveController):
         if view.time - self.assist_t.get(slot, -1e9) < period - 1e-9:
             return
         self.assist_t[slot] = view.time
-        body = str(a.get("body", self.params["pelvis"]))
+        body = self._role_body(str(a.get("body", self.params["pelvis"])))
         h = view.standing_height or 1.0
         pos = view.pos(body)
         vel = view.com_vel
@@ -325,13 +349,10 @@ class GetUpController(ReactiveController):
         return True
 
     def _character(self, view: StateView) -> frozenset[str]:
-        return frozenset(n for n in view.body_names if n in self._BODIES)
-
-    _BODIES = frozenset({"Pelvis", "Torso", "Head", "RightArm", "RightForearm", "RightHand", "LeftArm", "LeftForearm",
-                         "LeftHand", "RightThigh", "RightShin", "RightFoot", "LeftThigh", "LeftShin", "LeftFoot"})
+        return frozenset(n for n in view.body_names if n in self._body_set)
 
     def _own_legs(self) -> frozenset[str]:
-        return frozenset({"RightThigh", "RightShin", "RightFoot", "LeftThigh", "LeftShin", "LeftFoot"})
+        return self._legs
 
     # -- control ------------------------------------------------------------------------------------------
     def update(self, view: StateView) -> Targets | None:
@@ -373,6 +394,8 @@ class GetUpController(ReactiveController):
     def pose_targets(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
         deg = dict(STAND_DEG)
         deg.update({k: float(v) for k, v in (ph.get("pose") or {}).items()})
+        if not self.native:
+            return by_roles(self.roles, self._humanoid_targets(view, ph, deg))
         q: dict[str, float] = {}
         for key, value in deg.items():
             if view.has_joint(key):
@@ -390,6 +413,21 @@ class GetUpController(ReactiveController):
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
                     if j in q:
                         q[j] += lean
+        return q
+
+    def _humanoid_targets(self, view: StateView, ph: dict[str, Any], deg: dict[str, float]) -> dict[str, float]:
+        """The phase's targets in the gambol humanoid's names (by_roles moves them to this character)."""
+        q: dict[str, float] = {}
+        for key, value in deg.items():
+            names = [key] if key in CENTRAL_ROLES else [f"{side}_{key}" for side in SIDES]
+            for name in names:
+                q[name] = math.radians(value)
+        k = float(ph.get("balance", 0.0))
+        if k:
+            lean = clamp(-k * self._com_behind_feet(view), -0.5, 0.5)
+            for side in SIDES:
+                for j in (f"{side}_hip_y", f"{side}_ankle_y"):
+                    q[j] += lean
         return q
 
     def _com_behind_feet(self, view: StateView) -> float:
