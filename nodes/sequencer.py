@@ -27,7 +27,7 @@ def build(params: dict[str, Any], ident: str = "sequencer", world: Any = None):
     from gambol.sequence import Catalog, Sequencer, load_book
 
     if world is None:
-        from gambol.sim.model import CharacterModel   # names, poses, mirror: no settling simulation
+        from gambol.sim.model import CharacterModel  # names, poses, mirror: no settling simulation
 
         world = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"))
     catalog = Catalog.from_world(world)
