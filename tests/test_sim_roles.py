@@ -76,6 +76,45 @@ def test_leg_roles_have_anatomical_signs(character: str) -> None:
             assert value > 0.02, (character, side, role, joint, sign, value)
 
 
+@pytest.mark.parametrize("character", ["humanoid", "dm_humanoid"])
+def test_spine_roles_have_anatomical_signs(character: str) -> None:
+    """+ flexion moves the head forward of the pelvis, + lateral to its left, + rotation turns the chest left."""
+    cm = model(character)
+    roles = cm.roles
+    d = mujoco.MjData(cm.model)
+    head, pelvis, torso = (cm.body_id(roles.body(b)) for b in ("head", "pelvis", "torso"))
+
+    def pose(role: str) -> tuple[np.ndarray, np.ndarray]:
+        joint, sign = roles.joint("spine", role)
+        cm.stand_qpos(d, {joint: sign * math.radians(20.0)} if role else {})
+        Rp = d.xmat[pelvis].reshape(3, 3)
+        return Rp.T @ (d.xpos[head] - d.xpos[pelvis]), Rp.T @ d.xmat[torso].reshape(3, 3)[:, 0]
+
+    cm.stand_qpos(d)
+    Rp = d.xmat[pelvis].reshape(3, 3)
+    h0 = Rp.T @ (d.xpos[head] - d.xpos[pelvis])
+    assert (pose("flexion")[0] - h0)[0] > 0.03
+    assert (pose("lateral")[0] - h0)[1] > 0.03
+    assert pose("rotation")[1][1] > 0.3
+
+
+def test_dm_humanoid_mirror_map_mirrors_hands_and_feet() -> None:
+    cm = model("dm_humanoid")
+    d = mujoco.MjData(cm.model)
+    rng = np.random.default_rng(3)
+    angles = {j: float(rng.uniform(-0.4, 0.4)) for j in cm.joint_names if j.startswith("right_")}
+    mirrored = {cm.mirror[j][0]: cm.mirror[j][1] * v for j, v in angles.items()}
+
+    def local(q: dict[str, float], body: str) -> np.ndarray:
+        cm.stand_qpos(d, q)
+        R = d.xmat[cm.root_id].reshape(3, 3)
+        return R.T @ (d.xpos[cm.body_id(body)] - d.xpos[cm.root_id])
+
+    for right, left in (("right_hand", "left_hand"), ("right_foot", "left_foot")):
+        a, b = local(angles, right), local(mirrored, left)
+        assert np.allclose(a * [1, -1, 1], b, atol=1e-3), (right, a, b)
+
+
 def test_a_pose_file_may_name_roles_with_their_signs() -> None:
     cm = model("dm_humanoid")
     stand = cm.poses.get("Stand").as_dict()

@@ -43,11 +43,13 @@ effectors:
   right_hand: {site: right_hand, link: right_hand, chain: [right_shoulder1, right_shoulder2, right_elbow]}
   left_hand:  {site: left_hand, link: left_hand, chain: [left_shoulder1, left_shoulder2, left_elbow]}
 
-# Mirror map: right_* <-> left_*; the file's axes are mirrored for most joints (checked in
-# tests/test_sim_roles.py by mirrored hand and foot positions); the sideways spine joints change sign.
+# Mirror map: right_* <-> left_*. Where the file's left axis is not the mirror image of the right one (the
+# ankles' x, both shoulder joints) and for the sideways spine joints the angle changes sign (checked in
+# tests/test_sim_roles.py: mirrored angles put the hands and feet at mirrored places).
 mirror:
   swap: [[right_, left_]]
-  negate: [abdomen_x, abdomen_z]
+  negate: [abdomen_x, abdomen_z, right_ankle_x, left_ankle_x, right_shoulder1, left_shoulder1, right_shoulder2,
+           left_shoulder2]
 
 feet: [right_foot, left_foot]
 hands: [right_hand, left_hand]
@@ -67,4 +69,4 @@ roles:
                 knee_flexion: -right_knee, ankle_flexion: -right_ankle_y, ankle_inversion: right_ankle_x}
     left_leg:  {hip_flexion: -left_hip_y, hip_abduction: -left_hip_x, hip_rotation: -left_hip_z,
                 knee_flexion: -left_knee, ankle_flexion: -left_ankle_y, ankle_inversion: -left_ankle_x}
-    spine: {flexion: abdomen_y, lateral: abdomen_x, rotation: abdomen_z}
+    spine: {flexion: -abdomen_y, lateral: abdomen_x, rotation: -abdomen_z}

@@ -9,13 +9,13 @@ Stand:
     right_ankle_flexion: 8
     left_ankle_flexion: 8
 Crouch:
-  doc: knees bent, hips back, heels down
+  doc: knees bent, soles flat (ankle = knee - hip), a little forward lean; holds on PD alone (deeper falls)
   base: Stand
   joints:
-    right_hip_flexion: 50
-    left_hip_flexion: 50
-    right_knee_flexion: 80
-    left_knee_flexion: 80
+    right_hip_flexion: 30
+    left_hip_flexion: 30
+    right_knee_flexion: 60
+    left_knee_flexion: 60
     right_ankle_flexion: 30
     left_ankle_flexion: 30
-    spine_flexion: 20
+    spine_flexion: 10
