@@ -67,12 +67,12 @@ def test_leg_roles_have_anatomical_signs(character: str) -> None:
         p0, R0 = d.xpos[foot].copy(), d.xmat[foot].reshape(3, 3).copy()
         toe_local = R0.T @ fwd
         out = (1.0 if side == "left" else -1.0) * left
-        checks = {"hip_flexion": lambda p, R: (p - p0) @ fwd, "knee_flexion": lambda p, R: -(p - p0) @ fwd,
-                  "ankle_flexion": lambda p, R: (R @ toe_local)[2], "hip_abduction": lambda p, R: (p - p0) @ out}
-        for role, measure in checks.items():
+        for role in ("hip_flexion", "knee_flexion", "ankle_flexion", "hip_abduction"):
             joint, sign = roles.joint(f"{side}_leg", role)
             cm.stand_qpos(d, {joint: sign * math.radians(20.0)})
-            value = measure(d.xpos[foot].copy(), d.xmat[foot].reshape(3, 3))
+            p, R = d.xpos[foot].copy(), d.xmat[foot].reshape(3, 3)
+            value = {"hip_flexion": (p - p0) @ fwd, "knee_flexion": -(p - p0) @ fwd,
+                     "ankle_flexion": (R @ toe_local)[2], "hip_abduction": (p - p0) @ out}[role]
             assert value > 0.02, (character, side, role, joint, sign, value)
 
 

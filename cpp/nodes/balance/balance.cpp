@@ -38,8 +38,18 @@ class Balance : public ContractController {
     using gambol::at_least;
     using gambol::between;
     // character
-    param("character", character_, "character (name or character.yaml) whose joint gains it scales");
-    param("pelvis", pelvis_, "root body");
+    param("character", character_, "character (name or character.yaml): its roles name the bodies "
+          "and joints, its joint gains are scaled");
+    param("pelvis", pelvis_, "pelvis body (default: the character's `pelvis` role)");
+    param("strategy", strategy_, "full (analytic leg IK, steps: the gambol humanoid's leg layout), ankle "
+          "(COM feedback through the leg roles, any humanoid: gambol.reactive.ankle) or auto "
+          "(full when every leg role keeps the model's sign, else ankle)",
+          gambol::one_of({"auto", "full", "ankle"}));
+    param("ankle_kp", ankle_kp_, "ankle strategy: correction per metre of COM error (rad/m)", at_least(0.0));
+    param("ankle_kd", ankle_kd_, "ankle strategy: correction per m/s of COM velocity (rad s/m)", at_least(0.0));
+    param("ankle_max_deg", ankle_max_deg_, "ankle strategy: limit of the correction (deg)", at_least(0.0));
+    param("ankle_hip_share", ankle_hip_share_, "ankle strategy: hip flexion per rad of ankle correction (1)");
+    param("ankle_roll", ankle_roll_, "ankle strategy: ankle inversion per rad of lateral correction (1)");
     param("sole_center", sole_center_p_, "sole centre in the foot frame (m)");
     param("toe_length", toe_length_, "ankle to toe tip (m), for heel rise when a leg is out of reach",
           at_least(0.05));
@@ -92,7 +102,16 @@ class Balance : public ContractController {
  protected:
   // -- setup --------------------------------------------------------------------------------------------
   void configure() override {
-    for (const char* side : {"right", "left"}) legs_names_.push_back(LegNames::humanoid(side));
+    // names through the character's roles, checked here (gambol/reactive/balance.py does the same)
+    const std::string who = "controller '" + label() + "'";
+    roles_ = character_roles(character_);
+    roles_.body("pelvis", who);
+    roles_.body("right_foot", who);
+    roles_.body("left_foot", who);
+    if (pelvis_.empty()) pelvis_ = roles_.body("pelvis", who);
+    if (strategy_ == "ankle")
+      throw gambol::ConfigError(label() + ": strategy ankle is not in the C++ port (use the Python balance node)");
+    for (const char* side : {"right", "left"}) legs_names_.push_back(LegNames::from_roles(roles_, side, who));
     for (const auto& n : legs_names_)
       for (const auto* b : {&n.thigh, &n.shin, &n.foot}) leg_bodies_.insert(*b);
     if (sole_center_p_.size() != 3 || sole_half_p_.size() != 2)
@@ -191,8 +210,7 @@ class Balance : public ContractController {
     const bool slow = norm(view.com_vel) < 0.3;
     if (upright && high && slow && feet_down(view).size() == 2) {
       std::set<std::string> touching = view.bodies_touching_ground(nonfeet());
-      touching.erase("RightFoot");
-      touching.erase("LeftFoot");
+      for (const auto& n : legs_names_) touching.erase(n.foot);
       if (touching.empty()) return Want::Activate;
     }
     return Want::Nothing;
@@ -201,9 +219,7 @@ class Balance : public ContractController {
   // every body of the character: those named in the legs plus the upper body chain (State lists props too)
   std::set<std::string> nonfeet() const {
     std::set<std::string> out = leg_bodies_;
-    for (const char* b : {"Torso", "Head", "RightArm", "RightForearm", "RightHand", "LeftArm", "LeftForearm",
-                          "LeftHand"})
-      out.insert(b);
+    for (const auto& [role, body] : roles_.bodies) out.insert(body);
     out.insert(pelvis_);
     return out;
   }
@@ -467,7 +483,10 @@ class Balance : public ContractController {
 
   // params (defaults as in gambol/reactive/balance.py)
   std::string character_ = "humanoid";
-  std::string pelvis_ = "Pelvis";
+  std::string pelvis_;
+  std::string strategy_ = "auto";
+  double ankle_kp_ = 1.5, ankle_kd_ = 0.4, ankle_max_deg_ = 15.0, ankle_hip_share_ = 0.0, ankle_roll_ = 0.0;
+  Roles roles_;
   std::vector<double> sole_center_p_{0.05, 0.0, -0.08};
   double toe_length_ = 0.19;
   std::vector<double> sole_half_p_{0.12, 0.05};

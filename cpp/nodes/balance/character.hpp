@@ -117,4 +117,67 @@ inline std::map<std::string, std::pair<double, double>> joint_gains(const std::s
   return out;
 }
 
+/// character.yaml `roles:` (gambol/sim/roles.py): body roles and signed joint roles, read the same way.
+struct Roles {
+  fs::path file;
+  std::string character;
+  std::map<std::string, std::string> bodies;
+  std::map<std::string, std::map<std::string, std::pair<std::string, double>>> chains;
+
+  gambol::ConfigError missing(const std::string& what, const std::string& who) const {
+    return gambol::ConfigError(file.string() + ": character '" + character + "' maps no role '" + what +
+                               "'" + (who.empty() ? "" : " (needed by " + who + ")") +
+                               "; add it under `roles:` (see docs/character.md)");
+  }
+  const std::string& body(const std::string& role, const std::string& who) const {
+    auto it = bodies.find(role);
+    if (it == bodies.end()) throw missing("bodies." + role, who);
+    return it->second;
+  }
+  const std::pair<std::string, double>& joint(const std::string& chain, const std::string& role,
+                                               const std::string& who) const {
+    auto c = chains.find(chain);
+    if (c != chains.end()) {
+      auto j = c->second.find(role);
+      if (j != c->second.end()) return j->second;
+    }
+    throw missing("chains." + chain + "." + role, who);
+  }
+};
+
+/// The roles of a character (empty for an MJCF file without character.yaml, or a file without `roles:`).
+inline Roles character_roles(const std::string& character) {
+  Roles out;
+  const fs::path file = character_yaml(character);
+  out.file = file.empty() ? fs::path(character) : file;
+  out.character = file.empty() ? fs::path(character).stem().string() : file.parent_path().filename().string();
+  if (file.empty()) return out;
+  YAML::Node cfg;
+  try {
+    cfg = YAML::LoadFile(file.string());
+  } catch (const YAML::Exception& e) {
+    throw gambol::ConfigError(file.string() + ":" + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (cfg.IsMap() && cfg["name"] && cfg["name"].IsScalar()) out.character = cfg["name"].as<std::string>();
+  const YAML::Node roles = cfg.IsMap() ? cfg["roles"] : YAML::Node();
+  if (!roles || !roles.IsMap()) return out;
+  if (const YAML::Node b = roles["bodies"]; b && b.IsMap())
+    for (const auto& kv : b) out.bodies[kv.first.as<std::string>()] = kv.second.as<std::string>();
+  if (const YAML::Node c = roles["chains"]; c && c.IsMap())
+    for (const auto& chain : c) {
+      if (!chain.second.IsMap()) continue;
+      auto& table = out.chains[chain.first.as<std::string>()];
+      for (const auto& kv : chain.second) {
+        std::string joint = kv.second.as<std::string>();
+        double sign = 1.0;
+        if (!joint.empty() && (joint[0] == '-' || joint[0] == '+')) {
+          sign = joint[0] == '-' ? -1.0 : 1.0;
+          joint = joint.substr(1);
+        }
+        table[kv.first.as<std::string>()] = {joint, sign};
+      }
+    }
+  return out;
+}
+
 }  // namespace balance

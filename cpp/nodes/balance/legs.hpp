@@ -3,6 +3,8 @@
 // once from a State.
 #pragma once
 
+#include "character.hpp"
+
 #include "geometry.hpp"
 #include "state_view.hpp"
 
@@ -13,6 +15,25 @@ namespace balance {
 
 struct LegNames {
   std::string side, thigh, shin, foot, hip_y, hip_x, hip_z, knee, ankle_y, ankle_x;
+
+  /// The leg of one side by role (gambol.reactive.legs.LegNames.from_roles). The C++ port has only the full
+  /// law, whose equations are the gambol humanoid's: every leg role must keep the model's sign.
+  static LegNames from_roles(const Roles& roles, const std::string& side, const std::string& who) {
+    const std::string chain = side + "_leg";
+    std::string j[6];
+    const char* names[6] = {"hip_flexion", "hip_abduction", "hip_rotation", "knee_flexion", "ankle_flexion",
+                            "ankle_inversion"};
+    for (int i = 0; i < 6; ++i) {
+      const auto& [joint, sign] = roles.joint(chain, names[i], who);
+      if (sign < 0)
+        throw gambol::ConfigError(roles.file.string() + ": role 'chains." + chain + "." + names[i] +
+                                  "' has sign -: the C++ balance has only the full law (the gambol humanoid's "
+                                  "leg layout); use the Python balance (strategy ankle)");
+      j[i] = joint;
+    }
+    return {side, roles.body(side + "_thigh", who), roles.body(side + "_shin", who), roles.body(side + "_foot", who),
+            j[0], j[1], j[2], j[3], j[4], j[5]};
+  }
 
   static LegNames humanoid(const std::string& side) {
     std::string cap = side;
