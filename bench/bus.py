@@ -84,8 +84,8 @@ def bare_session(tmp: Path, payload: bytes) -> Iterator[tuple[Callable[[int], No
     ctx = zmq.Context()
     pub = ctx.socket(zmq.XPUB)
     pub.bind(a_ep)
-    proc = subprocess.Popen([sys.executable, "-c", f"from gambol.benches.bus import _bare_echo; _bare_echo({a_ep!r}, "
-                             f"{b_ep!r})"], stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, "-P", "-c", "from gambol.benches.bus import _bare_echo; "
+                             f"_bare_echo({a_ep!r}, {b_ep!r})"], stdout=subprocess.PIPE, text=True)
     try:
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.SUBSCRIBE, b"pong")
@@ -119,8 +119,8 @@ def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
            "heartbeat_s": 0.2}
     path = tmp / "echo.json"
     path.write_text(json.dumps(cfg))
-    return subprocess.Popen([sys.executable, "-m", "gambol.runner", "gambol.benches.bus:EchoNode", "--config",
-                             str(path)], stderr=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-P", "-m", "gambol.runner", "gambol.benches.bus:EchoNode",
+                             "--config", str(path)], stderr=subprocess.DEVNULL)
 
 
 @contextmanager

@@ -100,7 +100,7 @@ def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[
     push = push_spec(direction, force, t=PUSH_T, duration=DURATION)
     with tempfile.TemporaryDirectory(prefix="gbp", dir="/tmp") as tmp:
         report = Path(tmp) / "report.json"
-        cmd = [sys.executable, "-m", "gambol.cli", "launch", str(CPP_LAUNCH), "--headless", "--lockstep",
+        cmd = [sys.executable, "-P", "-m", "gambol.cli", "launch", str(CPP_LAUNCH), "--headless", "--lockstep",
                "--quiet", "--duration", str(PUSH_T + window), "--report", str(report), "--run-dir",
                str(Path(tmp) / "run"), "--set", f"sim.pushes={json.dumps([push])}",
                "--set", 'sim.watch=[["skeleton", "world"]]']

@@ -6,20 +6,58 @@ import argparse
 import importlib
 import json
 import os
-import signal
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+
+def shipped_launch_files() -> dict[str, str]:
+    """Name -> the `description:` of every shipped launch file (read as YAML, nothing else loaded)."""
+    from importlib import resources
+
+    import yaml
+
+    out = {}
+    for p in sorted(resources.files("gambol.launch").iterdir(), key=lambda p: p.name):
+        if p.name.endswith(".yaml"):
+            try:
+                data = yaml.safe_load(p.read_text())
+            except yaml.YAMLError:
+                data = None
+            out[p.name[:-5]] = str((data or {}).get("description") or "").strip() if isinstance(data, dict) else ""
+    return out
+
+
+def _print_launch_list() -> None:
+    files = shipped_launch_files()
+    width = max(len(n) for n in files)
+    print("shipped launch files (run one: gambol launch NAME [--headless] [--lockstep] [--duration S]):")
+    for name, desc in files.items():
+        print(f"  {name:<{width}}  {desc}")
+
+
+def _find_launch_file(name: str) -> Path:
+    """A path, or a shipped launch file by name; an unknown name gets a 'did you mean'."""
+    from gambol import launchfile
+    from gambol.suggest import did_you_mean
+
+    p = Path(name)
+    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml"):
+        files = shipped_launch_files()
+        if p.stem not in files:
+            raise launchfile.LaunchError(f"{name}: no such launch file{did_you_mean(p.stem, files)} "
+                                         f"(shipped: {', '.join(files)}; 'gambol launch --list' describes them)")
+    return launchfile.find_launch_file(name)
 
 
 def _cmd_launch(args: argparse.Namespace) -> int:
+    if args.list or not args.file:
+        _print_launch_list()
+        return 0 if args.list else 2
     from gambol import launchfile, supervisor
 
     try:
-        path = launchfile.find_launch_file(args.file)
+        path = _find_launch_file(args.file)
         overrides = launchfile.parse_set(args.set or [])
         graph = launchfile.load(path, overrides, lockstep=True if args.lockstep else None)
     except (launchfile.LaunchError, ValueError) as exc:
@@ -35,7 +73,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
-    summary = {k: report[k] for k in ("sim_time", "wall_time", "steps", "realtime_factor")}
+    summary = {k: report[k] for k in ("sim_time", "wall_time", "steps", "realtime_factor", "sim_per_wall")}
+    # realtime_factor: the sim loop's own speed; sim_per_wall: sim_time / wall_time, start-up included
     print(f"gambol: {graph.name} ended: " + ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
                                                      for k, v in summary.items()), file=sys.stderr)
     bad = {n: s for n, s in report["nodes"].items() if s["status"] == "failed"}
@@ -45,124 +84,20 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
 
 def _jsonable(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
+    if hasattr(o, "tolist"):  # numpy arrays and scalars (numpy is not imported here: a fast CLI)
         return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
     return str(o)
 
 
-# -- introspection of a running graph ------------------------------------------------------------------
-def _graph_json(run_dir: str | None) -> dict[str, Any]:
-    from gambol.supervisor import default_run_base
-
-    d = Path(run_dir) if run_dir else default_run_base() / "latest"
-    p = d / "graph.json"
-    if not p.exists():
-        raise SystemExit(f"gambol: no running graph found at {d} (start one with 'gambol launch', "
-                         "or pass --run-dir)")
-    return json.loads(p.read_text())
-
-
-def _alive(pid: int | None) -> bool:
-    if not pid:
-        return False
-    try:
-        os.kill(pid, 0)
-        return True
-    except OSError:
-        return False
-
-
-def _cmd_node_list(args: argparse.Namespace) -> int:
-    g = _graph_json(args.run_dir)
-    print(f"{'node':<16} {'pid':>8} {'alive':<6} {'status':<11} {'restarts':>8}  executable")
-    for nid, n in g["nodes"].items():
-        print(f"{nid:<16} {n['pid'] or '-':>8} {str(_alive(n['pid'])):<6} {n['status']:<11} {n['restarts']:>8}  "
-              f"{n['executable']}")
-    return 0
-
-
-def _cmd_topic_list(args: argparse.Namespace) -> int:
-    g = _graph_json(args.run_dir)
-    for t, info in sorted(g["topics"].items()):
-        if t.startswith("_") and not args.all:
-            continue
-        print(f"{t:<16} publishers: {','.join(info['publishers']) or '-':<28} "
-              f"subscribers: {','.join(info['subscribers']) or '-'}")
-    return 0
-
-
-def _subscribe(g: dict[str, Any], topic: str):
-    from gambol.bus import Bus
-
-    info = g["topics"].get(topic)
-    if not info or not info["endpoints"]:
-        raise SystemExit(f"gambol: no node publishes '{topic}' (topics: {', '.join(sorted(g['topics']))})")
-    return Bus(f"_cli{os.getpid()}", None, {topic: info["endpoints"]})
-
-
-def _readable(msg: dict[str, Any], width: int = 8) -> dict[str, Any]:
-    out = {}
-    for k, v in msg.items():
-        if isinstance(v, np.ndarray):
-            vals = [round(float(x), 4) for x in v[:width]]
-            out[k] = vals + (["…"] if len(v) > width else [])
-        else:
-            out[k] = v
-    return out
-
-
-def _cmd_topic_echo(args: argparse.Namespace) -> int:
-    bus = _subscribe(_graph_json(args.run_dir), args.topic)
-    n = 0
-    stop = False
-
-    def on_sig(*_: Any) -> None:
-        nonlocal stop
-        stop = True
-
-    signal.signal(signal.SIGINT, on_sig)
-    try:
-        while not stop and (args.count == 0 or n < args.count):
-            for _topic, msg in bus.poll(200):
-                print(json.dumps(_readable(msg), default=_jsonable), flush=True)
-                n += 1
-                if args.count and n >= args.count:
-                    break
-    finally:
-        bus.close()
-    return 0
-
-
-def _cmd_topic_hz(args: argparse.Namespace) -> int:
-    bus = _subscribe(_graph_json(args.run_dir), args.topic)
-    stamps: list[float] = []
-    t_end = time.monotonic() + args.window
-    try:
-        while time.monotonic() < t_end:
-            for _t, _m in bus.poll(100):
-                stamps.append(time.monotonic())
-    finally:
-        st = bus.stats[args.topic]
-        bus.close()
-    if len(stamps) < 2:
-        print(f"{args.topic}: {len(stamps)} message(s) in {args.window:.1f} s")
-        return 0
-    dt = np.diff(stamps)
-    out = {"topic": args.topic, "rate_hz": float(1 / dt.mean()), "jitter_ms": float(dt.std() * 1e3),
-           "min_ms": float(dt.min() * 1e3), "max_ms": float(dt.max() * 1e3), "messages": len(stamps),
-           "gaps": st.dropped, "superseded": st.superseded}
-    print(json.dumps(out))
-    return 0
-
-
+# -- introspection of a running graph: gambol/introspect.py -------------------------------------------
 def _cmd_graph(args: argparse.Namespace) -> int:
-    g = _graph_json(args.run_dir) if not args.file else None
+    from gambol.introspect import load_graph
+
+    g = load_graph(args.run_dir) if not args.file else None
     if args.file:
         from gambol import launchfile
 
-        gr = launchfile.load(launchfile.find_launch_file(args.file))
+        gr = launchfile.load(_find_launch_file(args.file))
         edges = [(p.id, t, n.id) for n in gr.nodes for t in n.inputs for p in gr.nodes
                  if t in p.outputs and p.id != n.id]
         names = [n.id for n in gr.nodes]
@@ -210,8 +145,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _mount_optional(sub: argparse._SubParsersAction, name: str, module: str, help_: str) -> None:
-    """Sub-commands whose implementation lives in another module (added to the tree as it grows)."""
+def _mount_optional(sub: argparse._SubParsersAction, name: str, module: str, help_: str,
+                    only: str | None = None) -> None:
+    """Sub-commands whose implementation lives in another module (added to the tree as it grows). With
+    `only` (the sub-command being run) the others get a stub parser: their modules import mujoco or
+    matplotlib, and `gambol node list` must not wait for them."""
+    if only is not None and only != name:
+        sub.add_parser(name, help=help_)
+        return
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError:
@@ -221,12 +162,16 @@ def _mount_optional(sub: argparse._SubParsersAction, name: str, module: str, hel
     p.set_defaults(func=mod.run)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="gambol", description=__doc__)
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command tree; `only`: the sub-command about to run (the optional ones stay unimported)."""
+    ap = argparse.ArgumentParser(prog="gambol", description=__doc__,
+                                 epilog="--debug (anywhere, or GAMBOL_DEBUG=1): show tracebacks of errors")
+    ap.add_argument("--debug", action="store_true", help="show the traceback of an error (also GAMBOL_DEBUG=1)")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("launch", help="start a graph from a launch file and supervise it")
-    p.add_argument("file", help="launch file path or the name of a shipped one (stand, walk2d, play, ...)")
+    p.add_argument("file", nargs="?", help="launch file path or the name of a shipped one (stand, walk2d, play, ...)")
+    p.add_argument("--list", action="store_true", help="list the shipped launch files with their descriptions")
     p.add_argument("--headless", action="store_true", help="no windows: skip gui nodes, render offscreen")
     p.add_argument("--lockstep", action="store_true", help="step physics only when every controller answered")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
@@ -237,28 +182,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print fewer events")
     p.set_defaults(func=_cmd_launch)
 
-    p = sub.add_parser("node", help="nodes of a running graph")
-    nsub = p.add_subparsers(dest="ncmd", required=True)
-    q = nsub.add_parser("list")
-    q.add_argument("--run-dir")
-    q.set_defaults(func=_cmd_node_list)
+    from gambol import introspect
 
-    p = sub.add_parser("topic", help="topics of a running graph")
-    tsub = p.add_subparsers(dest="tcmd", required=True)
-    q = tsub.add_parser("list")
-    q.add_argument("--run-dir")
-    q.add_argument("--all", action="store_true", help="include internal topics (_hb, _ack)")
-    q.set_defaults(func=_cmd_topic_list)
-    q = tsub.add_parser("echo")
-    q.add_argument("topic")
-    q.add_argument("--run-dir")
-    q.add_argument("--count", type=int, default=0, help="stop after N messages")
-    q.set_defaults(func=_cmd_topic_echo)
-    q = tsub.add_parser("hz")
-    q.add_argument("topic")
-    q.add_argument("--run-dir")
-    q.add_argument("--window", type=float, default=3.0, help="seconds to measure")
-    q.set_defaults(func=_cmd_topic_hz)
+    introspect.add_arguments(sub.add_parser("node", help="nodes of the live graph"),
+                             sub.add_parser("topic", help="topics of the live graph"))
 
     p = sub.add_parser("graph", help="a picture of the graph (text, mermaid or dot)")
     p.add_argument("file", nargs="?", help="a launch file (default: the running graph)")
@@ -277,16 +204,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.set_defaults(func=_cmd_bench)
 
-    _mount_optional(sub, "pose", "gambol.sim.posetool", "list joints, show poses, solve IK, snapshot PNG")
-    _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log")
-    _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4")
-    _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG")
+    _mount_optional(sub, "pose", "gambol.sim.posetool", "list joints, show poses, solve IK, snapshot PNG", only)
+    _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
+    _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
+    _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG", only)
     return ap
 
 
+# Errors a user causes (a bad name, file or value): their message says it all, no --debug hint needed.
+_USER_ERRORS = (ValueError, KeyError, LookupError, OSError)
+
+
+def _error_text(exc: BaseException) -> str:
+    if isinstance(exc, KeyError) and type(exc) is KeyError:
+        return f"unknown key {exc}"
+    return str(exc) or type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    """Every failure is one line on stderr (exit 1 or 2); `--debug` anywhere (or GAMBOL_DEBUG=1) shows the
+    traceback instead."""
+    from gambol.introspect import CliError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
+    first = next((a for a in argv if not a.startswith("-")), None)
+    help_wanted = first is None or any(a in ("-h", "--help") for a in argv[:1])
+    args = build_parser(None if help_wanted else first).parse_args(argv)
+    where = " ".join(x for x in (args.cmd, getattr(args, "ncmd", None) or getattr(args, "tcmd", None)
+                                 or getattr(args, "pose_cmd", None)) if x)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"gambol {where}: interrupted", file=sys.stderr)
+        return 130
+    except CliError as exc:
+        if debug:
+            raise
+        print(f"gambol {where}: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - the one place that turns any failure into one line
+        if debug:
+            raise
+        hint = "" if isinstance(exc, _USER_ERRORS) else f" ({type(exc).__name__}; --debug shows the traceback)"
+        print(f"gambol {where}: error: {_error_text(exc)}{hint}", file=sys.stderr)
+        return 2 if isinstance(exc, _USER_ERRORS) else 1
 
 
 if __name__ == "__main__":

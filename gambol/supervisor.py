@@ -26,15 +26,10 @@ import zmq
 from gambol import launchfile
 from gambol.bus import Bus
 from gambol.launchfile import Graph, NodeSpec
+from gambol.rundirs import KEEP_RUN_DIRS, clean_run_dirs, default_run_base  # noqa: F401 (re-exported)
 
 log = logging.getLogger("gambol.supervisor")
 SUPERVISOR_ID = "_supervisor"
-
-
-def default_run_base() -> Path:
-    base = os.environ.get("XDG_RUNTIME_DIR")
-    root = Path(base) / "gambol" if base and os.access(base, os.W_OK) else Path(f"/tmp/gambol-{os.getuid()}")
-    return root
 
 
 def make_run_dir(run_dir: str | None) -> Path:
@@ -43,6 +38,7 @@ def make_run_dir(run_dir: str | None) -> Path:
     else:
         base = default_run_base()
         base.mkdir(parents=True, exist_ok=True, mode=0o700)
+        clean_run_dirs(base, KEEP_RUN_DIRS - 1)  # with the new one: the last KEEP_RUN_DIRS
         p = base / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
     p.mkdir(parents=True, exist_ok=True, mode=0o700)
     os.chmod(p, 0o700)
@@ -71,6 +67,14 @@ def _pdeathsig() -> None:
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except OSError:
         pass
+
+
+def safe_path_argv(argv: list[str]) -> list[str]:
+    """`python -m/-c ...` with -P: the working directory is not put on sys.path, so a folder named
+    `gambol` next to where the user stands (the clone itself) cannot shadow the installed package."""
+    if len(argv) > 1 and argv[0] == sys.executable and argv[1] in ("-m", "-c"):
+        return [argv[0], "-P", *argv[1:]]
+    return list(argv)
 
 
 @dataclass
@@ -237,8 +241,9 @@ class Supervisor:
         env.setdefault("PYTHONUNBUFFERED", "1")
         if self.headless or not env.get("DISPLAY"):
             env.setdefault("MUJOCO_GL", "egl")
-        ch.proc = subprocess.Popen(ch.spec.argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, process_group=0, preexec_fn=_pdeathsig)
+        ch.proc = subprocess.Popen(safe_path_argv(ch.spec.argv), env=env, stdout=subprocess.PIPE,
+                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0,
+                                   preexec_fn=_pdeathsig)
         ch.status = "running"
         ch.started = time.monotonic()
         ch.exit_code = None
@@ -433,6 +438,8 @@ class Supervisor:
             "ticks": int(final.get("ticks", 0)),
             # simulated seconds per wall second of the sim's own loop (startup excluded); total wall above
             "realtime_factor": sim_time / (final.get("wall_time") or wall) if wall > 0 else 0.0,
+            # the whole run's: sim_time / wall_time, start-up (imports, model load) and shutdown included
+            "sim_per_wall": sim_time / wall if wall > 0 else 0.0,
             "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code}
                       for cid, c in self.children.items()},
             "topics": topics,

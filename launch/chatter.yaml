@@ -1,5 +1,6 @@
 # The smallest graph: a talker and a listener. `gambol launch chatter --duration 0` runs until Ctrl-C.
 name: chatter
+description: The smallest graph, a talker and a listener node (no physics); runs until Ctrl-C with --duration 0.
 nodes:
   - id: talker
     node: talker

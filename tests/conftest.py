@@ -16,6 +16,27 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Long silent steps inside tests (the C++ build on first use: minutes) print their progress on the
+    terminal, past pytest's output capture."""
+    import cpp_support
+
+    def show(line: str) -> None:
+        reporter = config.pluginmanager.get_plugin("terminalreporter")
+        capture = config.pluginmanager.get_plugin("capturemanager")
+        if reporter is None:
+            return
+        if capture is not None:
+            with capture.global_and_fixture_disabled():
+                reporter.write_line(line)
+        else:
+            reporter.write_line(line)
+
+    cpp_support.progress = show
+    config.addinivalue_line("markers", "newcomer: the scripted newcomer test (a clone, a fresh venv, the README's "
+                            "first command; minutes, network for pip). Deselect locally with -m 'not newcomer'")
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)

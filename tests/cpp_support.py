@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,13 +29,24 @@ def build_helper():
     return sys.modules[name]
 
 
+# Where build progress goes: conftest.py points it at pytest's terminal (past output capture).
+progress: Callable[[str], None] = lambda line: None  # noqa: E731
+
+
+def _build_progress(line: str) -> None:
+    """cmake's lines that say how far it got ([ 42%] Building ..., Linking ...): silent when up to date."""
+    if any(w in line for w in ("Building", "Linking", "Generating", "Configuring done", "error:", "Error")):
+        progress(f"C++ build: {line}")
+
+
 def built_bin_dir() -> Path:
-    """cpp/build/bin, built (incrementally); skips the test when there is no C++ toolchain."""
+    """cpp/build/bin, built (incrementally); skips the test when there is no C++ toolchain. A first build
+    takes minutes: its progress is printed as it goes."""
     helper = build_helper()
     why = helper.missing_tools()
     if why:
         pytest.skip(f"C++ toolchain missing: {why}")
-    return helper.ensure_built()
+    return helper.ensure_built(progress=_build_progress)
 
 
 def ep(run_dir: Path, node: str) -> str:

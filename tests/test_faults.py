@@ -78,10 +78,10 @@ def test_introspection_of_a_running_graph(launch, tmp_path: Path) -> None:
     assert "sim" in nodes and "hold" in nodes and "True" in nodes
     topics = gambol("topic", "list")
     assert "state" in topics and "targets" in topics
-    echo = gambol("topic", "echo", "state", "--count", "2").strip().splitlines()
+    echo = gambol("topic", "echo", "state", "--count", "2", "--json").strip().splitlines()
     first = json.loads(echo[0])
     assert first["kind"] == "State" and "Pelvis" in first["body_names"]
-    hz = json.loads(gambol("topic", "hz", "state", "--window", "2"))
+    hz = json.loads(gambol("topic", "hz", "state", "--duration", "2", "--json").strip().splitlines()[-1])
     assert 60 < hz["rate_hz"] < 140, hz  # 100 Hz control in realtime
     mermaid = gambol("graph", "--format", "mermaid")
     assert "sim -->|state| hold" in mermaid and "hold -->|targets| sim" in mermaid

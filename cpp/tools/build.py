@@ -16,6 +16,9 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 CPP_DIR = Path(__file__).resolve().parents[1]
@@ -35,18 +38,33 @@ def missing_tools() -> str | None:
     return None
 
 
-def _run(cmd: list[str], timeout: float) -> None:
+def _run(cmd: list[str], timeout: float, progress: Callable[[str], None] | None = None) -> None:
+    """Run cmake; `progress` gets each output line as it comes (a first build takes minutes)."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    timer = threading.Timer(timeout, proc.kill)  # readline below blocks: the timer enforces the limit
+    timer.start()
     try:
-        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    except subprocess.TimeoutExpired as exc:
-        raise BuildError(f"{' '.join(cmd)}: no result in {timeout:.0f} s") from exc
-    if out.returncode != 0:
-        tail = (out.stdout + out.stderr).strip().splitlines()[-40:]
-        raise BuildError(f"{' '.join(cmd)} failed (exit {out.returncode}):\n" + "\n".join(tail))
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            lines.append(line.rstrip())
+            del lines[:-40]
+            if progress is not None:
+                progress(line.rstrip())
+        proc.wait()
+    finally:
+        timer.cancel()
+    if time.monotonic() >= deadline and proc.returncode != 0:
+        raise BuildError(f"{' '.join(cmd)}: no result in {timeout:.0f} s")
+    if proc.returncode != 0:
+        raise BuildError(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n" + "\n".join(lines))
 
 
-def ensure_built(build_dir: Path = BUILD_DIR, jobs: int = 2, timeout: float = 900.0) -> Path:
-    """Configure (if needed) and build; return the directory holding the executables."""
+def ensure_built(build_dir: Path = BUILD_DIR, jobs: int = 2, timeout: float = 900.0,
+                 progress: Callable[[str], None] | None = None) -> Path:
+    """Configure (if needed) and build; return the directory holding the executables. `progress`, if
+    given, receives cmake's output line by line (the first build is minutes of compiling)."""
     why = missing_tools()
     if why:
         raise BuildError(why)
@@ -58,9 +76,9 @@ def ensure_built(build_dir: Path = BUILD_DIR, jobs: int = 2, timeout: float = 90
                    f"-DGAMBOL_PYTHON={sys.executable}"]
             if shutil.which("ninja"):
                 cmd += ["-G", "Ninja"]
-            _run(cmd, timeout)
+            _run(cmd, timeout, progress)
         # Incremental: a no-op when nothing changed, a rebuild of what did (sources, schema, generator).
-        _run(["cmake", "--build", str(build_dir), "-j", str(jobs)], timeout)
+        _run(["cmake", "--build", str(build_dir), "-j", str(jobs)], timeout, progress)
     return build_dir / "bin"
 
 
@@ -74,7 +92,7 @@ def binary(name: str, build_dir: Path = BUILD_DIR) -> Path:
 
 if __name__ == "__main__":
     try:
-        print(ensure_built())
+        print(ensure_built(progress=lambda line: print(line, file=sys.stderr, flush=True)))
     except BuildError as exc:
         print(exc, file=sys.stderr)
         sys.exit(1)

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from gambol.suggest import did_you_mean
 from gambol.yamlio import LineDict, YamlError
 from gambol.yamlio import load as load_yaml_file
 from gambol.yamlio import loads as load_yaml_text
@@ -50,7 +51,8 @@ class PoseError(YamlError):
 class UnknownPoseError(KeyError):
     def __init__(self, name: str, known: list[str]):
         self.name = name
-        super().__init__(f"unknown pose {name!r}; known poses: {', '.join(known) or '(none)'}")
+        super().__init__(f"unknown pose {name!r}{did_you_mean(name, known)}; known poses: "
+                         f"{', '.join(known) or '(none)'}")
 
     def __str__(self) -> str:
         return str(self.args[0])

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from gambol import codec
+from gambol.suggest import did_you_mean
 
 from . import sensors as sensor_kinds
 from .character import (
@@ -56,7 +57,7 @@ class UnknownJointError(KeyError):
 
     def __init__(self, joint: str, known: list[str], where: str = ""):
         self.joint = joint
-        msg = f"unknown joint {joint!r}{where}; joints: {', '.join(known)}"
+        msg = f"unknown joint {joint!r}{where}{did_you_mean(joint, known)}; joints: {', '.join(known)}"
         super().__init__(msg)
 
     def __str__(self) -> str:
@@ -66,7 +67,7 @@ class UnknownJointError(KeyError):
 class UnknownBodyError(KeyError):
     def __init__(self, body: str, known: list[str], where: str = ""):
         self.body = body
-        super().__init__(f"unknown body {body!r}{where}; bodies: {', '.join(known)}")
+        super().__init__(f"unknown body {body!r}{where}{did_you_mean(body, known)}; bodies: {', '.join(known)}")
 
     def __str__(self) -> str:
         return str(self.args[0])
