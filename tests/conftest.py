@@ -14,6 +14,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# Headless by default, so the README's bare `python -m pytest -q` works with no display (a value the user
+# exported wins): offscreen rendering through EGL, SDL with no window and no sound.
+for _k, _v in (("MUJOCO_GL", "egl"), ("SDL_VIDEODRIVER", "dummy"), ("SDL_AUDIODRIVER", "dummy")):
+    os.environ.setdefault(_k, _v)
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -127,7 +127,8 @@ def test_topic_echo_works_against_a_replay(recorded, short_tmp: Path) -> None:
             assert time.monotonic() < deadline and replay.poll() is None, "replay did not write graph.json"
             time.sleep(0.02)  # polling for a file another process writes
         echo = subprocess.run([sys.executable, "-m", "gambol.cli", "topic", "echo", "state", "--run-dir",
-                               str(run_dir), "--count", "3", "--json"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+                               str(run_dir), "--count", "3", "--json"], capture_output=True, text=True, timeout=60,
+                              cwd=ROOT)
         assert echo.returncode == 0, echo.stderr
         lines = [json.loads(x) for x in echo.stdout.strip().splitlines()]
         assert len(lines) == 3 and all(m["kind"] == "State" and m["source"] == "sim" for m in lines)
