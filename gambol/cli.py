@@ -11,6 +11,12 @@ from pathlib import Path
 from typing import Any
 
 
+def debugging() -> bool:
+    """`--debug` was given (main() sets GAMBOL_DEBUG): a command that prints its own one-line errors re-raises
+    instead, so the traceback shows."""
+    return os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+
+
 def shipped_launch_files() -> dict[str, str]:
     """Name -> the `description:` of every shipped launch file (read as YAML, nothing else loaded)."""
     from importlib import resources
@@ -61,6 +67,8 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         overrides = launchfile.parse_set(args.set or [])
         graph = launchfile.load(path, overrides, lockstep=True if args.lockstep else None)
     except (launchfile.LaunchError, ValueError) as exc:
+        if debugging():
+            raise
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
     if args.record:
@@ -227,7 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     from gambol.introspect import CliError
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    debug = "--debug" in argv or os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+    if "--debug" in argv:
+        os.environ["GAMBOL_DEBUG"] = "1"  # also seen by commands that catch their own errors (debugging())
+    debug = debugging()
     argv = [a for a in argv if a != "--debug"]
     first = next((a for a in argv if not a.startswith("-")), None)
     help_wanted = first is None or any(a in ("-h", "--help") for a in argv[:1])
