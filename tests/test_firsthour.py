@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import os
+import select
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -37,6 +39,14 @@ def one_line_error(out: subprocess.CompletedProcess) -> str:
     assert "Traceback" not in err, err
     assert len(err.splitlines()) == 1, err
     return err
+
+
+def read_line(proc: subprocess.Popen, timeout: float) -> str:
+    """The next stdout line of `proc`, failing after `timeout` seconds instead of blocking forever."""
+    assert proc.stdout is not None
+    ready, _, _ = select.select([proc.stdout], [], [], timeout)
+    assert ready, f"no output in {timeout} s"
+    return proc.stdout.readline()
 
 
 def dead_pid() -> int:
@@ -189,6 +199,21 @@ def test_introspection_of_a_live_graph(launch, tmp_path: Path) -> None:
     last = [json.loads(x) for x in ok("topic", "hz", "state", "--count", "2", "--json").splitlines()][-1]
     assert 30 < last["rate_hz"] < 200 and last["messages"] > 20, last  # 100 Hz control in realtime, loaded box
 
+    # with no limit it reports until Ctrl-C, then ends cleanly (exit 0, no traceback)
+    hz_proc = subprocess.Popen([*gambol_cmd(), "topic", "hz", "state", "--run-dir", rd], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        lines = [read_line(hz_proc, 60) for _ in range(3)]
+        assert all(ln.startswith("state: ") for ln in lines), lines
+        assert hz_proc.poll() is None  # still reporting
+        hz_proc.send_signal(signal.SIGINT)
+        assert hz_proc.wait(30) == 0
+        assert "Traceback" not in hz_proc.stderr.read()
+    finally:
+        if hz_proc.poll() is None:
+            hz_proc.kill()
+            hz_proc.wait()
+
     g_run.stop()
     err = one_line_error(run("node", "list", "--run-dir", rd))
     assert "has ended" in err, err
@@ -240,3 +265,32 @@ def test_old_run_dirs_are_cleaned_keeping_the_last_n_and_every_live_one(tmp_path
     assert len(kept_default) == rundirs.KEEP_RUN_DIRS + 1  # the last 20 (the new one included) + the live one
     assert names[-(rundirs.KEEP_RUN_DIRS - 1):] == [n for n in kept_default if n not in (live.name, new.name)]
     assert (base / "latest").resolve() == new.resolve()
+
+
+# -- 19.3: progress of the C++ build -----------------------------------------------------------------------------
+def test_the_cpp_build_streams_its_output_lines_as_they_come() -> None:
+    """cpp/tools/build.py hands every cmake line to `progress` while it runs (the first build is minutes of
+    compiling that pytest showed nothing of), keeps the tail for a failure and still enforces its timeout."""
+    import cpp_support
+    from cpp_support import _build_progress, build_helper
+
+    build = build_helper()
+    seen: list[str] = []
+    build._run([sys.executable, "-c", "print('[1/2] Building CXX object a.o', flush=True); print('done')"], 60,
+               progress=seen.append)
+    assert seen == ["[1/2] Building CXX object a.o", "done"]
+    with pytest.raises(build.BuildError, match=r"failed \(exit 3\):\nboom"):
+        build._run([sys.executable, "-c", "print('boom'); raise SystemExit(3)"], 60)
+    with pytest.raises(build.BuildError, match="no result in"):
+        build._run([sys.executable, "-c", "import time; time.sleep(30)"], 0.5)
+    shown: list[str] = []
+    old = cpp_support.progress
+    cpp_support.progress = shown.append
+    try:
+        for line in ("[3/10] Building CXX object CMakeFiles/x.dir/a.cpp.o", "ninja: no work to do.",
+                     "-- Detecting CXX compiler ABI info", "[10/10] Linking CXX executable bin/gambol_hold"):
+            _build_progress(line)
+    finally:
+        cpp_support.progress = old
+    assert shown == ["C++ build: [3/10] Building CXX object CMakeFiles/x.dir/a.cpp.o",
+                     "C++ build: [10/10] Linking CXX executable bin/gambol_hold"]
