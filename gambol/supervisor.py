@@ -69,12 +69,24 @@ def _pdeathsig() -> None:
         pass
 
 
-def safe_path_argv(argv: list[str]) -> list[str]:
+def safe_path_argv(argv: list[str], env: dict[str, str] | None = None) -> list[str]:
     """`python -m/-c ...` with -P: the working directory is not put on sys.path, so a folder named
-    `gambol` next to where the user stands (the clone itself) cannot shadow the installed package."""
-    if len(argv) > 1 and argv[0] == sys.executable and argv[1] in ("-m", "-c"):
-        return [argv[0], "-P", *argv[1:]]
-    return list(argv)
+    `gambol` next to where the user stands (the clone itself) cannot shadow the installed package.
+
+    A node module from outside the package (`node: mypkg.mynode`) is found where this process found it when
+    it validated the launch file: that folder goes on the child's PYTHONPATH (in `env`), and nothing else."""
+    if not (len(argv) > 1 and argv[0] == sys.executable and argv[1] in ("-m", "-c")):
+        return list(argv)
+    if env is not None and len(argv) > 3 and argv[1:3] == ["-m", "gambol.runner"]:
+        top = sys.modules.get(argv[3].split(":")[0].split(".")[0])
+        if top is not None and top.__name__ != "gambol":
+            where = getattr(top, "__file__", None)
+            if where:  # a module or a regular package: the folder holding it
+                base = Path(where).parent.parent if Path(where).name == "__init__.py" else Path(where).parent
+            else:  # a namespace package (a folder without __init__.py)
+                base = Path(list(top.__path__)[0]).parent
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (str(base), env.get("PYTHONPATH", "")) if p)
+    return [argv[0], "-P", *argv[1:]]
 
 
 @dataclass
@@ -241,7 +253,8 @@ class Supervisor:
         env.setdefault("PYTHONUNBUFFERED", "1")
         if self.headless or not env.get("DISPLAY"):
             env.setdefault("MUJOCO_GL", "egl")
-        ch.proc = subprocess.Popen(safe_path_argv(ch.spec.argv), env=env, stdout=subprocess.PIPE,
+        argv = safe_path_argv(ch.spec.argv, env)
+        ch.proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE,
                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0,
                                    preexec_fn=_pdeathsig)
         ch.status = "running"

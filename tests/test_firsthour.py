@@ -294,3 +294,24 @@ def test_the_cpp_build_streams_its_output_lines_as_they_come() -> None:
         cpp_support.progress = old
     assert shown == ["C++ build: [3/10] Building CXX object CMakeFiles/x.dir/a.cpp.o",
                      "C++ build: [10/10] Linking CXX executable bin/gambol_hold"]
+
+
+def test_node_processes_get_minus_p_and_only_the_folder_of_a_foreign_node_module(tmp_path: Path,
+                                                                                  monkeypatch) -> None:
+    from gambol.supervisor import safe_path_argv
+
+    env: dict[str, str] = {}
+    assert safe_path_argv([sys.executable, "-m", "gambol.runner", "gambol.nodes.sim"], env) == [
+        sys.executable, "-P", "-m", "gambol.runner", "gambol.nodes.sim"]
+    assert "PYTHONPATH" not in env
+    assert safe_path_argv(["/opt/bin/gambol_balance", "-m", "x"], env) == ["/opt/bin/gambol_balance", "-m", "x"]
+    # a node module the launch file named from the user's own folder (validation imported it from there)
+    (tmp_path / "mynodes").mkdir()
+    (tmp_path / "mynodes" / "__init__.py").write_text("")
+    (tmp_path / "mynodes" / "poker.py").write_text("X = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import mynodes.poker  # noqa: F401
+
+    env = {"PYTHONPATH": "/elsewhere"}
+    argv = safe_path_argv([sys.executable, "-m", "gambol.runner", "mynodes.poker:Poker"], env)
+    assert argv[1] == "-P" and env["PYTHONPATH"] == f"{tmp_path}{os.pathsep}/elsewhere"
