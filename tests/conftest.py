@@ -14,6 +14,31 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# Headless by default, so the README's bare `python -m pytest -q` works with no display (a value the user
+# exported wins): offscreen rendering through EGL, SDL with no window and no sound.
+for _k, _v in (("MUJOCO_GL", "egl"), ("SDL_VIDEODRIVER", "dummy"), ("SDL_AUDIODRIVER", "dummy")):
+    os.environ.setdefault(_k, _v)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Long silent steps inside tests (the C++ build on first use: minutes) print their progress on the
+    terminal, past pytest's output capture."""
+    import cpp_support
+
+    def show(line: str) -> None:
+        reporter = config.pluginmanager.get_plugin("terminalreporter")
+        capture = config.pluginmanager.get_plugin("capturemanager")
+        if reporter is None:
+            return
+        if capture is not None:
+            with capture.global_and_fixture_disabled():
+                reporter.write_line(line)
+        else:
+            reporter.write_line(line)
+
+    cpp_support.progress = show
+    config.addinivalue_line("markers", "newcomer: the scripted newcomer test (a clone, a fresh venv, the README's "
+                            "first command; minutes, network for pip). Deselect locally with -m 'not newcomer'")
 
 
 def _alive(pid: int) -> bool:
