@@ -14,6 +14,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from gambol.suggest import did_you_mean
+
 from .character import (
     build_joint_table,
     compile_spec,
@@ -45,7 +47,7 @@ except ModuleNotFoundError as exc:  # pragma: no cover
 class UnknownBodyError(KeyError):
     def __init__(self, body: str, known: list[str], where: str = ""):
         self.body = body
-        super().__init__(f"unknown body {body!r}{where}; bodies: {', '.join(known)}")
+        super().__init__(f"unknown body {body!r}{where}{did_you_mean(body, known)}; bodies: {', '.join(known)}")
 
     def __str__(self) -> str:
         return str(self.args[0])

@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from gambol import codec
+from gambol.suggest import did_you_mean
 
 from . import sensors as sensor_kinds
 from .character import (
@@ -50,7 +51,7 @@ class UnknownJointError(KeyError):
 
     def __init__(self, joint: str, known: list[str], where: str = ""):
         self.joint = joint
-        msg = f"unknown joint {joint!r}{where}; joints: {', '.join(known)}"
+        msg = f"unknown joint {joint!r}{where}{did_you_mean(joint, known)}; joints: {', '.join(known)}"
         super().__init__(msg)
 
     def __str__(self) -> str:
