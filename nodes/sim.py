@@ -20,7 +20,7 @@ import numpy as np
 
 from gambol import trace
 from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
-from gambol.sim.commands import CommandError, apply_command
+from gambol.sim.commands import CommandError, apply_command, bounds_fields
 
 
 class SimNode(Node):
@@ -88,7 +88,7 @@ class SimNode(Node):
         except CommandError as exc:
             self.rejected += 1
             self.world.emit("error", message=f"{topic} from '{msg['source']}' rejected: {exc}", topic=topic,
-                            source=msg["source"])
+                            source=msg["source"], **bounds_fields(exc))
 
     # -- the loop ----------------------------------------------------------------------------------
     def _publish_state(self, barrier: dict[str, Any]) -> None:

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from gambol.control import Controller, Outbox
-from gambol.sim.commands import CommandError, apply_command
+from gambol.sim.commands import CommandError, apply_command, bounds_fields
 
 
 class Harness:
@@ -47,7 +47,8 @@ class Harness:
                 apply_command(self.world, topic, {**fields, "source": name, "stamp": self.world.time}, self.claims)
             except CommandError as exc:
                 self.rejected.append(f"{topic} from {name}: {exc}")
-                self.world.emit("error", message=f"{topic} from '{name}' rejected: {exc}", source=name)
+                self.world.emit("error", message=f"{topic} from '{name}' rejected: {exc}", source=name, topic=topic,
+                                **bounds_fields(exc))
 
     def tick(self) -> dict[str, Any]:
         state = self.world.state()

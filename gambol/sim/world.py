@@ -26,6 +26,7 @@ from .character import (
     resolve_scene,
 )
 from .contacts import body_pair_contacts, convex_hull, support_points
+from .commands import BoundsError, check_array, check_number, check_push, check_stamp
 from .layers import HOLD, LayerStack
 from .poses import Pose, PoseLibrary, UnknownPoseError
 
@@ -262,9 +263,8 @@ class World:
         self._arm_horizon = 2.0 * self.control_dt
         self._stats = {"falls": 0, "min_root_height": measured, "max_limit_excess_deg": 0.0,
                        "stale_targets": 0, "instabilities": 0, "pushes": 0, "resets": 0}
-        for push in pushes:
-            self.push(push.get("body", ""), push.get("force", [0, 0, 0]), float(push.get("duration", 0.2)),
-                      start=float(push.get("t", 0.0)))
+        for i, push in enumerate(pushes):
+            self._schedule_push(i, push)
         self._add_scene_sensors()
 
         self.modifiers = _modifiers_mod.Modifiers(self) if _modifiers_mod is not None else _NoModifiers()
@@ -393,6 +393,15 @@ class World:
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
         li = self._layer_index(layer)
+        # scalars first (a release carries a blend too): BOUNDS in commands.py, one table for every path
+        blend = check_number("targets.blend", blend)
+        if release:
+            stamp = None
+        else:
+            expiry = check_number("targets.expiry", expiry)
+            pose_gain = check_number("targets.pose_gain", pose_gain)
+            if stamp is not None:
+                stamp = check_stamp(stamp, self.time)
         key = tuple(joints)
         idx = self._index_cache.get(key)
         if idx is None:
@@ -416,22 +425,16 @@ class World:
             if n == 0:
                 return
             raise ValueError(f"q: 0 values for {n} joints")
-        if not math.isfinite(float(np.add.reduce(qv))):  # qv.sum() without its Python wrapper
-            bad = joints[int(np.nonzero(~np.isfinite(qv))[0][0])]
-            raise ValueError(f"q: target for joint {bad!r} is not finite")
+        check_array("targets.q", qv, joints)
         ksv = None if ks is None else self._vector(ks, n, "ks")
         kdv = None if kd is None else self._vector(kd, n, "kd")
         tauv = None if tau is None else self._vector(tau, n, "tau")
-        for field, arr in (("ks", ksv), ("kd", kdv)):
-            if arr is not None and np.any(arr < 0):
-                raise ValueError(f"{field}: gains must be >= 0")
-        if tauv is not None and not math.isfinite(float(tauv.sum())):
-            raise ValueError("tau: feed-forward torques must be finite")
-        if not (pose_gain >= 0 and math.isfinite(pose_gain)):
-            raise ValueError(f"pose_gain must be a finite number >= 0, got {pose_gain!r}")
+        for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
+            if arr is not None:
+                check_array(field, arr, joints)
         now = self.time
-        t0 = now if stamp is None else float(stamp)
-        expire_at = t0 + float(expiry) if expiry and expiry > 0 else math.inf
+        t0 = now if stamp is None else stamp
+        expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
             self._stats["stale_targets"] += 1
             return
@@ -491,15 +494,34 @@ class World:
     # =============================================================================================
     def push(self, body: str, force_xyz, duration: float, start: float | None = None) -> None:
         """Apply a world-frame force (N) at the body's centre of mass for `duration` s, from `start` (default:
-        the next tick). Emits a `physics` event {kind: push} when it starts."""
+        the next tick). Emits a `physics` event {kind: push} when it starts. This in-process call only asks for
+        finite numbers (tests drive the instability path with it); pushes that come as commands or from
+        `pushes=` are held to commands.BOUNDS first."""
         bid = self._body_id(self.link_body(body) if body not in self.body_names else body, " in push")
         force = np.asarray(force_xyz, dtype=float).reshape(-1)
         if force.size != 3 or not np.all(np.isfinite(force)):
             raise ValueError(f"push force must be three finite numbers, got {force_xyz!r}")
-        if duration <= 0:
-            raise ValueError(f"push duration must be > 0, got {duration}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"push duration must be a finite number > 0, got {duration}")
+        if start is not None and not math.isfinite(start):
+            raise ValueError(f"push start must be finite, got {start}")
         t = self.time if start is None else max(float(start), self.time)
         self._pushes.append(_Push(self.model.body(bid).name, bid, force, t, float(duration)))
+
+    def _schedule_push(self, i: int, push: Any) -> None:
+        """One entry of World(pushes=...) (the sim's `sim.pushes`): out of bounds or not finite, it is refused
+        with an `error` event naming the field and the value, and the run goes on without it."""
+        where = f"sim.pushes[{i}]"
+        try:
+            if not isinstance(push, dict):
+                raise BoundsError(where, str(push)[:40], f"{where} must be a map {{t, body, force, duration}}")
+            force, duration = check_push(push.get("force", [0, 0, 0]), push.get("duration", 0.2), where)
+            start = check_number("sim.pushes.t", push.get("t", 0.0), f"{where}.t")
+        except BoundsError as exc:
+            self.emit("error", what="bounds", message=f"{exc}; push not scheduled", topic="sim.pushes",
+                      field=exc.field, value=exc.value)
+            return
+        self.push(push.get("body", ""), force, duration, start=start)
 
     def _push_plan(self, now: float) -> dict[int, list[tuple[_Push, int]]]:
         """Substep index -> push starts (+1) and ends (-1) falling in the tick that begins at `now`."""
@@ -993,6 +1015,9 @@ class World:
         out = dict(self._stats)
         out["max_limit_excess_deg"] = math.degrees(self._max_excess)
         out["sensor_fired"] = {s.name: s.fired for s in self._sensors}
+        # a halted run's falls and final pose say nothing (MuJoCo resets the state after a NaN): say it halted
+        out["halted"] = self.halted
+        out["halt_reason"] = self.halt_reason
         return out
 
     # =============================================================================================
