@@ -8,6 +8,7 @@ that publishes that topic.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -25,7 +26,7 @@ from gambol.yamlio import LineDict
 
 IMPLICIT_OUTPUTS = ("events", "_hb")
 NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph",
-             "cpus"}
+             "cpus", "standby"}
 TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
             "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus"}
 LOCKSTEP_CPUS = ("auto", "off")
@@ -150,6 +151,25 @@ def shipped_launch_files() -> list[str]:
     return sorted(p.name for p in resources.files("gambol.launch").iterdir() if p.name.endswith(".yaml"))
 
 
+def _standby_spec(primary: NodeSpec, nd: LineDict, seen: dict[str, int]) -> tuple[NodeSpec, str]:
+    """`standby: 1`: a hot-standby replica of ``primary`` (same program, params, respawn), id ``<id>_standby``.
+    The sim sends its targets to the standby rows of their layer (docs/reactive.md "Hot standby")."""
+    where = nd.where("standby")
+    if nd["standby"] not in (0, 1) or isinstance(nd["standby"], bool):
+        raise LaunchError(f"{where}: standby is 0 or 1 (one hot-standby replica), not {nd['standby']!r}")
+    if primary.id == "sim":
+        raise LaunchError(f"{where}: the sim cannot have a standby")
+    sid = f"{primary.id}_standby"
+    if sid in seen:
+        raise LaunchError(f"{where}: the standby's id '{sid}' is taken (line {seen[sid]})")
+    seen[sid] = nd.line_of("standby")
+    spec = NodeSpec(sid, list(primary.argv), primary.executable, copy.deepcopy(primary.params),
+                    list(primary.inputs), list(primary.required_inputs), list(primary.outputs),
+                    dict(primary.policies), Respawn(**vars(primary.respawn)), primary.lockstep, primary.gui,
+                    dict(primary.env), seen[sid], dict(primary.describe), False, primary.cpus)
+    return spec, where
+
+
 def _describe_exec(path: str, where: str) -> dict[str, Any]:
     try:
         out = subprocess.run([path, "--describe"], capture_output=True, text=True, timeout=20)
@@ -219,6 +239,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         raise LaunchError(f"{doc.where('transport')}: transport must be ipc or tcp, not {transport!r}")
     specs: list[NodeSpec] = []
     seen: dict[str, int] = {}
+    standbys: list[tuple[NodeSpec, str]] = []
     for i, nd in enumerate(nodes_raw):
         where = f"{file}:{nodes_raw.line_of(i)}"
         if not isinstance(nd, LineDict):
@@ -290,6 +311,15 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                               dict(desc.get("policies") or {}), respawn,
                               bool(nd.get("lockstep", desc.get("lockstep", True))), bool(nd.get("gui", False)),
                               env, nd.line, desc, bool(nd.get("ends_graph", node_id == "sim")), cpus))
+        if nd.get("standby", 0):
+            standbys.append(_standby_spec(specs[-1], nd, seen))
+    specs += [sb for sb, _ in standbys]
+    if standbys:
+        sim = next((n for n in specs if n.id == "sim"), None)
+        if sim is None:
+            raise LaunchError(f"{standbys[0][1]}: 'standby' needs the sim node (id sim) in the graph")
+        sim.params["standby"] = {**sim.params.get("standby", {}), **{sb.id: sb.id[:-len("_standby")]
+                                                                      for sb, _ in standbys}}
     if overrides:
         bad = sorted(overrides)[0]
         raise LaunchError(f"--set {bad}.…: no node '{bad}' in {file} (nodes: {', '.join(seen)})")

@@ -4,6 +4,8 @@
 #   gambol launch balance --headless --lockstep --set 'sim.pushes=[{t: 2, body: Torso, force: [0, -150, 0], duration: 0.2}]'
 # The sim only lets `balance` drive the joints it claims (sim.claims); launch/balance_cpp.yaml runs the C++
 # port of the same controller with the same params.
+# A killed or crashed balance node is survived (docs/reactive.md "Restart and hot standby"): a replica,
+# balance_standby, runs beside it and the sim takes its targets once balance's lapse; balance is respawned.
 name: balance
 description: The humanoid stands with the balance controller and takes a 150 N x 0.2 s push at t = 2 s.
 duration: 6
@@ -24,3 +26,5 @@ nodes:
       activation: both          # automatic (sensor conditions) and interactive (commands, actions)
       expiry: 0.1               # targets lapse 0.1 s after their stamp: a dead node hands back to the hold
       stepping: true
+    respawn: {policy: on-failure, max_retries: 5, backoff_s: 0.2}   # a crashed controller comes back
+    standby: 1                  # balance_standby runs beside it; its targets take over when balance's lapse

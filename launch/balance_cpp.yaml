@@ -24,3 +24,5 @@ nodes:
       activation: both          # automatic (sensor conditions) and interactive (commands, actions)
       expiry: 0.1               # targets lapse 0.1 s after their stamp: a dead node hands back to the hold
       stepping: true
+    respawn: {policy: on-failure, max_retries: 5, backoff_s: 0.2}   # a crashed controller comes back
+    standby: 1                  # balance_standby runs beside it; its targets take over when balance's lapse

@@ -20,3 +20,4 @@ nodes:
     node: fall
     params:
       stages: [balance, fall, getup]
+    respawn: {policy: on-failure, max_retries: 5, backoff_s: 0.2}   # back in its stage at once (docs/reactive.md)

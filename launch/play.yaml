@@ -53,6 +53,7 @@ nodes:
       stages: [balance, fall, getup]
       activation: interactive     # off at start so scripts (the dunk) own the legs; RB switches it on
       active: false
+    respawn: {policy: on-failure, max_retries: 5, backoff_s: 0.2}   # a crashed chain comes back
   - id: viewer
     node: viewer
     gui: true                     # skipped with --headless; without a display it says so and goes on

@@ -44,6 +44,8 @@ class SimNode(Node):
         "lockstep_timeout_s": Param("float", 2.0, "wall seconds to wait for a lockstep participant", min=0.01),
         "realtime_factor": Param("float", 1.0, "realtime mode: simulated seconds per wall second", min=0.01),
         "world": Param("dict", {}, "extra keyword arguments for gambol.sim.World"),
+        "standby": Param("dict", {}, "hot standbys: {replica node id: primary node id}; the launch key `standby: 1` "
+                         "fills it (docs/reactive.md)"),
     }
     INPUTS = {"targets": False, "physics": False, "attach": False, "commands": False}
     OUTPUTS = {"state": LATEST, "events": QUEUED}
@@ -60,7 +62,13 @@ class SimNode(Node):
         self.world = World(p["scene"], p["character"], physics_dt=1.0 / p["physics_rate"],
                            control_dt=1.0 / p["control_rate"], ks_global=p["ks_global"], seed=p["seed"],
                            pushes=p["pushes"], nan_policy=p["nan_policy"], initial_pose=p["initial_pose"],
-                           **p["world"])
+                           **({"standby": True} if p["standby"] else {}), **p["world"])
+        # a replica may drive what its primary may; its targets go to the standby rows (gambol/sim/layers.py)
+        self.standby = frozenset(p["standby"])
+        self.claims = dict(p["claims"])
+        for replica, primary in p["standby"].items():
+            if primary in self.claims:
+                self.claims.setdefault(replica, self.claims[primary])
         for pair in p["watch"]:
             self.world.watch_contact(pair[0], pair[1])
         for sensor in p["sensors"]:
@@ -84,7 +92,7 @@ class SimNode(Node):
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
         try:
-            apply_command(self.world, topic, msg, self.params["claims"])
+            apply_command(self.world, topic, msg, self.claims, self.standby)
         except CommandError as exc:
             self.rejected += 1
             self.world.emit("error", message=f"{topic} from '{msg['source']}' rejected: {exc}", topic=topic,

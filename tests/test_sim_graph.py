@@ -73,10 +73,15 @@ def test_killed_controller_lapses_within_expiry_and_character_keeps_standing(lau
 
 
 def test_blow_up_is_reported_not_hidden(launch) -> None:
+    # A 1e12 N push used to be the trigger; it is now refused by the command bounds (tests/test_sim_bounds.py)
+    # and none we tried in range blows the physics up, so an in-range push against a tight max_speed (the same
+    # instability check a NaN goes through) makes the run diverge.
     run = launch("stand", "--headless", "--lockstep", "--duration", "2", "--set",
-                 "sim.pushes=[{t: 0.5, body: Torso, force: [1e12, 0, 0], duration: 0.1}]")
+                 "sim.pushes=[{t: 0.5, body: Torso, force: [150, 0, 0], duration: 0.2}]",
+                 "--set", "sim.world={max_speed: 1.0}")
     rc = run.wait(120)
     rep = run.report()
     errors = [e for e in rep["events"] if e["kind"] == "error"]
     assert errors, rep["events"]
     assert rep["sim_time"] < 2.0 and rc != 0, "a blown-up run must stop (nan_policy stop) and fail"
+    assert rep["measurements"]["halted"] and rep["measurements"]["instabilities"] == 1

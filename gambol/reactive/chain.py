@@ -58,6 +58,7 @@ class ReactiveChain(ReactiveController):
         self.stage = IDLE
         self.history: list[dict[str, Any]] = []
         self._forced: str | None = None
+        self._first = True      # the first state after a (re)start: pick the stage the character needs now
 
     # -- the state machine ---------------------------------------------------------------------------------
     def _next(self, view: StateView) -> tuple[str, str]:
@@ -77,6 +78,12 @@ class ReactiveChain(ReactiveController):
                 return ("balance" if "balance" in s else IDLE), "getup_done"
             if s["getup"].failed:
                 return IDLE, "getup_failed"
+        if cur == IDLE and self._first:
+            # A chain (re)started mid-recovery (a respawn after a crash) must not wait for the character to
+            # come to rest, as the idle rule below does: upright and high is enough to take over balancing now.
+            self._first = False
+            if "balance" in s and self._upright(view) and not view.driven_below(s["balance"].claims_joint):
+                return "balance", "picked up at start"
         if cur == IDLE:
             why = s["fall"].fall_reason(view) if "fall" in s else ""
             if why and not self._lying(view):
@@ -88,6 +95,12 @@ class ReactiveChain(ReactiveController):
                     and not view.driven_below(s["balance"].claims_joint):
                 return "balance", "standing"
         return cur, ""
+
+    def _upright(self, view: StateView) -> bool:
+        """Balance could hold it: a foot down and nothing balance calls lost (tilt, pelvis height). The hip
+        strategy tilts the pelvis 25-30 degrees in a recovery, past the fall stage's own threshold."""
+        b = self.stages["balance"]
+        return len(b.feet_down(view)) >= 1 and not b.lost_reason(view, 0.0)
 
     def _lying(self, view: StateView) -> bool:
         h = view.standing_height or 1.0
@@ -114,6 +127,7 @@ class ReactiveChain(ReactiveController):
         view = StateView(state, self._index_cache)
         self.view = view
         if not self.active:
+            self._first = False     # switched on later (interactive): the usual idle rules choose the stage
             return
         t0 = time.perf_counter()
         try:

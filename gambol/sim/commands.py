@@ -167,8 +167,10 @@ def _opt(msg: dict[str, Any], key: str) -> Any:
     return v if v is not None and len(v) else None
 
 
-def apply_command(world: Any, topic: str, msg: dict[str, Any], claims: dict[str, list[str]] | None = None) -> None:
-    """Apply one decoded message (header fields optional) to ``world``. Raises CommandError."""
+def apply_command(world: Any, topic: str, msg: dict[str, Any], claims: dict[str, list[str]] | None = None,
+                  standby: frozenset[str] | set[str] = frozenset()) -> None:
+    """Apply one decoded message (header fields optional) to ``world``. Raises CommandError. Targets from a
+    source in ``standby`` (hot-standby replicas, the sim's `standby` param) go to their layer's standby row."""
     src = msg.get("source", "")
     try:
         if topic == "targets":
@@ -181,7 +183,8 @@ def apply_command(world: Any, topic: str, msg: dict[str, Any], claims: dict[str,
             world.set_targets(layer, list(msg["joints"]), msg.get("q", []), ks=_opt(msg, "ks"), kd=_opt(msg, "kd"),
                               tau=_opt(msg, "tau"), pose_gain=msg.get("pose_gain", 1.0), blend=msg.get("blend", 0.0),
                               expiry=msg.get("expiry", 0.5), pose=msg.get("pose", ""),
-                              release=msg.get("release", False), stamp=msg.get("stamp"), source=src)
+                              release=msg.get("release", False), stamp=msg.get("stamp"), source=src,
+                              standby=src in standby)
         elif topic == "physics":
             op, body, args = msg["op"], msg.get("body", ""), dict(msg.get("args") or {})
             if op == "push":

@@ -6,6 +6,14 @@ different values, the applied target (and gains, feed-forward) blend linearly fr
 values to the new ones over the blend time of that change: the target's own `blend`, or `handback` seconds
 when a layer lapses or releases a joint (a release may carry its own blend).
 
+Hot standby (`standby=True`): every layer gets a second row, for a replica controller (launch key `standby: 1`)
+that runs beside the primary and sends the same kind of targets. Per joint the layer's *preferred* row wins over
+its other row; the primary starts preferred. When every joint of the preferred row has lapsed or been released
+while the other row still drives some, the other row becomes preferred (a failover, reported by
+``take_failovers``): the standby's targets take over with no gap beyond the primary's expiry. It stays preferred
+when the primary comes back (no switch back mid-recovery: the returning replica is the new standby).
+``owner`` is always the public layer index; rows are internal.
+
 Cost matters (this runs every control tick): renewing identical targets only moves their expiry; new values
 from the layer that already owns the joints skip the arbitration; blending math runs only while a blend is on.
 """
@@ -35,10 +43,17 @@ class Applied:
 class LayerStack:
     def __init__(self, layers: tuple[str, ...], n: int, *, ks_joint: np.ndarray, kd_joint: np.ndarray,
                  ks_global: float, kd_scaling: str, hold_gain: float, hold_damping: float, handback: float,
-                 q0: np.ndarray):
+                 q0: np.ndarray, standby: bool = False):
         self.layers = layers
         self.n = n
-        L = len(layers)
+        nl = len(layers)
+        L = 2 * nl if standby else nl      # rows: one per layer, then one standby row per layer
+        self.rows = L
+        self.standby = bool(standby)
+        self.row_layer = np.arange(L) % nl                   # row -> public layer
+        # arbitration order, lowest first: each layer's other row just below its preferred one
+        self.order = np.array([r for i in range(nl) for r in ((i + nl, i) if standby else (i,))])
+        self._failovers: list[tuple[int, int, int]] = []     # (layer, from row, to row)
         self.ks_joint = ks_joint.astype(float)
         self.kd_joint = kd_joint.astype(float)
         self.ks_global = float(ks_global)
@@ -55,7 +70,8 @@ class LayerStack:
         self.live = np.zeros((L, n), dtype=bool)
         self.pose_id = np.zeros((L, n), dtype=int)    # index into pose_names
         self.pose_names: list[str] = [""]
-        self.owner = np.full(n, HOLD, dtype=int)
+        self.owner = np.full(n, HOLD, dtype=int)             # public layer per joint (HOLD: none)
+        self.row_owner = self.owner                           # the winning row (the same array without standby)
         hold = Applied(q0.astype(float).copy(), self.hold_ks.copy(), self.hold_kd.copy(), np.zeros(n))
         self.applied = hold
         self.src = hold.copy()
@@ -190,7 +206,7 @@ class LayerStack:
         if self._live_changed:
             self._arbitrate(now)
         else:
-            owner = self.owner
+            owner = self.row_owner
             for layer, idx, ix, blend, same_gains in self._pending:
                 mine = owner[ix] == layer
                 full = np.count_nonzero(mine) == mine.size
@@ -226,11 +242,30 @@ class LayerStack:
             self._blend(now)
         return True, lapsed
 
+    def _failover(self) -> None:
+        """A layer whose preferred row drives nothing any more while its other row drives something: the other
+        row becomes preferred (sticky: it keeps the lead when the first comes back)."""
+        order, live = self.order, self.live
+        for k in range(0, len(order), 2):
+            other, pref = order[k], order[k + 1]
+            if not live[pref].any() and live[other].any():
+                order[k], order[k + 1] = pref, other
+                self._failovers.append((int(self.row_layer[pref]), int(pref), int(other)))
+
+    def take_failovers(self) -> list[tuple[int, int, int]]:
+        out, self._failovers = self._failovers, []
+        return out
+
     def _arbitrate(self, now: float) -> None:
-        L = len(self.layers)
-        rev = self.live[::-1]
-        owner = np.where(rev.any(axis=0), L - 1 - rev.argmax(axis=0), HOLD)
-        moved = owner != self.owner
+        L = self.rows
+        if self.standby:
+            self._failover()
+            rev = self.live[self.order[::-1]]
+            owner = np.where(rev.any(axis=0), self.order[L - 1 - rev.argmax(axis=0)], HOLD)
+        else:
+            rev = self.live[::-1]
+            owner = np.where(rev.any(axis=0), L - 1 - rev.argmax(axis=0), HOLD)
+        moved = owner != self.row_owner
         fresh = np.zeros(self.n, dtype=bool)
         fresh_blend = np.zeros(self.n)
         self.gains_dirty = True
@@ -239,7 +274,8 @@ class LayerStack:
             fresh[sel] = True
             fresh_blend[sel] = blend
         restart = moved | fresh
-        self.owner = owner
+        self.row_owner = owner
+        self.owner = np.where(owner >= 0, self.row_layer[owner], HOLD) if self.standby else owner
         if restart.any():
             j = np.nonzero(restart)[0]
             # blend time: the new values' own blend; a lapse or release hands back over its blend (the longer
@@ -254,7 +290,7 @@ class LayerStack:
 
     def _restart(self, j: np.ndarray, dur: np.ndarray, now: float) -> None:
         """Joints j blend from what is applied now to their winner's values (or hold) over dur seconds."""
-        owner = self.owner[j]
+        owner = self.row_owner[j]
         held = owner == HOLD
         goal, ap = self.goal, self.applied
         if held.any():
@@ -308,8 +344,14 @@ class LayerStack:
             self.blending = b[~done]
 
     def live_counts(self) -> np.ndarray:
-        return self.live.sum(axis=1)
+        """Live joints per public layer (both rows of a layer with a standby)."""
+        per_row = self.live.sum(axis=1)
+        return per_row[:len(self.layers)] + per_row[len(self.layers):] if self.standby else per_row
+
+    def layer_live(self, layer: int) -> int:
+        n = int(np.count_nonzero(self.live[layer]))
+        return n + int(np.count_nonzero(self.live[layer + len(self.layers)])) if self.standby else n
 
     def owner_pose(self, i: int) -> str:
-        o = self.owner[i]
+        o = self.row_owner[i]
         return "" if o == HOLD else self.pose_names[self.pose_id[o, i]]

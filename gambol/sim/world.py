@@ -123,7 +123,7 @@ class World:
                  hold_damping: float | None = None, hold_gain: float | None = None,
                  pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
                  initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
-                 gravity: list[float] | None = None, settle: float | None = None):
+                 gravity: list[float] | None = None, settle: float | None = None, standby: bool = False):
         if nan_policy not in ("stop", "reset"):
             raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
         ratio = control_dt / physics_dt
@@ -136,6 +136,8 @@ class World:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self.nan_policy = nan_policy
+        self.standby = bool(standby)      # a hot-standby row per layer (layers.py); the sim sets it for `standby:`
+        self._row_source: dict[int, str] = {}
         self.limit_springs_on = bool(limit_springs)
         self.max_speed = float(max_speed)
         self._max_speed2 = self.max_speed ** 2
@@ -364,7 +366,7 @@ class World:
             LAYERS, self.n_joints, ks_joint=jt.ks, kd_joint=jt.kd, ks_global=self.ks_global,
             kd_scaling=str(self.character_cfg.get("kd_scaling", "none")), hold_gain=self._hold_gain,
             hold_damping=self._hold_damping, handback=float(self.character_cfg.get("handback_blend", 0.2)),
-            q0=self.data.qpos[jt.qadr].copy())
+            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby)
 
     # =============================================================================================
     # targets
@@ -388,11 +390,18 @@ class World:
 
     def set_targets(self, layer: str, joints: list[str], q, ks=None, kd=None, tau=None, pose_gain: float = 1.0,
                     blend: float = 0.0, expiry: float = 0.5, pose: str = "", release: bool = False,
-                    stamp: float | None = None, source: str = "") -> None:
-        """Targets (rad) for some joints on one layer. ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
+                    stamp: float | None = None, source: str = "", standby: bool = False) -> None:
+        """Targets (rad) for some joints on one layer (``standby``: from a hot-standby replica, World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
         li = self._layer_index(layer)
+        row = li
+        if standby:
+            if not self.standby:
+                raise ValueError(f"targets from standby '{source}' but this World has no standby rows")
+            row = li + len(LAYERS)
+        if source and self._row_source.get(row) != source:
+            self._row_source[row] = source
         # scalars first (a release carries a blend too): BOUNDS in commands.py, one table for every path
         blend = check_number("targets.blend", blend)
         if release:
@@ -416,7 +425,7 @@ class World:
             self._index_cache[key] = idx
         joints = list(key)
         if release:
-            self.layer_stack.release(li, idx, float(blend))
+            self.layer_stack.release(row, idx, float(blend))
             self._layer_activity(li, "released", joints)
             return
         n = len(joints)
@@ -438,7 +447,7 @@ class World:
         if expire_at <= now:
             self._stats["stale_targets"] += 1
             return
-        self.layer_stack.set(li, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
+        self.layer_stack.set(row, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
                              str(pose), key=key)
         if pose and pose != self._layer_pose[li]:
             self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
@@ -463,7 +472,7 @@ class World:
         before = self._layer_live[li]
         if state == "active" and before > 0:
             return          # already active: nothing to report (the common case, keep it cheap)
-        count = int(self.layer_stack.live[li].sum())
+        count = self.layer_stack.layer_live(li)
         self._layer_live[li] = count
         if state == "active" and count > 0:
             self.emit("layer", layer=LAYERS[li], state="active", joints=count)
@@ -561,9 +570,14 @@ class World:
         if self.halted:
             raise InstabilityError(f"physics halted: {self.halt_reason}")
         now = self.time
-        changed, lapsed = self.layer_stack.update(now)
-        for li, joints in lapsed.items():
-            self._layer_activity(li, "lapsed", [self.joint_names[j] for j in joints])
+        ls = self.layer_stack
+        changed, lapsed = ls.update(now)
+        for row, joints in lapsed.items():
+            self._layer_activity(row % len(LAYERS), "lapsed", [self.joint_names[j] for j in joints])
+        if ls.standby and ls._failovers:
+            for li, old_row, new_row in ls.take_failovers():
+                self.emit("layer", layer=LAYERS[li], state="failover", to=self._row_source.get(new_row, ""),
+                          **{"from": self._row_source.get(old_row, "")})
         if changed:
             self._write_actuators()
         plan = self._push_plan(now) if self._pushes else {}
