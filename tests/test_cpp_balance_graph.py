@@ -50,8 +50,8 @@ def test_balance_cpp_yaml_is_balance_yaml_with_one_line_changed() -> None:
     assert a == b
 
 
-def _launch(launch, which: str, *extra: str):
-    args = [str(FILES[which]), "--headless", "--lockstep", "--quiet", *extra]
+def _launch(launch, which: str, *extra: str, file: Path | None = None):
+    args = [str(file or FILES[which]), "--headless", "--lockstep", "--quiet", *extra]
     return launch(*args)
 
 
@@ -99,10 +99,14 @@ def _owner_of(state: dict, joint: str) -> str:
 
 
 @pytest.mark.parametrize("which", ["cpp", "python"])
-def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, balance_bin, which: str) -> None:
+def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, balance_bin, which: str, tmp_path: Path) -> None:
+    # the shipped files respawn balance and run a hot standby (tests/test_reactive_failover.py); without them a
+    # dead node is isolated and hands back to the lower layers
+    from failover_support import without_recovery
+
     expiry = 0.1
     run = _launch(launch, which, "--duration", "6", "--set", "sim.pushes=[]", "--set", "sim.lockstep_timeout_s=0.5",
-                  "--set", f"balance.expiry={expiry}")
+                  "--set", f"balance.expiry={expiry}", file=without_recovery(FILES[which], tmp_path))
     graph = run.wait_graph(predicate=lambda g: all(g["nodes"].get(n, {}).get("pid") for n in ("sim", "balance")))
     ctx = zmq.Context()
     try:

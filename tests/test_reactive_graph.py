@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 PUSH = "sim.pushes=[{t: 1.5, body: Torso, force: [0, -150, 0], duration: 0.2}]"
 
@@ -40,9 +41,14 @@ def test_claims_mismatch_is_rejected_and_reported(launch) -> None:
     assert r["measurements"]["falls"] == 0        # the hold layer (PD on Stand) keeps standing
 
 
-def test_a_killed_balance_node_lapses_to_the_lower_layers(launch) -> None:
-    # realtime clock: the sim does not wait for the dead node; its targets lapse by expiry (0.1 s)
-    run = launch("launch/balance.yaml", "--headless", "--duration", "4", "--set", "sim.pushes=[]")
+def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, tmp_path) -> None:
+    # realtime clock: the sim does not wait for the dead node; its targets lapse by expiry (0.1 s). The shipped
+    # file respawns balance and runs a hot standby (tests/test_reactive_failover.py); without them, as here, a
+    # dead node is isolated and hands back to the lower layers.
+    from failover_support import without_recovery
+
+    bare = without_recovery(Path("launch/balance.yaml"), tmp_path)
+    run = launch(str(bare), "--headless", "--duration", "4", "--set", "sim.pushes=[]")
     g = run.wait_graph(60, lambda g: g["nodes"].get("balance", {}).get("pid"))
     # synchronise on messages, not on time: once 50 states went by, the balance node is driving the joints
     echo = subprocess.run([sys.executable, "-m", "gambol.cli", "topic", "echo", "targets", "--run-dir",

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 HOLD = -1
+FAILOVER_BLEND = 0.05   # s
 
 
 @dataclass
@@ -54,6 +55,9 @@ class LayerStack:
         # arbitration order, lowest first: each layer's other row just below its preferred one
         self.order = np.array([r for i in range(nl) for r in ((i + nl, i) if standby else (i,))])
         self._failovers: list[tuple[int, int, int]] = []     # (layer, from row, to row)
+        # A failover blends over this (not the handback time): the standby's targets are the same control law's
+        # current output, the applied ones the dead replica's last (an expiry old); a long blend would only lag.
+        self.failover_blend = FAILOVER_BLEND
         self.ks_joint = ks_joint.astype(float)
         self.kd_joint = kd_joint.astype(float)
         self.ks_global = float(ks_global)
@@ -258,8 +262,12 @@ class LayerStack:
 
     def _arbitrate(self, now: float) -> None:
         L = self.rows
+        failed_over = None
         if self.standby:
+            n_before = len(self._failovers)
             self._failover()
+            if len(self._failovers) > n_before:
+                failed_over = np.array([to for _l, _f, to in self._failovers[n_before:]])
             rev = self.live[self.order[::-1]]
             owner = np.where(rev.any(axis=0), self.order[L - 1 - rev.argmax(axis=0)], HOLD)
         else:
@@ -284,6 +292,8 @@ class LayerStack:
             dur = np.where(fresh[j], fresh_blend[j], 0.0)
             dur = np.where(np.isnan(rel), dur, np.maximum(dur, rel))
             dur = np.where(moved[j] & ~fresh[j] & np.isnan(rel), self.handback, dur)
+            if failed_over is not None:
+                dur = np.where(moved[j] & np.isin(owner[j], failed_over), self.failover_blend, dur)
             self._restart(j, dur, now)
         self._release_blend[:] = np.nan
         self._live_changed = False
