@@ -24,7 +24,7 @@ from typing import Any
 import zmq
 
 from gambol import launchfile
-from gambol.bus import Bus
+from gambol.bus import Bus, CurveConfig
 from gambol.launchfile import Graph, NodeSpec
 
 log = logging.getLogger("gambol.supervisor")
@@ -149,6 +149,7 @@ class Supervisor:
             subscribers[(n.id, "events")] = subscribers.get((n.id, "events"), 0) + 1
             subscribers[(n.id, "_hb")] = subscribers.get((n.id, "_hb"), 0) + 1
         curve = self._curve()
+        self.curve = curve      # the supervisor's own SUB must be a CURVE client too, or every node refuses it
         placement: dict[str, list[int]] = {}
         io_cpus: list[int] = []
         if self.graph.lockstep and self.graph.lockstep_cpus == "auto":
@@ -310,7 +311,8 @@ class Supervisor:
         self.started_wall = time.monotonic()
         sup_bus = Bus(SUPERVISOR_ID, None, {
             "events": [self.endpoints[c] for c in self.children],
-            "_hb": [self.endpoints[c] for c in self.children]})
+            "_hb": [self.endpoints[c] for c in self.children]},
+            curve=CurveConfig.from_dict(self.curve) if getattr(self, "curve", None) else None)
         prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
         def on_signal(*_: Any) -> None:
