@@ -25,8 +25,8 @@ from .character import (
     resolve_character,
     resolve_scene,
 )
-from .contacts import body_pair_contacts, convex_hull, support_points
 from .commands import BoundsError, check_array, check_number, check_push, check_stamp
+from .contacts import body_pair_contacts, convex_hull, support_points
 from .layers import HOLD, LayerStack
 from .poses import Pose, PoseLibrary, UnknownPoseError
 
@@ -391,7 +391,8 @@ class World:
     def set_targets(self, layer: str, joints: list[str], q, ks=None, kd=None, tau=None, pose_gain: float = 1.0,
                     blend: float = 0.0, expiry: float = 0.5, pose: str = "", release: bool = False,
                     stamp: float | None = None, source: str = "", standby: bool = False) -> None:
-        """Targets (rad) for some joints on one layer (``standby``: from a hot-standby replica, World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
+        """Targets (rad) for some joints on one layer (``standby``: from a hot-standby replica, into the layer's
+        standby row; World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
         li = self._layer_index(layer)
