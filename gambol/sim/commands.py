@@ -74,6 +74,8 @@ def check_number(field: str, value: Any, where: str = "", bound: Bound | None = 
     """``value`` as a float inside BOUNDS[field] (``where``: the field as the sender wrote it, e.g.
     ``sim.pushes[0].duration``). Raises BoundsError."""
     b = BOUNDS[field] if bound is None else bound
+    if type(value) is float and b.lo <= value <= b.hi and not (b.lo_open and value == b.lo):
+        return value            # the common case, cheap (NaN fails the comparisons)
     name = where or field
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise BoundsError(name, str(value)[:40], f"{name} must be a number, got {str(value)[:40]!r}")
@@ -90,7 +92,9 @@ def check_array(field: str, arr: np.ndarray, joints: list[str]) -> None:
     if not arr.size:
         return
     b = BOUNDS[field]
-    lo, hi = float(np.minimum.reduce(arr)), float(np.maximum.reduce(arr))   # NaN propagates into both
+    if b.lo == -b.hi and np.maximum.reduce(np.abs(arr)) <= b.hi:    # symmetric range (NaN propagates, fails)
+        return
+    lo, hi = np.minimum.reduce(arr), np.maximum.reduce(arr)   # NaN propagates into both
     if b.lo <= lo and hi <= b.hi:
         return
     if b.nan_default:

@@ -410,8 +410,9 @@ class World:
         else:
             expiry = check_number("targets.expiry", expiry)
             pose_gain = check_number("targets.pose_gain", pose_gain)
+            now = self.time
             if stamp is not None:
-                stamp = check_stamp(stamp, self.time)
+                stamp = check_stamp(stamp, now)
         key = tuple(joints)
         idx = self._index_cache.get(key)
         if idx is None:
@@ -442,7 +443,6 @@ class World:
         for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
             if arr is not None:
                 check_array(field, arr, joints)
-        now = self.time
         t0 = now if stamp is None else stamp
         expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
