@@ -74,6 +74,19 @@ def test_standby_targets_take_over_when_the_primary_lapses_and_keep_the_lead() -
     assert w.state()["owner"][w.joint_index("right_knee")] == reactive     # public layer index, not a row
 
 
+def test_a_standby_that_starts_first_does_not_take_the_lead() -> None:
+    w = World("flat", standby=True)
+    legs = ["right_knee", "left_knee"]
+    w.set_targets("reactive", legs, [0.4, 0.4], expiry=0, source="b_standby", standby=True)
+    w.tick()
+    assert w.layer_stack.applied.q[w.joint_index("right_knee")] == pytest.approx(0.4)   # it drives meanwhile
+    w.set_targets("reactive", legs, [0.2, 0.2], expiry=0, source="b")
+    for _ in range(30):
+        w.tick()
+    assert w.layer_stack.applied.q[w.joint_index("right_knee")] == pytest.approx(0.2)   # the primary leads
+    assert not [e for e in w.drain_events() if e["event"] == "layer" and e["data"]["state"] == "failover"]
+
+
 def test_a_world_without_standby_rows_refuses_standby_targets() -> None:
     with pytest.raises(ValueError, match="no standby rows"):
         World("flat").set_targets("reactive", ["right_knee"], [0.1], source="x", standby=True)

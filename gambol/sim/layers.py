@@ -55,6 +55,7 @@ class LayerStack:
         # arbitration order, lowest first: each layer's other row just below its preferred one
         self.order = np.array([r for i in range(nl) for r in ((i + nl, i) if standby else (i,))])
         self._failovers: list[tuple[int, int, int]] = []     # (layer, from row, to row)
+        self._has_driven = np.zeros(L, dtype=bool)          # a row that never drove cannot fail over
         # A failover blends over this (not the handback time): the standby's targets are the same control law's
         # current output, the applied ones the dead replica's last (an expiry old); a long blend would only lag.
         self.failover_blend = FAILOVER_BLEND
@@ -146,6 +147,7 @@ class LayerStack:
         if not all_live:
             self._live_changed = True
             self.live[layer, ix] = True
+            self._has_driven[layer] = True
         elif (not same_gains or len(self.blending)) and np.array_equal(qrow[ix], q) \
                 and np.array_equal(self.ks[layer][ix], ks) and np.array_equal(self.kd[layer][ix], kd) \
                 and np.array_equal(self.tau[layer][ix], 0.0 if tau is None else tau):
@@ -252,7 +254,8 @@ class LayerStack:
         order, live = self.order, self.live
         for k in range(0, len(order), 2):
             other, pref = order[k], order[k + 1]
-            if not live[pref].any() and live[other].any():
+            # (a standby that starts sending before its primary does not take the lead: the primary never drove)
+            if self._has_driven[pref] and not live[pref].any() and live[other].any():
                 order[k], order[k + 1] = pref, other
                 self._failovers.append((int(self.row_layer[pref]), int(pref), int(other)))
 
