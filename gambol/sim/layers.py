@@ -26,6 +26,7 @@ import numpy as np
 
 HOLD = -1
 FAILOVER_BLEND = 0.05   # s
+STANDBY_AFTER = 0.03    # s of silence from the preferred row that hands a layer to its live standby row
 
 
 @dataclass
@@ -44,7 +45,7 @@ class Applied:
 class LayerStack:
     def __init__(self, layers: tuple[str, ...], n: int, *, ks_joint: np.ndarray, kd_joint: np.ndarray,
                  ks_global: float, kd_scaling: str, hold_gain: float, hold_damping: float, handback: float,
-                 q0: np.ndarray, standby: bool = False):
+                 q0: np.ndarray, standby: bool = False, standby_after: float = STANDBY_AFTER):
         self.layers = layers
         self.n = n
         nl = len(layers)
@@ -56,6 +57,12 @@ class LayerStack:
         self.order = np.array([r for i in range(nl) for r in ((i + nl, i) if standby else (i,))])
         self._failovers: list[tuple[int, int, int]] = []     # (layer, from row, to row)
         self._has_driven = np.zeros(L, dtype=bool)          # a row that never drove cannot fail over
+        # Failover on silence: a preferred row not heard for `standby_after` s while its other row was heard
+        # within that time hands over at once, not an expiry later (a killed primary costs 0.03 s, not 0.1 s).
+        # It must exceed the replicas' send period (reactive controllers send every State).
+        self.standby_after = float(standby_after)
+        self._heard_at = np.full(L, -np.inf)
+        self._next_silence_check = 0.0
         # A failover blends over this (not the handback time): the standby's targets are the same control law's
         # current output, the applied ones the dead replica's last (an expiry old); a long blend would only lag.
         self.failover_blend = FAILOVER_BLEND
@@ -111,9 +118,12 @@ class LayerStack:
 
     def set(self, layer: int, idx: np.ndarray, q: np.ndarray, ks_joint: np.ndarray | None,
             kd_joint: np.ndarray | None, tau: np.ndarray | None, pose_gain: float, blend: float,
-            expire_at: float, pose: str, key: tuple | None = None) -> None:
+            expire_at: float, pose: str, key: tuple | None = None, now: float | None = None) -> None:
         """Store targets for joints `idx` on `layer`. NaN ks/kd entries mean the character default.
-        `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised."""
+        `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised.
+        `now` (standby rows only): when they arrived, for the failover on silence."""
+        if self.standby and now is not None:
+            self._heard_at[layer] = now
         fp = (key, q.tobytes(), None if ks_joint is None else ks_joint.tobytes(),
               None if kd_joint is None else kd_joint.tobytes(), None if tau is None else tau.tobytes(),
               pose_gain, pose)
@@ -192,6 +202,8 @@ class LayerStack:
     def update(self, now: float) -> tuple[bool, dict[int, np.ndarray]]:
         """Arbitrate and blend at time `now`. Returns (applied values changed, {layer: joints that lapsed})."""
         lapsed: dict[int, np.ndarray] = {}
+        if self.standby and self._silent(now):
+            self._live_changed = True          # _arbitrate swaps the rows
         if now >= self.next_expiry:
             dead = self.live & (self.expire <= now)
             if dead.any():
@@ -248,14 +260,27 @@ class LayerStack:
             self._blend(now)
         return True, lapsed
 
-    def _failover(self) -> None:
-        """A layer whose preferred row drives nothing any more while its other row drives something: the other
-        row becomes preferred (sticky: it keeps the lead when the first comes back)."""
-        order, live = self.order, self.live
+    def _silent(self, now: float) -> bool:
+        """A pair whose preferred row (that drove) went silent while its other row, live, is still heard."""
+        order, heard, after = self.order, self._heard_at, self.standby_after
+        for k in range(0, len(order), 2):
+            other, pref = order[k], order[k + 1]
+            if self._has_driven[pref] and now - heard[pref] > after >= now - heard[other] \
+                    and self.live[other].any():
+                return True
+        return False
+
+    def _failover(self, now: float) -> None:
+        """A layer whose preferred row drives nothing any more, or went silent, while its other row drives
+        something and is heard: the other row becomes preferred (sticky: it keeps the lead when the first comes
+        back, which makes it the standby)."""
+        order, live, heard, after = self.order, self.live, self._heard_at, self.standby_after
         for k in range(0, len(order), 2):
             other, pref = order[k], order[k + 1]
             # (a standby that starts sending before its primary does not take the lead: the primary never drove)
-            if self._has_driven[pref] and not live[pref].any() and live[other].any():
+            if not self._has_driven[pref] or not live[other].any():
+                continue
+            if not live[pref].any() or now - heard[pref] > after >= now - heard[other]:
                 order[k], order[k + 1] = pref, other
                 self._failovers.append((int(self.row_layer[pref]), int(pref), int(other)))
 
@@ -268,7 +293,7 @@ class LayerStack:
         failed_over = None
         if self.standby:
             n_before = len(self._failovers)
-            self._failover()
+            self._failover(now)
             if len(self._failovers) > n_before:
                 failed_over = np.array([to for _l, _f, to in self._failovers[n_before:]])
             rev = self.live[self.order[::-1]]

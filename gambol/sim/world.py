@@ -27,7 +27,7 @@ from .character import (
 )
 from .commands import BoundsError, check_array, check_number, check_push, check_stamp
 from .contacts import body_pair_contacts, convex_hull, support_points
-from .layers import HOLD, LayerStack
+from .layers import HOLD, STANDBY_AFTER, LayerStack
 from .poses import Pose, PoseLibrary, UnknownPoseError
 
 try:  # written by another helper; the World works without them
@@ -123,7 +123,8 @@ class World:
                  hold_damping: float | None = None, hold_gain: float | None = None,
                  pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
                  initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
-                 gravity: list[float] | None = None, settle: float | None = None, standby: bool = False):
+                 gravity: list[float] | None = None, settle: float | None = None, standby: bool = False,
+                 standby_after: float = STANDBY_AFTER):
         if nan_policy not in ("stop", "reset"):
             raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
         ratio = control_dt / physics_dt
@@ -137,6 +138,9 @@ class World:
         self.rng = np.random.default_rng(self.seed)
         self.nan_policy = nan_policy
         self.standby = bool(standby)      # a hot-standby row per layer (layers.py); the sim sets it for `standby:`
+        if not (math.isfinite(standby_after) and standby_after > 0):
+            raise ValueError(f"standby_after must be a finite number > 0, got {standby_after!r}")
+        self.standby_after = float(standby_after)
         self._row_source: dict[int, str] = {}
         self.limit_springs_on = bool(limit_springs)
         self.max_speed = float(max_speed)
@@ -366,7 +370,7 @@ class World:
             LAYERS, self.n_joints, ks_joint=jt.ks, kd_joint=jt.kd, ks_global=self.ks_global,
             kd_scaling=str(self.character_cfg.get("kd_scaling", "none")), hold_gain=self._hold_gain,
             hold_damping=self._hold_damping, handback=float(self.character_cfg.get("handback_blend", 0.2)),
-            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby)
+            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby, standby_after=self.standby_after)
 
     # =============================================================================================
     # targets
@@ -449,7 +453,7 @@ class World:
             self._stats["stale_targets"] += 1
             return
         self.layer_stack.set(row, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
-                             str(pose), key=key)
+                             str(pose), key=key, now=now)
         if pose and pose != self._layer_pose[li]:
             self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
         self._layer_pose[li] = str(pose)
