@@ -165,26 +165,38 @@ def test_the_standby_changes_nothing_without_kills(launch, tmp_path: Path) -> No
 
 @pytest.mark.parametrize("kill_t", KILL_TIMES)
 def test_balance_killed_mid_recovery_the_character_stands(launch, kill_t: float) -> None:
+    """SIGKILL the balance replica that leads at ``kill_t`` (balance, unless a loaded machine made the standby
+    take over already on a moment of silence: then the standby, the harder case, as the other has respawned)."""
     run = launch(str(BALANCE), "--headless", "--quiet")     # realtime, the file's 150 N push at 2 s, 6 s
-    graph = run.wait_graph(120, lambda g: all(g["nodes"].get(n, {}).get("pid") for n in ("sim", "balance")))
+    graph = run.wait_graph(120, lambda g: all(g["nodes"].get(n, {}).get("pid")
+                                              for n in ("sim", "balance", "balance_standby")))
     ctx = zmq.Context()
     killed_at = None
+    leader = "balance"
     try:
         sub = ctx.socket(zmq.SUB)
         sub.setsockopt(zmq.LINGER, 0)
         sub.connect(graph["nodes"]["sim"]["publishes"]["state"])
+        sub.connect(graph["nodes"]["sim"]["publishes"]["events"])
         sub.setsockopt(zmq.SUBSCRIBE, b"state")
+        sub.setsockopt(zmq.SUBSCRIBE, b"events")
         while killed_at is None:
             while not sub.poll(100):
                 assert run.proc.poll() is None, f"the graph ended before the kill:\n{run.output(tail=True)}"
             topic, payload = sub.recv_multipart()
+            if topic == b"events":
+                ev = codec.decode("events", payload)
+                if ev["event"] == "layer" and ev["data"].get("state") == "failover":
+                    leader = ev["data"]["to"]
+                continue
             if topic != b"state":
                 continue
             s = codec.decode("state", payload)
             if s["time"] >= kill_t:
                 knee = s["owner"][s["joint_names"].index("right_knee")]
                 assert s["layers"][knee] == "reactive", "balance was driving when it was killed"
-                os.kill(graph["nodes"]["balance"]["pid"], signal.SIGKILL)
+                pid = json.loads((run.run_dir / "graph.json").read_text())["nodes"][leader]["pid"]
+                os.kill(pid, signal.SIGKILL)
                 killed_at = s["time"]
     finally:
         ctx.destroy(linger=0)
@@ -195,10 +207,12 @@ def test_balance_killed_mid_recovery_the_character_stands(launch, kill_t: float)
     summary = json.dumps([(round(e["t"], 2), e["kind"], e.get("what") or e.get("state"), e.get("node"))
                           for e in ev if e["kind"] in ("node", "layer", "fall")])
     assert r["sim_time"] == pytest.approx(6.0), summary
-    assert [e for e in ev if e["kind"] == "node" and e.get("node") == "balance" and e.get("what") == "exited"]
-    fo = [e for e in ev if e["kind"] == "layer" and e.get("state") == "failover"]
-    assert fo and fo[0]["to"] == "balance_standby" and fo[0]["t"] >= killed_at, summary
-    assert [e for e in ev if e["kind"] == "node" and e.get("node") == "balance" and e.get("what") == "respawned"]
+    other = "balance_standby" if leader == "balance" else "balance"
+    assert [e for e in ev if e["kind"] == "node" and e.get("node") == leader and e.get("what") == "exited"]
+    fo = [e for e in ev if e["kind"] == "layer" and e.get("state") == "failover" and e["t"] >= killed_at - 0.011]
+    assert fo and fo[0]["to"] == other and fo[0]["from"] == leader, summary
+    assert fo[0]["t"] <= killed_at + 0.2, summary      # the other replica took over (0.03 s of silence + ticks)
+    assert [e for e in ev if e["kind"] == "node" and e.get("node") == leader and e.get("what") == "respawned"]
     assert m["falls"] == 0 and not [e for e in ev if e["kind"] == "fall"], summary
     assert r["bodies"]["Pelvis"][2] > 0.9 * m["standing_height"], summary
     assert m["pushes"] == 1 and np.isclose(m["max_push_N"], 150.0)
