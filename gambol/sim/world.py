@@ -19,8 +19,9 @@ from .character import (
     CharacterError,
     limit_spring_params,
 )
+from .commands import BoundsError, check_array, check_number, check_push, check_stamp
 from .contacts import body_pair_contacts, convex_hull, support_points
-from .layers import HOLD, LayerStack
+from .layers import HOLD, STANDBY_AFTER, LayerStack
 from .model import CharacterModel, UnknownBodyError
 from .poses import Pose, UnknownPoseError
 
@@ -108,7 +109,8 @@ class World:
                  hold_damping: float | None = None, hold_gain: float | None = None,
                  pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
                  initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
-                 gravity: list[float] | None = None, settle: float | None = None):
+                 gravity: list[float] | None = None, settle: float | None = None, standby: bool = False,
+                 standby_after: float = STANDBY_AFTER):
         if nan_policy not in ("stop", "reset"):
             raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
         ratio = control_dt / physics_dt
@@ -121,6 +123,11 @@ class World:
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
         self.nan_policy = nan_policy
+        self.standby = bool(standby)      # a hot-standby row per layer (layers.py); the sim sets it for `standby:`
+        if not (math.isfinite(standby_after) and standby_after > 0):
+            raise ValueError(f"standby_after must be a finite number > 0, got {standby_after!r}")
+        self.standby_after = float(standby_after)
+        self._row_source: dict[int, str] = {}
         self.limit_springs_on = bool(limit_springs)
         self.max_speed = float(max_speed)
         self._max_speed2 = self.max_speed ** 2
@@ -248,9 +255,8 @@ class World:
                       threshold=round(FALL_FRACTION * self.standing_height, 6), during="settle")
             self.load_warnings.append(f"{self.source.name} fell while settling: root at {measured:.3f} m, "
                                       f"standing height {self.standing_height:.3f} m")
-        for push in pushes:
-            self.push(push.get("body", ""), push.get("force", [0, 0, 0]), float(push.get("duration", 0.2)),
-                      start=float(push.get("t", 0.0)))
+        for i, push in enumerate(pushes):
+            self._schedule_push(i, push)
         self._add_scene_sensors()
 
         self.modifiers = _modifiers_mod.Modifiers(self) if _modifiers_mod is not None else _NoModifiers()
@@ -335,7 +341,7 @@ class World:
             LAYERS, self.n_joints, ks_joint=jt.ks, kd_joint=jt.kd, ks_global=self.ks_global,
             kd_scaling=str(self.character_cfg.get("kd_scaling", "none")), hold_gain=self._hold_gain,
             hold_damping=self._hold_damping, handback=float(self.character_cfg.get("handback_blend", 0.2)),
-            q0=self.data.qpos[jt.qadr].copy())
+            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby, standby_after=self.standby_after)
 
     # =============================================================================================
     # targets
@@ -359,11 +365,29 @@ class World:
 
     def set_targets(self, layer: str, joints: list[str], q, ks=None, kd=None, tau=None, pose_gain: float = 1.0,
                     blend: float = 0.0, expiry: float = 0.5, pose: str = "", release: bool = False,
-                    stamp: float | None = None, source: str = "") -> None:
-        """Targets (rad) for some joints on one layer. ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
+                    stamp: float | None = None, source: str = "", standby: bool = False) -> None:
+        """Targets (rad) for some joints on one layer (``standby``: from a hot-standby replica, into the layer's
+        standby row; World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
         li = self._layer_index(layer)
+        row = li
+        if standby:
+            if not self.standby:
+                raise ValueError(f"targets from standby '{source}' but this World has no standby rows")
+            row = li + len(LAYERS)
+        if source and self._row_source.get(row) != source:
+            self._row_source[row] = source
+        # scalars first (a release carries a blend too): BOUNDS in commands.py, one table for every path
+        blend = check_number("targets.blend", blend)
+        if release:
+            stamp = None
+        else:
+            expiry = check_number("targets.expiry", expiry)
+            pose_gain = check_number("targets.pose_gain", pose_gain)
+            now = self.time
+            if stamp is not None:
+                stamp = check_stamp(stamp, now)
         key = tuple(joints)
         idx = self._index_cache.get(key)
         if idx is None:
@@ -378,7 +402,7 @@ class World:
             self._index_cache[key] = idx
         joints = list(key)
         if release:
-            self.layer_stack.release(li, idx, float(blend))
+            self.layer_stack.release(row, idx, float(blend))
             self._layer_activity(li, "released", joints)
             return
         n = len(joints)
@@ -387,27 +411,20 @@ class World:
             if n == 0:
                 return
             raise ValueError(f"q: 0 values for {n} joints")
-        if not math.isfinite(float(np.add.reduce(qv))):  # qv.sum() without its Python wrapper
-            bad = joints[int(np.nonzero(~np.isfinite(qv))[0][0])]
-            raise ValueError(f"q: target for joint {bad!r} is not finite")
+        check_array("targets.q", qv, joints)
         ksv = None if ks is None else self._vector(ks, n, "ks")
         kdv = None if kd is None else self._vector(kd, n, "kd")
         tauv = None if tau is None else self._vector(tau, n, "tau")
-        for field, arr in (("ks", ksv), ("kd", kdv)):
-            if arr is not None and np.any(arr < 0):
-                raise ValueError(f"{field}: gains must be >= 0")
-        if tauv is not None and not math.isfinite(float(tauv.sum())):
-            raise ValueError("tau: feed-forward torques must be finite")
-        if not (pose_gain >= 0 and math.isfinite(pose_gain)):
-            raise ValueError(f"pose_gain must be a finite number >= 0, got {pose_gain!r}")
-        now = self.time
-        t0 = now if stamp is None else float(stamp)
-        expire_at = t0 + float(expiry) if expiry and expiry > 0 else math.inf
+        for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
+            if arr is not None:
+                check_array(field, arr, joints)
+        t0 = now if stamp is None else stamp
+        expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
             self._stats["stale_targets"] += 1
             return
-        self.layer_stack.set(li, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
-                             str(pose), key=key)
+        self.layer_stack.set(row, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
+                             str(pose), key=key, now=now)
         if pose and pose != self._layer_pose[li]:
             self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
         self._layer_pose[li] = str(pose)
@@ -431,7 +448,7 @@ class World:
         before = self._layer_live[li]
         if state == "active" and before > 0:
             return          # already active: nothing to report (the common case, keep it cheap)
-        count = int(self.layer_stack.live[li].sum())
+        count = self.layer_stack.layer_live(li)
         self._layer_live[li] = count
         if state == "active" and count > 0:
             self.emit("layer", layer=LAYERS[li], state="active", joints=count)
@@ -462,15 +479,34 @@ class World:
     # =============================================================================================
     def push(self, body: str, force_xyz, duration: float, start: float | None = None) -> None:
         """Apply a world-frame force (N) at the body's centre of mass for `duration` s, from `start` (default:
-        the next tick). Emits a `physics` event {kind: push} when it starts."""
+        the next tick). Emits a `physics` event {kind: push} when it starts. This in-process call only asks for
+        finite numbers (tests drive the instability path with it); pushes that come as commands or from
+        `pushes=` are held to commands.BOUNDS first."""
         bid = self._body_id(self.link_body(body) if body not in self.body_names else body, " in push")
         force = np.asarray(force_xyz, dtype=float).reshape(-1)
         if force.size != 3 or not np.all(np.isfinite(force)):
             raise ValueError(f"push force must be three finite numbers, got {force_xyz!r}")
-        if duration <= 0:
-            raise ValueError(f"push duration must be > 0, got {duration}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"push duration must be a finite number > 0, got {duration}")
+        if start is not None and not math.isfinite(start):
+            raise ValueError(f"push start must be finite, got {start}")
         t = self.time if start is None else max(float(start), self.time)
         self._pushes.append(_Push(self.model.body(bid).name, bid, force, t, float(duration)))
+
+    def _schedule_push(self, i: int, push: Any) -> None:
+        """One entry of World(pushes=...) (the sim's `sim.pushes`): out of bounds or not finite, it is refused
+        with an `error` event naming the field and the value, and the run goes on without it."""
+        where = f"sim.pushes[{i}]"
+        try:
+            if not isinstance(push, dict):
+                raise BoundsError(where, str(push)[:40], f"{where} must be a map {{t, body, force, duration}}")
+            force, duration = check_push(push.get("force", [0, 0, 0]), push.get("duration", 0.2), where)
+            start = check_number("sim.pushes.t", push.get("t", 0.0), f"{where}.t")
+        except BoundsError as exc:
+            self.emit("error", what="bounds", message=f"{exc}; push not scheduled", topic="sim.pushes",
+                      field=exc.field, value=exc.value)
+            return
+        self.push(push.get("body", ""), force, duration, start=start)
 
     def _push_plan(self, now: float) -> dict[int, list[tuple[_Push, int]]]:
         """Substep index -> push starts (+1) and ends (-1) falling in the tick that begins at `now`."""
@@ -510,9 +546,14 @@ class World:
         if self.halted:
             raise InstabilityError(f"physics halted: {self.halt_reason}")
         now = self.time
-        changed, lapsed = self.layer_stack.update(now)
-        for li, joints in lapsed.items():
-            self._layer_activity(li, "lapsed", [self.joint_names[j] for j in joints])
+        ls = self.layer_stack
+        changed, lapsed = ls.update(now)
+        for row, joints in lapsed.items():
+            self._layer_activity(row % len(LAYERS), "lapsed", [self.joint_names[j] for j in joints])
+        if ls.standby and ls._failovers:
+            for li, old_row, new_row in ls.take_failovers():
+                self.emit("layer", layer=LAYERS[li], state="failover", to=self._row_source.get(new_row, ""),
+                          **{"from": self._row_source.get(old_row, "")})
         if changed:
             self._write_actuators()
         plan = self._push_plan(now) if self._pushes else {}
@@ -964,6 +1005,9 @@ class World:
         out = dict(self._stats)
         out["max_limit_excess_deg"] = math.degrees(self._max_excess)
         out["sensor_fired"] = {s.name: s.fired for s in self._sensors}
+        # a halted run's falls and final pose say nothing (MuJoCo resets the state after a NaN): say it halted
+        out["halted"] = self.halted
+        out["halt_reason"] = self.halt_reason
         return out
 
     # =============================================================================================
