@@ -177,6 +177,7 @@ class Node:
     OUTPUTS: ClassVar[dict[str, str]] = {}
     RATE: ClassVar[float | None] = None  # Hz of update() on the wall clock; None: event-driven only
     LOCKSTEP: ClassVar[bool] = True  # takes part in lockstep when it subscribes to `state`
+    TICKS: ClassVar[bool] = False  # drives its own clock: the loop calls tick() instead of polling (the sim)
     DOC: ClassVar[str] = ""
 
     def __init__(self, config: dict[str, Any]) -> None:
@@ -210,6 +211,12 @@ class Node:
 
     def update(self, now: float) -> None:
         """Called at RATE Hz on the wall clock (monotonic seconds), when RATE is set."""
+
+    def tick(self) -> bool:
+        """The tick hook of a node with ``TICKS = True`` (the sim): the runtime's loop calls it over and over
+        instead of polling the bus (it waits as it needs, e.g. for lockstep acks) and keeps the heartbeats
+        between calls. Return False to end the run (then deactivate, as after a stop)."""
+        raise NotImplementedError(f"{type(self).__name__} sets TICKS but has no tick()")
 
     def deactivate(self) -> None:
         """Stop acting; flush what the node owes."""
@@ -335,6 +342,14 @@ class Node:
         peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
         lost: set[str] = set()
         while self._running:
+            if self.TICKS:
+                if not self.tick():
+                    break
+                now = time.monotonic()
+                if now >= next_hb:
+                    self._heartbeat()
+                    next_hb = now + hb_period
+                continue
             now = time.monotonic()
             wake = min(next_hb, next_update)
             msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin.us(self.bus))
@@ -376,7 +391,7 @@ class Node:
             trace.dump(self.id)
             self.shutdown()
             self.bus.close()
-        return 0
+        return self.exit_code
 
     def place_main_thread(self) -> None:
         """Run this node's main thread on the CPUs of config key ``cpus`` (the launch file's, or the lockstep
@@ -392,6 +407,7 @@ class Node:
             self.log.warning("cannot run on CPUs %s (config key cpus): %s; the OS places this node", cpus, exc)
 
     cpus: list[int] | None = None  # where the main thread was placed (None: the OS decides)
+    exit_code = 0                  # what run() returns (a node may set it in deactivate: the sim's halt)
     _ticking = False               # a lockstep state has arrived
 
     def write_stats(self) -> None:
