@@ -110,6 +110,11 @@ class LogWriter:
         if time.monotonic() >= self._next_index_wall:
             self.write_index()
 
+    def index_if_due(self) -> None:
+        """Write an index record if the index period has passed (keeps a log fresh when traffic is sparse)."""
+        if not self.closed and time.monotonic() >= self._next_index_wall:
+            self.write_index()
+
     def write_index(self) -> None:
         """Write the checkpoints taken since the last index record, then flush (bounds what a crash loses)."""
         self._next_index_wall = time.monotonic() + self.index_period_s
@@ -406,7 +411,9 @@ def recorder_spec(graph: Any, path: str | Path, node_id: str = "recorder", **par
         node_id, k = f"{base}_{k}", k + 1
     topics = sorted({t for n in graph.nodes for t in n.outputs})
     given = {"path": str(Path(path).resolve()), "launch": str(graph.file), "name": str(graph.name),
-             "nodes": {n.id: n.executable for n in graph.nodes}, **params}
+             "nodes": {n.id: {"executable": n.executable, "params": dict(n.params), "publishes": list(n.outputs),
+                              "policies": dict(n.policies), "lockstep": bool(graph.lockstep)}
+                       for n in graph.nodes}, **params}
     resolved = params_mod.resolve(cls.PARAMS, given, node_id)
     return NodeSpec(node_id, [sys.executable, "-m", "gambol.runner", RECORDER_NODE], RECORDER_NODE, resolved,
                     topics, [], list(dict.fromkeys([*desc.get("outputs", []), *IMPLICIT_OUTPUTS])),
@@ -488,7 +495,7 @@ def replay(log_path: str | Path, run_dir: Path, *, rate: float = 1.0, topics: li
                         bus.poll(min(left, 0.05) * 1000.0)  # serve subscription notices while waiting
                 bus.send_raw(rec.topic, rec.payload)
                 sent[rec.topic] = sent.get(rec.topic, 0) + 1
-                src = _source_of(rec.payload)
+                src = source_of(rec.payload)
                 by_source.setdefault(src, {})
                 by_source[src][rec.topic] = by_source[src].get(rec.topic, 0) + 1
                 n += 1
@@ -512,7 +519,7 @@ def replay(log_path: str | Path, run_dir: Path, *, rate: float = 1.0, topics: li
         reader.close()
 
 
-def _source_of(payload: bytes) -> str:
+def source_of(payload: bytes) -> str:
     """The `source` header field of a payload without decoding the whole message."""
     try:
         obj = msgpack.unpackb(payload, raw=False)

@@ -17,7 +17,7 @@ import pytest
 from conftest import ROOT, Launched, tempfile_short
 
 from gambol.bus import QUEUED, Bus
-from gambol.recording import LogReader, _source_of
+from gambol.recording import LogReader, source_of
 
 GRAPH = textwrap.dedent("""\
     name: rec
@@ -109,7 +109,7 @@ def test_replay_round_trips_every_message_byte_for_byte(recorded, short_tmp: Pat
     # ZeroMQ keeps order per publisher and topic; across topics the interleaving may differ
     for topic in topics:
         assert [p for t, p in got if t == topic] == [p for t, p in logged if t == topic], topic
-    counts = Counter((_source_of(p), t) for t, p in got)
+    counts = Counter((source_of(p), t) for t, p in got)
     rec = recorded["report"]["node_reports"]["recorder"]
     assert counts == Counter({(src, t): n for src, per in rec["by_source"].items() for t, n in per.items()})
     assert json.loads((run_dir / "graph.json").read_text())["nodes"]["replay"]["status"] == "exited"

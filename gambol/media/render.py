@@ -196,11 +196,11 @@ class Framer:
 def state_index(reader: Any, source: str | None = None, start: float | None = None,
                 end: float | None = None) -> list[tuple[float, int]]:
     """(sim time, byte offset) of every `state` record from ``source`` (None: any) in [start, end]."""
-    from gambol.recording import _source_of
+    from gambol.recording import source_of
 
     out = []
     for rec in reader.records(topics=["state"], start=start, end=end):
-        if source is None or _source_of(rec.payload) == source:
+        if source is None or source_of(rec.payload) == source:
             out.append((rec.stamp, rec.offset))
     return out
 
