@@ -160,6 +160,9 @@ class Supervisor:
             if n.cpus is not None:
                 placement[n.id] = n.cpus
         self.placement = placement
+        # the sim's params go to every node (a script host mirrors its scene), so none reads another's config
+        sim_params = next((dict(n.params) for n in nodes if n.id == "sim"), None) or next(
+            (dict(n.params) for n in nodes if str(n.executable).endswith("gambol.nodes.sim")), {})
         for n in nodes:
             expect = {t: c for (pid, t), c in subscribers.items() if pid == n.id}
             params = dict(n.params)
@@ -171,7 +174,7 @@ class Supervisor:
                 "publishes": n.outputs, "subscribe": n._subs, "peers": {p: self.endpoints[p] for p in n._peers},  # type: ignore[attr-defined]
                 "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
-                "headless": self.headless, "curve": curve, "cpus": placement.get(n.id),
+                "headless": self.headless, "curve": curve, "cpus": placement.get(n.id), "sim_params": sim_params,
                 "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }

@@ -17,7 +17,7 @@ import pytest
 from gambol.nodes.director import DirectorNode
 from gambol.nodes.hold import HoldNode, HoldPose, load_pose_library, read_pose_library
 
-from gambol.control import Controller, ControllerNode, Outbox
+from gambol.control import Controller, ControllerNode, ControllerRuntime, Outbox
 from gambol.sim.character import CHARACTERS_DIR
 from gambol.sim.harness import Harness
 from gambol.sim.poses import PoseLibrary, read_pose_files
@@ -82,8 +82,7 @@ def test_hold_reads_its_poses_at_configure_and_only_resolves_them_on_the_first_s
     monkeypatch.setattr("gambol.sim.poses.load_yaml_file", no_reading)
     monkeypatch.setattr("gambol.sim.charconfig.resolve_character", no_reading)
     out = Outbox("hold")
-    ctl.start(_state(names), out)
-    ctl.step(_state(names), out)
+    ControllerRuntime(ctl, "hold").on_state(_state(names), out)   # activates it (first state), then steps it
     (topic, kind, fields), = out.take()
     assert (topic, kind, fields["pose"]) == ("targets", "PoseTarget", "Crouch")
     assert list(fields["joints"]) == list(want.joints) and np.allclose(fields["q"], want.q_rad)
@@ -116,9 +115,13 @@ BAD_CASES = {
 
 
 def _start_error(ctl: HoldPose) -> str:
-    with pytest.raises(Exception) as err:  # noqa: PT011 - the message is what is compared
-        ctl.start(_state(STAND_JOINTS), Outbox("hold"))
-    return f"{type(err.value).__name__}: {err.value}"
+    """The error the runtime reports when the controller cannot activate on its first state (it stays off)."""
+    out = Outbox("hold")
+    rt = ControllerRuntime(ctl, "hold")
+    rt.on_state(_state(STAND_JOINTS), out)
+    errors = [f["data"]["message"] for topic, _k, f in out.take() if topic == "events" and f["event"] == "error"]
+    assert len(errors) == 1 and rt.faulted and not rt.active
+    return errors[0]
 
 
 @pytest.mark.parametrize("case", sorted(BAD_CASES))

@@ -104,16 +104,17 @@ def test_commands_and_actions_switch_it_and_automatic_ignores_them() -> None:
     harness = Harness(world, [("knees", ctl)])
     harness.run(0.2)
     out = Outbox("knees")
-    ctl.on_command({"op": "deactivate", "target": "knees", "source": "director"}, out)
+    # ControllerCommands are the runtime's (as ControllerNode and the harness route them), Actions the controller's
+    ctl.runtime.on_command({"op": "deactivate", "target": "knees", "source": "director"}, out)
     assert not ctl.active and any(m[2].get("release") for m in out.messages)
-    ctl.on_command({"op": "toggle", "target": "knees", "source": "director"}, out)
+    ctl.runtime.on_command({"op": "toggle", "target": "knees", "source": "director"}, out)
     assert ctl.active
     ctl.on_command({"name": "toggle_reactive", "value": 1.0}, out)                # an Action from the pad
     assert not ctl.active
     ctl.on_command({"name": "select_reactive", "args": {"controller": "knees"}}, out)
     assert ctl.active
     auto = Knees({"activation": "automatic"})
-    auto.on_command({"op": "deactivate", "target": "*", "source": "x"}, out)
+    auto.runtime.on_command({"op": "deactivate", "target": "*", "source": "x"}, out)
     assert auto.active
     events = [m for m in out.messages if m[0] == "events"]
     assert {e[2]["data"]["what"] for e in events} == {"activated", "deactivated"}
@@ -147,8 +148,8 @@ def test_chain_select_command_forces_a_stage() -> None:
     chain.on_command({"op": "select", "name": "fall", "target": "reactive", "source": "t"}, Outbox("reactive"))
     harness.run(0.05)
     assert chain.stage == "fall"
-    stages = [e for e in harness.events if e.get("what") == "stage"]
-    assert [s["stage"] for s in stages] == ["balance", "fall"]
+    stages = [e for e in harness.events if e["kind"] == "controller" and e.get("what") == "selected"]
+    assert [s["selected"] for s in stages] == ["balance", "fall"]
 
 
 def test_params_are_validated_with_names() -> None:

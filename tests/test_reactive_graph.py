@@ -64,9 +64,9 @@ def test_fall_launch_falls_protectively_and_gets_up(launch) -> None:
     run = launch("launch/fall.yaml", "--lockstep", "--headless")
     assert run.wait(240) == 0, run.output(tail=True)
     r = run.report()
-    stages = [e["stage"] for e in _events(r, "controller") if e.get("what") == "stage"]
+    stages = [e["selected"] for e in _events(r, "controller") if e.get("what") == "selected"]
     assert stages[:4] == ["balance", "fall", "getup", "balance"], stages
     assert _events(r, "fall"), "the push should knock it over"
-    helps = [e for e in _events(r, "controller") if e.get("what") == "help"]
+    helps = [e for e in _events(r, "getup") if e.get("what") == "help"]
     assert helps or r["node_reports"]["reactive"]["stages"]["getup"]["help_s"]
     assert r["bodies"]["Pelvis"][2] > 0.9 * r["measurements"]["standing_height"]

@@ -18,7 +18,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from gambol.benches.trace_ticks import analyse  # noqa: E402
-from gambol.nodes.hold import HoldPose  # noqa: E402
+from gambol.control import ControllerRuntime  # noqa: E402
+from gambol.hold import HoldPose  # noqa: E402
 
 from gambol import codec  # noqa: E402
 from gambol.control import Outbox  # noqa: E402
@@ -45,7 +46,8 @@ def in_process_stages(ticks: int = 1500) -> dict[str, float]:
     """The same per-tick work in one loop: what each stage costs with no process switch and no transport."""
     w = World("flat", initial_pose="Stand")
     ctl, out = HoldPose("humanoid", "Stand", "script", 0.3, 1), Outbox("hold")
-    ctl.prepare()
+    rt = ControllerRuntime(ctl, "hold")
+    rt.configure()
     acc = dict.fromkeys(STAGES, 0.0)
     c = time.perf_counter
     for k in range(ticks + 100):
@@ -54,9 +56,7 @@ def in_process_stages(ticks: int = 1500) -> dict[str, float]:
         t1 = c()
         msg = codec.decode("state", payload)
         t2 = c()
-        if k == 0:
-            ctl.start(msg, out)
-        ctl.step(msg, out)
+        rt.on_state(msg, out)
         sent = [(topic, codec.encode(kind, k + 1, msg["time"], "hold", f)) for topic, kind, f in out.take()]
         t3 = c()
         ack = codec.encode("Ack", k, msg["time"], "hold", {"tick": k, "published": {"targets": k + 1}})

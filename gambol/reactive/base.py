@@ -25,7 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gambol.control import Controller, ControllerNode, Outbox
+from gambol.control import ClaimError, Controller, ControllerNode, ControllerRuntime, Outbox
 from gambol.params import Param, resolve
 
 from .stateview import StateView
@@ -69,13 +69,14 @@ class Targets:
         return joints, q, opt(self.ks, np.nan), opt(self.kd, np.nan), opt(self.tau, 0.0)
 
 
-class ClaimError(ValueError):
-    """update() returned a target for a joint the controller does not claim."""
-
-
 class ReactiveController(Controller):
     """Base class: subclasses set ``name``, ``PARAMS`` (merged with COMMON_PARAMS), ``CLAIMS`` and override
-    ``update`` (and optionally ``configure``, ``auto_condition``, ``on_activate``, ``on_deactivate``)."""
+    ``update`` (and optionally ``configure``, ``auto_condition``, ``on_activate``, ``on_deactivate``).
+
+    The lifecycle is the runtime's (gambol.control.ControllerRuntime, built here from the common params
+    `active`, `activation` and `claims`): it switches the controller, checks its claims, turns an exception in
+    ``update`` into a fault. What the base adds: the view of the State, the engage ramp, the release of the
+    joints it drove, ``expiry`` on every target."""
 
     name: ClassVar[str] = "reactive"
     PARAMS: ClassVar[dict[str, Param]] = {}
@@ -88,9 +89,7 @@ class ReactiveController(Controller):
         self.label = label or self.name
         self.params: dict[str, Any] = resolve(self.all_params(), dict(params or {}), self.label)
         self.claims: list[str] = list(self.params["claims"] or self.CLAIMS)
-        self.active = bool(self.params["active"])
-        self.faulted = False
-        self._engage = self.active          # blend in from the lower layers at the first targets
+        self._engage = bool(self.params["active"])  # blend in from the lower layers at the first targets
         self._ramp_t0 = 0.0
         self._ramp_s = 0.0
         self._ramp_from: dict[str, float] = {}
@@ -98,10 +97,14 @@ class ReactiveController(Controller):
         self._claim_cache: dict[str, bool] = {}
         self._index_cache: dict = {}
         self.view: StateView | None = None
+        self._view_of: Any = None           # the State self.view was built from
         self.updates = 0
         self.update_s_total = 0.0
         self.update_s_max = 0.0
-        self.switches: list[dict[str, Any]] = []
+        self.runtime = ControllerRuntime(self, self.label, active=bool(self.params["active"]),
+                                         activation=self.params["activation"], claims=self.claims,
+                                         check_claims=self.check_claims)
+        self.runtime.release_blend = self.params["release_blend"]
         self.configure()
 
     @classmethod
@@ -126,70 +129,71 @@ class ReactiveController(Controller):
         """The control law: targets for this tick (None: send nothing)."""
         return None
 
-    # -- the contract ---------------------------------------------------------------------------------
+    # -- the runtime's view of it ---------------------------------------------------------------------
+    @property
+    def active(self) -> bool:
+        return self.runtime.active
+
+    @property
+    def faulted(self) -> bool:
+        return self.runtime.faulted
+
+    @property
+    def switches(self) -> list[dict[str, Any]]:
+        return self.runtime.switches
+
+    @property
+    def automatic(self) -> bool:
+        return self.runtime.automatic
+
+    @property
+    def interactive(self) -> bool:
+        return self.runtime.interactive
+
     def claims_joint(self, joint: str) -> bool:
+        """Whether it claims ``joint`` (the claims resolved against the State once activated; the patterns
+        before that)."""
+        if self.claimed is not None:
+            return joint in self.claimed
         ok = self._claim_cache.get(joint)
         if ok is None:
             ok = any(fnmatch.fnmatchcase(joint, pat) for pat in self.claims)
             self._claim_cache[joint] = ok
         return ok
 
-    @property
-    def automatic(self) -> bool:
-        return self.params["activation"] in ("automatic", "both")
-
-    @property
-    def interactive(self) -> bool:
-        return self.params["activation"] in ("interactive", "both")
-
     def set_active(self, on: bool, reason: str, out: Outbox, t: float | None = None) -> None:
-        """Switch on or off (idempotent); emits a `controller` event and releases joints when switching off."""
-        if on == self.active:
-            return
-        t = self.view.time if t is None and self.view is not None else (t or 0.0)
-        self.active = on
-        entry = {"controller": self.label, "what": "activated" if on else "deactivated", "reason": reason}
-        self.switches.append({"t": t, **entry})
-        out.event("controller", t, **entry)
-        if on:
-            self._engage = True
-            self.on_activate(self.view, reason)
-        else:
-            self.release(out)
-            self.on_deactivate(self.view, reason)
-
-    def release(self, out: Outbox, blend: float | None = None) -> None:
-        if self._driven:
-            out.release(LAYER, self._driven, blend=self.params["release_blend"] if blend is None else blend)
-            self._driven = []
+        """Switch on or off through the runtime (idempotent; one `controller` event)."""
+        self.runtime.switch(on, reason, out, t)
 
     def command(self, op: str, out: Outbox, reason: str = "command", t: float | None = None) -> None:
-        """activate | deactivate | toggle (what a ControllerCommand or an Action asks)."""
-        if op == "activate":
-            self.faulted = False
-            self.set_active(True, reason, out, t)
-        elif op == "deactivate":
-            self.set_active(False, reason, out, t)
-        elif op == "toggle":
-            if not self.active:
-                self.faulted = False
-            self.set_active(not self.active, reason, out, t)
-        else:
-            raise ValueError(f"{self.label}: unknown op {op!r} (activate, deactivate, toggle)")
+        """activate | deactivate | toggle (what a ControllerCommand or an Action asks), through the runtime."""
+        self.runtime.command(op, out, reason, t)
 
     # -- Controller protocol ----------------------------------------------------------------------------
+    def view_of(self, state: dict[str, Any]) -> StateView:
+        if state is not self._view_of:
+            self.view = StateView(state, self._index_cache)
+            self._view_of = state
+        assert self.view is not None
+        return self.view
+
+    def activate(self, reason: str) -> None:
+        self._engage = True
+        if reason != "start":     # a controller that starts active was set up by configure
+            self.on_activate(self.view, reason)
+
+    def deactivate(self, reason: str) -> None:
+        self.on_deactivate(self.view, reason)
+
+    def report(self) -> dict[str, Any]:
+        return self.stats()
+
     def on_command(self, command: dict[str, Any], out: Outbox) -> None:
-        if not self.interactive:
+        """Actions from the pad (ControllerCommands are the runtime's): toggle_reactive, select_reactive."""
+        if "op" in command or not self.interactive:
             return
         t = float(command.get("stamp", self.view.time if self.view else 0.0))
-        if "op" in command:                                   # ControllerCommand (already addressed to us)
-            if command["op"] in ("activate", "deactivate", "toggle"):
-                name = command.get("name") or ""
-                if name and name not in (self.label, self.name):
-                    return
-                self.command(command["op"], out, f"command from {command.get('source', '?')}", t)
-            return
-        action = command.get("name")                           # Action from the input node
+        action = command.get("name")
         if action == "toggle_reactive" and float(command.get("value", 1.0)) > 0.5:
             self.command("toggle", out, "action toggle_reactive", t)
         elif action == "select_reactive":
@@ -198,32 +202,20 @@ class ReactiveController(Controller):
                          f"action select_reactive {chosen}", t)
 
     def step(self, state: dict[str, Any], out: Outbox) -> None:
-        view = StateView(state, self._index_cache)
-        self.view = view
-        if self.automatic and not self.faulted:
-            want = self.auto_condition(view)
-            if want == "activate":
-                self.set_active(True, "automatic", out, view.time)
-            elif want == "deactivate":
-                self.set_active(False, "automatic", out, view.time)
-        if not self.active:
-            return
+        view = self.view_of(state)
         t0 = time.perf_counter()
         try:
             targets = self.update(view)
             if targets is not None:
                 self._send(targets, view, out)
-        except Exception as exc:  # a controller bug must not take the character with it
-            self._fault(exc, out, view.time)
         finally:
             self._count_update(t0)
 
-    def _fault(self, exc: Exception, out: Outbox, t: float) -> None:
-        """Report a raising update (with its traceback) and switch the controller off."""
-        self.faulted = True
-        out.event("error", t, controller=self.label, message=f"{type(exc).__name__}: {exc}",
-                  traceback=traceback.format_exc()[-2000:])
-        self.set_active(False, "error", out, t)
+    def release(self, out: Outbox, blend: float | None = None) -> bool:  # type: ignore[override]
+        if self._driven:
+            out.release(LAYER, self._driven, blend=self.params["release_blend"] if blend is None else blend)
+            self._driven = []
+        return True
 
     def _count_update(self, t0: float) -> None:
         dt = time.perf_counter() - t0
@@ -235,9 +227,9 @@ class ReactiveController(Controller):
         joints, q, ks, kd, tau = targets.arrays()
         if not joints:
             return
-        if self.check_claims:
+        if out.claimed is not None:   # the claims resolved at activation; checked before anything is computed
             for j in joints:
-                if not self.claims_joint(j):
+                if j not in out.claimed:
                     raise ClaimError(f"target for joint {j!r}, which {self.label} does not claim "
                                      f"(claims: {', '.join(self.claims)})")
         if not np.all(np.isfinite(q)):

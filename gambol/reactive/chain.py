@@ -93,47 +93,44 @@ class ReactiveChain(ReactiveController):
         h = view.standing_height or 1.0
         return float(view.pos(self.stages.get("fall", self).params.get("pelvis", "Pelvis"))[2]) < 0.45 * h
 
-    def _switch(self, to: str, reason: str, out: Outbox, t: float) -> None:
+    def _switch(self, to: str, reason: str, out: Outbox, t: float, state: dict[str, Any]) -> None:
+        """The chain is the stages' controller manager: it switches them through their runtimes."""
         if to == self.stage:
             return
         old = self.stage
         if old != IDLE and self.stages[old].active:
-            self.stages[old].set_active(False, reason, out, t)
+            self.stages[old].runtime.switch(False, reason, out, t)
         self.stage = to
         if to != IDLE:
             stage = self.stages[to]
-            stage.faulted = False
-            stage.view = self.view          # on_activate sees the current state
-            stage.set_active(True, reason, out, t)
-        entry = {"controller": self.label, "what": "stage", "stage": to, "from": old, "reason": reason}
-        self.history.append({"t": t, **entry})
-        out.event("controller", t, **entry)
+            stage.runtime.faulted = False
+            stage.view_of(state)            # on_activate sees the current state
+            stage.runtime.switch(True, reason, out, t, state=state)
+        entry = self.runtime.switches
+        self.runtime.selected(to, reason, out, t, **{"from": old})
+        self.history.append(entry[-1])
 
     # -- Controller protocol -------------------------------------------------------------------------------
     def step(self, state: dict[str, Any], out: Outbox) -> None:
-        view = StateView(state, self._index_cache)
-        self.view = view
-        if not self.active:
-            return
+        view = self.view_of(state)
         t0 = time.perf_counter()
         try:
             to, why = self._next(view)
             if to != self.stage:
-                self._switch(to, why, out, view.time)
+                self._switch(to, why, out, view.time, state)
             if self.stage != IDLE:
-                self.stages[self.stage].step(state, out)
-        except Exception as exc:
-            self._fault(exc, out, view.time)
+                self.stages[self.stage].runtime.on_state(state, out)
         finally:
             self._count_update(t0)
 
-    def release(self, out: Outbox, blend: float | None = None) -> None:
+    def release(self, out: Outbox, blend: float | None = None) -> bool:
         if self.stage != IDLE:
             self.stages[self.stage].release(out, blend)
+        return True
 
     def on_deactivate(self, view: StateView | None, reason: str) -> None:
         if self.stage != IDLE:
-            self.stages[self.stage].set_active(False, reason, Outbox(self.label), view.time if view else 0.0)
+            self.stages[self.stage].runtime.switch(False, reason, Outbox(self.label), view.time if view else 0.0)
         self.stage = IDLE
 
     def on_command(self, command: dict[str, Any], out: Outbox) -> None:
@@ -143,12 +140,12 @@ class ReactiveChain(ReactiveController):
         if command.get("op") == "select" or (command.get("op") is None and name == "select_reactive"):
             stage = name if command.get("op") == "select" else (command.get("args") or {}).get("controller", "")
             if stage in self.stages or stage == IDLE:
-                self.active = True
+                self.runtime.active = True     # a forced stage runs the chain (the stage says so when it starts)
                 self._forced = stage
             return
         if command.get("op") in ("activate", "deactivate", "toggle") and name in self.stages:
             self._forced = name if command["op"] != "deactivate" else IDLE
-            self.active = True
+            self.runtime.active = True
             return
         super().on_command(command, out)
 

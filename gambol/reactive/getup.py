@@ -414,7 +414,7 @@ class GetUpController(ReactiveController):
             out.push(body, force, duration)
         self._pending_pushes.clear()
         for what, data in self._pending_events:
-            out.event("controller", t, controller=self.label, what=what, **data)
+            out.event("getup", t, controller=self.label, what=what, **data)
         self._pending_events.clear()
 
     def stats(self) -> dict[str, Any]:

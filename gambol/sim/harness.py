@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from gambol.control import Controller, Outbox
+from gambol.control import Controller, ControllerRuntime, Outbox
 from gambol.sim.commands import CommandError, apply_command
 
 
@@ -23,7 +23,7 @@ class Harness:
         self.route = route
         self._mail: list[tuple[str, str, dict[str, Any]]] = []   # (topic, source, fields) for the next tick
         self.controllers: list[tuple[str, Controller, Outbox]] = []
-        self.started: set[str] = set()
+        self.runtimes: dict[str, ControllerRuntime] = {}
         self.claims = claims or {}
         self.events: list[dict[str, Any]] = []
         self.rejected: list[str] = []
@@ -31,9 +31,17 @@ class Harness:
             self.add(name, c)
 
     def add(self, name: str, controller: Controller) -> None:
-        prepare = getattr(controller, "prepare", None)  # (tests hand in objects with only start/step)
-        if prepare is not None:
-            prepare()  # as ControllerNode.configure does: before the first tick
+        """Run ``controller`` as ``name`` under its runtime (the one it built for itself, else a default one),
+        prepared now, as ControllerNode.configure does: before the first tick."""
+        own = getattr(controller, "runtime", None)
+        if isinstance(own, ControllerRuntime) and own.controller is controller:
+            rt = own
+        elif isinstance(controller, Controller):
+            rt = ControllerRuntime(controller, name)
+        else:  # (tests hand in plain objects with only start/step: the contract's hooks are filled in)
+            rt = ControllerRuntime(_Plain(controller), name)
+        rt.configure()
+        self.runtimes[name] = rt
         self.controllers.append((name, controller, Outbox(name)))
 
     def _deliver(self, name: str, out: Outbox) -> None:
@@ -66,12 +74,9 @@ class Harness:
                     c.on_event({"event": fields["event"], "t": fields["t"], "data": fields["data"], "source": src},
                                out)
                 elif fields.get("target") in (name, "*"):
-                    c.on_command({**fields, "source": src}, out)
-        for name, c, out in self.controllers:
-            if name not in self.started:
-                self.started.add(name)
-                c.start(state, out)
-            c.step(state, out)
+                    self.runtimes[name].on_command({**fields, "source": src}, out)
+        for name, _c, out in self.controllers:
+            self.runtimes[name].on_state(state, out)
         for name, _c, out in self.controllers:
             self._deliver(name, out)
         self.world.tick()
@@ -88,3 +93,26 @@ class Harness:
         for ev in self.world.drain_events():
             self.events.append({"t": ev["t"], "kind": ev["event"], "source": "sim", **ev.get("data", {})})
         return state
+
+
+class _Plain(Controller):
+    """A plain object with some of the hooks (start/step/on_event/on_command) run under the contract."""
+
+    def __init__(self, obj: Any) -> None:
+        self.obj = obj
+        self.label = ""
+
+    def start(self, state: dict[str, Any], out: Outbox) -> None:
+        if hasattr(self.obj, "start"):
+            self.obj.start(state, out)
+
+    def step(self, state: dict[str, Any], out: Outbox) -> None:
+        self.obj.step(state, out)
+
+    def on_event(self, event: dict[str, Any], out: Outbox) -> None:
+        if hasattr(self.obj, "on_event"):
+            self.obj.on_event(event, out)
+
+    def on_command(self, command: dict[str, Any], out: Outbox) -> None:
+        if hasattr(self.obj, "on_command"):
+            self.obj.on_command(command, out)

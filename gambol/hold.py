@@ -1,0 +1,79 @@
+"""Hold a named pose on one layer: the simplest controller (nodes/hold.py runs it; benchmarks, tests, a base
+layer), and the pose library a controller reads without MuJoCo."""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gambol.control import Controller, Outbox
+
+if TYPE_CHECKING:  # the pose modules are imported when the controller prepares, not with the node class
+    from gambol.sim.poses import PoseFile
+
+
+@cache
+def _character_source(character: str):
+    """The character's files and character.yaml, found and read once per process: prepare() and start() both
+    need them, and start() runs inside the first control tick."""
+    from gambol.sim.charconfig import resolve_character  # not gambol.sim.character: that imports MuJoCo
+
+    return resolve_character(character)
+
+
+def read_pose_library(character: str) -> list[PoseFile]:
+    """The character's pose files, read and parsed: the slow part of a pose library (YAML), done before the
+    joints are known. Never raises for what a file holds, nor for an unknown character: that is reported when
+    the library is loaded (`load_pose_library`), where it always was."""
+    from gambol.sim.poses import PoseFile, pose_files_in, read_pose_files
+
+    try:
+        src = _character_source(character)
+    except Exception as exc:  # reported by load_pose_library, on the first state, as before
+        return [PoseFile(str(character), error=exc)]
+    return [] if src.poses_dir is None else read_pose_files(pose_files_in(src.poses_dir))
+
+
+def load_pose_library(character: str, joint_names: list[str], files: list[PoseFile] | None = None):
+    """The character's pose library, resolved against the joints the sim reports (no MuJoCo model needed).
+    ``files`` are what `read_pose_library` returned (at configure time); without them the files are read now."""
+    from gambol.sim.charconfig import mirror_map
+    from gambol.sim.poses import PoseLibrary
+
+    if files is None:
+        files = read_pose_library(character)
+    n = len(joint_names)
+    try:  # mirrored poses (LeftPunch: mirror_of RightPunch) need the character's mirror map, as in the World
+        mirror = mirror_map(_character_source(character).cfg, list(joint_names))
+    except Exception:  # an unknown character: the files' error says so below
+        mirror = {}
+    lib = PoseLibrary(list(joint_names), np.full(n, -np.inf), np.full(n, np.inf), mirror)
+    return lib.load_parsed(files)
+
+
+class HoldPose(Controller):
+    name = "hold"
+
+    def __init__(self, character: str, pose: str, layer: str, expiry: float, every: int) -> None:
+        self.character, self.pose_name, self.layer, self.expiry, self.every = character, pose, layer, expiry, every
+        self.ticks = 0
+        self.pose_files: list[PoseFile] | None = None
+
+    def prepare(self) -> None:
+        # A lockstep graph waits for every controller's first tick: importing the pose modules (MuJoCo with
+        # them, ~175 ms, when the character was found through gambol.sim.character) and parsing the pose files
+        # there made tick 0 some 200 times a normal tick.
+        self.pose_files = read_pose_library(self.character)
+
+    def activate(self, reason: str) -> None:
+        # Only the resolution against the sim's joints (self.joints: it claims them all) is left for the first
+        # state; an error in a pose file (file:line) is raised here, a fault the runtime reports.
+        self.pose = load_pose_library(self.character, self.joints, self.pose_files).get(self.pose_name)
+
+    def step(self, state: dict[str, Any], out: Outbox) -> None:
+        if self.ticks % self.every == 0:
+            out.target(self.layer, list(self.pose.joints), self.pose.q_rad, pose_gain=self.pose.pose_gain,
+                       expiry=self.expiry, pose=self.pose_name)
+        self.ticks += 1
