@@ -175,6 +175,9 @@ class Controller:
     name: ClassVar[str] = "controller"
     PARAMS: ClassVar[dict[str, Param]] = {}
     CLAIMS: ClassVar[tuple[str, ...]] = ("*",)
+    # A host of several controllers (the sequencer's sequences, the script host's scripts) switches them itself:
+    # its runtime hands it activate/deactivate/toggle, and keeps faults, claims and the `controller` events.
+    HOSTS_CONTROLLERS: ClassVar[bool] = False
     # runtime-maintained (class defaults, so a controller need not call Controller.__init__)
     joints: list[str] = []                 # the claimed joints of the State, in its order (set at activation)
     claimed: frozenset[str] | None = None  # the same, as a set (None: not activated yet)
@@ -228,14 +231,14 @@ class ControllerRuntime:
 
     ``active``: start active (else wait for a command or the automatic condition); ``activation``: who may
     switch it (automatic, interactive, both); ``claims``: overrides the controller's CLAIMS; ``roles``: the
-    character's role -> joints map for ``@role`` claims. ``lifecycle_commands`` False hands activate/deactivate/
-    toggle to the controller's ``on_command`` (a host of several controllers, which switches them itself).
+    character's role -> joints map for ``@role`` claims. ``lifecycle_commands`` False (default: a controller
+    with HOSTS_CONTROLLERS) hands activate/deactivate/toggle to the controller's ``on_command``.
     """
 
     def __init__(self, controller: Controller, label: str | None = None, *, active: bool = True,
                  activation: str = "both", claims: Iterable[str] | None = None,
                  roles: dict[str, list[str]] | None = None, check_claims: bool = True,
-                 lifecycle_commands: bool = True) -> None:
+                 lifecycle_commands: bool | None = None) -> None:
         if activation not in ACTIVATION:
             raise ValueError(f"activation {activation!r} is not one of {', '.join(ACTIVATION)}")
         self.controller = controller
@@ -247,7 +250,8 @@ class ControllerRuntime:
         self.patterns = tuple(claims) if claims else tuple(controller.CLAIMS)
         self.roles = roles
         self.check_claims = check_claims and "*" not in self.patterns
-        self.lifecycle_commands = lifecycle_commands
+        self.lifecycle_commands = (not controller.HOSTS_CONTROLLERS) if lifecycle_commands is None \
+            else lifecycle_commands
         self.faulted = False
         self.started = False          # the first state came (a start-active controller is activated then)
         self.state: dict[str, Any] | None = None

@@ -72,7 +72,7 @@ def test_the_dunk_launch_file_scores_and_the_character_lands_on_its_feet(launch)
     assert_dunk(marks, [e for e in ev if e["kind"] == "fall"])
     # the paper's controller did the dunk: it was running between the jump and the release
     started = [e["t"] for e in ev if e["kind"] == "controller" and e.get("controller") == "DunkController"
-               and e.get("state") == "started"]
+               and e.get("what") == "activated"]
     assert started and started[0] < marks["rim"][0]
     # on its feet 2 s after the landing (the run ends later than that): pelvis up, both feet on the floor
     touchdown = marks["touchdown"][0]

@@ -265,8 +265,8 @@ def test_commands_took_effect_in_the_simulation(probe_report):
     assert p["getImpacts"][0]["value"]["by"] == "Ball"
     assert "contact_begin" in p["getEvents"][0]["value"]
     # the controllers it selected and stopped
-    states = [(e.get("controller"), e.get("state")) for e in ev if e["kind"] == "controller"]
-    assert ("Helper", "started") in states and ("Helper", "stopped") in states
+    states = [(e.get("controller"), e.get("what")) for e in ev if e["kind"] == "controller"]
+    assert ("Helper", "activated") in states and ("Helper", "deactivated") in states
     assert any(e["kind"] == "helper_step" for e in ev)
     # commands for other nodes went out on the bus, and another node's command reached this host
     assert probe_report["topics"]["commands"]["published"] >= 4

@@ -139,7 +139,7 @@ def test_a_raising_script_is_reported_stopped_and_released(lockstep_report):
     # the innermost frame in the script: the raise inside explode() (line 12 of the file)
     assert err["where"] == f"{crasher}:12" and err["file"] == crasher and err["line"] == 12
     assert "RuntimeError: boom at 0.3" in err["message"] and "Traceback" in err["traceback"]
-    assert ("Crasher", "error") in [(e.get("controller"), e.get("state")) for e in ev if e["kind"] == "controller"]
+    assert ("Crasher", "failed") in [(e.get("controller"), e.get("what")) for e in ev if e["kind"] == "controller"]
     alive = [e["t"] for e in ev if e["kind"] == "crasher_alive"]
     assert max(alive) <= err["t"] + 1e-9                 # never called again
     # its joints went back to the layers below: the script layer empties (no other script drives joints)
@@ -166,7 +166,7 @@ def test_hot_reload_and_broken_reloads_keep_the_last_good_version(lockstep_repor
     versions = [e["version"] for e in ev if e["kind"] == "reloader_alive"]
     assert versions[0] == 1 and versions[-1] == 2 and 4 not in versions
     assert versions == sorted(versions)                  # 1 ... then 2 for good
-    states = [e.get("state") for e in ev if e["kind"] == "controller" and e.get("controller") == "Reloader"]
+    states = [e.get("what") for e in ev if e["kind"] == "script" and e.get("controller") == "Reloader"]
     assert states.count("reloaded") == 1 and states.count("reload_failed") == 2
     errs = [e for e in ev if e["kind"] == "error" and e.get("controller") == "Reloader"]
     path = str((d / "reloader.py").resolve())

@@ -46,7 +46,7 @@ def test_timer():
     assert [(e["from"], e["to"]) for e in tr] == [("", "A"), ("A", "B")]
     assert tr[1]["t"] == pytest.approx(0.3) and tr[1]["why"] == "timer 0.3 s"
     assert seq.summary()["transitions_by_kind"] == {"timer": 1}
-    assert any(e["kind"] == "controller" and e.get("what") == "sequence_done" for e in h.events)
+    assert any(e["kind"] == "sequence" and e.get("what") == "done" for e in h.events)
 
 
 def test_contact_end_and_begin_with_force_threshold():
@@ -179,7 +179,7 @@ def test_commands_actions_and_selection_in_process():
     h.run(0.2)
     assert seq.active and seq.state.name == "Wait"
     what = [e["what"] for e in h.events if e["kind"] == "controller"]
-    assert "deactivate" in what and "activate" in what
+    assert "deactivated" in what and "activated" in what
 
 
 def test_bad_modifier_values_are_rejected_at_run_time_and_the_run_goes_on():

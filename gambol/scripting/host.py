@@ -83,6 +83,7 @@ class Slot:
         self.instance: Any = None
         self.loaded = None
         self.started = False
+        self.announced = False        # an `activated` event went out for this start already
         self.status = "loaded"        # loaded | running | stopped | error
         self.stats = SlotStats()
         self.next_step = -np.inf
@@ -125,6 +126,7 @@ class ScriptHost(Controller):
     """Runs controller scripts. See the module docstring."""
 
     name = "scripts"
+    HOSTS_CONTROLLERS = True  # it selects, activates and stops its scripts itself (docs/scripting.md)
 
     def __init__(self, mirror: ModelMirror, specs: list[ControllerSpec] = (), *, library: list[ControllerSpec] = (),
                  host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 10.0,
@@ -196,7 +198,7 @@ class ScriptHost(Controller):
         if not slot.spec.cls:
             slot.name = slot.spec.name or loaded.class_name
             slot.ctx.name = slot.name
-        self._event("controller", state="loaded", controller=slot.name, file=str(loaded.path),
+        self._event("controller", controller=slot.name, what="configured", reason="load", file=str(loaded.path),
                     cls=loaded.class_name, character=self.character)
         return True
 
@@ -216,9 +218,6 @@ class ScriptHost(Controller):
                     file=file, line=int(line), traceback=err.tb[-2000:])
 
     # ---- the Controller interface ----------------------------------------------------------------------
-    def start(self, state: dict[str, Any], out: Outbox) -> None:
-        """Nothing to do before the first step (controllers start on their first state)."""
-
     def step(self, state: dict[str, Any], out: Outbox) -> None:
         self.state = state
         now_wall = self.clock()
@@ -283,8 +282,10 @@ class ScriptHost(Controller):
             if callable(fn):
                 slot.ctx.phase = "start"
                 fn()
-                self._event_later(slot, "controller", state="started", controller=slot.name,
+            if not slot.announced:   # (an activate command said so already)
+                self._event_later(slot, "controller", controller=slot.name, what="activated", reason="start",
                                   file=str(slot.loaded.path), cls=slot.loaded.class_name)
+            slot.announced = False
         slot.ctx.phase = "step"
         inst.step()
 
@@ -412,14 +413,14 @@ class ScriptHost(Controller):
             slot.bad_mtime = mtime
             slot.stats.reload_errors += 1
             self._report_error(slot, err, "reload")
-            self._event("controller", state="reload_failed", controller=slot.name, file=str(slot.loaded.path),
+            self._event("script", what="reload_failed", controller=slot.name, file=str(slot.loaded.path),
                         where=err.where, kept="previous version")
             return False
         slot.loaded, slot.instance = loaded, instance
         slot.started = True
         slot.bad_mtime = None
         slot.stats.reloads += 1
-        self._event("controller", state="reloaded", controller=slot.name, file=str(loaded.path), cls=loaded.class_name)
+        self._event("script", what="reloaded", controller=slot.name, file=str(loaded.path), cls=loaded.class_name)
         return True
 
     # ---- selection ---------------------------------------------------------------------------------------
@@ -492,7 +493,13 @@ class ScriptHost(Controller):
             if not self._load(slot):
                 slot.status = "error"
                 return False
-            self._event("controller", state="selected" if op == "select" else "activated", controller=slot.name, by=by)
+            if op == "select":
+                self._event("controller", controller=slot.name, what="selected", reason=f"select by {by or '?'}",
+                            selected=slot.name, by=by)
+            else:
+                slot.announced = True
+                self._event("controller", controller=slot.name, what="activated", reason=f"activate by {by or '?'}",
+                            by=by)
         return True
 
     def stop_slot(self, slot: Slot, status: str = "stopped") -> None:
@@ -501,7 +508,8 @@ class ScriptHost(Controller):
         slot.ctx.book.release()
         slot.ctx.ik_targets.clear()
         self._take_outgoing(slot)
-        self._event("controller", state=status, controller=slot.name)
+        self._event("controller", controller=slot.name, what="failed" if status == "error" else "deactivated",
+                    reason=status)
         if slot.busy:
             slot.future.cancel()
 

@@ -6,8 +6,9 @@ one fires), blends from the previous targets to the state's pose, adds SIMBICON 
 simbicon), and sends one `PoseTarget` for every joint it drives. What it sends on entering and leaving states
 (physics modifiers, attachments, pushes, commands) goes out in the same tick.
 
-Events it emits: `transition` {sequence, from, to, why}, `controller` {what: select | sequence_done |
-activate | deactivate, sequence}, `error` (a bad select). Its `summary()` (the node's report) holds what it
+Events it emits: `transition` {sequence, from, to, why}, `controller` {controller, what: selected | activated |
+deactivated, reason, sequence} (docs/protocol.md), `sequence` {what: done, sequence, state}, `error` (a bad
+select). Its `summary()` (the node's report) holds what it
 measured: transitions by kind, every state visit with the key joints' tracking and the lowest root height.
 """
 
@@ -61,7 +62,12 @@ def _numeric(v: Any) -> bool:
 
 
 class Sequencer(Controller):
+    """Runs sequences (state machines of poses). A host of several controllers (its sequences): it switches
+    and selects them itself, in the tick (commands are queued to the next State); its runtime keeps faults
+    and the common `controller` events."""
+
     name = "sequencer"
+    HOSTS_CONTROLLERS = True
 
     def __init__(self, book: Book, catalog: Catalog, *, ident: str = "sequencer", sequence: str | None = None,
                  active: bool = True) -> None:
@@ -219,8 +225,8 @@ class Sequencer(Controller):
         elif op == "activate" or (op == "toggle" and not self.active):
             if not self.active:
                 self.active = True
-                out.event("controller", view.time, what="activate", sequence=self.initial if self.seq is None
-                          else self.seq.name, node=self.ident)
+                out.event("controller", view.time, controller=self.ident, what="activated", reason="command",
+                          sequence=self.initial if self.seq is None else self.seq.name, node=self.ident)
                 self._select(self.seq.name if self.seq else self.initial, None, view, out, why="activate")
         elif op == "deactivate" or op == "toggle":
             if self.active:
@@ -230,7 +236,8 @@ class Sequencer(Controller):
                 if self._driven_names:
                     out.release(self._layer(), self._driven_names, blend=0.2)
                 self.publishing = False
-                out.event("controller", view.time, what="deactivate", node=self.ident)
+                out.event("controller", view.time, controller=self.ident, what="deactivated", reason="command",
+                          node=self.ident)
         else:
             out.event("error", view.time, message=f"sequencer: unknown command op {name!r}", source=self.ident)
 
@@ -244,7 +251,8 @@ class Sequencer(Controller):
         self.seq = self.book.sequences[name]
         self.heading = None  # a new sequence holds where the body faces when its first yaw term runs
         self._run_actions(self.seq.enter, out, view)
-        out.event("controller", view.time, what="select", sequence=name, node=self.ident)
+        out.event("controller", view.time, controller=self.ident, what="selected", reason=why, selected=name,
+                  sequence=name, node=self.ident)
         self._enter(self.seq.states[state or self.seq.start], view, out, why,
                     from_label=f"{old_seq}/{old_state}" if old_state else "")
 
@@ -300,7 +308,7 @@ class Sequencer(Controller):
         self.publishing = bool(self._driven_names)
         self.release_pending = st.stop and st.release
         if st.stop:
-            out.event("controller", now, what="sequence_done", sequence=self.seq.name, state=st.name, node=self.ident)
+            out.event("sequence", now, what="done", sequence=self.seq.name, state=st.name, node=self.ident)
         if self.release_pending and (not len(st.joints) or st.blend <= 0):
             self._release_now(out)
 
