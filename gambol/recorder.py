@@ -1,4 +1,5 @@
-"""The recorder node's logic (nodes/recorder.py wires it): logs every message on the topics it subscribes to, byte for byte (gambol/recording.py).
+"""The recorder node's logic (nodes/recorder.py wires it): logs every message on the topics it subscribes to,
+byte for byte (gambol/recording.py).
 
 `gambol launch FILE --record OUT.log` adds it (gambol.recording.add_recorder) subscribed to every topic
 any node publishes. It is not a lockstep participant and ZeroMQ drops instead of blocking, so it never

@@ -232,7 +232,8 @@ class Director(Controller):
         data = event.get("data") or {}
         if (self.resume_after_getup > 0 and self.walking and self.mode == "interactive"
                 and event.get("event") == "controller" and event.get("source") == self.reactive_selected
-                and data.get("what") == "selected" and data.get("selected") == "balance" and data.get("from") == "getup"):
+                and data.get("what") == "selected" and data.get("selected") == "balance"
+                and data.get("from") == "getup"):
             self.resume_at = float(event["t"]) + self.resume_after_getup
 
     def _step_resume(self, out: Outbox) -> None:

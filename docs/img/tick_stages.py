@@ -18,11 +18,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from gambol.benches.trace_ticks import analyse  # noqa: E402
-from gambol.control import ControllerRuntime  # noqa: E402
-from gambol.hold import HoldPose  # noqa: E402
 
 from gambol import codec  # noqa: E402
-from gambol.control import Outbox  # noqa: E402
+from gambol.control import (
+    ControllerRuntime,  # noqa: E402
+    Outbox,  # noqa: E402
+)
+from gambol.hold import HoldPose  # noqa: E402
 from gambol.sim.commands import apply_command  # noqa: E402
 from gambol.sim.world import World  # noqa: E402
 

@@ -1,4 +1,5 @@
-"""The input node's logic (nodes/input.py wires it): gamepads (SDL, HID), the keyboard fallback and replayed pad sessions on the bus.
+"""The input node's logic (nodes/input.py wires it): gamepads (SDL, HID), the keyboard fallback and replayed
+pad sessions on the bus.
 
 It runs :class:`gambol.input.InputSource` and publishes what each poll returns: ``input/raw``
 (latest-value: on change and every ``raw_period`` s), ``actions`` (queued) and input events

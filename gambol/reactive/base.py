@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import fnmatch
 import time
-import traceback
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 

@@ -1,14 +1,16 @@
 """Set-ups for tests, the push bench and the docs: a character lying prone or supine, push directions.
 
-These touch the World directly (test fixtures, not controllers): the controllers never call MuJoCo.
+`lay_down` touches the World's model directly, so it lives with the World (gambol.sim.scenarios); the
+controllers never call MuJoCo.
 """
 
 from __future__ import annotations
 
 import math
 
-import mujoco
-import numpy as np
+from gambol.sim.scenarios import lay_down
+
+__all__ = ["DIRECTIONS", "lay_down", "push_spec"]
 
 # the 8 horizontal push directions of `gambol bench push`, as names and unit vectors (world frame)
 DIRECTIONS: dict[str, tuple[float, float]] = {
@@ -22,26 +24,3 @@ def push_spec(direction: str, force: float, t: float = 2.0, duration: float = 0.
     """One entry of the sim's `pushes` param."""
     dx, dy = DIRECTIONS[direction]
     return {"t": t, "body": body, "force": [force * dx, force * dy, 0.0], "duration": duration}
-
-
-def lay_down(world, how: str, settle_ticks: int = 100) -> None:
-    """Put the character on the floor, `prone` (face down) or `supine` (face up), and let it settle with the
-    held pose (the lower layers' hold). Deterministic: the same world gives the same lying state."""
-    if how not in ("prone", "supine"):
-        raise ValueError(f"lay_down: how must be prone or supine, not {how!r}")
-    m, d = world.model, world.data
-    qadr = world._root_free_qadr
-    if qadr is None:
-        raise ValueError("lay_down needs a character with a free root joint")
-    angle = math.pi / 2 if how == "prone" else -math.pi / 2     # about +y: forward axis down (prone) or up
-    d.qpos[qadr:qadr + 3] = [0.0, 0.0, 0.5]
-    d.qpos[qadr + 3:qadr + 7] = [math.cos(angle / 2), 0.0, math.sin(angle / 2), 0.0]
-    d.qvel[:] = 0.0
-    mujoco.mj_kinematics(m, d)
-    # lowest point of the character's collision geoms -> on the floor
-    char = np.nonzero(world._char_mask[m.geom_bodyid])[0]
-    low = min(float(d.geom_xpos[g][2]) - float(m.geom_rbound[g]) for g in char)
-    d.qpos[qadr + 2] -= low - 0.01
-    mujoco.mj_forward(m, d)
-    for _ in range(settle_ticks):
-        world.tick()

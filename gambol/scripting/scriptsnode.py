@@ -1,4 +1,5 @@
-"""The script host node's wiring (nodes/scripts.py; `scripts` in launch files): runs Python controller scripts with the paper's API.
+"""The script host node's wiring (nodes/scripts.py; `scripts` in launch files): runs Python controller
+scripts with the paper's API.
 
     - id: scripts
       node: scripts
