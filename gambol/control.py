@@ -155,8 +155,10 @@ def resolve_claims(patterns: Iterable[str], joint_names: Iterable[str],
                 known = ", ".join(sorted(roles or {})) or "none"
                 raise ValueError(f"{where or 'claims'}: unknown role {pat[1:]!r} (roles: {known})")
             got.update(j for j in roles[pat[1:]] if j in names)
-        else:
+        elif any(c in pat for c in "*?["):
             got.update(fnmatch.filter(names, pat))
+        else:                     # a name is claimed even if the State lacks it (the sim refuses unknown joints)
+            got.add(pat)
     return frozenset(got)
 
 
@@ -386,7 +388,8 @@ class ControllerRuntime:
         out.event("error", t, controller=self.label, message=f"{type(exc).__name__}: {exc}",
                   traceback=traceback.format_exc()[-2000:])
         self.active = False
-        self._record(controller_event(out, t, self.label, "failed", f"{type(exc).__name__}: {exc}"), t)
+        # the reason is "error": what went wrong is the `error` event's message, just before
+        self._record(controller_event(out, t, self.label, "failed", "error"), t)
         self.release(out)
         self.controller.deactivate("error")
 

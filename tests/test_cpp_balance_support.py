@@ -130,8 +130,9 @@ COMMAND_STAMP_LEAD = 0.005   # s before the State's time: made before it (lockst
 def python_replay(payloads: list[bytes], commands: dict[int, list[Message]] | None = None,
                   params: dict[str, Any] | None = None, label: str = "balance"
                   ) -> tuple[list[TickOut], BalanceController]:
-    """The Python controller fed the decoded payloads in-process (commands of tick i delivered before its State,
-    as the lockstep runtime does, addressed as gambol.control.ControllerNode addresses them), its outputs per tick."""
+    """The Python controller fed the decoded payloads in-process under its runtime (commands of tick i delivered
+    before its State, as the lockstep runtime does, routed as gambol.control.ControllerNode routes them), its
+    outputs per tick."""
     ctrl = BalanceController(params or {}, label=label)
     out = Outbox(label)
     ticks: list[TickOut] = []
@@ -142,9 +143,11 @@ def python_replay(payloads: list[bytes], commands: dict[int, list[Message]] | No
             seqs[topic] = seqs.get(topic, 0) + 1
             stamp = state["time"] - COMMAND_STAMP_LEAD
             msg = codec.decode(topic, codec.encode(kind, seqs[topic], stamp, "director", fields))
-            if topic == "actions" or msg.get("target") in (label, "*"):
+            if topic == "actions":                          # as ControllerNode routes them
                 ctrl.on_command(msg, out)
-        ctrl.step(state, out)
+            elif msg.get("target") in (label, "*"):
+                ctrl.runtime.on_command(msg, out)
+        ctrl.runtime.on_state(state, out)
         tick = TickOut()
         for topic, _kind, fields in out.take():
             if topic == "targets":

@@ -135,13 +135,15 @@ def test_describe_lists_params_inputs_outputs(cpp_bin: Path) -> None:
     params = d["params"]
     assert params["joints"] == {"type": "list", "default": [], "doc": params["joints"]["doc"]}
     assert params["angles_deg"]["type"] == "list"
-    assert params["expiry"]["type"] == "float" and params["expiry"]["default"] == 0.5
+    # the common params of the one controller base (gambol/reactive/base.py COMMON_PARAMS)
+    assert params["expiry"]["type"] == "float" and params["expiry"]["default"] == 0.1
     assert params["active"]["type"] == "bool" and params["active"]["default"] is True
+    assert params["activation"]["default"] == "both" and params["claims"]["type"] == "list"
     assert all(p["doc"] for p in params.values())
-    assert d["inputs"] == ["state", "commands"]
+    assert d["inputs"] == ["state", "events", "commands", "actions"]
     assert d["required_inputs"] == ["state"]
-    assert d["outputs"] == ["targets"]
-    assert d["policies"] == {"targets": "latest"}
+    assert d["outputs"] == ["targets", "physics", "attach", "commands"]
+    assert d["policies"] == {"targets": "latest", "physics": "queued", "attach": "queued", "commands": "queued"}
 
 
 @pytest.mark.parametrize(("params", "needle"), [
@@ -307,12 +309,13 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
         topic, rel = next_of("targets", "_ack")
         assert topic == "targets" and rel["release"] is True, "the command must be delivered before the state"
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 1 and ack["published"] == {"targets": 2}
+        # the switch is a `controller` event too (what: deactivated): the barrier counts it
+        assert topic == "_ack" and ack["tick"] == 1 and ack["published"] == {"targets": 2, "events": 1}
 
         # Tick 2, inactive: an ack and no target.
         sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(2))
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 2 and ack["published"] == {"targets": 2}
+        assert topic == "_ack" and ack["tick"] == 2 and ack["published"] == {"targets": 2, "events": 1}
 
         # Tick 3 after activate: targets again.
         director.publish("commands", "ControllerCommand", target="*", op="activate")
@@ -320,7 +323,7 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
         topic, t = next_of("targets", "_ack")
         assert topic == "targets" and t["seq"] == 3 and not t["release"]
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 3 and ack["published"] == {"targets": 3}
+        assert topic == "_ack" and ack["tick"] == 3 and ack["published"] == {"targets": 3, "events": 2}
         assert node.terminate() == 0
     st = read_stats(run_dir)["topics"]
     assert st["commands"]["received"] == 2 and st["state"]["received"] == 4

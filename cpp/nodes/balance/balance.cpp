@@ -12,10 +12,10 @@
 // Lost (tilt, height, capture point out of reach): no more targets, and with automatic activation it lets
 // go of its joints (the cue of a fall controller).
 #include "character.hpp"
-#include "contract.hpp"
-#include "geometry.hpp"
+#include "gambol/reactive.hpp"
+#include "gambol/geometry.hpp"
 #include "legs.hpp"
-#include "state_view.hpp"
+#include "gambol/state_view.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -27,12 +27,14 @@
 
 namespace balance {
 
+using namespace gambol;  // the reactive contract, the state view and the geometry (cpp/include/gambol/)
+
 enum class Mode { Stand, Swing };
 
-class Balance : public ContractController {
+class Balance : public ReactiveController {
  public:
   Balance()
-      : ContractController("Standing balance: COM over the support by ankle and hip strategies, capture-point "
+      : ReactiveController("Standing balance: COM over the support by ankle and hip strategies, capture-point "
                            "steps (C++ port of gambol.reactive.balance).",
                            "balance", {"*_hip_*", "*_knee", "*_ankle_*", "waist_*"}) {
     using gambol::at_least;

@@ -16,6 +16,8 @@
 
 namespace balance {
 
+using namespace gambol;  // the reactive contract, the state view and the geometry (cpp/include/gambol/)
+
 namespace fs = std::filesystem;
 
 /// gambol/assets/characters of this checkout: next to these sources, else relative to the executable

@@ -3,13 +3,15 @@
 // once from a State.
 #pragma once
 
-#include "geometry.hpp"
-#include "state_view.hpp"
+#include "gambol/geometry.hpp"
+#include "gambol/state_view.hpp"
 
 #include <string>
 #include <tuple>
 
 namespace balance {
+
+using namespace gambol;  // the reactive contract, the state view and the geometry (cpp/include/gambol/)
 
 struct LegNames {
   std::string side, thigh, shin, foot, hip_y, hip_x, hip_z, knee, ankle_y, ankle_x;

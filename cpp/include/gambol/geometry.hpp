@@ -14,7 +14,7 @@
 #include <utility>
 #include <vector>
 
-namespace balance {
+namespace gambol {
 
 constexpr double kGravity = 9.81;
 constexpr double kPi = 3.14159265358979323846;
@@ -200,4 +200,4 @@ inline Polygon convex_hull(const std::vector<Vec2>& points) {
   return as_poly(lower);
 }
 
-}  // namespace balance
+}  // namespace gambol

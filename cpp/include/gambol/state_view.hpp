@@ -5,7 +5,7 @@
 // State's name lists change (they do not, in a run).
 #pragma once
 
-#include "geometry.hpp"
+#include "gambol/geometry.hpp"
 
 #include "gambol/messages.hpp"
 
@@ -15,7 +15,7 @@
 #include <unordered_map>
 #include <vector>
 
-namespace balance {
+namespace gambol {
 
 struct Contact {
   std::string a, b;
@@ -30,7 +30,7 @@ class StateView {
     std::unordered_map<std::string, int> body;
   };
 
-  StateView(const gambol::msg::State& s, Index& index) : s_(s), index_(index) {
+  StateView(const msg::State& s, Index& index) : s_(s), index_(index) {
     if (s.body_names != index.body_key) {
       index.body_key = s.body_names;
       index.body.clear();
@@ -65,7 +65,7 @@ class StateView {
   double standing_height = 0.0;
 
   /// The State itself (joint_names, q, target, ...).
-  const gambol::msg::State& raw() const { return s_; }
+  const msg::State& raw() const { return s_; }
 
   int body(const std::string& name) const {
     auto it = index_.body.find(name);
@@ -119,9 +119,9 @@ class StateView {
   }
 
  private:
-  const gambol::msg::State& s_;
+  const msg::State& s_;
   Index& index_;
   mutable std::unordered_map<std::string, Mat3> mats_;
 };
 
-}  // namespace balance
+}  // namespace gambol
