@@ -62,6 +62,22 @@ target_link_libraries(gambol INTERFACE PkgConfig::ZMQ nlohmann_json::nlohmann_js
 target_compile_options(gambol INTERFACE -Wall -Wextra)
 add_dependencies(gambol gambol_messages)
 
+# gambol_add_params(TARGET SCHEMA STRUCT HEADER): generate HEADER (in the target's include path) with
+# `struct STRUCT` from a controller's params schema, the YAML its Python twin reads (cpp/tools/gen_params.py):
+# the params are written once, not once per language.
+function(gambol_add_params target schema struct header)
+  set(_out "${GAMBOL_GEN_DIR}/${target}/${header}")
+  add_custom_command(
+    OUTPUT "${_out}"
+    COMMAND "${GAMBOL_PYTHON}" "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_params.py" "${schema}" "${_out}" "${struct}"
+    DEPENDS "${schema}" "${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_params.py"
+    COMMENT "Generating ${header} from ${schema}"
+    VERBATIM)
+  add_custom_target(${target}_params DEPENDS "${_out}")
+  add_dependencies(${target} ${target}_params)
+  target_include_directories(${target} PRIVATE "${GAMBOL_GEN_DIR}/${target}")
+endfunction()
+
 # gambol_add_node(NAME SOURCES...): an executable in bin/ linked against the runtime.
 function(gambol_add_node name)
   add_executable(${name} ${ARGN})

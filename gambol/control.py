@@ -40,6 +40,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gambol.node import QUEUED, Node, Param
+from gambol.params import resolve
 
 # topic -> message kind, for what controllers may send
 TOPIC_KIND = {"targets": "PoseTarget", "physics": "PhysicsCommand", "attach": "Attach",
@@ -185,6 +186,11 @@ class Controller:
     claimed: frozenset[str] | None = None  # the same, as a set (None: not activated yet)
     label: str = ""
     runtime: ControllerRuntime | None = None  # the runtime that drives it (one per controller)
+    params: dict[str, Any] = {}
+
+    def __init__(self, params: dict[str, Any] | None = None) -> None:
+        """``params`` validated against PARAMS (unknown, ill-typed or out of range: ParamError naming it)."""
+        self.params = resolve(type(self).PARAMS, dict(params or {}), self.name)
 
     def prepare(self) -> None:
         """Called once before the first state (`ControllerNode.configure`, `Harness.add`). Raising refuses the
@@ -424,6 +430,15 @@ class ControllerRuntime:
         self.controller.joints = [j for j in names if j in claimed]
 
 
+# the runtime's params of a node made by controller_node (the reactive base has the same, with more)
+LIFECYCLE_PARAMS: dict[str, Param] = {
+    "active": Param("bool", True, "start active (false: wait for a command or the automatic condition)"),
+    "activation": Param("str", "both", "who switches it: automatic (sensor conditions), interactive "
+                        "(commands, actions) or both", choices=ACTIVATION),
+    "claims": Param("list", None, "joints (names, globs, @role) it may drive; default: the controller's CLAIMS"),
+}
+
+
 SELECT_FROM_ACTIONS = Param("bool", True, "act on the pad's select_* and stick actions (steer, lean, ik_target) "
                             "directly (false when a director turns them into commands)")
 # actions a director turns into commands: a node with select_from_actions false leaves them to it
@@ -493,3 +508,25 @@ class ControllerNode(Node):
 
     def deactivate(self) -> None:
         self.report.update(self.runtime.report())
+
+
+def controller_node(cls: type[Controller]) -> type[ControllerNode]:
+    """The graph node of a controller class: its params are LIFECYCLE_PARAMS plus the controller's PARAMS
+    (so `gambol launch` checks them before anything starts); ``NODE = controller_node(MyController)``."""
+    own = dict(cls.PARAMS)
+
+    class _Node(ControllerNode):
+        PARAMS: ClassVar[dict[str, Param]] = {**LIFECYCLE_PARAMS, **own}
+        DOC = (cls.__doc__ or cls.name).strip().split("\n")[0]
+
+        def make_controller(self) -> Controller:
+            return cls({k: v for k, v in self.params.items() if k in own})
+
+        def make_runtime(self, controller: Controller) -> ControllerRuntime:
+            p = self.params
+            return ControllerRuntime(controller, self.id, active=p["active"], activation=p["activation"],
+                                     claims=p["claims"])
+
+    _Node.__name__ = _Node.__qualname__ = f"{cls.__name__}Node"
+    _Node.__module__ = cls.__module__
+    return _Node
