@@ -1,4 +1,4 @@
-"""Nod: the head follows a sine on the reactive layer (the tutorial of docs/controllers.md)."""
+"""Nod: the head follows a sine, neck_y = amplitude sin(2 pi f t), on the reactive layer (docs/controllers.md)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ from gambol.control import Controller, controller_node, params_from_yaml
 
 
 class Nod(Controller):
-    """Nods the head: neck_y = amplitude * sin(2 pi f t), from the moment it is activated."""
-
     name = "nod"
     PARAMS = params_from_yaml(Path(__file__).with_name("nod.params.yaml"))
     CLAIMS = ("neck_y",)
@@ -19,8 +17,7 @@ class Nod(Controller):
         self.t0 = None                        # start the nod from zero at the next state
 
     def step(self, state, out):
-        if self.t0 is None:
-            self.t0 = state["time"]
+        self.t0 = state["time"] if self.t0 is None else self.t0
         p = self.params
         q = math.radians(p["amplitude_deg"]) * math.sin(2 * math.pi * p["frequency"] * (state["time"] - self.t0))
         out.target("reactive", self.joints, [q] * len(self.joints), expiry=0.1, pose="nod")
