@@ -114,8 +114,7 @@ def main(argv: list[str]) -> int:
         print(f"gen_params: {exc}", file=sys.stderr)
         return 1
     out.parent.mkdir(parents=True, exist_ok=True)
-    if not out.exists() or out.read_text() != text:
-        out.write_text(text)
+    out.write_text(text)  # always: the build tool compares its time with the schema's and the generator's
     return 0
 
 
