@@ -230,7 +230,8 @@ def test_director_node_resumes_the_selected_walk_after_the_chain_stood_up(monkey
     assert ("commands", {"target": "sequencer", "op": "select", "name": "walk3d", "args": {}}) in sent
     sent.clear()
     node.on_message("events", msg("events", 0.01, 1, source="fall", event="controller", t=0.01,
-                                  data={"what": "stage", "stage": "balance", "from": "getup"}))
+                                  data={"controller": "fall", "what": "selected", "selected": "balance",
+                                        "from": "getup", "reason": "getup_done"}))
     node.on_state(state(2))                          # the event arrives: resume is due at t = 0.06
     node.on_state(state(5))
     assert not [f for t, f in sent if t == "commands" and f["target"] == "sequencer"]

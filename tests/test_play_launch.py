@@ -70,7 +70,7 @@ def test_play_with_the_recorded_demo_session_in_realtime(launch):
     assert punch and auto and punch[0]["t"] < auto[0]["t"]
     assert ev("pose", pose="Punch", layer="interactive")
     # autonomous mode runs the configured script in the script host (another process)
-    assert ev("controller", source="scripts", state="selected", controller="JumpToDunk")
+    assert ev("controller", source="scripts", what="selected", controller="JumpToDunk")
     assert ev("controller", what="ignored", name="select_pose")           # b at 2.3 s, while autonomous
     assert ev("input", what="disconnected") and ev("input", what="connected", reconnect=True)
     assert rep["node_reports"]["input"]["clock"].startswith("realtime")

@@ -108,7 +108,8 @@ def test_a_walk_keeps_the_legs_and_the_chain_still_catches_its_fall(pushed: bool
         if k == 50:  # what the director sends when pad x selects the walk
             chain.on_command({"op": "select", "name": "idle", "source": "director"}, harness.controllers[1][2])
         harness.tick()
-    stages = [e["selected"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "selected"]
+    stages = [e["selected"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "selected"
+              and e["source"] == "reactive"]        # the chain's stages, not the sequencer's selections
     x = float(world.data.xpos[world.body_id("Pelvis"), 0])
     if not pushed:
         assert stages == ["balance", "idle"] and world.measurements()["falls"] == 0
@@ -141,7 +142,8 @@ def test_after_the_get_up_the_director_resumes_the_walk() -> None:
         harness.tick()
         if resumed_at is None and any(e.get("what") == "resume_sequence" for e in harness.events):
             resumed_at = world.data.xpos[pelvis, :2].copy()
-    stages = [e["selected"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "selected"]
+    stages = [e["selected"] for e in harness.events if e["kind"] == "controller" and e.get("what") == "selected"
+              and e["source"] == "reactive"]        # the chain's stages, not the sequencer's selections
     assert stages == ["balance", "idle", "fall", "getup", "balance", "idle"], stages  # idle: the walk has the legs
     assert resumed_at is not None
     travelled = float(np.linalg.norm(world.data.xpos[pelvis, :2] - resumed_at))
