@@ -5,13 +5,15 @@
 
 #include "character.hpp"
 
-#include "geometry.hpp"
-#include "state_view.hpp"
+#include "gambol/geometry.hpp"
+#include "gambol/state_view.hpp"
 
 #include <string>
 #include <tuple>
 
 namespace balance {
+
+using namespace gambol;  // the reactive contract, the state view and the geometry (cpp/include/gambol/)
 
 struct LegNames {
   std::string side, thigh, shin, foot, hip_y, hip_x, hip_z, knee, ankle_y, ankle_x;
