@@ -110,6 +110,10 @@ def test_the_launch_key_adds_a_replica_and_tells_the_sim(tmp_path: Path) -> None
 
 @pytest.mark.parametrize("name", ["balance", "balance_cpp", "fall", "play"])
 def test_shipped_reactive_files_respawn_their_controller(name: str) -> None:
+    if name == "balance_cpp":
+        from cpp_support import built_bin_dir
+
+        built_bin_dir()         # the launch file names the C++ binary: validation needs it built
     g = load(ROOT / "launch" / f"{name}.yaml")
     ctl = g.node("fall" if name == "play" else "reactive" if name == "fall" else "balance")
     assert ctl.respawn.policy == "on-failure" and ctl.respawn.max_retries >= 3, ctl.respawn
@@ -124,7 +128,7 @@ def _restart_run(make, kill: float, gap: float = 0.1) -> tuple[World, object]:
     h = Harness(w, [("reactive", make())])
     h.run(kill)
     h.controllers.clear()
-    h.started.clear()
+    h.runtimes.clear()
     h.run(gap)
     fresh = make()
     h.add("reactive", fresh)
@@ -144,7 +148,7 @@ def test_a_restarted_chain_takes_balance_at_once_mid_recovery(kill: float) -> No
     trunk throw as a fall): restarted at 2.3-2.9 s it fell in 5 of these 10."""
     w, chain = _restart_run(lambda: ReactiveChain({"stages": ["balance", "fall", "getup"]}, label="reactive"),
                             kill)
-    assert chain.history[0]["stage"] == "balance" and chain.history[0]["t"] == pytest.approx(kill + 0.1, abs=0.011)
+    assert chain.history[0]["selected"] == "balance" and chain.history[0]["t"] == pytest.approx(kill + 0.1, abs=0.011)
     assert w.measurements()["falls"] == 0 and w.root_height() > 0.9 * w.standing_height
 
 
