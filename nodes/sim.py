@@ -21,6 +21,7 @@ import numpy as np
 from gambol import trace
 from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command
+from gambol.sim.pacing import Pacing
 
 
 class SimNode(Node):
@@ -80,9 +81,14 @@ class SimNode(Node):
         self.stall_events = 0
         self.max_lateness = 0.0
         self.crashed = False
+        self.pacing = Pacing(p["realtime_factor"], bool(self.config.get("lockstep")))  # pause/step/speed
+        self.tick_s = 0.0  # wall time of the last physics tick (the cause of a resynchronisation)
 
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
+        if topic == "commands" and Pacing.handles(msg):
+            self.pacing.apply(msg, self.world.emit)
+            return
         try:
             apply_command(self.world, topic, msg, self.params["claims"])
         except CommandError as exc:
@@ -177,7 +183,10 @@ class SimNode(Node):
                 if lateness > 0.5 * wall_dt:
                     self.late_ticks += 1
                 if lateness > 20 * wall_dt:  # far behind (a debugger, a stall): resynchronise, counted
-                    w.emit("error", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising")
+                    cause = (f"the last physics tick took {self.tick_s * 1e3:.0f} ms of a {wall_dt * 1e3:.0f} ms period"
+                             if self.tick_s > wall_dt else "the process did not get the CPU (machine load)")
+                    w.emit("warning", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising", cause=cause)
+                    self.log.warning("realtime: %.0f ms behind (%s); resynchronising", lateness * 1e3, cause)
                     t0 = time.monotonic() - (self.ticks_run + 1) * wall_dt
             trace.mark("s_acked")
             if self.inbox:
@@ -191,6 +200,13 @@ class SimNode(Node):
                     if ev["event"] == "pose":
                         ev["data"]["wall"] = applied_at
             trace.mark("s_applied")
+            if not lockstep and (self.pacing.paused or self.pacing.changed):
+                self._wait_paused()
+                wall_dt = control_dt / self.pacing.factor
+                t0 = time.monotonic() - self.ticks_run * wall_dt  # go on from now: no resynchronisation
+                if not self._running:
+                    break
+            tick_t0 = time.monotonic()
             try:
                 w.tick()
             except Exception as exc:  # a bug or a blow-up the World could not handle: say so, end cleanly
@@ -199,6 +215,7 @@ class SimNode(Node):
                 self.crashed = True
                 break
             self.ticks_run += 1
+            self.tick_s = time.monotonic() - tick_t0
             self.sim_time = w.time
             if w.halted:
                 self.log.error("physics halted: %s", w.halt_reason)
@@ -220,12 +237,24 @@ class SimNode(Node):
             return 1
         return 3 if w.halted and self.params["nan_policy"] == "stop" else 0
 
+    def _wait_paused(self) -> None:
+        """Realtime, paused (MuJoCo simulate's pause): answer commands and heartbeat until a resume or a step."""
+        self.pacing.changed = False
+        while self._running and self.pacing.hold():
+            for topic, msg in self.bus.poll(50):
+                if topic not in ("_hb", "_ack"):
+                    self._apply(topic, msg)
+            self._publish_events()
+            self._heartbeat()
+        self.pacing.changed = False
+
     def _write_final(self, wall: float) -> None:
         w = self.world
         self.report.update({
             "ticks": self.ticks_run, "late_ticks": self.late_ticks,
             "late_fraction": self.late_ticks / max(1, self.ticks_run), "max_lateness_ms": self.max_lateness * 1e3,
             "rejected_commands": self.rejected, "lockstep_stalls": self.stall_events,
+            "pacing": dict(self.pacing.counts),
             "state_hash": self.hash.hexdigest(), "standing_height": w.standing_height,
             # how the State messages were packed: "c" (gambol/sim/_statepack.c) or "python" (and why)
             "state_path": w.state_path, "state_path_note": w.state_path_note,

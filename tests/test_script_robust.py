@@ -152,7 +152,9 @@ def test_a_raising_script_is_reported_stopped_and_released(lockstep_report):
 
 def test_a_slow_step_is_reported_with_its_duration(lockstep_report):
     report, _ = lockstep_report
-    over = [e for e in report["events"] if e["kind"] == "error" and e.get("what") == "overrun"]
+    over = [e for e in report["events"] if e.get("what") == "overrun"]
+    # lockstep: an overrun is a count and an `overrun` event, not an `error` (issue 19 item 7)
+    assert over and all(e["kind"] == "overrun" for e in over)
     slow = [e for e in over if e["controller"] == "Slow"]
     assert len(slow) == 1 and slow[0]["ms"] >= 80.0 and slow[0]["budget_ms"] == 30.0
     assert abs(slow[0]["t"] - 0.2) < 0.011

@@ -350,7 +350,11 @@ class ScriptHost(Controller):
         if slot.stats.overruns > 1 and t - slot.last_overrun_report < 1.0:
             return                          # at most one report per simulated second per controller
         slot.last_overrun_report = t
-        self._event("error", what="overrun", controller=slot.name, ms=round(seconds * 1000.0, 3),
+        # synchronous (lockstep): the call only took longer than its budget on this machine, the run is not
+        # harmed (the sim waits): a count in the report and an `overrun` event, not an `error`. Off lockstep a
+        # call that overruns is left running in its worker while the character goes on: that is an error.
+        kind = "error" if still_running or not self.synchronous else "overrun"
+        self._event(kind, what="overrun", controller=slot.name, ms=round(seconds * 1000.0, 3),
                     budget_ms=self.budget_s * 1000.0, overruns=slot.stats.overruns, still_running=still_running,
                     phase=slot.ctx.phase, file=str(slot.spec.file),
                     message=f"controller {slot.name!r} {'is still in' if still_running else 'took'} "
