@@ -32,11 +32,13 @@ nodes:
       pose_hold: 1.5
       reactive: [fall]            # RB toggles it, guide selects it (gambol/assets/input/default.yaml)
       reactive_selected: fall
-      reactive_on: false
+      reactive_on: true           # a character that falls gets up (off while a script has the legs)
+      attract: true               # no pad, no key: the tour plays by itself (docs/play.md); any input ends it
+      attract_idle: 60            # s without input after which the tour starts again
   - id: sequencer
     node: sequencer
     params:
-      sequences: [walk3d, walk2d, block, skis]   # pad x selects `walk3d` (gambol/assets/sequences)
+      sequences: [walk3d, walk2d, block, skis, strikes]   # pad x selects `walk3d`; attract plays punch, kick
       active: false               # nothing runs until selected
       select_from_actions: false  # selections come from the director (it holds the mode)
       scene: dunk
@@ -51,8 +53,8 @@ nodes:
     node: fall                    # reactive layer: balance -> protective fall -> get up (docs/reactive.md)
     params:
       stages: [balance, fall, getup]
-      activation: interactive     # off at start so scripts (the dunk) own the legs; RB switches it on
-      active: false
+      activation: interactive     # the director switches it (RB; off while a script such as the dunk runs)
+      active: true
   - id: viewer
     node: viewer
     gui: true                     # skipped with --headless; without a display it says so and goes on

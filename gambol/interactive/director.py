@@ -36,6 +36,7 @@ import numpy as np
 
 from gambol.control import Controller, Outbox
 from gambol.interactive.arm_ik import ArmIK, IKMirror
+from gambol.interactive.attract import Attract, AttractPlan
 
 SELECTIONS = ("select_pose", "select_sequence", "select_script", "lean", "steer", "ik_target")
 WORLD_ACTIONS = ("push", "reset", "select_reactive", "toggle_reactive", "toggle_planar", "toggle_skis",
@@ -76,7 +77,8 @@ class Director(Controller):
                  reactive: list[str] | tuple = ("balance", "fall"), reactive_selected: str = "balance",
                  reactive_on: bool = True, push_body: str = "Torso", push_duration: float = 0.2,
                  force_cut: dict[str, Any] | None = None, resume_after_getup: float = 1.0, sim: str = "sim",
-                 source: str = "director",
+                 source: str = "director", attract: bool = False, attract_idle: float = 0.0,
+                 attract_plan: dict[str, Any] | None = None,
                  graph_nodes: Any = None, log: Any = None) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
@@ -128,6 +130,9 @@ class Director(Controller):
         self.pending_mode_start = mode == "autonomous"
         self.walking: str | None = None       # the sequence the user selected (resumed after a get-up)
         self.resume_at: float | None = None   # when to select it again
+        self.reactive_paused = False          # the chain is off while a script has the legs (on again after)
+        self.attract_enabled = bool(attract)
+        self.attract = Attract(AttractPlan.from_params(attract_plan), attract_idle)
 
     # -- helpers ---------------------------------------------------------------------------------
     def _event(self, out: Outbox, what: str, name: str = "", **data: Any) -> None:
@@ -166,6 +171,8 @@ class Director(Controller):
         if self.pending_mode_start:
             self.pending_mode_start = False
             self._start_autonomous(out)
+        elif self.attract_enabled:
+            self.attract.begin(self, out, "no user input yet")
 
     def observe(self, state: dict[str, Any]) -> None:
         """The latest state, before the actions of this tick are applied."""
@@ -182,12 +189,17 @@ class Director(Controller):
                 state["tick"] > self.force_cut_sent_tick + 1:
             # the armed cut fired and ended: arm it again while the toggle is on
             self._send_force_cut(out, state["tick"], rearm=True)
+        if self.attract_enabled:
+            self.attract.tick(self, out)
 
     def on_event(self, event: dict[str, Any], out: Outbox) -> None:
         """The reactive chain stood the character up again (getup -> balance) while a sequence the user selected
         was on: select that sequence again after ``resume_after_getup`` s of balance, as a press of its button
         would (the sequence restarts from its first state; the chain goes idle and leaves it the legs)."""
         data = event.get("data") or {}
+        if (event.get("event") == "controller" and event.get("source") == self.reactive_selected
+                and data.get("what") == "stage"):
+            self.attract.on_stage(self, out, str(data.get("stage")), str(data.get("from")))
         if (self.resume_after_getup > 0 and self.walking and self.mode == "interactive"
                 and event.get("event") == "controller" and event.get("source") == self.reactive_selected
                 and data.get("what") == "stage" and data.get("stage") == "balance" and data.get("from") == "getup"):
@@ -205,6 +217,7 @@ class Director(Controller):
     def on_command(self, msg: dict[str, Any], out: Outbox) -> None:
         if "op" in msg:  # a ControllerCommand for the director: {op: mode, name: interactive|autonomous|toggle}
             if msg["op"] == "mode":
+                self.attract.user_action(self, out, by=str(msg.get("source", "")))
                 want = msg.get("name") or "toggle"
                 if want == "toggle" or (want in MODES and want != self.mode):
                     self._toggle_mode(out, by=msg.get("source", ""))
@@ -216,6 +229,8 @@ class Director(Controller):
         name = a["name"]
         value = float(a.get("value", 1.0))
         args = dict(a.get("args") or {})
+        # a user at the pad or the keys: attract mode hands the character over at once (and waits idle s)
+        self.attract.user_action(self, out, by=str(a.get("source") or "pad"))
         if name in TOGGLES and value < 0.5:
             return  # toggles flip on value 1; a 0 is the release of a hold/toggle binding
         if name == "toggle_mode":
@@ -256,6 +271,7 @@ class Director(Controller):
         name = str(args["sequence"])
         self.walking, self.resume_at = name, None
         out.command(self.sequencer, "select", name)
+        self.reactive_paused = False  # the idle select below switches a chain a script had paused on again
         if self.reactive_on and self.reactive_selected:
             # the sequence gets the legs: a reactive chain goes idle (it still catches falls) and stays so while
             # the sequence drives them; a single reactive controller ignores the request
@@ -265,6 +281,7 @@ class Director(Controller):
     def _a_select_script(self, value: float, args: dict[str, Any], out: Outbox) -> None:
         name = str(args["controller"])
         self.walking = self.resume_at = None  # a script takes over: no walk to resume
+        self._pause_reactive(out, f"script {name} has the legs")
         out.command(self.scripts, "select", name)
         self._event(out, "select_script", name, target=self.scripts, **self._absent(self.scripts))
 
@@ -277,7 +294,23 @@ class Director(Controller):
         self.reactive_selected, self.reactive_on = name, True
         self._event(out, "select_reactive", name, on=True, **self._absent(name))
 
+    def _pause_reactive(self, out: Outbox, why: str) -> None:
+        """A script gets the legs: switch the reactive chain off (its fall detector would take a script's crouch
+        for a fall, and its balance stage, a layer above, would hold the legs); `_resume_reactive` undoes it."""
+        if self.reactive_on and self.reactive_selected and not self.reactive_paused:
+            self.reactive_paused = True
+            out.command(self.reactive_selected, "deactivate")
+            self._event(out, "reactive", self.reactive_selected, on=False, paused=True, reason=why)
+
+    def _resume_reactive(self, out: Outbox, why: str) -> None:
+        if self.reactive_paused:
+            self.reactive_paused = False
+            if self.reactive_on:
+                out.command(self.reactive_selected, "activate")
+                self._event(out, "reactive", self.reactive_selected, on=True, paused=False, reason=why)
+
     def _a_toggle_reactive(self, value: float, args: dict[str, Any], out: Outbox) -> None:
+        self.reactive_paused = False
         self.reactive_on = not self.reactive_on
         out.command(self.reactive_selected, "activate" if self.reactive_on else "deactivate")
         name = self.reactive_selected
@@ -489,6 +522,7 @@ class Director(Controller):
             out.command(self.sequencer, "select", str(seq))
             self.auto_running.append((self.sequencer, str(seq)))
         if script:
+            self._pause_reactive(out, f"autonomous script {script} has the legs")
             out.command(self.scripts, "select", str(script))
             self.auto_running.append((self.scripts, str(script)))
         absent = {**(self._absent(self.sequencer) if seq else {}), **(self._absent(self.scripts) if script else {})}
@@ -498,12 +532,14 @@ class Director(Controller):
         for target, name in self.auto_running:
             out.command(target, "deactivate", name)
         self.auto_running.clear()
+        self._resume_reactive(out, "autonomous mode ended")
 
     # -- report ----------------------------------------------------------------------------------
     def summary(self) -> dict[str, Any]:
         return {"mode": self.mode, "events": dict(sorted(self.counts.items())), "ignored": self.ignored,
                 "last": self.last, "ik": self.ik_report, "reactive": {"selected": self.reactive_selected,
                                                                         "on": self.reactive_on},
-                "planar": self.planar, "skis": self.skis, "force_cut": self.force_cut}
+                "planar": self.planar, "skis": self.skis, "force_cut": self.force_cut,
+                "attract": self.attract.summary() if self.attract_enabled else {"on": False}}
 
 

@@ -39,4 +39,9 @@ DIRECTOR_PARAMS: dict[str, Param] = {
                        "cut_forces args while toggle_force_cut is on (re-armed after each cut)"),
     "resume_after_getup": Param("float", 1.0, "s of balance after the reactive chain got the character up "
                                 "before the sequence the user had selected starts again (0: never)", min=0.0),
+    "attract": Param("bool", False, "attract mode: with no user input the character plays the tour by itself "
+                     "(walk, punch, kick, dunk, push, fall, get up) until a pad or key takes over"),
+    "attract_idle": Param("float", 0.0, "s without user input after which attract mode starts again (0: never)",
+                          min=0.0),
+    "attract_plan": Param("dict", {}, "overrides of the tour's timings and choices (gambol.interactive.attract)"),
 }

@@ -22,7 +22,7 @@
              width="256" height="256"/>
     <texture name="scene_grid" type="2d" builtin="checker" rgb1="0.32 0.36 0.40" rgb2="0.26 0.29 0.33"
              width="256" height="256" mark="edge" markrgb="0.5 0.5 0.5"/>
-    <material name="scene_floor" texture="scene_grid" texrepeat="10 10" reflectance="0.1"/>
+    <material name="scene_floor" texture="scene_grid" texrepeat="60 60" reflectance="0.1"/>
   </asset>
   <worldbody>
     <light name="sun" pos="2 -2 5" dir="-0.4 0.4 -1" directional="true" diffuse="0.7 0.7 0.7"/>
@@ -56,9 +56,11 @@
       <geom name="backboard" type="box" size="0.015 0.6 0.4" rgba="0.95 0.95 0.95 0.9"/>
       <geom name="bracket" type="box" pos="-0.07 0 -0.25" size="0.06 0.04 0.01"/>
     </body>
-    <body name="Pole" pos="1.35 0 0" childclass="static">
+    <!-- The pole stands aside, 0.95 m to the left of the line to the hoop, so a walk from the start passes
+         under the ring and the backboard (lowest point 2.05 m) instead of into the pole. -->
+    <body name="Pole" pos="1.30 0.95 0" childclass="static">
       <geom name="pole" type="cylinder" fromto="0 0 0 0 0 2.65" size="0.06"/>
-      <geom name="pole_arm" type="box" pos="-0.16 0 2.55" size="0.17 0.04 0.04"/>
+      <geom name="pole_arm" type="capsule" fromto="0 0 2.55 -0.25 -0.60 2.55" size="0.035"/>
     </body>
     <!-- The ball rests on a pedestal just outside the right palm of the Stand pose, so attachLink("RightArm",
          "Ball") at the start palms it where it is. -->
