@@ -7,6 +7,7 @@ A shim: the window, drawing and controls are `gambol.viewer`.
 
 from __future__ import annotations
 
+from gambol.node import QUEUED
 from gambol.viewer import VIEWER_PARAMS, ViewerWindow, has_display  # noqa: F401  (has_display: re-exported)
 
 
@@ -15,7 +16,7 @@ class Viewer(ViewerWindow):
 
     PARAMS = VIEWER_PARAMS
     INPUTS = {"state": True, "events": False, "targets": False, "actions": False, "commands": False}
-    OUTPUTS: dict[str, str] = {}
+    OUTPUTS = {"commands": QUEUED, "physics": QUEUED}   # pause/step/speed/reset to the sim; drags: pushes
     LOCKSTEP = False
 
 

@@ -132,7 +132,9 @@ def test_autonomous_runs_its_behaviour_and_ignores_selections():
     d, out = _started(autonomous={"sequence": "walk", "script": "DunkController"})
     assert _commands(out) == []
     d.on_command({"name": "toggle_mode", "value": 1.0, "args": {}}, out)
-    assert _commands(out) == [("sequencer", "select", "walk"), ("scripts", "select", "DunkController")]
+    # a script gets the legs: the reactive controller is switched off for it (on again when the mode ends)
+    assert _commands(out) == [("sequencer", "select", "walk"), ("balance", "deactivate", ""),
+                              ("scripts", "select", "DunkController")]
     for name, args in (("select_pose", {"pose": "Punch"}), ("select_sequence", {"sequence": "hop"}),
                        ("select_script", {"controller": "X"})):
         d.on_command({"name": name, "value": 1.0, "args": args}, out)
@@ -145,7 +147,8 @@ def test_autonomous_runs_its_behaviour_and_ignores_selections():
     sent = out.take()
     assert sent[0][0] == "physics" and sent[0][2]["args"]["force"] == [0.0, 100.0, 0.0]   # world actions pass
     d.on_command({"name": "toggle_mode", "value": 1.0, "args": {}}, out)
-    assert _commands(out) == [("sequencer", "deactivate", "walk"), ("scripts", "deactivate", "DunkController")]
+    assert _commands(out) == [("sequencer", "deactivate", "walk"), ("scripts", "deactivate", "DunkController"),
+                              ("balance", "activate", "")]
     d.on_command({"name": "select_sequence", "value": 1.0, "args": {"sequence": "hop"}}, out)
     # the sequence gets the legs: the reactive controller that is on is asked to go idle
     assert _commands(out) == [("sequencer", "select", "hop"), ("balance", "select", "idle")]
@@ -157,7 +160,7 @@ def test_autonomous_runs_its_behaviour_and_ignores_selections():
 
 def test_starting_in_autonomous_mode_starts_the_behaviour():
     d, out = _started(mode="autonomous", autonomous={"script": "JumpToDunk"})
-    assert _commands(out) == [("scripts", "select", "JumpToDunk")]
+    assert _commands(out) == [("balance", "deactivate", ""), ("scripts", "select", "JumpToDunk")]
 
 
 def test_reactive_and_steer_commands():

@@ -29,4 +29,8 @@ VIEWER_PARAMS: dict[str, Param] = {
     "actions_shown": Param("int", 4, "recent input actions in the overlay", min=0),
     "gl_threads": Param("int", 1, "llvmpipe render threads (LP_NUM_THREADS) for software GL: fewer "
                                   "threads leave the cores to the physics", min=0),
+    "mapping": Param("str", "default", "pad mapping shown in the cheat sheet (the input node's `mapping`)"),
+    "cheat_sheet": Param("bool", True, "show the controls cheat sheet at start (H toggles it)"),
+    "push_period": Param("float", 0.1, "s between the pushes a mouse drag sends (each lasts as long)",
+                         min=0.01, max=1.0),
 }

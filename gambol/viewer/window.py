@@ -22,6 +22,8 @@ from collections import Counter, deque
 from typing import Any
 
 from gambol.node import Node
+from gambol.viewer.cheatsheet import cheat_sheet
+from gambol.viewer.controls import Controls
 
 # sim params the viewer needs to build the same model; `None` here means "take it from the sim's config"
 _MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_rate", "seed", "world", "modifiers")
@@ -34,7 +36,7 @@ def has_display() -> bool:
 class ViewerWindow(Node):
     """MuJoCo viewer window on the live state, with an overlay of layers, poses, controllers, modifiers, actions."""
 
-    RATE = 4.0  # update(): notice a closed window
+    RATE = 20.0  # update(): send what keys and drags asked for (also while the sim is paused), notice a closed window
 
     # -- set-up ------------------------------------------------------------------------------------
     def _model_params(self) -> dict[str, Any]:
@@ -62,6 +64,13 @@ class ViewerWindow(Node):
             self.model.mat_reflectance[:] = 0
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = self.world.data.qpos
+        self.scratch = mujoco.MjData(self.model)  # the drag's perturbation force is computed here
+        self.controls = Controls(self.params["sim"], float(self._model_params().get("realtime_factor") or 1.0),
+                                 self.params["push_period"])
+        self.controls.help = bool(self.params["cheat_sheet"])
+        self.sheet = cheat_sheet(self.params["mapping"])
+        self.paused = False
+        self.speed = self.controls.factor
         self.poser = StatePoser(self.model)
         self.limbs = self._joint_groups()
         self.handle: Any = None
@@ -101,7 +110,8 @@ class ViewerWindow(Node):
 
             before = set(threading.enumerate())
             t0 = time.monotonic()
-            self.handle = mujoco.viewer.launch_passive(self.model, self.data, show_left_ui=self.params["show_ui"],
+            self.handle = mujoco.viewer.launch_passive(self.model, self.data, key_callback=self.controls.on_key,
+                                                       show_left_ui=self.params["show_ui"],
                                                        show_right_ui=self.params["show_ui"])
             self._viewer_threads = [t for t in threading.enumerate() if t not in before]
             self._open_s = time.monotonic() - t0
@@ -159,6 +169,9 @@ class ViewerWindow(Node):
                 self.controllers.appendleft(f"{msg['t']:.2f} {data.get('node', msg['source'])}: {name}".strip())
             elif kind == "fall":
                 self.falls += 1
+            elif kind == "sim" and data.get("what") in ("pause", "resume", "step", "speed"):
+                self.paused = bool(data.get("paused"))      # what the sim did, not what was asked
+                self.speed = float(data.get("realtime_factor") or self.speed)
         elif topic == "commands":
             self.controllers.appendleft(f"{msg['stamp']:.2f} {msg['op']} {msg['name']} -> {msg['target']}")
         elif topic == "actions":
@@ -171,6 +184,10 @@ class ViewerWindow(Node):
         owner = list(st.get("owner") or [])
         idx = {n: i for i, n in enumerate(st["joint_names"])}
         left, right = ["time", "falls"], [f"{st['time']:.2f} s  (tick {st['tick']})", str(self.falls)]
+        if self.paused or self.speed != 1.0:
+            left.append("clock")
+            right.append(("PAUSED (Space: go on, Right: step)" if self.paused else "") +
+                         ("" if self.speed == 1.0 else f"{'  ' if self.paused else ''}slow motion x{self.speed:g}"))
         if self._first is not None:
             wall = time.monotonic() - self._first[0]
             if wall > 0.5:
@@ -201,7 +218,26 @@ class ViewerWindow(Node):
                 right.append(a[:40])
         return "\n".join(left), "\n".join(right)
 
+    def texts(self, st: dict[str, Any]) -> list[tuple[Any, tuple[str, str]]]:
+        """The overlay (top left) and, while shown, the cheat sheet (top right)."""
+        import mujoco
+
+        out = []
+        if self.params["overlay"]:
+            out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, self.overlay(st)))
+        if self.controls.help:
+            out.append((mujoco.mjtGridPos.mjGRID_TOPRIGHT, self.sheet))
+        else:
+            out.append((mujoco.mjtGridPos.mjGRID_BOTTOMRIGHT, ("H", "controls")))
+        return out
+
     def update(self, now: float) -> None:
+        for topic, kind, fields in self.controls.take():
+            self.publish(topic, kind, **fields)
+            if topic == "physics":
+                self.log.info("drag: push %s %s N", fields["body"], fields["args"]["force"])
+            else:
+                self.log.info("key: %s %s", fields["name"], fields["args"] or "")
         if self.handle is not None and not self.handle.is_running():
             self.log.info("viewer window closed; the viewer node ends")
             self.stop()
@@ -214,8 +250,7 @@ class ViewerWindow(Node):
         next_text = 0.0
         shown_text: tuple[str, str] | None = None
         while self._drawing:
-            if not self._new_state.wait(0.2):
-                continue
+            fresh = self._new_state.wait(0.05)  # not fresh (paused sim): still draw texts and read drags
             self._new_state.clear()
             st = self.latest
             handle = self.handle
@@ -223,14 +258,17 @@ class ViewerWindow(Node):
                 continue
             t0 = time.monotonic()
             with handle.lock():
-                self.poser.apply(self.data, st)
-            if self.params["overlay"] and t0 >= next_text:
-                text = self.overlay(st)
-                if text != shown_text:
-                    handle.set_texts([(mujoco.mjtFontScale.mjFONTSCALE_100, mujoco.mjtGridPos.mjGRID_TOPLEFT,
-                                       *text)])
-                    shown_text = text
+                if fresh:
+                    self.poser.apply(self.data, st)
+                self.controls.perturb(self.model, self.data, self.scratch, handle.perturb, t0)
+            if t0 >= next_text or not fresh:
+                texts = self.texts(st)
+                if texts != shown_text:
+                    handle.set_texts([(mujoco.mjtFontScale.mjFONTSCALE_100, pos, *cols) for pos, cols in texts])
+                    shown_text = texts
                 next_text = t0 + text_period
+            if not fresh:
+                continue
             handle.sync()
             self.frames += 1
             if self.frames == 1:
@@ -247,7 +285,7 @@ class ViewerWindow(Node):
         self._drawing = False
         if self._drawer is not None:
             self._drawer.join(timeout=3.0)
-        self.report.update({"states_seen": self.states_seen, "frames": self.frames,
+        self.report.update({"states_seen": self.states_seen, "frames": self.frames, "controls": self.controls.counts,
                             "sync_ms_mean": 1e3 * self._sync_s / max(1, self.frames),
                             "sync_ms_max": 1e3 * self._sync_max, "open_s": self._open_s,
                             "headless": self.report.get("headless", False)})
