@@ -22,9 +22,13 @@ def _describe(b: Any) -> str:
         named = {tuple(v): k for k, v in PUSH_DIRECTIONS.items()}.get(tuple(d) if isinstance(d, list | tuple) else d, d)
         return f"push {named} {a.get('force', 0):g} N"
     if b.action.startswith("select_"):
-        return f"{b.action.removeprefix('select_')} {next(iter(a.values()), '')}".strip()
+        return str(next(iter(a.values()), b.action))
     if b.action == "ik_target":
         return f"IK {a.get('hand')} hand"
+    if b.action == "toggle_mode":
+        return "autonomous <-> you"
+    if b.action.startswith("toggle_"):
+        return b.action.removeprefix("toggle_").replace("_", " ") + " on/off"
     return b.action
 
 
@@ -36,7 +40,7 @@ def _control(b: Any) -> str:
 
 def cheat_sheet(mapping: str | None = "default") -> tuple[str, str]:
     """(left, right) text columns: viewer keys, then pad controls with their keyboard keys."""
-    left, right = ["VIEWER", *[k for k, _ in KEY_HELP]], ["(this window)", *[v for _, v in KEY_HELP]]
+    left, right = ["VIEWER KEYS", *[k for k, _ in KEY_HELP]], ["", *[v for _, v in KEY_HELP]]
     if not mapping:
         return "\n".join(left), "\n".join(right)
     try:
@@ -52,16 +56,17 @@ def cheat_sheet(mapping: str | None = "default") -> tuple[str, str]:
     keys = {btn: "/".join(k) for btn, k in m.keyboard.buttons.items()}
     for axis, (neg, pos) in m.keyboard.axes.items():
         keys[axis] = "-".join(part for part in ("/".join(neg), "/".join(pos)) if part)
-    left += ["", "PAD  [key]"]
-    right += ["", "(keys: in the input window)"]
+    left += ["PAD [key]"]
+    right += ["(key: input window)"]
     for b in m.bindings:
         if b.modifier:
             continue  # chords: docs/play.md has the full table
         key = keys.get(b.name, "") if b.source == "button" else ",".join(k for k in (keys.get(x) for x in b.axes) if k)
+        key = "arrows" if key == "left-right,up-down" else key
         left.append(_control(b) + (f"  [{key}]" if key else ""))
         right.append(_describe(b))
     chords = sorted({SHORT.get(b.modifier, b.modifier) for b in m.bindings if b.modifier})
     if chords:
         left.append(" + ".join(chords))
-        right.append("hold: more moves (docs/play.md)")
+        right.append("hold: more (docs/play.md)")
     return "\n".join(left), "\n".join(right)

@@ -27,9 +27,8 @@ import numpy as np
 
 KEY_SPACE, KEY_RIGHT, KEY_BACKSPACE, KEY_MINUS, KEY_EQUAL, KEY_H = 32, 262, 259, 45, 61, 72
 SPEEDS = (1.0 / 16, 1.0 / 8, 1.0 / 4, 1.0 / 2, 1.0)
-KEY_HELP = (("Space", "pause / resume"), ("Right", "single step (pauses)"), ("Backspace", "reset"),
-            ("- / =", "slower / faster"), ("Ctrl+right drag", "push the selected body"),
-            ("double-click", "select a body"), ("H", "this cheat sheet"))
+KEY_HELP = (("Space", "pause"), ("Right", "step"), ("Backspace", "reset"), ("- / =", "slower / faster"),
+            ("double-click", "select body"), ("Ctrl+right-drag", "push it"), ("H", "hide this"))
 MAX_PUSH_N = 600.0   # a drag is a shove, not a launch: the spring force is clipped to this
 
 
@@ -69,12 +68,13 @@ class Controls:
                                 {"target": self.sim, "op": "command", "name": name, "args": args}))
 
     # -- drags (viewer's drawing thread, after a sync) ---------------------------------------------------
-    def perturb(self, model: Any, data: Any, scratch: Any, pert: Any, now: float) -> None:
+    def perturb(self, model: Any, data: Any, scratch: Any, pert: Any, now: float, paused: bool = False) -> None:
         """While a body is dragged (`pert.active` with translation), queue a push of MuJoCo's perturbation
-        force on it every `push_period` wall seconds."""
+        force on it every `push_period` wall seconds. Not while the sim is paused: the pushes would pile up
+        and all act at once on the resume."""
         import mujoco
 
-        if not (int(pert.active) & int(mujoco.mjtPertBit.mjPERT_TRANSLATE)) or int(pert.select) <= 0:
+        if paused or not (int(pert.active) & int(mujoco.mjtPertBit.mjPERT_TRANSLATE)) or int(pert.select) <= 0:
             return
         if now < self._next_push:
             return

@@ -71,6 +71,7 @@ class ViewerWindow(Node):
         self.sheet = cheat_sheet(self.params["mapping"])
         self.paused = False
         self.speed = self.controls.factor
+        self.attract = ""  # the attract mode's step (director events), shown until a user takes over
         self.poser = StatePoser(self.model)
         self.limbs = self._joint_groups()
         self.handle: Any = None
@@ -164,6 +165,8 @@ class ViewerWindow(Node):
             kind, data = msg["event"], msg["data"]
             if kind == "pose" and data.get("pose"):
                 self.pose_by_layer[str(data.get("layer", "?"))] = str(data["pose"])
+            elif kind == "controller" and data.get("what") in ("attract", "attract_off"):
+                self.attract = str(data.get("step", "")) if data["what"] == "attract" else ""
             elif kind == "controller":
                 name = data.get("name") or data.get("controller") or data.get("what") or ""
                 self.controllers.appendleft(f"{msg['t']:.2f} {data.get('node', msg['source'])}: {name}".strip())
@@ -184,6 +187,9 @@ class ViewerWindow(Node):
         owner = list(st.get("owner") or [])
         idx = {n: i for i, n in enumerate(st["joint_names"])}
         left, right = ["time", "falls"], [f"{st['time']:.2f} s  (tick {st['tick']})", str(self.falls)]
+        if self.attract:
+            left.append("attract mode")
+            right.append(f"{self.attract}  (a pad button or key takes over)")
         if self.paused or self.speed != 1.0:
             left.append("clock")
             right.append(("PAUSED (Space: go on, Right: step)" if self.paused else "") +
@@ -260,7 +266,7 @@ class ViewerWindow(Node):
             with handle.lock():
                 if fresh:
                     self.poser.apply(self.data, st)
-                self.controls.perturb(self.model, self.data, self.scratch, handle.perturb, t0)
+                self.controls.perturb(self.model, self.data, self.scratch, handle.perturb, t0, self.paused)
             if t0 >= next_text or not fresh:
                 texts = self.texts(st)
                 if texts != shown_text:
