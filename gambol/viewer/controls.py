@@ -43,7 +43,7 @@ class Controls:
         self._queue: deque[tuple[str, str, dict[str, Any]]] = deque()
         self._lock = threading.Lock()
         self._next_push = 0.0
-        self.counts = {"keys": 0, "pushes": 0, "commands": 0}
+        self.counts = {"keys": 0, "pushes": 0, "commands": 0, "help_toggles": 0}
 
     # -- keys (viewer's UI thread) -----------------------------------------------------------------
     def on_key(self, key: int) -> None:
@@ -61,6 +61,7 @@ class Controls:
             self._command("speed", realtime_factor=self.factor)
         elif key == KEY_H:
             self.help = not self.help
+            self.counts["help_toggles"] += 1
 
     def _command(self, name: str, **args: Any) -> None:
         with self._lock:

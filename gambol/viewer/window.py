@@ -292,6 +292,7 @@ class ViewerWindow(Node):
         if self._drawer is not None:
             self._drawer.join(timeout=3.0)
         self.report.update({"states_seen": self.states_seen, "frames": self.frames, "controls": self.controls.counts,
+                            "cheat_sheet_shown": self.controls.help,
                             "sync_ms_mean": 1e3 * self._sync_s / max(1, self.frames),
                             "sync_ms_max": 1e3 * self._sync_max, "open_s": self._open_s,
                             "headless": self.report.get("headless", False)})
