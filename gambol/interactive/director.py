@@ -19,6 +19,10 @@ both modes:
   toggle_planar / toggle_skis / toggle_force_cut -> PhysicsCommand planar / geometry / cut_forces
   reset                     -> ControllerCommand{target: sim, op: command, name: reset}
 
+attract mode (param `attract`): with no user input the director plays the tour by itself
+  (gambol.interactive.attract); any action ends it first. While a script has the legs the reactive
+  chain is switched off (on again after).
+
 Every mode change, selection and effect is a `controller` event {what, name, mode, ...}: the run
 report has them and a viewer can show them as an overlay.
 
