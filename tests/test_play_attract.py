@@ -179,8 +179,12 @@ def test_the_tour_runs_in_realtime_too(launch) -> None:
     assert run.wait(180) == 0, run.output(tail=True)
     rep = run.report()
     steps = _attract_steps(rep)
-    # the same simulated-time schedule as in lockstep (punch 0.5 s, kick 3.0 s, walk 7.7 s)
+    # the lockstep schedule in simulated time (punch 0.5 s, kick 3.0 s, walk 7.7 s), counted from the first
+    # state the director saw (realtime: a tick or two after the sim's first; a state it missed delays a step
+    # to the next one it sees, 5 ms each)
     assert [s for _t, s in steps] == ["punch", "kick", "walk"], steps
-    assert [round(t, 2) for t, _s in steps] == pytest.approx([0.5, 3.0, 7.7], abs=0.02)
+    t = [t for t, _s in steps]
+    assert 0.5 <= t[0] < 0.6 and t[1] - t[0] == pytest.approx(2.5, abs=0.03), t
+    assert t[2] - t[1] == pytest.approx(4.7, abs=0.03), t
     assert not [e for e in rep["events"] if e["kind"] == "error" and e["source"] in ("director", "sequencer")]
     assert rep["node_reports"]["director"]["attract"]["on"] is True
