@@ -46,9 +46,8 @@ class IKMirror:
         return self._mirror
 
     def _site_pos(self, state: dict[str, Any], site: str) -> np.ndarray:
-        m = self.mirror
-        m.update(state)
-        return np.array(m.data.site_xpos[m.site_id(site)])
+        """Where the effector (a site, or a body: character files may name either) is in the posed mirror."""
+        return np.array(self.mirror.position(state, site), dtype=float)
 
     def new_arm(self, hand: str, effector: str, state: dict[str, Any]) -> ArmIK:
         site, chain = self.mirror.world.effector(effector)
