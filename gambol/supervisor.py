@@ -193,6 +193,7 @@ class Supervisor:
                 "expect": expect, "lockstep": self.graph.lockstep, "lockstep_participant": n.id in participants,
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
                 "headless": self.headless, "curve": curve, "cpus": placement.get(n.id), "sim_params": sim_params,
+                "graph_nodes": [m.id for m in nodes],
                 "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }
@@ -319,7 +320,7 @@ class Supervisor:
                 ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **data}
                 self.events.append(ev)
                 self._event_seq.append(msg["seq"])
-                if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller"):
+                if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller", "sim"):
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
                     self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
             elif topic == "_hb":

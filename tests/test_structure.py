@@ -134,12 +134,7 @@ def test_the_scan_finds_what_it_must(tmp_path: Path) -> None:
     assert any("w._secret" in b for b in bad) and any("import _TABLE" in b for b in bad)
 
 
-# helper H5 moves the director's policy to gambol/interactive/ and the viewer's to gambol/viewer/: until that
-# lands these two are expected to fail (strict: once they pass, the mark must go)
-PENDING = {"director.py", "viewer.py"}
-NODE_FILES = [pytest.param(p, marks=pytest.mark.xfail(strict=True, reason="H5 moves it to a package"))
-              if p.name in PENDING else p
-              for p in sorted(NODES.glob("*.py")) if p.name != "__init__.py"]
+NODE_FILES = [p for p in sorted(NODES.glob("*.py")) if p.name != "__init__.py"]
 
 
 @pytest.mark.parametrize("path", NODE_FILES, ids=lambda p: p.name)

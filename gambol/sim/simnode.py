@@ -24,6 +24,7 @@ import numpy as np
 from gambol import trace
 from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command, bounds_fields
+from gambol.sim.pacing import Pacing
 
 SIM_PARAMS = {
     "scene": Param("str", "flat", "scene name (gambol/assets/scenes) or MJCF path"),
@@ -95,6 +96,8 @@ class SimNode(Node):
         self.stall_events = 0
         self.max_lateness = 0.0
         self.crashed = False
+        self.pacing = Pacing(p["realtime_factor"], bool(self.config.get("lockstep")))  # pause/step/speed
+        self.tick_s = 0.0  # wall time of the last physics tick (the cause of a resynchronisation)
 
     def activate(self) -> None:
         self.lockstep_clock = bool(self.config.get("lockstep"))
@@ -105,6 +108,9 @@ class SimNode(Node):
 
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
+        if topic == "commands" and Pacing.handles(msg):
+            self.pacing.apply(msg, self.world.emit)
+            return
         try:
             apply_command(self.world, topic, msg, self.claims, self.standby)
         except CommandError as exc:
@@ -169,7 +175,11 @@ class SimNode(Node):
         if lateness > 0.5 * self.wall_dt:
             self.late_ticks += 1
         if lateness > 20 * self.wall_dt:  # far behind (a debugger, a stall): resynchronise, counted
-            self.world.emit("error", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising")
+            cause = (f"the last physics tick took {self.tick_s * 1e3:.0f} ms of a {self.wall_dt * 1e3:.0f} ms "
+                     "period" if self.tick_s > self.wall_dt else "the process did not get the CPU (machine load)")
+            self.world.emit("warning", message=f"realtime: {lateness * 1e3:.0f} ms behind; resynchronising",
+                            cause=cause)
+            self.log.warning("realtime: %.0f ms behind (%s); resynchronising", lateness * 1e3, cause)
             self.t0 = time.monotonic() - (self.ticks_run + 1) * self.wall_dt
 
     def _apply_inbox(self) -> None:
@@ -210,6 +220,13 @@ class SimNode(Node):
         if self.inbox:
             self._apply_inbox()
         trace.mark("s_applied")
+        if not self.lockstep_clock and (self.pacing.paused or self.pacing.changed):
+            self._wait_paused()
+            self.wall_dt = 1.0 / self.params["control_rate"] / self.pacing.factor
+            self.t0 = time.monotonic() - self.ticks_run * self.wall_dt  # go on from now: no resynchronisation
+            if not self._running:
+                return False
+        tick_t0 = time.monotonic()
         try:
             w.tick()
         except Exception as exc:  # a bug or a blow-up the World could not handle: say so, end cleanly
@@ -218,11 +235,24 @@ class SimNode(Node):
             self.crashed = True
             return False
         self.ticks_run += 1
+        self.tick_s = time.monotonic() - tick_t0
         self.sim_time = w.time
         if w.halted:
             self.log.error("physics halted: %s", w.halt_reason)
             return False
         return True
+
+    def _wait_paused(self) -> None:
+        """Realtime, paused (MuJoCo simulate's pause): answer commands and heartbeat until a resume or a step."""
+        assert self.bus is not None
+        self.pacing.changed = False
+        while self._running and self.pacing.hold():
+            for topic, msg in self.bus.poll(50):
+                if topic not in ("_hb", "_ack"):
+                    self._apply(topic, msg)
+            self._publish_events()
+            self._heartbeat()
+        self.pacing.changed = False
 
     def deactivate(self) -> None:
         self._publish_state()
@@ -237,6 +267,7 @@ class SimNode(Node):
             "ticks": self.ticks_run, "late_ticks": self.late_ticks,
             "late_fraction": self.late_ticks / max(1, self.ticks_run), "max_lateness_ms": self.max_lateness * 1e3,
             "rejected_commands": self.rejected, "lockstep_stalls": self.stall_events,
+            "pacing": dict(self.pacing.counts),
             "state_hash": self.hash.hexdigest(), "standing_height": w.standing_height,
             # how the State messages were packed: "c" (gambol/sim/_statepack.c) or "python" (and why)
             "state_path": w.state_path, "state_path_note": w.state_path_note,
