@@ -74,5 +74,5 @@ def test_newcomer_clone_venv_readme_command_and_the_attract_mode(tmp_path: Path)
     assert "walk" in steps and "punch" in steps, f"attract steps seen: {steps}\n{tail}"
     assert any(e["kind"] == "score" for e in events), "no score in the attract mode's 30 s"
     assert any(e["kind"] == "fall" for e in events), "no fall in the attract mode's 30 s"
-    assert any(e["kind"] == "controller" and e.get("what") == "getup_done" for e in events), "no get-up"
+    assert any(e["kind"] == "getup" and e.get("what") == "getup_done" for e in events), "no get-up"
     assert rep["bodies"]["Pelvis"][2] > 0.9 * rep["measurements"]["standing_height"], rep["bodies"]["Pelvis"]

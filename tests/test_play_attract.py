@@ -48,9 +48,10 @@ def test_the_tour_plays_by_itself_scores_falls_gets_up_and_ends_standing(two_loc
     falls = [e["t"] for e in ev if e["kind"] == "fall"]
     push_t = next(t for t, s in _attract_steps(rep) if s == "push")
     assert len(falls) == 1 and falls[0] > push_t, falls   # only the push felled it
-    stages = [(e.get("stage"), e.get("from")) for e in ev if e["kind"] == "controller" and e.get("what") == "stage"]
+    stages = [(e.get("selected"), e.get("from")) for e in ev
+              if e["kind"] == "controller" and e.get("what") == "selected"]
     assert ("getup", "fall") in stages and ("balance", "getup") in stages    # the chain's get-up, done
-    assert [e for e in ev if e["kind"] == "controller" and e.get("what") == "getup_done"]
+    assert [e for e in ev if e["kind"] == "getup" and e.get("what") == "getup_done"]
     # standing at the end (measured from the simulation)
     assert rep["bodies"]["Pelvis"][2] > 0.9 * rep["measurements"]["standing_height"]
     assert rep["node_reports"]["director"]["attract"]["steps"]["dunk"] == 1
