@@ -1,9 +1,11 @@
 """Typed publish/subscribe over ZeroMQ, as docs/protocol.md describes.
 
 One XPUB socket per node for everything it publishes (so subscriptions are visible: the handshake
-and the late-joiner re-send need that), one SUB socket connected to every publisher it listens to.
-Sequence numbers per (source, topic) let a receiver count what it missed; malformed payloads are
-counted as dropped on their topic and logged, never raised.
+and the late-joiner re-send need that), and one SUB socket per publisher endpoint it listens to (a
+"connection"): the connection a message came in on says who really sent it (the node the config names
+for that endpoint), whatever its `source` field claims. Sequence numbers per (sender, topic) let a
+receiver count what it missed; malformed, oversized and forged payloads are counted as dropped on their
+topic and logged, never raised. Policies and bounds come from the schema's topic table (codec.topics()).
 """
 
 from __future__ import annotations
@@ -25,9 +27,13 @@ log = logging.getLogger("gambol.bus")
 LATEST = "latest"
 QUEUED = "queued"
 
-# Policies of the well-known topics (docs/protocol.md section 6); anything else is queued.
-DEFAULT_POLICIES: dict[str, str] = {"state": LATEST, "input/raw": LATEST}
-HWM = {LATEST: 64, QUEUED: 100_000}
+# Policies of the well-known topics, from the schema's topic table (docs/protocol.md section 6); anything else
+# is queued.
+DEFAULT_POLICIES: dict[str, str] = {t: spec.policy for t, spec in codec.topics().items() if spec.policy == LATEST}
+# A seq jump of more than this is no plausible loss (2**32 messages at 150k/s is 8 hours): it counts as one gap
+# and one lost message, the new baseline, so a hostile or corrupt counter cannot overflow the dropped count.
+MAX_GAP = 2**32
+SEQ_LIMIT = 2**63  # seq is a signed 64-bit integer >= 1 (the C++ runtime reads it as int64_t)
 _NOBLOCK = int(zmq.NOBLOCK)
 _zmq_poll = zmq.zmq_poll
 
@@ -41,6 +47,10 @@ class TopicStats:
     duplicates: int = 0
     malformed: int = 0
     restarts: int = 0
+    gaps: int = 0       # seq jumps (each counted in dropped with its size, at most MAX_GAP)
+    oversize: int = 0   # payloads over the topic's max_bytes, dropped unread (also in dropped)
+    forged: int = 0     # a source that is not the connection's sender (also in dropped)
+    throttled: int = 0  # times a connection hit this topic's burst in one tick and waited for the next
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -65,8 +75,29 @@ class CurveConfig:
                    [c.encode() if isinstance(c, str) else c for c in d.get("allowed_clients", [])])
 
 
+@dataclass(eq=False)
+class _Conn:
+    """One SUB socket connected to one publisher endpoint: who sent a message is the connection it came in on."""
+
+    endpoint: str
+    peer: str | None  # the node the config names for this endpoint; None: not named (tools, replays)
+    sock: zmq.Socket
+    max_bytes: int
+    hwm: int
+    topics: set[str] = field(default_factory=set)
+    handled: dict[str, int] = field(default_factory=dict)  # messages per topic this tick (burst budget)
+    paused: bool = False
+
+
 class Bus:
-    """The sockets of one node. Not thread-safe: use it from the node's loop only."""
+    """The sockets of one node. Not thread-safe: use it from the node's loop only.
+
+    ``peers`` maps node ids to the endpoints they bind (the node config's ``peers``): a message that comes in
+    on a peer's connection must carry that peer's id as its `source`, else it is counted as ``forged`` and
+    dropped. A connection to an endpoint no peer is named for (a tool, a replay of a recording) is trusted
+    for the sources it carries, except the names of configured peers. ``strict_kinds``: drop (as malformed)
+    a message whose kind is not the one the topic table names for its topic (node runtimes set it).
+    """
 
     def __init__(
         self,
@@ -78,6 +109,8 @@ class Bus:
         curve: CurveConfig | None = None,
         context: zmq.Context | None = None,
         io_cpus: list[int] | None = None,
+        peers: dict[str, str] | None = None,
+        strict_kinds: bool = False,
     ) -> None:
         self.node_id = node_id
         self.ctx = context or zmq.Context.instance()
@@ -86,6 +119,7 @@ class Bus:
         for cpu in io_cpus or ():
             self.ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, int(cpu))
         self.policies = {**DEFAULT_POLICIES, **(policies or {})}
+        self.strict_kinds = strict_kinds
         self.stats: dict[str, TopicStats] = {}
         self._seq: dict[str, int] = {}
         self._last_payload: dict[str, bytes] = {}
@@ -96,14 +130,23 @@ class Bus:
         self.errors: list[str] = []
         self.spins = 0  # polls that spun before blocking, and how many of them got a message while spinning
         self.spin_hits = 0
+        # realtime tick budget (new_tick): while on, a connection that handled `burst` messages of a topic in this
+        # tick waits for the next one; connections of these peers are exempt (lockstep participants)
+        self.tick_budget = False
+        self.exempt_peers: set[str] = set()
         self._auth = None
+        self._curve = curve
         self.pub: zmq.Socket | None = None
         self.endpoint = bind
         if bind:
             self.pub = self.ctx.socket(zmq.XPUB)
             self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
             self.pub.setsockopt(zmq.LINGER, 200)
-            self.pub.setsockopt(zmq.SNDHWM, HWM[QUEUED])
+            # one socket carries every topic of this node: its mark is the largest of the topics it declares
+            # (a node declares them all; a bare Bus, a tool's, gets the table's default)
+            sndhwm = max(codec.topic(t).hwm for t in (*policies, "events", "_hb", "_ack")) if policies \
+                else codec.topic_defaults().hwm
+            self.pub.setsockopt(zmq.SNDHWM, sndhwm)
             if curve is not None:
                 self._start_auth(curve)
                 self.pub.curve_server = True
@@ -112,31 +155,25 @@ class Bus:
             self.pub.bind(bind)
             if bind.startswith("tcp://") and bind.endswith(":0"):
                 self.endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
-        self.sub = self.ctx.socket(zmq.SUB)
-        self.sub.setsockopt(zmq.LINGER, 0)
-        self.sub.setsockopt(zmq.RCVHWM, HWM[QUEUED])
-        # A peer that binds after this connects (nodes start in parallel) is retried every 10 ms, not ZeroMQ's
-        # 100 ms: in lockstep the first tick waits for it. A peer that stays away backs off to 1 s.
-        self.sub.setsockopt(zmq.RECONNECT_IVL, 10)
-        self.sub.setsockopt(zmq.RECONNECT_IVL_MAX, 1000)
-        if curve is not None:
-            self.sub.curve_serverkey = curve.server_public
-            self.sub.curve_publickey = curve.client_public
-            self.sub.curve_secretkey = curve.client_secret
-        self._connected: set[str] = set()
+        self._peer_of: dict[str, str] = {ep: p for p, ep in (peers or {}).items()}
+        self._named = set(self._peer_of.values())
+        self._conns: dict[str, _Conn] = {}
+        self._conn_of_sock: dict[zmq.Socket, _Conn] = {}
+        self._cur: _Conn | None = None  # the connection being drained (read by _accept)
         self._topics: set[str] = set()
         self._topic_names: dict[bytes, str] = {}  # subscribed topic bytes -> name (no decode per message)
         self._latest: set[str] = set()  # subscribed latest-value topics
+        self._specs: dict[str, codec.TopicSpec] = {}
+        # every connection's socket options are fixed before it connects: group the topics by endpoint first
+        by_ep: dict[str, list[str]] = {}
+        for topic, endpoints in (subscribe or {}).items():
+            for ep in endpoints:
+                by_ep.setdefault(ep, []).append(topic)
+        for ep, ts in by_ep.items():
+            self._connect(ep, ts)
         for topic, endpoints in (subscribe or {}).items():
             self.add_subscription(topic, endpoints)
-        self.poller = zmq.Poller()
-        self.poller.register(self.sub, zmq.POLLIN)
-        if self.pub is not None:
-            self.poller.register(self.pub, zmq.POLLIN)
-        self._sub_items = [(self.sub, zmq.POLLIN)]
-        self._poll_items = self._sub_items + ([(self.pub, zmq.POLLIN)] if self.pub is not None else [])
-        # the sockets' signalling fds, for waits shorter than zmq_poll's whole milliseconds
-        self._fds = [sock.getsockopt(zmq.FD) for sock, _ in self._poll_items]
+        self._rebuild_items()
 
     # -- setup -------------------------------------------------------------------------------
     def _start_auth(self, curve: CurveConfig) -> None:
@@ -155,18 +192,71 @@ class Bus:
 
         self._auth.configure_curve_callback(domain="*", credentials_provider=_Keys())
 
+    def _connect(self, ep: str, topics: Iterable[str]) -> _Conn:
+        """The connection to ``ep``, made with the bounds of ``topics`` if it is new."""
+        conn = self._conns.get(ep)
+        if conn is not None:
+            return conn
+        specs = [codec.topic(t) for t in topics]
+        # ZMQ_MAXMSGSIZE: a frame over it is refused by ZeroMQ's decoder before it is allocated (the connection is
+        # dropped and re-made; the lost messages show as a seq gap). Smaller per-topic limits are checked in _accept.
+        max_bytes = max((sp.max_bytes for sp in specs), default=codec.topic_defaults().max_bytes)
+        hwm = max((sp.hwm for sp in specs), default=codec.topic_defaults().hwm)
+        sock = self.ctx.socket(zmq.SUB)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.RCVHWM, hwm)
+        sock.setsockopt(zmq.MAXMSGSIZE, max_bytes + 64)  # + room for the topic frame's own header
+        # A peer that binds after this connects (nodes start in parallel) is retried every 10 ms, not ZeroMQ's
+        # 100 ms: in lockstep the first tick waits for it. A peer that stays away backs off to 1 s.
+        sock.setsockopt(zmq.RECONNECT_IVL, 10)
+        sock.setsockopt(zmq.RECONNECT_IVL_MAX, 1000)
+        if self._curve is not None:
+            sock.curve_serverkey = self._curve.server_public
+            sock.curve_publickey = self._curve.client_public
+            sock.curve_secretkey = self._curve.client_secret
+        sock.connect(ep)
+        conn = _Conn(ep, self._peer_of.get(ep), sock, max_bytes, hwm)
+        self._conns[ep] = conn
+        self._conn_of_sock[sock] = conn
+        return conn
+
     def add_subscription(self, topic: str, endpoints: Iterable[str]) -> None:
+        """Subscribe ``topic`` on the connections to ``endpoints`` (made if new: they take this topic's bounds)."""
+        new_conn = False
         for ep in endpoints:
-            if ep not in self._connected:
-                self.sub.connect(ep)
-                self._connected.add(ep)
+            new_conn |= ep not in self._conns
+            conn = self._connect(ep, [topic])
+            if topic not in conn.topics:
+                conn.sock.setsockopt(zmq.SUBSCRIBE, topic.encode())
+                conn.topics.add(topic)
         if topic not in self._topics:
-            self.sub.setsockopt(zmq.SUBSCRIBE, topic.encode())
             self._topics.add(topic)
             self._topic_names[topic.encode()] = topic
+            self._specs[topic] = codec.topic(topic)
             if self.policies.get(topic, QUEUED) == LATEST:
                 self._latest.add(topic)
             self.stats.setdefault(topic, TopicStats())
+        if new_conn and hasattr(self, "_poll_items"):
+            self._rebuild_items()
+
+    def _rebuild_items(self) -> None:
+        """The poll list: every connection not waiting for the next tick, then the XPUB (subscription notices)."""
+        self._sub_items = [(c.sock, zmq.POLLIN) for c in self._conns.values() if not c.paused]
+        self._poll_items = self._sub_items + ([(self.pub, zmq.POLLIN)] if self.pub is not None else [])
+        # the sockets' signalling fds, for waits shorter than zmq_poll's whole milliseconds
+        self._fds = [sock.getsockopt(zmq.FD) for sock, _ in self._poll_items]
+
+    def new_tick(self) -> None:
+        """A control tick begins: every connection gets its burst budget afresh (see ``tick_budget``)."""
+        paused = False
+        for c in self._conns.values():
+            if c.handled:
+                c.handled.clear()
+            if c.paused:
+                c.paused = False
+                paused = True
+        if paused:
+            self._rebuild_items()
 
     # -- publishing ----------------------------------------------------------------------------
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
@@ -208,6 +298,10 @@ class Bus:
     def last_seq(self, topic: str) -> int:
         return self._seq.get(topic, 0)
 
+    def last_seen(self, source: str, topic: str) -> int:
+        """The last seq received from ``source`` on ``topic`` (0 if none)."""
+        return self._last_seen.get((source, topic), 0)
+
     def published_seqs(self) -> dict[str, int]:
         return {t: s for t, s in self._seq.items() if not t.startswith("_")}
 
@@ -232,6 +326,7 @@ class Bus:
                 self.subscriptions[topic] = max(0, self.subscriptions.get(topic, 0) - 1)
 
     def _accept(self, frames: list[bytes], now: float) -> tuple[str, dict[str, Any]] | None:
+        """Check one message read from connection ``self._cur``; the decoded message, or None (counted)."""
         if len(frames) != 2:
             topic = frames[0].decode(errors="replace") if frames else "?"
             self._count_malformed(topic, f"expected 2 frames, got {len(frames)}")
@@ -239,30 +334,57 @@ class Bus:
         topic = self._topic_names.get(frames[0])  # type: ignore[call-overload]
         if topic is None:
             return None  # prefix match of a longer topic name: not ours, not a drop
+        spec = self._specs[topic]
+        st = self.stats[topic]
+        if len(frames[1]) > spec.max_bytes:
+            st.oversize += 1
+            self._count_bad(st, topic, f"topic '{topic}': payload of {len(frames[1])} bytes is over the topic's "
+                            f"max_bytes {spec.max_bytes}", st.oversize)
+            return None
         try:
             msg = codec.decode(topic, frames[1])
         except codec.DecodeError as exc:
             self._count_malformed(topic, str(exc))
             return None
+        if self.strict_kinds and spec.kind and msg["kind"] != spec.kind:
+            self._count_malformed(topic, f"topic '{topic}': field 'kind': expected {spec.kind} on this topic, "
+                                  f"got {msg['kind']}")
+            return None
         src = msg["source"]
-        self.peer_last_heard[src] = now
-        st = self.stats[topic]
-        key = (src, topic)
+        conn = self._cur
+        real = conn.peer if conn is not None else None
+        if (src != real) if real is not None else (src in self._named):
+            st.forged += 1
+            sender = f"'{real}'" if real is not None else (conn.endpoint if conn is not None else "?")
+            self._count_bad(st, topic, f"topic '{topic}': a message claiming source '{src}' came from {sender}: "
+                            f"dropped", st.forged)
+            return None
         seq = msg["seq"]
+        if not 0 < seq < SEQ_LIMIT:
+            self._count_malformed(topic, f"topic '{topic}': field 'seq': {seq} is not in 1 .. 2**63-1")
+            return None
+        self.peer_last_heard[src] = now
+        key = (src, topic)
         last = self._last_seen.get(key)
-        if last is not None:
-            if seq == last + 1:
-                pass
-            elif seq > last + 1:
-                st.dropped += seq - last - 1
-            elif seq == 1:
-                st.restarts += 1  # the publisher restarted
-            else:
-                st.duplicates += 1
+        if last is not None and seq != last + 1:
+            if seq > last:
+                st.gaps += 1
+                st.dropped += min(seq - last - 1, MAX_GAP)
+            elif seq == last:
+                st.duplicates += 1  # a latest-value re-send to a newcomer that this receiver had already
                 return None
+            else:
+                st.restarts += 1  # the publisher restarted (or its counter went back): the new baseline
         self._last_seen[key] = seq
         st.received += 1
         return topic, msg
+
+    def _count_bad(self, st: TopicStats, topic: str, reason: str, n: int) -> None:
+        st.dropped += 1
+        if n <= 5 or n % 1000 == 0:
+            log.warning("%s: %s (%d so far)", self.node_id, reason, n)
+        self.errors.append(reason)
+        del self.errors[:-50]
 
     def _count_malformed(self, topic: str, reason: str) -> None:
         st = self.stats.setdefault(topic, TopicStats())
@@ -277,14 +399,13 @@ class Bus:
         """Wait up to ``timeout_ms`` for traffic; return every decoded message now available.
 
         Latest-value topics keep only the newest message per (source, topic) in one batch; the older
-        ones count as superseded. Queued topics keep every message, in arrival order.
+        ones count as superseded. Queued topics keep every message, in arrival order per connection.
 
         ``spin_us``: when nothing is waiting yet, check without blocking for up to this many microseconds
         before blocking. An answer that comes within the spin is picked up without a thread wake-up (~50-100
         us when the CPU it sleeps on is idle); a quiet socket costs at most ``spin_us`` of CPU per call.
         Whether to spin is the caller's policy (gambol.node.Spin decides it from measured contention).
         """
-        sub = self.sub
         # zmq_poll on the raw item list: pyzmq's getsockopt(EVENTS) and recv_multipart look each option up in
         # a Python enum (~0.5 us a call), which added up to a third of this runtime's per-message cost
         spin = spin_us > 0.0 and timeout_ms > 0.0
@@ -307,48 +428,65 @@ class Bus:
             ready = _zmq_poll(self._poll_items, int(timeout_ms) if timeout_ms >= 0.0 else -1)
         if not ready:
             return []
-        have_sub = False
+        conns = []
         for sock, _ev in ready:
-            if sock is sub:
-                have_sub = True
-            else:
+            if sock is self.pub:
                 self._service_xpub()
-        if not have_sub:
+            else:
+                conns.append(self._conn_of_sock[sock])
+        if not conns:
             return []
         out: list[tuple[str, dict[str, Any]] | None] = []
         latest_at: dict[tuple[str, str], int] | None = None
         now = time.monotonic()
         latest = self._latest
-        recv = sub.recv
-        sub_items = self._sub_items
-        for n in range(100_000):  # bounded drain
-            try:
-                first = recv(_NOBLOCK, copy=False)
-            except zmq.Again:
-                break
-            frames = [first.bytes]
-            more = first.more
-            while more:  # a gambol message has two frames; anything else is counted as malformed
-                part = recv(_NOBLOCK, copy=False)
-                frames.append(part.bytes)
-                more = part.more
-            got = self._accept(frames, now)
-            if got is not None:
-                topic, msg = got
-                if topic in latest:
-                    key = (msg["source"], topic)
-                    if latest_at is None:
-                        latest_at = {}
-                    idx = latest_at.get(key)
-                    if idx is not None:
-                        out[idx] = None
-                        self.stats[topic].superseded += 1
-                    latest_at[key] = len(out)
-                out.append(got)
-            # the usual batch is one or two messages: asking is cheaper than ending on zmq.Again (~3 us); in a
-            # long batch (a flood) the one exception at its end is cheaper than asking after every message
-            if n < 4 and not _zmq_poll(sub_items, 0):
-                break
+        paused = False
+        for conn in conns:
+            self._cur = conn
+            recv = conn.sock.recv
+            one = [(conn.sock, zmq.POLLIN)]
+            budget = self.tick_budget and conn.peer not in self.exempt_peers
+            for n in range(100_000):  # bounded drain
+                try:
+                    first = recv(_NOBLOCK, copy=False)
+                except zmq.Again:
+                    break
+                frames = [first.bytes]
+                more = first.more
+                while more:  # a gambol message has two frames; anything else is counted as malformed
+                    part = recv(_NOBLOCK, copy=False)
+                    frames.append(part.bytes)
+                    more = part.more
+                got = self._accept(frames, now)
+                if got is not None:
+                    topic, msg = got
+                    if topic in latest:
+                        key = (msg["source"], topic)
+                        if latest_at is None:
+                            latest_at = {}
+                        idx = latest_at.get(key)
+                        if idx is not None:
+                            out[idx] = None
+                            self.stats[topic].superseded += 1
+                        latest_at[key] = len(out)
+                    out.append(got)
+                if budget:
+                    # a flood on one connection must not eat the tick: past the topic's burst this connection
+                    # waits for the next tick (new_tick); ZeroMQ holds at most its high-water mark meanwhile
+                    t = self._topic_names.get(frames[0], "")  # type: ignore[call-overload]
+                    h = conn.handled[t] = conn.handled.get(t, 0) + 1
+                    spec = self._specs.get(t)
+                    if spec is not None and h >= spec.burst:
+                        self.stats[t].throttled += 1
+                        conn.paused = paused = True
+                        break
+                # the usual batch is one or two messages: asking is cheaper than ending on zmq.Again (~3 us); in a
+                # long batch (a flood) the one exception at its end is cheaper than asking after every message
+                if n < 4 and not _zmq_poll(one, 0):
+                    break
+        self._cur = None
+        if paused:
+            self._rebuild_items()
         if latest_at is None:
             return out  # type: ignore[return-value]
         return [m for m in out if m is not None]
@@ -387,8 +525,9 @@ class Bus:
         return {t: s.as_dict() for t, s in self.stats.items()}
 
     def close(self) -> None:
-        for s in (self.pub, self.sub):
-            if s is not None:
-                s.close(linger=200 if s is self.pub else 0)
+        for c in self._conns.values():
+            c.sock.close(linger=0)
+        if self.pub is not None:
+            self.pub.close(linger=200)
         if self._auth is not None:
             self._auth.stop()

@@ -337,3 +337,69 @@ def _fast_encoders() -> dict[str, tuple[int, Any]]:
         exec(code, env)  # noqa: S102 - source built above from the schema's names and fixed snippets
         out[name] = (len(kind.fields), env["build"])
     return out
+
+
+# -- the topic table and the layer names (messages/schema.yaml `topics`, `topic_defaults`, `layers`) -----------
+POLICIES = ("latest", "queued")
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """One row of the schema's topic table (docs/protocol.md section 6)."""
+
+    name: str
+    kind: str  # '' = any kind (a topic not in the table)
+    policy: str  # latest | queued
+    hwm: int  # ZeroMQ high-water mark per connection (messages)
+    max_bytes: int  # largest payload accepted
+    burst: int  # messages per publisher handled per realtime control tick
+
+
+@cache
+def _schema_doc() -> dict[str, Any]:
+    return yaml.safe_load(resources.files("gambol.messages").joinpath("schema.yaml").read_text())
+
+
+def _topic_spec(name: str, row: Any, kinds: dict[str, Kind]) -> TopicSpec:
+    where = f"schema.yaml: topics: {name}"
+    if not isinstance(row, dict) or set(row) != {"kind", "policy", "hwm", "max_bytes", "burst"}:
+        raise ValueError(f"{where}: needs exactly kind, policy, hwm, max_bytes, burst")
+    if row["kind"] and row["kind"] not in kinds:
+        raise ValueError(f"{where}: unknown kind {row['kind']!r}")
+    if row["policy"] not in POLICIES:
+        raise ValueError(f"{where}: policy must be latest or queued, got {row['policy']!r}")
+    for k in ("hwm", "max_bytes", "burst"):
+        if not (isinstance(row[k], int) and 0 < row[k] < 2**31):
+            raise ValueError(f"{where}: {k} must be a positive integer below 2**31, got {row[k]!r}")
+    return TopicSpec(name, str(row["kind"]), row["policy"], row["hwm"], row["max_bytes"], row["burst"])
+
+
+@cache
+def topics() -> dict[str, TopicSpec]:
+    """The well-known topics, parsed once from the schema."""
+    doc, kinds = _schema_doc(), schema()
+    return {name: _topic_spec(name, row, kinds) for name, row in (doc.get("topics") or {}).items()}
+
+
+@cache
+def topic_defaults() -> TopicSpec:
+    """The row that applies to a topic the table does not list (queued, any kind)."""
+    return _topic_spec("*", _schema_doc()["topic_defaults"], schema())
+
+
+def topic(name: str) -> TopicSpec:
+    """The table row of ``name``, or the defaults (under that name) for a topic not in the table."""
+    spec = topics().get(name)
+    if spec is None:
+        d = topic_defaults()
+        spec = TopicSpec(name, d.kind, d.policy, d.hwm, d.max_bytes, d.burst)
+    return spec
+
+
+@cache
+def layers() -> tuple[str, ...]:
+    """The control layers of PoseTarget.layer, lowest priority first."""
+    raw = _schema_doc()["layers"]
+    if not (isinstance(raw, list) and raw and all(isinstance(x, str) and x for x in raw)):
+        raise ValueError("schema.yaml: layers must be a non-empty list of names")
+    return tuple(raw)

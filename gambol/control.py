@@ -13,11 +13,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gambol import codec
 from gambol.node import QUEUED, Node, Param
 
-# topic -> message kind, for what controllers may send
-TOPIC_KIND = {"targets": "PoseTarget", "physics": "PhysicsCommand", "attach": "Attach",
-              "commands": "ControllerCommand", "events": "Event"}
+# topic -> message kind, for what controllers may send (the kinds come from the schema's topic table)
+TOPIC_KIND = {t: codec.topic(t).kind for t in ("targets", "physics", "attach", "commands", "events")}
 
 
 @dataclass

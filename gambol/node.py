@@ -254,8 +254,9 @@ class Node:
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
         policies = dict(self.OUTPUTS)
         policies.update(cfg.get("policies") or {})
+        # peers: who binds each endpoint, so the bus knows a message's real sender by its connection
         return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve,
-                   io_cpus=cfg.get("io_cpus"))
+                   io_cpus=cfg.get("io_cpus"), peers=cfg.get("peers") or {}, strict_kinds=True)
 
     def _heartbeat(self) -> None:
         if self.bus is not None and self.bus.pub is not None:
@@ -290,9 +291,9 @@ class Node:
         wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
                   for topic, seq in topics.items() if topic in subscribed and topic != "state"}
         deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
-        while any(self.bus._last_seen.get(k, 0) < s for k, s in wanted.items()):
+        while any(self.bus.last_seen(*k) < s for k, s in wanted.items()):
             if time.monotonic() > deadline:
-                missing = [k for k, s in wanted.items() if self.bus._last_seen.get(k, 0) < s]
+                missing = [k for k, s in wanted.items() if self.bus.last_seen(*k) < s]
                 self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
                 break
             for topic, msg in self.bus.poll(20, self.spin.us(self.bus)):

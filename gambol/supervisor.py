@@ -297,11 +297,12 @@ class Supervisor:
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
                     self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
             elif topic == "_hb":
-                self.heartbeats[msg["node"]] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"],
-                                                "heard": time.monotonic()}
-                if msg["node"] in self.silent:
-                    self.silent.discard(msg["node"])
-                    self._event("node", node=msg["node"], what="heard_again")
+                node = msg["source"]  # checked by the bus against the connection it came on; `node` is a claim
+                self.heartbeats[node] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"],
+                                         "heard": time.monotonic()}
+                if node in self.silent:
+                    self.silent.discard(node)
+                    self._event("node", node=node, what="heard_again")
                     self._say(f"[supervisor] node '{msg['node']}' is answering again")
 
     def run(self) -> int:
@@ -310,7 +311,7 @@ class Supervisor:
         self.started_wall = time.monotonic()
         sup_bus = Bus(SUPERVISOR_ID, None, {
             "events": [self.endpoints[c] for c in self.children],
-            "_hb": [self.endpoints[c] for c in self.children]})
+            "_hb": [self.endpoints[c] for c in self.children]}, peers={c: self.endpoints[c] for c in self.children})
         prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
         def on_signal(*_: Any) -> None:

@@ -20,6 +20,36 @@
 
 version: 1
 
+# Control layers of PoseTarget.layer, lowest priority first (docs/sim.md). The one list: the sim's arbitration,
+# the sequence loader, State.layers and the C++ runtime (gambol::msg::kLayerNames) read it from here.
+layers: [keyframe, script, reactive, interactive]
+
+# The topic table (docs/protocol.md section 6): every well-known topic, the message kind it carries, its policy
+# and its bounds. Python (gambol/codec.py topics(), used by bus.py, node.py, control.py) and C++ (generated
+# gambol/messages.hpp, used by node.hpp) both read it; nothing else lists them.
+#   kind       the message kind on this topic; a node's runtime drops (and counts as malformed) any other
+#   policy     latest (a receiver keeps only the newest per publisher in a batch) | queued (every message, in order)
+#   hwm        ZeroMQ high-water mark (messages) per connection carrying the topic: SNDHWM of the publisher,
+#              RCVHWM of the subscriber. Bounds the memory a flood can take: hwm x max_bytes per connection.
+#   max_bytes  largest payload accepted; a bigger one is dropped unread and counted (`oversize`). ZMQ_MAXMSGSIZE
+#              of a subscriber's connection is the largest max_bytes of the topics it carries there.
+#   burst      messages of this topic one publisher may have handled per realtime control tick; the rest of
+#              that connection waits for the next tick (what ZeroMQ then drops at the high-water mark is
+#              counted as a gap), so a flood cannot stall the sim's tick. Lockstep participants are exempt.
+# A topic not in the table (tests, benches, user topics) is queued, any kind, with the `topic_defaults` bounds.
+topic_defaults: {kind: "", policy: queued, hwm: 100000, max_bytes: 16777216, burst: 100000}
+topics:
+  state:     {kind: State,             policy: latest, hwm: 1000,   max_bytes: 4194304,  burst: 1000}
+  targets:   {kind: PoseTarget,        policy: queued, hwm: 256,    max_bytes: 65536,    burst: 64}
+  physics:   {kind: PhysicsCommand,    policy: queued, hwm: 256,    max_bytes: 65536,    burst: 64}
+  attach:    {kind: Attach,            policy: queued, hwm: 256,    max_bytes: 16384,    burst: 64}
+  commands:  {kind: ControllerCommand, policy: queued, hwm: 256,    max_bytes: 65536,    burst: 64}
+  actions:   {kind: Action,            policy: queued, hwm: 1000,   max_bytes: 65536,    burst: 256}
+  input/raw: {kind: InputRaw,          policy: latest, hwm: 1000,   max_bytes: 65536,    burst: 1000}
+  events:    {kind: Event,             policy: queued, hwm: 10000,  max_bytes: 262144,   burst: 1000}
+  _hb:       {kind: Heartbeat,         policy: queued, hwm: 256,    max_bytes: 65536,    burst: 256}
+  _ack:      {kind: Ack,               policy: queued, hwm: 256,    max_bytes: 65536,    burst: 256}
+
 header:
   kind: {type: str, doc: "message kind, one of the names below"}
   seq: {type: int, doc: "per (source, topic) sequence number, starting at 1, +1 per message"}
@@ -54,7 +84,7 @@ kinds:
   PoseTarget:
     doc: "Joint targets on one control layer. Joints not listed are left to lower layers."
     fields:
-      layer: {type: str, doc: "keyframe | script | reactive | interactive (lowest to highest priority)"}
+      layer: {type: str, doc: "one of `layers` above (lowest to highest priority)"}
       joints: {type: strs, doc: "joint names"}
       q: {type: f64s, doc: "target angle per joint (rad)"}
       ks: {type: f64s, default: "", doc: "per-joint gain multiplier ks_joint (empty: the character's default)"}

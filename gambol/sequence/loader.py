@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from gambol import codec
 from gambol.yamlio import LineDict, LineList, YamlError
 from gambol.yamlio import load as load_yaml_file
 from gambol.yamlio import loads as load_yaml_text
@@ -46,7 +47,7 @@ except ImportError:  # pragma: no cover - the modifiers module is optional for t
     PHYSICS_OPS = ("planar", "axis_scale", "cut_forces", "geometry", "gravity", "mass_scale", "push", "reset")
 
 SEQUENCES_DIR = Path(__file__).resolve().parent.parent / "assets" / "sequences"
-LAYERS = ("keyframe", "script", "reactive", "interactive")
+LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 # event kinds a transition may wait for (messages/schema.yaml, Event) besides the ones with their own trigger
 EVENT_KINDS = ("pose", "contact_begin", "contact_end", "attach", "detach", "physics", "controller", "sensor",
                "node", "fall", "error", "score", "layer", "input", "transition")

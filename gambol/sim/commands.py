@@ -6,7 +6,9 @@ from __future__ import annotations
 import fnmatch
 from typing import Any
 
-LAYERS = ("keyframe", "script", "reactive", "interactive")
+from gambol import codec
+
+LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 
 
 class CommandError(ValueError):

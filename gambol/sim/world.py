@@ -42,7 +42,7 @@ except ModuleNotFoundError as exc:  # pragma: no cover
         raise
     _attach_mod = None
 
-LAYERS = ("keyframe", "script", "reactive", "interactive")
+LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 FALL_FRACTION = 0.6      # fall: root below 60 % of the standing height (SPEC)
 REARM_FRACTION = 0.8     # a fall re-arms when the root is back above 80 %
 SENSOR_TEXT_PREFIX = "gambol_sensor_"
