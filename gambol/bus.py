@@ -18,6 +18,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import msgpack
 import zmq
 
 from gambol import codec
@@ -73,6 +74,61 @@ class CurveConfig:
 
         return cls(b("server_public"), b("server_secret"), b("client_public"), b("client_secret"),
                    [c.encode() if isinstance(c, str) else c for c in d.get("allowed_clients", [])])
+
+
+_PEEK_OVER = 1 << 20  # a payload larger than this is kept as a ZeroMQ frame, never copied (see _Oversize)
+_TRIM_OVER = 1 << 20  # after dropping a payload larger than this, give the freed heap back to the OS
+
+
+class _Oversize:
+    """A payload too large to copy: its length, and its first bytes on slicing (header peek)."""
+
+    def __init__(self, frame: zmq.Frame) -> None:
+        self.frame = frame
+        self.n = len(frame)
+        self.head = bytes(memoryview(frame.buffer)[:256])
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, sl: slice) -> bytes:
+        return self.head
+
+
+def _peek_header(head: bytes) -> tuple[str, int] | None:
+    """(source, seq) from the first bytes of a payload (encoders write the header first), if they are there."""
+    try:
+        up = msgpack.Unpacker(raw=False, strict_map_key=True)
+        up.feed(head)
+        n = up.read_map_header()
+        got: dict[str, Any] = {}
+        for _ in range(min(n, 4)):
+            k = up.unpack()
+            got[k] = up.unpack()
+    except Exception:  # truncated or not a map: no header to use
+        return None
+    src, seq = got.get("source"), got.get("seq")
+    if type(src) is str and type(seq) is int and 0 < seq < SEQ_LIMIT:
+        return src, seq
+    return None
+
+
+def _trim_heap() -> None:
+    """glibc's malloc_trim: return freed heap pages to the OS. One huge message freed in the middle of the heap
+    otherwise stays resident for the rest of the run (measured: +20 MB for one 10 MB message)."""
+    global _malloc_trim
+    if _malloc_trim is None:
+        try:
+            import ctypes
+
+            _malloc_trim = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _malloc_trim = False
+    if _malloc_trim:
+        _malloc_trim(0)
+
+
+_malloc_trim: Any = None
 
 
 @dataclass(eq=False)
@@ -160,6 +216,7 @@ class Bus:
         self._conns: dict[str, _Conn] = {}
         self._conn_of_sock: dict[zmq.Socket, _Conn] = {}
         self._cur: _Conn | None = None  # the connection being drained (read by _accept)
+        self._trim_due = False
         self._topics: set[str] = set()
         self._topic_names: dict[bytes, str] = {}  # subscribed topic bytes -> name (no decode per message)
         self._latest: set[str] = set()  # subscribed latest-value topics
@@ -198,14 +255,17 @@ class Bus:
         if conn is not None:
             return conn
         specs = [codec.topic(t) for t in topics]
-        # ZMQ_MAXMSGSIZE: a frame over it is refused by ZeroMQ's decoder before it is allocated (the connection is
-        # dropped and re-made; the lost messages show as a seq gap). Smaller per-topic limits are checked in _accept.
-        max_bytes = max((sp.max_bytes for sp in specs), default=codec.topic_defaults().max_bytes)
+        # ZMQ_MAXMSGSIZE is the hard ceiling (topic_defaults.max_bytes): ZeroMQ refuses a frame over it before
+        # allocating it, but it treats that as a protocol error and closes the connection for good (libzmq 4.3 does
+        # not reconnect after one), so the sender would be cut off and nothing counted per topic. The topics'
+        # own, smaller max_bytes are checked in _accept instead: dropped and counted as `oversize`, the
+        # connection stays. (A 10 MB frame costs one short-lived 10 MB buffer; glibc maps and unmaps it.)
+        max_bytes = codec.topic_defaults().max_bytes
         hwm = max((sp.hwm for sp in specs), default=codec.topic_defaults().hwm)
         sock = self.ctx.socket(zmq.SUB)
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.RCVHWM, hwm)
-        sock.setsockopt(zmq.MAXMSGSIZE, max_bytes + 64)  # + room for the topic frame's own header
+        sock.setsockopt(zmq.MAXMSGSIZE, max_bytes)
         # A peer that binds after this connects (nodes start in parallel) is retried every 10 ms, not ZeroMQ's
         # 100 ms: in lockstep the first tick waits for it. A peer that stays away backs off to 1 s.
         sock.setsockopt(zmq.RECONNECT_IVL, 10)
@@ -336,11 +396,23 @@ class Bus:
             return None  # prefix match of a longer topic name: not ours, not a drop
         spec = self._specs[topic]
         st = self.stats[topic]
-        if len(frames[1]) > spec.max_bytes:
+        size = len(frames[1])
+        if size > spec.max_bytes:
             st.oversize += 1
-            self._count_bad(st, topic, f"topic '{topic}': payload of {len(frames[1])} bytes is over the topic's "
+            self._count_bad(st, topic, f"topic '{topic}': payload of {size} bytes is over the topic's "
                             f"max_bytes {spec.max_bytes}", st.oversize)
+            # its seq, if the header says one and the sender is the connection's: the next message then shows no
+            # gap for this one (it is counted once, as oversize)
+            head = _peek_header(frames[1][:_PEEK_OVER])
+            conn = self._cur
+            if head is not None and conn is not None and head[0] == conn.peer:
+                self._track(st, (head[0], topic), head[1])
+            if size > _TRIM_OVER:
+                frames[1] = b""
+                self._trim_due = True  # once the frame is freed (end of this poll)
             return None
+        if type(frames[1]) is _Oversize:  # large but within this topic's bound: copied after all
+            frames[1] = frames[1].frame.bytes  # type: ignore[union-attr]
         try:
             msg = codec.decode(topic, frames[1])
         except codec.DecodeError as exc:
@@ -364,7 +436,13 @@ class Bus:
             self._count_malformed(topic, f"topic '{topic}': field 'seq': {seq} is not in 1 .. 2**63-1")
             return None
         self.peer_last_heard[src] = now
-        key = (src, topic)
+        if not self._track(st, (src, topic), seq):
+            return None
+        st.received += 1
+        return topic, msg
+
+    def _track(self, st: TopicStats, key: tuple[str, str], seq: int) -> bool:
+        """Sequence bookkeeping of one message from a checked sender; False for a duplicate (to be ignored)."""
         last = self._last_seen.get(key)
         if last is not None and seq != last + 1:
             if seq > last:
@@ -372,12 +450,11 @@ class Bus:
                 st.dropped += min(seq - last - 1, MAX_GAP)
             elif seq == last:
                 st.duplicates += 1  # a latest-value re-send to a newcomer that this receiver had already
-                return None
+                return False
             else:
                 st.restarts += 1  # the publisher restarted (or its counter went back): the new baseline
         self._last_seen[key] = seq
-        st.received += 1
-        return topic, msg
+        return True
 
     def _count_bad(self, st: TopicStats, topic: str, reason: str, n: int) -> None:
         st.dropped += 1
@@ -455,7 +532,8 @@ class Bus:
                 more = first.more
                 while more:  # a gambol message has two frames; anything else is counted as malformed
                     part = recv(_NOBLOCK, copy=False)
-                    frames.append(part.bytes)
+                    # an oversized payload is not copied into Python at all: its first bytes are enough (_accept)
+                    frames.append(part.bytes if len(part) <= _PEEK_OVER else _Oversize(part))
                     more = part.more
                 got = self._accept(frames, now)
                 if got is not None:
@@ -485,6 +563,10 @@ class Bus:
                 if n < 4 and not _zmq_poll(one, 0):
                     break
         self._cur = None
+        if self._trim_due:
+            first = part = frames = got = None  # noqa: F841 - the last references to the huge frame
+            self._trim_due = False
+            _trim_heap()
         if paused:
             self._rebuild_items()
         if latest_at is None:

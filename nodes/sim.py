@@ -77,6 +77,7 @@ class SimNode(Node):
         self.late_ticks = 0
         self.ticks_run = 0
         self.rejected = 0
+        self.rejected_by: dict[tuple[str, str], int] = {}
         self.stall_events = 0
         self.max_lateness = 0.0
         self.crashed = False
@@ -87,8 +88,13 @@ class SimNode(Node):
             apply_command(self.world, topic, msg, self.params["claims"])
         except CommandError as exc:
             self.rejected += 1
-            self.world.emit("error", message=f"{topic} from '{msg['source']}' rejected: {exc}", topic=topic,
-                            source=msg["source"])
+            src = msg["source"]
+            n = self.rejected_by[(src, topic)] = self.rejected_by.get((src, topic), 0) + 1
+            # every rejection is counted; a node that floods bad commands gets an event for its first 20 and then
+            # one per 1000, so it cannot flood the report (and the sim's tick) with error events
+            if n <= 20 or n % 1000 == 0:
+                self.world.emit("error", message=f"{topic} from '{src}' rejected: {exc}", topic=topic, source=src,
+                                rejected=n)
 
     # -- the loop ----------------------------------------------------------------------------------
     def _publish_state(self, barrier: dict[str, Any]) -> None:
@@ -121,7 +127,11 @@ class SimNode(Node):
                     self.inbox.append((topic, msg))
             if not waiting:
                 break
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now >= self.next_hb:  # waiting out a stalled participant: still alive, and saying so
+                self._heartbeat()
+                self.next_hb = now + self.hb_period
+            if now > deadline:
                 for p in sorted(waiting):
                     self.stalled.add(p)
                     self.stall_events += 1
@@ -147,15 +157,21 @@ class SimNode(Node):
         control_dt = 1.0 / self.params["control_rate"]
         wall_dt = control_dt / self.params["realtime_factor"]
         duration = self.params["duration"]
-        hb_period = float(self.config.get("heartbeat_s", 0.2))
-        next_hb = time.monotonic() + hb_period
+        self.hb_period = float(self.config.get("heartbeat_s", 0.2))
+        self.next_hb = time.monotonic() + self.hb_period
+        # a flood on one connection waits for the next tick past its topic's burst (docs/protocol.md section 6);
+        # the lockstep participants' connections are exempt: a tick needs all they sent before their ack
+        self.bus.tick_budget = True
+        self.bus.exempt_peers = set(self.participants) if lockstep else set()
         barrier: dict[str, Any] = {}
+        self.rss_start = _rss_mb()
         t0 = time.monotonic()
         self.sim_time = w.time
         while self._running:
             if duration is not None and w.time >= duration - 1e-9:
                 break
             tick = w.tick_count
+            self.bus.new_tick()
             trace.mark("s_state0")
             self._publish_state(barrier)
             trace.mark("s_sent")
@@ -204,9 +220,9 @@ class SimNode(Node):
                 self.log.error("physics halted: %s", w.halt_reason)
                 break
             now = time.monotonic()
-            if now >= next_hb:
+            if now >= self.next_hb:
                 self._heartbeat()
-                next_hb = now + hb_period
+                self.next_hb = now + self.hb_period
         self._publish_state(barrier)
         self._publish_events()
         wall = time.monotonic() - t0
@@ -226,6 +242,8 @@ class SimNode(Node):
             "ticks": self.ticks_run, "late_ticks": self.late_ticks,
             "late_fraction": self.late_ticks / max(1, self.ticks_run), "max_lateness_ms": self.max_lateness * 1e3,
             "rejected_commands": self.rejected, "lockstep_stalls": self.stall_events,
+            # resident memory when the ticks began and at the end, and the peak (a flood must not leave it higher)
+            "rss_mb": {"start": self.rss_start, "end": _rss_mb(), "peak": _rss_mb("VmHWM")},
             "state_hash": self.hash.hexdigest(), "standing_height": w.standing_height,
             # how the State messages were packed: "c" (gambol/sim/_statepack.c) or "python" (and why)
             "state_path": w.state_path, "state_path_note": w.state_path_note,
@@ -237,6 +255,18 @@ class SimNode(Node):
         tmp = self.run_dir / ".sim_final.json.tmp"
         tmp.write_text(json.dumps(final, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
         tmp.replace(self.run_dir / "sim_final.json")
+
+
+def _rss_mb(field: str = "VmRSS") -> float | None:
+    """This process's resident memory (MB) from /proc/self/status (None where there is no /proc)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    return None
 
 
 NODE = SimNode
