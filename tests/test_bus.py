@@ -206,3 +206,120 @@ def test_handshake_waits_for_expected_subscribers(tmp: Path) -> None:
         if late:
             late.close()
     assert os.path.exists(tmp / "stats" / "echo.json")
+
+
+def _target(seq: int, source: str, q: float = 0.0) -> bytes:
+    return codec.encode("PoseTarget", seq, 0.0, source, {"layer": "reactive", "joints": ["j"], "q": np.array([q])})
+
+
+def test_a_forged_source_is_dropped_and_the_real_sender_keeps_being_heard(tmp: Path) -> None:
+    """Identity by connection: 'rogue' forges 'balance' with seq 2**62; balance's own targets still arrive."""
+    real_ep, rogue_ep = f"ipc://{tmp}/balance.pub", f"ipc://{tmp}/rogue.pub"
+    real = Bus("balance", real_ep, policies={"targets": "queued"})
+    rogue = Bus("rogue", rogue_ep, policies={"targets": "queued"})
+    sim = Bus("sim", None, {"targets": [real_ep, rogue_ep]}, peers={"balance": real_ep, "rogue": rogue_ep},
+              strict_kinds=True)
+    try:
+        assert not real.wait_subscribers({"targets": 1}, 10) and not rogue.wait_subscribers({"targets": 1}, 10)
+        for i in range(3):
+            real.send_raw("targets", _target(real.claim_seq("targets"), "balance", i))
+        recv_until(sim, lambda g: len(g) >= 3)
+        rogue.send_raw("targets", _target(2**62, "balance", 99.0))
+        for i in range(3, 6):
+            real.send_raw("targets", _target(real.claim_seq("targets"), "balance", i))
+        got = recv_until(sim, lambda g: len(g) >= 3)
+        assert [m["q"][0] for _, m in got] == [3.0, 4.0, 5.0]  # not the forgery, and none taken for a duplicate
+        # the forgery came on another connection: it may be read after the real ones
+        assert recv_until(sim, lambda g: sim.stats["targets"].forged == 1) == []
+        st = sim.stats["targets"]
+        assert st.forged == 1 and st.dropped == 1 and st.duplicates == 0 and st.received == 6
+    finally:
+        for b in (real, rogue, sim):
+            b.close()
+
+
+def test_a_seq_jump_is_one_counted_gap_and_the_new_baseline(tmp: Path) -> None:
+    """The real sender's own counter jumps to 2**62 and back: counted, never blocking, no 4.6e18 drops."""
+    ep = f"ipc://{tmp}/p.pub"
+    pub = Bus("p", ep)
+    sub = Bus("s", None, {"x": [ep]}, peers={"p": ep})
+    try:
+        assert not pub.wait_subscribers({"x": 1}, 10)
+        for seq in (1, 2, 2**62, 3, 4, 2**63 + 5):  # the last one is outside the int64 range: malformed
+            pub.send_raw("x", codec.encode("Ping", seq, 0.0, "p", {"n": seq % 1000}) if seq < 2**63 else
+                         msgpack.packb({"kind": "Ping", "seq": seq, "stamp": 0.0, "source": "p", "n": 5}))
+        got = recv_until(sub, lambda g: len(g) >= 5)
+        assert [m["seq"] for _, m in got] == [1, 2, 2**62, 3, 4]
+        recv_until(sub, lambda g: sub.stats["x"].malformed == 1, timeout=5)
+        st = sub.stats["x"]
+        assert st.gaps == 1 and st.restarts == 1 and st.duplicates == 0
+        assert st.dropped == 1 + 2**32  # the jump counts at most MAX_GAP, the out-of-range seq one
+    finally:
+        pub.close()
+        sub.close()
+
+
+def test_an_oversized_payload_is_dropped_uncopied_and_counted_once(tmp: Path) -> None:
+    ep = f"ipc://{tmp}/p.pub"
+    pub = Bus("p", ep, policies={"targets": "queued"})
+    sub = Bus("s", None, {"targets": [ep]}, peers={"p": ep})
+    try:
+        assert not pub.wait_subscribers({"targets": 1}, 10)
+        limit = codec.topic("targets").max_bytes
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        huge = codec.encode("PoseTarget", pub.claim_seq("targets"), 0.0, "p",
+                            {"layer": "reactive", "joints": ["j"], "q": np.zeros(10 * limit // 8)})
+        assert len(huge) > limit
+        pub.send_raw("targets", huge)
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        got = recv_until(sub, lambda g: len(g) >= 2)
+        assert [m["seq"] for _, m in got] == [1, 3]
+        st = sub.stats["targets"]
+        assert st.oversize == 1 and st.dropped == 1 and st.gaps == 0  # counted once, not also as a gap
+    finally:
+        pub.close()
+        sub.close()
+
+
+def test_a_flooding_connection_waits_for_the_next_tick_past_its_burst(tmp: Path) -> None:
+    flood_ep, good_ep = f"ipc://{tmp}/f.pub", f"ipc://{tmp}/g.pub"
+    flood = Bus("f", flood_ep, policies={"targets": "queued"})
+    good = Bus("g", good_ep, policies={"targets": "queued"})
+    sub = Bus("s", None, {"targets": [flood_ep, good_ep]}, peers={"f": flood_ep, "g": good_ep})
+    sub.tick_budget = True
+    burst = codec.topic("targets").burst
+    try:
+        assert not flood.wait_subscribers({"targets": 1}, 10) and not good.wait_subscribers({"targets": 1}, 10)
+        for _ in range(5 * burst):
+            flood.send_raw("targets", _target(flood.claim_seq("targets"), "f"))
+        good.send_raw("targets", _target(good.claim_seq("targets"), "g"))
+        per_tick: list[int] = []
+        good_seen = False
+        deadline = time.monotonic() + 20
+        while sum(per_tick) < 5 * burst and time.monotonic() < deadline:
+            sub.new_tick()
+            n = 0
+            for _ in range(20):  # one tick: several polls, as the sim's realtime wait does
+                for _t, m in sub.poll(5):
+                    good_seen |= m["source"] == "g"
+                    n += m["source"] == "f"
+            per_tick.append(n)
+        assert sum(per_tick) == 5 * burst and max(per_tick) <= burst
+        assert good_seen  # the flood did not starve the other connection
+        assert sub.stats["targets"].throttled >= 4
+    finally:
+        for b in (flood, good, sub):
+            b.close()
+
+
+def test_the_topic_table_sets_the_policies_and_the_layers_come_from_the_schema() -> None:
+    from gambol import control
+    from gambol.bus import DEFAULT_POLICIES
+    from gambol.sim import commands
+
+    t = codec.topics()
+    assert t["targets"].policy == "queued" and t["state"].policy == "latest"  # C++ once said targets: latest
+    assert DEFAULT_POLICIES == {n: "latest" for n, s in t.items() if s.policy == "latest"}
+    assert control.TOPIC_KIND["targets"] == t["targets"].kind == "PoseTarget"
+    assert commands.LAYERS == codec.layers() == ("keyframe", "script", "reactive", "interactive")
+    assert codec.topic("no/such/topic").policy == "queued"

@@ -88,3 +88,29 @@ def test_introspection_of_a_running_graph(launch, tmp_path: Path) -> None:
     assert g["nodes"]["sim"]["publishes"]["state"].startswith("ipc://")
     run.stop()
     assert run.leftover() == []
+
+
+def test_the_sim_keeps_its_heartbeat_while_it_waits_out_a_stalled_participant(launch, tmp_path: Path) -> None:
+    # chaos stalls 2.5 s, longer than the supervisor's silence threshold (peer_timeout_s 1.0), and the sim waits
+    # for it (lockstep_timeout_s 4): before the fix the sim itself was reported silent while it waited
+    f = tmp_path / "stall.yaml"
+    f.write_text(textwrap.dedent("""\
+        name: stall
+        nodes:
+          - id: sim
+            node: sim
+            params: {scene: flat, initial_pose: Stand, lockstep_timeout_s: 4.0}
+          - id: hold
+            node: hold
+            params: {pose: Stand, layer: keyframe, expiry: 0.5}
+          - id: chaos
+            node: chaos
+            params: {hang_at: 0.3, hang_s: 2.5}
+        """))
+    run = launch(str(f), "--headless", "--lockstep", "--duration", "1")
+    assert run.wait(120) == 0, run.output()
+    rep = run.report()
+    silent = [e["node"] for e in rep["events"] if e["kind"] == "node" and e.get("what") == "silent"]
+    assert "chaos" in silent, rep["events"]
+    assert "sim" not in silent, [e for e in rep["events"] if e["kind"] == "node"]
+    assert rep["measurements"]["lockstep_stalls"] == 0  # it waited the stall out, as configured

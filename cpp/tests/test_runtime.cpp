@@ -19,9 +19,9 @@ TEST(SeqTracker, CountsGapsDuplicatesAndRestarts) {
   EXPECT_TRUE(t.accept("sim", "state", 6, st));
   EXPECT_TRUE(t.accept("sim", "state", 10, st));  // 7, 8, 9 lost
   EXPECT_EQ(st.dropped, 3);
-  EXPECT_FALSE(t.accept("sim", "state", 9, st));  // late duplicate: ignored
-  EXPECT_FALSE(t.accept("sim", "state", 10, st));
-  EXPECT_EQ(st.duplicates, 2);
+  EXPECT_EQ(st.gaps, 1);
+  EXPECT_FALSE(t.accept("sim", "state", 10, st));  // the latest-value re-send of one it had: ignored
+  EXPECT_EQ(st.duplicates, 1);
   EXPECT_TRUE(t.accept("sim", "state", 1, st));  // restarted publisher
   EXPECT_EQ(st.restarts, 1);
   EXPECT_EQ(st.dropped, 3);
@@ -31,6 +31,44 @@ TEST(SeqTracker, CountsGapsDuplicatesAndRestarts) {
   TopicStats other;
   EXPECT_TRUE(t.accept("other", "state", 1, other));  // per (source, topic)
   EXPECT_EQ(other.dropped, 0);
+}
+
+TEST(SeqTracker, AJumpIsOneCappedGapAndTheNewBaselineNeverABlock) {
+  // issue 17.1: one message with seq 2**62 made every later real message a "duplicate", and dropped ~4.6e18
+  SeqTracker t;
+  TopicStats st;
+  EXPECT_TRUE(t.accept("balance", "targets", 1, st));
+  EXPECT_TRUE(t.accept("balance", "targets", std::int64_t{1} << 62, st));
+  EXPECT_EQ(st.gaps, 1);
+  EXPECT_EQ(st.dropped, gambol::kMaxGap);
+  EXPECT_TRUE(t.accept("balance", "targets", 2, st));  // back: a restart, the new baseline
+  EXPECT_TRUE(t.accept("balance", "targets", 3, st));
+  EXPECT_EQ(st.restarts, 1);
+  EXPECT_EQ(st.duplicates, 0);
+  EXPECT_EQ(st.received, 4);
+}
+
+TEST(PeekHeader, ReadsSourceAndSeqFromTheFirstBytes) {
+  gambol::msg::PoseTarget m;
+  m.seq = 1234567;
+  m.source = "balance";
+  m.layer = "reactive";
+  m.q.assign(100000, 0.0);
+  const std::string payload = gambol::encode(m);
+  auto head = gambol::peek_header(reinterpret_cast<const unsigned char*>(payload.data()), 256);
+  ASSERT_TRUE(head.has_value());
+  EXPECT_EQ(head->first, "balance");
+  EXPECT_EQ(head->second, 1234567);
+  EXPECT_FALSE(gambol::peek_header(reinterpret_cast<const unsigned char*>("\xc1 junk"), 6).has_value());
+}
+
+TEST(TopicTable, ComesFromTheSchema) {
+  EXPECT_EQ(gambol::default_policy("state"), gambol::Policy::Latest);
+  EXPECT_EQ(gambol::default_policy("targets"), gambol::Policy::Queued);  // it once said latest here
+  EXPECT_EQ(gambol::default_policy("no/such/topic"), gambol::Policy::Queued);
+  EXPECT_EQ(gambol::msg::topic_spec("targets").kind, "PoseTarget");
+  EXPECT_EQ(gambol::msg::kLayerNames.size(), 4u);
+  EXPECT_EQ(gambol::msg::kLayerReactive, "reactive");
 }
 
 struct Holder {

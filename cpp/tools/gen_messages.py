@@ -89,6 +89,60 @@ def _identifier(name: str, line: int, where: str, what: str) -> None:
         raise SchemaError(f"{where}:{line}: {what} '{name}' is a reserved word in the generated C++")
 
 
+@dataclass
+class TopicDef:
+    name: str
+    kind: str
+    policy: str
+    hwm: int
+    max_bytes: int
+    burst: int
+
+
+@dataclass
+class Extras:
+    """The schema's layer names and topic table (read as gambol/codec.py reads them)."""
+
+    layers: list[str]
+    defaults: TopicDef
+    topics: list[TopicDef]
+
+
+TOPIC_KEYS = ("kind", "policy", "hwm", "max_bytes", "burst")
+
+
+def _topic(name: str, node: yaml.Node, where: str, kinds: set[str]) -> TopicDef:
+    line = node.start_mark.line + 1
+    row = _plain(node)
+    if not isinstance(row, dict) or set(row) != set(TOPIC_KEYS):
+        raise SchemaError(f"{where}:{line}: topic {name}: needs exactly {', '.join(TOPIC_KEYS)}")
+    if row["kind"] and row["kind"] not in kinds:
+        raise SchemaError(f"{where}:{line}: topic {name}: unknown kind {row['kind']!r}")
+    if row["policy"] not in ("latest", "queued"):
+        raise SchemaError(f"{where}:{line}: topic {name}: policy must be latest or queued")
+    for k in ("hwm", "max_bytes", "burst"):
+        if isinstance(row[k], bool) or not isinstance(row[k], int) or not 0 < row[k] < 2**31:
+            raise SchemaError(f"{where}:{line}: topic {name}: {k} must be a positive integer below 2**31")
+    return TopicDef(name, row["kind"] or "", row["policy"], row["hwm"], row["max_bytes"], row["burst"])
+
+
+def load_extras(path: Path, kinds: list[KindDef]) -> Extras:
+    where = str(path)
+    top = dict(_mapping(yaml.compose(path.read_text()), "the schema", where))
+    for key in ("layers", "topic_defaults", "topics"):
+        if key not in top:
+            raise SchemaError(f"{where}:1: no '{key}' section")
+    layers = _plain(top["layers"])
+    if not isinstance(layers, list) or not layers or not all(isinstance(x, str) and x for x in layers):
+        raise SchemaError(f"{where}:{top['layers'].start_mark.line + 1}: layers must be a non-empty list of names")
+    for x in layers:
+        _identifier(x, top["layers"].start_mark.line + 1, where, "layer")
+    names = {k.name for k in kinds}
+    defaults = _topic("topic_defaults", top["topic_defaults"], where, names)
+    topics = [_topic(n, v, where, names) for n, v in _mapping(top["topics"], "topics", where)]
+    return Extras(layers, defaults, topics)
+
+
 def load_schema(path: Path) -> list[KindDef]:
     where = str(path)
     root = yaml.compose(path.read_text())
@@ -181,7 +235,46 @@ def default_initializer(f: FieldDef, where: str) -> str:
     return f"::gambol::Value::parse({cpp_string(json.dumps(d))})"
 
 
-def generate(kinds: list[KindDef], schema_name: str) -> str:
+def generate_extras(ex: Extras) -> list[str]:
+    """Layer names and the topic table, in namespace gambol::msg."""
+    out = ["/// Control layers of PoseTarget.layer, lowest priority first (schema `layers`)."]
+    out.append(f"inline constexpr std::array<std::string_view, {len(ex.layers)}> kLayerNames{{{{"
+               + ", ".join(cpp_string(x) for x in ex.layers) + "}};")
+    for x in ex.layers:
+        out.append(f"inline constexpr std::string_view kLayer{x[:1].upper()}{x[1:]} = {cpp_string(x)};")
+    out.append("")
+    out.append("/// One row of the schema's topic table (docs/protocol.md section 6).")
+    out.append("struct TopicSpec {")
+    out.append("  std::string_view name;")
+    out.append("  std::string_view kind;  ///< \"\" = any kind")
+    out.append("  bool latest;            ///< latest-value (else queued)")
+    out.append("  int hwm;                ///< ZeroMQ high-water mark per connection (messages)")
+    out.append("  std::int64_t max_bytes; ///< largest payload accepted")
+    out.append("  int burst;              ///< messages per publisher handled per realtime tick (the sim's budget)")
+    out.append("};")
+
+    def row(t: TopicDef, name: str) -> str:
+        return (f"TopicSpec{{{cpp_string(name)}, {cpp_string(t.kind)}, {'true' if t.policy == 'latest' else 'false'}, "
+                f"{t.hwm}, {t.max_bytes}, {t.burst}}}")
+
+    out.append(f"inline constexpr TopicSpec kTopicDefaults = {row(ex.defaults, '')};")
+    out.append(f"inline constexpr std::array<TopicSpec, {len(ex.topics)}> kTopics{{{{")
+    for t in ex.topics:
+        out.append(f"    {row(t, t.name)},")
+    out.append("}};")
+    out.append("/// The table row of `name`, or the defaults (named `name`) for a topic not in the table.")
+    out.append("inline TopicSpec topic_spec(std::string_view name) {")
+    out.append("  for (const auto& t : kTopics)")
+    out.append("    if (t.name == name) return t;")
+    out.append("  TopicSpec d = kTopicDefaults;")
+    out.append("  d.name = name;")
+    out.append("  return d;")
+    out.append("}")
+    out.append("")
+    return out
+
+
+def generate(kinds: list[KindDef], schema_name: str, extras: Extras | None = None) -> str:
     out: list[str] = []
     w = out.append
     w(f"// Generated from {schema_name} by cpp/tools/gen_messages.py. Do not edit: edit the schema.")
@@ -240,6 +333,8 @@ def generate(kinds: list[KindDef], schema_name: str) -> str:
     w(f"inline constexpr std::array<std::string_view, {len(kinds)}> kKindNames{{{{"
       + ", ".join(cpp_string(k.name) for k in kinds) + "}};")
     w("")
+    if extras is not None:
+        out.extend(generate_extras(extras))
     w("}  // namespace gambol::msg")
     w("")
     w("namespace gambol::wire {")
@@ -285,7 +380,7 @@ def main(argv: list[str]) -> int:
     schema, target = Path(argv[1]), Path(argv[2])
     try:
         kinds = load_schema(schema)
-        text = generate(kinds, "messages/" + schema.name)
+        text = generate(kinds, "messages/" + schema.name, load_extras(schema, kinds))
     except SchemaError as exc:
         print(f"gen_messages: {exc}", file=sys.stderr)
         return 1

@@ -68,15 +68,90 @@ enum class Policy { Latest, Queued };
 
 inline const char* policy_name(Policy p) { return p == Policy::Latest ? "latest" : "queued"; }
 
-/// The protocol's table: state, targets and input/raw are latest-value; anything else is queued.
+/// The policy of a topic from the schema's topic table (messages/schema.yaml `topics`, generated into
+/// gambol::msg::kTopics); a topic not in the table is queued.
 inline Policy default_policy(const std::string& topic) {
-  return (topic == "state" || topic == "targets" || topic == "input/raw") ? Policy::Latest : Policy::Queued;
+  return msg::topic_spec(topic).latest ? Policy::Latest : Policy::Queued;
 }
 
-/// One ZeroMQ socket carries every topic of a node, so one high-water mark serves all of them; the
-/// queued size is used (as gambol/bus.py does) and latest-value topics stay fresh because receivers
-/// drain the socket and keep only the newest message per (source, topic).
-inline constexpr int kHighWaterMark = 100000;
+/// A seq jump of more than this is no plausible loss: it counts as one gap of at most this many lost
+/// messages and becomes the new baseline, so a hostile or corrupt counter cannot overflow `dropped`.
+inline constexpr std::int64_t kMaxGap = std::int64_t{1} << 32;
+
+/// (source, seq) from the first bytes of a msgpack payload whose map starts with the header fields (the
+/// encoders write them first), as gambol/bus.py's _peek_header: used for an oversized payload, which is
+/// never decoded, so that the next message does not count it a second time as a gap.
+inline std::optional<std::pair<std::string, std::int64_t>> peek_header(const unsigned char* p, std::size_t n) {
+  std::size_t i = 0;
+  auto have = [&](std::size_t k) { return i + k <= n; };
+  auto be = [&](std::size_t k) {
+    std::uint64_t v = 0;
+    for (std::size_t j = 0; j < k; ++j) v = (v << 8) | p[i + j];
+    i += k;
+    return v;
+  };
+  if (!have(1)) return std::nullopt;
+  std::size_t entries = 0;
+  const unsigned char m = p[i++];
+  if ((m & 0xf0) == 0x80) entries = m & 0x0f;
+  else if (m == 0xde && have(2)) entries = be(2);
+  else if (m == 0xdf && have(4)) entries = be(4);
+  else return std::nullopt;
+  auto str = [&](std::string& out) -> bool {
+    if (!have(1)) return false;
+    const unsigned char b = p[i++];
+    std::size_t len;
+    if ((b & 0xe0) == 0xa0) len = b & 0x1f;
+    else if (b == 0xd9 && have(1)) len = be(1);
+    else if (b == 0xda && have(2)) len = be(2);
+    else if (b == 0xdb && have(4)) len = be(4);
+    else return false;
+    if (!have(len)) return false;
+    out.assign(reinterpret_cast<const char*>(p + i), len);
+    i += len;
+    return true;
+  };
+  auto skip_scalar = [&]() -> bool {  // the header's other values: a str, an int or a float
+    if (!have(1)) return false;
+    const unsigned char b = p[i];
+    std::string ignored;
+    if ((b & 0xe0) == 0xa0 || b == 0xd9 || b == 0xda || b == 0xdb) return str(ignored);
+    ++i;
+    if (b <= 0x7f || b >= 0xe0) return true;
+    const std::size_t k = b == 0xcc || b == 0xd0 ? 1 : b == 0xcd || b == 0xd1 ? 2 : b == 0xce || b == 0xd2 || b == 0xca ? 4
+                          : b == 0xcf || b == 0xd3 || b == 0xcb ? 8 : 0;
+    if (k == 0 || !have(k)) return false;
+    i += k;
+    return true;
+  };
+  std::optional<std::string> source;
+  std::optional<std::int64_t> seq;
+  for (std::size_t e = 0; e < std::min<std::size_t>(entries, 4); ++e) {
+    std::string key;
+    if (!str(key)) return std::nullopt;
+    if (key == "source") {
+      std::string v;
+      if (!str(v)) return std::nullopt;
+      source = v;
+    } else if (key == "seq") {
+      if (!have(1)) return std::nullopt;
+      const unsigned char b = p[i++];
+      std::uint64_t v;
+      if (b <= 0x7f) v = b;
+      else if (b == 0xcc && have(1)) v = be(1);
+      else if (b == 0xcd && have(2)) v = be(2);
+      else if (b == 0xce && have(4)) v = be(4);
+      else if (b == 0xcf && have(8)) v = be(8);
+      else return std::nullopt;
+      if (v == 0 || v >= (std::uint64_t{1} << 63)) return std::nullopt;
+      seq = static_cast<std::int64_t>(v);
+    } else if (!skip_scalar()) {
+      return std::nullopt;
+    }
+  }
+  if (!source || !seq) return std::nullopt;
+  return std::make_pair(*source, *seq);
+}
 
 // ------------------------------------------------------------------------------------------------
 // Logging: "LEVEL id: message" on stderr, the format of the Python nodes. GAMBOL_LOG sets the level.
@@ -315,7 +390,11 @@ struct TopicStats {
   std::int64_t superseded = 0;  ///< latest-value messages replaced by a newer one before delivery
   std::int64_t duplicates = 0;
   std::int64_t malformed = 0;
-  std::int64_t restarts = 0;    ///< a publisher started again at seq 1
+  std::int64_t restarts = 0;    ///< a publisher started again (its seq went back): the new baseline
+  std::int64_t gaps = 0;        ///< seq jumps (each counted in dropped with its size, at most kMaxGap)
+  std::int64_t oversize = 0;    ///< payloads over the topic's max_bytes, dropped undecoded (also in dropped)
+  std::int64_t forged = 0;      ///< a source that is not the connection's sender (also in dropped)
+  std::int64_t throttled = 0;   ///< the sim's per-tick burst budget (the Python sim only; always 0 here)
 
   Value to_json() const {
     Value j = Value::object();
@@ -326,33 +405,45 @@ struct TopicStats {
     j["duplicates"] = duplicates;
     j["malformed"] = malformed;
     j["restarts"] = restarts;
+    j["gaps"] = gaps;
+    j["oversize"] = oversize;
+    j["forged"] = forged;
+    j["throttled"] = throttled;
     return j;
   }
 };
 
-/// Sequence bookkeeping per (source, topic), docs/protocol.md section 5.
+/// Sequence bookkeeping per (sender, topic), docs/protocol.md section 5. The sender is checked by the
+/// connection the message came on (Node::accept) before it gets here.
 class SeqTracker {
  public:
-  /// Count one valid message; false when it is a duplicate (to be ignored).
+  /// Count one valid message; false when it is a duplicate (to be ignored). A jump forward is a counted gap,
+  /// a step back a restart; either way the new baseline, so no seq can block the sender's later messages.
   bool accept(const std::string& source, const std::string& topic, std::int64_t seq, TopicStats& st) {
+    if (!track(source, topic, seq, st)) return false;
+    ++st.received;
+    return true;
+  }
+  /// The bookkeeping without counting a delivery (an oversized message: dropped, but its seq is seen).
+  bool track(const std::string& source, const std::string& topic, std::int64_t seq, TopicStats& st) {
     auto key = std::make_pair(source, topic);
     auto it = last_.find(key);
     if (it != last_.end()) {
       const std::int64_t last = it->second;
       if (seq == last + 1) {
-      } else if (seq > last + 1) {
-        st.dropped += seq - last - 1;
-      } else if (seq == 1) {
-        ++st.restarts;  // the publisher restarted
-      } else {
-        ++st.duplicates;
+      } else if (seq > last) {
+        ++st.gaps;
+        st.dropped += std::min<std::int64_t>(seq - last - 1, kMaxGap);
+      } else if (seq == last) {
+        ++st.duplicates;  // a latest-value re-send to a newcomer that this receiver had already
         return false;
+      } else {
+        ++st.restarts;  // the publisher restarted (or its counter went back)
       }
       it->second = seq;
     } else {
       last_.emplace(std::move(key), seq);  // the first message sets the baseline: nothing counted as lost
     }
-    ++st.received;
     return true;
   }
   /// The last seq seen from source on topic, 0 if none.
@@ -625,6 +716,13 @@ class Node {
     double last_heard = 0;
     bool lost = false;
   };
+  /// One SUB socket per publisher endpoint: the connection a message comes in on says who sent it.
+  struct Conn {
+    std::string endpoint;
+    std::string peer;  ///< the node the config names for this endpoint; "" = not named (a tool)
+    std::unique_ptr<zmq::socket_t> sock;
+    std::set<std::string> topics;
+  };
 
   void add_input(const std::string& topic, std::string kind, bool required, std::function<void(const Received&)> cb) {
     for (const auto& in : inputs_)
@@ -675,7 +773,11 @@ class Node {
     if (!cfg_.bind.empty()) {
       pub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::xpub);
       pub_->set(zmq::sockopt::xpub_verbose, 1);
-      pub_->set(zmq::sockopt::sndhwm, kHighWaterMark);
+      // one socket carries every topic of this node: its mark is the largest of the topics it publishes
+      int sndhwm = 0;
+      for (const char* t : {"events", "_hb", "_ack"}) sndhwm = std::max(sndhwm, msg::topic_spec(t).hwm);
+      for (const auto& [t, p] : outputs_) sndhwm = std::max(sndhwm, msg::topic_spec(t).hwm);
+      pub_->set(zmq::sockopt::sndhwm, sndhwm);
       pub_->set(zmq::sockopt::linger, 200);
       if (cfg_.curve) {
         pub_->set(zmq::sockopt::curve_server, 1);
@@ -688,33 +790,53 @@ class Node {
         throw std::runtime_error("cannot bind " + cfg_.bind + ": " + e.what());
       }
     }
-    sub_ = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::sub);
-    sub_->set(zmq::sockopt::rcvhwm, kHighWaterMark);
-    sub_->set(zmq::sockopt::linger, 0);
-    // a peer that binds after this connects is retried every 10 ms (the first lockstep tick waits for it);
-    // one that stays away backs off to 1 s (as the Python bus does)
-    sub_->set(zmq::sockopt::reconnect_ivl, 10);
-    sub_->set(zmq::sockopt::reconnect_ivl_max, 1000);
-    if (cfg_.curve) {
-      sub_->set(zmq::sockopt::curve_serverkey, cfg_.curve->server_public);
-      sub_->set(zmq::sockopt::curve_publickey, cfg_.curve->client_public);
-      sub_->set(zmq::sockopt::curve_secretkey, cfg_.curve->client_secret);
-    }
-    std::set<std::string> connected;
-    auto connect = [&](const std::string& ep) {
-      if (connected.insert(ep).second) sub_->connect(ep);
+    // topics per endpoint first: a connection's options (RCVHWM from its topics) are set before it connects
+    std::vector<std::pair<std::string, std::vector<std::string>>> by_ep;
+    auto topics_of = [&](const std::string& ep) -> std::vector<std::string>& {
+      for (auto& [e, ts] : by_ep)
+        if (e == ep) return ts;
+      by_ep.emplace_back(ep, std::vector<std::string>{});
+      return by_ep.back().second;
     };
     for (const auto& [topic, eps] : cfg_.subscribe) {
-      for (const auto& ep : eps) connect(ep);
+      for (const auto& ep : eps) topics_of(ep).push_back(topic);
       subscribe_topic(topic);
       if (!input(topic) && topic != "_hb")
         log_warning("the config wires topic '" + topic + "', which this node does not declare (on_message gets it)");
     }
     for (const auto& [peer, ep] : cfg_.peers) {
-      connect(ep);
+      topics_of(ep).push_back("_hb");  // heartbeats of every peer (liveness)
       peers_[peer] = Peer{};
+      named_.insert(peer);
     }
-    if (!cfg_.peers.empty()) subscribe_topic("_hb");  // heartbeats of every peer (liveness)
+    if (!cfg_.peers.empty()) subscribe_topic("_hb");
+    for (auto& [ep, ts] : by_ep) {
+      Conn c;
+      c.endpoint = ep;
+      for (const auto& [peer, pep] : cfg_.peers)
+        if (pep == ep) c.peer = peer;
+      int hwm = 0;
+      for (const auto& t : ts) hwm = std::max(hwm, msg::topic_spec(t).hwm);
+      c.sock = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::sub);
+      c.sock->set(zmq::sockopt::rcvhwm, hwm);
+      // the hard ceiling: ZeroMQ refuses a frame over it unallocated but closes the connection for good (a
+      // protocol error is not retried); the topics' own max_bytes are checked in accept() (counted, no cut)
+      c.sock->set(zmq::sockopt::maxmsgsize, msg::kTopicDefaults.max_bytes);
+      c.sock->set(zmq::sockopt::linger, 0);
+      // a peer that binds after this connects is retried every 10 ms (the first lockstep tick waits for it);
+      // one that stays away backs off to 1 s (as the Python bus does)
+      c.sock->set(zmq::sockopt::reconnect_ivl, 10);
+      c.sock->set(zmq::sockopt::reconnect_ivl_max, 1000);
+      if (cfg_.curve) {
+        c.sock->set(zmq::sockopt::curve_serverkey, cfg_.curve->server_public);
+        c.sock->set(zmq::sockopt::curve_publickey, cfg_.curve->client_public);
+        c.sock->set(zmq::sockopt::curve_secretkey, cfg_.curve->client_secret);
+      }
+      for (const auto& t : ts)
+        if (c.topics.insert(t).second) c.sock->set(zmq::sockopt::subscribe, t);
+      c.sock->connect(ep);
+      conns_.push_back(std::move(c));
+    }
     for (const auto& in : inputs_)
       if (in.required && !cfg_.endpoints_of(in.topic))
         log_warning("input '" + in.topic + "' is not wired to any publisher");
@@ -768,7 +890,6 @@ class Node {
 
   void subscribe_topic(const std::string& topic) {
     if (!subscribed_.insert(topic).second) return;
-    sub_->set(zmq::sockopt::subscribe, topic);
     stats_[topic];
   }
 
@@ -802,39 +923,39 @@ class Node {
     }
   }
 
-  /// Wait for the signal fd, the XPUB (and the SUB unless only_xpub); return what the SUB had.
+  /// Wait for the signal fd, the XPUB (and the connections unless only_xpub); return what they had.
   std::vector<Received> poll_once(double timeout_s, bool only_xpub = false) {
-    zmq::pollitem_t items[3] = {
-        {pub_ ? pub_->handle() : nullptr, 0, ZMQ_POLLIN, 0},
-        {nullptr, sigfd_, ZMQ_POLLIN, 0},
-        {sub_->handle(), 0, ZMQ_POLLIN, 0},
-    };
-    const int n = only_xpub ? 2 : 3;
-    zmq::pollitem_t* first = pub_ ? items : items + 1;
-    const int count = pub_ ? n : n - 1;
+    std::vector<zmq::pollitem_t> items;
+    items.push_back({nullptr, sigfd_, ZMQ_POLLIN, 0});
+    if (pub_) items.push_back({pub_->handle(), 0, ZMQ_POLLIN, 0});
+    const std::size_t first_conn = items.size();
+    if (!only_xpub)
+      for (auto& c : conns_) items.push_back({c.sock->handle(), 0, ZMQ_POLLIN, 0});
     const auto ms = std::chrono::milliseconds(static_cast<long>(std::max(0.0, timeout_s) * 1000.0 + 0.999));
     try {
-      zmq::poll(first, static_cast<std::size_t>(count), ms);
+      zmq::poll(items.data(), items.size(), ms);
     } catch (const zmq::error_t& e) {
       if (e.num() != EINTR) throw;
       return {};
     }
-    if (items[1].revents & ZMQ_POLLIN) read_signals();
-    if (pub_ && (items[0].revents & ZMQ_POLLIN)) service_xpub();
-    if (!only_xpub && (items[2].revents & ZMQ_POLLIN)) return drain();
-    return {};
+    if (items[0].revents & ZMQ_POLLIN) read_signals();
+    if (pub_ && (items[1].revents & ZMQ_POLLIN)) service_xpub();
+    std::vector<Received> out;
+    for (std::size_t i = first_conn; i < items.size(); ++i)
+      if (items[i].revents & ZMQ_POLLIN) drain(conns_[i - first_conn], out);
+    return out;
   }
 
-  /// Read everything the SUB has; latest-value topics keep only the newest per (source, topic).
-  std::vector<Received> drain() {
+  /// Read everything a connection has; latest-value topics keep only the newest per (source, topic).
+  void drain(Conn& conn, std::vector<Received>& out) {
     std::vector<std::optional<Received>> batch;
     std::map<std::pair<std::string, std::string>, std::size_t> latest_at;
     const double t = now();
     for (int i = 0; i < 100000; ++i) {
       std::vector<zmq::message_t> frames;
-      auto got = zmq::recv_multipart(*sub_, std::back_inserter(frames), zmq::recv_flags::dontwait);
+      auto got = zmq::recv_multipart(*conn.sock, std::back_inserter(frames), zmq::recv_flags::dontwait);
       if (!got) break;
-      std::optional<Received> r = accept(frames, t);
+      std::optional<Received> r = accept(frames, t, conn);
       if (!r) continue;
       if (policy(r->topic) == Policy::Latest) {
         auto key = std::make_pair(r->source, r->topic);
@@ -847,19 +968,27 @@ class Node {
       }
       batch.push_back(std::move(r));
     }
-    std::vector<Received> out;
-    out.reserve(batch.size());
     for (auto& r : batch)
       if (r) out.push_back(std::move(*r));
-    return out;
   }
 
-  std::optional<Received> accept(const std::vector<zmq::message_t>& frames, double t) {
+  std::optional<Received> accept(const std::vector<zmq::message_t>& frames, double t, const Conn& conn) {
     if (frames.empty()) return std::nullopt;
     std::string topic = frames[0].to_string();
     if (!subscribed_.count(topic)) return std::nullopt;  // a prefix match of a longer name: not ours, not a drop
     if (frames.size() != 2) {
       count_malformed(topic, "topic '" + topic + "': expected 2 frames, got " + std::to_string(frames.size()));
+      return std::nullopt;
+    }
+    const msg::TopicSpec spec = msg::topic_spec(topic);
+    auto& st = stats_[topic];
+    if (static_cast<std::int64_t>(frames[1].size()) > spec.max_bytes) {
+      ++st.oversize;
+      count_bad(st, "topic '" + topic + "': payload of " + std::to_string(frames[1].size()) +
+                        " bytes is over the topic's max_bytes " + std::to_string(spec.max_bytes), st.oversize);
+      // its seq, if the header says one and the sender is the connection's: counted once, not again as a gap
+      auto head = peek_header(static_cast<const unsigned char*>(frames[1].data()), std::min<std::size_t>(frames[1].size(), 256));
+      if (head && !conn.peer.empty() && head->first == conn.peer) seqs_.track(head->first, topic, head->second, st);
       return std::nullopt;
     }
     Received r;
@@ -871,15 +1000,26 @@ class Node {
       return std::nullopt;
     }
     const Input* in = input(topic);
-    if (in && !in->kind.empty() && kind_of(r.msg) != in->kind) {
-      count_malformed(topic, DecodeError(topic, "kind", "expected " + in->kind + " on this topic, got " +
+    const std::string want = in && !in->kind.empty() ? in->kind : std::string(spec.kind);
+    if (!want.empty() && kind_of(r.msg) != want) {
+      count_malformed(topic, DecodeError(topic, "kind", "expected " + want + " on this topic, got " +
                                                             std::string(kind_of(r.msg))).what());
       return std::nullopt;
     }
     r.source = source_of(r.msg);
     r.seq = seq_of(r.msg);
     r.stamp = std::visit([](const auto& x) { return x.stamp; }, r.msg);
-    if (!wired(r.source, topic)) return std::nullopt;
+    // identity: a peer's connection carries only that peer's messages; an unnamed one no configured peer's
+    if (conn.peer.empty() ? named_.count(r.source) > 0 : r.source != conn.peer) {
+      ++st.forged;
+      count_bad(st, "topic '" + topic + "': a message claiming source '" + r.source + "' came from " +
+                        (conn.peer.empty() ? conn.endpoint : "'" + conn.peer + "'") + ": dropped", st.forged);
+      return std::nullopt;
+    }
+    if (r.seq < 1) {
+      count_malformed(topic, "topic '" + topic + "': field 'seq': " + std::to_string(r.seq) + " is not in 1 .. 2**63-1");
+      return std::nullopt;
+    }
     auto& peer = peers_[r.source];
     peer.last_heard = t;
     if (peer.lost) {
@@ -887,24 +1027,15 @@ class Node {
       log_info("peer '" + r.source + "' is back");
       on_peer_back(r.source);
     }
-    if (!seqs_.accept(r.source, topic, r.seq, stats_[topic])) return std::nullopt;
+    if (!seqs_.accept(r.source, topic, r.seq, st)) return std::nullopt;
     return r;
   }
 
-  /// One SUB hears every topic it subscribes from every publisher it is connected to. A message on
-  /// `topic` from a known peer whose endpoint the config does not list for that topic is not ours.
-  bool wired(const std::string& source, const std::string& topic) {
-    if (topic == "_hb") return true;
-    const auto* eps = cfg_.endpoints_of(topic);
-    if (!eps) return true;
-    for (const auto& [peer, ep] : cfg_.peers) {
-      if (peer != source) continue;
-      if (std::find(eps->begin(), eps->end(), ep) != eps->end()) return true;
-      if (unwired_logged_.insert(source + "\n" + topic).second)
-        log_warning("ignoring topic '" + topic + "' from '" + source + "': not wired to this node for that topic");
-      return false;
-    }
-    return true;  // a source the config does not name as a peer: accept it
+  void count_bad(TopicStats& st, const std::string& reason, std::int64_t n) {
+    ++st.dropped;
+    if (n <= 5 || n % 1000 == 0) log_warning(reason + " (" + std::to_string(n) + " so far)");
+    bus_errors_.push_back(reason);
+    if (bus_errors_.size() > 50) bus_errors_.pop_front();
   }
 
   void count_malformed(const std::string& topic, const std::string& reason) {
@@ -1180,7 +1311,7 @@ class Node {
     }
     add_to_report(report_);
     write_stats();
-    sub_.reset();
+    conns_.clear();
     pub_.reset();  // linger 200 ms: the last heartbeat still goes out
     stop_zap();
     ctx_.reset();
@@ -1206,7 +1337,9 @@ class Node {
 
   std::unique_ptr<zmq::context_t> ctx_;
   std::vector<int> placed_cpus_;  ///< where place_main_thread put the main thread (empty: the OS decides)
-  std::unique_ptr<zmq::socket_t> pub_, sub_;
+  std::unique_ptr<zmq::socket_t> pub_;
+  std::vector<Conn> conns_;   ///< one SUB socket per publisher endpoint
+  std::set<std::string> named_;  ///< the peers the config names (an unnamed connection may not claim them)
   std::unique_ptr<zmq::socket_t> zap_sock_;  // the ZAP handler's socket and thread (CURVE only)
   std::thread zap_thread_;
   std::atomic<bool> zap_stop_{false};
@@ -1218,7 +1351,6 @@ class Node {
   std::map<std::string, std::int64_t> seq_out_;
   std::map<std::string, TopicStats> stats_;
   std::map<std::string, Peer> peers_;
-  std::set<std::string> unwired_logged_;
   SeqTracker seqs_;
   std::vector<Received> pending_;
   std::deque<std::string> bus_errors_;

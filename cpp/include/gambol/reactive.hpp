@@ -150,7 +150,7 @@ class ReactiveController : public Node {
     check(t.ks, "ks", true);
     check(t.kd, "kd", true);
     check(t.tau, "tau", true);
-    t.layer = "reactive";
+    t.layer = std::string(msg::kLayerReactive);  // the layer names are the schema's (messages/schema.yaml)
     last_joints_ = t.joints;
     last_q_ = t.q;
     publish("targets", std::move(t), s.time);
@@ -167,7 +167,7 @@ class ReactiveController : public Node {
   void release() {
     if (last_joints_.empty()) return;
     msg::PoseTarget t;
-    t.layer = "reactive";
+    t.layer = std::string(msg::kLayerReactive);  // the layer names are the schema's (messages/schema.yaml)
     t.joints = last_joints_;
     t.q = last_q_;
     t.release = true;
