@@ -403,3 +403,31 @@ def test_ctest_passes(cpp_bin: Path) -> None:
                          text=True, timeout=120)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
     assert "100% tests passed" in out.stdout
+
+
+def test_a_forged_source_is_dropped_and_the_real_sim_keeps_being_heard(cpp_bin: Path, run_dir: Path,
+                                                                      ctx: zmq.Context) -> None:
+    """Identity by connection (issue 17.1), C++ side: a rogue publishes `state` claiming to be 'sim' with seq 2**62;
+    the node counts it as forged, and the real sim's later states (seq 2, 3, ...) are still answered."""
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    rogue = Peer(ctx, "rogue", ep(run_dir, "rogue"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets")
+    cfg = hold_config(run_dir, subscribe={"state": [ep(run_dir, "sim"), ep(run_dir, "rogue")],
+                                          "_hb": [ep(run_dir, "sim")]},
+                      peers={"sim": ep(run_dir, "sim"), "rogue": ep(run_dir, "rogue")})
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        sim.wait_subscription("state")
+        rogue.wait_subscription("state")
+        sim.publish("state", "State", stamp=0.0, **state_fields(0))
+        assert sim.expect("targets")["seq"] == 1
+        rogue.send_raw(b"state", codec.encode("State", 2**62, 0.9, "sim", state_fields(90)))
+        for tick in (1, 2, 3):
+            sim.publish("state", "State", stamp=0.01 * tick, **state_fields(tick))
+            t = sim.expect("targets")
+            assert t["stamp"] == pytest.approx(0.01 * tick), "the real sim's states must still be answered"
+        deadline = time.monotonic() + WAIT
+        while (c := sim.expect("_hb")["topics"].get("state", {})).get("forged") != 1:
+            assert time.monotonic() < deadline, c
+        assert c["received"] == 4 and c["duplicates"] == 0 and c["dropped"] == 1, c
+        assert node.terminate() == 0
+    assert "claiming source 'sim' came from 'rogue'" in node.output()
