@@ -361,6 +361,8 @@ class Supervisor:
             hb = self.heartbeats.get(cid)
             if ch.status != "running" or hb is None or cid in self.silent or hb.get("pid") != ch.proc.pid:
                 continue
+            if hb.get("status") == "finalizing":  # its last heartbeat said it is ending: writing files, exiting
+                continue
             if now - hb["heard"] > limit:
                 self.silent.add(cid)
                 self._event("node", node=cid, what="silent", seconds=round(now - hb["heard"], 3))

@@ -81,7 +81,9 @@ class Recorder(Node):
         subscribe = cfg.get("subscribe") or {}
         # Queued on the receiving side for every topic: a latest-value receiver would discard superseded states.
         policies = {t: QUEUED for t in subscribe}
-        return RecordingBus(self.id, cfg.get("bind"), subscribe, policies=policies, curve=curve, sink=self._record)
+        # peers: a message is logged under its real sender (a forged source is counted and dropped, not logged)
+        return RecordingBus(self.id, cfg.get("bind"), subscribe, policies=policies, curve=curve, sink=self._record,
+                            peers=cfg.get("peers") or {})
 
     def _record(self, topic: str, payload: bytes, msg: dict[str, Any]) -> None:
         if self.writer.closed:
