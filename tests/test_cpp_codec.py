@@ -223,3 +223,19 @@ def test_codec_speed_is_measured(cpp_bin: Path) -> None:
     assert r["kind"] == "State" and r["bytes"] == vec.stat().st_size
     # A loose bound that still fails for a pathological codec (the measured figure is in docs/cpp.md).
     assert 0 < r["decode_us"] < 1000 and 0 < r["encode_us"] < 1000, r
+
+
+def test_cpp_reads_the_same_topic_table_and_layers_as_python(cpp_bin: Path) -> None:
+    """One definition (messages/schema.yaml): the generated C++ table equals gambol.codec's, row by row."""
+    out = subprocess.run([str(cpp_bin / "gambol_msgtool"), "topics"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    cpp = json.loads(out.stdout)
+
+    def row(spec: codec.TopicSpec) -> dict:
+        return {"kind": spec.kind, "policy": spec.policy, "hwm": spec.hwm, "max_bytes": spec.max_bytes,
+                "burst": spec.burst}
+
+    assert cpp["layers"] == list(codec.layers())
+    assert cpp["defaults"] == row(codec.topic_defaults())
+    assert cpp["topics"] == {name: row(spec) for name, spec in codec.topics().items()}
+    assert cpp["topics"]["targets"]["policy"] == "queued"  # the two runtimes once disagreed on it

@@ -6,6 +6,9 @@
 //                                      payloads made by gambol/codec.py and compare.
 //   gambol_msgtool bench FILE [N]      time decode and encode of the payload in FILE (e.g. a vector),
 //                                      print {"bytes", "decode_us", "encode_us"} (median of N runs).
+//   gambol_msgtool topics              print the generated topic table and layer names as JSON
+//                                      {"layers", "defaults", "topics": {name: {kind, policy, hwm, ...}}}
+//                                      (tests compare it with gambol/codec.py's reading of the schema).
 #include "gambol/codec.hpp"
 
 #include <algorithm>
@@ -112,8 +115,29 @@ int bench(const std::string& file, int n) {
 
 }  // namespace
 
+int topics() {
+  auto row = [](const gambol::msg::TopicSpec& t) {
+    gambol::Value r = gambol::Value::object();
+    r["kind"] = std::string(t.kind);
+    r["policy"] = t.latest ? "latest" : "queued";
+    r["hwm"] = t.hwm;
+    r["max_bytes"] = t.max_bytes;
+    r["burst"] = t.burst;
+    return r;
+  };
+  gambol::Value out = gambol::Value::object();
+  out["layers"] = gambol::Value::array();
+  for (auto l : gambol::msg::kLayerNames) out["layers"].push_back(std::string(l));
+  out["defaults"] = row(gambol::msg::kTopicDefaults);
+  out["topics"] = gambol::Value::object();
+  for (const auto& t : gambol::msg::kTopics) out["topics"][std::string(t.name)] = row(t);
+  std::cout << out.dump() << std::endl;
+  return 0;
+}
+
 int main(int argc, char** argv) {
   const std::string mode = argc > 1 ? argv[1] : "";
+  if (mode == "topics") return topics();
   if (mode == "reencode") return reencode(argc > 2 && std::string(argv[2]) == "--decoded");
   if (mode == "bench" && argc > 2) return bench(argv[2], argc > 3 ? std::max(1, std::atoi(argv[3])) : 2000);
   std::cerr << "usage: gambol_msgtool reencode [--decoded] < lines | gambol_msgtool bench FILE [N]\n";
