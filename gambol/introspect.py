@@ -18,10 +18,18 @@ from typing import Any
 from gambol.rundirs import default_run_base, pid_alive
 from gambol.suggest import did_you_mean
 
-# The graph's conventions (docs/nodes.md "Well-known topics"): the kind every shipped node publishes on them.
-WELL_KNOWN_KINDS = {"state": "State", "targets": "PoseTarget", "physics": "PhysicsCommand", "attach": "Attach",
-                    "commands": "ControllerCommand", "input/raw": "InputRaw", "actions": "Action",
-                    "events": "Event", "_hb": "Heartbeat", "_ack": "Ack"}
+
+def _well_known_kinds() -> dict[str, str]:
+    """topic -> kind from the schema's topic table (messages/schema.yaml), read with yaml alone: `topic list`
+    answers without importing the codec (numpy, msgpack)."""
+    from importlib import resources
+
+    import yaml
+
+    doc = yaml.safe_load(resources.files("gambol.messages").joinpath("schema.yaml").read_text())
+    return {t: row["kind"] for t, row in (doc.get("topics") or {}).items() if row.get("kind")}
+
+
 ARRAY_SHOWN = 6  # values of a long array that echo prints before its summary
 
 
@@ -73,7 +81,8 @@ def cmd_topic_list(args: argparse.Namespace) -> int:
 def topic_kinds(g: dict[str, Any], topics: list[str], wait_s: float = 0.5) -> dict[str, str]:
     """Message kind per topic: the well-known ones by convention, others from the first message heard
     (listening at most `wait_s`; a topic nobody published on in that time stays unknown)."""
-    kinds = {t: WELL_KNOWN_KINDS[t] for t in topics if t in WELL_KNOWN_KINDS}
+    known = _well_known_kinds()
+    kinds = {t: known[t] for t in topics if t in known}
     rest = [t for t in topics if t not in kinds and g["topics"].get(t, {}).get("endpoints")]
     if not rest:
         return kinds
@@ -194,7 +203,10 @@ def to_yaml(v: Any, indent: int = 0, full: bool = False) -> list[str]:
         if len(shown) < len(v):
             out.append(pad + f"# ... {len(v) - len(shown)} more ({len(v)} items)")
         return out
-    return [pad + _scalar(v)]
+    text = _scalar(v)
+    if isinstance(v, float) and text.lstrip("-").isdigit():  # a whole float field (time 0.0) reads back as a float
+        text += ".0"
+    return [pad + text]
 
 
 def pick_field(msg: dict[str, Any], field: str) -> Any:
