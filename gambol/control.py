@@ -39,12 +39,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gambol import codec
 from gambol.node import QUEUED, Node, Param
 from gambol.params import resolve
 
-# topic -> message kind, for what controllers may send
-TOPIC_KIND = {"targets": "PoseTarget", "physics": "PhysicsCommand", "attach": "Attach",
-              "commands": "ControllerCommand", "events": "Event"}
+# topic -> message kind, for what controllers may send (the kinds come from the schema's topic table)
+TOPIC_KIND = {t: codec.topic(t).kind for t in ("targets", "physics", "attach", "commands", "events")}
 
 # what a `controller` event says happened (docs/protocol.md, "controller events")
 CONTROLLER_EVENTS = ("configured", "activated", "deactivated", "selected", "failed")

@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-LAYERS = ("keyframe", "script", "reactive", "interactive")
+from gambol import codec
+
+LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 
 
 class CommandError(ValueError):

@@ -228,7 +228,7 @@ class ReactiveController : public Node {
 
   void publish_release(const std::vector<std::string>& joints, double blend) {
     msg::PoseTarget t;   // Outbox.release: zeros, default expiry and pose, release: true
-    t.layer = "reactive";
+    t.layer = std::string(msg::kLayerReactive);  // the layer names are the schema's (messages/schema.yaml)
     t.joints = joints;
     t.q.assign(joints.size(), 0.0);
     t.blend = blend;
@@ -337,7 +337,7 @@ class ReactiveController : public Node {
     ramped(view, joints, q);
     const double blend = targets.blend > 1e-9 ? targets.blend : 0.0;
     msg::PoseTarget t;
-    t.layer = "reactive";
+    t.layer = std::string(msg::kLayerReactive);  // the layer names are the schema's (messages/schema.yaml)
     t.joints = joints;
     t.q = q;
     auto column = [&](const OrderedValues& d, double missing) {
