@@ -1,6 +1,7 @@
 """A rogue node in the balance graph (issue 17: identity, bounds on messages, the rogue-node test).
 
-The rogue (nodes/chaos.py, rogue_* params) is not a lockstep participant. At t = 1 s it sends on `targets`:
+The rogue (gambol/chaos.py, the chaos node's rogue_* params) is not a lockstep participant. At t = 1 s it
+sends on `targets`:
 garbage bytes, wrong-schema maps, the wrong kind, targets with wrong shapes and non-finite numbers, targets
 forged as `balance` with seq 2**62 (before the fix the sim then ignored every later real target of balance as a
 duplicate and the character fell at the 150 N push of t = 2 s), one 10 MB message and a flood of 20000 targets
