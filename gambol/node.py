@@ -163,6 +163,33 @@ class Spin:
                 "contention_max": round(self.contention_max, 3)}
 
 
+PR_SET_PDEATHSIG = 1
+SUPERVISOR_PID_ENV = "GAMBOL_SUPERVISOR_PID"
+RUN_ID_ENV = "GAMBOL_RUN_ID"  # written into the files a node leaves in the run dir: the report takes only its run's
+
+
+def die_with_parent() -> None:
+    """End this process when the supervisor that started it dies, whatever phase it is in (Linux).
+
+    The kernel sends SIGTERM at the parent's death (PR_SET_PDEATHSIG, set here again in case the node was not
+    started through the supervisor's preexec hook); a parent that died before the call is caught by comparing
+    getppid with the pid the supervisor put in the environment. Elsewhere: a no-op."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+    if parent_gone():
+        os._exit(128 + signal.SIGTERM)
+
+
+def parent_gone() -> bool:
+    """Whether the supervisor named by GAMBOL_SUPERVISOR_PID is no longer this process's parent."""
+    want = os.environ.get(SUPERVISOR_PID_ENV)
+    return bool(want) and want.isdigit() and os.getppid() != int(want)
+
+
 class NodeConfig(dict):
     """The JSON config the supervisor writes for a node (docs/protocol.md section 3)."""
 
@@ -248,6 +275,14 @@ class Node:
     def stop(self) -> None:
         self._running = False
 
+    def _on_signal(self, signum: int, _frame: Any = None) -> None:
+        """SIGINT/SIGTERM: end the loop. Before the node is active (configure, the handshake: SIGTERM from the
+        supervisor, or from the kernel at the supervisor's death) there is nothing to flush, so it leaves at
+        once rather than sit out a handshake whose peers are gone (it waited up to handshake_timeout_s)."""
+        self._running = False
+        if self._status == "configuring":
+            raise SystemExit(128 + signum)
+
     # -- the loop --------------------------------------------------------------------------------
     def _make_bus(self) -> Bus:
         cfg = self.config
@@ -291,6 +326,8 @@ class Node:
                   for topic, seq in topics.items() if topic in subscribed and topic != "state"}
         deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
         while any(self.bus._last_seen.get(k, 0) < s for k, s in wanted.items()):
+            if not self._running:
+                break
             if time.monotonic() > deadline:
                 missing = [k for k, s in wanted.items() if self.bus._last_seen.get(k, 0) < s]
                 self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
@@ -317,13 +354,13 @@ class Node:
     def run(self) -> int:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self.stop())
+            signal.signal(sig, self._on_signal)
         self.configure()
         self.bus = self._make_bus()
         self.place_main_thread()
         hb_period = float(self.config.get("heartbeat_s", 0.2))
         expect = self.config.get("expect") or {}
-        short = self.bus.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
+        short = self.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
         if short:
             self.log.warning("handshake timed out; subscribers missing per topic: %s", short)
         self._status = "active"
@@ -378,6 +415,19 @@ class Node:
             self.bus.close()
         return 0
 
+    def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
+        """The handshake, in short slices: between them a node whose supervisor died leaves at once (the parent
+        death signal covers that too; this is the check for where it is unavailable)."""
+        assert self.bus is not None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            short = self.bus.wait_subscribers(expect, max(0.0, min(0.25, left)))
+            if not short or left <= 0:
+                return short
+            if parent_gone():
+                raise SystemExit(128 + signal.SIGTERM)
+
     def place_main_thread(self) -> None:
         """Run this node's main thread on the CPUs of config key ``cpus`` (the launch file's, or the lockstep
         placement). Called after the bus exists, so ZeroMQ's I/O threads, started with the bus, keep the whole
@@ -399,7 +449,7 @@ class Node:
             return
         out = self.run_dir / "stats"
         out.mkdir(parents=True, exist_ok=True)
-        data = {"node": self.id, "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
+        data = {"node": self.id, "run_id": os.environ.get(RUN_ID_ENV), "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
                 "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
                 "io_cpus": self.config.get("io_cpus")}
         if self.report:

@@ -11,7 +11,7 @@ import os
 import sys
 from typing import Any
 
-from gambol.node import Node
+from gambol.node import Node, die_with_parent
 from gambol.params import ParamError
 
 
@@ -53,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=os.environ.get("GAMBOL_NODE_CONFIG"))
     ap.add_argument("--describe", action="store_true")
     args = ap.parse_args(argv)
+    if not args.describe:
+        die_with_parent()  # before the imports of the node's module (mujoco ...): no phase outlives the graph
     cls = load_node_class(args.node)
     if args.describe:
         print(json.dumps(cls.describe()))

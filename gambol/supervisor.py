@@ -8,6 +8,7 @@ stops them in order) and get SIGTERM from the kernel if the supervisor itself di
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import json
 import logging
 import os
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +58,47 @@ def make_run_dir(run_dir: str | None) -> Path:
         except OSError:
             pass
     return p
+
+
+class RunDirBusy(RuntimeError):
+    """The run dir is locked by another graph's supervisor."""
+
+
+LOCK_NAME = ".lock"
+# What a run leaves in its run dir, cleared when a dir is reused: a report must never show an earlier run's files
+# (the sim killed before writing its final state left the last run's sim_final.json in place, reported as ours).
+RUN_OUTPUTS = ("sim_final.json", "graph.json", "*.config.json", "stats/*.json", "stats/.*.json.tmp",
+               ".sim_final.json.tmp", ".graph.json.tmp")
+
+
+def lock_run_dir(run_dir: Path) -> int:
+    """Take the run dir for this process (an flock on RUN_DIR/.lock, held for the whole run; the kernel lets go
+    when the process ends, kill -9 included). Another graph on the same dir: `RunDirBusy` naming the holder."""
+    run_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
+    fd = os.open(run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+        os.close(fd)
+        raise RunDirBusy(f"run dir {run_dir} is in use by another graph (supervisor pid {holder}); "
+                         "wait for it to end or pass another --run-dir") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    return fd
+
+
+def clear_run_outputs(run_dir: Path) -> list[str]:
+    """Remove what an earlier run left (run dir locked by the caller); return the names removed."""
+    gone = []
+    for pattern in RUN_OUTPUTS:
+        for f in run_dir.glob(pattern):
+            try:
+                f.unlink()
+                gone.append(str(f.relative_to(run_dir)))
+            except OSError:
+                pass
+    return gone
 
 
 def _free_port(host: str) -> int:
@@ -108,6 +151,32 @@ class Supervisor:
         self.started_wall = 0.0
         self.heartbeats: dict[str, dict[str, Any]] = {}
         self.silent: set[str] = set()
+        # written into every file the nodes leave in the run dir (GAMBOL_RUN_ID): the report reads only these
+        self.run_id = uuid.uuid4().hex
+        self._lock_fd: int | None = None
+
+    def lock(self) -> None:
+        """Take the run dir (refused at once if another graph holds it) and clear an earlier run's files."""
+        if self._lock_fd is None:
+            self._lock_fd = lock_run_dir(self.run_dir)
+            (self.run_dir / "stats").mkdir(exist_ok=True)
+            clear_run_outputs(self.run_dir)
+
+    def release(self) -> None:
+        """Let go of the run dir (after the report is assembled)."""
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def _ours(self, path: Path) -> dict[str, Any] | None:
+        """A JSON file this run's nodes wrote, or None (absent, unreadable, or another run's)."""
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict) or data.get("run_id") != self.run_id:
+            return None
+        return data
 
     # -- wiring ------------------------------------------------------------------------------------
     def _active_nodes(self) -> list[NodeSpec]:
@@ -234,6 +303,8 @@ class Supervisor:
         env.update(ch.spec.env)
         env["GAMBOL_NODE_CONFIG"] = str(ch.config_path)
         env["GAMBOL_RUN_DIR"] = str(self.run_dir)
+        env["GAMBOL_RUN_ID"] = self.run_id
+        env["GAMBOL_SUPERVISOR_PID"] = str(os.getpid())  # a node whose parent is no longer this pid ends
         env.setdefault("PYTHONUNBUFFERED", "1")
         if self.headless or not env.get("DISPLAY"):
             env.setdefault("MUJOCO_GL", "egl")
@@ -306,6 +377,7 @@ class Supervisor:
 
     def run(self) -> int:
         """Run until the sim ends (duration), every node ended, or SIGINT/SIGTERM. Returns exit code."""
+        self.lock()
         self._wire()
         self.started_wall = time.monotonic()
         sup_bus = Bus(SUPERVISOR_ID, None, {
@@ -402,14 +474,12 @@ class Supervisor:
 
     # -- the report ------------------------------------------------------------------------------------
     def report(self) -> dict[str, Any]:
-        final_path = self.run_dir / "sim_final.json"
-        final = json.loads(final_path.read_text()) if final_path.exists() else {}
+        final = self._ours(self.run_dir / "sim_final.json") or {}
         topics: dict[str, dict[str, int]] = {}
         per_node: dict[str, Any] = {}
         for cid in self.children:
-            p = self.run_dir / "stats" / f"{cid}.json"
             last_hb = self.heartbeats.get(cid, {}).get("topics", {})
-            stats = json.loads(p.read_text()) if p.exists() else {"topics": last_hb}
+            stats = self._ours(self.run_dir / "stats" / f"{cid}.json") or {"topics": last_hb}
             per_node[cid] = stats
             for topic, st in stats.get("topics", {}).items():
                 agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
@@ -419,6 +489,11 @@ class Supervisor:
             agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
             agg["received"] += st["received"]
             agg["dropped"] += st["dropped"]
+        # what this run should have written but did not (a node killed before it wrote): said, never filled in
+        # from an earlier run's files
+        missing = []
+        if "sim" in self.children and not final:
+            missing.append("sim_final.json: the sim's final state (the sim ended before writing it)")
         sim_time = float(final.get("sim_time", self.sim_time))
         wall = getattr(self, "wall_time", time.monotonic() - self.started_wall)
         # A canonical order (time, then reporter, then its own sequence), not arrival order: events of
@@ -444,13 +519,17 @@ class Supervisor:
             "node_runtime": {cid: {"cpus": s.get("cpus"), "io_cpus": s.get("io_cpus"), "spin": s.get("spin")}
                              for cid, s in per_node.items() if "cpus" in s or "spin" in s},
             "events": events,
+            "missing": missing,
         }
 
 
 def run_graph(graph: Graph, run_dir: Path, **kw: Any) -> tuple[int, dict[str, Any]]:
     sup = Supervisor(graph, run_dir, **kw)
-    rc = sup.run()
-    return rc, sup.report()
+    try:
+        rc = sup.run()
+        return rc, sup.report()
+    finally:
+        sup.release()
 
 
 def zmq_version() -> str:

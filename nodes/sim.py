@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import signal
 import time
 from typing import Any
@@ -19,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from gambol import trace
-from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
+from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, RUN_ID_ENV, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command
 
 
@@ -132,12 +133,12 @@ class SimNode(Node):
 
     def run(self) -> int:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self.stop())
+            signal.signal(sig, self._on_signal)  # before it is active: leave at once (orphans, gambol.node)
         self.configure()
         self.bus = self._make_bus()
         self.place_main_thread()
-        short = self.bus.wait_subscribers(self.config.get("expect") or {},
-                                          float(self.config.get("handshake_timeout_s", 20.0)))
+        short = self.wait_subscribers(self.config.get("expect") or {},
+                                      float(self.config.get("handshake_timeout_s", 20.0)))
         if short:
             self.log.warning("handshake timed out; subscribers missing per topic: %s", short)
         self._status = "active"
@@ -231,6 +232,7 @@ class SimNode(Node):
             "state_path": w.state_path, "state_path_note": w.state_path_note,
         })
         final = {
+            "run_id": os.environ.get(RUN_ID_ENV),  # the report takes only its own run's final state
             "sim_time": w.time, "steps": w.step_count, "ticks": self.ticks_run, "wall_time": wall,
             "bodies": w.final_bodies(), "measurements": {**self.report, **w.measurements()},
         }

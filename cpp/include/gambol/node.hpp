@@ -32,6 +32,7 @@
 #include <fcntl.h>
 #include <sched.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/signalfd.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -390,6 +391,7 @@ class Node {
   /// The whole life of the process: arguments, --describe, config, params, run. Returns the exit code.
   int main(int argc, char** argv) {
     block_signals();  // before any thread exists, so ZeroMQ's threads never take SIGINT/SIGTERM
+    die_with_parent();
     std::string config_path;
     bool describe_only = false;
     const std::string prog = argc > 0 ? std::filesystem::path(argv[0]).filename().string() : "node";
@@ -647,6 +649,22 @@ class Node {
   }
 
   // --- signals: blocked in every thread, read through a signalfd in the poll loop --------------
+  /// End with the supervisor, whatever the phase: the kernel sends SIGTERM at its death (PR_SET_PDEATHSIG,
+  /// read through the signalfd like any SIGTERM); a supervisor that died before this call is caught by
+  /// comparing getppid with GAMBOL_SUPERVISOR_PID (also checked in the handshake, see parent_gone).
+  void die_with_parent() {
+    ::prctl(PR_SET_PDEATHSIG, SIGTERM, 0, 0, 0);
+    if (parent_gone()) std::_Exit(128 + SIGTERM);
+  }
+
+  static bool parent_gone() {
+    const char* want = std::getenv("GAMBOL_SUPERVISOR_PID");
+    if (!want || !*want) return false;
+    char* end = nullptr;
+    const long pid = std::strtol(want, &end, 10);
+    return end && *end == '\0' && pid > 0 && static_cast<long>(::getppid()) != pid;
+  }
+
   void block_signals() {
     sigset_t set;
     sigemptyset(&set);
@@ -1046,6 +1064,11 @@ class Node {
         log_warning("handshake timed out; subscribers missing per topic: " + short_by.dump());
         return;
       }
+      if (parent_gone()) {
+        log_info("the supervisor is gone; stopping");
+        stop_ = true;
+        return;
+      }
       poll_once(std::min(0.05, left), /*only_xpub=*/true);
     }
   }
@@ -1095,6 +1118,8 @@ class Node {
     Value d = Value::object();
     d["node"] = id_;
     d["pid"] = static_cast<std::int64_t>(::getpid());
+    // the run that wrote it: the supervisor's report ignores a stats file another run left in the run dir
+    if (const char* run = std::getenv("GAMBOL_RUN_ID")) d["run_id"] = std::string(run);
     d["topics"] = stats_json();
     d["callback_errors"] = callback_errors_;
     Value errs = Value::array();
