@@ -22,6 +22,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         path = launchfile.find_launch_file(args.file)
         overrides = launchfile.parse_set(args.set or [])
         graph = launchfile.load(path, overrides, lockstep=True if args.lockstep else None)
+        launchfile.check_duration(args.duration)
+        for option, out in (("--record", args.record), ("--report", args.report)):
+            if out:  # refused now, not after the run
+                launchfile.check_output_path(out, option)
     except (launchfile.LaunchError, ValueError) as exc:
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
@@ -30,8 +34,14 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
         add_recorder(graph, args.record)
     run_dir = supervisor.make_run_dir(args.run_dir)
-    rc, report = supervisor.run_graph(graph, run_dir, headless=args.headless, duration=args.duration,
-                                      quiet=args.quiet)
+    try:
+        rc, report = supervisor.run_graph(graph, run_dir, headless=args.headless, duration=args.duration,
+                                          quiet=args.quiet)
+    except supervisor.RunDirBusy as exc:
+        print(f"gambol launch: {exc}", file=sys.stderr)
+        return 2
+    for what in report.get("missing", []):
+        print(f"gambol: missing from this run: {what}", file=sys.stderr)
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
@@ -162,7 +172,11 @@ def _cmd_graph(args: argparse.Namespace) -> int:
     if args.file:
         from gambol import launchfile
 
-        gr = launchfile.load(launchfile.find_launch_file(args.file))
+        try:
+            gr = launchfile.load(launchfile.find_launch_file(args.file))
+        except launchfile.LaunchError as exc:  # the same file:line words as gambol launch, no traceback
+            print(f"gambol graph: {exc}", file=sys.stderr)
+            return 2
         edges = [(p.id, t, n.id) for n in gr.nodes for t in n.inputs for p in gr.nodes
                  if t in p.outputs and p.id != n.id]
         names = [n.id for n in gr.nodes]

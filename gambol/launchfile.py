@@ -9,6 +9,7 @@ that publishes that topic.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -181,20 +182,149 @@ def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Para
     return spec
 
 
-def parse_set(items: list[str]) -> dict[str, dict[str, Any]]:
+class Overrides(dict):
+    """``--set`` overrides grouped by node; ``args[(node, param)]`` is the argument that gave each (for errors)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.args: dict[tuple[str, str], str] = {}
+
+
+def parse_set(items: list[str]) -> Overrides:
     """``--set NODE.PARAM=YAML_VALUE`` overrides, grouped by node."""
-    out: dict[str, dict[str, Any]] = {}
+    out = Overrides()
     for item in items:
         if "=" not in item or "." not in item.split("=", 1)[0]:
             raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         key, raw = item.split("=", 1)
         node_id, pname = key.split(".", 1)
+        if not node_id or not pname:
+            raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         try:
             value = yamlio.plain(yamlio.loads(raw, f"--set {key}"))
         except yamlio.YamlError as exc:
             raise LaunchError(f"--set {item!r}: not a YAML value: {exc}") from None
         out.setdefault(node_id, {})[pname] = value
+        out.args[(node_id, pname)] = item
     return out
+
+
+def kind_of(value: Any) -> str:
+    """A value's kind in YAML words (for errors: a LineList is a list to the user)."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return type(value).__name__
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _finite_number(doc: LineDict, key: str, what: str, *, positive: bool = True) -> float:
+    """A top-level number that must be finite (and > 0): `duration`, the timeouts."""
+    value = doc[key]
+    if not _is_number(value) or not math.isfinite(value) or (value <= 0 if positive else value < 0):
+        bound = "> 0" if positive else ">= 0"
+        raise LaunchError(f"{doc.where(key)}: {key} must be a finite number {bound} ({what}), got {value!r}")
+    return float(value)
+
+
+def check_duration(value: float | None, where: str = "--duration") -> float | None:
+    """A duration given on the command line: finite and > 0."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise LaunchError(f"{where} {value:g}: the duration must be a finite number of seconds > 0")
+    return value
+
+
+def check_output_path(path: str | Path, option: str) -> Path:
+    """A file the run will write (``--record``, ``--report``): refused now, naming the option, if it cannot be
+    written, rather than after the run. Creates missing parent folders (as the writers would)."""
+    p = Path(path)
+    try:
+        if p.is_dir():
+            raise LaunchError(f"{option} {path}: is a directory, not a file")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise LaunchError(f"{option} {path}: cannot write there: {exc.strerror or exc}") from None
+    return p
+
+
+def _line_at(params: Any, path: tuple[Any, ...], default: int) -> int:
+    """The line of the value at ``path`` inside a node's params (as deep as the YAML has lines for it)."""
+    line, node = default, params
+    for step in path:
+        if isinstance(node, LineDict) and step in node:
+            line, node = node.line_of(step), node[step]
+        elif isinstance(node, yamlio.LineList) and isinstance(step, int) and 0 <= step < len(node):
+            line, node = node.line_of(step), node[step]
+        else:
+            break
+    return line
+
+
+def _list_of_names(nd: LineDict, key: str, what: str) -> list[str]:
+    raw = nd.get(key)
+    if raw is None:
+        return []
+    if not isinstance(raw, list) or not all(isinstance(t, str) and t for t in raw):
+        raise LaunchError(f"{nd.where(key)}: '{key}' must be a list of {what}, like [events], got {raw!r}")
+    return list(raw)
+
+
+def _env(nd: LineDict) -> dict[str, str]:
+    raw = nd.get("env")
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise LaunchError(f"{nd.where('env')}: 'env' must be a mapping NAME: value, got {kind_of(raw)}")
+    out = {}
+    for k, v in raw.items():
+        if not isinstance(k, str) or not k or "=" in k or "\0" in k:
+            raise LaunchError(f"{raw.where(k)}: env: {k!r} is not an environment variable name")
+        if isinstance(v, (dict, list)) or v is None:
+            raise LaunchError(f"{raw.where(k)}: env {k}: the value must be a string or a number, got {v!r}")
+        out[k] = str(v).lower() if isinstance(v, bool) else str(v)
+    return out
+
+
+def _respawn(nd: LineDict) -> Respawn:
+    rs = nd.get("respawn", "never")
+    where = nd.where("respawn")
+    usage = "respawn is never | on-failure | always or {policy, max_retries, backoff_s}"
+    if isinstance(rs, str):
+        rs = {"policy": rs}
+    if not isinstance(rs, dict):
+        raise LaunchError(f"{where}: {usage}")
+    line = rs.where if isinstance(rs, LineDict) else (lambda _k: where)
+    for key in rs:
+        if key not in ("policy", "max_retries", "backoff_s"):
+            raise LaunchError(f"{line(key)}: respawn: unknown key {key!r}; {usage}")
+    policy = rs.get("policy", "never")
+    if policy not in ("never", "on-failure", "always"):
+        raise LaunchError(f"{line('policy')}: {usage}, not {policy!r}")
+    retries = rs.get("max_retries", 3)
+    if not isinstance(retries, int) or isinstance(retries, bool) or not 0 <= retries <= 1000:
+        raise LaunchError(f"{line('max_retries')}: respawn max_retries must be a whole number 0..1000, "
+                          f"got {retries!r}")
+    backoff = rs.get("backoff_s", 0.5)
+    if not _is_number(backoff) or not math.isfinite(backoff) or not 0 <= backoff <= 3600:
+        raise LaunchError(f"{line('backoff_s')}: respawn backoff_s must be a number of seconds 0..3600, "
+                          f"got {backoff!r}")
+    return Respawn(str(policy), int(retries), float(backoff))
+
+
+def _flag(nd: LineDict, key: str, default: bool) -> bool:
+    value = nd.get(key, default)
+    if not isinstance(value, bool):
+        raise LaunchError(f"{nd.where(key)}: '{key}' must be true or false, got {value!r}")
+    return value
 
 
 def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
@@ -213,6 +343,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
     nodes_raw = doc.get("nodes")
     if not isinstance(nodes_raw, list) or not nodes_raw:
         raise LaunchError(f"{doc.where('nodes')}: 'nodes' must be a non-empty list")
+    set_args = dict(getattr(overrides, "args", {}) or {})
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     transport = doc.get("transport", "ipc")
     if transport not in ("ipc", "tcp"):
@@ -234,8 +365,17 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         seen[node_id] = nd.line_of("id")
         if ("node" in nd) == ("exec" in nd):
             raise LaunchError(f"{nd.where()}: node '{node_id}' needs exactly one of 'node' (Python) or 'exec'")
+        for key in ("node", "exec", "doc"):
+            if key in nd and not (isinstance(nd[key], str) and nd[key].strip()):
+                raise LaunchError(f"{nd.where(key)}: '{key}' must be a non-empty string, got {nd[key]!r}")
+        if "args" in nd and not (isinstance(nd["args"], list)
+                                 and all(isinstance(a, (str, int, float)) for a in nd["args"])):
+            raise LaunchError(f"{nd.where('args')}: 'args' must be a list of strings or numbers")
         if "node" in nd:
             modname = str(nd["node"])
+            if not all(part.isidentifier() for part in modname.replace(":", ".").split(".")):
+                raise LaunchError(f"{nd.where('node')}: node '{modname}' is not a module name like sim or "
+                                  "my_pkg.my_node[:Class]")
             try:
                 cls = load_node_class(modname)
             except ModuleNotFoundError as exc:
@@ -255,55 +395,69 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             spec = _param_spec_from_describe(desc)
             argv = [exe, *[str(a) for a in (nd.get("args") or [])]]
             executable = exe
-        given = dict(nd.get("params") or {})
-        if not isinstance(nd.get("params") or {}, dict):
-            raise LaunchError(f"{nd.where('params')}: 'params' must be a mapping")
-        given.update(overrides.pop(node_id, {}))
+        pmap = nd.get("params")
+        if pmap is not None and not isinstance(pmap, dict):
+            raise LaunchError(f"{nd.where('params')}: 'params' must be a mapping, got {kind_of(pmap)}")
+        given = dict(pmap or {})
+        mine = overrides.pop(node_id, {})
+        given.update(mine)
+
+        def blame(param: str | None, path: tuple[Any, ...] = ()) -> str:
+            """Where a bad param came from: its `--set` argument, or its line in the launch file."""
+            if param in mine:
+                return f"--set {set_args.get((node_id, param), f'{node_id}.{param}=...')!r}"
+            if param is not None and isinstance(pmap, LineDict) and param in pmap:
+                return f"{file}:{_line_at(pmap, (param, *path), nd.line_of('params'))}"
+            return nd.where("params" if "params" in nd else "node")
+
         try:
             resolved = params_mod.resolve(spec, given)
         except params_mod.ParamError as exc:
-            pmap = nd.get("params")
-            bad = str(exc).split("'")[1] if "'" in str(exc) else None
-            line = pmap.line_of(bad) if isinstance(pmap, LineDict) and bad in pmap else nd.line_of("params")
-            raise LaunchError(f"{file}:{line}: node '{node_id}': {exc}") from None
+            raise LaunchError(f"{blame(exc.param)}: node '{node_id}': {exc}") from None
         check = getattr(cls, "check", None) if "node" in nd else None
         if callable(check):  # a node may validate its files (poses, sequences, mappings) before anything starts
             try:
                 check(resolved)
+            except RecursionError:
+                raise LaunchError(f"{blame(None)}: node '{node_id}': a param nests too deeply") from None
             except Exception as exc:
-                where = nd.where("params" if "params" in nd else "node")
-                raise LaunchError(f"{where}: node '{node_id}': {exc}") from None
-        extra_inputs = [str(t) for t in (nd.get("inputs") or [])]
+                path = tuple(getattr(exc, "path", ()) or ())
+                where = blame(path[0], path[1:]) if path else blame(None)
+                message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+                raise LaunchError(f"{where}: node '{node_id}': {message}") from None
+        extra_inputs = _list_of_names(nd, "inputs", "topic names")
         inputs = list(dict.fromkeys([*desc.get("inputs", []), *extra_inputs]))
         required = [*desc.get("required_inputs", []), *extra_inputs]
         outputs = list(dict.fromkeys([*desc.get("outputs", []), *IMPLICIT_OUTPUTS]))
-        rs = nd.get("respawn", "never")
-        if isinstance(rs, str):
-            rs = {"policy": rs}
-        if not isinstance(rs, dict) or rs.get("policy", "never") not in ("never", "on-failure", "always"):
-            raise LaunchError(f"{nd.where('respawn')}: respawn is never | on-failure | always "
-                              "or {policy, max_retries, backoff_s}")
-        respawn = Respawn(rs.get("policy", "never"), int(rs.get("max_retries", 3)), float(rs.get("backoff_s", 0.5)))
-        env = {str(k): str(v) for k, v in (nd.get("env") or {}).items()}
+        respawn = _respawn(nd)
+        env = _env(nd)
         cpus = _cpus(nd.get("cpus"), nd.where("cpus")) if "cpus" in nd else None
         specs.append(NodeSpec(node_id, argv, executable, resolved, inputs, required, outputs,
                               dict(desc.get("policies") or {}), respawn,
-                              bool(nd.get("lockstep", desc.get("lockstep", True))), bool(nd.get("gui", False)),
-                              env, nd.line, desc, bool(nd.get("ends_graph", node_id == "sim")), cpus))
+                              _flag(nd, "lockstep", bool(desc.get("lockstep", True))), _flag(nd, "gui", False),
+                              env, nd.line, desc, _flag(nd, "ends_graph", node_id == "sim"), cpus))
     if overrides:
         bad = sorted(overrides)[0]
-        raise LaunchError(f"--set {bad}.…: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
+        arg = set_args.get((bad, sorted(overrides[bad])[0]), f"{bad}.…")
+        raise LaunchError(f"--set {arg!r}: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
+    duration = None if doc.get("duration") is None else _finite_number(doc, "duration", "simulated seconds")
+    settings = {k: _finite_number(doc, k, "wall seconds") for k in ("lockstep_timeout_s", "handshake_timeout_s",
+                                                                  "heartbeat_s", "peer_timeout_s") if k in doc}
+    for key in ("name", "description", "host"):
+        if key in doc and not isinstance(doc[key], str):
+            raise LaunchError(f"{doc.where(key)}: '{key}' must be a string, got {doc[key]!r}")
     graph = Graph(str(doc.get("name", file.stem)), str(file), specs, transport, str(doc.get("host", "127.0.0.1")),
-                  doc.get("curve"), None if doc.get("duration") is None else float(doc["duration"]),
-                  bool(doc.get("lockstep", False)) if lockstep is None else lockstep,
-                  {k: float(doc[k]) for k in ("lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s",
-                                              "peer_timeout_s") if k in doc},
-                  _lockstep_cpus(doc))
+                  doc.get("curve"), duration, _flag(doc, "lockstep", False) if lockstep is None else lockstep,
+                  settings, _lockstep_cpus(doc))
     by_id = {n.id: n for n in specs}
     for n in specs:
         for topic in n.required_inputs:
             if not [p for p in specs if topic in p.outputs and p.id != n.id]:
                 raise LaunchError(f"{file}:{n.line}: node '{n.id}' needs topic '{topic}' but no node publishes it")
+    curve = doc.get("curve")
+    if curve is not None and not (isinstance(curve, str) and curve
+                                  or isinstance(curve, dict) and isinstance(curve.get("keys"), str)):
+        raise LaunchError(f"{doc.where('curve')}: 'curve' is a keys folder (gambol keys DIR) or {{keys: DIR}}")
     if transport == "tcp" and graph.host not in ("127.0.0.1", "localhost", "::1") and not graph.curve:
         raise LaunchError(f"{doc.where('host')}: a tcp graph on {graph.host} must set 'curve' keys "
                           "(gambol keys DIR); unauthenticated remote peers are refused")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +18,11 @@ _TYPES: dict[str, tuple[type, ...]] = {
 
 
 class ParamError(ValueError):
-    """A parameter that is unknown, of the wrong type or out of range."""
+    """A parameter that is unknown, of the wrong type or out of range; ``param`` names it (None: not one)."""
+
+    def __init__(self, message: str, param: str | None = None) -> None:
+        super().__init__(message)
+        self.param = param
 
 
 @dataclass(frozen=True)
@@ -36,17 +41,25 @@ class Param:
         allowed = _TYPES[self.type]
         bad_bool = isinstance(value, bool) and self.type in ("int", "float")
         if bad_bool or not isinstance(value, allowed):
-            raise ParamError(f"param '{name}': expected {self.type}, got {type(value).__name__} ({value!r})")
+            shown = repr(value)
+            shown = shown if len(shown) <= 80 else shown[:77] + "..."
+            raise ParamError(f"param '{name}': expected {self.type}, got {type(value).__name__} ({shown})", name)
         if self.type == "float":
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                value = math.inf
+            # no param means anything by inf or nan (a comparison with nan is always false: it passed min/max)
+            if not math.isfinite(value):
+                raise ParamError(f"param '{name}': must be a finite number, got {value!r}", name)
         if self.type == "list":
             value = list(value)
         if self.choices is not None and value not in self.choices:
-            raise ParamError(f"param '{name}': {value!r} is not one of {list(self.choices)}")
+            raise ParamError(f"param '{name}': {value!r} is not one of {list(self.choices)}", name)
         if self.min is not None and value < self.min:
-            raise ParamError(f"param '{name}': {value!r} is below the minimum {self.min}")
+            raise ParamError(f"param '{name}': {value!r} is below the minimum {self.min}", name)
         if self.max is not None and value > self.max:
-            raise ParamError(f"param '{name}': {value!r} is above the maximum {self.max}")
+            raise ParamError(f"param '{name}': {value!r} is above the maximum {self.max}", name)
         return value
 
     def describe(self) -> dict[str, Any]:
@@ -61,18 +74,19 @@ class Param:
 def resolve(spec: dict[str, Param], given: dict[str, Any], where: str = "") -> dict[str, Any]:
     """Validate ``given`` against ``spec``; return every param with defaults filled in."""
     prefix = f"{where}: " if where else ""
-    unknown = sorted(set(given) - set(spec))
+    unknown = sorted(set(given) - set(spec), key=str)
     if unknown:
-        raise ParamError(f"{prefix}unknown param '{unknown[0]}' (known: {', '.join(sorted(spec)) or 'none'})")
+        raise ParamError(f"{prefix}unknown param {unknown[0]!r} (known: {', '.join(sorted(spec)) or 'none'})",
+                         unknown[0] if isinstance(unknown[0], str) else None)
     out: dict[str, Any] = {}
     for name, p in spec.items():
         if name in given:
             try:
                 out[name] = p.check(name, given[name])
             except ParamError as exc:
-                raise ParamError(f"{prefix}{exc}") from None
+                raise ParamError(f"{prefix}{exc}", name) from None
         elif p.required:
-            raise ParamError(f"{prefix}param '{name}' is required")
+            raise ParamError(f"{prefix}param '{name}' is required", name)
         else:
             out[name] = p.default
     return out

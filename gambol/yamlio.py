@@ -35,6 +35,9 @@ class LineList(list):
 
 
 _WORD_BOOLS = {"on", "off", "yes", "no", "y", "n"}
+# Deeper YAML is refused, naming the line: the shipped files nest a few levels; a 5000-deep file would
+# otherwise end in a RecursionError (PyYAML's composer recurses per level; libyaml stops at 1000).
+MAX_DEPTH = 100
 
 
 class YamlError(ValueError):
@@ -56,7 +59,28 @@ def _loader(file: str, base: type = REFERENCE_BASE) -> type:
     class Loader(base):  # type: ignore[misc, valid-type]  # base is one of two loader classes, chosen at run time
         pass
 
+    depth = [0]
+
+    def deeper(node: yaml.Node) -> None:
+        depth[0] += 1
+        if depth[0] > MAX_DEPTH:
+            raise YamlError(f"{file}:{node.start_mark.line + 1}: nested deeper than {MAX_DEPTH} levels")
+
     def mapping(loader: yaml.constructor.SafeConstructor, node: yaml.MappingNode) -> LineDict:
+        deeper(node)
+        try:
+            return _mapping(loader, node)
+        finally:
+            depth[0] -= 1
+
+    def sequence(loader: yaml.constructor.SafeConstructor, node: yaml.SequenceNode) -> LineList:
+        deeper(node)
+        try:
+            return _sequence(loader, node)
+        finally:
+            depth[0] -= 1
+
+    def _mapping(loader: yaml.constructor.SafeConstructor, node: yaml.MappingNode) -> LineDict:
         d = LineDict()
         d.file, d.line, d.lines = file, node.start_mark.line + 1, {}
         for knode, vnode in node.value:
@@ -75,7 +99,7 @@ def _loader(file: str, base: type = REFERENCE_BASE) -> type:
             d.lines[key] = knode.start_mark.line + 1
         return d
 
-    def sequence(loader: yaml.constructor.SafeConstructor, node: yaml.SequenceNode) -> LineList:
+    def _sequence(loader: yaml.constructor.SafeConstructor, node: yaml.SequenceNode) -> LineList:
         lst = LineList(loader.construct_object(v, deep=True) for v in node.value)
         lst.file, lst.line = file, node.start_mark.line + 1
         lst.lines = [v.start_mark.line + 1 for v in node.value]
@@ -94,8 +118,30 @@ def loads_with(base: type, text: str, file: str = "<string>") -> Any:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else 0
         raise YamlError(f"{file}:{line}: {exc.problem or exc}") from None
+    except yaml.reader.ReaderError as exc:  # a byte that is no YAML text: a binary file, most often
+        ch = exc.character
+        shown = f"{ch:#04x}" if isinstance(ch, int) else repr(ch)
+        raise YamlError(f"{file}: not a YAML text file (character {shown} at position {exc.position})") from None
     except yaml.YAMLError as exc:
         raise YamlError(f"{file}: {exc}") from None
+    except RecursionError:  # the composer recurses per level: found deeper than the nesting limit
+        raise YamlError(f"{file}:{_too_deep_line(text)}: nested deeper than {MAX_DEPTH} levels") from None
+
+
+def _too_deep_line(text: str) -> int:
+    """The line where ``text`` first nests deeper than MAX_DEPTH (the event parser does not recurse)."""
+    depth = 0
+    try:
+        for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    return ev.start_mark.line + 1
+            elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+    except (yaml.YAMLError, RecursionError):
+        pass
+    return 1
 
 
 # Characters around which the two parsers disagree on what is valid YAML, libyaml accepting what PyYAML refuses:
@@ -117,9 +163,12 @@ def loads(text: str, file: str = "<string>") -> Any:
 def load(path: str | Path) -> Any:
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise YamlError(f"{p}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise YamlError(f"{p}: not a YAML text file (byte {exc.object[exc.start]:#04x} at {exc.start} is not "
+                        "UTF-8)") from None
     return loads(text, str(p))
 
 

@@ -50,6 +50,13 @@ class SimNode(Node):
     OUTPUTS = {"state": LATEST, "events": QUEUED}
     LOCKSTEP = False
 
+    @classmethod
+    def check(cls, params: dict[str, Any]) -> None:
+        """Before anything starts (gambol launch): scene, character, poses, push bodies, rates, world keys."""
+        from gambol.sim.check import check_sim_params
+
+        check_sim_params(params)
+
     def configure(self) -> None:
         from gambol.sim.world import World
 

@@ -58,6 +58,9 @@ def check_sim_params(p: dict[str, Any]) -> None:
     if not (math.isfinite(ratio) and abs(ratio - round(ratio)) <= 1e-9 and round(ratio) >= 1):
         raise ParamProblem(("control_rate",), f"control_rate {p['control_rate']:g} does not divide physics_rate "
                            f"{p['physics_rate']:g} (the control period must be a whole number of physics steps)")
+    duration = p.get("duration")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):  # a float param: finite already
+        raise ParamProblem(("duration",), f"duration must be a number of simulated seconds > 0, got {duration:g}")
     world = p["world"] or {}
     known = world_keys()
     for key in world:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -169,8 +170,8 @@ class PoseLibrary:
         return self
 
     def _collect(self, data: Any, path: str, raw: dict[str, _RawPose]) -> None:
-        if data is None:
-            return
+        if data is None or data == {}:  # an empty file is a mistake (a truncated save), not a file of no poses
+            raise PoseError(path, 1, "the pose file is empty (expected `Name: {joints: {joint: degrees}}`)")
         if not isinstance(data, LineDict):
             raise PoseError(path, getattr(data, "line", 1), "a pose file must be a mapping")
         if "joints" in data or "mirror_of" in data or "base" in data:
@@ -280,6 +281,9 @@ class PoseLibrary:
                     mirror_of=None if mirror_name is None else str(mirror_name))
 
 
+_EXPONENT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+$")
+
+
 def _empty() -> LineDict:
     d = LineDict()
     d.lines = {}
@@ -289,9 +293,15 @@ def _empty() -> LineDict:
 def _number(value: Any, path: str, line: int | None, pose: str, joint: str | None, what: str,
             nonneg: bool = False) -> float:
     where = f"pose {pose!r}" + (f", joint {joint!r}" if joint else "")
+    if isinstance(value, str) and _EXPONENT.match(value.strip()):
+        value = float(value)  # YAML 1.1 reads `1e308` (no dot) as text; it is the number the writer meant
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise PoseError(path, line, f"{where}: {what} must be a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond any float
+        raise PoseError(path, line, f"{where}: {what} must be finite, got an integer of {len(str(value))} "
+                        "digits") from None
     if not math.isfinite(value) and not (math.isnan(value) and what in ("ks", "kd")):
         raise PoseError(path, line, f"{where}: {what} must be finite, got {value!r}")
     if nonneg and value < 0:
