@@ -28,7 +28,14 @@ class ParamProblem(ValueError):
 
 
 def _finite(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite number, as the World reads it: float() of a number or of a numeric string (YAML 1.1 reads
+    `1e12`, without a dot, as a string; the sim has always taken it as the number)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except (ValueError, OverflowError):
+        return False
 
 
 def world_keys() -> list[str]:
@@ -83,10 +90,10 @@ def check_sim_params(p: dict[str, Any]) -> None:
             raise ParamProblem(("pushes", i, "force") if "force" in push else ("pushes", i),
                                f"push {i + 1}: 'force' must be three finite numbers [fx, fy, fz] (N), got {force!r}")
         t = push.get("t", 0.0)
-        if not _finite(t) or t < 0:
+        if not _finite(t) or float(t) < 0:
             raise ParamProblem(("pushes", i, "t"), f"push {i + 1}: 't' must be a finite time >= 0 s, got {t!r}")
         duration = push.get("duration", 0.2)
-        if not _finite(duration) or duration <= 0:
+        if not _finite(duration) or float(duration) <= 0:
             raise ParamProblem(("pushes", i, "duration"),
                                f"push {i + 1}: 'duration' must be a finite number of seconds > 0, got {duration!r}")
     from gambol.sim.charconfig import CharacterError
