@@ -269,6 +269,17 @@ def _line_at(params: Any, path: tuple[Any, ...], default: int) -> int:
     return line
 
 
+def _blame(param: str | None, path: tuple[Any, ...], nd: LineDict, mine: dict[str, Any],
+           set_args: dict[tuple[str, str], str], file: Path) -> str:
+    """Where a node's bad param came from: its `--set` argument, or its line in the launch file."""
+    node_id, pmap = nd.get("id"), nd.get("params")
+    if param in mine:
+        return f"--set {set_args.get((node_id, param), f'{node_id}.{param}=...')!r}"
+    if param is not None and isinstance(pmap, LineDict) and param in pmap:
+        return f"{file}:{_line_at(pmap, (param, *path), nd.line_of('params'))}"
+    return nd.where("params" if "params" in nd else "node")
+
+
 def _list_of_names(nd: LineDict, key: str, what: str) -> list[str]:
     raw = nd.get(key)
     if raw is None:
@@ -402,13 +413,8 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         mine = overrides.pop(node_id, {})
         given.update(mine)
 
-        def blame(param: str | None, path: tuple[Any, ...] = ()) -> str:
-            """Where a bad param came from: its `--set` argument, or its line in the launch file."""
-            if param in mine:
-                return f"--set {set_args.get((node_id, param), f'{node_id}.{param}=...')!r}"
-            if param is not None and isinstance(pmap, LineDict) and param in pmap:
-                return f"{file}:{_line_at(pmap, (param, *path), nd.line_of('params'))}"
-            return nd.where("params" if "params" in nd else "node")
+        def blame(param: str | None, path: tuple[Any, ...] = (), nd: LineDict = nd, mine: dict = mine) -> str:
+            return _blame(param, path, nd, mine, set_args, file)
 
         try:
             resolved = params_mod.resolve(spec, given)

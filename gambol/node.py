@@ -449,7 +449,8 @@ class Node:
             return
         out = self.run_dir / "stats"
         out.mkdir(parents=True, exist_ok=True)
-        data = {"node": self.id, "run_id": os.environ.get(RUN_ID_ENV), "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
+        data = {"node": self.id, "run_id": os.environ.get(RUN_ID_ENV),
+                "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
                 "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
                 "io_cpus": self.config.get("io_cpus")}
         if self.report:
