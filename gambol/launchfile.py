@@ -301,7 +301,7 @@ def _env(nd: LineDict) -> dict[str, str]:
             raise LaunchError(f"{raw.where(k)}: env: {k!r} is not an environment variable name")
         if isinstance(v, (dict, list)) or v is None:
             raise LaunchError(f"{raw.where(k)}: env {k}: the value must be a string or a number, got {v!r}")
-        out[k] = str(v).lower() if isinstance(v, bool) else str(v)
+        out[k] = str(v)
     return out
 
 

@@ -154,11 +154,13 @@ class Supervisor:
         # written into every file the nodes leave in the run dir (GAMBOL_RUN_ID): the report reads only these
         self.run_id = uuid.uuid4().hex
         self._lock_fd: int | None = None
+        self._locked_at = float("inf")
 
     def lock(self) -> None:
         """Take the run dir (refused at once if another graph holds it) and clear an earlier run's files."""
         if self._lock_fd is None:
             self._lock_fd = lock_run_dir(self.run_dir)
+            self._locked_at = time.time() - 1.0  # file times may be a tick coarser than this clock
             (self.run_dir / "stats").mkdir(exist_ok=True)
             clear_run_outputs(self.run_dir)
 
@@ -174,9 +176,16 @@ class Supervisor:
             data = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(data, dict) or data.get("run_id") != self.run_id:
+        if not isinstance(data, dict):
             return None
-        return data
+        if "run_id" in data and data["run_id"] is not None:
+            return data if data["run_id"] == self.run_id else None
+        # a node that writes no run id (an executable built against an older docs/protocol.md): its file
+        # counts only if written since this run took the dir (an earlier run's files were cleared then)
+        try:
+            return data if path.stat().st_mtime >= self._locked_at else None
+        except OSError:
+            return None
 
     # -- wiring ------------------------------------------------------------------------------------
     def _active_nodes(self) -> list[NodeSpec]:
