@@ -181,7 +181,15 @@ def die_with_parent() -> None:
     except (OSError, AttributeError):
         pass
     if parent_gone():
-        os._exit(128 + signal.SIGTERM)
+        end_by_sigterm()
+
+
+def end_by_sigterm() -> None:
+    """End now as a process killed by SIGTERM (what the supervisor counts as stopped, not failed): nothing is
+    owed before the node is active, and the kernel closes its sockets."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.kill(os.getpid(), signal.SIGTERM)
+    os._exit(128 + signal.SIGTERM)  # not reached where the signal is delivered at once (Linux)
 
 
 def parent_gone() -> bool:
@@ -281,7 +289,7 @@ class Node:
         once rather than sit out a handshake whose peers are gone (it waited up to handshake_timeout_s)."""
         self._running = False
         if self._status == "configuring":
-            raise SystemExit(128 + signum)
+            end_by_sigterm()
 
     # -- the loop --------------------------------------------------------------------------------
     def _make_bus(self) -> Bus:
@@ -426,7 +434,7 @@ class Node:
             if not short or left <= 0:
                 return short
             if parent_gone():
-                raise SystemExit(128 + signal.SIGTERM)
+                end_by_sigterm()
 
     def place_main_thread(self) -> None:
         """Run this node's main thread on the CPUs of config key ``cpus`` (the launch file's, or the lockstep
