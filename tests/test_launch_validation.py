@@ -3,6 +3,7 @@ line (a --set override: naming the --set argument), never a traceback."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -154,5 +155,6 @@ def test_pose_check_prints_file_line(tmp_path: Path) -> None:
         out = _cli("pose", "--character", str(char), "check")
         assert out.returncode == 2, out.stderr[-2000:]
         lines = out.stderr.strip().splitlines()
-        assert "Traceback" not in out.stderr and lines[-1].startswith(f"gambol pose: {bad}:"), out.stderr[-2000:]
+        assert "Traceback" not in out.stderr and lines[-1].startswith("gambol pose"), out.stderr[-2000:]
+        assert re.search(rf" {re.escape(str(bad))}:[1-9]\d*: ", lines[-1]), lines[-1]
         assert words in lines[-1], lines[-1]

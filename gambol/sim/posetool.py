@@ -274,18 +274,6 @@ def _print(obj: Any, as_json: bool, text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """`gambol pose ...`; a bad pose file or name is one `file:line` line on stderr, never a traceback."""
-    from .charconfig import CharacterError
-    from .poses import PoseError, UnknownPoseError
-
-    try:
-        return _run(args)
-    except (PoseError, UnknownPoseError, CharacterError) as exc:
-        print(f"gambol pose: {exc}", file=sys.stderr)
-        return 2
-
-
-def _run(args: argparse.Namespace) -> int:
     cmd = args.pose_cmd
     as_json = getattr(args, "json", False)
     if cmd == "joints":
