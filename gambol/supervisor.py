@@ -26,7 +26,7 @@ from typing import Any
 import zmq
 
 from gambol import launchfile
-from gambol.bus import Bus
+from gambol.bus import Bus, CurveConfig
 from gambol.launchfile import Graph, NodeSpec
 from gambol.rundirs import KEEP_RUN_DIRS, clean_run_dirs, default_run_base  # noqa: F401 (re-exported)
 
@@ -144,6 +144,7 @@ class Child:
     reader: threading.Thread | None = None
     started: float = 0.0
     history: list[int] = field(default_factory=list)
+    last_error: str = ""          # the node's last ERROR/error line, for the report when it fails
 
 
 class Supervisor:
@@ -243,6 +244,7 @@ class Supervisor:
             subscribers[(n.id, "events")] = subscribers.get((n.id, "events"), 0) + 1
             subscribers[(n.id, "_hb")] = subscribers.get((n.id, "_hb"), 0) + 1
         curve = self._curve()
+        self.curve = curve      # the supervisor's own SUB must be a CURVE client too, or every node refuses it
         placement: dict[str, list[int]] = {}
         io_cpus: list[int] = []
         if self.graph.lockstep and self.graph.lockstep_cpus == "auto":
@@ -320,7 +322,10 @@ class Supervisor:
 
     def _read_output(self, cid: str, stream: Any) -> None:
         for raw in iter(stream.readline, b""):
-            self._say(f"[{cid}] {raw.decode(errors='replace').rstrip()}")
+            line = raw.decode(errors="replace").rstrip()
+            if " ERROR " in line or line.startswith("ERROR"):
+                self.children[cid].last_error = line[-500:]
+            self._say(f"[{cid}] {line}")
         stream.close()
 
     def _start(self, ch: Child) -> None:
@@ -409,7 +414,8 @@ class Supervisor:
         self.started_wall = time.monotonic()
         sup_bus = Bus(SUPERVISOR_ID, None, {
             "events": [self.endpoints[c] for c in self.children],
-            "_hb": [self.endpoints[c] for c in self.children]})
+            "_hb": [self.endpoints[c] for c in self.children]},
+            curve=CurveConfig.from_dict(self.curve) if getattr(self, "curve", None) else None)
         prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
         def on_signal(*_: Any) -> None:
@@ -537,7 +543,8 @@ class Supervisor:
             "realtime_factor": sim_time / (final.get("wall_time") or wall) if wall > 0 else 0.0,
             # the whole run's: sim_time / wall_time, start-up (imports, model load) and shutdown included
             "sim_per_wall": sim_time / wall if wall > 0 else 0.0,
-            "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code}
+            "nodes": {cid: {"status": c.status, "restarts": c.restarts, "exit_code": c.exit_code,
+                            **({"error": c.last_error} if c.status == "failed" and c.last_error else {})}
                       for cid, c in self.children.items()},
             "topics": topics,
             "topic_stats_by_node": {cid: s.get("topics", {}) for cid, s in per_node.items()},

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 # World keyword arguments the sim node sets itself from its own params: not allowed under `world:`
-SIM_SETS = ("physics_dt", "control_dt", "ks_global", "seed", "pushes", "nan_policy", "initial_pose")
+SIM_SETS = ("physics_dt", "control_dt", "ks_global", "seed", "pushes", "nan_policy", "initial_pose", "standby")
 PUSH_KEYS = ("t", "body", "force", "duration")
 
 

@@ -6,6 +6,14 @@ different values, the applied target (and gains, feed-forward) blend linearly fr
 values to the new ones over the blend time of that change: the target's own `blend`, or `handback` seconds
 when a layer lapses or releases a joint (a release may carry its own blend).
 
+Hot standby (`standby=True`): every layer gets a second row, for a replica controller (launch key `standby: 1`)
+that runs beside the primary and sends the same kind of targets. Per joint the layer's *preferred* row wins over
+its other row; the primary starts preferred. When every joint of the preferred row has lapsed or been released
+while the other row still drives some, the other row becomes preferred (a failover, reported by
+``take_failovers``): the standby's targets take over with no gap beyond the primary's expiry. It stays preferred
+when the primary comes back (no switch back mid-recovery: the returning replica is the new standby).
+``owner`` is always the public layer index; rows are internal.
+
 Cost matters (this runs every control tick): renewing identical targets only moves their expiry; new values
 from the layer that already owns the joints skip the arbitration; blending math runs only while a blend is on.
 """
@@ -17,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 HOLD = -1
+FAILOVER_BLEND = 0.05   # s
+STANDBY_AFTER = 0.03    # s of silence from the preferred row that hands a layer to its live standby row
 
 
 @dataclass
@@ -35,10 +45,27 @@ class Applied:
 class LayerStack:
     def __init__(self, layers: tuple[str, ...], n: int, *, ks_joint: np.ndarray, kd_joint: np.ndarray,
                  ks_global: float, kd_scaling: str, hold_gain: float, hold_damping: float, handback: float,
-                 q0: np.ndarray):
+                 q0: np.ndarray, standby: bool = False, standby_after: float = STANDBY_AFTER):
         self.layers = layers
         self.n = n
-        L = len(layers)
+        nl = len(layers)
+        L = 2 * nl if standby else nl      # rows: one per layer, then one standby row per layer
+        self.rows = L
+        self.standby = bool(standby)
+        self.row_layer = np.arange(L) % nl                   # row -> public layer
+        # arbitration order, lowest first: each layer's other row just below its preferred one
+        self.order = np.array([r for i in range(nl) for r in ((i + nl, i) if standby else (i,))])
+        self._failovers: list[tuple[int, int, int]] = []     # (layer, from row, to row)
+        self._has_driven = np.zeros(L, dtype=bool)          # a row that never drove cannot fail over
+        # Failover on silence: a preferred row not heard for `standby_after` s while its other row was heard
+        # within that time hands over at once, not an expiry later (a killed primary costs 0.03 s, not 0.1 s).
+        # It must exceed the replicas' send period (reactive controllers send every State).
+        self.standby_after = float(standby_after)
+        self._heard_at = np.full(L, -np.inf)
+        self._next_silence_check = 0.0
+        # A failover blends over this (not the handback time): the standby's targets are the same control law's
+        # current output, the applied ones the dead replica's last (an expiry old); a long blend would only lag.
+        self.failover_blend = FAILOVER_BLEND
         self.ks_joint = ks_joint.astype(float)
         self.kd_joint = kd_joint.astype(float)
         self.ks_global = float(ks_global)
@@ -55,7 +82,8 @@ class LayerStack:
         self.live = np.zeros((L, n), dtype=bool)
         self.pose_id = np.zeros((L, n), dtype=int)    # index into pose_names
         self.pose_names: list[str] = [""]
-        self.owner = np.full(n, HOLD, dtype=int)
+        self.owner = np.full(n, HOLD, dtype=int)             # public layer per joint (HOLD: none)
+        self.row_owner = self.owner                           # the winning row (the same array without standby)
         hold = Applied(q0.astype(float).copy(), self.hold_ks.copy(), self.hold_kd.copy(), np.zeros(n))
         self.applied = hold
         self.src = hold.copy()
@@ -90,9 +118,12 @@ class LayerStack:
 
     def set(self, layer: int, idx: np.ndarray, q: np.ndarray, ks_joint: np.ndarray | None,
             kd_joint: np.ndarray | None, tau: np.ndarray | None, pose_gain: float, blend: float,
-            expire_at: float, pose: str, key: tuple | None = None) -> None:
+            expire_at: float, pose: str, key: tuple | None = None, now: float | None = None) -> None:
         """Store targets for joints `idx` on `layer`. NaN ks/kd entries mean the character default.
-        `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised."""
+        `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised.
+        `now` (standby rows only): when they arrived, for the failover on silence."""
+        if self.standby and now is not None:
+            self._heard_at[layer] = now
         fp = (key, q.tobytes(), None if ks_joint is None else ks_joint.tobytes(),
               None if kd_joint is None else kd_joint.tobytes(), None if tau is None else tau.tobytes(),
               pose_gain, pose)
@@ -126,6 +157,7 @@ class LayerStack:
         if not all_live:
             self._live_changed = True
             self.live[layer, ix] = True
+            self._has_driven[layer] = True
         elif (not same_gains or len(self.blending)) and np.array_equal(qrow[ix], q) \
                 and np.array_equal(self.ks[layer][ix], ks) and np.array_equal(self.kd[layer][ix], kd) \
                 and np.array_equal(self.tau[layer][ix], 0.0 if tau is None else tau):
@@ -170,6 +202,8 @@ class LayerStack:
     def update(self, now: float) -> tuple[bool, dict[int, np.ndarray]]:
         """Arbitrate and blend at time `now`. Returns (applied values changed, {layer: joints that lapsed})."""
         lapsed: dict[int, np.ndarray] = {}
+        if self.standby and self._silent(now):
+            self._live_changed = True          # _arbitrate swaps the rows
         if now >= self.next_expiry:
             dead = self.live & (self.expire <= now)
             if dead.any():
@@ -190,7 +224,7 @@ class LayerStack:
         if self._live_changed:
             self._arbitrate(now)
         else:
-            owner = self.owner
+            owner = self.row_owner
             for layer, idx, ix, blend, same_gains in self._pending:
                 mine = owner[ix] == layer
                 full = np.count_nonzero(mine) == mine.size
@@ -226,11 +260,48 @@ class LayerStack:
             self._blend(now)
         return True, lapsed
 
+    def _silent(self, now: float) -> bool:
+        """A pair whose preferred row (that drove) went silent while its other row, live, is still heard."""
+        order, heard, after = self.order, self._heard_at, self.standby_after
+        for k in range(0, len(order), 2):
+            other, pref = order[k], order[k + 1]
+            if self._has_driven[pref] and now - heard[pref] > after >= now - heard[other] \
+                    and self.live[other].any():
+                return True
+        return False
+
+    def _failover(self, now: float) -> None:
+        """A layer whose preferred row drives nothing any more, or went silent, while its other row drives
+        something and is heard: the other row becomes preferred (sticky: it keeps the lead when the first comes
+        back, which makes it the standby)."""
+        order, live, heard, after = self.order, self.live, self._heard_at, self.standby_after
+        for k in range(0, len(order), 2):
+            other, pref = order[k], order[k + 1]
+            # (a standby that starts sending before its primary does not take the lead: the primary never drove)
+            if not self._has_driven[pref] or not live[other].any():
+                continue
+            if not live[pref].any() or now - heard[pref] > after >= now - heard[other]:
+                order[k], order[k + 1] = pref, other
+                self._failovers.append((int(self.row_layer[pref]), int(pref), int(other)))
+
+    def take_failovers(self) -> list[tuple[int, int, int]]:
+        out, self._failovers = self._failovers, []
+        return out
+
     def _arbitrate(self, now: float) -> None:
-        L = len(self.layers)
-        rev = self.live[::-1]
-        owner = np.where(rev.any(axis=0), L - 1 - rev.argmax(axis=0), HOLD)
-        moved = owner != self.owner
+        L = self.rows
+        failed_over = None
+        if self.standby:
+            n_before = len(self._failovers)
+            self._failover(now)
+            if len(self._failovers) > n_before:
+                failed_over = np.array([to for _l, _f, to in self._failovers[n_before:]])
+            rev = self.live[self.order[::-1]]
+            owner = np.where(rev.any(axis=0), self.order[L - 1 - rev.argmax(axis=0)], HOLD)
+        else:
+            rev = self.live[::-1]
+            owner = np.where(rev.any(axis=0), L - 1 - rev.argmax(axis=0), HOLD)
+        moved = owner != self.row_owner
         fresh = np.zeros(self.n, dtype=bool)
         fresh_blend = np.zeros(self.n)
         self.gains_dirty = True
@@ -239,7 +310,8 @@ class LayerStack:
             fresh[sel] = True
             fresh_blend[sel] = blend
         restart = moved | fresh
-        self.owner = owner
+        self.row_owner = owner
+        self.owner = np.where(owner >= 0, self.row_layer[owner], HOLD) if self.standby else owner
         if restart.any():
             j = np.nonzero(restart)[0]
             # blend time: the new values' own blend; a lapse or release hands back over its blend (the longer
@@ -248,13 +320,15 @@ class LayerStack:
             dur = np.where(fresh[j], fresh_blend[j], 0.0)
             dur = np.where(np.isnan(rel), dur, np.maximum(dur, rel))
             dur = np.where(moved[j] & ~fresh[j] & np.isnan(rel), self.handback, dur)
+            if failed_over is not None:
+                dur = np.where(moved[j] & np.isin(owner[j], failed_over), self.failover_blend, dur)
             self._restart(j, dur, now)
         self._release_blend[:] = np.nan
         self._live_changed = False
 
     def _restart(self, j: np.ndarray, dur: np.ndarray, now: float) -> None:
         """Joints j blend from what is applied now to their winner's values (or hold) over dur seconds."""
-        owner = self.owner[j]
+        owner = self.row_owner[j]
         held = owner == HOLD
         goal, ap = self.goal, self.applied
         if held.any():
@@ -308,8 +382,14 @@ class LayerStack:
             self.blending = b[~done]
 
     def live_counts(self) -> np.ndarray:
-        return self.live.sum(axis=1)
+        """Live joints per public layer (both rows of a layer with a standby)."""
+        per_row = self.live.sum(axis=1)
+        return per_row[:len(self.layers)] + per_row[len(self.layers):] if self.standby else per_row
+
+    def layer_live(self, layer: int) -> int:
+        n = int(np.count_nonzero(self.live[layer]))
+        return n + int(np.count_nonzero(self.live[layer + len(self.layers)])) if self.standby else n
 
     def owner_pose(self, i: int) -> str:
-        o = self.owner[i]
+        o = self.row_owner[i]
         return "" if o == HOLD else self.pose_names[self.pose_id[o, i]]
