@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
 from typing import Any
 
 import numpy as np
 
 from gambol import trace
-from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, Node, Param, Spin, spin_setting
+from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, RUN_ID_ENV, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command, bounds_fields
 from gambol.sim.pacing import Pacing
 
@@ -56,6 +57,13 @@ class SimNode(Node):
     INPUTS = {"targets": False, "physics": False, "attach": False, "commands": False}
     OUTPUTS = {"state": LATEST, "events": QUEUED}
     LOCKSTEP = False
+
+    @classmethod
+    def check(cls, params: dict[str, Any]) -> None:
+        """Before anything starts (gambol launch): scene, character, poses, push bodies, rates, world keys."""
+        from gambol.sim.check import check_sim_params
+
+        check_sim_params(params)
     TICKS = True
 
     def configure(self) -> None:
@@ -294,6 +302,7 @@ class SimNode(Node):
             "state_path": w.state_path, "state_path_note": w.state_path_note,
         })
         final = {
+            "run_id": os.environ.get(RUN_ID_ENV),  # the report takes only its own run's final state
             "sim_time": w.time, "steps": w.step_count, "ticks": self.ticks_run, "wall_time": wall,
             "bodies": w.final_bodies(), "measurements": {**self.report, **w.measurements()},
         }
