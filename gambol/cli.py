@@ -98,6 +98,9 @@ def _cmd_launch(args: argparse.Namespace) -> int:
     bad = {n: s for n, s in report["nodes"].items() if s["status"] == "failed"}
     if bad:
         print(f"gambol: failed nodes: {bad}", file=sys.stderr)
+    for c in report.get("failed_controllers", []):
+        print(f"gambol: controller '{c['controller']}' of node '{c['node']}' failed at t={c['t']} "
+              "(its error event says why)", file=sys.stderr)
     return rc
 
 

@@ -460,7 +460,15 @@ class Supervisor:
         failed = [c for c in self.children.values() if c.exit_code not in (0, None, -signal.SIGTERM)]
         if sim is not None and sim.exit_code not in (0, None):
             return 1
+        if self.failed_controllers():  # a controller that faulted mid-run: the graph went on, the run failed
+            return 1
         return 0 if not failed or self.interrupted else 1
+
+    def failed_controllers(self) -> list[dict[str, Any]]:
+        """Every `controller` event with `what: failed` (the runtime's fault report), in arrival order."""
+        return [{"controller": e.get("controller", e.get("source", "")), "node": e.get("source", ""),
+                 "t": e.get("t"), "reason": e.get("reason", "")}
+                for e in self.events if e.get("kind") == "controller" and e.get("what") == "failed"]
 
     def _check_silence(self) -> None:
         """A node that is alive but sends no heartbeat (hung, blocked) is reported once, within peer_timeout."""
@@ -563,6 +571,8 @@ class Supervisor:
                              for cid, s in per_node.items() if "cpus" in s or "spin" in s},
             "events": events,
             "missing": missing,
+            # controllers that faulted while the graph ran (their `error` events hold the message)
+            "failed_controllers": self.failed_controllers(),
         }
 
 

@@ -123,7 +123,8 @@ def lockstep_report(tmp_path_factory) -> tuple[dict, Path]:
                                   "reloader": ("Reloader", reloader_source())}, duration=2.0)
     run = Launched([str(launch_file), "--headless", "--lockstep"], Path(tempfile_short()) / "r")
     try:
-        assert run.wait(120) == 0, run.output()
+        # the graph runs to its end, and the run's exit status says a controller failed (issue 12)
+        assert run.wait(120) == 1, run.output()
         return run.report(), d
     finally:
         run.stop()
@@ -140,6 +141,7 @@ def test_a_raising_script_is_reported_stopped_and_released(lockstep_report):
     assert err["where"] == f"{crasher}:12" and err["file"] == crasher and err["line"] == 12
     assert "RuntimeError: boom at 0.3" in err["message"] and "Traceback" in err["traceback"]
     assert ("Crasher", "failed") in [(e.get("controller"), e.get("what")) for e in ev if e["kind"] == "controller"]
+    assert [(c["controller"], c["node"]) for c in report["failed_controllers"]] == [("Crasher", "scripts")]
     alive = [e["t"] for e in ev if e["kind"] == "crasher_alive"]
     assert max(alive) <= err["t"] + 1e-9                 # never called again
     # its joints went back to the layers below: the script layer empties (no other script drives joints)
