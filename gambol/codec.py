@@ -241,6 +241,9 @@ def _plain(value: Any) -> Any:
     return value
 
 
+plain = _plain  # public: the sim's State packer (gambol/sim/statepack.py) makes its free-form maps the same way
+
+
 def _packer_for(field: Field):
     """A function turning a Python value into its wire form, chosen once per field."""
     t = field.type
@@ -280,6 +283,7 @@ def _encoder(kind_name: str) -> tuple[Kind, tuple[tuple[str, Any, bool, Any], ..
 
 
 _PACKER = msgpack.Packer(use_bin_type=True)
+PACKER = _PACKER  # public: the sim's State packer (gambol/sim/statepack.py) packs with the same Packer
 
 
 def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:

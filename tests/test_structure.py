@@ -30,13 +30,8 @@ FOREIGN_OK = {
     ("argparse", "_SubParsersAction"),    # the type of add_subparsers()' result, for annotations
     ("model", "_address"), ("data", "_address"),   # MjModel/MjData C pointers (the C state packer)
 }
-# Cross-package private access in files other helpers own today, each to be replaced by a public name
-# there; listed so that any new one fails. (World's root and character masks, the codec's packer.)
-KNOWN = {
-    ("nodes/director.py", "_root_free_qadr"),      # moves to gambol/interactive/ (helper H5)
-    ("gambol/sim/statepack.py", "_PACKER"),        # gambol.codec (helper H1)
-    ("gambol/sim/statepack.py", "_plain"),
-}
+# Cross-package private access allowed by exception: none (a new one fails the test).
+KNOWN: set[tuple[str, str]] = set()
 
 
 def _files(root: Path) -> list[Path]:

@@ -48,12 +48,12 @@ def why_not() -> str:
     return _version_mismatch()
 
 
-_pack = codec._PACKER.pack
+_pack = codec.PACKER.pack
 
 
 def _packed(value: Any) -> bytes:
     """A free-form field (map / maps) as the codec writes it."""
-    return _pack(codec._plain(value) if value else value)
+    return _pack(codec.plain(value) if value else value)
 
 
 class StatePayload:
