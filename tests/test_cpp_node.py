@@ -299,7 +299,8 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
         topic, t = next_of("targets", "_ack")
         assert topic == "targets" and t["seq"] == 1
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 0 and ack["published"] == {"targets": 1}
+        # (events#1 is the `configured` controller event it sent when the bus came up, as Python nodes do)
+        assert topic == "_ack" and ack["tick"] == 0 and ack["published"] == {"events": 1, "targets": 1}
 
         # Tick 1 says director published commands#1 before it: the node must wait for that message.
         sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(1))
@@ -310,12 +311,12 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
         assert topic == "targets" and rel["release"] is True, "the command must be delivered before the state"
         topic, ack = next_of("targets", "_ack")
         # the switch is a `controller` event too (what: deactivated): the barrier counts it
-        assert topic == "_ack" and ack["tick"] == 1 and ack["published"] == {"targets": 2, "events": 1}
+        assert topic == "_ack" and ack["tick"] == 1 and ack["published"] == {"targets": 2, "events": 2}
 
         # Tick 2, inactive: an ack and no target.
         sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(2))
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 2 and ack["published"] == {"targets": 2, "events": 1}
+        assert topic == "_ack" and ack["tick"] == 2 and ack["published"] == {"targets": 2, "events": 2}
 
         # Tick 3 after activate: targets again.
         director.publish("commands", "ControllerCommand", target="*", op="activate")
@@ -323,7 +324,7 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
         topic, t = next_of("targets", "_ack")
         assert topic == "targets" and t["seq"] == 3 and not t["release"]
         topic, ack = next_of("targets", "_ack")
-        assert topic == "_ack" and ack["tick"] == 3 and ack["published"] == {"targets": 3, "events": 2}
+        assert topic == "_ack" and ack["tick"] == 3 and ack["published"] == {"targets": 3, "events": 3}
         assert node.terminate() == 0
     st = read_stats(run_dir)["topics"]
     assert st["commands"]["received"] == 2 and st["state"]["received"] == 4

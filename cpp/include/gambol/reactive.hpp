@@ -143,6 +143,12 @@ class ReactiveController : public Node {
     for (const auto& c : claims_in_use_) list += (list.empty() ? "" : ", ") + c;
     log_info(std::string("running (") + (active_ ? "active" : "inactive") + ", activation " + activation_ +
              "); claims " + list);
+    // the bus is up: say the controller is configured, as the Python runtime does (ControllerNode.activate)
+    Value entry = Value::object();
+    entry["controller"] = label();
+    entry["what"] = "configured";
+    entry["reason"] = "configure";
+    event("controller", entry);
   }
 
   // Node shutdown (or the runtime stopping us): hand the joints back at once instead of after `expiry`.
