@@ -60,7 +60,8 @@ def _member(name: str, spec: dict, where: str) -> tuple[str, str]:
         item = next(iter(kinds))
         return LIST_TYPES[item], "{" + ", ".join(_literal(float(v) if item is float else v) for v in items) + "}"
     if kind == "dict":
-        return "gambol::Value", f"gambol::Value::parse({json.dumps(json.dumps(default or {}))})"
+        # `= parse(...)`, not `{parse(...)}`: json's brace initialiser would wrap the object in a one-item array
+        return "gambol::Value", f" = gambol::Value::parse({json.dumps(json.dumps(default or {}))})"
     raise SchemaError(f"{where}: param {name!r}: type {kind!r} (float, int, bool, str, list, dict)")
 
 

@@ -19,10 +19,12 @@ Per tick, from the State only:
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
+from gambol.control import params_from_yaml
 from gambol.params import Param
 from gambol.sim.roles import roles_of
 
@@ -45,8 +47,6 @@ from .geometry import (
 from .legs import FULL_LEG_ROLES, LegModel, LegNames
 from .stateview import StateView
 
-STAND_POSTURE_DEG = {"waist_y": 0.0, "waist_x": 0.0, "waist_z": 0.0}
-
 STAND, SWING = "stand", "swing"
 
 
@@ -55,69 +55,9 @@ class BalanceController(ReactiveController):
 
     name: ClassVar[str] = "balance"
     CLAIMS: ClassVar[tuple[str, ...]] = ("*_hip_*", "*_knee", "*_ankle_*", "waist_*")
-    PARAMS: ClassVar[dict[str, Param]] = {
-        # character
-        "character": Param("str", "humanoid", "character (name or character.yaml): its roles name the bodies "
-                           "and joints, its joint gains are scaled"),
-        "pelvis": Param("str", "", "pelvis body (default: the character's `pelvis` role)"),
-        "strategy": Param("str", "auto", "full (analytic leg IK, steps: the gambol humanoid's leg layout), ankle "
-                          "(COM feedback through the leg roles, any humanoid: gambol.reactive.ankle) or auto "
-                          "(full when every leg role keeps the model's sign, else ankle)",
-                          choices=("auto", "full", "ankle")),
-        "ankle_kp": Param("float", 1.5, "ankle strategy: correction per metre of COM error (rad/m)", min=0.0),
-        "ankle_kd": Param("float", 0.4, "ankle strategy: correction per m/s of COM velocity (rad s/m)", min=0.0),
-        "ankle_max_deg": Param("float", 15.0, "ankle strategy: limit of the correction (deg)", min=0.0),
-        "ankle_hip_share": Param("float", 0.0, "ankle strategy: hip flexion per rad of ankle correction (1)"),
-        "ankle_roll": Param("float", 0.0, "ankle strategy: ankle inversion per rad of lateral correction (1)"),
-        "sole_center": Param("list", [0.05, 0.0, -0.08], "sole centre in the foot frame (m)"),
-        "toe_length": Param("float", 0.19, "ankle to toe tip (m), for heel rise when a leg is out of reach",
-                            min=0.05),
-        "sole_half": Param("list", [0.12, 0.05], "sole half length, half width (m)"),
-        "posture": Param("dict", dict(STAND_POSTURE_DEG), "targets (deg) of claimed non-leg joints"),
-        # ankle strategy
-        "pelvis_height": Param("float", 0.963, "pelvis height target as a fraction of standing_height",
-                               min=0.5, max=1.05),
-        "com_offset": Param("list", [0.0, 0.0], "COM set-point relative to the support centre, heading frame (m)"),
-        "kp_com": Param("float", 2.5, "pelvis shift per metre of COM error (1)", min=0.0),
-        "max_shift": Param("float", 0.16, "limit of that pelvis shift (m)", min=0.0),
-        "kd_com": Param("float", 0.8, "pelvis shift per m/s of COM velocity (s)", min=0.0),
-        # hip strategy
-        "hip_p": Param("float", 4.0, "pelvis pitch/roll target per metre of COM error (rad/m)"),
-        "hip_d": Param("float", 0.6, "pelvis pitch/roll target per m/s of COM velocity (rad s/m)"),
-        "hip_max_deg": Param("float", 30.0, "limit of the hip-strategy pitch/roll (deg)", min=0.0, max=60.0),
-        "hip_max_back_deg": Param("float", 10.0, "limit of the hip-strategy backward lean (deg)", min=0.0,
-                                  max=60.0),
-        "hip_after_step": Param("float", 0.0, "scale of the hip strategy once a step was taken (1)"),
-        # stepping
-        "near_ground": Param("float", 0.03, "a sole this close to the ground counts for the support centre (m)"),
-        "swing_kd": Param("float", 0.1, "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"),
-        "stepping": Param("bool", True, "take a step when the capture point leaves the support"),
-        "step_margin": Param("float", 0.08, "capture point this far outside the support triggers a step (m)"),
-        "swing_time": Param("float", 0.35, "swing duration (s)", min=0.1, max=2.0),
-        "swing_gain": Param("float", 2.0, "stiffness multiplier of the swing leg's hip and knee (1)", min=0.1),
-        "swing_height": Param("float", 0.1, "foot clearance at mid-swing (m)", min=0.0, max=0.3),
-        "step_bias": Param("float", 0.05, "land this far beyond the capture point (m)"),
-        "max_step": Param("float", 0.55, "largest forward step from the stance sole (m)", min=0.05),
-        "max_step_back": Param("float", 0.45, "largest backward step from the stance sole (m)", min=0.05),
-        "max_width": Param("float", 0.45, "largest lateral distance between the soles (m)", min=0.05),
-        "min_width": Param("float", 0.12, "smallest lateral distance between the feet (m)", min=0.0),
-        "close_distance": Param("float", 0.3, "feet farther apart than this (fore-aft, m) after a step: the rear "
-                                "foot steps up beside the front one", min=0.0),
-        "close_width": Param("float", 0.32, "feet farther apart sideways than this after a step: closing step (m)",
-                             min=0.0),
-        "close_speed": Param("float", 1.0, "closing step only when the COM is slower than this (m/s)", min=0.0),
-        "lunge_hold": Param("bool", False, "in a lunge, hold the COM over the foot that caught it"),
-        "stance_width": Param("float", 0.18, "lateral distance of the soles after a closing step (m)", min=0.05),
-        "max_steps": Param("int", 4, "steps in a row before giving up", min=0),
-        "settle_time": Param("float", 0.15, "double support after a step before the next one (s)", min=0.0),
-        "rest_time": Param("float", 1.0, "s standing still (capture point inside, COM < 0.05 m/s) that resets the "
-                           "step count", min=0.0),
-        # lost balance
-        "lost_tilt_deg": Param("float", 50.0, "pelvis tilt beyond which balance is lost (deg)"),
-        "lost_height": Param("float", 0.6, "pelvis below this fraction of standing_height: lost"),
-        "lost_cp_distance": Param("float", 0.45, "capture point this far outside the support with no step left (m)"),
-        "rearm_height": Param("float", 0.9, "automatic re-activation: pelvis above this fraction of standing"),
-    }
+    # One schema for both languages: balance.params.yaml is read here and turned into the C++ port's params
+    # struct at build time (cpp/tools/gen_params.py, cpp/nodes/balance/node.cmake).
+    PARAMS: ClassVar[dict[str, Param]] = params_from_yaml(Path(__file__).with_name("balance.params.yaml"))
 
     # -- setup ------------------------------------------------------------------------------------------
     def configure(self) -> None:
