@@ -201,3 +201,11 @@ def test_absurd_commands_in_lockstep_are_refused_and_change_nothing(launch, tmp_
     assert m["rejected_commands"] == len(BAD)
     assert all(e.get("topic") in ("physics", "targets", "sim.pushes") for e in errors), errors
     assert m["state_hash"] == ref["measurements"]["state_hash"]
+
+
+@pytest.mark.parametrize("q, needle", [([[0.1]], "flat list"), (["x"], "list of numbers"), ([0.1, 0.2], "2 values")])
+def test_a_malformed_q_is_named_as_such(q, needle) -> None:
+    """A nested, non-numeric or wrong-length q gets an error about q's shape (it used to be flattened silently)."""
+    w = World("flat", initial_pose="Stand")
+    with pytest.raises(ValueError, match=needle):
+        w.set_targets("keyframe", ["right_elbow"], q)

@@ -355,8 +355,16 @@ class World:
     def _vector(self, value, n: int, field: str) -> np.ndarray | None:
         if value is None:
             return None
-        arr = value if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1 else \
-            np.asarray(value, dtype=float).reshape(-1)
+        if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+            arr = value
+        else:
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"{field}: a list of numbers (one per joint) is needed, got {value!r:.60}") from None
+            if arr.ndim > 1:  # [[1]] for one joint is a mistake, not one value: say so rather than flatten it
+                raise ValueError(f"{field}: a flat list of numbers (one per joint) is needed, got shape {arr.shape}")
+            arr = arr.reshape(-1)
         if arr.size == 0:
             return None
         if arr.size != n:
