@@ -16,6 +16,7 @@ import numpy as np
 
 from gambol.suggest import did_you_mean
 
+from . import attach, modifiers
 from .character import (
     build_joint_table,
     compile_spec,
@@ -29,19 +30,6 @@ from .poses import PoseLibrary, UnknownPoseError
 from .roles import RoleError, Roles
 
 INTERNAL_PREFIX = "gambol_"
-
-try:  # written by another helper; the model works without them
-    from . import modifiers as _modifiers_mod
-except ModuleNotFoundError as exc:  # pragma: no cover - depends on the tree
-    if exc.name != f"{__package__}.modifiers":
-        raise
-    _modifiers_mod = None
-try:
-    from . import attach as _attach_mod
-except ModuleNotFoundError as exc:  # pragma: no cover
-    if exc.name != f"{__package__}.attach":
-        raise
-    _attach_mod = None
 
 
 class UnknownBodyError(KeyError):
@@ -67,10 +55,8 @@ class CharacterModel:
         self.load_warnings: list[str] = list(comp.warnings)
         if gravity is not None:
             comp.spec.option.gravity = list(map(float, gravity))
-        if _modifiers_mod is not None and hasattr(_modifiers_mod, "prepare_spec"):
-            _modifiers_mod.prepare_spec(comp.spec, self.character_cfg)
-        if _attach_mod is not None and hasattr(_attach_mod, "prepare_spec"):
-            _attach_mod.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
+        modifiers.prepare_spec(comp.spec, self.character_cfg)
+        attach.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
         self.spec = comp.spec
         self.model, msgs = compile_spec(comp.spec)
         self.load_warnings += msgs

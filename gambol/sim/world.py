@@ -14,6 +14,7 @@ import numpy as np
 from gambol import codec
 from gambol.suggest import did_you_mean
 
+from . import attach, modifiers
 from . import sensors as sensor_kinds
 from .character import (
     CharacterError,
@@ -24,19 +25,6 @@ from .contacts import body_pair_contacts, convex_hull, support_points
 from .layers import HOLD, STANDBY_AFTER, LayerStack
 from .model import CharacterModel, UnknownBodyError
 from .poses import Pose, UnknownPoseError
-
-try:  # written by another helper; the World works without them
-    from . import modifiers as _modifiers_mod
-except ModuleNotFoundError as exc:  # pragma: no cover - depends on the tree
-    if exc.name != f"{__package__}.modifiers":
-        raise
-    _modifiers_mod = None
-try:
-    from . import attach as _attach_mod
-except ModuleNotFoundError as exc:  # pragma: no cover
-    if exc.name != f"{__package__}.attach":
-        raise
-    _attach_mod = None
 
 LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 FALL_FRACTION = 0.6      # fall: root below 60 % of the standing height (SPEC)
@@ -61,26 +49,6 @@ class UnknownJointError(KeyError):
 
 class InstabilityError(RuntimeError):
     """tick() was called after the physics blew up under nan_policy='stop'."""
-
-
-class _NoModifiers:
-    """Stands in when gambol.sim.modifiers is not there."""
-
-    def apply(self, op: str, body: str = "", args: dict | None = None) -> None:
-        raise ValueError(f"physics modifier {op!r} unavailable: gambol.sim.modifiers is not installed")
-
-    def state(self) -> dict:
-        return {}
-
-
-class _NoAttachments:
-    def attach(self, link: str, obj: str) -> None:
-        raise ValueError("attachments unavailable: gambol.sim.attach is not installed")
-
-    detach = attach
-
-    def state(self) -> list:
-        return []
 
 
 class _Push:
@@ -259,8 +227,8 @@ class World:
             self._schedule_push(i, push)
         self._add_scene_sensors()
 
-        self.modifiers = _modifiers_mod.Modifiers(self) if _modifiers_mod is not None else _NoModifiers()
-        self.attachments = _attach_mod.Attachments(self) if _attach_mod is not None else _NoAttachments()
+        self.modifiers = modifiers.Modifiers(self)
+        self.attachments = attach.Attachments(self)
         self._mod_before = getattr(self.modifiers, "before_substep", None)
         self._mod_after = getattr(self.modifiers, "after_substep", None)
         # True while the modifiers have no per-substep work (then tick() steps all substeps in one call)
