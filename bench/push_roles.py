@@ -19,6 +19,8 @@ import sys
 import time
 from typing import Any
 
+from gambol.benches.push import largest_survived  # the same scan-then-bisect search
+
 from gambol.reactive.balance import BalanceController
 from gambol.reactive.scenarios import DIRECTIONS, push_spec
 from gambol.reactive.stateview import StateView
@@ -55,25 +57,6 @@ def survives(character: str, force: float, direction: str, mode: str, window: fl
         if view.pos(pelvis)[2] < low or (view.bodies_touching_ground(character_bodies) - feet):
             return False
     return True
-
-
-def largest_survived(trial, step: float, resolution: float, limit: float) -> float:
-    """Scan step, 2 step, ... until the first failure, then bisect that interval to `resolution`."""
-    good = 0.0
-    f = step
-    while f <= limit + 1e-9:
-        if not trial(f):
-            bad = f
-            while bad - good > resolution:
-                mid = 0.5 * (good + bad)
-                if trial(mid):
-                    good = mid
-                else:
-                    bad = mid
-            return round(good, 1)
-        good = f
-        f += step
-    return round(good, 1)
 
 
 def run(character: str = "dm_humanoid", directions: tuple[str, ...] = FOUR, quick: bool = False,
