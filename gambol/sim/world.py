@@ -239,11 +239,7 @@ class World:
     # names
     # =============================================================================================
     def _body_id(self, name: str, where: str = "") -> int:
-        bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
-        if bid < 0:
-            known = [self.model.body(i).name for i in range(1, self.model.nbody)]
-            raise UnknownBodyError(name, known, where)
-        return bid
+        return self.character_model._body_id(name, where)  # the same compiled model (self.model is cm.model)
 
     def body_id(self, name: str) -> int:
         """Body id by name; character link aliases (`RightArm` -> RightHand) are NOT applied here."""
