@@ -23,11 +23,15 @@ machine its own lag in taking States off the socket is part of the figure (`prob
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -153,7 +157,8 @@ nodes:
       backends: [sdl]
       rate: {poll}
       raw_period: 0
-      bench: {{presses: {presses}, period: {period}, hold: 0.004, buttons: [a, b], start_after: 1.5, seed: 1}}
+      bench: {{presses: {presses}, period: {period}, hold: 0.004, buttons: [a, b], start_after: 1.5, seed: 1,
+               t0: {t0!r}, block: {block}, phase: 0}}
   - id: director
     node: director
     params: {{pose_blend: 0.0, pose_hold: 0.0, rest_pose: ""}}
@@ -162,28 +167,75 @@ nodes:
 """
 
 
+BARE = Path(__file__).resolve().parent / "_input_bare.py"
+BLOCK_S = 0.5  # the gambol and the bare presser alternate in blocks of this length (t0 shared)
+
+
+@contextmanager
+def bare_path(tmp: Path, rate: float, poll: float, presses: int, period: float, t0: float,
+              out: dict[str, Any]) -> Iterator[None]:
+    """The bare input path (bench/_input_bare.py: pygame + pyzmq, no gambol code) running beside the graph,
+    pressing in the blocks the gambol presser leaves free; its result lands in ``out`` on exit."""
+    pad_ep, echo_ep = f"ipc://{tmp}/bare_pad", f"ipc://{tmp}/bare_echo"
+    exe = [sys.executable, "-P", str(BARE)]
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+    echo = subprocess.Popen([*exe, "echo", pad_ep, echo_ep, "--rate", str(rate)], env=env,
+                            stdout=subprocess.DEVNULL)
+    pad = subprocess.Popen([*exe, "pad", echo_ep, pad_ep, "--presses", str(presses), "--poll-hz", str(poll),
+                            "--t0", repr(t0), "--block", str(BLOCK_S), "--phase", "1", "--period", str(period),
+                            "--start-after", "1.5"], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        yield
+        try:
+            stdout, _ = pad.communicate(timeout=60 + presses * (period + 0.02) * 2)
+        except subprocess.TimeoutExpired:
+            pad.kill()
+            stdout, _ = pad.communicate()
+        try:
+            out.update(json.loads(stdout.strip().splitlines()[-1]))
+        except (IndexError, ValueError):
+            out["error"] = f"bare input path gave no result (rc {pad.returncode})"
+    finally:
+        for proc in (pad, echo):
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(10)
+
+
 def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.02) -> dict[str, Any]:
-    """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures."""
+    """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures, and the bare path's
+    ``presses`` presses in the alternate blocks of the same minutes."""
     from gambol import launchfile, supervisor
 
     load_before = os.getloadavg()[0]
     physics = 1000.0 if 1000.0 % rate == 0 else rate
+    bare: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="gbi", dir="/tmp") as d:
+        t0 = time.monotonic()
         path = Path(d) / "bench_input.yaml"
-        path.write_text(LAUNCH.format(rate=rate, physics=physics, poll=poll, presses=presses, period=period))
+        path.write_text(LAUNCH.format(rate=rate, physics=physics, poll=poll, presses=presses, period=period,
+                                      t0=t0, block=BLOCK_S))
         graph = launchfile.load(path)
         run_dir = Path(d) / "run"
         run_dir.mkdir()
-        cap = 1.5 + presses * (period + 0.02) + 10.0
-        rc, rep = supervisor.run_graph(graph, run_dir, headless=True, duration=cap, quiet=True, echo_logs=False)
+        # the presser only presses in every other block: twice the time
+        cap = 1.5 + 2 * presses * (period + 0.02) + 10.0
+        with bare_path(Path(d), rate, poll, presses, period, t0, bare):
+            rc, rep = supervisor.run_graph(graph, run_dir, headless=True, duration=cap, quiet=True,
+                                           echo_logs=False)
     probe = (rep.get("node_reports") or {}).get("probe") or {}
     if not probe.get("total_s"):
         raise RuntimeError(f"bench graph measured nothing (rc {rc}): nodes {rep['nodes']}, "
                            f"errors {[e for e in rep['events'] if e['kind'] == 'error'][:3]}")
+    if not bare.get("latency_s"):
+        raise RuntimeError(f"bare input path measured nothing: {bare.get('error', bare)}")
     m = rep.get("measurements") or {}
+    lat, bare_lat = _summary(probe.get("applied_s") or []), _summary(bare["latency_s"])
     return {
         "control_rate_hz": rate, "poll_hz": poll, "presses": probe["presses"], "matched": probe["matched"],
-        "latency_ms": _summary(probe.get("applied_s") or []),
+        "latency_ms": lat,
+        "bare_latency_ms": bare_lat,
+        "ratio_p50": _ratio(lat, bare_lat, "p50"), "ratio_p99": _ratio(lat, bare_lat, "p99"),
         "to_state_ms": _summary(probe["total_s"]),
         "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
@@ -191,7 +243,15 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         # the machine's 1-minute load average (2 cores here): latency tails grow with it
         "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "probe_states_superseded": probe.get("superseded", 0),
+        "input_node": {k: (rep.get("node_reports") or {}).get("input", {}).get(k)
+                       for k in ("polls", "mean_poll_us", "max_poll_us")},
     }
+
+
+def _ratio(a: dict[str, float], b: dict[str, float], key: str) -> float | None:
+    if not a.get(key) or not b.get(key):
+        return None
+    return round(a[key] / b[key], 3)
 
 
 def run(quick: bool = False, progress: bool = True, presses: int | None = None,
@@ -205,6 +265,11 @@ def run(quick: bool = False, progress: bool = True, presses: int | None = None,
         runs.append(measure(rate, n))
     head = runs[0]
     return {"bench": "input", "latency_ms": {k: head["latency_ms"][k] for k in ("p50", "p99", "max")},
+            "bare_latency_ms": {k: head["bare_latency_ms"][k] for k in ("p50", "p99", "max")},
+            "ratio_p50": head["ratio_p50"], "ratio_p99": head["ratio_p99"],
+            "baseline": "bare_latency_ms: a virtual SDL pad press through pygame, a pyzmq hop to a plain echo "
+                        "that answers at its next tick of the same control rate, no gambol code "
+                        "(bench/_input_bare.py), in alternating 0.5 s blocks with the graph's presses",
             "n": head["latency_ms"]["n"], "control_rate_hz": head["control_rate_hz"],
             "target_p99_ms": 5.0, "p99_under_target": head["latency_ms"]["p99"] < 5.0,
             "runs": runs}

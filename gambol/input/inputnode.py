@@ -74,6 +74,11 @@ class _BenchPresser:
         self.buttons = [str(b) for b in cfg.get("buttons", ["a", "b"])]
         self.action = str(cfg.get("action", "select_pose"))
         self.seed = int(cfg.get("seed", 0))
+        # interleaved benches: press only in the blocks of `phase` (block k = floor((now - t0) / block),
+        # pressing when k % 2 == phase); the bench's bare path presses in the others
+        self.t0 = float(cfg.get("t0", 0.0))
+        self.block = float(cfg.get("block", 0.0))
+        self.phase = int(cfg.get("phase", 0))
         self.log = log
         self.pad = VirtualPad()
         self.pad.attach()
@@ -95,6 +100,9 @@ class _BenchPresser:
         if self.stop_flag.wait(self.start_after):
             return
         for k in range(self.presses):
+            while self.block > 0 and int((time.monotonic() - self.t0) // self.block) % 2 != self.phase:
+                if self.stop_flag.wait(0.005):
+                    return
             button = self.buttons[k % len(self.buttons)]
             self.consumed.clear()
             t_press = time.monotonic()
@@ -166,7 +174,8 @@ class InputNode(Node):
         "window": Param("str", "auto", "keyboard window: auto (when a display and the keyboard backend exist), "
                         "always, never", choices=("auto", "always", "never")),
         "terminal": Param("bool", False, "read keys from this process's terminal (running the node by hand)"),
-        "bench": Param("dict", {}, "latency bench mode: {presses, period, hold, buttons, action, start_after}"),
+        "bench": Param("dict", {}, "latency bench mode: {presses, period, hold, buttons, action, start_after, "
+                       "t0, block, phase}"),
     }
     INPUTS = {"state": False}
     OUTPUTS = {"input/raw": LATEST, "actions": QUEUED}
