@@ -18,6 +18,7 @@ baseline measured the same way, ``*ratio*`` for figure / baseline.
 
 from __future__ import annotations
 
+import atexit
 import copy
 import math
 import tempfile
@@ -130,18 +131,20 @@ class BarePyzmq:
         self._pair: tuple[Callable[[int], None], Callable[[], Any]] | None = None
         self.rtt_us: list[float] = []
 
-    def __enter__(self) -> BarePyzmq:
+    def open(self) -> BarePyzmq:
+        """Start the echo process and warm up; ``close()`` ends it (and an exit on an error does too)."""
         from gambol.benches.bus import _pingpong, bare_session
 
         self._pingpong = _pingpong
         self._tmp = tempfile.TemporaryDirectory(prefix="gbz", dir="/tmp")
         self._cm = bare_session(Path(self._tmp.name), self.payload)
         self._pair = self._cm.__enter__()
+        atexit.register(self.close)
         _pingpong(*self._pair, 0, warmup=200)
         return self
 
     def block(self, n: int = 500) -> np.ndarray:
-        assert self._pair is not None, "use BarePyzmq as a context manager"
+        assert self._pair is not None, "BarePyzmq.open() first"
         us = self._pingpong(*self._pair, n, warmup=20)
         self.rtt_us.extend(us.tolist())
         return us
@@ -149,13 +152,22 @@ class BarePyzmq:
     def report(self) -> dict[str, float]:
         return {k: round(v, 2) for k, v in percentiles(self.rtt_us).items()} if self.rtt_us else {"n": 0}
 
-    def __exit__(self, *exc: object) -> None:
+    def close(self) -> None:
+        cm, tmp = self._cm, self._tmp
+        self._cm = self._tmp = self._pair = None
+        atexit.unregister(self.close)
         try:
-            if self._cm is not None:
-                self._cm.__exit__(None, None, None)
+            if cm is not None:
+                cm.__exit__(None, None, None)
         finally:
-            if self._tmp is not None:
-                self._tmp.cleanup()
+            if tmp is not None:
+                tmp.cleanup()
+
+    def __enter__(self) -> BarePyzmq:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def bare_pyzmq_rtt_us(n: int = 2000) -> dict[str, float]:

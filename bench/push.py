@@ -11,6 +11,10 @@ mid-size push can trigger an awkward step that a bigger one does not), so the se
 `step` N increments until the first failure, then bisect the last interval down to `resolution` N; the
 result is the largest force survived with every scanned force below it also survived.
 
+speed (issue 20): per mode, the trials' wall time per simulated second (`wall_per_sim_s`; for cpp the whole
+launch, process start included) against bare mj_step of the same scene (`bare_wall_per_sim_s`, a 0.5 s block
+after every trial, bench/_baseline.py), and `ratio` = the first / the second.
+
 Run: gambol bench push [--json] [--quick]   (prints one JSON object)
 """
 
@@ -22,8 +26,11 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
+
+from gambol.benches._baseline import PhysicsMeter
 
 from gambol.reactive.balance import BalanceController
 from gambol.reactive.scenarios import DIRECTIONS, push_spec
@@ -40,8 +47,9 @@ DURATION = 0.2        # s
 
 
 def survives(force: float, direction: str, mode: str, window: float = 3.0, seed: int = 0,
-             params: dict[str, Any] | None = None, stats: dict[str, Any] | None = None) -> bool:
-    """One in-process lockstep trial (mode python or off)."""
+             params: dict[str, Any] | None = None, stats: dict[str, Any] | None = None,
+             meter: PhysicsMeter | None = None) -> bool:
+    """One in-process lockstep trial (mode python or off); ``meter`` times its ticks against bare physics."""
     world = World("flat", seed=seed, pushes=[push_spec(direction, force, t=PUSH_T, duration=DURATION)])
     controllers = []
     ctl = None
@@ -53,14 +61,15 @@ def survives(force: float, direction: str, mode: str, window: float = 3.0, seed:
     feet = {"RightFoot", "LeftFoot"}
     low = 0.6 * world.standing_height
     ok = True
-    while world.time < PUSH_T + window - 1e-9:
-        state = harness.tick()
-        if world.time < PUSH_T:
-            continue
-        view = StateView(state)
-        if view.pos("Pelvis")[2] < low or (view.bodies_touching_ground(character) - feet):
-            ok = False
-            break
+    with meter.block(world) if meter is not None else nullcontext():
+        while world.time < PUSH_T + window - 1e-9:
+            state = harness.tick()
+            if world.time < PUSH_T:
+                continue
+            view = StateView(state)
+            if view.pos("Pelvis")[2] < low or (view.bodies_touching_ground(character) - feet):
+                ok = False
+                break
     if stats is not None and ctl is not None:
         stats["updates"] = stats.get("updates", 0) + ctl.updates
         stats["seconds"] = stats.get("seconds", 0.0) + ctl.update_s_total
@@ -86,6 +95,16 @@ def largest_survived(trial, step: float, resolution: float, limit: float) -> flo
     return round(good, 1)
 
 
+_SCENE: list[World] = []
+
+
+def _bare_scene() -> World:
+    """The standing humanoid on flat ground, for the bare-physics baseline of trials run in other processes."""
+    if not _SCENE:
+        _SCENE.append(World("flat", initial_pose="Stand"))
+    return _SCENE[0]
+
+
 # -- the C++ hook --------------------------------------------------------------------------------------
 def cpp_binary() -> Path | None:
     return next((b for b in CPP_BINARIES if b.is_file() and os.access(b, os.X_OK)), None)
@@ -95,8 +114,10 @@ def cpp_available() -> bool:
     return cpp_binary() is not None and CPP_LAUNCH.is_file()
 
 
-def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[str, Any] | None = None) -> bool:
-    """One trial through the real graph: launch/balance_cpp.yaml in lockstep with the push set by --set."""
+def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[str, Any] | None = None,
+                 meter: PhysicsMeter | None = None) -> bool:
+    """One trial through the real graph: launch/balance_cpp.yaml in lockstep with the push set by --set.
+    ``meter``: the launch's wall time (process start included) per simulated second against bare physics."""
     push = push_spec(direction, force, t=PUSH_T, duration=DURATION)
     with tempfile.TemporaryDirectory(prefix="gbp", dir="/tmp") as tmp:
         report = Path(tmp) / "report.json"
@@ -104,10 +125,15 @@ def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[
                "--quiet", "--duration", str(PUSH_T + window), "--report", str(report), "--run-dir",
                str(Path(tmp) / "run"), "--set", f"sim.pushes={json.dumps([push])}",
                "--set", 'sim.watch=[["skeleton", "world"]]']
+        t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        wall = time.perf_counter() - t0
         if not report.exists():
             raise RuntimeError(f"cpp trial: no report (rc {proc.returncode}): {proc.stdout[-2000:]}")
         r = json.loads(report.read_text())
+    if meter is not None:
+        scene = _bare_scene()
+        meter.add(wall, PUSH_T + window, scene.model, scene.data)
     node = next((v for k, v in (r.get("node_reports") or {}).items() if k != "sim"), {})
     if stats is not None and node.get("updates"):
         stats["updates"] = stats.get("updates", 0) + int(node["updates"])
@@ -129,28 +155,31 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                                     "python": "in-process lockstep Harness, gambol.reactive.balance",
                                     "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
                                             else "absent (cpp/build/bin/gambol_balance not built)")},
-                           "survived_n": {}, "tick_us": {}}
+                           "survived_n": {}, "tick_us": {}, "speed": {}}
     modes = ["off", "python"] + (["cpp"] if cpp_available() else [])
     for mode in modes:
         stats: dict[str, Any] = {}
         row: dict[str, float] = {}
+        meter = PhysicsMeter()  # wall time per simulated second of the trials vs bare mj_step, interleaved
         for name in DIRECTIONS:
             if mode == "cpp":
-                def trial(f, name=name, stats=stats):
-                    return cpp_survives(f, name, stats=stats)
+                def trial(f, name=name, stats=stats, meter=meter):
+                    return cpp_survives(f, name, stats=stats, meter=meter)
             else:
-                def trial(f, name=name, mode=mode, stats=stats):
-                    return survives(f, name, mode, stats=stats)
+                def trial(f, name=name, mode=mode, stats=stats, meter=meter):
+                    return survives(f, name, mode, stats=stats, meter=meter)
             row[name] = largest_survived(trial, step, resolution, limit)
             if progress:
                 print(f"push {mode:6s} {name:5s} {row[name]:6.1f} N  ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
         out["survived_n"][mode] = row
+        out["speed"][mode] = meter.report()
         if mode != "off":
             n = stats.get("updates", 0)
             out["tick_us"][mode] = round(1e6 * stats.get("seconds", 0.0) / n, 2) if n else None
     if "cpp" not in out["survived_n"]:
         out["survived_n"]["cpp"] = None
         out["tick_us"]["cpp"] = None
+        out["speed"]["cpp"] = None
     out["min_survived_n"] = {m: (min(r.values()) if r else None) for m, r in out["survived_n"].items()}
     out["wall_s"] = round(time.monotonic() - t0, 1)
     return out

@@ -7,6 +7,10 @@
   500 Hz physics: the median of three 20 s runs (all three in lockstep_rtf_*_runs; --quick: one 5 s run),
   with how they ran (lockstep_*hz: the State packed in C or Python, main-thread CPUs, spin windows) and the
   bare mj_step time measured just before each (lockstep_*hz_bare_step_us: this machine's speed moves).
+- baselines (issue 20; bench/_baseline.py): bare pyzmq round trips (`bare_pyzmq_rtt_us`, a plain pyzmq echo
+  process) and bare physics (`lockstep_*hz_bare_rtf`: simulated seconds per wall second of bare mj_step of
+  the same standing humanoid at the same 500 Hz physics) are measured in blocks right before and after each
+  lockstep run; `lockstep_*hz_ratio` = lockstep_rtf / bare_rtf of that run (median over the runs).
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
   --quick: 10 s). A tick is late when it starts more than half a control period after its time.
 """
@@ -48,8 +52,18 @@ def _bare_step_us(steps: int = 2000) -> float:
     return round((time.perf_counter() - t0) / steps * 1e6, 2)
 
 
+def _bare_rtf(world: Any) -> float:
+    """Simulated seconds per wall second of bare mj_step of ``world``'s scene (1 simulated second)."""
+    from gambol.benches._baseline import bare_wall_per_sim_s
+
+    return 1.0 / bare_wall_per_sim_s(world.model, world.data, 1.0)
+
+
 def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    from gambol.benches._baseline import BarePyzmq
     from gambol.benches.sim_step import measure_step_ratio
+
+    from gambol.sim.world import World
 
     def say(msg: str) -> None:
         if progress:
@@ -57,15 +71,27 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
 
     say("physics step vs bare mj_step ...")
     step = measure_step_ratio(seconds=1.0 if quick else 4.0)
-    out: dict[str, Any] = {"bench": "sim", "step": step, "step_ratio": step["step_ratio"]}
+    out: dict[str, Any] = {"bench": "sim", "step": step, "step_ratio": step["step_ratio"],
+                           "bare_step_us": step["bare_step_us"]}
+    scene = World("flat", initial_pose="Stand")
+    zmq_bare = BarePyzmq().open()  # its echo process ends at close() below, or at exit on an error
     for rate in (100, 500):
         say(f"lockstep graph at {rate} Hz control ...")
         # three runs, the median reported with all of them: this machine's speed moves from one run to the next
-        reps, bare = [], []
+        reps, bare, bare_rtf = [], [], []
         for _ in range(1 if quick else 3):
             bare.append(_bare_step_us())
+            before = _bare_rtf(scene)
+            zmq_bare.block(500)
             reps.append(_run(5.0 if quick else 20.0, True, rate))
+            zmq_bare.block(500)
+            bare_rtf.append(0.5 * (before + _bare_rtf(scene)))  # the bare physics of the run's minutes
         rtfs = [r["realtime_factor"] for r in reps]
+        ratios = [r / b for r, b in zip(rtfs, bare_rtf, strict=True)]
+        out[f"lockstep_{rate}hz_bare_rtf"] = round(sorted(bare_rtf)[len(bare_rtf) // 2], 2)
+        out[f"lockstep_{rate}hz_bare_rtf_runs"] = [round(x, 2) for x in bare_rtf]
+        out[f"lockstep_{rate}hz_ratio"] = round(sorted(ratios)[len(ratios) // 2], 4)
+        out[f"lockstep_{rate}hz_ratio_runs"] = [round(x, 4) for x in ratios]
         rep = reps[rtfs.index(sorted(rtfs)[len(rtfs) // 2])]
         out[f"lockstep_rtf_{rate}hz"] = rep["realtime_factor"]
         out[f"lockstep_rtf_{rate}hz_runs"] = [round(x, 2) for x in rtfs]
@@ -73,6 +99,8 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         # how it ran: the State packed in C or Python, main-thread CPUs, spin windows
         out[f"lockstep_{rate}hz"] = {"state_path": rep["measurements"].get("state_path"),
                                      "node_runtime": rep.get("node_runtime", {})}
+    zmq_bare.close()
+    out["bare_pyzmq_rtt_us"] = zmq_bare.report()
     secs = 10.0 if quick else 60.0
     say(f"realtime graph for {secs:.0f} s ...")
     rep = _run(secs, False, 100)

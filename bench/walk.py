@@ -6,6 +6,10 @@ planar, so only forward and back) at each force. Survived = no `fall` (pelvis be
 `window` s after the push. Every trial is an in-process lockstep run (gambol.sim.harness, the same command
 application as the sim node), seed 0.
 
+speed (issue 20): per walk, the trials' wall time per simulated second (`walks.NAME.speed.wall_per_sim_s`)
+against bare mj_step of the same scene (`bare_wall_per_sim_s`, a 0.5 s block after every trial,
+bench/_baseline.py), and `ratio` = the first / the second.
+
 Run: gambol bench walk [--json] [--quick]   (prints one JSON object)
 """
 
@@ -13,7 +17,10 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import nullcontext
 from typing import Any
+
+from gambol.benches._baseline import PhysicsMeter
 
 from gambol.sequence import Catalog, Sequencer, load_book
 from gambol.sim.harness import Harness
@@ -23,17 +30,23 @@ WALKS = {"walk2d": ("walk2d", "walk"), "walk3d": ("walk3d", "walk3d")}   # name 
 DIRECTIONS = {"forward": (1.0, 0.0), "back": (-1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
 
 
-def trial(walk: str, seconds: float, push: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One run: fell (and when), where the pelvis ended."""
+def trial(walk: str, seconds: float, push: dict[str, Any] | None = None,
+          meter: PhysicsMeter | None = None) -> dict[str, Any]:
+    """One run: fell (and when), where the pelvis ended. ``meter`` times its ticks against bare physics."""
     file, sequence = WALKS[walk]
     world = World("flat", seed=0, pushes=[push] if push else [])
     catalog = Catalog.from_world(world)
     harness = Harness(world, [("sequencer", Sequencer(load_book([file], catalog), catalog, sequence=sequence))])
     pelvis = world.body_id("Pelvis")
-    while world.time < seconds - 1e-9:
-        harness.tick()
-        if world.measurements()["falls"]:
-            return {"fell": True, "t": round(world.time, 3)}
+    fell = False
+    with meter.block(world) if meter is not None else nullcontext():
+        while world.time < seconds - 1e-9:
+            harness.tick()
+            if world.measurements()["falls"]:
+                fell = True
+                break
+    if fell:
+        return {"fell": True, "t": round(world.time, 3)}
     x, y = (float(v) for v in world.data.xpos[pelvis, :2])
     return {"fell": False, "x": round(x, 3), "y": round(y, 3)}
 
@@ -48,7 +61,8 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     for walk in WALKS:
         if progress:
             print(f"{walk}: {seconds:.0f} s unpushed ...", file=sys.stderr, flush=True)
-        base = trial(walk, seconds)
+        meter = PhysicsMeter()  # wall time per simulated second of this walk's trials vs bare mj_step
+        base = trial(walk, seconds, meter=meter)
         entry: dict[str, Any] = {"unpushed": {"seconds": seconds, **base}, "survived": {}}
         directions = ("forward", "back") if walk == "walk2d" else tuple(DIRECTIONS)
         for direction in directions:
@@ -57,8 +71,9 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                 if progress:
                     print(f"{walk}: {force:.0f} N {direction} at {len(phases)} phases ...", file=sys.stderr, flush=True)
                 ok = sum(not trial(walk, t + window, {"t": t, "body": "Torso", "force": [force * dx, force * dy, 0.0],
-                                                      "duration": 0.2})["fell"] for t in phases)
+                                                      "duration": 0.2}, meter)["fell"] for t in phases)
                 entry["survived"].setdefault(direction, {})[f"{force:.0f}"] = f"{ok}/{len(phases)}"
+        entry["speed"] = meter.report()
         out["walks"][walk] = entry
     out["wall_s"] = round(time.monotonic() - t0, 1)
     return out
