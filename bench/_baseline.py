@@ -133,19 +133,19 @@ class BarePyzmq:
 
     def open(self) -> BarePyzmq:
         """Start the echo process and warm up; ``close()`` ends it (and an exit on an error does too)."""
-        from gambol.benches.bus import _pingpong, bare_session
+        from gambol.benches.bus import pingpong, bare_session
 
-        self._pingpong = _pingpong
+        self.pingpong = pingpong
         self._tmp = tempfile.TemporaryDirectory(prefix="gbz", dir="/tmp")
         self._cm = bare_session(Path(self._tmp.name), self.payload)
         self._pair = self._cm.__enter__()
         atexit.register(self.close)
-        _pingpong(*self._pair, 0, warmup=200)
+        pingpong(*self._pair, 0, warmup=200)
         return self
 
     def block(self, n: int = 500) -> np.ndarray:
         assert self._pair is not None, "BarePyzmq.open() first"
-        us = self._pingpong(*self._pair, n, warmup=20)
+        us = self.pingpong(*self._pair, n, warmup=20)
         self.rtt_us.extend(us.tolist())
         return us
 

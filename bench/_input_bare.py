@@ -186,6 +186,7 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
     thread = threading.Thread(target=presser, daemon=True)
     thread.start()
     latencies: list[float] = []
+    polled: list[float] = []  # press -> seen in the pump (the input node's `sdl` stage)
     poll_dt = 1.0 / poll_hz
     next_poll = time.monotonic()
     end_after: float | None = None
@@ -198,6 +199,7 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
                         with lock:
                             t_press = pending.pop(0) if pending else None
                         if t_press is not None:
+                            polled.append(time.monotonic() - t_press)
                             pub.send_multipart((b"press", struct.pack("<d", t_press)))
                             consumed.set()
                 next_poll = max(next_poll + poll_dt, now)
@@ -216,7 +218,7 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
         pub.send_multipart((b"stop", b""))
         dev.close()
         ctx.destroy(linger=200)
-    return {"presses": sent[0], "latency_s": latencies}
+    return {"presses": sent[0], "latency_s": latencies, "poll_s": polled}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -66,7 +66,7 @@ def _percentiles(us: np.ndarray) -> dict[str, float]:
             "mean": float(us.mean())}
 
 
-def _pingpong(send, recv, n: int, warmup: int = 500) -> np.ndarray:
+def pingpong(send, recv, n: int, warmup: int = 500) -> np.ndarray:
     out = np.empty(n)
     for i in range(-warmup, n):
         t = time.perf_counter_ns()
@@ -110,7 +110,7 @@ def bare_session(tmp: Path, payload: bytes) -> Iterator[tuple[Callable[[int], No
 
 def bare_rtt(tmp: Path, n: int, payload: bytes) -> np.ndarray:
     with bare_session(tmp, payload) as (send, recv):
-        return _pingpong(send, recv, n)
+        return pingpong(send, recv, n)
 
 
 def _start_echo(tmp: Path, a_ep: str, reply: bool) -> subprocess.Popen:
@@ -160,7 +160,7 @@ def runtime_session(tmp: Path, data: np.ndarray, spin_report: dict[str, Any] | N
 
 def runtime_rtt(tmp: Path, n: int, data: np.ndarray, spin_report: dict[str, Any] | None = None) -> np.ndarray:
     with runtime_session(tmp, data, spin_report) as (send, recv):
-        return _pingpong(send, recv, n)
+        return pingpong(send, recv, n)
 
 
 def interleaved_rtt(tmp: Path, n: int, payload: bytes, data: np.ndarray, block: int = 250,
@@ -169,12 +169,12 @@ def interleaved_rtt(tmp: Path, n: int, payload: bytes, data: np.ndarray, block: 
     processes put on a shared machine changes within a second, and both sets should see the same."""
     bare, rt = np.empty(n), np.empty(n)
     with bare_session(tmp, payload) as b, runtime_session(tmp, data, spin_report) as r:
-        _pingpong(*b, 0, warmup=500)
-        _pingpong(*r, 0, warmup=500)
+        pingpong(*b, 0, warmup=500)
+        pingpong(*r, 0, warmup=500)
         for start in range(0, n, block):
             k = min(block, n - start)
-            bare[start:start + k] = _pingpong(*b, k, warmup=20)
-            rt[start:start + k] = _pingpong(*r, k, warmup=20)
+            bare[start:start + k] = pingpong(*b, k, warmup=20)
+            rt[start:start + k] = pingpong(*r, k, warmup=20)
     return bare, rt
 
 

@@ -168,7 +168,8 @@ nodes:
 
 
 BARE = Path(__file__).resolve().parent / "_input_bare.py"
-BLOCK_S = 0.5  # the gambol and the bare presser alternate in blocks of this length (t0 shared)
+BLOCK_S = 0.1  # the gambol and the bare presser alternate in blocks of this length (t0 shared): short, so a
+# burst of load from other processes (often 50-200 ms) falls on both paths alike
 
 
 @contextmanager
@@ -238,6 +239,7 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         "ratio_p50": _ratio(lat, bare_lat, "p50"), "ratio_p99": _ratio(lat, bare_lat, "p99"),
         "to_state_ms": _summary(probe["total_s"]),
         "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
+        "bare_stages_ms": {"poll": _summary(bare.get("poll_s") or [])},
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
         "tick_period_ms": round(1e3 / rate, 3),
         # the machine's 1-minute load average (2 cores here): latency tails grow with it
@@ -269,7 +271,7 @@ def run(quick: bool = False, progress: bool = True, presses: int | None = None,
             "ratio_p50": head["ratio_p50"], "ratio_p99": head["ratio_p99"],
             "baseline": "bare_latency_ms: a virtual SDL pad press through pygame, a pyzmq hop to a plain echo "
                         "that answers at its next tick of the same control rate, no gambol code "
-                        "(bench/_input_bare.py), in alternating 0.5 s blocks with the graph's presses",
+                        "(bench/_input_bare.py), in alternating 0.1 s blocks with the graph's presses",
             "n": head["latency_ms"]["n"], "control_rate_hz": head["control_rate_hz"],
             "target_p99_ms": 5.0, "p99_under_target": head["latency_ms"]["p99"] < 5.0,
             "runs": runs}

@@ -299,6 +299,13 @@ class Bus:
         if new_conn and hasattr(self, "_poll_items"):
             self._rebuild_items()
 
+    def drop_subscription(self, topic: str) -> None:
+        """Unsubscribe ``topic`` on every connection (messages already queued are still delivered)."""
+        for conn in self._conns.values():
+            if topic in conn.topics:
+                conn.sock.setsockopt(zmq.UNSUBSCRIBE, topic.encode())
+                conn.topics.discard(topic)
+
     def _rebuild_items(self) -> None:
         """The poll list: every connection not waiting for the next tick, then the XPUB (subscription notices)."""
         self._sub_items = [(c.sock, zmq.POLLIN) for c in self._conns.values() if not c.paused]

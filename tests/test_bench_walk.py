@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -17,6 +18,10 @@ def test_bench_walk_quick_prints_one_json_object_with_every_cell() -> None:
         assert not walk["unpushed"]["fell"] and walk["unpushed"]["x"] > 3.0, (name, walk["unpushed"])
         directions = {"forward", "back"} if name == "walk2d" else {"forward", "back", "left", "right"}
         assert set(walk["survived"]) == directions
+        # issue 20: the trials' wall time per simulated second beside bare mj_step of the same scene
+        speed = walk["speed"]
+        assert speed["blocks"] > 0 and speed["wall_per_sim_s"] > 0 and speed["bare_wall_per_sim_s"] > 0
+        assert speed["ratio"] > 0 and math.isfinite(speed["ratio"])
         for cells in walk["survived"].values():
             for cell in cells.values():
                 ok, n = (int(v) for v in cell.split("/"))

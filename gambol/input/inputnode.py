@@ -264,11 +264,23 @@ class InputNode(Node):
             self._poll(now)
 
     def on_state(self, msg: dict[str, Any]) -> None:
+        first = not self.seen_state
         self.seen_state = True
         if self.config_error is not None:
             self._refuse()
         elif self.source is not None and self.lockstep_polling:
             self._poll(msg["time"])
+        elif first and not os.environ.get("GAMBOL_AB_KEEP_STATE"):
+            self._drop_state()
+
+    def _drop_state(self) -> None:
+        """Realtime: the first State is all this node needs (a replay starts with it). Every further one (500
+        a second at 500 Hz control, 2.5 KB each) would wake this latency-critical loop between its polls and be
+        decoded for nothing, so the node unsubscribes."""
+        drop = getattr(self.bus, "drop_subscription", None)
+        if drop is not None:
+            drop("state")
+            self.report["state_unsubscribed"] = True
 
     def deactivate(self) -> None:
         if self.presser is not None:
