@@ -133,7 +133,7 @@ class BarePyzmq:
 
     def open(self) -> BarePyzmq:
         """Start the echo process and warm up; ``close()`` ends it (and an exit on an error does too)."""
-        from gambol.benches.bus import pingpong, bare_session
+        from gambol.benches.bus import bare_session, pingpong
 
         self.pingpong = pingpong
         self._tmp = tempfile.TemporaryDirectory(prefix="gbz", dir="/tmp")

@@ -37,6 +37,7 @@ def test_interleave_alternates_blocks_and_ratio_refuses_bad_baselines() -> None:
 
 def test_physics_meter_times_work_against_bare_mj_step_of_the_same_model() -> None:
     from gambol.benches._baseline import PhysicsMeter
+
     from gambol.sim.world import World
 
     world = World("flat", initial_pose="Stand")
