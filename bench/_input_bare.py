@@ -73,6 +73,7 @@ def echo(sub_ep: str, pub_ep: str, rate: float) -> None:
     t0 = time.monotonic()
     k = 0
     inbox: list[list[bytes]] = []
+    late = 0
     while True:
         deadline = t0 + (k + 1) * dt
         while True:
@@ -82,13 +83,16 @@ def echo(sub_ep: str, pub_ep: str, rate: float) -> None:
             if left <= 0:
                 break
         k += 1
-        if time.monotonic() - deadline > 20 * dt:  # far behind: resynchronise, as the sim does
+        lateness = time.monotonic() - deadline
+        if lateness > 0.5 * dt:  # counted as the sim counts its late ticks
+            late += 1
+        if lateness > 20 * dt:  # far behind: resynchronise, as the sim does
             t0 = time.monotonic() - k * dt
         if inbox:
             applied = time.monotonic()
             for frames in inbox:
                 if frames[0] == b"stop":
-                    pub.send_multipart((b"stop", b""))
+                    pub.send_multipart((b"stop", struct.pack("<qq", late, k)))
                     ctx.destroy(linger=200)
                     return
                 if frames[0] == b"press":
@@ -216,9 +220,17 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
         stop.set()
         thread.join(2.0)
         pub.send_multipart((b"stop", b""))
+        echo_late: float | None = None
+        until = time.monotonic() + 2.0
+        while echo_late is None and time.monotonic() < until:
+            if _wait_readable(sub, 0.05):
+                for frames in _drain(sub):
+                    if frames[0] == b"stop" and len(frames[1]) == 16:
+                        late, ticks = struct.unpack("<qq", frames[1])
+                        echo_late = late / max(1, ticks)
         dev.close()
         ctx.destroy(linger=200)
-    return {"presses": sent[0], "latency_s": latencies, "poll_s": polled}
+    return {"presses": sent[0], "latency_s": latencies, "poll_s": polled, "echo_late_fraction": echo_late}
 
 
 def main(argv: list[str] | None = None) -> int:

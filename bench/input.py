@@ -241,6 +241,7 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
         "bare_stages_ms": {"poll": _summary(bare.get("poll_s") or [])},
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
+        "bare_echo_late_fraction": bare.get("echo_late_fraction"),
         "tick_period_ms": round(1e3 / rate, 3),
         # the machine's 1-minute load average (2 cores here): latency tails grow with it
         "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
