@@ -232,14 +232,17 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         raise RuntimeError(f"bare input path measured nothing: {bare.get('error', bare)}")
     m = rep.get("measurements") or {}
     lat, bare_lat = _summary(probe.get("applied_s") or []), _summary(bare["latency_s"])
+    sdl, bare_poll = _summary(probe["sdl_s"]), _summary(bare.get("poll_s") or [])
     return {
         "control_rate_hz": rate, "poll_hz": poll, "presses": probe["presses"], "matched": probe["matched"],
         "latency_ms": lat,
         "bare_latency_ms": bare_lat,
         "ratio_p50": _ratio(lat, bare_lat, "p50"), "ratio_p99": _ratio(lat, bare_lat, "p99"),
         "to_state_ms": _summary(probe["total_s"]),
-        "stages_ms": {"sdl": _summary(probe["sdl_s"]), "director": _summary(probe["director_s"])},
-        "bare_stages_ms": {"poll": _summary(bare.get("poll_s") or [])},
+        "stages_ms": {"sdl": sdl, "director": _summary(probe["director_s"])},
+        "bare_stages_ms": {"poll": bare_poll},
+        # the input node's own part (press -> action out of its poll) against the bare pump's (press -> seen)
+        "sdl_ratio_p99": _ratio(sdl, bare_poll, "p99"),
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
         "bare_echo_late_fraction": bare.get("echo_late_fraction"),
         "tick_period_ms": round(1e3 / rate, 3),

@@ -44,11 +44,14 @@ def input_table(runs: list[dict[str, Any]]) -> str:
     for i, r in enumerate(runs, 1):
         for k, run in enumerate(r["runs"]):
             lat, bare = run["latency_ms"], run["bare_latency_ms"]
+            sdl, poll = run["stages_ms"]["sdl"], run.get("bare_stages_ms", {}).get("poll", {})
             rows.append([str(i) if k == 0 else "", _f(run["control_rate_hz"], 0), _f(lat["p50"]), _f(bare["p50"]),
                          _f(run["ratio_p50"]), _f(lat["p99"]), _f(bare["p99"]), f"**{_f(run['ratio_p99'])}**",
-                         _f(run["sim_late_fraction"], 3), "-".join(_f(x, 1) for x in run["load_avg"])])
+                         _f(sdl.get("p99")), _f(poll.get("p99")), _f(run["sim_late_fraction"], 3),
+                         _f(run.get("bare_echo_late_fraction"), 3), "-".join(_f(x, 1) for x in run["load_avg"])])
     text = _table(["run", "control Hz", "p50 ms", "bare p50 ms", "ratio p50", "p99 ms", "bare p99 ms",
-                   "ratio p99", "sim late fraction", "load"], rows)
+                   "ratio p99", "input node p99 ms", "bare pump p99 ms", "sim late", "bare echo late", "load"],
+                  rows)
     heads = [r["ratio_p99"] for r in runs]
     if len(heads) > 1:
         text += (f"\n\nHeadline (500 Hz) `ratio_p99` over {len(heads)} runs: {min(heads):.2f}-{max(heads):.2f} "
