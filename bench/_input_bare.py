@@ -193,6 +193,7 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
     polled: list[float] = []  # press -> seen in the pump (the input node's `sdl` stage)
     poll_dt = 1.0 / poll_hz
     next_poll = time.monotonic()
+    cpu0, wall0 = time.process_time(), next_poll
     end_after: float | None = None
     try:
         while True:
@@ -217,6 +218,7 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
             if end_after is not None and time.monotonic() > end_after:
                 break
     finally:
+        cpu_share = (time.process_time() - cpu0) / max(1e-9, time.monotonic() - wall0)
         stop.set()
         thread.join(2.0)
         pub.send_multipart((b"stop", b""))
@@ -230,7 +232,8 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
                         echo_late = late / max(1, ticks)
         dev.close()
         ctx.destroy(linger=200)
-    return {"presses": sent[0], "latency_s": latencies, "poll_s": polled, "echo_late_fraction": echo_late}
+    return {"presses": sent[0], "latency_s": latencies, "poll_s": polled, "echo_late_fraction": echo_late,
+            "cpu_share": round(cpu_share, 4)}
 
 
 def main(argv: list[str] | None = None) -> int:

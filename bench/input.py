@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -203,9 +203,11 @@ def bare_path(tmp: Path, rate: float, poll: float, presses: int, period: float, 
             proc.wait(10)
 
 
-def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.02) -> dict[str, Any]:
-    """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures, and the bare path's
-    ``presses`` presses in the alternate blocks of the same minutes."""
+def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.02,
+            bare_path_too: bool = False) -> dict[str, Any]:
+    """One realtime graph at control rate ``rate``: ``presses`` presses, latency figures; with
+    ``bare_path_too`` (as `run`, the bench, does) also the bare path's ``presses`` presses in the alternate
+    blocks of the same minutes, and the ratios (without it they are None and the graph presses all along)."""
     from gambol import launchfile, supervisor
 
     load_before = os.getloadavg()[0]
@@ -214,24 +216,25 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
     with tempfile.TemporaryDirectory(prefix="gbi", dir="/tmp") as d:
         t0 = time.monotonic()
         path = Path(d) / "bench_input.yaml"
+        block = BLOCK_S if bare_path_too else 0.0
         path.write_text(LAUNCH.format(rate=rate, physics=physics, poll=poll, presses=presses, period=period,
-                                      t0=t0, block=BLOCK_S))
+                                      t0=t0, block=block))
         graph = launchfile.load(path)
         run_dir = Path(d) / "run"
         run_dir.mkdir()
-        # the presser only presses in every other block: twice the time
-        cap = 1.5 + 2 * presses * (period + 0.02) + 10.0
-        with bare_path(Path(d), rate, poll, presses, period, t0, bare):
+        # with the bare path the presser only presses in every other block: twice the time
+        cap = 1.5 + (2 if bare_path_too else 1) * presses * (period + 0.02) + 10.0
+        with bare_path(Path(d), rate, poll, presses, period, t0, bare) if bare_path_too else nullcontext():
             rc, rep = supervisor.run_graph(graph, run_dir, headless=True, duration=cap, quiet=True,
                                            echo_logs=False)
     probe = (rep.get("node_reports") or {}).get("probe") or {}
     if not probe.get("total_s"):
         raise RuntimeError(f"bench graph measured nothing (rc {rc}): nodes {rep['nodes']}, "
                            f"errors {[e for e in rep['events'] if e['kind'] == 'error'][:3]}")
-    if not bare.get("latency_s"):
+    if bare_path_too and not bare.get("latency_s"):
         raise RuntimeError(f"bare input path measured nothing: {bare.get('error', bare)}")
     m = rep.get("measurements") or {}
-    lat, bare_lat = _summary(probe.get("applied_s") or []), _summary(bare["latency_s"])
+    lat, bare_lat = _summary(probe.get("applied_s") or []), _summary(bare.get("latency_s") or [])
     sdl, bare_poll = _summary(probe["sdl_s"]), _summary(bare.get("poll_s") or [])
     return {
         "control_rate_hz": rate, "poll_hz": poll, "presses": probe["presses"], "matched": probe["matched"],
@@ -245,12 +248,13 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         "sdl_ratio_p99": _ratio(sdl, bare_poll, "p99"),
         "sim_late_fraction": m.get("late_fraction"), "sim_max_lateness_ms": m.get("max_lateness_ms"),
         "bare_echo_late_fraction": bare.get("echo_late_fraction"),
+        "bare_pad_cpu_share": bare.get("cpu_share"),  # beside input_node.cpu_share
         "tick_period_ms": round(1e3 / rate, 3),
         # the machine's 1-minute load average (2 cores here): latency tails grow with it
         "load_avg": [round(load_before, 2), round(os.getloadavg()[0], 2)],
         "probe_states_superseded": probe.get("superseded", 0),
         "input_node": {k: (rep.get("node_reports") or {}).get("input", {}).get(k)
-                       for k in ("polls", "mean_poll_us", "max_poll_us")},
+                       for k in ("polls", "mean_poll_us", "max_poll_us", "cpu_share")},
     }
 
 
@@ -268,7 +272,7 @@ def run(quick: bool = False, progress: bool = True, presses: int | None = None,
     for rate in rates:
         if progress:
             print(f"input -> target latency, control {rate:g} Hz, {n} presses ...", file=sys.stderr, flush=True)
-        runs.append(measure(rate, n))
+        runs.append(measure(rate, n, bare_path_too=True))
     head = runs[0]
     return {"bench": "input", "latency_ms": {k: head["latency_ms"][k] for k in ("p50", "p99", "max")},
             "bare_latency_ms": {k: head["bare_latency_ms"][k] for k in ("p50", "p99", "max")},

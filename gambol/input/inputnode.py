@@ -204,6 +204,7 @@ class InputNode(Node):
         self.t_first: float | None = None
         self.seen_state = False
         self.activated_at = 0.0
+        self.cpu_at_activate = 0.0
         self.lockstep_polling = self.lockstep
         self.RATE = None if self.lockstep else float(p["rate"])  # lockstep: one poll per State
         headless = bool(self.config.get("headless"))
@@ -244,6 +245,7 @@ class InputNode(Node):
 
     def activate(self) -> None:
         self.activated_at = time.monotonic()
+        self.cpu_at_activate = time.process_time()
         if self.presser is not None:
             self.presser.start()
 
@@ -299,7 +301,10 @@ class InputNode(Node):
                             "input_events": dict(sorted(self.input_events.items())),
                             "devices": {str(k): v for k, v in self.devices_seen.items()},
                             "raw_published": self.published_raw, "max_poll_us": round(self.max_poll_us, 1),
-                            "mean_poll_us": round(self.poll_s / max(1, self.polls) * 1e6, 2)})
+                            "mean_poll_us": round(self.poll_s / max(1, self.polls) * 1e6, 2),
+                            # the process's CPU share while active (all its threads): what the loop costs
+                            "cpu_share": round((time.process_time() - self.cpu_at_activate)
+                                               / max(1e-9, time.monotonic() - self.activated_at), 4)})
 
     def run(self) -> int:
         rc = super().run()
