@@ -272,7 +272,7 @@ class InputNode(Node):
             self._refuse()
         elif self.source is not None and self.lockstep_polling:
             self._poll(msg["time"])
-        elif first and not os.environ.get("GAMBOL_AB_KEEP_STATE"):
+        elif first:
             self._drop_state()
 
     def _drop_state(self) -> None:
