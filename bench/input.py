@@ -276,7 +276,7 @@ def run(quick: bool = False, progress: bool = True, presses: int | None = None,
     head = runs[0]
     return {"bench": "input", "latency_ms": {k: head["latency_ms"][k] for k in ("p50", "p99", "max")},
             "bare_latency_ms": {k: head["bare_latency_ms"][k] for k in ("p50", "p99", "max")},
-            "ratio_p50": head["ratio_p50"], "ratio_p99": head["ratio_p99"],
+            "ratio_p50": head["ratio_p50"], "ratio_p99": head["ratio_p99"], "sdl_ratio_p99": head["sdl_ratio_p99"],
             "baseline": "bare_latency_ms: a virtual SDL pad press through pygame, a pyzmq hop to a plain echo "
                         "that answers at its next tick of the same control rate, no gambol code "
                         "(bench/_input_bare.py), in alternating 0.1 s blocks with the graph's presses",
