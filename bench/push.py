@@ -146,7 +146,8 @@ def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[
     return not fell and not touched
 
 
-def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """``modes``: a subset of off, python, cpp (default: all, cpp when built)."""
     step, resolution, limit = (50.0, 12.5, 400.0) if quick else (25.0, 5.0, 600.0)
     t0 = time.monotonic()
     out: dict[str, Any] = {"benchmark": "push", "quick": quick, "push_duration_s": DURATION, "body": "Torso",
@@ -156,8 +157,8 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                                     "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
                                             else "absent (cpp/build/bin/gambol_balance not built)")},
                            "survived_n": {}, "tick_us": {}, "speed": {}}
-    modes = ["off", "python"] + (["cpp"] if cpp_available() else [])
-    for mode in modes:
+    available = ["off", "python"] + (["cpp"] if cpp_available() else [])
+    for mode in [m for m in available if modes is None or m in modes]:
         stats: dict[str, Any] = {}
         row: dict[str, float] = {}
         meter = PhysicsMeter()  # wall time per simulated second of the trials vs bare mj_step, interleaved

@@ -86,12 +86,28 @@ def test_bench_sim_has_bare_mj_step_bare_pyzmq_and_lockstep_ratios() -> None:
 
 
 def test_bench_push_has_wall_per_simulated_second_against_bare_physics() -> None:
-    r = _bench("push")
+    from gambol.benches import push
+
+    # the in-process modes (the cpp mode's launches take minutes: its meter is checked on one trial below)
+    r = push.run(quick=True, progress=False, modes=("off", "python"))
     for mode in ("off", "python"):
         speed = r["speed"][mode]
         assert speed["blocks"] > 0 and speed["sim_s"] > 0 and speed["bare_sim_s"] > 0
         for key in ("wall_per_sim_s", "bare_wall_per_sim_s", "ratio"):
             assert _positive(speed[key]), (mode, key, speed)
+
+
+def test_push_cpp_trial_is_metered_against_bare_physics() -> None:
+    from gambol.benches import push
+    from gambol.benches._baseline import PhysicsMeter
+
+    if not push.cpp_available():
+        pytest.skip("the C++ balance node is not built (cpp/build/bin/gambol_balance)")
+    meter = PhysicsMeter()
+    push.cpp_survives(50.0, "+x", meter=meter)
+    rep = meter.report()
+    assert rep["blocks"] == 1 and rep["sim_s"] == pytest.approx(push.PUSH_T + 3.0)
+    assert _positive(rep["wall_per_sim_s"]) and _positive(rep["bare_wall_per_sim_s"]) and _positive(rep["ratio"])
 
 
 def test_bench_input_has_the_bare_pad_path_interleaved(monkeypatch: pytest.MonkeyPatch) -> None:
