@@ -87,14 +87,19 @@ def test_bench_sim_has_bare_mj_step_bare_pyzmq_and_lockstep_ratios() -> None:
 
 def test_bench_push_has_wall_per_simulated_second_against_bare_physics() -> None:
     from gambol.benches import push
+    from gambol.benches._baseline import PhysicsMeter
 
-    # the in-process modes (the cpp mode's launches take minutes: its meter is checked on one trial below)
-    r = push.run(quick=True, progress=False, modes=("off", "python"))
-    for mode in ("off", "python"):
-        speed = r["speed"][mode]
-        assert speed["blocks"] > 0 and speed["sim_s"] > 0 and speed["bare_sim_s"] > 0
-        for key in ("wall_per_sim_s", "bare_wall_per_sim_s", "ratio"):
-            assert _positive(speed[key]), (mode, key, speed)
+    # the JSON of the cheapest mode (PD alone: a full quick search in-process) ...
+    r = push.run(quick=True, progress=False, modes=("off",))
+    speed = r["speed"]["off"]
+    assert speed["blocks"] > 0 and speed["sim_s"] > 0 and speed["bare_sim_s"] > 0
+    for key in ("wall_per_sim_s", "bare_wall_per_sim_s", "ratio"):
+        assert _positive(speed[key]), (key, speed)
+    # ... and the python mode's meter on one trial (its whole search takes minutes on a loaded machine)
+    meter = PhysicsMeter()
+    push.survives(100.0, "+x", "python", meter=meter)
+    rep = meter.report()
+    assert rep["blocks"] == 1 and _positive(rep["ratio"]) and rep["sim_s"] > push.PUSH_T
 
 
 def test_push_cpp_trial_is_metered_against_bare_physics() -> None:
