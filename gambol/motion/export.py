@@ -1,0 +1,129 @@
+"""`gambol export LOG --out run.bvh|run.glb|run.rrd`: bake a recorded run into files other tools read.
+
+The format follows the extension: ``.bvh`` (gambol.motion.bvh), ``.glb`` (gambol.motion.gltf), ``.rrd``
+(gambol.motion.rrd, needs the ``motion`` extra: rerun-sdk). Frames are sampled at ``--fps`` between
+``--from`` and ``--to`` (simulated seconds), each from the `State` at or just before its time. Progress goes to
+stderr as for `gambol render`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FORMATS = (".bvh", ".glb", ".rrd")
+
+
+def _poses(frames: Any, props: list[str]) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    sk = frames.skeleton
+    for st in frames.iter_states():
+        bp, br = sk.world_poses(st)
+        present = [p for p in props if p in st["body_names"]]
+        if present:
+            pp, pr = sk.world_poses(st, present)
+        else:
+            pp, pr = np.zeros((0, 3)), np.zeros((0, 3, 3))
+        yield bp, br, pp, pr
+
+
+def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: float | None = None,
+               end: float | None = None, character: str | None = None, progress: bool = True) -> dict[str, Any]:
+    """Export a log; returns {out, format, frames, sim_span, wall_time, ...}."""
+    from gambol.media.render import Progress
+
+    out = Path(out)
+    fmt = out.suffix.lower()
+    if fmt not in FORMATS:
+        raise ValueError(f"--out {out}: unknown format {out.suffix or '(no extension)'!r}; "
+                         f"give a file ending in {', '.join(FORMATS)}")
+    if fmt == ".rrd":
+        from . import rrd  # before reading the log: a missing rerun-sdk is said at once
+
+        rrd.require()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    frames = _open(log, fps, start, end, character, fmt)
+    try:
+        n = len(frames.times)
+        bar = Progress(n, label=f"export {fmt[1:]}") if progress else None
+        upd = bar.update if bar else None
+        sk = frames.skeleton
+        props = [p.name for p in sk.props]
+        info: dict[str, Any]
+        if fmt == ".bvh":
+            from .bvh import BvhWriter
+
+            w = BvhWriter(out, sk, fps)
+            try:
+                for k, (bp, br, _, _) in enumerate(_poses(frames, [])):
+                    w.frame(bp, br)
+                    if upd:
+                        upd(k + 1)
+            finally:
+                w.close()
+            info = {"frames": w.frames, "joints": len(sk.bones)}
+        elif fmt == ".glb":
+            from .gltf import write_glb
+
+            info = write_glb(out, sk, frames.times, _poses(frames, props), prop_names=props, progress=upd)
+        else:
+            from .rrd import write_rrd
+
+            info = write_rrd(out, frames, progress=upd)
+        damage = frames.reader.damage
+    finally:
+        frames.close()
+    return {"out": str(out), "format": fmt[1:], "fps": fps, "character": sk.character, "sim": frames.sim_id,
+            "sim_span": [float(frames.times[0]), float(frames.times[-1])], "wall_time": time.monotonic() - t0,
+            "log_damage": None if damage is None else str(damage), **info}
+
+
+def _open(log: str | Path, fps: float, start: float | None, end: float | None, character: str | None,
+          fmt: str) -> Any:
+    from .source import open_log
+
+    return open_log(log, fps=fps, start=start, end=end, character=character, with_events=fmt == ".rrd")
+
+
+# =================================================================================================
+# CLI
+# =================================================================================================
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", help="a log written by 'gambol launch --record'")
+    p.add_argument("--out", required=True, help="run.bvh (Blender, Maya, MotionBuilder), run.glb (glTF 2.0 binary) "
+                   "or run.rrd (a Rerun recording)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--from", dest="start", type=float, help="first simulated second")
+    p.add_argument("--to", dest="end", type=float, help="last simulated second")
+    p.add_argument("--character", help="id of the sim node whose character to export (default: the log's 'sim')")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from gambol.recording import LogError
+
+    try:
+        info = export_log(args.log, args.out, fps=args.fps, start=args.start, end=args.end,
+                          character=args.character, progress=True)
+    except (OSError, LogError, ValueError) as exc:
+        from gambol.cli import debugging
+
+        if debugging():
+            raise
+        print(f"gambol export: {exc}", file=sys.stderr)
+        return 2
+    print(f"gambol export: wrote {info['out']} ({info['frames']} frames at {info['fps']:g} fps, "
+          f"t = {info['sim_span'][0]:.2f}..{info['sim_span'][1]:.2f} s)", file=sys.stderr)
+    if info["log_damage"]:
+        print(f"gambol export: the log is damaged; exported what came before: {info['log_damage']}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(info))
+    return 0

@@ -1,0 +1,81 @@
+"""Frames of a recorded log for the exporters: the character's model rebuilt from the sim's params in the
+log header (as `gambol render` does), and the `State` at or just before each frame time, read one at a time
+through the log's index (a long log is never loaded whole)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .skeleton import Skeleton
+
+
+@dataclass
+class LogFrames:
+    path: Path
+    sim_id: str
+    params: dict[str, Any]
+    model: Any                     # gambol.sim.model.CharacterModel
+    skeleton: Skeleton
+    times: np.ndarray
+    states: list[tuple[float, int]]
+    reader: Any
+    events: list[tuple[float, dict[str, Any]]]
+
+    def iter_states(self) -> Iterator[dict[str, Any]]:
+        from gambol.media.render import states_for_frames
+
+        return states_for_frames(self.reader, self.states, self.times)
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def open_log(path: str | Path, *, fps: float = 30.0, start: float | None = None, end: float | None = None,
+             character: str | None = None, with_events: bool = False) -> LogFrames:
+    """The frames to export. ``character``: the id of the sim node whose character to take (default: the
+    log's simulation node, id ``sim``)."""
+    from gambol.media.render import frame_times, state_index
+    from gambol.recording import LogReader, sim_node
+    from gambol.sim.model import CharacterModel
+
+    if fps <= 0:
+        raise ValueError(f"--fps must be > 0, not {fps:g}")
+    if start is not None and end is not None and end < start:
+        raise ValueError(f"--to ({end:g}) is before --from ({start:g})")
+    reader = LogReader(path)
+    try:
+        nodes = reader.header.get("nodes") or {}
+        if character is not None:
+            if character not in nodes:
+                raise ValueError(f"{path}: no node {character!r} in the log (nodes: {', '.join(nodes) or '-'})")
+            sim_id, params = character, dict(nodes[character].get("params") or {})
+        else:
+            found = sim_node(reader.header)
+            if found is None:
+                raise ValueError(f"{path}: the log header names no simulation node (id 'sim'); give --character")
+            sim_id, params = found
+        states = state_index(reader, sim_id, start, end)
+        if not states:
+            raise ValueError(f"{path}: no state messages from {sim_id!r}"
+                             + (f" between {start} and {end} s" if start is not None or end is not None else ""))
+        times = frame_times(states, fps, start, end)
+        cm = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"),
+                            physics_dt=1.0 / float(params.get("physics_rate", 500.0)))
+        events: list[tuple[float, dict[str, Any]]] = []
+        if with_events:
+            from gambol.codec import decode
+
+            for rec in reader.records(topics=["events"], start=start, end=end):
+                try:
+                    events.append((rec.stamp, decode(rec.topic, rec.payload)))
+                except Exception:  # noqa: BLE001 - a bad event is left out of an export, not fatal
+                    continue
+        return LogFrames(Path(path), sim_id, params, cm, Skeleton.from_model(cm), times, states, reader, events)
+    except BaseException:
+        reader.close()
+        raise
