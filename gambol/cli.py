@@ -235,6 +235,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
     _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
     _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG", only)
+    _mount_optional(sub, "export", "gambol.motion.export", "bake a recorded log to BVH, glTF (.glb) or Rerun (.rrd)",
+                    only)
+    _mount_optional(sub, "mocap", "gambol.motion.mocap", "import a BVH motion-capture clip for a character", only)
     return ap
 
 

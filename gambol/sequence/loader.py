@@ -58,7 +58,7 @@ STEER_KEYS = {"lean_per_speed", "lean_range", "turn_rate"}
 UPRIGHT_AXES = {"pitch": "sideways", "roll": "forward", "yaw": "vertical"}
 DEFAULT_KEYS = {"blend", "pose_gain", "feedback", "gains", "key"}
 STATE_KEYS = {"doc", "pose", "mirror_of", "joints", "blend", "pose_gain", "gains", "feedback", "enter", "exit",
-              "transitions", "stop", "release", "key"}
+              "transitions", "stop", "release", "key", "clip"}
 MIRROR_KEYS = {"doc", "mirror_of", "blend", "pose_gain", "enter", "exit", "transitions", "stop", "release", "key"}
 TRANSITION_KEYS = {"to", "sequence", "after", "if", "doc", "args", "match", "level", "active", *TRIGGERS}
 ACTION_KINDS = ("physics", "attach", "detach", "push", "command")
@@ -384,6 +384,8 @@ class _FileLoader:
                 raise _fail(jw, f"state {name!r}: {j} = {v:g} deg is outside its range [{lo:g}, {hi:g}]")
             old = joints.get(j, (0.0, math.nan, math.nan))
             joints[j] = (math.radians(v), old[1], old[2])
+        clip, clip_loop, clip_from, clip_lead, follow = (self._clip(d, name, joints) if "clip" in d
+                                                         else (None, False, 0.0, False, None))
         if not joints and "pose" not in d:
             stop = d.get("stop", False) is True
             if not stop:
@@ -430,7 +432,39 @@ class _FileLoader:
             blend=DEFAULT_BLEND if blend is None else float(blend), feedback=feedback,
             enter=self._actions(d.get("enter"), d.where("enter")), exit=self._actions(d.get("exit"), d.where("exit")),
             transitions=transitions, stop=stop, release=release, key=key,
-            pose_label=pose_name or name)
+            pose_label=pose_name or name, clip=clip, clip_loop=clip_loop, clip_from=clip_from,
+            clip_lead=clip_lead, clip_follow=follow)
+
+    def _clip(self, d: LineDict, name: str, joints: dict) -> tuple[Any, bool, float, bool, Any]:
+        """`clip: FILE` or `{file, from, loop, lead, follow: {kx, kv}}`: a reference clip (gambol.motion.clip) whose joints the state streams
+        every tick; its first frame stands in as the state's pose (gains and feedback may name its joints)."""
+        from gambol.motion.clip import Clip, ClipError
+
+        w = d.where("clip")
+        spec = d["clip"] if isinstance(d["clip"], LineDict) else LineDict({"file": d["clip"]})
+        _keys(spec, {"file", "from", "loop", "lead", "follow"}, "clip")
+        path = Path(_str(spec.get("file"), w, "clip file"))
+        if not path.is_absolute():
+            path = Path(self.file).parent / path
+        try:
+            clip = Clip(path)
+        except ClipError as exc:
+            raise _fail(w, f"state {name!r}: {exc}") from None
+        start = _number(spec.get("from", 0.0), spec.where("from") if "from" in spec else w, "clip from", 0.0)
+        first = clip.sample(start)
+        for j, q in zip(clip.joints, first, strict=True):
+            self._joint(j, w, f"state {name!r}: clip {path.name}")
+            old = joints.get(j, (0.0, math.nan, math.nan))
+            joints[j] = (float(q), old[1], old[2])
+        follow = None
+        if "follow" in spec:  # the upright terms lean to keep the root on the clip's root track
+            f = _mapping(spec["follow"], spec.where("follow"), "clip follow")
+            _keys(f, {"kx", "kv"}, "clip follow")
+            if not clip.has_root:
+                raise _fail(spec.where("follow"), f"state {name!r}: follow: the clip {path.name} has no root track")
+            follow = (_number(f.get("kx", 0.0), f.where("kx"), "kx", 0.0), _number(f.get("kv", 0.0), f.where("kv"), "kv", 0.0))
+        return (clip, _bool(spec.get("loop", False), spec.where("loop") if "loop" in spec else w, "loop"), start,
+                _bool(spec.get("lead", False), spec.where("lead") if "lead" in spec else w, "lead"), follow)
 
     def _key(self, value: Any, where: str, joints: dict) -> tuple[str, ...]:
         if value is None:
@@ -489,7 +523,9 @@ class _FileLoader:
                 terms.append(Balance(joint, ref, _number(p["cd"], p.where("cd"), "cd"),
                                      _number(p["cv"], p.where("cv"), "cv"), str(axis), str(frame), lo, hi))
             else:
-                _keys(p, {"joint", "axis", "pitch", "roll", "track", "kp", "kd", "joint_kd", "max_torque"}, "upright")
+                _keys(p, {"joint", "axis", "pitch", "roll", "track", "kp", "kd", "joint_kd", "max_torque", "add",
+                          "gain"},
+                      "upright")
                 joint = self._joint(p.get("joint"), p.where("joint"), "upright joint")
                 axis = p.get("axis", "pitch")
                 if axis not in UPRIGHT_AXES:
@@ -507,7 +543,9 @@ class _FileLoader:
                     _number(p.get("kd", 100.0), p.where("kd"), "kd", 0.0),
                     _number(p.get("joint_kd", 10.0), p.where("joint_kd"), "joint_kd", 0.0),
                     _number(p.get("max_torque", 300.0), p.where("max_torque"), "max_torque", 0.0, lo_open=True),
-                    str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0)))
+                    str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0),
+                    _bool(p.get("add", False), p.where("add"), "add"),
+                    _number(p.get("gain", 1.0), p.where("gain"), "gain", 0.0)))
         joints = [t.joint for t in terms]
         if len(set(joints)) != len(joints):
             raise _fail(where, f"state {state!r}: two feedback terms on the same joint")
@@ -557,7 +595,7 @@ class _FileLoader:
             else:
                 goal = -term.pitch if term.axis == "roll" else term.pitch  # a sideways tilt mirrors
                 feedback.append(Upright(cat.mirror_joint(term.joint)[0], goal, term.kp, term.kd, term.joint_kd,
-                                        term.max_torque, term.axis, term.track))
+                                        term.max_torque, term.axis, term.track, term.add, term.gain))
         label = src.pose_label
         if src.pose:
             twins = [p for p in cat.poses.names() if cat.poses.get(p).mirror_of == src.pose]

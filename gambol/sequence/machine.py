@@ -295,6 +295,8 @@ class Sequencer(Controller):
                 self._driven_names = [self.cat.joint_names[i] for i in self._driven_idx]
             self.q_to = self.q_from.copy()
             self.q_to[idx] = st.q
+            if st.clip is not None:
+                self._clip_idx = np.array([self.cat.joint_index(j) for j in st.clip.joints])
             self.ks[idx] = st.ks
             self.kd[idx] = st.kd
         else:
@@ -424,6 +426,9 @@ class Sequencer(Controller):
         st, seq = self.state, self.seq
         assert st is not None and seq is not None
         idx = self._driven_idx
+        if st.clip is not None:  # a streamed reference: the state's pose moves every tick
+            self.q_to[self._clip_idx] = st.clip.sample(view.time - self.t_enter + st.clip_from,
+                                                          st.clip_loop, st.clip_lead)
         if st.blend > 0:
             a = min(1.0, (view.time - self.t_enter) / st.blend)
             q = self.q_from + (self.q_to - self.q_from) * a if a < 1.0 else self.q_to.copy()
@@ -434,6 +439,8 @@ class Sequencer(Controller):
             ks, kd = ks.copy(), kd.copy()
             steer = seq.steer
             lean = None if steer is None else (self.lean_offset(), steer.lean_lo, steer.lean_hi)
+            if st.clip_follow is not None:
+                lean = self._follow_lean(st, view)
             if self.heading is None and any(isinstance(t, Upright) and t.axis == "yaw" for t in st.feedback):
                 self.heading = Heading(view.attitude()[2])  # hold where the body faces when it starts
                 self._turned_at = view.time
@@ -449,6 +456,21 @@ class Sequencer(Controller):
         out.target(seq.layer, self._driven_names, q[idx],
                    ks=None if np.isnan(ksv).all() else ksv, kd=None if np.isnan(kdv).all() else kdv,
                    pose_gain=st.pose_gain, blend=0.0, expiry=seq.expiry, pose=st.pose_label)
+
+    def _follow_lean(self, st: StateSpec, view: StateView) -> tuple[float, float, float] | None:
+        """Extra forward lean that keeps the root on the clip's root track (a walk's speed follows its lean):
+        kx * position error + kv * velocity error along the heading, at most 0.15 rad either way."""
+        t = view.time - self.t_enter + st.clip_from
+        track, start = st.clip.root_track(t), st.clip.root_track(0.0)
+        if track is None or start is None or st.clip_follow is None:
+            return None
+        fwd = view.frame()[0]
+        rv = view.state.get("root_vel")
+        v = np.asarray(rv, dtype=float)[:3] if rv is not None and len(rv) >= 3 else view.com_vel
+        ex = float((track[0] - start[0]) @ fwd - (view.pos(self.cat.root) - self.start_pos) @ fwd)
+        ev = float(track[1] @ fwd - v @ fwd)
+        kx, kv = st.clip_follow
+        return min(max(kx * ex + kv * ev, -0.15), 0.15), -math.inf, math.inf
 
     # =============================================================================================
     # measurements

@@ -122,6 +122,8 @@ class Upright:
     max_torque: float = 300.0       # N m
     axis: str = "pitch"             # pitch | roll | yaw
     track: float = 0.0              # yaw only: travel-direction trim gain (1/s); 0 holds the heading alone
+    add: bool = False               # the correction adds to the pose's angle (a tracked clip) instead of to q
+    gain: float = 1.0               # add only: rad of joint correction per rad of attitude error
 
 
 @dataclass
@@ -144,6 +146,11 @@ class StateSpec:
     key: tuple[str, ...] = ()       # joints whose tracking is measured in the report
     mirror_of: str = ""
     pose_label: str = ""            # what the PoseTarget's `pose` field says
+    clip: Any = None                # a gambol.motion.clip.Clip streamed every tick (`clip:`), or None
+    clip_loop: bool = False
+    clip_from: float = 0.0          # s into the clip where the state starts streaming it
+    clip_lead: bool = False         # targets run ahead by the clip's per-joint `lead` (PD lag compensation)
+    clip_follow: tuple[float, float] | None = None   # (kx rad/m, kv rad/(m/s)): lean to follow the clip's root
 
 
 @dataclass

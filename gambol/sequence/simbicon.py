@@ -101,6 +101,9 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
                 heading.track(view, term.track)
                 err = _wrap(yaw - (heading.goal + heading.trim)) + (term.kd / term.kp) * yaw_rate
         limit = term.max_torque / (term.kp * max(pose_gain, 1e-9))
-        q[i] = view.q(term.joint) + min(max(cat.axis_sign(term.joint, term.axis) * err, -limit), limit)
+        if term.add:  # on top of a tracked clip's angle, which the joint keeps following
+            q[i] = float(q[i]) + min(max(cat.axis_sign(term.joint, term.axis) * term.gain * err, -limit), limit)
+        else:
+            q[i] = view.q(term.joint) + min(max(cat.axis_sign(term.joint, term.axis) * err, -limit), limit)
         ks[i] = term.kp
         kd[i] = term.joint_kd
