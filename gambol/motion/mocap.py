@@ -387,7 +387,8 @@ def _track_states(ref: str, frames: int, dt: float, b: _Balance | None, stance: 
         lean = math.degrees(float(np.mean(pitch[a:e])))
         side = "right" if s == 0 else "left"
         out += [f"      P{k}:\n", f"        doc: {side} foot stance\n",
-                f"        clip: {{file: {ref}, from: {a * dt:.6f}, lead: true, follow: {{kx: 0.5, kv: 0.35}}}}\n", "        blend: 0\n",
+                f"        clip: {{file: {ref}, from: {a * dt:.6f}, lead: true, "
+                "follow: {kx: 0.5, kv: 0.35}}\n", "        blend: 0\n",
                 f"        feedback: [{{upright: {{joint: {b.hips[s]}, pitch: {lean:.3f}, kp: 800, kd: 100, "
                 "joint_kd: 70, max_torque: 300, add: true, gain: 3}}]\n",
                 f"        transitions: [{{after: {max(dt, (min(e, frames - 1) - a) * dt):.6f}, to: {nxt}}}]\n"]

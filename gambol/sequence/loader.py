@@ -436,8 +436,9 @@ class _FileLoader:
             clip_lead=clip_lead, clip_follow=follow)
 
     def _clip(self, d: LineDict, name: str, joints: dict) -> tuple[Any, bool, float, bool, Any]:
-        """`clip: FILE` or `{file, from, loop, lead, follow: {kx, kv}}`: a reference clip (gambol.motion.clip) whose joints the state streams
-        every tick; its first frame stands in as the state's pose (gains and feedback may name its joints)."""
+        """`clip: FILE` or `{file, from, loop, lead, follow: {kx, kv}}`: a reference clip (gambol.motion.clip)
+        whose joints the state streams every tick from `from` seconds in; its first frame stands in as the
+        state's pose (gains and feedback may name its joints). docs/motion.md."""
         from gambol.motion.clip import Clip, ClipError
 
         w = d.where("clip")
@@ -461,8 +462,10 @@ class _FileLoader:
             f = _mapping(spec["follow"], spec.where("follow"), "clip follow")
             _keys(f, {"kx", "kv"}, "clip follow")
             if not clip.has_root:
-                raise _fail(spec.where("follow"), f"state {name!r}: follow: the clip {path.name} has no root track")
-            follow = (_number(f.get("kx", 0.0), f.where("kx"), "kx", 0.0), _number(f.get("kv", 0.0), f.where("kv"), "kv", 0.0))
+                raise _fail(spec.where("follow"), f"state {name!r}: follow: the clip {path.name} has no root "
+                            "track")
+            follow = (_number(f.get("kx", 0.0), f.where("kx"), "kx", 0.0),
+                      _number(f.get("kv", 0.0), f.where("kv"), "kv", 0.0))
         return (clip, _bool(spec.get("loop", False), spec.where("loop") if "loop" in spec else w, "loop"), start,
                 _bool(spec.get("lead", False), spec.where("lead") if "lead" in spec else w, "lead"), follow)
 
