@@ -75,10 +75,13 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             raise
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
+    if args.export and not args.record:
+        print("gambol launch: --export needs --record (the log the files are baked from)", file=sys.stderr)
+        return 2
     if args.record:
         from gambol.recording import add_recorder
 
-        add_recorder(graph, args.record)
+        add_recorder(graph, args.record, **({"export": list(args.export)} if args.export else {}))
     run_dir = supervisor.make_run_dir(args.run_dir)
     try:
         rc, report = supervisor.run_graph(graph, run_dir, headless=args.headless, duration=args.duration,
@@ -204,6 +207,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--record", help="log every topic to this file")
+    p.add_argument("--export", nargs="+", metavar="FILE", help="with --record: bake the log into these files when "
+                   "the run ends (run.bvh, run.glb, run.rrd; docs/motion.md)")
     p.add_argument("--run-dir", help="directory for sockets, configs and graph.json (default: a fresh one)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
     p.add_argument("--quiet", action="store_true", help="print fewer events")

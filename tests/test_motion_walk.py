@@ -238,3 +238,17 @@ def test_round_trip_bvh_import_tracks_the_walk(walk, exported, tmp_path):
     book = load_book([info["sequence_file"]], Catalog.from_world(CharacterModel("flat", "humanoid")))
     assert {"track", "keys"} <= set(book.sequences)
     assert len(book.sequences["keys"].states) == info["keys"] + 1
+
+
+def test_recorder_export_param_bakes_a_live_graph(tmp_path):
+    """`gambol launch --record LOG --export FILES` (the recorder's `export` param) on a live graph: the files are
+    written when the run ends, and read back."""
+    from gambol.motion.bvh import read_bvh
+
+    log = tmp_path / "stand.log"
+    bvh, glb = tmp_path / "stand.bvh", tmp_path / "stand.glb"
+    report = _record(["stand", "--export", str(bvh), str(glb)], log, "live")
+    rec = report["node_reports"]["recorder"]
+    assert [e.get("error") for e in rec["exports"]] == [None, None], rec["exports"]
+    clip = read_bvh(bvh)
+    assert clip.n_frames == rec["exports"][0]["frames"] >= 170 and glb.stat().st_size > 10000
