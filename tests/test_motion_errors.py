@@ -7,7 +7,6 @@ import math
 import subprocess
 import sys
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -214,3 +213,22 @@ def test_clip_state_streams_the_reference_every_tick(tmp_path):
     t0, a0 = seen[10]
     t1, a1 = seen[50]
     assert (a1 - a0) / (t1 - t0) == pytest.approx(90.0, rel=0.05), seen[::10]
+
+
+@pytest.mark.parametrize("kind", ["capsule", "box", "sphere", "cylinder"])
+def test_glb_meshes_face_outward(kind):
+    """Every triangle of a geom's mesh winds counter-clockwise seen from outside (its normal points away from the
+    geom's centre), as glTF requires: a viewer culls or shades the rest as the inside."""
+    from gambol.motion.gltf import geom_mesh
+    from gambol.motion.skeleton import Geom
+
+    size = np.array([0.1, 0.2, 0.05]) if kind == "box" else np.array([0.05, 0.15, 0.0])
+    g = Geom("g", kind, size, np.zeros(3), np.array([1.0, 0, 0, 0]), np.ones(4))
+    p, nrm, tri = geom_mesh(g)
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    face = np.cross(b - a, c - a)
+    area = np.linalg.norm(face, axis=1)
+    ok = area > 1e-12                                  # degenerate triangles at the poles have no side
+    centre = (a + b + c)[ok] / 3
+    assert np.all(np.einsum("ij,ij->i", face[ok], centre) > 0)
+    assert np.all(np.einsum("ij,ij->i", face[ok], nrm[tri[ok, 0]]) > 0)   # the normals agree with the winding

@@ -226,7 +226,8 @@ def test_round_trip_bvh_import_tracks_the_walk(walk, exported, tmp_path):
     d_orig = float(_body_pos(_state_at(orig, DURATION), "Pelvis")[0] - _body_pos(orig[0], "Pelvis")[0])
     d_track = float(_body_pos(_state_at(track, DURATION), "Pelvis")[0] - _body_pos(track[0], "Pelvis")[0])
     worst = sorted(zip(np.sqrt(np.mean(err ** 2, axis=0)), orig[0]["joint_names"], strict=True))[-3:]
-    print(f"\nround trip: joint RMS {rms:.2f} deg over {DURATION:g} s (worst {[(n, round(float(e), 1)) for e, n in worst]}); "
+    worst_txt = ", ".join(f"{n} {float(e):.1f}" for e, n in worst)
+    print(f"\nround trip: joint RMS {rms:.2f} deg over {DURATION:g} s (worst: {worst_txt}); "
           f"walked {d_track:.2f} m of the original {d_orig:.2f} m ({d_track / d_orig:.0%})")
     assert d_orig > 1.5                       # the recording walked
     assert rms < 5.0

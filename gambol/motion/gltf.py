@@ -67,15 +67,15 @@ def geom_mesh(g: Geom, segs: int = 16, rings: int = 6) -> tuple[np.ndarray, np.n
                 base = len(verts)
                 verts += v
                 norms += n
-                tris += _grid_indices(base, rings, segs, flip=not top)
+                tris += _grid_indices(base, rings, segs, flip=top)
         base = len(verts)
         for z in (-half, half):  # the side wall
             for s in range(segs + 1):
                 th = 2 * math.pi * s / segs
                 verts.append((radius * math.cos(th), radius * math.sin(th), z))
                 norms.append((math.cos(th), math.sin(th), 0.0))
-        if half > 0:
-            tris += _grid_indices(base, 1, segs, flip=False)
+        if half > 0:  # counter-clockwise seen from outside
+            tris += _grid_indices(base, 1, segs, flip=True)
         if g.kind == "cylinder":
             for z, sign in ((-half, -1.0), (half, 1.0)):
                 c = len(verts)
