@@ -91,6 +91,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         return 2
     for what in report.get("missing", []):
         print(f"gambol: missing from this run: {what}", file=sys.stderr)
+    if any(n.params.get("export") for n in graph.nodes):
+        from gambol.motion.export import bake_recorder_exports
+
+        report["exports"] = bake_recorder_exports(graph)
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))

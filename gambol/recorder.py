@@ -48,8 +48,8 @@ class Recorder(Node):
         "name": Param("str", "", "name of the graph (for the header)"),
         "nodes": Param("dict", {}, "node id -> executable, or {executable, params, publishes, policies, lockstep}, "
                        "for the header (the log's readers find the sim by it)"),
-        "export": Param("list", [], "files to bake the log into once it is closed: run.bvh, run.glb, run.rrd "
-                        "(gambol.motion.export, as `gambol export`; docs/motion.md)"),
+        "export": Param("list", [], "files to bake the log into once the graph has stopped: run.bvh, run.glb, "
+                        "run.rrd (`gambol launch` runs gambol.motion.export on the closed log; docs/motion.md)"),
         "export_fps": Param("float", 30.0, "frames per second of `export`", min=0.1),
     }
     INPUTS: dict[str, bool] = {}  # the topics come from the launch (`inputs:`) or add_recorder
@@ -120,24 +120,6 @@ class Recorder(Node):
             self.log.warning("closed the log without the last heartbeat of %s (its last messages may be missing)",
                              ", ".join(missing))
         self.log.info("wrote %d records (%d bytes) to %s", self.writer.records, self.writer.pos, self.writer.path)
-        self._export()
-
-    def _export(self) -> None:
-        """The `export` param: each file baked from the closed log; a failure is logged and reported, the log
-        stays."""
-        done = []
-        for out in self.params["export"]:
-            try:
-                from gambol.motion.export import export_log
-
-                info = export_log(self.writer.path, str(out), fps=self.params["export_fps"], progress=False)
-                done.append({"out": info["out"], "frames": info["frames"]})
-                self.log.info("exported %s (%d frames)", info["out"], info["frames"])
-            except Exception as exc:  # noqa: BLE001 - an export that fails must not lose the log or the report
-                done.append({"out": str(out), "error": str(exc)})
-                self.log.error("export to %s failed: %s", out, exc)
-        if done:
-            self.report["exports"] = done
 
     def shutdown(self) -> None:
         if hasattr(self, "writer") and not self.writer.closed:

@@ -249,7 +249,8 @@ def test_recorder_export_param_bakes_a_live_graph(tmp_path):
     log = tmp_path / "stand.log"
     bvh, glb = tmp_path / "stand.bvh", tmp_path / "stand.glb"
     report = _record(["stand", "--export", str(bvh), str(glb)], log, "live")
-    rec = report["node_reports"]["recorder"]
-    assert [e.get("error") for e in rec["exports"]] == [None, None], rec["exports"]
+    exports = report["exports"]
+    assert [e.get("error") for e in exports] == [None, None], exports
+    assert report["nodes"]["recorder"]["status"] != "failed"
     clip = read_bvh(bvh)
-    assert clip.n_frames == rec["exports"][0]["frames"] >= 170 and glb.stat().st_size > 10000
+    assert clip.n_frames == exports[0]["frames"] >= 170 and glb.stat().st_size > 10000

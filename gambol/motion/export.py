@@ -84,6 +84,28 @@ def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: fl
             "log_damage": None if damage is None else str(damage), **info}
 
 
+def bake_recorder_exports(graph: Any) -> list[dict[str, Any]]:
+    """After a graph has stopped: every recorder's `export` files baked from its closed log (the recorder's
+    param; `gambol launch --record LOG --export FILES`). Done here, not in the recorder's shutdown, which the
+    supervisor bounds to a few seconds. A failed export is one line on stderr and an `error` entry."""
+    from gambol.recording import RECORDER_NODE
+
+    done: list[dict[str, Any]] = []
+    for node in graph.nodes:
+        if node.executable != RECORDER_NODE or not node.params.get("export"):
+            continue
+        for out in node.params["export"]:
+            try:
+                info = export_log(node.params["path"], str(out), fps=float(node.params.get("export_fps", 30.0)),
+                                  progress=False)
+                done.append({"recorder": node.id, "out": info["out"], "frames": info["frames"]})
+                print(f"gambol: exported {info['out']} ({info['frames']} frames)", file=sys.stderr)
+            except Exception as exc:  # noqa: BLE001 - a failed export must not hide the run's report
+                done.append({"recorder": node.id, "out": str(out), "error": str(exc)})
+                print(f"gambol: export of {node.params['path']} to {out} failed: {exc}", file=sys.stderr)
+    return done
+
+
 def _open(log: str | Path, fps: float, start: float | None, end: float | None, character: str | None,
           fmt: str) -> Any:
     from .source import open_log
