@@ -75,6 +75,7 @@ class Sequencer(Controller):
         self.cat = catalog
         self.ident = ident
         self.flags = dict(book.flags)
+        self._clip_anchor: np.ndarray | None = None   # where a followed clip's root track starts in the world
         start = sequence or book.first
         if start not in book.sequences:
             raise ValueError(f"unknown sequence {start!r} (sequences: {', '.join(book.sequences)})")
@@ -249,6 +250,7 @@ class Sequencer(Controller):
         if self.state is not None:
             self._leave(out, view, leaving_sequence=True)
         self.seq = self.book.sequences[name]
+        self._clip_anchor = None  # a followed clip measures the root's travel from where its sequence began
         self.heading = None  # a new sequence holds where the body faces when its first yaw term runs
         self._run_actions(self.seq.enter, out, view)
         out.event("controller", view.time, controller=self.ident, what="selected", reason=why, selected=name,
@@ -279,6 +281,10 @@ class Sequencer(Controller):
         self._close_visit(now)
         self.state = st
         self.t_enter = now
+        if st.clip is not None and st.clip_follow is not None and self._clip_anchor is None:
+            first, here = st.clip.root_track(0.0), st.clip.root_track(st.clip_from)
+            if first is not None and here is not None:
+                self._clip_anchor = view.pos(self.cat.root) - (here[0] - first[0])
         self._run_actions(st.enter, out, view)
         out.event("transition", now, sequence=self.seq.name, to=st.name, why=why, pose=st.pose_label,
                   **{"from": from_label})
@@ -462,12 +468,12 @@ class Sequencer(Controller):
         kx * position error + kv * velocity error along the heading, at most 0.15 rad either way."""
         t = view.time - self.t_enter + st.clip_from
         track, start = st.clip.root_track(t), st.clip.root_track(0.0)
-        if track is None or start is None or st.clip_follow is None:
+        if track is None or start is None or st.clip_follow is None or self._clip_anchor is None:
             return None
         fwd = view.frame()[0]
         rv = view.state.get("root_vel")
         v = np.asarray(rv, dtype=float)[:3] if rv is not None and len(rv) >= 3 else view.com_vel
-        ex = float((track[0] - start[0]) @ fwd - (view.pos(self.cat.root) - self.start_pos) @ fwd)
+        ex = float((track[0] - start[0]) @ fwd - (view.pos(self.cat.root) - self._clip_anchor) @ fwd)
         ev = float(track[1] @ fwd - v @ fwd)
         kx, kv = st.clip_follow
         return min(max(kx * ex + kv * ev, -0.15), 0.15), -math.inf, math.inf
