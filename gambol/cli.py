@@ -47,8 +47,10 @@ def _find_launch_file(name: str) -> Path:
     from gambol import launchfile
     from gambol.suggest import did_you_mean
 
+    from gambol.project import find_in, launch_dir
+
     p = Path(name)
-    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml"):
+    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml") and find_in(launch_dir(), p) is None:
         files = shipped_launch_files()
         if p.stem not in files:
             raise launchfile.LaunchError(f"{name}: no such launch file{did_you_mean(p.stem, files)} "
@@ -194,6 +196,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gambol", description=__doc__,
                                  epilog="--debug (anywhere, or GAMBOL_DEBUG=1): show tracebacks of errors")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error (also GAMBOL_DEBUG=1)")
+    ap.add_argument("--project", metavar="DIR", help="an animator's project folder (poses, sequences, launch "
+                    "files) layered over the shipped library (also GAMBOL_PROJECT; docs/studio.md)")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("launch", help="start a graph from a launch file and supervise it")
@@ -231,6 +235,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.set_defaults(func=_cmd_bench)
 
+    _mount_optional(sub, "studio", "gambol.studio.cli", "the studio: author poses and sequences on the live "
+                    "character (docs/studio.md)", only)
     _mount_optional(sub, "pose", "gambol.sim.posetool", "list joints, show poses, solve IK, snapshot PNG", only)
     _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
     _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
@@ -258,9 +264,14 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["GAMBOL_DEBUG"] = "1"  # also seen by commands that catch their own errors (debugging())
     debug = debugging()
     argv = [a for a in argv if a != "--debug"]
-    first = next((a for a in argv if not a.startswith("-")), None)
+    skip = {i + 1 for i, a in enumerate(argv) if a == "--project"}  # its value is not the sub-command
+    first = next((a for i, a in enumerate(argv) if not a.startswith("-") and i not in skip), None)
     help_wanted = first is None or any(a in ("-h", "--help") for a in argv[:1])
     args = build_parser(None if help_wanted else first).parse_args(argv)
+    if args.project:
+        from gambol.project import use_project
+
+        use_project(args.project)
     where = " ".join(x for x in (args.cmd, getattr(args, "ncmd", None) or getattr(args, "tcmd", None)
                                  or getattr(args, "pose_cmd", None)) if x)
     try:

@@ -27,13 +27,14 @@ def read_pose_library(character: str) -> list[PoseFile]:
     """The character's pose files, read and parsed: the slow part of a pose library (YAML), done before the
     joints are known. Never raises for what a file holds, nor for an unknown character: that is reported when
     the library is loaded (`load_pose_library`), where it always was."""
-    from gambol.sim.poses import PoseFile, pose_files_in, read_pose_files
+    from gambol.sim.poses import PoseFile, pose_files_in, project_pose_files, read_pose_files
 
     try:
         src = _character_source(character)
     except Exception as exc:  # reported by load_pose_library, on the first state, as before
         return [PoseFile(str(character), error=exc)]
-    return [] if src.poses_dir is None else read_pose_files(pose_files_in(src.poses_dir))
+    shipped = [] if src.poses_dir is None else read_pose_files(pose_files_in(src.poses_dir))
+    return shipped + project_pose_files(src.name)  # an animator's project poses (gambol.project) on top
 
 
 def load_pose_library(character: str, joint_names: list[str], files: list[PoseFile] | None = None):

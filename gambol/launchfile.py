@@ -138,9 +138,14 @@ def lockstep_io_cpus(cpus: list[int]) -> list[int]:
 
 def find_launch_file(name: str) -> Path:
     """A path, or the name of a shipped launch file (``stand`` or ``stand.yaml``)."""
+    from gambol.project import find_in, launch_dir
+
     p = Path(name)
     if p.exists():
         return p
+    mine = find_in(launch_dir(), p)  # the project folder's launch files come before the shipped ones
+    if mine is not None:
+        return mine
     stem = p.name if p.suffix else p.name + ".yaml"
     shipped = resources.files("gambol.launch").joinpath(stem)
     if shipped.is_file():

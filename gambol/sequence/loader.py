@@ -74,10 +74,16 @@ def _fail(where: str, message: str) -> SequenceError:
 
 
 def find_sequence_file(name: str | Path) -> Path:
-    """A path, or the name of a shipped sequence file (`walk2d` or `walk2d.yaml`)."""
+    """A path, or the name of a sequence file of the project folder (gambol.project) or a shipped one (`walk2d`
+    or `walk2d.yaml`)."""
+    from gambol.project import find_in, sequence_dir
+
     p = Path(name)
     if p.is_file():
         return p
+    mine = find_in(sequence_dir(), p)  # the project folder's sequences come before the shipped ones
+    if mine is not None:
+        return mine
     stem = p.name if p.suffix in (".yaml", ".yml") else p.name + ".yaml"
     shipped = SEQUENCES_DIR / stem
     if shipped.is_file():

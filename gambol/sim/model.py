@@ -26,7 +26,7 @@ from .character import (
     resolve_character,
     resolve_scene,
 )
-from .poses import PoseLibrary, UnknownPoseError
+from .poses import PoseLibrary, UnknownPoseError, pose_files_in, project_pose_files, read_pose_files
 from .roles import RoleError, Roles
 
 INTERNAL_PREFIX = "gambol_"
@@ -91,8 +91,9 @@ class CharacterModel:
         self.roles.check_names(self.character_bodies, self.joint_names, self._site_names())
         self.poses = PoseLibrary(self.joint_names, self.joints.lo, self.joints.hi, self.mirror,
                                  strict=strict_poses, aliases=self.roles.joint_aliases())
-        if self.source.poses_dir is not None and self.source.poses_dir.is_dir():
-            self.poses.load_dir(self.source.poses_dir)
+        shipped = self.source.poses_dir
+        self.poses.load_parsed((read_pose_files(pose_files_in(shipped)) if shipped is not None and shipped.is_dir()
+                                else []) + project_pose_files(self.source.name))
         self._stand_height: float | None = None
 
     @classmethod

@@ -102,6 +102,7 @@ class PoseFile:
     path: str
     data: Any = None
     error: Exception | None = None
+    layer: int = 0   # 0: the shipped library; 1: the project folder (gambol.project), whose poses override by name
 
 
 def pose_files_in(folder: str | Path) -> list[Path]:
@@ -110,14 +111,22 @@ def pose_files_in(folder: str | Path) -> list[Path]:
     return sorted(list(folder.glob("*.yaml")) + list(folder.glob("*.yml")))
 
 
-def read_pose_files(files: list[str | Path]) -> list[PoseFile]:
+def read_pose_files(files: list[str | Path], layer: int = 0) -> list[PoseFile]:
     out: list[PoseFile] = []
     for path in files:
         try:
-            out.append(PoseFile(str(path), load_yaml_file(path)))
+            out.append(PoseFile(str(path), load_yaml_file(path), layer=layer))
         except Exception as exc:  # kept for load_parsed: an earlier file's content error must still come first
-            out.append(PoseFile(str(path), error=exc))
+            out.append(PoseFile(str(path), error=exc, layer=layer))
     return out
+
+
+def project_pose_files(character: str) -> list[PoseFile]:
+    """The pose files of ``character`` in the project folder in force (gambol.project), read as layer 1."""
+    from gambol.project import pose_dir
+
+    folder = pose_dir(character)
+    return [] if folder is None or not folder.is_dir() else read_pose_files(pose_files_in(folder), layer=1)
 
 
 @dataclass
@@ -157,13 +166,18 @@ class PoseLibrary:
 
     def load_parsed(self, files: list[PoseFile]) -> PoseLibrary:
         """Files read by `read_pose_files` (perhaps long before the joints were known), in their order: the
-        first file that could not be read or parsed raises its error when its turn comes, as `load_files`."""
+        first file that could not be read or parsed raises its error when its turn comes, as `load_files`.
+        A pose of a higher `layer` (a project's) replaces one of the same name from a lower layer; within a
+        layer a name defined twice is an error."""
         raw: dict[str, _RawPose] = {}
-        for f in files:
-            if f.error is not None:
-                raise f.error
-            self._collect(f.data, f.path, raw)
-            self.files.append(f.path)
+        for layer in sorted({f.layer for f in files}):
+            mine: dict[str, _RawPose] = {}
+            for f in (f for f in files if f.layer == layer):
+                if f.error is not None:
+                    raise f.error
+                self._collect(f.data, f.path, mine)
+                self.files.append(f.path)
+            raw.update(mine)
         self._resolve_all(raw)
         return self
 
