@@ -110,6 +110,23 @@ class Session:
         files = (read_pose_files(pose_files_in(shipped)) if shipped is not None and shipped.is_dir() else [])
         return lib.load_parsed(files + self._project_files())
 
+    def live_library(self) -> PoseLibrary:
+        """The library as edited, saved or not: what a sequence run from the editor uses."""
+        from gambol.sim.poses import Pose
+
+        with self.lock:
+            cm = self.model
+            lib = PoseLibrary(cm.joint_names, cm.joints.lo, cm.joints.hi, cm.mirror, aliases=cm.roles.joint_aliases())
+            for name, doc in self.docs.items():
+                names = [j for j in self.joint_names if j in doc.angles]
+                lib.poses[name] = Pose(
+                    name=name, joints=tuple(names), q_rad=np.radians([doc.angles[j] for j in names]),
+                    ks=np.array([doc.gains.get(j, {}).get("ks", math.nan) for j in names], dtype=float),
+                    kd=np.array([doc.gains.get(j, {}).get("kd", math.nan) for j in names], dtype=float),
+                    pose_gain=doc.pose_gain, blend=doc.blend, doc=doc.doc, source=doc.source or "(studio)",
+                    base=doc.base)
+            return lib
+
     def _project_files(self) -> list:
         from gambol.project import ENV
         import os
@@ -440,6 +457,29 @@ class Session:
             r = static_balance(angles, world=self.preview)  # type: ignore[arg-type]
             return {"margin_cm": None if math.isnan(r["margin"]) else round(100 * r["margin"], 2),
                     "support_points": r["support_points"], "com": r["com"], "support": r["support"]}
+
+    def thumbnails(self, names: list[str]) -> dict[str, list[list[float]]]:
+        """A side-view stick figure per pose (forward, up; metres): the sequence graph's state thumbnails."""
+        import mujoco
+
+        out: dict[str, list[list[float]]] = {}
+        with self.lock:
+            m, d = self.model.model, self.preview.data
+            bodies = [self.model.body_id(b) for b in self.model.character_bodies]
+            for name in names:
+                if name not in self.docs:
+                    continue
+                self._place(self.full_angles_deg(name))
+                mujoco.mj_kinematics(m, d)
+                root = d.xpos[self.model.root_id]
+                segs = []
+                for b in bodies:
+                    p = int(m.body_parentid[b])
+                    if p in bodies:
+                        segs.append([round(float(d.xpos[p][0] - root[0]), 3), round(float(d.xpos[p][2]), 3),
+                                     round(float(d.xpos[b][0] - root[0]), 3), round(float(d.xpos[b][2]), 3)])
+                out[name] = segs
+        return out
 
     # ---- saving --------------------------------------------------------------------------------------
     def save(self, name: str | None = None) -> dict[str, Any]:

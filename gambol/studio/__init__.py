@@ -1,0 +1,1 @@
+"""gambol studio: author poses and pose sequences on the live simulated character (docs/studio.md)."""

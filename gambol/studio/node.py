@@ -1,0 +1,384 @@
+"""The studio node: the pose and sequence editors' bridge to the live character (docs/studio.md).
+
+It is a node like any other (docs/controllers.md): it reads `state` and `events`, and drives the character
+through messages only. The pose being edited is sent on the `interactive` layer (the highest: it shows over
+anything else in the graph); a sequence run from the editor is a `Sequencer` (the sequencer node's own
+controller, under the same ControllerRuntime) hosted here, on the `keyframe` layer, with the poses as
+edited, saved or not. The web page gets each State as a small JSON frame over the WebSocket (body poses
+only: the browser draws, this node renders nothing).
+
+Threads: the web server's thread edits the pose `Session` (under its lock) and queues what must reach the bus;
+this node's thread alone publishes. `update()` runs at 250 Hz, so a slider move reaches the sim within a few
+milliseconds, without waiting for the next State.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import queue
+import time
+from pathlib import Path
+from typing import Any, ClassVar
+
+import mujoco
+import numpy as np
+
+from gambol.bus import QUEUED
+from gambol.control import ControllerRuntime, Outbox
+from gambol.node import Node, Param
+
+from . import sequences as seqs
+from .server import WebServer
+from .session import EFFECTORS, Session, StudioError
+
+MODES = ("dynamic", "pinned", "off")
+RENEW_TICKS = 10          # the preview's targets are renewed every 10 ticks (expiry 0.5 s)
+PIN_RENEW_S = 50.0        # cut_forces hold lasts at most 60 s: renewed before it lapses
+
+
+def geometry(model: Any) -> list[dict[str, Any]]:
+    """The visible geoms, in their body's frame, for the page to draw (sent once, with the hello)."""
+    m = model.model
+    names = set(model.body_names)
+    out = []
+    kinds = {int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
+             int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "capsule",
+             int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "sphere"}
+    for g in range(m.ngeom):
+        kind = kinds.get(int(m.geom_type[g]))
+        body = m.body(int(m.geom_bodyid[g])).name
+        if kind is None or body not in names or m.geom_rgba[g][3] < 0.05 or int(m.geom_group[g]) > 2:
+            continue
+        out.append({"body": body, "kind": kind, "size": [round(float(v), 4) for v in m.geom_size[g]],
+                    "pos": [round(float(v), 4) for v in m.geom_pos[g]],
+                    "quat": [round(float(v), 5) for v in m.geom_quat[g]],
+                    "rgba": [round(float(v), 3) for v in m.geom_rgba[g]],
+                    "character": body in set(model.character_bodies)})
+    return out
+
+
+def input_actions() -> list[str]:
+    """Action names of the shipped input mapping (what an `action:` transition may wait for)."""
+    import yaml
+
+    path = Path(__file__).resolve().parent.parent / "assets" / "input" / "default.yaml"
+    found: set[str] = set()
+
+    def walk(x: Any) -> None:
+        if isinstance(x, dict):
+            if isinstance(x.get("action"), str):
+                found.add(x["action"])
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+
+    try:
+        walk(yaml.safe_load(path.read_text()))
+    except (OSError, yaml.YAMLError):
+        pass
+    return sorted(found)
+
+
+class StudioNode(Node):
+    """The studio: pose and sequence editors on the live character (a web page; interactive layer)."""
+
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "character": Param("str", "humanoid", "character being edited (the sim's)"),
+        "scene": Param("str", "flat", "scene the sim runs"),
+        "project": Param("str", "", "project folder (default: GAMBOL_PROJECT, else the current directory)"),
+        "host": Param("str", "127.0.0.1", "address the web page is served on (local only by default)"),
+        "port": Param("int", 0, "port (0: any free one)", min=0, max=65535),
+        "token": Param("str", "", "the URL's token (default: a new random one per run)"),
+        "mode": Param("str", "dynamic", "preview at start: dynamic | pinned | off", choices=MODES),
+    }
+    INPUTS = {"state": True, "events": False}
+    OUTPUTS = {"targets": QUEUED, "physics": QUEUED, "commands": QUEUED, "attach": QUEUED}
+    RATE = 250.0
+    LOCKSTEP = False   # interactive: it never holds the simulation's clock
+
+    # ---- lifecycle -----------------------------------------------------------------------------------
+    def configure(self) -> None:
+        project = self.params["project"] or os.environ.get("GAMBOL_PROJECT") or os.getcwd()
+        os.environ["GAMBOL_PROJECT"] = str(Path(project).resolve())
+        self.project = Path(project).resolve()
+        self.session = Session(self.project, self.params["character"], self.params["scene"])
+        self.geoms = geometry(self.session.model)
+        self.actions = input_actions()
+        self.ops: queue.SimpleQueue[tuple[str, dict[str, Any]]] = queue.SimpleQueue()
+        self.mode = self.params["mode"]
+        self.sent_version = -1
+        self.sent_pose = ""
+        self.ticks_since = 0
+        self.pinned_at: float | None = None
+        self.state_msg: dict[str, Any] | None = None
+        self.outbox = Outbox(self.id)
+        self.seq_rt: ControllerRuntime | None = None
+        self.seq_info: dict[str, Any] = {"running": False}
+        self.history: list[dict[str, Any]] = []
+        self.frames = 0
+        self.errors_shown = 0
+        self.server = WebServer(self.handle, host=self.params["host"], port=self.params["port"],
+                                token=self.params["token"] or None, on_connect=self.hello)
+        url = self.server.start()
+        (self.run_dir / f"{self.id}.url").write_text(url + "\n")
+        self.log.info("studio at %s", url)
+
+    def activate(self) -> None:
+        self.event("studio", what="serving", url=self.server.url.split("?")[0], project=str(self.project))
+
+    def deactivate(self) -> None:
+        self.report.update({"frames": self.frames, "dropped_frames": self.server.dropped,
+                            "transitions": len(self.history), "poses_dirty": sum(d.dirty for d in
+                                                                                self.session.docs.values())})
+
+    def shutdown(self) -> None:
+        self.server.stop()
+
+    # ---- the page's requests (web thread) --------------------------------------------------------------
+    def hello(self) -> dict[str, Any]:
+        s = self.session
+        return {"character": s.cname, "joints": s.joint_info, "limbs": s.limbs, "effectors": list(EFFECTORS),
+                "geoms": self.geoms, "bodies": list(s.model.body_names),
+                "character_bodies": list(s.model.character_bodies), "root": s.model.character_root,
+                "pose": s.state(), "sequences": seqs.sequence_files(self.project), "actions": self.actions,
+                "mode": self.mode, "project": str(self.project),
+                "effector_links": self.effector_links(), "joint_bodies": self.joint_bodies()}
+
+    def effector_links(self) -> dict[str, str]:
+        """Effector -> the body whose position the view shows its ring at."""
+        cm = self.session.model
+        eff = cm.character_cfg.get("effectors") or {}
+        out = {}
+        for name in EFFECTORS:
+            link = (eff.get(name) or {}).get("link")
+            if link is None:
+                try:
+                    site, _chain = cm.effector(name)
+                    sid = cm.site_id(site)
+                    link = cm.model.body(int(cm.model.site_bodyid[sid])).name if sid >= 0 else site
+                except (KeyError, ValueError):
+                    continue
+            out[name] = cm.link_body(str(link))
+        return out
+
+    def joint_bodies(self) -> dict[str, str]:
+        m = self.session.model.model
+        return {j: m.body(int(m.jnt_bodyid[m.joint(j).id])).name for j in self.session.joint_names}
+
+    def handle(self, req: dict[str, Any]) -> dict[str, Any]:
+        op = str(req.get("op", ""))
+        try:
+            return {"ok": True, "result": self._handle(op, req)}
+        except (StudioError, ValueError, KeyError, TypeError) as exc:
+            msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+            return {"ok": False, "error": msg}
+
+    def _handle(self, op: str, r: dict[str, Any]) -> Any:
+        s = self.session
+        simple = {"pose.open": lambda: s.open(r["name"]), "pose.new": lambda: s.new(r["name"], r.get("base", "Stand")),
+                  "pose.duplicate": lambda: s.duplicate(r["name"], r["new_name"]),
+                  "pose.rename": lambda: s.rename(r["name"], r["new_name"]),
+                  "pose.delete": lambda: s.delete(r["name"]),
+                  "pose.set_joint": lambda: s.set_joint(r["joint"], float(r["deg"])),
+                  "pose.set_joints": lambda: s.set_joints(dict(r["angles"])),
+                  "pose.set_gain": lambda: s.set_gain(r["joint"], r.get("ks"), r.get("kd")),
+                  "pose.set": lambda: s.set_setting(r["key"], r.get("value")),
+                  "pose.mirror": lambda: s.mirror(r.get("direction", "left_to_right")),
+                  "pose.undo": s.undo, "pose.redo": s.redo, "pose.save": lambda: s.save(r.get("name")),
+                  "pose.state": s.state, "pose.balance": s.balance,
+                  "pose.effector": lambda: {"effector": r["effector"], "pos": s.effector_position(r["effector"])},
+                  "pose.ik": lambda: s.ik(r["effector"], list(r["target"])),
+                  "seq.list": lambda: seqs.sequence_files(self.project),
+                  "seq.open": lambda: seqs.open_file(r["name"], self._catalog(), self.project),
+                  "seq.save": lambda: seqs.save(r["name"], r["doc"], self._catalog(), self.project),
+                  "seq.poses": lambda: sorted(s.docs),
+                  "pose.thumbs": lambda: s.thumbnails(list(r["names"]))}
+        if op in simple:
+            return simple[op]()
+        if op == "seq.check":
+            errors, book = seqs.check(r["doc"], self._catalog(), r.get("where") or "<editor>")
+            return {"errors": errors, "graph": seqs.graph(r["doc"], book)}
+        if op == "seq.run":
+            errors, _book = seqs.check(r["doc"], self._catalog(), r.get("where") or "<editor>")
+            if errors:
+                raise StudioError(errors[0])
+        if op == "preview.mode" and r.get("mode") not in MODES:
+            raise StudioError(f"preview mode {r.get('mode')!r}: one of {', '.join(MODES)}")
+        if op in ("preview.mode", "preview.reset", "seq.run", "seq.stop", "bench.mark"):
+            self.ops.put((op, r))
+            return {"queued": op}
+        raise StudioError(f"unknown request {op!r}")
+
+    def _catalog(self) -> Any:
+        from gambol.sequence import Catalog
+
+        cat = Catalog.from_world(self.session.model)
+        return dataclasses.replace(cat, poses=self.session.live_library())
+
+    # ---- the bus (node thread) -----------------------------------------------------------------------
+    def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        if topic == "events":
+            if self.seq_rt is not None and msg.get("source") != self.id:
+                self.seq_rt.controller.on_event(msg, self.outbox)
+            if msg.get("event") == "error" and self.errors_shown < 200 and msg.get("source") == "sim":
+                self.errors_shown += 1   # an edit the sim refused: the page shows why
+                self.server.broadcast({"type": "sim_error", "message": str((msg.get("data") or {}).get("message"))})
+
+    def on_state(self, msg: dict[str, Any]) -> None:
+        self.state_msg = msg
+        self._drain()
+        if self.seq_rt is not None:
+            self.seq_rt.on_state(msg, self.outbox)
+            self._collect_transitions()
+        elif self.mode != "off":
+            self.ticks_since += 1
+            if self.ticks_since >= RENEW_TICKS or self.session.version != self.sent_version:
+                self._send_preview()
+            if self.mode == "pinned" and (self.pinned_at is None or msg["time"] - self.pinned_at > PIN_RENEW_S):
+                self._pin(True)
+        self._flush()
+        self._frame(msg)
+
+    def update(self, now: float) -> None:
+        self._drain()
+        if self.state_msg is not None and self.seq_rt is None and self.mode != "off" \
+                and self.session.version != self.sent_version:
+            self._send_preview()       # a slider move goes out now, not at the next State
+            self._flush()
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                op, r = self.ops.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self._node_op(op, r)
+            except Exception as exc:  # noqa: BLE001 - shown on the page; the studio goes on
+                self.server.broadcast({"type": "error", "message": f"{op}: {type(exc).__name__}: {exc}"})
+            self._flush()
+
+    def _node_op(self, op: str, r: dict[str, Any]) -> None:
+        if op == "preview.mode":
+            self._stop_sequence()
+            new = r["mode"]
+            if self.mode == "pinned" and new != "pinned":
+                self._pin(False)
+            if new == "off":
+                self._release_preview()
+            self.mode = new
+            if new == "pinned":
+                self._pin(True)
+            self.sent_version = -1
+        elif op == "preview.reset":
+            self.outbox.command("sim", "command", "reset")
+            self.pinned_at = None          # a reset drops the modifiers: pin again on the next tick
+        elif op == "seq.run":
+            self._start_sequence(r)
+        elif op == "seq.stop":
+            self._stop_sequence()
+        elif op == "bench.mark":
+            self.server.broadcast({"type": "mark", "n": r.get("n"), "t_wall": time.time()})
+        self.server.broadcast({"type": "mode", "mode": self.mode, "seq": self.seq_info})
+
+    def _send_preview(self) -> None:
+        names, q, ks, kd, gain, pose = self.session.preview_target()
+        version = self.session.version
+        blend = 0.3 if pose != self.sent_pose else 0.0   # a new pose is blended into; slider moves are immediate
+        self.outbox.target("interactive", names, q, ks=ks, kd=kd, pose_gain=gain, blend=blend, expiry=0.5,
+                           pose=pose)
+        self.sent_version, self.sent_pose, self.ticks_since = version, pose, 0
+
+    def _release_preview(self) -> None:
+        self.outbox.release("interactive", list(self.session.joint_names), blend=0.2)
+        self.sent_pose = ""
+
+    def _pin(self, on: bool) -> None:
+        root = self.session.model.character_root
+        if on:
+            self.outbox.physics("cut_forces", root, mode="hold", duration=60.0)
+            self.pinned_at = float(self.state_msg["time"]) if self.state_msg else 0.0
+        else:
+            self.outbox.physics("cut_forces", root, on=False)
+            self.pinned_at = None
+
+    # ---- sequences run from the editor ------------------------------------------------------------------
+    def _start_sequence(self, r: dict[str, Any]) -> None:
+        from gambol.sequence import Sequencer
+
+        self._stop_sequence()
+        errors, book = seqs.check(r["doc"], self._catalog(), r.get("where") or "<editor>")
+        if errors:
+            raise StudioError(errors[0])
+        sequence = r.get("sequence") or book.first
+        seq = Sequencer(book, self._catalog(), ident=self.id, sequence=sequence)
+        if self.mode == "pinned":
+            self._pin(False)
+        self._release_preview()      # the keyframe layer must show: nothing of ours above it
+        rt = ControllerRuntime(seq, f"{self.id}.sequencer")
+        rt.configure()
+        state = r.get("state")
+        if state:
+            seq.pending.append(("select", sequence, {"state": state}))
+        self.seq_rt = rt
+        self.history = []
+        self.seq_info = {"running": True, "sequence": sequence, "state": None, "file": r.get("where", "")}
+
+    def _stop_sequence(self) -> None:
+        if self.seq_rt is None:
+            return
+        self.seq_rt.switch(False, "studio stop", self.outbox)
+        self.seq_rt = None
+        self.seq_info = {"running": False}
+        self.sent_version = -1          # the preview takes over again
+        if self.mode == "pinned":
+            self._pin(True)
+
+    def _collect_transitions(self) -> None:
+        seq = self.seq_rt.controller if self.seq_rt is not None else None
+        for _topic, _kind, f in self.outbox.messages:
+            if _topic == "events" and f["event"] == "transition":
+                d = f["data"]
+                self.history.append({"t": round(f["t"], 3), "from": d.get("from"), "to": d.get("to"),
+                                     "why": d.get("why"), "sequence": d.get("sequence")})
+                del self.history[:-200]
+        if seq is not None:
+            self.seq_info.update(state=seq.state.name if seq.state is not None else None,
+                                 sequence=seq.seq.name if seq.seq is not None else None)
+
+    def _flush(self) -> None:
+        for topic, kind, fields in self.outbox.take():
+            if topic == "events":
+                self.event(fields["event"], **fields["data"])
+            else:
+                self.publish(topic, kind, **fields)
+
+    # ---- frames for the page -------------------------------------------------------------------------
+    def _frame(self, s: dict[str, Any]) -> None:
+        if not self.server.clients:
+            return
+        self.frames += 1
+
+        def r(x: Any, n: int = 4) -> list[float]:
+            return np.round(np.asarray(x, dtype=float), n).tolist() if x is not None and len(x) else []
+
+        frame = {"type": "frame", "t": round(float(s["time"]), 3), "tick": int(s["tick"]),
+                 "bodies": list(s["body_names"]) if self.frames % 50 == 1 else None,
+                 "pos": r(s["body_pos"]), "quat": r(s["body_quat"]), "com": r(s.get("com")),
+                 "support": r(s.get("support")), "q": r(s["q"]), "target": r(s.get("target")),
+                 "owner": list(s.get("owner") or []), "layers": list(s.get("layers") or []),
+                 "joint_names": list(s["joint_names"]) if self.frames % 50 == 1 else None,
+                 "contacts": [{"a": c.get("a"), "b": c.get("b"), "force": round(float(c.get("force", 0.0)), 1),
+                               "pos": r(c.get("pos"), 3)} for c in (s.get("contacts") or [])[:40]],
+                 "mode": self.mode, "seq": self.seq_info, "history": self.history[-30:] if self.seq_rt else None,
+                 "version": self.session.version, "standing_height": float(s.get("standing_height") or 0.0)}
+        if any(isinstance(v, float) and not math.isfinite(v) for v in frame["com"]):
+            frame["com"] = []
+        self.server.broadcast(frame)
+
+
+NODE = StudioNode

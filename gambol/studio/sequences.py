@@ -1,0 +1,148 @@
+"""The sequence editor's model: a sequence file as a graph of states and labelled transitions, checked by the
+sequencer's own loader (file:line errors), saved back keeping comments (docs/studio.md).
+
+The editor works on the file's own form (plain dicts: states, their pose, blend, gains, transitions with one
+trigger each), so what it writes is what a person would; the drawn edges also show the transitions a mirrored
+state inherits (`mirror_of`), marked as such, because the sequencer runs them.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gambol.project import names_in, sequence_dir
+from gambol.sequence.loader import SEQUENCES_DIR, TRIGGERS, find_sequence_file, load_book
+from gambol.yamlio import YamlError
+
+from . import yamlsave
+
+
+def plain(x: Any) -> Any:
+    """ruamel / LineDict structures as plain dicts and lists (JSON for the page)."""
+    if isinstance(x, dict):
+        return {str(k): plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [plain(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return x
+
+
+def sequence_files(project: Path) -> list[dict[str, str]]:
+    """The sequence files the studio offers: the project's, then the shipped ones not overridden."""
+    mine = names_in(sequence_dir(project))
+    shipped = sorted(p.stem for p in SEQUENCES_DIR.glob("*.yaml"))
+    return [{"name": n, "origin": "project"} for n in mine] + \
+           [{"name": n, "origin": "shipped"} for n in shipped if n not in mine]
+
+
+def label(t: dict[str, Any]) -> str:
+    """What a transition's edge says: its event (and the timer guard)."""
+    after = t.get("after")
+    parts = []
+    kind = next((k for k in TRIGGERS if k in t), None)
+    if kind == "contact":
+        c = t["contact"] or {}
+        parts.append(f"contact {c.get('a', '?')}/{c.get('b', '?')}"
+                     + (f" >= {c['min_force']:g} N" if isinstance(c.get("min_force"), int | float) else ""))
+    elif kind is not None:
+        parts.append(f"{kind} {t[kind]}")
+    if after is not None:
+        parts.insert(0, f"after {after:g} s" if kind else f"timer {after:g} s")
+    if t.get("if"):
+        parts.append(f"if {t['if']}")
+    return ", ".join(parts) or "?"
+
+
+def graph(doc: dict[str, Any], book: Any = None) -> dict[str, Any]:
+    """{sequences: {name: {start, states: [..], edges: [{from, to, label, kind, index, mirrored}]}}}."""
+    out: dict[str, Any] = {}
+    for sname, seq in (doc.get("sequences") or {}).items():
+        states = seq.get("states") or {}
+        edges = []
+        for st_name, st in states.items():
+            for i, t in enumerate((st or {}).get("transitions") or []):
+                edges.append({"from": st_name, "to": t.get("to") or f"sequence {t.get('sequence')}",
+                              "label": label(t), "kind": next((k for k in TRIGGERS if k in t), "timer"),
+                              "index": i, "mirrored": False})
+        for i, t in enumerate(seq.get("transitions") or []):
+            edges.append({"from": "*", "to": t.get("to") or f"sequence {t.get('sequence')}", "label": label(t),
+                          "kind": next((k for k in TRIGGERS if k in t), "timer"), "index": i, "mirrored": False})
+        spec = book.sequences.get(sname) if book is not None else None
+        if spec is not None:  # transitions a mirrored state inherits (the sequencer runs them)
+            for st_name, st in states.items():
+                if (st or {}).get("mirror_of") and not (st or {}).get("transitions") and st_name in spec.states:
+                    for t in spec.states[st_name].transitions:
+                        edges.append({"from": st_name, "to": t.to or f"sequence {t.sequence}",
+                                      "label": _spec_label(t), "kind": t.trigger.kind if t.trigger else "timer",
+                                      "index": -1, "mirrored": True})
+        out[sname] = {"start": seq.get("start") or next(iter(states), None), "states": list(states), "edges": edges,
+                      "doc": seq.get("doc", "")}
+    return out
+
+
+def _spec_label(t: Any) -> str:
+    d: dict[str, Any] = {}
+    if t.after is not None:
+        d["after"] = t.after
+    trig = t.trigger
+    if trig is not None:
+        if trig.kind == "contact" and trig.contact is not None:
+            d["contact"] = {"a": trig.contact.a, "b": trig.contact.b, "min_force": trig.contact.min_force}
+        else:
+            d[trig.kind] = trig.name
+    return label(d) + " (mirrored)"
+
+
+def open_file(name: str, catalog: Any, project: Path) -> dict[str, Any]:
+    """A sequence file for the editor: its form, its graph, and the loader's verdict (file:line errors)."""
+    path = find_sequence_file(name)
+    text = path.read_text()
+    result: dict[str, Any] = {"name": Path(path).stem, "path": str(path), "errors": [],
+                              "origin": "project" if str(path).startswith(str(project)) else "shipped"}
+    try:
+        doc = plain(yaml.safe_load(text)) or {}
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        result.update(doc={}, graph={}, errors=[f"{path}:{(mark.line + 1) if mark else 1}: {exc}"])
+        return result
+    book = None
+    try:
+        book = load_book([path], catalog)
+    except (YamlError, ValueError) as exc:
+        result["errors"] = [str(exc)]
+    result.update(doc=doc if isinstance(doc, dict) else {}, graph=graph(doc if isinstance(doc, dict) else {}, book))
+    return result
+
+
+def check(doc: dict[str, Any], catalog: Any, where: str) -> tuple[list[str], Any]:
+    """Load ``doc`` as the sequencer would; ([], book) or (["file:line: message"], None)."""
+    text = yaml.safe_dump(doc, sort_keys=False)
+    try:
+        return [], load_book([], catalog, texts={where: text})
+    except (YamlError, ValueError) as exc:
+        return [str(exc)], None
+
+
+def save(name: str, doc: dict[str, Any], catalog: Any, project: Path) -> dict[str, Any]:
+    """Check, then write ``<project>/sequences/<name>.yaml`` (never a shipped file)."""
+    if not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"sequence file name {name!r}: letters, digits, - and _ only")
+    path = project / "sequences" / f"{name}.yaml"
+    errors, _book = check(doc, catalog, str(path))
+    if errors:
+        raise ValueError(errors[0])
+    if not path.is_file():  # a shipped file saved from the editor: start from its text, so its comments stay
+        try:
+            shipped = find_sequence_file(name)
+            if not str(shipped).startswith(str(project)):
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(shipped.read_text())
+        except (YamlError, ValueError):
+            pass
+    yamlsave.save_sequence_file(path, doc)
+    return {"path": str(path)}
