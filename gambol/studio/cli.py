@@ -31,6 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-browser", action="store_true", help="print the URL, do not open a browser")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds (tests)")
     p.add_argument("--run-dir", help="directory for sockets and configs (default: a fresh one)")
+    p.add_argument("--report", help="write the run report (JSON) here when the studio ends")
 
 
 def studio_graph_spec(args: argparse.Namespace, project: Path) -> dict[str, Any]:
@@ -53,10 +54,34 @@ def studio_graph_spec(args: argparse.Namespace, project: Path) -> dict[str, Any]
         spec["nodes"] = nodes + [studio]
         spec["name"] = f"studio-{spec.get('name', path.stem)}"
         return spec
+    sim = {"id": "sim", "node": "sim", "params": {"scene": args.scene, "character": args.character,
+                                                  "initial_pose": "Stand", "seed": 0}}
+    if not project_poses_load(args.character, project):
+        # a project pose file with a mistake would stop the sim at configure: the sim starts from the shipped
+        # library (the studio sends the poses it edits itself) and the studio shows the error with its line
+        sim["env"] = {"GAMBOL_PROJECT": ""}
     return {"name": "studio", "description": "gambol studio: the sim in realtime and the studio node",
-            "nodes": [{"id": "sim", "node": "sim",
-                       "params": {"scene": args.scene, "character": args.character, "initial_pose": "Stand",
-                                  "seed": 0}}, studio]}
+            "nodes": [sim, studio]}
+
+
+def project_poses_load(character: str, project: Path) -> bool:
+    import os
+
+    from gambol.sim.model import CharacterModel
+    from gambol.yamlio import YamlError
+
+    saved = os.environ.get("GAMBOL_PROJECT")
+    os.environ["GAMBOL_PROJECT"] = str(project)
+    try:
+        CharacterModel("flat", character)  # loads the project's poses over the shipped ones, as the sim will
+        return True
+    except (YamlError, ValueError):
+        return False
+    finally:
+        if saved is None:
+            os.environ.pop("GAMBOL_PROJECT", None)
+        else:
+            os.environ["GAMBOL_PROJECT"] = saved
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,10 +117,17 @@ def run(args: argparse.Namespace) -> int:
 
     threading.Thread(target=announce, daemon=True).start()
     try:
-        rc, _report = supervisor.run_graph(graph, run_dir, headless=True, duration=args.duration, quiet=True)
+        rc, report = supervisor.run_graph(graph, run_dir, headless=True, duration=args.duration, quiet=True)
     except supervisor.RunDirBusy as exc:
         print(f"gambol studio: {exc}", file=sys.stderr)
         return 2
     finally:
         done.set()
+    if args.report:
+        import json
+
+        from gambol.cli import _jsonable
+
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
     return rc

@@ -8,6 +8,7 @@ window loses nothing: the next session restores the unsaved poses from it.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -27,6 +28,20 @@ from . import yamlsave
 
 EFFECTORS = ("right_hand", "left_hand", "right_foot", "left_foot", "head")
 UNDO_DEPTH = 200
+
+
+@contextlib.contextmanager
+def _without_project():
+    import os
+
+    from gambol.project import ENV
+
+    saved = os.environ.pop(ENV, None)
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.environ[ENV] = saved
 
 
 class StudioError(ValueError):
@@ -67,7 +82,8 @@ class Session:
         self.project = Path(project).resolve()
         self.character, self.scene = character, scene
         self.lock = threading.RLock()   # the web thread edits, the node thread reads the preview
-        self.model = CharacterModel(scene, character)
+        with _without_project():  # the project's files are loaded (and their mistakes shown) by reload()
+            self.model = CharacterModel(scene, character)
         self.cname = self.model.source.name
         self.preview = PosedModel(self.model, angles={})
         j = self.model.joints
