@@ -95,7 +95,10 @@ def run(args: argparse.Namespace) -> int:
         tmp = Path(tempfile.mkdtemp(prefix="gambol-studio-"))
         lf = tmp / "studio.yaml"
         lf.write_text(yaml.safe_dump(spec, sort_keys=False))
+        if not project_poses_load(args.character, project):
+            use_project(None)   # checked against the shipped poses, as the sim will start (studio_graph_spec)
         graph = launchfile.load(lf, {}, lockstep=None)
+        use_project(project)
         launchfile.check_duration(args.duration)
     except (launchfile.LaunchError, ValueError) as exc:
         print(f"gambol studio: {exc}", file=sys.stderr)
