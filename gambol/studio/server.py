@@ -124,7 +124,8 @@ class WebServer:
                 except ValueError as exc:
                     await ws.send_str(json.dumps({"re": None, "ok": False, "error": f"bad request: {exc}"}))
                     continue
-                reply = self.handle(req)
+                # off the event loop: an IK solve or a balance check must not hold up the frames of the view
+                reply = await asyncio.get_running_loop().run_in_executor(None, self.handle, req)
                 reply["re"] = req.get("id")
                 await ws.send_str(json.dumps(reply, default=_jsonable))
         finally:

@@ -139,7 +139,7 @@ function refreshBalance() {
       el.className = "pill " + (b.margin_cm !== null && b.margin_cm > 0 ? "good" : "bad");
       el.title = b.support_points < 3 ? "support is a line or point" : "COM over the feet, placed flat";
     } catch (e) { /* shown by the edit that caused it */ }
-  }, 150);
+  }, 400);   // after the edits pause: the check costs a placement of the whole body
 }
 
 // ---------------------------------------------------------------- pose buttons
@@ -208,6 +208,7 @@ function ikDone(st) {
 // ---------------------------------------------------------------- frames, chart
 function onFrame(f) {
   S.frames++; S.lastFrame = f; S.view.setFrame(f);
+  if (S.frameHook) S.frameHook(f);     // the bench's probe (bench/studio.py): sees every frame as it comes
   const names = f.joint_names || S.jointNames; if (f.joint_names) S.jointNames = f.joint_names;
   if (names && f.q.length) {
     const row = { t: f.t };
