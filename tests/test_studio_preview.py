@@ -1,0 +1,98 @@
+"""The studio's preview and its safety nets, driven in a real chromium (docs/studio.md): pinned preview holds
+the root (a one-legged pose does not fall) while dynamic preview lets physics play it (it falls); an edit the
+sim refuses is shown with the sim's reason; a crash loses no edit (the autosave journal)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+from studio_support import browser, need_browser, open_studio, studio, wait_for
+
+PELVIS_Z = ("(() => { const v = window.studio.view; const p = v.bodyPos(window.studio.hello.root);"
+            " return p ? p[2] : null; })()")
+
+
+def _sim_time(page) -> float:
+    return float(page.evaluate("window.studio.lastFrame.t"))
+
+
+def _hold_for(page, seconds: float) -> float:
+    """The lowest pelvis height seen over ``seconds`` of simulated time (measured from the live frames)."""
+    t0 = _sim_time(page)
+    low = [10.0]
+
+    def done():
+        z = page.evaluate(PELVIS_Z)
+        low[0] = min(low[0], z)
+        return _sim_time(page) - t0 >= seconds
+
+    wait_for(done, 120, f"{seconds} s of simulated time")
+    return low[0]
+
+
+def test_pinned_holds_a_pose_that_dynamic_preview_lets_fall(tmp_path):
+    need_browser()
+    project = tmp_path / "project"
+    project.mkdir()
+    with studio(project, tmp_path / "run") as url, browser() as page:
+        open_studio(page, url)
+        standing = page.evaluate(PELVIS_Z)
+        page.select_option("#mode", "pinned")
+        page.wait_for_function("window.studio.lastFrame.mode === 'pinned'")
+        page.select_option("#pose-list", "Kick")
+        page.wait_for_function("window.studio.pose.current === 'Kick'")
+        low_pinned = _hold_for(page, 2.5)
+        assert low_pinned > standing - 0.03, (low_pinned, standing)
+        page.select_option("#mode", "dynamic")
+        page.wait_for_function("window.studio.lastFrame.mode === 'dynamic'")
+        low_dynamic = _hold_for(page, 4.0)
+        assert low_dynamic < 0.6 * standing, (low_dynamic, standing)
+        page.select_option("#pose-list", "Stand")
+        page.wait_for_function("window.studio.pose.current === 'Stand'")
+        page.click("#btn-reset")
+        wait_for(lambda: page.evaluate(PELVIS_Z) > standing - 0.05, 60, "the reset character to stand again")
+
+
+def test_an_edit_the_sim_refuses_is_shown_with_its_reason(tmp_path):
+    need_browser()
+    project = tmp_path / "project"
+    project.mkdir()
+    with studio(project, tmp_path / "run") as url, browser() as page:
+        open_studio(page, url)
+        page.fill("#ks-right_elbow", "1000000")
+        page.press("#ks-right_elbow", "Enter")
+        page.wait_for_function("document.getElementById('status').textContent.includes('the sim refused')",
+                               timeout=30000)
+        assert "ks" in page.text_content("#status")
+        page.fill("#ks-right_elbow", "")
+        page.press("#ks-right_elbow", "Enter")
+        page.wait_for_function("!('right_elbow' in window.studio.pose.pose.gains)")
+
+
+def test_a_crash_loses_no_edit(tmp_path):
+    need_browser()
+    project = tmp_path / "project"
+    project.mkdir()
+    with studio(project, tmp_path / "run1") as url, browser() as page:
+        open_studio(page, url)
+        page.fill("#pose-name-input", "Draft")
+        page.click("#btn-new")
+        page.fill("#n-neck_y", "25")
+        page.press("#n-neck_y", "Enter")
+        page.wait_for_function("window.studio.pose.full.neck_y === 25")
+        pids = [int(v["pid"]) for v in json.loads(
+            (tmp_path / "run1" / "graph.json").read_text())["nodes"].values()]
+        sup = int(json.loads((tmp_path / "run1" / "graph.json").read_text())["supervisor_pid"])
+        for pid in [sup, *pids]:          # a crash: nothing gets to save or say goodbye
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    with studio(project, tmp_path / "run2") as url, browser() as page:
+        open_studio(page, url)
+        page.wait_for_function("document.getElementById('status').textContent.includes('restored 1 unsaved')")
+        assert page.evaluate("window.studio.pose.current") == "Draft"
+        assert page.evaluate("window.studio.pose.full.neck_y") == 25
+        assert "Draft *" in page.text_content("#pose-list")
