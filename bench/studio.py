@@ -36,7 +36,9 @@ async (n) => {
   for (let k = 0; k < n; k++) {
     const deg = 20 + (k % 2) * 40 + (k % 7);
     const got = new Promise((res) => { S.frameHook = (f) => {
-      if (f.target.length && Math.abs(f.target[idx] * 57.29578 - deg) < 0.3) { S.frameHook = null; res(performance.now()); } }; });
+      if (f.target.length && Math.abs(f.target[idx] * 57.29578 - deg) < 0.3) {
+        S.frameHook = null; res(performance.now());
+      } }; });
     slider.value = deg;
     const t0 = performance.now();
     slider.dispatchEvent(new Event('input'));

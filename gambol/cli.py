@@ -45,9 +45,8 @@ def _print_launch_list() -> None:
 def _find_launch_file(name: str) -> Path:
     """A path, or a shipped launch file by name; an unknown name gets a 'did you mean'."""
     from gambol import launchfile
-    from gambol.suggest import did_you_mean
-
     from gambol.project import find_in, launch_dir
+    from gambol.suggest import did_you_mean
 
     p = Path(name)
     if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml") and find_in(launch_dir(), p) is None:

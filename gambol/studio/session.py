@@ -144,8 +144,9 @@ class Session:
             return lib
 
     def _project_files(self) -> list:
-        from gambol.project import ENV
         import os
+
+        from gambol.project import ENV
 
         saved = os.environ.get(ENV)
         os.environ[ENV] = str(self.project)
