@@ -162,3 +162,28 @@ def test_sequence_check_names_file_and_line(project):
     g = seqs.graph(doc, book)["x"]
     assert g["edges"] == [{"from": "A", "to": "B", "label": "timer 1 s", "kind": "timer", "index": 0,
                            "mirrored": False}]
+
+
+def test_walk2d_round_trips_through_the_editor_form(project):
+    """The editor's form of a file (JSON) loads back to the same sequences, `on:` keys included."""
+    import json
+
+    from gambol.sequence import Catalog
+    from gambol.sequence.loader import find_sequence_file, load_book
+    from gambol.studio import sequences as seqs
+
+    s = _session(project)
+    cat = Catalog.from_world(s.model)
+    opened = seqs.open_file("walk2d", cat, project)
+    assert opened["errors"] == []
+    doc = json.loads(json.dumps(opened["doc"]))          # what the page sends back
+    assert doc["sequences"]["walk"]["enter"][0]["args"] == {"on": True}
+    errors, book = seqs.check(doc, cat, "walk2d.yaml")
+    assert errors == []
+    ref = load_book([find_sequence_file("walk2d")], cat)
+    for name, spec in ref.sequences.items():
+        got = book.sequences[name]
+        assert list(got.states) == list(spec.states)
+        assert [a.fields for a in got.enter] == [a.fields for a in spec.enter]
+        assert [[(t.to, t.after) for t in st.transitions] for st in got.states.values()] == \
+               [[(t.to, t.after) for t in st.transitions] for st in spec.states.values()]

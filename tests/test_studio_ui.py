@@ -134,17 +134,23 @@ def test_walk2d_in_the_sequence_editor_runs_live(tmp_path):
         shown_states = page.locator("#graph g.state[id^=state-]").count()
         shown_edges = page.locator("#graph g.edge").count()
         assert (shown_states, shown_edges) == (n_states, n_edges) == (5, 6)
+        standing = page.evaluate("window.studio.view.bodyPos(window.studio.hello.root)[2]")
         page.click("#btn-run")
+        t_run = page.evaluate("window.studio.lastFrame.t")
         seen: set[str] = set()
+        lowest = [standing]
 
         def walking():
             active = page.evaluate("[...document.querySelectorAll('#graph .state.active')].map(g => g.dataset.state)")
             assert len(active) <= 1
             seen.update(active)
-            return len(seen) >= 4
+            lowest[0] = min(lowest[0], page.evaluate("window.studio.view.bodyPos(window.studio.hello.root)[2]"))
+            return len(seen) >= 4 and page.evaluate("window.studio.lastFrame.t") > t_run + 5.0
 
         wait_for(walking, 60, "the walk to pass through four states, highlighted")
         assert page.locator("#history-list li").count() >= 3
+        assert lowest[0] > 0.85 * standing, "the walk (planar mode from the sequence) keeps the body up"
+        assert "refused" not in page.text_content("#status")
         page.screenshot(path=str(tmp_path / "sequence_editor.png"))
         page.click("#btn-stop")
         page.wait_for_function("document.getElementById('seq-active').textContent === 'not running'")

@@ -17,6 +17,7 @@ import yaml
 from gambol.project import names_in, sequence_dir
 from gambol.sequence.loader import SEQUENCES_DIR, TRIGGERS, find_sequence_file, load_book
 from gambol.yamlio import YamlError
+from gambol.yamlio import loads as load_yaml_text
 
 from . import yamlsave
 
@@ -104,11 +105,10 @@ def open_file(name: str, catalog: Any, project: Path) -> dict[str, Any]:
     text = path.read_text()
     result: dict[str, Any] = {"name": Path(path).stem, "path": str(path), "errors": [],
                               "origin": "project" if str(path).startswith(str(project)) else "shipped"}
-    try:
-        doc = plain(yaml.safe_load(text)) or {}
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        result.update(doc={}, graph={}, errors=[f"{path}:{(mark.line + 1) if mark else 1}: {exc}"])
+    try:  # gambol's reader: `on:` stays the word on (YAML 1.1 would make it the key True), errors name the line
+        doc = plain(load_yaml_text(text, str(path))) or {}
+    except YamlError as exc:
+        result.update(doc={}, graph={}, errors=[str(exc)])
         return result
     book = None
     try:
