@@ -65,3 +65,20 @@ def test_bench_studio_prints_its_figures(tmp_path):
     assert r["latency_ms"]["p50"] <= r["latency_ms"]["p99"] <= r["latency_ms"]["max"]
     assert r["fps"] > 0 and 0.0 <= r["late_fraction"] <= 1.0 and r["sim_ticks"] > 0
     assert r["baseline_zmq_round_trip_ms"]["p50"] > 0
+
+
+def test_studio_over_a_launch_file_runs_its_nodes_too(tmp_path):
+    project, run_dir = tmp_path / "project", tmp_path / "run"
+    project.mkdir()
+    proc = subprocess.Popen(gambol_cmd("studio", "walk2d", "--project", str(project), "--no-browser", "--run-dir",
+                                       str(run_dir)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, GAMBOL_PROJECT=""), start_new_session=True)
+    try:
+        wait_for(lambda: (run_dir / "studio.url").is_file() and (run_dir / "studio.url").read_text().strip(), 90,
+                 "the studio's URL")
+        graph = json.loads((run_dir / "graph.json").read_text())
+        assert set(graph["nodes"]) == {"sim", "sequencer", "studio"} and not graph["lockstep"]
+        cfg = json.loads((run_dir / "studio.config.json").read_text())
+        assert cfg["params"]["mode"] == "off"   # the walk shows; the animator turns the preview on
+    finally:
+        end(proc)

@@ -40,9 +40,9 @@ def studio_graph_spec(args: argparse.Namespace, project: Path) -> dict[str, Any]
               "params": {"character": args.character, "scene": args.scene, "project": str(project),
                          "port": int(args.port)}}
     if args.launch:
-        from gambol.cli import _find_launch_file
+        from gambol.launchfile import find_launch_file
 
-        path = _find_launch_file(args.launch)
+        path = find_launch_file(args.launch)
         spec = yaml.safe_load(path.read_text()) or {}
         spec.pop("duration", None)
         spec["lockstep"] = False
@@ -51,6 +51,7 @@ def studio_graph_spec(args: argparse.Namespace, project: Path) -> dict[str, Any]
             if n.get("id") == "sim":
                 studio["params"]["scene"] = (n.get("params") or {}).get("scene", args.scene)
                 studio["params"]["character"] = (n.get("params") or {}).get("character", args.character)
+        studio["params"]["mode"] = "off"   # the launch file's controllers show; the animator turns the preview on
         spec["nodes"] = nodes + [studio]
         spec["name"] = f"studio-{spec.get('name', path.stem)}"
         return spec
@@ -129,8 +130,7 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         import json
 
-        from gambol.cli import _jsonable
-
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
+        Path(args.report).write_text(json.dumps(report, indent=1,
+                                                default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
     return rc

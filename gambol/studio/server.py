@@ -30,7 +30,7 @@ class WebServer:
         self.token = token or secrets.token_urlsafe(16)
         self.on_connect = on_connect
         self.loop: asyncio.AbstractEventLoop | None = None
-        self.clients: set[web.WebSocketResponse] = set()
+        self.clients: dict[web.WebSocketResponse, Any] = {}   # open pages -> their transport
         self.ready = threading.Event()
         self.error: BaseException | None = None
         self.dropped = 0          # frames not sent because a client was still busy with the last one
@@ -91,9 +91,10 @@ class WebServer:
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
-        server = site._server
-        if server is not None and server.sockets:  # port 0: the port the OS chose
-            self.port = int(server.sockets[0].getsockname()[1])
+        for addr in self._runner.addresses:  # port 0: the port the OS chose
+            if isinstance(addr, tuple) and len(addr) >= 2:
+                self.port = int(addr[1])
+                break
 
     # ---- handlers ------------------------------------------------------------------------------------
     def _authorised(self, request: web.Request) -> bool:
@@ -110,7 +111,7 @@ class WebServer:
             return web.Response(status=403, text="bad token")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=8 * 1024 * 1024)
         await ws.prepare(request)
-        self.clients.add(ws)
+        self.clients[ws] = request.transport
         try:
             if self.on_connect is not None:
                 await ws.send_str(json.dumps({"type": "hello", **self.on_connect()}))
@@ -129,7 +130,7 @@ class WebServer:
                 reply["re"] = req.get("id")
                 await ws.send_str(json.dumps(reply, default=_jsonable))
         finally:
-            self.clients.discard(ws)
+            self.clients.pop(ws, None)
         return ws
 
     # ---- pushing ---------------------------------------------------------------------------------------
@@ -143,10 +144,9 @@ class WebServer:
         loop.call_soon_threadsafe(self._send_all, text)
 
     def _send_all(self, text: str) -> None:
-        for ws in list(self.clients):
+        for ws, transport in list(self.clients.items()):
             if ws.closed:
                 continue
-            transport = ws._req.transport if ws._req is not None else None  # type: ignore[attr-defined]
             if transport is not None and transport.get_write_buffer_size() > 256 * 1024:
                 self.dropped += 1
                 continue
