@@ -80,9 +80,12 @@ def _cmd_launch(args: argparse.Namespace) -> int:
 
         add_recorder(graph, args.record)
     run_dir = supervisor.make_run_dir(args.run_dir)
+    if args.in_process:  # every Python node in this process (gambol/inprocess.py)
+        from gambol.inprocess import run_graph
+    else:
+        run_graph = supervisor.run_graph
     try:
-        rc, report = supervisor.run_graph(graph, run_dir, headless=args.headless, duration=args.duration,
-                                          quiet=args.quiet)
+        rc, report = run_graph(graph, run_dir, headless=args.headless, duration=args.duration, quiet=args.quiet)
     except supervisor.RunDirBusy as exc:
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
@@ -207,6 +210,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--run-dir", help="directory for sockets, configs and graph.json (default: a fresh one)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
     p.add_argument("--quiet", action="store_true", help="print fewer events")
+    p.add_argument("--in-process", action="store_true",
+                   help="run every Python node in this one process (C++ nodes stay processes)")
     p.set_defaults(func=_cmd_launch)
 
     from gambol import introspect

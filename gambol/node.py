@@ -369,8 +369,9 @@ class Node:
 
     def run(self) -> int:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._on_signal)
+        if not self.config.get("in_process"):  # in one process with others (gambol.inprocess): its supervisor's
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, self._on_signal)
         try:
             self.configure()
         except ValueError as exc:

@@ -412,16 +412,22 @@ class Supervisor:
                     self._event("node", node=node, what="heard_again")
                     self._say(f"[supervisor] node '{msg['node']}' is answering again")
 
+    def _make_bus(self, subscribe: dict[str, list[str]], peers: dict[str, str]) -> Bus:
+        """The supervisor's own bus (events and heartbeats of every node); gambol.inprocess makes a local one."""
+        return Bus(SUPERVISOR_ID, None, subscribe, peers=peers,
+                   curve=CurveConfig.from_dict(self.curve) if getattr(self, "curve", None) else None)
+
     def run(self) -> int:
         """Run until the sim ends (duration), every node ended, or SIGINT/SIGTERM. Returns exit code."""
         self.lock()
         self._wire()
         self.started_wall = time.monotonic()
-        sup_bus = Bus(SUPERVISOR_ID, None, {
+        sup_bus = self._make_bus({
             "events": [self.endpoints[c] for c in self.children],
-            "_hb": [self.endpoints[c] for c in self.children]}, peers={c: self.endpoints[c] for c in self.children},
-            curve=CurveConfig.from_dict(self.curve) if getattr(self, "curve", None) else None)
-        prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+            "_hb": [self.endpoints[c] for c in self.children]}, {c: self.endpoints[c] for c in self.children})
+        # signal handlers can be set from the main thread only (a run started from a worker thread keeps none)
+        main = threading.current_thread() is threading.main_thread()
+        prev = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)} if main else {}
 
         def on_signal(*_: Any) -> None:
             self.interrupted = True
