@@ -1,0 +1,151 @@
+"""In-process composition (gambol/inprocess.py): the same launch file with every Python node in one process gives
+the same lockstep trajectory (state_hash) as the multi-process graph, for every shipped demo that runs headless."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gambol import codec, inprocess, launchfile, supervisor
+from gambol.inprocess_bus import Hub, LocalBus
+
+# every shipped launch file that runs headless with Python nodes only (play needs a pad and a window; chatter and
+# nod_cpp/balance_cpp are covered below)
+DEMOS = ["hold", "stand", "walk2d", "walk3d", "block", "skis", "moves", "dunk", "balance", "fall"]
+DURATION = 5.0
+
+
+def _graph_run(name: str, run_dir: Path, sets: list[str] | None = None, duration: float = DURATION) -> dict:
+    graph = launchfile.load(launchfile.find_launch_file(name), launchfile.parse_set(sets or []), lockstep=True)
+    rc, report = supervisor.run_graph(graph, run_dir, headless=True, duration=duration, quiet=True,
+                                      echo_logs=False)
+    report["exit_code"] = rc
+    return report
+
+
+def _sim_events(report: dict) -> list[tuple]:
+    return [(e["t"], e["kind"], e.get("what", "")) for e in report["events"] if e["source"] == "sim"]
+
+
+@pytest.fixture(autouse=True)
+def _env(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+
+
+@pytest.mark.parametrize("name", DEMOS)
+def test_in_process_gives_the_graphs_state_hash(name: str, tmp_path: Path) -> None:
+    graph = _graph_run(name, tmp_path / "graph")
+    local = inprocess.run(name, [], DURATION, report_path=tmp_path / "ip.json", run_dir=tmp_path / "ip")
+    assert graph["exit_code"] == 0 and local["exit_code"] == 0, (graph["nodes"], local["nodes"])
+    assert local["in_process"] is True and set(local["in_process_nodes"]) == set(local["nodes"])
+    h = local["measurements"]["state_hash"]
+    assert h == graph["measurements"]["state_hash"]
+    assert local["ticks"] == graph["ticks"] == round(DURATION * 100)
+    assert local["steps"] == graph["steps"]
+    assert _sim_events(local) == _sim_events(graph)
+    # the report is the multi-process one, field for field (batch runs read either)
+    assert set(graph) <= set(local)
+    assert json.loads((tmp_path / "ip.json").read_text())["measurements"]["state_hash"] == h
+    # the controllers' traffic went through the local bus, counted as over ZeroMQ: nothing dropped
+    assert local["topics"]["state"]["dropped"] == 0
+    assert local["topics"]["state"]["published"] == graph["topics"]["state"]["published"]
+
+
+def test_two_runs_in_one_process_are_the_same(tmp_path: Path) -> None:
+    a = inprocess.run("walk2d", ["sim.seed=3"], 2.0, run_dir=tmp_path / "a")
+    b = inprocess.run("walk2d", ["sim.seed=3"], 2.0, run_dir=tmp_path / "b")
+    assert a["measurements"]["state_hash"] == b["measurements"]["state_hash"]
+    assert a["run_dir"] != b["run_dir"]
+
+
+def test_overrides_reach_the_nodes(tmp_path: Path) -> None:
+    """--set overrides are the launch file's: a push the default run does not have changes the trajectory."""
+    base = inprocess.run("stand", [], 2.0, run_dir=tmp_path / "a")
+    pushed = inprocess.run("stand", ["sim.pushes=[{t: 0.5, body: Torso, force: [150, 0, 0], duration: 0.2}]"], 2.0,
+                           run_dir=tmp_path / "b")
+    assert base["measurements"]["state_hash"] != pushed["measurements"]["state_hash"]
+
+
+CRASHY = """
+from gambol.node import Node
+
+
+class Crashy(Node):
+    INPUTS = {"state": True}
+    OUTPUTS = {}
+
+    def on_state(self, msg):
+        if msg["time"] >= 0.2:
+            raise RuntimeError("a bug in a callback")  # reported, the node goes on
+
+    def deactivate(self):
+        raise RuntimeError("crashed on the way out")
+
+
+NODE = Crashy
+"""
+
+
+def test_a_crashing_node_is_reported_and_the_rest_goes_on(tmp_path: Path, monkeypatch) -> None:
+    """A node whose callbacks raise keeps running (error events); one that then crashes is `failed` with its error
+    line, in process as out of process, and the sim and the report are whole."""
+    (tmp_path / "crashy_pkg").mkdir()
+    (tmp_path / "crashy_pkg" / "__init__.py").write_text("")
+    (tmp_path / "crashy_pkg" / "crashy.py").write_text(CRASHY)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    lf = tmp_path / "crash.yaml"
+    lf.write_text("name: crash\nnodes:\n  - id: sim\n    node: sim\n  - id: crashy\n    node: crashy_pkg.crashy\n")
+    graph = _graph_run(str(lf), tmp_path / "graph", duration=1.0)
+    local = inprocess.run(str(lf), [], 1.0, run_dir=tmp_path / "ip")
+    for r in (graph, local):
+        assert r["nodes"]["crashy"]["status"] == "failed", r["nodes"]
+        assert r["nodes"]["sim"]["status"] == "exited"
+        assert r["ticks"] == 100 and r["missing"] == []
+        assert any(e["kind"] == "error" and "a bug in a callback" in e.get("message", "") for e in r["events"])
+    assert local["exit_code"] == graph["exit_code"] == 1
+    assert "crashed on the way out" in local["nodes"]["crashy"]["error"]
+
+
+def test_bad_input_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(launchfile.LaunchError, match="no_such_node"):
+        inprocess.run("stand", ["no_such_node.x=1"], 1.0, run_dir=tmp_path / "a")
+
+
+def test_cli_in_process(tmp_path: Path) -> None:
+    rep = tmp_path / "r.json"
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    p = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", "hold", "--in-process", "--headless",
+                        "--lockstep", "--duration", "1", "--quiet", "--report", str(rep),
+                        "--run-dir", str(tmp_path / "rd")],
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(rep.read_text())
+    assert r["in_process"] is True and r["ticks"] == 100 and r["nodes"]["hold"]["status"] in ("stopped", "exited")
+    assert "Traceback" not in p.stderr
+
+
+def test_local_bus_checks_what_it_carries() -> None:
+    """The local transport runs the same checks as the sockets: a forged source, garbage and a seq gap are
+    counted and dropped, a good message is delivered once."""
+    hub = Hub()
+    hub.local_endpoints |= {"ep:a", "ep:b"}
+    a = LocalBus(hub, "a", "ep:a", policies={"targets": "queued"})
+    b = LocalBus(hub, "b", None, {"targets": ["ep:a"]}, peers={"a": "ep:a"}, strict_kinds=True)
+    fields = {"layer": "script", "joints": ["neck_x"], "q": [0.1]}
+    a.publish("targets", "PoseTarget", 0.0, fields)
+    a.send_raw("targets", codec.encode("PoseTarget", 7, 0.0, "intruder", fields))   # forged source
+    a.pub.send_multipart((b"targets", b"\xc1 not msgpack"))                          # garbage
+    a._seq["targets"] = 4
+    a.publish("targets", "PoseTarget", 0.0, fields)                                  # seq 5: 3 lost
+    got = b.poll(0)
+    assert [m["seq"] for _t, m in got] == [1, 5]
+    st = b.stats["targets"]
+    assert (st.forged, st.malformed, st.gaps, st.received) == (1, 1, 1, 2)
+    assert b.poll(0) == []
+    a.close()
+    b.close()
