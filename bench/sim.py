@@ -7,6 +7,8 @@
   500 Hz physics: the median of three 20 s runs (all three in lockstep_rtf_*_runs; --quick: one 5 s run),
   with how they ran (lockstep_*hz: the State packed in C or Python, main-thread CPUs, spin windows) and the
   bare mj_step time measured just before each (lockstep_*hz_bare_step_us: this machine's speed moves).
+- lockstep_rtf_100hz_in_process: the same graph at 100 Hz with its Python nodes in one process
+  (gambol/inprocess.py), median of three runs, each with the bare mj_step time measured just before it.
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
   --quick: 10 s). A tick is late when it starts more than half a control period after its time.
 """
@@ -21,12 +23,14 @@ from typing import Any
 from gambol import launchfile, supervisor
 
 
-def _run(duration: float, lockstep: bool, control_rate: float) -> dict[str, Any]:
+def _run(duration: float, lockstep: bool, control_rate: float, in_process: bool = False) -> dict[str, Any]:
     graph = launchfile.load(launchfile.find_launch_file("hold"), {"sim": {"control_rate": control_rate}},
                             lockstep=lockstep)
+    run_graph = supervisor.run_graph
+    if in_process:  # the same graph with its Python nodes in this process (gambol/inprocess.py)
+        from gambol.inprocess import run_graph
     with tempfile.TemporaryDirectory(prefix="gbs", dir="/tmp") as d:
-        rc, rep = supervisor.run_graph(graph, Path(d), headless=True, duration=duration, quiet=True,
-                                       echo_logs=False)
+        rc, rep = run_graph(graph, Path(d), headless=True, duration=duration, quiet=True, echo_logs=False)
     if rc != 0:
         raise RuntimeError(f"bench graph failed (rc {rc}): {rep['nodes']}")
     return rep
@@ -73,6 +77,15 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         # how it ran: the State packed in C or Python, main-thread CPUs, spin windows
         out[f"lockstep_{rate}hz"] = {"state_path": rep["measurements"].get("state_path"),
                                      "node_runtime": rep.get("node_runtime", {})}
+    say("lockstep graph at 100 Hz control, in process ...")
+    reps, bare = [], []
+    for _ in range(1 if quick else 3):
+        bare.append(_bare_step_us())
+        reps.append(_run(5.0 if quick else 20.0, True, 100, in_process=True))
+    rtfs = [r["realtime_factor"] for r in reps]
+    out["lockstep_rtf_100hz_in_process"] = sorted(rtfs)[len(rtfs) // 2]
+    out["lockstep_rtf_100hz_in_process_runs"] = [round(x, 2) for x in rtfs]
+    out["lockstep_100hz_in_process_bare_step_us"] = bare
     secs = 10.0 if quick else 60.0
     say(f"realtime graph for {secs:.0f} s ...")
     rep = _run(secs, False, 100)

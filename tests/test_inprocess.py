@@ -149,3 +149,19 @@ def test_local_bus_checks_what_it_carries() -> None:
     assert b.poll(0) == []
     a.close()
     b.close()
+
+
+@pytest.mark.parametrize("name", ["balance_cpp", "nod_cpp"])
+def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path) -> None:
+    """A graph with C++ controllers: they stay processes over ipc, the Python nodes run in process, and the
+    lockstep trajectory is the multi-process graph's."""
+    from cpp_support import built_bin_dir
+
+    built_bin_dir()
+    graph = _graph_run(name, tmp_path / "graph", duration=3.0)
+    local = inprocess.run(name, [], 3.0, run_dir=tmp_path / "ip")
+    assert graph["exit_code"] == 0 and local["exit_code"] == 0, (graph["nodes"], local["nodes"])
+    assert local["in_process_nodes"] == ["sim"]
+    assert local["measurements"]["state_hash"] == graph["measurements"]["state_hash"]
+    assert local["ticks"] == graph["ticks"] == 300
+    assert local["measurements"]["lockstep_stalls"] == 0
