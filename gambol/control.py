@@ -288,10 +288,15 @@ class ControllerRuntime:
     def on_state(self, state: dict[str, Any], out: Outbox) -> None:
         self.state = state
         t = float(state.get("time", 0.0))
-        if state.get("joint_names") is not self._names:
-            self._names = state.get("joint_names")
+        names = state.get("joint_names")
+        # each decoded State has its own list: compare the names, not the object (resolving the claims every
+        # tick cost ~10 % of a trivial controller's tick: fnmatch over every joint)
+        if names is not self._names and names != self._names:
+            self._names = names
             if self.controller.claimed is not None:       # the model changed under an active controller
                 self._resolve(state)
+        else:
+            self._names = names
         if not self.started:
             self.started = True
             if self.active:

@@ -162,10 +162,25 @@ def claim_violation(claims: dict[str, list[str]], source: str, joints: list[str]
     patterns = claims.get(source)
     if patterns is None:
         return None
+    # the same controller sends the same joints every tick: the answer is remembered (a pure function of the
+    # patterns and the joints; matching every joint against every glob cost tens of microseconds a tick)
+    key = (tuple(patterns), tuple(joints))
+    hit = _claim_cache.get(key, _UNSEEN)
+    if hit is not _UNSEEN:
+        return hit
+    bad = None
     for j in joints:
         if not any(fnmatch.fnmatchcase(j, pat) for pat in patterns):
-            return j
-    return None
+            bad = j
+            break
+    if len(_claim_cache) > 1024:
+        _claim_cache.clear()
+    _claim_cache[key] = bad
+    return bad
+
+
+_claim_cache: dict[tuple[tuple[str, ...], tuple[str, ...]], str | None] = {}
+_UNSEEN = object()
 
 
 def _opt(msg: dict[str, Any], key: str) -> Any:
