@@ -21,6 +21,8 @@ import json
 import logging
 import os
 import signal
+import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -32,7 +34,7 @@ from gambol import trace
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
 from gambol.params import Param
 
-__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "spin_setting"]
+__all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "Placement", "spin_setting"]
 
 
 # Microseconds a lockstep wait (the sim waiting for acks, a participant for the next state) keeps checking for
@@ -98,6 +100,7 @@ class Spin:
         self._last: tuple[tuple[int, int] | None, int, int] | None = None
         self._backoff = 0      # windows to sit out before trying again
         self._useless_run = 0  # consecutive windows in which spinning did not pay
+        self.placement: Placement | None = None  # told each window's contention (lockstep CPU placement)
 
     @staticmethod
     def _schedstat() -> tuple[int, int] | None:
@@ -111,12 +114,12 @@ class Spin:
 
     def us(self, bus: Bus) -> float:
         """The spin budget for the next wait on ``bus`` (0: block at once)."""
-        if self.budget_us <= 0.0:
+        if self.budget_us <= 0.0 and self.placement is None:
             return 0.0
         now = self.clock()
         if now >= self._next:
             self._decide(now, bus)
-        return self.budget_us if self.on else 0.0
+        return self.budget_us if self.on and self.budget_us > 0.0 else 0.0
 
     def _decide(self, now: float, bus: Bus) -> None:
         self._next = now + self.window_s
@@ -128,6 +131,8 @@ class Spin:
             ran, waited = sched[0] - last[0][0], sched[1] - last[0][1]
             share = waited / (ran + waited) if ran + waited > 0 else 0.0
             self.contention_max = max(self.contention_max, share)
+            if self.placement is not None:
+                self.placement.window(share)
             if share > self.max_contention:
                 self.on = False
                 self.windows_contended += 1
@@ -158,9 +163,73 @@ class Spin:
         self._next = self.clock() + self.window_s
 
     def report(self) -> dict[str, Any]:
-        return {"budget_us": self.budget_us, "windows_on": self.windows_on,
-                "windows_contended": self.windows_contended, "windows_useless": self.windows_useless,
-                "contention_max": round(self.contention_max, 3)}
+        out = {"budget_us": self.budget_us, "windows_on": self.windows_on,
+               "windows_contended": self.windows_contended, "windows_useless": self.windows_useless,
+               "contention_max": round(self.contention_max, 3)}
+        if self.placement is not None:
+            out["placement"] = self.placement.report()
+        return out
+
+
+class Placement:
+    """The lockstep CPU placement (`lockstep_cpus: auto`), stepping aside while the machine is oversubscribed.
+
+    On a quiet machine pinning the relay's threads (the sim on one CPU, participants and ZeroMQ's I/O threads on
+    the others) keeps the scheduler from moving or stacking them (docs/performance.md). On a machine whose CPUs
+    are taken by other processes it does the opposite: a woken thread pinned to one CPU waits for that CPU
+    although the other may be free first, and a lockstep tick is a chain of such wake-ups. Measured at load
+    average ~21 on 2 CPUs, `launch/hold.yaml` in lockstep ran 0.04-0.16 of bare physics pinned, 0.14-0.33
+    unpinned. So each window of Spin's contention measurement decides: past ``unpin_over`` (the share of its
+    runnable time the main thread waited for a CPU) every thread of the process may run anywhere it was allowed
+    to; after ``repin_after`` windows in a row under ``repin_under`` the placement is taken back.
+    """
+
+    def __init__(self, cpus: list[int], io_cpus: list[int], allowed: list[int], unpin_over: float = 0.5,
+                 repin_under: float = 0.25, repin_after: int = 8) -> None:
+        self.cpus = sorted(cpus)
+        self.io_cpus = sorted(io_cpus)
+        self.allowed = sorted(allowed)
+        self.unpin_over = unpin_over
+        self.repin_under = repin_under
+        self.repin_after = repin_after
+        self.pinned = True
+        self.unpins = 0
+        self.repins = 0
+        self._quiet = 0
+        self.main_tid = threading.get_native_id()
+
+    def window(self, share: float) -> None:
+        if self.pinned:
+            if share > self.unpin_over:
+                self._apply(False)
+                self.unpins += 1
+            return
+        self._quiet = self._quiet + 1 if share < self.repin_under else 0
+        if self._quiet >= self.repin_after:
+            self._quiet = 0
+            self._apply(True)
+            self.repins += 1
+
+    def _apply(self, pinned: bool) -> None:
+        self.pinned = pinned
+        try:
+            os.sched_setaffinity(self.main_tid, set(self.cpus if pinned else self.allowed))
+            for tid in self._other_threads():  # ZeroMQ's I/O threads (and any other of this process)
+                try:
+                    os.sched_setaffinity(tid, set(self.io_cpus if pinned and self.io_cpus else self.allowed))
+                except OSError:  # a thread that ended meanwhile
+                    pass
+        except OSError:  # a CPU gone offline: keep what there is
+            pass
+
+    def _other_threads(self) -> list[int]:
+        try:
+            return [int(t) for t in os.listdir("/proc/self/task") if int(t) != self.main_tid]
+        except OSError:
+            return []
+
+    def report(self) -> dict[str, Any]:
+        return {"unpins": self.unpins, "repins": self.repins, "pinned_at_end": self.pinned}
 
 
 PR_SET_PDEATHSIG = 1
@@ -467,10 +536,17 @@ class Node:
         if not cpus or not hasattr(os, "sched_setaffinity"):
             return
         try:
+            allowed = sorted(os.sched_getaffinity(0))
             os.sched_setaffinity(0, set(int(c) for c in cpus))
             self.cpus = sorted(os.sched_getaffinity(0))
         except (OSError, ValueError) as exc:  # a CPU gone offline since the launch file was checked: say so, go on
             self.log.warning("cannot run on CPUs %s (config key cpus): %s; the OS places this node", cpus, exc)
+            return
+        io_cpus = self.config.get("io_cpus")
+        if io_cpus is not None and sys.platform.startswith("linux"):
+            # the lockstep placement (not a launch file's own `cpus:`): let go of it while the machine is
+            # oversubscribed (Placement)
+            self.spin.placement = Placement(self.cpus, [int(c) for c in io_cpus], allowed)
 
     cpus: list[int] | None = None  # where the main thread was placed (None: the OS decides)
     exit_code = 0                  # what run() returns (a node may set it in deactivate: the sim's halt)
