@@ -165,3 +165,38 @@ def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path) 
     assert local["measurements"]["state_hash"] == graph["measurements"]["state_hash"]
     assert local["ticks"] == graph["ticks"] == 300
     assert local["measurements"]["lockstep_stalls"] == 0
+
+
+def test_realtime_in_process(tmp_path: Path) -> None:
+    """Off lockstep the sim paces itself to the wall clock; the controllers' waits give the thread back."""
+    r = inprocess.run("walk2d", [], 1.0, lockstep=False, run_dir=tmp_path / "rt")
+    assert r["exit_code"] == 0 and r["lockstep"] is False
+    assert r["ticks"] == 100
+    assert r["topic_stats_by_node"]["sequencer"]["state"]["received"] >= 90
+    assert "late_fraction" in r["measurements"]
+
+
+def test_ctrl_c_stops_an_in_process_graph(tmp_path: Path) -> None:
+    """SIGINT reaches the supervisor (the nodes install no handlers of their own in process): the graph stops in
+    order, the sim writes its final state, the exit code is 0."""
+    import signal
+
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    p = subprocess.Popen([sys.executable, "-m", "gambol.cli", "launch", "walk2d", "--in-process", "--headless",
+                          "--report", str(tmp_path / "r.json"), "--run-dir", str(tmp_path / "rd")],
+                         env=env, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stderr is not None
+        for line in p.stderr:  # the sequencer selects its sequence on the first State: the graph is ticking
+            if line.startswith("[sequencer]") and '"what": "selected"' in line:
+                break
+        p.send_signal(signal.SIGINT)
+        rest = p.communicate(timeout=60)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 0, rest[-2000:]
+    r = json.loads((tmp_path / "r.json").read_text())
+    assert r["missing"] == [] and r["nodes"]["sim"]["status"] in ("exited", "stopped")
+    assert "Traceback" not in rest
