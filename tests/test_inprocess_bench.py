@@ -1,0 +1,39 @@
+"""`gambol bench demos`: each demo as a graph and in process, beside bare physics measured in the same run."""
+
+from __future__ import annotations
+
+import pytest
+from gambol.benches import demos
+
+
+@pytest.fixture(autouse=True)
+def _env(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+
+
+def test_bench_demos_fields() -> None:
+    out = demos.measure("hold", duration=1.0, rounds=1, bare_s=0.2)
+    for k in ("graph_rtf", "in_process_rtf", "bare_rtf"):
+        assert out[k] > 0
+    assert out["graph_ratio"] == pytest.approx(out["graph_rtf"] / out["bare_rtf"], rel=0.02)
+    assert out["in_process_ratio"] == pytest.approx(out["in_process_rtf"] / out["bare_rtf"], rel=0.02)
+    assert len(out["runs"]["bare"]) == 3  # before, between and after the two runs
+
+
+def test_bench_demos_lists_every_shipped_headless_demo() -> None:
+    from gambol.cli import shipped_launch_files
+
+    shipped = set(shipped_launch_files())
+    assert set(demos.PY_DEMOS + demos.CPP_DEMOS) <= shipped
+    # what is left out needs a pad and a window (play), or has no sim (chatter)
+    assert shipped - set(demos.PY_DEMOS + demos.CPP_DEMOS) <= {"play", "chatter"}
+
+
+def test_tick_parts_accounts_for_the_tick() -> None:
+    from gambol.benches.tick_parts import measure
+
+    out = measure("hold", seconds=0.5)
+    parts = out["cpu_us_per_tick"]
+    assert {"mj_step", "world", "state_build", "apply", "decode", "runtime", "ctl:hold"} <= set(parts)
+    assert out["cpu_total_us_per_tick"] == pytest.approx(sum(parts.values()), rel=0.01)
+    assert abs(sum(out["cpu_share"].values()) - 1.0) < 0.01
