@@ -159,7 +159,11 @@ class InProcessSupervisor(Supervisor):
             holder["node"] = node
             proc.node = node
             node._make_bus = lambda: self._node_bus(node)  # type: ignore[method-assign]
-            return node.run()
+            try:
+                return node.run()
+            finally:  # a node that crashed out of its loop: its queues leave the graph with it
+                if node.bus is not None:
+                    node.bus.close()
 
         task = self.hub.spawn(ch.spec.id, life)
         proc = _TaskProc(self.hub, task, None)
@@ -196,7 +200,12 @@ class InProcessSupervisor(Supervisor):
             os.environ.setdefault("MUJOCO_GL", "egl")
 
         def supervise() -> int:
-            out["rc"] = Supervisor.run(self)
+            try:
+                out["rc"] = Supervisor.run(self)
+            finally:  # whatever ended the supervisor, no node outlives it (as the parent-death signal ensures)
+                for t in self.hub.tasks:
+                    if not t.done and t.name != SUPERVISOR_ID:
+                        t.kill_requested = signal.SIGKILL
             return 0
 
         try:

@@ -186,7 +186,7 @@ class Hub:
 
     def close(self) -> None:
         if self.context is not None:
-            self.context.term()
+            self.context.destroy(linger=0)  # every bus is closed by now; a socket left open must not hang the exit
             self.context = None
 
 
