@@ -231,7 +231,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)")
-    p.add_argument("name", help="bus | sim | push | input | walk")
+    p.add_argument("name", help="bus | sim | push | input | walk | demos")
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.set_defaults(func=_cmd_bench)
