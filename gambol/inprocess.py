@@ -250,7 +250,9 @@ def run(launch_path: str | Path, overrides: list[str] | None = None, duration: f
     ``--set``; ``duration``: simulated seconds (None: the launch file's). The report is the dict a multi-process
     run writes with ``--report`` (``measurements.state_hash`` and the rest), plus ``exit_code``; with
     ``report_path`` it is written there too. Bad input raises `gambol.launchfile.LaunchError` or ValueError with
-    one clear message. Safe to call many times in one process (each run has its own hub and run dir).
+    one clear message. Safe to call many times in one process, one run at a time (each run has its own hub and
+    run dir; the run id is in os.environ while it runs). The nodes log through `logging` (level: GAMBOL_LOG,
+    default INFO, set up once if nothing else configured logging).
     """
     from gambol.runner import setup_logging
 
