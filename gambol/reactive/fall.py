@@ -45,6 +45,12 @@ SIDE_FAR = {"shoulder_y": 60.0, "shoulder_x": 10.0, "shoulder_z": 0.0, "elbow": 
             "hip_y": 40.0, "hip_x": 10.0, "hip_z": 0.0, "knee": 70.0, "ankle_y": 0.0, "ankle_x": 0.0}
 
 
+# Once down, the legs stretch out to this (deg): legs still tucked swing over the body and roll it backward or
+# over onto the head (measured: the chain's -x and +-y falls). After a forward fall they stretch only once the
+# chest is down: stretched while still on the knees they lever the body over its head (measured: the +x fall).
+LYING_LEGS = {"hip_y": 5.0, "hip_x": 5.0, "hip_z": 0.0, "knee": 15.0, "ankle_y": 0.0, "ankle_x": 0.0}
+
+
 def lying_side(view: StateView, torso: str = "Torso") -> str:
     """prone (chest down), supine (back down) or side, from the torso's forward axis."""
     fwd_z = float(view.rot(torso)[2, 0])
@@ -53,6 +59,16 @@ def lying_side(view: StateView, torso: str = "Torso") -> str:
     if fwd_z > 0.5:
         return "supine"
     return "side"
+
+
+def head_up(view: StateView, torso: str = "Torso", deg: float = 45.0) -> dict[str, float]:
+    """Neck targets that turn the head away from the ground, from the torso's orientation: the world's up in
+    the torso frame u; neck_y = deg * u_x (prone: extension, supine: chin tucked), neck_x = deg * u_y (on the
+    side: tilted away from the floor), within the humanoid's neck ranges (-45..60, -40..40 deg)."""
+    u = view.rot(torso).T @ np.array([0.0, 0.0, 1.0])
+    a = math.radians(deg)
+    return {"neck_y": min(max(a * float(u[0]), math.radians(-45)), math.radians(60)),
+            "neck_x": min(max(a * float(u[1]), math.radians(-40)), math.radians(40))}
 
 
 class ProtectiveFallController(ReactiveController):
@@ -76,6 +92,11 @@ class ProtectiveFallController(ReactiveController):
         "waist_deg": Param("float", 35.0, "orient_upper_body: chest lean against the fall (deg)"),
         "neck_deg": Param("float", 50.0, "orient_upper_body: head flexed away from the ground (deg)"),
         "landed_gain": Param("float", 0.5, "ks_pose once the pelvis is down (lying_height): relax", min=0.05),
+        "landed_legs_s": Param("float", 0.1, "s over which the legs stretch out once down with the back toward the "
+                               "ground (LYING_LEGS; landed on the knees they stay bent)", min=0.0),
+        "landed_legs_prone_s": Param("float", 0.6, "... after a forward fall, once the chest is down", min=0.0),
+        "head_up_deg": Param("float", 45.0, "once down, the neck turns the head away from the ground by up to this "
+                             "(extension prone, chin tuck supine, tilt on the side)", min=0.0, max=60.0),
         "settle_speed": Param("float", 0.15, "COM speed below which the body counts as still (m/s)", min=0.0),
         "settle_time": Param("float", 0.4, "s of stillness that ends the fall", min=0.0),
         "lying_height": Param("float", 0.45, "pelvis below this fraction of standing_height counts as lying"),
@@ -90,7 +111,14 @@ class ProtectiveFallController(ReactiveController):
         p["torso"] = p["torso"] or self.roles.body("torso", who)
         # the pose tables are in the gambol humanoid's names: identity there, by role elsewhere
         self.native = all(role_joint(self.roles, n) == (n, 1.0) for n in self._table_names())
+        self._lying_legs = self._legs_by_role(LYING_LEGS)
         self.reset()
+
+    def _legs_by_role(self, table: dict[str, float]) -> dict[str, float]:
+        legs = {f"{side}_{key}": deg for side in SIDES for key, deg in table.items()}
+        if self.native:
+            return legs
+        return {found[0]: found[1] * deg for n, deg in legs.items() if (found := role_joint(self.roles, n))}
 
     @staticmethod
     def _table_names() -> list[str]:
@@ -105,6 +133,8 @@ class ProtectiveFallController(ReactiveController):
         self.lying = ""
         self.first_ground: dict[str, float] = {}
         self.landed: dict[str, float] | None = None
+        self.stretch_t: float | None = None
+        self.stretch_s = 0.1
         self.last_q: dict[str, float] = {}
 
     # -- detection ------------------------------------------------------------------------------------------
@@ -153,7 +183,25 @@ class ProtectiveFallController(ReactiveController):
             # on the ground: hold the landing pose (following the COM now would rock the body back and forth)
             if self.landed is None:
                 self.landed = dict(self.last_q)
-            return Targets(q=self.landed, pose_gain=p["landed_gain"], pose="protective_fall")
+            q = dict(self.landed)
+            if self.stretch_t is None:
+                # Stretch the legs out (LYING_LEGS) over landed_legs_s: at once on the back or the side (tucked
+                # legs roll the body backward), but after a forward fall only once the chest is down (stretched
+                # while still on the knees they lever the body over its head), and slower (the pelvis lowers
+                # onto the ground instead of pitching the torso head down)
+                forward = float(self.direction[0]) > 0.7
+                if not forward:
+                    self.stretch_t, self.stretch_s = view.time, p["landed_legs_s"]
+                elif float(view.rot(p["torso"])[2, 0]) < -0.6:
+                    self.stretch_t, self.stretch_s = view.time, p["landed_legs_prone_s"]
+            if self.stretch_t is not None:
+                frac = min(1.0, (view.time - self.stretch_t) / max(1e-6, self.stretch_s))
+                for name, deg in self._lying_legs.items():
+                    if name in q:
+                        q[name] += (math.radians(deg) - q[name]) * frac
+            q.update(head_up(view, p["torso"], p["head_up_deg"]) if self.native else
+                     by_roles(self.roles, head_up(view, p["torso"], p["head_up_deg"])))
+            return Targets(q=q, pose_gain=p["landed_gain"], pose="protective_fall")
         dt = 0.01
         # follow the fall direction slowly (the COM velocity turns around at impact)
         now_dir = fall_direction(view, p["pelvis"])

@@ -118,7 +118,8 @@ class GetUpController(ReactiveController):
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand"}
+                   "help_push", "planar", "assist", "stand", "world", "flat_feet"}
+    _WORLD_KEYS = {"arm", "thigh"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
@@ -130,6 +131,10 @@ class GetUpController(ReactiveController):
                 if bad:
                     raise ValueError(f"{self.label}: {which}[{i}] ({ph.get('name', '?')}): unknown key "
                                      f"{sorted(bad)[0]!r} (known: {', '.join(sorted(self._PHASE_KEYS))})")
+                bad = set(ph.get("world") or {}) - self._WORLD_KEYS
+                if bad:
+                    raise ValueError(f"{self.label}: {which}[{i}] world: unknown limb {sorted(bad)[0]!r} "
+                                     f"(known: {', '.join(sorted(self._WORLD_KEYS))})")
                 bad = set(ph.get("until") or {}) - self._UNTIL_KEYS
                 if bad:
                     raise ValueError(f"{self.label}: {which}[{i}] until: unknown condition {sorted(bad)[0]!r} "
@@ -413,7 +418,32 @@ class GetUpController(ReactiveController):
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
                     if j in q:
                         q[j] += lean
+        q.update(self._world_limbs(view, ph))
         return q
+
+    def _world_limbs(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
+        """Limbs placed relative to the world instead of their parent (feedback on the measured posture):
+        `world: {arm: deg, thigh: deg}` sets shoulder_y / hip_y so that the upper arm / thigh points `deg`
+        from straight down, in its parent's (torso's / pelvis's) sagittal plane, + toward flexion (on hands and
+        knees: + swings the limb toward the head). `flat_feet: true` sets ankle_y so the sole lies flat (the
+        world's up in the shin frame, as the balance controller's flat-foot ankle). Bodies by role."""
+        out: dict[str, float] = {}
+        world = ph.get("world") or {}
+        down = np.array([0.0, 0.0, -1.0])
+        for limb, (parent, joint, lo, hi) in (("arm", ("torso", "shoulder_y", -60.0, 180.0)),
+                                              ("thigh", ("pelvis", "hip_y", -30.0, 120.0))):
+            if limb not in world:
+                continue
+            d = view.rot(self.params[parent]).T @ down
+            angle = math.atan2(float(d[0]), float(-d[2])) + math.radians(float(world[limb]))
+            for side in SIDES:
+                out[f"{side}_{joint}"] = clamp(angle, math.radians(lo), math.radians(hi))
+        if ph.get("flat_feet"):
+            for side in SIDES:
+                shin = self.roles.bodies.get(f"{side}_shin", f"{side.capitalize()}Shin")
+                n = view.rot(shin).T @ np.array([0.0, 0.0, 1.0])
+                out[f"{side}_ankle_y"] = clamp(-math.atan2(float(n[0]), float(n[2])), -0.87, 0.52)
+        return out
 
     def _humanoid_targets(self, view: StateView, ph: dict[str, Any], deg: dict[str, float]) -> dict[str, float]:
         """The phase's targets in the gambol humanoid's names (by_roles moves them to this character)."""
