@@ -39,7 +39,7 @@ from gambol.sim.roles import roles_of
 
 from .base import ReactiveController, Targets
 from .character import CENTRAL_ROLES, by_roles, role_joint
-from .fall import lying_side
+from .fall import head_up, lying_side
 from .geometry import clamp, rot2, yaw_of
 from .stateview import StateView
 
@@ -57,7 +57,7 @@ _RISE_ASSIST = [{"body": "Pelvis", "height": 0.96, "kp": 600, "kd": 200, "kp_xy"
 _CROUCH = {"waist_y": 30, "shoulder_y": 35, "elbow": 20, "hip_y": 55, "knee": 90, "ankle_y": 30}
 _STANDING = {"pelvis_above": 0.9, "torso_up": 0.9, "only_feet": True}
 _TAIL: list[dict[str, Any]] = [
-    {"name": "lift", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0, "assist": _LIFT_ASSIST,
+    {"name": "lift", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0, "assist": _LIFT_ASSIST, "head_up": True,
      "until": {"only_feet": True, "com_over_feet": 0.06}, "pose": _CROUCH},
     {"name": "rise", "blend": 0.5, "hold": 1.0, "timeout": 5.0, "stand": {"to": 0.963, "seconds": 2.5},
      "assist": _RISE_ASSIST, "until": _STANDING, "pose": {}},
@@ -65,10 +65,10 @@ _TAIL: list[dict[str, Any]] = [
      "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
 PRONE: list[dict[str, Any]] = [
-    {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0,
+    {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0, "head_up": True,
      "pose": {"shoulder_y": 30, "shoulder_x": 25, "elbow": 100, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
-    {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0,
-     "pose": {"shoulder_y": 80, "shoulder_x": 20, "elbow": 10, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": 20,
+    {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 90, "shoulder_x": 20, "elbow": 0, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": -25,
               "neck_y": -30}},
     *_TAIL,
 ]
@@ -115,11 +115,12 @@ class GetUpController(ReactiveController):
         "still_speed": Param("float", 0.15, "... and the COM slower than this (m/s) for still_time", min=0.0),
         "still_time": Param("float", 0.5, "s", min=0.0),
         "engage_blend": Param("float", 0.2, "s to blend in from the lower layers", min=0.0),
+        "head_up_deg": Param("float", 45.0, "neck feedback of the flatten phase and of phases with `head_up: true` "
+                             "(fall.head_up: the head turned away from the ground)", min=0.0, max=60.0),
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand", "world", "flat_feet"}
-    _WORLD_KEYS = {"arm", "thigh"}
+                   "help_push", "planar", "assist", "stand", "head_up"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
@@ -131,10 +132,6 @@ class GetUpController(ReactiveController):
                 if bad:
                     raise ValueError(f"{self.label}: {which}[{i}] ({ph.get('name', '?')}): unknown key "
                                      f"{sorted(bad)[0]!r} (known: {', '.join(sorted(self._PHASE_KEYS))})")
-                bad = set(ph.get("world") or {}) - self._WORLD_KEYS
-                if bad:
-                    raise ValueError(f"{self.label}: {which}[{i}] world: unknown limb {sorted(bad)[0]!r} "
-                                     f"(known: {', '.join(sorted(self._WORLD_KEYS))})")
                 bad = set(ph.get("until") or {}) - self._UNTIL_KEYS
                 if bad:
                     raise ValueError(f"{self.label}: {which}[{i}] until: unknown condition {sorted(bad)[0]!r} "
@@ -223,6 +220,7 @@ class GetUpController(ReactiveController):
             self.which = "flatten"
             self.sequence = [{"name": "flatten", "blend": 0.5, "hold": self.params["flatten_s"],
                               "timeout": self.params["flatten_s"] + 2.0, "until": {"still": 0.2},
+                              "head_up": self.params["head_up_deg"],
                               "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}]
             self._enter(0, view)
             return
@@ -391,6 +389,11 @@ class GetUpController(ReactiveController):
         for i, a in enumerate(assists if isinstance(assists, list) else [assists]):
             self._assist(view, a, i)
         q = self.pose_targets(view, ph)
+        if ph.get("head_up"):
+            # the neck turns the head away from the ground (fall.head_up), after the phase's pose
+            deg = self.params["head_up_deg"] if ph["head_up"] is True else float(ph["head_up"])
+            up = head_up(view, self.params["torso"], deg)
+            q.update(up if self.native else by_roles(self.roles, up))
         if ph.get("stand"):
             q.update(self._stand_targets(view, ph["stand"]))
         return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])),
@@ -418,32 +421,7 @@ class GetUpController(ReactiveController):
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
                     if j in q:
                         q[j] += lean
-        q.update(self._world_limbs(view, ph))
         return q
-
-    def _world_limbs(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
-        """Limbs placed relative to the world instead of their parent (feedback on the measured posture):
-        `world: {arm: deg, thigh: deg}` sets shoulder_y / hip_y so that the upper arm / thigh points `deg`
-        from straight down, in its parent's (torso's / pelvis's) sagittal plane, + toward flexion (on hands and
-        knees: + swings the limb toward the head). `flat_feet: true` sets ankle_y so the sole lies flat (the
-        world's up in the shin frame, as the balance controller's flat-foot ankle). Bodies by role."""
-        out: dict[str, float] = {}
-        world = ph.get("world") or {}
-        down = np.array([0.0, 0.0, -1.0])
-        for limb, (parent, joint, lo, hi) in (("arm", ("torso", "shoulder_y", -60.0, 180.0)),
-                                              ("thigh", ("pelvis", "hip_y", -30.0, 120.0))):
-            if limb not in world:
-                continue
-            d = view.rot(self.params[parent]).T @ down
-            angle = math.atan2(float(d[0]), float(-d[2])) + math.radians(float(world[limb]))
-            for side in SIDES:
-                out[f"{side}_{joint}"] = clamp(angle, math.radians(lo), math.radians(hi))
-        if ph.get("flat_feet"):
-            for side in SIDES:
-                shin = self.roles.bodies.get(f"{side}_shin", f"{side.capitalize()}Shin")
-                n = view.rot(shin).T @ np.array([0.0, 0.0, 1.0])
-                out[f"{side}_ankle_y"] = clamp(-math.atan2(float(n[0]), float(n[2])), -0.87, 0.52)
-        return out
 
     def _humanoid_targets(self, view: StateView, ph: dict[str, Any], deg: dict[str, float]) -> dict[str, float]:
         """The phase's targets in the gambol humanoid's names (by_roles moves them to this character)."""
