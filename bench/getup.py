@@ -109,6 +109,7 @@ def from_lying(how: str, seconds: float = 15.0, params: dict[str, Any] | None = 
 
 
 def after_push(direction: str, seconds: float = 17.0, params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The push at PUSH_T; the run lasts `seconds` from t = 0 (17: 15 s after the push)."""
     world = World("flat", seed=0, pushes=[push_spec(direction, PUSH_N, t=PUSH_T)])
     out = trial(world, seconds, PUSH_T, params)
     out["fell"] = world.measurements()["falls"] > 0

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from gambol.sim.world import World
+
 PUSH = "sim.pushes=[{t: 1.5, body: Torso, force: [0, -150, 0], duration: 0.2}]"
 
 
@@ -67,11 +69,19 @@ def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, tmp_path) -> N
 
 
 def test_fall_launch_falls_protectively_and_gets_up(launch) -> None:
-    run = launch("launch/fall.yaml", "--lockstep", "--headless")
+    run = launch("launch/fall.yaml", "--lockstep", "--headless", "--set", 'sim.watch=[[Head, "*"]]')
     assert run.wait(240) == 0, run.output(tail=True)
     r = run.report()
-    stages = [e["selected"] for e in _events(r, "controller") if e.get("what") == "selected"]
+    selected = [e for e in _events(r, "controller") if e.get("what") == "selected"]
+    stages = [e["selected"] for e in selected]
     assert stages[:4] == ["balance", "fall", "getup", "balance"], stages
+    # the watched head contacts: none with the ground (anything not the character) while balance and the fall
+    # stage have it; the chain's fall used to put the head on the floor 0.8 s after the hands
+    getup_at = next(e["t"] for e in selected if e["selected"] == "getup")
+    character = set(World("flat").character_bodies)
+    head_ground = [e for e in _events(r, "contact_begin") if "Head" in (e.get("a"), e.get("b"))
+                   and not {e.get("a"), e.get("b")} <= character]
+    assert not [e for e in head_ground if e["t"] < getup_at], head_ground
     assert _events(r, "fall"), "the push should knock it over"
     helps = [e for e in _events(r, "getup") if e.get("what") == "help"]
     assert helps or r["node_reports"]["reactive"]["stages"]["getup"]["help_s"]
