@@ -43,7 +43,7 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
             "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage}
 
 
-@pytest.mark.parametrize("how", ["prone", "supine"])
+@pytest.mark.parametrize("how", ["prone", "supine", "side"])
 def test_get_up_within_15_s_twice_identically(how: str) -> None:
     a = _get_up(how)
     b = _get_up(how)
