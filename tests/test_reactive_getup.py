@@ -43,7 +43,7 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
             "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage}
 
 
-@pytest.mark.parametrize("how", ["prone", "supine", "side"])
+@pytest.mark.parametrize("how", ["prone", "supine", "side", "side_left"])
 def test_get_up_within_15_s_twice_identically(how: str) -> None:
     a = _get_up(how)
     b = _get_up(how)
@@ -88,7 +88,7 @@ def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -
     assert chain.stage == "balance" and standing(StateView(state), FEET, character, 0.9)
     assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0
     if getup.which == "side":
-        assert getup.help_s.get("push_Torso_Ns", 0.0) > 0.0  # the roll is help too, and reported
+        assert "push_Torso_Ns" not in getup.help_s   # the body rolls itself onto its chest
 
 
 @pytest.mark.parametrize("pushed", [False, True])
@@ -149,3 +149,33 @@ def test_after_the_get_up_the_director_resumes_the_walk() -> None:
     travelled = float(np.linalg.norm(world.data.xpos[pelvis, :2] - resumed_at))
     assert world.measurements()["falls"] == 1      # it walked on without falling again
     assert travelled > 2.0, travelled
+
+
+@pytest.mark.parametrize("how", ["side", "side_left"])
+def test_from_the_side_it_rolls_onto_its_chest_by_its_own_torques(how: str) -> None:
+    """The side sequence's roll (issue 18: roll to prone if needed) is the body's own work: no push, no help
+    of any kind while it rolls, and the torso ends chest down; mirrored when the other side is up."""
+    world = World("flat", seed=0)
+    lay_down(world, how)
+    chain = ReactiveChain({})
+    harness = Harness(world, [("reactive", chain)])
+    getup = chain.stages["getup"]
+    chest_down_at = None
+    for _ in range(600):
+        state = harness.tick()
+        if getup.which == "side" and getup.sequence[getup.phase]["name"] != "roll":
+            chest_down_at = world.time
+            break
+        assert not getup.help_s, getup.help_s
+    assert chest_down_at is not None, "the roll did not end"
+    assert float(StateView(state).rot("Torso")[2, 0]) < -0.6     # forward axis down: on its chest
+    assert not [e for e in harness.events if e["kind"] == "physics"], "a push during the roll"
+
+
+def test_mirrored_pose_swaps_sides_and_negates_the_sideways_joints() -> None:
+    from gambol.reactive.getup import ROLL, mirrored
+
+    m = mirrored(ROLL["pose"])
+    assert m["right_shoulder_y"] == ROLL["pose"]["left_shoulder_y"] and "left_shoulder_y" not in m
+    assert m["waist_z"] == -ROLL["pose"]["waist_z"] and m["waist_y"] == ROLL["pose"]["waist_y"]
+    assert mirrored(m) == ROLL["pose"]

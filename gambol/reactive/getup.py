@@ -83,13 +83,31 @@ SUPINE: list[dict[str, Any]] = [
 ]
 
 
-# On the side (what a backward fall often leaves): the animator's hand rolls the body onto its chest, then
-# the prone sequence runs. The push is in the heading frame, whose x is where the chest faces when lying on
-# the side.
-ROLL: dict[str, Any] = {"name": "roll", "blend": 0.3, "hold": 0.6, "timeout": 2.0, "until": {"chest_down": 0.6},
-                        "help_push": {"body": "Torso", "force": [220, 0, 0], "duration": 0.3},
-                        "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}
+# On the side (what lay_down side leaves, and a backward fall did before the landing stretched the legs): the
+# body rolls itself onto its chest by its own torques, then the prone sequence runs. Written for the left side
+# up (the upper arm reaches forward, the upper leg forward and across, the waist twists and leans toward the
+# chest); `mirror: right_up` mirrors it when the right side is up. Measured from lay_down side: chest down
+# (torso forward axis z -0.89) within 1 s, no help. The animator's push the sequence used before
+# (`help_push` {body: Torso, force: [220, 0, 0], duration: 0.3}) is still a phase key.
+ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.5, "until": {"chest_down": 0.6},
+                        "mirror": "right_up", "head_up": True,
+                        "pose": {"left_shoulder_y": 60, "left_shoulder_x": -20, "left_hip_y": 45, "left_hip_x": -20,
+                                 "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+
+
+def mirrored(pose: dict[str, float]) -> dict[str, float]:
+    """A pose table (gambol humanoid names, deg) for the other side: right_ and left_ swapped, the sideways
+    central joints negated (character.yaml `mirror`; the limbs' axes are mirrored, so their signs stay)."""
+    out: dict[str, float] = {}
+    for key, value in pose.items():
+        if key.startswith("right_"):
+            out["left_" + key[6:]] = value
+        elif key.startswith("left_"):
+            out["right_" + key[5:]] = value
+        else:
+            out[key] = -value if key in ("waist_x", "waist_z", "neck_x") else value
+    return out
 
 
 class GetUpController(ReactiveController):
@@ -120,7 +138,7 @@ class GetUpController(ReactiveController):
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand", "head_up"}
+                   "help_push", "planar", "assist", "stand", "head_up", "mirror"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
@@ -401,7 +419,10 @@ class GetUpController(ReactiveController):
 
     def pose_targets(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
         deg = dict(STAND_DEG)
-        deg.update({k: float(v) for k, v in (ph.get("pose") or {}).items()})
+        pose = {k: float(v) for k, v in (ph.get("pose") or {}).items()}
+        if ph.get("mirror") == "right_up" and float(view.rot(self.params["torso"])[2, 1]) < 0.0:
+            pose = mirrored(pose)      # the torso's left axis points down: the right side is up
+        deg.update(pose)
         if not self.native:
             return by_roles(self.roles, self._humanoid_targets(view, ph, deg))
         q: dict[str, float] = {}
@@ -427,7 +448,8 @@ class GetUpController(ReactiveController):
         """The phase's targets in the gambol humanoid's names (by_roles moves them to this character)."""
         q: dict[str, float] = {}
         for key, value in deg.items():
-            names = [key] if key in CENTRAL_ROLES else [f"{side}_{key}" for side in SIDES]
+            sided = key.startswith(("right_", "left_"))
+            names = [key] if key in CENTRAL_ROLES or sided else [f"{side}_{key}" for side in SIDES]
             for name in names:
                 q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
