@@ -72,17 +72,6 @@ PRONE: list[dict[str, Any]] = [
               "neck_y": -30}},
     *_TAIL,
 ]
-SUPINE: list[dict[str, Any]] = [
-    {"name": "sit_up", "blend": 1.0, "hold": 1.0, "timeout": 2.5, "until": {"torso_up": 0.6},
-     "pose": {"waist_y": 80, "neck_y": 40, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 70, "knee": 100,
-              "ankle_y": 20}},
-    {"name": "tuck", "blend": 1.0, "hold": 1.0, "timeout": 3.0,
-     "pose": {"waist_y": 60, "neck_y": 30, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 110, "knee": 140,
-              "ankle_y": 30}},
-    *_TAIL,
-]
-
-
 # On the side (what lay_down side leaves, and a backward fall did before the landing stretched the legs): the
 # body rolls itself onto its chest by its own torques, then the prone sequence runs. Written for the left side
 # up (the upper arm reaches forward, the upper leg forward and across, the waist twists and leans toward the
@@ -94,6 +83,15 @@ ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.
                         "pose": {"left_shoulder_y": 60, "left_shoulder_x": -20, "left_hip_y": 45, "left_hip_x": -20,
                                  "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+# On the back: the same roll by the body's own torques, reaching further (arm 120, hip 90 and knee 90 deg,
+# the leg across), onto the right side and on to the chest, then the prone sequence. It replaced sit_up ->
+# tuck -> lift, whose pelvis assist tipped the tucked body backward over its head (18 ticks of head contact
+# from lay_down supine, 8-11 after the backward falls; now none), for 10-15 % more assist impulse
+# (section 8 of docs/reactive.md).
+ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirror": "",
+                             "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
+                                      "left_knee": 90}}
+SUPINE: list[dict[str, Any]] = [ROLL_BACK, *PRONE]
 
 
 def mirrored(pose: dict[str, float]) -> dict[str, float]:
