@@ -13,7 +13,8 @@ read from the State:
 Feedback inside a phase: `balance: k` adds k * (COM behind the feet, heading frame, m) to hip and ankle
 flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off); `stand: {to,
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
-its pelvis height goes from where it is to `to` (fraction of standing_height).
+its pelvis height goes from where it is to `to` (fraction of standing_height); `head_up: true` (or deg) turns
+the head away from the ground (fall.head_up); `mirror: right_up` mirrors the pose when the right side is up.
 Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
     assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
                sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
@@ -23,7 +24,8 @@ Physics help, where an animator would bend physics (all of it measured and repor
 A phase that times out without meeting its condition moves on anyway (`on_timeout: next`) or restarts the
 sequence (`on_timeout: restart`, and always for the last phase) up to `max_attempts`. Before the sequence the
 character lies flat for `flatten_s`; the sequence is then chosen from the torso orientation (prone: chest
-down, supine: back down, side: neither; its sequence rolls onto the chest first).
+down, supine: back down, side: neither; the supine and side sequences roll onto the chest first, by the
+body's own torques).
 """
 
 from __future__ import annotations
