@@ -10,7 +10,10 @@
 - baselines (issue 20; bench/_baseline.py): bare pyzmq round trips (`bare_pyzmq_rtt_us`, a plain pyzmq echo
   process) and bare physics (`lockstep_*hz_bare_rtf`: simulated seconds per wall second of bare mj_step of
   the same standing humanoid at the same 500 Hz physics) are measured in blocks right before and after each
-  lockstep run; `lockstep_*hz_ratio` = lockstep_rtf / bare_rtf of that run (median over the runs).
+  lockstep run; `lockstep_*hz_ratio` = lockstep_rtf / bare_rtf of that run (median over the runs); the same
+  for the in-process runs (`lockstep_100hz_in_process_bare_rtf`, `lockstep_100hz_in_process_ratio`).
+- lockstep_rtf_100hz_in_process: the same graph at 100 Hz with its Python nodes in one process
+  (gambol/inprocess.py), median of three runs, each with the bare mj_step time measured just before it.
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
   --quick: 10 s). A tick is late when it starts more than half a control period after its time.
 """
@@ -25,12 +28,14 @@ from typing import Any
 from gambol import launchfile, supervisor
 
 
-def _run(duration: float, lockstep: bool, control_rate: float) -> dict[str, Any]:
+def _run(duration: float, lockstep: bool, control_rate: float, in_process: bool = False) -> dict[str, Any]:
     graph = launchfile.load(launchfile.find_launch_file("hold"), {"sim": {"control_rate": control_rate}},
                             lockstep=lockstep)
+    run_graph = supervisor.run_graph
+    if in_process:  # the same graph with its Python nodes in this process (gambol/inprocess.py)
+        from gambol.inprocess import run_graph
     with tempfile.TemporaryDirectory(prefix="gbs", dir="/tmp") as d:
-        rc, rep = supervisor.run_graph(graph, Path(d), headless=True, duration=duration, quiet=True,
-                                       echo_logs=False)
+        rc, rep = run_graph(graph, Path(d), headless=True, duration=duration, quiet=True, echo_logs=False)
     if rc != 0:
         raise RuntimeError(f"bench graph failed (rc {rc}): {rep['nodes']}")
     return rep
@@ -99,6 +104,23 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         # how it ran: the State packed in C or Python, main-thread CPUs, spin windows
         out[f"lockstep_{rate}hz"] = {"state_path": rep["measurements"].get("state_path"),
                                      "node_runtime": rep.get("node_runtime", {})}
+    say("lockstep graph at 100 Hz control, in process ...")
+    reps, bare, bare_rtf = [], [], []
+    for _ in range(1 if quick else 3):
+        bare.append(_bare_step_us())
+        before = _bare_rtf(scene)
+        zmq_bare.block(500)
+        reps.append(_run(5.0 if quick else 20.0, True, 100, in_process=True))
+        zmq_bare.block(500)
+        bare_rtf.append(0.5 * (before + _bare_rtf(scene)))
+    rtfs = [r["realtime_factor"] for r in reps]
+    ratios = [r / b for r, b in zip(rtfs, bare_rtf, strict=True)]
+    out["lockstep_rtf_100hz_in_process"] = sorted(rtfs)[len(rtfs) // 2]
+    out["lockstep_rtf_100hz_in_process_runs"] = [round(x, 2) for x in rtfs]
+    out["lockstep_100hz_in_process_bare_step_us"] = bare
+    out["lockstep_100hz_in_process_bare_rtf"] = round(sorted(bare_rtf)[len(bare_rtf) // 2], 2)
+    out["lockstep_100hz_in_process_ratio"] = round(sorted(ratios)[len(ratios) // 2], 4)
+    out["lockstep_100hz_in_process_ratio_runs"] = [round(x, 4) for x in ratios]
     zmq_bare.close()
     out["bare_pyzmq_rtt_us"] = zmq_bare.report()
     secs = 10.0 if quick else 60.0

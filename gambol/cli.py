@@ -45,10 +45,11 @@ def _print_launch_list() -> None:
 def _find_launch_file(name: str) -> Path:
     """A path, or a shipped launch file by name; an unknown name gets a 'did you mean'."""
     from gambol import launchfile
+    from gambol.project import find_in, launch_dir
     from gambol.suggest import did_you_mean
 
     p = Path(name)
-    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml"):
+    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".yaml") and find_in(launch_dir(), p) is None:
         files = shipped_launch_files()
         if p.stem not in files:
             raise launchfile.LaunchError(f"{name}: no such launch file{did_you_mean(p.stem, files)} "
@@ -75,19 +76,29 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             raise
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
+    if args.export and not args.record:
+        print("gambol launch: --export needs --record (the log the files are baked from)", file=sys.stderr)
+        return 2
     if args.record:
         from gambol.recording import add_recorder
 
-        add_recorder(graph, args.record)
+        add_recorder(graph, args.record, **({"export": list(args.export)} if args.export else {}))
     run_dir = supervisor.make_run_dir(args.run_dir)
+    if args.in_process:  # every Python node in this process (gambol/inprocess.py)
+        from gambol.inprocess import run_graph
+    else:
+        run_graph = supervisor.run_graph
     try:
-        rc, report = supervisor.run_graph(graph, run_dir, headless=args.headless, duration=args.duration,
-                                          quiet=args.quiet)
+        rc, report = run_graph(graph, run_dir, headless=args.headless, duration=args.duration, quiet=args.quiet)
     except supervisor.RunDirBusy as exc:
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
     for what in report.get("missing", []):
         print(f"gambol: missing from this run: {what}", file=sys.stderr)
+    if any(n.params.get("export") for n in graph.nodes):
+        from gambol.motion.export import bake_recorder_exports
+
+        report["exports"] = bake_recorder_exports(graph)
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
@@ -194,6 +205,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gambol", description=__doc__,
                                  epilog="--debug (anywhere, or GAMBOL_DEBUG=1): show tracebacks of errors")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error (also GAMBOL_DEBUG=1)")
+    ap.add_argument("--project", metavar="DIR", help="an animator's project folder (poses, sequences, launch "
+                    "files) layered over the shipped library (also GAMBOL_PROJECT; docs/studio.md)")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("launch", help="start a graph from a launch file and supervise it")
@@ -204,9 +217,13 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--record", help="log every topic to this file")
+    p.add_argument("--export", nargs="+", metavar="FILE", help="with --record: bake the log into these files when "
+                   "the run ends (run.bvh, run.glb, run.rrd; docs/motion.md)")
     p.add_argument("--run-dir", help="directory for sockets, configs and graph.json (default: a fresh one)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
     p.add_argument("--quiet", action="store_true", help="print fewer events")
+    p.add_argument("--in-process", action="store_true",
+                   help="run every Python node in this one process (C++ nodes stay processes)")
     p.set_defaults(func=_cmd_launch)
 
     from gambol import introspect
@@ -226,15 +243,20 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)")
-    p.add_argument("name", help="bus | sim | push | input | walk")
+    p.add_argument("name", help="bus | sim | push | input | walk | studio | demos")
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.set_defaults(func=_cmd_bench)
 
+    _mount_optional(sub, "studio", "gambol.studio.cli", "the studio: author poses and sequences on the live "
+                    "character (docs/studio.md)", only)
     _mount_optional(sub, "pose", "gambol.sim.posetool", "list joints, show poses, solve IK, snapshot PNG", only)
     _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
     _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
     _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG", only)
+    _mount_optional(sub, "export", "gambol.motion.export", "bake a recorded log to BVH, glTF (.glb) or Rerun (.rrd)",
+                    only)
+    _mount_optional(sub, "mocap", "gambol.motion.mocap", "import a BVH motion-capture clip for a character", only)
     return ap
 
 
@@ -258,9 +280,14 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["GAMBOL_DEBUG"] = "1"  # also seen by commands that catch their own errors (debugging())
     debug = debugging()
     argv = [a for a in argv if a != "--debug"]
-    first = next((a for a in argv if not a.startswith("-")), None)
+    skip = {i + 1 for i, a in enumerate(argv) if a == "--project"}  # its value is not the sub-command
+    first = next((a for i, a in enumerate(argv) if not a.startswith("-") and i not in skip), None)
     help_wanted = first is None or any(a in ("-h", "--help") for a in argv[:1])
     args = build_parser(None if help_wanted else first).parse_args(argv)
+    if args.project:
+        from gambol.project import use_project
+
+        use_project(args.project)
     where = " ".join(x for x in (args.cmd, getattr(args, "ncmd", None) or getattr(args, "tcmd", None)
                                  or getattr(args, "pose_cmd", None)) if x)
     try:

@@ -48,6 +48,9 @@ class Recorder(Node):
         "name": Param("str", "", "name of the graph (for the header)"),
         "nodes": Param("dict", {}, "node id -> executable, or {executable, params, publishes, policies, lockstep}, "
                        "for the header (the log's readers find the sim by it)"),
+        "export": Param("list", [], "files to bake the log into once the graph has stopped: run.bvh, run.glb, "
+                        "run.rrd (`gambol launch` runs gambol.motion.export on the closed log; docs/motion.md)"),
+        "export_fps": Param("float", 30.0, "frames per second of `export`", min=0.1),
     }
     INPUTS: dict[str, bool] = {}  # the topics come from the launch (`inputs:`) or add_recorder
     OUTPUTS: dict[str, str] = {}

@@ -75,6 +75,7 @@ class Sequencer(Controller):
         self.cat = catalog
         self.ident = ident
         self.flags = dict(book.flags)
+        self._clip_anchor: np.ndarray | None = None   # where a followed clip's root track starts in the world
         start = sequence or book.first
         if start not in book.sequences:
             raise ValueError(f"unknown sequence {start!r} (sequences: {', '.join(book.sequences)})")
@@ -249,6 +250,7 @@ class Sequencer(Controller):
         if self.state is not None:
             self._leave(out, view, leaving_sequence=True)
         self.seq = self.book.sequences[name]
+        self._clip_anchor = None  # a followed clip measures the root's travel from where its sequence began
         self.heading = None  # a new sequence holds where the body faces when its first yaw term runs
         self._run_actions(self.seq.enter, out, view)
         out.event("controller", view.time, controller=self.ident, what="selected", reason=why, selected=name,
@@ -279,6 +281,10 @@ class Sequencer(Controller):
         self._close_visit(now)
         self.state = st
         self.t_enter = now
+        if st.clip is not None and st.clip_follow is not None and self._clip_anchor is None:
+            first, here = st.clip.root_track(0.0), st.clip.root_track(st.clip_from)
+            if first is not None and here is not None:
+                self._clip_anchor = view.pos(self.cat.root) - (here[0] - first[0])
         self._run_actions(st.enter, out, view)
         out.event("transition", now, sequence=self.seq.name, to=st.name, why=why, pose=st.pose_label,
                   **{"from": from_label})
@@ -295,6 +301,8 @@ class Sequencer(Controller):
                 self._driven_names = [self.cat.joint_names[i] for i in self._driven_idx]
             self.q_to = self.q_from.copy()
             self.q_to[idx] = st.q
+            if st.clip is not None:
+                self._clip_idx = np.array([self.cat.joint_index(j) for j in st.clip.joints])
             self.ks[idx] = st.ks
             self.kd[idx] = st.kd
         else:
@@ -424,6 +432,9 @@ class Sequencer(Controller):
         st, seq = self.state, self.seq
         assert st is not None and seq is not None
         idx = self._driven_idx
+        if st.clip is not None:  # a streamed reference: the state's pose moves every tick
+            self.q_to[self._clip_idx] = st.clip.sample(view.time - self.t_enter + st.clip_from,
+                                                          st.clip_loop, st.clip_lead)
         if st.blend > 0:
             a = min(1.0, (view.time - self.t_enter) / st.blend)
             q = self.q_from + (self.q_to - self.q_from) * a if a < 1.0 else self.q_to.copy()
@@ -434,6 +445,8 @@ class Sequencer(Controller):
             ks, kd = ks.copy(), kd.copy()
             steer = seq.steer
             lean = None if steer is None else (self.lean_offset(), steer.lean_lo, steer.lean_hi)
+            if st.clip_follow is not None:
+                lean = self._follow_lean(st, view)
             if self.heading is None and any(isinstance(t, Upright) and t.axis == "yaw" for t in st.feedback):
                 self.heading = Heading(view.attitude()[2])  # hold where the body faces when it starts
                 self._turned_at = view.time
@@ -449,6 +462,21 @@ class Sequencer(Controller):
         out.target(seq.layer, self._driven_names, q[idx],
                    ks=None if np.isnan(ksv).all() else ksv, kd=None if np.isnan(kdv).all() else kdv,
                    pose_gain=st.pose_gain, blend=0.0, expiry=seq.expiry, pose=st.pose_label)
+
+    def _follow_lean(self, st: StateSpec, view: StateView) -> tuple[float, float, float] | None:
+        """Extra forward lean that keeps the root on the clip's root track (a walk's speed follows its lean):
+        kx * position error + kv * velocity error along the heading, at most 0.15 rad either way."""
+        t = view.time - self.t_enter + st.clip_from
+        track, start = st.clip.root_track(t), st.clip.root_track(0.0)
+        if track is None or start is None or st.clip_follow is None or self._clip_anchor is None:
+            return None
+        fwd = view.frame()[0]
+        rv = view.state.get("root_vel")
+        v = np.asarray(rv, dtype=float)[:3] if rv is not None and len(rv) >= 3 else view.com_vel
+        ex = float((track[0] - start[0]) @ fwd - (view.pos(self.cat.root) - self._clip_anchor) @ fwd)
+        ev = float(track[1] @ fwd - v @ fwd)
+        kx, kv = st.clip_follow
+        return min(max(kx * ex + kv * ev, -0.15), 0.15), -math.inf, math.inf
 
     # =============================================================================================
     # measurements
