@@ -235,6 +235,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
     _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
     _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG", only)
+    _mount_optional(sub, "batch", "gambol.batch.batchcmd", "many lockstep runs over a grid of params, one table",
+                    only)
+    _mount_optional(sub, "tune", "gambol.batch.tunecmd", "tune controller params by CMA-ES over batch runs", only)
     return ap
 
 

@@ -1,0 +1,83 @@
+"""`gambol batch FILE --grid NODE.PARAM=YAML_LIST ... [--seeds N] [--jobs N] [--out DIR] [--fields a,b]`."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from gambol.batch import core, grid, table
+from gambol.batch.worker import RUNNERS, default_runner
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    """Options a batch and a tune share: what each run is and where it runs."""
+    p.add_argument("file", help="launch file path or the name of a shipped one")
+    p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                   help="an override for every run (YAML value)")
+    p.add_argument("--duration", type=float, help="simulated seconds per run (default: the launch file's)")
+    p.add_argument("--jobs", type=int, help="runs at once (default: this machine's CPU count; on Ray: the cluster's CPUs)")
+    p.add_argument("--timeout", type=float, help="wall seconds before a run counts as hung and is killed "
+                   "(default: max(120, 20 x duration))")
+    p.add_argument("--runner", choices=("auto", *RUNNERS), default="auto",
+                   help="graph: a multi-process lockstep graph; inprocess: every Python node in one process "
+                        "(default auto: inprocess when available)")
+    p.add_argument("--in-process", dest="runner", action="store_const", const="inprocess",
+                   help="same as --runner inprocess")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster (ADDRESS host:port, or 'local' for a "
+                   "Ray started in this process); pip install 'gambol[cluster]'")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    p.add_argument("--grid", action="append", default=[], metavar="NODE.PARAM=YAML_LIST",
+                   help="one axis of the grid: each element of the list is one value (push.direction, "
+                        "push.force, push.t: a push scenario, docs/batch.md)")
+    p.add_argument("--seeds", help="N: sim.seed 0..N-1 (also A..B or A,B,C)")
+    p.add_argument("--out", help="folder for the reports, manifest and table (default: batch-DATE-TIME); the same "
+                   "folder again resumes")
+    p.add_argument("--fields", help="report fields of the table, dotted paths, comma-separated "
+                   f"(default: {','.join(table.DEFAULT_FIELDS)})")
+    p.add_argument("--retry-failed", action="store_true", help="on resume, run failed and hung runs again too")
+
+
+def runner_of(args: argparse.Namespace) -> str:
+    return default_runner() if args.runner in (None, "auto") else args.runner
+
+
+def backend_of(args: argparse.Namespace, plan: core.Plan) -> core.Backend:
+    if args.ray:
+        from gambol.batch.raybackend import RayBackend
+
+        return RayBackend(args.ray, plan, jobs=args.jobs)
+    return core.LocalBackend(args.jobs or os.cpu_count() or 1)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.out or f"batch-{time.strftime('%Y%m%d-%H%M%S')}")
+    try:
+        plan = core.make_plan(args.file, args.grid, args.set, args.seeds, args.duration, runner_of(args),
+                              table.parse_fields(args.fields), args.timeout)
+        backend = backend_of(args, plan)
+    except (grid.GridError, core.BatchError, ValueError) as exc:
+        print(f"gambol batch: {exc}", file=sys.stderr)
+        return 2
+    where = f"Ray {args.ray}" if args.ray else f"{backend.capacity} local job{'s' * (backend.capacity != 1)}"
+    print(f"gambol batch: {len(plan.runs)} runs of {plan.launch.name} ({plan.duration:g} s each, {plan.runner} "
+          f"runner, {where}) into {out}", file=sys.stderr)
+    try:
+        res = core.run(plan, backend, out, progress=not args.no_progress, retry_failed=args.retry_failed)
+    except core.BatchError as exc:
+        print(f"gambol batch: {exc}", file=sys.stderr)
+        return 2
+    print(table.summary_text(res.summary), file=sys.stderr)
+    print(f"gambol batch: {res.ran} ran, {res.skipped} already done, in {res.wall_s:.1f} s; table: "
+          + ", ".join(str(f) for f in res.files), file=sys.stderr)
+    if res.interrupted:
+        left = sum(r["status"] == "pending" for r in res.rows)
+        print(f"gambol batch: interrupted with {left} runs left: the same command resumes", file=sys.stderr)
+        return 130
+    return 0 if res.summary["failed"] == 0 else 1

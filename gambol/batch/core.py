@@ -1,0 +1,294 @@
+"""A batch: plan the runs, run them on a backend (local pool or Ray), keep a manifest so an interrupted batch
+resumes, and collect one table in grid order (docs/batch.md)."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import fcntl
+import hashlib
+import json
+import os
+import signal
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from gambol.batch import grid as grid_mod
+from gambol.batch import table as table_mod
+from gambol.batch.execute import execute
+from gambol.batch.progress import Progress
+
+FINAL = ("ok", "failed", "timeout", "lost")   # how a recorded run ended
+MAX_ATTEMPTS = 2                               # a lost run (its worker died) is tried once more
+
+
+class BatchError(ValueError):
+    """A batch that cannot start (bad arguments, a folder in use): one line for the user."""
+
+
+def launch_digest(path: Path) -> str:
+    """What of the launch file decides a run: its text and that of the params files it names."""
+    h = hashlib.sha256(path.read_bytes())
+    try:
+        from gambol import yamlio
+
+        doc = yamlio.load(path)
+        extra = doc.get("params_files") if isinstance(doc, dict) else None
+        for name in extra or []:
+            p = (path.parent / str(name))
+            if p.is_file():
+                h.update(p.read_bytes())
+    except Exception:  # noqa: BLE001 - the launch file's own check words the error; the digest stays the text's
+        pass
+    return h.hexdigest()[:16]
+
+
+@dataclass
+class Plan:
+    launch: Path
+    runs: list[grid_mod.Run]
+    duration: float | None
+    runner: str
+    label_keys: list[str]
+    fields: list[str]
+    timeout: float
+    context: dict[str, Any] = field(default_factory=dict)
+
+    def job(self, run: grid_mod.Run, launch: str | None = None) -> dict[str, Any]:
+        return {"launch": launch or str(self.launch), "set": run.set_args(), "duration": self.duration,
+                "runner": self.runner, "key": run.key, "index": run.index}
+
+
+def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis]) -> None:
+    """Load the launch file once per distinct axis value (not once per combination), so a bad value is refused
+    naming its --grid argument before any run starts."""
+    from gambol import launchfile
+
+    if not runs:
+        return
+    base = runs[0].overrides
+    tried: set[str] = set()
+    for axis in axes or [None]:
+        for value in (axis.values if axis else [None]):
+            over = dict(base)
+            if axis is not None:
+                over[axis.key] = value
+            sets = [f"{k}={json.dumps(v)}" for k, v in grid_mod.expand(over).items()]
+            sig = grid_mod.canonical(sets)
+            if sig in tried:
+                continue
+            tried.add(sig)
+            try:
+                launchfile.load(launch, launchfile.parse_set(sets), lockstep=True)
+            except launchfile.LaunchError as exc:
+                where = f"--grid {axis.key}={json.dumps(value)}: " if axis is not None else ""
+                raise BatchError(f"{where}{exc}") from None
+
+
+def make_plan(launch: str, grid_items: list[str], set_items: list[str], seeds: str | None,
+              duration: float | None, runner: str, fields: list[str], timeout: float | None = None,
+              check: bool = True) -> Plan:
+    from gambol import launchfile
+
+    path = launchfile.find_launch_file(launch).resolve()
+    axes = grid_mod.parse_grid(grid_items)
+    sets = grid_mod.parse_sets(set_items)
+    runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds))
+    if duration is None:
+        graph = launchfile.load(path, lockstep=True)
+        duration = graph.duration
+    if duration is None:
+        raise BatchError(f"{path}: the launch file sets no duration: give --duration S (a batch run must end)")
+    launchfile.check_duration(duration)
+    if check:
+        validate(path, runs, axes)
+    context = {"launch": launch_digest(path), "duration": duration, "runner": runner}
+    for r in runs:
+        r.key = grid_mod.run_key(r.overrides, context)
+    label_keys = [a.key for a in axes] + (["sim.seed"] if seeds else [])
+    # generous: start-up of the graph's processes plus the run at a few times real time on a loaded machine
+    timeout = float(timeout) if timeout else max(120.0, 20.0 * float(duration))
+    return Plan(path, runs, float(duration), runner, label_keys, fields, timeout, context)
+
+
+class Backend(Protocol):
+    capacity: int
+
+    def submit(self, plan: Plan, run: grid_mod.Run, out: Path) -> cf.Future: ...
+
+    def collect(self, fut: cf.Future, out: Path) -> dict[str, Any]: ...
+
+    def stop(self) -> None: ...
+
+
+class LocalBackend:
+    """`--jobs N` worker processes on this machine (each run in a fresh process: a crash or a hang is one run's)."""
+
+    def __init__(self, jobs: int) -> None:
+        if jobs < 1:
+            raise BatchError(f"--jobs {jobs}: at least 1")
+        self.capacity = jobs
+        self.cancel = threading.Event()
+        self.pool = cf.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="gambol-batch")
+
+    def submit(self, plan: Plan, run: grid_mod.Run, out: Path) -> cf.Future:
+        return self.pool.submit(execute, plan.job(run), out, plan.timeout, self.cancel)
+
+    def collect(self, fut: cf.Future, out: Path) -> dict[str, Any]:
+        return fut.result()
+
+    def stop(self) -> None:
+        self.cancel.set()
+        self.pool.shutdown(wait=True)
+
+
+class Manifest:
+    """manifest.jsonl in the batch folder: one line per finished run, keyed by the run's key; the last line of a
+    key wins. Appended and flushed as each run ends, so a batch killed at any point loses no finished run."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / "manifest.jsonl"
+        self.entries: dict[str, dict[str, Any]] = {}
+        if self.path.exists():
+            for line in self.path.read_text().splitlines():
+                try:
+                    e = json.loads(line)
+                except ValueError:  # a line cut by a kill mid-write: that run is simply run again
+                    continue
+                if isinstance(e, dict) and e.get("key"):
+                    self.entries[e["key"]] = e
+
+    def record(self, entry: dict[str, Any]) -> None:
+        self.entries[entry["key"]] = entry
+        with open(self.path, "a") as fh:
+            fh.write(json.dumps(entry, sort_keys=True) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _lock(out: Path) -> int:
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.read(fd, 64).decode(errors="replace").strip()
+        os.close(fd)
+        raise BatchError(f"{out}: another batch is running in this folder (pid {holder or '?'})") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    return fd
+
+
+@dataclass
+class Outcome:
+    rows: list[dict[str, Any]]
+    summary: dict[str, Any]
+    files: list[Path]
+    interrupted: bool
+    ran: int
+    skipped: int
+    wall_s: float
+
+
+def rows_of(plan: Plan, out: Path, manifest: Manifest) -> list[dict[str, Any]]:
+    rows = []
+    for r in plan.runs:
+        e = manifest.entries.get(r.key)
+        row: dict[str, Any] = {"index": r.index, **{k: table_mod.cell(r.labels.get(k)) for k in plan.label_keys},
+                               "status": e["status"] if e else "pending", "error": (e or {}).get("error", ""),
+                               "attempts": (e or {}).get("attempts", 0)}
+        report = None
+        if e is not None:
+            try:
+                report = json.loads((out / "runs" / r.key / "report.json").read_text())
+            except (OSError, ValueError):
+                report = None
+        for f in plan.fields:
+            row[f] = table_mod.cell(table_mod.get_field(report, f)) if report is not None else None
+        rows.append(row)
+    return rows
+
+
+def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry_failed: bool = False,
+        on_result: Any = None) -> Outcome:
+    """Run every run of ``plan`` that ``out`` has not finished; collect the table. Ctrl-C / SIGTERM stop it
+    (in-flight runs are cancelled and not recorded): the same call again resumes."""
+    out.mkdir(parents=True, exist_ok=True)
+    lock_fd = _lock(out)
+    t0 = time.monotonic()
+    try:
+        manifest = Manifest(out)
+        (out / "batch.json").write_text(json.dumps({
+            "launch": str(plan.launch), "duration": plan.duration, "runner": plan.runner, "fields": plan.fields,
+            "labels": plan.label_keys, "runs": len(plan.runs), "context": plan.context}, indent=1))
+
+        def done(r: grid_mod.Run) -> bool:
+            e = manifest.entries.get(r.key)
+            if e is None or e.get("status") not in FINAL or e.get("status") == "lost":
+                return False
+            return not (retry_failed and e["status"] != "ok")
+
+        todo = deque(r for r in plan.runs if not done(r))
+        skipped = len(plan.runs) - len(todo)
+        bar = Progress(len(plan.runs), skipped, enabled=progress)
+        if skipped:
+            bar.show(f"resumed: {skipped} runs already done in {out}")
+        attempts: dict[str, int] = {}
+        inflight: dict[cf.Future, grid_mod.Run] = {}
+        stop = threading.Event()
+        prev = {}
+
+        def on_signal(*_: Any) -> None:
+            stop.set()
+
+        if threading.current_thread() is threading.main_thread():
+            prev = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        ran = 0
+        try:
+            while (todo or inflight) and not stop.is_set():
+                while todo and len(inflight) < backend.capacity:
+                    r = todo.popleft()
+                    attempts[r.key] = attempts.get(r.key, 0) + 1
+                    inflight[backend.submit(plan, r, out / "runs" / r.key)] = r
+                finished, _ = cf.wait(list(inflight), timeout=0.5, return_when=cf.FIRST_COMPLETED)
+                for fut in sorted(finished, key=lambda f: inflight[f].index):
+                    r = inflight.pop(fut)
+                    try:
+                        res = backend.collect(fut, out / "runs" / r.key)
+                    except Exception as exc:  # noqa: BLE001 - the backend lost the task (a Ray worker died)
+                        res = {"status": "lost", "error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:300]}"
+                               if str(exc) else type(exc).__name__}
+                    if res["status"] == "cancelled":
+                        continue
+                    if res["status"] == "lost" and attempts[r.key] < MAX_ATTEMPTS:
+                        todo.appendleft(r)
+                        bar.show(f"run {r.index} lost ({res['error'][:80]}): retrying")
+                        continue
+                    entry = {"key": r.key, "index": r.index, "overrides": r.overrides, "status": res["status"],
+                             "error": res.get("error", ""), "attempts": attempts[r.key],
+                             "wall_s": res.get("wall_s")}
+                    manifest.record(entry)
+                    ran += 1
+                    if on_result is not None:
+                        on_result(r, entry)
+                    bar.update(res["status"] == "ok", "" if res["status"] == "ok"
+                               else f"run {r.index} {res['status']}: {res.get('error', '')[:100]}")
+        finally:
+            stop_requested = stop.is_set()
+            backend.stop()
+            for s, h in prev.items():
+                signal.signal(s, h)
+            bar.close()
+        rows = rows_of(plan, out, manifest)
+        cols = table_mod.columns(plan.label_keys, plan.fields)
+        files = table_mod.write_table(rows, cols, out)
+        summary = table_mod.summarize(rows, plan.fields)
+        summary["interrupted"] = stop_requested
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+        files.append(out / "summary.json")
+        return Outcome(rows, summary, files, stop_requested, ran, skipped, time.monotonic() - t0)
+    finally:
+        os.close(lock_fd)

@@ -1,0 +1,104 @@
+"""Run one job in a fresh worker process (gambol.batch.worker) with a timeout; classify how it ended.
+
+Used by the local pool (one thread per slot) and by the Ray task alike, so a run means the same thing on
+both. Outcomes:
+- ``ok`` / ``failed``: the worker wrote result.json (the graph ran; failed: its error, e.g. a node failed).
+- ``timeout``: no result within the per-run timeout (a hung run): its worker's process group is killed.
+- ``lost``: the worker died without a result (killed, out of memory): the batch retries it once.
+- ``cancelled``: the batch is stopping (Ctrl-C): not recorded, so a resumed batch runs it again.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+
+def _pdeathsig() -> None:
+    """In the worker: SIGTERM when the batch process dies (Linux), so no run outlives its batch."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def _kill_group(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """SIGTERM the worker's group (its supervisor stops the graph), then SIGKILL what is left."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            return
+        try:
+            proc.wait(timeout=grace_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def execute(job: dict[str, Any], out: Path, timeout: float, cancel: threading.Event | None = None,
+            on_start: Any = None) -> dict[str, Any]:
+    """Run ``job`` with its files in ``out``; {status, error, rc, wall_s, pid}."""
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("result.json", "report.json"):  # a lost attempt's leftovers are not this attempt's answer
+        (out / stale).unlink(missing_ok=True)
+    job = {**job, "out": str(out)}
+    (out / "job.json").write_text(json.dumps(job, indent=1))
+    t0 = time.monotonic()
+    env = dict(os.environ)
+    env.setdefault("MUJOCO_GL", "egl")
+    env.setdefault("SDL_VIDEODRIVER", "dummy")
+    env.setdefault("SDL_AUDIODRIVER", "dummy")
+    with open(out / "worker.log", "wb") as log:
+        proc = subprocess.Popen([sys.executable, "-P", "-m", "gambol.batch.worker", str(out / "job.json")],
+                                stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True, preexec_fn=_pdeathsig)
+    if on_start is not None:
+        on_start(proc.pid)
+    status = ""
+    while True:
+        try:
+            proc.wait(timeout=0.2)
+            break
+        except subprocess.TimeoutExpired:
+            pass
+        if cancel is not None and cancel.is_set():
+            _kill_group(proc)
+            status = "cancelled"
+            break
+        if time.monotonic() - t0 > timeout:
+            _kill_group(proc)
+            status = "timeout"
+            break
+    wall = time.monotonic() - t0
+    base = {"rc": proc.returncode, "wall_s": round(wall, 3), "pid": proc.pid}
+    if status == "cancelled":
+        return {**base, "status": "cancelled", "error": "the batch was stopped"}
+    if status == "timeout":
+        return {**base, "status": "timeout", "error": f"no result in {timeout:g} s (hung): killed"}
+    try:
+        result = json.loads((out / "result.json").read_text())
+    except (OSError, ValueError):
+        rc = proc.returncode
+        why = f"killed by signal {-rc}" if rc is not None and rc < 0 else f"exit code {rc}"
+        tail = _tail(out / "worker.log")
+        return {**base, "status": "lost", "error": f"the worker died without a result ({why})"
+                + (f": {tail}" if tail else "")}
+    return {**base, "status": result.get("status", "failed"), "error": result.get("error", ""),
+            "graph_rc": result.get("rc")}
+
+
+def _tail(path: Path, n: int = 200) -> str:
+    try:
+        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1][-n:] if lines else ""
