@@ -201,7 +201,7 @@ def rows_of(plan: Plan, out: Path, manifest: Manifest) -> list[dict[str, Any]]:
                                "status": e["status"] if e else "pending", "error": (e or {}).get("error", ""),
                                "attempts": (e or {}).get("attempts", 0)}
         report = None
-        if e is not None:
+        if e is not None and e.get("status") in ("ok", "failed"):  # a hung or lost run's leftovers say nothing
             try:
                 report = json.loads((out / "runs" / r.key / "report.json").read_text())
             except (OSError, ValueError):

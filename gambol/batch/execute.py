@@ -61,6 +61,7 @@ def execute(job: dict[str, Any], out: Path, timeout: float, cancel: threading.Ev
         proc = subprocess.Popen([sys.executable, "-P", "-m", "gambol.batch.worker", str(out / "job.json")],
                                 stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env,
                                 start_new_session=True, preexec_fn=_pdeathsig)
+    (out / "worker.pid").write_text(f"{proc.pid}\n")  # for `kill`: a worker killed mid-run is retried once
     if on_start is not None:
         on_start(proc.pid)
     status = ""

@@ -47,7 +47,8 @@ def _error_of(rc: int, report: dict[str, Any]) -> str:
     for c in report.get("failed_controllers") or []:
         parts.append(f"controller '{c.get('controller')}' of '{c.get('node')}' failed at t={c.get('t')}: "
                      f"{c.get('reason', '')}")
-    if (report.get("measurements") or {}).get("halted"):
+    halt = (report.get("measurements") or {}).get("halt_reason")
+    if (report.get("measurements") or {}).get("halted") and not any(str(halt) in p for p in parts):
         parts.append(f"the sim halted: {report['measurements'].get('halt_reason')}")
     parts += [f"missing {m}" for m in report.get("missing") or []]
     return "; ".join(parts) or f"exit code {rc}"
