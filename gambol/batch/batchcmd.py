@@ -18,7 +18,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                    help="an override for every run (YAML value)")
     p.add_argument("--duration", type=float, help="simulated seconds per run (default: the launch file's)")
-    p.add_argument("--jobs", type=int, help="runs at once (default: this machine's CPU count; on Ray: the cluster's CPUs)")
+    p.add_argument("--jobs", type=int,
+                   help="runs at once (default: this machine's CPU count; on Ray: the cluster's CPUs)")
     p.add_argument("--timeout", type=float, help="wall seconds before a run counts as hung and is killed "
                    "(default: max(120, 20 x duration))")
     p.add_argument("--runner", choices=("auto", *RUNNERS), default="auto",
