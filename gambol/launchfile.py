@@ -29,7 +29,8 @@ IMPLICIT_OUTPUTS = ("events", "_hb")
 NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph",
              "cpus", "standby"}
 TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
-            "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus"}
+            "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus",
+            "params_files"}
 LOCKSTEP_CPUS = ("auto", "off")
 
 
@@ -358,6 +359,35 @@ def _flag(nd: LineDict, key: str, default: bool) -> bool:
     return value
 
 
+def _params_files(doc: LineDict, file: Path) -> dict[str, dict[str, tuple[Any, str]]]:
+    """`params_files: [tuned.params.yaml, ...]` (paths relative to the launch file; `gambol tune` writes one):
+    each a mapping NODE: {PARAM: VALUE}, laid over the nodes' `params` in order, under `--set`. Returns
+    {node: {param: (value, 'FILE:LINE')}}."""
+    raw = doc.get("params_files")
+    if raw is None:
+        return {}
+    if not isinstance(raw, list) or not all(isinstance(x, str) and x for x in raw):
+        raise LaunchError(f"{doc.where('params_files')}: params_files is a list of file names, like "
+                          "[tuned.params.yaml]")
+    out: dict[str, dict[str, tuple[Any, str]]] = {}
+    for i, name in enumerate(raw):
+        p = Path(name) if Path(name).is_absolute() else file.parent / name
+        if not p.is_file():
+            raise LaunchError(f"{raw.where(i)}: params file {name} not found (looked in {p.parent})")
+        try:
+            pf = yamlio.load(p)
+        except yamlio.YamlError as exc:
+            raise LaunchError(str(exc)) from None
+        if not isinstance(pf, LineDict):
+            raise LaunchError(f"{p}:1: a params file is a mapping NODE: {{PARAM: VALUE}}")
+        for node_id, pmap in pf.items():
+            if not isinstance(pmap, LineDict):
+                raise LaunchError(f"{pf.where(node_id)}: '{node_id}': expected a mapping PARAM: VALUE")
+            for pname, value in pmap.items():
+                out.setdefault(str(node_id), {})[str(pname)] = (yamlio.plain(value), pmap.where(pname))
+    return out
+
+
 def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
          lockstep: bool | None = None) -> Graph:
     """Parse and validate a launch file; raise :class:`LaunchError` naming file and line."""
@@ -379,6 +409,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
     transport = doc.get("transport", "ipc")
     if transport not in ("ipc", "tcp"):
         raise LaunchError(f"{doc.where('transport')}: transport must be ipc or tcp, not {transport!r}")
+    from_files = _params_files(doc, file)
     specs: list[NodeSpec] = []
     seen: dict[str, int] = {}
     standbys: list[tuple[NodeSpec, str]] = []
@@ -431,10 +462,15 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         if pmap is not None and not isinstance(pmap, dict):
             raise LaunchError(f"{nd.where('params')}: 'params' must be a mapping, got {kind_of(pmap)}")
         given = dict(pmap or {})
+        filed = from_files.pop(node_id, {})
+        given.update({k: v for k, (v, _) in filed.items()})
         mine = overrides.pop(node_id, {})
         given.update(mine)
 
-        def blame(param: str | None, path: tuple[Any, ...] = (), nd: LineDict = nd, mine: dict = mine) -> str:
+        def blame(param: str | None, path: tuple[Any, ...] = (), nd: LineDict = nd, mine: dict = mine,
+                  filed: dict = filed) -> str:
+            if param in filed and param not in mine:  # from a params file: its line
+                return filed[param][1]
             return _blame(param, path, nd, mine, set_args, file)
 
         try:
@@ -472,6 +508,10 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             raise LaunchError(f"{standbys[0][1]}: 'standby' needs the sim node (id sim) in the graph")
         sim.params["standby"] = {**sim.params.get("standby", {}), **{sb.id: sb.id[:-len("_standby")]
                                                                       for sb, _ in standbys}}
+    if from_files:
+        bad = sorted(from_files)[0]
+        where = next(iter(from_files[bad].values()))[1]
+        raise LaunchError(f"{where}: params file: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
     if overrides:
         bad = sorted(overrides)[0]
         arg = set_args.get((bad, sorted(overrides[bad])[0]), f"{bad}.…")

@@ -74,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
     except core.BatchError as exc:
         print(f"gambol batch: {exc}", file=sys.stderr)
         return 2
+    finally:
+        backend.close()
     print(table.summary_text(res.summary), file=sys.stderr)
     print(f"gambol batch: {res.ran} ran, {res.skipped} already done, in {res.wall_s:.1f} s; table: "
           + ", ".join(str(f) for f in res.files), file=sys.stderr)

@@ -97,18 +97,25 @@ def make_plan(launch: str, grid_items: list[str], set_items: list[str], seeds: s
     axes = grid_mod.parse_grid(grid_items)
     sets = grid_mod.parse_sets(set_items)
     runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds))
+    if check:
+        validate(path, runs, axes)
+    label_keys = [a.key for a in axes] + (["sim.seed"] if seeds else [])
+    return plan_of(path, runs, label_keys, duration, runner, fields, timeout)
+
+
+def plan_of(path: Path, runs: list[grid_mod.Run], label_keys: list[str], duration: float | None, runner: str,
+            fields: list[str], timeout: float | None = None) -> Plan:
+    """A plan for runs already made (gambol tune makes its own): the duration settled, the runs keyed."""
+    from gambol import launchfile
+
     if duration is None:
-        graph = launchfile.load(path, lockstep=True)
-        duration = graph.duration
+        duration = launchfile.load(path, lockstep=True).duration
     if duration is None:
         raise BatchError(f"{path}: the launch file sets no duration: give --duration S (a batch run must end)")
     launchfile.check_duration(duration)
-    if check:
-        validate(path, runs, axes)
     context = {"launch": launch_digest(path), "duration": duration, "runner": runner}
     for r in runs:
         r.key = grid_mod.run_key(r.overrides, context)
-    label_keys = [a.key for a in axes] + (["sim.seed"] if seeds else [])
     # generous: start-up of the graph's processes plus the run at a few times real time on a loaded machine
     timeout = float(timeout) if timeout else max(120.0, 20.0 * float(duration))
     return Plan(path, runs, float(duration), runner, label_keys, fields, timeout, context)
@@ -121,7 +128,10 @@ class Backend(Protocol):
 
     def collect(self, fut: cf.Future, out: Path) -> dict[str, Any]: ...
 
-    def stop(self) -> None: ...
+    def cancel(self, futures: list[cf.Future]) -> None:
+        """End these in-flight runs (the batch is stopping); return once they have ended."""
+
+    def close(self) -> None: ...
 
 
 class LocalBackend:
@@ -131,17 +141,22 @@ class LocalBackend:
         if jobs < 1:
             raise BatchError(f"--jobs {jobs}: at least 1")
         self.capacity = jobs
-        self.cancel = threading.Event()
+        self.cancelling = threading.Event()
         self.pool = cf.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="gambol-batch")
 
     def submit(self, plan: Plan, run: grid_mod.Run, out: Path) -> cf.Future:
-        return self.pool.submit(execute, plan.job(run), out, plan.timeout, self.cancel)
+        return self.pool.submit(execute, plan.job(run), out, plan.timeout, self.cancelling)
 
     def collect(self, fut: cf.Future, out: Path) -> dict[str, Any]:
         return fut.result()
 
-    def stop(self) -> None:
-        self.cancel.set()
+    def cancel(self, futures: list[cf.Future]) -> None:
+        self.cancelling.set()
+        cf.wait(futures)
+        self.cancelling.clear()
+
+    def close(self) -> None:
+        self.cancelling.set()
         self.pool.shutdown(wait=True)
 
 
@@ -278,7 +293,8 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
                                else f"run {r.index} {res['status']}: {res.get('error', '')[:100]}")
         finally:
             stop_requested = stop.is_set()
-            backend.stop()
+            if inflight:  # stopped (Ctrl-C, or an error here): those runs are not recorded, a resume runs them
+                backend.cancel(list(inflight))
             for s, h in prev.items():
                 signal.signal(s, h)
             bar.close()

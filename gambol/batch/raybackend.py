@@ -94,11 +94,16 @@ class RayBackend:
         (out / "result.json").write_text(json.dumps({**res, "ray_node": data.get("node")}))
         return res
 
-    def stop(self) -> None:
-        for ref in self.refs.values():
+    def cancel(self, futures: list[cf.Future]) -> None:
+        for fut in futures:
+            ref = self.refs.pop(fut, None)
             try:
-                self.ray.cancel(ref, force=True)
+                if ref is not None:
+                    self.ray.cancel(ref, force=True)
             except Exception:  # noqa: BLE001, S110 - already finished or gone: nothing to cancel
                 pass
+        cf.wait(futures, timeout=30)
+
+    def close(self) -> None:
         self.refs.clear()
         self.ray.shutdown()

@@ -1,0 +1,129 @@
+"""Objective expressions over report fields, parsed with `ast` and evaluated by a small walker: no eval.
+
+Allowed: numbers; report fields as dotted names (`measurements.falls`, `node_reports.balance.updates`) or
+subscripts with a constant (`bodies['Torso'][2]`); `+ - * /`, unary minus; comparisons (`< <= > >= == !=`,
+chains too), which give 1.0 or 0.0; `and`, `or`, `not` on those; `min(...)`, `max(...)`, `abs(x)`.
+Anything else (calls to other names, attributes of calls, lambdas, strings, comprehensions) is refused when
+the expression is parsed, naming what and where.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+from typing import Any
+
+from gambol.batch.table import MISSING, get_field
+
+_BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+_CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
+        ast.Eq: operator.eq, ast.NotEq: operator.ne}
+_FUNCS = {"min": min, "max": max, "abs": abs}
+
+
+class ExprError(ValueError):
+    """A refused expression, or a field it names that a report does not have."""
+
+
+def _path(node: ast.AST) -> str | None:
+    """`a.b.c` / `a['b'][2]` as the dotted path 'a.b.c' / 'a.b.2'; None if the node is not a field."""
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        base = _path(node.value)
+        return None if base is None else f"{base}.{node.attr}"
+    if isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) \
+            and isinstance(node.slice.value, (str, int)) and not isinstance(node.slice.value, bool):
+        base = _path(node.value)
+        return None if base is None else f"{base}.{node.slice.value}"
+    return None
+
+
+class Expr:
+    def __init__(self, text: str) -> None:
+        self.text = text
+        try:
+            self.tree = ast.parse(text.strip(), mode="eval")
+        except SyntaxError as exc:
+            raise ExprError(f"objective {text!r}: not an expression ({exc.msg} at column {exc.offset})") from None
+        self.fields: list[str] = []
+        self._check(self.tree.body)
+
+    def _refuse(self, node: ast.AST, what: str) -> ExprError:
+        return ExprError(f"objective {self.text!r}: {what} at column {getattr(node, 'col_offset', 0) + 1} is not "
+                         "allowed (fields, numbers, + - * /, comparisons, and/or/not, min, max, abs)")
+
+    def _check(self, node: ast.AST) -> None:
+        path = _path(node)
+        if path is not None:
+            if path.split(".")[0] in _FUNCS:
+                raise self._refuse(node, f"'{path}'")
+            self.fields.append(path)
+            return
+        if isinstance(node, ast.Constant):
+            if not isinstance(node.value, (int, float)):
+                raise self._refuse(node, f"the constant {node.value!r}")
+            return
+        if isinstance(node, ast.BinOp) and type(node.op) in _BIN:
+            self._check(node.left)
+            self._check(node.right)
+            return
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd, ast.Not)):
+            self._check(node.operand)
+            return
+        if isinstance(node, ast.Compare) and all(type(o) in _CMP for o in node.ops):
+            for n in (node.left, *node.comparators):
+                self._check(n)
+            return
+        if isinstance(node, ast.BoolOp):
+            for n in node.values:
+                self._check(n)
+            return
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _FUNCS \
+                and not node.keywords and node.args and not any(isinstance(a, ast.Starred) for a in node.args):
+            for a in node.args:
+                self._check(a)
+            return
+        raise self._refuse(node, type(node).__name__ if not isinstance(node, ast.Call) else "this call")
+
+    def __call__(self, report: dict[str, Any]) -> float:
+        return float(self._eval(self.tree.body, report))
+
+    def _eval(self, node: ast.AST, report: dict[str, Any]) -> float:
+        path = _path(node)
+        if path is not None:
+            v = get_field(report, path)
+            if v is MISSING:
+                raise ExprError(f"objective {self.text!r}: the report has no field '{path}'")
+            if isinstance(v, bool):
+                return float(v)
+            if not isinstance(v, (int, float)):
+                raise ExprError(f"objective {self.text!r}: field '{path}' is {type(v).__name__}, not a number")
+            return float(v)
+        if isinstance(node, ast.Constant):
+            return float(node.value)
+        if isinstance(node, ast.BinOp):
+            a, b = self._eval(node.left, report), self._eval(node.right, report)
+            if isinstance(node.op, ast.Div) and b == 0:
+                return math.copysign(math.inf, a) if a else math.nan
+            return _BIN[type(node.op)](a, b)
+        if isinstance(node, ast.UnaryOp):
+            v = self._eval(node.operand, report)
+            return float(not v) if isinstance(node.op, ast.Not) else (-v if isinstance(node.op, ast.USub) else v)
+        if isinstance(node, ast.Compare):
+            left = self._eval(node.left, report)
+            for op, comp in zip(node.ops, node.comparators, strict=True):
+                right = self._eval(comp, report)
+                if not _CMP[type(op)](left, right):
+                    return 0.0
+                left = right
+            return 1.0
+        if isinstance(node, ast.BoolOp):
+            vals = [self._eval(n, report) for n in node.values]
+            return float(all(vals) if isinstance(node.op, ast.And) else any(vals))
+        if isinstance(node, ast.Call):
+            args = [self._eval(a, report) for a in node.args]
+            fn = _FUNCS[node.func.id]  # type: ignore[attr-defined]
+            return float(fn(*args) if len(args) > 1 or fn is abs else args[0])
+        raise ExprError(f"objective {self.text!r}: cannot evaluate {type(node).__name__}")

@@ -1,0 +1,100 @@
+"""`gambol tune FILE --param NODE.PARAM=LO..HI ... --objective EXPR [--seeds ...] [--holdout ...]`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from gambol.batch import core, grid, tune
+from gambol.batch.batchcmd import add_common, runner_of
+from gambol.batch.expr import Expr, ExprError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common(p)
+    p.add_argument("--param", action="append", default=[], metavar="NODE.PARAM=LO..HI", required=True,
+                   help="a declared float/int param and its search range (inside the declared min/max)")
+    p.add_argument("--objective", required=True, metavar="EXPR",
+                   help="per run, over report fields: e.g. 'measurements.falls == 0' or "
+                        "'measurements.min_root_height'")
+    p.add_argument("--aggregate", choices=sorted(tune.AGGREGATES), default="mean",
+                   help="over a candidate's runs (default mean; min: the worst scenario)")
+    p.add_argument("--goal", choices=("max", "min"), default="max", help="maximise (default) or minimise")
+    p.add_argument("--grid", action="append", default=[], metavar="NODE.PARAM=YAML_LIST",
+                   help="training scenarios (as gambol batch's --grid; push.direction, push.force, ...)")
+    p.add_argument("--seeds", help="training seeds: N, A..B or A,B,C")
+    p.add_argument("--holdout", action="append", default=[], metavar="NODE.PARAM=YAML_LIST",
+                   help="held-out scenarios (default: the training grid)")
+    p.add_argument("--holdout-seeds", help="held-out seeds (default: the training seeds)")
+    p.add_argument("--generations", type=int, default=8)
+    p.add_argument("--popsize", type=int, default=8)
+    p.add_argument("--sigma", type=float, default=0.25, help="CMA's initial step, as a fraction of each range")
+    p.add_argument("--cma-seed", type=int, default=1, help="CMA's random seed (the same seed: the same tune)")
+    p.add_argument("--out", help="folder for the runs, history, plot and tuned.params.yaml (default: tune-DATE)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from gambol import launchfile
+
+    out = Path(args.out or f"tune-{time.strftime('%Y%m%d-%H%M%S')}")
+    try:
+        path = launchfile.find_launch_file(args.file).resolve()
+        sets = grid.parse_sets(args.set)
+        graph = launchfile.load(path, launchfile.parse_set([f"{k}={json.dumps(v)}"
+                                                            for k, v in grid.expand(sets).items()]), lockstep=True)
+        params = [tune.parse_param(item, graph) for item in args.param]
+        if len({p.key for p in params}) != len(params):
+            raise tune.TuneError("--param: a param is given twice")
+        for p in params:
+            if p.key in sets:
+                raise tune.TuneError(f"--param {p.key}: also given by --set")
+        objective = Expr(args.objective)
+        if args.generations < 1 or args.popsize < 2:
+            raise tune.TuneError("--generations at least 1, --popsize at least 2")
+        train = tune.scenarios(args.grid, args.seeds, sets)
+        holdout = tune.scenarios(args.holdout or args.grid, args.holdout_seeds or args.seeds, sets)
+        core.validate(path, train.runs, grid.parse_grid(args.grid))
+        core.validate(path, holdout.runs, grid.parse_grid(args.holdout or args.grid))
+        runner = runner_of(args)
+        if args.ray:
+            from gambol.batch.raybackend import RayBackend
+
+            probe = core.plan_of(path, train.runs[:1], [], args.duration, runner, [], args.timeout)
+            backend: core.Backend = RayBackend(args.ray, probe, jobs=args.jobs)
+        else:
+            backend = core.LocalBackend(args.jobs or os.cpu_count() or 1)
+    except (tune.TuneError, ExprError, grid.GridError, core.BatchError, ValueError) as exc:
+        print(f"gambol tune: {exc}", file=sys.stderr)
+        return 2
+    same = [r.overrides for r in holdout.runs] == [r.overrides for r in train.runs]
+    print(f"gambol tune: {len(params)} params, {args.generations} generations x {args.popsize} candidates x "
+          f"{len(train.runs)} training runs; {len(holdout.runs)} held-out runs"
+          + (" (the same as the training ones: give --holdout/--holdout-seeds for a real check)" if same else ""),
+          file=sys.stderr)
+    out.mkdir(parents=True, exist_ok=True)
+    tuner = tune.Tuner(path, params, objective, args.aggregate, args.goal, train, holdout, args.duration, runner,
+                       args.timeout, backend, out, progress=not args.no_progress,
+                       log=lambda s: print(s, file=sys.stderr))
+    try:
+        result = tuner.run(args.generations, args.popsize, args.sigma, args.cma_seed)
+    except (tune.TuneError, ExprError, core.BatchError) as exc:
+        print(f"gambol tune: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gambol tune: interrupted; the same command resumes (finished runs are kept)", file=sys.stderr)
+        return 130
+    finally:
+        backend.close()
+    files = tune.write_outputs(out, tuner, result, sys.argv[1:])
+    hb, ht = result["holdout"]["baseline"]["objective"], result["holdout"]["tuned"]["objective"]
+    print(f"gambol tune: best {result['best']}; training {tune._fmt(result['train']['tuned'])} (launch file's "
+          f"values {tune._fmt(result['train']['baseline'])}); held out {tune._fmt(ht)} (launch file's values "
+          f"{tune._fmt(hb)})", file=sys.stderr)
+    wins = ht is not None and (hb is None or (ht > hb if args.goal == "max" else ht < hb))
+    print(f"gambol tune: the tuned values {'win' if wins else 'do not win'} on the held-out scenarios; wrote "
+          + ", ".join(str(f) for f in files), file=sys.stderr)
+    return 0
