@@ -241,6 +241,7 @@ def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        import matplotlib.ticker
     except ImportError:
         return None
     gens = sorted({h["generation"] for h in tuner.history})
@@ -256,6 +257,7 @@ def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
     ax.plot([g + 1 for g in gens], bests, "o-", label="generation's best")
     if result["train"]["baseline"] is not None:
         ax.axhline(result["train"]["baseline"], color="gray", ls="--", label="launch file's values")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_xlabel("generation")
     ax.set_ylabel(f"{tuner.aggregate}({tuner.objective.text})"[:60])
     ax.set_title("gambol tune: objective on the training scenarios")
