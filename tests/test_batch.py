@@ -220,3 +220,20 @@ def test_killed_worker_is_retried_once_then_marked_lost(reference, tmp_path):
     assert got[0] == ref[0] and got[3:] == ref[3:]
     # run 0 retried: the same numbers as the reference's, only the attempts column differs
     assert got[1].replace(",ok,,2,", ",ok,,1,") == ref[1]
+
+
+def test_graph_and_inprocess_runners_give_the_same_numbers(reference, tmp_path):
+    """The runner seam: the multi-process lockstep graph and the in-process composition give the same table
+    (the key differs, the runs do not)."""
+    from gambol.batch.worker import inprocess_available
+
+    if not inprocess_available():
+        pytest.skip("gambol.inprocess is not in this tree")
+    runners = {}
+    for runner in ("graph", "inprocess"):
+        out = tmp_path / runner
+        r = batch("stand", *GRID, "--duration", "1.5", "--jobs", "2", "--runner", runner, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        assert json.loads((out / "batch.json").read_text())["runner"] == runner
+        runners[runner] = (out / "table.csv").read_text()
+    assert runners["graph"] == runners["inprocess"] == (reference / "table.csv").read_text()

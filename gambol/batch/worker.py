@@ -30,7 +30,7 @@ def inprocess_available() -> bool:
         import gambol.inprocess as ip  # noqa: F401 - helper B's in-process runner (issue 15 item 1)
     except ImportError:
         return False
-    return callable(getattr(ip, "run", None))
+    return callable(getattr(ip, "run_graph", None))
 
 
 def default_runner() -> str:
@@ -65,13 +65,15 @@ def run_job(job: dict[str, Any]) -> tuple[int, dict[str, Any]]:
     if runner == "inprocess":
         import gambol.inprocess as ip
 
-        return ip.run(graph, duration=duration)
-    from gambol import supervisor
+        run_graph = ip.run_graph
+    else:
+        from gambol import supervisor
 
+        run_graph = supervisor.run_graph
     # sockets under a short /tmp folder (ipc paths are limited to ~107 bytes), not in the batch's folder
     tmp = Path(tempfile.mkdtemp(prefix="gbw", dir="/tmp"))
     try:
-        return supervisor.run_graph(graph, tmp / "run", headless=True, duration=duration, quiet=True)
+        return run_graph(graph, tmp / "run", headless=True, duration=duration, quiet=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
