@@ -29,6 +29,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
                    help="same as --runner inprocess")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster (ADDRESS host:port, or 'local' for a "
                    "Ray started in this process); pip install 'gambol[cluster]'")
+    p.add_argument("--fresh-workers", action="store_true",
+                   help="a new worker process for every run (default: each of the --jobs workers runs run after run)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -54,7 +56,7 @@ def backend_of(args: argparse.Namespace, plan: core.Plan) -> core.Backend:
         from gambol.batch.raybackend import RayBackend
 
         return RayBackend(args.ray, plan, jobs=args.jobs)
-    return core.LocalBackend(args.jobs or os.cpu_count() or 1)
+    return core.LocalBackend(args.jobs or os.cpu_count() or 1, fresh=args.fresh_workers)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 
 from gambol.batch import grid as grid_mod
 from gambol.batch import table as table_mod
-from gambol.batch.execute import execute
+from gambol.batch.execute import Worker, execute
 from gambol.batch.progress import Progress
 
 FINAL = ("ok", "failed", "timeout", "lost")   # how a recorded run ended
@@ -135,17 +135,32 @@ class Backend(Protocol):
 
 
 class LocalBackend:
-    """`--jobs N` worker processes on this machine (each run in a fresh process: a crash or a hang is one run's)."""
+    """`--jobs N` worker processes on this machine, each running run after run (`fresh`: a new process for every
+    run). A crash or a hang is one run's either way: that worker is ended and the next run gets a new one."""
 
-    def __init__(self, jobs: int) -> None:
+    def __init__(self, jobs: int, fresh: bool = False) -> None:
         if jobs < 1:
             raise BatchError(f"--jobs {jobs}: at least 1")
         self.capacity = jobs
+        self.fresh = fresh
         self.cancelling = threading.Event()
         self.pool = cf.ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="gambol-batch")
+        self.local = threading.local()  # one Worker per pool thread (the thread that started it owns it:
+        self.workers: list[Worker] = []  # PR_SET_PDEATHSIG follows the parent thread)
+        self.lock = threading.Lock()
+
+    def _execute(self, job: dict[str, Any], out: Path, timeout: float) -> dict[str, Any]:
+        if self.fresh:
+            return execute(job, out, timeout, self.cancelling)
+        w = getattr(self.local, "worker", None)
+        if w is None:
+            w = self.local.worker = Worker()
+            with self.lock:
+                self.workers.append(w)
+        return w.execute(job, out, timeout, self.cancelling)
 
     def submit(self, plan: Plan, run: grid_mod.Run, out: Path) -> cf.Future:
-        return self.pool.submit(execute, plan.job(run), out, plan.timeout, self.cancelling)
+        return self.pool.submit(self._execute, plan.job(run), out, plan.timeout)
 
     def collect(self, fut: cf.Future, out: Path) -> dict[str, Any]:
         return fut.result()
@@ -157,7 +172,17 @@ class LocalBackend:
 
     def close(self) -> None:
         self.cancelling.set()
+        # each worker is closed on the thread that started it (its PR_SET_PDEATHSIG parent), then the pool ends
+        for _ in range(self.capacity):
+            self.pool.submit(self._close_mine)
         self.pool.shutdown(wait=True)
+        for w in self.workers:  # any a thread did not get to
+            w.close()
+
+    def _close_mine(self) -> None:
+        w = getattr(self.local, "worker", None)
+        if w is not None:
+            w.close()
 
 
 class Manifest:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import ctypes
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -85,16 +86,7 @@ def execute(job: dict[str, Any], out: Path, timeout: float, cancel: threading.Ev
         return {**base, "status": "cancelled", "error": "the batch was stopped"}
     if status == "timeout":
         return {**base, "status": "timeout", "error": f"no result in {timeout:g} s (hung): killed"}
-    try:
-        result = json.loads((out / "result.json").read_text())
-    except (OSError, ValueError):
-        rc = proc.returncode
-        why = f"killed by signal {-rc}" if rc is not None and rc < 0 else f"exit code {rc}"
-        tail = _tail(out / "worker.log")
-        return {**base, "status": "lost", "error": f"the worker died without a result ({why})"
-                + (f": {tail}" if tail else "")}
-    return {**base, "status": result.get("status", "failed"), "error": result.get("error", ""),
-            "graph_rc": result.get("rc")}
+    return _outcome(out, proc, base)
 
 
 def _tail(path: Path, n: int = 200) -> str:
@@ -103,3 +95,100 @@ def _tail(path: Path, n: int = 200) -> str:
     except OSError:
         return ""
     return lines[-1][-n:] if lines else ""
+
+
+class Worker:
+    """A worker process that runs job after job (``gambol.batch.worker --serve``): Python, MuJoCo and the model
+    are loaded once, not once a run. A run that hangs, is cancelled or whose worker dies ends this process;
+    the next run starts a fresh one. After ``recycle`` runs it is replaced anyway (nothing piles up)."""
+
+    def __init__(self, recycle: int = 50) -> None:
+        self.proc: subprocess.Popen | None = None
+        self.runs = 0
+        self.recycle = recycle
+
+    def _spawn(self, log: Path) -> subprocess.Popen:
+        env = dict(os.environ)
+        for k, v in (("MUJOCO_GL", "egl"), ("SDL_VIDEODRIVER", "dummy"), ("SDL_AUDIODRIVER", "dummy")):
+            env.setdefault(k, v)
+        with open(log, "ab") as err:  # what it prints before its first job: into the first run's log
+            return subprocess.Popen([sys.executable, "-P", "-m", "gambol.batch.worker", "--serve"],
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, env=env,
+                                    start_new_session=True, preexec_fn=_pdeathsig)
+
+    def close(self) -> None:
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                try:
+                    self.proc.stdin.close()  # type: ignore[union-attr]
+                    self.proc.wait(timeout=10)
+                except (OSError, subprocess.TimeoutExpired):
+                    _kill_group(self.proc)
+            self.proc = None
+
+    def execute(self, job: dict[str, Any], out: Path, timeout: float,
+                cancel: threading.Event | None = None) -> dict[str, Any]:
+        out.mkdir(parents=True, exist_ok=True)
+        for stale in ("result.json", "report.json", "worker.log"):
+            (out / stale).unlink(missing_ok=True)
+        job = {**job, "out": str(out)}
+        (out / "job.json").write_text(json.dumps(job, indent=1))
+        if self.proc is not None and (self.proc.poll() is not None or self.runs >= self.recycle):
+            self.close()
+        if self.proc is None:
+            self.proc = self._spawn(out / "worker.log")
+            self.runs = 0
+        proc = self.proc
+        (out / "worker.pid").write_text(f"{proc.pid}\n")  # for `kill`: a worker killed mid-run is retried once
+        t0 = time.monotonic()
+        status = ""
+        try:
+            proc.stdin.write(f"{out / 'job.json'}\n".encode())  # type: ignore[union-attr]
+            proc.stdin.flush()  # type: ignore[union-attr]
+        except OSError:
+            status = "dead"
+        buf = b""
+        while not status:
+            ready, _, _ = select.select([proc.stdout], [], [], 0.2)
+            if ready:
+                chunk = os.read(proc.stdout.fileno(), 4096)  # type: ignore[union-attr]
+                if not chunk:
+                    status = "dead"
+                    break
+                buf += chunk
+                if b"done " in buf and buf.endswith(b"\n"):
+                    status = "done"
+                    break
+                continue
+            if proc.poll() is not None:
+                status = "dead"
+            elif cancel is not None and cancel.is_set():
+                status = "cancelled"
+            elif time.monotonic() - t0 > timeout:
+                status = "timeout"
+        wall = time.monotonic() - t0
+        self.runs += 1
+        if status in ("cancelled", "timeout", "dead"):
+            if proc.poll() is None:
+                _kill_group(proc)
+            self.proc = None
+        base = {"rc": proc.returncode, "wall_s": round(wall, 3), "pid": proc.pid}
+        if status == "cancelled":
+            return {**base, "status": "cancelled", "error": "the batch was stopped"}
+        if status == "timeout":
+            return {**base, "status": "timeout", "error": f"no result in {timeout:g} s (hung): killed"}
+        return _outcome(out, proc, base)
+
+
+def _outcome(out: Path, proc: subprocess.Popen, base: dict[str, Any]) -> dict[str, Any]:
+    """ok / failed from the run's result.json; lost when there is none (the worker died first)."""
+    try:
+        result = json.loads((out / "result.json").read_text())
+    except (OSError, ValueError):
+        rc = proc.poll()
+        why = f"killed by signal {-rc}" if rc is not None and rc < 0 else f"exit code {rc}"
+        tail = _tail(out / "worker.log")
+        return {**base, "rc": rc, "status": "lost", "error": f"the worker died without a result ({why})"
+                + (f": {tail}" if tail else "")}
+    return {**base, "status": result.get("status", "failed"), "error": result.get("error", ""),
+            "graph_rc": result.get("rc")}

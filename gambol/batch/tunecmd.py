@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
             probe = core.plan_of(path, train.runs[:1], [], args.duration, runner, [], args.timeout)
             backend: core.Backend = RayBackend(args.ray, probe, jobs=args.jobs)
         else:
-            backend = core.LocalBackend(args.jobs or os.cpu_count() or 1)
+            backend = core.LocalBackend(args.jobs or os.cpu_count() or 1, fresh=args.fresh_workers)
     except (tune.TuneError, ExprError, grid.GridError, core.BatchError, ValueError) as exc:
         print(f"gambol tune: {exc}", file=sys.stderr)
         return 2

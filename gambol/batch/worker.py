@@ -1,4 +1,5 @@
-"""One run of a batch in its own process: ``python -m gambol.batch.worker JOB.json``.
+"""Runs of a batch in a worker process: ``python -m gambol.batch.worker JOB.json`` (one run) or
+``python -m gambol.batch.worker --serve`` (run after run, job paths on stdin: the local pool's workers).
 
 The job (written by gambol.batch.execute) names the launch file, the `--set` overrides, the duration, the
 runner and the folder for the run's files. The worker runs the graph headless and in lockstep and writes
@@ -78,9 +79,8 @@ def run_job(job: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    job_path = Path(argv[0])
+def do_job(job_path: Path) -> None:
+    """Run the job at ``job_path``; its report.json, then result.json, in the job's folder."""
     job = json.loads(job_path.read_text())
     out = Path(job["out"])
     result: dict[str, Any]
@@ -95,6 +95,37 @@ def main(argv: list[str] | None = None) -> int:
         print(traceback.format_exc(), file=sys.stderr)
     (out / ".result.json.tmp").write_text(json.dumps(result))
     (out / ".result.json.tmp").replace(out / "result.json")
+
+
+def serve() -> int:
+    """``--serve``: run job after job in this one process (imports and model caches paid once), each job's
+    path a line on stdin, each answered by a line on the original stdout once its result.json is written.
+    Everything the run prints (fds 1 and 2) goes to that job's worker.log."""
+    replies = os.fdopen(os.dup(1), "w", buffering=1)
+    for line in sys.stdin:
+        job_path = Path(line.strip())
+        if not line.strip():
+            continue
+        sys.stdout.flush()
+        sys.stderr.flush()
+        log = os.open(job_path.parent / "worker.log", os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.dup2(log, 1)
+        os.dup2(log, 2)
+        os.close(log)
+        try:
+            do_job(job_path)
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        replies.write(f"done {job_path}\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--serve":
+        return serve()
+    do_job(Path(argv[0]))
     return 0
 
 
