@@ -180,34 +180,37 @@ def test_interrupted_batch_resumes(reference, tmp_path):
     assert (out / "table.csv").read_text() == (reference / "table.csv").read_text()
 
 
-def _running(out: Path, index: int, not_pid: int | None = None) -> int | None:
-    """The pid of the worker of run `index` once its graph is running (its supervisor said so)."""
+def _running(out: Path, index: int, not_pid: int | None = None) -> tuple[int, Path] | None:
+    """(pid of the worker running run `index`, its folder) once its graph is running (its supervisor said so)
+    and before it has a result."""
     for m in out.glob("runs/*/job.json"):
         try:
             job = json.loads(m.read_text())
             pid = int((m.parent / "worker.pid").read_text())
+            log = (m.parent / "worker.log").read_text()
         except (OSError, ValueError):
             continue
-        if job.get("index") == index and pid != not_pid and "running, run dir" in (m.parent / "worker.log").read_text():
-            return pid
+        if job.get("index") == index and pid != not_pid and "running, run dir" in log \
+                and not (m.parent / "result.json").exists():
+            return pid, m.parent
     return None
 
 
-def test_killed_worker_is_retried_once_then_marked_lost(reference, tmp_path):
+def test_killed_worker_is_retried_once_then_marked_lost(tmp_path):
     """Kill run 0's worker mid-run: run 0 is run again and ends ok. Kill run 1's worker on both attempts: it is
-    marked lost. Nothing else is lost: the other runs are as in the reference table."""
+    marked lost. Nothing else is lost: every other row is as in a batch nobody killed. (60 s runs: the kill
+    lands while the graph steps, not between runs.)"""
+    args = ["stand", *GRID, "--duration", "60", "--fields", "sim_time,measurements.state_hash"]
     out = tmp_path / "kill"
-    proc = start_batch("stand", *GRID, "--duration", "1.5", "--jobs", "1", "--out", str(out), "--no-progress")
+    proc = start_batch(*args, "--jobs", "1", "--out", str(out), "--no-progress")
     try:
         for index, times in ((0, 1), (1, 2)):
             last = None
             for _ in range(times):
-                pid = wait_for(lambda i=index, p=last: _running(out, i, p), what=f"run {index}'s worker")
-                run_dir = next(p.parent for p in out.glob("runs/*/worker.pid") if int(p.read_text()) == pid)
-                assert not (run_dir / "result.json").exists()  # mid-run: the graph has not ended
+                pid, run_dir = wait_for(lambda i=index, p=last: _running(out, i, p), what=f"run {index}'s worker")
                 os.kill(pid, signal.SIGKILL)
                 last = pid
-        _, err = proc.communicate(timeout=300)
+        _, err = proc.communicate(timeout=600)
     finally:
         stop(proc)
     m = {e["index"]: e for e in manifest(out)}
@@ -215,25 +218,26 @@ def test_killed_worker_is_retried_once_then_marked_lost(reference, tmp_path):
     assert m[1]["status"] == "lost" and m[1]["attempts"] == 2 and "signal 9" in m[1]["error"]
     assert m[2]["status"] == m[3]["status"] == "ok"
     assert proc.returncode == 1
-    ref = (reference / "table.csv").read_text().splitlines()
+    r = batch(*args, "--jobs", "2", "--out", str(tmp_path / "nokill"))
+    assert r.returncode == 0, r.stderr
+    ref = (tmp_path / "nokill" / "table.csv").read_text().splitlines()
     got = (out / "table.csv").read_text().splitlines()
     assert got[0] == ref[0] and got[3:] == ref[3:]
     # run 0 retried: the same numbers as the reference's, only the attempts column differs
     assert got[1].replace(",ok,,2,", ",ok,,1,") == ref[1]
+    assert ",lost," in got[2] and got[2].endswith(",,")  # a lost run has no numbers
 
 
-def test_graph_and_inprocess_runners_give_the_same_numbers(reference, tmp_path):
-    """The runner seam: the multi-process lockstep graph and the in-process composition give the same table
-    (the key differs, the runs do not)."""
+def test_graph_and_inprocess_runners_and_fresh_workers_give_the_same_table(reference, tmp_path):
+    """The runner seam: the multi-process lockstep graph and the in-process composition, in reused or fresh
+    worker processes, give the reference table (the runs' keys differ by runner, their numbers do not)."""
     from gambol.batch.worker import inprocess_available
 
     if not inprocess_available():
         pytest.skip("gambol.inprocess is not in this tree")
-    runners = {}
-    for runner in ("graph", "inprocess"):
-        out = tmp_path / runner
-        r = batch("stand", *GRID, "--duration", "1.5", "--jobs", "2", "--runner", runner, "--out", str(out))
+    for runner, extra in (("graph", []), ("inprocess", []), ("inprocess", ["--fresh-workers"])):
+        out = tmp_path / f"{runner}{len(extra)}"
+        r = batch("stand", *GRID, "--duration", "1.5", "--jobs", "2", "--runner", runner, *extra, "--out", str(out))
         assert r.returncode == 0, r.stderr
         assert json.loads((out / "batch.json").read_text())["runner"] == runner
-        runners[runner] = (out / "table.csv").read_text()
-    assert runners["graph"] == runners["inprocess"] == (reference / "table.csv").read_text()
+        assert (out / "table.csv").read_text() == (reference / "table.csv").read_text(), (runner, extra)
