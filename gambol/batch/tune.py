@@ -53,10 +53,12 @@ class TParam:
 def declared_params(spec: Any) -> dict[str, Any]:
     """The params a node declares, with their types and bounds (Python node class or an exec's --describe)."""
     from gambol import launchfile
+    from gambol.params import Param
 
     if len(spec.argv) > 3 and spec.argv[1:3] == ["-m", "gambol.runner"]:
         return dict(launchfile.load_node_class(spec.argv[3]).PARAMS)
-    return launchfile._param_spec_from_describe(spec.describe)
+    return {name: Param(d.get("type", "any"), d.get("default"), min=d.get("min"), max=d.get("max"))
+            for name, d in (spec.describe.get("params") or {}).items()}
 
 
 def parse_param(item: str, graph: Any) -> TParam:
