@@ -10,6 +10,7 @@ import json
 import math
 import shlex
 import statistics
+import textwrap
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -261,8 +262,9 @@ def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
         ax.axhline(result["train"]["baseline"], color="gray", ls="--", label="launch file's values")
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_xlabel("generation")
-    ax.set_ylabel(f"{tuner.aggregate}({tuner.objective.text})"[:60])
-    ax.set_title("gambol tune: objective on the training scenarios")
+    ax.set_ylabel(f"objective ({tuner.aggregate} over the training runs)")
+    title = textwrap.fill(f"gambol tune: {tuner.aggregate} of {textwrap.shorten(tuner.objective.text, 120)}", 75)
+    ax.set_title(title, fontsize=9)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "objective.png")
