@@ -159,7 +159,11 @@ class InProcessSupervisor(Supervisor):
             holder["node"] = node
             proc.node = node
             node._make_bus = lambda: self._node_bus(node)  # type: ignore[method-assign]
-            return node.run()
+            try:
+                return node.run()
+            finally:  # a node that crashed out of its loop: its queues leave the graph with it
+                if node.bus is not None:
+                    node.bus.close()
 
         task = self.hub.spawn(ch.spec.id, life)
         proc = _TaskProc(self.hub, task, None)
@@ -196,7 +200,12 @@ class InProcessSupervisor(Supervisor):
             os.environ.setdefault("MUJOCO_GL", "egl")
 
         def supervise() -> int:
-            out["rc"] = Supervisor.run(self)
+            try:
+                out["rc"] = Supervisor.run(self)
+            finally:  # whatever ended the supervisor, no node outlives it (as the parent-death signal ensures)
+                for t in self.hub.tasks:
+                    if not t.done and t.name != SUPERVISOR_ID:
+                        t.kill_requested = signal.SIGKILL
             return 0
 
         try:
@@ -241,7 +250,9 @@ def run(launch_path: str | Path, overrides: list[str] | None = None, duration: f
     ``--set``; ``duration``: simulated seconds (None: the launch file's). The report is the dict a multi-process
     run writes with ``--report`` (``measurements.state_hash`` and the rest), plus ``exit_code``; with
     ``report_path`` it is written there too. Bad input raises `gambol.launchfile.LaunchError` or ValueError with
-    one clear message. Safe to call many times in one process (each run has its own hub and run dir).
+    one clear message. Safe to call many times in one process, one run at a time (each run has its own hub and
+    run dir; the run id is in os.environ while it runs). The nodes log through `logging` (level: GAMBOL_LOG,
+    default INFO, set up once if nothing else configured logging).
     """
     from gambol.runner import setup_logging
 
