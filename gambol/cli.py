@@ -76,10 +76,13 @@ def _cmd_launch(args: argparse.Namespace) -> int:
             raise
         print(f"gambol launch: {exc}", file=sys.stderr)
         return 2
+    if args.export and not args.record:
+        print("gambol launch: --export needs --record (the log the files are baked from)", file=sys.stderr)
+        return 2
     if args.record:
         from gambol.recording import add_recorder
 
-        add_recorder(graph, args.record)
+        add_recorder(graph, args.record, **({"export": list(args.export)} if args.export else {}))
     run_dir = supervisor.make_run_dir(args.run_dir)
     if args.in_process:  # every Python node in this process (gambol/inprocess.py)
         from gambol.inprocess import run_graph
@@ -92,6 +95,10 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         return 2
     for what in report.get("missing", []):
         print(f"gambol: missing from this run: {what}", file=sys.stderr)
+    if any(n.params.get("export") for n in graph.nodes):
+        from gambol.motion.export import bake_recorder_exports
+
+        report["exports"] = bake_recorder_exports(graph)
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
         Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
@@ -210,6 +217,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--record", help="log every topic to this file")
+    p.add_argument("--export", nargs="+", metavar="FILE", help="with --record: bake the log into these files when "
+                   "the run ends (run.bvh, run.glb, run.rrd; docs/motion.md)")
     p.add_argument("--run-dir", help="directory for sockets, configs and graph.json (default: a fresh one)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
     p.add_argument("--quiet", action="store_true", help="print fewer events")
@@ -245,6 +254,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     _mount_optional(sub, "replay", "gambol.recording", "re-publish a recorded log", only)
     _mount_optional(sub, "render", "gambol.media.render", "render a recorded log to mp4", only)
     _mount_optional(sub, "plot", "gambol.media.plot", "plot a recorded log to PNG", only)
+    _mount_optional(sub, "export", "gambol.motion.export", "bake a recorded log to BVH, glTF (.glb) or Rerun (.rrd)",
+                    only)
+    _mount_optional(sub, "mocap", "gambol.motion.mocap", "import a BVH motion-capture clip for a character", only)
     _mount_optional(sub, "batch", "gambol.batch.batchcmd", "many lockstep runs over a grid of params, one table",
                     only)
     _mount_optional(sub, "tune", "gambol.batch.tunecmd", "tune controller params by CMA-ES over batch runs", only)

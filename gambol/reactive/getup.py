@@ -13,7 +13,8 @@ read from the State:
 Feedback inside a phase: `balance: k` adds k * (COM behind the feet, heading frame, m) to hip and ankle
 flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns it off); `stand: {to,
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
-its pelvis height goes from where it is to `to` (fraction of standing_height).
+its pelvis height goes from where it is to `to` (fraction of standing_height); `head_up: true` (or deg) turns
+the head away from the ground (fall.head_up); `mirror: right_up` mirrors the pose when the right side is up.
 Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
     assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
                sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
@@ -23,7 +24,8 @@ Physics help, where an animator would bend physics (all of it measured and repor
 A phase that times out without meeting its condition moves on anyway (`on_timeout: next`) or restarts the
 sequence (`on_timeout: restart`, and always for the last phase) up to `max_attempts`. Before the sequence the
 character lies flat for `flatten_s`; the sequence is then chosen from the torso orientation (prone: chest
-down, supine: back down, side: neither; its sequence rolls onto the chest first).
+down, supine: back down, side: neither; the supine and side sequences roll onto the chest first, by the
+body's own torques).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from gambol.sim.roles import roles_of
 
 from .base import ReactiveController, Targets
 from .character import CENTRAL_ROLES, by_roles, role_joint
-from .fall import lying_side
+from .fall import head_up, lying_side
 from .geometry import clamp, rot2, yaw_of
 from .stateview import StateView
 
@@ -57,7 +59,7 @@ _RISE_ASSIST = [{"body": "Pelvis", "height": 0.96, "kp": 600, "kd": 200, "kp_xy"
 _CROUCH = {"waist_y": 30, "shoulder_y": 35, "elbow": 20, "hip_y": 55, "knee": 90, "ankle_y": 30}
 _STANDING = {"pelvis_above": 0.9, "torso_up": 0.9, "only_feet": True}
 _TAIL: list[dict[str, Any]] = [
-    {"name": "lift", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0, "assist": _LIFT_ASSIST,
+    {"name": "lift", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0, "assist": _LIFT_ASSIST, "head_up": True,
      "until": {"only_feet": True, "com_over_feet": 0.06}, "pose": _CROUCH},
     {"name": "rise", "blend": 0.5, "hold": 1.0, "timeout": 5.0, "stand": {"to": 0.963, "seconds": 2.5},
      "assist": _RISE_ASSIST, "until": _STANDING, "pose": {}},
@@ -65,31 +67,47 @@ _TAIL: list[dict[str, Any]] = [
      "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
 PRONE: list[dict[str, Any]] = [
-    {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0,
+    {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0, "head_up": True,
      "pose": {"shoulder_y": 30, "shoulder_x": 25, "elbow": 100, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
-    {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0,
-     "pose": {"shoulder_y": 80, "shoulder_x": 20, "elbow": 10, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": 20,
+    {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 90, "shoulder_x": 20, "elbow": 0, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": -25,
               "neck_y": -30}},
     *_TAIL,
 ]
-SUPINE: list[dict[str, Any]] = [
-    {"name": "sit_up", "blend": 1.0, "hold": 1.0, "timeout": 2.5, "until": {"torso_up": 0.6},
-     "pose": {"waist_y": 80, "neck_y": 40, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 70, "knee": 100,
-              "ankle_y": 20}},
-    {"name": "tuck", "blend": 1.0, "hold": 1.0, "timeout": 3.0,
-     "pose": {"waist_y": 60, "neck_y": 30, "shoulder_y": 100, "shoulder_x": 15, "elbow": 10, "hip_y": 110, "knee": 140,
-              "ankle_y": 30}},
-    *_TAIL,
-]
-
-
-# On the side (what a backward fall often leaves): the animator's hand rolls the body onto its chest, then
-# the prone sequence runs. The push is in the heading frame, whose x is where the chest faces when lying on
-# the side.
-ROLL: dict[str, Any] = {"name": "roll", "blend": 0.3, "hold": 0.6, "timeout": 2.0, "until": {"chest_down": 0.6},
-                        "help_push": {"body": "Torso", "force": [220, 0, 0], "duration": 0.3},
-                        "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}
+# On the side (what lay_down side leaves, and a backward fall did before the landing stretched the legs): the
+# body rolls itself onto its chest by its own torques, then the prone sequence runs. Written for the left side
+# up (the upper arm reaches forward, the upper leg forward and across, the waist twists and leans toward the
+# chest); `mirror: right_up` mirrors it when the right side is up. Measured from lay_down side: chest down
+# (torso forward axis z -0.89) within 1 s, no help. The animator's push the sequence used before
+# (`help_push` {body: Torso, force: [220, 0, 0], duration: 0.3}) is still a phase key.
+ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.5, "until": {"chest_down": 0.6},
+                        "mirror": "right_up", "head_up": True,
+                        "pose": {"left_shoulder_y": 60, "left_shoulder_x": -20, "left_hip_y": 45, "left_hip_x": -20,
+                                 "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+# On the back: the same roll by the body's own torques, reaching further (arm 120, hip 90 and knee 90 deg,
+# the leg across), onto the right side and on to the chest, then the prone sequence. It replaced sit_up ->
+# tuck -> lift, whose pelvis assist tipped the tucked body backward over its head (18 ticks of head contact
+# from lay_down supine, 8-11 after the backward falls; now none), for 10-15 % more assist impulse
+# (section 8 of docs/reactive.md).
+ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirror": "",
+                             "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
+                                      "left_knee": 90}}
+SUPINE: list[dict[str, Any]] = [ROLL_BACK, *PRONE]
+
+
+def mirrored(pose: dict[str, float]) -> dict[str, float]:
+    """A pose table (gambol humanoid names, deg) for the other side: right_ and left_ swapped, the sideways
+    central joints negated (character.yaml `mirror`; the limbs' axes are mirrored, so their signs stay)."""
+    out: dict[str, float] = {}
+    for key, value in pose.items():
+        if key.startswith("right_"):
+            out["left_" + key[6:]] = value
+        elif key.startswith("left_"):
+            out["right_" + key[5:]] = value
+        else:
+            out[key] = -value if key in ("waist_x", "waist_z", "neck_x") else value
+    return out
 
 
 class GetUpController(ReactiveController):
@@ -115,10 +133,12 @@ class GetUpController(ReactiveController):
         "still_speed": Param("float", 0.15, "... and the COM slower than this (m/s) for still_time", min=0.0),
         "still_time": Param("float", 0.5, "s", min=0.0),
         "engage_blend": Param("float", 0.2, "s to blend in from the lower layers", min=0.0),
+        "head_up_deg": Param("float", 45.0, "neck feedback of the flatten phase and of phases with `head_up: true` "
+                             "(fall.head_up: the head turned away from the ground)", min=0.0, max=60.0),
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand"}
+                   "help_push", "planar", "assist", "stand", "head_up", "mirror"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
@@ -218,6 +238,7 @@ class GetUpController(ReactiveController):
             self.which = "flatten"
             self.sequence = [{"name": "flatten", "blend": 0.5, "hold": self.params["flatten_s"],
                               "timeout": self.params["flatten_s"] + 2.0, "until": {"still": 0.2},
+                              "head_up": self.params["head_up_deg"],
                               "pose": {"shoulder_x": 5, "elbow": 5, "knee": 2, "ankle_y": 0}}]
             self._enter(0, view)
             return
@@ -386,6 +407,11 @@ class GetUpController(ReactiveController):
         for i, a in enumerate(assists if isinstance(assists, list) else [assists]):
             self._assist(view, a, i)
         q = self.pose_targets(view, ph)
+        if ph.get("head_up"):
+            # the neck turns the head away from the ground (fall.head_up), after the phase's pose
+            deg = self.params["head_up_deg"] if ph["head_up"] is True else float(ph["head_up"])
+            up = head_up(view, self.params["torso"], deg)
+            q.update(up if self.native else by_roles(self.roles, up))
         if ph.get("stand"):
             q.update(self._stand_targets(view, ph["stand"]))
         return Targets(q=q, pose_gain=float(ph.get("gain", self.params["pose_gain"])),
@@ -393,7 +419,10 @@ class GetUpController(ReactiveController):
 
     def pose_targets(self, view: StateView, ph: dict[str, Any]) -> dict[str, float]:
         deg = dict(STAND_DEG)
-        deg.update({k: float(v) for k, v in (ph.get("pose") or {}).items()})
+        pose = {k: float(v) for k, v in (ph.get("pose") or {}).items()}
+        if ph.get("mirror") == "right_up" and float(view.rot(self.params["torso"])[2, 1]) < 0.0:
+            pose = mirrored(pose)      # the torso's left axis points down: the right side is up
+        deg.update(pose)
         if not self.native:
             return by_roles(self.roles, self._humanoid_targets(view, ph, deg))
         q: dict[str, float] = {}
@@ -419,7 +448,8 @@ class GetUpController(ReactiveController):
         """The phase's targets in the gambol humanoid's names (by_roles moves them to this character)."""
         q: dict[str, float] = {}
         for key, value in deg.items():
-            names = [key] if key in CENTRAL_ROLES else [f"{side}_{key}" for side in SIDES]
+            sided = key.startswith(("right_", "left_"))
+            names = [key] if key in CENTRAL_ROLES or sided else [f"{side}_{key}" for side in SIDES]
             for name in names:
                 q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
