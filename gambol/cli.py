@@ -257,6 +257,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     _mount_optional(sub, "export", "gambol.motion.export", "bake a recorded log to BVH, glTF (.glb) or Rerun (.rrd)",
                     only)
     _mount_optional(sub, "mocap", "gambol.motion.mocap", "import a BVH motion-capture clip for a character", only)
+    _mount_optional(sub, "batch", "gambol.batch.batchcmd", "many lockstep runs over a grid of params, one table",
+                    only)
+    _mount_optional(sub, "tune", "gambol.batch.tunecmd", "tune controller params by CMA-ES over batch runs", only)
     return ap
 
 
