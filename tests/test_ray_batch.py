@@ -46,6 +46,9 @@ export RAY_TMPDIR=$(mktemp -d /tmp/gray.XXXXXX)
 trap 'rm -rf "$RAY_TMPDIR"' EXIT
 # and a home of its own: Ray reads (and may write) ~/.ray/auth_token, which another cluster's token there breaks
 export HOME="$RAY_TMPDIR/home"; mkdir -p "$HOME"
+# Ray 2.61 turned token authentication on by default: the namespace's cluster gets a token of its own (every
+# node of it reads the same ~/.ray/auth_token); older Rays have no such command and need none
+$B/ray get-auth-token --generate >/dev/null 2>&1 || true
 """
 HEAD = """
 trap '$B/ray stop --force >/dev/null 2>&1; rm -rf "$RAY_TMPDIR"' EXIT
