@@ -167,8 +167,16 @@ class Bus:
         io_cpus: list[int] | None = None,
         peers: dict[str, str] | None = None,
         strict_kinds: bool = False,
+        namespace: str = "",
     ) -> None:
         self.node_id = node_id
+        # bound to one character (docs/multi.md): the node says `state`, `targets`, ...; on the wire (and in
+        # everything the bus counts or names: stats, seqs, barriers) they are `red/state`, `red/targets`
+        self.namespace = namespace
+        self._wire: dict[str, str] = {t: f"{namespace}/{t}" for t in codec.character_topics()} if namespace else {}
+        self._local: dict[str, str] = {w: t for t, w in self._wire.items()}
+        if self._wire and policies:
+            policies = {self._wire.get(t, t): p for t, p in policies.items()}
         self.ctx = context or zmq.Context.instance()
         # The CPUs ZeroMQ's I/O threads may run on (lockstep placement keeps them off the sim's CPU). Takes effect
         # only if this context has no socket yet: its I/O threads start with the first one.
@@ -322,6 +330,8 @@ class Bus:
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         """Encode and send one message; returns its seq."""
         assert self.pub is not None, f"node {self.node_id} has no publisher socket"
+        if self._wire:
+            topic = self._wire.get(topic, topic)
         seq = self.claim_seq(topic)
         payload = codec.encode(kind, seq, stamp, self.node_id, fields)
         self.send_raw(topic, payload)
@@ -329,6 +339,8 @@ class Bus:
 
     def claim_seq(self, topic: str) -> int:
         """The seq of the next message on ``topic``, for a payload encoded elsewhere and sent with send_raw."""
+        if self._wire:
+            topic = self._wire.get(topic, topic)
         seq = self._seq.get(topic, 0) + 1
         self._seq[topic] = seq
         return seq
@@ -337,6 +349,8 @@ class Bus:
         """Send an already encoded payload (counted as published on ``topic``)."""
         pub = self.pub
         assert pub is not None
+        if self._wire:
+            topic = self._wire.get(topic, topic)
         tb = self._topic_bytes.get(topic)
         if tb is None:
             tb = self._topic_bytes[topic] = topic.encode()
@@ -356,7 +370,7 @@ class Bus:
         return frozenset(self._topics)
 
     def last_seq(self, topic: str) -> int:
-        return self._seq.get(topic, 0)
+        return self._seq.get(self._wire.get(topic, topic), 0)
 
     def last_seen(self, source: str, topic: str) -> int:
         """The last seq received from ``source`` on ``topic`` (0 if none)."""
@@ -569,6 +583,9 @@ class Bus:
             _trim_heap()
         if paused:
             self._rebuild_items()
+        if self._local:       # bound to a character: its topics by their plain names
+            loc = self._local
+            return [(loc.get(m[0], m[0]), m[1]) for m in out if m is not None]
         if latest_at is None:
             return out  # type: ignore[return-value]
         return [m for m in out if m is not None]

@@ -391,10 +391,30 @@ def topic_defaults() -> TopicSpec:
     return _topic_spec("*", _schema_doc()["topic_defaults"], schema())
 
 
+@cache
+def character_topics() -> frozenset[str]:
+    """Topics that exist once per character as `CHARACTER/TOPIC` (schema `character_topics`, docs/multi.md)."""
+    return frozenset(_schema_doc().get("character_topics") or ())
+
+
+def split_character_topic(name: str) -> tuple[str, str]:
+    """(character, topic) of a namespaced topic (`red/state` -> ("red", "state")); ("", name) otherwise."""
+    if "/" in name and name not in topics():
+        ns, rest = name.split("/", 1)
+        if ns and rest in character_topics():
+            return ns, rest
+    return "", name
+
+
 def topic(name: str) -> TopicSpec:
-    """The table row of ``name``, or the defaults (under that name) for a topic not in the table."""
+    """The table row of ``name`` (a character's `red/state` has the row of `state`), or the defaults (under
+    that name) for a topic not in the table."""
     spec = topics().get(name)
     if spec is None:
+        ns, base = split_character_topic(name)
+        if ns:
+            row = topics()[base]
+            return TopicSpec(name, row.kind, row.policy, row.hwm, row.max_bytes, row.burst)
         d = topic_defaults()
         spec = TopicSpec(name, d.kind, d.policy, d.hwm, d.max_bytes, d.burst)
     return spec

@@ -27,7 +27,7 @@ from gambol.yamlio import LineDict
 
 IMPLICIT_OUTPUTS = ("events", "_hb")
 NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph",
-             "cpus", "standby"}
+             "cpus", "standby", "character"}
 TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
             "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus"}
 LOCKSTEP_CPUS = ("auto", "off")
@@ -62,6 +62,7 @@ class NodeSpec:
     describe: dict[str, Any] = field(default_factory=dict)
     ends_graph: bool = False
     cpus: list[int] | None = None  # the CPUs its main thread runs on (launch file `cpus:`); None: the OS decides
+    character: str = ""  # bound to one character of a multi-character sim (launch key `character:`, docs/multi.md)
 
 
 @dataclass
@@ -98,6 +99,32 @@ def _cpus(raw: Any, where: str) -> list[int]:
     if bad:
         raise LaunchError(f"{where}: CPU {bad[0]} is not available here (CPUs: {', '.join(map(str, allowed))})")
     return sorted(set(raw))
+
+
+def namespaced(topic: str, character: str) -> str:
+    """A topic as a node bound to ``character`` has it on the wire: `state` -> `red/state` (docs/multi.md)."""
+    from gambol import codec
+
+    return f"{character}/{topic}" if topic in codec.character_topics() else topic
+
+
+def _character_key(nd: LineDict) -> str:
+    if "character" not in nd:
+        return ""
+    value = nd["character"]
+    if not isinstance(value, str) or not value or not value.replace("_", "").isalnum() or not value[0].isalpha():
+        raise LaunchError(f"{nd.where('character')}: 'character' names one of the sim's characters, like red")
+    return value
+
+
+def _check_characters(specs: list[NodeSpec], nodes_raw: Any, file: Path) -> None:
+    """A node bound to a character needs that character in the sim's `characters` list."""
+    sim = next((n for n in specs if n.id == "sim"), None)
+    ids = [str(c.get("id")) for c in (sim.params.get("characters") or []) if isinstance(c, dict)] if sim else []
+    for n in specs:
+        if n.character and n.character not in ids:
+            known = f"the sim's characters: {', '.join(ids)}" if ids else "the sim has no `characters` list"
+            raise LaunchError(f"{file}:{n.line}: node '{n.id}' is bound to character '{n.character}' ({known})")
 
 
 def available_cpus() -> list[int]:
@@ -167,7 +194,7 @@ def _standby_spec(primary: NodeSpec, nd: LineDict, seen: dict[str, int]) -> tupl
     spec = NodeSpec(sid, list(primary.argv), primary.executable, copy.deepcopy(primary.params),
                     list(primary.inputs), list(primary.required_inputs), list(primary.outputs),
                     dict(primary.policies), Respawn(**vars(primary.respawn)), primary.lockstep, primary.gui,
-                    dict(primary.env), seen[sid], dict(primary.describe), False, primary.cpus)
+                    dict(primary.env), seen[sid], dict(primary.describe), False, primary.cpus, primary.character)
     return spec, where
 
 
@@ -456,13 +483,22 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         inputs = list(dict.fromkeys([*desc.get("inputs", []), *extra_inputs]))
         required = [*desc.get("required_inputs", []), *extra_inputs]
         outputs = list(dict.fromkeys([*desc.get("outputs", []), *IMPLICIT_OUTPUTS]))
+        wire = getattr(cls, "wire_topics", None) if "node" in nd else None
+        if callable(wire) and wire(resolved) is not None:   # topics that depend on params (the sim's characters)
+            w_in, w_out = wire(resolved)
+            inputs = list(dict.fromkeys([*w_in, *extra_inputs]))
+            required = [t for t in required if t in inputs]
+            outputs = list(dict.fromkeys([*w_out, *IMPLICIT_OUTPUTS]))
+        character = _character_key(nd)
+        if character:   # docs/multi.md: a bound node's character topics are in its character's namespace
+            inputs, required, outputs = ([namespaced(t, character) for t in ts] for ts in (inputs, required, outputs))
         respawn = _respawn(nd)
         env = _env(nd)
         cpus = _cpus(nd.get("cpus"), nd.where("cpus")) if "cpus" in nd else None
         specs.append(NodeSpec(node_id, argv, executable, resolved, inputs, required, outputs,
                               dict(desc.get("policies") or {}), respawn,
                               _flag(nd, "lockstep", bool(desc.get("lockstep", True))), _flag(nd, "gui", False),
-                              env, nd.line, desc, _flag(nd, "ends_graph", node_id == "sim"), cpus))
+                              env, nd.line, desc, _flag(nd, "ends_graph", node_id == "sim"), cpus, character))
         if nd.get("standby", 0):
             standbys.append(_standby_spec(specs[-1], nd, seen))
     specs += [sb for sb, _ in standbys]
@@ -486,6 +522,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                   doc.get("curve"), duration, _flag(doc, "lockstep", False) if lockstep is None else lockstep,
                   settings, _lockstep_cpus(doc))
     by_id = {n.id: n for n in specs}
+    _check_characters(specs, nodes_raw, file)
     for n in specs:
         for topic in n.required_inputs:
             if not [p for p in specs if topic in p.outputs and p.id != n.id]:

@@ -306,7 +306,8 @@ class Node:
         policies.update(cfg.get("policies") or {})
         # peers: who binds each endpoint, so the bus knows a message's real sender by its connection
         return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve,
-                   io_cpus=cfg.get("io_cpus"), peers=cfg.get("peers") or {}, strict_kinds=True)
+                   io_cpus=cfg.get("io_cpus"), peers=cfg.get("peers") or {}, strict_kinds=True,
+                   namespace=str(cfg.get("character") or ""))  # bound to one character (docs/multi.md)
 
     def _heartbeat(self) -> None:
         if self.bus is not None and self.bus.pub is not None:

@@ -272,6 +272,7 @@ class Supervisor:
                 "lockstep_participants": participants if n.id == "sim" else [], "policies": n.policies,
                 "headless": self.headless, "curve": curve, "cpus": placement.get(n.id), "sim_params": sim_params,
                 "graph_nodes": [m.id for m in nodes],
+                **({"character": n.character} if getattr(n, "character", "") else {}),  # docs/multi.md
                 "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }

@@ -50,6 +50,12 @@ topics:
   _hb:       {kind: Heartbeat,         policy: queued, hwm: 256,    max_bytes: 65536,    burst: 256}
   _ack:      {kind: Ack,               policy: queued, hwm: 256,    max_bytes: 65536,    burst: 256}
 
+# Several characters in one sim (docs/multi.md): these topics exist once per character, as `CHARACTER/TOPIC`
+# (`red/state`, `blue/targets`), with the row of TOPIC. A node bound to a character (launch key `character:`)
+# uses the plain names; its runtime puts them in its character's namespace on the wire. The others (events,
+# _hb, _ack, _log) are global.
+character_topics: [state, targets, physics, attach, commands, actions, input/raw]
+
 header:
   kind: {type: str, doc: "message kind, one of the names below"}
   seq: {type: int, doc: "per (source, topic) sequence number, starting at 1, +1 per message"}

@@ -53,6 +53,9 @@ class Composition:
     hinge_joints: list[str]
     pd_actuators: dict[str, str]      # joint -> actuator name
     warnings: list[str]
+    # several characters in one scene (gambol.sim.multi): the model names of this character's joints and
+    # actuators carry this prefix (`red/`); hinge_joints and pd_actuators stay unprefixed, bodies are prefixed
+    prefix: str = ""
 
 
 def _quiet_mujoco(fn, *args, **kwargs):
@@ -117,11 +120,10 @@ def _is_pd_actuator(act: mujoco.MjsActuator) -> bool:
             and act.biastype == mujoco.mjtBias.mjBIAS_AFFINE and act.dyntype == mujoco.mjtDyn.mjDYN_NONE)
 
 
-def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Composition:
-    """Attach the character to the scene (names unchanged), make sure every hinge has a PD actuator."""
-    messages: list[str] = []
-    scene, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(scene_path))
-    messages += msg
+def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: list[str]
+                    ) -> tuple[mujoco.MjSpec, str, list[str], list[str], dict[str, str]]:
+    """The character's spec ready to attach: floor and lights dropped, assets that clash renamed, every hinge
+    with a PD actuator. Returns (spec, root, bodies, hinge joints, {joint: PD actuator}), names unprefixed."""
     char, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(source.mjcf))
     messages += msg
     # The scene owns the floor and the lights: a character file's own floor would double it.
@@ -137,10 +139,6 @@ def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Com
         raise CharacterError(f"{source.mjcf}: the character has no bodies")
     root = source.cfg.get("root") or _find_free_root(top) or top[0].name
     character_bodies = [name for body in top for name in _body_tree_names(body)]
-    scene_bodies = [name for body in scene.worldbody.bodies for name in _body_tree_names(body)]
-    clash = sorted(set(character_bodies) & set(scene_bodies))
-    if clash:
-        raise CharacterError(f"body names used by both scene {scene_path.name} and character: {clash}")
 
     hinge_joints = [j.name for j in char.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE and j.name]
     unnamed = [j for j in char.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE and not j.name]
@@ -179,6 +177,19 @@ def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Com
         added += 1
     if added:
         messages.append(f"added {added} PD actuators (the file had none of the right kind for those joints)")
+    return char, str(root), character_bodies, hinge_joints, pd
+
+
+def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Composition:
+    """Attach the character to the scene (names unchanged), make sure every hinge has a PD actuator."""
+    messages: list[str] = []
+    scene, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(scene_path))
+    messages += msg
+    char, root, character_bodies, hinge_joints, pd = _load_character(scene, source, messages)
+    scene_bodies = [name for body in scene.worldbody.bodies for name in _body_tree_names(body)]
+    clash = sorted(set(character_bodies) & set(scene_bodies))
+    if clash:
+        raise CharacterError(f"body names used by both scene {scene_path.name} and character: {clash}")
 
     frame = scene.worldbody.add_frame()
     _, msg = _quiet_mujoco(scene.attach, char, prefix="", frame=frame)
@@ -284,8 +295,9 @@ def _motor_limits(model: mujoco.MjModel, jnt_ids: np.ndarray, pd_act_ids: set[in
 
 def build_joint_table(model: mujoco.MjModel, comp: Composition, source: CharacterSource) -> JointTable:
     names = [n for n in comp.hinge_joints]
-    jnt_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names], dtype=int)
-    act_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, comp.pd_actuators[n])
+    pre = comp.prefix
+    jnt_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, pre + n) for n in names], dtype=int)
+    act_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, pre + comp.pd_actuators[n])
                         for n in names], dtype=int)
     qadr = model.jnt_qposadr[jnt_ids].astype(int)
     dadr = model.jnt_dofadr[jnt_ids].astype(int)

@@ -44,22 +44,42 @@ class UnknownBodyError(KeyError):
 class CharacterModel:
     """Scene + character compiled, never stepped. Attribute names match `World`'s for the static facts."""
 
+    # several characters in one scene (gambol.sim.multi): the id of this one ("" alone) and its name prefix
+    character_id: str = ""
+    prefix: str = ""
+
     def __init__(self, scene: str | Path = "flat", character: str | Path = "humanoid", *,
-                 physics_dt: float = 0.002, gravity: list[float] | None = None, strict_poses: bool = False):
+                 physics_dt: float = 0.002, gravity: list[float] | None = None, strict_poses: bool = False,
+                 shared: Any = None, character_id: str = ""):
+        """``shared`` (a gambol.sim.multi.SceneBuild) and ``character_id``: this character inside a scene of
+        several, compiled once; names are then seen from this character (its own bodies unprefixed, the
+        others' as `blue/Head`)."""
         self.physics_dt = float(physics_dt)
-        self.scene_path = resolve_scene(scene)
-        self.source = resolve_character(character)
+        if shared is not None:
+            self.scene_path = shared.scene_path
+            self.source = shared.sources[character_id]
+            comp = shared.comps[character_id]
+            self.character_id = character_id
+            self.prefix = comp.prefix
+        else:
+            self.scene_path = resolve_scene(scene)
+            self.source = resolve_character(character)
+            comp = compose(self.scene_path, self.source, self.physics_dt)
         self.character_cfg: dict[str, Any] = self.source.cfg
-        comp = compose(self.scene_path, self.source, self.physics_dt)
+        self._view: dict[str, int] = {}
         self.composition = comp
         self.load_warnings: list[str] = list(comp.warnings)
-        if gravity is not None:
-            comp.spec.option.gravity = list(map(float, gravity))
-        modifiers.prepare_spec(comp.spec, self.character_cfg)
-        attach.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
-        self.spec = comp.spec
-        self.model, msgs = compile_spec(comp.spec)
-        self.load_warnings += msgs
+        if shared is not None:
+            self.spec = shared.spec
+            self.model = shared.model
+        else:
+            if gravity is not None:
+                comp.spec.option.gravity = list(map(float, gravity))
+            modifiers.prepare_spec(comp.spec, self.character_cfg)
+            attach.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
+            self.spec = comp.spec
+            self.model, msgs = compile_spec(comp.spec)
+            self.load_warnings += msgs
         m = self.model
 
         # ---- names and ids ------------------------------------------------------------------------------
@@ -68,10 +88,19 @@ class CharacterModel:
         # bodies named gambol_* are toolkit machinery (the modifiers' planar rail): not part of any report
         all_named = [(i, m.body(i).name) for i in range(1, m.nbody)
                      if m.body(i).name and not m.body(i).name.startswith(INTERNAL_PREFIX)]
+        if self.prefix:
+            # this character's bodies by their own names; the model's names (`red/Head`) resolve too
+            all_named = [(i, self.view_name(n)) for i, n in all_named]
+            self._view = {n: i for i, n in all_named}
         self.body_names: list[str] = [n for _, n in all_named]
         self._body_ids = np.array([i for i, _ in all_named], dtype=int)
         self.character_bodies: list[str] = [n for n in comp.character_bodies if n]
         self.prop_bodies: list[str] = [n for n in self.body_names if n not in set(self.character_bodies)]
+        if self.prefix:
+            # model names (modifiers look bodies up in the model); props are the scene's own bodies only
+            others = set(shared.all_character_bodies)
+            self.prop_bodies = [n for n in comp.prop_bodies if n and n not in others]
+            self.other_bodies = [n for n in shared.all_character_bodies if n not in set(self.character_bodies)]
         self._char_mask = np.zeros(m.nbody, dtype=bool)
         self._char_mask[[self._body_id(n) for n in self.character_bodies]] = True
         self._root_free_qadr: int | None = None
@@ -88,7 +117,8 @@ class CharacterModel:
         self.n_joints = len(self.joint_names)
         self.mirror = mirror_map(self.character_cfg, self.joint_names)
         self.roles = Roles.from_source(self.source)
-        self.roles.check_names(self.character_bodies, self.joint_names, self._site_names())
+        self.roles.check_names([self.view_name(n) for n in self.character_bodies], self.joint_names,
+                               [self.view_name(n) for n in self._site_names()])
         self.poses = PoseLibrary(self.joint_names, self.joints.lo, self.joints.hi, self.mirror,
                                  strict=strict_poses, aliases=self.roles.joint_aliases())
         if self.source.poses_dir is not None and self.source.poses_dir.is_dir():
@@ -103,7 +133,25 @@ class CharacterModel:
     def _site_names(self) -> list[str]:
         return [self.model.site(i).name for i in range(self.model.nsite) if self.model.site(i).name]
 
+    def view_name(self, model_name: str) -> str:
+        """A model name as this character sees it: its own `red/Head` is `Head`; others' stay prefixed."""
+        p = self.prefix
+        return model_name[len(p):] if p and model_name.startswith(p) else model_name
+
+    def model_name(self, name: str) -> str:
+        """The model's name for a name as this character sees it (own `Head` -> `red/Head`)."""
+        if not self.prefix or not name or name.startswith(self.prefix):
+            return name
+        bid = self._view.get(name)
+        if bid is not None:
+            return self.model.body(bid).name
+        if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.prefix + name) >= 0:
+            return self.prefix + name
+        return name
+
     def _body_id(self, name: str, where: str = "") -> int:
+        if self._view and name in self._view:
+            return self._view[name]
         bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
         if bid < 0:
             known = [self.model.body(i).name for i in range(1, self.model.nbody)]
@@ -114,6 +162,10 @@ class CharacterModel:
         return self._body_id(name)
 
     def site_id(self, name: str) -> int:
+        if self.prefix and name and not name.startswith(self.prefix):
+            sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, self.prefix + name)
+            if sid >= 0:
+                return sid
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name) if name else -1
 
     def joint_index(self, name: str) -> int:
@@ -163,7 +215,7 @@ class CharacterModel:
         chain: list[str] = []
         while b > 0:
             for j in range(self.model.body_jntnum[b]):
-                nm = self.model.joint(self.model.body_jntadr[b] + j).name
+                nm = self.view_name(self.model.joint(self.model.body_jntadr[b] + j).name)
                 if nm in self._joint_index:
                     chain.insert(0, nm)
             b = int(self.model.body_parentid[b])
@@ -206,13 +258,40 @@ class CharacterModel:
     def stand_qpos(self, data: mujoco.MjData, angles: dict[str, float] | None = None) -> None:
         """The start placement the World uses: qpos0 (the file's own root orientation), the joint angles
         set, lowest point on the floor. Writes `data.qpos` and runs mj_forward."""
-        data.qpos[:] = self.model.qpos0
-        data.qvel[:] = 0.0
+        if self.prefix:     # one of several characters: only its own coordinates (the others keep theirs)
+            own = self.own_qpos()
+            data.qpos[own] = self.model.qpos0[own]
+            data.qvel[self.own_qvel()] = 0.0
+        else:
+            data.qpos[:] = self.model.qpos0
+            data.qvel[:] = 0.0
         jt = self.joints
         for j, q in (angles or {}).items():
             data.qpos[jt.qadr[self.joint_index(j)]] = q
         self.place_on_ground(data)
         mujoco.mj_forward(self.model, data)
+
+    def own_qpos(self) -> np.ndarray:
+        """Indices of qpos that belong to this character's joints."""
+        return self._own_coords()[0]
+
+    def own_qvel(self) -> np.ndarray:
+        return self._own_coords()[1]
+
+    def _own_coords(self) -> tuple[np.ndarray, np.ndarray]:
+        cached = self.__dict__.get("_coords")
+        if cached is None:
+            m = self.model
+            q: list[int] = []
+            v: list[int] = []
+            for j in range(m.njnt):
+                if self._char_mask[m.jnt_bodyid[j]]:
+                    nq = {0: 7, 1: 4}.get(int(m.jnt_type[j]), 1)
+                    nv = {0: 6, 1: 3}.get(int(m.jnt_type[j]), 1)
+                    q += range(int(m.jnt_qposadr[j]), int(m.jnt_qposadr[j]) + nq)
+                    v += range(int(m.jnt_dofadr[j]), int(m.jnt_dofadr[j]) + nv)
+            cached = self._coords = (np.array(q, dtype=int), np.array(v, dtype=int))
+        return cached
 
     def initial_pose_name(self) -> str:
         return str(self.character_cfg.get("initial_pose") or "")
@@ -250,6 +329,13 @@ class CharacterModel:
         chain = chain if joints is None else list(joints)
         for j in chain:
             self.joint_index(j)
+        p = self.prefix
+        if p:       # the model's names carry the prefix; the answer is in this character's joint names
+            site = target if target.startswith(p) else p + target
+            res = ik_solve(self.model, qfull, site, target_xyz, [p + j for j in chain],
+                           ranges={p + j: r for j, r in self.ranges().items()}, **options)
+            res.angles = {self.view_name(j): a for j, a in res.angles.items()}
+            return res
         return ik_solve(self.model, qfull, target, target_xyz, chain, ranges=self.ranges(), **options)
 
     def describe(self) -> dict[str, Any]:

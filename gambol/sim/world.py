@@ -78,7 +78,9 @@ class World:
                  pushes: list[dict[str, Any]] | tuple = (), nan_policy: str = "stop",
                  initial_pose: str | None = None, max_speed: float = 1000.0, strict_poses: bool = False,
                  gravity: list[float] | None = None, settle: float | None = None, standby: bool = False,
-                 standby_after: float = STANDBY_AFTER):
+                 standby_after: float = STANDBY_AFTER, shared: Any = None, character_id: str = ""):
+        """``shared`` / ``character_id``: one character of a gambol.sim.multi.MultiWorld (its model and data are
+        shared; the MultiWorld settles and steps them). Otherwise a scene with one character."""
         if nan_policy not in ("stop", "reset"):
             raise ValueError(f"nan_policy must be 'stop' or 'reset', not {nan_policy!r}")
         ratio = control_dt / physics_dt
@@ -101,8 +103,14 @@ class World:
         self._max_speed2 = self.max_speed ** 2
 
         # ---- the model: composed, compiled, names, joint table, roles, poses (gambol.sim.model) ------------
-        cm = CharacterModel(scene, character, physics_dt=self.physics_dt, gravity=gravity,
-                            strict_poses=strict_poses)
+        self.shared = shared
+        self.character_id = character_id
+        if shared is not None:
+            cm = CharacterModel(physics_dt=self.physics_dt, strict_poses=strict_poses, shared=shared.build,
+                                character_id=character_id)
+        else:
+            cm = CharacterModel(scene, character, physics_dt=self.physics_dt, gravity=gravity,
+                                strict_poses=strict_poses)
         self.character_model = cm
         self.scene_path = cm.scene_path
         self.source = cm.source
@@ -111,7 +119,7 @@ class World:
         self.spec = cm.spec
         self.model = cm.model
         self.roles = cm.roles
-        self.data = mujoco.MjData(self.model)
+        self.data = mujoco.MjData(self.model) if shared is None else shared.data
         m = self.model
 
         # ---- names and ids --------------------------------------------------------------------------
@@ -125,6 +133,16 @@ class World:
         # body class: 0 world, 1 character, 2 scene body (prop or static part of the scene)
         self._body_class = np.where(self._char_mask, 1, 2)
         self._body_class[0] = 0
+        self._others: dict[int, str] = {}   # other characters' body ids -> their character (several in a scene)
+        if shared is not None:
+            for cid, comp in shared.build.comps.items():
+                if cid != character_id:
+                    for name in comp.character_bodies:
+                        bid = self._body_id(name)
+                        self._body_class[bid] = 3
+                        self._others[bid] = cid
+            self._body_name_by_id = [cm.view_name(self.model.body(i).name) for i in range(self.model.nbody)]
+        self._impacts: dict[tuple[int, int], list[float]] = {}
         self._root_free_qadr = cm._root_free_qadr
         if self._root_free_qadr is not None:
             self._root_free_dadr = cm._root_free_dadr
@@ -175,8 +193,16 @@ class World:
         self.layer_stack.update(0.0)
         self._write_actuators()
         self.settle_time = float(self.character_cfg.get("settle", 0.0) if settle is None else settle)
+        if shared is not None:
+            self._pending_pushes = pushes
+            return          # the MultiWorld settles every character at once, then calls _finish_init
         if self.settle_time > 0:
             self._settle(self.settle_time)
+        self._finish_init(pushes)
+
+    def _finish_init(self, pushes: Any) -> None:
+        """After the settle: standing height, the initial state, bookkeeping, modifiers and attachments."""
+        m = self.model
         measured = float(self.data.xpos[self.root_id, 2])
         self.measured_standing_height = measured
         # the standing height falls are measured against: character.yaml's, else the stand pose's root height
@@ -219,7 +245,7 @@ class World:
             self._fallen = True
             self._stats["falls"] += 1
             self._stats["fell_while_settling"] = True
-            self.emit("fall", body=self.character_root, height=round(measured, 6),
+            self.emit("fall", body=self.character_model.view_name(self.character_root), height=round(measured, 6),
                       threshold=round(FALL_FRACTION * self.standing_height, 6), during="settle")
             self.load_warnings.append(f"{self.source.name} fell while settling: root at {measured:.3f} m, "
                                       f"standing height {self.standing_height:.3f} m")
@@ -229,6 +255,8 @@ class World:
 
         self.modifiers = modifiers.Modifiers(self)
         self.attachments = attach.Attachments(self)
+        if self.shared is not None:
+            self._bind_modifier_names()
         self._mod_before = getattr(self.modifiers, "before_substep", None)
         self._mod_after = getattr(self.modifiers, "after_substep", None)
         # True while the modifiers have no per-substep work (then tick() steps all substeps in one call)
@@ -238,6 +266,27 @@ class World:
     # =============================================================================================
     # names
     # =============================================================================================
+    def _bind_modifier_names(self) -> None:
+        """One of several characters: physics commands name bodies as this character sees them (`RightFoot` is
+        its own); the modifiers look bodies up in the model (`red/RightFoot`)."""
+        mods = self.modifiers
+        apply = mods.apply
+        to_model = self.character_model.model_name
+
+        def apply_named(op: str, body: str = "", args: Any = None) -> None:
+            if isinstance(body, str) and body:
+                body = to_model(body)
+            if isinstance(args, dict):
+                args = dict(args)
+                for key in ("body", "by"):
+                    v = args.get(key)
+                    if isinstance(v, str):
+                        args[key] = to_model(v)
+                    elif isinstance(v, list):
+                        args[key] = [to_model(x) if isinstance(x, str) else x for x in v]
+            apply(op, body, args)
+
+        mods.apply = apply_named
     def _body_id(self, name: str, where: str = "") -> int:
         return self.character_model._body_id(name, where)  # the same compiled model (self.model is cm.model)
 
@@ -463,7 +512,7 @@ class World:
         if start is not None and not math.isfinite(start):
             raise ValueError(f"push start must be finite, got {start}")
         t = self.time if start is None else max(float(start), self.time)
-        self._pushes.append(_Push(self.model.body(bid).name, bid, force, t, float(duration)))
+        self._pushes.append(_Push(self._names_by_id()[bid], bid, force, t, float(duration)))
 
     def _schedule_push(self, i: int, push: Any) -> None:
         """One entry of World(pushes=...) (the sim's `sim.pushes`): out of bounds or not finite, it is refused
@@ -515,9 +564,53 @@ class World:
     # =============================================================================================
     def tick(self) -> None:
         """One control period: arbitrate layers, then control_dt/physics_dt physics substeps."""
+        if self.shared is not None:
+            raise RuntimeError("a character of a MultiWorld ticks with it: call MultiWorld.tick()")
+        plan = self._tick_begin()
+        m, d = self.model, self.data
+        step = mujoco.mj_step
+        after = self._mod_after
+        if self._tick_idle(plan):
+            # nothing to do between substeps: one call runs them all (bit-identical to stepping one by one)
+            step(m, d, self.substeps)
+        else:
+            for k in range(self.substeps):
+                self._substep_before(k, plan)
+                step(m, d)
+                if after is not None:
+                    after()
+        self._tick_end(plan)
+
+    def _tick_idle(self, plan: dict) -> bool:
+        """True when no substep of this tick needs work between mj_step calls."""
+        hooks_idle = self._substep_hooks_idle
+        return not plan and not self._armed and (hooks_idle is None or hooks_idle())
+
+    def _substep_before(self, k: int, plan: dict) -> None:
+        if plan and k in plan:
+            self._apply_push_changes(plan[k], self._tick_now + k * self.physics_dt)
+        armed = self._armed
+        if armed:
+            self._limit_springs(armed)
+        before = self._mod_before
+        if before is not None:
+            before()
+
+    def _tick_end(self, plan: dict) -> None:
+        if plan and self.substeps in plan:
+            self._apply_push_changes(plan[self.substeps], self._tick_now + self.control_dt)
+        self.step_count += self.substeps
+        self.tick_count += 1
+        if self._check_stability():
+            self._after_tick()
+
+    _tick_now = 0.0
+
+    def _tick_begin(self) -> dict:
+        """The per-tick work before the substeps: layers, actuators, the push plan, the limit springs."""
         if self.halted:
             raise InstabilityError(f"physics halted: {self.halt_reason}")
-        now = self.time
+        now = self._tick_now = self.time
         ls = self.layer_stack
         changed, lapsed = ls.update(now)
         for row, joints in lapsed.items():
@@ -531,32 +624,7 @@ class World:
         plan = self._push_plan(now) if self._pushes else {}
         if self.limit_springs_on:
             self._arm_limit_springs()
-        m, d = self.model, self.data
-        step = mujoco.mj_step
-        before, after = self._mod_before, self._mod_after
-        armed = self._armed
-        springs = self._limit_springs
-        hooks_idle = self._substep_hooks_idle
-        if not plan and not armed and (hooks_idle is None or hooks_idle()):
-            # nothing to do between substeps: one call runs them all (bit-identical to stepping one by one)
-            step(m, d, self.substeps)
-        else:
-            for k in range(self.substeps):
-                if plan and k in plan:
-                    self._apply_push_changes(plan[k], now + k * self.physics_dt)
-                if armed:
-                    springs(armed)
-                if before is not None:
-                    before()
-                step(m, d)
-                if after is not None:
-                    after()
-        if plan and self.substeps in plan:
-            self._apply_push_changes(plan[self.substeps], now + self.control_dt)
-        self.step_count += self.substeps
-        self.tick_count += 1
-        if self._check_stability():
-            self._after_tick()
+        return plan
 
     def _arm_limit_springs(self) -> None:
         """Once per tick, pick the joints that could pass a limit within two ticks; only those get the
@@ -646,6 +714,8 @@ class World:
         return False
 
     def _after_tick(self) -> None:
+        if self._impacts:
+            self._impact_track()
         if self._watch_ids or self._has_scene_pairs or self._active_pairs:
             self._contact_events()
         for s in self._sensors:
@@ -662,14 +732,14 @@ class World:
         if not self._fallen and z < FALL_FRACTION * self.standing_height:
             self._fallen = True
             self._stats["falls"] += 1
-            self.emit("fall", body=self.character_root, height=round(z, 6),
+            self.emit("fall", body=self.character_model.view_name(self.character_root), height=round(z, 6),
                       threshold=round(FALL_FRACTION * self.standing_height, 6))
         elif self._fallen and z > REARM_FRACTION * self.standing_height:
             self._fallen = False
 
     @property
     def _has_scene_pairs(self) -> bool:
-        return bool(self.prop_bodies)
+        return bool(self.prop_bodies) or bool(self._others)
 
     def root_height(self) -> float:
         if self._root_free_qadr is not None:
@@ -683,16 +753,28 @@ class World:
         """Back to the initial state and pose (time keeps running); active pushes are cancelled."""
         m, d = self.model, self.data
         t = d.time
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = self._init_qpos
-        d.qvel[:] = self._init_qvel
+        if self.shared is not None:
+            # one of several characters: only its own coordinates and force rows go back (the others go on)
+            cm = self.character_model
+            q, v = cm.own_qpos(), cm.own_qvel()
+            d.qpos[q] = self._init_qpos[q]
+            d.qvel[v] = self._init_qvel[v]
+            d.qacc_warmstart[v] = 0.0
+        else:
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = self._init_qpos
+            d.qvel[:] = self._init_qvel
         d.time = t
         for p in self._pushes:
             if p.state == 1:
                 p.state = 2
         self._pushes = [p for p in self._pushes if p.state == 0]
-        d.qfrc_applied[:] = 0.0
-        d.xfrc_applied[:] = 0.0
+        if self.shared is not None:
+            d.qfrc_applied[self.character_model.own_qvel()] = 0.0
+            d.xfrc_applied[self._char_mask] = 0.0
+        else:
+            d.qfrc_applied[:] = 0.0
+            d.xfrc_applied[:] = 0.0
         self._armed.clear()
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
         self.layer_stack = self._new_layer_stack()
@@ -754,12 +836,14 @@ class World:
         ca, cb = self._body_class[a], self._body_class[b]
         if (ca == 2 and cb in (1, 2)) or (cb == 2 and ca in (1, 2)):
             return ""
+        if (ca == 1 and cb == 3) or (ca == 3 and cb == 1):   # this character and another one
+            return ""
         return None
 
     def _refresh_event_geoms(self) -> None:
         """Which geoms can be part of an event-worthy contact (scene bodies, watched bodies)."""
         m = self.model
-        body_flag = self._body_class == 2
+        body_flag = self._body_class >= 2   # scene bodies (2) and other characters' bodies (3)
         for ia, ib, _label in self._watch_ids:
             for want, other in ((ia, ib), (ib, ia)):
                 if want is None:
@@ -775,6 +859,48 @@ class World:
                     body_flag[want] = True
         self._geom_flag = body_flag[m.geom_bodyid].tolist()
         self._label_cache: dict[tuple[int, int], str | None] = {}
+
+    # -- impacts (several characters): who hit which of this character's bodies, force and impulse ------------
+    def _impact_parts(self, key: tuple[int, int]) -> tuple[int, int] | None:
+        """(own body, other body) when the pair is this character and another body that is not the floor."""
+        a, b = key
+        ca, cb = self._body_class[a], self._body_class[b]
+        if ca == 1 and cb >= 2:
+            return a, b
+        if cb == 1 and ca >= 2:
+            return b, a
+        return None
+
+    def _impact_begin(self, key: tuple[int, int], c: Any) -> None:
+        parts = self._impact_parts(key)
+        if parts is None:
+            return
+        own, other = parts
+        names = self._names_by_id()
+        force = float(c.force)
+        # the impulse of the first control tick (force sampled once a tick, docs/multi.md); the total follows
+        # in impact_end
+        self._impacts[key] = [force, force * self.control_dt, self.time]
+        self.emit("impact", body=names[own], by=names[other], by_character=self._others.get(other, ""),
+                  force=round(force, 6), impulse=round(force * self.control_dt, 6), pos=[round(float(v), 6)
+                                                                                       for v in c.pos])
+
+    def _impact_end(self, key: tuple[int, int]) -> None:
+        peak, impulse, t0 = self._impacts.pop(key)
+        own, other = self._impact_parts(key) or key
+        names = self._names_by_id()
+        self.emit("impact_end", body=names[own], by=names[other], by_character=self._others.get(other, ""),
+                  peak_force=round(peak, 6), impulse=round(impulse, 6), duration=round(self.time - t0, 9))
+
+    def _impact_track(self) -> None:
+        """While impacts last: their impulse (force x control_dt per tick) and peak force."""
+        pairs = self.contacts()
+        for key, rec in self._impacts.items():
+            c = pairs.get(key)
+            if c is not None:
+                f = float(c.force)
+                rec[0] = max(rec[0], f)
+                rec[1] += f * self.control_dt
 
     def _contact_events(self) -> None:
         d = self.data
@@ -798,18 +924,23 @@ class World:
             self._active_pairs = current
             return
         pairs = self.contacts()
+        names = self._names_by_id()
         for key in sorted(set(current) - set(self._active_pairs)):
             c = pairs[key]
-            data = {"a": self.model.body(key[0]).name, "b": self.model.body(key[1]).name,
+            data = {"a": names[key[0]], "b": names[key[1]],
                     "force": round(c.force, 6), "pos": [round(float(v), 6) for v in c.pos]}
             if current[key]:
                 data["name"] = current[key]
             self.emit("contact_begin", **data)
+            if self._others:
+                self._impact_begin(key, c)
         for key in sorted(set(self._active_pairs) - set(current)):
-            data = {"a": self.model.body(key[0]).name, "b": self.model.body(key[1]).name}
+            data = {"a": names[key[0]], "b": names[key[1]]}
             if self._active_pairs[key]:
                 data["name"] = self._active_pairs[key]
             self.emit("contact_end", **data)
+            if key in self._impacts:
+                self._impact_end(key)
         self._active_pairs = current
 
     def bodies_touching(self, a: int | str | None, b: int | str | None) -> bool:
@@ -995,7 +1126,7 @@ class World:
         return self.data.xpos[self._body_id(name)].copy()
 
     def site_position(self, name: str) -> np.ndarray:
-        sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        sid = self.character_model.site_id(name)
         if sid < 0:
             raise KeyError(f"unknown site {name!r}")
         mujoco.mj_kinematics(self.model, self.data)

@@ -1,0 +1,282 @@
+"""Several characters in one world (docs/multi.md).
+
+The scene is composed once with every character attached under its own frame (position and heading) with
+its id as a name prefix (MjSpec.attach(prefix="red/")): one MjModel, one MjData, real contacts between the
+characters. Each character then gets its own `World` over that shared model and data (``World(shared=...)``):
+its own layers, claims, expiry, pushes, modifiers, sensors, events and State, its names seen from itself (its
+own bodies unprefixed, `Head`; the others prefixed, `blue/Head`), so every single-character controller runs
+unchanged bound to one character. `MultiWorld.tick()` runs every character's per-tick work, then the physics
+substeps once for all, then every character's after-tick work.
+
+A single-character World never comes here: its path (and its lockstep state_hash) is unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .character import (
+    CharacterError,
+    CharacterSource,
+    Composition,
+    _body_tree_names,
+    _load_character,
+    _quiet_mujoco,
+    compile_spec,
+    resolve_character,
+    resolve_scene,
+)
+
+CHARACTER_ID = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
+
+
+@dataclass
+class CharacterEntry:
+    """One character of a launch file's `sim.characters` list."""
+
+    id: str
+    character: str = "humanoid"
+    pos: tuple[float, float] = (0.0, 0.0)
+    heading_deg: float = 0.0
+    initial_pose: str | None = None
+    pushes: list[dict[str, Any]] = field(default_factory=list)
+
+    @classmethod
+    def parse(cls, raw: Any, i: int) -> CharacterEntry:
+        where = f"sim.characters[{i}]"
+        if not isinstance(raw, dict):
+            raise ValueError(f"{where}: a map {{id, character, pos, heading_deg, initial_pose}} is needed")
+        known = {"id", "character", "pos", "heading_deg", "initial_pose", "pushes", "claims", "sensors", "watch",
+                 "modifiers"}
+        bad = sorted(set(raw) - known)
+        if bad:
+            raise ValueError(f"{where}: unknown key {bad[0]!r} (keys: {', '.join(sorted(known))})")
+        cid = raw.get("id")
+        if not isinstance(cid, str) or not CHARACTER_ID.match(cid):
+            raise ValueError(f"{where}.id: a lower-case name like 'red' is needed, got {cid!r}")
+        pos = raw.get("pos", [0.0, 0.0])
+        try:
+            xy = tuple(float(v) for v in pos)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}.pos: [x, y] in metres, got {pos!r}") from None
+        if len(xy) != 2 or not all(math.isfinite(v) and abs(v) < 1e4 for v in xy):
+            raise ValueError(f"{where}.pos: [x, y] in metres (finite, within 10 km), got {pos!r}")
+        heading = raw.get("heading_deg", 0.0)
+        if not isinstance(heading, int | float) or not math.isfinite(heading):
+            raise ValueError(f"{where}.heading_deg: a number of degrees, got {heading!r}")
+        pushes = raw.get("pushes", [])
+        if not isinstance(pushes, list):
+            raise ValueError(f"{where}.pushes: a list of {{t, body, force, duration}}")
+        return cls(cid, str(raw.get("character", "humanoid")), (xy[0], xy[1]), float(heading),
+                   raw.get("initial_pose"), list(pushes))
+
+
+def parse_characters(raw: Any) -> list[CharacterEntry]:
+    if not isinstance(raw, list) or not raw:
+        raise ValueError("sim.characters: a non-empty list of {id, character, pos, heading_deg} is needed")
+    entries = [CharacterEntry.parse(r, i) for i, r in enumerate(raw)]
+    seen: set[str] = set()
+    for i, e in enumerate(entries):
+        if e.id in seen:
+            raise ValueError(f"sim.characters[{i}].id: {e.id!r} is used twice")
+        seen.add(e.id)
+    return entries
+
+
+@dataclass
+class SceneBuild:
+    """The scene with every character compiled in once."""
+
+    scene_path: Path
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    sources: dict[str, CharacterSource]
+    comps: dict[str, Composition]
+    order: list[str]
+    all_character_bodies: list[str]
+    warnings: list[str]
+
+
+def _heading_quat(deg: float) -> list[float]:
+    half = math.radians(deg) / 2.0
+    return [math.cos(half), 0.0, 0.0, math.sin(half)]
+
+
+def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: float = 0.002,
+                gravity: list[float] | None = None) -> SceneBuild:
+    """Compose the scene and every character (prefix `id/`, placed at pos with heading), compile once."""
+    scene_path = resolve_scene(scene)
+    messages: list[str] = []
+    spec, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(scene_path))
+    messages += msg
+    scene_bodies = [name for body in spec.worldbody.bodies for name in _body_tree_names(body)]
+    sources: dict[str, CharacterSource] = {}
+    comps: dict[str, Composition] = {}
+    all_bodies: list[str] = []
+    for e in entries:
+        source = resolve_character(e.character)
+        char_msgs: list[str] = []
+        char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs)
+        prefix = f"{e.id}/"
+        frame = spec.worldbody.add_frame(pos=[e.pos[0], e.pos[1], 0.0], quat=_heading_quat(e.heading_deg))
+        _, msg = _quiet_mujoco(spec.attach, char, prefix=prefix, frame=frame)
+        char_msgs += [m for m in msg if "Attach conflict" not in m]
+        full = [prefix + b for b in bodies if b]
+        clash = sorted(set(full) & set(scene_bodies))
+        if clash:
+            raise CharacterError(f"body names used by both scene {scene_path.name} and character {e.id}: {clash}")
+        sources[e.id] = source
+        comps[e.id] = Composition(spec=spec, character_bodies=full, prop_bodies=scene_bodies,
+                                  root_body=prefix + root, hinge_joints=hinges, pd_actuators=pd,
+                                  warnings=[f"{e.id}: {m}" for m in char_msgs], prefix=prefix)
+        all_bodies += full
+    spec.option.timestep = physics_dt
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    if gravity is not None:
+        spec.option.gravity = list(map(float, gravity))
+    model, msgs = compile_spec(spec)
+    messages += msgs
+    return SceneBuild(scene_path, spec, model, sources, comps, [e.id for e in entries], all_bodies, messages)
+
+
+def character_model(scene: str | Path, characters: Any, character_id: str, **kwargs: Any):
+    """The CharacterModel of one character of a multi-character scene (tools, the script mirror, the
+    sequencer's catalog): names as that character sees them."""
+    from .model import CharacterModel
+
+    entries = parse_characters(characters)
+    if character_id not in [e.id for e in entries]:
+        raise ValueError(f"no character {character_id!r} in sim.characters (characters: "
+                         f"{', '.join(e.id for e in entries)})")
+    build = build_scene(scene, entries, **kwargs)
+    return CharacterModel(shared=build, character_id=character_id)
+
+
+class MultiWorld:
+    """Several characters' Worlds over one model and data; ``worlds[id]`` is each one's World."""
+
+    def __init__(self, scene: str | Path, characters: Any, *, physics_dt: float = 0.002, control_dt: float = 0.01,
+                 gravity: list[float] | None = None, settle: float | None = None, **world_kwargs: Any):
+        from .world import World
+
+        self.entries = parse_characters(characters)
+        self.build = build_scene(scene, self.entries, physics_dt, gravity)
+        self.model = self.build.model
+        self.data = mujoco.MjData(self.model)
+        self.physics_dt = float(physics_dt)
+        self.control_dt = float(control_dt)
+        self.load_warnings = list(self.build.warnings)
+        self.worlds: dict[str, World] = {}
+        for e in self.entries:
+            kwargs = dict(world_kwargs)
+            if e.initial_pose is not None:
+                kwargs["initial_pose"] = e.initial_pose
+            self.worlds[e.id] = World(physics_dt=physics_dt, control_dt=control_dt, shared=self,
+                                      character_id=e.id, **kwargs)
+        self.order = [e.id for e in self.entries]
+        first = self.worlds[self.order[0]]
+        self.substeps = first.substeps
+        self.settle_time = max(float(w.character_cfg.get("settle", 0.0)) for w in self.worlds.values()) \
+            if settle is None else float(settle)
+        if self.settle_time > 0:
+            self._settle(self.settle_time)
+        for e in self.entries:
+            self.worlds[e.id]._finish_init(e.pushes)
+        for cid in self.order:
+            self.load_warnings += [f"{cid}: {w}" for w in self.worlds[cid].load_warnings]
+
+    def __getitem__(self, cid: str):
+        return self.worlds[cid]
+
+    @property
+    def time(self) -> float:
+        return self.worlds[self.order[0]].time
+
+    @property
+    def tick_count(self) -> int:
+        return self.worlds[self.order[0]].tick_count
+
+    @property
+    def halted(self) -> bool:
+        return any(w.halted for w in self.worlds.values())
+
+    @property
+    def halt_reason(self) -> str:
+        return "; ".join(f"{c}: {w.halt_reason}" for c, w in self.worlds.items() if w.halted)
+
+    def _settle(self, seconds: float) -> None:
+        """As World._settle, for every character at once: step, then put the non-character joints back, zero
+        the velocities."""
+        m, d = self.model, self.data
+        char_q = np.zeros(m.nq, dtype=bool)
+        for w in self.worlds.values():
+            char_q[w.character_model.own_qpos()] = True
+        q_other = d.qpos[~char_q].copy()
+        for _ in range(int(round(seconds / self.physics_dt))):
+            mujoco.mj_step(m, d)
+        d.qpos[~char_q] = q_other
+        d.qvel[:] = 0.0
+        d.qacc_warmstart[:] = 0.0
+        d.time = 0.0
+        for i in range(len(d.warning)):
+            d.warning[i].number = 0
+        mujoco.mj_forward(m, d)
+
+    def tick(self) -> None:
+        """One control period for everyone: each character's layers, actuators, pushes and springs; the
+        substeps (one mj_step call when no one has per-substep work); then each one's contacts, sensors, falls."""
+        worlds = [self.worlds[c] for c in self.order]
+        plans = [w._tick_begin() for w in worlds]
+        m, d = self.model, self.data
+        if all(w._tick_idle(p) for w, p in zip(worlds, plans, strict=True)):
+            mujoco.mj_step(m, d, self.substeps)
+        else:
+            for k in range(self.substeps):
+                for w, p in zip(worlds, plans, strict=True):
+                    w._substep_before(k, p)
+                mujoco.mj_step(m, d)
+                for w in worlds:
+                    if w._mod_after is not None:
+                        w._mod_after()
+        for w, p in zip(worlds, plans, strict=True):
+            w._tick_end(p)
+
+    def drain_events(self) -> list[dict[str, Any]]:
+        """Every character's events, in character order, each with data.character."""
+        out: list[dict[str, Any]] = []
+        for cid in self.order:
+            for ev in self.worlds[cid].drain_events():
+                ev["data"] = {"character": cid, **ev["data"]}
+                out.append(ev)
+        return out
+
+    def hash_state(self, h: Any) -> None:
+        for cid in self.order:
+            self.worlds[cid].hash_state(h)
+
+    def measurements(self) -> dict[str, Any]:
+        per = {cid: self.worlds[cid].measurements() for cid in self.order}
+        return {"characters": per, "falls": sum(int(v.get("falls", 0)) for v in per.values()),
+                "halted": self.halted, "halt_reason": self.halt_reason}
+
+    def final_bodies(self) -> dict[str, list[float]]:
+        mujoco.mj_kinematics(self.model, self.data)
+        out: dict[str, list[float]] = {}
+        for i in range(1, self.model.nbody):
+            name = self.model.body(i).name
+            if name and not name.split("/")[-1].startswith("gambol_"):
+                out[name] = [float(v) for v in self.data.xpos[i]]
+        return out
+
+    def root_height(self, cid: str) -> float:
+        return self.worlds[cid].root_height()
+
+
+__all__ = ["MultiWorld", "CharacterEntry", "SceneBuild", "build_scene", "parse_characters", "character_model"]
