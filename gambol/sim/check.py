@@ -15,7 +15,8 @@ import math
 from typing import Any
 
 # World keyword arguments the sim node sets itself from its own params: not allowed under `world:`
-SIM_SETS = ("physics_dt", "control_dt", "ks_global", "seed", "pushes", "nan_policy", "initial_pose", "standby")
+SIM_SETS = ("physics_dt", "control_dt", "ks_global", "seed", "pushes", "nan_policy", "initial_pose", "standby",
+            "shared", "character_id")
 PUSH_KEYS = ("t", "body", "force", "duration")
 
 
@@ -99,6 +100,10 @@ def check_sim_params(p: dict[str, Any]) -> None:
     from gambol.sim.charconfig import CharacterError
     from gambol.sim.poses import PoseError, UnknownPoseError
 
+    if p.get("characters"):     # several characters (docs/multi.md): their entries and the composed scene
+        _check_characters(p)
+        return
+
     try:
         world_json = json.dumps(world, sort_keys=True)
     except (TypeError, ValueError):
@@ -120,3 +125,17 @@ def check_sim_params(p: dict[str, Any]) -> None:
         if body not in bodies and aliases.get(body, body) not in bodies:
             raise ParamProblem(("pushes", i, "body"), f"push {i + 1}: unknown body {body!r}; bodies: "
                                f"{', '.join(sorted(bodies))}")
+
+
+def _check_characters(p: dict[str, Any]) -> None:
+    from gambol.sim.charconfig import CharacterError
+    from gambol.sim.multi import build_scene, parse_characters
+
+    try:
+        entries = parse_characters(p["characters"])
+    except ValueError as exc:
+        raise ParamProblem(("characters",), str(exc)) from None
+    try:
+        build_scene(str(p["scene"]), entries, 1.0 / float(p["physics_rate"]))
+    except CharacterError as exc:
+        raise ParamProblem(("characters",), str(exc)) from None

@@ -181,6 +181,7 @@ class MultiWorld:
             self.worlds[e.id] = World(physics_dt=physics_dt, control_dt=control_dt, shared=self,
                                       character_id=e.id, **kwargs)
         self.order = [e.id for e in self.entries]
+        self._events: list[dict[str, Any]] = []
         first = self.worlds[self.order[0]]
         self.substeps = first.substeps
         self.settle_time = max(float(w.character_cfg.get("settle", 0.0)) for w in self.worlds.values()) \
@@ -248,9 +249,29 @@ class MultiWorld:
         for w, p in zip(worlds, plans, strict=True):
             w._tick_end(p)
 
+    def emit(self, kind: str, /, **data: Any) -> None:
+        """An event of the scene, not of one character (the sim's own: pacing, lockstep)."""
+        self._events.append({"event": kind, "t": self.time, "data": data})
+
+    @property
+    def step_count(self) -> int:
+        return self.worlds[self.order[0]].step_count
+
+    @property
+    def standing_height(self) -> dict[str, float]:
+        return {cid: float(self.worlds[cid].standing_height) for cid in self.order}
+
+    @property
+    def state_path(self) -> str:
+        return ",".join(sorted({self.worlds[c].state_path for c in self.order}))
+
+    @property
+    def state_path_note(self) -> str:
+        return self.worlds[self.order[0]].state_path_note
+
     def drain_events(self) -> list[dict[str, Any]]:
-        """Every character's events, in character order, each with data.character."""
-        out: list[dict[str, Any]] = []
+        """The scene's own events, then every character's, in character order, each with data.character."""
+        out, self._events = self._events, []
         for cid in self.order:
             for ev in self.worlds[cid].drain_events():
                 ev["data"] = {"character": cid, **ev["data"]}

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from gambol import trace
+from gambol.codec import split_character_topic
 from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, RUN_ID_ENV, Node, Param, Spin, spin_setting
 from gambol.sim.commands import CommandError, apply_command, bounds_fields
 from gambol.sim.pacing import Pacing
@@ -45,6 +46,9 @@ SIM_PARAMS = {
     "lockstep_timeout_s": Param("float", 2.0, "wall seconds to wait for a lockstep participant", min=0.01),
     "realtime_factor": Param("float", 1.0, "realtime mode: simulated seconds per wall second", min=0.01),
     "world": Param("dict", {}, "extra keyword arguments for gambol.sim.World"),
+    "characters": Param("list", [], "several characters in one scene (docs/multi.md): [{id, character, pos: [x, y], "
+                        "heading_deg, initial_pose, pushes, claims, sensors, watch, modifiers}]; topics per "
+                        "character (`red/state`, `red/targets`, ...)"),
     "standby": Param("dict", {}, "hot standbys: {replica node id: primary node id}; the launch key `standby: 1` "
                      "fills it (docs/reactive.md)"),
 }
@@ -57,6 +61,15 @@ class SimNode(Node):
     INPUTS = {"targets": False, "physics": False, "attach": False, "commands": False}
     OUTPUTS = {"state": LATEST, "events": QUEUED}
     LOCKSTEP = False
+
+    @classmethod
+    def wire_topics(cls, params: dict[str, Any]) -> tuple[list[str], list[str]] | None:
+        """Several characters: (inputs, outputs) per character namespace (docs/multi.md); None for one."""
+        ids = [str(c.get("id")) for c in params.get("characters") or [] if isinstance(c, dict)]
+        if not ids:
+            return None
+        inputs = [f"{c}/{t}" for c in ids for t in cls.INPUTS] + ["commands"]
+        return inputs, [f"{c}/state" for c in ids] + ["events"]
 
     @classmethod
     def check(cls, params: dict[str, Any]) -> None:
@@ -74,6 +87,10 @@ class SimNode(Node):
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(f"control period must be a whole multiple of the physics step: physics_rate "
                              f"{p['physics_rate']} / control_rate {p['control_rate']} = {ratio:g}")
+        self.multi = None
+        if p["characters"]:
+            self._configure_multi()
+            return
         self.world = World(p["scene"], p["character"], physics_dt=1.0 / p["physics_rate"],
                            control_dt=1.0 / p["control_rate"], ks_global=p["ks_global"], seed=p["seed"],
                            pushes=p["pushes"], nan_policy=p["nan_policy"], initial_pose=p["initial_pose"],
@@ -90,6 +107,44 @@ class SimNode(Node):
             self.world.add_sensor(**sensor)
         for cmd in p["modifiers"]:
             self.world.modifiers.apply(cmd["op"], cmd.get("body", ""), cmd.get("args", {}))
+        self._configure_common()
+
+    def _configure_multi(self) -> None:
+        """Several characters in one scene (gambol.sim.multi): one World per character over one model; each
+        entry's claims, sensors, watches and start-up modifiers are that character's."""
+        from gambol.sim.multi import MultiWorld
+
+        p = self.params
+        raw = [{k: v for k, v in c.items() if k in ("id", "character", "pos", "heading_deg", "initial_pose",
+                                                   "pushes")} for c in p["characters"]]
+        mw = self.multi = self.world = MultiWorld(
+            p["scene"], raw, physics_dt=1.0 / p["physics_rate"], control_dt=1.0 / p["control_rate"],
+            ks_global=p["ks_global"], seed=p["seed"], nan_policy=p["nan_policy"], initial_pose=p["initial_pose"],
+            **p["world"])
+        self.OUTPUTS = {**{f"{c}/state": LATEST for c in mw.order}, "events": QUEUED}  # type: ignore[misc]
+        self.standby = frozenset()
+        self.claims = {}
+        self.claims_by: dict[str, dict[str, list[str]]] = {}
+        for c in p["characters"]:
+            w = mw[c["id"]]
+            self.claims_by[c["id"]] = dict(c.get("claims") or {})
+            for pair in c.get("watch") or []:
+                w.watch_contact(pair[0], pair[1])
+            for sensor in c.get("sensors") or []:
+                w.add_sensor(**sensor)
+            for cmd in c.get("modifiers") or []:
+                w.modifiers.apply(cmd["op"], cmd.get("body", ""), cmd.get("args", {}))
+        for push in p["pushes"]:        # top-level pushes name `blue/Torso`: the character's own World
+            cid = str(push.get("body", "")).split("/", 1)[0]
+            if cid not in mw.worlds:
+                raise ValueError(f"sim.pushes: body {push.get('body')!r}: with several characters name it "
+                                 f"CHARACTER/BODY ({', '.join(mw.order)}), or put the push in the character's entry")
+            w = mw[cid]
+            w._schedule_push(0, {**push, "body": push["body"].split("/", 1)[1]})
+        self._configure_common()
+
+    def _configure_common(self) -> None:
+        p = self.params
         self.participants: list[str] = list(self.config.get("lockstep_participants") or [])
         # lockstep: keep checking for the acks without blocking for a while (their answer comes within a few
         # hundred microseconds); realtime: block (the wait is the rest of the control period)
@@ -125,11 +180,23 @@ class SimNode(Node):
 
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
-        if topic == "commands" and Pacing.handles(msg):
+        world, claims, base = self.world, self.claims, topic
+        if self.multi is not None:
+            cid, base = split_character_topic(topic)
+            if cid in self.multi.worlds:
+                world, claims = self.multi[cid], self.claims_by.get(cid, {})
+            elif base == "commands" and not Pacing.handles(msg):
+                for w in self.multi.worlds.values():     # a global command (reset): every character
+                    self._apply_one(w, base, topic, msg, {})
+                return
+        if base == "commands" and Pacing.handles(msg):
             self.pacing.apply(msg, self.world.emit)
             return
+        self._apply_one(world, base, topic, msg, claims)
+
+    def _apply_one(self, world: Any, base: str, topic: str, msg: dict[str, Any], claims: dict) -> None:
         try:
-            apply_command(self.world, topic, msg, self.claims, self.standby)
+            apply_command(world, base, msg, claims, self.standby)
         except CommandError as exc:
             self.rejected += 1
             src = msg["source"]
@@ -137,13 +204,19 @@ class SimNode(Node):
             # every rejection is counted; a node that floods bad commands gets an event for its first 20 and then
             # one per 1000, so it cannot flood the report (and the sim's tick) with error events
             if n <= 20 or n % 1000 == 0:
-                self.world.emit("error", message=f"{topic} from '{src}' rejected: {exc}", topic=topic, source=src,
-                                rejected=n, **bounds_fields(exc))
+                world.emit("error", message=f"{topic} from '{src}' rejected: {exc}", topic=topic, source=src,
+                       rejected=n, **bounds_fields(exc))
 
     # -- one tick ----------------------------------------------------------------------------------
     def _publish_state(self) -> None:
         w, bus = self.world, self.bus
         assert bus is not None
+        if self.multi is not None:      # one State per character, each on its own topic, the same barrier
+            for cid in self.multi.order:
+                cw, topic = self.multi[cid], f"{cid}/state"
+                bus.send_raw(topic, cw.state_message(bus.claim_seq(topic), cw.time, bus.node_id, self.barrier))
+            self.multi.hash_state(self.hash)
+            return
         bus.send_raw("state", w.state_message(bus.claim_seq("state"), w.time, bus.node_id, self.barrier))
         w.hash_state(self.hash)  # after the send: the hash is not on the path the controllers wait on
 

@@ -202,7 +202,7 @@ class World:
 
     def _finish_init(self, pushes: Any) -> None:
         """After the settle: standing height, the initial state, bookkeeping, modifiers and attachments."""
-        m = self.model
+        m, cm = self.model, self.character_model
         measured = float(self.data.xpos[self.root_id, 2])
         self.measured_standing_height = measured
         # the standing height falls are measured against: character.yaml's, else the stand pose's root height
