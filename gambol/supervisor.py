@@ -25,7 +25,7 @@ from typing import Any
 
 import zmq
 
-from gambol import launchfile
+from gambol import codec, launchfile
 from gambol.bus import Bus, CurveConfig
 from gambol.launchfile import Graph, NodeSpec
 from gambol.rundirs import KEEP_RUN_DIRS, clean_run_dirs, default_run_base  # noqa: F401 (re-exported)
@@ -219,8 +219,9 @@ class Supervisor:
                     raise RuntimeError(f"run dir path too long for ipc sockets ({ep}); "
                                        "use --run-dir with a shorter path")
                 self.endpoints[n.id] = ep
-        participants = [n.id for n in nodes if self.graph.lockstep and n.lockstep and "state" in n.inputs
-                        and n.id != "sim"]
+        # a node bound to a character (docs/multi.md) takes `red/state`: a participant too
+        participants = [n.id for n in nodes if self.graph.lockstep and n.lockstep and n.id != "sim"
+                        and any(codec.split_character_topic(t)[1] == "state" for t in n.inputs)]
         subscribers: dict[tuple[str, str], int] = {}
         for n in nodes:
             subs: dict[str, list[str]] = {}

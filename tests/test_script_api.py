@@ -127,10 +127,13 @@ PROBE = textwrap.dedent('''
                 self.impacted = self.impacted or skeleton.isImpacted(by="Ball", min_force=0.5)
                 if skeleton.getImpacts():
                     self.impact_seen = skeleton.getImpacts()[0]
+                self.impacted_by = self.impacted_by + skeleton.impactedBy(min_force=0.0) \
+                    if hasattr(self, "impacted_by") else skeleton.impactedBy(min_force=0.0)
             if self.once("t5", t, 1.35):
                 rec("getImpactForce", self.impact_max)
                 rec("isImpacted", self.impacted)
                 rec("getImpacts", getattr(self, "impact_seen", None))
+                rec("impactedBy", getattr(self, "impacted_by", []))
                 rec("getEvents", sorted(self.kinds))
                 resetPhysics()
                 selectController("Helper", keep=True)
@@ -263,6 +266,7 @@ def test_commands_took_effect_in_the_simulation(probe_report):
     # the pushed ball hit the character: an impact, with a force
     assert p["isImpacted"][0]["value"] is True and p["getImpactForce"][0]["value"] > 0.5
     assert p["getImpacts"][0]["value"]["by"] == "Ball"
+    assert any(e["by"] == "Ball" for e in p["impactedBy"][0]["value"])    # the same hit, from contact_begin
     assert "contact_begin" in p["getEvents"][0]["value"]
     # the controllers it selected and stopped
     states = [(e.get("controller"), e.get("what")) for e in ev if e["kind"] == "controller"]

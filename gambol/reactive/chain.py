@@ -43,6 +43,12 @@ class ReactiveChain(ReactiveController):
         "balance": Param("dict", {}, "params of the balance stage (gambol.reactive.balance)"),
         "fall": Param("dict", {}, "params of the protective-fall stage (gambol.reactive.fall)"),
         "getup": Param("dict", {}, "params of the get-up stage (gambol.reactive.getup)"),
+        "start_on": Param("str", "standing", "when idle may first go to balance: standing (at once), impact "
+                          "(only once another character hits this one: a contact of at least impact_force "
+                          "with a body named CHARACTER/BODY in the State, docs/multi.md) or fall (never before "
+                          "a fall: the layers below keep the legs; the chain catches a fall and gets up)",
+                          choices=("standing", "impact", "fall")),
+        "impact_force": Param("float", 20.0, "start_on impact: the contact force (N) that counts as a hit", min=0.0),
     }
 
     def configure(self) -> None:
@@ -59,6 +65,7 @@ class ReactiveChain(ReactiveController):
         self.history: list[dict[str, Any]] = []
         self._forced: str | None = None
         self._first = True      # the first state after a (re)start: pick the stage the character needs now
+        self._woken = self.params["start_on"] == "standing"   # start_on impact: asleep until the first hit
 
     # -- the state machine ---------------------------------------------------------------------------------
     def _next(self, view: StateView) -> tuple[str, str]:
@@ -78,6 +85,18 @@ class ReactiveChain(ReactiveController):
                 return ("balance" if "balance" in s else IDLE), "getup_done"
             if s["getup"].failed:
                 return IDLE, "getup_failed"
+        if cur == IDLE and not self._woken:
+            hit = self._hit(view) if self.params["start_on"] == "impact" else ""
+            if not hit:
+                why = s["fall"].fall_reason(view) if "fall" in s else ""
+                if why and not self._lying(view):
+                    self._woken = True
+                    return "fall", f"fall detected: {why}"
+                return IDLE, ""
+            self._woken = True
+            self._first = False
+            if "balance" in s:
+                return "balance", f"impact: {hit}"
         if cur == IDLE and self._first:
             # A chain (re)started mid-recovery (a respawn after a crash) must not wait for the character to
             # come to rest, as the idle rule below does: upright and high is enough to take over balancing now.
@@ -95,6 +114,19 @@ class ReactiveChain(ReactiveController):
                     and not view.driven_below(s["balance"].claims_joint):
                 return "balance", "standing"
         return cur, ""
+
+    def _hit(self, view: StateView) -> str:
+        """start_on impact: "BODY by OTHER/BODY (N)" when another character pushes on this one hard enough."""
+        own = set(view.body_names)
+        limit = self.params["impact_force"]
+        for c in view.raw.get("contacts") or ():
+            a, b, f = str(c.get("a")), str(c.get("b")), float(c.get("force", 0.0))
+            if f < limit:
+                continue
+            for mine, other in ((a, b), (b, a)):
+                if mine in own and "/" not in mine and "/" in other:
+                    return f"{mine} by {other} ({f:.0f} N)"
+        return ""
 
     def _upright(self, view: StateView) -> bool:
         """Balance could hold it: a foot down and nothing balance calls lost (tilt, pelvis height). The hip

@@ -124,6 +124,11 @@ class ScriptContext:
         self.began.clear()
 
     def add_event(self, ev: dict[str, Any]) -> None:
+        mine = self.mirror.character_id
+        if mine:    # several characters: another character's events (its contacts, its impacts) are not ours
+            who = (ev.get("data") or {}).get("character")
+            if who and who != mine:
+                return
         self.events.append(ev)
         if ev.get("event") == "contact_begin":
             data = ev.get("data") or {}
@@ -206,6 +211,8 @@ class ScriptContext:
         if who in ("*", "any"):
             return None, set()
         m = self.mirror
+        if who in m.others:         # another character's id: all its bodies (`isColliding(skeleton, "blue")`)
+            return set(m.others[who]), set()
         if m.body_id(who) >= 0:
             return {who}, set()
         gid = m.geom_id(who)
@@ -620,6 +627,37 @@ class Skeleton:
             f = float(c.get("force", 0.0))
             if f >= min_force:
                 out.append({"link": link, "by": other, "force": f, "pos": list(c.get("pos", ()))})
+        out.sort(key=lambda e: -e["force"])
+        return out
+
+    @twin("impactedBy")
+    def impacted_by(self, min_force: float = 1.0) -> list[dict[str, Any]]:
+        """Impacts that began since the previous step (the sim's `impact` events, docs/multi.md): who hit which
+        body, with what force and impulse: [{body, by, by_character, force (N), impulse (N s), pos, t}],
+        strongest first. `by_character` is "" for an object of the scene."""
+        out = []
+        events = self._ctx.events
+        if not any(ev.get("event") == "impact" for ev in events):
+            # a scene with one character reports no `impact` events: a contact that began between the character
+            # and a scene object is one (force from contact_begin; the impulse is not known then: None)
+            mine = self._ctx.mirror.character_set
+            for ev in events:
+                d = ev.get("data") or {}
+                a, b = str(d.get("a", "")), str(d.get("b", ""))
+                if ev.get("event") != "contact_begin" or (a in mine) == (b in mine) or WORLD_BODY in (a, b):
+                    continue
+                own, other = (a, b) if a in mine else (b, a)
+                if float(d.get("force", 0.0)) >= min_force:
+                    out.append({"body": own, "by": other, "by_character": "", "force": float(d.get("force", 0.0)),
+                                "impulse": None, "pos": list(d.get("pos") or ()), "t": float(ev.get("t", 0.0))})
+        for ev in events:
+            if ev.get("event") != "impact":
+                continue
+            d = ev.get("data") or {}
+            if float(d.get("force", 0.0)) >= min_force:
+                out.append({"body": d.get("body", ""), "by": d.get("by", ""), "by_character": d.get("by_character", ""),
+                            "force": float(d.get("force", 0.0)), "impulse": float(d.get("impulse", 0.0)),
+                            "pos": list(d.get("pos") or ()), "t": float(ev.get("t", 0.0))})
         out.sort(key=lambda e: -e["force"])
         return out
 

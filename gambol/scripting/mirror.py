@@ -32,12 +32,26 @@ class IKSolution:
 class ModelMirror:
     """Kinematics of the live world, rebuilt from `State` messages (one pose per state tick)."""
 
-    def __init__(self, scene: str = "flat", character: str = "humanoid", world_kwargs: dict[str, Any] | None = None):
+    def __init__(self, scene: str = "flat", character: str = "humanoid", world_kwargs: dict[str, Any] | None = None,
+                 characters: list[dict[str, Any]] | None = None, character_id: str = ""):
+        """``characters`` / ``character_id``: a scene of several characters (the sim's `characters`), seen from
+        one of them (docs/multi.md): its own bodies by their plain names, the others' as `blue/Head`."""
         from gambol.sim.model import CharacterModel
 
         # the mirror never steps: only the options that shape the model matter (no settling simulation)
         kwargs = {k: v for k, v in (world_kwargs or {}).items() if k in ("physics_dt", "gravity", "strict_poses")}
-        self.character_model = CharacterModel(scene, character, **kwargs)
+        self.others: dict[str, set[str]] = {}      # other characters -> their bodies (names as seen from here)
+        self.character_id = character_id if characters else ""
+        if characters:
+            from gambol.sim.multi import character_model
+
+            cm = self.character_model = character_model(scene, characters, character_id, **{
+                k: v for k, v in kwargs.items() if k in ("physics_dt", "gravity")})
+            for cid, comp in cm.shared_build.comps.items():
+                if cid != character_id:
+                    self.others[cid] = set(comp.character_bodies)
+        else:
+            self.character_model = CharacterModel(scene, character, **kwargs)
         self.world = self.character_model          # the static facts, under the name scripts' helpers use
         self.model: mujoco.MjModel = self.world.model
         self.data = mujoco.MjData(self.model)        # posed from State
@@ -53,10 +67,11 @@ class ModelMirror:
         self.ks_joint = np.asarray(w.joints.ks, dtype=float)
         self.kd_joint = np.asarray(w.joints.kd, dtype=float)
         self.kd_sqrt = str(w.character_cfg.get("kd_scaling", "none")) == "sqrt"
-        self.character_bodies: list[str] = list(w.character_bodies)
+        view = w.view_name
+        self.character_bodies: list[str] = [view(n) for n in w.character_bodies]
         self.character_set = set(self.character_bodies)
         self.prop_bodies: list[str] = list(w.prop_bodies)
-        self.root = w.character_root
+        self.root = view(w.character_root)
         self.gravity0 = m.opt.gravity.copy()
         # free bodies: name -> (qpos address, body id)
         self.free_bodies: dict[str, tuple[int, int]] = {}
@@ -64,7 +79,7 @@ class ModelMirror:
             if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
                 b = int(m.jnt_bodyid[j])
                 if m.body(b).name:
-                    self.free_bodies[m.body(b).name] = (int(m.jnt_qposadr[j]), b)
+                    self.free_bodies[view(m.body(b).name)] = (int(m.jnt_qposadr[j]), b)
         self.ranges = {n: (float(self.lo[i]), float(self.hi[i])) for i, n in enumerate(self.joint_names)}
         self._tick = None
         self._body_index: dict[str, int] = {}
@@ -72,10 +87,15 @@ class ModelMirror:
 
     # ---- names ---------------------------------------------------------------------------------------
     def body_id(self, name: str) -> int:
+        if self.others or self.character_model.prefix:     # names as this character sees them
+            try:
+                return self.character_model._body_id(name)
+            except KeyError:
+                return -1
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
 
     def site_id(self, name: str) -> int:
-        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+        return self.character_model.site_id(name)
 
     def geom_id(self, name: str) -> int:
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
@@ -88,9 +108,10 @@ class ModelMirror:
 
     def known_names(self) -> list[str]:
         m = self.model
-        bodies = [m.body(i).name for i in range(1, m.nbody)
+        view = self.character_model.view_name
+        bodies = [view(m.body(i).name) for i in range(1, m.nbody)
                   if m.body(i).name and not m.body(i).name.startswith("gambol_")]
-        sites = [m.site(i).name for i in range(m.nsite) if m.site(i).name]
+        sites = [view(m.site(i).name) for i in range(m.nsite) if m.site(i).name]
         return bodies + sites
 
     # ---- posing from State ---------------------------------------------------------------------------
@@ -192,8 +213,15 @@ class ModelMirror:
         # unreachable target would otherwise cost the full count every step)
         opts = {"iterations": 30, "tol": 5e-4, "damping": 0.05, "max_step": 0.2}
         opts.update(options)
-        res = ik_solve(self.model, q0, site, np.asarray(target, dtype=float), joints, ranges=self.ranges,
-                       data=self.scratch, **opts)
+        p = self.character_model.prefix
+        if p:   # one of several characters: the model's names carry its prefix
+            res = ik_solve(self.model, q0, site if site.startswith(p) else p + site, np.asarray(target, dtype=float),
+                           [p + j for j in joints], ranges={p + j: r for j, r in self.ranges.items()},
+                           data=self.scratch, **opts)
+            res.angles = {j[len(p):]: a for j, a in res.angles.items()}
+        else:
+            res = ik_solve(self.model, q0, site, np.asarray(target, dtype=float), joints, ranges=self.ranges,
+                           data=self.scratch, **opts)
         return IKSolution(res.angles, res.error, res.iterations, res.reached, site, joints)
 
     def gravity_torques(self, state: dict[str, Any], joints: list[str], angles: dict[str, float] | None = None,

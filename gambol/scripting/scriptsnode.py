@@ -95,7 +95,9 @@ class ScriptsNode(ControllerNode):
         scene = p["scene"] or sim.get("scene") or "flat"
         character = p["character"] or sim.get("character") or "humanoid"
         world = p["world"] if p["world"] is not None else sim.get("world") or {}
-        mirror = ModelMirror(scene, character, world)
+        bound = str(self.config.get("character") or "")   # several characters: the one this host drives
+        mirror = ModelMirror(scene, character, world, characters=sim.get("characters") if bound else None,
+                             character_id=bound)
         threads = p["threads"] == "on" or (p["threads"] == "auto" and not self.lockstep)
         try:
             host = ScriptHost(mirror, self._specs("controllers", True), library=self._specs("library", False),

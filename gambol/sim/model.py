@@ -61,6 +61,7 @@ class CharacterModel:
             comp = shared.comps[character_id]
             self.character_id = character_id
             self.prefix = comp.prefix
+            self.shared_build = shared
         else:
             self.scene_path = resolve_scene(scene)
             self.source = resolve_character(character)

@@ -104,6 +104,26 @@ class SceneBuild:
     warnings: list[str]
 
 
+CHARACTER_BIT0 = 6     # collision bits 64, 128, ...: one per character (1, 2, 4, 8, 16, 32 are the humanoid's)
+
+
+def _collide_with_others(char: mujoco.MjSpec, index: int, count: int) -> None:
+    """Characters collide with each other (a character file keeps itself from self-collision: the humanoid's
+    bodies are type 2 and do not take 2): every colliding geom gets this character's bit as its type and every
+    other character's bit as its affinity, so red touches blue and never red. Dormant geoms (affinity 0: the
+    skis) stay out."""
+    if count < 2:
+        return
+    if CHARACTER_BIT0 + count > 31:
+        raise CharacterError(f"at most {31 - CHARACTER_BIT0} characters share a scene (collision bits)")
+    own = 1 << (CHARACTER_BIT0 + index)
+    others = sum(1 << (CHARACTER_BIT0 + i) for i in range(count) if i != index)
+    for geom in char.geoms:
+        if geom.contype and geom.conaffinity:
+            geom.contype |= own
+            geom.conaffinity |= others
+
+
 def _heading_quat(deg: float) -> list[float]:
     half = math.radians(deg) / 2.0
     return [math.cos(half), 0.0, 0.0, math.sin(half)]
@@ -125,6 +145,7 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
         char_msgs: list[str] = []
         char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs)
         prefix = f"{e.id}/"
+        _collide_with_others(char, entries.index(e), len(entries))
         frame = spec.worldbody.add_frame(pos=[e.pos[0], e.pos[1], 0.0], quat=_heading_quat(e.heading_deg))
         _, msg = _quiet_mujoco(spec.attach, char, prefix=prefix, frame=frame)
         char_msgs += [m for m in msg if "Attach conflict" not in m]

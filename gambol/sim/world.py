@@ -30,6 +30,7 @@ LAYERS = codec.layers()  # defined once, in messages/schema.yaml
 FALL_FRACTION = 0.6      # fall: root below 60 % of the standing height (SPEC)
 REARM_FRACTION = 0.8     # a fall re-arms when the root is back above 80 %
 SENSOR_TEXT_PREFIX = "gambol_sensor_"
+IMPACT_MIN_N = 1.0       # an `impact` (several characters) needs at least this normal force
 INTERNAL_PREFIX = "gambol_"
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                  mujoco.mjtWarning.mjWARN_BADQVEL)
@@ -273,12 +274,25 @@ class World:
         apply = mods.apply
         to_model = self.character_model.model_name
 
+        others = self._others
+
+        def own_or_scene(name: str) -> str:
+            full = to_model(name)
+            bid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, full)
+            if bid in others:
+                raise modifiers.ModifierError(
+                    f"physics command for character '{self.character_id}' names {name!r}, a body of character "
+                    f"'{others[bid]}': a character's modifiers apply to its own bodies and the scene's")
+            return full
+
         def apply_named(op: str, body: str = "", args: Any = None) -> None:
             if isinstance(body, str) and body:
-                body = to_model(body)
+                body = own_or_scene(body)
             if isinstance(args, dict):
                 args = dict(args)
-                for key in ("body", "by"):
+                if isinstance(args.get("body"), str) and args["body"]:
+                    args["body"] = own_or_scene(args["body"])
+                for key in ("by",):         # who may hit it: any body, another character's too
                     v = args.get(key)
                     if isinstance(v, str):
                         args[key] = to_model(v)
@@ -876,8 +890,10 @@ class World:
         if parts is None:
             return
         own, other = parts
-        names = self._names_by_id()
         force = float(c.force)
+        if force < IMPACT_MIN_N:    # a touch without force (contact flicker) is no impact
+            return
+        names = self._names_by_id()
         # the impulse of the first control tick (force sampled once a tick, docs/multi.md); the total follows
         # in impact_end
         self._impacts[key] = [force, force * self.control_dt, self.time]
