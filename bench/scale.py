@@ -33,7 +33,8 @@ def characters(n: int) -> list[dict[str, Any]]:
 def launch_text(n: int, seconds: float) -> str:
     lines = [f"name: scale{n}", f"duration: {seconds}", "nodes:", "  - id: sim", "    node: sim", "    params:",
              "      scene: flat", "      initial_pose: Stand", "      characters:"]
-    lines += [f"        - {{id: {c['id']}, pos: [{c['pos'][0]}, {c['pos'][1]}], heading_deg: 0}}" for c in characters(n)]
+    lines += [f"        - {{id: {c['id']}, pos: [{c['pos'][0]}, {c['pos'][1]}], heading_deg: 0}}"
+              for c in characters(n)]
     for c in characters(n):
         lines += [f"  - id: {c['id']}_balance", "    node: balance", f"    character: {c['id']}"]
     return "\n".join(lines) + "\n"

@@ -89,7 +89,7 @@ def test_a_modifier_on_blue_does_not_touch_red() -> None:
 
 def test_a_punch_is_an_impact_naming_both_characters_bodies() -> None:
     mw = MultiWorld("flat", PAIR, initial_pose="Stand")
-    red, blue = mw["red"], mw["blue"]
+    red = mw["red"]
     red.set_pose("keyframe", "Jab", blend=0.12)
     impacts = []
     for _ in range(60):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +106,7 @@ class Extras:
     layers: list[str]
     defaults: TopicDef
     topics: list[TopicDef]
+    character_topics: list[str] = field(default_factory=list)   # docs/multi.md: CHARACTER/TOPIC
 
 
 TOPIC_KEYS = ("kind", "policy", "hwm", "max_bytes", "burst")
@@ -140,7 +141,11 @@ def load_extras(path: Path, kinds: list[KindDef]) -> Extras:
     names = {k.name for k in kinds}
     defaults = _topic("topic_defaults", top["topic_defaults"], where, names)
     topics = [_topic(n, v, where, names) for n, v in _mapping(top["topics"], "topics", where)]
-    return Extras(layers, defaults, topics)
+    char = _plain(top["character_topics"]) if "character_topics" in top else []
+    known = {t.name for t in topics}
+    if not isinstance(char, list) or not all(isinstance(x, str) and x in known for x in char):
+        raise SchemaError(f"{where}:1: character_topics must be a list of topics of the table")
+    return Extras(layers, defaults, topics, list(char))
 
 
 def load_schema(path: Path) -> list[KindDef]:
@@ -262,10 +267,29 @@ def generate_extras(ex: Extras) -> list[str]:
     for t in ex.topics:
         out.append(f"    {row(t, t.name)},")
     out.append("}};")
-    out.append("/// The table row of `name`, or the defaults (named `name`) for a topic not in the table.")
+    out.append("/// Topics that exist once per character as `CHARACTER/TOPIC` (schema `character_topics`, docs/multi.md).")
+    out.append(f"inline constexpr std::array<std::string_view, {len(ex.character_topics)}> kCharacterTopics{{{{")
+    for t in ex.character_topics:
+        out.append(f"    {cpp_string(t)},")
+    out.append("}};")
+    out.append("inline bool is_character_topic(std::string_view name) {")
+    out.append("  for (const auto& t : kCharacterTopics)")
+    out.append("    if (t == name) return true;")
+    out.append("  return false;")
+    out.append("}")
+    out.append("/// The table row of `name` (a character's `red/state` has the row of `state`), or the defaults (named")
+    out.append("/// `name`) for a topic not in the table.")
     out.append("inline TopicSpec topic_spec(std::string_view name) {")
     out.append("  for (const auto& t : kTopics)")
     out.append("    if (t.name == name) return t;")
+    out.append("  if (auto slash = name.find('/'); slash != std::string_view::npos && slash > 0 &&")
+    out.append("      is_character_topic(name.substr(slash + 1))) {")
+    out.append("    for (auto t : kTopics)")
+    out.append("      if (t.name == name.substr(slash + 1)) {")
+    out.append("        t.name = name;")
+    out.append("        return t;")
+    out.append("      }")
+    out.append("  }")
     out.append("  TopicSpec d = kTopicDefaults;")
     out.append("  d.name = name;")
     out.append("  return d;")

@@ -226,6 +226,7 @@ struct NodeConfig {
   std::optional<CurveKeys> curve;          ///< none: no CURVE security
   std::vector<int> cpus;                   ///< CPUs for the main thread (launch file / lockstep placement)
   std::vector<int> io_cpus;                ///< CPUs for ZeroMQ's I/O threads (lockstep placement)
+  std::string character;                   ///< bound to one character (docs/multi.md): its topics' namespace
   Value raw;                               ///< the whole document
 
   static NodeConfig parse(const Value& j, const std::string& file) {
@@ -263,6 +264,7 @@ struct NodeConfig {
     str("run_dir", c.run_dir, false);
     if (c.run_dir.empty()) c.run_dir = ".";
     str("bind", c.bind, false);
+    str("character", c.character, false);
     if (j.contains("params") && !j.at("params").is_null()) {
       if (!j.at("params").is_object()) fail("params", "must be a mapping");
       c.params = j.at("params");
@@ -633,10 +635,11 @@ class Node {
   template <class M>
   std::int64_t publish(const std::string& topic, M m, std::optional<double> stamp = std::nullopt) {
     if (!pub_) throw std::logic_error("publish('" + topic + "') before the bus is up: publish from on_activate() on");
-    m.seq = ++seq_out_[topic];
+    const std::string w = wire(topic);  // bound to a character: `targets` goes out as `red/targets`
+    m.seq = ++seq_out_[w];
     m.source = id_;
     m.stamp = stamp ? *stamp : sim_time_;
-    send_raw(topic, encode(m));
+    send_raw(w, encode(m));
     return m.seq;
   }
 
@@ -739,11 +742,25 @@ class Node {
   }
 
   Policy policy(const std::string& topic) const {
-    auto it = cfg_.policies.find(topic);
+    auto it = cfg_.policies.find(local(topic));
     if (it != cfg_.policies.end()) return it->second;
     for (const auto& [t, p] : outputs_)
-      if (t == topic) return p;
+      if (wire(t) == topic) return p;
     return default_policy(topic);
+  }
+
+  /// docs/multi.md: a node bound to a character (config `character`) names its topics plainly (`state`);
+  /// on the wire, and in everything the runtime counts or names (stats, seqs, barriers), they are `red/state`.
+  std::string wire(const std::string& topic) const {
+    if (cfg_.character.empty() || !msg::is_character_topic(topic)) return topic;
+    return cfg_.character + "/" + topic;
+  }
+  std::string local(const std::string& topic) const {
+    const std::string& ns = cfg_.character;
+    if (ns.empty() || topic.size() <= ns.size() + 1 || topic.compare(0, ns.size(), ns) != 0 || topic[ns.size()] != '/')
+      return topic;
+    std::string rest = topic.substr(ns.size() + 1);
+    return msg::is_character_topic(rest) ? rest : topic;
   }
 
   // --- signals: blocked in every thread, read through a signalfd in the poll loop --------------
@@ -819,7 +836,7 @@ class Node {
     for (const auto& [topic, eps] : cfg_.subscribe) {
       for (const auto& ep : eps) topics_of(ep).push_back(topic);
       subscribe_topic(topic);
-      if (!input(topic) && topic != "_hb")
+      if (!input(local(topic)) && topic != "_hb")
         log_warning("the config wires topic '" + topic + "', which this node does not declare (on_message gets it)");
     }
     for (const auto& [peer, ep] : cfg_.peers) {
@@ -856,7 +873,7 @@ class Node {
       conns_.push_back(std::move(c));
     }
     for (const auto& in : inputs_)
-      if (in.required && !cfg_.endpoints_of(in.topic))
+      if (in.required && !cfg_.endpoints_of(wire(in.topic)))
         log_warning("input '" + in.topic + "' is not wired to any publisher");
   }
 
@@ -975,12 +992,12 @@ class Node {
       if (!got) break;
       std::optional<Received> r = accept(frames, t, conn);
       if (!r) continue;
-      if (policy(r->topic) == Policy::Latest) {
+      if (policy(wire(r->topic)) == Policy::Latest) {
         auto key = std::make_pair(r->source, r->topic);
         auto it = latest_at.find(key);
         if (it != latest_at.end()) {
           batch[it->second].reset();
-          ++stats_[r->topic].superseded;
+          ++stats_[wire(r->topic)].superseded;
         }
         latest_at[key] = batch.size();
       }
@@ -1017,7 +1034,7 @@ class Node {
       count_malformed(topic, e.what());
       return std::nullopt;
     }
-    const Input* in = input(topic);
+    const Input* in = input(local(topic));
     const std::string want = in && !in->kind.empty() ? in->kind : std::string(spec.kind);
     if (!want.empty() && kind_of(r.msg) != want) {
       count_malformed(topic, DecodeError(topic, "kind", "expected " + want + " on this topic, got " +
@@ -1046,6 +1063,7 @@ class Node {
       on_peer_back(r.source);
     }
     if (!seqs_.accept(r.source, topic, r.seq, st)) return std::nullopt;
+    r.topic = local(topic);  // the node's own name for it (its callbacks); counted above under the wire name
     return r;
   }
 
