@@ -162,6 +162,9 @@ class InputNode(Node):
         "replay": Param("str", None, "pad session to play through a virtual SDL pad (path or shipped name, e.g. demo)"),
         "record": Param("str", None, "record the pad session to this file (written at shutdown)"),
         "rate": Param("float", 500.0, "realtime: polls per second (wall clock)", min=1.0, max=5000.0),
+        "pad": Param("int", None, "read only this pad, by plug order (0 = the first plugged in; it keeps its "
+                     "number when replugged): one input node per character (docs/multi.md); none: every device",
+                     min=0),
         "raw_period": Param("float", 0.1, "input/raw keep-alive period in s (0: only on change)", min=0.0),
         "window": Param("str", "auto", "keyboard window: auto (when a display and the keyboard backend exist), "
                         "always, never", choices=("auto", "always", "never")),
@@ -207,7 +210,7 @@ class InputNode(Node):
             try:
                 self.source = InputSource(mapping, backends, replay=replay, record=p["record"],
                                           deadzone=p["deadzone"], curve=p["curve"], expo=p["expo"],
-                                          raw_period=p["raw_period"], terminal=bool(p["terminal"]))
+                                          raw_period=p["raw_period"], terminal=bool(p["terminal"]), pad=p["pad"])
             except (MappingError, SessionError, ValueError) as exc:
                 # The mapping/session loaders name file:line; the node refuses to run with it.
                 self.config_error = f"{type(exc).__name__}: {exc}"

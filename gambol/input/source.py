@@ -33,6 +33,7 @@ class _Slot:
     last_raw_t: float = -float("inf")
     last_raw: tuple[list[float], list[int], list[int]] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    pad: int | None = None      # plug order among pads (0 = the first pad plugged in); None for a keyboard
 
 
 def _input_event(now: float, what: str, **data: Any) -> dict:
@@ -70,7 +71,12 @@ class InputSource:
                  curve: str | Curve | None = None, expo: float = 0.3,
                  hid_layouts: list[str | Path] | None = None, hid_scan_period: float = 2.0,
                  hid_module: Any = None, raw_period: float = 0.1, raw_epsilon: float = 0.002,
-                 terminal: int | bool | None = False, terminal_hold: float = 0.5):
+                 terminal: int | bool | None = False, terminal_hold: float = 0.5, pad: int | None = None):
+        """``pad``: read only that pad, by plug order (0 = the first pad plugged in; a pad unplugged and
+        plugged in again keeps its number): one source per character, each with its own pad (docs/multi.md).
+        The others' devices (and the keyboard) are still reported as events but give no actions or raw."""
+        self.pad = pad
+        self._pads = 0
         unknown = [b for b in backends if b not in BACKENDS]
         if unknown:
             raise ValueError(f"unknown input backend(s) {unknown} (known: {', '.join(BACKENDS)})")
@@ -167,6 +173,8 @@ class InputSource:
                 break
         if reuse is None:
             slot = _Slot(len(self._slots), state.backend, state.guid, state.name, state)
+            if state.backend != "keyboard":
+                slot.pad, self._pads = self._pads, self._pads + 1
             self._slots[slot.id] = slot
         else:
             slot = reuse
@@ -176,6 +184,10 @@ class InputSource:
         info = {k: v for k, v in state.info.items() if k in ("sdl_instance_id", "path", "layout")}
         if "layout" in info:
             info["hid_layout"] = info.pop("layout")
+        if slot.pad is not None:
+            info["pad"] = slot.pad
+            if self.pad is not None:
+                info["read"] = slot.pad == self.pad       # this source's pad, or another character's
         events.append(_input_event(now, "connected", device_id=slot.id, device=state.name, backend=state.backend,
                                    guid=state.guid, layout=state.layout, reconnect=reuse is not None, **info))
         if self.recorder is not None:
@@ -248,6 +260,10 @@ class InputSource:
         for slot in gone:
             if self.recorder is not None:
                 self.recorder.unplug(rec_t, slot.id)
+        if self.pad is not None and (raw or actions):       # one pad per character: only ours
+            mine = {i for i, sl in self._slots.items() if sl.pad == self.pad}
+            raw = [r for r in raw if r["device_id"] in mine]
+            actions = [a for a in actions if a.get("device_id") in mine]
         if self.replay is not None and self.replay.done and not self._replay_done_sent:
             self._replay_done_sent = True
             events.append(_input_event(now, "replay_done", path=str(self.replay.path),
