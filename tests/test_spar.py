@@ -72,3 +72,18 @@ def test_two_lockstep_spar_runs_give_the_same_state_hash(spar_runs) -> None:
     a, b = (r["measurements"]["state_hash"] for r in spar_runs)
     assert a == b
     assert spar_runs[0]["measurements"]["lockstep_stalls"] == 0
+
+
+def test_spar_play_a_pad_drives_only_its_character(tmp_path) -> None:
+    """launch/spar_play.yaml: red's input node (pad 0) plays the shipped pad session through its own virtual
+    pad; red's director puts the poses on red's interactive layer, blue's layers get none of them."""
+    from gambol import launchfile, supervisor
+
+    graph = launchfile.load(launchfile.find_launch_file("spar_play"), {"red_input": {"replay": "demo"}},
+                            lockstep=True)
+    rc, rep = supervisor.run_graph(graph, tmp_path, headless=True, duration=3.0, quiet=True, echo_logs=False)
+    assert rc == 0, rep.get("nodes")
+    poses = [e for e in rep["events"] if e["kind"] == "pose" and e.get("layer") == "interactive"]
+    assert poses and {e["character"] for e in poses} == {"red"}, poses
+    assert any(e["kind"] == "input" and e.get("source") == "red_input" and e.get("what") == "connected"
+               and e.get("read") for e in rep["events"])
