@@ -267,7 +267,7 @@ def generate_extras(ex: Extras) -> list[str]:
     for t in ex.topics:
         out.append(f"    {row(t, t.name)},")
     out.append("}};")
-    out.append("/// Topics that exist once per character as `CHARACTER/TOPIC` (schema `character_topics`, docs/multi.md).")
+    out.append("/// Topics that exist once per character as `CHARACTER/TOPIC` (schema `character_topics`, docs/multi.md).")  # noqa: E501
     out.append(f"inline constexpr std::array<std::string_view, {len(ex.character_topics)}> kCharacterTopics{{{{")
     for t in ex.character_topics:
         out.append(f"    {cpp_string(t)},")
