@@ -19,5 +19,13 @@ class Viewer(ViewerWindow):
     OUTPUTS = {"commands": QUEUED, "physics": QUEUED}   # pause/step/speed/reset to the sim; drags: pushes
     LOCKSTEP = False
 
+    @classmethod
+    def wire_topics(cls, params: dict) -> tuple[list[str], list[str]] | None:
+        """Several characters (param `characters`): every CHARACTER/state in, the clock's commands out."""
+        ids = [str(c.get("id")) for c in params.get("characters") or [] if isinstance(c, dict)]
+        if not ids:
+            return None
+        return [f"{c}/state" for c in ids] + ["events"], ["commands"]
+
 
 NODE = Viewer

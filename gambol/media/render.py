@@ -79,9 +79,12 @@ def world_from_sim_params(params: dict[str, Any]):
 class StatePoser:
     """Writes a `State` message into an ``MjData``: joint angles by name, free bodies from their poses."""
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, prefix: str = "") -> None:
+        """``prefix``: the State of one character of several (docs/multi.md, `red/`): its joints and its own
+        bodies are named without the prefix in its State, with it in the model."""
         self.mj = _mujoco()
         self.model = model
+        self.prefix = prefix
         self._layout: tuple[tuple[str, ...], tuple[str, ...]] | None = None
         self._joint_dst = self._joint_src = np.zeros(0, dtype=int)
         self._free: list[tuple[int, int]] = []  # (state body index, qpos address of its free joint)
@@ -90,22 +93,27 @@ class StatePoser:
         m, mujoco = self.model, self.mj
         dst, src = [], []
         for i, name in enumerate(joint_names):
-            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
-            if jid >= 0 and m.jnt_type[jid] in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, self.prefix + name)
+            # int(): a numpy int is not `in` a tuple of MuJoCo's enums (== says yes, `in` says no), which left
+            # every hinge unposed (the picture showed the root moving, the limbs in the start pose)
+            posable = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+            if jid >= 0 and int(m.jnt_type[jid]) in posable:
                 dst.append(int(m.jnt_qposadr[jid]))
                 src.append(i)
         self._joint_dst, self._joint_src = np.array(dst, dtype=int), np.array(src, dtype=int)
         self._free = []
         for i, name in enumerate(body_names):
-            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.prefix + name) if self.prefix else -1
             if bid < 0:
+                bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+            if bid < 0 or (self.prefix and "/" in name):   # another character's: posed from its own State
                 continue
             jnt = m.body_jntadr[bid]
             if jnt >= 0 and m.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE:
                 self._free.append((i, int(m.jnt_qposadr[jnt])))
         self._layout = (tuple(joint_names), tuple(body_names))
 
-    def apply(self, data: Any, state: dict[str, Any]) -> None:
+    def apply(self, data: Any, state: dict[str, Any], kinematics: bool = True) -> None:
         layout = (tuple(state["joint_names"]), tuple(state["body_names"]))
         if layout != self._layout:
             self._build(list(layout[0]), list(layout[1]))
@@ -116,6 +124,8 @@ class StatePoser:
         for i, adr in self._free:
             data.qpos[adr:adr + 3] = pos[i]
             data.qpos[adr + 3:adr + 7] = quat[i]
+        if not kinematics:
+            return
         m, mujoco = self.model, self.mj
         mujoco.mj_kinematics(m, data)
         mujoco.mj_comPos(m, data)

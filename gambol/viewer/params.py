@@ -14,6 +14,9 @@ VIEWER_PARAMS: dict[str, Param] = {
     "seed": Param("int", None, "seed (default: the sim's)"),
     "world": Param("dict", None, "extra World arguments (default: the sim's)"),
     "modifiers": Param("list", None, "start-up modifiers (default: the sim's)"),
+    "characters": Param("list", None, "several characters (docs/multi.md): the sim's `characters` list, the "
+                        "same here; the viewer then takes every CHARACTER/state and shows them all, one "
+                        "overlay each"),
     "fps": Param("float", 30.0, "redraws per second at most", min=1.0, max=240.0),
     "overlay": Param("bool", True, "draw the text overlay"),
     "overlay_hz": Param("float", 5.0, "overlay text refreshes per second at most (each costs a frame)",

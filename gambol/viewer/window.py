@@ -25,7 +25,8 @@ from gambol.viewer.cheatsheet import cheat_sheet
 from gambol.viewer.controls import Controls
 
 # sim params the viewer needs to build the same model; `None` here means "take it from the sim's config"
-_MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_rate", "seed", "world", "modifiers")
+_MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_rate", "seed", "world", "modifiers",
+                 "characters")
 
 
 def has_display() -> bool:
@@ -47,11 +48,16 @@ class ViewerWindow(Node):
         return {**sim_params, **own}
 
     def configure(self) -> None:
-        from gambol.media.render import StatePoser, world_from_sim_params
-
-        self.world = world_from_sim_params(self._model_params())
         import mujoco
 
+        from gambol.media.render import StatePoser, world_from_sim_params
+
+        self.characters: list[str] = []     # several characters (docs/multi.md): one State per character
+        chars = self._model_params().get("characters") or []
+        if chars:
+            self._configure_multi(chars)
+        else:
+            self.world = world_from_sim_params(self._model_params())
         self.model = self.world.model
         if not self.params["nice"]:
             self.model.light_castshadow[:] = 0
@@ -67,6 +73,8 @@ class ViewerWindow(Node):
         self.speed = self.controls.factor
         self.attract = ""  # the attract mode's step (director events), shown until a user takes over
         self.poser = StatePoser(self.model)
+        self.posers = {c: StatePoser(self.model, prefix=f"{c}/") for c in self.characters}
+        self.latest_by: dict[str, dict[str, Any]] = {}
         self.limbs = self._joint_groups()
         self.handle: Any = None
         self._open_s = 0.0
@@ -84,6 +92,27 @@ class ViewerWindow(Node):
         self._new_state = threading.Event()
         self._drawing = False
         self._drawer: threading.Thread | None = None
+
+    def _configure_multi(self, chars: list[dict[str, Any]]) -> None:
+        """The scene with every character, each placed in its start pose; `self.world` is the first one's view
+        (joint groups, camera). Its States come on CHARACTER/state (the viewer's `characters` param wires them)."""
+        from gambol.sim.model import CharacterModel, PosedModel
+        from gambol.sim.multi import build_scene, parse_characters
+
+        params = self._model_params()
+        entries = parse_characters(chars)
+        build = build_scene(params.get("scene", "flat"), entries, 1.0 / float(params.get("physics_rate", 500.0)))
+        self.characters = [e.id for e in entries]
+        posed = None
+        for e in entries:
+            cm = CharacterModel(shared=build, character_id=e.id)
+            pose = e.initial_pose or params.get("initial_pose")
+            angles = cm.pose_angles(pose) if pose else None
+            if posed is None:
+                posed = PosedModel(cm, angles)
+            else:
+                cm.stand_qpos(posed.data, angles or {})
+        self.world = posed
 
     def _joint_groups(self) -> dict[str, list[str]]:
         """Joint groups for the overlay: the character's `limb:` of each joint (one group per joint if none)."""
@@ -130,6 +159,12 @@ class ViewerWindow(Node):
             cam.distance, cam.azimuth, cam.elevation = p["distance"], p["azimuth"], p["elevation"]
             mujoco.mj_kinematics(self.model, self.data)
             cam.lookat[:] = self.data.xpos[self.world.root_id]
+            if self.characters:     # several: look at the middle of them, no tracking of one
+                root = self.world.character_root.split("/")[-1]
+                roots = [self.data.xpos[self.world.character_model.body_id(f"{c}/{root}")] for c in self.characters]
+                cam.lookat[:] = sum(roots) / len(roots)
+                cam.distance = max(cam.distance, 1.5 + float(max(abs(r - cam.lookat).max() for r in roots)) * 2.5)
+                return
             if p["track"]:
                 cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
                 cam.trackbodyid = int(self.world.root_id)
@@ -153,6 +188,10 @@ class ViewerWindow(Node):
             self.log.info("first state: t=%.3f s from %s", msg["time"], msg["source"])
 
     def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        if self.characters and topic.endswith("/state") and topic[:-len("/state")] in self.posers:
+            self.latest_by[topic[:-len("/state")]] = msg
+            self.on_state(msg)
+            return
         if topic == "targets" and msg.get("pose"):
             self.pose_by_layer[msg["layer"]] = msg["pose"]
         elif topic == "events":
@@ -219,11 +258,26 @@ class ViewerWindow(Node):
         return "\n".join(left), "\n".join(right)
 
     def texts(self, st: dict[str, Any]) -> list[tuple[Any, tuple[str, str]]]:
-        """The overlay (top left) and, while shown, the cheat sheet (top right)."""
+        """The overlay (top left) and, while shown, the cheat sheet (top right). Several characters: one
+        overlay each (the first top left, the second bottom left, more below the first), titled by character."""
         import mujoco
 
         out = []
-        if self.params["overlay"]:
+        if self.params["overlay"] and self.characters:
+            cols: list[tuple[str, str]] = []
+            for c in self.characters:
+                cst = self.latest_by.get(c)
+                if cst is not None:
+                    left, right = self.overlay(cst)
+                    cols.append((f"[{c}]\n{left}", f"\n{right}"))
+            if cols:
+                out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, cols[0] if len(cols) < 3 else
+                            ("\n".join(c[0] for c in cols[::2]), "\n".join(c[1] for c in cols[::2]))))
+            if len(cols) >= 2:
+                rest = cols[1::2]
+                out.append((mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, ("\n".join(c[0] for c in rest),
+                                                                  "\n".join(c[1] for c in rest))))
+        elif self.params["overlay"]:
             out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, self.overlay(st)))
         if self.controls.help:
             out.append((mujoco.mjtGridPos.mjGRID_TOPRIGHT, self.sheet))
@@ -258,7 +312,15 @@ class ViewerWindow(Node):
                 continue
             t0 = time.monotonic()
             with handle.lock():
-                if fresh:
+                if fresh and self.characters:
+                    import mujoco as mj
+
+                    for c, cst in list(self.latest_by.items()):     # each character from its own State
+                        self.posers[c].apply(self.data, cst, kinematics=False)
+                    mj.mj_kinematics(self.model, self.data)
+                    mj.mj_comPos(self.model, self.data)
+                    mj.mj_camlight(self.model, self.data)
+                elif fresh:
                     self.poser.apply(self.data, st)
                 self.controls.perturb(self.model, self.data, self.scratch, handle.perturb, t0, self.paused)
             if t0 >= next_text or not fresh:
