@@ -72,3 +72,8 @@ nodes:
     node: fall
     character: blue
     params: {stages: [balance, fall, getup], activation: interactive, active: true}
+  - id: viewer
+    node: viewer
+    gui: true                     # skipped with --headless; both characters, an overlay and a colour each
+    params:
+      characters: [{id: red}, {id: blue}]

@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import textwrap
 import time
 from pathlib import Path
 
@@ -50,42 +49,76 @@ def test_viewer_poses_each_character_from_its_own_state_with_an_overlay_each(sho
     assert rows["left_arm"] == "keyframe"
 
 
-def test_viewer_window_shows_the_sparring_pair_under_xvfb(launch, xdisplay: str, tmp_path: Path) -> None:  # noqa: F811
-    if not shutil.which("import"):
-        pytest.skip("ImageMagick `import` is not installed (screenshot)")
-    from gambol.launchfile import find_launch_file
+def test_viewer_window_under_xvfb_shows_both_characters_in_their_colours(xdisplay: str, short_tmp: Path) -> None:  # noqa: F811
+    """A real window (GLFW on Xvfb) fed red/state and blue/state by a stand-in sim; a screenshot of it has the
+    red character and the blue one in it."""
+    if not (shutil.which("import") and shutil.which("xwininfo")):
+        pytest.skip("ImageMagick `import` / xwininfo not installed (screenshot)")
+    import json
+    import queue
+    import sys
+    import threading
 
-    spar = find_launch_file("spar").read_text()
-    f = tmp_path / "spar_view.yaml"
-    viewer = textwrap.indent(textwrap.dedent("""\
-        - id: viewer
-          node: viewer
-          gui: true
-          params:
-            characters: [{id: red}, {id: blue}]
-            cheat_sheet: false
-        """), "  ")
-    f.write_text(spar.replace("duration: 16", "duration: 60") + viewer)
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "WAYLAND_DISPLAY")}
-    env["DISPLAY"] = xdisplay
-    run = launch(str(f), env=env)
+    from PIL import Image
+
+    from gambol.bus import LATEST, Bus
+    from gambol.sim.multi import MultiWorld
+
+    endpoint = f"ipc://{short_tmp}/sim.pub"
+    cfg = {"id": "viewer", "run_dir": str(short_tmp), "bind": None, "heartbeat_s": 0.2, "expect": {},
+           "params": {"characters": PAIR, "cheat_sheet": False},
+           "sim_params": {"scene": "flat", "initial_pose": "Stand", "characters": PAIR},
+           "subscribe": {"red/state": [endpoint], "blue/state": [endpoint]}}
+    (short_tmp / "viewer.config.json").write_text(json.dumps(cfg))
+    mw = MultiWorld("flat", PAIR, initial_pose="Stand")
+    mw["red"].set_pose("keyframe", "Jab", blend=0.2)
+    pub = Bus("sim", endpoint, policies={"red/state": LATEST, "blue/state": LATEST})
+    env = {k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY",)}
+    env.update({"DISPLAY": xdisplay, "MUJOCO_GL": "glfw"})
+    proc = subprocess.Popen([sys.executable, "-m", "gambol.runner", "viewer", "--config",
+                             str(short_tmp / "viewer.config.json")], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stderr], daemon=True).start()  # type: ignore[union-attr]
+    seen: list[str] = []
+    shot = short_tmp / "pair.png"
     try:
-        deadline = time.monotonic() + 240
-        while "first frame drawn" not in run.output():
-            assert time.monotonic() < deadline, run.output()
-            assert run.proc.poll() is None, run.output()
-            time.sleep(0.5)   # polling a log file for a line, not synchronising the graph
-        shot = tmp_path / "spar_view.png"
-        deadline = time.monotonic() + 60
-        while True:   # the window's first frames on software GL: wait until the picture has content
-            subprocess.run(["import", "-display", xdisplay, "-window", "root", str(shot)], check=True, timeout=60)
-            from PIL import Image
-
+        assert not pub.wait_subscribers({"red/state": 1, "blue/state": 1}, 120), "the viewer never subscribed"
+        deadline = time.monotonic() + 300
+        img = None
+        while time.monotonic() < deadline:
+            assert proc.poll() is None, "viewer died:\n" + "\n".join(seen)
+            mw.tick()
+            for c in ("red", "blue"):
+                pub.publish(f"{c}/state", "State", mw.time, mw[c].state())
+            try:
+                seen.append(lines.get(timeout=0.05))
+            except queue.Empty:
+                pass
+            if not any("first frame drawn" in x for x in seen) or mw.tick_count % 20:
+                continue
+            xenv = {**os.environ, "DISPLAY": xdisplay}
+            tree = subprocess.run(["xwininfo", "-root", "-tree"], env=xenv, capture_output=True, text=True,
+                                  timeout=30).stdout
+            win = next((ln.split()[0] for ln in tree.splitlines() if '"MuJoCo' in ln), None)
+            if win is None:
+                continue
+            subprocess.run(["import", "-window", win, str(shot)], env=xenv, check=True, timeout=60)
             img = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
-            if img.std() > 10 or time.monotonic() > deadline:
+            r, g, b = img[..., 0], img[..., 1], img[..., 2]
+            red = np.count_nonzero((r > 150) & (g < 110) & (b < 110))
+            blue = np.count_nonzero((b > 150) & (r < 110) & (g < 150))
+            if red > 200 and blue > 200:
                 break
-            time.sleep(1.0)
-        assert img.std() > 10, "the window stayed blank"
-        os.environ.get("GAMBOL_KEEP_SHOT") and shutil.copy(shot, os.environ["GAMBOL_KEEP_SHOT"])
+        assert img is not None, "no window was drawn:\n" + "\n".join(seen)
+        assert red > 200 and blue > 200, (red, blue)     # both characters, each in its colour
+        if os.environ.get("GAMBOL_KEEP_SHOT"):
+            shutil.copy(shot, os.environ["GAMBOL_KEEP_SHOT"])
+        proc.send_signal(15)
+        assert proc.wait(30) == 0
+        assert not any("Traceback" in x for x in seen)
     finally:
-        run.stop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        pub.close()

@@ -29,6 +29,10 @@ _MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_
                  "characters")
 
 
+COLORS = ((0.85, 0.25, 0.2), (0.2, 0.4, 0.9), (0.2, 0.75, 0.3), (0.9, 0.75, 0.2))   # several characters
+COLOR_NAMES = ("red", "blue", "green", "gold")
+
+
 def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
@@ -87,6 +91,7 @@ class ViewerWindow(Node):
         self.controllers: deque[str] = deque(maxlen=3)
         self.actions: deque[str] = deque(maxlen=max(1, self.params["actions_shown"]))
         self.falls = 0
+        self.falls_by: list[str] = []   # several characters: whose each fall was
         self._first: tuple[float, float] | None = None  # (wall, sim) of the first state
         self._sync_s = self._sync_max = 0.0
         self._new_state = threading.Event()
@@ -113,6 +118,19 @@ class ViewerWindow(Node):
             else:
                 cm.stand_qpos(posed.data, angles or {})
         self.world = posed
+        self._tint(build)
+
+    def _tint(self, build: Any) -> None:
+        """Each character in its own colour (the viewer's copy of the model only), so the pair can be told
+        apart; the overlay names the colours."""
+        m = self.world.model
+        for i, cid in enumerate(self.characters):
+            ids = {int(mujoco_id) for mujoco_id in (self.world.character_model.body_id(b)
+                                                    for b in build.comps[cid].character_bodies)}
+            for g in range(m.ngeom):
+                if int(m.geom_bodyid[g]) in ids and m.geom_rgba[g, 3] > 0:
+                    m.geom_matid[g] = -1
+                    m.geom_rgba[g, :3] = COLORS[i % len(COLORS)]
 
     def _joint_groups(self) -> dict[str, list[str]]:
         """Joint groups for the overlay: the character's `limb:` of each joint (one group per joint if none)."""
@@ -189,6 +207,7 @@ class ViewerWindow(Node):
 
     def on_message(self, topic: str, msg: dict[str, Any]) -> None:
         if self.characters and topic.endswith("/state") and topic[:-len("/state")] in self.posers:
+            msg["_character"] = topic[:-len("/state")]
             self.latest_by[topic[:-len("/state")]] = msg
             self.on_state(msg)
             return
@@ -205,6 +224,7 @@ class ViewerWindow(Node):
                 self.controllers.appendleft(f"{msg['t']:.2f} {data.get('node', msg['source'])}: {name}".strip())
             elif kind == "fall":
                 self.falls += 1
+                self.falls_by.append(str(data.get("character", "")))
             elif kind == "sim" and data.get("what") in ("pause", "resume", "step", "speed"):
                 self.paused = bool(data.get("paused"))      # what the sim did, not what was asked
                 self.speed = float(data.get("realtime_factor") or self.speed)
@@ -257,6 +277,18 @@ class ViewerWindow(Node):
                 right.append(a[:40])
         return "\n".join(left), "\n".join(right)
 
+    def character_overlay(self, st: dict[str, Any], with_time: bool) -> tuple[str, str]:
+        """One character's block of the overlay with several characters: who drives each joint group, its
+        poses, its physics modifiers and falls (the clock and the controllers once, in the first block)."""
+        left, right = self.overlay(st)
+        rows = list(zip(left.split("\n"), right.split("\n"), strict=True))
+        groups = set(self.limbs)
+        keep = [r for r in rows if r[0] in groups or r[0].startswith("pose ") or r[0] == "physics"
+                or (with_time and r[0] in ("time", "realtime x", "clock", "controller", ""))]
+        falls = sum(1 for e in self.falls_by if e == st.get("_character"))
+        keep.insert(1 if with_time else 0, ("falls", str(falls)))
+        return "\n".join(k for k, _ in keep), "\n".join(v for _, v in keep)
+
     def texts(self, st: dict[str, Any]) -> list[tuple[Any, tuple[str, str]]]:
         """The overlay (top left) and, while shown, the cheat sheet (top right). Several characters: one
         overlay each (the first top left, the second bottom left, more below the first), titled by character."""
@@ -265,11 +297,11 @@ class ViewerWindow(Node):
         out = []
         if self.params["overlay"] and self.characters:
             cols: list[tuple[str, str]] = []
-            for c in self.characters:
+            for i, c in enumerate(self.characters):
                 cst = self.latest_by.get(c)
                 if cst is not None:
-                    left, right = self.overlay(cst)
-                    cols.append((f"[{c}]\n{left}", f"\n{right}"))
+                    left, right = self.character_overlay(cst, with_time=i == 0)
+                    cols.append((f"[{c}]\n{left}", f"{COLOR_NAMES[i % len(COLORS)]}\n{right}"))
             if cols:
                 out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, cols[0] if len(cols) < 3 else
                             ("\n".join(c[0] for c in cols[::2]), "\n".join(c[1] for c in cols[::2]))))
