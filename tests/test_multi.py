@@ -225,3 +225,39 @@ def test_killing_reds_controller_lapses_only_reds_targets(launch, tmp_path: Path
     b = rep["bodies"]
     assert b["blue/RightHand"][2] > b["blue/Head"][2]
     assert rep["nodes"]["red_arms"]["status"] == "failed" and rep["nodes"]["blue_arms"]["status"] != "failed"
+
+
+def test_script_api_across_characters() -> None:
+    """The script host bound to blue: `skeleton` is blue, `getPosition("red/Head")`, `isColliding(skeleton,
+    "red")` and `impactedBy()` reach red."""
+    from gambol.scripting.api import ScriptContext, _Functions
+    from gambol.scripting.mirror import ModelMirror
+
+    mw = MultiWorld("flat", PAIR, initial_pose="Stand")
+    mirror = ModelMirror("flat", characters=PAIR, character_id="blue")
+    ctx = ScriptContext("probe", "blue", mirror)
+    fn = _Functions(ctx)
+    assert set(mirror.character_bodies) == {n for n in mw["blue"].body_names if "/" not in n and n != "world"}
+    mw["red"].set_pose("keyframe", "Jab", blend=0.12)
+    hit = None
+    for _ in range(60):
+        mw.tick()
+        st = mw["blue"].state()
+        ctx.begin({**st, "source": "sim"})
+        for ev in mw.drain_events():
+            ctx.add_event({"event": ev["event"], "t": ev["t"], "data": ev["data"]})
+        impacts = ctx.skeleton.impactedBy(min_force=20.0)
+        if impacts and hit is None:
+            hit = (impacts[0], fn.is_colliding(ctx.skeleton, "red"))
+        ctx.end_step()
+    assert hit is not None, "blue's impact sensor never fired"
+    first, colliding = hit
+    assert first["by_character"] == "red" and first["by"].startswith("red/") and first["force"] >= 20.0
+    assert "/" not in first["body"] and first["impulse"] > 0.0
+    assert colliding
+    head = fn.get_position("red/Head")
+    assert np.allclose(head, mw.data.xpos[mw.model.body("red/Head").id], atol=1e-9)
+    # only blue's events reach blue's scripts
+    ctx.add_event({"event": "impact", "t": 1.0, "data": {"character": "red", "body": "LeftHand", "by": "blue/Torso",
+                                                           "force": 99.0}})
+    assert ctx.skeleton.impactedBy() == []
