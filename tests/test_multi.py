@@ -74,7 +74,15 @@ def test_a_modifier_on_blue_does_not_touch_red() -> None:
     red_mass = float(m.body_mass[red_torso])
     contype = m.geom_contype.copy()
     blue.modifiers.apply("mass_scale", "Torso", {"scale": 3.0})            # `Torso` is blue's own, seen from blue
-    blue.modifiers.apply("cut_forces", "RightFoot", {"mode": "impulse"})   # (no hold welds with several)
+    blue.modifiers.apply("cut_forces", "RightFoot", {})                  # hold mode: blue's own hold welds
+    blue.modifiers.apply("planar", "", {"on": True})                     # blue's own rail
+    active = [m.equality(e).name for e in range(m.neq) if mw.data.eq_active[e]]
+    assert active and all(n.startswith("blue/") for n in active), active
+    assert not [n for n in red.body_names + blue.body_names if "gambol" in n]   # the machinery stays out
+    contype_before_skis = m.geom_contype.copy()
+    blue.modifiers.apply("geometry", "", {"variant": "ski", "blend": 0.0})     # blue on skis, red not
+    swapped = {m.geom(g).name for g in np.nonzero(m.geom_contype != contype_before_skis)[0]}
+    assert swapped and all(n.startswith("blue/") for n in swapped), swapped
     assert m.body_mass[blue_torso] == pytest.approx(3.0 * red_mass)
     assert m.body_mass[red_torso] == red_mass
     red_geoms = np.nonzero(red._char_mask[m.geom_bodyid])[0]

@@ -88,7 +88,7 @@ class CharacterModel:
         self.root_id = self._body_id(self.character_root)
         # bodies named gambol_* are toolkit machinery (the modifiers' planar rail): not part of any report
         all_named = [(i, m.body(i).name) for i in range(1, m.nbody)
-                     if m.body(i).name and not m.body(i).name.startswith(INTERNAL_PREFIX)]
+                     if m.body(i).name and not modifiers.is_internal_name(m.body(i).name)]
         if self.prefix:
             # this character's bodies by their own names; the model's names (`red/Head`) resolve too
             all_named = [(i, self.view_name(n)) for i, n in all_named]

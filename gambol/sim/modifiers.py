@@ -159,7 +159,8 @@ class Modifiers:
             self.character = {b for b in range(m.nbody) if m.body_rootid[b] == self.root}
         self.character.add(self.root)
         self.poses = Poses(m)
-        self.planar = Planar(m, self.data, self.root, _forward_axis(cfg))
+        cm = getattr(world, "character_model", None)
+        self.planar = Planar(m, self.data, self.root, _forward_axis(cfg), getattr(cm, "prefix", "") or "")
         self.contacts = ContactForces(m, self.data, self.character)
         self.axis = AxisScale(self.contacts, np.asarray(m.body_parentid))
         self.cut = CutForces(self.contacts, self.poses, self._emit)

@@ -34,7 +34,8 @@ WELD_SOLIMP = (0.99, 0.9999, 0.001, 0.5, 2.0)
 
 def is_internal_name(name: str) -> bool:
     """True for bodies, joints and equalities added by the modifiers (not part of any scene)."""
-    return name.startswith(INTERNAL_PREFIX)
+    # several characters (docs/multi.md): each one's machinery carries its prefix, `red/gambol_rail`
+    return name.startswith(INTERNAL_PREFIX) or ("/" in name and name.rsplit("/", 1)[-1].startswith(INTERNAL_PREFIX))
 
 
 class ModifierError(ValueError):

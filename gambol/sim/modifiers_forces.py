@@ -268,7 +268,8 @@ class CutForces:
         self.hold_eq: dict[int, int] = {}
         for e in range(m.neq):
             name = m.equality(e).name
-            if name.startswith(HOLD_EQ_PREFIX):
+            # several characters: `red/gambol_hold:Pelvis` (docs/multi.md)
+            if name.startswith(HOLD_EQ_PREFIX) or name.split("/", 1)[-1].startswith(HOLD_EQ_PREFIX):
                 self.hold_eq[int(m.eq_obj1id[e])] = e
         self.entries: dict[int, dict] = {}
         self._gcls: np.ndarray | None = None

@@ -136,7 +136,7 @@ class Geometry:
         self.replaced: dict[int, list[int]] = {}  # ski -> foot geoms it stands in for
         names = self._configured_skis(cfg)
         for g in range(model.ngeom):
-            name = model.geom(g).name
+            name = model.geom(g).name.rsplit("/", 1)[-1]   # several characters: `red/right_ski` (docs/multi.md)
             if model.geom_bodyid[g] not in chars:
                 continue
             if (names is not None and name in names) or (names is None and _is_ski_name(name)):

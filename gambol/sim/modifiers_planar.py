@@ -67,13 +67,15 @@ def add_rail(spec: mujoco.MjSpec, root: str) -> None:
 class Planar:
     """Run-time side of planar mode for one World."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, root: int, forward: np.ndarray):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, root: int, forward: np.ndarray,
+                 prefix: str = ""):
+        """``prefix``: one character of several (docs/multi.md): its own rail, `red/gambol_rail`."""
         self.model, self.data = model, data
         self.root = root
         self.forward = unit(np.asarray(forward, float))
-        self.eq = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, PLANAR_EQ)
-        base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, RAIL_BASE)
-        rail = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, RAIL)
+        self.eq = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, prefix + PLANAR_EQ)
+        base = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + RAIL_BASE)
+        rail = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, prefix + RAIL)
         self.available = self.eq >= 0 and base >= 0 and rail >= 0
         if not self.available:
             return

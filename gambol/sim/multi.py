@@ -22,6 +22,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from . import modifiers
 from .character import (
     CharacterError,
     CharacterSource,
@@ -144,6 +145,9 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
         source = resolve_character(e.character)
         char_msgs: list[str] = []
         char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs)
+        # the run-time switches' machinery (planar rail, hold welds, dormant skis) per character, inside its own
+        # spec: attached with its prefix (`red/gambol_rail`), so planar mode and force cuts apply to one character
+        modifiers.prepare_spec(char, source.cfg)
         prefix = f"{e.id}/"
         _collide_with_others(char, entries.index(e), len(entries))
         frame = spec.worldbody.add_frame(pos=[e.pos[0], e.pos[1], 0.0], quat=_heading_quat(e.heading_deg))

@@ -1,7 +1,7 @@
 # The sparring demo's combination (launch/spar.yaml): red, 0.75 m in front of blue and facing it, throws a
 # jab, a straight right and a low front kick, each followed by a return to the guard stance, then stops. The
 # ankles balance between the moves; during the kick the left (stance) ankle and hip keep the body over the foot
-# (the kick runs in 3D: planar mode is not available with several characters in a scene, docs/multi.md).
+# (the kick runs in 3D, without planar mode: the partner's hits push red out of any plane).
 doc: red's jab, cross and low kick at a partner in front (launch/spar.yaml)
 sequences:
   combo:
