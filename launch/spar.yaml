@@ -9,6 +9,9 @@
 name: spar
 description: Two humanoids spar; red punches and kicks from a sequence, blue blocks and balances (reactive layer).
 duration: 16
+# a lockstep participant that does not answer within lockstep_timeout_s is left out of that tick (and the run is
+# then no longer reproducible): five Python nodes on a busy 2-core machine can take seconds for one tick
+lockstep_timeout_s: 30
 nodes:
   - id: sim
     node: sim
@@ -16,6 +19,7 @@ nodes:
       scene: flat
       initial_pose: Stand
       seed: 0
+      lockstep_timeout_s: 30    # the sim's own wait for the acks (the top-level key: the nodes' barrier waits)
       characters:
         - {id: red, pos: [0.0, 0.0], heading_deg: 0}
         - id: blue

@@ -78,9 +78,9 @@ def test_both_end_on_their_feet_measured_from_the_sim(spar_runs) -> None:
 
 
 def test_two_lockstep_spar_runs_give_the_same_state_hash(spar_runs) -> None:
+    assert [r["measurements"]["lockstep_stalls"] for r in spar_runs] == [0, 0]   # nobody was left out of a tick
     a, b = (r["measurements"]["state_hash"] for r in spar_runs)
     assert a == b
-    assert spar_runs[0]["measurements"]["lockstep_stalls"] == 0
 
 
 def test_spar_play_a_pad_drives_only_its_character(tmp_path) -> None:
