@@ -89,7 +89,7 @@ class ModelMirror:
     def body_id(self, name: str) -> int:
         if self.others or self.character_model.prefix:     # names as this character sees them
             try:
-                return self.character_model._body_id(name)
+                return self.character_model.body_id(name)
             except KeyError:
                 return -1
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
