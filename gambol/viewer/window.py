@@ -25,7 +25,12 @@ from gambol.viewer.cheatsheet import cheat_sheet
 from gambol.viewer.controls import Controls
 
 # sim params the viewer needs to build the same model; `None` here means "take it from the sim's config"
-_MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_rate", "seed", "world", "modifiers")
+_MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_rate", "seed", "world", "modifiers",
+                 "characters")
+
+
+COLORS = ((0.85, 0.25, 0.2), (0.2, 0.4, 0.9), (0.2, 0.75, 0.3), (0.9, 0.75, 0.2))   # several characters
+COLOR_NAMES = ("red", "blue", "green", "gold")
 
 
 def has_display() -> bool:
@@ -47,11 +52,16 @@ class ViewerWindow(Node):
         return {**sim_params, **own}
 
     def configure(self) -> None:
-        from gambol.media.render import StatePoser, world_from_sim_params
-
-        self.world = world_from_sim_params(self._model_params())
         import mujoco
 
+        from gambol.media.render import StatePoser, world_from_sim_params
+
+        self.characters: list[str] = []     # several characters (docs/multi.md): one State per character
+        chars = self._model_params().get("characters") or []
+        if chars:
+            self._configure_multi(chars)
+        else:
+            self.world = world_from_sim_params(self._model_params())
         self.model = self.world.model
         if not self.params["nice"]:
             self.model.light_castshadow[:] = 0
@@ -67,6 +77,8 @@ class ViewerWindow(Node):
         self.speed = self.controls.factor
         self.attract = ""  # the attract mode's step (director events), shown until a user takes over
         self.poser = StatePoser(self.model)
+        self.posers = {c: StatePoser(self.model, prefix=f"{c}/") for c in self.characters}
+        self.latest_by: dict[str, dict[str, Any]] = {}
         self.limbs = self._joint_groups()
         self.handle: Any = None
         self._open_s = 0.0
@@ -79,11 +91,46 @@ class ViewerWindow(Node):
         self.controllers: deque[str] = deque(maxlen=3)
         self.actions: deque[str] = deque(maxlen=max(1, self.params["actions_shown"]))
         self.falls = 0
+        self.falls_by: list[str] = []   # several characters: whose each fall was
         self._first: tuple[float, float] | None = None  # (wall, sim) of the first state
         self._sync_s = self._sync_max = 0.0
         self._new_state = threading.Event()
         self._drawing = False
         self._drawer: threading.Thread | None = None
+
+    def _configure_multi(self, chars: list[dict[str, Any]]) -> None:
+        """The scene with every character, each placed in its start pose; `self.world` is the first one's view
+        (joint groups, camera). Its States come on CHARACTER/state (the viewer's `characters` param wires them)."""
+        from gambol.sim.model import CharacterModel, PosedModel
+        from gambol.sim.multi import build_scene, parse_characters
+
+        params = self._model_params()
+        entries = parse_characters(chars)
+        build = build_scene(params.get("scene", "flat"), entries, 1.0 / float(params.get("physics_rate", 500.0)))
+        self.characters = [e.id for e in entries]
+        posed = None
+        for e in entries:
+            cm = CharacterModel(shared=build, character_id=e.id)
+            pose = e.initial_pose or params.get("initial_pose")
+            angles = cm.pose_angles(pose) if pose else None
+            if posed is None:
+                posed = PosedModel(cm, angles)
+            else:
+                cm.stand_qpos(posed.data, angles or {})
+        self.world = posed
+        self._tint(build)
+
+    def _tint(self, build: Any) -> None:
+        """Each character in its own colour (the viewer's copy of the model only), so the pair can be told
+        apart; the overlay names the colours."""
+        m = self.world.model
+        for i, cid in enumerate(self.characters):
+            ids = {int(mujoco_id) for mujoco_id in (self.world.character_model.body_id(b)
+                                                    for b in build.comps[cid].character_bodies)}
+            for g in range(m.ngeom):
+                if int(m.geom_bodyid[g]) in ids and m.geom_rgba[g, 3] > 0:
+                    m.geom_matid[g] = -1
+                    m.geom_rgba[g, :3] = COLORS[i % len(COLORS)]
 
     def _joint_groups(self) -> dict[str, list[str]]:
         """Joint groups for the overlay: the character's `limb:` of each joint (one group per joint if none)."""
@@ -130,6 +177,12 @@ class ViewerWindow(Node):
             cam.distance, cam.azimuth, cam.elevation = p["distance"], p["azimuth"], p["elevation"]
             mujoco.mj_kinematics(self.model, self.data)
             cam.lookat[:] = self.data.xpos[self.world.root_id]
+            if self.characters:     # several: look at the middle of them, no tracking of one
+                root = self.world.character_root.split("/")[-1]
+                roots = [self.data.xpos[self.world.character_model.body_id(f"{c}/{root}")] for c in self.characters]
+                cam.lookat[:] = sum(roots) / len(roots)
+                cam.distance = max(cam.distance, 1.5 + float(max(abs(r - cam.lookat).max() for r in roots)) * 2.5)
+                return
             if p["track"]:
                 cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
                 cam.trackbodyid = int(self.world.root_id)
@@ -153,6 +206,11 @@ class ViewerWindow(Node):
             self.log.info("first state: t=%.3f s from %s", msg["time"], msg["source"])
 
     def on_message(self, topic: str, msg: dict[str, Any]) -> None:
+        if self.characters and topic.endswith("/state") and topic[:-len("/state")] in self.posers:
+            msg["_character"] = topic[:-len("/state")]
+            self.latest_by[topic[:-len("/state")]] = msg
+            self.on_state(msg)
+            return
         if topic == "targets" and msg.get("pose"):
             self.pose_by_layer[msg["layer"]] = msg["pose"]
         elif topic == "events":
@@ -166,6 +224,7 @@ class ViewerWindow(Node):
                 self.controllers.appendleft(f"{msg['t']:.2f} {data.get('node', msg['source'])}: {name}".strip())
             elif kind == "fall":
                 self.falls += 1
+                self.falls_by.append(str(data.get("character", "")))
             elif kind == "sim" and data.get("what") in ("pause", "resume", "step", "speed"):
                 self.paused = bool(data.get("paused"))      # what the sim did, not what was asked
                 self.speed = float(data.get("realtime_factor") or self.speed)
@@ -218,12 +277,39 @@ class ViewerWindow(Node):
                 right.append(a[:40])
         return "\n".join(left), "\n".join(right)
 
+    def character_overlay(self, st: dict[str, Any], with_time: bool) -> tuple[str, str]:
+        """One character's block of the overlay with several characters: who drives each joint group, its
+        poses, its physics modifiers and falls (the clock and the controllers once, in the first block)."""
+        left, right = self.overlay(st)
+        rows = list(zip(left.split("\n"), right.split("\n"), strict=True))
+        groups = set(self.limbs)
+        keep = [r for r in rows if r[0] in groups or r[0].startswith("pose ") or r[0] == "physics"
+                or (with_time and r[0] in ("time", "realtime x", "clock", "controller", ""))]
+        falls = sum(1 for e in self.falls_by if e == st.get("_character"))
+        keep.insert(1 if with_time else 0, ("falls", str(falls)))
+        return "\n".join(k for k, _ in keep), "\n".join(v for _, v in keep)
+
     def texts(self, st: dict[str, Any]) -> list[tuple[Any, tuple[str, str]]]:
-        """The overlay (top left) and, while shown, the cheat sheet (top right)."""
+        """The overlay (top left) and, while shown, the cheat sheet (top right). Several characters: one
+        overlay each (the first top left, the second bottom left, more below the first), titled by character."""
         import mujoco
 
         out = []
-        if self.params["overlay"]:
+        if self.params["overlay"] and self.characters:
+            cols: list[tuple[str, str]] = []
+            for i, c in enumerate(self.characters):
+                cst = self.latest_by.get(c)
+                if cst is not None:
+                    left, right = self.character_overlay(cst, with_time=i == 0)
+                    cols.append((f"[{c}]\n{left}", f"{COLOR_NAMES[i % len(COLORS)]}\n{right}"))
+            if cols:
+                out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, cols[0] if len(cols) < 3 else
+                            ("\n".join(c[0] for c in cols[::2]), "\n".join(c[1] for c in cols[::2]))))
+            if len(cols) >= 2:
+                rest = cols[1::2]
+                out.append((mujoco.mjtGridPos.mjGRID_BOTTOMLEFT, ("\n".join(c[0] for c in rest),
+                                                                  "\n".join(c[1] for c in rest))))
+        elif self.params["overlay"]:
             out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, self.overlay(st)))
         if self.controls.help:
             out.append((mujoco.mjtGridPos.mjGRID_TOPRIGHT, self.sheet))
@@ -258,7 +344,15 @@ class ViewerWindow(Node):
                 continue
             t0 = time.monotonic()
             with handle.lock():
-                if fresh:
+                if fresh and self.characters:
+                    import mujoco as mj
+
+                    for c, cst in list(self.latest_by.items()):     # each character from its own State
+                        self.posers[c].apply(self.data, cst, kinematics=False)
+                    mj.mj_kinematics(self.model, self.data)
+                    mj.mj_comPos(self.model, self.data)
+                    mj.mj_camlight(self.model, self.data)
+                elif fresh:
                     self.poser.apply(self.data, st)
                 self.controls.perturb(self.model, self.data, self.scratch, handle.perturb, t0, self.paused)
             if t0 >= next_text or not fresh:
