@@ -4,8 +4,29 @@ sequence, without falling, each move reaching its pose (key joints measured by t
 from __future__ import annotations
 
 
+def flights(events: list[dict], feet: tuple[str, ...] = ("RightFoot", "LeftFoot")) -> list[float]:
+    """Intervals (s) in which no foot touches the ground, from the sim's watched contact events."""
+    down = dict.fromkeys(feet, True)
+    out: list[float] = []
+    lift = None
+    for e in events:
+        if e["kind"] not in ("contact_begin", "contact_end"):
+            continue
+        foot = next((b for b in (e.get("a"), e.get("b")) if b in down), None)
+        if foot is None:
+            continue
+        down[foot] = e["kind"] == "contact_begin"
+        if not any(down.values()) and lift is None:
+            lift = e["t"]
+        elif any(down.values()) and lift is not None:
+            out.append(e["t"] - lift)
+            lift = None
+    return out
+
+
 def test_moves_in_sequence(launch):
-    run = launch("moves", "--headless", "--lockstep")
+    # the feet's ground contacts are watched: the hop's flight is measured from them
+    run = launch("moves", "--headless", "--lockstep", "--set", 'sim.watch=[["RightFoot", "world"], ["LeftFoot", "world"]]')
     assert run.wait(150) == 0, run.output()
     report = run.report()
     seq = report["node_reports"]["sequencer"]
@@ -39,6 +60,11 @@ def test_moves_in_sequence(launch):
     air = visits[("hop", "Air")]
     assert air["why"] == "sensor right_foot_loaded off" and air["root_max"] > standing + 0.03
     assert visits[("hop", "Land")]["why"].startswith("contact touching RightFoot/ground")
+    # ... for at least 0.15 s: no foot on the ground (measured 0.21 s; 0.06 s before HopPush was retuned)
+    hop_t = visits[("hop", "Push")]["t"]
+    airborne = flights([e for e in report["events"] if e["t"] >= hop_t])
+    print(f"\nmoves, hop (push at {hop_t:.2f} s): flights without foot contact (s) {[round(f, 3) for f in airborne]}")
+    assert airborne and max(airborne) >= 0.15, airborne
     # kick and hop ran in planar mode, switched from their sequences
     planar = [(e["t"], e.get("on")) for e in report["events"] if e["kind"] == "physics" and e.get("op") == "planar"]
     assert [on for _t, on in planar] == [True, False, True]

@@ -37,14 +37,14 @@ HopCrouch:
 HopPush:
   doc: fast extension of hips, knees and ankles (toes pushing), arms swing forward; the take-off of a hop
   base: Stand
-  pose_gain: 1.4
+  pose_gain: 1.5
   joints:
     right_hip_y: 0
     left_hip_y: 0
     right_knee: 0
     left_knee: 0
-    right_ankle_y: -15
-    left_ankle_y: -15
+    right_ankle_y: -17
+    left_ankle_y: -17
     waist_y: 0
     right_shoulder_y: 60
     left_shoulder_y: 60
