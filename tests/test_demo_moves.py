@@ -26,7 +26,8 @@ def flights(events: list[dict], feet: tuple[str, ...] = ("RightFoot", "LeftFoot"
 
 def test_moves_in_sequence(launch):
     # the feet's ground contacts are watched: the hop's flight is measured from them
-    run = launch("moves", "--headless", "--lockstep", "--set", 'sim.watch=[["RightFoot", "world"], ["LeftFoot", "world"]]')
+    run = launch("moves", "--headless", "--lockstep",
+                 "--set", 'sim.watch=[["RightFoot", "world"], ["LeftFoot", "world"]]')
     assert run.wait(150) == 0, run.output()
     report = run.report()
     seq = report["node_reports"]["sequencer"]
