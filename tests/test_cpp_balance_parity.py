@@ -124,6 +124,16 @@ def test_bad_params_are_refused_by_both(balance_bin: Path, tmp_path: Path, param
     assert needle in out.stderr, out.stderr
 
 
+def test_parity_through_crossover_steps(balance_bin: Path) -> None:
+    # a sideways push that rolls the body onto the left foot: the right foot crosses over in front of it
+    params = {"crossover": True, "cross_trigger": 0.0, "first_step_margin": 0.08}
+    states = record_states([push_spec("+y", 300.0, t=0.5)], 2.0, params)
+    par, py, ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    assert ctrl.crossovers >= 1, "no crossover step: the parity would not cover it"
+
+
 def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: list) -> None:
     par, py, ctrl, stats = _run_both(balance_bin, recording, {})
     assert not par.mismatches, "\n".join(par.mismatches[:20])

@@ -62,6 +62,7 @@ class BalanceController(ReactiveController):
     # -- setup ------------------------------------------------------------------------------------------
     def configure(self) -> None:
         p = self.params
+        self.crossovers = 0     # crossover steps taken (tests look at it)
         # names through the character's roles, checked here: a missing role is a RoleError naming the
         # character file and the role now, never a KeyError in the middle of a run
         roles = self.roles = roles_of(p["character"])
@@ -117,6 +118,8 @@ class BalanceController(ReactiveController):
         self.anchor: dict[str, np.ndarray] = {}
         self.lost = False
         self.closing = False
+        self.crossing = False
+        self.cross_side = 0.0
         self.last: dict[str, Any] = {}
 
     def on_activate(self, view: StateView | None, reason: str) -> None:
@@ -243,7 +246,10 @@ class BalanceController(ReactiveController):
                 self.still_since = math.inf
             settled = view.time - self.stand_since >= p["settle_time"]
             if p["stepping"] and settled and self.steps < p["max_steps"] and len(down) >= 1:
-                if cp_out > p["step_margin"]:
+                # the first step from quiet stance may start before the capture point leaves the support
+                # (first_step_margin < 0: the push is still on and the sooner the foot moves the shorter the
+                # step); later steps wait until it is step_margin outside the (wider) stance
+                if cp_out > (p["first_step_margin"] if self.steps == 0 else p["step_margin"]):
                     self._start_swing(view, cp, down, H2)
                 else:
                     self._maybe_close(view, cp, down, H2, soles)
@@ -329,6 +335,8 @@ class BalanceController(ReactiveController):
     def _begin(self, view: StateView, side: str, closing: bool = False) -> None:
         self.mode = SWING
         self.closing = closing
+        self.crossing = False
+        self.cross_side = 0.0
         self.swing_side = side
         self.swing_t0 = view.time
         self.swing_from = view.pos(self.legs_names[side].foot)
@@ -350,6 +358,12 @@ class BalanceController(ReactiveController):
             if other not in down:
                 return
         self._begin(view, side)
+        # the capture point beyond the stance foot, away from the swing side: a crossover step (the swing foot
+        # passes in front of, or behind, the stance foot to land past it), decided once per step
+        rel = H2.T @ (cp - self.sole_world(view, other)[:2])
+        toward = rel[1] if side == "right" else -rel[1]
+        self.crossing = bool(self.params["crossover"] and toward > self.params["cross_trigger"])
+        self.crossovers += self.crossing
 
     def _plan_landing(self, view: StateView, cp: np.ndarray, H2: np.ndarray, ground_z: float, s: float,
                       omega: float) -> np.ndarray:
@@ -373,7 +387,18 @@ class BalanceController(ReactiveController):
             rel = rel * ((dist + p["step_bias"]) / dist)
         rel[0] = clamp(rel[0], -p["max_step_back"], p["max_step"])
         w, wmax = p["min_width"], p["max_width"]
-        rel[1] = clamp(rel[1], -wmax, -w) if self.swing_side == "right" else clamp(rel[1], w, wmax)
+        if self.crossing:
+            # across the stance foot: at least cross_ahead in front of it (behind it when the capture point
+            # is behind) so the lower legs pass each other, at most cross_width past it
+            ahead = p["cross_ahead"]
+            if self.cross_side == 0.0:      # in front or behind: chosen at the first plan, then kept
+                self.cross_side = 1.0 if rel[0] >= -0.5 * ahead else -1.0
+            rel[0] = max(rel[0], ahead) if self.cross_side > 0.0 else min(rel[0], -ahead)
+            rel[0] = clamp(rel[0], -p["max_step_back"], p["max_step"])
+            cw = p["cross_width"]
+            rel[1] = clamp(rel[1], -wmax, cw) if self.swing_side == "right" else clamp(rel[1], -cw, wmax)
+        else:
+            rel[1] = clamp(rel[1], -wmax, -w) if self.swing_side == "right" else clamp(rel[1], w, wmax)
         sole = st[:2] + H2 @ rel
         # ankle above the sole centre (foot flat, heading yaw)
         off = H2 @ self.sole_center[:2]
@@ -397,6 +422,11 @@ class BalanceController(ReactiveController):
             self.land_target = self._plan_landing(view, cp, H2, ground_z, s, self.last["omega"])
         k = smoothstep((s - 0.1) / 0.8)
         foot = self.swing_from + (self.land_target - self.swing_from) * k
+        if self.crossing:
+            # fore-aft first, sideways later: the foot clears the stance foot before it crosses its line
+            d = self.land_target - self.swing_from
+            kx, ky = smoothstep((s - 0.05) / 0.5), smoothstep((s - 0.3) / 0.6)
+            foot = self.swing_from + Hz @ (np.array([kx, ky, k]) * (Hz.T @ d))
         lift = p["swing_height"] * math.sin(math.pi * min(s, 1.0))
         foot[2] = self.land_target[2] + lift - (0.03 if s >= 1.0 else 0.0)
         self._leg_to(view, q, swing, foot, pelvis, Rp, toe_off=False)

@@ -84,6 +84,8 @@ class Balance : public ReactiveController {
     anchor_.clear();
     lost_ = false;
     closing_ = false;
+    crossing_ = false;
+    cross_side_ = 0.0;
     last_ = Last{};
   }
 
@@ -223,7 +225,9 @@ class Balance : public ReactiveController {
       }
       const bool settled = view.time - stand_since_ >= p_.settle_time;
       if (p_.stepping && settled && steps_ < p_.max_steps && !down.empty()) {
-        if (cp_out > p_.step_margin) start_swing(view, cp, down, H2);
+        // the first step from quiet stance may start before the capture point leaves the support (the push is
+        // still on and the sooner the foot moves the shorter the step); later steps wait for step_margin
+        if (cp_out > (steps_ == 0 ? p_.first_step_margin : p_.step_margin)) start_swing(view, cp, down, H2);
         else maybe_close(view, cp, down, H2, soles);
       }
     }
@@ -302,6 +306,8 @@ class Balance : public ReactiveController {
   void begin(const StateView& view, int side, bool closing) {
     mode_ = Mode::Swing;
     closing_ = closing;
+    crossing_ = false;
+    cross_side_ = 0.0;
     swing_side_ = side;
     swing_t0_ = view.time;
     swing_from_ = view.pos(legs_names_[side].foot);
@@ -328,9 +334,14 @@ class Balance : public ReactiveController {
       if (!contains(down, oth)) return;
     }
     begin(view, side, false);
+    // the capture point beyond the stance foot, away from the swing side: a crossover step (the swing foot
+    // passes in front of, or behind, the stance foot to land past it), decided once per step
+    const Vec2 rel = mul_t(H2, cp - xy(sole_world(view, oth)));
+    const double toward = side == 0 ? rel[1] : -rel[1];
+    crossing_ = p_.crossover && toward > p_.cross_trigger;
   }
 
-  Vec3 plan_landing(const StateView& view, Vec2 cp, const Mat2& H2, double ground_z, double s, double omega) const {
+  Vec3 plan_landing(const StateView& view, Vec2 cp, const Mat2& H2, double ground_z, double s, double omega) {
     const int stance = other(swing_side_);
     const Vec3 st = sole_world(view, stance);
     // where the capture point will be at touchdown: it diverges from the stance sole centre as
@@ -350,7 +361,18 @@ class Balance : public ReactiveController {
     if (dist > 1e-6) rel = rel * ((dist + p_.step_bias) / dist);
     rel[0] = clamp(rel[0], -p_.max_step_back, p_.max_step);
     const double w = p_.min_width, wmax = p_.max_width;
-    rel[1] = swing_side_ == 0 ? clamp(rel[1], -wmax, -w) : clamp(rel[1], w, wmax);
+    if (crossing_) {
+      // across the stance foot: at least cross_ahead in front of it (behind it when the capture point is
+      // behind) so the lower legs pass each other, at most cross_width past it
+      const double ahead = p_.cross_ahead;
+      if (cross_side_ == 0.0) cross_side_ = rel[0] >= -0.5 * ahead ? 1.0 : -1.0;   // chosen once, then kept
+      rel[0] = cross_side_ > 0.0 ? pymax(rel[0], ahead) : pymin(rel[0], -ahead);
+      rel[0] = clamp(rel[0], -p_.max_step_back, p_.max_step);
+      const double cw = p_.cross_width;
+      rel[1] = swing_side_ == 0 ? clamp(rel[1], -wmax, cw) : clamp(rel[1], -cw, wmax);
+    } else {
+      rel[1] = swing_side_ == 0 ? clamp(rel[1], -wmax, -w) : clamp(rel[1], w, wmax);
+    }
     const Vec2 sole = xy(st) + mul(H2, rel);
     // ankle above the sole centre (foot flat, heading yaw)
     const Vec2 off = mul(H2, c2);
@@ -374,6 +396,12 @@ class Balance : public ReactiveController {
     if (s < 1.0) land_target_ = plan_landing(view, cp, H2, ground_z, s, last_.omega);
     const double k = smoothstep((s - 0.1) / 0.8);
     Vec3 foot = swing_from_ + (land_target_ - swing_from_) * k;
+    if (crossing_) {
+      // fore-aft first, sideways later: the foot clears the stance foot before it crosses its line
+      const Vec3 l = mul_t(Hz, land_target_ - swing_from_);
+      const double kx = smoothstep((s - 0.05) / 0.5), ky = smoothstep((s - 0.3) / 0.6);
+      foot = swing_from_ + mul(Hz, Vec3{kx * l[0], ky * l[1], k * l[2]});
+    }
     const double lift = p_.swing_height * std::sin(kPi * pymin(s, 1.0));
     foot[2] = land_target_[2] + lift - (s >= 1.0 ? 0.03 : 0.0);
     leg_to(q, sw, foot, pelvis, Rp, false);
@@ -450,6 +478,8 @@ class Balance : public ReactiveController {
   bool lost_ = false;
   std::string lost_why_;
   bool closing_ = false;
+  bool crossing_ = false;
+  double cross_side_ = 0.0;   // a crossover lands in front (+1) or behind (-1); 0 until its first plan
   Last last_;
 };
 
