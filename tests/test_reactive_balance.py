@@ -48,10 +48,11 @@ def _steps(force: float, direction: str, params: dict) -> tuple[bool, int]:
     return ok, steps
 
 
-@pytest.mark.parametrize("direction,force", [("+x", 200.0), ("-x", 200.0)])
+@pytest.mark.parametrize("direction,force", [("+x", 200.0), ("-x", 200.0), ("+y", 200.0), ("-y", 200.0)])
 def test_stepping_saves_a_push_the_ankles_cannot(direction: str, force: float) -> None:
-    # Measured reach (docs/reactive.md): forward and backward 200 N x 0.2 s are survived with steps; the brief's
-    # 250-350 N aim is not reached in every direction (see `gambol bench push`).
+    # Measured reach (docs/reactive.md): 200 N x 0.2 s are survived with steps forward, backward and sideways
+    # (sideways fell with the stepping of before: a late first step, at most 0.45 m wide); the brief's
+    # 350 N aim is not reached in every direction (see `gambol bench push`).
     ok, steps = _steps(force, direction, {})
     assert ok and steps >= 1, f"{force} N toward {direction}: survived={ok}, steps={steps}"
     ok_no_step, _ = _steps(force, direction, {"stepping": False})

@@ -117,6 +117,7 @@ class BalanceController(ReactiveController):
         self.still_since = math.inf
         self.anchor: dict[str, np.ndarray] = {}
         self.lost = False
+        self.settle_from_next = False
         self.closing = False
         self.crossing = False
         self.cross_side = 0.0
@@ -124,8 +125,9 @@ class BalanceController(ReactiveController):
 
     def on_activate(self, view: StateView | None, reason: str) -> None:
         self.reset()
-        if view is not None:
-            self.stand_since = view.time
+        # the settle time runs from the first State it controls: the view at hand may be the last one it saw
+        # before it was switched off (an interactive switch arrives between States)
+        self.settle_from_next = view is not None
 
     # -- helpers ------------------------------------------------------------------------------------------
     def _model(self, view: StateView) -> None:
@@ -197,6 +199,9 @@ class BalanceController(ReactiveController):
         if self.ankle is not None:
             return self._update_ankle(view)
         self._model(view)
+        if self.settle_from_next:
+            self.stand_since = view.time
+            self.settle_from_next = False
         p = self.params
         pel = p["pelvis"]
         Rp = view.rot(pel)

@@ -83,6 +83,7 @@ class Balance : public ReactiveController {
     still_since_ = INFINITY;
     anchor_.clear();
     lost_ = false;
+    settle_from_next_ = false;
     closing_ = false;
     crossing_ = false;
     cross_side_ = 0.0;
@@ -91,7 +92,9 @@ class Balance : public ReactiveController {
 
   void on_controller_activate(std::optional<double> view_time, const std::string&) override {
     reset();
-    if (view_time) stand_since_ = *view_time;
+    // the settle time runs from the first State it controls (as the Python port, whose view at hand may be the
+    // last State it saw before it was switched off)
+    settle_from_next_ = view_time.has_value();
   }
 
   // -- helpers ------------------------------------------------------------------------------------------
@@ -173,6 +176,10 @@ class Balance : public ReactiveController {
   // -- the control law ----------------------------------------------------------------------------------
   std::optional<Targets> update(const StateView& view) override {
     model(view);
+    if (settle_from_next_) {
+      stand_since_ = view.time;
+      settle_from_next_ = false;
+    }
     const Mat3& Rp = view.rot(p_.pelvis);
     const Vec3 pelvis = view.pos(p_.pelvis);
     const double yaw = yaw_of(Rp);
@@ -479,6 +486,7 @@ class Balance : public ReactiveController {
   std::string lost_why_;
   bool closing_ = false;
   bool crossing_ = false;
+  bool settle_from_next_ = false;
   double cross_side_ = 0.0;   // a crossover lands in front (+1) or behind (-1); 0 until its first plan
   Last last_;
 };
