@@ -9,7 +9,8 @@ The World's seed does not change a flat-scene run (nothing in it is random), so 
 scenarios: directions and forces that the search never saw.
 
 Run: python -m bench.tune_balance [--generations N] [--popsize N] [--out FILE.json]
-     (`pip install -e '.[tune]'` first: the `cma` package; it prints one JSON line per generation and the best params at the end)
+     (`pip install -e '.[tune]'` first: the `cma` package; it prints one JSON line per generation and the best
+     params at the end)
 """
 
 from __future__ import annotations
