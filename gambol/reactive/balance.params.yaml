@@ -42,17 +42,17 @@ params:
   near_ground: {type: float, default: 0.03, doc: "a sole this close to the ground counts for the support centre (m)"}
   swing_kd: {type: float, default: 0.1, doc: "stance leg during a swing: pelvis shift per m/s of COM velocity (s)"}
   stepping: {type: bool, default: true, doc: "take a step when the capture point leaves the support"}
-  step_margin: {type: float, default: 0.0, doc: "capture point this far outside the support triggers a step (m)"}
-  first_step_margin: {type: float, default: -0.05,
+  step_margin: {type: float, default: 0.08, doc: "capture point this far outside the support triggers a step (m)"}
+  first_step_margin: {type: float, default: 0.08,
     doc: "the same for the first step from quiet stance (m; negative: before the capture point leaves the
       support)"}
-  swing_time: {type: float, default: 0.3, min: 0.1, max: 2.0, doc: "swing duration (s)"}
+  swing_time: {type: float, default: 0.35, min: 0.1, max: 2.0, doc: "swing duration (s)"}
   swing_gain: {type: float, default: 2.0, min: 0.1, doc: "stiffness multiplier of the swing leg's hip and knee (1)"}
   swing_height: {type: float, default: 0.1, min: 0.0, max: 0.3, doc: "foot clearance at mid-swing (m)"}
   step_bias: {type: float, default: 0.05, doc: "land this far beyond the capture point (m)"}
-  max_step: {type: float, default: 0.65, min: 0.05, doc: "largest forward step from the stance sole (m)"}
+  max_step: {type: float, default: 0.55, min: 0.05, doc: "largest forward step from the stance sole (m)"}
   max_step_back: {type: float, default: 0.45, min: 0.05, doc: "largest backward step from the stance sole (m)"}
-  max_width: {type: float, default: 0.6, min: 0.05, doc: "largest lateral distance between the soles (m)"}
+  max_width: {type: float, default: 0.45, min: 0.05, doc: "largest lateral distance between the soles (m)"}
   min_width: {type: float, default: 0.12, min: 0.0, doc: "smallest lateral distance between the feet (m)"}
   close_distance: {type: float, default: 0.3, min: 0.0,
     doc: "feet farther apart than this (fore-aft, m) after a step: the rear foot steps up beside the front
@@ -68,8 +68,8 @@ params:
   cross_ahead: {type: float, default: 0.15, min: 0.0, doc: "a crossover lands at least this far ahead of (or behind) the stance sole (m)"}
   cross_width: {type: float, default: 0.35, min: 0.0, doc: "a crossover lands at most this far past the stance sole sideways (m)"}
   stance_width: {type: float, default: 0.18, min: 0.05, doc: "lateral distance of the soles after a closing step (m)"}
-  max_steps: {type: int, default: 8, min: 0, doc: "steps in a row before giving up"}
-  settle_time: {type: float, default: 0.05, min: 0.0, doc: "double support after a step before the next one (s)"}
+  max_steps: {type: int, default: 4, min: 0, doc: "steps in a row before giving up"}
+  settle_time: {type: float, default: 0.15, min: 0.0, doc: "double support after a step before the next one (s)"}
   rest_time: {type: float, default: 1.0, min: 0.0,
     doc: "s standing still (capture point inside, COM < 0.05 m/s) that resets the step count"}
   # lost balance
