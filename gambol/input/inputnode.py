@@ -74,6 +74,11 @@ class _BenchPresser:
         self.buttons = [str(b) for b in cfg.get("buttons", ["a", "b"])]
         self.action = str(cfg.get("action", "select_pose"))
         self.seed = int(cfg.get("seed", 0))
+        # interleaved benches: press only in the blocks of `phase` (block k = floor((now - t0) / block),
+        # pressing when k % 2 == phase); the bench's bare path presses in the others
+        self.t0 = float(cfg.get("t0", 0.0))
+        self.block = float(cfg.get("block", 0.0))
+        self.phase = int(cfg.get("phase", 0))
         self.log = log
         self.pad = VirtualPad()
         self.pad.attach()
@@ -95,6 +100,9 @@ class _BenchPresser:
         if self.stop_flag.wait(self.start_after):
             return
         for k in range(self.presses):
+            while self.block > 0 and int((time.monotonic() - self.t0) // self.block) % 2 != self.phase:
+                if self.stop_flag.wait(0.005):
+                    return
             button = self.buttons[k % len(self.buttons)]
             self.consumed.clear()
             t_press = time.monotonic()
@@ -166,7 +174,8 @@ class InputNode(Node):
         "window": Param("str", "auto", "keyboard window: auto (when a display and the keyboard backend exist), "
                         "always, never", choices=("auto", "always", "never")),
         "terminal": Param("bool", False, "read keys from this process's terminal (running the node by hand)"),
-        "bench": Param("dict", {}, "latency bench mode: {presses, period, hold, buttons, action, start_after}"),
+        "bench": Param("dict", {}, "latency bench mode: {presses, period, hold, buttons, action, start_after, "
+                       "t0, block, phase}"),
     }
     INPUTS = {"state": False}
     OUTPUTS = {"input/raw": LATEST, "actions": QUEUED}
@@ -195,6 +204,7 @@ class InputNode(Node):
         self.t_first: float | None = None
         self.seen_state = False
         self.activated_at = 0.0
+        self.cpu_at_activate = 0.0
         self.lockstep_polling = self.lockstep
         self.RATE = None if self.lockstep else float(p["rate"])  # lockstep: one poll per State
         headless = bool(self.config.get("headless"))
@@ -235,6 +245,7 @@ class InputNode(Node):
 
     def activate(self) -> None:
         self.activated_at = time.monotonic()
+        self.cpu_at_activate = time.process_time()
         if self.presser is not None:
             self.presser.start()
 
@@ -255,11 +266,23 @@ class InputNode(Node):
             self._poll(now)
 
     def on_state(self, msg: dict[str, Any]) -> None:
+        first = not self.seen_state
         self.seen_state = True
         if self.config_error is not None:
             self._refuse()
         elif self.source is not None and self.lockstep_polling:
             self._poll(msg["time"])
+        elif first:
+            self._drop_state()
+
+    def _drop_state(self) -> None:
+        """Realtime: the first State is all this node needs (a replay starts with it). Every further one (500
+        a second at 500 Hz control, 2.5 KB each) would wake this latency-critical loop between its polls and be
+        decoded for nothing, so the node unsubscribes."""
+        drop = getattr(self.bus, "drop_subscription", None)
+        if drop is not None:
+            drop("state")
+            self.report["state_unsubscribed"] = True
 
     def deactivate(self) -> None:
         if self.presser is not None:
@@ -278,7 +301,10 @@ class InputNode(Node):
                             "input_events": dict(sorted(self.input_events.items())),
                             "devices": {str(k): v for k, v in self.devices_seen.items()},
                             "raw_published": self.published_raw, "max_poll_us": round(self.max_poll_us, 1),
-                            "mean_poll_us": round(self.poll_s / max(1, self.polls) * 1e6, 2)})
+                            "mean_poll_us": round(self.poll_s / max(1, self.polls) * 1e6, 2),
+                            # the process's CPU share while active (all its threads): what the loop costs
+                            "cpu_share": round((time.process_time() - self.cpu_at_activate)
+                                               / max(1e-9, time.monotonic() - self.activated_at), 4)})
 
     def run(self) -> int:
         rc = super().run()
