@@ -172,9 +172,7 @@ class Bus:
         self.node_id = node_id
         # bound to one character (docs/multi.md): the node says `state`, `targets`, ...; on the wire (and in
         # everything the bus counts or names: stats, seqs, barriers) they are `red/state`, `red/targets`
-        self.namespace = namespace
-        self._wire: dict[str, str] = {t: f"{namespace}/{t}" for t in codec.character_topics()} if namespace else {}
-        self._local: dict[str, str] = {w: t for t, w in self._wire.items()}
+        self._bind_namespace(namespace)
         if self._wire and policies:
             policies = {self._wire.get(t, t): p for t, p in policies.items()}
         self.ctx = context or zmq.Context.instance()
@@ -332,6 +330,12 @@ class Bus:
                 paused = True
         if paused:
             self._rebuild_items()
+
+    def _bind_namespace(self, namespace: str) -> None:
+        """Bound to one character: the plain topic names the node uses <-> the names on the wire."""
+        self.namespace = namespace
+        self._wire: dict[str, str] = {t: f"{namespace}/{t}" for t in codec.character_topics()} if namespace else {}
+        self._local: dict[str, str] = {w: t for t, w in self._wire.items()}
 
     # -- publishing ----------------------------------------------------------------------------
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:

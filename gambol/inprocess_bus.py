@@ -195,10 +195,14 @@ class LocalBus(Bus):
 
     def __init__(self, hub: Hub, node_id: str, bind: str | None, subscribe: dict[str, list[str]] | None = None, *,
                  policies: dict[str, str] | None = None, peers: dict[str, str] | None = None,
-                 strict_kinds: bool = False, external_subscribers: bool = False) -> None:
-        """``external_subscribers``: a node that is a process subscribes to this one (bind a real XPUB too)."""
+                 strict_kinds: bool = False, external_subscribers: bool = False, namespace: str = "") -> None:
+        """``external_subscribers``: a node that is a process subscribes to this one (bind a real XPUB too).
+        ``namespace``: bound to one character, as Bus (its topics by their plain names; docs/multi.md)."""
         self.hub = hub
         self.node_id = node_id
+        self._bind_namespace(namespace)
+        if self._wire and policies:
+            policies = {self._wire.get(t, t): p for t, p in policies.items()}
         self.policies = {**_default_policies(), **(policies or {})}
         self.strict_kinds = strict_kinds
         self.stats: dict[str, TopicStats] = {}
@@ -320,6 +324,8 @@ class LocalBus(Bus):
         return seq
 
     def send_raw(self, topic: str, payload: bytes) -> None:
+        if self._wire:
+            topic = self._wire.get(topic, topic)
         tb = self._topic_bytes.get(topic)
         if tb is None:
             tb = self._topic_bytes[topic] = topic.encode()
@@ -421,6 +427,9 @@ class LocalBus(Bus):
                         conn.paused = True
                         break
         self._cur = None
+        if self._local:  # bound to a character: its topics by their plain names (Bus.poll's share already is)
+            loc = self._local
+            return [(loc.get(m[0], m[0]), m[1]) for m in out if m is not None]
         if latest_at is None:
             return out  # type: ignore[return-value]
         return [m for m in out if m is not None]
