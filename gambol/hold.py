@@ -3,12 +3,15 @@ layer), and the pose library a controller reads without MuJoCo."""
 
 from __future__ import annotations
 
+import logging
 from functools import cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gambol.control import Controller, Outbox
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:  # the pose modules are imported when the controller prepares, not with the node class
     from gambol.sim.poses import PoseFile
@@ -61,6 +64,8 @@ class HoldPose(Controller):
         self.character, self.pose_name, self.layer, self.expiry, self.every = character, pose, layer, expiry, every
         self.ticks = 0
         self.pose_files: list[PoseFile] | None = None
+        self.library: Any = None
+        self.poses_changed = self.poses_refused = 0
 
     def prepare(self) -> None:
         # A lockstep graph waits for every controller's first tick: importing the pose modules (MuJoCo with
@@ -71,7 +76,29 @@ class HoldPose(Controller):
     def activate(self, reason: str) -> None:
         # Only the resolution against the sim's joints (self.joints: it claims them all) is left for the first
         # state; an error in a pose file (file:line) is raised here, a fault the runtime reports.
-        self.pose = load_pose_library(self.character, self.joints, self.pose_files).get(self.pose_name)
+        self.library = load_pose_library(self.character, self.joints, self.pose_files)
+        self.pose = self.library.get(self.pose_name)
+
+    def on_event(self, event: dict[str, Any], out: Outbox) -> None:
+        """A pose saved in the studio (event `pose`): the library takes it; the held pose is re-sent now."""
+        from gambol.sim.poses import POSE_EVENT, PoseEventError, apply_pose_event
+
+        if event.get("event") != POSE_EVENT or self.library is None:
+            return
+        try:
+            applied = apply_pose_event(self.library, event.get("data"), self.character)
+        except PoseEventError as exc:
+            self.poses_refused += 1
+            log.warning("events: pose event from %r refused: %s", event.get("source"), exc)
+            return
+        if applied is not None:
+            self.poses_changed += 1
+            if applied[0].name == self.pose_name:
+                self.pose = applied[0]
+                self.ticks = 0      # the next tick sends it, whatever `every` is
+
+    def report(self) -> dict[str, Any]:
+        return {"poses_changed": self.poses_changed, "poses_refused": self.poses_refused}
 
     def step(self, state: dict[str, Any], out: Outbox) -> None:
         if self.ticks % self.every == 0:

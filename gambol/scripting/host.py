@@ -135,6 +135,7 @@ class ScriptHost(Controller):
                  clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None):
         self.mirror = mirror
         self.character = mirror.world.source.name
+        self.poses_changed = self.poses_refused = 0    # `pose` events (the studio's saves) applied / refused
         self.host_id = host_id
         self.rate = float(rate)
         self.expiry = float(expiry)
@@ -249,9 +250,21 @@ class ScriptHost(Controller):
     def on_event(self, event: dict[str, Any], out: Outbox) -> None:
         if event.get("source") == self.host_id:
             return
+        if event.get("event") == "pose":   # a pose saved in the studio: setTargetPose(name) sees it from now on
+            self._repose(event)
         for slot in self.slots:
             if slot.status == "running" and not slot.busy:
                 slot.ctx.add_event(event)
+
+    def _repose(self, event: dict[str, Any]) -> None:
+        from gambol.sim.poses import PoseEventError, apply_pose_event
+
+        try:
+            if apply_pose_event(self.mirror.world.poses, event.get("data"), self.character) is not None:
+                self.poses_changed += 1
+        except PoseEventError as exc:
+            self.poses_refused += 1
+            self.log.warning("events: pose event from %r refused: %s", event.get("source"), exc)
 
     def on_command(self, command: dict[str, Any], out: Outbox) -> None:
         if "op" in command:            # ControllerCommand
@@ -567,7 +580,8 @@ class ScriptHost(Controller):
                             "mean_ms": round(st.total_ms / st.steps, 4) if st.steps else 0.0,
                             "max_ms": round(st.max_ms, 4), "overruns": st.overruns, "skipped": st.skipped,
                             "errors": st.errors, "reloads": st.reloads, "reload_errors": st.reload_errors}
-        return {"controllers": ctrl, "budget_ms": self.budget_s * 1000.0, "synchronous": self.synchronous}
+        return {"controllers": ctrl, "budget_ms": self.budget_s * 1000.0, "synchronous": self.synchronous,
+                "poses_changed": self.poses_changed, "poses_refused": self.poses_refused}
 
     def shutdown(self) -> None:
         for s in self.slots:

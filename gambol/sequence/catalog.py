@@ -121,3 +121,24 @@ class Catalog:
     def degrees_range(self, joint: str) -> tuple[float, float]:
         i = self.joint_index(joint)
         return math.degrees(self.lo[i]), math.degrees(self.hi[i])
+
+
+def repose_states(book: Any, old: Pose | None, new: Pose) -> list[Any]:
+    """A pose changed while running (the studio saved it: event `pose`): every state of ``book`` built from
+    it takes the new angles and gains, in place. A state's own `joints:` overrides stay (a joint whose value is
+    not the old pose's was set inline); joints the new pose adds to a state are not added (the state's joint
+    set is fixed when the file loads). Returns the states changed."""
+    fresh = {j: (float(q), float(s), float(d)) for j, q, s, d in zip(new.joints, new.q_rad, new.ks, new.kd,
+                                                                       strict=True)}
+    before = {} if old is None else {j: float(q) for j, q in zip(old.joints, old.q_rad, strict=True)}
+    changed = []
+    for seq in book.sequences.values():
+        for st in seq.states.values():
+            if st.pose != new.name or st.mirror_of:
+                continue
+            for k, j in enumerate(st.joints):
+                if j in fresh and (j not in before or abs(float(st.q[k]) - before[j]) < 1e-9):
+                    st.q[k], st.ks[k], st.kd[k] = fresh[j]
+            st.pose_gain = float(new.pose_gain)
+            changed.append(st)
+    return changed

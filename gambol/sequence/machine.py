@@ -14,6 +14,7 @@ measured: transitions by kind, every state visit with the key joints' tracking a
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,12 +22,15 @@ from typing import Any
 import numpy as np
 
 from gambol.control import Controller, Outbox
+from gambol.sim.poses import POSE_EVENT, PoseEventError, apply_pose_event
 
 from . import conditions
-from .catalog import Catalog
+from .catalog import Catalog, repose_states
 from .model import Action, Book, SequenceSpec, StateSpec, Transition, Trigger, Upright
 from .simbicon import Heading, apply_feedback
 from .view import Names, StateView
+
+log = logging.getLogger(__name__)
 
 MAX_VISITS = 400           # state visits kept in the report (the rest are counted)
 
@@ -104,6 +108,8 @@ class Sequencer(Controller):
         self.steer_speed = 0.0                # the last `steer` request (0: the walk's own speed)
         self.steer_turn = 0.0                 # ... and its turn (+ left)
         self.steer_commands = 0
+        self.poses_changed = 0                # `pose` events applied / refused (a studio's saves)
+        self.poses_refused = 0
         self.heading: Heading | None = None   # what yaw upright terms hold (set when the first one runs)
         self._turned_at = 0.0
         # measurements
@@ -125,9 +131,32 @@ class Sequencer(Controller):
         if event.get("source") == self.ident:
             return
         data = dict(event.get("data") or {})
+        if kind == POSE_EVENT:     # a pose saved in the studio: the states that use it change now
+            self._repose(data, event, out)
+            return
         if "name" in data and "active" in data:     # a sensor event of the sim: remember its state
             self.sensor_active[str(data["name"])] = bool(data["active"])
         self.occurrences.append(("event", kind, data))
+
+    def _repose(self, data: dict[str, Any], event: dict[str, Any], out: Outbox) -> None:
+        try:
+            applied = apply_pose_event(self.cat.poses, data, self.cat.character)
+        except PoseEventError as exc:
+            self.poses_refused += 1
+            message = f"events: pose event from {event.get('source') or data.get('node')!r} refused: {exc}"
+            log.warning("%s", message)
+            out.event("error", self.now, message=message, source=self.ident)
+            return
+        if applied is None:
+            return
+        new, old = applied
+        self.poses_changed += 1
+        for st in repose_states(self.book, old, new):
+            if st is self.state and len(st.joints):   # the active state: its targets go out on the next tick
+                idx = np.array([self.cat.joint_index(j) for j in st.joints])
+                self.q_to[idx] = st.q
+                self.ks[idx] = st.ks
+                self.kd[idx] = st.kd
 
     def on_command(self, command: dict[str, Any], out: Outbox) -> None:
         if command.get("kind") == "Action" or ("op" not in command and "name" in command):
@@ -537,6 +566,7 @@ class Sequencer(Controller):
         return {
             "sequence": self.seq.name if self.seq else "", "state": self.state.name if self.state else "",
             "active": self.active, "ticks": self.ticks,
+            "poses_changed": self.poses_changed, "poses_refused": self.poses_refused,
             "transitions": sum(self.counts.values()), "transitions_by_kind": dict(self.counts),
             "root_min": round(self.root_min, 4) if math.isfinite(self.root_min) else None,
             "root_min_frac": round(self.root_min / standing, 4) if math.isfinite(self.root_min) and standing else None,

@@ -342,3 +342,75 @@ def pose_to_yaml(name: str, angles_rad: dict[str, float], *, pose_gain: float | 
         entry["pose_gain"] = float(pose_gain)
     entry["joints"] = {j: round(math.degrees(q), decimals) for j, q in angles_rad.items()}
     return yaml.safe_dump({name: entry}, sort_keys=False, default_flow_style=False)
+
+
+# ---- a pose changed while the graph runs (the studio's save: docs/protocol.md, event `pose`) -------------
+POSE_EVENT = "pose"
+MAX_EVENT_JOINTS = 512          # a payload naming more joints than this is refused unread (no character has)
+MAX_NAME_CHARS = 200
+
+
+class PoseEventError(ValueError):
+    """A `pose` event that cannot be applied: the message says why (the receiving node logs and counts it)."""
+
+
+def pose_event_data(pose: Pose, character: str, file: str) -> dict[str, Any]:
+    """The `pose` event's data for a saved pose: the pose fully resolved (no `base:` / `mirror_of:` left to
+    look up), so every receiver applies the same angles whatever its own files say; degrees, as in a file."""
+    joints: dict[str, Any] = {}
+    for j, q, ks, kd in zip(pose.joints, pose.q_rad, pose.ks, pose.kd, strict=True):
+        entry: dict[str, float] = {"angle": round(math.degrees(float(q)), 9)}
+        if math.isfinite(ks):
+            entry["ks"] = float(ks)
+        if math.isfinite(kd):
+            entry["kd"] = float(kd)
+        joints[j] = entry if len(entry) > 1 else entry["angle"]
+    out: dict[str, Any] = {"what": "changed", "name": pose.name, "character": character, "file": file,
+                           "pose": {"joints": joints, "pose_gain": float(pose.pose_gain)}}
+    if pose.blend is not None:
+        out["pose"]["blend"] = float(pose.blend)
+    return out
+
+
+def pose_from_event(library: PoseLibrary, data: Any, character: str | None = None) -> Pose | None:
+    """The pose a `pose` event's data defines, checked against ``library``'s joints and limits exactly as a
+    pose file is (unknown joint, non-finite or out-of-range angle: refused, never clamped). None when the event
+    is not a changed pose of this character (nothing to do); PoseEventError when it is one and is bad."""
+    if not isinstance(data, dict) or data.get("what") != "changed":
+        return None
+    theirs = data.get("character")
+    if character and isinstance(theirs, str) and theirs and Path(theirs).name != Path(character).name:
+        return None
+    name, body = data.get("name"), data.get("pose")
+    if not isinstance(name, str) or not name or len(name) > MAX_NAME_CHARS or name in POSE_KEYS:
+        raise PoseEventError(f"pose name must be a text of 1..{MAX_NAME_CHARS} characters (not a pose key),"
+                             f" got {str(name)[:60]!r}")
+    if not isinstance(body, dict) or not isinstance(body.get("joints"), dict):
+        raise PoseEventError(f"pose {name!r}: `pose` must be a mapping with `joints:`")
+    if len(body["joints"]) > MAX_EVENT_JOINTS:
+        raise PoseEventError(f"pose {name!r}: {len(body['joints'])} joints (at most {MAX_EVENT_JOINTS})")
+    extra = sorted(str(k) for k in set(body) - {"joints", "pose_gain", "blend", "doc"})
+    if extra:
+        raise PoseEventError(f"pose {name!r}: unknown keys {extra} (known: joints, pose_gain, blend, doc)")
+    try:   # through YAML text: the one checker every pose file goes through (LineDicts, numbers, ranges)
+        text = yaml.safe_dump({name: body}, default_flow_style=False, sort_keys=False)
+    except yaml.YAMLError as exc:
+        raise PoseEventError(f"pose {name!r}: not plain data ({exc})") from None
+    one = PoseLibrary(list(library.joint_names), library.lo, library.hi, dict(library.mirror), strict=True,
+                      aliases=dict(library.aliases))
+    try:
+        one.load_text(text, f"event pose {name!r}")
+    except YamlError as exc:
+        raise PoseEventError(str(exc)) from None
+    return one.get(name)
+
+
+def apply_pose_event(library: PoseLibrary, data: Any, character: str | None = None) -> tuple[Pose, Pose | None] | None:
+    """Apply a `pose` event to ``library`` in place: (new pose, the pose it replaced or None); None when the
+    event is not for this library; PoseEventError (library untouched) when it is bad."""
+    pose = pose_from_event(library, data, character)
+    if pose is None:
+        return None
+    old = library.poses.get(pose.name)
+    library.poses[pose.name] = pose
+    return pose, old

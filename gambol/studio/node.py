@@ -121,6 +121,7 @@ class StudioNode(Node):
         self.history: list[dict[str, Any]] = []
         self.frames = 0
         self.errors_shown = 0
+        self.poses_broadcast = 0
         self.server = WebServer(self.handle, host=self.params["host"], port=self.params["port"],
                                 token=self.params["token"] or None, on_connect=self.hello)
         url = self.server.start()
@@ -132,8 +133,8 @@ class StudioNode(Node):
 
     def deactivate(self) -> None:
         self.report.update({"frames": self.frames, "dropped_frames": self.server.dropped,
-                            "transitions": len(self.history), "poses_dirty": sum(d.dirty for d in
-                                                                                self.session.docs.values())})
+                            "transitions": len(self.history), "poses_broadcast": self.poses_broadcast,
+                            "poses_dirty": sum(d.dirty for d in self.session.docs.values())})
 
     def shutdown(self) -> None:
         self.server.stop()
@@ -188,7 +189,7 @@ class StudioNode(Node):
                   "pose.set_gain": lambda: s.set_gain(r["joint"], r.get("ks"), r.get("kd")),
                   "pose.set": lambda: s.set_setting(r["key"], r.get("value")),
                   "pose.mirror": lambda: s.mirror(r.get("direction", "left_to_right")),
-                  "pose.undo": s.undo, "pose.redo": s.redo, "pose.save": lambda: s.save(r.get("name")),
+                  "pose.undo": s.undo, "pose.redo": s.redo, "pose.save": lambda: self._save(r.get("name")),
                   "pose.state": s.state, "pose.balance": s.balance,
                   "pose.effector": lambda: {"effector": r["effector"], "pos": s.effector_position(r["effector"])},
                   "pose.ik": lambda: s.ik(r["effector"], list(r["target"])),
@@ -212,6 +213,21 @@ class StudioNode(Node):
             self.ops.put((op, r))
             return {"queued": op}
         raise StudioError(f"unknown request {op!r}")
+
+    def _save(self, name: str | None) -> dict[str, Any]:
+        """Save, then (node thread) tell every running node: a changed pose reaches them all at once."""
+        out = self.session.save(name)
+        self.ops.put(("pose.broadcast", {"name": name or self.session.current, "file": out.get("saved", "")}))
+        return out
+
+    def _broadcast_pose(self, name: str, file: str) -> None:
+        """The `pose` event (docs/protocol.md): the saved pose as the library now resolves it (base and mirror
+        applied), so a receiver needs no file of its own and every node applies the same angles."""
+        from gambol.sim.poses import POSE_EVENT, pose_event_data
+
+        pose = self.session.library().get(name)
+        self.event(POSE_EVENT, **pose_event_data(pose, self.session.cname, file))
+        self.poses_broadcast += 1
 
     def _catalog(self) -> Any:
         from gambol.sequence import Catalog
@@ -281,6 +297,9 @@ class StudioNode(Node):
             self._start_sequence(r)
         elif op == "seq.stop":
             self._stop_sequence()
+        elif op == "pose.broadcast":
+            self._broadcast_pose(str(r["name"]), str(r.get("file", "")))
+            return
         elif op == "bench.mark":
             self.server.broadcast({"type": "mark", "n": r.get("n"), "t_wall": time.time()})
         self.server.broadcast({"type": "mode", "mode": self.mode, "seq": self.seq_info})
