@@ -1,10 +1,11 @@
 """A pose saved in the studio reaches every running node at once (issue 13 item 2; docs/studio.md).
 
-A real realtime graph (`gambol studio LAUNCH`: the sim, a sequencer node and a hold node holding poses, the
-studio node; the preview is off under a launch file, so the sim applies the sequencer's targets): the test talks to the studio over its WebSocket as the page does, changes a joint of the pose
-the sequencer holds and saves; the sim's applied target for that joint (State.target, in the studio's frames)
-becomes the new angle with no restart. The receivers (sequencer, hold, script host) are then driven through their controller API: a forged bad `pose`
-event is refused with its reason and counted, and leaves the library as it was."""
+A real realtime graph (`gambol studio LAUNCH`: the sim, a sequencer node holding Stand, the studio node; the
+preview is off under a launch file, so the sim applies the sequencer's targets): the test talks to the studio
+over its WebSocket as the page does, changes a joint of the pose the sequencer holds and saves; the sim's
+applied target for that joint (State.target, in the studio's frames) becomes the new angle with no restart.
+The receivers (sequencer, hold, script host) are then driven through their controller API: a forged bad
+`pose` event is refused with its reason and counted, and leaves the library as it was."""
 
 from __future__ import annotations
 
@@ -19,9 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from studio_support import wait_for
 
 from gambol.sim.poses import PoseEventError, PoseLibrary, pose_from_event
-from studio_support import wait_for
 
 JOINT = "right_elbow"        # Stand holds it at 12 deg
 NEW_DEG = 70.0
