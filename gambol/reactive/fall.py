@@ -95,6 +95,8 @@ class ProtectiveFallController(ReactiveController):
         "landed_legs_s": Param("float", 0.1, "s over which the legs stretch out once down with the back toward the "
                                "ground (LYING_LEGS; landed on the knees they stay bent)", min=0.0),
         "landed_legs_prone_s": Param("float", 0.6, "... after a forward fall, once the chest is down", min=0.0),
+        "landed_clear_m": Param("float", 1.0, "... but not while another character's body is this close to the legs "
+                                "(m, horizontal; they would reach into it)", min=0.0),
         "head_up_deg": Param("float", 45.0, "once down, the neck turns the head away from the ground by up to this "
                              "(extension prone, chin tuck supine, tilt on the side)", min=0.0, max=60.0),
         "settle_speed": Param("float", 0.15, "COM speed below which the body counts as still (m/s)", min=0.0),
@@ -112,6 +114,8 @@ class ProtectiveFallController(ReactiveController):
         # the pose tables are in the gambol humanoid's names: identity there, by role elsewhere
         self.native = all(role_joint(self.roles, n) == (n, 1.0) for n in self._table_names())
         self._lying_legs = self._legs_by_role(LYING_LEGS)
+        self._leg_bodies = frozenset(self.roles.bodies[f"{s}_{part}"] for s in SIDES
+                                     for part in ("thigh", "shin", "foot") if f"{s}_{part}" in self.roles.bodies)
         self.reset()
 
     def _legs_by_role(self, table: dict[str, float]) -> dict[str, float]:
@@ -135,6 +139,7 @@ class ProtectiveFallController(ReactiveController):
         self.landed: dict[str, float] | None = None
         self.stretch_t: float | None = None
         self.stretch_s = 0.1
+        self.stretch_cap: float | None = None
         self.last_q: dict[str, float] = {}
 
     # -- detection ------------------------------------------------------------------------------------------
@@ -194,8 +199,16 @@ class ProtectiveFallController(ReactiveController):
                     self.stretch_t, self.stretch_s = view.time, p["landed_legs_s"]
                 elif float(view.rot(p["torso"])[2, 0]) < -0.6:
                     self.stretch_t, self.stretch_s = view.time, p["landed_legs_prone_s"]
+            if self.stretch_cap is None and self._other_character_near_legs(view):
+                # another character within landed_clear_m of the legs (or touching them): stretched, the legs
+                # reach into it and the two lie tangled (spar: red's stretched legs under blue's, neither got up
+                # again); they stay as far as they got
+                self.stretch_cap = 0.0 if self.stretch_t is None else \
+                    min(1.0, (view.time - self.stretch_t) / max(1e-6, self.stretch_s))
             if self.stretch_t is not None:
                 frac = min(1.0, (view.time - self.stretch_t) / max(1e-6, self.stretch_s))
+                if self.stretch_cap is not None:
+                    frac = min(frac, self.stretch_cap)
                 for name, deg in self._lying_legs.items():
                     if name in q:
                         q[name] += (math.radians(deg) - q[name]) * frac
@@ -230,6 +243,18 @@ class ProtectiveFallController(ReactiveController):
     def _world_dir(self, view: StateView) -> np.ndarray:
         from .geometry import rot2, yaw_of
         return rot2(yaw_of(view.rot(self.params["pelvis"]))) @ self.direction
+
+    def _other_character_near_legs(self, view: StateView) -> bool:
+        """A body of another character (seen from this one they are prefixed, `blue/LeftShin`; docs/multi.md)
+        within landed_clear_m of a leg body, horizontally. Never true with one character in the scene."""
+        others = [n for n in view.body_names if "/" in n]
+        if not others:
+            return False
+        legs = np.array([view.pos(n)[:2] for n in self._leg_bodies if n in view.body_names])
+        if not len(legs):
+            return False
+        clear = self.params["landed_clear_m"]
+        return any(float(np.min(np.linalg.norm(legs - view.pos(n)[:2], axis=1))) < clear for n in others)
 
     def _watch_settle(self, view: StateView) -> None:
         p = self.params
