@@ -27,7 +27,7 @@ from gambol import inprocess, launchfile, supervisor
 # the shipped launch files that run headless with Python nodes only (play needs a pad and a window; chatter is
 # the bus's hello-world, without a sim)
 PY_DEMOS = ["hold", "stand", "nod", "walk2d", "walk3d", "block", "skis", "moves", "dunk", "balance", "fall",
-            "dm_humanoid"]
+            "dm_humanoid", "spar"]
 CPP_DEMOS = ["nod_cpp", "balance_cpp"]
 
 

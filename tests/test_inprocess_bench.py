@@ -25,8 +25,8 @@ def test_bench_demos_lists_every_shipped_headless_demo() -> None:
 
     shipped = set(shipped_launch_files())
     assert set(demos.PY_DEMOS + demos.CPP_DEMOS) <= shipped
-    # what is left out needs a pad and a window (play), or has no sim (chatter)
-    assert shipped - set(demos.PY_DEMOS + demos.CPP_DEMOS) <= {"play", "chatter"}
+    # what is left out needs a pad and a window (play, spar_play), or has no sim (chatter)
+    assert shipped - set(demos.PY_DEMOS + demos.CPP_DEMOS) <= {"play", "spar_play", "chatter"}
 
 
 def test_tick_parts_accounts_for_the_tick() -> None:
