@@ -17,7 +17,7 @@ from gambol.inprocess_bus import Hub, LocalBus
 # every shipped launch file that runs headless with Python nodes only (play needs a pad and a window; chatter has
 # no sim; nod_cpp/balance_cpp are covered below)
 DEMOS = ["hold", "stand", "nod", "walk2d", "walk3d", "block", "skis", "moves", "dunk", "balance", "fall",
-         "dm_humanoid"]
+         "dm_humanoid", "spar"]
 DURATION = 5.0
 
 
