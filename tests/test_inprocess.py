@@ -17,9 +17,10 @@ from gambol.inprocess_bus import Hub, LocalBus
 # every shipped launch file that runs headless with Python nodes only (play needs a pad and a window; chatter has
 # no sim; nod_cpp/balance_cpp are covered below)
 DEMOS = ["hold", "stand", "nod", "walk2d", "walk3d", "block", "skis", "moves", "dunk", "balance", "fall",
-         "dm_humanoid"]
-# spar (two characters) runs in process and is deterministic there, but its hash is not yet the multi-process
-# graph's (5 s: c6127c8d... vs 702d709c...; equal at 3 s): an open bug, not a demo left out by oversight
+         "dm_humanoid",
+         # two characters: deterministic in process too, but its hash parts from the graph's after 3 s (5 s:
+         # c6127c8d... vs 702d709c...): an open bug; strict, so the fix shows here
+         pytest.param("spar", marks=pytest.mark.xfail(strict=True, reason="open bug: spar in process != graph"))]
 DURATION = 5.0
 
 
