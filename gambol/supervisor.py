@@ -466,7 +466,9 @@ class Supervisor:
         self.wall_time = time.monotonic() - self.started_wall
         sim = self.children.get("sim")
         failed = [c for c in self.children.values() if c.exit_code not in (0, None, -signal.SIGTERM)]
-        if sim is not None and sim.exit_code not in (0, None):
+        # a sim ended by the supervisor's own SIGTERM after a Ctrl-C (e.g. still starting up) did not fail
+        if sim is not None and sim.exit_code not in (0, None) and not (
+                self.interrupted and sim.exit_code == -signal.SIGTERM):
             return 1
         if self.failed_controllers():  # a controller that faulted mid-run: the graph went on, the run failed
             return 1
