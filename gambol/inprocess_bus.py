@@ -206,9 +206,6 @@ class LocalBus(Bus):
         self.policies = {**_default_policies(), **(policies or {})}
         self.strict_kinds = strict_kinds
         self.stats: dict[str, TopicStats] = {}
-        # Bus's character namespace maps (docs/multi.md); in-process nodes are not bound to a character: empty
-        self._wire: dict[str, str] = {}
-        self._local: dict[str, str] = {}
         self._seq: dict[str, int] = {}
         self._last_payload: dict[str, bytes] = {}
         self._topic_bytes: dict[str, bytes] = {}

@@ -18,9 +18,8 @@ from gambol.inprocess_bus import Hub, LocalBus
 # no sim; nod_cpp/balance_cpp are covered below)
 DEMOS = ["hold", "stand", "nod", "walk2d", "walk3d", "block", "skis", "moves", "dunk", "balance", "fall",
          "dm_humanoid",
-         # two characters: deterministic in process too, but its hash parts from the graph's after 3 s (5 s:
-         # c6127c8d... vs 702d709c...): an open bug; strict, so the fix shows here
-         pytest.param("spar", marks=pytest.mark.xfail(strict=True, reason="open bug: spar in process != graph"))]
+         # two characters: each character's controllers bound to its namespace (LocalBus as Bus)
+         "spar"]
 DURATION = 5.0
 
 
@@ -56,8 +55,11 @@ def test_in_process_gives_the_graphs_state_hash(name: str, tmp_path: Path) -> No
     assert set(graph) <= set(local)
     assert json.loads((tmp_path / "ip.json").read_text())["measurements"]["state_hash"] == h
     # the controllers' traffic went through the local bus, counted as over ZeroMQ: nothing dropped
-    assert local["topics"]["state"]["dropped"] == 0
-    assert local["topics"]["state"]["published"] == graph["topics"]["state"]["published"]
+    states = [t for t in graph["topics"] if t == "state" or t.endswith("/state")]  # spar: red/state, blue/state
+    assert states
+    for topic in states:
+        assert local["topics"][topic]["dropped"] == 0
+        assert local["topics"][topic]["published"] == graph["topics"][topic]["published"]
 
 
 def test_two_runs_in_one_process_are_the_same(tmp_path: Path) -> None:
@@ -153,6 +155,25 @@ def test_local_bus_checks_what_it_carries() -> None:
     assert b.poll(0) == []
     a.close()
     b.close()
+
+
+def test_local_bus_binds_a_character_namespace() -> None:
+    """A node bound to a character uses plain names; the wire carries `red/state` (as Bus does, docs/multi.md),
+    and a node of another character does not hear it."""
+    hub = Hub()
+    hub.local_endpoints |= {"ep:sim", "ep:ctl"}
+    sim = LocalBus(hub, "sim", "ep:sim")
+    # the launch file resolves a bound node's subscriptions to wire names; the node reads plain ones
+    red = LocalBus(hub, "red_ctl", "ep:ctl", {"red/state": ["ep:sim"]}, peers={"sim": "ep:sim"}, namespace="red")
+    blue = LocalBus(hub, "blue_ctl", None, {"blue/state": ["ep:sim"]}, peers={"sim": "ep:sim"}, namespace="blue")
+    sim.publish("red/state", "Event", 0.0, {"event": "note", "t": 0.0})
+    got = red.poll(0)
+    assert [t for t, _m in got] == ["state"]
+    assert blue.poll(0) == []
+    red.publish("targets", "PoseTarget", 0.0, {"layer": "script", "joints": ["neck_x"], "q": [0.1]})
+    assert "red/targets" in red.stats and "targets" not in red.stats
+    for bus in (sim, red, blue):
+        bus.close()
 
 
 @pytest.mark.parametrize("name", ["balance_cpp", "nod_cpp"])
