@@ -236,6 +236,22 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
             "cpu_share": round(cpu_share, 4)}
 
 
+def _realtime(priority: int = 10) -> str:
+    """SCHED_RR for this process's threads, as the graph's live-path nodes ask for (gambol.node's
+    set_realtime_priority, written out here so this path keeps no gambol code): the same scheduling class on
+    both sides of the comparison."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f"normal ({exc})"
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_RR, os.sched_param(priority))
+        except OSError:
+            pass
+    return "realtime"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("role", choices=("pad", "echo"))
@@ -251,12 +267,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hold", type=float, default=0.004)
     ap.add_argument("--seed", type=int, default=2)
     ap.add_argument("--start-after", type=float, default=0.5)
+    ap.add_argument("--priority", choices=("normal", "realtime"), default="normal")
     a = ap.parse_args(argv)
+    priority = _realtime() if a.priority == "realtime" else "normal"
     if a.role == "echo":
         echo(a.sub_ep, a.pub_ep, a.rate)
         return 0
     out = pad(a.sub_ep, a.pub_ep, a.presses, a.poll_hz, a.t0, a.block, a.phase, a.period, a.hold, a.seed,
               a.start_after)
+    out["priority"] = priority
     sys.stdout.write(json.dumps(out) + "\n")
     return 0
 

@@ -180,11 +180,12 @@ def bare_path(tmp: Path, rate: float, poll: float, presses: int, period: float, 
     pad_ep, echo_ep = f"ipc://{tmp}/bare_pad", f"ipc://{tmp}/bare_echo"
     exe = [sys.executable, "-P", str(BARE)]
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
-    echo = subprocess.Popen([*exe, "echo", pad_ep, echo_ep, "--rate", str(rate)], env=env,
+    prio = ["--priority", bare_priority()]
+    echo = subprocess.Popen([*exe, "echo", pad_ep, echo_ep, "--rate", str(rate), *prio], env=env,
                             stdout=subprocess.DEVNULL)
     pad = subprocess.Popen([*exe, "pad", echo_ep, pad_ep, "--presses", str(presses), "--poll-hz", str(poll),
                             "--t0", repr(t0), "--block", str(BLOCK_S), "--phase", "1", "--period", str(period),
-                            "--start-after", "1.5"], env=env, stdout=subprocess.PIPE, text=True)
+                            "--start-after", "1.5", *prio], env=env, stdout=subprocess.PIPE, text=True)
     try:
         yield
         try:
@@ -201,6 +202,14 @@ def bare_path(tmp: Path, rate: float, poll: float, presses: int, period: float, 
             if proc.poll() is None:
                 proc.kill()
             proc.wait(10)
+
+
+def bare_priority() -> str:
+    """The scheduling class the graph's live-path nodes ask for (gambol.node.apply_priority: realtime unless
+    GAMBOL_PRIORITY=normal), given to the bare path too: the ratio compares code, not scheduling classes."""
+    from gambol.node import PRIORITY_ENV
+
+    return "normal" if os.environ.get(PRIORITY_ENV) == "normal" else "realtime"
 
 
 def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.02,
@@ -255,6 +264,9 @@ def measure(rate: float, presses: int, poll: float = 1000.0, period: float = 0.0
         "probe_states_superseded": probe.get("superseded", 0),
         "input_node": {k: (rep.get("node_reports") or {}).get("input", {}).get(k)
                        for k in ("polls", "mean_poll_us", "max_poll_us", "cpu_share")},
+        # the scheduling each side ran at (gambol.node.apply_priority; the bare path asks for the same)
+        "priority": {**{nid: ((rep.get("node_runtime") or {}).get(nid) or {}).get("priority")
+                        for nid in ("sim", "input", "director")}, "bare": bare.get("priority")},
     }
 
 
@@ -279,7 +291,9 @@ def run(quick: bool = False, progress: bool = True, presses: int | None = None,
             "ratio_p50": head["ratio_p50"], "ratio_p99": head["ratio_p99"], "sdl_ratio_p99": head["sdl_ratio_p99"],
             "baseline": "bare_latency_ms: a virtual SDL pad press through pygame, a pyzmq hop to a plain echo "
                         "that answers at its next tick of the same control rate, no gambol code "
-                        "(bench/_input_bare.py), in alternating 0.1 s blocks with the graph's presses",
+                        "(bench/_input_bare.py), in alternating 0.1 s blocks with the graph's presses, at the "
+                        "scheduling class the graph's live-path nodes run at (priority)",
+            "priority": head["priority"],
             "n": head["latency_ms"]["n"], "control_rate_hz": head["control_rate_hz"],
             "target_p99_ms": 5.0, "p99_under_target": head["latency_ms"]["p99"] < 5.0,
             "runs": runs}

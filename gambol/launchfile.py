@@ -27,7 +27,7 @@ from gambol.yamlio import LineDict
 
 IMPLICIT_OUTPUTS = ("events", "_hb")
 NODE_KEYS = {"id", "node", "exec", "params", "inputs", "respawn", "lockstep", "gui", "doc", "args", "env", "ends_graph",
-             "cpus", "standby", "character"}
+             "cpus", "standby", "character", "priority"}
 TOP_KEYS = {"name", "description", "transport", "host", "curve", "duration", "lockstep", "nodes",
             "lockstep_timeout_s", "handshake_timeout_s", "heartbeat_s", "peer_timeout_s", "lockstep_cpus",
             "params_files"}
@@ -64,6 +64,7 @@ class NodeSpec:
     ends_graph: bool = False
     cpus: list[int] | None = None  # the CPUs its main thread runs on (launch file `cpus:`); None: the OS decides
     character: str = ""  # bound to one character of a multi-character sim (launch key `character:`, docs/multi.md)
+    priority: str = "auto"  # scheduling (launch key `priority:`: auto | normal | realtime; gambol.node.apply_priority)
 
 
 @dataclass
@@ -157,6 +158,15 @@ def place_lockstep(sim: str, participants: list[str], cpus: list[int]) -> dict[s
     return out
 
 
+def _priority(nd: LineDict) -> str:
+    """Launch key ``priority``: auto (real-time scheduling for the live input path in realtime graphs), normal,
+    or realtime (docs/launch.md)."""
+    value = nd.get("priority", "auto")
+    if value not in ("auto", "normal", "realtime"):
+        raise LaunchError(f"{nd.where('priority')}: 'priority' must be auto, normal or realtime, got {value!r}")
+    return str(value)
+
+
 def lockstep_io_cpus(cpus: list[int]) -> list[int]:
     """Where the lockstep graph's ZeroMQ I/O threads run: every CPU but the sim's. The sim does most of a tick's
     work (physics, the State); the participants mostly wait, and yield at every check while they do, so an
@@ -200,7 +210,8 @@ def _standby_spec(primary: NodeSpec, nd: LineDict, seen: dict[str, int]) -> tupl
     spec = NodeSpec(sid, list(primary.argv), primary.executable, copy.deepcopy(primary.params),
                     list(primary.inputs), list(primary.required_inputs), list(primary.outputs),
                     dict(primary.policies), Respawn(**vars(primary.respawn)), primary.lockstep, primary.gui,
-                    dict(primary.env), seen[sid], dict(primary.describe), False, primary.cpus, primary.character)
+                    dict(primary.env), seen[sid], dict(primary.describe), False, primary.cpus, primary.character,
+                    primary.priority)
     return spec, where
 
 
@@ -536,10 +547,12 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         respawn = _respawn(nd)
         env = _env(nd)
         cpus = _cpus(nd.get("cpus"), nd.where("cpus")) if "cpus" in nd else None
+        priority = _priority(nd)
         specs.append(NodeSpec(node_id, argv, executable, resolved, inputs, required, outputs,
                               dict(desc.get("policies") or {}), respawn,
                               _flag(nd, "lockstep", bool(desc.get("lockstep", True))), _flag(nd, "gui", False),
-                              env, nd.line, desc, _flag(nd, "ends_graph", node_id == "sim"), cpus, character))
+                              env, nd.line, desc, _flag(nd, "ends_graph", node_id == "sim"), cpus, character,
+                              priority))
         if nd.get("standby", 0):
             standbys.append(_standby_spec(specs[-1], nd, seen))
     specs += [sb for sb, _ in standbys]

@@ -233,6 +233,47 @@ class Placement:
 
 
 PR_SET_PDEATHSIG = 1
+# Scheduling priority (issue 20). On a busy machine a woken process waits for a CPU behind whatever runs there;
+# a pad press crosses three processes (input, director, sim), each such wait is on the path, and the path's p99
+# grew 7-17x while a bare pyzmq hop grew 2-3x (docs/performance.md). Measured at load 14 on 2 CPUs (others'
+# CPU-bound work at nice 19), a pyzmq ping-pong every 2 ms: p99 4.3-33 ms at normal priority (nice -10 no
+# better), 0.5 ms under SCHED_RR. So the nodes on the live input path ask for round-robin real-time scheduling
+# in realtime graphs, as ros2_control's controller manager asks for SCHED_FIFO, and fall back to normal
+# priority with one line where the system does not allow it. Lockstep graphs run flat out and keep normal
+# priority (real-time classes there would starve the rest of the machine).
+PRIORITY_ENV = "GAMBOL_PRIORITY"   # auto | normal | realtime, for every node of a run (overrides launch files)
+PRIORITIES = ("auto", "normal", "realtime")
+RT_PRIORITY = 10  # SCHED_RR priority: above every normal process, below the kernel's own real-time threads
+
+
+def priority_setting(config: dict[str, Any]) -> str:
+    """The node's wanted priority: GAMBOL_PRIORITY, else config key ``priority`` (launch file), else auto."""
+    value = os.environ.get(PRIORITY_ENV) or config.get("priority") or "auto"
+    return value if value in PRIORITIES else "auto"
+
+
+def set_realtime_priority(priority: int = RT_PRIORITY) -> str:
+    """SCHED_RR for every thread of this process (threads made later inherit it). Returns "realtime", or
+    "normal (why)" when the system refuses (no CAP_SYS_NICE or RLIMIT_RTPRIO; not Linux)."""
+    if not hasattr(os, "sched_setscheduler"):
+        return "normal (no real-time scheduling on this system)"
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    param = os.sched_param(priority)
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, param)
+    except OSError as exc:
+        return f"normal (real-time scheduling refused: {exc.strerror}; allow it with rtprio in limits.conf)"
+    for tid in tids:   # ZeroMQ's I/O threads carry every message: they wait for a CPU too
+        try:
+            os.sched_setscheduler(tid, os.SCHED_RR, param)
+        except OSError:  # a thread that ended meanwhile
+            pass
+    return "realtime"
+
+
 SUPERVISOR_PID_ENV = "GAMBOL_SUPERVISOR_PID"
 RUN_ID_ENV = "GAMBOL_RUN_ID"  # written into the files a node leaves in the run dir: the report takes only its run's
 
@@ -451,6 +492,7 @@ class Node:
             return 2
         self.bus = self._make_bus()
         self.place_main_thread()
+        self.apply_priority()
         hb_period = float(self.config.get("heartbeat_s", 0.2))
         expect = self.config.get("expect") or {}
         short = self.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
@@ -549,6 +591,22 @@ class Node:
             # oversubscribed (Placement)
             self.spin.placement = Placement(self.cpus, [int(c) for c in io_cpus], allowed)
 
+    def apply_priority(self) -> None:
+        """Real-time scheduling for a node on the live path (REALTIME_PRIORITY) in a realtime graph, or as the
+        launch file's ``priority:`` / GAMBOL_PRIORITY say (after the bus, so its I/O threads get it too)."""
+        want = priority_setting(self.config)
+        if want == "auto":
+            live = self.REALTIME_PRIORITY and not self.config.get("lockstep") and not self.config.get("in_process")
+            want = "realtime" if live else "normal"
+        if want != "realtime":
+            return
+        self.priority = set_realtime_priority()
+        if self.priority != "realtime":
+            self.log.info("priority: %s", self.priority)
+
+    # In a realtime graph this node is on the path from the pad to the physics: ask for real-time scheduling
+    REALTIME_PRIORITY: ClassVar[bool] = False
+    priority = "normal"            # what the node runs at (write_stats, the report's node_runtime)
     cpus: list[int] | None = None  # where the main thread was placed (None: the OS decides)
     exit_code = 0                  # what run() returns (a node may set it in deactivate: the sim's halt)
     _ticking = False               # a lockstep state has arrived
@@ -561,7 +619,7 @@ class Node:
         data = {"node": self.id, "run_id": os.environ.get(RUN_ID_ENV),
                 "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
                 "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
-                "io_cpus": self.config.get("io_cpus")}
+                "io_cpus": self.config.get("io_cpus"), "priority": self.priority}
         if self.report:
             data["report"] = self.report
         tmp = out / f".{self.id}.json.tmp"

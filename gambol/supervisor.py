@@ -274,6 +274,7 @@ class Supervisor:
                 "headless": self.headless, "curve": curve, "cpus": placement.get(n.id), "sim_params": sim_params,
                 "graph_nodes": [m.id for m in nodes],
                 **({"character": n.character} if getattr(n, "character", "") else {}),  # docs/multi.md
+                "priority": getattr(n, "priority", "auto"),
                 "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }
@@ -577,7 +578,8 @@ class Supervisor:
             "measurements": final.get("measurements", {}),
             "node_reports": {cid: s.get("report") for cid, s in per_node.items() if s.get("report")},
             # where each node's main thread ran (lockstep placement, launch file cpus) and its spin policy
-            "node_runtime": {cid: {"cpus": s.get("cpus"), "io_cpus": s.get("io_cpus"), "spin": s.get("spin")}
+            "node_runtime": {cid: {"cpus": s.get("cpus"), "io_cpus": s.get("io_cpus"), "spin": s.get("spin"),
+                                   "priority": s.get("priority", "normal")}
                              for cid, s in per_node.items() if "cpus" in s or "spin" in s},
             "events": events,
             "missing": missing,

@@ -161,6 +161,8 @@ class _KeyWindow:
 class InputNode(Node):
     """Gamepad / keyboard / replayed pad session -> `input/raw`, `actions` and input `events`."""
 
+    REALTIME_PRIORITY = True  # realtime graphs: the pad's poll loop is the live path's first hop (gambol.node)
+
     PARAMS = {
         "mapping": Param("str", "default", "mapping file (path, or the name of one in gambol/assets/input)"),
         "backends": Param("list", ["sdl", "hid", "keyboard"], "input backends: sdl, hid, keyboard"),

@@ -11,6 +11,8 @@ class DirectorRuntime(ControllerNode):
     """Realtime: actions act the moment they arrive. Lockstep: at each State, the buffered messages stamped
     before its time, sorted by (source, topic, seq): the barrier guarantees exactly those have arrived."""
 
+    REALTIME_PRIORITY = True  # realtime graphs: turns the pad's actions into targets (gambol.node)
+
     def _graph_nodes(self) -> set[str] | None:
         """Node ids of the running graph (the supervisor puts them in every node's config), None if unknown."""
         if self._known is None:

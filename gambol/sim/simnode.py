@@ -57,6 +57,8 @@ SIM_PARAMS = {
 class SimNode(Node):
     """Physics, PD pose control, layers, modifiers, attachments, pushes; publishes `state` and `events`."""
 
+    REALTIME_PRIORITY = True  # realtime graphs: the control tick that applies a pad's target (gambol.node)
+
     PARAMS = SIM_PARAMS
     INPUTS = {"targets": False, "physics": False, "attach": False, "commands": False}
     OUTPUTS = {"state": LATEST, "events": QUEUED}

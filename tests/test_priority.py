@@ -1,0 +1,106 @@
+"""Scheduling priority (gambol.node.apply_priority, issue 20): the nodes on the live input path (sim, input,
+director) ask for round-robin real-time scheduling in realtime graphs, never in lockstep; a launch file's
+`priority:` and GAMBOL_PRIORITY choose otherwise; a system that refuses gets normal priority and one line."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from gambol import launchfile, supervisor
+from gambol.node import PRIORITY_ENV, Node, set_realtime_priority
+
+
+class _LiveNode(Node):
+    REALTIME_PRIORITY = True
+
+
+@pytest.fixture
+def calls(monkeypatch):
+    got: list[tuple[int, int, int]] = []
+    monkeypatch.delenv(PRIORITY_ENV, raising=False)
+    monkeypatch.setattr(os, "sched_setscheduler", lambda tid, policy, param: got.append(
+        (tid, policy, param.sched_priority)))
+    return got
+
+
+def test_live_path_nodes_ask_for_round_robin_in_realtime_graphs_only(calls) -> None:
+    node = _LiveNode({"id": "sim"})
+    node.apply_priority()
+    assert node.priority == "realtime"
+    assert calls and {c[1] for c in calls} == {os.SCHED_RR} and calls[0][0] == 0
+    # every thread of the process, so ZeroMQ's I/O threads too
+    assert {c[0] for c in calls[1:]} == {int(t) for t in os.listdir("/proc/self/task")}
+    calls.clear()
+    for config in ({"id": "sim", "lockstep": True}, {"id": "sim", "in_process": True},
+                   {"id": "sim", "priority": "normal"}):
+        node = _LiveNode(config)
+        node.apply_priority()
+        assert node.priority == "normal" and not calls, config
+    node = Node({"id": "ctl"})          # not on the live path: normal unless asked
+    node.apply_priority()
+    assert node.priority == "normal" and not calls
+    node = Node({"id": "ctl", "priority": "realtime", "lockstep": True})   # asked for, even in lockstep
+    node.apply_priority()
+    assert node.priority == "realtime" and calls
+
+
+def test_the_environment_overrides_the_launch_file(calls, monkeypatch) -> None:
+    monkeypatch.setenv(PRIORITY_ENV, "normal")
+    node = _LiveNode({"id": "sim", "priority": "realtime"})
+    node.apply_priority()
+    assert node.priority == "normal" and not calls
+
+
+def test_a_refusing_system_gives_normal_priority_and_says_why(monkeypatch, caplog) -> None:
+    def refuse(tid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.delenv(PRIORITY_ENV, raising=False)
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    assert set_realtime_priority().startswith("normal (real-time scheduling refused: Operation not permitted")
+    node = _LiveNode({"id": "sim"})
+    with caplog.at_level("INFO"):
+        node.apply_priority()
+    assert node.priority.startswith("normal (") and "rtprio" in caplog.text
+
+
+def test_launch_key_priority_is_checked_with_file_and_line(tmp_path: Path) -> None:
+    path = tmp_path / "g.yaml"
+    path.write_text(textwrap.dedent("""\
+        name: g
+        nodes:
+          - id: sim
+            node: sim
+            priority: urgent
+        """))
+    with pytest.raises(launchfile.LaunchError, match=r"g.yaml:5: 'priority' must be auto, normal or realtime"):
+        launchfile.load(path)
+    path.write_text(path.read_text().replace("urgent", "normal"))
+    assert launchfile.load(path).nodes[0].priority == "normal"
+
+
+def test_a_realtime_graph_reports_what_each_node_ran_at(tmp_path: Path, monkeypatch) -> None:
+    """The real thing: a realtime hold graph; the sim (live path) runs at real-time priority where the system
+    allows it (a child process tries first; elsewhere the sim says why not), the hold controller at normal."""
+    monkeypatch.delenv(PRIORITY_ENV, raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    graph = launchfile.load(launchfile.find_launch_file("hold"))
+    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.5, quiet=True,
+                                   echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    runtime = rep["node_runtime"]
+    probe = subprocess.run([sys.executable, "-c", "from gambol.node import set_realtime_priority as s; print(s())"],
+                           capture_output=True, text=True, timeout=60)
+    allowed = probe.stdout.strip() == "realtime"   # whether this system lets a process ask (root here: yes)
+    sim = runtime["sim"]["priority"]
+    assert sim == "realtime" if allowed else sim.startswith("normal ("), sim
+    assert runtime["hold"]["priority"] == "normal"
+    rc, rep = supervisor.run_graph(launchfile.load(launchfile.find_launch_file("hold"), lockstep=True),
+                                   tmp_path / "lock", headless=True, duration=0.5, quiet=True, echo_logs=False)
+    assert rc == 0 and rep["node_runtime"]["sim"]["priority"] == "normal"
