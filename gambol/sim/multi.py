@@ -244,16 +244,9 @@ class MultiWorld:
         char_q = np.zeros(m.nq, dtype=bool)
         for w in self.worlds.values():
             char_q[w.character_model.own_qpos()] = True
-        q_other = d.qpos[~char_q].copy()
-        for _ in range(int(round(seconds / self.physics_dt))):
-            mujoco.mj_step(m, d)
-        d.qpos[~char_q] = q_other
-        d.qvel[:] = 0.0
-        d.qacc_warmstart[:] = 0.0
-        d.time = 0.0
-        for i in range(len(d.warning)):
-            d.warning[i].number = 0
-        mujoco.mj_forward(m, d)
+        from .world import settle_characters  # world imports this module: not at its top
+
+        settle_characters(m, d, char_q, int(round(seconds / self.physics_dt)))
 
     def tick(self) -> None:
         """One control period for everyone: each character's layers, actuators, pushes and springs; the

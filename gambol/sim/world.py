@@ -68,6 +68,21 @@ def _as_slice(index: np.ndarray):
     return index
 
 
+def settle_characters(m: mujoco.MjModel, d: mujoco.MjData, char_q: np.ndarray, steps: int) -> None:
+    """Step ``steps`` times, then put every qpos outside ``char_q`` (the characters') back and start at rest:
+    zero velocities, warm start, time and warnings (World._settle and MultiWorld._settle)."""
+    q_other = d.qpos[~char_q].copy()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    d.qpos[~char_q] = q_other
+    d.qvel[:] = 0.0
+    d.qacc_warmstart[:] = 0.0
+    d.time = 0.0
+    for i in range(len(d.warning)):
+        d.warning[i].number = 0
+    mujoco.mj_forward(m, d)
+
+
 class World:
     """Scene + character + PD pose control. See docs/sim.md for the contract."""
 
@@ -341,16 +356,7 @@ class World:
                 size_v = {0: 6, 1: 3}.get(int(m.jnt_type[j]), 1)
                 char_q[m.jnt_qposadr[j]:m.jnt_qposadr[j] + size_q] = True
                 char_v[m.jnt_dofadr[j]:m.jnt_dofadr[j] + size_v] = True
-        q_other = d.qpos[~char_q].copy()
-        for _ in range(int(round(seconds / self.physics_dt))):
-            mujoco.mj_step(m, d)
-        d.qpos[~char_q] = q_other
-        d.qvel[:] = 0.0
-        d.qacc_warmstart[:] = 0.0
-        d.time = 0.0
-        for i in range(len(d.warning)):
-            d.warning[i].number = 0
-        mujoco.mj_forward(m, d)
+        settle_characters(m, d, char_q, int(round(seconds / self.physics_dt)))
 
     def _add_scene_sensors(self) -> None:
         m = self.model
