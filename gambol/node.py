@@ -274,6 +274,21 @@ def set_realtime_priority(priority: int = RT_PRIORITY) -> str:
     return "realtime"
 
 
+def set_normal_priority() -> None:
+    """Back to normal scheduling (SCHED_OTHER) for every thread of this process."""
+    if not hasattr(os, "sched_setscheduler"):
+        return
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 SUPERVISOR_PID_ENV = "GAMBOL_SUPERVISOR_PID"
 RUN_ID_ENV = "GAMBOL_RUN_ID"  # written into the files a node leaves in the run dir: the report takes only its run's
 

@@ -16,6 +16,13 @@ from gambol import launchfile, supervisor
 from gambol.node import PRIORITY_ENV, Node, set_realtime_priority
 
 
+def _realtime_allowed() -> bool:
+    """Whether this system lets a process ask for real-time scheduling (root here: yes); a child tries."""
+    probe = subprocess.run([sys.executable, "-c", "from gambol.node import set_realtime_priority as s; print(s())"],
+                           capture_output=True, text=True, timeout=60)
+    return probe.stdout.strip() == "realtime"
+
+
 class _LiveNode(Node):
     REALTIME_PRIORITY = True
 
@@ -95,12 +102,26 @@ def test_a_realtime_graph_reports_what_each_node_ran_at(tmp_path: Path, monkeypa
                                    echo_logs=False)
     assert rc == 0, rep["nodes"]
     runtime = rep["node_runtime"]
-    probe = subprocess.run([sys.executable, "-c", "from gambol.node import set_realtime_priority as s; print(s())"],
-                           capture_output=True, text=True, timeout=60)
-    allowed = probe.stdout.strip() == "realtime"   # whether this system lets a process ask (root here: yes)
+    allowed = _realtime_allowed()
     sim = runtime["sim"]["priority"]
     assert sim == "realtime" if allowed else sim.startswith("normal ("), sim
     assert runtime["hold"]["priority"] == "normal"
     rc, rep = supervisor.run_graph(launchfile.load(launchfile.find_launch_file("hold"), lockstep=True),
                                    tmp_path / "lock", headless=True, duration=0.5, quiet=True, echo_logs=False)
     assert rc == 0 and rep["node_runtime"]["sim"]["priority"] == "normal"
+
+
+def test_a_sim_that_cannot_keep_up_gives_real_time_back(tmp_path: Path, monkeypatch) -> None:
+    """A realtime sim asked for more than it can do (100x real time) has no slack in its ticks: after one
+    200-tick window it goes back to normal priority instead of holding its CPU against the machine, and says so."""
+    monkeypatch.delenv(PRIORITY_ENV, raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    graph = launchfile.load(launchfile.find_launch_file("hold"), {"sim": {"realtime_factor": 100.0}})
+    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=4.0, quiet=True,
+                                   echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    sim = rep["node_runtime"]["sim"]["priority"]
+    assert sim.startswith("normal ("), sim
+    if _realtime_allowed():   # it had real-time scheduling to give back
+        assert "dropped real-time" in sim
+        assert any("dropped real-time" in e.get("message", "") for e in rep["events"] if e["kind"] == "warning")

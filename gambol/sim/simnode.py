@@ -24,7 +24,17 @@ import numpy as np
 
 from gambol import trace
 from gambol.codec import split_character_topic
-from gambol.node import DEFAULT_SPIN_US, LATEST, QUEUED, RUN_ID_ENV, Node, Param, Spin, spin_setting
+from gambol.node import (
+    DEFAULT_SPIN_US,
+    LATEST,
+    QUEUED,
+    RUN_ID_ENV,
+    Node,
+    Param,
+    Spin,
+    set_normal_priority,
+    spin_setting,
+)
 from gambol.sim.commands import CommandError, apply_command, bounds_fields
 from gambol.sim.pacing import Pacing
 
@@ -266,6 +276,7 @@ class SimNode(Node):
     def _wait_realtime(self) -> None:
         assert self.bus is not None
         deadline = self.t0 + (self.ticks_run + 1) * self.wall_dt
+        slack = deadline - time.monotonic()  # what this tick's work left of its period
         while True:
             left = deadline - time.monotonic()
             self.inbox.extend(m for m in self.bus.poll(max(0.0, left * 1000.0)) if m[0] not in ("_hb", "_ack"))
@@ -275,6 +286,8 @@ class SimNode(Node):
         self.max_lateness = max(self.max_lateness, lateness)
         if lateness > 0.5 * self.wall_dt:
             self.late_ticks += 1
+        if self.priority == "realtime":
+            self._watch_priority(slack)
         if lateness > 20 * self.wall_dt:  # far behind (a debugger, a stall): resynchronise, counted
             cause = (f"the last physics tick took {self.tick_s * 1e3:.0f} ms of a {self.wall_dt * 1e3:.0f} ms "
                      "period" if self.tick_s > self.wall_dt else "the process did not get the CPU (machine load)")
@@ -282,6 +295,26 @@ class SimNode(Node):
                             cause=cause)
             self.log.warning("realtime: %.0f ms behind (%s); resynchronising", lateness * 1e3, cause)
             self.t0 = time.monotonic() - (self.ticks_run + 1) * self.wall_dt
+
+    _rt_ticks = 0
+    _rt_busy = 0
+
+    def _watch_priority(self, slack: float) -> None:
+        """Real-time scheduling is for a sim that sleeps between ticks. One whose own work takes most of its
+        period (a heavy scene, a realtime_factor it cannot reach) would hold its CPU against every normal
+        process: after a 200-tick window in which more than half the ticks left under a tenth of their period
+        free, it goes back to normal."""
+        self._rt_ticks += 1
+        if slack < 0.1 * self.wall_dt:
+            self._rt_busy += 1
+        if self._rt_ticks < 200:
+            return
+        busy, self._rt_ticks, self._rt_busy = self._rt_busy, 0, 0
+        if busy > 100:
+            set_normal_priority()
+            self.priority = f"normal (dropped real-time: {busy} of 200 ticks left under 10 % of their period free)"
+            self.log.warning("priority: %s", self.priority)
+            self.world.emit("warning", message=f"realtime: {self.priority}")
 
     def _apply_inbox(self) -> None:
         w = self.world
