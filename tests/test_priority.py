@@ -125,3 +125,31 @@ def test_a_sim_that_cannot_keep_up_gives_real_time_back(tmp_path: Path, monkeypa
     if _realtime_allowed():   # it had real-time scheduling to give back
         assert "dropped real-time" in sim
         assert any("dropped real-time" in e.get("message", "") for e in rep["events"] if e["kind"] == "warning")
+
+
+def test_a_cpp_node_takes_the_launch_files_priority(tmp_path: Path, monkeypatch) -> None:
+    """C++ nodes read the same key (cpp/include/gambol/node.hpp apply_priority) and report what they ran at."""
+    from cpp_support import built_bin_dir
+
+    binary = built_bin_dir() / "gambol_nod"
+    monkeypatch.delenv(PRIORITY_ENV, raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    path = tmp_path / "nod.yaml"
+    path.write_text(textwrap.dedent(f"""\
+        name: nod
+        nodes:
+          - id: sim
+            node: sim
+            params: {{scene: flat, initial_pose: Stand}}
+          - id: nod
+            exec: {binary}
+            priority: realtime
+          - id: nod2
+            exec: {binary}
+        """))
+    rc, rep = supervisor.run_graph(launchfile.load(path), tmp_path / "run", headless=True, duration=0.5,
+                                   quiet=True, echo_logs=False)
+    assert rc == 0, rep["nodes"]
+    got = rep["node_runtime"]["nod"]["priority"]
+    assert got == "realtime" if _realtime_allowed() else got.startswith("normal ("), got
+    assert rep["node_runtime"]["nod2"]["priority"] == "normal"   # auto: C++ controllers are not on the live path

@@ -226,6 +226,7 @@ struct NodeConfig {
   std::optional<CurveKeys> curve;          ///< none: no CURVE security
   std::vector<int> cpus;                   ///< CPUs for the main thread (launch file / lockstep placement)
   std::vector<int> io_cpus;                ///< CPUs for ZeroMQ's I/O threads (lockstep placement)
+  std::string priority = "auto";           ///< launch key priority: auto | normal | realtime (docs/nodes.md)
   std::string character;                   ///< bound to one character (docs/multi.md): its topics' namespace
   Value raw;                               ///< the whole document
 
@@ -265,6 +266,7 @@ struct NodeConfig {
     if (c.run_dir.empty()) c.run_dir = ".";
     str("bind", c.bind, false);
     str("character", c.character, false);
+    str("priority", c.priority, false);
     if (j.contains("params") && !j.at("params").is_null()) {
       if (!j.at("params").is_object()) fail("params", "must be a mapping");
       c.params = j.at("params");
@@ -1275,6 +1277,7 @@ class Node {
     for (std::size_t i = bus_errors_.size() > 10 ? bus_errors_.size() - 10 : 0; i < bus_errors_.size(); ++i)
       errs.push_back(bus_errors_[i]);
     d["bus_errors"] = errs;
+    d["priority"] = priority_;
     if (placed_cpus_.empty()) d["cpus"] = nullptr;
     else {
       Value cpus = Value::array();
@@ -1312,9 +1315,32 @@ class Node {
     placed_cpus_ = cfg_.cpus;
   }
 
+  /// Real-time scheduling (SCHED_RR 10, every thread) when the launch file or GAMBOL_PRIORITY say
+  /// `realtime` (gambol.node.apply_priority; C++ nodes are controllers, not on the live input path, so `auto`
+  /// is normal here). A system that refuses: normal priority and one line.
+  void apply_priority() {
+    const char* env = std::getenv("GAMBOL_PRIORITY");
+    std::string want = env && *env ? env : cfg_.priority;
+    if (want != "realtime") return;
+    sched_param param{};
+    param.sched_priority = 10;
+    if (sched_setscheduler(0, SCHED_RR, &param) != 0) {
+      priority_ = std::string("normal (real-time scheduling refused: ") + std::strerror(errno) + ")";
+      log_info("priority: " + priority_);
+      return;
+    }
+    std::error_code ec;
+    for (const auto& entry : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+      const std::string tid = entry.path().filename().string();
+      sched_setscheduler(static_cast<pid_t>(std::stol(tid)), SCHED_RR, &param);  // ZeroMQ's I/O threads too
+    }
+    priority_ = "realtime";
+  }
+
   int run() {
     open_sockets();
     place_main_thread();
+    apply_priority();
     status_ = "configuring";
     handshake();
     if (!stop_) {
@@ -1380,6 +1406,7 @@ class Node {
 
   std::unique_ptr<zmq::context_t> ctx_;
   std::vector<int> placed_cpus_;  ///< where place_main_thread put the main thread (empty: the OS decides)
+  std::string priority_ = "normal";  ///< what apply_priority got
   std::unique_ptr<zmq::socket_t> pub_;
   std::vector<Conn> conns_;   ///< one SUB socket per publisher endpoint
   std::set<std::string> named_;  ///< the peers the config names (an unnamed connection may not claim them)
