@@ -179,7 +179,7 @@ def find_launch_file(name: str) -> Path:
     from gambol.project import find_in, launch_dir
 
     p = Path(name)
-    if p.exists():
+    if p.exists() and not p.is_dir():  # a folder of that name (./spar from a run) never hides the shipped demo
         return p
     mine = find_in(launch_dir(), p)  # the project folder's launch files come before the shipped ones
     if mine is not None:
@@ -188,6 +188,8 @@ def find_launch_file(name: str) -> Path:
     shipped = resources.files("gambol.launch").joinpath(stem)
     if shipped.is_file():
         return Path(str(shipped))
+    if p.is_dir():
+        raise LaunchError(f"{name}: a folder, not a launch file (shipped ones: {', '.join(shipped_launch_files())})")
     raise LaunchError(f"{name}: no such launch file (shipped ones: {', '.join(shipped_launch_files())})")
 
 

@@ -158,3 +158,14 @@ def test_pose_check_prints_file_line(tmp_path: Path) -> None:
         assert "Traceback" not in out.stderr and lines[-1].startswith("gambol pose"), out.stderr[-2000:]
         assert re.search(rf" {re.escape(str(bad))}:[1-9]\d*: ", lines[-1]), lines[-1]
         assert words in lines[-1], lines[-1]
+
+
+def test_a_folder_named_like_a_demo_does_not_hide_it(tmp_path: Path, monkeypatch) -> None:
+    """`gambol launch spar` from a folder that has a `spar/` (a run's output, say) runs the shipped demo; a folder
+    that names no launch file at all is one clear line, not 'Is a directory'."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "spar").mkdir()
+    assert launchfile.find_launch_file("spar").name == "spar.yaml"
+    (tmp_path / "outputs").mkdir()
+    with pytest.raises(launchfile.LaunchError, match=r"^outputs: a folder, not a launch file \(shipped ones: "):
+        launchfile.find_launch_file("outputs")
