@@ -8,6 +8,9 @@ Beside it, measured in the same run: bare `mj_step` of the same scene in one pro
 once (`bare_parallel_speedup`), i.e. what two processes get out of this machine's two cores right now (other
 users' load included); `speedup_vs_bare` = the batch's speedup over the bare one.
 
+The two batches of a pair run in turn, three pairs (A B A B), each with its own bare pair right before it; the
+headline is the median pair, every pair is in `pairs`, and `same_table` compares every table with the first.
+
 Run: python -m gambol.benches.batch [--quick] [--json]   (or gambol bench batch)   prints one JSON object
 """
 
@@ -67,31 +70,41 @@ def batch(jobs: int, out: Path, seeds: int, directions: list[str], duration: flo
     return {"jobs": jobs, "runs": runs, "wall_s": round(wall, 2), "runs_per_s": round(runs / wall, 4)}
 
 
-def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+def run(quick: bool = False, progress: bool = True, rounds: int | None = None) -> dict[str, Any]:
+    """``rounds`` pairs of (--jobs 1, --jobs 2) batches in turn, A B A B, each pair with its bare mj_step pair
+    (one process, then two at once) right before it: this machine's speed moves minute to minute, so each
+    speedup is judged against the bare speedup of its own minutes; the headline is the median pair."""
     seeds, directions = (2, DIRECTIONS[:4]) if quick else (8, DIRECTIONS)
+    rounds = rounds if rounds is not None else (1 if quick else 3)
     duration = 3.0
+    pairs: list[dict[str, Any]] = []
+    same = True
     with tempfile.TemporaryDirectory(prefix="gbb") as tmp:
-        bare1 = bare_rate(1, 3.0)
-        bare2 = bare_rate(2, 3.0)
-        one = batch(1, Path(tmp) / "j1", seeds, directions, duration)
-        if progress:
-            print(f"batch --jobs 1: {one}", file=sys.stderr)
-        two = batch(2, Path(tmp) / "j2", seeds, directions, duration)
-        if progress:
-            print(f"batch --jobs 2: {two}", file=sys.stderr)
-        bare2_after = bare_rate(2, 3.0)
-        bare1_after = bare_rate(1, 3.0)
-        same = (Path(tmp) / "j1" / "table.csv").read_text() == (Path(tmp) / "j2" / "table.csv").read_text()
-        runner = json.loads((Path(tmp) / "j1" / "batch.json").read_text())["runner"]
-    bare_speedup = (bare2 + bare2_after) / (bare1 + bare1_after)
-    speedup = two["runs_per_s"] / one["runs_per_s"]
-    return {"benchmark": "batch", "quick": quick, "launch": "stand", "runs": one["runs"], "duration_s": duration,
-            "runner": runner, "jobs1": one, "jobs2": two, "speedup": round(speedup, 3),
-            "same_table": same,
-            "bare_mj_step_per_s": {"one_process": round((bare1 + bare1_after) / 2),
-                                   "two_processes": round((bare2 + bare2_after) / 2)},
-            "bare_parallel_speedup": round(bare_speedup, 3),
-            "speedup_vs_bare": round(speedup / bare_speedup, 3)}
+        for r in range(rounds):
+            bare1, bare2 = bare_rate(1, 2.0), bare_rate(2, 2.0)
+            one = batch(1, Path(tmp) / f"j1_{r}", seeds, directions, duration)
+            two = batch(2, Path(tmp) / f"j2_{r}", seeds, directions, duration)
+            first = (Path(tmp) / "j1_0" / "table.csv").read_text()
+            same &= all((Path(tmp) / d / "table.csv").read_text() == first for d in (f"j1_{r}", f"j2_{r}"))
+            speedup, bare_speedup = two["runs_per_s"] / one["runs_per_s"], bare2 / bare1
+            pairs.append({"jobs1": one, "jobs2": two, "speedup": round(speedup, 3),
+                          "bare_mj_step_per_s": {"one_process": round(bare1), "two_processes": round(bare2)},
+                          "bare_parallel_speedup": round(bare_speedup, 3),
+                          "speedup_vs_bare": round(speedup / bare_speedup, 3)})
+            if progress:
+                print(f"round {r + 1}/{rounds}: --jobs 1 {one['wall_s']} s, --jobs 2 {two['wall_s']} s, speedup "
+                      f"{speedup:.2f}x (bare two processes {bare_speedup:.2f}x)", file=sys.stderr)
+        runner = json.loads((Path(tmp) / "j1_0" / "batch.json").read_text())["runner"]
+    head = sorted(pairs, key=lambda p: p["speedup"])[len(pairs) // 2]
+    return {"benchmark": "batch", "quick": quick, "launch": "stand", "runs": head["jobs1"]["runs"],
+            "duration_s": duration, "runner": runner, "rounds": rounds,
+            "jobs1": head["jobs1"], "jobs2": head["jobs2"], "speedup": head["speedup"],
+            "speedups": [p["speedup"] for p in pairs], "same_table": same,
+            "bare_mj_step_per_s": head["bare_mj_step_per_s"], "bare_parallel_speedup": head["bare_parallel_speedup"],
+            "speedup_vs_bare": head["speedup_vs_bare"],
+            "baseline": "bare_parallel_speedup: bare mj_step of the same scene, two processes at once over one, "
+                        "measured right before each pair; the headline pair is the median speedup",
+            "pairs": pairs}
 
 
 if __name__ == "__main__":

@@ -241,3 +241,15 @@ def test_graph_and_inprocess_runners_and_fresh_workers_give_the_same_table(refer
         assert r.returncode == 0, r.stderr
         assert json.loads((out / "batch.json").read_text())["runner"] == runner
         assert (out / "table.csv").read_text() == (reference / "table.csv").read_text(), (runner, extra)
+
+
+def test_bench_batch_pairs_jobs_with_their_bare_baseline() -> None:
+    """`gambol bench batch --quick`: one pair of batches, the tables the same, each speedup beside the bare one."""
+    from gambol.benches import batch as bench_batch
+
+    out = bench_batch.run(quick=True, progress=False)
+    assert out["same_table"] is True and out["rounds"] == 1 and len(out["pairs"]) == 1
+    pair = out["pairs"][0]
+    assert pair["jobs1"]["runs"] == pair["jobs2"]["runs"] == 8
+    assert pair["bare_mj_step_per_s"]["one_process"] > 0 and pair["bare_parallel_speedup"] > 0
+    assert out["speedup"] == pair["speedup"] == round(pair["jobs2"]["runs_per_s"] / pair["jobs1"]["runs_per_s"], 3)
