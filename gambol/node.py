@@ -257,35 +257,30 @@ def set_realtime_priority(priority: int = RT_PRIORITY) -> str:
     "normal (why)" when the system refuses (no CAP_SYS_NICE or RLIMIT_RTPRIO; not Linux)."""
     if not hasattr(os, "sched_setscheduler"):
         return "normal (no real-time scheduling on this system)"
-    try:
-        tids = [int(t) for t in os.listdir("/proc/self/task")]
-    except OSError:
-        tids = [0]
     param = os.sched_param(priority)
     try:
         os.sched_setscheduler(0, os.SCHED_RR, param)
     except OSError as exc:
         return f"normal (real-time scheduling refused: {exc.strerror}; allow it with rtprio in limits.conf)"
-    for tid in tids:   # ZeroMQ's I/O threads carry every message: they wait for a CPU too
-        try:
-            os.sched_setscheduler(tid, os.SCHED_RR, param)
-        except OSError:  # a thread that ended meanwhile
-            pass
+    _every_thread(os.SCHED_RR, param)  # ZeroMQ's I/O threads carry every message: they wait for a CPU too
     return "realtime"
 
 
 def set_normal_priority() -> None:
     """Back to normal scheduling (SCHED_OTHER) for every thread of this process."""
-    if not hasattr(os, "sched_setscheduler"):
-        return
+    if hasattr(os, "sched_setscheduler"):
+        _every_thread(os.SCHED_OTHER, os.sched_param(0))
+
+
+def _every_thread(policy: int, param: os.sched_param) -> None:
     try:
         tids = [int(t) for t in os.listdir("/proc/self/task")]
     except OSError:
         tids = [0]
     for tid in tids:
         try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-        except OSError:
+            os.sched_setscheduler(tid, policy, param)
+        except OSError:  # a thread that ended meanwhile
             pass
 
 
