@@ -66,13 +66,49 @@ _TAIL: list[dict[str, Any]] = [
     {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
      "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
-PRONE: list[dict[str, Any]] = [
+PRONE_ASSISTED: list[dict[str, Any]] = [
     {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0, "head_up": True,
      "pose": {"shoulder_y": 30, "shoulder_x": 25, "elbow": 100, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
     {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 90, "shoulder_x": 20, "elbow": 0, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": -25,
               "neck_y": -30}},
     *_TAIL,
+]
+# From prone by the body's own torques (no help of any kind; issue 18 item 1), measured phase by phase in
+# docs/reactive.md section 4: arms overhead along the floor, knees drawn under into the child's pose, hands
+# in, the arms push the chest up into a kneel sitting on the heels, toes tucked, hands down in front (a crouch
+# on hands and feet, the COM still ~0.4 m ahead of the feet), then a quick hop of the feet in toward the
+# hands (blend 0.15 s at twice the gain: the hands carry the weight, so the unloaded feet can move) that lands
+# in a deep squat with the COM over the feet; from there the rise is a chain of ever higher squats, each with
+# the balance lean (hip and ankle flexion against the COM's offset from the feet) and the last with the
+# balance controller's stance.
+PRONE: list[dict[str, Any]] = [
+    {"name": "arms_up", "blend": 0.8, "hold": 0.8, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
+    {"name": "knees_under", "blend": 1.0, "hold": 1.2, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0, "waist_y": 30}},
+    {"name": "hands_in", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0, "waist_y": 30}},
+    {"name": "kneel_up", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "head_up": True,
+     "pose": {"shoulder_y": 60, "shoulder_x": 15, "elbow": 0, "hip_y": 60, "knee": 150, "ankle_y": 30, "waist_y": 0}},
+    {"name": "toes", "blend": 0.8, "hold": 1.0, "timeout": 2.0,
+     "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 70, "knee": 150, "ankle_y": 30, "waist_y": 10}},
+    {"name": "hands_down", "blend": 1.5, "hold": 1.5, "timeout": 1.5, "balance": 2.0,
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 110, "knee": 130, "ankle_y": 30, "waist_y": 30}},
+    {"name": "hop_in", "blend": 0.15, "hold": 0.6, "timeout": 1.0, "gain": 2.5,
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 120, "knee": 150, "ankle_y": 30, "waist_y": 40}},
+    {"name": "squat", "blend": 1.0, "hold": 1.0, "timeout": 1.5, "balance": 2.0,
+     "until": {"only_feet": True, "com_over_feet": 0.1},
+     "pose": {"shoulder_y": 110, "shoulder_x": 10, "elbow": 0, "hip_y": 115, "knee": 140, "ankle_y": 30, "waist_y": 20}},
+    {"name": "half_squat", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 1.5,
+     "until": {"only_feet": True, "pelvis_above": 0.65},
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 70, "knee": 80, "ankle_y": 20, "waist_y": 25}},
+    {"name": "high_squat", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0,
+     "until": {"only_feet": True, "pelvis_above": 0.85},
+     "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 35, "knee": 40, "ankle_y": 10, "waist_y": 10}},
+    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 3.5, "balance": 2.0, "until": _STANDING, "pose": {}},
+    {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
+     "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
 # On the side (what lay_down side leaves, and a backward fall did before the landing stretched the legs): the
 # body rolls itself onto its chest by its own torques, then the prone sequence runs. Written for the left side
@@ -85,6 +121,7 @@ ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.
                         "pose": {"left_shoulder_y": 60, "left_shoulder_x": -20, "left_hip_y": 45, "left_hip_x": -20,
                                  "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+SIDE_ASSISTED: list[dict[str, Any]] = [ROLL, *PRONE_ASSISTED]
 # On the back: the same roll by the body's own torques, reaching further (arm 120, hip 90 and knee 90 deg,
 # the leg across), onto the right side and on to the chest, then the prone sequence. It replaced sit_up ->
 # tuck -> lift, whose pelvis assist tipped the tucked body backward over its head (18 ticks of head contact
@@ -94,6 +131,8 @@ ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirro
                              "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
                                       "left_knee": 90}}
 SUPINE: list[dict[str, Any]] = [ROLL_BACK, *PRONE]
+SUPINE_ASSISTED: list[dict[str, Any]] = [ROLL_BACK, *PRONE_ASSISTED]
+ASSISTED = {"prone": PRONE_ASSISTED, "supine": SUPINE_ASSISTED, "side": SIDE_ASSISTED}
 
 
 def mirrored(pose: dict[str, float]) -> dict[str, float]:
@@ -123,6 +162,9 @@ class GetUpController(ReactiveController):
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
+        "assist": Param("bool", False, "the animator's hand: the default sequences with the helper forces of the "
+                        "older get-up (pelvis and head assist in lift and rise, measured in help_s); off: the "
+                        "body's own torques only. Sequences given in prone/supine/side are used as given"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
@@ -138,10 +180,15 @@ class GetUpController(ReactiveController):
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand", "head_up", "mirror"}
+                   "help_push", "planar", "assist", "stand", "head_up", "mirror", "balance_at", "balance_foot"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
+        if self.params["assist"]:
+            defaults = {"prone": PRONE, "supine": SUPINE, "side": SIDE}
+            for which, seq in ASSISTED.items():
+                if self.params[which] == defaults[which]:   # not set by the user: the assisted default
+                    self.params[which] = copy.deepcopy(seq)
         for which in ("prone", "supine", "side"):
             for i, ph in enumerate(self.params[which]):
                 if not isinstance(ph, dict) or "pose" not in ph:
@@ -436,7 +483,7 @@ class GetUpController(ReactiveController):
                         q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
         if k:
-            e = self._com_behind_feet(view)
+            e = self._com_behind_feet(view, ph)
             lean = clamp(-k * e, -0.5, 0.5)
             for side in SIDES:
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
@@ -454,17 +501,25 @@ class GetUpController(ReactiveController):
                 q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
         if k:
-            lean = clamp(-k * self._com_behind_feet(view), -0.5, 0.5)
+            lean = clamp(-k * self._com_behind_feet(view, ph), -0.5, 0.5)
             for side in SIDES:
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
                     q[j] += lean
         return q
 
-    def _com_behind_feet(self, view: StateView) -> float:
+    def _com_behind_feet(self, view: StateView, ph: dict[str, Any] | None = None) -> float:
+        """COM (plus 0.3 s of its velocity) ahead of the balance point, heading frame (m): the point is
+        `balance_at` (m, default 0.05) ahead of the middle of the feet, or of one foot (`balance_foot`: right
+        or left, e.g. the front foot of a half kneel)."""
         p = self.params
-        feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
+        ph = ph or {}
+        foot = str(ph.get("balance_foot", "both"))
+        if foot in ("right", "left"):
+            feet = view.pos(p["feet"][0 if foot == "right" else 1])
+        else:
+            feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
         H = rot2(yaw_of(view.rot(p["pelvis"])))
-        e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([0.05, 0.0]))
+        e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([float(ph.get("balance_at", 0.05)), 0.0]))
         v = H.T @ view.com_vel[:2]
         return float(e[0] + 0.3 * v[0])
 
