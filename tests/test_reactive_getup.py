@@ -26,11 +26,14 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
     harness = Harness(world, [("reactive", chain)])
     character = frozenset(world.character_bodies)
     t0 = world.time
+    limit = np.asarray(world.joints.torque, dtype=float)
+    worst = 0.0
     digest = hashlib.sha256()
     first = None
     still_standing = False
     while world.time < t0 + seconds - 1e-9:
         state = harness.tick()
+        worst = max(worst, float(np.max(np.abs(world.data.actuator_force[world.joints.act_ids]) / limit)))
         digest.update(state["q"].tobytes())
         digest.update(state["body_pos"].tobytes())
         up = standing(StateView(state), FEET, character, 0.9)
@@ -40,7 +43,8 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
     getup = chain.stages["getup"]
     return {"first_standing_s": first, "standing_at_end": still_standing, "hash": digest.hexdigest(),
             "help": dict(getup.help_s), "events": [e for e in harness.events if e["kind"] in ("controller", "getup")],
-            "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage}
+            "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage,
+            "torque_ratio_max": worst}
 
 
 @pytest.mark.parametrize("how", ["prone", "supine", "side", "side_left"])
@@ -50,10 +54,28 @@ def test_get_up_within_15_s_twice_identically(how: str) -> None:
     assert a["first_standing_s"] is not None and a["first_standing_s"] < 15.0, a
     assert a["standing_at_end"] and a["stage"] == "balance", (a["first_standing_s"], a["stage"])
     assert a["hash"] == b["hash"] and a["events"] == b["events"], "two runs of the same get-up differ"
-    # the help is measured and reported: an event per help, and its size in the controller's report
-    helps = [e for e in a["events"] if e.get("what") == "help"] + a["physics"]
-    assert helps and a["help"].get("assist_Pelvis_Ns", 0.0) > 0.0, a["help"]
     assert any(e.get("what") == "getup_done" for e in a["events"])
+    assert a["torque_ratio_max"] <= 1.0 + 1e-9, a["torque_ratio_max"]   # the sim clamps at forcerange
+    if how == "supine":
+        # still assisted (docs/reactive.md section 8): the help is measured and reported, an event per help
+        # and its size in the controller's report
+        helps = [e for e in a["events"] if e.get("what") == "help"] + a["physics"]
+        assert helps and a["help"].get("assist_Pelvis_Ns", 0.0) > 0.0, a["help"]
+    else:
+        # by the body's own torques: nothing in the controller's report, no push in the sim's physics events
+        assert a["help"] == {}, a["help"]
+        assert a["physics"] == [], a["physics"][:3]
+
+
+def test_the_assist_is_an_option_off_by_default() -> None:
+    from gambol.reactive.getup import PRONE, PRONE_ASSISTED
+
+    off = GetUpController({})
+    assert off.params["prone"] == PRONE and not any("assist" in ph for ph in off.params["prone"])
+    on = GetUpController({"assist": True})
+    assert on.params["prone"] == PRONE_ASSISTED and any("assist" in ph for ph in on.params["prone"])
+    own = [{"name": "x", "pose": {}}]
+    assert GetUpController({"assist": True, "prone": own}).params["prone"] == own    # given: used as given
 
 
 def test_phase_validation_names_the_phase() -> None:
@@ -86,9 +108,13 @@ def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -
     assert fell, "500 N should be more than balance holds"
     assert up_again is not None and up_again < 17.0
     assert chain.stage == "balance" and standing(StateView(state), FEET, character, 0.9)
-    assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0
-    if getup.which == "side":
-        assert "push_Torso_Ns" not in getup.help_s   # the body rolls itself onto its chest
+    if getup.which == "supine":
+        assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0       # still assisted, and reported
+    else:
+        # from the chest or the side: the body's own torques, no help, no push in the sim's physics events
+        assert getup.help_s == {}, getup.help_s
+        pushes = [e for e in harness.events if e["kind"] == "physics" and e.get("op") == "push"]
+        assert len(pushes) == 1 and pushes[0]["start"] < 2.01, pushes[:3]   # the scenario's own push only
 
 
 @pytest.mark.parametrize("pushed", [False, True])

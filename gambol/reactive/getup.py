@@ -83,30 +83,30 @@ PRONE_ASSISTED: list[dict[str, Any]] = [
 # the balance lean (hip and ankle flexion against the COM's offset from the feet) and the last with the
 # balance controller's stance.
 PRONE: list[dict[str, Any]] = [
-    {"name": "arms_up", "blend": 0.8, "hold": 0.8, "timeout": 2.0, "head_up": True,
+    {"name": "arms_up", "blend": 0.56, "hold": 0.56, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
-    {"name": "knees_under", "blend": 1.0, "hold": 1.2, "timeout": 2.0, "head_up": True,
+    {"name": "knees_under", "blend": 0.7, "hold": 0.84, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0, "waist_y": 30}},
-    {"name": "hands_in", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
+    {"name": "hands_in", "blend": 0.56, "hold": 0.7, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0, "waist_y": 30}},
-    {"name": "kneel_up", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "head_up": True,
+    {"name": "kneel_up", "blend": 1.05, "hold": 1.05, "timeout": 3.0, "head_up": True,
      "pose": {"shoulder_y": 60, "shoulder_x": 15, "elbow": 0, "hip_y": 60, "knee": 150, "ankle_y": 30, "waist_y": 0}},
-    {"name": "toes", "blend": 0.8, "hold": 1.0, "timeout": 2.0,
+    {"name": "toes", "blend": 0.56, "hold": 0.7, "timeout": 2.0,
      "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 70, "knee": 150, "ankle_y": 30, "waist_y": 10}},
-    {"name": "hands_down", "blend": 1.5, "hold": 1.5, "timeout": 1.5, "balance": 2.0,
+    {"name": "hands_down", "blend": 1.05, "hold": 1.05, "timeout": 1.5, "balance": 2.0,
      "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 110, "knee": 130, "ankle_y": 30, "waist_y": 30}},
     {"name": "hop_in", "blend": 0.15, "hold": 0.6, "timeout": 1.0, "gain": 2.5,
      "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 120, "knee": 150, "ankle_y": 30, "waist_y": 40}},
-    {"name": "squat", "blend": 1.0, "hold": 1.0, "timeout": 1.5, "balance": 2.0,
+    {"name": "squat", "blend": 0.7, "hold": 0.7, "timeout": 1.5, "balance": 2.0,
      "until": {"only_feet": True, "com_over_feet": 0.1},
      "pose": {"shoulder_y": 110, "shoulder_x": 10, "elbow": 0, "hip_y": 115, "knee": 140, "ankle_y": 30, "waist_y": 20}},
-    {"name": "half_squat", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 1.5,
+    {"name": "half_squat", "blend": 1.05, "hold": 1.05, "timeout": 3.0, "balance": 1.5,
      "until": {"only_feet": True, "pelvis_above": 0.65},
      "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 70, "knee": 80, "ankle_y": 20, "waist_y": 25}},
-    {"name": "high_squat", "blend": 1.5, "hold": 1.5, "timeout": 3.0, "balance": 2.0,
+    {"name": "high_squat", "blend": 1.05, "hold": 1.05, "timeout": 3.0, "balance": 2.0,
      "until": {"only_feet": True, "pelvis_above": 0.85},
      "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 35, "knee": 40, "ankle_y": 10, "waist_y": 10}},
-    {"name": "rise", "blend": 1.5, "hold": 1.5, "timeout": 3.5, "balance": 2.0, "until": _STANDING, "pose": {}},
+    {"name": "rise", "blend": 1.05, "hold": 1.05, "timeout": 3.5, "balance": 2.0, "until": _STANDING, "pose": {}},
     {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
      "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
@@ -130,8 +130,12 @@ SIDE_ASSISTED: list[dict[str, Any]] = [ROLL, *PRONE_ASSISTED]
 ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirror": "",
                              "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
                                       "left_knee": 90}}
-SUPINE: list[dict[str, Any]] = [ROLL_BACK, *PRONE]
 SUPINE_ASSISTED: list[dict[str, Any]] = [ROLL_BACK, *PRONE_ASSISTED]
+# Not reached unaided yet: roll_over stops on the right side with the right arm under the body (torso forward
+# axis z -0.29, not the chest_down 0.6) and the unassisted prone phases cannot start from there (measured from
+# lay_down supine and after the backward falls); so the supine default keeps the assisted prone tail, whose
+# lift gets up from that side-lying position. An animator's own supine sequence is used as given.
+SUPINE: list[dict[str, Any]] = SUPINE_ASSISTED
 ASSISTED = {"prone": PRONE_ASSISTED, "supine": SUPINE_ASSISTED, "side": SIDE_ASSISTED}
 
 
@@ -162,9 +166,10 @@ class GetUpController(ReactiveController):
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
-        "assist": Param("bool", False, "the animator's hand: the default sequences with the helper forces of the "
-                        "older get-up (pelvis and head assist in lift and rise, measured in help_s); off: the "
-                        "body's own torques only. Sequences given in prone/supine/side are used as given"),
+        "assist": Param("bool", False, "the animator's hand: the default prone and side sequences with the helper "
+                        "forces (pelvis and head assist in lift and rise, measured in help_s); off: the body's own "
+                        "torques only (the supine default still uses them). Sequences given in prone/supine/side "
+                        "are used as given"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
