@@ -16,7 +16,11 @@ Every number is measured from the simulation, tick by tick (100 Hz control, 500 
 * falls: the first bodies after the feet to touch the ground, and whether a hand, forearm or shin (hands or
   knees) came before the head and the trunk.
 
-Run: gambol bench getup [--json] [--quick]   (--quick: prone, supine, side and 4 of the 8 push directions)
+* walks: walk3d felled by a push (400 N sideways either way, 500 N forward, each at three step phases): the
+  time to standing after the push and whether the first get-up attempt stood.
+
+Run: gambol bench getup [--json] [--quick]   (--quick: prone, supine, side, 4 of the 8 push directions and 3
+of the 9 walk falls)
 """
 
 from __future__ import annotations
@@ -116,6 +120,40 @@ def after_push(direction: str, seconds: float = 17.0, params: dict[str, Any] | N
     return out
 
 
+# a walk felled by a push (tests/test_reactive_getup.py's walk cases): 400 N sideways either way and 500 N
+# forward, 0.2 s on the torso, each at 8.0, 8.25 and 8.5 s (three phases of the step cycle)
+WALK_PUSHES = [(name, force, t) for name, force in (("+y", [0.0, 400.0, 0.0]), ("-y", [0.0, -400.0, 0.0]),
+                                                    ("+x", [500.0, 0.0, 0.0])) for t in (8.0, 8.25, 8.5)]
+
+
+def after_walk_fall(force: list[float], t_push: float, seconds: float = 17.0,
+                    params: dict[str, Any] | None = None) -> dict[str, Any]:
+    """walk3d selected (the chain idle under it, as the director leaves it), a push at `t_push`; the run lasts
+    `seconds` after the push. standing_s from the push; `attempts`: the get-up's attempts (1 = first)."""
+    from gambol.sequence import Catalog, Sequencer, load_book
+
+    world = World("flat", seed=0, pushes=[{"t": t_push, "body": "Torso", "force": list(force), "duration": 0.2}])
+    catalog = Catalog.from_world(world)
+    walk = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    chain = ReactiveChain({"activation": "interactive", **(params or {})})
+    harness = Harness(world, [("sequencer", walk), ("reactive", chain)])
+    character = frozenset(world.character_bodies)
+    first = None
+    k = 0
+    while world.time < t_push + seconds - 1e-9:
+        if k == 50:     # what the director sends when pad x selects the walk
+            chain.on_command({"op": "select", "name": "idle", "source": "director"}, harness.controllers[1][2])
+        k += 1
+        view = StateView(harness.tick())
+        if first is None and world.time > t_push and chain.stage in ("getup", "balance") \
+                and chain.stages["getup"].attempts and standing(view, FEET, character, 0.9):
+            first = round(world.time - t_push, 3)
+    getup = chain.stages["getup"]
+    return {"standing_s": first, "stage_at_end": chain.stage, "sequence": getup.which, "attempts": getup.attempts,
+            "falls": world.measurements()["falls"],
+            "helper_Ns": round(sum(v for k_, v in getup.help_s.items() if k_.endswith("_Ns")), 1)}
+
+
 def run(quick: bool = False, progress: bool = False) -> dict[str, Any]:
     t_wall = time.perf_counter()
     dirs = ["+x", "+y", "-x", "-x-y"] if quick else list(DIRECTIONS)
@@ -131,6 +169,12 @@ def run(quick: bool = False, progress: bool = False) -> dict[str, Any]:
             r = pushes[d]
             print(f"# push {d}: standing {r['standing_s']} s, head ticks {r['head_ticks']} {r['head_first']}",
                   flush=True)
+    walks = {}
+    for name, force, t in (WALK_PUSHES[::3] if quick else WALK_PUSHES):
+        key = f"{name}@{t:g}"
+        walks[key] = after_walk_fall(force, t)
+        if progress:
+            print(f"# walk {key}: standing {walks[key]['standing_s']} s, attempts {walks[key]['attempts']}", flush=True)
     everything = list(lying.values()) + list(pushes.values())
     return {
         "lying": lying, "pushes": pushes, "push_N": PUSH_N, "push_t": PUSH_T,
@@ -140,5 +184,8 @@ def run(quick: bool = False, progress: bool = False) -> dict[str, Any]:
         "falls_with_head_contact": sorted(d for d, r in pushes.items() if r["head_ticks"]),
         "falls_with_head_contact_before_getup": sorted(
             d for d, r in pushes.items() if set(r["head_ticks"]) - {"getup"}),
+        "walks": walks, "walk_falls_up_first_attempt": sum(1 for r in walks.values() if r["standing_s"] is not None
+                                                            and r["attempts"] == 1 and r["stage_at_end"] == "balance"),
+        "walk_falls": len(walks),
         "wall_s": round(time.perf_counter() - t_wall, 1), "quick": quick,
     }

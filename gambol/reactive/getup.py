@@ -185,7 +185,7 @@ class GetUpController(ReactiveController):
     }
 
     _PHASE_KEYS = {"name", "pose", "blend", "hold", "timeout", "until", "balance", "gravity", "on_timeout", "gain",
-                   "help_push", "planar", "assist", "stand", "head_up", "mirror", "balance_at", "balance_foot"}
+                   "help_push", "planar", "assist", "stand", "head_up", "mirror"}
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
@@ -488,7 +488,7 @@ class GetUpController(ReactiveController):
                         q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
         if k:
-            e = self._com_behind_feet(view, ph)
+            e = self._com_behind_feet(view)
             lean = clamp(-k * e, -0.5, 0.5)
             for side in SIDES:
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
@@ -506,25 +506,17 @@ class GetUpController(ReactiveController):
                 q[name] = math.radians(value)
         k = float(ph.get("balance", 0.0))
         if k:
-            lean = clamp(-k * self._com_behind_feet(view, ph), -0.5, 0.5)
+            lean = clamp(-k * self._com_behind_feet(view), -0.5, 0.5)
             for side in SIDES:
                 for j in (f"{side}_hip_y", f"{side}_ankle_y"):
                     q[j] += lean
         return q
 
-    def _com_behind_feet(self, view: StateView, ph: dict[str, Any] | None = None) -> float:
-        """COM (plus 0.3 s of its velocity) ahead of the balance point, heading frame (m): the point is
-        `balance_at` (m, default 0.05) ahead of the middle of the feet, or of one foot (`balance_foot`: right
-        or left, e.g. the front foot of a half kneel)."""
+    def _com_behind_feet(self, view: StateView) -> float:
         p = self.params
-        ph = ph or {}
-        foot = str(ph.get("balance_foot", "both"))
-        if foot in ("right", "left"):
-            feet = view.pos(p["feet"][0 if foot == "right" else 1])
-        else:
-            feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
+        feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
         H = rot2(yaw_of(view.rot(p["pelvis"])))
-        e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([float(ph.get("balance_at", 0.05)), 0.0]))
+        e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([0.05, 0.0]))
         v = H.T @ view.com_vel[:2]
         return float(e[0] + 0.3 * v[0])
 
