@@ -15,6 +15,9 @@ flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns 
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
 its pelvis height goes from where it is to `to` (fraction of standing_height); `head_up: true` (or deg) turns
 the head away from the ground (fall.head_up); `mirror: right_up` mirrors the pose when the right side is up.
+The default prone and side sequences use no help at all (the body's own torques, within the actuators'
+limits); the supine default still has the assisted lift (docs/reactive.md section 4), and param `assist`
+switches prone and side to their assisted versions too.
 Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
     assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
                sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
@@ -88,7 +91,8 @@ PRONE: list[dict[str, Any]] = [
     {"name": "knees_under", "blend": 0.49, "hold": 0.59, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0, "waist_y": 30}},
     {"name": "hands_in", "blend": 0.39, "hold": 0.49, "timeout": 2.0, "head_up": True,
-     "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0, "waist_y": 30}},
+     "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0,
+              "waist_y": 30}},
     {"name": "kneel_up", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "head_up": True,
      "pose": {"shoulder_y": 60, "shoulder_x": 15, "elbow": 0, "hip_y": 60, "knee": 150, "ankle_y": 30, "waist_y": 0}},
     {"name": "toes", "blend": 0.39, "hold": 0.49, "timeout": 2.0,
@@ -99,7 +103,8 @@ PRONE: list[dict[str, Any]] = [
      "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 120, "knee": 150, "ankle_y": 30, "waist_y": 40}},
     {"name": "squat", "blend": 0.49, "hold": 0.49, "timeout": 1.5, "balance": 2.0,
      "until": {"only_feet": True, "com_over_feet": 0.1},
-     "pose": {"shoulder_y": 110, "shoulder_x": 10, "elbow": 0, "hip_y": 115, "knee": 140, "ankle_y": 30, "waist_y": 20}},
+     "pose": {"shoulder_y": 110, "shoulder_x": 10, "elbow": 0, "hip_y": 115, "knee": 140, "ankle_y": 30,
+              "waist_y": 20}},
     {"name": "half_squat", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "balance": 1.5,
      "until": {"only_feet": True, "pelvis_above": 0.65},
      "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 70, "knee": 80, "ankle_y": 20, "waist_y": 25}},
