@@ -38,6 +38,9 @@ nodes:
     params:
       stages: [balance, fall, getup]
       start_on: fall            # the combo keeps the legs; the chain only catches a fall and gets red up
+      # the animator's hand is on here (docs/reactive.md section 4): with the unassisted defaults neither stood
+      # at 16 s (in process: blue's half squat next to red timed out; red, on its back, fell again)
+      getup: {assist: true, flatten_s: 1.0}
   - id: blue_guard
     node: scripts
     character: blue
@@ -50,3 +53,4 @@ nodes:
     params:
       stages: [balance, fall, getup]
       start_on: impact          # asleep until red first hits blue, then balance (docs/multi.md)
+      getup: {assist: true, flatten_s: 1.0}     # as red's
