@@ -15,6 +15,9 @@ flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns 
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
 its pelvis height goes from where it is to `to` (fraction of standing_height); `head_up: true` (or deg) turns
 the head away from the ground (fall.head_up); `mirror: right_up` mirrors the pose when the right side is up.
+The default prone and side sequences use no help at all (the body's own torques, within the actuators'
+limits); the supine default still has the assisted lift (docs/reactive.md section 4), and param `assist`
+switches prone and side to their assisted versions too.
 Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
     assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
                sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
@@ -66,13 +69,51 @@ _TAIL: list[dict[str, Any]] = [
     {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
      "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
-PRONE: list[dict[str, Any]] = [
+PRONE_ASSISTED: list[dict[str, Any]] = [
     {"name": "hands_under", "blend": 0.4, "hold": 0.5, "timeout": 1.0, "head_up": True,
      "pose": {"shoulder_y": 30, "shoulder_x": 25, "elbow": 100, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
     {"name": "push_up", "blend": 0.8, "hold": 1.0, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 90, "shoulder_x": 20, "elbow": 0, "hip_y": 90, "knee": 100, "ankle_y": 0, "waist_y": -25,
               "neck_y": -30}},
     *_TAIL,
+]
+# From prone by the body's own torques (no help of any kind; issue 18 item 1), measured phase by phase in
+# docs/reactive.md section 4: arms overhead along the floor, knees drawn under into the child's pose, hands
+# in, the arms push the chest up into a kneel sitting on the heels, toes tucked, hands down in front (a crouch
+# on hands and feet, the COM still ~0.4 m ahead of the feet), then a quick hop of the feet in toward the
+# hands (blend 0.15 s at twice the gain: the hands carry the weight, so the unloaded feet can move) that lands
+# in a deep squat with the COM over the feet; from there the rise is a chain of ever higher squats, each with
+# the balance lean (hip and ankle flexion against the COM's offset from the feet) and the last with the
+# balance controller's stance.
+PRONE: list[dict[str, Any]] = [
+    {"name": "arms_up", "blend": 0.39, "hold": 0.39, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
+    {"name": "knees_under", "blend": 0.49, "hold": 0.59, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0, "waist_y": 30}},
+    {"name": "hands_in", "blend": 0.39, "hold": 0.49, "timeout": 2.0, "head_up": True,
+     "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0,
+              "waist_y": 30}},
+    {"name": "kneel_up", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "head_up": True,
+     "pose": {"shoulder_y": 60, "shoulder_x": 15, "elbow": 0, "hip_y": 60, "knee": 150, "ankle_y": 30, "waist_y": 0}},
+    {"name": "toes", "blend": 0.39, "hold": 0.49, "timeout": 2.0,
+     "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 70, "knee": 150, "ankle_y": 30, "waist_y": 10}},
+    {"name": "hands_down", "blend": 0.73, "hold": 0.73, "timeout": 1.5, "balance": 2.0,
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 110, "knee": 130, "ankle_y": 30, "waist_y": 30}},
+    {"name": "hop_in", "blend": 0.15, "hold": 0.6, "timeout": 1.0, "gain": 2.5,
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 120, "knee": 150, "ankle_y": 30, "waist_y": 40}},
+    {"name": "squat", "blend": 0.49, "hold": 0.49, "timeout": 1.5, "balance": 2.0,
+     "until": {"only_feet": True, "com_over_feet": 0.1},
+     "pose": {"shoulder_y": 110, "shoulder_x": 10, "elbow": 0, "hip_y": 115, "knee": 140, "ankle_y": 30,
+              "waist_y": 20}},
+    {"name": "half_squat", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "balance": 1.5,
+     "until": {"only_feet": True, "pelvis_above": 0.65},
+     "pose": {"shoulder_y": 90, "shoulder_x": 10, "elbow": 0, "hip_y": 70, "knee": 80, "ankle_y": 20, "waist_y": 25}},
+    {"name": "high_squat", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "balance": 2.0,
+     "until": {"only_feet": True, "pelvis_above": 0.85},
+     "pose": {"shoulder_y": 60, "shoulder_x": 10, "elbow": 10, "hip_y": 35, "knee": 40, "ankle_y": 10, "waist_y": 10}},
+    {"name": "rise", "blend": 0.73, "hold": 0.73, "timeout": 3.5, "balance": 2.0, "until": _STANDING, "pose": {}},
+    {"name": "settle", "blend": 0.5, "hold": 0.5, "timeout": 3.0, "stand": {"to": 0.963, "seconds": 0.1},
+     "until": {**_STANDING, "com_over_feet": 0.06, "still": 0.2}, "pose": {}},
 ]
 # On the side (what lay_down side leaves, and a backward fall did before the landing stretched the legs): the
 # body rolls itself onto its chest by its own torques, then the prone sequence runs. Written for the left side
@@ -85,6 +126,7 @@ ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.
                         "pose": {"left_shoulder_y": 60, "left_shoulder_x": -20, "left_hip_y": 45, "left_hip_x": -20,
                                  "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
+SIDE_ASSISTED: list[dict[str, Any]] = [ROLL, *PRONE_ASSISTED]
 # On the back: the same roll by the body's own torques, reaching further (arm 120, hip 90 and knee 90 deg,
 # the leg across), onto the right side and on to the chest, then the prone sequence. It replaced sit_up ->
 # tuck -> lift, whose pelvis assist tipped the tucked body backward over its head (18 ticks of head contact
@@ -93,7 +135,13 @@ SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
 ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirror": "",
                              "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
                                       "left_knee": 90}}
-SUPINE: list[dict[str, Any]] = [ROLL_BACK, *PRONE]
+SUPINE_ASSISTED: list[dict[str, Any]] = [ROLL_BACK, *PRONE_ASSISTED]
+# Not reached unaided yet: roll_over stops on the right side with the right arm under the body (torso forward
+# axis z -0.29, not the chest_down 0.6) and the unassisted prone phases cannot start from there (measured from
+# lay_down supine and after the backward falls); so the supine default keeps the assisted prone tail, whose
+# lift gets up from that side-lying position. An animator's own supine sequence is used as given.
+SUPINE: list[dict[str, Any]] = SUPINE_ASSISTED
+ASSISTED = {"prone": PRONE_ASSISTED, "supine": SUPINE_ASSISTED, "side": SIDE_ASSISTED}
 
 
 def mirrored(pose: dict[str, float]) -> dict[str, float]:
@@ -123,10 +171,14 @@ class GetUpController(ReactiveController):
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
+        "assist": Param("bool", False, "the animator's hand: the default prone and side sequences with the helper "
+                        "forces (pelvis and head assist in lift and rise, measured in help_s); off: the body's own "
+                        "torques only (the supine default still uses them). Sequences given in prone/supine/side "
+                        "are used as given"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
-        "flatten_s": Param("float", 1.0, "s to lie flat before the sequence (0: start at once)", min=0.0),
+        "flatten_s": Param("float", 0.5, "s to lie flat before the sequence (0: start at once)", min=0.0),
         "max_attempts": Param("int", 3, "restarts before giving up", min=1),
         "lying_height": Param("float", 0.45, "automatic: pelvis below this fraction of standing_height ...",
                               min=0.0, max=1.0),
@@ -142,6 +194,11 @@ class GetUpController(ReactiveController):
     _UNTIL_KEYS = {"pelvis_above", "torso_up", "feet_down", "still", "com_over_feet", "only_feet", "chest_down"}
 
     def configure(self) -> None:
+        if self.params["assist"]:
+            defaults = {"prone": PRONE, "supine": SUPINE, "side": SIDE}
+            for which, seq in ASSISTED.items():
+                if self.params[which] == defaults[which]:   # not set by the user: the assisted default
+                    self.params[which] = copy.deepcopy(seq)
         for which in ("prone", "supine", "side"):
             for i, ph in enumerate(self.params[which]):
                 if not isinstance(ph, dict) or "pose" not in ph:
