@@ -42,7 +42,8 @@ nodes:
   - id: red_reactive
     node: fall
     character: red
-    params: {stages: [balance, fall, getup], activation: interactive, active: true}
+    params: {stages: [balance, fall, getup], activation: interactive, active: true,
+             getup: {assist: true, flatten_s: 1.0}}   # as launch/spar.yaml: two characters get up with the assist
   - id: blue_input
     node: input
     character: blue
@@ -71,7 +72,8 @@ nodes:
   - id: blue_reactive
     node: fall
     character: blue
-    params: {stages: [balance, fall, getup], activation: interactive, active: true}
+    params: {stages: [balance, fall, getup], activation: interactive, active: true,
+             getup: {assist: true, flatten_s: 1.0}}   # as launch/spar.yaml: two characters get up with the assist
   - id: viewer
     node: viewer
     gui: true                     # skipped with --headless; both characters, an overlay and a colour each
