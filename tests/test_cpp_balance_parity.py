@@ -134,6 +134,29 @@ def test_parity_through_crossover_steps(balance_bin: Path) -> None:
     assert ctrl.crossovers >= 1, "no crossover step: the parity would not cover it"
 
 
+def test_parity_through_an_early_side_step_beyond_the_capture_point(balance_bin: Path) -> None:
+    # a fast sideways push: the early first step (early_speed/early_margin) by the foot on the push side (the
+    # COM-velocity side choice), landing beyond the capture point by step_gain x the COM speed, more steps
+    params = {"early_speed": 0.3, "early_margin": -0.05, "step_gain": 0.2, "step_margin": 0.0, "max_steps": 8,
+              "settle_time": 0.05, "swing_time": 0.3, "max_width": 0.8}
+    sides: list[str] = []
+    orig = BalanceController._begin
+
+    def spy(self, view, side, closing=False):
+        sides.append(side)
+        return orig(self, view, side, closing)
+
+    BalanceController._begin = spy
+    try:
+        states = record_states([push_spec("+y", 300.0, t=0.5)], 2.0, params)
+    finally:
+        BalanceController._begin = orig
+    par, _py, _ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    assert len(sides) >= 2 and sides[0] == "left", f"steps: {sides} (the first must be the left foot's side step)"
+
+
 def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: list) -> None:
     par, py, ctrl, stats = _run_both(balance_bin, recording, {})
     assert not par.mismatches, "\n".join(par.mismatches[:20])

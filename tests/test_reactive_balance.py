@@ -58,6 +58,61 @@ def test_stepping_saves_a_push_the_ankles_cannot(direction: str, force: float) -
     assert not ok_no_step, "the ankle and hip strategies alone should not take this push"
 
 
+def _first_steps(force: float, direction: str, params: dict, seconds: float = 3.0) -> list[dict]:
+    """Every step the controller begins in a run: its side and the COM speed at lift-off."""
+    world = World("flat", pushes=[push_spec(direction, force)])
+    ctl = BalanceController(params)
+    harness = Harness(world, [("balance", ctl)])
+    steps: list[dict] = []
+    mode = ctl.mode
+    while world.time < 2.0 + seconds:
+        view = StateView(harness.tick())
+        if ctl.mode == "swing" and mode != "swing":
+            steps.append({"side": ctl.swing_side, "speed": float(np.linalg.norm(view.com_vel[:2]))})
+        mode = ctl.mode
+    return steps
+
+
+def test_a_fast_sideways_push_gets_an_early_side_step_by_the_foot_on_its_side() -> None:
+    # 300 N toward +y with an early first step: the body is still between the feet when the step starts (the
+    # capture point not yet off centre), so the side comes from the COM velocity: the left foot steps out.
+    # (The old choice, the less loaded foot, swung the right foot inward first: a wasted step.)
+    steps = _first_steps(300.0, "+y", {"early_speed": 0.3, "early_margin": -0.05, "max_width": 0.8})
+    assert steps and steps[0]["side"] == "left", steps
+    steps = _first_steps(300.0, "-y", {"early_speed": 0.3, "early_margin": -0.05, "max_width": 0.8})
+    assert steps and steps[0]["side"] == "right", steps
+
+
+def test_early_first_step_only_for_a_fast_push() -> None:
+    # early_speed gates the early first step: a 150 N push (the COM stays under ~0.45 m/s) is taken by the
+    # ankles and hips without a step, while the same early margin without the gate steps at once
+    gated = {"early_speed": 0.5, "early_margin": -0.05}
+    assert _first_steps(150.0, "+y", gated) == []
+    assert _first_steps(150.0, "+y", {"first_step_margin": -0.05}) != []
+    assert survives(150.0, "+y", "python", params=gated)
+
+
+def test_step_gain_lands_farther_beyond_the_capture_point() -> None:
+    # the landing plan: rel lengthened by step_bias + step_gain |com_vel|; the same State, two gains
+    world = World("flat", pushes=[push_spec("+x", 300.0)])
+    ctl = BalanceController({})
+    harness = Harness(world, [("balance", ctl)])
+    while ctl.mode != "swing" and world.time < 4.0:
+        state = harness.tick()
+    assert ctl.mode == "swing"
+    view = StateView(state)
+    speed = float(np.linalg.norm(view.com_vel[:2]))
+    H2 = np.array([[1.0, 0.0], [0.0, 1.0]])
+    targets = []
+    for gain in (0.0, 0.2):
+        ctl.params["step_gain"] = gain
+        targets.append(ctl._plan_landing(view, ctl.last["cp"], H2, 0.0, 0.0, ctl.last["omega"]))
+    moved = float(np.linalg.norm(targets[1][:2] - targets[0][:2]))
+    assert speed > 0.3
+    # the extra length is along the step direction; a clamp may shorten it, never lengthen it
+    assert 0.0 < moved <= 0.2 * speed + 1e-9, (moved, speed)
+
+
 def test_leg_kinematics_match_mujoco() -> None:
     # the controller's analytic legs (no MuJoCo) against MuJoCo's own forward kinematics
     import mujoco

@@ -46,10 +46,16 @@ params:
   first_step_margin: {type: float, default: 0.08,
     doc: "the same for the first step from quiet stance (m; negative: before the capture point leaves the
       support)"}
+  early_speed: {type: float, default: 100.0, min: 0.0,
+    doc: "COM faster than this in quiet stance: the first step starts at early_margin instead (m/s)"}
+  early_margin: {type: float, default: -0.05,
+    doc: "first-step margin of a fast push (m; negative: before the capture point leaves the support)"}
   swing_time: {type: float, default: 0.35, min: 0.1, max: 2.0, doc: "swing duration (s)"}
   swing_gain: {type: float, default: 2.0, min: 0.1, doc: "stiffness multiplier of the swing leg's hip and knee (1)"}
   swing_height: {type: float, default: 0.1, min: 0.0, max: 0.3, doc: "foot clearance at mid-swing (m)"}
   step_bias: {type: float, default: 0.05, doc: "land this far beyond the capture point (m)"}
+  step_gain: {type: float, default: 0.0, min: 0.0, max: 0.5,
+    doc: "and farther by this much per m/s of COM speed, so a fast body is brought to rest, not carried on (s)"}
   max_step: {type: float, default: 0.55, min: 0.05, doc: "largest forward step from the stance sole (m)"}
   max_step_back: {type: float, default: 0.45, min: 0.05, doc: "largest backward step from the stance sole (m)"}
   max_width: {type: float, default: 0.45, min: 0.05, doc: "largest lateral distance between the soles (m)"}

@@ -254,7 +254,14 @@ class BalanceController(ReactiveController):
                 # the first step from quiet stance may start before the capture point leaves the support
                 # (first_step_margin < 0: the push is still on and the sooner the foot moves the shorter the
                 # step); later steps wait until it is step_margin outside the (wider) stance
-                if cp_out > (p["first_step_margin"] if self.steps == 0 else p["step_margin"]):
+                # a fast push (COM speed over early_speed) gets its first step at early_margin: early for big
+                # pushes only, so a small push that the ankles can take is not answered by a step
+                if self.steps == 0:
+                    fast = float(np.linalg.norm(view.com_vel[:2])) > p["early_speed"]
+                    margin = p["early_margin"] if fast else p["first_step_margin"]
+                else:
+                    margin = p["step_margin"]
+                if cp_out > margin:
                     self._start_swing(view, cp, down, H2)
                 else:
                     self._maybe_close(view, cp, down, H2, soles)
@@ -352,15 +359,27 @@ class BalanceController(ReactiveController):
         # the foot on the side the capture point went; straight ahead/behind: the less loaded foot
         mid = np.mean([self.sole_world(view, s)[:2] for s in self.legs_names], axis=0)
         lateral = float((H2.T @ (cp - mid))[1])
+        v_lat = float((H2.T @ view.com_vel[:2])[1])
         if abs(lateral) > 0.04:
             side = "left" if lateral > 0 else "right"
+        elif abs(v_lat) > 0.1:
+            # an early first step (the push still on, xi not yet off centre): the foot on the side the body
+            # is moving to steps out (a loaded side step), not the unloaded one, which could only step inward
+            side = "left" if v_lat > 0 else "right"
         else:
             loads = {s: view.contact_force(self.legs_names[s].foot, self.leg_bodies) for s in self.legs_names}
             side = "right" if loads["right"] <= loads["left"] else "left"
         other = "left" if side == "right" else "right"
-        if other not in down:           # cannot stand on a foot that is in the air
+        # cannot stand on a foot that is in the air; one within near_ground of the ground (rolled onto its edge
+        # by the push, it counts for the support reference too) can still take the weight of a side step
+        ground_z = min(self.sole_world(view, s)[2] for s in self.legs_names)
+
+        def planted(s: str) -> bool:
+            return s in down or self.sole_world(view, s)[2] < ground_z + self.params["near_ground"]
+
+        if not planted(other):
             side, other = other, side
-            if other not in down:
+            if not planted(other):
                 return
         self._begin(view, side)
         # the capture point beyond the stance foot, away from the swing side: a crossover step (the swing foot
@@ -389,7 +408,10 @@ class BalanceController(ReactiveController):
             return np.array([sole[0] - off[0], sole[1] - off[1], ground_z - self.sole_center[2]])
         dist = float(np.linalg.norm(rel))
         if dist > 1e-6:
-            rel = rel * ((dist + p["step_bias"]) / dist)
+            # beyond the capture point, the more the faster the COM: a foot at the capture point only stops the
+            # body in the ideal pendulum (late touchdown, a soft knee and the swing's own reaction leave speed)
+            beyond = p["step_bias"] + p["step_gain"] * float(np.linalg.norm(view.com_vel[:2]))
+            rel = rel * ((dist + beyond) / dist)
         rel[0] = clamp(rel[0], -p["max_step_back"], p["max_step"])
         w, wmax = p["min_width"], p["max_width"]
         if self.crossing:

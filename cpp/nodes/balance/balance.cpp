@@ -234,7 +234,11 @@ class Balance : public ReactiveController {
       if (p_.stepping && settled && steps_ < p_.max_steps && !down.empty()) {
         // the first step from quiet stance may start before the capture point leaves the support (the push is
         // still on and the sooner the foot moves the shorter the step); later steps wait for step_margin
-        if (cp_out > (steps_ == 0 ? p_.first_step_margin : p_.step_margin)) start_swing(view, cp, down, H2);
+        // a fast push (COM speed over early_speed) gets its first step at early_margin: early for big pushes
+        // only, so a small push that the ankles can take is not answered by a step
+        double margin = p_.step_margin;
+        if (steps_ == 0) margin = norm(xy(view.com_vel)) > p_.early_speed ? p_.early_margin : p_.first_step_margin;
+        if (cp_out > margin) start_swing(view, cp, down, H2);
         else maybe_close(view, cp, down, H2, soles);
       }
     }
@@ -327,18 +331,27 @@ class Balance : public ReactiveController {
     const Vec2 s0 = xy(sole_world(view, 0)), s1 = xy(sole_world(view, 1));
     const Vec2 mid{(s0[0] + s1[0]) / 2.0, (s0[1] + s1[1]) / 2.0};
     const double lateral = mul_t(H2, cp - mid)[1];
+    const double v_lat = mul_t(H2, xy(view.com_vel))[1];
     int side;
     if (std::abs(lateral) > 0.04) {
       side = lateral > 0 ? 1 : 0;
+    } else if (std::abs(v_lat) > 0.1) {
+      // an early first step (the push still on, xi not yet off centre): the foot on the side the body is
+      // moving to steps out (a loaded side step), not the unloaded one, which could only step inward
+      side = v_lat > 0 ? 1 : 0;
     } else {
       const double load_r = view.contact_force(legs_names_[0].foot, leg_bodies_);
       const double load_l = view.contact_force(legs_names_[1].foot, leg_bodies_);
       side = load_r <= load_l ? 0 : 1;
     }
     int oth = other(side);
-    if (!contains(down, oth)) {   // cannot stand on a foot that is in the air
+    // cannot stand on a foot that is in the air; one within near_ground of the ground (rolled onto its edge by
+    // the push, it counts for the support reference too) can still take the weight of a side step
+    const double ground_z = pymin(sole_world(view, 0)[2], sole_world(view, 1)[2]);
+    auto planted = [&](int s) { return contains(down, s) || sole_world(view, s)[2] < ground_z + p_.near_ground; };
+    if (!planted(oth)) {
       std::swap(side, oth);
-      if (!contains(down, oth)) return;
+      if (!planted(oth)) return;
     }
     begin(view, side, false);
     // the capture point beyond the stance foot, away from the swing side: a crossover step (the swing foot
@@ -365,7 +378,12 @@ class Balance : public ReactiveController {
       return {sole[0] - off[0], sole[1] - off[1], ground_z - sole_center_[2]};
     }
     const double dist = norm(rel);
-    if (dist > 1e-6) rel = rel * ((dist + p_.step_bias) / dist);
+    if (dist > 1e-6) {
+      // beyond the capture point, the more the faster the COM: a foot at the capture point only stops the body
+      // in the ideal pendulum (late touchdown, a soft knee and the swing's own reaction leave speed)
+      const double beyond = p_.step_bias + p_.step_gain * norm(xy(view.com_vel));
+      rel = rel * ((dist + beyond) / dist);
+    }
     rel[0] = clamp(rel[0], -p_.max_step_back, p_.max_step);
     const double w = p_.min_width, wmax = p_.max_width;
     if (crossing_) {
