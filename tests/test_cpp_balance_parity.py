@@ -126,7 +126,9 @@ def test_bad_params_are_refused_by_both(balance_bin: Path, tmp_path: Path, param
 
 def test_parity_through_crossover_steps(balance_bin: Path) -> None:
     # a sideways push that rolls the body onto the left foot: the right foot crosses over in front of it
-    params = {"crossover": True, "cross_trigger": 0.0, "first_step_margin": 0.08}
+    # (near_ground 0.01: the rolled right foot, 2 cm up, no longer counts as planted, so the left foot cannot
+    # take the side step and the right one must cross)
+    params = {"crossover": True, "cross_trigger": 0.0, "first_step_margin": 0.08, "near_ground": 0.01}
     states = record_states([push_spec("+y", 300.0, t=0.5)], 2.0, params)
     par, py, ctrl, _stats = _run_both(balance_bin, states, params)
     assert not par.mismatches, "\n".join(par.mismatches[:20])
