@@ -126,9 +126,7 @@ def test_bad_params_are_refused_by_both(balance_bin: Path, tmp_path: Path, param
 
 def test_parity_through_crossover_steps(balance_bin: Path) -> None:
     # a sideways push that rolls the body onto the left foot: the right foot crosses over in front of it
-    # (near_ground 0.01: the rolled right foot, 2 cm up, no longer counts as planted, so the left foot cannot
-    # take the side step and the right one must cross)
-    params = {"crossover": True, "cross_trigger": 0.0, "first_step_margin": 0.08, "near_ground": 0.01}
+    params = {"crossover": True, "cross_trigger": 0.0, "first_step_margin": 0.08}
     states = record_states([push_spec("+y", 300.0, t=0.5)], 2.0, params)
     par, py, ctrl, _stats = _run_both(balance_bin, states, params)
     assert not par.mismatches, "\n".join(par.mismatches[:20])
@@ -139,7 +137,7 @@ def test_parity_through_crossover_steps(balance_bin: Path) -> None:
 def test_parity_through_an_early_side_step_beyond_the_capture_point(balance_bin: Path) -> None:
     # a fast sideways push: the early first step (early_speed/early_margin) by the foot on the push side (the
     # COM-velocity side choice), landing beyond the capture point by step_gain x the COM speed, more steps
-    params = {"early_speed": 0.3, "early_margin": -0.05, "step_gain": 0.2, "step_margin": 0.0, "max_steps": 8,
+    params = {"side_step": True, "early_speed": 0.3, "early_margin": -0.05, "step_gain": 0.2, "step_margin": 0.0, "max_steps": 8,
               "settle_time": 0.05, "swing_time": 0.3, "max_width": 0.8}
     sides: list[str] = []
     orig = BalanceController._begin

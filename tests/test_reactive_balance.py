@@ -77,10 +77,13 @@ def test_a_fast_sideways_push_gets_an_early_side_step_by_the_foot_on_its_side() 
     # 300 N toward +y with an early first step: the body is still between the feet when the step starts (the
     # capture point not yet off centre), so the side comes from the COM velocity: the left foot steps out.
     # (The old choice, the less loaded foot, swung the right foot inward first: a wasted step.)
-    steps = _first_steps(300.0, "+y", {"early_speed": 0.3, "early_margin": -0.05, "max_width": 0.8})
+    fast = {"early_speed": 0.3, "early_margin": -0.05, "max_width": 0.8}
+    steps = _first_steps(300.0, "+y", {**fast, "side_step": True})
     assert steps and steps[0]["side"] == "left", steps
-    steps = _first_steps(300.0, "-y", {"early_speed": 0.3, "early_margin": -0.05, "max_width": 0.8})
+    steps = _first_steps(300.0, "-y", {**fast, "side_step": True})
     assert steps and steps[0]["side"] == "right", steps
+    # side_step off (the default): the old choice, the right foot first
+    assert _first_steps(300.0, "+y", fast)[0]["side"] == "right"
 
 
 def test_early_first_step_only_for_a_fast_push() -> None:

@@ -46,6 +46,9 @@ params:
   first_step_margin: {type: float, default: 0.08,
     doc: "the same for the first step from quiet stance (m; negative: before the capture point leaves the
       support)"}
+  side_step: {type: bool, default: false,
+    doc: "early steps choose the foot by the COM's lateral velocity (the foot on the push side steps out) and
+      may stand on a foot rolled within near_ground of the ground"}
   early_speed: {type: float, default: 100.0, min: 0.0,
     doc: "COM faster than this in quiet stance: the first step starts at early_margin instead (m/s)"}
   early_margin: {type: float, default: -0.05,

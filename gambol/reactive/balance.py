@@ -362,7 +362,7 @@ class BalanceController(ReactiveController):
         v_lat = float((H2.T @ view.com_vel[:2])[1])
         if abs(lateral) > 0.04:
             side = "left" if lateral > 0 else "right"
-        elif abs(v_lat) > 0.1:
+        elif self.params["side_step"] and abs(v_lat) > 0.1:
             # an early first step (the push still on, xi not yet off centre): the foot on the side the body
             # is moving to steps out (a loaded side step), not the unloaded one, which could only step inward
             side = "left" if v_lat > 0 else "right"
@@ -375,7 +375,8 @@ class BalanceController(ReactiveController):
         ground_z = min(self.sole_world(view, s)[2] for s in self.legs_names)
 
         def planted(s: str) -> bool:
-            return s in down or self.sole_world(view, s)[2] < ground_z + self.params["near_ground"]
+            return s in down or (self.params["side_step"] and
+                                 self.sole_world(view, s)[2] < ground_z + self.params["near_ground"])
 
         if not planted(other):
             side, other = other, side

@@ -335,7 +335,7 @@ class Balance : public ReactiveController {
     int side;
     if (std::abs(lateral) > 0.04) {
       side = lateral > 0 ? 1 : 0;
-    } else if (std::abs(v_lat) > 0.1) {
+    } else if (p_.side_step && std::abs(v_lat) > 0.1) {
       // an early first step (the push still on, xi not yet off centre): the foot on the side the body is
       // moving to steps out (a loaded side step), not the unloaded one, which could only step inward
       side = v_lat > 0 ? 1 : 0;
@@ -348,7 +348,9 @@ class Balance : public ReactiveController {
     // cannot stand on a foot that is in the air; one within near_ground of the ground (rolled onto its edge by
     // the push, it counts for the support reference too) can still take the weight of a side step
     const double ground_z = pymin(sole_world(view, 0)[2], sole_world(view, 1)[2]);
-    auto planted = [&](int s) { return contains(down, s) || sole_world(view, s)[2] < ground_z + p_.near_ground; };
+    auto planted = [&](int s) {
+      return contains(down, s) || (p_.side_step && sole_world(view, s)[2] < ground_z + p_.near_ground);
+    };
     if (!planted(oth)) {
       std::swap(side, oth);
       if (!planted(oth)) return;
