@@ -137,8 +137,8 @@ def test_parity_through_crossover_steps(balance_bin: Path) -> None:
 def test_parity_through_an_early_side_step_beyond_the_capture_point(balance_bin: Path) -> None:
     # a fast sideways push: the early first step (early_speed/early_margin) by the foot on the push side (the
     # COM-velocity side choice), landing beyond the capture point by step_gain x the COM speed, more steps
-    params = {"side_step": True, "early_speed": 0.3, "early_margin": -0.05, "step_gain": 0.2, "step_margin": 0.0, "max_steps": 8,
-              "settle_time": 0.05, "swing_time": 0.3, "max_width": 0.8}
+    params = {"side_step": True, "early_speed": 0.3, "early_margin": -0.05, "step_gain": 0.2, "step_margin": 0.0,
+              "max_steps": 8, "settle_time": 0.05, "swing_time": 0.3, "max_width": 0.8}
     sides: list[str] = []
     orig = BalanceController._begin
 
