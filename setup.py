@@ -1,8 +1,10 @@
-"""Build hook for the one optional C extension, gambol.sim._statepack (the State message packed in C).
+"""Build hook for the optional C extensions: gambol.sim._statepack (the State message packed in C) and
+gambol.sim._simtick (World.tick's per-tick bookkeeping).
 
-Everything else is in pyproject.toml. The extension needs only MuJoCo's headers (from the mujoco wheel, a
+Everything else is in pyproject.toml. The extensions need only MuJoCo's headers (from the mujoco wheel, a
 build requirement) and a C compiler; `optional=True` means a machine without a compiler still installs the
-package, which then packs the State in Python (slower; `gambol bench sim` reports which path ran).
+package, which then packs the State and does the tick's bookkeeping in Python (slower, the same results;
+`gambol bench sim` reports which path ran).
 """
 
 from __future__ import annotations
@@ -30,6 +32,15 @@ setup(
             # no FMA contraction: the sums must round exactly as the Python reference's do
             extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11"],
             optional=True,
-        )
+        ),
+        Extension(
+            # World.tick's per-tick bookkeeping (limit-spring arming, stability check); the same arithmetic
+            # as the Python reference in world.py, so the same contraction rule
+            "gambol.sim._simtick",
+            sources=["gambol/sim/_simtick.c"],
+            include_dirs=_mujoco_include(),
+            extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11"],
+            optional=True,
+        ),
     ]
 )

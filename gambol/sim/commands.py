@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -89,7 +90,7 @@ def check_number(field: str, value: Any, where: str = "", bound: Bound | None = 
     return v
 
 
-def check_array(field: str, arr: np.ndarray, joints: list[str]) -> None:
+def check_array(field: str, arr: np.ndarray, joints: Sequence[str]) -> None:
     """Every entry of a per-joint array inside BOUNDS[field] (NaN allowed where it means the default)."""
     if not arr.size:
         return

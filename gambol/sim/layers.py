@@ -82,6 +82,7 @@ class LayerStack:
         self.live = np.zeros((L, n), dtype=bool)
         self.pose_id = np.zeros((L, n), dtype=int)    # index into pose_names
         self.pose_names: list[str] = [""]
+        self._pose_ids: dict[str, int] = {"": 0}
         self.owner = np.full(n, HOLD, dtype=int)             # public layer per joint (HOLD: none)
         self.row_owner = self.owner                           # the winning row (the same array without standby)
         hold = Applied(q0.astype(float).copy(), self.hold_ks.copy(), self.hold_kd.copy(), np.zeros(n))
@@ -92,14 +93,24 @@ class LayerStack:
         self.blend_dur = np.zeros(n)
         self.blending = np.zeros(0, dtype=int)        # joints with a blend in progress
         self.next_expiry = np.inf
-        # (layer, joints, blend, gains unchanged) for targets with new values since the last update
-        self._pending: list[tuple[int, np.ndarray, object, float, bool]] = []
+        # (row, joints, indexer, blend, gains unchanged, key) for targets with new values since the last update
+        self._pending: list[tuple[int, np.ndarray, object, float, bool, tuple | None]] = []
         self._release_blend = np.full(n, np.nan)
         self._live_changed = False
         self._fingerprint: list[tuple | None] = [None] * L
         self.gains_dirty = True      # applied ks/kd/tau changed since the World last wrote them
         self._gain_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._ix_cache: dict[tuple, object] = {}
+        # Memos of a streaming layer's repeated checks (each a pure function of state that changes rarely):
+        # (row, key) -> _live_version when all its joints were live (only a release or a lapse clears a live
+        # flag, and both bump the version); row -> (key, pose id) last written to pose_id (only set() writes it);
+        # (row, key) -> the row_owner array that row owned all of key's joints in (_arbitrate makes a new array
+        # whenever ownership changes, never edits it in place).
+        self._live_version = 0
+        self._all_live: dict[tuple, int] = {}
+        self._pid_written: list[tuple | None] = [None] * L
+        self._owned: dict[tuple, np.ndarray] = {}
+        self._q_rows = list(self.q)          # row views, made once
 
     # ------------------------------------------------------------------------------------------------
     def final_gains(self, ks_joint: np.ndarray, kd_joint: np.ndarray, pose_gain: float
@@ -110,11 +121,27 @@ class LayerStack:
         return ks, kd
 
     def _pose_index(self, pose: str) -> int:
-        try:
-            return self.pose_names.index(pose)
-        except ValueError:
+        pid = self._pose_ids.get(pose)
+        if pid is None:
             self.pose_names.append(pose)
-            return len(self.pose_names) - 1
+            pid = self._pose_ids[pose] = len(self.pose_names) - 1
+        return pid
+
+    def _final_gains_for(self, idx: np.ndarray, key: tuple | None, ks_joint: np.ndarray | None,
+                         kd_joint: np.ndarray | None, pose_gain: float) -> tuple[np.ndarray, np.ndarray]:
+        """The final ks, kd of targets for joints idx (NaN or None: the character's default), cached by key."""
+        if ks_joint is None and kd_joint is None and key is not None:
+            gk = (key, pose_gain)
+            gains = self._gain_cache.get(gk)
+            if gains is None:
+                if len(self._gain_cache) > 256:
+                    self._gain_cache.clear()
+                gains = self.final_gains(self.ks_joint[idx], self.kd_joint[idx], pose_gain)
+                self._gain_cache[gk] = gains
+            return gains
+        ksj = self.ks_joint[idx] if ks_joint is None else np.where(np.isnan(ks_joint), self.ks_joint[idx], ks_joint)
+        kdj = self.kd_joint[idx] if kd_joint is None else np.where(np.isnan(kd_joint), self.kd_joint[idx], kd_joint)
+        return self.final_gains(ksj, kdj, pose_gain)
 
     def set(self, layer: int, idx: np.ndarray, q: np.ndarray, ks_joint: np.ndarray | None,
             kd_joint: np.ndarray | None, tau: np.ndarray | None, pose_gain: float, blend: float,
@@ -127,9 +154,19 @@ class LayerStack:
         fp = (key, q.tobytes(), None if ks_joint is None else ks_joint.tobytes(),
               None if kd_joint is None else kd_joint.tobytes(), None if tau is None else tau.tobytes(),
               pose_gain, pose)
-        ix = self._indexer(idx, key)       # a slice when all joints in order: row writes are much cheaper
-        live = self.live[layer, ix]
-        all_live = np.count_nonzero(live) == live.size  # live.all(), without its Python wrapper (~1 us)
+        ix = self._ix_cache.get(key) if key is not None else idx
+        if ix is None:
+            ix = self._indexer(idx, key)   # a slice when all joints in order: row writes are much cheaper
+        mk = (layer, key)
+        if key is not None and self._all_live.get(mk) == self._live_version:
+            all_live = True
+        else:
+            live = self.live[layer, ix]
+            all_live = np.count_nonzero(live) == live.size  # live.all(), without its Python wrapper (~1 us)
+            if all_live and key is not None:
+                if len(self._all_live) > 256:
+                    self._all_live.clear()
+                self._all_live[mk] = self._live_version
         if key is not None and fp == self._fingerprint[layer] and all_live:
             self.expire[layer, ix] = expire_at          # a renewal: same values, later expiry
             if expire_at < self.next_expiry:
@@ -138,27 +175,17 @@ class LayerStack:
         last = self._fingerprint[layer]
         same_gains = last is not None and key is not None and last[0] == key and last[2:] == fp[2:]
         self._fingerprint[layer] = fp if key is not None else None
-        if ks_joint is None and kd_joint is None and key is not None:
-            gk = (key, pose_gain)
-            gains = self._gain_cache.get(gk)
-            if gains is None:
-                if len(self._gain_cache) > 256:
-                    self._gain_cache.clear()
-                gains = self.final_gains(self.ks_joint[idx], self.kd_joint[idx], pose_gain)
-                self._gain_cache[gk] = gains
-            ks, kd = gains
-        else:
-            ksj = self.ks_joint[idx] if ks_joint is None else np.where(np.isnan(ks_joint), self.ks_joint[idx],
-                                                                          ks_joint)
-            kdj = self.kd_joint[idx] if kd_joint is None else np.where(np.isnan(kd_joint), self.kd_joint[idx],
-                                                                          kd_joint)
-            ks, kd = self.final_gains(ksj, kdj, pose_gain)
-        qrow = self.q[layer]
+        qrow = self._q_rows[layer]
+        blending = len(self.blending)
+        # the final gains are needed only when they may have changed or a blend is on (a stream of new angles
+        # with the same gains skips them)
+        if not same_gains or blending or not all_live:
+            ks, kd = self._final_gains_for(idx, key, ks_joint, kd_joint, pose_gain)
         if not all_live:
             self._live_changed = True
             self.live[layer, ix] = True
             self._has_driven[layer] = True
-        elif (not same_gains or len(self.blending)) and np.array_equal(qrow[ix], q) \
+        elif (not same_gains or blending) and np.array_equal(qrow[ix], q) \
                 and np.array_equal(self.ks[layer][ix], ks) and np.array_equal(self.kd[layer][ix], kd) \
                 and np.array_equal(self.tau[layer][ix], 0.0 if tau is None else tau):
             self.expire[layer, ix] = expire_at          # same values sent another way: still a renewal
@@ -170,9 +197,13 @@ class LayerStack:
             self.kd[layer][ix] = kd
             self.tau[layer][ix] = 0.0 if tau is None else tau
         self.expire[layer, ix] = expire_at
-        pid = self._pose_index(pose)
-        self.pose_id[layer, ix] = pid
-        self._pending.append((layer, idx, ix, blend, same_gains))
+        pid = self._pose_ids.get(pose)
+        if pid is None:
+            pid = self._pose_index(pose)
+        if key is None or self._pid_written[layer] != (key, pid):
+            self.pose_id[layer, ix] = pid
+            self._pid_written[layer] = None if key is None else (key, pid)
+        self._pending.append((layer, idx, ix, blend, same_gains, key))
         if expire_at < self.next_expiry:
             self.next_expiry = expire_at
 
@@ -193,6 +224,7 @@ class LayerStack:
             return
         gone = idx[was]
         self.live[layer, gone] = False
+        self._live_version += 1
         self.expire[layer, gone] = np.inf
         self._release_blend[gone] = blend if blend > 0 else self.handback
         self._live_changed = True
@@ -214,6 +246,7 @@ class LayerStack:
                     self._release_blend[joints] = np.where(np.isnan(rel), self.handback, rel)
                     self._fingerprint[int(layer)] = None
                 self.live &= ~dead
+                self._live_version += 1
                 self.expire[dead] = np.inf
                 self._live_changed = True
             finite = self.expire[self.live]
@@ -225,16 +258,24 @@ class LayerStack:
             self._arbitrate(now)
         else:
             owner = self.row_owner
-            for layer, idx, ix, blend, same_gains in self._pending:
-                mine = owner[ix] == layer
-                full = np.count_nonzero(mine) == mine.size
+            for layer, idx, ix, blend, same_gains, key in self._pending:
+                mk = (layer, key)
+                if key is not None and self._owned.get(mk) is owner:
+                    full = True
+                else:
+                    mine = owner[ix] == layer
+                    full = np.count_nonzero(mine) == mine.size
+                    if full and key is not None:
+                        if len(self._owned) > 256:
+                            self._owned.clear()
+                        self._owned[mk] = owner
                 sel = ix if full else idx[mine]
                 if not full and not len(sel):
                     continue
                 if blend <= 0 and not len(self.blending):
                     # the layer already drives these joints and nothing blends: apply at once
                     ap = self.applied
-                    ap.q[sel] = self.q[layer][sel]
+                    ap.q[sel] = self._q_rows[layer][sel]
                     if not same_gains:
                         ap.ks[sel] = self.ks[layer][sel]
                         ap.kd[sel] = self.kd[layer][sel]
@@ -305,7 +346,7 @@ class LayerStack:
         fresh = np.zeros(self.n, dtype=bool)
         fresh_blend = np.zeros(self.n)
         self.gains_dirty = True
-        for layer, idx, _ix, blend, _same in self._pending:
+        for layer, idx, _ix, blend, _same, _key in self._pending:
             sel = idx[owner[idx] == layer]
             fresh[sel] = True
             fresh_blend[sel] = blend

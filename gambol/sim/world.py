@@ -14,13 +14,13 @@ import numpy as np
 from gambol import codec
 from gambol.suggest import did_you_mean
 
-from . import attach, modifiers
+from . import attach, modifiers, simtick
 from . import sensors as sensor_kinds
 from .character import (
     CharacterError,
     limit_spring_params,
 )
-from .commands import BoundsError, check_array, check_number, check_push, check_stamp
+from .commands import BOUNDS, BoundsError, check_array, check_number, check_push, check_stamp
 from .contacts import body_pair_contacts, convex_hull, support_points
 from .layers import HOLD, STANDBY_AFTER, LayerStack
 from .model import CharacterModel, UnknownBodyError
@@ -32,6 +32,7 @@ REARM_FRACTION = 0.8     # a fall re-arms when the root is back above 80 %
 SENSOR_TEXT_PREFIX = "gambol_sensor_"
 IMPACT_MIN_N = 1.0       # an `impact` (several characters) needs at least this normal force
 INTERNAL_PREFIX = "gambol_"
+_Q_LO, _Q_HI = BOUNDS["targets.q"].lo, BOUNDS["targets.q"].hi
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                  mujoco.mjtWarning.mjWARN_BADQVEL)
 
@@ -239,6 +240,12 @@ class World:
         self._armed: list[list] = []
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
         self._arm_horizon = 2.0 * self.control_dt
+        # the arming test and the stability check in C when built (gambol/sim/_simtick.c; the same answers)
+        self._kernel = simtick.kernel(self)
+        self.tick_path = "python" if self._kernel is None else "c"
+        self.tick_path_note = simtick.why_not()
+        # every target angle inside its bounds, in one C pass (None: commands.check_array's numpy path)
+        self._within = None if self._kernel is None else simtick.within
         self._stats = {"falls": 0, "min_root_height": measured, "max_limit_excess_deg": 0.0,
                        "stale_targets": 0, "instabilities": 0, "pushes": 0, "resets": 0}
         if measured < FALL_FRACTION * self.standing_height:
@@ -320,7 +327,14 @@ class World:
 
     @property
     def time(self) -> float:
-        return round(self.tick_count * self.control_dt, 9)
+        tc = self.tick_count
+        if tc != self._time_tick:     # round(x, 9) costs ~0.5 us and the tick asks twice: once a tick
+            self._time_tick = tc
+            self._time_now = round(tc * self.control_dt, 9)
+        return self._time_now
+
+    _time_tick = -1
+    _time_now = 0.0
 
     # =============================================================================================
     # set-up helpers
@@ -435,7 +449,7 @@ class World:
             if len(self._index_cache) > 256:
                 self._index_cache.clear()
             self._index_cache[key] = idx
-        joints = list(key)
+        joints = key        # a tuple: the names for error messages and events
         if release:
             self.layer_stack.release(row, idx, float(blend))
             self._layer_activity(li, "released", joints)
@@ -446,13 +460,18 @@ class World:
             if n == 0:
                 return
             raise ValueError(f"q: 0 values for {n} joints")
-        check_array("targets.q", qv, joints)
+        within = self._within
+        if not (within is not None and within(qv, _Q_LO, _Q_HI)):    # C: one pass; else numpy
+            check_array("targets.q", qv, joints)   # passes too when in range, or names the bad entry
         ksv = None if ks is None else self._vector(ks, n, "ks")
         kdv = None if kd is None else self._vector(kd, n, "kd")
         tauv = None if tau is None else self._vector(tau, n, "tau")
-        for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
-            if arr is not None:
-                check_array(field, arr, joints)
+        if ksv is not None:
+            check_array("targets.ks", ksv, joints)
+        if kdv is not None:
+            check_array("targets.kd", kdv, joints)
+        if tauv is not None:
+            check_array("targets.tau", tauv, joints)
         t0 = now if stamp is None else stamp
         expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
@@ -493,8 +512,11 @@ class World:
     def _write_actuators(self) -> None:
         """Applied targets to ctrl; gains to the model (kp, -kp, -kv, feed-forward) only when they changed."""
         ap = self.layer_stack.applied
-        m, d, a = self.model, self.data, self._act
-        d.ctrl[a] = ap.q
+        m, a = self.model, self._act
+        ctrl = self.__dict__.get("_ctrl")
+        if ctrl is None:      # a view of mjData's ctrl, made once (d.ctrl builds a new array each time, ~0.3 us)
+            ctrl = self._ctrl = self.data.ctrl
+        ctrl[a] = ap.q
         ls = self.layer_stack
         if ls.gains_dirty:
             ls.gains_dirty = False
@@ -619,6 +641,7 @@ class World:
             self._after_tick()
 
     _tick_now = 0.0
+    _within = None
 
     def _tick_begin(self) -> dict:
         """The per-tick work before the substeps: layers, actuators, the push plan, the limit springs."""
@@ -643,7 +666,17 @@ class World:
     def _arm_limit_springs(self) -> None:
         """Once per tick, pick the joints that could pass a limit within two ticks; only those get the
         per-substep spring computation (cheap when nothing is near a limit)."""
-        jt, d = self.joints, self.data
+        k = self._kernel
+        if k is None:
+            self._arm_limit_springs_py()
+            return
+        mask = k.arm(self._armed)       # None: nothing armed and nothing to arm, or the same mask as last tick
+        if mask is not None:
+            self._rearm(np.frombuffer(mask, dtype=bool))
+
+    def _arm_limit_springs_py(self) -> None:
+        """The reference of _simtick.Kernel.arm (the same arithmetic in the same order)."""
+        d = self.data
         q = d.qpos[self._qsel]
         pad = np.abs(d.qvel[self._dsel])
         pad *= self._arm_horizon
@@ -655,6 +688,11 @@ class World:
             return
         if np.array_equal(mask, self._armed_mask):
             return
+        self._rearm(mask)
+
+    def _rearm(self, mask: np.ndarray) -> None:
+        """The armed set becomes the joints of `mask` (a leaving joint's spring torque is taken back out)."""
+        jt, d = self.joints, self.data
         keep = []
         for entry in self._armed:
             if mask[entry[0]]:
@@ -699,6 +737,9 @@ class World:
         return w[0].number + w[1].number + w[2].number
 
     def _check_stability(self) -> bool:
+        k = self._kernel
+        if k is not None and k.stable(self._bad_count, self._max_speed2) == -1:
+            return True     # the common case, in C; anything else takes the Python path below to say why
         d = self.data
         bad = self._bad_warnings()
         reason = ""
@@ -757,6 +798,9 @@ class World:
 
     def root_height(self) -> float:
         if self._root_free_qadr is not None:
+            k = self.__dict__.get("_kernel")
+            if k is not None:
+                return k.qpos(self._root_free_qadr + 2)      # no numpy view of qpos (~0.3 us)
             return float(self.data.qpos[self._root_free_qadr + 2])
         return float(self.data.xpos[self.root_id, 2])
 
@@ -791,6 +835,8 @@ class World:
             d.xfrc_applied[:] = 0.0
         self._armed.clear()
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
+        if self._kernel is not None:
+            self._kernel.clear()
         self.layer_stack = self._new_layer_stack()
         self.layer_stack.update(self.time)
         self._layer_live[:] = 0

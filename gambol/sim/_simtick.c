@@ -1,0 +1,253 @@
+/* The per-tick bookkeeping of gambol.sim.World.tick in C: the limit-spring arming test, the stability check,
+   and the two small array kernels of a streaming target (bounds of a per-joint array, a row's live test).
+
+   Why C: with a controller streaming targets every tick, the Python around mj_step (a dozen small numpy calls
+   of ~0.5-1 us each) was ~25 % of a tick's time against bare physics (docs/performance.md, step_ratio). Each
+   function here does the same arithmetic, in the same order, as the Python reference in world.py / layers.py
+   / commands.py (compiled with -ffp-contract=off, so no fused multiply-add changes a rounding); the Python
+   path stays, and tests/test_simtick.py runs both on the same inputs and compares the results bit for bit.
+
+   Needs only MuJoCo's headers (mjData's layout); it calls no MuJoCo function, so it links to nothing. */
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <mujoco/mujoco.h>
+
+/* ---------------------------------------------------------------------------------------------------------
+   Kernel: one World's fixed joint tables (qpos / qvel addresses, limit middles and half-widths) */
+typedef struct {
+  PyObject_HEAD
+  PyObject* data_obj; /* the MjData, kept alive while the kernel reads its memory */
+  mjData* d;
+  int n, nv;
+  int *qadr, *dadr;
+  double *mid, *half;
+  double horizon;
+  unsigned char *mask, *prev;
+} Kernel;
+
+static int fetch_doubles(PyObject* seq, int n, double* out, const char* what) {
+  PyObject* fast = PySequence_Fast(seq, what);
+  if (!fast) return -1;
+  if (PySequence_Fast_GET_SIZE(fast) != n) {
+    Py_DECREF(fast);
+    PyErr_Format(PyExc_ValueError, "%s: %d values needed", what, n);
+    return -1;
+  }
+  for (int i = 0; i < n; i++) {
+    out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
+    if (out[i] == -1.0 && PyErr_Occurred()) {
+      Py_DECREF(fast);
+      return -1;
+    }
+  }
+  Py_DECREF(fast);
+  return 0;
+}
+
+static int fetch_ints(PyObject* seq, int n, int* out, const char* what) {
+  PyObject* fast = PySequence_Fast(seq, what);
+  if (!fast) return -1;
+  if (PySequence_Fast_GET_SIZE(fast) != n) {
+    Py_DECREF(fast);
+    PyErr_Format(PyExc_ValueError, "%s: %d values needed", what, n);
+    return -1;
+  }
+  for (int i = 0; i < n; i++) {
+    long v = PyLong_AsLong(PySequence_Fast_GET_ITEM(fast, i));
+    if (v == -1 && PyErr_Occurred()) {
+      Py_DECREF(fast);
+      return -1;
+    }
+    out[i] = (int)v;
+  }
+  Py_DECREF(fast);
+  return 0;
+}
+
+static void Kernel_dealloc(Kernel* self) {
+  Py_XDECREF(self->data_obj);
+  free(self->qadr);
+  free(self->dadr);
+  free(self->mid);
+  free(self->half);
+  free(self->mask);
+  free(self->prev);
+  Py_TYPE(self)->tp_free((PyObject*)self);
+}
+
+/* Kernel(data, data_address, nv, qadr, dadr, mid, half, horizon): lists of the joint tables */
+static int Kernel_init(Kernel* self, PyObject* args, PyObject* kw) {
+  PyObject *data, *qadr, *dadr, *mid, *half;
+  unsigned long long daddr;
+  int nv;
+  double horizon;
+  if (!PyArg_ParseTuple(args, "OKiOOOOd", &data, &daddr, &nv, &qadr, &dadr, &mid, &half, &horizon)) return -1;
+  Py_ssize_t n = PySequence_Size(qadr);
+  if (n < 0) return -1;
+  self->n = (int)n;
+  self->nv = nv;
+  self->d = (mjData*)(uintptr_t)daddr;
+  Py_XINCREF(data);
+  Py_XSETREF(self->data_obj, data);
+  size_t k = (size_t)(n ? n : 1);
+  self->qadr = calloc(k, sizeof(int));
+  self->dadr = calloc(k, sizeof(int));
+  self->mid = calloc(k, sizeof(double));
+  self->half = calloc(k, sizeof(double));
+  self->mask = calloc(k, 1);
+  self->prev = calloc(k, 1);
+  if (!self->qadr || !self->dadr || !self->mid || !self->half || !self->mask || !self->prev) {
+    PyErr_NoMemory();
+    return -1;
+  }
+  if (fetch_ints(qadr, self->n, self->qadr, "qadr") < 0 || fetch_ints(dadr, self->n, self->dadr, "dadr") < 0 ||
+      fetch_doubles(mid, self->n, self->mid, "mid") < 0 || fetch_doubles(half, self->n, self->half, "half") < 0)
+    return -1;
+  self->horizon = horizon;
+  return 0;
+}
+
+/* arm(armed) -> None (no change) or bytes, the new mask (1: the joint could pass a limit within the horizon).
+   World._arm_limit_springs_py's arithmetic: pad = |dq| * horizon + 0.02; dist = |q - mid| + pad; dist > half.
+   None when nothing is armed and nothing needs to be, or when the mask is the one last returned. */
+static PyObject* Kernel_arm(Kernel* self, PyObject* armed) {
+  const mjData* d = self->d;
+  const int n = self->n;
+  int any = 0, same = 1;
+  for (int i = 0; i < n; i++) {
+    double pad = fabs(d->qvel[self->dadr[i]]);
+    pad *= self->horizon;
+    pad += 0.02;
+    double dist = fabs(d->qpos[self->qadr[i]] - self->mid[i]);
+    dist += pad;
+    unsigned char m = dist > self->half[i];
+    self->mask[i] = m;
+    any |= m;
+    same &= (m == self->prev[i]);
+  }
+  int is_armed = PyObject_IsTrue(armed);
+  if (is_armed < 0) return NULL;
+  if ((!is_armed && !any) || same) Py_RETURN_NONE;
+  memcpy(self->prev, self->mask, (size_t)n);
+  return PyBytes_FromStringAndSize((const char*)self->mask, n);
+}
+
+/* clear(): no joint armed (World.reset) */
+static PyObject* Kernel_clear(Kernel* self, PyObject* unused) {
+  (void)unused;
+  memset(self->prev, 0, (size_t)self->n);
+  Py_RETURN_NONE;
+}
+
+/* stable(bad_count, max_speed2) -> int: the count of MuJoCo's bad-state warnings when it is not bad_count;
+   else -2 when qvel.qvel is not finite, -3 when it exceeds max_speed2, -1 when all is well. (qvel.qvel is only
+   compared, never stored: numpy's dot may sum in another order, which moves it by an ulp, not across 1e6.) */
+static PyObject* Kernel_stable(Kernel* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 2) {
+    PyErr_SetString(PyExc_TypeError, "stable(bad_count, max_speed2)");
+    return NULL;
+  }
+  long long bad = PyLong_AsLongLong(args[0]);
+  if (bad == -1 && PyErr_Occurred()) return NULL;
+  double max2 = PyFloat_AsDouble(args[1]);
+  if (max2 == -1.0 && PyErr_Occurred()) return NULL;
+  const mjData* d = self->d;
+  long long now = (long long)d->warning[mjWARN_BADQACC].number + d->warning[mjWARN_BADQPOS].number +
+                  d->warning[mjWARN_BADQVEL].number;
+  if (now != bad) return PyLong_FromLongLong(now);
+  double v2 = 0.0;
+  for (int i = 0; i < self->nv; i++) v2 += d->qvel[i] * d->qvel[i];
+  if (!isfinite(v2)) return PyLong_FromLong(-2);
+  if (v2 > max2) return PyLong_FromLong(-3);
+  return PyLong_FromLong(-1);
+}
+
+/* qpos(i) -> float: one qpos entry (the root height) without building a numpy view of qpos */
+static PyObject* Kernel_qpos(Kernel* self, PyObject* i) {
+  long k = PyLong_AsLong(i);
+  if (k == -1 && PyErr_Occurred()) return NULL;
+  return PyFloat_FromDouble(self->d->qpos[k]);
+}
+
+static PyMethodDef Kernel_methods[] = {
+    {"arm", (PyCFunction)Kernel_arm, METH_O, "arm(armed) -> None or bytes: the limit-spring arming mask"},
+    {"clear", (PyCFunction)Kernel_clear, METH_NOARGS, "clear(): forget the last mask (nothing armed)"},
+    {"stable", (PyCFunction)(void (*)(void))Kernel_stable, METH_FASTCALL,
+     "stable(bad_count, max_speed2) -> int (see _simtick.c)"},
+    {"qpos", (PyCFunction)Kernel_qpos, METH_O, "qpos(i) -> float"},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject KernelType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "gambol.sim._simtick.Kernel",
+    .tp_basicsize = sizeof(Kernel),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Kernel_init,
+    .tp_dealloc = (destructor)Kernel_dealloc,
+    .tp_methods = Kernel_methods,
+    .tp_doc = "One World's per-tick bookkeeping in C (see gambol/sim/_simtick.c).",
+};
+
+/* ---------------------------------------------------------------------------------------------------------
+   module functions on numpy arrays (the buffer protocol: C-contiguous float64 / bool) */
+static int get_buf(PyObject* o, Py_buffer* v) { return PyObject_GetBuffer(o, v, PyBUF_SIMPLE); }
+
+/* within(arr, lo, hi) -> bool: every entry of a C-contiguous float64 array in [lo, hi] (NaN is not). False
+   sends the caller to its slow path, commands.check_array, which names the entry (or finds none). */
+static PyObject* within(PyObject* mod, PyObject* const* args, Py_ssize_t nargs) {
+  (void)mod;
+  if (nargs != 3) {
+    PyErr_SetString(PyExc_TypeError, "within(arr, lo, hi)");
+    return NULL;
+  }
+  double lo = PyFloat_AsDouble(args[1]), hi = PyFloat_AsDouble(args[2]);
+  if (PyErr_Occurred()) return NULL;
+  Py_buffer v;
+  if (get_buf(args[0], &v) < 0) { /* not one contiguous block (a strided view): the caller's numpy path */
+    PyErr_Clear();
+    Py_RETURN_FALSE;
+  }
+  const double* a = (const double*)v.buf;
+  Py_ssize_t n = v.len / (Py_ssize_t)sizeof(double);
+  int ok = 1;
+  for (Py_ssize_t i = 0; i < n; i++) {
+    if (!(a[i] >= lo && a[i] <= hi)) {
+      ok = 0;
+      break;
+    }
+  }
+  PyBuffer_Release(&v);
+  return PyBool_FromLong(ok);
+}
+
+static PyMethodDef module_methods[] = {
+    {"within", (PyCFunction)(void (*)(void))within, METH_FASTCALL, "within(arr, lo, hi) -> bool"},
+    {NULL, NULL, 0, NULL}};
+
+static struct PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "_simtick",
+                                       "World.tick's per-tick bookkeeping in C (see gambol/sim/_simtick.c).", -1,
+                                       module_methods};
+
+PyMODINIT_FUNC PyInit__simtick(void) {
+  if (PyType_Ready(&KernelType) < 0) return NULL;
+  PyObject* mod = PyModule_Create(&moduledef);
+  if (!mod) return NULL;
+  Py_INCREF(&KernelType);
+  if (PyModule_AddObject(mod, "Kernel", (PyObject*)&KernelType) < 0) {
+    Py_DECREF(&KernelType);
+    Py_DECREF(mod);
+    return NULL;
+  }
+  if (PyModule_AddIntConstant(mod, "MJ_VERSION_HEADER", (long)mjVERSION_HEADER) < 0) {
+    Py_DECREF(mod);
+    return NULL;
+  }
+  return mod;
+}

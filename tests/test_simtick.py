@@ -1,0 +1,220 @@
+"""World.tick's bookkeeping in C (gambol/sim/_simtick.c) against its Python reference, bit for bit; and the
+memos of a streaming layer (gambol/sim/layers.py) staying right across releases, lapses and takeovers."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from gambol.sim import simtick
+from gambol.sim.commands import BoundsError
+from gambol.sim.world import World
+
+needs_c = pytest.mark.skipif(not simtick.available(), reason=f"C kernel not in use: {simtick.why_not()}")
+
+
+def _worlds(monkeypatch: pytest.MonkeyPatch, **kw) -> tuple[World, World]:
+    c = World("flat", **kw)
+    monkeypatch.setenv(simtick.DISABLE_ENV, "1")
+    py = World("flat", **kw)
+    monkeypatch.delenv(simtick.DISABLE_ENV)
+    assert c.tick_path == "c" and c._kernel is not None
+    assert py.tick_path == "python" and py._kernel is None and py._within is None
+    return c, py
+
+
+def _fingerprint(w: World) -> bytes:
+    d = w.data
+    return b"".join((d.qpos.tobytes(), d.qvel.tobytes(), d.xpos.tobytes(), d.qfrc_applied.tobytes(),
+                     d.ctrl.tobytes(), w.model.actuator_gainprm.tobytes(), w.model.actuator_biasprm.tobytes(),
+                     w._armed_mask.tobytes()))
+
+
+@needs_c
+def test_c_and_python_paths_give_the_same_trajectory_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Streaming targets that drive joints past their limits (springs arm and disarm), a push, a lapse, a release
+    and a reset: every tick both Worlds hold the same bytes (state, spring torques, gains, armed set)."""
+    c, py = _worlds(monkeypatch)
+    names = c.joint_names
+    lo, hi = c.joints.lo, c.joints.hi
+    rng = np.random.default_rng(3)
+    armed_ticks, armed_sets = 0, set()
+    for t in range(400):
+        # every 40 ticks a new goal: inside the range, or past one limit (the limit springs must catch it)
+        if t % 40 == 0:
+            goal = np.where(rng.random(len(names)) < 0.3, np.where(rng.random(len(names)) < 0.5, lo, hi) +
+                            np.sign(rng.random(len(names)) - 0.5) * 0.3, 0.5 * (lo + hi))
+            goal = np.clip(goal, -6.0, 6.0)
+        wiggle = 0.02 * math.sin(0.1 * t)
+        for w in (c, py):
+            if t < 300 and t % 50 != 49:            # a gap of one tick: nothing changes, expiry 0.05 s holds
+                w.set_targets("reactive", names, goal + wiggle, expiry=0.05, blend=0.05 if t % 40 == 0 else 0.0)
+            if t == 120:
+                w.push("Torso", [150.0, 80.0, 0.0], 0.2)
+            if t == 200:
+                w.release("reactive", names[:7], blend=0.1)
+            if t == 330:
+                w.reset()
+            w.tick()
+        assert _fingerprint(c) == _fingerprint(py), f"tick {t}: the C and Python paths differ"
+        assert c._max_excess == py._max_excess
+        if c._armed:
+            armed_ticks += 1
+            armed_sets.add(c._armed_mask.tobytes())
+        assert c.drain_events() == py.drain_events()
+    # the test drove the springs: they armed on many ticks, with several different sets of joints
+    assert armed_ticks > 50 and len(armed_sets) > 3
+    assert c._max_excess > 0.0
+
+
+@needs_c
+def test_arm_mask_matches_the_python_reference_on_random_states(monkeypatch: pytest.MonkeyPatch) -> None:
+    c, py = _worlds(monkeypatch)
+    rng = np.random.default_rng(7)
+    jt = c.joints
+    changed = 0
+    for _ in range(300):
+        q = rng.uniform(jt.lo - 0.3, jt.hi + 0.3)
+        dq = rng.normal(0.0, 3.0, len(q)) * (rng.random(len(q)) < 0.5)
+        for w in (c, py):
+            w.data.qpos[jt.qadr] = q
+            w.data.qvel[jt.dadr] = dq
+            w._arm_limit_springs()
+        assert c._armed_mask.tobytes() == py._armed_mask.tobytes()
+        assert [e[:5] for e in c._armed] == [e[:5] for e in py._armed]
+        changed += int(c._armed_mask.any())
+    assert changed > 200
+
+
+@needs_c
+def test_stability_check_answers_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    for bad in ("nan", "inf", "fast", "fine"):
+        c, py = _worlds(monkeypatch, max_speed=50.0)
+        for w in (c, py):
+            w.tick()
+            if bad == "nan":
+                w.data.qvel[3] = np.nan
+            elif bad == "inf":
+                w.data.qvel[0] = np.inf
+            elif bad == "fast":
+                w.data.qvel[7] = 60.0
+            assert w._kernel is None or w._kernel.stable(w._bad_count, w._max_speed2) == \
+                {"nan": -2, "inf": -2, "fast": -3, "fine": -1}[bad]
+        assert c._check_stability() == py._check_stability() == (bad == "fine")
+        assert c.drain_events() == py.drain_events()
+        assert c.halt_reason == py.halt_reason
+
+
+@needs_c
+def test_within_agrees_with_numpy() -> None:
+    rng = np.random.default_rng(1)
+    lo, hi = -2 * math.pi, 2 * math.pi
+    for _ in range(500):
+        a = rng.uniform(-7, 7, rng.integers(0, 40))
+        if len(a) and rng.random() < 0.3:
+            a[rng.integers(len(a))] = rng.choice([np.nan, np.inf, -np.inf, lo, hi, np.nextafter(hi, 10)])
+        assert simtick.within(a, lo, hi) == bool(np.all((a >= lo) & (a <= hi)))
+    assert simtick.within(np.arange(10.0)[::2], 0.0, 100.0) is False     # not contiguous: the caller's numpy path
+
+
+@pytest.mark.parametrize("path", ["c", "python"])
+def test_bad_targets_give_the_same_errors_on_both_paths(monkeypatch: pytest.MonkeyPatch, path: str) -> None:
+    if path == "python":
+        monkeypatch.setenv(simtick.DISABLE_ENV, "1")
+    elif not simtick.available():
+        pytest.skip(simtick.why_not())
+    w = World("flat")
+    names = w.joint_names
+    q = np.zeros(len(names))
+    for value, text in ((7.0, "is outside [-6.28319, 6.28319] rad"), (np.nan, "is not finite"),
+                        (-np.inf, "is not finite")):
+        q[4] = value
+        with pytest.raises(BoundsError, match=rf"targets\.q\[{names[4]}\] = .* {re.escape(text)}"):
+            w.set_targets("reactive", names, q)
+    strided = np.zeros(2 * len(names))[::2]
+    strided[2] = 6.5
+    with pytest.raises(BoundsError, match=rf"targets\.q\[{names[2]}\]"):
+        w.set_targets("reactive", names, strided)
+    strided[2] = 0.1
+    w.set_targets("reactive", names, strided)
+    w.tick()
+    assert w.layer_stack.applied.q[2] == 0.1
+
+
+# ---- the streaming memos of LayerStack ------------------------------------------------------------------
+def _stream(w: World, layer: str, joints: list[str], q: float, expiry: float = 0.5) -> None:
+    w.set_targets(layer, joints, np.full(len(joints), q), expiry=expiry)
+
+
+def test_a_stream_that_was_released_goes_live_again() -> None:
+    w = World("flat")
+    names = w.joint_names
+    ri = w.layers.index("reactive")
+    for k in range(5):
+        _stream(w, "reactive", names, 0.01 * k)
+        w.tick()
+    w.release("reactive")
+    w.tick()
+    assert (w.layer_stack.owner != ri).all()
+    for k in range(3):
+        _stream(w, "reactive", names, 0.1 + 0.01 * k)
+        w.tick()
+    assert (w.layer_stack.owner == ri).all()
+    assert np.all(w.layer_stack.applied.q == 0.1 + 0.01 * 2)
+
+
+def test_a_stream_that_lapsed_goes_live_again() -> None:
+    w = World("flat")
+    names = w.joint_names
+    ri = w.layers.index("reactive")
+    for k in range(5):
+        _stream(w, "reactive", names, 0.01 * k, expiry=0.03)
+        w.tick()
+    for _ in range(6):
+        w.tick()
+    assert (w.layer_stack.owner != ri).all()           # lapsed
+    for k in range(3):
+        _stream(w, "reactive", names, 0.2 + 0.01 * k, expiry=0.03)
+        w.tick()
+    assert (w.layer_stack.owner == ri).all()
+    assert np.all(w.layer_stack.applied.q == 0.2 + 0.01 * 2)
+
+
+def test_a_streaming_layer_does_not_write_joints_a_higher_layer_took() -> None:
+    w = World("flat")
+    names = w.joint_names
+    low, high = w.layers.index("reactive"), w.layers.index("interactive")
+    assert high > low
+    for k in range(5):
+        _stream(w, "reactive", names, 0.01 * k)
+        w.tick()
+    taken = names[3:6]
+    w.set_targets("interactive", taken, np.full(3, -0.3), expiry=0.5)
+    for k in range(5):
+        _stream(w, "reactive", names, 0.1 + 0.01 * k)
+        w.tick()
+    ap = w.layer_stack.applied.q
+    own = w.layer_stack.owner
+    assert (own[3:6] == high).all() and (np.delete(own, [3, 4, 5]) == low).all()
+    assert np.all(ap[3:6] == -0.3) and np.all(np.delete(ap, [3, 4, 5]) == 0.1 + 0.01 * 4)
+    w.release("interactive", taken)                       # back to the stream, blending over the handback time
+    for k in range(40):
+        _stream(w, "reactive", names, 0.2)
+        w.tick()
+    assert (w.layer_stack.owner == low).all() and np.allclose(w.layer_stack.applied.q, 0.2)
+
+
+def test_a_stream_with_a_new_pose_name_records_it() -> None:
+    w = World("flat")
+    names = w.joint_names
+    w.set_targets("reactive", names, np.zeros(len(names)), pose="a", expiry=0.5)
+    w.tick()
+    w.set_targets("reactive", names, np.full(len(names), 0.01), pose="b", expiry=0.5)
+    w.tick()
+    assert w.layer_stack.owner_pose(0) == "b"
+    w.set_targets("reactive", names, np.full(len(names), 0.02), pose="a", expiry=0.5)
+    w.tick()
+    assert w.layer_stack.owner_pose(5) == "a"
