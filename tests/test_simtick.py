@@ -201,7 +201,7 @@ def test_a_streaming_layer_does_not_write_joints_a_higher_layer_took() -> None:
     assert (own[3:6] == high).all() and (np.delete(own, [3, 4, 5]) == low).all()
     assert np.all(ap[3:6] == -0.3) and np.all(np.delete(ap, [3, 4, 5]) == 0.1 + 0.01 * 4)
     w.release("interactive", taken)                       # back to the stream, blending over the handback time
-    for k in range(40):
+    for _ in range(40):
         _stream(w, "reactive", names, 0.2)
         w.tick()
     assert (w.layer_stack.owner == low).all() and np.allclose(w.layer_stack.applied.q, 0.2)
