@@ -111,6 +111,7 @@ class LayerStack:
         self._pid_written: list[tuple | None] = [None] * L
         self._owned: dict[tuple, np.ndarray] = {}
         self._q_rows = list(self.q)          # row views, made once
+        self._expire_rows = list(self.expire)
 
     # ------------------------------------------------------------------------------------------------
     def final_gains(self, ks_joint: np.ndarray, kd_joint: np.ndarray, pose_gain: float
@@ -168,7 +169,7 @@ class LayerStack:
                     self._all_live.clear()
                 self._all_live[mk] = self._live_version
         if key is not None and fp == self._fingerprint[layer] and all_live:
-            self.expire[layer, ix] = expire_at          # a renewal: same values, later expiry
+            self._expire_rows[layer][ix] = expire_at    # a renewal: same values, later expiry
             if expire_at < self.next_expiry:
                 self.next_expiry = expire_at
             return
@@ -196,7 +197,7 @@ class LayerStack:
             self.ks[layer][ix] = ks
             self.kd[layer][ix] = kd
             self.tau[layer][ix] = 0.0 if tau is None else tau
-        self.expire[layer, ix] = expire_at
+        self._expire_rows[layer][ix] = expire_at
         pid = self._pose_ids.get(pose)
         if pid is None:
             pid = self._pose_index(pose)
@@ -236,6 +237,13 @@ class LayerStack:
         lapsed: dict[int, np.ndarray] = {}
         if self.standby and self._silent(now):
             self._live_changed = True          # _arbitrate swaps the rows
+        if now >= self.next_expiry:
+            soonest = float(np.minimum.reduce(self.expire, axis=None))
+            if soonest > now:
+                # nothing is due (a stream renews every tick): the smallest expiry of all is the next moment to
+                # look again (a lower bound of the live ones', so never too late; the same as theirs, since only
+                # live targets carry a finite expiry)
+                self.next_expiry = soonest
         if now >= self.next_expiry:
             dead = self.live & (self.expire <= now)
             if dead.any():

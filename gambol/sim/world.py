@@ -33,6 +33,18 @@ SENSOR_TEXT_PREFIX = "gambol_sensor_"
 IMPACT_MIN_N = 1.0       # an `impact` (several characters) needs at least this normal force
 INTERNAL_PREFIX = "gambol_"
 _Q_LO, _Q_HI = BOUNDS["targets.q"].lo, BOUNDS["targets.q"].hi
+_ARRAY_BOUNDS = {f: (BOUNDS[f].lo, BOUNDS[f].hi) for f in ("targets.ks", "targets.kd", "targets.tau")}
+_F64 = np.dtype(np.float64)
+_LAYER_INDEX = {name: i for i, name in enumerate(LAYERS)}
+
+
+def _closed(field: str) -> tuple[float, float]:
+    b = BOUNDS[field]
+    assert not b.lo_open, field         # the inline checks in set_targets are for closed ranges
+    return b.lo, b.hi
+
+
+_BLEND, _EXPIRY, _POSE_GAIN = _closed("targets.blend"), _closed("targets.expiry"), _closed("targets.pose_gain")
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                  mujoco.mjtWarning.mjWARN_BADQVEL)
 
@@ -419,7 +431,9 @@ class World:
         standby row; World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
-        li = self._layer_index(layer)
+        li = _LAYER_INDEX.get(layer)
+        if li is None:
+            li = self._layer_index(layer)           # raises, naming the layers
         row = li
         if standby:
             if not self.standby:
@@ -428,13 +442,17 @@ class World:
         if source and self._row_source.get(row) != source:
             self._row_source[row] = source
         # scalars first (a release carries a blend too): BOUNDS in commands.py, one table for every path
-        blend = check_number("targets.blend", blend)
+        # (inline: check_number's own fast path, a float inside the closed range, without the call)
+        if not (type(blend) is float and _BLEND[0] <= blend <= _BLEND[1]):
+            blend = check_number("targets.blend", blend)
         if release:
             stamp = None
         else:
-            expiry = check_number("targets.expiry", expiry)
-            pose_gain = check_number("targets.pose_gain", pose_gain)
-            now = self.time
+            if not (type(expiry) is float and _EXPIRY[0] <= expiry <= _EXPIRY[1]):
+                expiry = check_number("targets.expiry", expiry)
+            if not (type(pose_gain) is float and _POSE_GAIN[0] <= pose_gain <= _POSE_GAIN[1]):
+                pose_gain = check_number("targets.pose_gain", pose_gain)
+            now = self._time_now if self.tick_count == self._time_tick else self.time
             if stamp is not None:
                 stamp = check_stamp(stamp, now)
         key = tuple(joints)
@@ -455,7 +473,10 @@ class World:
             self._layer_activity(li, "released", joints)
             return
         n = len(joints)
-        qv = self._vector(q, n, "q")
+        if type(q) is np.ndarray and q.dtype is _F64 and q.ndim == 1 and q.size == n and n:
+            qv = q                                   # the common case of _vector, inline
+        else:
+            qv = self._vector(q, n, "q")
         if qv is None:
             if n == 0:
                 return
@@ -466,12 +487,9 @@ class World:
         ksv = None if ks is None else self._vector(ks, n, "ks")
         kdv = None if kd is None else self._vector(kd, n, "kd")
         tauv = None if tau is None else self._vector(tau, n, "tau")
-        if ksv is not None:
-            check_array("targets.ks", ksv, joints)
-        if kdv is not None:
-            check_array("targets.kd", kdv, joints)
-        if tauv is not None:
-            check_array("targets.tau", tauv, joints)
+        for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
+            if arr is not None and not (within is not None and within(arr, *_ARRAY_BOUNDS[field])):
+                check_array(field, arr, joints)     # NaN (a default ks / kd) or out of range: the full check
         t0 = now if stamp is None else stamp
         expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
@@ -482,7 +500,8 @@ class World:
         if pose and pose != self._layer_pose[li]:
             self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
         self._layer_pose[li] = str(pose)
-        self._layer_activity(li, "active", joints)
+        if self._layer_live[li] <= 0:           # else already active: nothing to report
+            self._layer_activity(li, "active", joints)
 
     def set_pose(self, layer: str, name: str, blend: float | None = None, expiry: float = 0.0,
                  pose_gain: float | None = None, source: str = "") -> Pose:
