@@ -5,7 +5,8 @@ springs, stability check, events - is included), measured while a controller str
 every joint every tick (the worst regular case: arbitration runs each tick). bare_step_us is mj_step in a
 Python loop on a copy of the same state (warm start included); the two run in alternating blocks of ticks.
 Also reported: the idle case (holding a pose), the ratio against mj_step(m, d, nstep) (one call per tick),
-the same ratios in CPU time of this thread, and state() cost.
+the same ratios in CPU time of this thread, state() cost, and which path did the tick's bookkeeping
+(`tick_path`: "c" with gambol/sim/_simtick.c built, "python" without it or with GAMBOL_PY_TICK=1).
 
 Run: python bench/sim_step.py [--seconds S] [--scene flat]   (prints one JSON object)
 """
@@ -112,6 +113,7 @@ def measure_step_ratio(seconds: float = 2.0, scene: str = "flat", repeats: int =
                 "step_ratio_vs_nstep": round(cpu["stream"] / cpu["bare_nstep"], 3)},
         "state_us": round(best_state, 2),
         "substeps_per_tick": world.substeps,
+        "tick_path": world.tick_path,       # "c": the tick's bookkeeping in gambol/sim/_simtick.c; else "python"
         "contacts": int(world.data.ncon),
         "simulated_seconds": ticks * world.control_dt,
     }

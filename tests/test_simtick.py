@@ -4,7 +4,9 @@ memos of a streaming layer (gambol/sim/layers.py) staying right across releases,
 from __future__ import annotations
 
 import math
+import os
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -14,6 +16,15 @@ from gambol.sim.commands import BoundsError
 from gambol.sim.world import World
 
 needs_c = pytest.mark.skipif(not simtick.available(), reason=f"C kernel not in use: {simtick.why_not()}")
+
+
+def test_the_extension_is_built_where_a_compiler_is() -> None:
+    if os.environ.get(simtick.DISABLE_ENV, "") not in ("", "0"):
+        pytest.skip(f"{simtick.DISABLE_ENV} is set")
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler here: the Python path is expected")
+    assert simtick.available(), f"a C compiler is here but the C tick kernel is not usable: {simtick.why_not()}"
+    assert World("flat").tick_path == "c"
 
 
 def _worlds(monkeypatch: pytest.MonkeyPatch, **kw) -> tuple[World, World]:
