@@ -14,13 +14,13 @@ import numpy as np
 from gambol import codec
 from gambol.suggest import did_you_mean
 
-from . import attach, modifiers
+from . import attach, modifiers, simtick
 from . import sensors as sensor_kinds
 from .character import (
     CharacterError,
     limit_spring_params,
 )
-from .commands import BoundsError, check_array, check_number, check_push, check_stamp
+from .commands import BOUNDS, BoundsError, check_array, check_number, check_push, check_stamp
 from .contacts import body_pair_contacts, convex_hull, support_points
 from .layers import HOLD, STANDBY_AFTER, LayerStack
 from .model import CharacterModel, UnknownBodyError
@@ -32,6 +32,19 @@ REARM_FRACTION = 0.8     # a fall re-arms when the root is back above 80 %
 SENSOR_TEXT_PREFIX = "gambol_sensor_"
 IMPACT_MIN_N = 1.0       # an `impact` (several characters) needs at least this normal force
 INTERNAL_PREFIX = "gambol_"
+_Q_LO, _Q_HI = BOUNDS["targets.q"].lo, BOUNDS["targets.q"].hi
+_ARRAY_BOUNDS = {f: (BOUNDS[f].lo, BOUNDS[f].hi) for f in ("targets.ks", "targets.kd", "targets.tau")}
+_F64 = np.dtype(np.float64)
+_LAYER_INDEX = {name: i for i, name in enumerate(LAYERS)}
+
+
+def _closed(field: str) -> tuple[float, float]:
+    b = BOUNDS[field]
+    assert not b.lo_open, field         # the inline checks in set_targets are for closed ranges
+    return b.lo, b.hi
+
+
+_BLEND, _EXPIRY, _POSE_GAIN = _closed("targets.blend"), _closed("targets.expiry"), _closed("targets.pose_gain")
 _BAD_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                  mujoco.mjtWarning.mjWARN_BADQVEL)
 
@@ -254,6 +267,12 @@ class World:
         self._armed: list[list] = []
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
         self._arm_horizon = 2.0 * self.control_dt
+        # the arming test and the stability check in C when built (gambol/sim/_simtick.c; the same answers)
+        self._kernel = simtick.kernel(self)
+        self.tick_path = "python" if self._kernel is None else "c"
+        self.tick_path_note = simtick.why_not()
+        # every target angle inside its bounds, in one C pass (None: commands.check_array's numpy path)
+        self._within = None if self._kernel is None else simtick.within
         self._stats = {"falls": 0, "min_root_height": measured, "max_limit_excess_deg": 0.0,
                        "stale_targets": 0, "instabilities": 0, "pushes": 0, "resets": 0}
         if measured < FALL_FRACTION * self.standing_height:
@@ -335,7 +354,14 @@ class World:
 
     @property
     def time(self) -> float:
-        return round(self.tick_count * self.control_dt, 9)
+        tc = self.tick_count
+        if tc != self._time_tick:     # round(x, 9) costs ~0.5 us and the tick asks twice: once a tick
+            self._time_tick = tc
+            self._time_now = round(tc * self.control_dt, 9)
+        return self._time_now
+
+    _time_tick = -1
+    _time_now = 0.0
 
     # =============================================================================================
     # set-up helpers
@@ -411,7 +437,9 @@ class World:
         standby row; World(standby=True)). ks = ks_joint (N m/rad) per joint and kd (N m s/rad)
         replace the character's defaults (NaN: default); the final stiffness is ks*ks_global*pose_gain.
         `expiry` seconds after `stamp` (default: now) the targets lapse unless renewed; 0 = never."""
-        li = self._layer_index(layer)
+        li = _LAYER_INDEX.get(layer)
+        if li is None:
+            li = self._layer_index(layer)           # raises, naming the layers
         row = li
         if standby:
             if not self.standby:
@@ -420,13 +448,17 @@ class World:
         if source and self._row_source.get(row) != source:
             self._row_source[row] = source
         # scalars first (a release carries a blend too): BOUNDS in commands.py, one table for every path
-        blend = check_number("targets.blend", blend)
+        # (inline: check_number's own fast path, a float inside the closed range, without the call)
+        if not (type(blend) is float and _BLEND[0] <= blend <= _BLEND[1]):
+            blend = check_number("targets.blend", blend)
         if release:
             stamp = None
         else:
-            expiry = check_number("targets.expiry", expiry)
-            pose_gain = check_number("targets.pose_gain", pose_gain)
-            now = self.time
+            if not (type(expiry) is float and _EXPIRY[0] <= expiry <= _EXPIRY[1]):
+                expiry = check_number("targets.expiry", expiry)
+            if not (type(pose_gain) is float and _POSE_GAIN[0] <= pose_gain <= _POSE_GAIN[1]):
+                pose_gain = check_number("targets.pose_gain", pose_gain)
+            now = self._time_now if self.tick_count == self._time_tick else self.time
             if stamp is not None:
                 stamp = check_stamp(stamp, now)
         key = tuple(joints)
@@ -441,24 +473,29 @@ class World:
             if len(self._index_cache) > 256:
                 self._index_cache.clear()
             self._index_cache[key] = idx
-        joints = list(key)
+        joints = key        # a tuple: the names for error messages and events
         if release:
             self.layer_stack.release(row, idx, float(blend))
             self._layer_activity(li, "released", joints)
             return
         n = len(joints)
-        qv = self._vector(q, n, "q")
+        if type(q) is np.ndarray and q.dtype is _F64 and q.ndim == 1 and q.size == n and n:
+            qv = q                                   # the common case of _vector, inline
+        else:
+            qv = self._vector(q, n, "q")
         if qv is None:
             if n == 0:
                 return
             raise ValueError(f"q: 0 values for {n} joints")
-        check_array("targets.q", qv, joints)
+        within = self._within
+        if not (within is not None and within(qv, _Q_LO, _Q_HI)):    # C: one pass; else numpy
+            check_array("targets.q", qv, joints)   # passes too when in range, or names the bad entry
         ksv = None if ks is None else self._vector(ks, n, "ks")
         kdv = None if kd is None else self._vector(kd, n, "kd")
         tauv = None if tau is None else self._vector(tau, n, "tau")
         for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
-            if arr is not None:
-                check_array(field, arr, joints)
+            if arr is not None and not (within is not None and within(arr, *_ARRAY_BOUNDS[field])):
+                check_array(field, arr, joints)     # NaN (a default ks / kd) or out of range: the full check
         t0 = now if stamp is None else stamp
         expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
@@ -469,7 +506,8 @@ class World:
         if pose and pose != self._layer_pose[li]:
             self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
         self._layer_pose[li] = str(pose)
-        self._layer_activity(li, "active", joints)
+        if self._layer_live[li] <= 0:           # else already active: nothing to report
+            self._layer_activity(li, "active", joints)
 
     def set_pose(self, layer: str, name: str, blend: float | None = None, expiry: float = 0.0,
                  pose_gain: float | None = None, source: str = "") -> Pose:
@@ -499,8 +537,11 @@ class World:
     def _write_actuators(self) -> None:
         """Applied targets to ctrl; gains to the model (kp, -kp, -kv, feed-forward) only when they changed."""
         ap = self.layer_stack.applied
-        m, d, a = self.model, self.data, self._act
-        d.ctrl[a] = ap.q
+        m, a = self.model, self._act
+        ctrl = self.__dict__.get("_ctrl")
+        if ctrl is None:      # a view of mjData's ctrl, made once (d.ctrl builds a new array each time, ~0.3 us)
+            ctrl = self._ctrl = self.data.ctrl
+        ctrl[a] = ap.q
         ls = self.layer_stack
         if ls.gains_dirty:
             ls.gains_dirty = False
@@ -625,6 +666,7 @@ class World:
             self._after_tick()
 
     _tick_now = 0.0
+    _within = None
 
     def _tick_begin(self) -> dict:
         """The per-tick work before the substeps: layers, actuators, the push plan, the limit springs."""
@@ -649,7 +691,17 @@ class World:
     def _arm_limit_springs(self) -> None:
         """Once per tick, pick the joints that could pass a limit within two ticks; only those get the
         per-substep spring computation (cheap when nothing is near a limit)."""
-        jt, d = self.joints, self.data
+        k = self._kernel
+        if k is None:
+            self._arm_limit_springs_py()
+            return
+        mask = k.arm(self._armed)       # None: nothing armed and nothing to arm, or the same mask as last tick
+        if mask is not None:
+            self._rearm(np.frombuffer(mask, dtype=bool))
+
+    def _arm_limit_springs_py(self) -> None:
+        """The reference of _simtick.Kernel.arm (the same arithmetic in the same order)."""
+        d = self.data
         q = d.qpos[self._qsel]
         pad = np.abs(d.qvel[self._dsel])
         pad *= self._arm_horizon
@@ -661,6 +713,11 @@ class World:
             return
         if np.array_equal(mask, self._armed_mask):
             return
+        self._rearm(mask)
+
+    def _rearm(self, mask: np.ndarray) -> None:
+        """The armed set becomes the joints of `mask` (a leaving joint's spring torque is taken back out)."""
+        jt, d = self.joints, self.data
         keep = []
         for entry in self._armed:
             if mask[entry[0]]:
@@ -705,6 +762,9 @@ class World:
         return w[0].number + w[1].number + w[2].number
 
     def _check_stability(self) -> bool:
+        k = self._kernel
+        if k is not None and k.stable(self._bad_count, self._max_speed2) == -1:
+            return True     # the common case, in C; anything else takes the Python path below to say why
         d = self.data
         bad = self._bad_warnings()
         reason = ""
@@ -763,6 +823,9 @@ class World:
 
     def root_height(self) -> float:
         if self._root_free_qadr is not None:
+            k = self.__dict__.get("_kernel")
+            if k is not None:
+                return k.qpos(self._root_free_qadr + 2)      # no numpy view of qpos (~0.3 us)
             return float(self.data.qpos[self._root_free_qadr + 2])
         return float(self.data.xpos[self.root_id, 2])
 
@@ -797,6 +860,8 @@ class World:
             d.xfrc_applied[:] = 0.0
         self._armed.clear()
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
+        if self._kernel is not None:
+            self._kernel.clear()
         self.layer_stack = self._new_layer_stack()
         self.layer_stack.update(self.time)
         self._layer_live[:] = 0
