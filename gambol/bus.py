@@ -410,8 +410,11 @@ class Bus:
             elif note[0] == 0:
                 self.subscriptions[topic] = max(0, self.subscriptions.get(topic, 0) - 1)
 
-    def _accept(self, frames: list[bytes], now: float) -> tuple[str, dict[str, Any]] | None:
-        """Check one message read from connection ``self._cur``; the decoded message, or None (counted)."""
+    def _accept(self, frames: list[bytes], now: float, msg: dict[str, Any] | None = None
+                ) -> tuple[str, dict[str, Any]] | None:
+        """Check one message read from connection ``self._cur``; the decoded message, or None (counted).
+        ``msg``: the payload's message, already decoded (an in-process sender's, gambol.inprocess_bus): every
+        check but the decoding itself is made as for the payload."""
         if len(frames) != 2:
             topic = frames[0].decode(errors="replace") if frames else "?"
             self._count_malformed(topic, f"expected 2 frames, got {len(frames)}")
@@ -436,13 +439,14 @@ class Bus:
                 frames[1] = b""
                 self._trim_due = True  # once the frame is freed (end of this poll)
             return None
-        if type(frames[1]) is _Oversize:  # large but within this topic's bound: copied after all
-            frames[1] = frames[1].frame.bytes  # type: ignore[union-attr]
-        try:
-            msg = codec.decode(topic, frames[1])
-        except codec.DecodeError as exc:
-            self._count_malformed(topic, str(exc))
-            return None
+        if msg is None:
+            if type(frames[1]) is _Oversize:  # large but within this topic's bound: copied after all
+                frames[1] = frames[1].frame.bytes  # type: ignore[union-attr]
+            try:
+                msg = codec.decode(topic, frames[1])
+            except codec.DecodeError as exc:
+                self._count_malformed(topic, str(exc))
+                return None
         if self.strict_kinds and spec.kind and msg["kind"] != spec.kind:
             self._count_malformed(topic, f"topic '{topic}': field 'kind': expected {spec.kind} on this topic, "
                                   f"got {msg['kind']}")

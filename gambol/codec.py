@@ -297,6 +297,62 @@ def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str
     return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
 
 
+def encode_message(kind_name: str, seq: int, stamp: float, source: str,
+                   fields: dict[str, Any]) -> tuple[bytes, dict[str, Any] | None]:
+    """``encode`` plus, for an in-process receiver, the message ``decode`` would give for those bytes (or None).
+
+    The in-process bus hands that message over instead of unpacking the bytes again (gambol.inprocess_bus). It is
+    built from the very map that was packed: a fresh copy of its lists and maps (exactly the types msgpack
+    unpacks to: anything else, a subclass or a tuple inside a free-form field's value, gives None and the
+    receiver decodes the bytes), then the same generated checks decode runs. So it equals ``decode(topic,
+    payload)`` value for value; its arrays are read-only views, as decoded ones are."""
+    fast = _fast_encoders().get(kind_name)
+    wire = None
+    if fast is not None and len(fields) == fast[0]:
+        try:
+            wire = fast[1](seq, stamp, source, fields)
+        except KeyError:
+            pass  # a field missing and an unknown one given: the checks below name them
+    if wire is None:
+        wire = _encode_checked(kind_name, seq, stamp, source, fields)
+    payload = _PACKER.pack(wire)
+    check = _fast_decoders().get(kind_name)
+    try:
+        msg = {k: (v if type(v) in _LEAF_TYPES else _wire_copy(v)) for k, v in wire.items()}
+        return payload, check(msg)  # type: ignore[misc]
+    except _Slow:
+        return payload, None
+
+
+def message_copy(msg: dict[str, Any]) -> dict[str, Any]:
+    """A decoded message for one more receiver: its own map and lists, the same read-only arrays (as if the
+    payload had been decoded again; ``decode`` never returns a writable array for a field that was sent)."""
+    return {k: (v if type(v) in _LEAF_TYPES else
+                (v if not v.flags.writeable else v.copy()) if type(v) is np.ndarray else _wire_copy(v))
+            for k, v in msg.items()}
+
+
+_LEAF_TYPES = frozenset({str, int, float, bool, bytes, type(None)})
+
+
+def _wire_copy(v: Any) -> Any:
+    """A fresh copy of a packed value as msgpack unpacks it (lists for lists and tuples, str keys only);
+    _Slow for any other type (the receiver then decodes the payload itself)."""
+    t = type(v)
+    if t in _LEAF_TYPES:
+        return v
+    if t is list or t is tuple:
+        return [x if type(x) in _LEAF_TYPES else _wire_copy(x) for x in v]
+    if t is dict:
+        out = {}
+        for k, x in v.items():
+            if type(k) is not str:
+                raise _Slow
+            out[k] = x if type(x) in _LEAF_TYPES else _wire_copy(x)
+        return out
+    raise _Slow
+
+
 def _encode_checked(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> dict:
     try:
         kind, plan = _encoder(kind_name)

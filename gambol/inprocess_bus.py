@@ -37,7 +37,9 @@ class _LocalConn:
     endpoint: str
     peer: str | None
     bus: LocalBus
-    queue: deque = field(default_factory=deque)  # [topic bytes, payload] (frames, as ZeroMQ would carry them)
+    # ([topic bytes, payload], message or None): the frames, as ZeroMQ would carry them, and the message already
+    # decoded when the sender had it (LocalBus._send): the receiver checks it as the payload, without unpacking
+    queue: deque = field(default_factory=deque)
     topics: set[str] = field(default_factory=set)
     handled: dict[str, int] = field(default_factory=dict)
     paused: bool = False
@@ -323,18 +325,43 @@ class LocalBus(Bus):
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         assert self._local_pub, f"node {self.node_id} has no publisher socket"
         seq = self.claim_seq(topic)
-        self.send_raw(topic, codec.encode(kind, seq, stamp, self.node_id, fields))
+        if self._wire:
+            topic = self._wire.get(topic, topic)
+        if self.hub.subscribers.get((self.endpoint, topic)):  # type: ignore[arg-type]
+            # local receivers get the message with the bytes: no msgpack round trip (codec.encode_message)
+            payload, msg = codec.encode_message(kind, seq, stamp, self.node_id, fields)
+            self._send(topic, payload, msg)
+        else:
+            self._send(topic, codec.encode(kind, seq, stamp, self.node_id, fields), None)
         return seq
 
     def send_raw(self, topic: str, payload: bytes) -> None:
         if self._wire:
             topic = self._wire.get(topic, topic)
+        conns = self.hub.subscribers.get((self.endpoint, topic))  # type: ignore[arg-type]
+        msg = None
+        if conns is not None and len(conns) > 1 and len(payload) <= codec.topic(topic).max_bytes:
+            # bytes packed elsewhere (the sim's State, in C) for several local receivers: decoded once here, each
+            # receiver gets its own copy of the message (a bad payload: each receiver decodes and counts it)
+            try:
+                msg = codec.decode(topic, payload)
+            except codec.DecodeError:
+                msg = None
+        self._send(topic, payload, msg)
+
+    def _send(self, topic: str, payload: bytes, msg: dict[str, Any] | None) -> None:
+        """``payload`` on wire topic ``topic`` to every subscriber; ``msg``: its decoded message, if known."""
         tb = self._topic_bytes.get(topic)
         if tb is None:
             tb = self._topic_bytes[topic] = topic.encode()
+        first = True
         for conn in self.hub.subscribers.get((self.endpoint, topic), ()):  # type: ignore[arg-type]
             if len(conn.queue) < conn.hwm:  # a subscriber that stopped reading: the receiver counts the gap
-                conn.queue.append([tb, payload])
+                if first or msg is None:
+                    conn.queue.append(([tb, payload], msg))
+                    first = False
+                else:  # a receiver may change its message: each has its own
+                    conn.queue.append(([tb, payload], codec.message_copy(msg)))
         if self._xpub is not None:
             self._xpub.send(tb, zmq.SNDMORE)
             self._xpub.send(payload)
@@ -369,7 +396,7 @@ class LocalBus(Bus):
         """A newcomer subscribed: it gets the last value of a latest-value topic, as the XPUB re-send does."""
         last = self._last_payload.get(topic)
         if last is not None:
-            conn.queue.append([topic.encode(), last])
+            conn.queue.append(([topic.encode(), last], None))
 
     # -- receiving -----------------------------------------------------------------------------
     def new_tick(self) -> None:
@@ -407,8 +434,8 @@ class LocalBus(Bus):
             self._cur = conn
             budget = self.tick_budget and conn.peer not in self.exempt_peers
             while q:
-                frames = q.popleft()
-                got = accept(frames, now)
+                frames, pre = q.popleft()
+                got = accept(frames, now, pre)
                 if got is not None:
                     topic, msg = got
                     if topic in latest:
@@ -474,7 +501,7 @@ class _LocalPub:
         bus = self.bus
         for conn in bus.hub.subscribers.get((bus.endpoint, fr[0].decode(errors="replace")), ()):  # type: ignore
             if len(conn.queue) < conn.hwm:
-                conn.queue.append(fr)
+                conn.queue.append((fr, None))
         if bus._xpub is not None:
             bus._xpub.send_multipart(fr)
 
