@@ -289,11 +289,12 @@ PACKER = _PACKER  # public: the sim's State packer (gambol/sim/statepack.py) pac
 def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:
     """Encode one message. Every schema field is written (defaults included) in schema order."""
     fast = _fast_encoders().get(kind_name)
-    if fast is not None and len(fields) == fast[0]:
+    if fast is not None:
         try:
-            return _PACKER.pack(fast[1](seq, stamp, source, fields))
+            return _PACKER.pack(fast[1](seq, stamp, source, fields) if len(fields) == fast[0]
+                                else fast[2](seq, stamp, source, fields))
         except KeyError:
-            pass  # a field missing and an unknown one given: the checks below name them
+            pass  # a field missing or an unknown one given: the checks below name them
     return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
 
 
@@ -308,9 +309,10 @@ def encode_message(kind_name: str, seq: int, stamp: float, source: str,
     payload)`` value for value; its arrays are read-only views, as decoded ones are."""
     fast = _fast_encoders().get(kind_name)
     wire = None
-    if fast is not None and len(fields) == fast[0]:
+    if fast is not None:
         try:
-            wire = fast[1](seq, stamp, source, fields)
+            wire = fast[1](seq, stamp, source, fields) if len(fields) == fast[0] \
+                else fast[2](seq, stamp, source, fields)
         except KeyError:
             pass  # a field missing and an unknown one given: the checks below name them
     if wire is None:
@@ -379,23 +381,37 @@ _PACK_SRC = {"f64s": "_p{i}(f[{n!r}])", "float": "float(f[{n!r}])", "int": "int(
 
 
 @cache
-def _fast_encoders() -> dict[str, tuple[int, Any]]:
-    """kind -> (number of fields, a function building the wire map when every field is given). Generated once
-    per kind: one dict display instead of a loop with a lookup and a call per field, the same map in the same
-    order as _encode_checked builds."""
+def _fast_encoders() -> dict[str, tuple[int, Any, Any]]:
+    """kind -> (number of fields, a function building the wire map when every field is given, one when some
+    optional ones are left out). Generated once per kind: one dict display instead of a loop with a lookup and a
+    call per field, the same map in the same order as _encode_checked builds. The second (a controller's
+    target without ``tau``, say) writes the schema defaults _encode_checked writes, and raises KeyError for a
+    missing required field or an unknown one (_encode_checked then names it)."""
     out = {}
     for name, kind in schema().items():
-        env: dict[str, Any] = {}
-        items = [f"'kind': {name!r}", "'seq': int(seq)", "'stamp': float(stamp)", "'source': source"]
+        env: dict[str, Any] = {"_M": _MISSING}
+        _k, plan = _encoder(name)
+        head = [f"'kind': {name!r}", "'seq': int(seq)", "'stamp': float(stamp)", "'source': source"]
+        items = list(head)
+        some = ["def build_some(seq, stamp, source, f):", "    g = f.get", "    used = 0"]
         for i, f in enumerate(kind.fields):
             src = _PACK_SRC.get(f.type)
             if src is None or f.type == "f64s":
                 env[f"_p{i}"] = _packer_for(f)
                 src = "_p{i}(f[{n!r}])"
             items.append(f"{f.name!r}: " + src.format(i=i, n=f.name))
-        code = "def build(seq, stamp, source, f):\n    return {" + ", ".join(items) + "}"
+            if f.required:
+                some += [f"    x{i} = " + src.format(i=i, n=f.name), "    used += 1"]
+            else:
+                env[f"_d{i}"] = plan[i][3]
+                some += [f"    v = g({f.name!r}, _M)", f"    if v is _M: x{i} = _d{i}",
+                         "    else:", f"        x{i} = " + src.replace("f[{n!r}]", "v").format(i=i, n=f.name),
+                         "        used += 1"]
+        some += ["    if used != len(f): raise KeyError",
+                 "    return {" + ", ".join(head + [f"{f.name!r}: x{i}" for i, f in enumerate(kind.fields)]) + "}"]
+        code = "def build(seq, stamp, source, f):\n    return {" + ", ".join(items) + "}\n" + "\n".join(some)
         exec(code, env)  # noqa: S102 - source built above from the schema's names and fixed snippets
-        out[name] = (len(kind.fields), env["build"])
+        out[name] = (len(kind.fields), env["build"], env["build_some"])
     return out
 
 

@@ -148,3 +148,22 @@ def test_bytes_packed_elsewhere_are_decoded_once_for_several_receivers(hub: Hub,
     finally:
         for bus in (a, *rx):
             bus.close()
+
+
+@pytest.mark.parametrize("fields", [
+    {"layer": "script", "joints": ["a"], "q": [0.1]},                            # every optional one left out
+    {"layer": "script", "joints": ["a"], "q": [0.1], "kd": [2.0], "pose": "P"},  # some given
+])
+def test_leaving_optional_fields_out_writes_the_schema_defaults(fields: dict) -> None:
+    want = codec.PACKER.pack(codec._encode_checked("PoseTarget", 2, 0.5, "a", fields))
+    assert codec.encode("PoseTarget", 2, 0.5, "a", fields) == want
+    assert codec.encode_message("PoseTarget", 2, 0.5, "a", fields)[0] == want
+
+
+def test_a_missing_or_unknown_field_is_still_named() -> None:
+    with pytest.raises(codec.EncodeError, match="missing required field 'q'"):
+        codec.encode("PoseTarget", 1, 0.0, "a", {"layer": "script", "joints": ["a"]})
+    with pytest.raises(codec.EncodeError, match="unknown field.*'nope'"):
+        codec.encode("PoseTarget", 1, 0.0, "a", {"layer": "script", "joints": ["a"], "q": [0.1], "nope": 1})
+    with pytest.raises(codec.EncodeError, match="unknown field.*'nope'"):
+        codec.encode_message("Ack", 1, 0.0, "a", {"tick": 1, "nope": 1})
