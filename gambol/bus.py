@@ -542,10 +542,10 @@ class Bus:
                 conns.append(self._conn_of_sock[sock])
         if not conns:
             return []
-        out: list[tuple[str, dict[str, Any]] | None] = []
-        latest_at: dict[tuple[str, str], int] | None = None
+        out: list[tuple[str, dict[str, Any]]] = []
         now = time.monotonic()
         latest = self._latest
+        superseding = False
         paused = False
         for conn in conns:
             self._cur = conn
@@ -566,27 +566,12 @@ class Bus:
                     more = part.more
                 got = self._accept(frames, now)
                 if got is not None:
-                    topic, msg = got
-                    if topic in latest:
-                        key = (msg["source"], topic)
-                        if latest_at is None:
-                            latest_at = {}
-                        idx = latest_at.get(key)
-                        if idx is not None:
-                            out[idx] = None
-                            self.stats[topic].superseded += 1
-                        latest_at[key] = len(out)
                     out.append(got)
-                if budget:
-                    # a flood on one connection must not eat the tick: past the topic's burst this connection
-                    # waits for the next tick (new_tick); ZeroMQ holds at most its high-water mark meanwhile
-                    t = self._topic_names.get(frames[0], "")  # type: ignore[call-overload]
-                    h = conn.handled[t] = conn.handled.get(t, 0) + 1
-                    spec = self._specs.get(t)
-                    if spec is not None and h >= spec.burst:
-                        self.stats[t].throttled += 1
-                        conn.paused = paused = True
-                        break
+                    if got[0] in latest:
+                        superseding = True
+                if budget and self._spend(conn, frames[0]):
+                    paused = True
+                    break
                 # the usual batch is one or two messages: asking is cheaper than ending on zmq.Again (~3 us); in a
                 # long batch (a flood) the one exception at its end is cheaper than asking after every message
                 if n < 4 and not _zmq_poll(one, 0):
@@ -598,12 +583,47 @@ class Bus:
             _trim_heap()
         if paused:
             self._rebuild_items()
-        if self._local:       # bound to a character: its topics by their plain names
+        return self._batch(out, superseding)
+
+    # The two halves of a poll's bookkeeping that Bus.poll and LocalBus.poll share: one call per poll, and one per
+    # message only on a connection under the tick budget (none on the lockstep path: participants are exempt).
+    def _spend(self, conn: Any, topic_frame: bytes) -> bool:
+        """One message of a budgeted connection handled; True: it hit its topic's burst and waits for the next
+        tick (new_tick). A flood on one connection must not eat the tick; meanwhile ZeroMQ (or the local queue)
+        holds at most its high-water mark."""
+        t = self._topic_names.get(topic_frame, "")  # type: ignore[call-overload]
+        h = conn.handled[t] = conn.handled.get(t, 0) + 1
+        spec = self._specs.get(t)
+        if spec is not None and h >= spec.burst:
+            self.stats[t].throttled += 1
+            conn.paused = True
+            return True
+        return False
+
+    def _batch(self, out: list[tuple[str, dict[str, Any]]], superseding: bool) -> list[tuple[str, dict[str, Any]]]:
+        """A poll's accepted messages as the node gets them: of a latest-value topic only the newest message per
+        (source, topic), at its own place (the older ones count as superseded); a character's topics by their
+        plain names."""
+        if superseding:
+            latest = self._latest
+            seen: set[tuple[str, str]] = set()
+            keep: list[tuple[str, dict[str, Any]]] = []
+            for m in reversed(out):
+                topic = m[0]
+                if topic in latest:
+                    key = (m[1]["source"], topic)
+                    if key in seen:
+                        self.stats[topic].superseded += 1
+                        continue
+                    seen.add(key)
+                keep.append(m)
+            if len(keep) != len(out):
+                keep.reverse()
+                out = keep
+        if self._local:
             loc = self._local
-            return [(loc.get(m[0], m[0]), m[1]) for m in out if m is not None]
-        if latest_at is None:
-            return out  # type: ignore[return-value]
-        return [m for m in out if m is not None]
+            return [(loc.get(t, t), m) for t, m in out]
+        return out
 
     def _spin(self, until: float) -> list:
         """Non-blocking checks until ``until`` (perf_counter seconds); the ready items once there are any.

@@ -418,14 +418,15 @@ class LocalBus(Bus):
                     self.hub.wait(self, deadline - time.monotonic())
                     if self.has_mail() or time.monotonic() >= deadline:
                         break
-        out: list[tuple[str, dict[str, Any]] | None] = []
+        out: list[tuple[str, dict[str, Any]]] = []
         if self._xpub is not None:
             self._service_xpub()
         if self._poll_items:
-            out.extend(Bus.poll(self, 0.0))  # the processes' messages (and XPUB notices), checked as ever
+            # the processes' messages (and XPUB notices), checked and batched as ever (their names already plain)
+            out.extend(Bus.poll(self, 0.0))
         now = time.monotonic()
         latest = self._latest
-        latest_at: dict[tuple[str, str], int] | None = None
+        superseding = False
         accept = self._accept
         for conn in self._lconns.values():
             q = conn.queue
@@ -437,32 +438,13 @@ class LocalBus(Bus):
                 frames, pre = q.popleft()
                 got = accept(frames, now, pre)
                 if got is not None:
-                    topic, msg = got
-                    if topic in latest:
-                        key = (msg["source"], topic)
-                        if latest_at is None:
-                            latest_at = {}
-                        idx = latest_at.get(key)
-                        if idx is not None:
-                            out[idx] = None
-                            self.stats[topic].superseded += 1
-                        latest_at[key] = len(out)
                     out.append(got)
-                if budget:
-                    t = self._topic_names.get(frames[0], "")
-                    h = conn.handled[t] = conn.handled.get(t, 0) + 1
-                    spec = self._specs.get(t)
-                    if spec is not None and h >= spec.burst:
-                        self.stats[t].throttled += 1
-                        conn.paused = True
-                        break
+                    if got[0] in latest:
+                        superseding = True
+                if budget and self._spend(conn, frames[0]):
+                    break
         self._cur = None
-        if self._local:  # bound to a character: its topics by their plain names (Bus.poll's share already is)
-            loc = self._local
-            return [(loc.get(m[0], m[0]), m[1]) for m in out if m is not None]
-        if latest_at is None:
-            return out  # type: ignore[return-value]
-        return [m for m in out if m is not None]
+        return self._batch(out, superseding)  # Bus's: latest values, plain names
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
         deadline = time.monotonic() + timeout_s

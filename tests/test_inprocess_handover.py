@@ -167,3 +167,39 @@ def test_a_missing_or_unknown_field_is_still_named() -> None:
         codec.encode("PoseTarget", 1, 0.0, "a", {"layer": "script", "joints": ["a"], "q": [0.1], "nope": 1})
     with pytest.raises(codec.EncodeError, match="unknown field.*'nope'"):
         codec.encode_message("Ack", 1, 0.0, "a", {"tick": 1, "nope": 1})
+
+
+def test_latest_values_and_the_tick_budget_on_the_local_path(hub: Hub) -> None:
+    """What Bus.poll and LocalBus.poll share (Bus._batch, Bus._spend): only the newest State per source, at its
+    own place, the older ones superseded; past a topic's burst in one tick a connection waits for the next."""
+    a = LocalBus(hub, "a", "ep:a", policies={"state": "latest", "targets": "queued"})
+    b = LocalBus(hub, "b", None, {"state": ["ep:a"], "targets": ["ep:a"]}, peers={"a": "ep:a"},
+                 policies={"state": "latest"}, strict_kinds=True)
+    try:
+        from gambol.sim.world import World
+
+        w = World("flat", "humanoid", physics_dt=0.002, control_dt=0.01, initial_pose="Stand", seed=0)
+        tgt = {"layer": "script", "joints": ["neck_x"], "q": [0.1]}
+        a.send_raw("state", w.state_message(a.claim_seq("state"), 0.0, "a", {}))
+        a.publish("targets", "PoseTarget", 0.0, tgt)
+        a.send_raw("state", w.state_message(a.claim_seq("state"), 0.0, "a", {}))
+        a.send_raw("state", w.state_message(a.claim_seq("state"), 0.0, "a", {}))
+        a.publish("targets", "PoseTarget", 0.0, tgt)
+        assert [(t, m["seq"]) for t, m in b.poll(0)] == [("targets", 1), ("state", 3), ("targets", 2)]
+        assert b.stats["state"].superseded == 2 and b.stats["state"].received == 3
+
+        burst = codec.topic("targets").burst
+        b.tick_budget = True
+        for _ in range(burst + 5):
+            a.publish("targets", "PoseTarget", 0.0, tgt)
+        assert len(b.poll(0)) == burst and b.stats["targets"].throttled == 1
+        assert b.poll(0) == []  # paused until the next tick
+        b.new_tick()
+        assert len(b.poll(0)) == 5
+        b.exempt_peers = {"a"}  # a lockstep participant: no budget
+        for _ in range(burst + 5):
+            a.publish("targets", "PoseTarget", 0.0, tgt)
+        assert len(b.poll(0)) == burst + 5
+    finally:
+        a.close()
+        b.close()
