@@ -88,6 +88,7 @@ def test_a_local_receiver_does_not_unpack_and_each_has_its_own(hub: Hub, monkeyp
         fields = {"layer": "script", "joints": ["neck_x"], "q": [0.1]}
         a.publish("targets", "PoseTarget", 0.5, fields)
         (tb, mb), (tc, mc) = b.poll(0)[0], c.poll(0)[0]
+        assert tb == tc == "targets"
         assert decoded == []  # handed over, not unpacked
         want = orig("targets", codec.encode("PoseTarget", 1, 0.5, "a", fields))
         _same(mb, want)
