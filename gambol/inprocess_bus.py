@@ -5,7 +5,9 @@ A `Hub` runs the nodes cooperatively on one thread (greenlets: a switch is ~1 us
 subscriber's queue, a poll that finds nothing switches to the hub, which resumes a node that has mail (or whose
 wait timed out). The payload is the same msgpack the sockets carry and goes through the same checks
 (`Bus._accept`: sizes, kinds, forged sources, sequence numbers), so a node sees exactly what it would see over
-ZeroMQ and a lockstep run gives the same ``state_hash`` (docs/architecture.md, "In-process composition").
+ZeroMQ and a lockstep run gives the same ``state_hash`` (docs/architecture.md, "In-process composition"). Beside
+the payload goes the message decoding it would give, when the sender has it (codec.encode_message): the receiver
+checks that instead of unpacking the bytes again.
 
 Nodes that are not Python (``exec:``, the C++ controllers) stay processes: a LocalBus whose graph has such a peer
 also binds its real endpoint (an XPUB, for their subscriptions) and connects real SUB sockets to theirs; the hub
