@@ -149,21 +149,25 @@ class Hub:
     def run(self) -> None:
         """Until every task has ended: resume one that can run (round robin), else sleep until one can."""
         assert greenlet.getcurrent() is self.glet, "Hub.run must be called from the thread that made the hub"
+        tasks = self.tasks
         while True:
-            live = [t for t in self.tasks if not t.done]
-            if not live:
-                return
             now = time.monotonic()
-            n = len(self.tasks)
+            n = len(tasks)
             task = None
-            for i in range(n):
-                t = self.tasks[(self._next + i) % n]
-                if not t.done and t.runnable(now):
+            alive = False
+            for i in range(n):  # twice a lockstep tick: no list or property call per task here
+                t = tasks[(self._next + i) % n]
+                if t.returncode is not None:
+                    continue
+                alive = True
+                if t.runnable(now):
                     task = t
                     self._next = (self._next + i + 1) % n
                     break
             if task is None:
-                self._idle(live, now)
+                if not alive:
+                    return
+                self._idle([t for t in tasks if not t.done], now)
                 continue
             self.current = task
             self._slice_end = now + self.SLICE_S

@@ -51,9 +51,18 @@ def why_not() -> str:
 _pack = codec.PACKER.pack
 
 
+_EMPTY_LIST, _EMPTY_MAP = _pack([]), _pack({})
+
+
 def _packed(value: Any) -> bytes:
-    """A free-form field (map / maps) as the codec writes it."""
-    return _pack(codec.plain(value) if value else value)
+    """A free-form field (map / maps) as the codec writes it (the usual empty one without a call into msgpack)."""
+    if not value:
+        if type(value) is list:
+            return _EMPTY_LIST
+        if type(value) is dict:
+            return _EMPTY_MAP
+        return _pack(value)
+    return _pack(codec.plain(value))
 
 
 class StatePayload:
