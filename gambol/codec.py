@@ -318,10 +318,8 @@ def encode_message(kind_name: str, seq: int, stamp: float, source: str,
     if wire is None:
         wire = _encode_checked(kind_name, seq, stamp, source, fields)
     payload = _PACKER.pack(wire)
-    check = _fast_decoders().get(kind_name)
     try:
-        msg = {k: (v if type(v) in _LEAF_TYPES else _wire_copy(v)) for k, v in wire.items()}
-        return payload, check(msg)  # type: ignore[misc]
+        return payload, _fast_decoders()[kind_name](_copy_fields(wire, _copy_plans()[kind_name]))
     except _Slow:
         return payload, None
 
@@ -329,9 +327,36 @@ def encode_message(kind_name: str, seq: int, stamp: float, source: str,
 def message_copy(msg: dict[str, Any]) -> dict[str, Any]:
     """A decoded message for one more receiver: its own map and lists, the same read-only arrays (as if the
     payload had been decoded again; ``decode`` never returns a writable array for a field that was sent)."""
-    return {k: (v if type(v) in _LEAF_TYPES else
-                (v if not v.flags.writeable else v.copy()) if type(v) is np.ndarray else _wire_copy(v))
-            for k, v in msg.items()}
+    out = _copy_fields(msg, _copy_plans()[msg["kind"]])
+    for k, v in out.items():
+        if type(v) is np.ndarray and v.flags.writeable:  # not one decode gives (a default): its own too
+            out[k] = v.copy()
+    return out
+
+
+def _copy_fields(msg: dict[str, Any], plan: tuple[tuple[str, bool], ...]) -> dict[str, Any]:
+    """A copy of ``msg`` with its own lists and maps: a list of names or ints copied flat (the decoder's
+    checks then see whether its items are exactly str / int), a free-form value deep (_wire_copy)."""
+    out = dict(msg)
+    for name, deep in plan:
+        v = out[name]
+        if deep:
+            if type(v) not in _LEAF_TYPES:
+                out[name] = _wire_copy(v)
+        elif type(v) is list:
+            out[name] = v.copy()
+        else:
+            raise _Slow
+    return out
+
+
+@cache
+def _copy_plans() -> dict[str, tuple[tuple[str, bool], ...]]:
+    """kind -> the fields a receiver's copy needs its own of: (name, deep) for strs / ints (flat) and map / maps /
+    any (deep); scalars, strings and arrays (read-only) are shared."""
+    return {name: tuple((f.name, f.type in ("map", "maps", "any")) for f in kind.fields
+                        if f.type in ("strs", "ints", "map", "maps", "any"))
+            for name, kind in schema().items()}
 
 
 _LEAF_TYPES = frozenset({str, int, float, bool, bytes, type(None)})

@@ -330,8 +330,9 @@ class LocalBus(Bus):
         seq = self.claim_seq(topic)
         if self._wire:
             topic = self._wire.get(topic, topic)
-        if self.hub.subscribers.get((self.endpoint, topic)):  # type: ignore[arg-type]
-            # local receivers get the message with the bytes: no msgpack round trip (codec.encode_message)
+        if kind != "Heartbeat" and self.hub.subscribers.get((self.endpoint, topic)):  # type: ignore[arg-type]
+            # local receivers get the message with the bytes: no msgpack round trip (codec.encode_message). Not
+            # a heartbeat: copying its nested per-topic counters in Python costs more than unpacking them in C
             payload, msg = codec.encode_message(kind, seq, stamp, self.node_id, fields)
             self._send(topic, payload, msg)
         else:
