@@ -289,12 +289,95 @@ PACKER = _PACKER  # public: the sim's State packer (gambol/sim/statepack.py) pac
 def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> bytes:
     """Encode one message. Every schema field is written (defaults included) in schema order."""
     fast = _fast_encoders().get(kind_name)
-    if fast is not None and len(fields) == fast[0]:
+    if fast is not None:
         try:
-            return _PACKER.pack(fast[1](seq, stamp, source, fields))
+            return _PACKER.pack(fast[1](seq, stamp, source, fields) if len(fields) == fast[0]
+                                else fast[2](seq, stamp, source, fields))
+        except KeyError:
+            pass  # a field missing or an unknown one given: the checks below name them
+    return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
+
+
+def encode_message(kind_name: str, seq: int, stamp: float, source: str,
+                   fields: dict[str, Any]) -> tuple[bytes, dict[str, Any] | None]:
+    """``encode`` plus, for an in-process receiver, the message ``decode`` would give for those bytes (or None).
+
+    The in-process bus hands that message over instead of unpacking the bytes again (gambol.inprocess_bus). It is
+    built from the very map that was packed: a fresh copy of its lists and maps (exactly the types msgpack
+    unpacks to: anything else, a subclass or a tuple inside a free-form field's value, gives None and the
+    receiver decodes the bytes), then the same generated checks decode runs. So it equals ``decode(topic,
+    payload)`` value for value; its arrays are read-only views, as decoded ones are."""
+    fast = _fast_encoders().get(kind_name)
+    wire = None
+    if fast is not None:
+        try:
+            wire = fast[1](seq, stamp, source, fields) if len(fields) == fast[0] \
+                else fast[2](seq, stamp, source, fields)
         except KeyError:
             pass  # a field missing and an unknown one given: the checks below name them
-    return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
+    if wire is None:
+        wire = _encode_checked(kind_name, seq, stamp, source, fields)
+    payload = _PACKER.pack(wire)
+    try:
+        return payload, _fast_decoders()[kind_name](_copy_fields(wire, _copy_plans()[kind_name]))
+    except _Slow:
+        return payload, None
+
+
+def message_copy(msg: dict[str, Any]) -> dict[str, Any]:
+    """A decoded message for one more receiver: its own map and lists, the same read-only arrays (as if the
+    payload had been decoded again; ``decode`` never returns a writable array for a field that was sent)."""
+    out = _copy_fields(msg, _copy_plans()[msg["kind"]])
+    for k, v in out.items():
+        if type(v) is np.ndarray and v.flags.writeable:  # not one decode gives (a default): its own too
+            out[k] = v.copy()
+    return out
+
+
+def _copy_fields(msg: dict[str, Any], plan: tuple[tuple[str, bool], ...]) -> dict[str, Any]:
+    """A copy of ``msg`` with its own lists and maps: a list of names or ints copied flat (the decoder's
+    checks then see whether its items are exactly str / int), a free-form value deep (_wire_copy)."""
+    out = dict(msg)
+    for name, deep in plan:
+        v = out[name]
+        if deep:
+            if type(v) not in _LEAF_TYPES:
+                out[name] = _wire_copy(v)
+        elif type(v) is list:
+            out[name] = v.copy()
+        else:
+            raise _Slow
+    return out
+
+
+@cache
+def _copy_plans() -> dict[str, tuple[tuple[str, bool], ...]]:
+    """kind -> the fields a receiver's copy needs its own of: (name, deep) for strs / ints (flat) and map / maps /
+    any (deep); scalars, strings and arrays (read-only) are shared."""
+    return {name: tuple((f.name, f.type in ("map", "maps", "any")) for f in kind.fields
+                        if f.type in ("strs", "ints", "map", "maps", "any"))
+            for name, kind in schema().items()}
+
+
+_LEAF_TYPES = frozenset({str, int, float, bool, bytes, type(None)})
+
+
+def _wire_copy(v: Any) -> Any:
+    """A fresh copy of a packed value as msgpack unpacks it (lists for lists and tuples, str keys only);
+    _Slow for any other type (the receiver then decodes the payload itself)."""
+    t = type(v)
+    if t in _LEAF_TYPES:
+        return v
+    if t is list or t is tuple:
+        return [x if type(x) in _LEAF_TYPES else _wire_copy(x) for x in v]
+    if t is dict:
+        out = {}
+        for k, x in v.items():
+            if type(k) is not str:
+                raise _Slow
+            out[k] = x if type(x) in _LEAF_TYPES else _wire_copy(x)
+        return out
+    raise _Slow
 
 
 def _encode_checked(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str, Any]) -> dict:
@@ -323,23 +406,37 @@ _PACK_SRC = {"f64s": "_p{i}(f[{n!r}])", "float": "float(f[{n!r}])", "int": "int(
 
 
 @cache
-def _fast_encoders() -> dict[str, tuple[int, Any]]:
-    """kind -> (number of fields, a function building the wire map when every field is given). Generated once
-    per kind: one dict display instead of a loop with a lookup and a call per field, the same map in the same
-    order as _encode_checked builds."""
+def _fast_encoders() -> dict[str, tuple[int, Any, Any]]:
+    """kind -> (number of fields, a function building the wire map when every field is given, one when some
+    optional ones are left out). Generated once per kind: one dict display instead of a loop with a lookup and a
+    call per field, the same map in the same order as _encode_checked builds. The second (a controller's
+    target without ``tau``, say) writes the schema defaults _encode_checked writes, and raises KeyError for a
+    missing required field or an unknown one (_encode_checked then names it)."""
     out = {}
     for name, kind in schema().items():
-        env: dict[str, Any] = {}
-        items = [f"'kind': {name!r}", "'seq': int(seq)", "'stamp': float(stamp)", "'source': source"]
+        env: dict[str, Any] = {"_M": _MISSING}
+        _k, plan = _encoder(name)
+        head = [f"'kind': {name!r}", "'seq': int(seq)", "'stamp': float(stamp)", "'source': source"]
+        items = list(head)
+        some = ["def build_some(seq, stamp, source, f):", "    g = f.get", "    used = 0"]
         for i, f in enumerate(kind.fields):
             src = _PACK_SRC.get(f.type)
             if src is None or f.type == "f64s":
                 env[f"_p{i}"] = _packer_for(f)
                 src = "_p{i}(f[{n!r}])"
             items.append(f"{f.name!r}: " + src.format(i=i, n=f.name))
-        code = "def build(seq, stamp, source, f):\n    return {" + ", ".join(items) + "}"
+            if f.required:
+                some += [f"    x{i} = " + src.format(i=i, n=f.name), "    used += 1"]
+            else:
+                env[f"_d{i}"] = plan[i][3]
+                some += [f"    v = g({f.name!r}, _M)", f"    if v is _M: x{i} = _d{i}",
+                         "    else:", f"        x{i} = " + src.replace("f[{n!r}]", "v").format(i=i, n=f.name),
+                         "        used += 1"]
+        some += ["    if used != len(f): raise KeyError",
+                 "    return {" + ", ".join(head + [f"{f.name!r}: x{i}" for i, f in enumerate(kind.fields)]) + "}"]
+        code = "def build(seq, stamp, source, f):\n    return {" + ", ".join(items) + "}\n" + "\n".join(some)
         exec(code, env)  # noqa: S102 - source built above from the schema's names and fixed snippets
-        out[name] = (len(kind.fields), env["build"])
+        out[name] = (len(kind.fields), env["build"], env["build_some"])
     return out
 
 

@@ -5,7 +5,9 @@ A `Hub` runs the nodes cooperatively on one thread (greenlets: a switch is ~1 us
 subscriber's queue, a poll that finds nothing switches to the hub, which resumes a node that has mail (or whose
 wait timed out). The payload is the same msgpack the sockets carry and goes through the same checks
 (`Bus._accept`: sizes, kinds, forged sources, sequence numbers), so a node sees exactly what it would see over
-ZeroMQ and a lockstep run gives the same ``state_hash`` (docs/architecture.md, "In-process composition").
+ZeroMQ and a lockstep run gives the same ``state_hash`` (docs/architecture.md, "In-process composition"). Beside
+the payload goes the message decoding it would give, when the sender has it (codec.encode_message): the receiver
+checks that instead of unpacking the bytes again.
 
 Nodes that are not Python (``exec:``, the C++ controllers) stay processes: a LocalBus whose graph has such a peer
 also binds its real endpoint (an XPUB, for their subscriptions) and connects real SUB sockets to theirs; the hub
@@ -37,7 +39,9 @@ class _LocalConn:
     endpoint: str
     peer: str | None
     bus: LocalBus
-    queue: deque = field(default_factory=deque)  # [topic bytes, payload] (frames, as ZeroMQ would carry them)
+    # ([topic bytes, payload], message or None): the frames, as ZeroMQ would carry them, and the message already
+    # decoded when the sender had it (LocalBus._send): the receiver checks it as the payload, without unpacking
+    queue: deque = field(default_factory=deque)
     topics: set[str] = field(default_factory=set)
     handled: dict[str, int] = field(default_factory=dict)
     paused: bool = False
@@ -145,21 +149,25 @@ class Hub:
     def run(self) -> None:
         """Until every task has ended: resume one that can run (round robin), else sleep until one can."""
         assert greenlet.getcurrent() is self.glet, "Hub.run must be called from the thread that made the hub"
+        tasks = self.tasks
         while True:
-            live = [t for t in self.tasks if not t.done]
-            if not live:
-                return
             now = time.monotonic()
-            n = len(self.tasks)
+            n = len(tasks)
             task = None
-            for i in range(n):
-                t = self.tasks[(self._next + i) % n]
-                if not t.done and t.runnable(now):
+            alive = False
+            for i in range(n):  # twice a lockstep tick: no list or property call per task here
+                t = tasks[(self._next + i) % n]
+                if t.returncode is not None:
+                    continue
+                alive = True
+                if t.runnable(now):
                     task = t
                     self._next = (self._next + i + 1) % n
                     break
             if task is None:
-                self._idle(live, now)
+                if not alive:
+                    return
+                self._idle([t for t in tasks if not t.done], now)
                 continue
             self.current = task
             self._slice_end = now + self.SLICE_S
@@ -320,18 +328,44 @@ class LocalBus(Bus):
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         assert self._local_pub, f"node {self.node_id} has no publisher socket"
         seq = self.claim_seq(topic)
-        self.send_raw(topic, codec.encode(kind, seq, stamp, self.node_id, fields))
+        if self._wire:
+            topic = self._wire.get(topic, topic)
+        if kind != "Heartbeat" and self.hub.subscribers.get((self.endpoint, topic)):  # type: ignore[arg-type]
+            # local receivers get the message with the bytes: no msgpack round trip (codec.encode_message). Not
+            # a heartbeat: copying its nested per-topic counters in Python costs more than unpacking them in C
+            payload, msg = codec.encode_message(kind, seq, stamp, self.node_id, fields)
+            self._send(topic, payload, msg)
+        else:
+            self._send(topic, codec.encode(kind, seq, stamp, self.node_id, fields), None)
         return seq
 
     def send_raw(self, topic: str, payload: bytes) -> None:
         if self._wire:
             topic = self._wire.get(topic, topic)
+        conns = self.hub.subscribers.get((self.endpoint, topic))  # type: ignore[arg-type]
+        msg = None
+        if conns is not None and len(conns) > 1 and len(payload) <= codec.topic(topic).max_bytes:
+            # bytes packed elsewhere (the sim's State, in C) for several local receivers: decoded once here, each
+            # receiver gets its own copy of the message (a bad payload: each receiver decodes and counts it)
+            try:
+                msg = codec.decode(topic, payload)
+            except codec.DecodeError:
+                msg = None
+        self._send(topic, payload, msg)
+
+    def _send(self, topic: str, payload: bytes, msg: dict[str, Any] | None) -> None:
+        """``payload`` on wire topic ``topic`` to every subscriber; ``msg``: its decoded message, if known."""
         tb = self._topic_bytes.get(topic)
         if tb is None:
             tb = self._topic_bytes[topic] = topic.encode()
+        first = True
         for conn in self.hub.subscribers.get((self.endpoint, topic), ()):  # type: ignore[arg-type]
             if len(conn.queue) < conn.hwm:  # a subscriber that stopped reading: the receiver counts the gap
-                conn.queue.append([tb, payload])
+                if first or msg is None:
+                    conn.queue.append(([tb, payload], msg))
+                    first = False
+                else:  # a receiver may change its message: each has its own
+                    conn.queue.append(([tb, payload], codec.message_copy(msg)))
         if self._xpub is not None:
             self._xpub.send(tb, zmq.SNDMORE)
             self._xpub.send(payload)
@@ -366,7 +400,7 @@ class LocalBus(Bus):
         """A newcomer subscribed: it gets the last value of a latest-value topic, as the XPUB re-send does."""
         last = self._last_payload.get(topic)
         if last is not None:
-            conn.queue.append([topic.encode(), last])
+            conn.queue.append(([topic.encode(), last], None))
 
     # -- receiving -----------------------------------------------------------------------------
     def new_tick(self) -> None:
@@ -388,14 +422,15 @@ class LocalBus(Bus):
                     self.hub.wait(self, deadline - time.monotonic())
                     if self.has_mail() or time.monotonic() >= deadline:
                         break
-        out: list[tuple[str, dict[str, Any]] | None] = []
+        out: list[tuple[str, dict[str, Any]]] = []
         if self._xpub is not None:
             self._service_xpub()
         if self._poll_items:
-            out.extend(Bus.poll(self, 0.0))  # the processes' messages (and XPUB notices), checked as ever
+            # the processes' messages (and XPUB notices), checked and batched as ever (their names already plain)
+            out.extend(Bus.poll(self, 0.0))
         now = time.monotonic()
         latest = self._latest
-        latest_at: dict[tuple[str, str], int] | None = None
+        superseding = False
         accept = self._accept
         for conn in self._lconns.values():
             q = conn.queue
@@ -404,35 +439,16 @@ class LocalBus(Bus):
             self._cur = conn
             budget = self.tick_budget and conn.peer not in self.exempt_peers
             while q:
-                frames = q.popleft()
-                got = accept(frames, now)
+                frames, pre = q.popleft()
+                got = accept(frames, now, pre)
                 if got is not None:
-                    topic, msg = got
-                    if topic in latest:
-                        key = (msg["source"], topic)
-                        if latest_at is None:
-                            latest_at = {}
-                        idx = latest_at.get(key)
-                        if idx is not None:
-                            out[idx] = None
-                            self.stats[topic].superseded += 1
-                        latest_at[key] = len(out)
                     out.append(got)
-                if budget:
-                    t = self._topic_names.get(frames[0], "")
-                    h = conn.handled[t] = conn.handled.get(t, 0) + 1
-                    spec = self._specs.get(t)
-                    if spec is not None and h >= spec.burst:
-                        self.stats[t].throttled += 1
-                        conn.paused = True
-                        break
+                    if got[0] in latest:
+                        superseding = True
+                if budget and self._spend(conn, frames[0]):
+                    break
         self._cur = None
-        if self._local:  # bound to a character: its topics by their plain names (Bus.poll's share already is)
-            loc = self._local
-            return [(loc.get(m[0], m[0]), m[1]) for m in out if m is not None]
-        if latest_at is None:
-            return out  # type: ignore[return-value]
-        return [m for m in out if m is not None]
+        return self._batch(out, superseding)  # Bus's: latest values, plain names
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:
         deadline = time.monotonic() + timeout_s
@@ -471,7 +487,7 @@ class _LocalPub:
         bus = self.bus
         for conn in bus.hub.subscribers.get((bus.endpoint, fr[0].decode(errors="replace")), ()):  # type: ignore
             if len(conn.queue) < conn.hwm:
-                conn.queue.append(fr)
+                conn.queue.append((fr, None))
         if bus._xpub is not None:
             bus._xpub.send_multipart(fr)
 
