@@ -1,5 +1,6 @@
 """launch/walk3d.yaml: the SIMBICON walk in 3D (no planar mode), balancing sideways and holding its heading;
-the stick's turn turns it; the roll and yaw upright terms and sideways balance are checked at load."""
+the stick's turn turns it; the roll and yaw upright terms and sideways balance are checked at load; the quicker
+step (a swing cut short when the COM moves fast toward the swing side) takes sideways pushes it fell to before."""
 
 from __future__ import annotations
 
@@ -108,3 +109,45 @@ def test_bad_roll_and_yaw_terms_name_file_and_line(tmp_path: Path, term: str, st
         load_book([p], catalog)
     assert str(info.value).startswith(f"{p}:{line_of(p, needle)}:"), str(info.value)
     assert message in str(info.value), str(info.value)
+
+
+def _pushed_walk(t: float, force_y: float, seconds: float) -> tuple[World, Sequencer]:
+    """`gambol bench walk`'s trial: walk3d in process, lockstep, seed 0, a 0.2 s torso push at t; stops at a fall."""
+    world = World("flat", seed=0, pushes=[{"t": t, "body": "Torso", "force": [0.0, force_y, 0.0], "duration": 0.2}])
+    catalog = Catalog.from_world(world)
+    seq = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    harness = Harness(world, [("sequencer", seq)])
+    while world.time < seconds - 1e-9 and not world.measurements()["falls"]:
+        harness.tick()
+    return world, seq
+
+
+# the sideways 100 N cells of `gambol bench walk` that the walk fell to before the quicker step (issue 18 item 4;
+# docs/sequences.md has the whole table, before and after): survived = no fall within the bench's 6 s
+@pytest.mark.parametrize("direction, t", [("left", 11.0), ("left", 11.5), ("right", 9.5), ("right", 10.0),
+                                          ("right", 11.5), ("right", 12.0)])
+def test_walk3d_steps_out_of_100n_sideways_pushes_it_fell_to_before(direction: str, t: float) -> None:
+    world, seq = _pushed_walk(t, 100.0 if direction == "left" else -100.0, t + 6.0)
+    m = world.measurements()
+    kinds = seq.summary()["transitions_by_kind"]
+    print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {m['min_root_height'] / m['standing_height']:.1%}, "
+          f"quick steps {kinds.get('sensor', 0)}")
+    assert m["pushes"] == 1 and m["instabilities"] == 0
+    assert m["falls"] == 0 and world.time >= t + 6.0 - 1e-6
+    assert kinds.get("sensor", 0) >= 1  # the quicker step did fire: the push moved the COM toward a swing side
+
+
+def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
+    catalog = Catalog.from_world(World("flat"))
+    walk = load_book(["walk3d"], catalog).sequences["walk3d"]
+    states = walk.states
+    quick = {name: [t for t in states[name].transitions if t.trigger is not None] for name in ("RightSwing", "LeftSwing")}
+    assert [t.trigger.name for t in quick["RightSwing"]] == ["right_quick_out"]
+    assert [t.trigger.name for t in quick["LeftSwing"]] == ["left_quick_out"]
+    assert quick["LeftSwing"][0].to == "LeftStrike" and quick["RightSwing"][0].after == quick["LeftSwing"][0].after
+    # the right swing ends early when the COM moves right (toward the swing side), the left one when it moves left
+    right, left = walk.sensors["right_quick_out"], walk.sensors["left_quick_out"]
+    assert right.params["below"] == -left.params["above"] < 0
+    world, seq = _pushed_walk(100.0, 0.0, 12.0)  # no push before 12 s
+    assert world.measurements()["falls"] == 0
+    assert "sensor" not in seq.summary()["transitions_by_kind"]  # an undisturbed walk never takes it

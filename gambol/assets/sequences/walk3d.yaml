@@ -6,6 +6,11 @@
 # starts; the left stick's turn moves it, and a trim learned from where the body actually travels (track)
 # cancels the gait's sideways drift. Measured numbers: docs/sequences.md.
 doc: SIMBICON-style walk in 3D, steerable
+sensors:
+  # the COM moving fast toward the swing side (a sideways push or a stumble): end the swing early, so the
+  # swing foot lands under the falling body instead of hovering while it tips (mirrored: right_ <-> left_)
+  right_quick_out: {kind: com_velocity, axis: left, below: -0.35}
+  left_quick_out: {kind: com_velocity, axis: left, above: 0.35}
 sequences:
   walk3d:
     doc: walk forward in 3D; the left stick sets speed (lean) and turns (heading)
@@ -30,6 +35,7 @@ sequences:
           - upright: {joint: left_hip_z, axis: yaw, track: 0.5, kp: 300, kd: 30, joint_kd: 5, max_torque: 120}
         transitions:
           - {after: 0.3, to: RightStrike}
+          - {after: 0.1, sensor: right_quick_out, level: true, to: RightStrike}   # a quicker step
       RightStrike:
         pose: Walk2dStrike
         feedback: *right_feedback
