@@ -130,8 +130,8 @@ def test_walk3d_steps_out_of_100n_sideways_pushes_it_fell_to_before(direction: s
     world, seq = _pushed_walk(t, 100.0 if direction == "left" else -100.0, t + 6.0)
     m = world.measurements()
     kinds = seq.summary()["transitions_by_kind"]
-    print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {m['min_root_height'] / m['standing_height']:.1%}, "
-          f"quick steps {kinds.get('sensor', 0)}")
+    low = m["min_root_height"] / m["standing_height"]
+    print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {low:.1%}, quick steps {kinds.get('sensor', 0)}")
     assert m["pushes"] == 1 and m["instabilities"] == 0
     assert m["falls"] == 0 and world.time >= t + 6.0 - 1e-6
     assert kinds.get("sensor", 0) >= 1  # the quicker step did fire: the push moved the COM toward a swing side
@@ -141,7 +141,8 @@ def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
     catalog = Catalog.from_world(World("flat"))
     walk = load_book(["walk3d"], catalog).sequences["walk3d"]
     states = walk.states
-    quick = {name: [t for t in states[name].transitions if t.trigger is not None] for name in ("RightSwing", "LeftSwing")}
+    quick = {name: [t for t in states[name].transitions if t.trigger is not None]
+             for name in ("RightSwing", "LeftSwing")}
     assert [t.trigger.name for t in quick["RightSwing"]] == ["right_quick_out"]
     assert [t.trigger.name for t in quick["LeftSwing"]] == ["left_quick_out"]
     assert quick["LeftSwing"][0].to == "LeftStrike" and quick["RightSwing"][0].after == quick["LeftSwing"][0].after
