@@ -131,7 +131,8 @@ def test_walk3d_steps_out_of_100n_sideways_pushes_it_fell_to_before(direction: s
     m = world.measurements()
     kinds = seq.summary()["transitions_by_kind"]
     low = m["min_root_height"] / m["standing_height"]
-    print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {low:.1%}, quick steps {kinds.get('sensor', 0)}")
+    print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {low:.1%}, "
+          f"quick steps {kinds.get('sensor', 0)}")
     assert m["pushes"] == 1 and m["instabilities"] == 0
     assert m["falls"] == 0 and world.time >= t + 6.0 - 1e-6
     assert kinds.get("sensor", 0) >= 1  # the quicker step did fire: the push moved the COM toward a swing side
