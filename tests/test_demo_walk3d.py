@@ -130,7 +130,7 @@ def test_walk3d_steps_out_of_100n_sideways_pushes_it_fell_to_before(direction: s
     world, seq = _pushed_walk(t, 100.0 if direction == "left" else -100.0, t + 6.0)
     m = world.measurements()
     kinds = seq.summary()["transitions_by_kind"]
-    low = m["min_root_height"] / m["standing_height"]
+    low = m["min_root_height"] / world.standing_height
     print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {low:.1%}, "
           f"quick steps {kinds.get('sensor', 0)}")
     assert m["pushes"] == 1 and m["instabilities"] == 0
