@@ -4,7 +4,9 @@
 # forward (hip_y: cd 0.5, cv 0.2 on the COM ahead of the stance ankle) and sideways (hip_x: cd 0.5, cv 0.5 on
 # the COM beside it). The heading goal is where the body faces when the walk
 # starts; the left stick's turn moves it, and a trim learned from where the body actually travels (track)
-# cancels the gait's sideways drift. Measured numbers: docs/sequences.md.
+# cancels the gait's sideways drift. A quicker step: when the COM moves faster than 0.35 m/s toward the swing
+# side (a sideways push), the swing ends after 0.1 s instead of 0.3 s (the undisturbed walk never gets there).
+# Measured numbers: docs/sequences.md.
 doc: SIMBICON-style walk in 3D, steerable
 sensors:
   # the COM moving fast toward the swing side (a sideways push or a stumble): end the swing early, so the
