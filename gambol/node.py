@@ -238,8 +238,10 @@ PR_SET_PDEATHSIG = 1
 # grew 7-17x while a bare pyzmq hop grew 2-3x (docs/performance.md). Measured at load 14 on 2 CPUs (others'
 # CPU-bound work at nice 19), a pyzmq ping-pong every 2 ms: p99 4.3-33 ms at normal priority (nice -10 no
 # better), 0.5 ms under SCHED_RR. So the nodes on the live input path ask for round-robin real-time scheduling
-# in realtime graphs, as ros2_control's controller manager asks for SCHED_FIFO, and fall back to normal
-# priority with one line where the system does not allow it. Lockstep graphs run flat out and keep normal
+# in realtime graphs with a pad's input node, as ros2_control's controller manager asks for SCHED_FIFO, and
+# fall back to normal priority with one line where the system does not allow it. Without an input node there
+# is no pad to be fast for, and a real-time sim beside normal controllers would keep its clock on a busy
+# machine while they fall behind and lapse (tests/test_multi.py's lapse test did, under load). Lockstep graphs run flat out and keep normal
 # priority (real-time classes there would starve the rest of the machine).
 PRIORITY_ENV = "GAMBOL_PRIORITY"   # auto | normal | realtime, for every node of a run (overrides launch files)
 PRIORITIES = ("auto", "normal", "realtime")
@@ -605,8 +607,9 @@ class Node:
         """Real-time scheduling for a node on the live path (REALTIME_PRIORITY) in a realtime graph, or as the
         launch file's ``priority:`` / GAMBOL_PRIORITY say (after the bus, so its I/O threads get it too)."""
         want = priority_setting(self.config)
-        if want == "auto":
-            live = self.REALTIME_PRIORITY and not self.config.get("lockstep") and not self.config.get("in_process")
+        if want == "auto":  # a realtime graph driven from a pad, and this node on the pad's path
+            live = (self.REALTIME_PRIORITY and bool(self.config.get("live_input")) and not self.config.get("lockstep")
+                    and not self.config.get("in_process"))
             want = "realtime" if live else "normal"
         if want != "realtime":
             return

@@ -260,6 +260,7 @@ class Supervisor:
         # the sim's params go to every node (a script host mirrors its scene), so none reads another's config
         sim_params = next((dict(n.params) for n in nodes if n.id == "sim"), None) or next(
             (dict(n.params) for n in nodes if str(n.executable).endswith("gambol.nodes.sim")), {})
+        live_input = any(str(m.executable).endswith("gambol.nodes.input") for m in nodes)
         for n in nodes:
             expect = {t: c for (pid, t), c in subscribers.items() if pid == n.id}
             params = dict(n.params)
@@ -275,6 +276,8 @@ class Supervisor:
                 "graph_nodes": [m.id for m in nodes],
                 **({"character": n.character} if getattr(n, "character", "") else {}),  # docs/multi.md
                 "priority": getattr(n, "priority", "auto"),
+                # a pad's input node in the graph: the live path's nodes ask for real-time scheduling (gambol.node)
+                "live_input": live_input,
                 "io_cpus": io_cpus if n.id in placement and n.cpus is None else None,
                 **{k: v for k, v in self.graph.settings.items()},
             }

@@ -1,5 +1,6 @@
 """Scheduling priority (gambol.node.apply_priority, issue 20): the nodes on the live input path (sim, input,
-director) ask for round-robin real-time scheduling in realtime graphs, never in lockstep; a launch file's
+director) ask for round-robin real-time scheduling in realtime graphs driven from a pad (an input node in the
+graph), never in lockstep; a launch file's
 `priority:` and GAMBOL_PRIORITY choose otherwise; a system that refuses gets normal priority and one line."""
 
 from __future__ import annotations
@@ -23,6 +24,27 @@ def _realtime_allowed() -> bool:
     return probe.stdout.strip() == "realtime"
 
 
+PAD_GRAPH = """\
+name: padded
+nodes:
+  - id: sim
+    node: sim
+    params: {scene: flat, initial_pose: Stand, realtime_factor: RTF}
+  - id: input
+    node: input
+    params: {backends: [sdl]}
+  - id: hold
+    node: hold
+"""
+
+
+def _pad_graph(tmp_path: Path, rtf: float = 1.0) -> launchfile.Graph:
+    """A realtime graph with a pad's input node (no pad plugged: it waits for one), so its live path counts."""
+    path = tmp_path / "padded.yaml"
+    path.write_text(PAD_GRAPH.replace("RTF", repr(rtf)))
+    return launchfile.load(path)
+
+
 class _LiveNode(Node):
     REALTIME_PRIORITY = True
 
@@ -37,15 +59,17 @@ def calls(monkeypatch):
 
 
 def test_live_path_nodes_ask_for_round_robin_in_realtime_graphs_only(calls) -> None:
-    node = _LiveNode({"id": "sim"})
+    node = _LiveNode({"id": "sim", "live_input": True})
     node.apply_priority()
     assert node.priority == "realtime"
     assert calls and {c[1] for c in calls} == {os.SCHED_RR} and calls[0][0] == 0
     # every thread of the process, so ZeroMQ's I/O threads too
     assert {c[0] for c in calls[1:]} == {int(t) for t in os.listdir("/proc/self/task")}
     calls.clear()
-    for config in ({"id": "sim", "lockstep": True}, {"id": "sim", "in_process": True},
-                   {"id": "sim", "priority": "normal"}):
+    for config in ({"id": "sim", "live_input": True, "lockstep": True},
+                   {"id": "sim", "live_input": True, "in_process": True},
+                   {"id": "sim", "live_input": True, "priority": "normal"},
+                   {"id": "sim"}):   # a realtime graph with no pad's input node: nothing to be fast for
         node = _LiveNode(config)
         node.apply_priority()
         assert node.priority == "normal" and not calls, config
@@ -59,7 +83,7 @@ def test_live_path_nodes_ask_for_round_robin_in_realtime_graphs_only(calls) -> N
 
 def test_the_environment_overrides_the_launch_file(calls, monkeypatch) -> None:
     monkeypatch.setenv(PRIORITY_ENV, "normal")
-    node = _LiveNode({"id": "sim", "priority": "realtime"})
+    node = _LiveNode({"id": "sim", "priority": "realtime", "live_input": True})
     node.apply_priority()
     assert node.priority == "normal" and not calls
 
@@ -71,7 +95,7 @@ def test_a_refusing_system_gives_normal_priority_and_says_why(monkeypatch, caplo
     monkeypatch.delenv(PRIORITY_ENV, raising=False)
     monkeypatch.setattr(os, "sched_setscheduler", refuse)
     assert set_realtime_priority().startswith("normal (real-time scheduling refused: Operation not permitted")
-    node = _LiveNode({"id": "sim"})
+    node = _LiveNode({"id": "sim", "live_input": True})
     with caplog.at_level("INFO"):
         node.apply_priority()
     assert node.priority.startswith("normal (") and "rtprio" in caplog.text
@@ -97,15 +121,21 @@ def test_a_realtime_graph_reports_what_each_node_ran_at(tmp_path: Path, monkeypa
     allows it (a child process tries first; elsewhere the sim says why not), the hold controller at normal."""
     monkeypatch.delenv(PRIORITY_ENV, raising=False)
     monkeypatch.setenv("MUJOCO_GL", "egl")
-    graph = launchfile.load(launchfile.find_launch_file("hold"))
-    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=0.5, quiet=True,
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    rc, rep = supervisor.run_graph(_pad_graph(tmp_path), tmp_path / "run", headless=True, duration=0.5, quiet=True,
                                    echo_logs=False)
     assert rc == 0, rep["nodes"]
     runtime = rep["node_runtime"]
     allowed = _realtime_allowed()
     sim = runtime["sim"]["priority"]
     assert sim == "realtime" if allowed else sim.startswith("normal ("), sim
+    inp = runtime["input"]["priority"]
+    assert inp == "realtime" if allowed else inp.startswith("normal ("), inp
     assert runtime["hold"]["priority"] == "normal"
+    # no pad's input node, or lockstep: normal priority
+    rc, rep = supervisor.run_graph(launchfile.load(launchfile.find_launch_file("hold")), tmp_path / "nopad",
+                                   headless=True, duration=0.5, quiet=True, echo_logs=False)
+    assert rc == 0 and rep["node_runtime"]["sim"]["priority"] == "normal"
     rc, rep = supervisor.run_graph(launchfile.load(launchfile.find_launch_file("hold"), lockstep=True),
                                    tmp_path / "lock", headless=True, duration=0.5, quiet=True, echo_logs=False)
     assert rc == 0 and rep["node_runtime"]["sim"]["priority"] == "normal"
@@ -116,9 +146,9 @@ def test_a_sim_that_cannot_keep_up_gives_real_time_back(tmp_path: Path, monkeypa
     200-tick window it goes back to normal priority instead of holding its CPU against the machine, and says so."""
     monkeypatch.delenv(PRIORITY_ENV, raising=False)
     monkeypatch.setenv("MUJOCO_GL", "egl")
-    graph = launchfile.load(launchfile.find_launch_file("hold"), {"sim": {"realtime_factor": 100.0}})
-    rc, rep = supervisor.run_graph(graph, tmp_path / "run", headless=True, duration=4.0, quiet=True,
-                                   echo_logs=False)
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    rc, rep = supervisor.run_graph(_pad_graph(tmp_path, 100.0), tmp_path / "run", headless=True, duration=4.0,
+                                   quiet=True, echo_logs=False)
     assert rc == 0, rep["nodes"]
     sim = rep["node_runtime"]["sim"]["priority"]
     assert sim.startswith("normal ("), sim
