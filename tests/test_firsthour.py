@@ -200,19 +200,23 @@ def test_introspection_of_a_live_graph(launch, tmp_path: Path) -> None:
     assert 30 < last["rate_hz"] < 200 and last["messages"] > 20, last  # 100 Hz control in realtime, loaded box
 
     # with no limit it reports until Ctrl-C, then ends cleanly (exit 0, no traceback)
+    # stderr to a file, not a pipe nobody reads until the end: a full pipe would block the tool's writes and
+    # hold it past the Ctrl-C (the CI run of 2026-12-21 timed out here once)
+    err_file = (tmp_path / "hz.err").open("w+")
     hz_proc = subprocess.Popen([*gambol_cmd(), "topic", "hz", "state", "--run-dir", rd], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=err_file, text=True)
     try:
         lines = [read_line(hz_proc, 60) for _ in range(3)]
         assert all(ln.startswith("state: ") for ln in lines), lines
         assert hz_proc.poll() is None  # still reporting
         hz_proc.send_signal(signal.SIGINT)
-        assert hz_proc.wait(30) == 0
-        assert "Traceback" not in hz_proc.stderr.read()
+        assert hz_proc.wait(60) == 0, (tmp_path / "hz.err").read_text()[-2000:]
+        assert "Traceback" not in (tmp_path / "hz.err").read_text()
     finally:
         if hz_proc.poll() is None:
             hz_proc.kill()
             hz_proc.wait()
+        err_file.close()
 
     g_run.stop()
     err = one_line_error(run("node", "list", "--run-dir", rd))

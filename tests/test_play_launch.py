@@ -21,6 +21,22 @@ def test_play_launch_file_is_valid_and_complete():
     assert graph.node("sim").params["scene"] == graph.node("director").params["scene"]
 
 
+def _wait_sim_time(run, t: float, timeout_s: float = 60.0) -> None:
+    """Until a State of the running graph's sim is at simulated time ``t`` or later (a probe on its socket)."""
+    from gambol.bus import Bus
+
+    g = run.wait_graph(predicate=lambda g: g["nodes"]["sim"]["pid"])
+    probe = Bus("probe", None, {"state": [g["nodes"]["sim"]["publishes"]["state"]]})
+    try:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if any(m["time"] >= t for _topic, m in probe.poll(50)):
+                return
+        raise AssertionError(f"the sim did not reach {t} s in {timeout_s} s: {run.output(tail=True)}")
+    finally:
+        probe.close()
+
+
 def _wait_line(run, text: str, timeout: float = 60.0) -> str:
     """Read the launch's output until a line containing ``text`` (the supervisor prints node logs)."""
     deadline = time.monotonic() + timeout
@@ -41,10 +57,11 @@ def test_play_without_display_or_pad_says_so_and_runs_until_ctrl_c(launch):
     run = launch("play", "--headless", env=env)
     line = _wait_line(run, "no gamepad found")
     assert "plug a pad in" in line
+    _wait_sim_time(run, 0.5)   # it runs: the sim is past 0.5 s (a State says so) before the Ctrl-C
     run.proc.send_signal(2)  # Ctrl-C
     assert run.wait(60) == 0, run.output(tail=True)
     rep = run.report()
-    assert rep["sim_time"] > 0.5
+    assert rep["sim_time"] >= 0.5
     graph = launchfile.load(launchfile.find_launch_file("play"))
     headless_ids = {n.id for n in graph.nodes if not n.gui}
     assert {n: s["status"] for n, s in rep["nodes"].items()} == {n: "stopped" for n in headless_ids}

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from gambol import launchfile
 from gambol.sim.world import World
 
 PUSH = "sim.pushes=[{t: 1.5, body: Torso, force: [0, -150, 0], duration: 0.2}]"
@@ -83,6 +84,10 @@ def test_fall_launch_falls_protectively_and_gets_up(launch) -> None:
                    and not {e.get("a"), e.get("b")} <= character]
     assert not [e for e in head_ground if e["t"] < getup_at], head_ground
     assert _events(r, "fall"), "the push should knock it over"
+    # the demo's push lands it prone: it gets up by its own torques (docs/reactive.md section 4), no help sent
+    # and none in the sim's physics events but the demo's own push
     helps = [e for e in _events(r, "getup") if e.get("what") == "help"]
-    assert helps or r["node_reports"]["reactive"]["stages"]["getup"]["help_s"]
+    assert not helps and not r["node_reports"]["reactive"]["stages"]["getup"]["help_s"], helps
+    pushes = [e for e in _events(r, "physics") if e.get("op") == "push"]
+    assert len(pushes) == len(launchfile.load(launchfile.find_launch_file("fall")).nodes[0].params["pushes"]), pushes
     assert r["bodies"]["Pelvis"][2] > 0.9 * r["measurements"]["standing_height"]
