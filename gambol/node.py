@@ -249,8 +249,10 @@ RT_PRIORITY = 10  # SCHED_RR priority: above every normal process, below the ker
 
 
 def priority_setting(config: dict[str, Any]) -> str:
-    """The node's wanted priority: GAMBOL_PRIORITY, else config key ``priority`` (launch file), else auto."""
-    value = os.environ.get(PRIORITY_ENV) or config.get("priority") or "auto"
+    """The node's wanted priority: GAMBOL_PRIORITY, else config key ``priority`` (launch file), else auto. A
+    GAMBOL_PRIORITY that is none of PRIORITIES is ignored (Node.apply_priority says so)."""
+    env = os.environ.get(PRIORITY_ENV)
+    value = env if env in PRIORITIES else config.get("priority") or "auto"
     return value if value in PRIORITIES else "auto"
 
 
@@ -606,6 +608,9 @@ class Node:
     def apply_priority(self) -> None:
         """Real-time scheduling for a node on the live path (REALTIME_PRIORITY) in a realtime graph, or as the
         launch file's ``priority:`` / GAMBOL_PRIORITY say (after the bus, so its I/O threads get it too)."""
+        env = os.environ.get(PRIORITY_ENV)
+        if env and env not in PRIORITIES:
+            self.log.warning("%s=%r is not one of %s: ignored", PRIORITY_ENV, env, ", ".join(PRIORITIES))
         want = priority_setting(self.config)
         if want == "auto":  # a realtime graph driven from a pad, and this node on the pad's path
             live = (self.REALTIME_PRIORITY and bool(self.config.get("live_input")) and not self.config.get("lockstep")

@@ -81,11 +81,17 @@ def test_live_path_nodes_ask_for_round_robin_in_realtime_graphs_only(calls) -> N
     assert node.priority == "realtime" and calls
 
 
-def test_the_environment_overrides_the_launch_file(calls, monkeypatch) -> None:
+def test_the_environment_overrides_the_launch_file(calls, monkeypatch, caplog) -> None:
     monkeypatch.setenv(PRIORITY_ENV, "normal")
     node = _LiveNode({"id": "sim", "priority": "realtime", "live_input": True})
     node.apply_priority()
     assert node.priority == "normal" and not calls
+    monkeypatch.setenv(PRIORITY_ENV, "realtiem")   # a typo: said, and the launch file's choice stands
+    node = _LiveNode({"id": "sim", "priority": "realtime"})
+    with caplog.at_level("WARNING"):
+        node.apply_priority()
+    assert "GAMBOL_PRIORITY='realtiem' is not one of auto, normal, realtime: ignored" in caplog.text
+    assert node.priority == "realtime" and calls
 
 
 def test_a_refusing_system_gives_normal_priority_and_says_why(monkeypatch, caplog) -> None:
