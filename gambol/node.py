@@ -241,7 +241,8 @@ PR_SET_PDEATHSIG = 1
 # in realtime graphs with a pad's input node, as ros2_control's controller manager asks for SCHED_FIFO, and
 # fall back to normal priority with one line where the system does not allow it. Without an input node there
 # is no pad to be fast for, and a real-time sim beside normal controllers would keep its clock on a busy
-# machine while they fall behind and lapse (tests/test_multi.py's lapse test did, under load). Lockstep graphs
+# machine while they fall behind and lapse (the likely cause of tests/test_multi.py's lapse test failing twice
+# under load; not reproduced here). Lockstep graphs
 # run flat out and keep normal priority (real-time classes there would starve the rest of the machine).
 PRIORITY_ENV = "GAMBOL_PRIORITY"   # auto | normal | realtime, for every node of a run (overrides launch files)
 PRIORITIES = ("auto", "normal", "realtime")
