@@ -196,6 +196,145 @@ static PyTypeObject KernelType = {
 };
 
 /* ---------------------------------------------------------------------------------------------------------
+   Rows: the streaming fast path of LayerStack (layers.py). A layer that already owns every joint and streams a
+   full row of new angles with unchanged gains costs, in Python, a fingerprint of its bytes, two row writes, the
+   applied row and ctrl (a dozen ~0.3 us numpy calls); here it is one memcmp and three copies. The arrays are
+   the LayerStack's own (q rows, expiry rows, applied q) and the World's ctrl of its actuators, bound once
+   (their buffers held, so numpy cannot reallocate them); the Python path in layers.py stays the reference. */
+typedef struct {
+  PyObject_HEAD
+  Py_buffer q, expire, applied, ctrl;
+  int have_q, have_expire, have_applied, have_ctrl;
+  Py_ssize_t rows, n;
+} Rows;
+
+static void Rows_dealloc(Rows* self) {
+  if (self->have_q) PyBuffer_Release(&self->q);
+  if (self->have_expire) PyBuffer_Release(&self->expire);
+  if (self->have_applied) PyBuffer_Release(&self->applied);
+  if (self->have_ctrl) PyBuffer_Release(&self->ctrl);
+  Py_TYPE(self)->tp_free((PyObject*)self);
+}
+
+/* a writable C-contiguous float64 buffer of exactly `count` doubles */
+static int get_doubles(PyObject* o, Py_buffer* v, Py_ssize_t count, const char* what) {
+  if (PyObject_GetBuffer(o, v, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) < 0) return -1;
+  if (v->itemsize != (Py_ssize_t)sizeof(double) || !v->format || strcmp(v->format, "d") != 0 ||
+      v->len != count * (Py_ssize_t)sizeof(double)) {
+    PyBuffer_Release(v);
+    PyErr_Format(PyExc_ValueError, "%s: %zd contiguous float64 values needed", what, count);
+    return -1;
+  }
+  return 0;
+}
+
+/* Rows(q, expire, applied_q): q and expire (rows, n) float64, applied_q (n,) float64 */
+static int Rows_init(Rows* self, PyObject* args, PyObject* kw) {
+  PyObject *q, *expire, *applied;
+  Py_ssize_t rows, n;
+  (void)kw;
+  if (!PyArg_ParseTuple(args, "OOOnn", &q, &expire, &applied, &rows, &n)) return -1;
+  if (self->have_q) {
+    PyErr_SetString(PyExc_RuntimeError, "Rows: already initialised");
+    return -1;
+  }
+  if (rows < 1 || n < 1) {
+    PyErr_SetString(PyExc_ValueError, "Rows: rows and n must be >= 1");
+    return -1;
+  }
+  self->rows = rows;
+  self->n = n;
+  if (get_doubles(q, &self->q, rows * n, "q") < 0) return -1;
+  self->have_q = 1;
+  if (get_doubles(expire, &self->expire, rows * n, "expire") < 0) return -1;
+  self->have_expire = 1;
+  if (get_doubles(applied, &self->applied, n, "applied_q") < 0) return -1;
+  self->have_applied = 1;
+  return 0;
+}
+
+/* bind_ctrl(ctrl): where apply() also copies the applied row (the World's ctrl of its actuators, n values) */
+static PyObject* Rows_bind_ctrl(Rows* self, PyObject* ctrl) {
+  if (self->have_ctrl) {
+    PyBuffer_Release(&self->ctrl);
+    self->have_ctrl = 0;
+  }
+  if (get_doubles(ctrl, &self->ctrl, self->n, "ctrl") < 0) return NULL;
+  self->have_ctrl = 1;
+  Py_RETURN_NONE;
+}
+
+static int row_arg(Rows* self, PyObject* o, Py_ssize_t* row) {
+  *row = PyLong_AsSsize_t(o);
+  if (*row == -1 && PyErr_Occurred()) return -1;
+  if (*row < 0 || *row >= self->rows) {
+    PyErr_Format(PyExc_IndexError, "row %zd of %zd", *row, self->rows);
+    return -1;
+  }
+  return 0;
+}
+
+/* set(row, q, expire_at) -> bool: LayerStack.set of a full row whose gains are unchanged. Every expiry of the
+   row becomes expire_at; q is copied into the row when its bytes differ from the row's (True: new values, an
+   update is pending) and left alone when they are the same (False: a renewal). The row's bytes are the last
+   values the layer sent (layers.py keeps that so), hence the same answer as the Python fingerprint's. */
+static PyObject* Rows_set(Rows* self, PyObject* const* args, Py_ssize_t nargs) {
+  if (nargs != 3) {
+    PyErr_SetString(PyExc_TypeError, "set(row, q, expire_at)");
+    return NULL;
+  }
+  Py_ssize_t row;
+  if (row_arg(self, args[0], &row) < 0) return NULL;
+  double expire_at = PyFloat_AsDouble(args[2]);
+  if (expire_at == -1.0 && PyErr_Occurred()) return NULL;
+  Py_buffer v;
+  if (PyObject_GetBuffer(args[1], &v, PyBUF_C_CONTIGUOUS) < 0) return NULL;
+  const Py_ssize_t n = self->n, bytes = n * (Py_ssize_t)sizeof(double);
+  if (v.len != bytes) {
+    PyBuffer_Release(&v);
+    PyErr_Format(PyExc_ValueError, "q: %zd values needed", n);
+    return NULL;
+  }
+  double* qrow = (double*)self->q.buf + row * n;
+  double* erow = (double*)self->expire.buf + row * n;
+  int changed = memcmp(qrow, v.buf, (size_t)bytes) != 0;
+  if (changed) memcpy(qrow, v.buf, (size_t)bytes);
+  PyBuffer_Release(&v);
+  for (Py_ssize_t i = 0; i < n; i++) erow[i] = expire_at;
+  return PyBool_FromLong(changed);
+}
+
+/* apply(row) -> bool: the applied angles become the row's (LayerStack.update of a row owning every joint, no
+   blend, gains unchanged), and ctrl when bound (World._write_actuators' ctrl write). True when ctrl was written. */
+static PyObject* Rows_apply(Rows* self, PyObject* o) {
+  Py_ssize_t row;
+  if (row_arg(self, o, &row) < 0) return NULL;
+  const size_t bytes = (size_t)self->n * sizeof(double);
+  const double* qrow = (const double*)self->q.buf + row * self->n;
+  memcpy(self->applied.buf, qrow, bytes);
+  if (!self->have_ctrl) Py_RETURN_FALSE;
+  memcpy(self->ctrl.buf, qrow, bytes);
+  Py_RETURN_TRUE;
+}
+
+static PyMethodDef Rows_methods[] = {
+    {"set", (PyCFunction)(void (*)(void))Rows_set, METH_FASTCALL, "set(row, q, expire_at) -> bool (see _simtick.c)"},
+    {"apply", (PyCFunction)Rows_apply, METH_O, "apply(row) -> bool: applied q (and ctrl) from the row"},
+    {"bind_ctrl", (PyCFunction)Rows_bind_ctrl, METH_O, "bind_ctrl(ctrl): apply() writes there too"},
+    {NULL, NULL, 0, NULL}};
+
+static PyTypeObject RowsType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "gambol.sim._simtick.Rows",
+    .tp_basicsize = sizeof(Rows),
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Rows_init,
+    .tp_dealloc = (destructor)Rows_dealloc,
+    .tp_methods = Rows_methods,
+    .tp_doc = "A LayerStack's streaming fast path in C (see gambol/sim/_simtick.c).",
+};
+
+/* ---------------------------------------------------------------------------------------------------------
    module functions on numpy arrays (the buffer protocol: C-contiguous float64 / bool) */
 static int get_buf(PyObject* o, Py_buffer* v) { return PyObject_GetBuffer(o, v, PyBUF_SIMPLE); }
 
@@ -237,11 +376,18 @@ static struct PyModuleDef moduledef = {PyModuleDef_HEAD_INIT, "_simtick",
 
 PyMODINIT_FUNC PyInit__simtick(void) {
   if (PyType_Ready(&KernelType) < 0) return NULL;
+  if (PyType_Ready(&RowsType) < 0) return NULL;
   PyObject* mod = PyModule_Create(&moduledef);
   if (!mod) return NULL;
   Py_INCREF(&KernelType);
   if (PyModule_AddObject(mod, "Kernel", (PyObject*)&KernelType) < 0) {
     Py_DECREF(&KernelType);
+    Py_DECREF(mod);
+    return NULL;
+  }
+  Py_INCREF(&RowsType);
+  if (PyModule_AddObject(mod, "Rows", (PyObject*)&RowsType) < 0) {
+    Py_DECREF(&RowsType);
     Py_DECREF(mod);
     return NULL;
   }

@@ -24,9 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import simtick
+
 HOLD = -1
+SYNCED = 2      # update()'s "changed" when the C fast path also wrote the bound ctrl (gains untouched)
 FAILOVER_BLEND = 0.05   # s
 STANDBY_AFTER = 0.03    # s of silence from the preferred row that hands a layer to its live standby row
+_FULL = slice(None)     # the indexer of a full row of joints in order (identity-checked)
 
 
 @dataclass
@@ -45,7 +49,10 @@ class Applied:
 class LayerStack:
     def __init__(self, layers: tuple[str, ...], n: int, *, ks_joint: np.ndarray, kd_joint: np.ndarray,
                  ks_global: float, kd_scaling: str, hold_gain: float, hold_damping: float, handback: float,
-                 q0: np.ndarray, standby: bool = False, standby_after: float = STANDBY_AFTER):
+                 q0: np.ndarray, standby: bool = False, standby_after: float = STANDBY_AFTER,
+                 fast: bool = False):
+        """``fast``: the streaming fast path in C (gambol/sim/_simtick.c's Rows) when it is built; the Python
+        path is the reference it matches bit for bit (tests/test_simtick.py)."""
         self.layers = layers
         self.n = n
         nl = len(layers)
@@ -112,6 +119,15 @@ class LayerStack:
         self._owned: dict[tuple, np.ndarray] = {}
         self._q_rows = list(self.q)          # row views, made once
         self._expire_rows = list(self.expire)
+        # The streaming fast path (C): a row that streams full rows of angles with the gains, pose gain and pose
+        # of its last targets skips the fingerprint and row writes in set() (one C call), and, when it owns
+        # every joint and nothing blends, the arbitration in update() (one more). _fast[row] = (key, pose_gain,
+        # pose, _live_version) while that holds; the row's fingerprint is then (key, its q row's bytes, None,
+        # None, None, pose_gain, pose), built only when the Python path takes over again. _full_owner[row]: the
+        # row_owner array in which the row owned every joint (a new array on every arbitration).
+        self._rows_c = simtick.rows(self.q, self.expire, self.applied.q) if fast and not self.standby else None
+        self._fast: list[tuple | None] = [None] * L
+        self._full_owner: list[np.ndarray | None] = [None] * L
 
     # ------------------------------------------------------------------------------------------------
     def final_gains(self, ks_joint: np.ndarray, kd_joint: np.ndarray, pose_gain: float
@@ -150,6 +166,17 @@ class LayerStack:
         """Store targets for joints `idx` on `layer`. NaN ks/kd entries mean the character default.
         `key` identifies `idx` (e.g. the tuple of joint names) so repeated calls can be recognised.
         `now` (standby rows only): when they arrived, for the failover on silence."""
+        f = self._fast[layer]
+        if f is not None:
+            if ks_joint is None and kd_joint is None and tau is None and blend <= 0.0 \
+                    and f[3] == self._live_version and (f[0] is key or f[0] == key) and f[1] == pose_gain \
+                    and f[2] == pose and not len(self.blending):
+                if self._rows_c.set(layer, q, expire_at):     # new values (else a renewal: the expiry only)
+                    self._pending.append((layer, idx, _FULL, blend, True, key))
+                if expire_at < self.next_expiry:
+                    self.next_expiry = expire_at
+                return
+            self._leave_fast(layer)
         if self.standby and now is not None:
             self._heard_at[layer] = now
         fp = (key, q.tobytes(), None if ks_joint is None else ks_joint.tobytes(),
@@ -207,13 +234,23 @@ class LayerStack:
         self._pending.append((layer, idx, ix, blend, same_gains, key))
         if expire_at < self.next_expiry:
             self.next_expiry = expire_at
+        if self._rows_c is not None and ix is _FULL and key is not None and ks_joint is None \
+                and kd_joint is None and tau is None:
+            # the row now holds exactly q, all live, the default gains: later full rows can take the C path
+            self._fast[layer] = (key, pose_gain, pose, self._live_version)
+
+    def _leave_fast(self, layer: int) -> None:
+        """Back to the Python path for this row: its fingerprint made explicit (see __init__)."""
+        key, pose_gain, pose, _v = self._fast[layer]
+        self._fingerprint[layer] = (key, self._q_rows[layer].tobytes(), None, None, None, pose_gain, pose)
+        self._fast[layer] = None
 
     def _indexer(self, idx: np.ndarray, key: tuple | None):
         if key is None:
             return idx
         ix = self._ix_cache.get(key)
         if ix is None:
-            ix = slice(None) if len(idx) == self.n and np.array_equal(idx, np.arange(self.n)) else idx
+            ix = _FULL if len(idx) == self.n and np.array_equal(idx, np.arange(self.n)) else idx
             if len(self._ix_cache) > 256:
                 self._ix_cache.clear()
             self._ix_cache[key] = ix
@@ -230,10 +267,22 @@ class LayerStack:
         self._release_blend[gone] = blend if blend > 0 else self.handback
         self._live_changed = True
         self._fingerprint[layer] = None
+        self._fast[layer] = None
 
     # ------------------------------------------------------------------------------------------------
     def update(self, now: float) -> tuple[bool, dict[int, np.ndarray]]:
-        """Arbitrate and blend at time `now`. Returns (applied values changed, {layer: joints that lapsed})."""
+        """Arbitrate and blend at time `now`. Returns (applied values changed, {layer: joints that lapsed});
+        "changed" is SYNCED (truthy) when the C fast path also wrote the bound ctrl and no gain changed."""
+        p = self._pending
+        if len(p) == 1 and self._rows_c is not None and now < self.next_expiry and not self._live_changed \
+                and not len(self.blending):
+            layer, _idx, ix, blend, same_gains, _key = p[0]
+            if ix is _FULL and same_gains and blend <= 0 and self._full_owner[layer] is self.row_owner:
+                # the one pending row owns every joint, nothing is due, nothing blends: the Python path below
+                # would copy the row into the applied angles (and the World into ctrl), nothing else
+                synced = self._rows_c.apply(layer)
+                p.clear()
+                return (SYNCED if synced else True), {}
         lapsed: dict[int, np.ndarray] = {}
         if self.standby and self._silent(now):
             self._live_changed = True          # _arbitrate swaps the rows
@@ -253,6 +302,7 @@ class LayerStack:
                     rel = self._release_blend[joints]
                     self._release_blend[joints] = np.where(np.isnan(rel), self.handback, rel)
                     self._fingerprint[int(layer)] = None
+                    self._fast[int(layer)] = None
                 self.live &= ~dead
                 self._live_version += 1
                 self.expire[dead] = np.inf
@@ -277,6 +327,8 @@ class LayerStack:
                         if len(self._owned) > 256:
                             self._owned.clear()
                         self._owned[mk] = owner
+                if full and ix is _FULL:
+                    self._full_owner[layer] = owner
                 sel = ix if full else idx[mine]
                 if not full and not len(sel):
                     continue

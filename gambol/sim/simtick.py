@@ -46,6 +46,13 @@ def within(arr: Any, lo: float, hi: float) -> bool:
     return _simtick.within(arr, lo, hi)
 
 
+def rows(q: Any, expire: Any, applied_q: Any) -> Any:
+    """A LayerStack's streaming fast path (``_simtick.Rows`` over its q / expiry rows and applied q), or None."""
+    if not available():
+        return None
+    return _simtick.Rows(q, expire, applied_q, int(q.shape[0]), int(q.shape[1]))
+
+
 def kernel(world: World) -> Any:
     """The C kernel of ``world`` (its qpos / qvel addresses, limit middles and half-widths), or None."""
     if not available():

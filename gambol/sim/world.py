@@ -22,7 +22,7 @@ from .character import (
 )
 from .commands import BOUNDS, BoundsError, check_array, check_number, check_push, check_stamp
 from .contacts import body_pair_contacts, convex_hull, support_points
-from .layers import HOLD, STANDBY_AFTER, LayerStack
+from .layers import HOLD, STANDBY_AFTER, SYNCED, LayerStack
 from .model import CharacterModel, UnknownBodyError
 from .poses import Pose, UnknownPoseError
 
@@ -181,7 +181,7 @@ class World:
         jt = self.joints
         self.joint_names: list[str] = cm.joint_names
         self._joint_index = cm._joint_index
-        self._index_cache: dict[tuple, np.ndarray] = {}
+        self._index_cache: dict[tuple, tuple[np.ndarray, tuple]] = {}   # names -> (joint indices, the names)
         self.n_joints = len(jt.names)
         m.actuator_forcerange[jt.act_ids] = np.stack([-jt.torque, jt.torque], axis=1)
         m.actuator_forcelimited[jt.act_ids] = 1
@@ -216,6 +216,8 @@ class World:
         hold = self.character_cfg.get("hold") or {}
         self._hold_gain = float(hold.get("gain", 1.0) if hold_gain is None else hold_gain)
         self._hold_damping = float(hold.get("damping", 1.0) if hold_damping is None else hold_damping)
+        # the tick's bookkeeping in C when built (gambol/sim/_simtick.c), decided once: a reset keeps the path
+        self._c_tick = simtick.available()
         self.layer_stack = self._new_layer_stack()
         self._written = None
         self.gain_writes = 0
@@ -268,7 +270,7 @@ class World:
         self._armed_mask = np.zeros(self.n_joints, dtype=bool)
         self._arm_horizon = 2.0 * self.control_dt
         # the arming test and the stability check in C when built (gambol/sim/_simtick.c; the same answers)
-        self._kernel = simtick.kernel(self)
+        self._kernel = simtick.kernel(self) if self._c_tick else None
         self.tick_path = "python" if self._kernel is None else "c"
         self.tick_path_note = simtick.why_not()
         # every target angle inside its bounds, in one C pass (None: commands.check_array's numpy path)
@@ -396,11 +398,16 @@ class World:
 
     def _new_layer_stack(self) -> LayerStack:
         jt = self.joints
-        return LayerStack(
+        ls = LayerStack(
             LAYERS, self.n_joints, ks_joint=jt.ks, kd_joint=jt.kd, ks_global=self.ks_global,
             kd_scaling=str(self.character_cfg.get("kd_scaling", "none")), hold_gain=self._hold_gain,
             hold_damping=self._hold_damping, handback=float(self.character_cfg.get("handback_blend", 0.2)),
-            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby, standby_after=self.standby_after)
+            q0=self.data.qpos[jt.qadr].copy(), standby=self.standby, standby_after=self.standby_after,
+            fast=self._c_tick)
+        if ls._rows_c is not None and isinstance(self._act, slice) and self.n_joints:
+            # the streaming fast path writes ctrl too (what _write_actuators would write)
+            ls._rows_c.bind_ctrl(self.data.ctrl[self._act])
+        return ls
 
     # =============================================================================================
     # targets
@@ -462,8 +469,8 @@ class World:
             if stamp is not None:
                 stamp = check_stamp(stamp, now)
         key = tuple(joints)
-        idx = self._index_cache.get(key)
-        if idx is None:
+        hit = self._index_cache.get(key)
+        if hit is None:
             idx = np.empty(len(key), dtype=int)
             for k, name in enumerate(key):
                 i = self._joint_index.get(name)
@@ -472,7 +479,9 @@ class World:
                 idx[k] = i
             if len(self._index_cache) > 256:
                 self._index_cache.clear()
-            self._index_cache[key] = idx
+            self._index_cache[key] = (idx, key)
+        else:
+            idx, key = hit      # the cached tuple itself: the layer stack's memos then match it by identity
         joints = key        # a tuple: the names for error messages and events
         if release:
             self.layer_stack.release(row, idx, float(blend))
@@ -490,22 +499,27 @@ class World:
         within = self._within
         if not (within is not None and within(qv, _Q_LO, _Q_HI)):    # C: one pass; else numpy
             check_array("targets.q", qv, joints)   # passes too when in range, or names the bad entry
-        ksv = None if ks is None else self._vector(ks, n, "ks")
-        kdv = None if kd is None else self._vector(kd, n, "kd")
-        tauv = None if tau is None else self._vector(tau, n, "tau")
-        for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
-            if arr is not None and not (within is not None and within(arr, *_ARRAY_BOUNDS[field])):
-                check_array(field, arr, joints)     # NaN (a default ks / kd) or out of range: the full check
+        if ks is None and kd is None and tau is None:
+            ksv = kdv = tauv = None             # the common case: the character's gains, no feed-forward
+        else:
+            ksv = None if ks is None else self._vector(ks, n, "ks")
+            kdv = None if kd is None else self._vector(kd, n, "kd")
+            tauv = None if tau is None else self._vector(tau, n, "tau")
+            for field, arr in (("targets.ks", ksv), ("targets.kd", kdv), ("targets.tau", tauv)):
+                if arr is not None and not (within is not None and within(arr, *_ARRAY_BOUNDS[field])):
+                    check_array(field, arr, joints)  # NaN (a default ks / kd) or out of range: the full check
         t0 = now if stamp is None else stamp
         expire_at = t0 + expiry if expiry > 0 else math.inf
         if expire_at <= now:
             self._stats["stale_targets"] += 1
             return
-        self.layer_stack.set(row, idx, qv, ksv, kdv, tauv, float(pose_gain), max(float(blend), 0.0), expire_at,
-                             str(pose), key=key, now=now)
+        if type(pose) is not str:
+            pose = str(pose)
+        # (blend and pose_gain are floats in range here: float() and max(, 0.0) would return them unchanged)
+        self.layer_stack.set(row, idx, qv, ksv, kdv, tauv, pose_gain, blend, expire_at, pose, key, now)
         if pose and pose != self._layer_pose[li]:
-            self.emit("pose", layer=layer, pose=str(pose), source=source, joints=n)
-        self._layer_pose[li] = str(pose)
+            self.emit("pose", layer=layer, pose=pose, source=source, joints=n)
+        self._layer_pose[li] = pose
         if self._layer_live[li] <= 0:           # else already active: nothing to report
             self._layer_activity(li, "active", joints)
 
@@ -681,7 +695,7 @@ class World:
             for li, old_row, new_row in ls.take_failovers():
                 self.emit("layer", layer=LAYERS[li], state="failover", to=self._row_source.get(new_row, ""),
                           **{"from": self._row_source.get(old_row, "")})
-        if changed:
+        if changed and (changed != SYNCED or ls.gains_dirty):    # SYNCED: the C fast path wrote ctrl
             self._write_actuators()
         plan = self._push_plan(now) if self._pushes else {}
         if self.limit_springs_on:
