@@ -229,3 +229,93 @@ def test_a_stream_with_a_new_pose_name_records_it() -> None:
     w.set_targets("reactive", names, np.full(len(names), 0.02), pose="a", expiry=0.5)
     w.tick()
     assert w.layer_stack.owner_pose(5) == "a"
+
+
+# ---- the streaming fast path (gambol/sim/_simtick.c's Rows) against the Python reference -------------------
+class _CountingRows:
+    """Delegates to a LayerStack's _simtick.Rows and counts what it did (the fast path must run, not only exist)."""
+
+    def __init__(self, rows, counts: dict) -> None:
+        self.rows, self.counts = rows, counts
+
+    def set(self, row, q, expire_at):
+        changed = self.rows.set(row, q, expire_at)
+        self.counts["set_new" if changed else "set_renew"] += 1
+        return changed
+
+    def apply(self, row):
+        self.counts["apply"] += 1
+        return self.rows.apply(row)
+
+    def bind_ctrl(self, ctrl):
+        return self.rows.bind_ctrl(ctrl)
+
+
+def _stack_bytes(w: World) -> bytes:
+    ls = w.layer_stack
+    ap = ls.applied
+    return b"".join((ap.q.tobytes(), ap.ks.tobytes(), ap.kd.tobytes(), ap.tau.tobytes(), ls.q.tobytes(),
+                     ls.ks.tobytes(), ls.expire.tobytes(), ls.live.tobytes(), ls.owner.tobytes(),
+                     ls.pose_id.tobytes(), np.float64(ls.next_expiry).tobytes(), ls.blending.tobytes()))
+
+
+@needs_c
+def test_the_streaming_fast_path_matches_the_python_path_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A layer streaming full rows (the C path in set and update) through renewals, a higher layer taking and
+    giving back joints, blends, a lapse, a release, new pose names and gains, a subset stream, signed zeros, a
+    push and a reset: every tick both Worlds hold the same bytes (physics, ctrl, gains, every LayerStack table)
+    and emit the same events; and the C path did most of the streaming."""
+    c, py = _worlds(monkeypatch)
+    assert py.layer_stack._rows_c is None
+    counts = {"set_new": 0, "set_renew": 0, "apply": 0}
+    names = c.joint_names
+    n = len(names)
+    base = c.poses.get("Stand")
+    q0 = dict(zip(base.joints, base.q_rad, strict=True))
+    qstand = np.array([q0.get(j, 0.0) for j in names])
+    assert (qstand == 0.0).any()          # signed zeros below need zero entries
+    last = qstand.copy()
+    for t in range(420):
+        if not isinstance(c.layer_stack._rows_c, _CountingRows):     # a reset makes a new LayerStack
+            c.layer_stack._rows_c = _CountingRows(c.layer_stack._rows_c, counts)
+        q = qstand + 0.02 * math.sin(0.07 * t)
+        kw: dict = {"expiry": 0.05}
+        stream = True
+        if t % 10 == 5:
+            q = last.copy()                                  # the same values again: a renewal
+        if 130 <= t < 134:
+            kw["blend"] = 0.05                               # a blended stream (the Python path)
+        if 134 <= t < 140:
+            q = qstand.copy() if t % 2 else np.where(qstand == 0.0, -0.0, qstand)   # signed zeros mid-blend
+        if 140 <= t < 143:
+            q = np.where(qstand == 0.0, -0.0, qstand)
+        if 160 <= t < 170:
+            stream = False                                   # the stream lapses (expiry 0.05 s)
+        if t >= 200:
+            kw["pose"] = "a" if t < 210 else "b"
+        if 220 <= t < 230:
+            kw["pose_gain"] = 1.2
+        if 240 <= t < 245:
+            kw["ks"] = np.where(np.arange(n) % 3 == 0, np.nan, 300.0)
+        for w in (c, py):
+            if 60 <= t < 100:
+                w.set_targets("interactive", names[3:6], qstand[3:6] - 0.2, expiry=0.5)
+            if t == 100:
+                w.release("interactive", names[3:6], blend=0.1)
+            if t == 260:
+                w.release("reactive")
+            if stream and t != 260 and not (320 <= t < 330):
+                w.set_targets("reactive", names, q, **kw)
+            if 320 <= t < 330:
+                w.set_targets("reactive", names[:9], q[:9], expiry=0.05)    # a subset: the Python path
+            if t == 280:
+                w.push("Torso", [120.0, -60.0, 0.0], 0.15)
+            if t == 300:
+                w.reset()
+            w.tick()
+        last = q
+        assert _fingerprint(c) == _fingerprint(py), f"tick {t}: the physics / actuators differ"
+        assert _stack_bytes(c) == _stack_bytes(py), f"tick {t}: the layer stacks differ"
+        assert c.drain_events() == py.drain_events(), f"tick {t}"
+    # the C path carried most of the stream: new values, renewals and applied rows
+    assert counts["set_new"] > 200 and counts["set_renew"] > 20 and counts["apply"] > 200, counts

@@ -250,7 +250,7 @@ class World:
         self.halted = False
         self.halt_reason = ""
         self._events: list[dict[str, Any]] = []
-        self._layer_live = np.zeros(len(LAYERS), dtype=int)
+        self._layer_live = [0] * len(LAYERS)     # live joints per layer (a list: read on every set_targets)
         self._layer_pose = [""] * len(LAYERS)
         self._pushes: list[_Push] = []
         self._watches: list[tuple[str, str, str]] = []
@@ -878,7 +878,7 @@ class World:
             self._kernel.clear()
         self.layer_stack = self._new_layer_stack()
         self.layer_stack.update(self.time)
-        self._layer_live[:] = 0
+        self._layer_live = [0] * len(LAYERS)
         self._layer_pose = [""] * len(LAYERS)
         self._written = None
         self.layer_stack.gains_dirty = True
