@@ -30,6 +30,12 @@ typedef struct {
   double *mid, *half;
   double horizon;
   unsigned char *mask, *prev;
+  /* limit springs: per-joint limits, the spring torque each armed joint now adds to qfrc_applied, the armed
+     joints (prev's ones, in joint order), the paper's constants, the largest excess seen */
+  double *lo, *hi, *tau;
+  int* armed;
+  int n_armed;
+  double kse, kse2, kde, clip, max_excess;
 } Kernel;
 
 static int fetch_doubles(PyObject* seq, int n, double* out, const char* what) {
@@ -79,16 +85,28 @@ static void Kernel_dealloc(Kernel* self) {
   free(self->half);
   free(self->mask);
   free(self->prev);
+  free(self->lo);
+  free(self->hi);
+  free(self->tau);
+  free(self->armed);
   Py_TYPE(self)->tp_free((PyObject*)self);
 }
 
-/* Kernel(data, data_address, nv, qadr, dadr, mid, half, horizon): lists of the joint tables */
+/* Kernel(data, data_address, nv, qadr, dadr, mid, half, horizon, lo, hi, kse, kse2, kde, clip): lists of the
+   joint tables, then the limit springs' limits and constants */
 static int Kernel_init(Kernel* self, PyObject* args, PyObject* kw) {
-  PyObject *data, *qadr, *dadr, *mid, *half;
+  PyObject *data, *qadr, *dadr, *mid, *half, *lo, *hi;
   unsigned long long daddr;
   int nv;
   double horizon;
-  if (!PyArg_ParseTuple(args, "OKiOOOOd", &data, &daddr, &nv, &qadr, &dadr, &mid, &half, &horizon)) return -1;
+  (void)kw;
+  if (self->qadr) {
+    PyErr_SetString(PyExc_RuntimeError, "Kernel: already initialised");
+    return -1;
+  }
+  if (!PyArg_ParseTuple(args, "OKiOOOOdOOdddd", &data, &daddr, &nv, &qadr, &dadr, &mid, &half, &horizon, &lo, &hi,
+                        &self->kse, &self->kse2, &self->kde, &self->clip))
+    return -1;
   Py_ssize_t n = PySequence_Size(qadr);
   if (n < 0) return -1;
   self->n = (int)n;
@@ -103,12 +121,18 @@ static int Kernel_init(Kernel* self, PyObject* args, PyObject* kw) {
   self->half = calloc(k, sizeof(double));
   self->mask = calloc(k, 1);
   self->prev = calloc(k, 1);
-  if (!self->qadr || !self->dadr || !self->mid || !self->half || !self->mask || !self->prev) {
+  self->lo = calloc(k, sizeof(double));
+  self->hi = calloc(k, sizeof(double));
+  self->tau = calloc(k, sizeof(double));
+  self->armed = calloc(k, sizeof(int));
+  if (!self->qadr || !self->dadr || !self->mid || !self->half || !self->mask || !self->prev || !self->lo ||
+      !self->hi || !self->tau || !self->armed) {
     PyErr_NoMemory();
     return -1;
   }
   if (fetch_ints(qadr, self->n, self->qadr, "qadr") < 0 || fetch_ints(dadr, self->n, self->dadr, "dadr") < 0 ||
-      fetch_doubles(mid, self->n, self->mid, "mid") < 0 || fetch_doubles(half, self->n, self->half, "half") < 0)
+      fetch_doubles(mid, self->n, self->mid, "mid") < 0 || fetch_doubles(half, self->n, self->half, "half") < 0 ||
+      fetch_doubles(lo, self->n, self->lo, "lo") < 0 || fetch_doubles(hi, self->n, self->hi, "hi") < 0)
     return -1;
   self->horizon = horizon;
   return 0;
@@ -116,7 +140,9 @@ static int Kernel_init(Kernel* self, PyObject* args, PyObject* kw) {
 
 /* arm(armed) -> None (no change) or bytes, the new mask (1: the joint could pass a limit within the horizon).
    World._arm_limit_springs_py's arithmetic: pad = |dq| * horizon + 0.02; dist = |q - mid| + pad; dist > half.
-   None when nothing is armed and nothing needs to be, or when the mask is the one last returned. */
+   None when nothing is armed and nothing needs to be, or when the mask is the one last returned. A new mask
+   also re-arms the springs() set: a joint leaving it has its spring torque taken back out of qfrc_applied
+   (World._rearm's qfrc write; the Python list of armed joints is then bookkeeping only). */
 static PyObject* Kernel_arm(Kernel* self, PyObject* armed) {
   const mjData* d = self->d;
   const int n = self->n;
@@ -135,15 +161,60 @@ static PyObject* Kernel_arm(Kernel* self, PyObject* armed) {
   int is_armed = PyObject_IsTrue(armed);
   if (is_armed < 0) return NULL;
   if ((!is_armed && !any) || same) Py_RETURN_NONE;
+  double* qfrc = self->d->qfrc_applied;
+  self->n_armed = 0;
+  for (int i = 0; i < n; i++) {
+    if (self->prev[i] && !self->mask[i]) {
+      qfrc[self->dadr[i]] -= self->tau[i];
+      self->tau[i] = 0.0;
+    }
+    if (self->mask[i]) self->armed[self->n_armed++] = i;
+  }
   memcpy(self->prev, self->mask, (size_t)n);
   return PyBytes_FromStringAndSize((const char*)self->mask, n);
 }
 
-/* clear(): no joint armed (World.reset) */
+/* clear(): no joint armed, no spring torque (World.reset, which zeroes qfrc_applied itself) */
 static PyObject* Kernel_clear(Kernel* self, PyObject* unused) {
   (void)unused;
   memset(self->prev, 0, (size_t)self->n);
+  for (int i = 0; i < self->n; i++) self->tau[i] = 0.0;
+  self->n_armed = 0;
   Py_RETURN_NONE;
+}
+
+/* springs() -> float: paper eq. 4 for the armed joints, once per substep, into qfrc_applied; returns the
+   largest excess past a limit seen so far. World._limit_springs_py's arithmetic in its order:
+   past hi: tau = -kse * (exp(min(kse2 * dist, clip)) - 1) - kde * dq; past lo: the same with +kse; else 0;
+   qfrc += tau - previous tau only when tau changed. (min(a, b) as Python's: b when b < a, else a.) */
+static PyObject* Kernel_springs(Kernel* self, PyObject* unused) {
+  (void)unused;
+  const mjData* d = self->d;
+  double* qfrc = d->qfrc_applied;
+  const double kse = self->kse, kse2 = self->kse2, kde = self->kde, clip = self->clip;
+  for (int k = 0; k < self->n_armed; k++) {
+    const int i = self->armed[k], dv = self->dadr[i];
+    const double q = d->qpos[self->qadr[i]];
+    double dist, tau, x;
+    if (q > self->hi[i]) {
+      dist = q - self->hi[i];
+      x = kse2 * dist;
+      tau = -kse * (exp(clip < x ? clip : x) - 1.0) - kde * d->qvel[dv];
+    } else if (q < self->lo[i]) {
+      dist = self->lo[i] - q;
+      x = kse2 * dist;
+      tau = kse * (exp(clip < x ? clip : x) - 1.0) - kde * d->qvel[dv];
+    } else {
+      dist = 0.0;
+      tau = 0.0;
+    }
+    if (tau != self->tau[i]) {
+      qfrc[dv] += tau - self->tau[i];
+      self->tau[i] = tau;
+    }
+    if (dist > self->max_excess) self->max_excess = dist;
+  }
+  return PyFloat_FromDouble(self->max_excess);
 }
 
 /* stable(bad_count, max_speed2) -> int: the count of MuJoCo's bad-state warnings when it is not bad_count;
@@ -179,6 +250,7 @@ static PyObject* Kernel_qpos(Kernel* self, PyObject* i) {
 static PyMethodDef Kernel_methods[] = {
     {"arm", (PyCFunction)Kernel_arm, METH_O, "arm(armed) -> None or bytes: the limit-spring arming mask"},
     {"clear", (PyCFunction)Kernel_clear, METH_NOARGS, "clear(): forget the last mask (nothing armed)"},
+    {"springs", (PyCFunction)Kernel_springs, METH_NOARGS, "springs() -> float: the limit springs of a substep"},
     {"stable", (PyCFunction)(void (*)(void))Kernel_stable, METH_FASTCALL,
      "stable(bad_count, max_speed2) -> int (see _simtick.c)"},
     {"qpos", (PyCFunction)Kernel_qpos, METH_O, "qpos(i) -> float"},

@@ -1,4 +1,5 @@
-"""World.tick's per-tick bookkeeping in C (gambol/sim/_simtick.c), when the extension was built.
+"""World.tick's per-tick bookkeeping in C (gambol/sim/_simtick.c), when the extension was built: the limit
+springs (arming and the per-substep torques), the stability check, and LayerStack's streaming fast path.
 
 ``kernel(world)`` returns a ``_simtick.Kernel`` for the World (its joint tables copied once, mjData read in
 place) or None, and then the World runs the Python reference in world.py: the limit-spring arming test and the
@@ -57,7 +58,9 @@ def kernel(world: World) -> Any:
     """The C kernel of ``world`` (its qpos / qvel addresses, limit middles and half-widths), or None."""
     if not available():
         return None
-    jt = world.joints
+    jt, sp = world.joints, world.spring
     return _simtick.Kernel(world.data, world.data._address, int(world.model.nv), [int(i) for i in jt.qadr],
                            [int(i) for i in jt.dadr], [float(v) for v in world._mid],
-                           [float(v) for v in world._half], float(world._arm_horizon))
+                           [float(v) for v in world._half], float(world._arm_horizon),
+                           [float(v) for v in jt.lo], [float(v) for v in jt.hi], float(sp["kse"]),
+                           float(sp["kse2"]), float(sp["kde"]), float(sp["exp_clip"]))

@@ -710,8 +710,8 @@ class World:
             self._arm_limit_springs_py()
             return
         mask = k.arm(self._armed)       # None: nothing armed and nothing to arm, or the same mask as last tick
-        if mask is not None:
-            self._rearm(np.frombuffer(mask, dtype=bool))
+        if mask is not None:            # (the kernel took the leaving joints' spring torques out itself)
+            self._rearm(np.frombuffer(mask, dtype=bool), in_c=True)
 
     def _arm_limit_springs_py(self) -> None:
         """The reference of _simtick.Kernel.arm (the same arithmetic in the same order)."""
@@ -729,14 +729,15 @@ class World:
             return
         self._rearm(mask)
 
-    def _rearm(self, mask: np.ndarray) -> None:
-        """The armed set becomes the joints of `mask` (a leaving joint's spring torque is taken back out)."""
+    def _rearm(self, mask: np.ndarray, in_c: bool = False) -> None:
+        """The armed set becomes the joints of `mask` (a leaving joint's spring torque is taken back out; with
+        ``in_c`` the C kernel did that and keeps the torques, entry[5] stays 0.0: a list for the tick's test)."""
         jt, d = self.joints, self.data
         keep = []
         for entry in self._armed:
             if mask[entry[0]]:
                 keep.append(entry)
-            else:  # leaving the armed set: take its spring torque back out
+            elif not in_c:  # leaving the armed set: take its spring torque back out
                 d.qfrc_applied[entry[2]] -= entry[5]
         have = {entry[0] for entry in keep}
         for i in np.nonzero(mask)[0]:
@@ -747,7 +748,16 @@ class World:
         self._armed_mask = mask
 
     def _limit_springs(self, armed: list[list]) -> None:
-        """Paper eq. 4 for armed joints: tau = -+ (kse*(exp(min(kse2*d, clip)) - 1)) - kde*dq once past a limit."""
+        """Paper eq. 4 for armed joints, once per substep: in C when built (the same arithmetic)."""
+        k = self._kernel
+        if k is not None:
+            self._max_excess = k.springs()
+            return
+        self._limit_springs_py(armed)
+
+    def _limit_springs_py(self, armed: list[list]) -> None:
+        """Paper eq. 4 for armed joints: tau = -+ (kse*(exp(min(kse2*d, clip)) - 1)) - kde*dq once past a limit.
+        The reference of _simtick.Kernel.springs."""
         qpos, qvel, qfrc = self.data.qpos, self.data.qvel, self.data.qfrc_applied
         sp = self.spring
         kse, kse2, kde, clip = sp["kse"], sp["kse2"], sp["kde"], sp["exp_clip"]
