@@ -319,3 +319,30 @@ def test_the_streaming_fast_path_matches_the_python_path_bit_for_bit(monkeypatch
         assert c.drain_events() == py.drain_events(), f"tick {t}"
     # the C path carried most of the stream: new values, renewals and applied rows
     assert counts["set_new"] > 200 and counts["set_renew"] > 20 and counts["apply"] > 200, counts
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.002, 0.005, 0.02, 0.0333, 0.1, 1.0, 0.0025, 0.007])
+def test_the_cheap_sim_time_is_round_to_the_bit(dt: float) -> None:
+    """World.time's tc * N / 1e9 (below the limit) is the float round(tc * dt, 9) was, on every tick sampled."""
+    from gambol.sim.world import exact_time_steps
+
+    n, limit = exact_time_steps(dt)
+    assert n > 0 and limit > 10 ** 5
+    rng = np.random.default_rng(int(dt * 1e6))
+    ticks = list(range(20000)) + [int(t) for t in rng.integers(0, limit, 20000)] + list(range(limit - 500, limit))
+    assert all(tc * n / 1e9 == round(tc * dt, 9) for tc in ticks)
+
+
+def test_sim_time_falls_back_to_round_where_it_is_not_exact() -> None:
+    from gambol.sim.world import exact_time_steps
+
+    assert exact_time_steps(1 / 60) == (0, 0)
+    w = World("flat", physics_dt=1 / 600, control_dt=1 / 60)
+    assert w._exact_ticks == 0
+    for _ in range(7):
+        w.tick()
+    assert w.time == round(7 * (1 / 60), 9)
+    w = World("flat")
+    for _ in range(7):
+        w.tick()
+    assert w.time == round(7 * 0.01, 9) and w._exact_ticks > 10 ** 7

@@ -276,8 +276,9 @@ class LayerStack:
         p = self._pending
         if len(p) == 1 and self._rows_c is not None and now < self.next_expiry and not self._live_changed \
                 and not len(self.blending):
-            layer, _idx, ix, blend, same_gains, _key = p[0]
-            if ix is _FULL and same_gains and blend <= 0 and self._full_owner[layer] is self.row_owner:
+            e = p[0]
+            layer = e[0]
+            if e[2] is _FULL and e[4] and e[3] <= 0 and self._full_owner[layer] is self.row_owner:
                 # the one pending row owns every joint, nothing is due, nothing blends: the Python path below
                 # would copy the row into the applied angles (and the World into ctrl), nothing else
                 synced = self._rows_c.apply(layer)

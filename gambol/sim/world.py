@@ -74,6 +74,17 @@ class _Push:
         self.state = 0   # 0 pending, 1 active, 2 done
 
 
+def exact_time_steps(dt: float) -> tuple[int, int]:
+    """(N, limit): dt is N ns exactly (the double nearest N / 1e9), and below `limit` ticks round(tc * dt, 9)
+    equals tc * N / 1e9 (an exact integer over 1e9, correctly rounded); (0, 0) when dt has more than 9 decimals.
+    The limit keeps tc * N exact (< 2**53) and tc * dt's error (tc * ulp(dt) / 2 from dt, plus the product's own
+    rounding) under ~1.3e-10 s, below the 0.5e-9 s that could move round()'s 9th decimal."""
+    n = round(dt * 1e9)
+    if n <= 0 or n / 1e9 != dt:
+        return 0, 0
+    return n, int(min(2 ** 53 // n, 1e-10 / (dt * 2.3e-16)))
+
+
 def _as_slice(index: np.ndarray):
     """A slice when the indices are consecutive (views, cheaper than fancy indexing), else the array."""
     if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
@@ -118,6 +129,7 @@ class World:
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
         self.substeps = int(round(ratio))
+        self._dt_ns, self._exact_ticks = exact_time_steps(self.control_dt)
         self.ks_global = float(ks_global)
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
@@ -357,13 +369,21 @@ class World:
     @property
     def time(self) -> float:
         tc = self.tick_count
-        if tc != self._time_tick:     # round(x, 9) costs ~0.5 us and the tick asks twice: once a tick
+        if tc != self._time_tick:     # round(x, 9) costs ~0.6 us and the tick asks twice: once a tick
             self._time_tick = tc
-            self._time_now = round(tc * self.control_dt, 9)
+            if tc < self._exact_ticks:
+                # the same float, 5x cheaper: control_dt is N ns exactly, so round(tc * dt, 9) is the double
+                # nearest tc * N / 1e9, which one correctly rounded division of exact integers gives
+                # (tc * N < 2**53 and |tc * dt - tc * N / 1e9| far below 0.5 ns; tests/test_simtick.py checks)
+                self._time_now = tc * self._dt_ns / 1e9
+            else:
+                self._time_now = round(tc * self.control_dt, 9)
         return self._time_now
 
     _time_tick = -1
     _time_now = 0.0
+    _exact_ticks = 0        # ticks below which time is tc * _dt_ns / 1e9 (0: always round())
+    _dt_ns = 0
 
     # =============================================================================================
     # set-up helpers
@@ -645,9 +665,19 @@ class World:
         m, d = self.model, self.data
         step = mujoco.mj_step
         after = self._mod_after
-        if self._tick_idle(plan):
+        hooks_idle = self._substep_hooks_idle
+        quiet = not plan and (hooks_idle is None or hooks_idle())
+        k = self._kernel
+        if quiet and not self._armed:
             # nothing to do between substeps: one call runs them all (bit-identical to stepping one by one)
             step(m, d, self.substeps)
+        elif quiet and k is not None:
+            # only the limit springs between substeps (the idle hooks and an empty plan do nothing): in C
+            springs = k.springs
+            for _ in range(self.substeps):
+                excess = springs()
+                step(m, d)
+            self._max_excess = excess
         else:
             for k in range(self.substeps):
                 self._substep_before(k, plan)
@@ -699,7 +729,13 @@ class World:
             self._write_actuators()
         plan = self._push_plan(now) if self._pushes else {}
         if self.limit_springs_on:
-            self._arm_limit_springs()
+            k = self._kernel
+            if k is None:
+                self._arm_limit_springs_py()
+            else:      # _arm_limit_springs, inline (once a tick)
+                mask = k.arm(self._armed)
+                if mask is not None:
+                    self._rearm(np.frombuffer(mask, dtype=bool), in_c=True)
         return plan
 
     def _arm_limit_springs(self) -> None:
@@ -830,7 +866,8 @@ class World:
                     if on:
                         s.fired += 1
                     self.emit(s.event, name=s.name, type=s.kind, body=s.body, value=round(value, 6), active=on)
-        z = self.root_height()
+        k = self._kernel
+        z = self.root_height() if k is None or self._root_free_qadr is None else k.qpos(self._root_free_qadr + 2)
         if z < self._stats["min_root_height"]:
             self._stats["min_root_height"] = z
         if not self._fallen and z < FALL_FRACTION * self.standing_height:
