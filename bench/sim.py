@@ -9,9 +9,10 @@
   bare mj_step time measured just before each (lockstep_*hz_bare_step_us: this machine's speed moves).
 - baselines (issue 20; bench/_baseline.py): bare pyzmq round trips (`bare_pyzmq_rtt_us`, a plain pyzmq echo
   process) and bare physics (`lockstep_*hz_bare_rtf`: simulated seconds per wall second of bare mj_step of
-  the same standing humanoid at the same 500 Hz physics) are measured in blocks right before and after each
-  lockstep run; `lockstep_*hz_ratio` = lockstep_rtf / bare_rtf of that run (median over the runs); the same
-  for the in-process runs (`lockstep_100hz_in_process_bare_rtf`, `lockstep_100hz_in_process_ratio`).
+  the same standing humanoid at the same 500 Hz physics, half the run's simulated time before it and half
+  after) are measured in blocks right before and after each lockstep run; `lockstep_*hz_ratio` =
+  lockstep_rtf / bare_rtf of that run (median over the runs); the same for the in-process runs
+  (`lockstep_100hz_in_process_bare_rtf`, `lockstep_100hz_in_process_ratio`).
 - lockstep_rtf_100hz_in_process: the same graph at 100 Hz with its Python nodes in one process
   (gambol/inprocess.py), median of three runs, each with the bare mj_step time measured just before it.
 - realtime_late_fraction: late control ticks / all ticks of the same graph in realtime mode (60 s;
@@ -57,11 +58,14 @@ def _bare_step_us(steps: int = 2000) -> float:
     return round((time.perf_counter() - t0) / steps * 1e6, 2)
 
 
-def _bare_rtf(world: Any) -> float:
-    """Simulated seconds per wall second of bare mj_step of ``world``'s scene (1 simulated second)."""
+def _bare_rtf(world: Any, sim_s: float) -> float:
+    """Simulated seconds per wall second of bare mj_step of ``world``'s scene over ``sim_s`` simulated seconds.
+    The callers give half the lockstep run's simulated time on each side of it: a bare block of a fixed
+    second took ~15 ms of wall time beside a run of ~1 s, so a burst of load in either one alone moved the
+    ratio."""
     from gambol.benches._baseline import bare_wall_per_sim_s
 
-    return 1.0 / bare_wall_per_sim_s(world.model, world.data, 1.0)
+    return 1.0 / bare_wall_per_sim_s(world.model, world.data, sim_s)
 
 
 def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
@@ -80,17 +84,18 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                            "bare_step_us": step["bare_step_us"]}
     scene = World("flat", initial_pose="Stand")
     zmq_bare = BarePyzmq().open()  # its echo process ends at close() below, or at exit on an error
+    duration = 5.0 if quick else 20.0  # simulated seconds of each lockstep run
     for rate in (100, 500):
         say(f"lockstep graph at {rate} Hz control ...")
         # three runs, the median reported with all of them: this machine's speed moves from one run to the next
         reps, bare, bare_rtf = [], [], []
         for _ in range(1 if quick else 3):
             bare.append(_bare_step_us())
-            before = _bare_rtf(scene)
+            before = _bare_rtf(scene, 0.5 * duration)
             zmq_bare.block(500)
-            reps.append(_run(5.0 if quick else 20.0, True, rate))
+            reps.append(_run(duration, True, rate))
             zmq_bare.block(500)
-            bare_rtf.append(0.5 * (before + _bare_rtf(scene)))  # the bare physics of the run's minutes
+            bare_rtf.append(0.5 * (before + _bare_rtf(scene, 0.5 * duration)))  # the bare physics of the run's minutes
         rtfs = [r["realtime_factor"] for r in reps]
         ratios = [r / b for r, b in zip(rtfs, bare_rtf, strict=True)]
         out[f"lockstep_{rate}hz_bare_rtf"] = round(sorted(bare_rtf)[len(bare_rtf) // 2], 2)
@@ -108,11 +113,11 @@ def run(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     reps, bare, bare_rtf = [], [], []
     for _ in range(1 if quick else 3):
         bare.append(_bare_step_us())
-        before = _bare_rtf(scene)
+        before = _bare_rtf(scene, 0.5 * duration)
         zmq_bare.block(500)
-        reps.append(_run(5.0 if quick else 20.0, True, 100, in_process=True))
+        reps.append(_run(duration, True, 100, in_process=True))
         zmq_bare.block(500)
-        bare_rtf.append(0.5 * (before + _bare_rtf(scene)))
+        bare_rtf.append(0.5 * (before + _bare_rtf(scene, 0.5 * duration)))
     rtfs = [r["realtime_factor"] for r in reps]
     ratios = [r / b for r, b in zip(rtfs, bare_rtf, strict=True)]
     out["lockstep_rtf_100hz_in_process"] = sorted(rtfs)[len(rtfs) // 2]
