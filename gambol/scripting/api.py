@@ -68,7 +68,8 @@ def _vec3(value: Any, what: str) -> np.ndarray:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise ScriptAPIError(f"{what}: expected three numbers [x, y, z], got {value!r}") from None
-    if arr.size != 3 or not np.all(np.isfinite(arr)):
+    # finiteness per item on plain floats: the same answer as np.all(np.isfinite(arr)), a few us cheaper a call
+    if arr.size != 3 or not all(map(math.isfinite, arr.tolist())):
         raise ScriptAPIError(f"{what}: expected three finite numbers [x, y, z], got {value!r}")
     return arr
 

@@ -93,6 +93,7 @@ class Sequencer(Controller):
         self.driven = np.zeros(n, dtype=bool)
         self._driven_names: list[str] = []
         self._driven_idx = np.zeros(0, dtype=int)
+        self._yaw_states: dict[int, tuple[StateSpec, bool]] = {}
         self.seq: SequenceSpec | None = None
         self.state: StateSpec | None = None
         self.t_enter = 0.0
@@ -476,7 +477,7 @@ class Sequencer(Controller):
             lean = None if steer is None else (self.lean_offset(), steer.lean_lo, steer.lean_hi)
             if st.clip_follow is not None:
                 lean = self._follow_lean(st, view)
-            if self.heading is None and any(isinstance(t, Upright) and t.axis == "yaw" for t in st.feedback):
+            if self.heading is None and self._holds_yaw(st):
                 self.heading = Heading(view.attitude()[2])  # hold where the body faces when it starts
                 self._turned_at = view.time
             if self.heading is not None and steer is not None and steer.turn_rate:
@@ -491,6 +492,15 @@ class Sequencer(Controller):
         out.target(seq.layer, self._driven_names, q[idx],
                    ks=None if np.isnan(ksv).all() else ksv, kd=None if np.isnan(kdv).all() else kdv,
                    pose_gain=st.pose_gain, blend=0.0, expiry=seq.expiry, pose=st.pose_label)
+
+    def _holds_yaw(self, st: StateSpec) -> bool:
+        """Whether a state's feedback has a yaw Upright term (asked every tick until a heading is held: the
+        answer is a state's own, remembered by the state object)."""
+        key = id(st)
+        hit = self._yaw_states.get(key)
+        if hit is None or hit[0] is not st:
+            hit = self._yaw_states[key] = (st, any(isinstance(t, Upright) and t.axis == "yaw" for t in st.feedback))
+        return hit[1]
 
     def _follow_lean(self, st: StateSpec, view: StateView) -> tuple[float, float, float] | None:
         """Extra forward lean that keeps the root on the clip's root track (a walk's speed follows its lean):

@@ -25,12 +25,13 @@ class Names:
         self.character: set[str] = set()
 
     def update(self, state: dict[str, Any], character_bodies: list[str]) -> None:
+        # each decoded State brings new lists with the same names: compared in place, not copied first
         bodies = state["body_names"]
-        if bodies is not self.bodies and list(bodies) != self.bodies:
+        if bodies is not self.bodies and (bodies if type(bodies) is list else list(bodies)) != self.bodies:
             self.bodies = list(bodies)
             self.body_index = {n: i for i, n in enumerate(self.bodies)}
         joints = state["joint_names"]
-        if joints is not self.joints and list(joints) != self.joints:
+        if joints is not self.joints and (joints if type(joints) is list else list(joints)) != self.joints:
             self.joints = list(joints)
             self.joint_index = {n: i for i, n in enumerate(self.joints)}
         if not self.character:
@@ -38,7 +39,8 @@ class Names:
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
+    # plain floats: the same IEEE double products and sums as numpy's scalars, without their per-op cost
+    w, x, y, z = q.tolist() if type(q) is np.ndarray else q
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],

@@ -7,6 +7,7 @@ bounded near the straight-arm singularity instead of blowing up.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -33,12 +34,18 @@ def _scratch(model: mujoco.MjModel) -> mujoco.MjData:
     return entry[1]
 
 
-def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: str, target_xyz,
-             joints: list[str], *, ranges: dict[str, tuple[float, float]] | None = None, iterations: int = 100,
-             tol: float = 1e-3, damping: float = 0.05, max_step: float = 0.2,
-             data: mujoco.MjData | None = None) -> IKResult:
-    """Move the chain `joints` so the site (or body) reaches `target_xyz`; every other joint stays at
-    q_current_full."""
+_CHAINS: dict[tuple, tuple] = {}
+
+
+def _chain(model: mujoco.MjModel, effector_site: str, joints: list[str],
+           ranges: dict[str, tuple[float, float]] | None) -> tuple:
+    """(site, body, qadr, dadr, lo, hi) of an effector and chain: looked up once per model, effector, chain and
+    ranges (an IK re-solved every control tick asks for the same chain each time)."""
+    key = (id(model), effector_site, tuple(joints),
+           None if ranges is None else tuple((j, tuple(ranges[j])) for j in joints if j in ranges))
+    hit = _CHAINS.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1]
     site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, effector_site)
     body = -1
     if site < 0:
@@ -63,12 +70,37 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
             lo[k], hi[k] = ranges[name]
         elif model.jnt_limited[jid]:
             lo[k], hi[k] = model.jnt_range[jid]
+    for a in (qadr, dadr, lo, hi):
+        a.setflags(write=False)  # shared by every solve of this chain
+    if len(_CHAINS) > 256:
+        _CHAINS.clear()
+    _CHAINS[key] = (model, (site, body, qadr, dadr, lo, hi))
+    return site, body, qadr, dadr, lo, hi
+
+
+def _allclose(a: list[float], b: list[float]) -> bool:
+    """``np.allclose(a, b, atol=1e-9)`` (rtol 1e-5) on plain floats, term for term numpy's isclose: |a - b| <=
+    atol + rtol |b| with b finite, or a == b. The same answer, without numpy's ~20 us of set-up per call."""
+    for x, y in zip(a, b, strict=True):
+        if not ((abs(x - y) <= 1e-9 + 1e-05 * abs(y) and math.isfinite(y)) or x == y):
+            return False
+    return True
+
+
+def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: str, target_xyz,
+             joints: list[str], *, ranges: dict[str, tuple[float, float]] | None = None, iterations: int = 100,
+             tol: float = 1e-3, damping: float = 0.05, max_step: float = 0.2,
+             data: mujoco.MjData | None = None) -> IKResult:
+    """Move the chain `joints` so the site (or body) reaches `target_xyz`; every other joint stays at
+    q_current_full."""
+    site, body, qadr, dadr, lo, hi = _chain(model, effector_site, joints, ranges)
     target = np.asarray(target_xyz, dtype=float).reshape(3)
     d = data if data is not None else _scratch(model)
     d.qpos[:] = q_current_full
     d.qpos[qadr] = np.clip(d.qpos[qadr], lo, hi)
     jacp = np.zeros((3, model.nv))
     lam2 = damping * damping
+    reg = lam2 * np.eye(3)  # the same array every iteration: built once
     err_norm = np.inf
     it = 0
     converged = False
@@ -86,18 +118,18 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         else:
             mujoco.mj_jacBody(model, d, jacp, None, body)
         J = jacp[:, dadr]
-        dq = J.T @ np.linalg.solve(J @ J.T + lam2 * np.eye(3), err)
+        dq = J.T @ np.linalg.solve(J @ J.T + reg, err)
         q = d.qpos[qadr]
         blocked = ((q <= lo + 1e-9) & (dq < 0)) | ((q >= hi - 1e-9) & (dq > 0))
         if blocked.any() and not blocked.all():
             # a joint pinned at its limit: solve again without it so the others keep making progress
             Jf = J * ~blocked
-            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + lam2 * np.eye(3), err)
+            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + reg, err)
         biggest = float(np.abs(dq).max()) if dq.size else 0.0
         if biggest > max_step:
             dq *= max_step / biggest
-        q_new = np.clip(d.qpos[qadr] + dq, lo, hi)
-        if np.allclose(q_new, d.qpos[qadr], atol=1e-9):
+        q_new = np.clip(q + dq, lo, hi)
+        if _allclose(q_new.tolist(), q.tolist()):
             converged = True   # stuck against limits or as close as it gets
             break
         d.qpos[qadr] = q_new
