@@ -77,18 +77,22 @@ def polygon_signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
     inside = True
     worst = -math.inf
     best_out = math.inf
+    # the edge tests on plain floats (the same IEEE products and sums numpy's scalars make, at a fraction of
+    # their cost: this runs every tick per foot); the distance to an edge on the arrays as before
+    pts = poly.tolist() if type(poly) is np.ndarray else [[float(c) for c in v] for v in poly]
+    px, py = float(p[0]), float(p[1])
     for i in range(n):
-        a, b = poly[i], poly[(i + 1) % n]
-        edge = b - a
-        length = math.hypot(edge[0], edge[1])
+        (ax, ay), (bx, by) = pts[i], pts[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        length = math.hypot(ex, ey)
         if length < 1e-12:
             continue
         # outward normal of a CCW polygon is (edge_y, -edge_x)
-        side = ((p[0] - a[0]) * edge[1] - (p[1] - a[1]) * edge[0]) / length
+        side = ((px - ax) * ey - (py - ay) * ex) / length
         worst = max(worst, side)
         if side > 0:
             inside = False
-            best_out = min(best_out, _segment_distance(a, b, p))
+            best_out = min(best_out, _segment_distance(poly[i], poly[(i + 1) % n], p))
     if inside:
         return float(worst)
     return float(best_out)

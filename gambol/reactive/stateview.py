@@ -37,13 +37,12 @@ class StateView:
         self.contacts: list[dict[str, Any]] = list(state.get("contacts") or [])
         self.standing_height = float(state.get("standing_height") or 0.0)
         cache = index_cache if index_cache is not None else {}
-        key_j = tuple(self.joint_names)
-        key_b = tuple(self.body_names)
-        if cache.get("jkey") != key_j:
-            cache["jkey"] = key_j
+        # the index maps change only with the name lists (compared as lists: no tuple built per tick)
+        if cache.get("jkey") != self.joint_names:
+            cache["jkey"] = list(self.joint_names)
             cache["jidx"] = {n: i for i, n in enumerate(self.joint_names)}
-        if cache.get("bkey") != key_b:
-            cache["bkey"] = key_b
+        if cache.get("bkey") != self.body_names:
+            cache["bkey"] = list(self.body_names)
             cache["bidx"] = {n: i for i, n in enumerate(self.body_names)}
         self._jidx: dict[str, int] = cache["jidx"]
         self._bidx: dict[str, int] = cache["bidx"]
