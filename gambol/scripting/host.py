@@ -545,7 +545,8 @@ class ScriptHost(Controller):
                 held.update(self.mirror.joint_names[i] for i in np.nonzero(s.ctx.book.driven)[0])
         merged = merge(books, self.mirror.joint_names, t)
         joints = merged.joints if merged is not None else []
-        gone = [j for j in self.sent.get(self.character, []) if j not in set(joints) and j not in held]
+        now_sent = set(joints)  # once, not once per joint of the last tick's targets
+        gone = [j for j in self.sent.get(self.character, []) if j not in now_sent and j not in held]
         if gone:
             out.release(LAYER, gone, blend=self.release_blend)
         if merged is not None:
