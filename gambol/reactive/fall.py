@@ -24,6 +24,7 @@ import numpy as np
 
 from gambol.params import Param
 from gambol.sim.roles import roles_of
+from gambol.vec import norm
 
 from .base import ReactiveController, Targets
 from .character import by_roles, role_joint
@@ -220,7 +221,7 @@ class ProtectiveFallController(ReactiveController):
         now_dir = fall_direction(view, p["pelvis"])
         a = min(1.0, p["turn_rate"] * dt)
         d = (1.0 - a) * self.direction + a * now_dir
-        n = float(np.linalg.norm(d))
+        n = norm(d)
         self.direction = d / n if n > 1e-9 else self.direction
         w = self.pose_weights()
         q: dict[str, float] = {}
@@ -260,7 +261,7 @@ class ProtectiveFallController(ReactiveController):
         p = self.params
         h = view.standing_height or 1.0
         low = float(view.pos(p["pelvis"])[2]) < p["lying_height"] * h
-        still = float(np.linalg.norm(view.com_vel)) < p["settle_speed"]
+        still = norm(view.com_vel) < p["settle_speed"]
         if low and still:
             if self.still_since is None:
                 self.still_since = view.time

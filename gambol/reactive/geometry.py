@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from gambol.vec import mat3, norm
+
 GRAVITY = 9.81
 
 
@@ -19,26 +21,26 @@ def quat_to_mat(q: np.ndarray) -> np.ndarray:
     w, x, y, z = (float(v) for v in q)
     n = w * w + x * x + y * y + z * z
     s = 2.0 / n if n > 0 else 0.0
-    return np.array([
-        [1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
-        [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
-        [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)],
-    ])
+    return mat3(
+        1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y),
+        s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x),
+        s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y),
+    )
 
 
 def rot_x(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return mat3(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 
 
 def rot_y(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return mat3(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 
 
 def rot_z(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return mat3(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 
 
 def yaw_of(R: np.ndarray) -> float:
@@ -71,7 +73,7 @@ def polygon_signed_distance(poly: np.ndarray, p: np.ndarray) -> float:
     if n == 0:
         return math.inf
     if n == 1:
-        return float(np.linalg.norm(p - poly[0]))
+        return norm(p - poly[0])
     if n == 2:
         return _segment_distance(poly[0], poly[1], p)
     inside = True
@@ -102,7 +104,7 @@ def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
     ab = b - a
     denom = float(ab @ ab)
     t = 0.0 if denom < 1e-18 else max(0.0, min(1.0, float((p - a) @ ab) / denom))
-    return float(np.linalg.norm(a + t * ab - p))
+    return norm(a + t * ab - p)
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from gambol.vec import norm
+
 from .geometry import clamp, rot2, yaw_of
 from .stateview import StateView
 
@@ -24,7 +26,7 @@ def heading_direction(state: StateView | dict[str, Any], direction_xy, pelvis: s
     """A world-frame horizontal direction expressed in the character's heading frame (unit, x forward, y left)."""
     view = _view(state)
     d = rot2(yaw_of(view.rot(pelvis))).T @ np.asarray(direction_xy, dtype=float)[:2]
-    n = float(np.linalg.norm(d))
+    n = norm(d)
     return d / n if n > 1e-9 else np.array([1.0, 0.0])
 
 
@@ -33,7 +35,7 @@ def fall_direction(state: StateView | dict[str, Any], pelvis: str = "Pelvis") ->
     or, when it is nearly still, the horizontal offset of the COM from the middle of the support."""
     view = _view(state)
     v = view.com_vel[:2]
-    if float(np.linalg.norm(v)) > 0.15:
+    if norm(v) > 0.15:
         return heading_direction(view, v, pelvis)
     if len(view.support):
         return heading_direction(view, view.com[:2] - view.support.mean(axis=0), pelvis)

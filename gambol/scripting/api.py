@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gambol.vec import norm
+
 from .targets import TargetBook
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -387,7 +389,7 @@ class Skeleton:
         if entry is None:
             return math.nan
         target, site = entry
-        return float(np.linalg.norm(ctx.mirror.position(ctx.state, site) - target))
+        return norm(ctx.mirror.position(ctx.state, site) - target)
 
     # ---- attachments -----------------------------------------------------------------------------------
     @twin("attachLink")
@@ -688,7 +690,7 @@ class Skeleton:
         else:
             fwd = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 0.0])
         fwd = fwd * sign
-        n = float(np.linalg.norm(fwd))
+        n = norm(fwd)
         return fwd / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
 
 
@@ -782,7 +784,7 @@ class _Functions:
         if within is None:
             return True
         ref = ctx.mirror.root if of is None or isinstance(of, Skeleton) else str(of)
-        return float(np.linalg.norm(ctx.body_pos(name) - ctx.body_pos(ref))) <= float(within)
+        return norm(ctx.body_pos(name) - ctx.body_pos(ref)) <= float(within)
 
     @twin("getNearbyObjects")
     def get_nearby_objects(self, radius: float = 1.0, of: Any = None) -> list[str]:
@@ -799,7 +801,7 @@ class _Functions:
             if n in mine:
                 continue
             p = ctx.body_pos(n)
-            d = min(float(np.linalg.norm(p - r)) for r in refs)
+            d = min(norm(p - r) for r in refs)
             if d <= radius:
                 out.append((d, n))
         return [n for _d, n in sorted(out)]
@@ -807,7 +809,7 @@ class _Functions:
     @twin("getDistance")
     def get_distance(self, a: str, b: str) -> float:
         """Distance (m) between two bodies or sites."""
-        return float(np.linalg.norm(self._ctx.body_pos(a) - self._ctx.body_pos(b)))
+        return norm(self._ctx.body_pos(a) - self._ctx.body_pos(b))
 
     # ---- time, input, events ---------------------------------------------------------------------------
     @twin("getTime")

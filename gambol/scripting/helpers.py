@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from gambol.vec import norm
+
 LEG_ROLES = ("hip_flexion", "knee_flexion", "ankle_flexion")
 SIDES = ("right_", "left_")
 # the deep crouch by roles (deg, anatomical) when the library has no `deep` pose: soles kept flat
@@ -183,7 +185,7 @@ def _segment(skeleton: Any, joint: str) -> tuple[str, float]:
     jid = m.model.joint(joint).id
     body = int(m.model.jnt_bodyid[jid])
     children = [b for b in range(m.model.nbody) if int(m.model.body_parentid[b]) == body]
-    length = float(np.linalg.norm(m.model.body_pos[children[0]])) if children else 0.0
+    length = norm(m.model.body_pos[children[0]]) if children else 0.0
     return m.model.body(body).name, length
 
 
@@ -230,9 +232,9 @@ def place_feet_under_com(skeleton: Any, lead: float = 0.05, knee_deg: float | No
 def fall_direction(skeleton: Any) -> np.ndarray:
     """Unit horizontal direction the character is falling in (COM velocity, else COM offset from support)."""
     v = skeleton.get_com_velocity()[:2]
-    if float(np.linalg.norm(v)) < 0.05:
+    if norm(v) < 0.05:
         v = skeleton.get_com()[:2] - support_center(skeleton)
-    n = float(np.linalg.norm(v))
+    n = norm(v)
     return v / n if n > 1e-6 else skeleton.get_facing()[:2]
 
 
@@ -304,10 +306,10 @@ def reach_toward(skeleton: Any, position: Any, effector: str = "right_hand", rea
     if reach is None:
         reach = _arm_length(skeleton, sh, effector)
     d = p - origin
-    n = float(np.linalg.norm(d))
+    n = norm(d)
     goal = p if n <= reach or n < 1e-9 else origin + d * (reach * 0.999 / n)
     skeleton.set_ik_target(goal, effector=effector)
-    return float(np.linalg.norm(p - goal))
+    return norm(p - goal)
 
 
 def _arm_length(skeleton: Any, shoulder: str, effector: str) -> float:
@@ -316,10 +318,10 @@ def _arm_length(skeleton: Any, shoulder: str, effector: str) -> float:
     m = ctx.mirror
     total = 0.0
     b = int(m.model.site_bodyid[m.site_id(site)])
-    total += float(np.linalg.norm(m.model.site_pos[m.site_id(site)]))
+    total += norm(m.model.site_pos[m.site_id(site)])
     stop = m.body_id(shoulder)
     while b > 0 and b != stop:
-        total += float(np.linalg.norm(m.model.body_pos[b]))
+        total += norm(m.model.body_pos[b])
         b = int(m.model.body_parentid[b])
     return total
 

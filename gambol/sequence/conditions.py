@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from gambol.vec import norm
+
 from .view import StateView
 
 KINDS = ("height_below", "height_above", "com_velocity", "region", "foot_loaded", "contact", "near", "sim")
@@ -69,6 +71,6 @@ def evaluate(kind: str, p: dict[str, Any], view: StateView, was_active: bool, st
         touching = view.touching(p["a"], p["b"])
         return touching and f >= float(p.get("min_force", 0.0)), f
     if kind == "near":
-        dist = float(np.linalg.norm(view.pos(p["a"]) - view.pos(p["b"])))
+        dist = norm(view.pos(p["a"]) - view.pos(p["b"]))
         return dist < float(p["distance"]), dist
     raise ValueError(f"sensor kind {kind!r} is not evaluated by the sequencer")

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from gambol.vec import norm
+
 from .catalog import ANY_BODY, ANY_CHARACTER, GROUND_NAMES
 
 
@@ -95,11 +97,11 @@ class StateView:
             rot = _quat_to_mat(self.quat(self.root))
             fwd = rot[:, 0].copy()
             fwd[2] = 0.0
-            n = float(np.linalg.norm(fwd))
+            n = norm(fwd)
             if n < 1e-6:                    # lying flat: heading from the up axis instead
                 fwd = rot[:, 2].copy()
                 fwd[2] = 0.0
-                n = float(np.linalg.norm(fwd)) or 1.0
+                n = norm(fwd) or 1.0
             fwd /= n
             left = np.array([-fwd[1], fwd[0], 0.0])
             up = rot[:, 2]
@@ -124,7 +126,7 @@ class StateView:
         if axis in ("x", "y", "z"):
             return float(vec["xyz".index(axis)])
         if axis == "speed":
-            return float(np.linalg.norm(vec[:2]))
+            return norm(vec[:2])
         fwd, left, _, _ = self.frame()
         if axis == "forward":
             return float(vec @ fwd)
