@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gambol.sim.roles import Roles
+from gambol.vec import norm
 
 from .stateview import StateView
 
@@ -69,7 +70,7 @@ class AnkleStrategy:
     def heading(self, view: StateView) -> tuple[np.ndarray, np.ndarray]:
         f = view.rot(self.pelvis) @ self.roles.forward_axis()
         f = np.array([f[0], f[1]])
-        n = float(np.linalg.norm(f))
+        n = norm(f)
         f = f / n if n > 1e-9 else np.array([1.0, 0.0])
         return f, np.array([-f[1], f[0]])
 

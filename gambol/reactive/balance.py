@@ -27,6 +27,7 @@ import numpy as np
 from gambol.control import params_from_yaml
 from gambol.params import Param
 from gambol.sim.roles import roles_of
+from gambol.vec import norm
 
 from .ankle import AnkleStrategy
 from .ankle import required_roles as ankle_roles
@@ -183,7 +184,7 @@ class BalanceController(ReactiveController):
         else:
             upright = tilt_of(view.rot(pel)) < math.radians(15.0)
             high = view.pos(pel)[2] > self.params["rearm_height"] * h
-        slow = float(np.linalg.norm(view.com_vel)) < 0.3
+        slow = norm(view.com_vel) < 0.3
         if upright and high and slow and len(self.feet_down(view)) == 2 and \
                 not (view.bodies_touching_ground(self._nonfeet(view)) - self.feet_bodies):
             return "activate"
@@ -216,7 +217,7 @@ class BalanceController(ReactiveController):
         ref_sides = [s for s in self.legs_names if s in down or soles[s][2] < ground_z + p["near_ground"]]
         if len(ref_sides) == 2 and p["lunge_hold"] and self._far_apart(soles, H2):
             # a lunge after a long step: hold the COM over the foot that caught it until the closing step
-            ref_sides = [min(ref_sides, key=lambda s: float(np.linalg.norm(soles[s][:2] - view.com[:2])))]
+            ref_sides = [min(ref_sides, key=lambda s: norm(soles[s][:2] - view.com[:2]))]
         ref = np.mean([soles[s] for s in ref_sides], axis=0)
         self._update_anchors(view, down, ground_z)
         e = H2.T @ (view.com[:2] - ref[:2]) - np.asarray(p["com_offset"], dtype=float)
@@ -242,7 +243,7 @@ class BalanceController(ReactiveController):
 
         if self.mode == STAND:
             # standing still again for rest_time: the step count (and the full hip strategy) is restored
-            if cp_out < 0.0 and float(np.linalg.norm(view.com_vel[:2])) < 0.05:
+            if cp_out < 0.0 and norm(view.com_vel[:2]) < 0.05:
                 if self.still_since == math.inf:
                     self.still_since = view.time
                 elif view.time - self.still_since >= p["rest_time"]:
@@ -257,7 +258,7 @@ class BalanceController(ReactiveController):
                 # a fast push (COM speed over early_speed) gets its first step at early_margin: early for big
                 # pushes only, so a small push that the ankles can take is not answered by a step
                 if self.steps == 0:
-                    fast = float(np.linalg.norm(view.com_vel[:2])) > p["early_speed"]
+                    fast = norm(view.com_vel[:2]) > p["early_speed"]
                     margin = p["early_margin"] if fast else p["first_step_margin"]
                 else:
                     margin = p["step_margin"]
@@ -293,7 +294,7 @@ class BalanceController(ReactiveController):
                yaw: float, pelvis: np.ndarray, ground_z: float, stand_h: float) -> None:
         p = self.params
         shift = -p["kp_com"] * e - p["kd_com"] * v
-        n = float(np.linalg.norm(shift))
+        n = norm(shift)
         if n > p["max_shift"]:
             shift *= p["max_shift"] / n
         target = pelvis.copy()
@@ -316,7 +317,7 @@ class BalanceController(ReactiveController):
         ay, ax = leg.flat_ankle(R_pelvis, hy, hx, 0.0, kn)
         if toe_off:
             # out of reach: the straight leg ends short of the ground; keep the toe down instead (heel rise)
-            excess = float(np.linalg.norm(d - leg.hip)) - 0.995 * (leg.l1 + leg.l2)
+            excess = norm(d - leg.hip) - 0.995 * (leg.l1 + leg.l2)
             if excess > 0.0:
                 ay -= math.asin(min(1.0, excess / self.params["toe_length"]))
         n = leg.names
@@ -337,9 +338,9 @@ class BalanceController(ReactiveController):
         apart = np.abs(rel["right"] - rel["left"])
         if apart[0] < p["close_distance"] and apart[1] < p["close_width"]:
             return
-        if float(np.linalg.norm(view.com_vel[:2])) > p["close_speed"]:
+        if norm(view.com_vel[:2]) > p["close_speed"]:
             return
-        planted = min(rel, key=lambda s: float(np.linalg.norm(rel[s])))
+        planted = min(rel, key=lambda s: norm(rel[s]))
         if planted not in down or polygon_signed_distance(self.sole_polygon(view, [planted]), cp) > 0.0:
             return
         self._begin(view, "left" if planted == "right" else "right", closing=True)
@@ -407,11 +408,11 @@ class BalanceController(ReactiveController):
             sole = st[:2] + H2 @ rel
             off = H2 @ self.sole_center[:2]
             return np.array([sole[0] - off[0], sole[1] - off[1], ground_z - self.sole_center[2]])
-        dist = float(np.linalg.norm(rel))
+        dist = norm(rel)
         if dist > 1e-6:
             # beyond the capture point, the more the faster the COM: a foot at the capture point only stops the
             # body in the ideal pendulum (late touchdown, a soft knee and the swing's own reaction leave speed)
-            beyond = p["step_bias"] + p["step_gain"] * float(np.linalg.norm(view.com_vel[:2]))
+            beyond = p["step_bias"] + p["step_gain"] * norm(view.com_vel[:2])
             rel = rel * ((dist + beyond) / dist)
         rel[0] = clamp(rel[0], -p["max_step_back"], p["max_step"])
         w, wmax = p["min_width"], p["max_width"]
@@ -440,7 +441,7 @@ class BalanceController(ReactiveController):
         stance_side = "left" if self.swing_side == "right" else "right"
         stance = self.legs[stance_side]
         touched = view.touching(swing.names.foot, self.leg_bodies)
-        near = float(np.linalg.norm(view.pos(swing.names.foot)[:2] - self.land_target[:2])) < 0.06
+        near = norm(view.pos(swing.names.foot)[:2] - self.land_target[:2]) < 0.06
         if (touched and ((s >= 0.5 and near) or s >= 0.9)) or s >= 1.6:
             self.mode = STAND
             self.stand_since = view.time
@@ -468,12 +469,13 @@ class BalanceController(ReactiveController):
                           sides: list[str]) -> float:
         """Pelvis height: standing height, lowered so every listed leg reaches its foot with a bent knee."""
         z = ground_z + stand_h
+        R_yaw = rot_z(view.yaw(self.params["pelvis"]))  # the same for every side: built once
         for s in sides:
             leg = self.legs[s]
-            hip = pelvis_target + rot_z(view.yaw(self.params["pelvis"])) @ leg.hip    # upright pelvis
+            hip = pelvis_target + R_yaw @ leg.hip    # upright pelvis
             ankle = self.anchor[s]
             reach = 0.97 * (leg.l1 + leg.l2)
-            dxy = float(np.linalg.norm(ankle[:2] - hip[:2]))
+            dxy = norm(ankle[:2] - hip[:2])
             if dxy < reach:
                 z = min(z, ankle[2] + math.sqrt(reach * reach - dxy * dxy) - leg.hip[2])
         return z

@@ -41,6 +41,7 @@ import numpy as np
 
 from gambol.params import Param
 from gambol.sim.roles import roles_of
+from gambol.vec import norm
 
 from .base import ReactiveController, Targets
 from .character import CENTRAL_ROLES, by_roles, role_joint
@@ -263,7 +264,7 @@ class GetUpController(ReactiveController):
         p = self.params
         h = view.standing_height or 1.0
         low = float(view.pos(p["pelvis"])[2]) < p["lying_height"] * h
-        still = float(np.linalg.norm(view.com_vel)) < p["still_speed"]
+        still = norm(view.com_vel) < p["still_speed"]
         if low and still:
             if self.still_since is None:
                 self.still_since = view.time
@@ -327,7 +328,7 @@ class GetUpController(ReactiveController):
             body = self._role_body(str(hp.get("body", self.params["pelvis"])))
             self._pending_pushes.append((body, fw, dur))
             key = f"push_{body}_Ns"
-            self.help_s[key] = round(self.help_s.get(key, 0.0) + float(np.linalg.norm(fw)) * dur, 6)
+            self.help_s[key] = round(self.help_s.get(key, 0.0) + norm(fw) * dur, 6)
             self._pending_events.append(("help", {"op": "push", "body": body, "force": [round(x, 3) for x in fw],
                                                   "duration": dur}))
 
@@ -375,7 +376,7 @@ class GetUpController(ReactiveController):
             target = feet[:2] + H @ np.array([float(a.get("ahead", 0.05)), 0.0])
             fxy = float(a.get("kp_xy", 800.0)) * (target - view.com[:2]) - float(a.get("kd_xy", 150.0)) * vel[:2]
         f = np.array([fxy[0], fxy[1], fz])
-        n = float(np.linalg.norm(f))
+        n = norm(f)
         fmax = float(a.get("max", 300.0))
         if n > fmax:
             f *= fmax / n
@@ -416,7 +417,7 @@ class GetUpController(ReactiveController):
             return False
         if "chest_down" in until and -float(view.rot(p["torso"])[2, 0]) < float(until["chest_down"]):
             return False
-        if "still" in until and float(np.linalg.norm(view.com_vel)) > float(until["still"]):
+        if "still" in until and norm(view.com_vel) > float(until["still"]):
             return False
         if "com_over_feet" in until and abs(self._com_behind_feet(view)) > float(until["com_over_feet"]):
             return False

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gambol.sim.roles import Roles
+from gambol.vec import norm
 
 from .geometry import rot_x, rot_y, rot_z
 from .stateview import StateView
@@ -77,8 +78,8 @@ class LegModel:
     def from_state(cls, view: StateView, names: LegNames, pelvis: str) -> LegModel:
         Rp = view.rot(pelvis)
         hip = Rp.T @ (view.pos(names.thigh) - view.pos(pelvis))
-        l1 = float(np.linalg.norm(view.pos(names.shin) - view.pos(names.thigh)))
-        l2 = float(np.linalg.norm(view.pos(names.foot) - view.pos(names.shin)))
+        l1 = norm(view.pos(names.shin) - view.pos(names.thigh))
+        l2 = norm(view.pos(names.foot) - view.pos(names.shin))
         return cls(names, hip, l1, l2)
 
     # -- forward ------------------------------------------------------------------------------------
@@ -103,7 +104,7 @@ class LegModel:
 
         The hip-ankle distance is clamped to [min_length, max_extension*(l1+l2)] so the knee never locks."""
         d = np.asarray(ankle_pelvis, dtype=float) - self.hip
-        length = float(np.linalg.norm(d))
+        length = norm(d)
         lo = max(min_length, abs(self.l1 - self.l2) + 1e-3)
         hi = max_extension * (self.l1 + self.l2)
         target = min(max(length, lo), hi)
