@@ -33,3 +33,19 @@ def mat3(a: float, b: float, c: float, d: float, e: float, f: float, g: float, h
     m = np.array((a, b, c, d, e, f, g, h, i), dtype=float)
     m.shape = (3, 3)
     return m
+
+
+def mean_rows(rows: Any) -> np.ndarray:
+    """``np.mean(rows, axis=0)`` for a non-empty sequence of equal-length float vectors. numpy sums along
+    axis 0 row after row (from 0.0, each row added in turn) and divides by the count; so does
+    this, without building the 2-D array and the reduction's set-up."""
+    first = rows[0]
+    if not (type(first) is np.ndarray and first.dtype == _F64 and first.ndim == 1):
+        return np.mean(rows, axis=0)
+    acc = first + 0.0   # numpy's sum starts from its identity, 0.0: a first row's -0.0 becomes +0.0 there too
+    for r in rows[1:]:
+        if not (type(r) is np.ndarray and r.dtype == _F64 and r.shape == first.shape):
+            return np.mean(rows, axis=0)
+        acc += r
+    acc /= float(len(rows))
+    return acc

@@ -43,3 +43,28 @@ def test_mat3_is_the_nested_array() -> None:
     assert got.tobytes() == want.tobytes()
     got[0, 0] = 5.0   # its own, writable data
     assert want[0, 0] == c
+
+
+def test_mean_rows_is_numpys_bit_for_bit() -> None:
+    rng = np.random.default_rng(11)
+    for n in range(1, 9):
+        for dim in (2, 3):
+            for _ in range(300):
+                rows = [rng.normal(size=dim) * 10.0 ** rng.integers(-6, 6) for _ in range(n)]
+                want = np.mean(rows, axis=0)
+                got = vec.mean_rows(rows)
+                assert got.dtype == want.dtype and got.shape == want.shape
+                assert got.tobytes() == want.tobytes(), rows
+    m = rng.normal(size=(4, 3))
+    rows = [m[0], m[1][::-1], np.array([-0.0, 0.0, -0.0])]   # views, a reversed view, signed zeros
+    assert vec.mean_rows(rows).tobytes() == np.mean(rows, axis=0).tobytes()
+    assert vec.mean_rows([np.array([-0.0, 1.0])]).tobytes() == np.mean([np.array([-0.0, 1.0])], axis=0).tobytes()
+    for n in range(1, 5):                                   # signed zeros in every position
+        for k in range(n):
+            rows = [np.array([-0.0, 1.0]) if i == k else np.array([-0.0, -1.0]) for i in range(n)]
+            assert vec.mean_rows(rows).tobytes() == np.mean(rows, axis=0).tobytes(), rows
+    mixed = [np.array([1, 2]), np.array([3.0, 4.0])]         # not all float vectors: numpy's own path
+    assert vec.mean_rows(mixed).tobytes() == np.mean(mixed, axis=0).tobytes()
+    src = [np.array([1.0, 2.0])]
+    vec.mean_rows(src)[0] = 9.0                               # its own array: the input is untouched
+    assert src[0][0] == 1.0

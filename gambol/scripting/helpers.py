@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gambol.vec import norm
+from gambol.vec import mean_rows, norm
 
 LEG_ROLES = ("hip_flexion", "knee_flexion", "ankle_flexion")
 SIDES = ("right_", "left_")
@@ -121,7 +121,7 @@ def support_center(skeleton: Any) -> np.ndarray:
             if foot in skeleton.bodies:
                 points.append(skeleton.get_link_position(foot)[:2])
     if points:
-        return np.mean(points, axis=0)
+        return mean_rows(points)
     poly = skeleton.get_support_polygon()
     return poly.mean(axis=0) if len(poly) else skeleton.get_com()[:2]
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from gambol.vec import norm
+from gambol.vec import mean_rows, norm
 
 from .catalog import ANY_BODY, ANY_CHARACTER, GROUND_NAMES
 
@@ -76,7 +76,7 @@ class StateView:
     def mean_pos(self, bodies: tuple[str, ...]) -> np.ndarray:
         if len(bodies) == 1:
             return self.pos(bodies[0])
-        return np.mean([self.pos(b) for b in bodies], axis=0)
+        return mean_rows([self.pos(b) for b in bodies])
 
     @property
     def com(self) -> np.ndarray:
