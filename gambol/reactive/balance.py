@@ -27,7 +27,7 @@ import numpy as np
 from gambol.control import params_from_yaml
 from gambol.params import Param
 from gambol.sim.roles import roles_of
-from gambol.vec import norm
+from gambol.vec import mean_rows, norm
 
 from .ankle import AnkleStrategy
 from .ankle import required_roles as ankle_roles
@@ -218,7 +218,7 @@ class BalanceController(ReactiveController):
         if len(ref_sides) == 2 and p["lunge_hold"] and self._far_apart(soles, H2):
             # a lunge after a long step: hold the COM over the foot that caught it until the closing step
             ref_sides = [min(ref_sides, key=lambda s: norm(soles[s][:2] - view.com[:2]))]
-        ref = np.mean([soles[s] for s in ref_sides], axis=0)
+        ref = mean_rows([soles[s] for s in ref_sides])
         self._update_anchors(view, down, ground_z)
         e = H2.T @ (view.com[:2] - ref[:2]) - np.asarray(p["com_offset"], dtype=float)
         v = H2.T @ view.com_vel[:2]
@@ -358,7 +358,7 @@ class BalanceController(ReactiveController):
 
     def _start_swing(self, view: StateView, cp: np.ndarray, down: list[str], H2: np.ndarray) -> None:
         # the foot on the side the capture point went; straight ahead/behind: the less loaded foot
-        mid = np.mean([self.sole_world(view, s)[:2] for s in self.legs_names], axis=0)
+        mid = mean_rows([self.sole_world(view, s)[:2] for s in self.legs_names])
         lateral = float((H2.T @ (cp - mid))[1])
         v_lat = float((H2.T @ view.com_vel[:2])[1])
         if abs(lateral) > 0.04:

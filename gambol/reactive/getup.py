@@ -41,7 +41,7 @@ import numpy as np
 
 from gambol.params import Param
 from gambol.sim.roles import roles_of
-from gambol.vec import norm
+from gambol.vec import mean_rows, norm
 
 from .base import ReactiveController, Targets
 from .character import CENTRAL_ROLES, by_roles, role_joint
@@ -371,7 +371,7 @@ class GetUpController(ReactiveController):
         fz = max(0.0, fz)
         fxy = np.zeros(2)
         if a.get("over_feet", True):
-            feet = np.mean([view.pos(f) for f in self.params["feet"]], axis=0)
+            feet = mean_rows([view.pos(f) for f in self.params["feet"]])
             H = rot2(yaw_of(view.rot(self.params["pelvis"])))
             target = feet[:2] + H @ np.array([float(a.get("ahead", 0.05)), 0.0])
             fxy = float(a.get("kp_xy", 800.0)) * (target - view.com[:2]) - float(a.get("kd_xy", 150.0)) * vel[:2]
@@ -520,7 +520,7 @@ class GetUpController(ReactiveController):
 
     def _com_behind_feet(self, view: StateView) -> float:
         p = self.params
-        feet = np.mean([view.pos(f) for f in p["feet"]], axis=0)
+        feet = mean_rows([view.pos(f) for f in p["feet"]])
         H = rot2(yaw_of(view.rot(p["pelvis"])))
         e = H.T @ (view.com[:2] - feet[:2] - H @ np.array([0.05, 0.0]))
         v = H.T @ view.com_vel[:2]
