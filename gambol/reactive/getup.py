@@ -15,9 +15,8 @@ flexion, so the body leans over its feet while it rises (rad per m; k = 0 turns 
 seconds}` rises with the balance controller's stance (feet flat, pelvis upright over the support) while
 its pelvis height goes from where it is to `to` (fraction of standing_height); `head_up: true` (or deg) turns
 the head away from the ground (fall.head_up); `mirror: right_up` mirrors the pose when the right side is up.
-The default prone and side sequences use no help at all (the body's own torques, within the actuators'
-limits); the supine default still has the assisted lift (docs/reactive.md section 4), and param `assist`
-switches prone and side to their assisted versions too.
+The default prone, side and supine sequences use no help at all (the body's own torques, within the
+actuators' limits); param `assist` switches them to their assisted versions (docs/reactive.md section 4).
 Physics help, where an animator would bend physics (all of it measured and reported in `help_s` and events):
     assist     the animator's hand: a PD force on a body (Pelvis, Head) toward a height and over the feet,
                sent as PhysicsCommand push, one `period` (0.05 s) push per period; impulse summed (N s)
@@ -88,11 +87,15 @@ PRONE_ASSISTED: list[dict[str, Any]] = [
 PRONE: list[dict[str, Any]] = [
     {"name": "arms_up", "blend": 0.39, "hold": 0.39, "timeout": 2.0, "head_up": True,
      "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
+    # the knees come under while the straight arms (forward, shoulder_y 135) prop the chest and the back is
+    # arched (waist_y -30): the head stays off the floor (it touched for 21 ticks with the arms overhead,
+    # shoulder_x 150, and the waist flexed 30: the torso tipped head-down as the hips rose)
     {"name": "knees_under", "blend": 0.49, "hold": 0.59, "timeout": 2.0, "head_up": True,
-     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0, "waist_y": 30}},
+     "pose": {"shoulder_y": 135, "shoulder_x": 15, "elbow": 10, "hip_y": 110, "knee": 140, "ankle_y": 0,
+              "waist_y": -30}},
     {"name": "hands_in", "blend": 0.39, "hold": 0.49, "timeout": 2.0, "head_up": True,
-     "pose": {"shoulder_y": 150, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0,
-              "waist_y": 30}},
+     "pose": {"shoulder_y": 120, "shoulder_x": 15, "elbow": 10, "hip_y": 120, "knee": 150, "ankle_y": 0,
+              "waist_y": 0}},
     {"name": "kneel_up", "blend": 0.73, "hold": 0.73, "timeout": 3.0, "head_up": True,
      "pose": {"shoulder_y": 60, "shoulder_x": 15, "elbow": 0, "hip_y": 60, "knee": 150, "ankle_y": 30, "waist_y": 0}},
     {"name": "toes", "blend": 0.39, "hold": 0.49, "timeout": 2.0,
@@ -127,8 +130,8 @@ ROLL: dict[str, Any] = {"name": "roll", "blend": 0.4, "hold": 0.6, "timeout": 2.
                                  "left_knee": 60, "waist_z": -45, "waist_x": -35, "waist_y": 20}}
 SIDE: list[dict[str, Any]] = [ROLL, *PRONE]
 SIDE_ASSISTED: list[dict[str, Any]] = [ROLL, *PRONE_ASSISTED]
-# On the back: the same roll by the body's own torques, reaching further (arm 120, hip 90 and knee 90 deg,
-# the leg across), onto the right side and on to the chest, then the prone sequence. It replaced sit_up ->
+# On the back, assisted (param `assist`): the same roll reaching further (arm 120, hip 90 and knee 90 deg, the
+# leg across), which stops on the side, then the assisted prone phases lift from there. It replaced sit_up ->
 # tuck -> lift, whose pelvis assist tipped the tucked body backward over its head (18 ticks of head contact
 # from lay_down supine, 8-11 after the backward falls; now none), for 10-15 % more assist impulse
 # (section 8 of docs/reactive.md).
@@ -136,11 +139,29 @@ ROLL_BACK: dict[str, Any] = {**ROLL, "name": "roll_over", "timeout": 3.0, "mirro
                              "pose": {**ROLL["pose"], "left_shoulder_y": 120, "left_hip_y": 90, "left_hip_x": -30,
                                       "left_knee": 90}}
 SUPINE_ASSISTED: list[dict[str, Any]] = [ROLL_BACK, *PRONE_ASSISTED]
-# Not reached unaided yet: roll_over stops on the right side with the right arm under the body (torso forward
-# axis z -0.29, not the chest_down 0.6) and the unassisted prone phases cannot start from there (measured from
-# lay_down supine and after the backward falls); so the supine default keeps the assisted prone tail, whose
-# lift gets up from that side-lying position. An animator's own supine sequence is used as given.
-SUPINE: list[dict[str, Any]] = SUPINE_ASSISTED
+# From the back by the body's own torques (issue 18 item 1): a wind-up, then the roll onto the chest, then the
+# prone sequence. ROLL_BACK alone stops a third of the way (torso forward axis z +0.59) and rolls back; a
+# pumping swing gets past the side: `wind` first draws the left knee up and out (hip 80, abducted 22, knee
+# 116), the left arm up (shoulder_y 52) and the right arm and leg out to the side, so the body rocks onto its
+# left a little, then `roll_over` swings the left leg across and down (knee 43), the left arm across
+# (shoulder_z -34), the right arm back overhead (shoulder_y -59) and the waist flexes, leans and twists
+# (waist_y 60, waist_x -29, waist_z -33): the rebound and the swing carry the body onto its right side and over
+# onto the chest. Found by CMA-ES over both poses, their blends and the gain (objective: chest down 1 s after
+# the prone sequence starts, from lay_down supine), rounded to whole degrees; measured in docs/reactive.md
+# section 8 (from lay_down supine and after the backward falls).
+WIND: dict[str, Any] = {"name": "wind", "blend": 0.22, "hold": 0.9, "timeout": 3.0, "head_up": True, "gain": 1.05,
+                        "pose": {"left_shoulder_y": 52, "left_shoulder_x": 11, "left_shoulder_z": 37, "left_elbow": 47,
+                                 "right_shoulder_y": -12, "right_shoulder_x": -29, "left_hip_y": 80, "left_hip_x": 22,
+                                 "left_hip_z": 18, "left_knee": 116, "right_hip_y": 4, "right_hip_x": 40,
+                                 "right_knee": 12, "waist_z": 10, "waist_x": 3, "waist_y": -12}}
+ROLL_OVER: dict[str, Any] = {"name": "roll_over", "blend": 0.32, "hold": 0.3, "timeout": 2.5, "head_up": True,
+                             "gain": 1.05, "until": {"chest_down": 0.6},
+                             "pose": {"left_shoulder_y": 66, "left_shoulder_x": 7, "left_shoulder_z": -34,
+                                      "left_elbow": 52, "right_shoulder_y": -59, "right_shoulder_x": -19,
+                                      "left_hip_y": 64, "left_hip_x": 24, "left_hip_z": 19, "left_knee": 43,
+                                      "right_hip_y": -9, "right_hip_x": -5, "right_knee": 11, "waist_z": -33,
+                                      "waist_x": -29, "waist_y": 60}}
+SUPINE: list[dict[str, Any]] = [WIND, ROLL_OVER, *PRONE]
 ASSISTED = {"prone": PRONE_ASSISTED, "supine": SUPINE_ASSISTED, "side": SIDE_ASSISTED}
 
 
@@ -171,10 +192,9 @@ class GetUpController(ReactiveController):
         "prone": Param("list", copy.deepcopy(PRONE), "phases from prone (see the module doc)"),
         "supine": Param("list", copy.deepcopy(SUPINE), "phases from supine"),
         "side": Param("list", copy.deepcopy(SIDE), "phases from lying on the side (default: roll, then prone's)"),
-        "assist": Param("bool", False, "the animator's hand: the default prone and side sequences with the helper "
-                        "forces (pelvis and head assist in lift and rise, measured in help_s); off: the body's own "
-                        "torques only (the supine default still uses them). Sequences given in prone/supine/side "
-                        "are used as given"),
+        "assist": Param("bool", False, "the animator's hand: the default prone, side and supine sequences with "
+                        "the helper forces (pelvis and head assist in lift and rise, measured in help_s); off: the "
+                        "body's own torques only. Sequences given in prone/supine/side are used as given"),
         "pose_gain": Param("float", 1.0, "ks_pose of the get-up poses", min=0.05),
         "stand_params": Param("dict", {},
                               "params of the balance stance used by `stand` phases (gambol.reactive.balance)"),
