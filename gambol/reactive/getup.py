@@ -86,7 +86,8 @@ PRONE_ASSISTED: list[dict[str, Any]] = [
 # balance controller's stance.
 PRONE: list[dict[str, Any]] = [
     {"name": "arms_up", "blend": 0.39, "hold": 0.39, "timeout": 2.0, "head_up": True,
-     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30}},
+     "pose": {"shoulder_y": 0, "shoulder_x": 150, "elbow": 10, "hip_y": 0, "knee": 0, "ankle_y": 0, "neck_y": -30,
+              "waist_y": -20}},
     # the knees come under while the straight arms (forward, shoulder_y 135) prop the chest and the back is
     # arched (waist_y -30): the head stays off the floor (it touched for 21 ticks with the arms overhead,
     # shoulder_x 150, and the waist flexed 30: the torso tipped head-down as the hips rose)
