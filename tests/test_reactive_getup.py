@@ -1,5 +1,6 @@
-"""Get up from prone and supine to standing within 15 s simulated, twice, identically, and after real falls in
-every direction; help is reported."""
+"""Get up from prone, supine and the side to standing within 15 s simulated, twice, identically, and after real
+falls in every direction, by the body's own torques (no help, no push in the sim's physics events) and with the
+head off the ground; help, when an animator switches it on, is reported."""
 
 from __future__ import annotations
 
@@ -31,8 +32,10 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
     digest = hashlib.sha256()
     first = None
     still_standing = False
+    head_ticks = 0
     while world.time < t0 + seconds - 1e-9:
         state = harness.tick()
+        head_ticks += "Head" in StateView(state).bodies_touching_ground(character)
         worst = max(worst, float(np.max(np.abs(world.data.actuator_force[world.joints.act_ids]) / limit)))
         digest.update(state["q"].tobytes())
         digest.update(state["body_pos"].tobytes())
@@ -44,7 +47,7 @@ def _get_up(how: str, seconds: float = 15.0) -> dict:
     return {"first_standing_s": first, "standing_at_end": still_standing, "hash": digest.hexdigest(),
             "help": dict(getup.help_s), "events": [e for e in harness.events if e["kind"] in ("controller", "getup")],
             "physics": [e for e in harness.events if e["kind"] == "physics"], "stage": chain.stage,
-            "torque_ratio_max": worst}
+            "torque_ratio_max": worst, "head_ticks": head_ticks}
 
 
 @pytest.mark.parametrize("how", ["prone", "supine", "side", "side_left"])
@@ -56,15 +59,28 @@ def test_get_up_within_15_s_twice_identically(how: str) -> None:
     assert a["hash"] == b["hash"] and a["events"] == b["events"], "two runs of the same get-up differ"
     assert any(e.get("what") == "getup_done" for e in a["events"])
     assert a["torque_ratio_max"] <= 1.0 + 1e-9, a["torque_ratio_max"]   # the sim clamps at forcerange
-    if how == "supine":
-        # still assisted (docs/reactive.md section 8): the help is measured and reported, an event per help
-        # and its size in the controller's report
-        helps = [e for e in a["events"] if e.get("what") == "help"] + a["physics"]
-        assert helps and a["help"].get("assist_Pelvis_Ns", 0.0) > 0.0, a["help"]
-    else:
-        # by the body's own torques: nothing in the controller's report, no push in the sim's physics events
-        assert a["help"] == {}, a["help"]
-        assert a["physics"] == [], a["physics"][:3]
+    # by the body's own torques, from the back too: nothing in the controller's report, no push in the sim's
+    # physics events
+    assert a["help"] == {}, a["help"]
+    assert a["physics"] == [], a["physics"][:3]
+    # the face stays off the floor (issue 18: it touched for 21-23 ticks while the knees came under)
+    assert a["head_ticks"] == 0, a["head_ticks"]
+
+
+def test_the_assisted_supine_get_up_is_still_there_and_measured() -> None:
+    """Param assist (the animator's hand, as spar uses it): the supine get-up with the helper forces, whose
+    impulse is measured and reported, an event per help and its size in the controller's report."""
+    world = World("flat", seed=0)
+    lay_down(world, "supine")
+    chain = ReactiveChain({"getup": {"assist": True}})
+    harness = Harness(world, [("reactive", chain)])
+    t0 = world.time
+    while world.time < t0 + 12.0 - 1e-9:     # it stood at 9.3 s
+        harness.tick()
+    getup = chain.stages["getup"]
+    assert chain.stage == "balance" and getup.which == "supine", (chain.stage, getup.which)
+    assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0, getup.help_s
+    assert [e for e in harness.events if e["kind"] == "physics" and e.get("op") == "push"]
 
 
 def test_the_assist_is_an_option_off_by_default() -> None:
@@ -74,6 +90,8 @@ def test_the_assist_is_an_option_off_by_default() -> None:
     assert off.params["prone"] == PRONE and not any("assist" in ph for ph in off.params["prone"])
     on = GetUpController({"assist": True})
     assert on.params["prone"] == PRONE_ASSISTED and any("assist" in ph for ph in on.params["prone"])
+    assert not any("assist" in ph or "help_push" in ph for ph in off.params["supine"])
+    assert any("assist" in ph for ph in on.params["supine"])
     own = [{"name": "x", "pose": {}}]
     assert GetUpController({"assist": True, "prone": own}).params["prone"] == own    # given: used as given
 
@@ -90,16 +108,19 @@ def test_phase_validation_names_the_phase() -> None:
 @pytest.mark.parametrize("direction", sorted(DIRECTIONS))
 def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -> None:
     """The whole chain after a push the balance controller cannot hold (500 N x 0.2 s at 2 s), in every
-    direction: protective fall, get up (a backward fall leaves it on its side: the roll phase turns it onto
-    its chest first), standing with only the feet on the ground, and balance again, within 15 s of the push."""
+    direction: protective fall, get up (a backward fall leaves it on its back: the wind-up and the roll turn it
+    onto its chest first), standing with only the feet on the ground, and balance again, within 15 s of the
+    push; no help in any direction, and the head never touches the ground (fall and get-up alike)."""
     world = World("flat", seed=0, pushes=[push_spec(direction, 500.0, t=2.0)])
     chain = ReactiveChain({})
     harness = Harness(world, [("reactive", chain)])
     character = frozenset(world.character_bodies)
     fell = False
     up_again = None
+    head_ticks = 0
     while world.time < 17.0 - 1e-9:
         state = harness.tick()
+        head_ticks += "Head" in StateView(state).bodies_touching_ground(character)
         fell = fell or world.measurements()["falls"] > 0
         if fell and up_again is None and standing(StateView(state), FEET, character, 0.9):
             up_again = world.time
@@ -108,13 +129,13 @@ def test_after_a_real_500_n_fall_it_gets_up_and_balances_again(direction: str) -
     assert fell, "500 N should be more than balance holds"
     assert up_again is not None and up_again < 17.0
     assert chain.stage == "balance" and standing(StateView(state), FEET, character, 0.9)
-    if getup.which == "supine":
-        assert getup.help_s.get("assist_Pelvis_Ns", 0.0) > 0.0       # still assisted, and reported
-    else:
-        # from the chest or the side: the body's own torques, no help, no push in the sim's physics events
-        assert getup.help_s == {}, getup.help_s
-        pushes = [e for e in harness.events if e["kind"] == "physics" and e.get("op") == "push"]
-        assert len(pushes) == 1 and pushes[0]["start"] < 2.01, pushes[:3]   # the scenario's own push only
+    # from the chest, the side or the back: the body's own torques, no help, no push in the sim's physics events
+    assert getup.help_s == {}, getup.help_s
+    pushes = [e for e in harness.events if e["kind"] == "physics" and e.get("op") == "push"]
+    assert len(pushes) == 1 and pushes[0]["start"] < 2.01, pushes[:3]   # the scenario's own push only
+    assert head_ticks == 0, f"the head touched the ground for {head_ticks} ticks"
+    if direction in ("-x", "-x+y", "-x-y"):
+        assert getup.which == "supine"      # the backward falls land on the back: the unaided supine get-up ran
 
 
 @pytest.mark.parametrize("pushed", [False, True])
@@ -205,3 +226,52 @@ def test_mirrored_pose_swaps_sides_and_negates_the_sideways_joints() -> None:
     assert m["right_shoulder_y"] == ROLL["pose"]["left_shoulder_y"] and "left_shoulder_y" not in m
     assert m["waist_z"] == -ROLL["pose"]["waist_z"] and m["waist_y"] == ROLL["pose"]["waist_y"]
     assert mirrored(m) == ROLL["pose"]
+
+
+@pytest.mark.parametrize("how", ["supine"])
+def test_from_the_back_it_rolls_onto_its_chest_by_its_own_torques(how: str) -> None:
+    """The supine sequence's wind-up and roll (issue 18: get up from the back without help): no push, no help of
+    any kind, and the torso ends chest down (the old roll_over stopped a third of the way and rolled back)."""
+    world = World("flat", seed=0)
+    lay_down(world, how)
+    chain = ReactiveChain({})
+    harness = Harness(world, [("reactive", chain)])
+    getup = chain.stages["getup"]
+    chest_down_at = None
+    for _ in range(800):
+        state = harness.tick()
+        if getup.which == "supine" and getup.sequence[getup.phase]["name"] not in ("wind", "roll_over"):
+            chest_down_at = world.time
+            break
+        assert not getup.help_s, getup.help_s
+    assert chest_down_at is not None, "the roll did not end"
+    assert getup.log[-1]["phase"] == "arms_up" and getup.attempts == 1
+    assert float(StateView(state).rot("Torso")[2, 0]) < -0.6     # forward axis down: on its chest
+    assert not [e for e in harness.events if e["kind"] == "physics"], "a push during the roll"
+
+
+def test_a_walking_fall_onto_the_back_gets_up_unaided_on_the_first_attempt() -> None:
+    """walk3d felled by a 400 N push to the right at 8.25 s lands on its back (before: the assisted lift,
+    1294 N s): the supine get-up by its own torques stands on the first attempt within 15 s of the push."""
+    from gambol.sequence import Catalog, Sequencer, load_book
+
+    world = World("flat", seed=0, pushes=[{"t": 8.25, "body": "Torso", "force": [0.0, -400.0, 0.0], "duration": 0.2}])
+    catalog = Catalog.from_world(world)
+    walk = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    chain = ReactiveChain({"activation": "interactive"})
+    harness = Harness(world, [("sequencer", walk), ("reactive", chain)])
+    character = frozenset(world.character_bodies)
+    up_at = None
+    for k in range(int((8.25 + 15.0) * 100)):
+        if k == 50:  # what the director sends when pad x selects the walk
+            chain.on_command({"op": "select", "name": "idle", "source": "director"}, harness.controllers[1][2])
+        state = harness.tick()
+        if up_at is None and world.time > 8.25 and chain.stage in ("getup", "balance") \
+                and chain.stages["getup"].attempts and standing(StateView(state), FEET, character, 0.9):
+            up_at = world.time
+    getup = chain.stages["getup"]
+    assert getup.which == "supine" and getup.attempts == 1, (getup.which, getup.attempts)
+    assert up_at is not None and up_at - 8.25 < 15.0, up_at
+    assert chain.stage == "balance" and getup.help_s == {}, (chain.stage, getup.help_s)
+    pushes = [e for e in harness.events if e["kind"] == "physics" and e.get("op") == "push"]
+    assert len(pushes) == 1, pushes[:3]     # the scenario's own push only
