@@ -231,22 +231,30 @@ def test_mirrored_pose_swaps_sides_and_negates_the_sideways_joints() -> None:
 @pytest.mark.parametrize("how", ["supine"])
 def test_from_the_back_it_rolls_onto_its_chest_by_its_own_torques(how: str) -> None:
     """The supine sequence's wind-up and roll (issue 18: get up from the back without help): no push, no help of
-    any kind, and the torso ends chest down (the old roll_over stopped a third of the way and rolled back)."""
+    any kind; the roll brings the torso three quarters over (propped on the left hand) and `arms_up`, the first
+    prone phase, lets it onto its chest (the old roll_over stopped a third of the way and rolled back)."""
     world = World("flat", seed=0)
     lay_down(world, how)
     chain = ReactiveChain({})
     harness = Harness(world, [("reactive", chain)])
     getup = chain.stages["getup"]
-    chest_down_at = None
-    for _ in range(800):
+    rolled, chest = 1.0, 1.0
+    for _ in range(1000):
         state = harness.tick()
-        if getup.which == "supine" and getup.sequence[getup.phase]["name"] not in ("wind", "roll_over"):
-            chest_down_at = world.time
-            break
         assert not getup.help_s, getup.help_s
-    assert chest_down_at is not None, "the roll did not end"
-    assert getup.log[-1]["phase"] == "arms_up" and getup.attempts == 1
-    assert float(StateView(state).rot("Torso")[2, 0]) < -0.6     # forward axis down: on its chest
+        if getup.which != "supine":
+            continue
+        name = getup.sequence[getup.phase]["name"]
+        fwd_z = float(StateView(state).rot("Torso")[2, 0])     # the torso's forward axis: -1 = on its chest
+        if name == "roll_over":
+            rolled = min(rolled, fwd_z)
+        elif name == "arms_up":
+            chest = min(chest, fwd_z)
+        elif name not in ("wind",):
+            break
+    assert getup.attempts == 1 and getup.sequence[getup.phase]["name"] == "knees_under", getup.log
+    assert rolled < -0.4, rolled                # past the side (the old roll_over: +0.59 at best)
+    assert chest < -0.9, chest                  # on its chest when the prone phases go on
     assert not [e for e in harness.events if e["kind"] == "physics"], "a push during the roll"
 
 
