@@ -146,10 +146,12 @@ SUPINE_ASSISTED: list[dict[str, Any]] = [ROLL_BACK, *PRONE_ASSISTED]
 # 116), the left arm up (shoulder_y 52) and the right arm and leg out to the side, so the body rocks onto its
 # left a little, then `roll_over` swings the left leg across and down (knee 43), the left arm across
 # (shoulder_z -34), the right arm back overhead (shoulder_y -59) and the waist flexes, leans and twists
-# (waist_y 60, waist_x -29, waist_z -33): the rebound and the swing carry the body onto its right side and over
-# onto the chest. Found by CMA-ES over both poses, their blends and the gain (objective: chest down 1 s after
-# the prone sequence starts, from lay_down supine), rounded to whole degrees; measured in docs/reactive.md
-# section 8 (from lay_down supine and after the backward falls).
+# (waist_y 60, waist_x -29, waist_z -33): the rebound and the swing carry the body past its right side, three
+# quarters over (torso forward axis z -0.48), propped on the left hand; the until (0.6) is not met there, so the
+# phase waits out its timeout and arms_up, taking the arms overhead, lets the body onto its chest (handing over
+# sooner, at 0.45, lost a walking fall in high_squat). Found by CMA-ES over both poses, their blends and the
+# gain (objective: chest down 1 s after the prone sequence starts, from lay_down supine), rounded to whole
+# degrees; measured in docs/reactive.md section 8 (from lay_down supine and after the backward falls).
 WIND: dict[str, Any] = {"name": "wind", "blend": 0.22, "hold": 0.9, "timeout": 3.0, "head_up": True, "gain": 1.05,
                         "pose": {"left_shoulder_y": 52, "left_shoulder_x": 11, "left_shoulder_z": 37, "left_elbow": 47,
                                  "right_shoulder_y": -12, "right_shoulder_x": -29, "left_hip_y": 80, "left_hip_x": 22,
