@@ -69,6 +69,9 @@ params:
   close_width: {type: float, default: 0.32, min: 0.0,
     doc: "feet farther apart sideways than this after a step: closing step (m)"}
   close_speed: {type: float, default: 1.0, min: 0.0, doc: "closing step only when the COM is slower than this (m/s)"}
+  rear_step: {type: bool, default: false,
+    doc: "feet farther apart than close_distance / close_width: the next step is by the foot farther from the
+      capture point (the rear foot steps up), not by the side the capture point went"}
   lunge_hold: {type: bool, default: false, doc: "in a lunge, hold the COM over the foot that caught it"}
   crossover: {type: bool, default: false,
     doc: "a step whose capture point lies beyond the stance foot crosses over in front of (or behind) it"}

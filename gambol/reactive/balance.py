@@ -360,7 +360,12 @@ class BalanceController(ReactiveController):
         mid = np.mean([self.sole_world(view, s)[:2] for s in self.legs_names], axis=0)
         lateral = float((H2.T @ (cp - mid))[1])
         v_lat = float((H2.T @ view.com_vel[:2])[1])
-        if abs(lateral) > 0.04:
+        soles = {s: self.sole_world(view, s) for s in self.legs_names}
+        if self.params["rear_step"] and self._far_apart(soles, H2):
+            # a split stance after a long step: the foot nearer the capture point holds it, the far (rear) one
+            # steps up; stepping the front foot on lengthens the split and the pelvis sinks to reach both feet
+            side = max(soles, key=lambda s: float(np.linalg.norm(soles[s][:2] - cp)))
+        elif abs(lateral) > 0.04:
             side = "left" if lateral > 0 else "right"
         elif self.params["side_step"] and abs(v_lat) > 0.1:
             # an early first step (the push still on, xi not yet off centre): the foot on the side the body

@@ -333,7 +333,12 @@ class Balance : public ReactiveController {
     const double lateral = mul_t(H2, cp - mid)[1];
     const double v_lat = mul_t(H2, xy(view.com_vel))[1];
     int side;
-    if (std::abs(lateral) > 0.04) {
+    const std::array<Vec3, 2> soles{sole_world(view, 0), sole_world(view, 1)};
+    if (p_.rear_step && far_apart(soles, H2)) {
+      // a split stance after a long step: the foot nearer the capture point holds it, the far (rear) one steps
+      // up; stepping the front foot on lengthens the split and the pelvis sinks to reach both feet
+      side = norm(xy(soles[1]) - cp) > norm(xy(soles[0]) - cp) ? 1 : 0;
+    } else if (std::abs(lateral) > 0.04) {
       side = lateral > 0 ? 1 : 0;
     } else if (p_.side_step && std::abs(v_lat) > 0.1) {
       // an early first step (the push still on, xi not yet off centre): the foot on the side the body is

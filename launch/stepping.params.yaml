@@ -1,0 +1,16 @@
+# The opt-in stepping set of the balance controller (docs/reactive.md section 8): early side steps, steps
+# at 0.05 m outside the support, the rear foot steps up out of a split stance, up to 8 steps. Include it in
+# a launch file (`params_files: [stepping.params.yaml]`, docs/batch.md) or run the push bench with it:
+# `gambol bench push --params launch/stepping.params.yaml`. Not the default: with it the fall chain's
+# 500 N forward fall lands the pelvis with the hands (section 8).
+balance:
+  side_step: true
+  early_speed: 0.3
+  early_margin: -0.05
+  step_margin: 0.05
+  rear_step: true
+  max_steps: 8
+  settle_time: 0.05
+  swing_time: 0.3
+  max_step: 0.65
+  max_width: 0.8
