@@ -15,7 +15,8 @@ speed (issue 20): per mode, the trials' wall time per simulated second (`wall_pe
 launch, process start included) against bare mj_step of the same scene (`bare_wall_per_sim_s`, a 0.5 s block
 after every trial, bench/_baseline.py), and `ratio` = the first / the second.
 
-Run: gambol bench push [--json] [--quick]   (prints one JSON object)
+Run: gambol bench push [--json] [--quick] [--params FILE]   (prints one JSON object; FILE: balance params,
+e.g. launch/stepping.params.yaml, for the python and cpp modes)
 """
 
 from __future__ import annotations
@@ -115,7 +116,7 @@ def cpp_available() -> bool:
 
 
 def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[str, Any] | None = None,
-                 meter: PhysicsMeter | None = None) -> bool:
+                 meter: PhysicsMeter | None = None, params: dict[str, Any] | None = None) -> bool:
     """One trial through the real graph: launch/balance_cpp.yaml in lockstep with the push set by --set.
     ``meter``: the launch's wall time (process start included) per simulated second against bare physics."""
     push = push_spec(direction, force, t=PUSH_T, duration=DURATION)
@@ -125,6 +126,8 @@ def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[
                "--quiet", "--duration", str(PUSH_T + window), "--report", str(report), "--run-dir",
                str(Path(tmp) / "run"), "--set", f"sim.pushes={json.dumps([push])}",
                "--set", 'sim.watch=[["skeleton", "world"]]']
+        # the balance params (a params file's balance: section) as --set on the C++ node, JSON being YAML
+        cmd += [a for k, v in (params or {}).items() for a in ("--set", f"balance.{k}={json.dumps(v)}")]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
         wall = time.perf_counter() - t0
@@ -146,8 +149,32 @@ def cpp_survives(force: float, direction: str, window: float = 3.0, stats: dict[
     return not fell and not touched
 
 
-def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | None = None) -> dict[str, Any]:
-    """``modes``: a subset of off, python, cpp (default: all, cpp when built)."""
+def load_params(path: str | Path) -> dict[str, Any]:
+    """The balance params of a params file (`balance: {PARAM: VALUE}`, docs/batch.md; a flat mapping is taken
+    as the balance node's own), checked against the controller's declarations: a bad name or value is a
+    ValueError naming the file."""
+    import yaml
+
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the params file: {exc}") from None
+    params = doc.get("balance", doc) if isinstance(doc, dict) else None
+    if not isinstance(params, dict):
+        raise ValueError(f"{path}: a params file is a mapping `balance: {{PARAM: VALUE}}`")
+    try:
+        BalanceController(dict(params))
+    except Exception as exc:        # a ParamError or a ValueError of configure(): said with the file's name
+        raise ValueError(f"{path}: {exc}") from None
+    return dict(params)
+
+
+def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | None = None,
+        params_file: str | Path | None = None) -> dict[str, Any]:
+    """``modes``: a subset of off, python, cpp (default: all, cpp when built). ``params_file``: balance params
+    for the python and cpp modes (e.g. launch/stepping.params.yaml); default: the controller's defaults."""
+    params = load_params(params_file) if params_file else {}
     step, resolution, limit = (50.0, 12.5, 400.0) if quick else (25.0, 5.0, 600.0)
     t0 = time.monotonic()
     out: dict[str, Any] = {"benchmark": "push", "quick": quick, "push_duration_s": DURATION, "body": "Torso",
@@ -156,7 +183,7 @@ def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | Non
                                     "python": "in-process lockstep Harness, gambol.reactive.balance",
                                     "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
                                             else "absent (cpp/build/bin/gambol_balance not built)")},
-                           "survived_n": {}, "tick_us": {}, "speed": {}}
+                           "params": params, "survived_n": {}, "tick_us": {}, "speed": {}}
     available = ["off", "python"] + (["cpp"] if cpp_available() else [])
     for mode in [m for m in available if modes is None or m in modes]:
         stats: dict[str, Any] = {}
@@ -165,10 +192,10 @@ def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | Non
         for name in DIRECTIONS:
             if mode == "cpp":
                 def trial(f, name=name, stats=stats, meter=meter):
-                    return cpp_survives(f, name, stats=stats, meter=meter)
+                    return cpp_survives(f, name, stats=stats, meter=meter, params=params)
             else:
                 def trial(f, name=name, mode=mode, stats=stats, meter=meter):
-                    return survives(f, name, mode, stats=stats, meter=meter)
+                    return survives(f, name, mode, stats=stats, meter=meter, params=params)
             row[name] = largest_survived(trial, step, resolution, limit)
             if progress:
                 print(f"push {mode:6s} {name:5s} {row[name]:6.1f} N  ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
@@ -188,4 +215,5 @@ def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | Non
 
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
-    print(json.dumps(run(quick=quick, progress="--json" not in sys.argv)))
+    pfile = sys.argv[sys.argv.index("--params") + 1] if "--params" in sys.argv[:-1] else None
+    print(json.dumps(run(quick=quick, progress="--json" not in sys.argv, params_file=pfile)))

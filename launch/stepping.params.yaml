@@ -1,5 +1,6 @@
 # The opt-in stepping set of the balance controller (docs/reactive.md section 8): early side steps, steps
-# at 0.05 m outside the support, the rear foot steps up out of a split stance, up to 8 steps. Include it in
+# at 0.05 m outside the support, 0.2 m between the feet at least, the rear foot steps up out of a split
+# stance (at the early margin), up to 8 steps. Include it in
 # a launch file (`params_files: [stepping.params.yaml]`, docs/batch.md) or run the push bench with it:
 # `gambol bench push --params launch/stepping.params.yaml`. Not the default: with it the fall chain's
 # 500 N forward fall lands the pelvis with the hands (section 8).
@@ -14,3 +15,4 @@ balance:
   swing_time: 0.3
   max_step: 0.65
   max_width: 0.8
+  min_width: 0.2

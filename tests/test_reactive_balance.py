@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
-from gambol.benches.push import survives
+from gambol.benches.push import load_params, survives
 
 from gambol.reactive.balance import BalanceController
 from gambol.reactive.geometry import polygon_signed_distance, quat_to_mat, rot_y, rot_z
@@ -180,3 +181,43 @@ def test_an_early_first_step_takes_200n_sideways(direction: str) -> None:
     assert ok and steps >= 1, f"200 N toward {direction}: survived={ok}, steps={steps}"
     ok_default, _ = _steps(200.0, direction, {})
     assert not ok_default, "the default stepping (first step 0.08 m outside the support) falls here (measured)"
+
+
+# the opt-in stepping set shipped as a params file (launch/stepping.params.yaml, docs/reactive.md section 8)
+STEPPING_FILE = Path(__file__).resolve().parents[1] / "launch" / "stepping.params.yaml"
+
+
+def _stepping_set() -> dict:
+    return load_params(STEPPING_FILE)
+
+
+@pytest.mark.parametrize("direction", list(DIRECTIONS))
+def test_the_stepping_set_takes_350n_in_every_direction(direction: str) -> None:
+    # issue 18 item 2: 350 N x 0.2 s on the torso survived with steps in all 8 directions (before: 6 of 8, the
+    # forward diagonals fell; the shipped defaults: 0 of 8)
+    assert survives(350.0, direction, "python", params=_stepping_set())
+
+
+def test_rear_step_brings_the_rear_foot_up_out_of_a_split_stance() -> None:
+    # 300 N toward +x+y: the long first step leaves the feet ~1 m apart; the rear foot must step up before the
+    # pelvis sinks to reach both (without rear_step the front foot stepped on and the pelvis dropped: a fall)
+    params = _stepping_set()
+    world = World("flat", pushes=[push_spec("+x+y", 300.0)])
+    ctl = BalanceController(params)
+    harness = Harness(world, [("balance", ctl)])
+    while world.time < 5.0:
+        harness.tick()
+    assert ctl.rear_steps >= 1 and world.measurements()["falls"] == 0
+    assert survives(300.0, "+x+y", "python", params=params)
+    assert not survives(300.0, "+x+y", "python", params={**params, "rear_step": False})
+
+
+def test_bench_params_file_is_checked_and_names_the_file(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.params.yaml"
+    bad.write_text("balance:\n  nosuch: 1\n")
+    with pytest.raises(ValueError, match="bad.params.yaml.*nosuch"):
+        load_params(bad)
+    bad.write_text("balance: [1, 2]\n")
+    with pytest.raises(ValueError, match="bad.params.yaml"):
+        load_params(bad)
+    assert _stepping_set()["rear_step"] is True

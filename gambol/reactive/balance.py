@@ -63,6 +63,7 @@ class BalanceController(ReactiveController):
     def configure(self) -> None:
         p = self.params
         self.crossovers = 0     # crossover steps taken (tests look at it)
+        self.rear_steps = 0     # steps out of a split stance by the rear foot (rear_step; tests look at it)
         # names through the character's roles, checked here: a missing role is a RoleError naming the
         # character file and the role now, never a KeyError in the middle of a run
         roles = self.roles = roles_of(p["character"])
@@ -261,6 +262,10 @@ class BalanceController(ReactiveController):
                     margin = p["early_margin"] if fast else p["first_step_margin"]
                 else:
                     margin = p["step_margin"]
+                    if p["rear_step"] and self._far_apart(soles, H2):
+                        # a split stance sinks the pelvis (both legs must reach): the rear foot steps up at the
+                        # early margin, not when the capture point has left the long support
+                        margin = min(margin, p["early_margin"])
                 if cp_out > margin:
                     self._start_swing(view, cp, down, H2)
                 else:
@@ -365,6 +370,7 @@ class BalanceController(ReactiveController):
             # a split stance after a long step: the foot nearer the capture point holds it, the far (rear) one
             # steps up; stepping the front foot on lengthens the split and the pelvis sinks to reach both feet
             side = max(soles, key=lambda s: float(np.linalg.norm(soles[s][:2] - cp)))
+            self.rear_steps += 1
         elif abs(lateral) > 0.04:
             side = "left" if lateral > 0 else "right"
         elif self.params["side_step"] and abs(v_lat) > 0.1:

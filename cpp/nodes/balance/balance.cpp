@@ -238,6 +238,9 @@ class Balance : public ReactiveController {
         // only, so a small push that the ankles can take is not answered by a step
         double margin = p_.step_margin;
         if (steps_ == 0) margin = norm(xy(view.com_vel)) > p_.early_speed ? p_.early_margin : p_.first_step_margin;
+        // a split stance sinks the pelvis (both legs must reach): the rear foot steps up at the early margin,
+        // not when the capture point has left the long support
+        else if (p_.rear_step && far_apart(soles, H2)) margin = pymin(margin, p_.early_margin);
         if (cp_out > margin) start_swing(view, cp, down, H2);
         else maybe_close(view, cp, down, H2, soles);
       }
