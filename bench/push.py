@@ -16,7 +16,7 @@ launch, process start included) against bare mj_step of the same scene (`bare_wa
 after every trial, bench/_baseline.py), and `ratio` = the first / the second.
 
 Run: gambol bench push [--json] [--quick] [--params FILE]   (prints one JSON object; FILE: balance params,
-e.g. launch/stepping.params.yaml, for the python and cpp modes)
+e.g. launch/params/stepping.yaml, for the python and cpp modes)
 """
 
 from __future__ import annotations
@@ -173,7 +173,7 @@ def load_params(path: str | Path) -> dict[str, Any]:
 def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | None = None,
         params_file: str | Path | None = None) -> dict[str, Any]:
     """``modes``: a subset of off, python, cpp (default: all, cpp when built). ``params_file``: balance params
-    for the python and cpp modes (e.g. launch/stepping.params.yaml); default: the controller's defaults."""
+    for the python and cpp modes (e.g. launch/params/stepping.yaml); default: the controller's defaults."""
     params = load_params(params_file) if params_file else {}
     step, resolution, limit = (50.0, 12.5, 400.0) if quick else (25.0, 5.0, 600.0)
     t0 = time.monotonic()

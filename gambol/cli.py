@@ -250,7 +250,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("name", help="bus | sim | push | input | walk | studio | demos")
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
-    p.add_argument("--params", help="push: balance params file (e.g. launch/stepping.params.yaml)")
+    p.add_argument("--params", help="push: balance params file (e.g. launch/params/stepping.yaml)")
     p.set_defaults(func=_cmd_bench)
 
     _mount_optional(sub, "studio", "gambol.studio.cli", "the studio: author poses and sequences on the live "

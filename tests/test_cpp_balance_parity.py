@@ -158,11 +158,11 @@ def test_parity_through_an_early_side_step_beyond_the_capture_point(balance_bin:
 
 
 def test_parity_through_the_stepping_set_and_a_rear_step(balance_bin: Path) -> None:
-    # launch/stepping.params.yaml through a hard diagonal push: the long first step leaves a split stance and
+    # launch/params/stepping.yaml through a hard diagonal push: the long first step leaves a split stance and
     # the rear foot steps up at the early margin (rear_step); both ports give the same targets every tick
     import yaml
 
-    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "stepping.params.yaml")
+    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "params" / "stepping.yaml")
                             .read_text())["balance"]
     states = record_states([push_spec("+x+y", 300.0, t=0.5)], 2.5, params)
     par, _py, ctrl, _stats = _run_both(balance_bin, states, params)

@@ -183,8 +183,8 @@ def test_an_early_first_step_takes_200n_sideways(direction: str) -> None:
     assert not ok_default, "the default stepping (first step 0.08 m outside the support) falls here (measured)"
 
 
-# the opt-in stepping set shipped as a params file (launch/stepping.params.yaml, docs/reactive.md section 8)
-STEPPING_FILE = Path(__file__).resolve().parents[1] / "launch" / "stepping.params.yaml"
+# the opt-in stepping set shipped as a params file (launch/params/stepping.yaml, docs/reactive.md section 8)
+STEPPING_FILE = Path(__file__).resolve().parents[1] / "launch" / "params" / "stepping.yaml"
 
 
 def _stepping_set() -> dict:

@@ -1,9 +1,9 @@
 # The opt-in stepping set of the balance controller (docs/reactive.md section 8): early side steps, steps
 # at 0.05 m outside the support, 0.2 m between the feet at least, the rear foot steps up out of a split
 # stance (at the early margin), up to 8 steps. Include it in
-# a launch file (`params_files: [stepping.params.yaml]`, docs/batch.md) or run the push bench with it:
-# `gambol bench push --params launch/stepping.params.yaml`. Not the default: with it the fall chain's
-# 500 N forward fall lands the pelvis with the hands (section 8).
+# a launch file (`params_files: [params/stepping.yaml]`, docs/batch.md) or run the push bench with it:
+# `gambol bench push --params launch/params/stepping.yaml`. Not the default: with it as the fall
+# chain's balance stage the get-up after a 500 N +x+y fall starts later (section 8).
 balance:
   side_step: true
   early_speed: 0.3
