@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from gambol.vec import mean_rows, norm
+
 from .catalog import ANY_BODY, ANY_CHARACTER, GROUND_NAMES
 
 
@@ -25,12 +27,13 @@ class Names:
         self.character: set[str] = set()
 
     def update(self, state: dict[str, Any], character_bodies: list[str]) -> None:
+        # each decoded State brings new lists with the same names: compared in place, not copied first
         bodies = state["body_names"]
-        if bodies is not self.bodies and list(bodies) != self.bodies:
+        if bodies is not self.bodies and (bodies if type(bodies) is list else list(bodies)) != self.bodies:
             self.bodies = list(bodies)
             self.body_index = {n: i for i, n in enumerate(self.bodies)}
         joints = state["joint_names"]
-        if joints is not self.joints and list(joints) != self.joints:
+        if joints is not self.joints and (joints if type(joints) is list else list(joints)) != self.joints:
             self.joints = list(joints)
             self.joint_index = {n: i for i, n in enumerate(self.joints)}
         if not self.character:
@@ -38,7 +41,8 @@ class Names:
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
+    # plain floats: the same IEEE double products and sums as numpy's scalars, without their per-op cost
+    w, x, y, z = q.tolist() if type(q) is np.ndarray else q
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -72,7 +76,7 @@ class StateView:
     def mean_pos(self, bodies: tuple[str, ...]) -> np.ndarray:
         if len(bodies) == 1:
             return self.pos(bodies[0])
-        return np.mean([self.pos(b) for b in bodies], axis=0)
+        return mean_rows([self.pos(b) for b in bodies])
 
     @property
     def com(self) -> np.ndarray:
@@ -93,11 +97,11 @@ class StateView:
             rot = _quat_to_mat(self.quat(self.root))
             fwd = rot[:, 0].copy()
             fwd[2] = 0.0
-            n = float(np.linalg.norm(fwd))
+            n = norm(fwd)
             if n < 1e-6:                    # lying flat: heading from the up axis instead
                 fwd = rot[:, 2].copy()
                 fwd[2] = 0.0
-                n = float(np.linalg.norm(fwd)) or 1.0
+                n = norm(fwd) or 1.0
             fwd /= n
             left = np.array([-fwd[1], fwd[0], 0.0])
             up = rot[:, 2]
@@ -122,7 +126,7 @@ class StateView:
         if axis in ("x", "y", "z"):
             return float(vec["xyz".index(axis)])
         if axis == "speed":
-            return float(np.linalg.norm(vec[:2]))
+            return norm(vec[:2])
         fwd, left, _, _ = self.frame()
         if axis == "forward":
             return float(vec @ fwd)
