@@ -370,7 +370,7 @@ class BalanceController(ReactiveController):
         if self.params["rear_step"] and self._far_apart(soles, H2):
             # a split stance after a long step: the foot nearer the capture point holds it, the far (rear) one
             # steps up; stepping the front foot on lengthens the split and the pelvis sinks to reach both feet
-            side = max(soles, key=lambda s: float(np.linalg.norm(soles[s][:2] - cp)))
+            side = max(soles, key=lambda s: norm(soles[s][:2] - cp))
             self.rear_steps += 1
         elif abs(lateral) > 0.04:
             side = "left" if lateral > 0 else "right"
