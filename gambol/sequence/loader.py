@@ -501,7 +501,7 @@ class _FileLoader:
             kind = next(iter(item))
             p = _mapping(item[kind], item.where(kind), kind)
             if kind == "balance":
-                _keys(p, {"joint", "ref", "cd", "cv", "axis", "frame", "range"}, "balance")
+                _keys(p, {"joint", "ref", "cd", "cv", "axis", "frame", "range", "band"}, "balance")
                 joint = self._joint(p.get("joint"), p.where("joint"), "balance joint")
                 refs = p.get("ref")
                 if refs is None:
@@ -526,11 +526,20 @@ class _FileLoader:
                     hi = math.radians(_number(r[1], p.where("range"), "range max"))
                     if lo > hi:
                         raise _fail(p.where("range"), "range: min is above max")
+                band = None
+                if "band" in p:
+                    b = p["band"]
+                    if not isinstance(b, list) or len(b) != 2:
+                        raise _fail(p.where("band"), "band must be [low, high] in degrees (the offset it ignores)")
+                    band = (math.radians(_number(b[0], p.where("band"), "band low")),
+                            math.radians(_number(b[1], p.where("band"), "band high")))
+                    if band[0] > band[1]:
+                        raise _fail(p.where("band"), "band: low is above high")
                 for k in ("cd", "cv"):
                     if k not in p:
                         raise _fail(p.where(), f"balance needs `{k}:` (rad per m, rad per m/s)")
                 terms.append(Balance(joint, ref, _number(p["cd"], p.where("cd"), "cd"),
-                                     _number(p["cv"], p.where("cv"), "cv"), str(axis), str(frame), lo, hi))
+                                     _number(p["cv"], p.where("cv"), "cv"), str(axis), str(frame), lo, hi, band))
             else:
                 _keys(p, {"joint", "axis", "pitch", "roll", "track", "kp", "kd", "joint_kd", "max_torque", "add",
                           "gain"},
@@ -555,8 +564,11 @@ class _FileLoader:
                     str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0),
                     _bool(p.get("add", False), p.where("add"), "add"),
                     _number(p.get("gain", 1.0), p.where("gain"), "gain", 0.0)))
-        joints = [t.joint for t in terms]
-        if len(set(joints)) != len(joints):
+        # one term per joint, except a banded balance term (a push response), which adds to a balance term
+        joints = [t.joint for t in terms if not (isinstance(t, Balance) and t.band is not None)]
+        banded = [t.joint for t in terms if isinstance(t, Balance) and t.band is not None]
+        upright = {t.joint for t in terms if isinstance(t, Upright)}
+        if len(set(joints)) != len(joints) or len(set(banded)) != len(banded) or upright & set(banded):
             raise _fail(where, f"state {state!r}: two feedback terms on the same joint")
         return terms
 
@@ -599,8 +611,9 @@ class _FileLoader:
                 # speeds change sign in the mirror
                 flip = -sign if term.axis == "left" else sign
                 lo, hi = (term.lo, term.hi) if sign > 0 else (-term.hi, -term.lo)
+                band = term.band if term.band is None or sign > 0 else (-term.band[1], -term.band[0])
                 feedback.append(Balance(joint, tuple(mname(r) for r in term.ref), flip * term.cd, flip * term.cv,
-                                        term.axis, term.frame, lo, hi))
+                                        term.axis, term.frame, lo, hi, band))
             else:
                 goal = -term.pitch if term.axis == "roll" else term.pitch  # a sideways tilt mirrors
                 feedback.append(Upright(cat.mirror_joint(term.joint)[0], goal, term.kp, term.kd, term.joint_kd,

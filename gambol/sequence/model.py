@@ -102,6 +102,9 @@ class Balance:
     frame: str = "world"            # world | joint
     lo: float = -np.inf             # clamp theta_d (rad)
     hi: float = np.inf
+    # a dead band (rad) on the offset cd*d + cv*v: only the part outside [band_lo, band_hi] is added, so a term
+    # whose band holds the undisturbed gait's offsets acts on a push alone (walk3d's torso lean); None: no band
+    band: tuple[float, float] | None = None
 
 
 @dataclass

@@ -1,6 +1,8 @@
 """SIMBICON-style feedback inside a sequence state (Yin, Loken and van de Panne 2007, as used in FIELD-NOTES).
 
 balance:  theta_d = theta_d0 + cd*d + cv*v
+    (with `band: [lo, hi]` only the part of cd*d + cv*v outside the band is added: a term that is silent in the
+    undisturbed gait and acts on a push)
     theta_d0 is the state's (blended) pose angle for the joint, d the horizontal distance from the reference
     (the stance foot's ankle, or the mean of several bodies) to the COM along the root's heading, v the COM
     velocity along it. With `frame: world` theta_d is the angle of the joint's child link in the world (the
@@ -78,7 +80,11 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
         if isinstance(term, Balance):
             d = view.along(view.com - view.mean_pos(term.ref), term.axis)
             v = view.along(view.com_vel, term.axis)
-            theta = float(q[i]) + term.cd * d + term.cv * v
+            if term.band is None:
+                theta = float(q[i]) + term.cd * d + term.cv * v
+            else:  # only what lies outside the band: the undisturbed gait's offsets add nothing
+                s = term.cd * d + term.cv * v
+                theta = float(q[i]) + (s - min(max(s, term.band[0]), term.band[1]))
             theta = min(max(theta, term.lo), term.hi)
             if term.frame == "world":
                 theta -= cat.pitch_sign.get(term.joint, 0.0) * pitch
