@@ -153,3 +153,40 @@ def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
     world, seq = _pushed_walk(100.0, 0.0, 12.0)  # no push before 12 s
     assert world.measurements()["falls"] == 0
     assert "sensor" not in seq.summary()["transitions_by_kind"]  # an undisturbed walk never takes it
+
+
+@pytest.mark.parametrize("band, message", [
+    ("[5]", "band must be [low, high] in degrees"),
+    ("[5, -5]", "band: low is above high"),
+    ("[low, 5]", "must be a number"),
+])
+def test_a_bad_band_names_file_and_line(tmp_path: Path, band: str, message: str) -> None:
+    term = f"balance: {{joint: waist_x, ref: LeftFoot, cd: -1, cv: -0.3, axis: left, frame: joint, band: {band}}}"
+    p = write_walker(tmp_path, term=term)
+    catalog = Catalog.from_world(World("flat"))
+    with pytest.raises(SequenceError) as info:
+        load_book([p], catalog)
+    assert str(info.value).startswith(f"{p}:{line_of(p, 'band:')}:"), str(info.value)
+    assert message in str(info.value), str(info.value)
+
+
+def test_a_banded_term_adds_only_what_lies_outside_its_band() -> None:
+    """theta = pose + (s - clamp(s, lo, hi)), s = cd*d + cv*v: nothing inside the band, the excess outside it."""
+    from gambol.sequence.simbicon import apply_feedback
+    from gambol.sequence.view import Names, StateView
+
+    world = World("flat")
+    catalog = Catalog.from_world(world)
+    state = world.state()
+    names = Names()
+    names.update(state, catalog.character_bodies)
+    view = StateView(state, names, catalog.root)
+    d = view.along(view.com - view.pos("LeftFoot"), "left")
+    i = catalog.joint_index("right_hip_x")
+    for lo, hi in ((-1.0, 1.0), (-1.0, 0.0), (0.0, 1.0)):   # rad: s = d (cd 1, cv 0) < 0: inside the first two
+        term = Balance("right_hip_x", ("LeftFoot",), 1.0, 0.0, "left", "joint", band=(lo, hi))
+        q = np.full(len(catalog.joint_names), 0.1)
+        apply_feedback([term], q, np.zeros_like(q), np.zeros_like(q), view, catalog, 1.0)
+        want = 0.1 + (d - min(max(d, lo), hi))
+        assert q[i] == pytest.approx(want, abs=1e-12)
+    assert d < 0  # standing: the COM is to the right of the left foot, so only the (0, 1) band lets it through
