@@ -1,6 +1,7 @@
 """launch/walk3d.yaml: the SIMBICON walk in 3D (no planar mode), balancing sideways and holding its heading;
 the stick's turn turns it; the roll and yaw upright terms and sideways balance are checked at load; the quicker
-step (a swing cut short when the COM moves fast toward the swing side) takes sideways pushes it fell to before."""
+step (a swing cut short when the COM moves fast toward the swing side) and the counterweight (the free leg swung
+out when the COM heads out over the stance foot, a banded term) take sideways pushes it fell to before."""
 
 from __future__ import annotations
 
@@ -111,11 +112,16 @@ def test_bad_roll_and_yaw_terms_name_file_and_line(tmp_path: Path, term: str, st
     assert message in str(info.value), str(info.value)
 
 
-def _pushed_walk(t: float, force_y: float, seconds: float) -> tuple[World, Sequencer]:
-    """`gambol bench walk`'s trial: walk3d in process, lockstep, seed 0, a 0.2 s torso push at t; stops at a fall."""
+def _pushed_walk(t: float, force_y: float, seconds: float, counterweight: bool = True) -> tuple[World, Sequencer]:
+    """`gambol bench walk`'s trial: walk3d in process, lockstep, seed 0, a 0.2 s torso push at t; stops at a fall.
+    ``counterweight=False``: the same walk with its banded (push-only) terms taken out."""
     world = World("flat", seed=0, pushes=[{"t": t, "body": "Torso", "force": [0.0, force_y, 0.0], "duration": 0.2}])
     catalog = Catalog.from_world(world)
-    seq = Sequencer(load_book(["walk3d"], catalog), catalog, sequence="walk3d")
+    book = load_book(["walk3d"], catalog)
+    if not counterweight:
+        for st in book.sequences["walk3d"].states.values():
+            st.feedback = [f for f in st.feedback if not (isinstance(f, Balance) and f.band is not None)]
+    seq = Sequencer(book, catalog, sequence="walk3d")
     harness = Harness(world, [("sequencer", seq)])
     while world.time < seconds - 1e-9 and not world.measurements()["falls"]:
         harness.tick()
@@ -131,11 +137,40 @@ def test_walk3d_steps_out_of_100n_sideways_pushes_it_fell_to_before(direction: s
     m = world.measurements()
     kinds = seq.summary()["transitions_by_kind"]
     low = m["min_root_height"] / world.standing_height
+    banded = seq.summary()["banded_ticks"]
     print(f"\n100 N {direction} at {t} s: falls {m['falls']}, lowest root {low:.1%}, "
-          f"quick steps {kinds.get('sensor', 0)}")
+          f"quick steps {kinds.get('sensor', 0)}, counterweight ticks {banded}")
     assert m["pushes"] == 1 and m["instabilities"] == 0
     assert m["falls"] == 0 and world.time >= t + 6.0 - 1e-6
-    assert kinds.get("sensor", 0) >= 1  # the quicker step did fire: the push moved the COM toward a swing side
+    # a push response did act: the quicker step (the COM moving toward a swing side) or the counterweight
+    assert kinds.get("sensor", 0) + banded >= 1
+
+
+# the two sideways 100 N cells the quicker step left falling (left, 0.02-0.06 s into a right swing: toward the
+# stance foot, where no crossover step can catch it): the counterweight holds them, and without it they fall
+@pytest.mark.parametrize("t", [9.5, 12.0])
+def test_the_counterweight_catches_100n_pushes_toward_the_stance_foot(t: float) -> None:
+    world, seq = _pushed_walk(t, 100.0, t + 6.0)
+    m = world.measurements()
+    print(f"\n100 N left at {t} s: falls {m['falls']}, lowest root {m['min_root_height'] / world.standing_height:.1%}")
+    assert m["pushes"] == 1 and m["instabilities"] == 0
+    assert m["falls"] == 0 and world.time >= t + 6.0 - 1e-6
+    assert seq.summary()["banded_ticks"] > 0
+    bare, _ = _pushed_walk(t, 100.0, t + 6.0, counterweight=False)
+    assert bare.measurements()["falls"] == 1  # the banded terms are what holds it
+
+
+def test_the_counterweight_is_mirrored_and_swings_the_free_leg_out() -> None:
+    catalog = Catalog.from_world(World("flat"))
+    states = load_book(["walk3d"], catalog).sequences["walk3d"].states
+    for name, hip in (("RightSwing", "right_hip_x"), ("RightStrike", "right_hip_x"), ("LeftSwing", "left_hip_x"),
+                      ("LeftStrike", "left_hip_x")):
+        terms = [f for f in states[name].feedback if isinstance(f, Balance) and f.joint == hip]
+        place, weight = [f for f in terms if f.band is None], [f for f in terms if f.band is not None]
+        assert len(place) == 1 and len(weight) == 1
+        # the placement term moves the foot toward the COM, the counterweight the other way (outward)
+        assert place[0].cd * weight[0].cd < 0 and place[0].cv * weight[0].cv < 0
+        assert weight[0].band == states["RightSwing"].feedback[2].band  # hip_x: the same band on both sides
 
 
 def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
@@ -153,6 +188,7 @@ def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
     world, seq = _pushed_walk(100.0, 0.0, 12.0)  # no push before 12 s
     assert world.measurements()["falls"] == 0
     assert "sensor" not in seq.summary()["transitions_by_kind"]  # an undisturbed walk never takes it
+    assert seq.summary()["banded_ticks"] <= 1  # nor the counterweight, but for one tick (2.1 s, 0.13 deg)
 
 
 @pytest.mark.parametrize("band, message", [

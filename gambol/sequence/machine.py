@@ -112,6 +112,7 @@ class Sequencer(Controller):
         self.poses_refused = 0
         self.heading: Heading | None = None   # what yaw upright terms hold (set when the first one runs)
         self._turned_at = 0.0
+        self.banded_ticks = 0                 # banded balance terms acting, summed over ticks (push responses)
         # measurements
         self.counts: dict[str, int] = {}
         self.visits: list[_Visit] = []
@@ -483,7 +484,8 @@ class Sequencer(Controller):
                 self.heading.goal += steer.turn_rate * self.steer_turn * max(0.0, view.time - self._turned_at)
                 self.heading.turning = self.steer_turn != 0.0
                 self._turned_at = view.time
-            apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean, self.heading)
+            self.banded_ticks += apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean,
+                                                self.heading)
         np.clip(q, self.cat.lo, self.cat.hi, out=q)
         self.cmd = q
         ksv = ks[idx]
@@ -568,6 +570,7 @@ class Sequencer(Controller):
             "active": self.active, "ticks": self.ticks,
             "poses_changed": self.poses_changed, "poses_refused": self.poses_refused,
             "transitions": sum(self.counts.values()), "transitions_by_kind": dict(self.counts),
+            "banded_ticks": self.banded_ticks,
             "root_min": round(self.root_min, 4) if math.isfinite(self.root_min) else None,
             "root_min_frac": round(self.root_min / standing, 4) if math.isfinite(self.root_min) and standing else None,
             "root_moved": moved, "flags": dict(self.flags), "states": per_state, "visits": out_visits,

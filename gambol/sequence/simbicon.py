@@ -68,13 +68,15 @@ class Heading:
 
 def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray, kd: np.ndarray,
                    view: StateView, cat: Catalog, pose_gain: float,
-                   lean: tuple[float, float, float] | None = None, heading: Heading | None = None) -> None:
-    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick.
+                   lean: tuple[float, float, float] | None = None, heading: Heading | None = None) -> int:
+    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick; returns how many banded
+    balance terms acted (their offset left the band: a push response).
 
     ``lean``: (offset, lowest, highest) in rad from the sequence's `steer`: every pitch upright term aims at
     its pitch plus the offset, kept inside [lowest, highest]. ``heading``: what yaw upright terms hold."""
     _fwd, _left, pitch, rate = view.frame()
     attitude = view.attitude() if any(isinstance(t, Upright) and t.axis != "pitch" for t in terms) else None
+    acted = 0
     for term in terms:
         i = cat.joint_index(term.joint)
         if isinstance(term, Balance):
@@ -84,7 +86,9 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
                 theta = float(q[i]) + term.cd * d + term.cv * v
             else:  # only what lies outside the band: the undisturbed gait's offsets add nothing
                 s = term.cd * d + term.cv * v
-                theta = float(q[i]) + (s - min(max(s, term.band[0]), term.band[1]))
+                excess = s - min(max(s, term.band[0]), term.band[1])
+                acted += excess != 0.0
+                theta = float(q[i]) + excess
             theta = min(max(theta, term.lo), term.hi)
             if term.frame == "world":
                 theta -= cat.pitch_sign.get(term.joint, 0.0) * pitch
@@ -113,3 +117,4 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
             q[i] = view.q(term.joint) + min(max(cat.axis_sign(term.joint, term.axis) * err, -limit), limit)
         ks[i] = term.kp
         kd[i] = term.joint_kd
+    return acted
