@@ -2,7 +2,9 @@
 # controlled too. Per stance: the stance hip holds the pelvis pitch (hip_y), roll (hip_x) and heading (hip_z),
 # the stance ankle rolls the COM back over the foot (ankle_x: cd 0.3, cv 0.3); the swing hip places the foot
 # forward (hip_y: cd 0.5, cv 0.2 on the COM ahead of the stance ankle) and sideways (hip_x: cd 0.5, cv 0.5 on
-# the COM beside it). The heading goal is where the body faces when the walk
+# the COM beside it, at most 25 deg out so the foot still reaches the ground); a banded second hip_x term swings
+# it out the other way, a counterweight, when a push carries the COM out over the stance foot (where no crossover
+# step can catch it). The heading goal is where the body faces when the walk
 # starts; the left stick's turn moves it, and a trim learned from where the body actually travels (track)
 # cancels the gait's sideways drift. A quicker step: when the COM moves faster than 0.35 m/s toward the swing
 # side (a sideways push), the swing ends after 0.1 s instead of 0.3 s (the undisturbed walk never gets there).
