@@ -188,7 +188,7 @@ def test_the_quicker_step_is_mirrored_and_idle_in_an_unpushed_walk() -> None:
     world, seq = _pushed_walk(100.0, 0.0, 12.0)  # no push before 12 s
     assert world.measurements()["falls"] == 0
     assert "sensor" not in seq.summary()["transitions_by_kind"]  # an undisturbed walk never takes it
-    assert seq.summary()["banded_ticks"] <= 1  # nor the counterweight, but for one tick (2.1 s, 0.13 deg)
+    assert seq.summary()["banded_ticks"] == 0  # nor the counterweight: its band holds the undisturbed walk
 
 
 @pytest.mark.parametrize("band, message", [

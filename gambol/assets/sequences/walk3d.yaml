@@ -35,9 +35,9 @@ sequences:
           - balance: {joint: right_hip_x, ref: LeftFoot, cd: -0.5, cv: -0.5, axis: left, frame: joint, range: [-30, 25]}
           # the counterweight (issue 18 item 4): the COM heading out over the stance foot's outer edge (a push
           # toward the stance side; no crossover step) swings the free leg out the other way instead of toward
-          # the COM. The band is the undisturbed walk's highest offset 2d + 0.6v over 30 s (-5.61 deg, left swings
-          # mirrored) plus 0.29 deg; unpushed it acts on one tick only (2.1 s, 0.13 deg: the walk's hash changes)
-          - balance: {joint: right_hip_x, ref: LeftFoot, cd: 2.0, cv: 0.6, axis: left, frame: joint, range: [-30, 25], band: [-180.0, -5.321]}
+          # the COM. The band's top is above the undisturbed walk's highest offset 2d + 0.6v (-5.20 deg in 60 s,
+          # both swings), so unpushed it never acts: the walk and its lockstep state_hash are unchanged
+          - balance: {joint: right_hip_x, ref: LeftFoot, cd: 2.0, cv: 0.6, axis: left, frame: joint, range: [-30, 25], band: [-180, -5.05]}
           - upright: {joint: left_hip_y, pitch: 4, kp: 800, kd: 100, joint_kd: 10, max_torque: 300}
           - upright: {joint: left_hip_x, axis: roll, roll: 0, kp: 1200, kd: 120, joint_kd: 10, max_torque: 360}
           - balance: {joint: left_ankle_x, ref: LeftFoot, cd: 0.3, cv: 0.3, axis: left, frame: joint, range: [-20, 20]}
