@@ -1,6 +1,8 @@
 """SIMBICON-style feedback inside a sequence state (Yin, Loken and van de Panne 2007, as used in FIELD-NOTES).
 
 balance:  theta_d = theta_d0 + cd*d + cv*v
+    (with `band: [lo, hi]` only the part of cd*d + cv*v outside the band is added: a term that is silent in the
+    undisturbed gait and acts on a push)
     theta_d0 is the state's (blended) pose angle for the joint, d the horizontal distance from the reference
     (the stance foot's ankle, or the mean of several bodies) to the COM along the root's heading, v the COM
     velocity along it. With `frame: world` theta_d is the angle of the joint's child link in the world (the
@@ -66,19 +68,27 @@ class Heading:
 
 def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray, kd: np.ndarray,
                    view: StateView, cat: Catalog, pose_gain: float,
-                   lean: tuple[float, float, float] | None = None, heading: Heading | None = None) -> None:
-    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick.
+                   lean: tuple[float, float, float] | None = None, heading: Heading | None = None) -> int:
+    """Adjust targets `q` (rad, catalog joint order) and gains in place for this tick; returns how many banded
+    balance terms acted (their offset left the band: a push response).
 
     ``lean``: (offset, lowest, highest) in rad from the sequence's `steer`: every pitch upright term aims at
     its pitch plus the offset, kept inside [lowest, highest]. ``heading``: what yaw upright terms hold."""
     _fwd, _left, pitch, rate = view.frame()
     attitude = view.attitude() if any(isinstance(t, Upright) and t.axis != "pitch" for t in terms) else None
+    acted = 0
     for term in terms:
         i = cat.joint_index(term.joint)
         if isinstance(term, Balance):
             d = view.along(view.com - view.mean_pos(term.ref), term.axis)
             v = view.along(view.com_vel, term.axis)
-            theta = float(q[i]) + term.cd * d + term.cv * v
+            if term.band is None:
+                theta = float(q[i]) + term.cd * d + term.cv * v
+            else:  # only what lies outside the band: the undisturbed gait's offsets add nothing
+                s = term.cd * d + term.cv * v
+                excess = s - min(max(s, term.band[0]), term.band[1])
+                acted += excess != 0.0
+                theta = float(q[i]) + excess
             theta = min(max(theta, term.lo), term.hi)
             if term.frame == "world":
                 theta -= cat.pitch_sign.get(term.joint, 0.0) * pitch
@@ -107,3 +117,4 @@ def apply_feedback(terms: list[Balance | Upright], q: np.ndarray, ks: np.ndarray
             q[i] = view.q(term.joint) + min(max(cat.axis_sign(term.joint, term.axis) * err, -limit), limit)
         ks[i] = term.kp
         kd[i] = term.joint_kd
+    return acted
