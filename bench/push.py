@@ -158,7 +158,7 @@ def load_params(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     try:
         doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:  # missing, binary or not YAML: name the file
         raise ValueError(f"{path}: cannot read the params file: {exc}") from None
     params = doc.get("balance", doc) if isinstance(doc, dict) else None
     if not isinstance(params, dict):

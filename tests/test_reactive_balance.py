@@ -220,4 +220,7 @@ def test_bench_params_file_is_checked_and_names_the_file(tmp_path: Path) -> None
     bad.write_text("balance: [1, 2]\n")
     with pytest.raises(ValueError, match="bad.params.yaml"):
         load_params(bad)
+    bad.write_bytes(b"\x00\x01\xff balance")  # binary: the file named, not a UnicodeDecodeError
+    with pytest.raises(ValueError, match="bad.params.yaml: cannot read"):
+        load_params(bad)
     assert _stepping_set()["rear_step"] is True
