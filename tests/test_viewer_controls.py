@@ -75,6 +75,13 @@ class Lines:
         for line in proc.stdout:
             self.q.put(line.rstrip())
 
+    def poll(self, pattern: str, timeout: float) -> str | None:
+        """The next line matching a pattern within timeout seconds, or None (the lines read are kept)."""
+        try:
+            return self.wait(pattern, timeout)
+        except AssertionError:
+            return None
+
     def wait(self, pattern: str, timeout: float = 90.0) -> str:
         rx = re.compile(pattern)
         deadline = time.monotonic() + timeout
@@ -178,15 +185,28 @@ def play_with_the_viewer(base: Path, shots: Path | None = None) -> dict:
                 time.sleep(0.2)  # polling the frame buffer file Xvfb rewrites; not synchronising processes
             with_sheet = desk.screen()
             seen["sheet_on"] = _text_box(with_sheet, SHEET)
-            # drag: select the character (double-click its middle; the camera tracks it) and pull it sideways
+            # drag: select the character (double-click its middle) and pull it sideways, as a person does: click
+            # again if the window did not pick it, hold the drag until the body is pushed. Software GL draws a
+            # few frames a second (fewer under load) and the window handles its mouse events once a frame, so a
+            # quick drag can begin and end between two frames; waiting on the viewer's log lines instead of a
+            # fixed time makes the test as patient as the machine needs.
             w, h = desk.size
             cx, cy = w // 2, int(h * 0.47)
-            desk.do("mousemove", "--window", desk.win, str(cx), str(cy), "click", "--repeat", "2", "--delay", "60", "1")
-            time.sleep(0.6)  # the viewer handles the selection at its next frame (it syncs at ~5 fps here)
+            for _ in range(5):
+                desk.do("mousemove", "--window", desk.win, str(cx), str(cy), "click", "--repeat", "2", "--delay",
+                        "60", "1")
+                if lines.poll(r"\[viewer\] .*drag: selected body", 15.0):
+                    break
+            else:
+                raise AssertionError("five double-clicks on the character selected no body:\n"
+                                     + "\n".join(lines.seen[-40:]))
             desk.do("keydown", "ctrl", "mousedown", "3")
-            for dx in (20, 50, 90, 130, 160):
-                desk.do("mousemove", "--window", desk.win, str(cx + dx), str(cy))
-                time.sleep(0.25)  # a person's drag: the viewer samples the perturbation per frame
+            pushes, deadline, i = 0, time.monotonic() + 90, 0
+            while pushes < 2 and time.monotonic() < deadline:
+                i += 1
+                desk.do("mousemove", "--window", desk.win, str(cx + 40 + 30 * (i % 5)), str(cy))
+                if lines.poll(r"\[viewer\] .*drag: push", 1.0):
+                    pushes += 1
             desk.do("mouseup", "3", "keyup", "ctrl")
             # the cheat sheet off (the drawn frame lags the keys by up to a second or two on software GL)
             desk.key("h")

@@ -43,7 +43,9 @@ class Controls:
         self._queue: deque[tuple[str, str, dict[str, Any]]] = deque()
         self._lock = threading.Lock()
         self._next_push = 0.0
-        self.counts = {"keys": 0, "pushes": 0, "commands": 0, "help_toggles": 0}
+        self._selected = -1  # the body MuJoCo's viewer has selected (pert.select), as last seen
+        self.selections: deque[str] = deque(maxlen=16)  # names of newly selected bodies, for the node's log
+        self.counts = {"keys": 0, "pushes": 0, "commands": 0, "help_toggles": 0, "selections": 0}
 
     # -- keys (viewer's UI thread) -----------------------------------------------------------------
     def on_key(self, key: int) -> None:
@@ -75,6 +77,15 @@ class Controls:
         and all act at once on the resume."""
         import mujoco
 
+        select = int(pert.select)
+        if select != self._selected:
+            # a person sees what they picked: the node logs each new selection (a double-click on empty
+            # space clears it, select 0, which is not logged)
+            self._selected = select
+            if 0 < select < model.nbody:
+                with self._lock:
+                    self.selections.append(model.body(select).name)
+                    self.counts["selections"] += 1
         if paused or not (int(pert.active) & int(mujoco.mjtPertBit.mjPERT_TRANSLATE)) or int(pert.select) <= 0:
             return
         if now < self._next_push:

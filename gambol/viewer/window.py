@@ -318,6 +318,8 @@ class ViewerWindow(Node):
         return out
 
     def update(self, now: float) -> None:
+        while self.controls.selections:
+            self.log.info("drag: selected body %s (Ctrl + right-drag pushes it)", self.controls.selections.popleft())
         for topic, kind, fields in self.controls.take():
             self.publish(topic, kind, **fields)
             if topic == "physics":
