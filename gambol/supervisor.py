@@ -406,7 +406,9 @@ class Supervisor:
                 ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **data}
                 self.events.append(ev)
                 self._event_seq.append(msg["seq"])
-                if not self.quiet and ev["kind"] in ("error", "fall", "score", "node", "controller", "sim"):
+                said = ev["kind"] in ("error", "fall", "score", "node", "controller", "sim") or (
+                    ev["kind"] == "physics" and ev.get("op") == "reset")  # a reset is seen; pushes are many
+                if not self.quiet and said:
                     detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
                     self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
             elif topic == "_hb":

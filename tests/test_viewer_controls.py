@@ -233,7 +233,18 @@ def play_with_the_viewer(base: Path, shots: Path | None = None) -> dict:
             desk.key("equal")
             lines.wait(r'sim \{.*"what": "speed".*"realtime_factor": 1.0')
             desk.key("BackSpace")
-            time.sleep(1.0)  # the reset command reaches the sim within a tick; the report shows it
+            lines.wait(r"\[viewer\] .*key: reset")
+            # the sim's reset after the key (a director's reset of the attract mode may come between: its
+            # `controller` reset line comes first, so count the sim's resets against the director's)
+            extra = 0
+            while True:
+                line = lines.wait(r'(\[sim\] .* physics \{.*"op": "reset")|(controller \{.*"what": "reset")')
+                if " controller " in line:
+                    extra += 1
+                elif extra:
+                    extra -= 1
+                else:
+                    break
             if shots is not None:
                 import matplotlib
 
