@@ -5,7 +5,8 @@ For each demo (the shipped launch files that run headless; the C++ ones when cpp
   node a process (gambol.supervisor);
 - in_process_rtf: the same, every Python node in this process (gambol.inprocess; C++ nodes stay processes);
 - bare_rtf: bare `mujoco.mj_step` of the demo's scene and character (the World the sim builds from the launch
-  file's sim params, stepped with no gambol code, from its start state), in the same run;
+  file's sim params, stepped with no gambol code, from its start state), in the same run; with `sim.characters`
+  (spar) the scene with all its characters (the MultiWorld's one model: two humanoids' physics, not one's);
 - graph_ratio, in_process_ratio: graph_rtf / bare_rtf and in_process_rtf / bare_rtf.
 
 The three run interleaved in blocks (bare, graph, bare, in process, bare; repeated), so the machine's drift hits
@@ -46,13 +47,21 @@ def _run(name: str, duration: float, in_process: bool) -> float:
 
 
 def _bare_world(name: str) -> Any:
+    """The World (or, with `sim.characters`, the MultiWorld: every character in one model) the demo's sim builds:
+    bare physics of the scene the demo steps, so a two-character demo is compared with two characters' physics."""
     from gambol.sim.world import World
 
     p = _graph(name, 1.0).node("sim").params
     physics = float(p.get("physics_rate", 500.0))
-    return World(p.get("scene", "flat"), p.get("character", "humanoid"), physics_dt=1.0 / physics,
-                 control_dt=1.0 / float(p.get("control_rate", 100.0)), initial_pose=p.get("initial_pose", "Stand"),
-                 seed=int(p.get("seed", 0)), **(p.get("world") or {}))
+    common = {"physics_dt": 1.0 / physics, "control_dt": 1.0 / float(p.get("control_rate", 100.0)),
+              "initial_pose": p.get("initial_pose", "Stand"), "seed": int(p.get("seed", 0)), **(p.get("world") or {})}
+    if p.get("characters"):
+        from gambol.sim.multi import MultiWorld
+
+        keys = ("id", "character", "pos", "heading_deg", "initial_pose", "pushes")   # as SimNode._configure_multi
+        raw = [{k: v for k, v in c.items() if k in keys} for c in p["characters"]]
+        return MultiWorld(p.get("scene", "flat"), raw, **common)
+    return World(p.get("scene", "flat"), p.get("character", "humanoid"), **common)
 
 
 def _bare_rtf(world: Any, sim_seconds: float) -> float:

@@ -2,7 +2,7 @@
 one thread, so every microsecond of it belongs to exactly one part.
 
 Parts (CPU time of the thread, microseconds per control tick; wall time beside it):
-- mj_step: MuJoCo itself;  world: the rest of World.tick (layer arbitration, actuator writes, limit springs,
+- mj_step: MuJoCo itself;  world: the rest of World.tick or MultiWorld.tick (layer arbitration, actuator writes, limit springs,
   pushes, modifiers, stability checks, events);
 - state_build: World.state_message (the State message, packed);  state_hash: World.hash_state;
 - apply: the sim applying the tick's commands (SimNode._apply_inbox: targets, physics, attach);
@@ -82,6 +82,7 @@ def measure(demo: str, seconds: float = 3.0, overrides: list[str] | None = None)
     from gambol import inprocess
     from gambol.bus import Bus
     from gambol.node import Node
+    from gambol.sim.multi import MultiWorld
     from gambol.sim.simnode import SimNode
     from gambol.sim.world import World
 
@@ -89,6 +90,7 @@ def measure(demo: str, seconds: float = 3.0, overrides: list[str] | None = None)
     undo = [
         _wrap(meter, mujoco, "mj_step", "mj_step"),
         _wrap(meter, World, "tick", "world"),
+        _wrap(meter, MultiWorld, "tick", "world"),      # several characters (spar): their Worlds tick through it
         _wrap(meter, World, "state_message", "state_build"),
         _wrap(meter, World, "hash_state", "state_hash"),
         _wrap(meter, SimNode, "_apply_inbox", "apply"),

@@ -37,3 +37,25 @@ def test_tick_parts_accounts_for_the_tick() -> None:
     assert {"mj_step", "world", "state_build", "apply", "decode", "runtime", "ctl:hold"} <= set(parts)
     assert out["cpu_total_us_per_tick"] == pytest.approx(sum(parts.values()), rel=0.01)
     assert abs(sum(out["cpu_share"].values()) - 1.0) < 0.01
+
+
+def test_bench_demos_bare_physics_of_spar_has_both_characters() -> None:
+    """spar's bare figure is the physics its sim steps: the scene with both humanoids in one model (one humanoid's
+    physics costs half as much and made spar's ratios look twice as far off)."""
+    from gambol.sim.multi import MultiWorld
+
+    bare = demos._bare_world("spar")
+    assert isinstance(bare, MultiWorld)
+    assert bare.order == ["red", "blue"]
+    single = demos._bare_world("hold")
+    assert bare.model.nbody == 2 * single.model.nbody - 1      # the world body once, each humanoid's bodies
+    assert bare.model.nv == 2 * single.model.nv
+
+
+def test_tick_parts_counts_a_multiworld_tick_as_world() -> None:
+    from gambol.benches.tick_parts import measure
+
+    out = measure("spar", seconds=0.3)
+    parts = out["cpu_us_per_tick"]
+    assert {"mj_step", "world", "state_build", "ctl:red_combo", "ctl:blue_reactive"} <= set(parts)
+    assert out["cpu_total_us_per_tick"] == pytest.approx(sum(parts.values()), rel=0.01)
