@@ -2,7 +2,8 @@
 one thread, so every microsecond of it belongs to exactly one part.
 
 Parts (CPU time of the thread, microseconds per control tick; wall time beside it):
-- mj_step: MuJoCo itself;  world: the rest of World.tick or MultiWorld.tick (layer arbitration, actuator writes, limit springs,
+- mj_step: MuJoCo itself;  world: the rest of World.tick or MultiWorld.tick (layer arbitration, actuator writes,
+  limit springs,
   pushes, modifiers, stability checks, events);
 - state_build: World.state_message (the State message, packed);  state_hash: World.hash_state;
 - apply: the sim applying the tick's commands (SimNode._apply_inbox: targets, physics, attach);

@@ -176,6 +176,12 @@ class ReactiveController(Controller):
         assert self.view is not None
         return self.view
 
+    def share_view(self, view: StateView, state: dict[str, Any]) -> None:
+        """Use ``view`` (another controller's view of this very State: the reactive chain's) as its own for
+        ``state``, instead of building a second one: a view is read-only and a function of the State alone."""
+        self.view = view
+        self._view_of = state
+
     def activate(self, reason: str) -> None:
         self._engage = True
         if reason != "start":     # a controller that starts active was set up by configure
@@ -231,7 +237,7 @@ class ReactiveController(Controller):
                 if j not in out.claimed:
                     raise ClaimError(f"target for joint {j!r}, which {self.label} does not claim "
                                      f"(claims: {', '.join(self.claims)})")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():      # the method: np.all's wrapper costs more than the test
             bad = joints[int(np.nonzero(~np.isfinite(q))[0][0])]
             raise ValueError(f"non-finite target for joint {bad!r}")
         if self._engage:

@@ -149,7 +149,7 @@ class ReactiveChain(ReactiveController):
         if to != IDLE:
             stage = self.stages[to]
             stage.runtime.faulted = False
-            stage.view_of(state)            # on_activate sees the current state
+            stage.share_view(self.view_of(state), state)     # on_activate sees the current state
             stage.runtime.switch(True, reason, out, t, state=state)
         entry = self.runtime.switches
         self.runtime.selected(to, reason, out, t, **{"from": old})
@@ -169,7 +169,9 @@ class ReactiveChain(ReactiveController):
             if to != self.stage:
                 self._switch(to, why, out, view.time, state)
             if self.stage != IDLE:
-                self.stages[self.stage].runtime.on_state(state, out)
+                stage = self.stages[self.stage]
+                stage.share_view(view, state)   # the chain's view of this State (its _next read it already)
+                stage.runtime.on_state(state, out)
         finally:
             self._count_update(t0)
 

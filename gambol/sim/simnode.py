@@ -224,9 +224,11 @@ class SimNode(Node):
         w, bus = self.world, self.bus
         assert bus is not None
         if self.multi is not None:      # one State per character, each on its own topic, the same barrier
-            for cid in self.multi.order:
+            # one mjData for all: its kinematics are refreshed for the first character's State, not again for each
+            for i, cid in enumerate(self.multi.order):
                 cw, topic = self.multi[cid], f"{cid}/state"
-                bus.send_raw(topic, cw.state_message(bus.claim_seq(topic), cw.time, bus.node_id, self.barrier))
+                bus.send_raw(topic, cw.state_message(bus.claim_seq(topic), cw.time, bus.node_id, self.barrier,
+                                                     refresh=i == 0))
             self.multi.hash_state(self.hash)
             return
         bus.send_raw("state", w.state_message(bus.claim_seq("state"), w.time, bus.node_id, self.barrier))

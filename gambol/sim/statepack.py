@@ -89,10 +89,13 @@ class StatePayload:
     def fallbacks(self) -> int:
         return int(self._packer.fallbacks)
 
-    def pack(self, seq: int, stamp: float, source: str, barrier: dict[str, Any]) -> bytes | None:
-        """The State message's bytes, or None: this tick needs the Python path."""
+    def pack(self, seq: int, stamp: float, source: str, barrier: dict[str, Any], refresh: bool = True) -> bytes | None:
+        """The State message's bytes, or None: this tick needs the Python path. ``refresh=False``: the kinematics
+        of this very mjData were refreshed since its last step (the second character of a MultiWorld, whose
+        data is the first's: recomputing them gives the same values, so skipping it gives the same bytes)."""
         w = self.world
-        w._refresh_kinematics()
+        if refresh:
+            w._refresh_kinematics()
         ls = w.layer_stack
         return self._packer.pack(
             w.model._address, w.data._address, seq, stamp, source, w.tick_count, w.time, self._joint_names,

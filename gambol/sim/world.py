@@ -1201,14 +1201,16 @@ class World:
             "standing_height": float(self.standing_height),
         }
 
-    def state_message(self, seq: int, stamp: float, source: str, barrier: dict[str, Any]) -> bytes:
+    def state_message(self, seq: int, stamp: float, source: str, barrier: dict[str, Any],
+                      refresh: bool = True) -> bytes:
         """The encoded `State` message: ``codec.encode("State", ...)`` of state() plus ``barrier``, packed in C
-        straight from mjData when the extension is built (gambol/sim/statepack.py), the same bytes either way."""
+        straight from mjData when the extension is built (gambol/sim/statepack.py), the same bytes either way.
+        ``refresh=False``: the kinematics are fresh already (StatePayload.pack; the Python path refreshes anyway)."""
         packer = self._state_packer
         if packer is None:
             packer = self._state_packer = self._make_state_packer()
         if packer is not False:
-            payload = packer.pack(seq, stamp, source, barrier)
+            payload = packer.pack(seq, stamp, source, barrier, refresh)
             if payload is not None:
                 return payload
             self._stats["state_python_ticks"] = self._stats.get("state_python_ticks", 0) + 1
