@@ -463,11 +463,14 @@ class Node:
             self._ticking = True
             self.spin.rebase(self.bus)
         barrier = state.get("barrier") or {}
-        subscribed = self.bus.subscribed_topics
+        subscribed = self.bus._topics       # (subscribed_topics builds a frozenset of it per call)
+        seen = self.bus._last_seen          # what Bus.last_seen reads: looked up here, not called per key
         wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
                   for topic, seq in topics.items() if topic in subscribed and topic != "state"}
-        deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
-        while any(self.bus.last_seen(*k) < s for k, s in wanted.items()):
+        deadline = None
+        while any(seen.get(k, 0) < s for k, s in wanted.items()):
+            if deadline is None:
+                deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
             if not self._running:
                 break
             if time.monotonic() > deadline:

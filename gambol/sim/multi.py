@@ -198,6 +198,11 @@ class MultiWorld:
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
         self.load_warnings = list(self.build.warnings)
+        # the scene's body-pair contacts of one step, shared by the characters (World.contacts): keyed by the step
+        # and the number of character resets so far (a reset's mj_forward changes them within a step)
+        self.resets = 0
+        self.contacts_key: tuple[int, int] | None = None
+        self.contacts_cache: Any = None
         self.worlds: dict[str, World] = {}
         for e in self.entries:
             kwargs = dict(world_kwargs)

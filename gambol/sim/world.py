@@ -938,6 +938,8 @@ class World:
         self._fallen = False
         self._active_pairs.clear()
         self._contacts_tick = -1
+        if self.shared is not None:     # mj_forward moved the shared contacts: no character reuses the old ones
+            self.shared.resets += 1
         self._stats["resets"] += 1
         self.emit("physics", op="reset", reason=reason)
 
@@ -945,9 +947,19 @@ class World:
     # contacts, sensors
     # =============================================================================================
     def contacts(self) -> dict:
-        """Body-pair contacts of the last physics step (cached per tick)."""
+        """Body-pair contacts of the last physics step (cached per tick; with several characters, one mjData: the
+        first character to ask computes them, the others of the same step take that result unless a reset came
+        between: the same function of the same data, computed once)."""
         if self._contacts_tick != self.step_count:
-            self._contacts_cache = body_pair_contacts(self.model, self.data, self._pair_groups)
+            sh = self.shared
+            if sh is not None:
+                key = (self.step_count, sh.resets)
+                if sh.contacts_key != key:
+                    sh.contacts_cache = body_pair_contacts(self.model, self.data, self._pair_groups)
+                    sh.contacts_key = key
+                self._contacts_cache = sh.contacts_cache
+            else:
+                self._contacts_cache = body_pair_contacts(self.model, self.data, self._pair_groups)
             self._contacts_tick = self.step_count
         return self._contacts_cache
 
