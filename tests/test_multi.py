@@ -269,3 +269,47 @@ def test_script_api_across_characters() -> None:
     ctx.add_event({"event": "impact", "t": 1.0, "data": {"character": "red", "body": "LeftHand", "by": "blue/Torso",
                                                            "force": 99.0}})
     assert ctx.skeleton.impactedBy() == []
+
+
+def test_each_characters_state_is_the_same_with_the_kinematics_refreshed_once() -> None:
+    """The sim refreshes the shared mjData's kinematics for the first character's State only (SimNode): the
+    second character's State packed without its own refresh is the same bytes as with it, tick after tick of a
+    punch (the kinematics stale after each step, contacts between the two)."""
+    mw = MultiWorld("flat", PAIR, initial_pose="Stand")
+    red, blue = mw["red"], mw["blue"]
+    red.set_pose("keyframe", "Jab", blend=0.12)
+    for tick in range(40):
+        mw.tick()
+        red.state_message(tick, red.time, "sim", {})                 # refreshes the shared data
+        once = blue.state_message(tick, blue.time, "sim", {}, refresh=False)
+        again = blue.state_message(tick, blue.time, "sim", {}, refresh=True)
+        assert once == again, f"tick {tick}"
+
+
+def test_the_characters_share_one_steps_contacts_and_a_reset_recomputes_them() -> None:
+    """World.contacts of several characters: the first one to ask at a step computes the scene's body-pair
+    contacts, the others take that result (equal to computing them afresh); a reset in between recomputes."""
+    from gambol.sim.contacts import body_pair_contacts
+
+    def same(a: dict, b: dict) -> bool:
+        return a.keys() == b.keys() and all(
+            a[k].force == b[k].force and a[k].count == b[k].count and np.array_equal(a[k].pos, b[k].pos) for k in a)
+
+    mw = MultiWorld("flat", PAIR, initial_pose="Stand")
+    red, blue = mw["red"], mw["blue"]
+    red.set_pose("keyframe", "Jab", blend=0.12)
+    shared = 0
+    for _ in range(40):
+        mw.tick()
+        r = red.contacts()
+        b = blue.contacts()
+        fresh = body_pair_contacts(mw.model, mw.data)
+        assert same(r, fresh) and same(b, fresh)
+        shared += b is r
+    assert shared == 40
+    mw.tick()
+    first = red.contacts()
+    blue.reset()                    # mj_forward: the contacts of this step change; blue does not take red's
+    after = blue.contacts()
+    assert after is not first
+    assert same(after, body_pair_contacts(mw.model, mw.data))

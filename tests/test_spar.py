@@ -96,3 +96,22 @@ def test_spar_play_a_pad_drives_only_its_character(tmp_path) -> None:
     assert poses and {e["character"] for e in poses} == {"red"}, poses
     assert any(e["kind"] == "input" and e.get("source") == "red_input" and e.get("what") == "connected"
                and e.get("read") for e in rep["events"])
+
+
+def test_the_reactive_chain_and_its_stage_read_one_view_of_each_state() -> None:
+    """The chain's stage uses the chain's view of the State (one StateView a tick, not two): the same object,
+    built from that State."""
+    from gambol.control import Outbox
+    from gambol.reactive.chain import ReactiveChain
+    from gambol.sim.world import World
+
+    w = World("flat", initial_pose="Stand")
+    chain = ReactiveChain({"stages": ["balance", "fall", "getup"]}, label="reactive")
+    out = Outbox("reactive")
+    for _ in range(5):
+        w.tick()
+        st = w.state()
+        chain.runtime.on_state(st, out)
+    assert chain.stage == "balance"
+    stage = chain.stages["balance"]
+    assert stage.view is chain.view and chain.view.raw is st
