@@ -132,7 +132,7 @@ def test_gaps_are_counted(tmp: Path) -> None:
 
 def test_no_loss_at_1khz_state_rate(tmp: Path) -> None:
     a_ep = f"ipc://{tmp}/a.pub"
-    a = Bus("tester", a_ep)
+    a = Bus("tester", a_ep, {"_hb": [f"ipc://{tmp}/echo.pub"]})
     proc = start_echo(tmp, a_ep, reply=False)
     try:
         assert not a.wait_subscribers({"ping": 1}, 30)
@@ -141,6 +141,12 @@ def test_no_loss_at_1khz_state_rate(tmp: Path) -> None:
             while time.perf_counter() < t0 + i * 1e-3:
                 pass
             a.publish("ping", "Ping", i * 1e-3, {"n": i, "data": np.zeros(120)})
+        # a loaded machine delays the echo's reading, not its count: stop it only once its heartbeat says it
+        # has taken all 2000 (or a minute has gone by; the assertion below then names the shortfall)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if any(t == "_hb" and m["topics"].get("ping", {}).get("received", 0) >= 2000 for t, m in a.poll(100)):
+                break
     finally:
         stop(proc)
         a.close()
