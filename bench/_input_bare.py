@@ -214,8 +214,10 @@ def pad(sub_ep: str, pub_ep: str, presses: int, poll_hz: float, t0: float, block
                         t_press, _applied = struct.unpack("<dd", frames[1])
                         latencies.append(time.monotonic() - t_press)
             if not thread.is_alive() and end_after is None:
-                end_after = time.monotonic() + 0.5  # the last answers are on their way
-            if end_after is not None and time.monotonic() > end_after:
+                # the last answers are on their way: wait for every press sent (a loaded machine can hold
+                # one back for a while), up to a bound; one still missing then shows as n below presses
+                end_after = time.monotonic() + 10.0
+            if end_after is not None and (len(latencies) >= sent[0] or time.monotonic() > end_after):
                 break
     finally:
         cpu_share = (time.process_time() - cpu0) / max(1e-9, time.monotonic() - wall0)
