@@ -197,8 +197,12 @@ def test_balance_killed_mid_recovery_the_character_stands(launch, kill_t: float)
                 continue
             s = codec.decode("state", payload)
             if s["time"] >= kill_t:
+                # kill while a replica drives: a loaded machine can let both lapse for a moment (the hold then
+                # drives, layer `interactive`); the kill then waits for the next tick a replica drives
                 knee = s["owner"][s["joint_names"].index("right_knee")]
-                assert s["layers"][knee] == "reactive", "balance was driving when it was killed"
+                if s["layers"][knee] != "reactive":
+                    assert s["time"] < kill_t + 0.5, f"no replica drove the knee in {kill_t}..{s['time']} s"
+                    continue
                 pid = json.loads((run.run_dir / "graph.json").read_text())["nodes"][leader]["pid"]
                 os.kill(pid, signal.SIGKILL)
                 killed_at = s["time"]
