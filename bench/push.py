@@ -34,7 +34,7 @@ from typing import Any
 from gambol.benches._baseline import PhysicsMeter
 
 from gambol.reactive.balance import BalanceController
-from gambol.reactive.scenarios import DIRECTIONS, push_spec
+from gambol.reactive.scenarios import DIRECTIONS, TURNED_DIRECTIONS, push_spec
 from gambol.reactive.stateview import StateView
 from gambol.sim.harness import Harness
 from gambol.sim.world import World
@@ -171,9 +171,11 @@ def load_params(path: str | Path) -> dict[str, Any]:
 
 
 def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | None = None,
-        params_file: str | Path | None = None) -> dict[str, Any]:
+        params_file: str | Path | None = None, turned: bool = False) -> dict[str, Any]:
     """``modes``: a subset of off, python, cpp (default: all, cpp when built). ``params_file``: balance params
-    for the python and cpp modes (e.g. launch/params/stepping.yaml); default: the controller's defaults."""
+    for the python and cpp modes (e.g. launch/params/stepping.yaml); default: the controller's defaults.
+    ``turned``: the held-out directions (the 8 turned by 22.5 deg) instead of the 8 the params were chosen on."""
+    directions = TURNED_DIRECTIONS if turned else DIRECTIONS
     params = load_params(params_file) if params_file else {}
     step, resolution, limit = (50.0, 12.5, 400.0) if quick else (25.0, 5.0, 600.0)
     t0 = time.monotonic()
@@ -183,13 +185,15 @@ def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | Non
                                     "python": "in-process lockstep Harness, gambol.reactive.balance",
                                     "cpp": ("real lockstep graph, launch/balance_cpp.yaml" if cpp_available()
                                             else "absent (cpp/build/bin/gambol_balance not built)")},
-                           "params": params, "survived_n": {}, "tick_us": {}, "speed": {}}
+                           "params": params, "survived_n": {}, "tick_us": {}, "speed": {},
+                           "directions": ("held out: the 8 turned by 22.5 deg (deg from +x towards +y)" if turned
+                                          else "the 8 of +-x, +-y and the diagonals")}
     available = ["off", "python"] + (["cpp"] if cpp_available() else [])
     for mode in [m for m in available if modes is None or m in modes]:
         stats: dict[str, Any] = {}
         row: dict[str, float] = {}
         meter = PhysicsMeter()  # wall time per simulated second of the trials vs bare mj_step, interleaved
-        for name in DIRECTIONS:
+        for name in directions:
             if mode == "cpp":
                 def trial(f, name=name, stats=stats, meter=meter):
                     return cpp_survives(f, name, stats=stats, meter=meter, params=params)
@@ -216,4 +220,5 @@ def run(quick: bool = False, progress: bool = True, modes: tuple[str, ...] | Non
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     pfile = sys.argv[sys.argv.index("--params") + 1] if "--params" in sys.argv[:-1] else None
-    print(json.dumps(run(quick=quick, progress="--json" not in sys.argv, params_file=pfile)))
+    print(json.dumps(run(quick=quick, progress="--json" not in sys.argv, params_file=pfile,
+                         turned="--turned" in sys.argv)))

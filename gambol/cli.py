@@ -178,9 +178,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         names = sorted(p.stem for p in Path(benches.__file__).parent.glob("*.py") if not p.stem.startswith("_"))
         print(f"gambol bench: unknown benchmark '{args.name}' (known: {', '.join(names)})", file=sys.stderr)
         return 2
-    extra = {"params_file": args.params} if args.params else {}     # push only: balance params
+    extra: dict[str, Any] = {"params_file": args.params} if args.params else {}     # push only: balance params
+    if args.turned:
+        extra["turned"] = True                                   # push only: the held-out directions
     if extra and args.name != "push":
-        print("gambol bench: --params is for `gambol bench push`", file=sys.stderr)
+        print("gambol bench: --params and --turned are for `gambol bench push`", file=sys.stderr)
         return 2
     result = mod.run(quick=args.quick, progress=not args.json, **extra)
     print(json.dumps(result, default=_jsonable, indent=None if args.json else 1))
@@ -251,6 +253,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.add_argument("--params", help="push: balance params file (e.g. launch/params/stepping.yaml)")
+    p.add_argument("--turned", action="store_true",
+                   help="push: the held-out directions, the 8 turned by 22.5 deg")
     p.set_defaults(func=_cmd_bench)
 
     _mount_optional(sub, "studio", "gambol.studio.cli", "the studio: author poses and sequences on the live "

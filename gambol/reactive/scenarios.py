@@ -10,7 +10,7 @@ import math
 
 from gambol.sim.scenarios import lay_down
 
-__all__ = ["DIRECTIONS", "lay_down", "push_spec"]
+__all__ = ["DIRECTIONS", "TURNED_DIRECTIONS", "lay_down", "push_spec"]
 
 # the 8 horizontal push directions of `gambol bench push`, as names and unit vectors (world frame)
 DIRECTIONS: dict[str, tuple[float, float]] = {
@@ -20,7 +20,13 @@ DIRECTIONS: dict[str, tuple[float, float]] = {
 }
 
 
+# held out: the 8 directions turned by 22.5 deg, which no choice of the balance params looked at (named by
+# their angle from +x towards +y; `gambol bench push --turned`)
+TURNED_DIRECTIONS: dict[str, tuple[float, float]] = {
+    f"{a:g}": (math.cos(math.radians(a)), math.sin(math.radians(a))) for a in (22.5 + 45.0 * i for i in range(8))}
+
+
 def push_spec(direction: str, force: float, t: float = 2.0, duration: float = 0.2, body: str = "Torso") -> dict:
-    """One entry of the sim's `pushes` param."""
-    dx, dy = DIRECTIONS[direction]
+    """One entry of the sim's `pushes` param (``direction``: a name in DIRECTIONS or TURNED_DIRECTIONS)."""
+    dx, dy = DIRECTIONS[direction] if direction in DIRECTIONS else TURNED_DIRECTIONS[direction]
     return {"t": t, "body": body, "force": [force * dx, force * dy, 0.0], "duration": duration}
