@@ -30,9 +30,6 @@ from .model import Action, Book, SequenceSpec, StateSpec, Transition, Trigger, U
 from .simbicon import Heading, apply_feedback
 from .view import Names, StateView
 
-# np.clip(a, lo, hi, out=a) on float arrays is this ufunc behind two Python wrappers (~2 us a call): the same ufunc
-_clip = np._core.umath.clip
-
 log = logging.getLogger(__name__)
 
 MAX_VISITS = 400           # state visits kept in the report (the rest are counted)
@@ -490,7 +487,7 @@ class Sequencer(Controller):
                 self._turned_at = view.time
             self.banded_ticks += apply_feedback(st.feedback, q, ks, kd, view, self.cat, st.pose_gain, lean,
                                                 self.heading)
-        _clip(q, self.cat.lo, self.cat.hi, out=q)
+        np.clip(q, self.cat.lo, self.cat.hi, out=q)
         self.cmd = q
         ksv = ks[idx]
         kdv = kd[idx]
