@@ -387,6 +387,14 @@ class Bus:
         """The last seq received from ``source`` on ``topic`` (0 if none)."""
         return self._last_seen.get((source, topic), 0)
 
+    def barrier_behind(self, barrier: dict[str, dict[str, int]], me: str) -> dict[tuple[str, str], int]:
+        """What of a lockstep barrier ({source: {topic: seq}}) has not arrived here yet: the (source, topic) this
+        bus subscribes to (not ``state``, not ``me``'s own) whose last seq seen is below the barrier's. Called
+        once a participant's tick, so it reads the tables directly (no frozenset, no call per key)."""
+        seen, topics = self._last_seen, self._topics
+        return {(src, t): seq for src, ts in barrier.items() if src != me for t, seq in ts.items()
+                if t in topics and t != "state" and seen.get((src, t), 0) < seq}
+
     def published_seqs(self) -> dict[str, int]:
         return {t: s for t, s in self._seq.items() if not t.startswith("_")}
 

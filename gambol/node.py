@@ -463,24 +463,21 @@ class Node:
             self._ticking = True
             self.spin.rebase(self.bus)
         barrier = state.get("barrier") or {}
-        subscribed = self.bus._topics       # (subscribed_topics builds a frozenset of it per call)
-        seen = self.bus._last_seen          # what Bus.last_seen reads: looked up here, not called per key
-        wanted = {(src, topic): seq for src, topics in barrier.items() if src != self.id
-                  for topic, seq in topics.items() if topic in subscribed and topic != "state"}
+        behind = self.bus.barrier_behind(barrier, self.id)
         deadline = None
-        while any(seen.get(k, 0) < s for k, s in wanted.items()):
+        while behind:
             if deadline is None:
                 deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
             if not self._running:
                 break
             if time.monotonic() > deadline:
-                missing = [k for k, s in wanted.items() if self.bus.last_seen(*k) < s]
-                self.log.warning("lockstep barrier: still missing %s at tick %s", missing, state.get("tick"))
+                self.log.warning("lockstep barrier: still missing %s at tick %s", list(behind), state.get("tick"))
                 break
             for topic, msg in self.bus.poll(20, self.spin.us(self.bus)):
                 if topic == "state":
                     self.log.warning("a newer state arrived while waiting for a barrier")
                 self._pending.append((topic, msg))
+            behind = self.bus.barrier_behind(barrier, self.id)
         # Only what was made before this state belongs to it: a message stamped at this state's time (another
         # participant's answer to it) waits for the next state, whether it arrived before or after this one.
         now = state["time"]
