@@ -86,7 +86,7 @@ class Controls:
                 with self._lock:
                     self.selections.append(model.body(select).name)
                     self.counts["selections"] += 1
-        if paused or not (int(pert.active) & int(mujoco.mjtPertBit.mjPERT_TRANSLATE)) or int(pert.select) <= 0:
+        if paused or not (int(pert.active) & int(mujoco.mjtPertBit.mjPERT_TRANSLATE)) or select <= 0:
             return
         if now < self._next_push:
             return
