@@ -157,18 +157,47 @@ def test_parity_through_an_early_side_step_beyond_the_capture_point(balance_bin:
     assert len(sides) >= 2 and sides[0] == "left", f"steps: {sides} (the first must be the left foot's side step)"
 
 
+def _stepping_set() -> dict[str, Any]:
+    import yaml
+
+    return yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "params" / "stepping.yaml")
+                          .read_text())["balance"]
+
+
 def test_parity_through_the_stepping_set_and_a_rear_step(balance_bin: Path) -> None:
     # launch/params/stepping.yaml through a hard diagonal push: the long first step leaves a split stance and
     # the rear foot steps up at the early margin (rear_step); both ports give the same targets every tick
-    import yaml
-
-    params = yaml.safe_load((Path(__file__).resolve().parents[1] / "launch" / "params" / "stepping.yaml")
-                            .read_text())["balance"]
+    params = _stepping_set()
     states = record_states([push_spec("+x+y", 300.0, t=0.5)], 2.5, params)
     par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
     assert not par.mismatches, "\n".join(par.mismatches[:20])
     assert par.max_q_diff <= 1e-6
     assert ctrl.rear_steps >= 1, "no rear step: the parity would not cover it"
+
+
+def test_parity_of_landing_outside_the_capture_point(balance_bin: Path) -> None:
+    # land_outside (in the stepping set) moves the landing sideways out from the capture point; a backward
+    # diagonal push makes the set's steps plan with it (the shift counted), and both ports give the same
+    # targets every tick
+    params = _stepping_set()
+    assert params["land_outside"] > 0.0
+    states = record_states([push_spec("-x+y", 300.0, t=0.5)], 2.5, params)
+    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    assert ctrl.steps >= 2 and ctrl.outside_plans >= 10, (ctrl.steps, ctrl.outside_plans)
+
+
+def test_parity_of_an_early_loaded_touchdown(balance_bin: Path) -> None:
+    # load_touchdown ends a swing once the body has come down on the swing foot short of its target: a hard
+    # backward diagonal push tips the body onto the stepping foot mid-swing; both ports end it on the same tick
+    params = _stepping_set()
+    params = {**params, "load_touchdown": 0.9}
+    states = record_states([push_spec("-x+y", 350.0, t=0.5)], 2.0, params)
+    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    assert ctrl.load_touchdowns >= 1, "no early loaded touchdown: the parity would not cover it"
 
 
 def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: list) -> None:

@@ -191,11 +191,29 @@ def _stepping_set() -> dict:
     return load_params(STEPPING_FILE)
 
 
+def _the_350n_set() -> dict:
+    """The stepping set of the round before `land_outside` went in: it survives exactly 350 N in all 8
+    directions, but not 250 N toward the backward diagonals (docs/reactive.md section 8)."""
+    return {k: v for k, v in _stepping_set().items() if k != "land_outside"}
+
+
 @pytest.mark.parametrize("direction", list(DIRECTIONS))
-def test_the_stepping_set_takes_350n_in_every_direction(direction: str) -> None:
+def test_the_350n_set_takes_350n_in_every_direction(direction: str) -> None:
     # issue 18 item 2: 350 N x 0.2 s on the torso survived with steps in all 8 directions (before: 6 of 8, the
     # forward diagonals fell; the shipped defaults: 0 of 8)
-    assert survives(350.0, direction, "python", params=_stepping_set())
+    assert survives(350.0, direction, "python", params=_the_350n_set())
+
+
+@pytest.mark.parametrize("direction", ["-x+y", "-x-y"])
+def test_the_stepping_set_takes_every_backward_diagonal_push_up_to_300n(direction: str) -> None:
+    # the bench's figure needs every smaller push survived too: toward the backward diagonals the set without
+    # land_outside fell at 250 N (the second foot landed inside the capture point and the COM rolled out past
+    # it); landing 0.05 m outside it, every push of 200-300 N (25 N apart) is survived
+    params = _stepping_set()
+    assert params["land_outside"] > 0.0
+    for force in (200.0, 225.0, 250.0, 275.0, 300.0):
+        assert survives(force, direction, "python", params=params), f"fell at {force} N toward {direction}"
+    assert not survives(250.0, direction, "python", params=_the_350n_set())
 
 
 def test_rear_step_brings_the_rear_foot_up_out_of_a_split_stance() -> None:

@@ -63,6 +63,12 @@ params:
   max_step_back: {type: float, default: 0.45, min: 0.05, doc: "largest backward step from the stance sole (m)"}
   max_width: {type: float, default: 0.45, min: 0.05, doc: "largest lateral distance between the soles (m)"}
   min_width: {type: float, default: 0.12, min: 0.0, doc: "smallest lateral distance between the feet (m)"}
+  load_touchdown: {type: float, default: 0.0, min: 0.0, max: 1.0,
+    doc: "end a swing early (from 0.3 of its time) once the swing foot carries more than this share of the feet's
+      contact force: the body came down on it short of the target (0 = off)"}
+  land_outside: {type: float, default: 0.0, min: 0.0, max: 0.3,
+    doc: "land at least this far outside the predicted capture point, sideways in the heading frame, so the COM
+      comes to rest between the feet and not over the new one (m; 0 = off)"}
   close_distance: {type: float, default: 0.3, min: 0.0,
     doc: "feet farther apart than this (fore-aft, m) after a step: the rear foot steps up beside the front
       one"}

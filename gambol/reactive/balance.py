@@ -65,6 +65,8 @@ class BalanceController(ReactiveController):
         p = self.params
         self.crossovers = 0     # crossover steps taken (tests look at it)
         self.rear_steps = 0     # steps out of a split stance by the rear foot (rear_step; tests look at it)
+        self.outside_plans = 0  # landing plans that land_outside moved (tests look at it)
+        self.load_touchdowns = 0  # swings ended early by load_touchdown (tests look at it)
         # names through the character's roles, checked here: a missing role is a RoleError naming the
         # character file and the role now, never a KeyError in the middle of a run
         roles = self.roles = roles_of(p["character"])
@@ -438,7 +440,14 @@ class BalanceController(ReactiveController):
             cw = p["cross_width"]
             rel[1] = clamp(rel[1], -wmax, cw) if self.swing_side == "right" else clamp(rel[1], -cw, wmax)
         else:
+            lat = rel[1]
+            if p["land_outside"] > 0.0:
+                # outside the capture point sideways: a foot landed at (or, clamped by min_width, inside) the
+                # capture point leaves the COM to roll back over it and out past the new foot
+                rel[1] = rel[1] - p["land_outside"] if self.swing_side == "right" else rel[1] + p["land_outside"]
             rel[1] = clamp(rel[1], -wmax, -w) if self.swing_side == "right" else clamp(rel[1], w, wmax)
+            unshifted = clamp(lat, -wmax, -w) if self.swing_side == "right" else clamp(lat, w, wmax)
+            self.outside_plans += rel[1] != unshifted
         sole = st[:2] + H2 @ rel
         # ankle above the sole centre (foot flat, heading yaw)
         off = H2 @ self.sole_center[:2]
@@ -453,7 +462,15 @@ class BalanceController(ReactiveController):
         stance = self.legs[stance_side]
         touched = view.touching(swing.names.foot, self.leg_bodies)
         near = norm(view.pos(swing.names.foot)[:2] - self.land_target[:2]) < 0.06
-        if (touched and ((s >= 0.5 and near) or s >= 0.9)) or s >= 1.6:
+        loaded = False
+        if touched and p["load_touchdown"] > 0.0 and s >= 0.3:
+            # the body came down on the swing foot short of its target (it tips toward the swing side): that
+            # foot is the support now; swinging it on drags it, loaded, along the ground and spins the body
+            f_sw = view.contact_force(swing.names.foot, self.leg_bodies)
+            f_st = view.contact_force(stance.names.foot, self.leg_bodies)
+            loaded = f_sw > p["load_touchdown"] * (f_sw + f_st)
+        if (touched and ((s >= 0.5 and near) or s >= 0.9 or loaded)) or s >= 1.6:
+            self.load_touchdowns += loaded and not ((s >= 0.5 and near) or s >= 0.9)
             self.mode = STAND
             self.stand_since = view.time
             self._stand(view, q, *self._errors(view), H2, yaw_of(Rp), pelvis, ground_z, stand_h)

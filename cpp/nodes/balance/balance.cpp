@@ -406,6 +406,11 @@ class Balance : public ReactiveController {
       const double cw = p_.cross_width;
       rel[1] = swing_side_ == 0 ? clamp(rel[1], -wmax, cw) : clamp(rel[1], -cw, wmax);
     } else {
+      if (p_.land_outside > 0.0) {
+        // outside the capture point sideways: a foot landed at (or, clamped by min_width, inside) the capture
+        // point leaves the COM to roll back over it and out past the new foot
+        rel[1] = swing_side_ == 0 ? rel[1] - p_.land_outside : rel[1] + p_.land_outside;
+      }
       rel[1] = swing_side_ == 0 ? clamp(rel[1], -wmax, -w) : clamp(rel[1], w, wmax);
     }
     const Vec2 sole = xy(st) + mul(H2, rel);
@@ -422,7 +427,15 @@ class Balance : public ReactiveController {
     const LegModel& stance_leg = legs_[stance_side];
     const bool touched = view.touching(sw.names.foot, leg_bodies_);
     const bool near = norm(xy(view.pos(sw.names.foot)) - xy(land_target_)) < 0.06;
-    if ((touched && ((s >= 0.5 && near) || s >= 0.9)) || s >= 1.6) {
+    bool loaded = false;
+    if (touched && p_.load_touchdown > 0.0 && s >= 0.3) {
+      // the body came down on the swing foot short of its target (it tips toward the swing side): that foot is
+      // the support now; swinging it on drags it, loaded, along the ground and spins the body
+      const double f_sw = view.contact_force(sw.names.foot, leg_bodies_);
+      const double f_st = view.contact_force(stance_leg.names.foot, leg_bodies_);
+      loaded = f_sw > p_.load_touchdown * (f_sw + f_st);
+    }
+    if ((touched && ((s >= 0.5 && near) || s >= 0.9 || loaded)) || s >= 1.6) {
       mode_ = Mode::Stand;
       stand_since_ = view.time;
       stand(view, q, last_.e, last_.v, H2, yaw_of(Rp), pelvis, ground_z, stand_h);
