@@ -25,7 +25,7 @@ from gambol import launchfile
 from gambol.bus import Bus
 from gambol.inprocess_bus import Hub, LocalBus, _Task
 from gambol.launchfile import Graph, NodeSpec
-from gambol.node import RUN_ID_ENV
+from gambol.node import DEFAULT_SPIN_US, RUN_ID_ENV, spin_setting
 from gambol.supervisor import SUPERVISOR_ID, Child, Supervisor, make_run_dir
 
 __all__ = ["run", "run_graph", "InProcessSupervisor", "python_module"]
@@ -107,6 +107,10 @@ class InProcessSupervisor(Supervisor):
     def _wire(self) -> None:
         super()._wire()
         external = {cid for cid, ch in self.children.items() if python_module(ch.spec) is None}
+        if self.graph.lockstep and external:
+            # every in-process node waits on a process at times (the lockstep acks of a C++ controller): the
+            # hub spins on those sockets as a node of a multi-process graph would (GAMBOL_SPIN_US sets it)
+            self.hub.set_spin(spin_setting({}, DEFAULT_SPIN_US))
         for cid, ch in self.children.items():
             mod = python_module(ch.spec)
             if mod is None:
@@ -229,6 +233,10 @@ class InProcessSupervisor(Supervisor):
         rep = super().report()
         rep["in_process"] = True
         rep["in_process_nodes"] = sorted(self.modules)
+        if self.hub.spin is not None:
+            # the hub's idle spin on the sockets of nodes that are processes: how often, how often it paid
+            rep["in_process_spin"] = {**self.hub.spin.report(), "spins": self.hub.spins,
+                                      "spin_hits": self.hub.spin_hits}
         return rep
 
 

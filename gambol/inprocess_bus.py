@@ -16,6 +16,7 @@ waits on those sockets with ``zmq_poll`` when no greenlet can run.
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -27,6 +28,7 @@ import zmq
 
 from gambol import codec
 from gambol.bus import LATEST, QUEUED, Bus, TopicStats, _Conn
+from gambol.node import Spin
 
 _zmq_poll = zmq.zmq_poll
 _NOBLOCK = int(zmq.NOBLOCK)
@@ -103,6 +105,9 @@ class Hub:
         self.local_endpoints: set[str] = set()  # the endpoints of in-process nodes (known before any bus exists)
         self.context: zmq.Context | None = None  # for the sockets to nodes that stay processes
         self.switches = 0
+        self.spin: Spin | None = None  # set_spin: the idle wait on processes
+        self.spins = 0
+        self.spin_hits = 0
         self._next = 0
         self._slice_end = 0.0
 
@@ -188,9 +193,34 @@ class Hub:
         wait_s = max(0.0, min(until - now, 0.05))
         items = [it for t in live if t.bus is not None for it in t.bus.zmq_items()]
         if items:
+            if self.spin is not None and self._spin_idle(items, min(wait_s, 1e-6 * self.spin.us(self))):
+                return
             _zmq_poll(items, int(wait_s * 1000))
         elif wait_s > 0:
             time.sleep(wait_s)
+
+    def set_spin(self, budget_us: float) -> None:
+        """Busy-poll up to ``budget_us`` before blocking when every task waits on a node that is a process (a
+        lockstep graph with C++ controllers): the answer comes within a few hundred microseconds, and a blocked
+        poll pays a thread wake-up on top. Adaptive as the nodes' own spin (gambol.node.Spin): it pauses while
+        the machine's cores are taken, or while spinning does not pay. 0: block at once."""
+        self.spin = Spin(budget_us) if budget_us > 0.0 else None
+        if self.spin is not None:
+            self.spin.rebase(self)
+
+    def _spin_idle(self, items: list, spin_s: float) -> bool:
+        """Non-blocking polls of ``items`` for up to ``spin_s``; whether one became ready (counted in spins and
+        spin_hits, which the Spin reads). Each miss yields the CPU to the process being waited for."""
+        if spin_s <= 0.0:
+            return False
+        self.spins += 1
+        end = time.perf_counter() + spin_s
+        while not _zmq_poll(items, 0):
+            if time.perf_counter() >= end:
+                return False
+            os.sched_yield()
+        self.spin_hits += 1
+        return True
 
     def close(self) -> None:
         if self.context is not None:

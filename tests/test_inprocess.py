@@ -190,6 +190,34 @@ def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path) 
     assert local["measurements"]["state_hash"] == graph["measurements"]["state_hash"]
     assert local["ticks"] == graph["ticks"] == 300
     assert local["measurements"]["lockstep_stalls"] == 0
+    # the hub spun on the C++ node's socket while every in-process node waited on it (not its count: the
+    # spin pauses itself on a machine whose cores are taken)
+    assert local["in_process_spin"]["budget_us"] == 500.0
+
+
+def test_the_hub_spin_counts_its_waits_and_what_paid() -> None:
+    import zmq
+
+    from gambol.inprocess_bus import Hub
+
+    hub = Hub()
+    ctx = zmq.Context.instance()
+    a, b = ctx.socket(zmq.PAIR), ctx.socket(zmq.PAIR)
+    try:
+        a.bind("inproc://hub-spin-test")
+        b.connect("inproc://hub-spin-test")
+        items = [(b, zmq.POLLIN)]
+        assert hub.spin is None and not hub._spin_idle(items, 0.0)
+        hub.set_spin(200.0)
+        assert not hub._spin_idle(items, 0.0002)      # nothing came: a spin that did not pay
+        a.send(b"x")
+        assert hub._spin_idle(items, 1.0)             # returns as soon as the message is there
+        assert (hub.spins, hub.spin_hits) == (2, 1)
+        hub.set_spin(0.0)
+        assert hub.spin is None
+    finally:
+        a.close(linger=0)
+        b.close(linger=0)
 
 
 def test_realtime_in_process(tmp_path: Path) -> None:
