@@ -67,7 +67,7 @@ params:
     doc: "end a swing early (from 0.3 of its time) once the swing foot carries more than this share of the feet's
       contact force: the body came down on it short of the target (0 = off)"}
   land_outside: {type: float, default: 0.0, min: 0.0, max: 0.3,
-    doc: "land at least this far outside the predicted capture point, sideways in the heading frame, so the COM
+    doc: "land this far outside the predicted capture point, sideways in the heading frame, so the COM
       comes to rest between the feet and not over the new one (m; 0 = off)"}
   close_distance: {type: float, default: 0.3, min: 0.0,
     doc: "feet farther apart than this (fore-aft, m) after a step: the rear foot steps up beside the front
