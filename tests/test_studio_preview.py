@@ -71,6 +71,24 @@ def test_an_edit_the_sim_refuses_is_shown_with_its_reason(tmp_path):
         page.wait_for_function("!('right_elbow' in window.studio.pose.pose.gains)")
 
 
+def test_a_number_being_typed_survives_an_answer_that_comes_meanwhile(tmp_path):
+    # the user types a joint angle while an earlier request (New) is still in flight: its answer redraws the
+    # editors, and used to put the old angle back into the box being typed in, so Enter then changed nothing
+    need_browser()
+    project = tmp_path / "project"
+    project.mkdir()
+    with studio(project, tmp_path / "run") as url, browser() as page:
+        open_studio(page, url)
+        page.fill("#pose-name-input", "Draft")
+        page.fill("#n-neck_y", "25")                                   # typed, not yet committed
+        page.evaluate("document.getElementById('btn-new').click()")    # a click that leaves the focus where it is
+        page.wait_for_function("window.studio.pose.current === 'Draft'")
+        assert page.input_value("#n-neck_y") == "25"
+        page.press("#n-neck_y", "Enter")
+        page.wait_for_function("window.studio.pose.full.neck_y === 25")
+        assert page.evaluate("window.studio.pose.current") == "Draft"
+
+
 def test_a_crash_loses_no_edit(tmp_path):
     need_browser()
     project = tmp_path / "project"

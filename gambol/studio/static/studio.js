@@ -83,8 +83,8 @@ function buildSliders(h) {
         `<input type="number" id="kd-${name}" placeholder="kd" min="0" step="1" title="kd (N m s/rad); empty: ${j.kd}">`;
       div.appendChild(row);
       const s = row.querySelector(`#s-${name}`), n = row.querySelector(`#n-${name}`);
-      s.addEventListener("input", () => { n.value = s.value; sliderMoved(name, +s.value); });
-      n.addEventListener("change", () => { if (n.value !== "") setJoint(name, +n.value); });
+      s.addEventListener("input", () => { n.value = s.value; n.dataset.shown = n.value; sliderMoved(name, +s.value); });
+      n.addEventListener("change", () => { if (n.value !== "") { n.dataset.shown = n.value; setJoint(name, +n.value); } });
       for (const k of ["ks", "kd"]) row.querySelector(`#${k}-${name}`).addEventListener("change", () => setGain(name));
     }
     box.appendChild(div);
@@ -121,7 +121,11 @@ function showPose(st, skipJoint) {
   for (const [j, deg] of Object.entries(st.full)) {
     if (j === skipJoint) continue;
     const s = $(`s-${j}`), n = $(`n-${j}`); if (!s) continue;
-    s.value = deg; n.value = (+deg).toFixed(1);
+    // a number the user is typing (focused, changed since it was shown, not yet committed with Enter) is not
+    // overwritten by an answer to an earlier request (a New still in flight): the edit would be lost
+    const typing = n === document.activeElement && n.value !== (n.dataset.shown ?? n.value);
+    s.value = deg;
+    if (!typing) { n.value = (+deg).toFixed(1); n.dataset.shown = n.value; }
     const g = st.pose.gains[j] || {};
     $(`ks-${j}`).value = g.ks ?? ""; $(`kd-${j}`).value = g.kd ?? "";
   }
