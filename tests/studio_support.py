@@ -97,6 +97,18 @@ def open_studio(page, url: str) -> None:
     page.wait_for_function("window.studio && window.studio.hello && window.studio.frames > 10", timeout=60000)
 
 
+@contextmanager
+def studio_page(tmp_path: Path, run: str = "run") -> Iterator[object]:
+    """A studio on the project folder ``tmp_path/project`` (made if missing), run dir ``tmp_path/run``, opened in
+    a browser page that has its first frames: what most studio tests begin with."""
+    need_browser()
+    project = tmp_path / "project"
+    project.mkdir(exist_ok=True)
+    with studio(project, tmp_path / run) as url, browser() as page:
+        open_studio(page, url)
+        yield page
+
+
 def canvas_point(page, body: str) -> tuple[float, float]:
     """Where a body is drawn in the 3D view, in page coordinates (what a person aims the mouse at)."""
     p = page.evaluate(f"window.studio.screenOfBody({body!r})")

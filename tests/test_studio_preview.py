@@ -8,7 +8,7 @@ import json
 import os
 import signal
 
-from studio_support import browser, need_browser, open_studio, studio, wait_for
+from studio_support import studio_page, wait_for
 
 PELVIS_Z = ("(() => { const v = window.studio.view; const p = v.bodyPos(window.studio.hello.root);"
             " return p ? p[2] : null; })()")
@@ -33,11 +33,7 @@ def _hold_for(page, seconds: float) -> float:
 
 
 def test_pinned_holds_a_pose_that_dynamic_preview_lets_fall(tmp_path):
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run") as url, browser() as page:
-        open_studio(page, url)
+    with studio_page(tmp_path) as page:
         standing = page.evaluate(PELVIS_Z)
         page.select_option("#mode", "pinned")
         page.wait_for_function("window.studio.lastFrame.mode === 'pinned'")
@@ -56,11 +52,7 @@ def test_pinned_holds_a_pose_that_dynamic_preview_lets_fall(tmp_path):
 
 
 def test_an_edit_the_sim_refuses_is_shown_with_its_reason(tmp_path):
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run") as url, browser() as page:
-        open_studio(page, url)
+    with studio_page(tmp_path) as page:
         page.fill("#ks-right_elbow", "1000000")
         page.press("#ks-right_elbow", "Enter")
         page.wait_for_function("document.getElementById('status').textContent.includes('the sim refused')",
@@ -74,11 +66,7 @@ def test_an_edit_the_sim_refuses_is_shown_with_its_reason(tmp_path):
 def test_a_number_being_typed_survives_an_answer_that_comes_meanwhile(tmp_path):
     # the user types a joint angle while an earlier request (New) is still in flight: its answer redraws the
     # editors, and used to put the old angle back into the box being typed in, so Enter then changed nothing
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run") as url, browser() as page:
-        open_studio(page, url)
+    with studio_page(tmp_path) as page:
         page.fill("#pose-name-input", "Draft")
         page.fill("#n-neck_y", "25")                                   # typed, not yet committed
         page.evaluate("document.getElementById('btn-new').click()")    # a click that leaves the focus where it is
@@ -90,11 +78,7 @@ def test_a_number_being_typed_survives_an_answer_that_comes_meanwhile(tmp_path):
 
 
 def test_a_crash_loses_no_edit(tmp_path):
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run1") as url, browser() as page:
-        open_studio(page, url)
+    with studio_page(tmp_path, "run1") as page:
         page.fill("#pose-name-input", "Draft")
         page.click("#btn-new")
         page.fill("#n-neck_y", "25")
@@ -108,8 +92,7 @@ def test_a_crash_loses_no_edit(tmp_path):
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-    with studio(project, tmp_path / "run2") as url, browser() as page:
-        open_studio(page, url)
+    with studio_page(tmp_path, "run2") as page:
         page.wait_for_function("document.getElementById('status').textContent.includes('restored 1 unsaved')")
         assert page.evaluate("window.studio.pose.current") == "Draft"
         assert page.evaluate("window.studio.pose.full.neck_y") == 25

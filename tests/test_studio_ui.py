@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from studio_support import browser, canvas_point, gambol_cmd, need_browser, open_studio, studio, wait_for
+from studio_support import browser, canvas_point, gambol_cmd, need_browser, open_studio, studio, studio_page, wait_for
 
 WAVE_FILE = textwrap.dedent("""\
     # a pose made for the sequence test
@@ -48,11 +48,8 @@ def _states_at(log: Path, t_min: float):
 
 
 def test_wave_pose_made_in_the_ui(tmp_path):
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run") as url, browser() as page:
-        open_studio(page, url)
+    project = tmp_path / "project"   # studio_page makes it
+    with studio_page(tmp_path) as page:
         page.fill("#pose-name-input", "Wave")
         page.click("#btn-new")
         page.wait_for_function("window.studio.pose && window.studio.pose.current === 'Wave'")
