@@ -200,6 +200,19 @@ def test_parity_of_an_early_loaded_touchdown(balance_bin: Path) -> None:
     assert ctrl.load_touchdowns >= 1, "no early loaded touchdown: the parity would not cover it"
 
 
+def test_parity_of_the_reach_lean(balance_bin: Path) -> None:
+    # reach_lean_deg (in the stepping set) pitches the pelvis forward while the swing foot reaches behind a body
+    # moving backward: a backward diagonal push makes the set's steps lean (the ticks counted), and both ports
+    # give the same targets every tick
+    params = _stepping_set()
+    assert params["reach_lean_deg"] > 0.0
+    states = record_states([push_spec("-x+y", 350.0, t=0.5)], 2.5, params)
+    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    assert ctrl.steps >= 2 and ctrl.reach_leans >= 10, (ctrl.steps, ctrl.reach_leans)
+
+
 def test_parity_through_pushes_steps_and_a_fall(balance_bin: Path, recording: list) -> None:
     par, py, ctrl, stats = _run_both(balance_bin, recording, {})
     assert not par.mismatches, "\n".join(par.mismatches[:20])

@@ -191,10 +191,19 @@ def _stepping_set() -> dict:
     return load_params(STEPPING_FILE)
 
 
+# what the tenth session added to the set: the pelvis leans forward while a foot reaches back
+_REACH_LEAN = ("reach_lean_deg", "reach_lean_from", "max_step_back")
+
+
+def _without_reach_lean() -> dict:
+    """The ninth session's stepping set: `land_outside` in, no reach lean (the default max_step_back)."""
+    return {k: v for k, v in _stepping_set().items() if k not in _REACH_LEAN}
+
+
 def _the_350n_set() -> dict:
     """The stepping set of the round before `land_outside` went in: it survives exactly 350 N in all 8
     directions, but not 250 N toward the backward diagonals (docs/reactive.md section 8)."""
-    return {k: v for k, v in _stepping_set().items() if k != "land_outside"}
+    return {k: v for k, v in _without_reach_lean().items() if k != "land_outside"}
 
 
 @pytest.mark.parametrize("direction", list(DIRECTIONS))
@@ -209,11 +218,30 @@ def test_the_stepping_set_takes_every_backward_diagonal_push_up_to_300n(directio
     # the bench's figure needs every smaller push survived too: toward the backward diagonals the set without
     # land_outside fell at 250 N (the second foot landed inside the capture point and the COM rolled out past
     # it); landing 0.05 m outside it, every push of 200-300 N (25 N apart) is survived
-    params = _stepping_set()
+    params = _without_reach_lean()
     assert params["land_outside"] > 0.0
     for force in (200.0, 225.0, 250.0, 275.0, 300.0):
         assert survives(force, direction, "python", params=params), f"fell at {force} N toward {direction}"
     assert not survives(250.0, direction, "python", params=_the_350n_set())
+
+
+@pytest.mark.parametrize("direction", ["-x+y", "-x-y"])
+def test_the_reach_lean_takes_every_backward_diagonal_push_up_to_375n(direction: str) -> None:
+    # issue 18: the bench's 350 N needs every push of 25-350 N survived (25 N apart) and the bisection above it;
+    # toward the backward diagonals the set without the reach lean fell from 325 N on (the swing hip at its
+    # -30 deg extension limit, the steps landed short behind a body still moving back). Pitched forward while a
+    # foot reaches back, the pelvis carries that limit round: every push of 200-375 N is survived
+    params = _stepping_set()
+    assert params["reach_lean_deg"] > 0.0
+    for force in (200.0, 225.0, 250.0, 275.0, 300.0, 325.0, 350.0, 375.0):
+        assert survives(force, direction, "python", params=params), f"fell at {force} N toward {direction}"
+    assert not survives(325.0, direction, "python", params=_without_reach_lean())
+
+
+@pytest.mark.parametrize("direction", list(DIRECTIONS))
+def test_the_stepping_set_takes_350n_in_every_direction(direction: str) -> None:
+    # issue 18 item 2 with the shipped set (reach lean in): 350 N x 0.2 s survived in all 8 directions
+    assert survives(350.0, direction, "python", params=_stepping_set())
 
 
 def test_rear_step_brings_the_rear_foot_up_out_of_a_split_stance() -> None:

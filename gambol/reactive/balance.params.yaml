@@ -69,6 +69,13 @@ params:
   land_outside: {type: float, default: 0.0, min: 0.0, max: 0.3,
     doc: "land this far outside the predicted capture point, sideways in the heading frame, so the COM
       comes to rest between the feet and not over the new one (m; 0 = off)"}
+  reach_lean_deg: {type: float, default: 0.0, min: 0.0, max: 40.0,
+    doc: "a swing foot reaching behind a body that moves backward pitches the pelvis forward by up to this
+      much, so the swing hip, extended at its limit, can reach the landing (deg; 0 = off)"}
+  reach_lean_from: {type: float, default: 0.1, min: 0.0,
+    doc: "the lean starts when the landing is this far behind the pelvis, heading frame (m)"}
+  reach_lean_span: {type: float, default: 0.3, min: 0.01,
+    doc: "and is full this much farther behind (m)"}
   close_distance: {type: float, default: 0.3, min: 0.0,
     doc: "feet farther apart than this (fore-aft, m) after a step: the rear foot steps up beside the front
       one"}

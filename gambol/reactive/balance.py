@@ -67,6 +67,7 @@ class BalanceController(ReactiveController):
         self.rear_steps = 0     # steps out of a split stance by the rear foot (rear_step; tests look at it)
         self.outside_plans = 0  # landing plans that land_outside moved (tests look at it)
         self.load_touchdowns = 0  # swings ended early by load_touchdown (tests look at it)
+        self.reach_leans = 0    # swing ticks with the pelvis pitched by reach_lean_deg (tests look at it)
         # names through the character's roles, checked here: a missing role is a RoleError naming the
         # character file and the role now, never a KeyError in the middle of a run
         roles = self.roles = roles_of(p["character"])
@@ -491,7 +492,22 @@ class BalanceController(ReactiveController):
         target = pelvis.copy()
         target[:2] -= p["swing_kd"] * view.com_vel[:2]
         target[2] = self._reachable_height(view, target, ground_z, stand_h, [stance_side])
-        self._leg_to(view, q, stance, self.anchor[stance_side], target, Hz)
+        R_stance = Hz if p["reach_lean_deg"] <= 0.0 else Hz @ rot_y(self._reach_lean(view, H2, pelvis))
+        self._leg_to(view, q, stance, self.anchor[stance_side], target, R_stance)
+
+    def _reach_lean(self, view: StateView, H2: np.ndarray, pelvis: np.ndarray) -> float:
+        """Forward pelvis pitch of a swing that lands behind a body moving backward (reach_lean_deg).
+
+        A backward step is limited by the swing hip's extension (-30 deg on the humanoid), not by the leg's
+        length: pitched forward, the pelvis carries that limit round so the foot reaches farther back, and
+        the trunk's weight goes forward, against the motion."""
+        p = self.params
+        if float((H2.T @ view.com_vel[:2])[0]) > 0.0:
+            return 0.0
+        behind = -float((H2.T @ (self.land_target[:2] - pelvis[:2]))[0])
+        self.reach_leans += behind > p["reach_lean_from"]
+        return math.radians(p["reach_lean_deg"]) * clamp((behind - p["reach_lean_from"]) / p["reach_lean_span"],
+                                                          0.0, 1.0)
 
     def _reachable_height(self, view: StateView, pelvis_target: np.ndarray, ground_z: float, stand_h: float,
                           sides: list[str]) -> float:

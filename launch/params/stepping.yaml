@@ -17,3 +17,6 @@ balance:
   max_width: 0.8
   min_width: 0.2
   land_outside: 0.05
+  max_step_back: 0.55
+  reach_lean_deg: 20.0
+  reach_lean_from: 0.15

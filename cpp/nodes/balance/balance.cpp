@@ -458,7 +458,17 @@ class Balance : public ReactiveController {
     target[0] -= p_.swing_kd * view.com_vel[0];
     target[1] -= p_.swing_kd * view.com_vel[1];
     target[2] = reachable_height(view, target, ground_z, stand_h, {stance_side});
-    leg_to(q, stance_leg, anchor_.at(stance_side), target, Hz, true);
+    const Mat3 R_stance = p_.reach_lean_deg <= 0.0 ? Hz : mul(Hz, rot_y(reach_lean(view, H2, pelvis)));
+    leg_to(q, stance_leg, anchor_.at(stance_side), target, R_stance, true);
+  }
+
+  /// Forward pelvis pitch of a swing that lands behind a body moving backward (reach_lean_deg): a backward
+  /// step is limited by the swing hip's extension, not the leg's length; pitched forward, the pelvis carries
+  /// that limit round so the foot reaches farther back, and the trunk's weight goes forward.
+  double reach_lean(const StateView& view, const Mat2& H2, const Vec3& pelvis) const {
+    if (mul_t(H2, xy(view.com_vel))[0] > 0.0) return 0.0;
+    const double behind = -mul_t(H2, xy(land_target_) - xy(pelvis))[0];
+    return radians(p_.reach_lean_deg) * clamp((behind - p_.reach_lean_from) / p_.reach_lean_span, 0.0, 1.0);
   }
 
   /// Pelvis height: standing height, lowered so every listed leg reaches its foot with a bent knee.
