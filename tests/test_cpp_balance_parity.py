@@ -164,14 +164,21 @@ def _stepping_set() -> dict[str, Any]:
                           .read_text())["balance"]
 
 
+def _pushed_parity(balance_bin: Path, direction: str, force: float, seconds: float, params: dict):
+    """Record a push at 0.5 s with these params, run both ports on it, check the targets tick by tick; the
+    Python controller, for the test to check that the branch under test was taken."""
+    states = record_states([push_spec(direction, force, t=0.5)], seconds, params)
+    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
+    assert not par.mismatches, "\n".join(par.mismatches[:20])
+    assert par.max_q_diff <= 1e-6
+    return ctrl
+
+
 def test_parity_through_the_stepping_set_and_a_rear_step(balance_bin: Path) -> None:
     # launch/params/stepping.yaml through a hard diagonal push: the long first step leaves a split stance and
     # the rear foot steps up at the early margin (rear_step); both ports give the same targets every tick
     params = _stepping_set()
-    states = record_states([push_spec("+x+y", 300.0, t=0.5)], 2.5, params)
-    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
-    assert not par.mismatches, "\n".join(par.mismatches[:20])
-    assert par.max_q_diff <= 1e-6
+    ctrl = _pushed_parity(balance_bin, "+x+y", 300.0, 2.5, params)
     assert ctrl.rear_steps >= 1, "no rear step: the parity would not cover it"
 
 
@@ -181,10 +188,7 @@ def test_parity_of_landing_outside_the_capture_point(balance_bin: Path) -> None:
     # targets every tick
     params = _stepping_set()
     assert params["land_outside"] > 0.0
-    states = record_states([push_spec("-x+y", 300.0, t=0.5)], 2.5, params)
-    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
-    assert not par.mismatches, "\n".join(par.mismatches[:20])
-    assert par.max_q_diff <= 1e-6
+    ctrl = _pushed_parity(balance_bin, "-x+y", 300.0, 2.5, params)
     assert ctrl.steps >= 2 and ctrl.outside_plans >= 10, (ctrl.steps, ctrl.outside_plans)
 
 
@@ -193,10 +197,7 @@ def test_parity_of_an_early_loaded_touchdown(balance_bin: Path) -> None:
     # backward diagonal push tips the body onto the stepping foot mid-swing; both ports end it on the same tick
     params = _stepping_set()
     params = {**params, "load_touchdown": 0.9}
-    states = record_states([push_spec("-x+y", 350.0, t=0.5)], 2.0, params)
-    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
-    assert not par.mismatches, "\n".join(par.mismatches[:20])
-    assert par.max_q_diff <= 1e-6
+    ctrl = _pushed_parity(balance_bin, "-x+y", 350.0, 2.0, params)
     assert ctrl.load_touchdowns >= 1, "no early loaded touchdown: the parity would not cover it"
 
 
@@ -206,10 +207,7 @@ def test_parity_of_the_reach_lean(balance_bin: Path) -> None:
     # give the same targets every tick
     params = _stepping_set()
     assert params["reach_lean_deg"] > 0.0
-    states = record_states([push_spec("-x+y", 350.0, t=0.5)], 2.5, params)
-    par, _py, ctrl, _stats = _run_both(balance_bin, states, params)
-    assert not par.mismatches, "\n".join(par.mismatches[:20])
-    assert par.max_q_diff <= 1e-6
+    ctrl = _pushed_parity(balance_bin, "-x+y", 350.0, 2.5, params)
     assert ctrl.steps >= 2 and ctrl.reach_leans >= 10, (ctrl.steps, ctrl.reach_leans)
 
 
