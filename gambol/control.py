@@ -486,7 +486,7 @@ class ControllerNode(Node):
     def flush(self) -> None:
         for topic, kind, fields in self.outbox.take():
             if topic == "events":
-                self.event(fields["event"], **fields["data"])
+                self.event(fields["event"], fields["t"], **fields["data"])
             else:
                 self.publish(topic, kind, **fields)
 

@@ -401,12 +401,15 @@ class Node:
         assert self.bus is not None
         return self.bus.publish(topic, kind, self.sim_time if stamp is None else stamp, fields)
 
-    def event(self, kind: str, **data: Any) -> None:
-        """Publish an `Event` (topic `events`); the supervisor puts it in the run report."""
+    def event(self, kind: str, t: float | None = None, /, **data: Any) -> None:
+        """Publish an `Event` (topic `events`); the supervisor puts it in the run report. ``t``: when it
+        happened (default the node's sim time now; a script's event made during a long step keeps the time
+        of the State that step was called with)."""
         if self.bus is None or self.bus.pub is None:
             self.log.info("event %s %s", kind, data)
             return
-        self.publish("events", "Event", event=kind, t=self.sim_time, data={"node": self.id, **data})
+        when = self.sim_time if t is None else t
+        self.publish("events", "Event", event=kind, t=when, data={"node": self.id, **data})
 
     def error(self, message: str, **data: Any) -> None:
         self.log.error("%s", message)

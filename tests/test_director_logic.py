@@ -180,7 +180,7 @@ def test_director_node_applies_lockstep_actions_in_the_tick_after_their_stamp(mo
     node.configure()
     sent: list = []
     monkeypatch.setattr(node, "publish", lambda topic, kind, **f: sent.append((topic, f)))
-    monkeypatch.setattr(node, "event", lambda kind, **d: sent.append(("events", {"event": kind, **d})))
+    monkeypatch.setattr(node, "event", lambda kind, t=None, /, **d: sent.append(("events", {"event": kind, **d})))
     w = World("flat", "humanoid")
     states = []
     for k in range(3):
@@ -213,7 +213,7 @@ def test_director_node_resumes_the_selected_walk_after_the_chain_stood_up(monkey
     node.configure()
     sent: list = []
     monkeypatch.setattr(node, "publish", lambda topic, kind, **f: sent.append((topic, f)))
-    monkeypatch.setattr(node, "event", lambda kind, **d: sent.append(("events", {"event": kind, **d})))
+    monkeypatch.setattr(node, "event", lambda kind, t=None, /, **d: sent.append(("events", {"event": kind, **d})))
     w = World("flat", "humanoid")
 
     def state(k: int) -> dict:

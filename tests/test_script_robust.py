@@ -208,12 +208,22 @@ def test_off_lockstep_a_hanging_script_does_not_stall_the_others(tmp_path, launc
     report = run.report()
     ev = report["events"]
     begin = next(e["t"] for e in ev if e["kind"] == "hang_begin")
+    # an event keeps the time of the State its step was called with, the one the hang's overrun is reported
+    # at, not the time its step came back 1 s later (it was stamped so, and the window below then looked at
+    # the ticks after the hang, not during it)
+    hang_overrun = [e["t"] for e in ev if e.get("what") == "overrun" and e.get("controller") == "Hang"
+                    and e.get("still_running")]
+    assert begin >= 0.3 and hang_overrun and begin == hang_overrun[0], (begin, hang_overrun)
+    assert next(e["t"] for e in ev if e["kind"] == "hang_end") == begin
     ticks = [e["t"] for e in ev if e["kind"] == "tick"]
     during = [t for t in ticks if begin + 0.1 < t < begin + 0.9]
     # realtime, 100 Hz: the ticker kept stepping while the other script slept a full second (80 states
     # in that window; a stalled host would see none of them, a loaded machine may skip some)
     assert len(during) > 20, (begin, len(during), report["measurements"].get("late_fraction"))
-    over = [e for e in ev if e["kind"] == "error" and e.get("what") == "overrun" and e["controller"] == "Hang"]
-    assert over and over[0]["still_running"] is True
+    # the hang's overrun is reported while the step is still running (on a loaded machine an earlier step may
+    # overrun the 5 ms budget too, and be reported once it has finished: those come before hang_begin)
+    over = [e for e in ev if e["kind"] == "error" and e.get("what") == "overrun" and e["controller"] == "Hang"
+            and e["t"] >= begin]
+    assert over and over[0]["still_running"] is True, over
     assert report["node_reports"]["scripts"]["synchronous"] is False
     assert any(e["kind"] == "hang_end" for e in ev)
