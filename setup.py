@@ -1,5 +1,5 @@
-"""Build hook for the optional C extensions: gambol.sim._statepack (the State message packed in C) and
-gambol.sim._simtick (World.tick's per-tick bookkeeping).
+"""Build hook for the optional C extensions: gambol.sim._statepack (the State message packed in C),
+gambol.sim._simtick (World.tick's per-tick bookkeeping) and gambol._msgcheck (a received message's checks).
 
 Everything else is in pyproject.toml. The extensions need only MuJoCo's headers (from the mujoco wheel, a
 build requirement) and a C compiler; `optional=True` means a machine without a compiler still installs the
@@ -23,6 +23,14 @@ def _mujoco_include() -> list[str]:
     return [inc] if os.path.isdir(inc) else []
 
 
+def _numpy_include() -> list[str]:
+    try:
+        import numpy
+    except ImportError:
+        return []
+    return [numpy.get_include()]
+
+
 setup(
     ext_modules=[
         Extension(
@@ -40,6 +48,14 @@ setup(
             sources=["gambol/sim/_simtick.c"],
             include_dirs=_mujoco_include(),
             extra_compile_args=["-O2", "-ffp-contract=off", "-std=c11"],
+            optional=True,
+        ),
+        Extension(
+            # gambol.codec's fast path: the exact-type checks of a decoded message (no float arithmetic)
+            "gambol._msgcheck",
+            sources=["gambol/_msgcheck.c"],
+            include_dirs=_numpy_include(),
+            extra_compile_args=["-O2", "-std=c11"],
             optional=True,
         ),
     ]

@@ -163,6 +163,12 @@ def _decode_checked(topic: str, obj: Any) -> dict[str, Any]:
 
 
 # -- the fast decoding path: exact msgpack types only (msgpack never returns subclasses) ----------------
+try:  # the fast path's checks in C (setup.py builds it where a compiler is; the Python path is the reference)
+    from gambol import _msgcheck
+except ImportError:
+    _msgcheck = None
+
+
 class _Slow(Exception):
     """Not a plain well-typed value: let the full checks decide."""
 
@@ -187,6 +193,19 @@ _CHECK_SRC = {
 
 
 def _fast_decoder(kind: Kind) -> Any:
+    """The fast path's checks of one decoded map of ``kind``: in C where gambol._msgcheck is built (the same
+    tests, conversions and _Slow as the Python one below, tests/test_msgcheck.py), else in Python."""
+    if _msgcheck is None:
+        return _fast_decoder_py(kind)
+    fields = tuple((f.name, f.type, f.required, f.default) for f in list(_HEADER) + list(kind.fields))
+    return _msgcheck.Checker(fields, _Slow, _LE_F8, _f64s_default)
+
+
+def _f64s_default(raw: Any) -> Any:
+    return _default_value("f64s", raw)
+
+
+def _fast_decoder_py(kind: Kind) -> Any:
     """A function checking one decoded map of ``kind`` with straight-line exact-type tests (generated once per
     kind: a loop over the fields, with a call per field, cost about twice as much on a State). It converts in
     place (f64s to arrays, int to float, absent optional fields to their defaults) and raises _Slow on anything
