@@ -10,8 +10,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 from test_viewer_node import xdisplay  # noqa: F401  (the fixture)
+from ui_support import need_commands
 
 PAIR = [{"id": "red", "pos": [0.0, 0.0], "heading_deg": 0}, {"id": "blue", "pos": [0.75, 0.0], "heading_deg": 180}]
 
@@ -52,8 +52,7 @@ def test_viewer_poses_each_character_from_its_own_state_with_an_overlay_each(sho
 def test_viewer_window_under_xvfb_shows_both_characters_in_their_colours(xdisplay: str, short_tmp: Path) -> None:  # noqa: F811
     """A real window (GLFW on Xvfb) fed red/state and blue/state by a stand-in sim; a screenshot of it has the
     red character and the blue one in it."""
-    if not (shutil.which("import") and shutil.which("xwininfo")):
-        pytest.skip("ImageMagick `import` / xwininfo not installed (screenshot)")
+    need_commands("import", "xwininfo", install="imagemagick x11-utils")  # the screenshot
     import json
     import queue
     import sys

@@ -18,7 +18,6 @@ from __future__ import annotations
 import os
 import queue
 import re
-import shutil
 import subprocess
 import sys
 import threading
@@ -34,9 +33,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from test_viewer_realtime import read_xwd  # noqa: E402
+from ui_support import need_commands  # noqa: E402
 
-pytestmark = pytest.mark.skipif(not (shutil.which("Xvfb") and shutil.which("xdotool")),
-                                reason="Xvfb and xdotool are needed (apt-get install xvfb xdotool)")
+
+@pytest.fixture(autouse=True)
+def _desktop_tools() -> None:
+    need_commands("Xvfb", "xdotool", install="xvfb xdotool")
+
+
 TICK = 1.0 / 200  # play.yaml's control period
 BOX = ((33, 36, 42), (40, 45, 51))  # the two shades of the boxes MuJoCo's viewer draws text on (mujoco 4.0)
 SHEET = (0.6, 0.0, 1.0, 0.6)      # where the cheat sheet is drawn (top right), as fractions of the window

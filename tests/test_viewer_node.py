@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import queue
-import shutil
 import signal
 import subprocess
 import sys
@@ -15,6 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from ui_support import need_commands
 
 from gambol.bus import LATEST, Bus
 
@@ -24,8 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture
 def xdisplay() -> Iterator[str]:
     """A private Xvfb server (the display number comes back through -displayfd: no guessing, no sleeps)."""
-    if not shutil.which("Xvfb") or not shutil.which("xvfb-run"):
-        pytest.skip("Xvfb/xvfb-run is not installed (apt-get install xvfb)")
+    need_commands("Xvfb", "xvfb-run", install="xvfb")
     r, w = os.pipe()
     proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
                             pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import struct
 import subprocess
 import sys
@@ -20,8 +19,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import pytest
 import yaml
+from ui_support import need_commands
 
 ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "launch" / "stand.yaml"
@@ -104,8 +103,8 @@ def read_xwd(path: Path) -> np.ndarray:
     return px.reshape(height, bytes_per_line // 4, 4)[:, :width, [2, 1, 0]].copy()
 
 
-@pytest.mark.skipif(not (shutil.which("Xvfb") and shutil.which("xvfb-run")), reason="Xvfb/xvfb-run not installed")
 def test_a_viewer_under_xvfb_does_not_slow_a_realtime_run(short_tmp: Path) -> None:
+    need_commands("Xvfb", "xvfb-run", install="xvfb")
     with xvfb() as display:
         plain = run_stand(short_tmp, display, 2.0, viewer=False)
         seen = run_stand(short_tmp, display, 2.0, viewer=True)
