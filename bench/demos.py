@@ -106,12 +106,25 @@ def measure(name: str, duration: float, rounds: int, bare_s: float) -> dict[str,
                      "bare": [round(x, 1) for x in bare]}}
 
 
+def c_paths() -> dict[str, str]:
+    """Which of the optional C extensions this run used ("c") or did without ("python": slower, the same
+    results): a figure taken without them is not comparable with one taken with them."""
+    from gambol import codec
+    from gambol.sim import simtick, statepack
+
+    def path(ok: bool) -> str:
+        return "c" if ok else "python"
+
+    return {"state_packer": path(statepack.available()), "sim_tick": path(simtick.available()),
+            "message_checks": path(codec.message_checks_in_c())}
+
+
 def run(quick: bool = False, progress: bool = True, demos: list[str] | None = None) -> dict[str, Any]:
     duration, rounds, bare_s = (2.0, 1, 1.0) if quick else (5.0, 2, 2.0)
     names = list(demos or PY_DEMOS + (CPP_DEMOS if _cpp_built() else []))
     out: dict[str, Any] = {"bench": "demos", "duration_s": duration, "rounds": rounds,
                            "baseline": "bare_rtf: bare mj_step of the demo's scene, interleaved with its runs",
-                           "ratios": ["graph_ratio", "in_process_ratio"], "demos": {}}
+                           "ratios": ["graph_ratio", "in_process_ratio"], "c_paths": c_paths(), "demos": {}}
     for name in names:
         if progress:
             print(f"demo {name} ...", file=sys.stderr, flush=True)

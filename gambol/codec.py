@@ -201,6 +201,11 @@ def _fast_decoder(kind: Kind) -> Any:
     return _msgcheck.Checker(fields, _Slow, _LE_F8, _f64s_default)
 
 
+def message_checks_in_c() -> bool:
+    """Whether received messages are checked by gambol._msgcheck (else by the generated Python reference)."""
+    return _msgcheck is not None
+
+
 def _f64s_default(raw: Any) -> Any:
     return _default_value("f64s", raw)
 

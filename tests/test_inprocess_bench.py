@@ -59,3 +59,15 @@ def test_tick_parts_counts_a_multiworld_tick_as_world() -> None:
     parts = out["cpu_us_per_tick"]
     assert {"mj_step", "world", "state_build", "ctl:red_combo", "ctl:blue_reactive"} <= set(parts)
     assert out["cpu_total_us_per_tick"] == pytest.approx(sum(parts.values()), rel=0.01)
+
+
+def test_bench_demos_says_which_c_paths_ran(monkeypatch) -> None:
+    """A figure taken without the optional C extensions is not comparable with one taken with them: the JSON
+    says which ran, and says "python" when one is missing."""
+    from gambol import codec
+
+    assert demos.c_paths()["message_checks"] == ("c" if codec._msgcheck is not None else "python")
+    monkeypatch.setattr(codec, "_msgcheck", None)
+    paths = demos.c_paths()
+    assert paths["message_checks"] == "python"
+    assert set(paths) == {"state_packer", "sim_tick", "message_checks"} and set(paths.values()) <= {"c", "python"}
