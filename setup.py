@@ -1,10 +1,10 @@
 """Build hook for the optional C extensions: gambol.sim._statepack (the State message packed in C),
 gambol.sim._simtick (World.tick's per-tick bookkeeping) and gambol._msgcheck (a received message's checks).
 
-Everything else is in pyproject.toml. The extensions need only MuJoCo's headers (from the mujoco wheel, a
-build requirement) and a C compiler; `optional=True` means a machine without a compiler still installs the
-package, which then packs the State and does the tick's bookkeeping in Python (slower, the same results;
-`gambol bench sim` reports which path ran).
+Everything else is in pyproject.toml. The extensions need only MuJoCo's and numpy's headers (from their
+wheels, build requirements) and a C compiler; `optional=True` means a machine without a compiler still installs
+the package, which then packs the State, does the tick's bookkeeping and checks messages in Python (slower, the
+same results; `gambol bench sim` and `gambol bench demos` report which path ran).
 """
 
 from __future__ import annotations
