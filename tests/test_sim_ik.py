@@ -86,3 +86,77 @@ def test_ik_target_tracked_in_the_live_sim(world: World) -> None:
         w.tick()
     err = float(np.linalg.norm(w.site_position("right_hand_site") - target))
     assert err < 0.05, f"hand {err * 100:.1f} cm from the target"
+
+
+def _reference_ik_solve(model, q_full, effector, target_xyz, joints, ranges=None, iterations=100, tol=1e-3,
+                        damping=0.05, max_step=0.2):
+    """The all-numpy loop ik_solve ran before its per-iteration tests moved to plain floats: the reference the
+    faster loop must match bit for bit (angles, error, iterations)."""
+    from gambol.sim.ik import _allclose, _chain
+
+    site, body, qadr, dadr, lo, hi = _chain(model, effector, joints, ranges)
+    target = np.asarray(target_xyz, dtype=float).reshape(3)
+    d = mujoco.MjData(model)
+    d.qpos[:] = q_full
+    d.qpos[qadr] = np.clip(d.qpos[qadr], lo, hi)
+    jacp = np.zeros((3, model.nv))
+    reg = damping * damping * np.eye(3)
+    err_norm, it, converged = np.inf, 0, False
+    while it < iterations:
+        it += 1
+        mujoco.mj_kinematics(model, d)
+        mujoco.mj_comPos(model, d)
+        err = target - (d.site_xpos[site] if body < 0 else d.xpos[body])
+        err_norm = float(np.linalg.norm(err))
+        if err_norm < tol:
+            converged = True
+            break
+        if body < 0:
+            mujoco.mj_jacSite(model, d, jacp, None, site)
+        else:
+            mujoco.mj_jacBody(model, d, jacp, None, body)
+        J = jacp[:, dadr]
+        dq = J.T @ np.linalg.solve(J @ J.T + reg, err)
+        q = d.qpos[qadr]
+        blocked = ((q <= lo + 1e-9) & (dq < 0)) | ((q >= hi - 1e-9) & (dq > 0))
+        if blocked.any() and not blocked.all():
+            Jf = J * ~blocked
+            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + reg, err)
+        biggest = float(np.abs(dq).max()) if dq.size else 0.0
+        if biggest > max_step:
+            dq *= max_step / biggest
+        q_new = np.clip(q + dq, lo, hi)
+        if _allclose(q_new.tolist(), q.tolist()):
+            converged = True
+            break
+        d.qpos[qadr] = q_new
+    if not converged:
+        mujoco.mj_kinematics(model, d)
+        err_norm = float(np.linalg.norm(target - (d.site_xpos[site] if body < 0 else d.xpos[body])))
+    return {n: float(d.qpos[a]) for n, a in zip(joints, qadr, strict=True)}, err_norm, it
+
+
+def test_ik_gives_the_reference_loops_bits(world: World) -> None:
+    """Reachable, unreachable and limit-pinned targets, a site and a body as effector, tight ranges: the same
+    angles, error and iteration count as the reference loop, bit for bit (the sims' hashes depend on them)."""
+    m, q0 = world.model, world.data.qpos.copy()
+    arm = ["right_shoulder_y", "right_shoulder_x", "right_shoulder_z", "right_elbow"]
+    leg = ["left_hip_y", "left_hip_x", "left_hip_z", "left_knee"]
+    rng = np.random.default_rng(7)
+    cases = []
+    for effector, chain, spread in (("right_hand_site", arm, 0.25), ("LeftFoot", leg, 0.3)):
+        start = _site_after(world, {}, effector) if effector.endswith("_site") else \
+            world.data.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, effector)].copy()
+        for k in range(40):
+            ranges = {chain[0]: (-0.2, 0.2), chain[-1]: (-0.1, 0.1)} if k % 4 == 0 else None  # pinned at limits
+            cases.append((effector, chain, start + rng.normal(0, spread, 3), ranges))
+        cases.append((effector, chain, start + np.array([3.0, 0, 0]), None))  # far out of reach
+    pinned = reached = 0
+    for effector, chain, target, ranges in cases:
+        got = ik_solve(m, q0, effector, target, chain, ranges=ranges)
+        want_angles, want_err, want_it = _reference_ik_solve(m, q0, effector, target, chain, ranges=ranges)
+        assert got.angles == want_angles and got.iterations == want_it, (effector, target, ranges)
+        assert got.error == want_err and type(got.error) is float
+        reached += got.reached
+        pinned += ranges is not None and any(abs(got.angles[j] - ranges[j][s]) < 1e-9 for j in ranges for s in (0, 1))
+    assert 0 < reached < len(cases) and pinned > 0  # both kinds of end and the limit path were exercised

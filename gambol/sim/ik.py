@@ -104,12 +104,18 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
     err_norm = np.inf
     it = 0
     converged = False
+    # The per-iteration tests on the chain's few joints are done on plain floats (numpy's per-call set-up was
+    # most of an iteration's time: MuJoCo's kinematics and Jacobian take ~4 us of ~30): comparisons, abs and
+    # max are exact, and the norm is numpy's own x.dot(x) then a correctly rounded sqrt, so every solve gives
+    # the same bits as the all-numpy loop did (tests/test_ik.py keeps that loop as the reference).
+    lo_in, hi_in = [x + 1e-9 for x in lo.tolist()], [x - 1e-9 for x in hi.tolist()]
+    where = d.site_xpos[site] if body < 0 else d.xpos[body]  # a view: refreshed by every mj_kinematics
     while it < iterations:
         it += 1
         mujoco.mj_kinematics(model, d)
         mujoco.mj_comPos(model, d)
-        err = target - (d.site_xpos[site] if body < 0 else d.xpos[body])
-        err_norm = float(np.linalg.norm(err))
+        err = target - where
+        err_norm = math.sqrt(err.dot(err))  # np.linalg.norm's arithmetic for a real vector
         if err_norm < tol:
             converged = True
             break
@@ -120,12 +126,15 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         J = jacp[:, dadr]
         dq = J.T @ np.linalg.solve(J @ J.T + reg, err)
         q = d.qpos[qadr]
-        blocked = ((q <= lo + 1e-9) & (dq < 0)) | ((q >= hi - 1e-9) & (dq > 0))
-        if blocked.any() and not blocked.all():
+        ql, dql = q.tolist(), dq.tolist()
+        blocked = [(a <= b and v < 0) or (a >= c and v > 0)
+                   for a, v, b, c in zip(ql, dql, lo_in, hi_in, strict=True)]
+        if any(blocked) and not all(blocked):
             # a joint pinned at its limit: solve again without it so the others keep making progress
-            Jf = J * ~blocked
+            Jf = J * ~np.array(blocked)
             dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + reg, err)
-        biggest = float(np.abs(dq).max()) if dq.size else 0.0
+            dql = dq.tolist()
+        biggest = max(map(abs, dql)) if dql else 0.0
         if biggest > max_step:
             dq *= max_step / biggest
         q_new = np.clip(q + dq, lo, hi)
@@ -135,7 +144,8 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
         d.qpos[qadr] = q_new
     if not converged:
         mujoco.mj_kinematics(model, d)
-        err_norm = float(np.linalg.norm(target - (d.site_xpos[site] if body < 0 else d.xpos[body])))
+        err = target - where
+        err_norm = math.sqrt(err.dot(err))
     angles = {name: float(d.qpos[a]) for name, a in zip(joints, qadr, strict=True)}
     return IKResult(angles=angles, error=err_norm, iterations=it, reached=err_norm < tol)
 
