@@ -267,3 +267,52 @@ class Good:
     assert not kinds(h, "bad_step") and len(kinds(h, "good_step")) == 50
     assert {s.name: s.status for s in host.slots} == {"Bad": "error", "Good": "running"}
     assert world.layer_stack.live[world.layers.index("script")].sum() == 0     # its neck target released
+
+
+STALL = '''
+import threading
+
+class Stall:
+    slow = threading.Event()   # never set: waiting on it for 0.4 s is a step four times its 100 ms budget
+    gate = threading.Event()   # set by the test: the hang at 0.3 s lasts until then
+
+    def step(self):
+        t = getTime()
+        if 0.095 < t < 0.105:
+            self.slow.wait(0.4)
+        if t >= 0.3 and not getattr(self, "hung", False):
+            self.hung = True
+            self.gate.wait()
+'''
+
+
+def test_off_lockstep_a_hang_is_reported_even_right_after_a_slow_step(tmp_path):
+    """Overrun reports are limited to one a simulated second per kind, so a script a little over its budget every
+    tick does not flood the report; but a call still running whose report fell inside that second (here a hang
+    0.2 s after a slow step) is reported on the first tick after it, while it still runs, not lost."""
+    f = script(tmp_path, "stall", STALL)
+    host = ScriptHost(mirror(), [ControllerSpec(f, "Stall")], reload_check_s=0, synchronous=False,
+                      step_budget_ms=100.0)  # ordinary steps stay far under it, even on a loaded machine
+    h = Harness(World("flat", "humanoid"), [("scripts", host)])
+    slot = host.slots[0]
+    try:
+        h.run(0.115)                 # the slow step at 0.1 s overran its budget: reported at once
+        assert slot.future is not None
+        slot.future.result()         # its 0.4 s are over
+        h.run(0.25)                  # the hang began at 0.3 s, inside the slow step's second
+        assert slot.busy
+        stuck = [e for e in h.events if e.get("what") == "overrun" and e.get("still_running")]
+        assert [e["t"] for e in stuck] == [pytest.approx(0.1)], stuck
+        h.run(0.9)                   # up to 1.265 s: a second after the slow step's report, the hang's
+        assert slot.busy
+        stuck = [e for e in h.events if e.get("what") == "overrun" and e.get("still_running")]
+        assert [round(e["t"], 2) for e in stuck] == [0.1, 1.1], stuck
+        assert stuck[1]["kind"] == "error" and stuck[1]["controller"] == "Stall"
+        assert stuck[1]["ms"] >= stuck[0]["ms"]   # how long it had been running when it was reported
+        assert slot.stats.skipped > 50            # the ticks it was busy for, the character going on
+    finally:
+        slot.instance.gate.set()
+    slot.future.result()
+    h.run(0.1)
+    stuck = [e for e in h.events if e.get("what") == "overrun"]
+    assert len(stuck) == 2, stuck    # the hang's end is not reported again

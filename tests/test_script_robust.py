@@ -213,13 +213,19 @@ def test_off_lockstep_a_hanging_script_does_not_stall_the_others(tmp_path, launc
     # the ticks after the hang, not during it)
     hang_overrun = [e["t"] for e in ev if e.get("what") == "overrun" and e.get("controller") == "Hang"
                     and e.get("still_running")]
-    assert begin >= 0.3 and hang_overrun and begin == hang_overrun[0], (begin, hang_overrun)
+    before = [t for t in hang_overrun if t < begin]   # ordinary steps over the 5 ms budget on a loaded machine
+    during = [t for t in hang_overrun if t >= begin]
+    assert begin >= 0.3 and during, (begin, hang_overrun)
+    if not before or begin - before[-1] >= 1.0:
+        assert during[0] == begin, (begin, hang_overrun)   # reported on the tick it hung, stamped with its time
+    else:  # inside the second of an earlier report: reported on the first tick after that second, still running
+        assert before[-1] + 1.0 <= during[0] < begin + 1.0, (begin, hang_overrun)
     assert next(e["t"] for e in ev if e["kind"] == "hang_end") == begin
     ticks = [e["t"] for e in ev if e["kind"] == "tick"]
-    during = [t for t in ticks if begin + 0.1 < t < begin + 0.9]
+    ticking = [t for t in ticks if begin + 0.1 < t < begin + 0.9]
     # realtime, 100 Hz: the ticker kept stepping while the other script slept a full second (80 states
     # in that window; a stalled host would see none of them, a loaded machine may skip some)
-    assert len(during) > 20, (begin, len(during), report["measurements"].get("late_fraction"))
+    assert len(ticking) > 20, (begin, len(ticking), report["measurements"].get("late_fraction"))
     # the hang's overrun is reported while the step is still running (on a loaded machine an earlier step may
     # overrun the 5 ms budget too, and be reported once it has finished: those come before hang_begin)
     over = [e for e in ev if e["kind"] == "error" and e.get("what") == "overrun" and e["controller"] == "Hang"

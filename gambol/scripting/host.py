@@ -90,7 +90,10 @@ class Slot:
         self.bad_mtime: int | None = None
         self.future: concurrent.futures.Future | None = None
         self.executor: concurrent.futures.ThreadPoolExecutor | None = None
-        self.last_overrun_report = -np.inf
+        # simulated time of the last overrun report, per kind: a call that took too long (False), one still
+        # running past its budget (True); and whether the call now running has been reported as still running
+        self.last_overrun_report = {False: -np.inf, True: -np.inf}
+        self.call_reported = False
 
     @property
     def busy(self) -> bool:
@@ -231,6 +234,8 @@ class ScriptHost(Controller):
                 continue
             if slot.busy:
                 slot.stats.skipped += 1
+                if not slot.call_reported:  # its overrun fell in the last report's second: it is reported now
+                    self._report_overrun(slot, time.perf_counter() - slot.started_at, still_running=True)
                 continue
             if slot.future is not None:
                 self._collect(slot)
@@ -327,6 +332,7 @@ class ScriptHost(Controller):
         t0 = time.perf_counter()
         slot.future = slot.executor.submit(self._call, slot)
         slot.started_at = t0
+        slot.call_reported = False
         try:
             slot.future.result(timeout=self.budget_s if self.budget_s > 0 else None)
         except concurrent.futures.TimeoutError:
@@ -361,9 +367,15 @@ class ScriptHost(Controller):
 
     def _report_overrun(self, slot: Slot, seconds: float, still_running: bool = False) -> None:
         t = float(self.state.get("time", 0.0))
-        if slot.stats.overruns > 1 and t - slot.last_overrun_report < 1.0:
-            return                          # at most one report per simulated second per controller
-        slot.last_overrun_report = t
+        last = slot.last_overrun_report
+        # at most one report of each kind per simulated second per controller (a script a little over its budget
+        # on every tick must not flood the report); a call still running whose report fell inside that second is
+        # reported on the first tick after it (step(): it is not lost, and a slow call does not hide a hang)
+        if t - last[still_running] < 1.0:
+            return
+        last[still_running] = t
+        if still_running:
+            slot.call_reported = True
         # synchronous (lockstep): the call only took longer than its budget on this machine, the run is not
         # harmed (the sim waits): a count in the report and an `overrun` event, not an `error`. Off lockstep a
         # call that overruns is left running in its worker while the character goes on: that is an error.
