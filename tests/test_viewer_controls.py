@@ -22,7 +22,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -79,6 +79,14 @@ class Lines:
         for line in proc.stdout:
             self.q.put(line.rstrip())
 
+    def tail(self, n: int = 60) -> str:
+        """The last ``n`` lines read (those not yet waited for too: for a failure's message)."""
+        while True:
+            try:
+                self.seen.append(self.q.get_nowait())
+            except queue.Empty:
+                return "\n".join(self.seen[-n:])
+
     def poll(self, pattern: str, timeout: float) -> str | None:
         """The next line matching a pattern within timeout seconds, or None (the lines read are kept)."""
         try:
@@ -107,12 +115,16 @@ def _t(line: str) -> float:
 class Desktop:
     """xdotool on one window of the private display."""
 
-    def __init__(self, display: str, fbdir: Path) -> None:
+    def __init__(self, display: str, fbdir: Path, output: Callable[[], str] = lambda: "") -> None:
+        """``output``: the graph's output so far, shown when no window appears (a viewer that failed says why)."""
         self.env = {**os.environ, "DISPLAY": display}
         self.fbdir = fbdir
-        out = subprocess.run(["xdotool", "search", "--sync", "--name", "MuJoCo"], env=self.env, capture_output=True,
-                             text=True, timeout=120).stdout.split()
-        assert out, "no MuJoCo viewer window appeared"
+        try:
+            out = subprocess.run(["xdotool", "search", "--sync", "--name", "MuJoCo"], env=self.env,
+                                 capture_output=True, text=True, timeout=120).stdout.split()
+        except subprocess.TimeoutExpired:
+            out = []
+        assert out, "no MuJoCo viewer window appeared in 120 s; the graph's output:\n" + output()
         self.win = out[0]
         geo = subprocess.run(["xdotool", "getwindowgeometry", self.win], env=self.env, capture_output=True,
                              text=True, timeout=30).stdout
@@ -180,7 +192,7 @@ def play_with_the_viewer(base: Path, shots: Path | None = None) -> dict:
             os.environ.update(saved)
         try:
             lines = Lines(run.proc)
-            desk = Desktop(display, base)
+            desk = Desktop(display, base, lines.tail)
             lines.wait(r'"what": "attract", .*"step": "punch"')
             # the window draws a few frames a second here (software GL): wait until its texts are up
             deadline = time.monotonic() + 60
@@ -320,7 +332,7 @@ def attract_shot(base: Path, out: Path) -> str:
             os.environ.update(saved)
         try:
             lines = Lines(run.proc)
-            desk = Desktop(display, base)
+            desk = Desktop(display, base, lines.tail)
             lines.wait(r'"step": "punch"')
             desk.key("h")
             try:
