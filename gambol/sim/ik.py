@@ -107,7 +107,7 @@ def ik_solve(model: mujoco.MjModel, q_current_full: np.ndarray, effector_site: s
     # The per-iteration tests on the chain's few joints are done on plain floats (numpy's per-call set-up was
     # most of an iteration's time: MuJoCo's kinematics and Jacobian take ~4 us of ~30): comparisons, abs and
     # max are exact, and the norm is numpy's own x.dot(x) then a correctly rounded sqrt, so every solve gives
-    # the same bits as the all-numpy loop did (tests/test_ik.py keeps that loop as the reference).
+    # the same bits as the all-numpy loop did (tests/test_sim_ik.py keeps that loop as the reference).
     lo_in, hi_in = [x + 1e-9 for x in lo.tolist()], [x - 1e-9 for x in hi.tolist()]
     where = d.site_xpos[site] if body < 0 else d.xpos[body]  # a view: refreshed by every mj_kinematics
     while it < iterations:
