@@ -435,3 +435,49 @@ def test_a_forged_source_is_dropped_and_the_real_sim_keeps_being_heard(cpp_bin: 
         assert c["received"] == 4 and c["duplicates"] == 0 and c["dropped"] == 1, c
         assert node.terminate() == 0
     assert "claiming source 'sim' came from 'rogue'" in node.output()
+
+
+def test_lockstep_holds_a_message_stamped_at_the_states_time_for_the_next_state(
+        cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    """As gambol/node.py: only what was made before a State belongs to its tick. A command stamped at the State's
+    own time (another participant's answer to that State) is delivered with the next State, even when it
+    arrived first (docs/cpp.md, "Lockstep delivery")."""
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    director = Peer(ctx, "director", ep(run_dir, "director"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets", "_ack")
+    cfg = hold_config(
+        run_dir, lockstep=True, lockstep_participant=True,
+        subscribe={"state": [ep(run_dir, "sim")], "commands": [ep(run_dir, "director")],
+                   "_hb": [ep(run_dir, "sim"), ep(run_dir, "director")]},
+        peers={"sim": ep(run_dir, "sim"), "director": ep(run_dir, "director")},
+        expect={"targets": 1, "_ack": 1, "_hb": 1})
+
+    def next_of(*topics: str) -> tuple[str, dict[str, Any]]:
+        while True:
+            got = sim.recv()
+            assert got is not None, f"nothing on {topics}"
+            if got[0] in topics:
+                return got
+
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        sim.wait_subscription("state")
+        director.wait_subscription("commands")
+        sim.expect("_hb")
+        sim.publish("state", "State", **state_fields(0))
+        assert next_of("targets", "_ack")[0] == "targets" and next_of("targets", "_ack")[0] == "_ack"
+
+        # the command is stamped at tick 1's time and the barrier names it: it must arrive before tick 1 is
+        # delivered, and still wait for tick 2
+        director.publish("commands", "ControllerCommand", stamp=state_fields(1)["time"], target="hold",
+                         op="deactivate")
+        sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(1))
+        topic, t = next_of("targets", "_ack")
+        assert topic == "targets" and not t["release"], "a command stamped at the state's time was delivered with it"
+        assert next_of("targets", "_ack")[1]["tick"] == 1
+
+        sim.publish("state", "State", barrier={"director": {"commands": 1}}, **state_fields(2))
+        topic, rel = next_of("targets", "_ack")
+        assert topic == "targets" and rel["release"] is True, "the held command was not delivered with the next state"
+        topic, ack = next_of("targets", "_ack")
+        assert topic == "_ack" and ack["tick"] == 2
+        assert node.terminate() == 0
