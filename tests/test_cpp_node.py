@@ -18,7 +18,7 @@ import signal
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -271,7 +271,9 @@ def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ct
         assert node.terminate() == 0
 
 
-def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+def lockstep_hold(run_dir: Path, ctx: zmq.Context) -> tuple[Peer, Peer, dict[str, Any], Callable[..., Any]]:
+    """A fake sim and director around the C++ hold node as a lockstep participant: (sim, director, config,
+    next_of), next_of(*topics) being the sim's next message on one of ``topics``."""
     sim = Peer(ctx, "sim", ep(run_dir, "sim"))
     director = Peer(ctx, "director", ep(run_dir, "director"))
     sim.connect(ep(run_dir, "hold"), "_hb", "targets", "_ack")
@@ -288,6 +290,12 @@ def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx
             assert got is not None, f"nothing on {topics}"
             if got[0] in topics:
                 return got
+
+    return sim, director, cfg, next_of
+
+
+def test_lockstep_acks_and_honours_the_barrier(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    sim, director, cfg, next_of = lockstep_hold(run_dir, ctx)
 
     with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
         sim.wait_subscription("state")
@@ -442,22 +450,7 @@ def test_lockstep_holds_a_message_stamped_at_the_states_time_for_the_next_state(
     """As gambol/node.py: only what was made before a State belongs to its tick. A command stamped at the State's
     own time (another participant's answer to that State) is delivered with the next State, even when it
     arrived first (docs/cpp.md, "Lockstep delivery")."""
-    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
-    director = Peer(ctx, "director", ep(run_dir, "director"))
-    sim.connect(ep(run_dir, "hold"), "_hb", "targets", "_ack")
-    cfg = hold_config(
-        run_dir, lockstep=True, lockstep_participant=True,
-        subscribe={"state": [ep(run_dir, "sim")], "commands": [ep(run_dir, "director")],
-                   "_hb": [ep(run_dir, "sim"), ep(run_dir, "director")]},
-        peers={"sim": ep(run_dir, "sim"), "director": ep(run_dir, "director")},
-        expect={"targets": 1, "_ack": 1, "_hb": 1})
-
-    def next_of(*topics: str) -> tuple[str, dict[str, Any]]:
-        while True:
-            got = sim.recv()
-            assert got is not None, f"nothing on {topics}"
-            if got[0] in topics:
-                return got
+    sim, director, cfg, next_of = lockstep_hold(run_dir, ctx)
 
     with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
         sim.wait_subscription("state")
