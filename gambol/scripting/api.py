@@ -493,6 +493,18 @@ class Skeleton:
         if degrees:
             d = np.radians(d)
         book, m = ctx.book, ctx.mirror
+        # an offset wider than the joint's whole range cannot mean anything, and on top of the target it leaves
+        # the range the sim takes (every target of the layer refused): an error here, at the call
+        span = m.hi[idx] - m.lo[idx]
+        over = np.nonzero(np.abs(d) > span + 1e-9)[0]
+        if len(over):
+            k = int(over[0])
+            j, unit = int(idx[k]), ("deg" if degrees else "rad")
+            conv = math.degrees if degrees else float
+            raise ScriptAPIError(
+                f"setJointOffsets: offset {list(offsets.values())[k]!r} {unit} for {m.joint_names[j]!r} is outside "
+                f"what its range [{conv(m.lo[j]):.4g}, {conv(m.hi[j]):.4g}] {unit} allows (at most "
+                f"+-{conv(span[k]):.4g} {unit})")
         fresh = idx[~book.driven[idx]]
         if len(fresh):
             applied = ctx.applied_targets()

@@ -20,6 +20,10 @@ from __future__ import annotations
 import concurrent.futures
 import copy
 import logging
+import math
+import queue
+import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,12 +36,16 @@ import numpy as np
 from gambol.control import Controller, Outbox
 
 from .api import ScriptContext, build_namespace
-from .loader import ScriptError, describe_exception, load_script
+from .loader import ScriptError, debugging, describe_exception, load_script, script_fault
 from .mirror import ModelMirror
 from .targets import merge
 
 log = logging.getLogger("gambol.scripting")
 LAYER = "script"
+# a call still running while another controller's call hangs may be starved of the interpreter by it (a busy loop
+# holds the GIL): it is blamed for its own overrun only once it has run this long (wall seconds)
+STARVED_GRACE_S = 1.0
+Q_LIMIT = math.tau   # the sim refuses a target angle beyond one turn either way (gambol.sim.commands BOUNDS)
 
 
 def controllers_dir() -> Path:
@@ -73,6 +81,40 @@ class SlotStats:
     reload_errors: int = 0
 
 
+class Worker:
+    """One daemon thread that runs a controller's calls, one at a time (the off-lockstep host). A daemon, unlike
+    a ThreadPoolExecutor's worker: a script hung in step() cannot keep the host's process from ending."""
+
+    def __init__(self, name: str):
+        self.calls: queue.SimpleQueue = queue.SimpleQueue()
+        self.thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self.thread.start()
+
+    def submit(self, fn: Callable, *args: Any) -> concurrent.futures.Future:
+        fut: concurrent.futures.Future = concurrent.futures.Future()
+        self.calls.put((fut, fn, args))
+        return fut
+
+    def _loop(self) -> None:
+        while True:
+            item = self.calls.get()
+            if item is None:
+                return
+            fut, fn, args = item
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                result = fn(*args)
+            except BaseException as exc:  # noqa: BLE001 - the host judges it (script_fault), not this thread
+                fut.set_exception(exc)
+            else:
+                fut.set_result(result)
+            del item, fut, fn, args
+
+    def shutdown(self) -> None:
+        self.calls.put(None)
+
+
 class Slot:
     """A controller instance in the host."""
 
@@ -89,7 +131,14 @@ class Slot:
         self.next_step = -np.inf
         self.bad_mtime: int | None = None
         self.future: concurrent.futures.Future | None = None
-        self.executor: concurrent.futures.ThreadPoolExecutor | None = None
+        self.executor: Worker | None = None
+        # the call now (or last) running, as its own thread saw it: when it began and ended (perf_counter) and
+        # the thread's CPU seconds in it; None until it began. Overruns are judged on these, not on how long the
+        # host waited: a call that waited for the interpreter (another script's busy loop) is not blamed for it
+        self.call_began: float | None = None
+        self.call_ended: float | None = None
+        self.call_cpu = 0.0
+        self.call_counted = False      # this call is counted in stats.overruns already
         # simulated time of the last overrun report, per kind: a call that took too long (False), one still
         # running past its budget (True); and whether the call now running has been reported as still running
         self.last_overrun_report = {False: -np.inf, True: -np.inf}
@@ -160,6 +209,8 @@ class ScriptHost(Controller):
         self.state: dict[str, Any] = {}
         self.load_errors: list[str] = []
         self.events_out = 0
+        self.targets_clamped = 0                   # ticks a merged target was held inside the sim's bounds
+        self.last_clamp_report = -np.inf
         for spec in specs:
             self._check_character(spec)
             slot = self._new_slot(spec)
@@ -191,7 +242,9 @@ class ScriptHost(Controller):
         except ScriptError as exc:
             self._report_error(slot, exc, "load")
             return False
-        except Exception as exc:  # the constructor raised
+        except BaseException as exc:  # the constructor raised (sys.exit() too: script_fault)
+            if not script_fault(exc):
+                raise
             err = describe_exception(exc, Path(slot.spec.file).resolve(), "load")
             self._report_error(slot, err, "load")
             return False
@@ -214,7 +267,10 @@ class ScriptHost(Controller):
     def _report_error(self, slot: Slot, err: ScriptError, phase: str) -> None:
         slot.stats.errors += 1
         self.load_errors.append(str(err))
-        self.log.error("controller %s: %s at %s\n%s", slot.name, err.message, err.where, err.tb)
+        # one line on the console (file:line and the exception); the event keeps the script's frames, the full
+        # traceback (the host's own frames too) only with --debug / GAMBOL_DEBUG=1
+        self.log.error("controller %s: %s at %s (%s)%s", slot.name, err.message, err.where, phase,
+                       "\n" + err.tb if debugging() else "")
         file, _, line = err.where.rpartition(":")
         if not line.isdigit():
             file, line = err.where or str(slot.spec.file), "0"
@@ -234,8 +290,9 @@ class ScriptHost(Controller):
                 continue
             if slot.busy:
                 slot.stats.skipped += 1
-                if not slot.call_reported:  # its overrun fell in the last report's second: it is reported now
-                    self._report_overrun(slot, time.perf_counter() - slot.started_at, still_running=True)
+                # counted and reported once it has run past its budget itself (a report that fell in the last
+                # report's second is made now)
+                self._check_running(slot)
                 continue
             if slot.future is not None:
                 self._collect(slot)
@@ -292,7 +349,16 @@ class ScriptHost(Controller):
 
     # ---- running scripts ---------------------------------------------------------------------------------
     def _call(self, slot: Slot) -> None:
-        """start() once, then step(): what one tick of a controller is."""
+        """start() once, then step(): what one tick of a controller is (timed as its own thread sees it)."""
+        slot.call_cpu, slot.call_ended = time.thread_time(), None
+        slot.call_began = time.perf_counter()
+        try:
+            self._call_script(slot)
+        finally:
+            slot.call_ended = time.perf_counter()
+            slot.call_cpu = time.thread_time() - slot.call_cpu
+
+    def _call_script(self, slot: Slot) -> None:
         inst = slot.instance
         if not slot.started:
             slot.started = True
@@ -320,7 +386,9 @@ class ScriptHost(Controller):
             t0 = time.perf_counter()
             try:
                 self._call(slot)
-            except Exception as exc:
+            except BaseException as exc:  # sys.exit() in a script is that script's fault (script_fault)
+                if not script_fault(exc):
+                    raise                  # a real Ctrl-C of an in-process host
                 self._failed(slot, exc)
             finally:
                 self._timed(slot, time.perf_counter() - t0)
@@ -328,30 +396,69 @@ class ScriptHost(Controller):
                 slot.ctx.end_step()
             return
         if slot.executor is None:
-            slot.executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix=f"script-{slot.name}")
+            slot.executor = Worker(f"script-{slot.name}")
         t0 = time.perf_counter()
+        slot.call_began = slot.call_ended = None
+        slot.call_counted = slot.call_reported = False
         slot.future = slot.executor.submit(self._call, slot)
         slot.started_at = t0
-        slot.call_reported = False
-        try:
-            slot.future.result(timeout=self.budget_s if self.budget_s > 0 else None)
-        except concurrent.futures.TimeoutError:
-            slot.stats.overruns += 1
-            self._report_overrun(slot, self.budget_s, still_running=True)
+        if not self._wait(slot):
+            self._check_running(slot)   # left running: blamed if it has itself run past its budget
             return
-        except Exception:
-            pass   # collected below
         self._collect(slot)
+
+    def _wait(self, slot: Slot) -> bool:
+        """Wait for the slot's call up to its budget, counted from when the call began in its thread (not from
+        the submission: a worker that got the interpreter late is not cut short). Whether it is done."""
+        fut = slot.future
+        if self.budget_s <= 0:
+            concurrent.futures.wait([fut])
+            return True
+        concurrent.futures.wait([fut], timeout=self.budget_s)
+        began = slot.call_began
+        if not fut.done() and began is not None and slot.call_ended is None:
+            rest = began + self.budget_s - time.perf_counter()
+            if rest > 0:
+                concurrent.futures.wait([fut], timeout=rest)
+        return fut.done()
+
+    def _hung_elsewhere(self, slot: Slot) -> bool:
+        """Another controller's call is left running past its budget (it may hold the interpreter)."""
+        return any(o is not slot and o.busy and o.call_counted for o in self.slots)
+
+    def _check_running(self, slot: Slot) -> None:
+        """A call left running: counted as an overrun and reported (still_running) once it has run past its
+        budget itself. One that has not begun, or runs long only while another controller's call hangs (for up
+        to STARVED_GRACE_S: that one may hold the interpreter), is not blamed: the hang stays the hung one's."""
+        began = slot.call_began
+        if self.budget_s <= 0 or began is None or slot.call_ended is not None:
+            return
+        ran = time.perf_counter() - began
+        # (the wait for it timed out at its budget: a clock tick short of it is still over)
+        if ran < self.budget_s - 1e-4 or (ran < STARVED_GRACE_S and self._hung_elsewhere(slot)):
+            return
+        if not slot.call_counted:
+            slot.call_counted = True
+            slot.stats.overruns += 1
+        if not slot.call_reported:
+            self._report_overrun(slot, ran, still_running=True)
 
     def _collect(self, slot: Slot) -> None:
         fut, slot.future = slot.future, None
         if fut is None:
             return
-        elapsed = time.perf_counter() - getattr(slot, "started_at", time.perf_counter())
+        if slot.call_began is not None and slot.call_ended is not None:
+            elapsed = slot.call_ended - slot.call_began     # the call itself, as its thread timed it
+        else:
+            elapsed = time.perf_counter() - getattr(slot, "started_at", time.perf_counter())
         exc = fut.exception()
         if exc is not None:
+            # anything out of a worker is the script's (signals reach the main thread only): sys.exit() too
             self._failed(slot, exc)
-        self._timed(slot, elapsed, reported=elapsed > self.budget_s > 0 and slot.stats.overruns > 0)
+        # counted while it ran already; or it ran long only for want of the interpreter while another controller
+        # hung (its thread's CPU time stayed under the budget): not its overrun
+        starved = slot.call_cpu <= self.budget_s and self._hung_elsewhere(slot)
+        self._timed(slot, elapsed, reported=slot.call_counted or starved)
         self._take_outgoing(slot)
         slot.ctx.end_step()
 
@@ -383,9 +490,10 @@ class ScriptHost(Controller):
         self._event(kind, what="overrun", controller=slot.name, ms=round(seconds * 1000.0, 3),
                     budget_ms=self.budget_s * 1000.0, overruns=slot.stats.overruns, still_running=still_running,
                     phase=slot.ctx.phase, file=str(slot.spec.file),
-                    message=f"controller {slot.name!r} {'is still in' if still_running else 'took'} "
-                            f"{seconds * 1000.0:.1f} ms in {slot.ctx.phase}() "
-                            f"(budget {self.budget_s * 1000.0:.1f} ms)")
+                    message=f"controller {slot.name!r} ({slot.spec.file}) "
+                            + (f"is still in {slot.ctx.phase}() after {seconds * 1000.0:.1f} ms" if still_running
+                               else f"took {seconds * 1000.0:.1f} ms in {slot.ctx.phase}()")
+                            + f" (budget {self.budget_s * 1000.0:.1f} ms)")
 
     def _failed(self, slot: Slot, exc: BaseException) -> None:
         path = Path(slot.loaded.path) if slot.loaded else Path(slot.spec.file).resolve()
@@ -433,7 +541,9 @@ class ScriptHost(Controller):
             ctx.phase = "start"
             if callable(fn):
                 fn()
-        except Exception as exc:
+        except BaseException as exc:  # sys.exit() in the new version too (script_fault)
+            if not script_fault(exc):
+                raise
             err = exc if isinstance(exc, ScriptError) else describe_exception(exc, slot.loaded.path, "reload")
             err.phase = "reload"
             ctx.book, ctx.pending, ctx.ik_targets = saved[0], saved[3], saved[4]
@@ -550,12 +660,15 @@ class ScriptHost(Controller):
 
     # ---- output ------------------------------------------------------------------------------------------
     def _publish_targets(self, t: float, out: Outbox) -> None:
-        books = [s.ctx.book for s in self.slots if s.ctx.character == self.character and not s.busy]
+        live = [s for s in self.slots if s.ctx.character == self.character and not s.busy]
+        books = [s.ctx.book for s in live]
         held: set[str] = set()
         for s in self.slots:   # joints of a controller still busy in its worker: neither renewed nor released
             if s.busy:
                 held.update(self.mirror.joint_names[i] for i in np.nonzero(s.ctx.book.driven)[0])
         merged = merge(books, self.mirror.joint_names, t)
+        if merged is not None:
+            self._keep_in_bounds(merged, live, t, out)
         joints = merged.joints if merged is not None else []
         now_sent = set(joints)  # once, not once per joint of the last tick's targets
         gone = [j for j in self.sent.get(self.character, []) if j not in now_sent and j not in held]
@@ -565,6 +678,29 @@ class ScriptHost(Controller):
             out.target(LAYER, merged.joints, merged.q, ks=merged.ks, kd=merged.kd, tau=merged.tau, pose_gain=1.0,
                        blend=0.0, expiry=self.expiry, pose=merged.pose)
         self.sent[self.character] = list(joints) + [j for j in self.sent.get(self.character, []) if j in held]
+
+    def _keep_in_bounds(self, merged: Any, live: list[Slot], t: float, out: Outbox) -> None:
+        """A merged target beyond what the sim takes (one turn either way; an offset on top of a target near
+        the limit can get there) would have the sim refuse the whole message, every controller's joints with
+        it: such a joint is held at its limit instead, and that is reported (an `error` event naming the
+        joints and the controllers that drive them, at most one a simulated second)."""
+        bad = np.nonzero(np.abs(merged.q) > Q_LIMIT)[0]
+        if not len(bad):
+            return
+        names = self.mirror.joint_names
+        idx = np.array([names.index(merged.joints[k]) for k in bad], dtype=int)
+        merged.q[bad] = np.clip(merged.q[bad], self.mirror.lo[idx], self.mirror.hi[idx])
+        self.targets_clamped += 1
+        if t - self.last_clamp_report < 1.0:
+            return
+        self.last_clamp_report = t
+        owners = sorted({next((s.name for s in reversed(live) if s.ctx.book.driven[j]), "?") for j in idx})
+        joints = [names[j] for j in idx]
+        self._emit(out, "events", "Event", {"event": "error", "t": t, "data": {
+            "node": self.host_id, "what": "target_bounds", "joints": joints, "controllers": owners,
+            "clamped": self.targets_clamped,
+            "message": f"targets of {', '.join(joints)} (controller {', '.join(owners)}) beyond +-{Q_LIMIT:.4g} rad "
+                       "(a joint offset on top of its target): held at the joint's limit"}})
 
     def _flush(self, out: Outbox) -> None:
         for slot in self.slots:
@@ -594,9 +730,39 @@ class ScriptHost(Controller):
                             "max_ms": round(st.max_ms, 4), "overruns": st.overruns, "skipped": st.skipped,
                             "errors": st.errors, "reloads": st.reloads, "reload_errors": st.reload_errors}
         return {"controllers": ctrl, "budget_ms": self.budget_s * 1000.0, "synchronous": self.synchronous,
+                "targets_clamped": self.targets_clamped,
                 "poses_changed": self.poses_changed, "poses_refused": self.poses_refused}
 
-    def shutdown(self) -> None:
+    def fail_hung(self) -> list[tuple[str, dict[str, Any]]]:
+        """At the end: the controllers whose call is still running (left running off lockstep) are failed (status
+        error); per controller a message naming the script file and the line it is at now, and the data of its
+        `error` event."""
+        frames = sys._current_frames()
+        out = []
         for s in self.slots:
+            if not s.busy or s.call_began is None:
+                continue
+            ran = time.perf_counter() - s.call_began
+            path = str(Path(s.loaded.path)) if s.loaded else str(s.spec.file)
+            where, line = path, 0
+            frame = frames.get(s.executor.thread.ident) if s.executor is not None else None
+            while frame is not None:          # the innermost frame in the script file: where it hangs
+                if frame.f_code.co_filename == path:
+                    where, line = f"{path}:{frame.f_lineno}", frame.f_lineno
+                    break
+                frame = frame.f_back
+            s.status = "error"
+            s.stats.errors += 1
+            out.append((f"controller {s.name}: still in {s.ctx.phase}() at {where} after {ran:.1f} s: hung; the "
+                        f"host ends without it", {"controller": s.name, "what": "hang", "phase": s.ctx.phase,
+                                                   "where": where, "file": path, "line": line,
+                                                   "ms": round(ran * 1000.0, 1)}))
+        return out
+
+    def shutdown(self) -> None:
+        """End the workers; a call still running is left to its daemon thread (it cannot keep the process up)."""
+        for s in self.slots:
+            if s.future is not None and not s.future.done():
+                s.future.cancel()
             if s.executor is not None:
-                s.executor.shutdown(wait=False, cancel_futures=True)
+                s.executor.shutdown()

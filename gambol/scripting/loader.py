@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import builtins
 import inspect
+import os
+import signal
+import threading
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,14 +48,46 @@ def script_location(tb: TracebackType | None, path: Path) -> str:
     return target
 
 
+def debugging() -> bool:
+    """`--debug` / GAMBOL_DEBUG=1: error reports carry the full traceback, the toolkit's own frames included."""
+    return os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+
+
+def script_fault(exc: BaseException, worker: bool = False) -> bool:
+    """Whether an exception that came out of script code is the script's to answer for (reported with file:line,
+    the script stopped, the host going on) rather than the process's. Every Exception; SystemExit (sys.exit() in
+    a script ends that script, not the host); KeyboardInterrupt raised by the script itself: always in a worker
+    thread (signals reach only the main thread), and in the main thread when SIGINT does not raise it (the
+    nodes handle SIGINT themselves), so a real Ctrl-C still stops an in-process host."""
+    if isinstance(exc, (Exception, SystemExit)):
+        return True
+    if isinstance(exc, KeyboardInterrupt):
+        if worker or threading.current_thread() is not threading.main_thread():
+            return True
+        return signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    return False
+
+
+def script_traceback(exc: BaseException, path: Path) -> str:
+    """The traceback of an exception out of a script: only the script file's own frames (the host's and the
+    API's are the toolkit's business, not the script's author's); all of them with --debug / GAMBOL_DEBUG=1."""
+    if debugging():
+        return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    frames = [fr for fr in traceback.extract_tb(exc.__traceback__) if fr.filename == str(path)]
+    head = "Traceback (most recent call last; the script's frames, all with --debug):\n"
+    return head + "".join(traceback.format_list(frames)) + "".join(traceback.format_exception_only(type(exc), exc))
+
+
 def describe_exception(exc: BaseException, path: Path, phase: str) -> ScriptError:
     if isinstance(exc, SyntaxError) and exc.filename == str(path):
         where = f"{exc.filename}:{exc.lineno}"
         text = (exc.text or "").strip()
         msg = f"SyntaxError: {exc.msg}" + (f" ({text})" if text else "")
         return ScriptError(msg, where, "".join(traceback.format_exception_only(type(exc), exc)), phase)
-    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-    return ScriptError(f"{type(exc).__name__}: {exc}", script_location(exc.__traceback__, path), tb, phase)
+    message = f"{type(exc).__name__}: {exc}"
+    if isinstance(exc, SystemExit):
+        message += " (sys.exit() in a script stops that script only)"
+    return ScriptError(message, script_location(exc.__traceback__, path), script_traceback(exc, path), phase)
 
 
 def controller_classes(namespace: dict[str, Any], module_name: str) -> list[type]:
@@ -84,7 +119,9 @@ def load_script(path: Path, class_name: str | None, api_globals: dict[str, Any])
     ns.update(api_globals)
     try:
         exec(code, ns)  # noqa: S102 - running the user's controller script is the point
-    except Exception as exc:
+    except BaseException as exc:  # sys.exit() at import is the script's fault too (script_fault)
+        if not script_fault(exc):
+            raise
         raise describe_exception(exc, path, "load") from None
     classes = controller_classes(ns, module_name)
     if class_name:

@@ -116,6 +116,12 @@ class ScriptsNode(ControllerNode):
             self.report.update(self.controller.report())
 
     def deactivate(self) -> None:
+        # a script hung in step() off lockstep: said before the host ends, naming its file and line (its worker
+        # is a daemon thread, so the host's process still ends), and that controller failed
+        for message, data in self.controller.fail_hung():
+            self.error(message, **data)
+            self.event("controller", controller=data["controller"], what="failed", reason="hung",
+                       file=data["file"], where=data["where"])
         self.report.update(self.controller.report())
         self.controller.shutdown()
 
