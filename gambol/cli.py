@@ -101,7 +101,7 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         report["exports"] = bake_recorder_exports(graph)
     if args.report:
         Path(args.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.report).write_text(json.dumps(report, indent=1, default=_jsonable))
+        Path(args.report).write_text(supervisor.report_text(report))  # strict JSON (docs/cli.md)
     summary = {k: report[k] for k in ("sim_time", "wall_time", "steps", "realtime_factor", "sim_per_wall")}
     # realtime_factor: the sim loop's own speed; sim_per_wall: sim_time / wall_time, start-up included
     print(f"gambol: {graph.name} ended: " + ", ".join(f"{k}={v:.3f}" if isinstance(v, float) else f"{k}={v}"
@@ -296,9 +296,19 @@ def main(argv: list[str] | None = None) -> int:
     first = next((a for i, a in enumerate(argv) if not a.startswith("-") and i not in skip), None)
     help_wanted = first is None or any(a in ("-h", "--help") for a in argv[:1])
     args = build_parser(None if help_wanted else first).parse_args(argv)
-    if args.project:
-        from gambol.project import use_project
+    from gambol.project import ENV, check_project, use_project
 
+    raw_project = args.project or os.environ.get(ENV, "").strip()
+    if raw_project:   # a mistyped folder would leave the project silently out: refused, naming where it came from
+        origin = f"--project {args.project}" if args.project else f"{ENV}={raw_project}"
+        try:
+            check_project(raw_project, origin, must_exist=args.cmd != "studio")   # the studio makes a new one
+        except ValueError as exc:
+            if debug:
+                raise
+            print(f"gambol: {exc}", file=sys.stderr)
+            return 2
+    if args.project:
         use_project(args.project)
     where = " ".join(x for x in (args.cmd, getattr(args, "ncmd", None) or getattr(args, "tcmd", None)
                                  or getattr(args, "pose_cmd", None)) if x)

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gambol.rundirs import default_run_base, pid_alive
+from gambol.rundirs import LOCK_NAME, bounded_copy, default_run_base, pid_alive, run_dir_locked
 from gambol.suggest import did_you_mean
 
 
@@ -37,22 +37,81 @@ class CliError(Exception):
     """A user-facing failure: the CLI prints the message alone (no traceback) and exits 1."""
 
 
+def _json_type(v: Any) -> str:
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean", type(None): "null",
+            int: "a number", float: "a number"}.get(type(v), type(v).__name__)
+
+
+def _graph_problem(g: Any) -> str | None:
+    """What is wrong with a decoded graph.json for these commands (the fields they read), or None."""
+    if not isinstance(g, dict):
+        return f"{_json_type(g)} instead of an object"
+    pid = g.get("supervisor_pid")
+    if pid is not None and (isinstance(pid, bool) or not isinstance(pid, int)):
+        return f"supervisor_pid is {_json_type(pid)}, not a pid"
+    for section in ("nodes", "topics"):
+        if not isinstance(g.get(section), dict):
+            return f"no '{section}' object" if section not in g else f"'{section}' is {_json_type(g[section])}"
+    for nid, n in g["nodes"].items():
+        if not isinstance(n, dict):
+            return f"node '{nid}' is {_json_type(n)}, not an object"
+        for key, types in (("pid", (int, type(None))), ("status", (str,)), ("restarts", (int,)),
+                           ("executable", (str,))):
+            if key not in n:
+                return f"node '{nid}' has no '{key}'"
+            if not isinstance(n[key], types) or isinstance(n[key], bool):
+                return f"node '{nid}': '{key}' is {_json_type(n[key])}"
+    for t, info in g["topics"].items():
+        if not isinstance(info, dict):
+            return f"topic '{t}' is {_json_type(info)}, not an object"
+        for key in ("publishers", "subscribers", "endpoints"):
+            if key not in info and key != "endpoints":
+                return f"topic '{t}' has no '{key}'"
+            v = info.get(key, [])
+            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                return f"topic '{t}': '{key}' is not a list of strings"
+    return None
+
+
+def graph_running(d: Path, g: dict[str, Any]) -> bool:
+    """The run in `d` is live: its supervisor holds d/.lock (gambol.supervisor.lock_run_dir). A pid alone is not
+    enough: it may be another process's (reused, or written by hand). Where the lock cannot be tested (no
+    permission), the pid decides."""
+    held = run_dir_locked(d)
+    return pid_alive(g.get("supervisor_pid")) if held is None else held
+
+
 def load_graph(run_dir: str | None) -> dict[str, Any]:
-    """graph.json of a live run (default: the latest); CliError when there is none or it has ended."""
+    """graph.json of a live run (default: the latest); CliError when there is none, it has ended, or the file is
+    not one a run wrote. The run dir (links resolved) is under the key `_dir`."""
     d = Path(run_dir) if run_dir else default_run_base() / "latest"
     p = d / "graph.json"
     if not p.exists():
         raise CliError(f"no graph is running: no run at {d} (start one with 'gambol launch FILE', "
                        "or pass --run-dir DIR)")
     try:
-        g = json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CliError(f"{p}: unreadable graph.json ({exc})") from None
-    if not pid_alive(g.get("supervisor_pid")):
+        g = json.loads(p.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise CliError(f"{p}: unreadable graph.json ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise CliError(f"{p}: not a graph.json a run wrote (not UTF-8 text: byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise CliError(f"{p}: not a graph.json a run wrote (not JSON: {exc.msg} at line {exc.lineno} "
+                       f"column {exc.colno})") from None
+    except RecursionError:
+        raise CliError(f"{p}: not a graph.json a run wrote (nested too deep)") from None
+    problem = _graph_problem(g)
+    if problem:
+        raise CliError(f"{p}: not a graph.json a run wrote: {problem}")
+    d = d.resolve()  # `latest` may be pointed at a newer run while echo listens: keep to this one
+    if not graph_running(d, g):
         which = "the latest run" if not run_dir else "the run"
+        pid = g.get("supervisor_pid")
+        why = (f"its supervisor, pid {pid}, is gone" if not pid_alive(pid) else
+               f"pid {pid} is running but is not its supervisor: nothing holds {d / LOCK_NAME}")
         raise CliError(f"no graph is running: {which} ('{g.get('name', '?')}', {g.get('run_dir', d)}) has ended "
-                       f"(its supervisor, pid {g.get('supervisor_pid')}, is gone); start one with "
-                       "'gambol launch FILE'")
+                       f"({why}); start one with 'gambol launch FILE'")
+    g["_dir"] = str(d)
     return g
 
 
@@ -121,7 +180,8 @@ class _Liveness:
     """Checks the graph's supervisor about once a second (a dead graph ends echo/hz instead of a hang)."""
 
     def __init__(self, g: dict[str, Any]) -> None:
-        self.pid = g.get("supervisor_pid")
+        self.g = g
+        self.dir = Path(g["_dir"])
         self.next = time.monotonic() + 1.0
         self.ended = False
 
@@ -129,7 +189,7 @@ class _Liveness:
         now = time.monotonic()
         if now >= self.next:
             self.next = now + 1.0
-            self.ended = not pid_alive(self.pid)
+            self.ended = not graph_running(self.dir, self.g)
         return not self.ended
 
 
@@ -143,6 +203,8 @@ def _scalar(v: Any) -> str:
     s = str(v)
     plain = s and s.strip() == s and not any(c in s for c in ":#{}[],&*!|>'\"%@`") and s.lower() not in (
         "true", "false", "null", "yes", "no", "~")
+    if any(c < " " or "\x7f" <= c <= "\x9f" for c in s):  # control characters (a terminal's ESC, CSI): escaped
+        return json.dumps(s)
     try:
         float(s)
         plain = False
@@ -231,6 +293,22 @@ def _jsonable(o: Any) -> Any:
     return str(o)
 
 
+# What echo prints of a message: nested at most this deep (a valid message is a few levels), and without --full
+# strings of at most this many characters; cut with a `<truncated: ...>` marker (gambol.rundirs.bounded_copy)
+ECHO_MAX_DEPTH = 32
+ECHO_MAX_STR = 4096
+
+
+def echo_text(value: Any, *, as_json: bool = False, full: bool = False) -> str:
+    """One message as `topic echo` prints it: YAML ending in `---`, or one line of strict JSON (NaN/inf as
+    null). Depth- and size-limited: a message nested 1000 deep prints truncated instead of ending echo."""
+    max_str = None if full or as_json else ECHO_MAX_STR
+    shown = bounded_copy(value, max_depth=ECHO_MAX_DEPTH, max_str=max_str, jsonable=as_json)
+    if as_json:
+        return json.dumps(shown, allow_nan=False, default=_jsonable)
+    return "\n".join(to_yaml(shown, 0, full)) + "\n---"
+
+
 def cmd_topic_echo(args: argparse.Namespace) -> int:
     g = load_graph(args.run_dir)
     bus = _subscribe(g, args.topic)
@@ -241,11 +319,7 @@ def cmd_topic_echo(args: argparse.Namespace) -> int:
         while count == 0 or n < count:
             for _topic, msg in bus.poll(200):
                 value = pick_field(msg, args.field) if args.field else msg
-                if args.json:
-                    print(json.dumps(value, default=_jsonable), flush=True)
-                else:
-                    lines = to_yaml(value, 0, args.full)
-                    print("\n".join(lines) + "\n---", flush=True)
+                print(echo_text(value, as_json=args.json, full=args.full), flush=True)
                 n += 1
                 if count and n >= count:
                     break

@@ -215,7 +215,11 @@ class LogReader:
         if not isinstance(header, dict) or header.get("format") != FORMAT:
             self._fh.close()
             raise LogError(f"{self.path}: not a gambol log (header format {_get(header, 'format')!r})")
-        if int(header.get("version", 0)) > VERSION:
+        problem = header_problem(header)
+        if problem:
+            self._fh.close()
+            raise LogError(f"{self.path}: not a gambol log ({problem})")
+        if header.get("version", 0) > VERSION:
             self._fh.close()
             raise LogError(f"{self.path}: log format version {header['version']} is newer than this gambol "
                            f"reads ({VERSION})")
@@ -349,6 +353,45 @@ class LogReader:
         return Record(-1, offset, obj[1], obj[2], obj[3], obj[4])
 
 
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_str_list(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+
+def header_problem(header: dict[str, Any]) -> str:
+    """'' when the fields of a log header have the types the readers rely on, else what is wrong (checked once,
+    where a log is opened, so `plot`, `render`, `export` and `replay` never trip over a malformed header)."""
+    if "version" in header and not _is_int(header["version"]):
+        return f"header 'version' is not a whole number: {header['version']!r}"
+    if "index_every" in header and not _is_int(header["index_every"]):
+        return "header 'index_every' is not a whole number"
+    for key in ("launch", "name", "start_iso", "recorder"):
+        if header.get(key) is not None and not isinstance(header[key], str):
+            return f"header {key!r} is not a string"
+    st = header.get("start_time")
+    if st is not None and (isinstance(st, bool) or not isinstance(st, (int, float))):
+        return "header 'start_time' is not a number"
+    nodes = header.get("nodes")
+    if nodes is not None and not isinstance(nodes, dict):
+        return "header 'nodes' is not a mapping"
+    for nid, info in (nodes or {}).items():
+        if not isinstance(nid, str) or not isinstance(info, dict):
+            return f"header 'nodes' entry {nid!r} is not a mapping of a node id to its config"
+        if info.get("executable") is not None and not isinstance(info["executable"], str):
+            return f"header node {nid!r}: 'executable' is not a string"
+        for key in ("params", "policies"):
+            if info.get(key) is not None and not isinstance(info[key], dict):
+                return f"header node {nid!r}: {key!r} is not a mapping"
+        if info.get("publishes") is not None and not _is_str_list(info["publishes"]):
+            return f"header node {nid!r}: 'publishes' is not a list of topic names"
+    if header.get("topics") is not None and not _is_str_list(header["topics"]):
+        return "header 'topics' is not a list of topic names"
+    return ""
+
+
 def _get(obj: Any, key: str) -> Any:
     return obj.get(key) if isinstance(obj, dict) else None
 
@@ -460,10 +503,18 @@ def _write_replay_graph(run_dir: Path, endpoint: str, topics: list[str], log: Pa
 def replay(log_path: str | Path, run_dir: Path, *, rate: float = 1.0, topics: list[str] | None = None,
            start: float | None = None, end: float | None = None, wait_for: list[str] | tuple = (),
            wait_timeout: float = 30.0, linger: float = 0.5, progress: Any = None) -> dict[str, Any]:
-    """Re-publish a log's messages (raw bytes, original source and seq) on ``ipc://RUN_DIR/replay.pub``."""
+    """Re-publish a log's messages (raw bytes, original source and seq) on ``ipc://RUN_DIR/replay.pub``.
+    The run dir is locked for the replay, as a graph's supervisor locks its own (RunDirBusy if another holds it):
+    `gambol topic echo` and the rest tell a live run by that lock."""
     from gambol.bus import LATEST, Bus
+    from gambol.supervisor import lock_run_dir
 
-    reader = LogReader(log_path)
+    lock_fd = lock_run_dir(Path(run_dir))
+    try:
+        reader = LogReader(log_path)
+    except BaseException:
+        os.close(lock_fd)
+        raise
     try:
         nodes = reader.header.get("nodes") or {}
         policies: dict[str, str] = {}
@@ -517,6 +568,7 @@ def replay(log_path: str | Path, run_dir: Path, *, rate: float = 1.0, topics: li
                                                         "reason": damage.reason}}
     finally:
         reader.close()
+        os.close(lock_fd)
 
 
 def source_of(payload: bytes) -> str:
@@ -528,21 +580,54 @@ def source_of(payload: bytes) -> str:
         return "?"
 
 
+def log_topics(reader: LogReader) -> list[str]:
+    """The topics a log has: those its nodes publish (header) and those its summary counted."""
+    nodes = reader.header.get("nodes") or {}
+    counts = (reader.summary or {}).get("counts")
+    return sorted({t for info in nodes.values() for t in info.get("publishes") or []}
+                  | set(counts if isinstance(counts, dict) else {}))
+
+
+def _check_replay_args(args: argparse.Namespace) -> None:
+    """The numbers of `gambol replay`: refused before the log is replayed, naming the option."""
+    def finite(option: str, v: float | None, low: float | None = 0.0) -> None:
+        if v is not None and not (math.isfinite(v) and (low is None or v >= low)):
+            raise LogError(f"{option} {v:g}: must be a finite number" + (f" >= {low:g}" if low is not None else ""))
+
+    if not (math.isfinite(args.rate) and args.rate >= 0):
+        raise LogError(f"--rate {args.rate:g}: must be a finite number >= 0 (0 = as fast as possible)")
+    finite("--start", args.start, None)
+    finite("--end", args.end, None)
+    if args.start is not None and args.end is not None and args.end < args.start:
+        raise LogError(f"--end {args.end:g} is before --start {args.start:g}")
+    finite("--wait-timeout", args.wait_timeout)
+    finite("--linger", args.linger)
+
+
 def run(args: argparse.Namespace) -> int:
     from gambol.supervisor import make_run_dir
 
-    if args.rate < 0:
-        print("gambol replay: --rate must be >= 0 (0 = as fast as possible)", file=sys.stderr)
-        return 2
     try:
-        LogReader(args.log).close()
+        _check_replay_args(args)
+        with LogReader(args.log) as reader:
+            known = log_topics(reader)
+        unknown = [t for t in args.topics or [] if t not in known]
+        if unknown:
+            raise LogError(f"--topics {' '.join(unknown)}: not in the log {args.log} (its topics: "
+                           f"{', '.join(known) or 'none'})")
     except (OSError, LogError) as exc:
         print(f"gambol replay: {exc}", file=sys.stderr)
         return 2
     run_dir = make_run_dir(args.run_dir)
     print(f"gambol replay: {args.log} on {run_dir}", file=sys.stderr, flush=True)
-    out = replay(args.log, run_dir, rate=args.rate, topics=args.topics, start=args.start, end=args.end,
-                 wait_for=args.wait_for, wait_timeout=args.wait_timeout, linger=args.linger)
+    from gambol.supervisor import RunDirBusy
+
+    try:
+        out = replay(args.log, run_dir, rate=args.rate, topics=args.topics, start=args.start, end=args.end,
+                     wait_for=args.wait_for, wait_timeout=args.wait_timeout, linger=args.linger)
+    except RunDirBusy as exc:
+        print(f"gambol replay: {exc}", file=sys.stderr)
+        return 2
     counts = ", ".join(f"{t}={c}" for t, c in sorted(out["topics"].items()))
     print(f"gambol replay: {out['records']} records in {out['wall_time']:.2f} s ({counts})", file=sys.stderr)
     if out["stopped"]:

@@ -6,12 +6,16 @@ at once.
 
 from __future__ import annotations
 
+import fcntl
 import json
+import math
 import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 KEEP_RUN_DIRS = 20  # default run dirs kept in the run base; older ones are removed when a new run starts
+LOCK_NAME = ".lock"  # RUN_DIR/.lock: flock'ed by the run's supervisor (or replay) for the whole run
 
 
 def default_run_base() -> Path:
@@ -46,7 +50,34 @@ def supervisor_pid(run_dir: Path) -> int | None:
 
 
 def run_dir_live(run_dir: Path) -> bool:
+    """Maybe live (never removed by the cleanup): its supervisor's pid exists. `run_dir_locked` is the exact test."""
     return pid_alive(supervisor_pid(run_dir))
+
+
+def run_dir_locked(run_dir: Path) -> bool | None:
+    """Whether a process holds the flock on RUN_DIR/.lock, i.e. a graph (its supervisor, or a replay) runs there
+    now: the pid in graph.json alone cannot tell (the supervisor died and the pid was reused, or the file names
+    some other process). False when there is no .lock; None when it cannot be tested (no permission).
+
+    The test takes a shared lock for an instant and lets go; a supervisor taking the dir in that instant retries
+    (gambol.supervisor.lock_run_dir)."""
+    try:
+        fd = os.open(Path(run_dir) / LOCK_NAME, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC | os.O_NOCTTY)
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        except OSError:
+            return None
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
 
 
 def _is_default_run_dir(d: Path) -> bool:
@@ -68,3 +99,78 @@ def clean_run_dirs(base: Path, keep: int = KEEP_RUN_DIRS) -> list[Path]:
             shutil.rmtree(d, ignore_errors=True)
             removed.append(d)
     return removed
+
+
+# -- bounded, JSON-safe copies of what other processes sent (events, messages, node files) ------------------------
+BYTES_SHOWN = 32  # bytes of a binary value a copy shows (as hex)
+
+
+def truncated(what: str) -> str:
+    """The marker a bounded copy puts where it left something out."""
+    return f"<truncated: {what}>"
+
+
+def bytes_text(b: bytes | bytearray | memoryview) -> str:
+    """A binary value as a short string: `<2 bytes: 00ff>` (the first BYTES_SHOWN bytes, hex)."""
+    b = bytes(b)
+    more = "..." if len(b) > BYTES_SHOWN else ""
+    return f"<{len(b)} bytes: {b[:BYTES_SHOWN].hex()}{more}>"
+
+
+def bounded_copy(value: Any, *, max_depth: int = 32, max_items: int | None = None, max_str: int | None = None,
+                 jsonable: bool = True) -> Any:
+    """A copy of a decoded message / JSON value that is safe to print, store and write: containers nested deeper
+    than `max_depth` become a `<truncated: ...>` string, lists and maps longer than `max_items` keep their first
+    `max_items` entries and a marker, strings longer than `max_str` are cut with a marker.
+
+    With `jsonable` (the run report, --json output) the copy is strict JSON (`json.dumps(..., allow_nan=False)`
+    takes it): a non-finite float (NaN, inf) becomes None (null), bytes a `<N bytes: HEX>` string, numpy values
+    lists and numbers, anything else its str(), and a map key that JSON cannot hold its str(). Finite numbers,
+    strings and everything within the limits are kept as they are (the same JSON text as before)."""
+    return _bounded(value, 1, max_depth, max_items, max_str, jsonable)
+
+
+def _bounded_key(k: Any, jsonable: bool) -> Any:
+    if not jsonable or isinstance(k, (str, int)) or k is None:  # bool is an int
+        return k
+    if isinstance(k, float):
+        return k if math.isfinite(k) else ("nan" if math.isnan(k) else ("inf" if k > 0 else "-inf"))
+    if isinstance(k, (bytes, bytearray)):
+        return bytes_text(k)
+    return str(k)
+
+
+def _bounded(v: Any, depth: int, max_depth: int, max_items: int | None, max_str: int | None, jsonable: bool) -> Any:
+    if isinstance(v, str):
+        if max_str is not None and len(v) > max_str:
+            return v[:max_str] + truncated(f"{len(v) - max_str} more characters")
+        return v
+    if isinstance(v, float):
+        return v if not jsonable or math.isfinite(v) else None
+    if v is None or isinstance(v, int):  # bool is an int
+        return v
+    if isinstance(v, dict):
+        if depth > max_depth:
+            return truncated(f"a map nested deeper than {max_depth} levels")
+        out = {}
+        for i, (k, x) in enumerate(v.items()):
+            if max_items is not None and i >= max_items:
+                out[truncated("keys")] = f"{len(v) - max_items} more"
+                break
+            out[_bounded_key(k, jsonable)] = _bounded(x, depth + 1, max_depth, max_items, max_str, jsonable)
+        return out
+    if isinstance(v, (list, tuple)):
+        if depth > max_depth:
+            return truncated(f"a list nested deeper than {max_depth} levels")
+        items = v if max_items is None or len(v) <= max_items else v[:max_items]
+        out_l = [_bounded(x, depth + 1, max_depth, max_items, max_str, jsonable) for x in items]
+        if len(items) < len(v):
+            out_l.append(truncated(f"{len(v) - len(items)} more items"))
+        return out_l
+    if not jsonable:
+        return v  # bytes, numpy arrays ...: the printer shows them its own way
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return bytes_text(v)
+    if hasattr(v, "tolist"):  # numpy arrays and scalars (numpy is not imported here)
+        return _bounded(v.tolist(), depth, max_depth, max_items, max_str, jsonable)
+    return str(v)

@@ -11,6 +11,7 @@ import ctypes
 import fcntl
 import json
 import logging
+import math
 import os
 import signal
 import socket
@@ -28,7 +29,20 @@ import zmq
 from gambol import codec, launchfile
 from gambol.bus import Bus, CurveConfig
 from gambol.launchfile import Graph, NodeSpec
-from gambol.rundirs import KEEP_RUN_DIRS, clean_run_dirs, default_run_base  # noqa: F401 (re-exported)
+from gambol.rundirs import (  # noqa: F401 (KEEP_RUN_DIRS, clean_run_dirs, default_run_base re-exported)
+    KEEP_RUN_DIRS,
+    LOCK_NAME,
+    bounded_copy,
+    clean_run_dirs,
+    default_run_base,
+)
+
+# What the supervisor keeps of an event another process sent (docs/cli.md, "the report"): nested at most this
+# deep, lists and maps of at most this many entries, strings of at most this many characters (marked where cut)
+EVENT_MAX_DEPTH = 32
+EVENT_MAX_ITEMS = 10000
+EVENT_MAX_STR = 65536
+REPORT_MAX_DEPTH = 64  # the whole report (the node files it holds included)
 
 log = logging.getLogger("gambol.supervisor")
 SUPERVISOR_ID = "_supervisor"
@@ -60,7 +74,6 @@ class RunDirBusy(RuntimeError):
     """The run dir is locked by another graph's supervisor."""
 
 
-LOCK_NAME = ".lock"
 # What a run leaves in its run dir, cleared when a dir is reused: a report must never show an earlier run's files
 # (the sim killed before writing its final state left the last run's sim_final.json in place, reported as ours).
 RUN_OUTPUTS = ("sim_final.json", "graph.json", "*.config.json", "stats/*.json", "stats/.*.json.tmp",
@@ -73,7 +86,16 @@ def lock_run_dir(run_dir: Path) -> int:
     run_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
     fd = os.open(run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        # a few tries over 0.2 s: `gambol topic echo` and the rest test the lock by taking it shared for an
+        # instant (gambol.rundirs.run_dir_locked); another graph holds it for its whole run
+        for _ in range(20):
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                time.sleep(0.01)
+        else:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
         os.close(fd)
@@ -172,6 +194,7 @@ class Supervisor:
         self.run_id = uuid.uuid4().hex
         self._lock_fd: int | None = None
         self._locked_at = float("inf")
+        self.bad_events = 0  # events that could not be taken (said on stderr, counted in the report)
 
     def lock(self) -> None:
         """Take the run dir (refused at once if another graph holds it) and clear an earlier run's files."""
@@ -191,7 +214,7 @@ class Supervisor:
         """A JSON file this run's nodes wrote, or None (absent, unreadable, or another run's)."""
         try:
             data = json.loads(path.read_text())
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):  # RecursionError: a file nested too deep to read
             return None
         if not isinstance(data, dict):
             return None
@@ -400,17 +423,12 @@ class Supervisor:
             if msg["stamp"] > self.sim_time and msg["source"] == "sim":
                 self.sim_time = msg["stamp"]
             if topic == "events":
-                data = dict(msg["data"])
-                if "source" in data:  # who caused it (e.g. the node that sent a pose) vs who reported it
-                    data["by"] = data.pop("source")
-                ev = {"t": msg["t"], "kind": msg["event"], "source": msg["source"], **data}
-                self.events.append(ev)
-                self._event_seq.append(msg["seq"])
-                said = ev["kind"] in ("error", "fall", "score", "node", "controller", "sim") or (
-                    ev["kind"] == "physics" and ev.get("op") == "reset")  # a reset is seen; pushes are many
-                if not self.quiet and said:
-                    detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
-                    self._say(f"[{msg['source']}] t={ev['t']:.3f} {ev['kind']} {json.dumps(detail)[:300]}")
+                try:
+                    self._take_event(msg)
+                except Exception as exc:  # noqa: BLE001 - one odd event must not end the graph
+                    self.bad_events += 1
+                    self._say(f"[supervisor] an event from '{msg.get('source')}' could not be taken: "
+                              f"{type(exc).__name__}: {str(exc)[:200]} ({self.bad_events} so far)")
             elif topic == "_hb":
                 node = msg["source"]  # checked by the bus against the connection it came on; `node` is a claim
                 self.heartbeats[node] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"],
@@ -419,6 +437,25 @@ class Supervisor:
                     self.silent.discard(node)
                     self._event("node", node=node, what="heard_again")
                     self._say(f"[supervisor] node '{msg['node']}' is answering again")
+
+    def _take_event(self, msg: dict[str, Any]) -> None:
+        """Keep an `events` message as a report entry and say the notable ones. What it keeps is a bounded,
+        JSON-safe copy (bounded_copy: depth, sizes, bytes, NaN), so a hostile or broken sender cannot stop the
+        supervisor or spoil the report."""
+        data = bounded_copy(dict(msg["data"]), max_depth=EVENT_MAX_DEPTH, max_items=EVENT_MAX_ITEMS,
+                            max_str=EVENT_MAX_STR)
+        if "source" in data:  # who caused it (e.g. the node that sent a pose) vs who reported it
+            data["by"] = data.pop("source")
+        t = msg["t"]
+        ev = {"t": t if math.isfinite(t) else None, "kind": msg["event"], "source": msg["source"], **data}
+        self.events.append(ev)
+        self._event_seq.append(msg["seq"])
+        said = ev["kind"] in ("error", "fall", "score", "node", "controller", "sim") or (
+            ev["kind"] == "physics" and ev.get("op") == "reset")  # a reset is seen; pushes are many
+        if not self.quiet and said:
+            detail = {k: v for k, v in ev.items() if k not in ("t", "kind", "source", "traceback")}
+            when = f"{ev['t']:.3f}" if isinstance(ev["t"], (int, float)) else str(ev["t"])[:40]
+            self._say(f"[{msg['source']}] t={when} {ev['kind']} {json.dumps(detail)[:300]}")
 
     def _make_bus(self, subscribe: dict[str, list[str]], peers: dict[str, str]) -> Bus:
         """The supervisor's own bus (events and heartbeats of every node); gambol.inprocess makes a local one."""
@@ -544,11 +581,15 @@ class Supervisor:
         for cid in self.children:
             last_hb = self.heartbeats.get(cid, {}).get("topics", {})
             stats = self._ours(self.run_dir / "stats" / f"{cid}.json") or {"topics": last_hb}
+            if not isinstance(stats.get("topics", {}), dict):  # a node's file or heartbeat is the node's word
+                stats = {**stats, "topics": {}}
             per_node[cid] = stats
             for topic, st in stats.get("topics", {}).items():
+                if not isinstance(st, dict):
+                    continue
                 agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
                 for k in agg:
-                    agg[k] += int(st.get(k, 0))
+                    agg[k] += _count(st.get(k, 0))
         for topic, st in getattr(self, "supervisor_stats", {}).items():
             agg = topics.setdefault(topic, {"published": 0, "received": 0, "dropped": 0})
             agg["received"] += st["received"]
@@ -562,10 +603,12 @@ class Supervisor:
         wall = getattr(self, "wall_time", time.monotonic() - self.started_wall)
         # A canonical order (time, then reporter, then its own sequence), not arrival order: events of
         # different nodes at the same simulated time must not swap between two runs of a lockstep graph.
-        order = sorted(range(len(self.events)), key=lambda i: (self.events[i].get("t", 0.0),
-                                                               self.events[i].get("source", ""), self._event_seq[i]))
+        order = sorted(range(len(self.events)), key=lambda i: (_event_time(self.events[i]),
+                                                               str(self.events[i].get("source", "")),
+                                                               self._event_seq[i]))
         events = [self.events[i] for i in order]
-        return {
+        # strict JSON whatever the nodes sent or wrote (bounded_copy: NaN/inf -> null, bytes, depth; docs/cli.md)
+        return bounded_copy({
             "launch": self.graph.file, "name": self.graph.name, "run_dir": str(self.run_dir),
             "lockstep": self.graph.lockstep, "headless": self.headless,
             "sim_time": sim_time, "wall_time": wall, "steps": int(final.get("steps", 0)),
@@ -590,7 +633,30 @@ class Supervisor:
             "missing": missing,
             # controllers that faulted while the graph ran (their `error` events hold the message)
             "failed_controllers": self.failed_controllers(),
-        }
+            **({"bad_events": self.bad_events} if self.bad_events else {}),
+        }, max_depth=REPORT_MAX_DEPTH)
+
+
+def _count(v: Any) -> int:
+    """A counter from a node's stats (its own word): a number, else 0."""
+    try:
+        return int(v)
+    except (TypeError, ValueError, OverflowError):
+        return 0
+
+
+def _event_time(ev: dict[str, Any]) -> float:
+    """An event's time for the report's order; one without a usable time (null, a string) sorts as 0."""
+    t = ev.get("t", 0.0)
+    return float(t) if isinstance(t, (int, float)) and math.isfinite(t) else 0.0
+
+
+def report_text(report: dict[str, Any]) -> str:
+    """The run report (Supervisor.report, plus what the caller added) as `--report` writes it: strict JSON
+    (RFC 8259: no NaN/Infinity, which jq and JavaScript refuse; report() wrote them as null). allow_nan=False:
+    a non-finite number that got past report() is an error here, never a file a strict parser refuses."""
+    return json.dumps(report, indent=1, allow_nan=False,
+                      default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
 
 
 def run_graph(graph: Graph, run_dir: Path, **kw: Any) -> tuple[int, dict[str, Any]]:

@@ -27,6 +27,7 @@ OTHER_NODES_FILES = ("graph.json", "config.json")
 # Private names of the standard library and of MuJoCo that have no public equivalent, by (object, name).
 FOREIGN_OK = {
     ("os", "_exit"),                      # exit without running atexit handlers (the chaos node's crash)
+    ("sys", "_current_frames"),           # documented in sys: where a hung script's thread is (the script host)
     ("argparse", "_SubParsersAction"),    # the type of add_subparsers()' result, for annotations
     ("model", "_address"), ("data", "_address"),   # MjModel/MjData C pointers (the C state packer)
 }
