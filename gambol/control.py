@@ -337,7 +337,9 @@ class ControllerRuntime:
         the rest (and an op naming something of the controller's own: a stage, a script) the controller's."""
         op = command.get("op")
         name = str(command.get("name") or "")
-        t = float(command.get("stamp", self.state["time"] if self.state else 0.0))
+        # the event's time: this runtime's latest State (what it switches at), not the sender's stamp (its own
+        # clock: stale for a realtime sender without `state`, anything for a foreign one); in lockstep the same
+        t = float(self.state["time"]) if self.state is not None else 0.0
         if op in LIFECYCLE_OPS and self.lifecycle_commands:
             if name and name not in (self.label, self.controller.name):
                 self.controller.on_command(command, out)

@@ -20,6 +20,7 @@ back gives ``connected`` (reconnect: true) and the same device id.
 from __future__ import annotations
 
 import collections
+import math
 import os
 import threading
 import time
@@ -30,6 +31,7 @@ from gambol.node import LATEST, QUEUED, Node, Param
 
 NO_PAD_AFTER_S = 1.0  # seconds without any device before the node says it runs without a pad
 REFUSE_WAIT_S = 30.0  # with a bad config: longest wait for the sim's first state before ending anyway
+SIM_CLOCK_AHEAD_S = 0.5  # realtime: longest the sim clock is extrapolated past the sim's last heartbeat
 
 
 def _assets_input() -> Path:
@@ -132,6 +134,38 @@ class _BenchPresser:
         self.pad.detach()
 
 
+class _SimClock:
+    """Realtime: the simulation time as the input node knows it, for the `t` of its events (protocol: an Event's
+    `t` is the simulation time). The node keeps only the first State (see ``InputNode._drop_state``), so its
+    ``sim_time`` would stay at that state's time; the sim's heartbeats, which it receives anyway (5 a second, the
+    sim's time as their stamp), keep the clock: the last one's time, advanced over the wall time since at the pace
+    the sim kept between the last two (realtime_factor, a pause, an overrun), at most ``SIM_CLOCK_AHEAD_S``, never
+    going back (unless the sim's own time does: a reset)."""
+
+    def __init__(self) -> None:
+        self.t: float | None = None   # the last sim time heard, and the wall time it was heard at
+        self.wall = 0.0
+        self.pace = 1.0               # sim s per wall s, between the last two heartbeats
+        self.last = -math.inf         # the latest estimate given
+
+    def heard(self, t_sim: float, wall: float) -> None:
+        if not math.isfinite(t_sim):
+            return
+        if self.t is not None:
+            if t_sim < self.t:        # the sim's time went back (a reset): so may the estimates
+                self.last = -math.inf
+            elif wall > self.wall:
+                self.pace = min(100.0, (t_sim - self.t) / (wall - self.wall))
+        self.t, self.wall = t_sim, wall
+
+    def at(self, wall: float) -> float | None:
+        if self.t is None:
+            return None
+        est = self.t + self.pace * min(SIM_CLOCK_AHEAD_S, max(0.0, wall - self.wall))
+        self.last = max(self.last, round(est, 6))
+        return self.last
+
+
 class _KeyWindow:
     """A small pygame window: with no pad, keys pressed while it has focus drive the keyboard
     fallback (SDL only delivers keys to a window of its own process). It shows what the node sees."""
@@ -211,6 +245,9 @@ class InputNode(Node):
         self.activated_at = 0.0
         self.cpu_at_activate = 0.0
         self.lockstep_polling = self.lockstep
+        self.sim_clock = _SimClock()   # realtime: the sim time of the node's events (lockstep: each State's)
+        self.sim_source: str | None = None
+        self.wall_clock = time.monotonic   # when the clock's samples were heard: the loop's `now` (tests set theirs)
         self.RATE = None if self.lockstep else float(p["rate"])  # lockstep: one poll per State
         headless = bool(self.config.get("headless"))
         backends = tuple(p["backends"])
@@ -273,12 +310,25 @@ class InputNode(Node):
     def on_state(self, msg: dict[str, Any]) -> None:
         first = not self.seen_state
         self.seen_state = True
+        self.sim_source = msg["source"]
+        self.sim_clock.heard(float(msg["time"]), self.wall_clock())
         if self.config_error is not None:
             self._refuse()
         elif self.source is not None and self.lockstep_polling:
             self._poll(msg["time"])
         elif first:
             self._drop_state()
+
+    def _dispatch(self, topic: str, msg: dict[str, Any]) -> None:
+        # realtime, without `state`: the sim's heartbeat (stamp = its simulation time) keeps the events' clock
+        if topic == "_hb" and self.sim_source is not None and msg["source"] == self.sim_source:
+            self.sim_clock.heard(float(msg["stamp"]), self.wall_clock())
+        super()._dispatch(topic, msg)
+
+    def _event_time(self, now: float) -> float | None:
+        """The `t` of an event made in the poll at ``now``: lockstep, None (the node's sim_time: the State polled
+        at); realtime, the sim clock (None before the first State: sim_time, 0)."""
+        return None if self.lockstep_polling else self.sim_clock.at(now)
 
     def _drop_state(self) -> None:
         """Realtime: the first State is all this node needs (a replay starts with it). Every further one (500
@@ -336,8 +386,9 @@ class InputNode(Node):
         for a in actions:  # actions first: they are what the latency is about
             self.publish("actions", "Action", **a)
             self.counts[a["name"]] = self.counts.get(a["name"], 0) + 1
+        t_event = self._event_time(now) if events or not self.no_pad_said else None
         for ev in events:
-            self._input_event(ev["data"])
+            self._input_event(ev["data"], t_event)
         for item in raw:
             self.publish("input/raw", "InputRaw", **item)
             self.published_raw += 1
@@ -350,11 +401,11 @@ class InputNode(Node):
             kb = "keyboard keys work in the 'gambol input' window" if self.window is not None else \
                 "no keyboard window (headless or no display)"
             self.log.warning("no gamepad found: running without one (%s); plug a pad in at any time", kb)
-            self.event("input", what="no_pad", keyboard_window=self.window is not None)
+            self.event("input", t_event, what="no_pad", keyboard_window=self.window is not None)
         if self.window is not None:
             self._draw(now, actions)
 
-    def _input_event(self, data: dict[str, Any]) -> None:
+    def _input_event(self, data: dict[str, Any], t: float | None = None) -> None:
         what = data.get("what", "?")
         self.input_events[what] = self.input_events.get(what, 0) + 1
         dev = data.get("device_id")
@@ -368,7 +419,7 @@ class InputNode(Node):
         elif what == "disconnected" and dev is not None:
             self.connected.discard(int(dev))
             self.log.info("pad %s disconnected: neutral input sent", dev)
-        self.event("input", **data)
+        self.event("input", t, **data)
 
     def _draw(self, now: float, actions: list[dict[str, Any]]) -> None:
         assert self.window is not None

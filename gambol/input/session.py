@@ -19,6 +19,7 @@ GameController mapping), then gambol's conditioning and mapping, like a real pad
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from gambol.input.virtual import VirtualPad
 
 FORMAT = "gambol-input-session"
 KINDS = ("plug", "unplug", "axis", "button", "hat")
+MAX_HATS = 16  # hats a session device may have (SDL virtual pads: a handful at most)
 SESSIONS_DIR = Path(__file__).resolve().parent.parent / "assets" / "input" / "sessions"
 
 
@@ -98,6 +100,24 @@ class Recorder:
         return p
 
 
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _finite(v: Any) -> bool:
+    """A number (not a bool) that is finite as a float: NaN, inf and an int too big for a float are not."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
+def _names(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+
 def load_session(path: str | Path) -> tuple[list[dict[str, Any]], list[list[Any]]]:
     """Read and validate a session file: (devices, entries sorted by time)."""
     p = Path(path)
@@ -125,10 +145,13 @@ def load_session(path: str | Path) -> tuple[list[dict[str, Any]], list[list[Any]
         raise SessionError(f"{where(doc)}: a session needs devices: and entries: lists")
     layouts: dict[int, dict[str, Any]] = {}
     for i, d in enumerate(devices):
-        ok = isinstance(d, dict) and isinstance(d.get("id"), int) and isinstance(d.get("axes"), list) \
-            and isinstance(d.get("buttons"), list) and isinstance(d.get("hats", 0), int)
+        ok = isinstance(d, dict) and _is_int(d.get("id")) and _names(d.get("axes")) \
+            and _names(d.get("buttons")) and _is_int(d.get("hats", 0)) and 0 <= d.get("hats", 0) <= MAX_HATS
         if not ok:
-            raise SessionError(f"{where(devices, index=i)}: a device needs id, axes, buttons, hats")
+            raise SessionError(f"{where(devices, index=i)}: a device needs id (an integer), axes and buttons "
+                               f"(lists of names), hats (0 .. {MAX_HATS})")
+        if d["id"] in layouts:
+            raise SessionError(f"{where(devices, index=i)}: device id {d['id']} is given twice")
         layouts[d["id"]] = d
     last_t = -float("inf")
     out: list[list[Any]] = []
@@ -137,8 +160,11 @@ def load_session(path: str | Path) -> tuple[list[dict[str, Any]], list[list[Any]
         if not (isinstance(e, list) and len(e) == 5):
             raise SessionError(f"{w}: an entry is [t, device, kind, index, value]")
         t, dev, kind, index, value = e
-        if not isinstance(t, (int, float)) or t < last_t:
-            raise SessionError(f"{w}: time {t!r} must be a number, not before the previous entry")
+        if not _finite(t) or t < 0:
+            raise SessionError(f"{w}: time {t!r} must be a finite number of seconds, 0 or more")
+        if t < last_t:
+            raise SessionError(f"{w}: time {t!r} is before the previous entry's ({last_t!r}): entries go in "
+                               "time order")
         if dev not in layouts:
             raise SessionError(f"{w}: device {dev!r} is not in devices:")
         if kind not in KINDS:
@@ -147,10 +173,14 @@ def load_session(path: str | Path) -> tuple[list[dict[str, Any]], list[list[Any]
                 "hat": layouts[dev].get("hats", 0)}.get(kind, 1)
         if not isinstance(index, int) or not 0 <= index < size:
             raise SessionError(f"{w}: {kind} index {index!r} out of range for device {dev}")
-        if kind == "hat" and not (isinstance(value, list) and len(value) == 2):
-            raise SessionError(f"{w}: a hat value is [x, y]")
-        if kind in ("axis", "button") and not isinstance(value, (int, float)):
-            raise SessionError(f"{w}: {kind} value must be a number")
+        if kind == "hat" and not (isinstance(value, list) and len(value) == 2
+                                  and all(_is_int(v) and -1 <= v <= 1 for v in value)):
+            raise SessionError(f"{w}: a hat value is [x, y], each -1, 0 or 1 (got {value!r})")
+        if kind == "axis" and not _finite(value):
+            raise SessionError(f"{w}: axis value {value!r} must be a finite number (sticks -1 .. 1, "
+                               "triggers 0 .. 1)")
+        if kind == "button" and not (isinstance(value, bool) or (_finite(value) and value in (0, 1))):
+            raise SessionError(f"{w}: button value {value!r} must be 0 (released) or 1 (pressed)")
         last_t = float(t)
         out.append([float(t), dev, kind, index, value])
     return [yamlio.plain(d) for d in devices], out

@@ -197,7 +197,9 @@ class ReactiveController(Controller):
         """Actions from the pad (ControllerCommands are the runtime's): toggle_reactive, select_reactive."""
         if "op" in command or not self.interactive:
             return
-        t = float(command.get("stamp", self.view.time if self.view else 0.0))
+        # when it switches: the runtime's latest State time (None), not the sender's stamp: a realtime input node
+        # keeps only the first State, so its stamp stays at that time (in lockstep the two are the same)
+        t = None
         action = command.get("name")
         if action == "toggle_reactive" and float(command.get("value", 1.0)) > 0.5:
             self.command("toggle", out, "action toggle_reactive", t)
