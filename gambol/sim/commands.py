@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fnmatch
 import math
+import reprlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -20,6 +21,24 @@ import numpy as np
 from gambol import codec
 
 LAYERS = codec.layers()  # defined once, in messages/schema.yaml
+
+# The repr of a value a sender wrote, bounded in depth and length (reprlib): msgpack allows a list nested 1000
+# deep, whose plain repr raises RecursionError, so the error text about it would itself fail (and end the sim).
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel = 3
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = _SHORT.maxset = _SHORT.maxfrozenset = 8
+_SHORT.maxstring = _SHORT.maxother = 80
+_SHORT.maxlong = 40
+
+
+def short_repr(value: Any, limit: int = 100) -> str:
+    """``repr(value)`` for an error message, shortened (at most ``limit`` characters, three levels of nesting);
+    the same as ``repr`` for a small value. Never raises."""
+    try:
+        text = _SHORT.repr(value)
+    except Exception:  # a value whose repr fails: its type is still worth saying
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 class CommandError(ValueError):
@@ -81,13 +100,18 @@ def check_number(field: str, value: Any, where: str = "", bound: Bound | None = 
         return value            # the common case, cheap (NaN fails the comparisons)
     name = where or field
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise BoundsError(name, str(value)[:40], f"{name} must be a number, got {str(value)[:40]!r}")
+        raise BoundsError(name, _text(value), f"{name} must be a number, got {_text(value)!r}")
     v = float(value)
     if not math.isfinite(v):
         raise BoundsError(name, v, f"{name} = {v!r} is not finite")
     if v < b.lo or v > b.hi or (b.lo_open and v == b.lo):
         raise BoundsError(name, v, f"{name} = {v!r} is outside {b.text()}")
     return v
+
+
+def _text(value: Any) -> str:
+    """``str(value)`` cut to 40 characters, without recursing into a deeply nested value (short_repr)."""
+    return (value if isinstance(value, str) else short_repr(value))[:40]
 
 
 def check_array(field: str, arr: np.ndarray, joints: Sequence[str]) -> None:
@@ -126,8 +150,8 @@ def check_push(force: Any, duration: Any, where: str = "physics.push") -> tuple[
     """A push's force (three finite numbers, |force| within bounds) and duration, checked. ``where`` names it
     as the sender wrote it (``physics.push`` for a PhysicsCommand, ``sim.pushes[2]`` for a scheduled one)."""
     if isinstance(force, str) or not isinstance(force, list | tuple | np.ndarray) or len(force) != 3:
-        raise BoundsError(f"{where}.force", str(force)[:40], f"{where}.force must be [fx, fy, fz] (N), "
-                          f"got {str(force)[:40]}")
+        raise BoundsError(f"{where}.force", _text(force), f"{where}.force must be [fx, fy, fz] (N), "
+                          f"got {_text(force)}")
     b = BOUNDS["physics.push.force"]
     each = Bound(-b.hi, b.hi, b.unit, "")
     f = [check_number("physics.push.force", c, f"{where}.force[{i}]", each) for i, c in enumerate(force)]
@@ -198,7 +222,7 @@ def apply_command(world: Any, topic: str, msg: dict[str, Any], claims: dict[str,
         if topic == "targets":
             layer = msg["layer"]
             if layer not in LAYERS:
-                raise CommandError(f"unknown layer '{layer}' (layers: {', '.join(LAYERS)})")
+                raise CommandError(f"unknown layer '{_text(layer)}' (layers: {', '.join(LAYERS)})")
             bad = claim_violation(claims or {}, src, list(msg["joints"]))
             if bad is not None:
                 raise CommandError(f"'{src}' sent a target for joint '{bad}' it does not claim")
@@ -222,7 +246,7 @@ def apply_command(world: Any, topic: str, msg: dict[str, Any], claims: dict[str,
             elif op == "detach":
                 world.attachments.detach(msg["link"], msg["obj"])
             else:
-                raise CommandError(f"attach op must be attach or detach, not '{op}'")
+                raise CommandError(f"attach op must be attach or detach, not '{_text(op)}'")
         elif topic == "commands":
             if msg.get("target") in ("sim", "*") and msg.get("op") == "command" and msg.get("name") == "reset":
                 world.reset()

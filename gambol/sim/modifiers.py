@@ -26,6 +26,7 @@ from gambol.sim.modifiers_base import (
     Poses,
     body_lookup,
     is_internal_name,
+    short_repr,
 )
 from gambol.sim.modifiers_forces import (
     DEFAULT_RELEASE,
@@ -136,7 +137,7 @@ def _body_id(model: mujoco.MjModel, value: Any) -> int:
         bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, value)
         if bid >= 0:
             return bid
-    raise ModifierError(f"unknown character root {value!r}")
+    raise ModifierError(f"unknown character root {short_repr(value)}")
 
 
 class Modifiers:
@@ -225,18 +226,18 @@ class Modifiers:
         """Run one PhysicsCommand. Raises ModifierError (a ValueError) on bad input; the state is
         unchanged then."""
         if op not in OPS:
-            raise ModifierError(f"unknown physics op {op!r}; known: {', '.join(OPS)}")
+            raise ModifierError(f"unknown physics op {short_repr(op)}; known: {', '.join(OPS)}")
         if body is None:
             body = ""
         if not isinstance(body, str):
-            raise ModifierError(f"{op}: body must be a string, got {body!r}")
+            raise ModifierError(f"{op}: body must be a string, got {short_repr(body)}")
         a = Args(op, args)
         if a.has("body"):
             inner = a.raw("body")
             if body and inner != body:
-                raise ModifierError(f"{op}: body {body!r} and args.body {inner!r} disagree")
+                raise ModifierError(f"{op}: body {short_repr(body)} and args.body {short_repr(inner)} disagree")
             if not isinstance(inner, str):
-                raise ModifierError(f"{op}: args.body must be a string, got {inner!r}")
+                raise ModifierError(f"{op}: args.body must be a string, got {short_repr(inner)}")
             body = inner
         handler = getattr(self, "_op_" + op)
         settings = handler(body, a)
@@ -292,7 +293,8 @@ class Modifiers:
         if isinstance(sources, str):
             sources = [sources]
         if not isinstance(sources, list | tuple) or not sources or any(s not in SOURCES for s in sources):
-            raise ModifierError(f"axis_scale: args.sources must be a list from {', '.join(SOURCES)}, got {sources!r}")
+            raise ModifierError(f"axis_scale: args.sources must be a list from {', '.join(SOURCES)}, "
+                                f"got {short_repr(sources)}")
         a.finish()
         return self.axis.set(b, axes, scale, subtree, list(sources))
 
@@ -309,13 +311,14 @@ class Modifiers:
         by, min_force, armed = None, 0.0, False
         if impact is not None:
             if not isinstance(impact, Mapping):
-                raise ModifierError(f"cut_forces: args.on_impact must be a map {{by, min_force}}, got {impact!r}")
+                raise ModifierError(f"cut_forces: args.on_impact must be a map {{by, min_force}}, "
+                                    f"got {short_repr(impact)}")
             sub = Args("cut_forces.on_impact", impact)
             by_name = sub.raw("by")
             if by_name is not None:
                 by = body_lookup(self.model, by_name, what="cut_forces.on_impact.by body")
                 if by in self.character:
-                    raise ModifierError(f"cut_forces: on_impact.by {by_name!r} is part of the character")
+                    raise ModifierError(f"cut_forces: on_impact.by {short_repr(by_name)} is part of the character")
             min_force = sub.number("min_force", 1.0, 0.0)
             sub.finish()
             armed = True
@@ -325,7 +328,7 @@ class Modifiers:
                 raise ModifierError("cut_forces: give 'by' either in args or in args.on_impact, not both")
             by = body_lookup(self.model, by_top, what="cut_forces.by body")
             if by in self.character:
-                raise ModifierError(f"cut_forces: by {by_top!r} is part of the character")
+                raise ModifierError(f"cut_forces: by {short_repr(by_top)} is part of the character")
         a.finish()
         return self.cut.set(b, duration, mode, by, min_force, armed, release)
 

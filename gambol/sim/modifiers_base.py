@@ -14,6 +14,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from gambol.sim.commands import short_repr  # bounded repr of what a sender wrote, in the error texts
+
 INTERNAL_PREFIX = "gambol_"
 RAIL_BASE = "gambol_planar_base"  # mocap body: the plane's frame, placed when planar is switched on
 RAIL = "gambol_planar_rail"  # slide x, slide z, hinge y inside that frame
@@ -66,7 +68,7 @@ class Args:
         if value is None:
             raise ModifierError(f"{self.op}: args.{key} is required (true or false)")
         if not isinstance(value, bool):
-            raise ModifierError(f"{self.op}: args.{key} must be true or false, got {value!r}")
+            raise ModifierError(f"{self.op}: args.{key} must be true or false, got {short_repr(value)}")
         return value
 
     def number(self, key: str, default: float | None = None, lo: float = -math.inf,
@@ -75,7 +77,7 @@ class Args:
         if value is None:
             raise ModifierError(f"{self.op}: args.{key} is required (a number)")
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ModifierError(f"{self.op}: args.{key} must be a number, got {value!r}")
+            raise ModifierError(f"{self.op}: args.{key} must be a number, got {short_repr(value)}")
         value = float(value)
         if not math.isfinite(value):
             raise ModifierError(f"{self.op}: args.{key} must be finite, got {value}")
@@ -89,10 +91,10 @@ class Args:
         if value is None:
             return None
         if isinstance(value, str) or not isinstance(value, Iterable):
-            raise ModifierError(f"{self.op}: args.{key} must be a list of {size} numbers, got {value!r}")
+            raise ModifierError(f"{self.op}: args.{key} must be a list of {size} numbers, got {short_repr(value)}")
         items = list(value)
         if len(items) != size or any(isinstance(v, bool) or not isinstance(v, int | float) for v in items):
-            raise ModifierError(f"{self.op}: args.{key} must be a list of {size} numbers, got {value!r}")
+            raise ModifierError(f"{self.op}: args.{key} must be a list of {size} numbers, got {short_repr(value)}")
         vec = np.array(items, dtype=float)
         if not np.all(np.isfinite(vec)):
             raise ModifierError(f"{self.op}: args.{key} must be finite, got {items}")
@@ -106,7 +108,7 @@ class Args:
         if value is None:
             raise ModifierError(f"{self.op}: args.{key} is required, one of {', '.join(options)}")
         if value not in options:
-            raise ModifierError(f"{self.op}: args.{key} = {value!r} is not one of {', '.join(options)}")
+            raise ModifierError(f"{self.op}: args.{key} = {short_repr(value)} is not one of {', '.join(options)}")
         return value
 
     def finish(self) -> None:
@@ -191,12 +193,12 @@ def body_lookup(model: mujoco.MjModel, name: str, what: str = "body",
                 allowed: Iterable[int] | None = None) -> int:
     """Body id by exact name, or a ModifierError that lists the valid names."""
     if not isinstance(name, str) or not name:
-        raise ModifierError(f"{what} name must be a non-empty string, got {name!r}")
+        raise ModifierError(f"{what} name must be a non-empty string, got {short_repr(name)}")
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
     allowed_set = None if allowed is None else set(allowed)
     if bid < 0 or (allowed_set is not None and bid not in allowed_set) or is_internal_name(name):
         pool = sorted(allowed_set) if allowed_set is not None else range(1, model.nbody)
         names = [model.body(i).name for i in pool if not is_internal_name(model.body(i).name)]
         shown = ", ".join(names[:30]) + (" ..." if len(names) > 30 else "")
-        raise ModifierError(f"unknown {what} {name!r}; known: {shown}")
+        raise ModifierError(f"unknown {what} {short_repr(name)}; known: {shown}")
     return bid

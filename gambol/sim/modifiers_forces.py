@@ -28,6 +28,7 @@ from gambol.sim.modifiers_base import (
     Poses,
     log_blend,
     quat_conj,
+    short_repr,
 )
 
 HOLD_TIMECONST = 0.01  # s, the hold weld while the window is open
@@ -153,7 +154,7 @@ class AxisScale:
         if isinstance(axes, str):
             letters = axes.lower()
             if not letters or any(c not in AXES for c in letters):
-                raise ModifierError(f"axis_scale: args.axes {axes!r} must be a subset of 'xyz' or a vector")
+                raise ModifierError(f"axis_scale: args.axes {short_repr(axes)} must be a subset of 'xyz' or a vector")
             p = np.zeros((3, 3))
             for c in set(letters):
                 p[AXES[c], AXES[c]] = 1.0

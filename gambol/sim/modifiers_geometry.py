@@ -18,7 +18,7 @@ from collections.abc import Iterable
 import mujoco
 import numpy as np
 
-from gambol.sim.modifiers_base import ModifierError, log_blend
+from gambol.sim.modifiers_base import ModifierError, log_blend, short_repr
 
 SKI_NAMES = ("right_ski", "left_ski")
 SOFT_TIMECONST = 0.2  # s, contact time constant at the soft end of a cross-fade
@@ -204,7 +204,7 @@ class Geometry:
             raise ModifierError("geometry: this character has no ski geoms (right_ski/left_ski); "
                                 "call gambol.sim.modifiers.prepare_spec before compiling to add them")
         if variant not in VARIANTS:
-            raise ModifierError(f"geometry: args.variant {variant!r} is not one of {', '.join(VARIANTS)}")
+            raise ModifierError(f"geometry: args.variant {short_repr(variant)} is not one of {', '.join(VARIANTS)}")
         self._finish()
         if variant == self.variant:
             return {"variant": variant, "blend": 0.0}

@@ -5,13 +5,19 @@
   heartbeats) / goes on from where it stopped (no resynchronisation: the wall clock is re-based);
 - step {ticks: 1}: while paused, run that many control ticks, then stay paused;
 - speed {realtime_factor: F} or {factor: F} (simulated seconds per wall second, 0.01..16): slow motion.
-Each change is an event `sim {what: pause | resume | step | speed, ...}` in the run's log and report. In
+Each change is an event `sim {what: pause | resume | step | speed, ...}` in the run's log and report; a bad value
+(ticks NaN, inf, "x" or null; a factor that is not a finite number; args not a map) is refused with
+`what: ignored` and a reason naming the arg and the value, and nothing changes. In
 lockstep the clock belongs to the participants' acks: the command is answered with `what: ignored`.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from typing import Any
+
+from gambol.sim.commands import short_repr
 
 NAMES = ("pause", "resume", "toggle_pause", "step", "speed")
 FACTOR_RANGE = (0.01, 16.0)
@@ -34,11 +40,18 @@ class Pacing:
 
     def apply(self, msg: dict[str, Any], emit: Any) -> None:
         """Take one command; ``emit(kind, **data)`` logs what it did."""
-        name, args = msg["name"], dict(msg.get("args") or {})
+        name, args = msg["name"], msg.get("args") or {}
         by = msg.get("source", "")
-        if self.lockstep:
+
+        def ignore(reason: str) -> None:        # a refused command: said, counted, the state unchanged
             self.counts["ignored"] += 1
-            emit("sim", what="ignored", command=name, by=by, reason="lockstep: the clock follows the acks")
+            emit("sim", what="ignored", command=name, by=by, reason=reason)
+
+        if self.lockstep:
+            ignore("lockstep: the clock follows the acks")
+            return
+        if not isinstance(args, Mapping):
+            ignore(f"{name}: args must be a map, got {short_repr(args)}")
             return
         if name == "toggle_pause":
             name = "resume" if self.paused else "pause"
@@ -47,17 +60,24 @@ class Pacing:
         elif name == "resume":
             self.paused, self.steps = False, 0
         elif name == "step":
+            value = args.get("ticks", 1)
+            try:
+                ticks = max(1, int(value))      # NaN, inf, "x", null: refused (they used to end the sim)
+            except (TypeError, ValueError, OverflowError):
+                ignore(f"step needs args.ticks, a number of ticks, got {short_repr(value)}")
+                return
             if not self.paused:  # simulate's single step pauses first
                 self.paused = True
-            self.steps += max(1, int(args.get("ticks", 1)))
+            self.steps += ticks
         elif name == "speed":
-            value = args.get("realtime_factor", args.get("factor"))
+            key = "realtime_factor" if "realtime_factor" in args or "factor" not in args else "factor"
+            value = args.get(key)
             try:
                 factor = float(value)
-            except (TypeError, ValueError):
-                self.counts["ignored"] += 1
-                emit("sim", what="ignored", command=name, by=by,
-                     reason=f"speed needs args.realtime_factor, got {value!r}")
+            except (TypeError, ValueError, OverflowError):
+                factor = math.nan
+            if not math.isfinite(factor):       # NaN was taken as 0.01 and inf as 16
+                ignore(f"speed needs args.{key}, a finite number, got {short_repr(value)}")
                 return
             lo, hi = FACTOR_RANGE
             self.factor = min(hi, max(lo, factor))
