@@ -37,6 +37,25 @@ MAX_GAP = 2**32
 SEQ_LIMIT = 2**63  # seq is a signed 64-bit integer >= 1 (the C++ runtime reads it as int64_t)
 _NOBLOCK = int(zmq.NOBLOCK)
 _zmq_poll = zmq.zmq_poll
+# What a lockstep ack may claim (Bus.check_claims): on a topic this bus hears from the participant, no more than it
+# received (the ack comes after them on the same connection); on another, no more than this far past its last
+# accepted claim (no node publishes a million messages in one tick; 2**62 is a lie, not a burst).
+CLAIM_STEP = 1 << 20
+# The XPUB reads only subscription notices: `\x01` or `\x00` and a topic name. A frame over this is refused by
+# ZeroMQ before it is allocated (that connection is closed: one 100 MB frame took the sim to 363 MB), and a
+# longer name is none this node publishes; ZeroMQ keeps every subscribed name in its trie (2000 names of 20 KB
+# took the sim to 1.7 GB). The limit holds for the handshake's frames too: CURVE's INITIATE is ~300 bytes (256
+# refused it).
+XPUB_MAX_NOTICE = 512
+# The latest-value re-send to a newcomer goes to every subscriber of the topic (an XPUB cannot send to one): at
+# most once per topic in this many seconds, the later ones of a burst deferred to its end, not dropped, so every
+# late joiner still gets the current value (a subscribe/unsubscribe loop made the sim re-send its State 146,000
+# times to every controller).
+RESEND_MIN_S = 0.05
+XPUB_DRAIN = 2000  # subscription notices read per poll at most: a flood of them cannot hold the node's loop
+# Connection checks (Bus.check_connections): a connection ZeroMQ closed for a protocol error (a frame over
+# ZMQ_MAXMSGSIZE) without reconnecting is reconnected once it has stayed down this long.
+CHECK_EVERY_S = 0.2
 
 
 @dataclass
@@ -143,6 +162,13 @@ class _Conn:
     topics: set[str] = field(default_factory=set)
     handled: dict[str, int] = field(default_factory=dict)  # messages per topic this tick (burst budget)
     paused: bool = False
+    monitor: Any = None        # ZeroMQ's socket monitor: disconnects, retries (Bus.check_connections)
+    down_since: float | None = None  # disconnected, and ZeroMQ did not say it retries
+    cuts: int = 0              # times ZeroMQ closed this connection for good and the bus reconnected it
+
+
+_MON_EVENTS = int(zmq.EVENT_DISCONNECTED | zmq.EVENT_CONNECT_RETRIED | zmq.EVENT_HANDSHAKE_SUCCEEDED)
+_EV_DISCONNECTED = int(zmq.EVENT_DISCONNECTED)
 
 
 class Bus:
@@ -153,6 +179,8 @@ class Bus:
     dropped. A connection to an endpoint no peer is named for (a tool, a replay of a recording) is trusted
     for the sources it carries, except the names of configured peers. ``strict_kinds``: drop (as malformed)
     a message whose kind is not the one the topic table names for its topic (node runtimes set it).
+    ``publishes``: the (wire) topics this node publishes; a subscription to any other is not counted and gets no
+    re-send (it is counted in ``hostile``). None: any topic (a tool's bus).
     """
 
     def __init__(
@@ -168,6 +196,7 @@ class Bus:
         peers: dict[str, str] | None = None,
         strict_kinds: bool = False,
         namespace: str = "",
+        publishes: Iterable[str] | None = None,
     ) -> None:
         self.node_id = node_id
         # bound to one character (docs/multi.md): the node says `state`, `targets`, ...; on the wire (and in
@@ -196,6 +225,7 @@ class Bus:
         # tick waits for the next one; connections of these peers are exempt (lockstep participants)
         self.tick_budget = False
         self.exempt_peers: set[str] = set()
+        self._init_guards(publishes)
         self._auth = None
         self._curve = curve
         self.pub: zmq.Socket | None = None
@@ -204,6 +234,7 @@ class Bus:
             self.pub = self.ctx.socket(zmq.XPUB)
             self.pub.setsockopt(zmq.XPUB_VERBOSE, 1)
             self.pub.setsockopt(zmq.LINGER, 200)
+            self.pub.setsockopt(zmq.MAXMSGSIZE, XPUB_MAX_NOTICE)  # it receives subscription notices only
             # one socket carries every topic of this node: its mark is the largest of the topics it declares
             # (a node declares them all; a bare Bus, a tool's, gets the table's default)
             sndhwm = max(codec.topic(t).hwm for t in (*policies, "events", "_hb", "_ack")) if policies \
@@ -218,6 +249,7 @@ class Bus:
             if bind.startswith("tcp://") and bind.endswith(":0"):
                 self.endpoint = self.pub.getsockopt_string(zmq.LAST_ENDPOINT)
         self._peer_of: dict[str, str] = {ep: p for p, ep in (peers or {}).items()}
+        self._ep_of: dict[str, str] = dict(peers or {})
         self._named = set(self._peer_of.values())
         self._conns: dict[str, _Conn] = {}
         self._conn_of_sock: dict[zmq.Socket, _Conn] = {}
@@ -239,6 +271,25 @@ class Bus:
         self._rebuild_items()
 
     # -- setup -------------------------------------------------------------------------------
+    def _init_guards(self, publishes: Iterable[str] | None) -> None:
+        """The bookkeeping against misbehaving peers (shared with gambol.inprocess_bus.LocalBus)."""
+        self._publishes: set[str] | None = None if publishes is None else \
+            {self._wire.get(t, t) for t in publishes} | {"events", "_hb", "_ack", "_log"}
+        # what this node's XPUB refused: notices that are not a subscription, or name a topic it does not publish;
+        # subscriptions whose re-send was merged into one already due (RESEND_MIN_S); ZeroMQ's cuts of its
+        # connections (check_connections); refused lockstep ack claims (check_claims)
+        self.hostile: dict[str, int] = {"notices_refused": 0, "resends_merged": 0, "connection_cuts": 0,
+                                        "claims_refused": 0}
+        self._resent_at: dict[str, float] = {}
+        self._resend_due: set[str] = set()
+        self._claims: dict[tuple[str, str], int] = {}  # the last accepted ack claim per (participant, topic)
+        self._cut_pending: dict[int, float] = {}      # id(conn) -> until when its next gap is the cut message
+        self._next_check = 0.0
+
+    def hostile_counts(self) -> dict[str, int]:
+        """The misbehaviour counters that are not zero (a node's stats file, under ``bus``)."""
+        return {k: v for k, v in self.hostile.items() if v}
+
     def _start_auth(self, curve: CurveConfig) -> None:
         from zmq.auth.thread import ThreadAuthenticator
 
@@ -262,10 +313,11 @@ class Bus:
             return conn
         specs = [codec.topic(t) for t in topics]
         # ZMQ_MAXMSGSIZE is the hard ceiling (topic_defaults.max_bytes): ZeroMQ refuses a frame over it before
-        # allocating it, but it treats that as a protocol error and closes the connection for good (libzmq 4.3 does
-        # not reconnect after one), so the sender would be cut off and nothing counted per topic. The topics'
-        # own, smaller max_bytes are checked in _accept instead: dropped and counted as `oversize`, the
-        # connection stays. (A 10 MB frame costs one short-lived 10 MB buffer; glibc maps and unmaps it.)
+        # allocating it, but it treats that as a protocol error and closes the connection for good (libzmq 4.3.5
+        # does not reconnect after one): check_connections sees that on the socket's monitor, counts it and
+        # reconnects. The topics' own, smaller max_bytes are checked in _accept instead: dropped and counted as
+        # `oversize`, the connection stays. (A 10 MB frame costs one short-lived 10 MB buffer; glibc maps and
+        # unmaps it.)
         max_bytes = codec.topic_defaults().max_bytes
         hwm = max((sp.hwm for sp in specs), default=codec.topic_defaults().hwm)
         sock = self.ctx.socket(zmq.SUB)
@@ -280,8 +332,9 @@ class Bus:
             sock.curve_serverkey = self._curve.server_public
             sock.curve_publickey = self._curve.client_public
             sock.curve_secretkey = self._curve.client_secret
+        monitor = sock.get_monitor_socket(_MON_EVENTS)
         sock.connect(ep)
-        conn = _Conn(ep, self._peer_of.get(ep), sock, max_bytes, hwm)
+        conn = _Conn(ep, self._peer_of.get(ep), sock, max_bytes, hwm, monitor=monitor)
         self._conns[ep] = conn
         self._conn_of_sock[sock] = conn
         return conn
@@ -304,6 +357,76 @@ class Bus:
             self.stats.setdefault(topic, TopicStats())
         if new_conn and hasattr(self, "_poll_items"):
             self._rebuild_items()
+
+    def check_connections(self, now: float | None = None) -> None:
+        """Reconnect a connection ZeroMQ closed for good (at most every CHECK_EVERY_S; poll and the node's
+        heartbeat call it).
+
+        A frame over ZMQ_MAXMSGSIZE (or another protocol error) makes libzmq 4.3 close that connection and not
+        reconnect: the sender was cut off for the rest of the run, nothing counted. The socket monitor says it:
+        a disconnect after which ZeroMQ does not retry (an ordinary disconnect, a peer that ended, is followed at
+        once by a retry). Such a connection is counted (``connection_cuts``), logged once, and connected again;
+        the message it was cut for is counted as ``oversize`` on the topic of the sender's next gap within 5 s
+        (not `_hb` or `_ack`: those go on meanwhile), and what the sender sent meanwhile shows as that gap."""
+        if now is None:
+            now = time.monotonic()
+        if now < self._next_check:
+            return
+        self._next_check = now + CHECK_EVERY_S
+        for conn in self._conns.values():
+            mon = conn.monitor
+            if mon is None:
+                continue
+            while True:
+                try:
+                    frames = mon.recv_multipart(_NOBLOCK)
+                except zmq.Again:
+                    break
+                except zmq.ZMQError:
+                    break
+                ev = int.from_bytes(frames[0][:2], "little") if frames and len(frames[0]) >= 2 else 0
+                if ev == _EV_DISCONNECTED:
+                    conn.down_since = now
+                else:  # ZeroMQ retries by itself, or the connection is up
+                    conn.down_since = None
+            # down since an earlier check (its retry would have been reported with the disconnect): cut for good
+            if conn.down_since is not None and conn.down_since < now:
+                self._reconnect_cut(conn, now)
+
+    def _reconnect_cut(self, conn: _Conn, now: float) -> None:
+        conn.down_since = None
+        conn.cuts += 1
+        self.hostile["connection_cuts"] += 1
+        who = f"'{conn.peer}'" if conn.peer is not None else "an unnamed publisher"
+        reason = (f"the connection from {who} ({conn.endpoint}) was closed by ZeroMQ: a message over the "
+                  f"{conn.max_bytes} byte ceiling (ZMQ_MAXMSGSIZE) or a protocol error; reconnected, the message is "
+                  f"dropped (counted as oversize) and what {who} sent meanwhile is counted as a gap")
+        if conn.cuts == 1 or conn.cuts % 100 == 0:
+            log.warning("%s: %s (%d so far)", self.node_id, reason, conn.cuts)
+        self.errors.append(reason)
+        del self.errors[:-50]
+        try:
+            conn.sock.disconnect(conn.endpoint)
+        except zmq.ZMQError:  # ZeroMQ already forgot it
+            pass
+        conn.sock.connect(conn.endpoint)  # the SUB sends its subscriptions again on the new connection
+        self._cut_pending[id(conn)] = now + 5.0
+
+    def _cut_message(self, st: TopicStats, key: tuple[str, str], seq: int) -> None:
+        """The first message of a reconnected connection: a gap before it holds the message it was cut for."""
+        conn = self._cur
+        until = self._cut_pending.get(id(conn))
+        if until is None:
+            return
+        last = self._last_seen.get(key)
+        if time.monotonic() > until:
+            del self._cut_pending[id(conn)]  # no gap to put it on: counted in connection_cuts only
+        elif key[1] not in ("_hb", "_ack") and last is not None and seq > last + 1:
+            # (not the runtime's heartbeats and acks: they go on while the connection is down, and are small)
+            del self._cut_pending[id(conn)]
+            st.oversize += 1  # already in dropped (the gap); not a gap of its own if it was the only one lost
+            if seq == last + 2:
+                st.gaps -= 1
 
     def drop_subscription(self, topic: str) -> None:
         """Unsubscribe ``topic`` on every connection (messages already queued are still delivered)."""
@@ -395,6 +518,57 @@ class Bus:
         return {(src, t): seq for src, ts in barrier.items() if src != me for t, seq in ts.items()
                 if t in topics and t != "state" and seen.get((src, t), 0) < seq}
 
+    def _conn_for_peer(self, peer: str) -> Any:
+        """The connection this bus hears ``peer`` on, or None."""
+        ep = self._ep_of.get(peer)
+        return self._conns.get(ep) if ep is not None else None
+
+    def check_claims(self, source: str, published: Any) -> tuple[dict[str, int], list[str]]:
+        """A lockstep ack's ``published`` ({topic: last seq}) as far as it can be true, and why any claim was not.
+
+        On a topic this bus hears from ``source`` a claim may not pass what was received from it: its ack comes
+        after those messages on the same connection, so anything higher is a lie (it would make every participant
+        wait for messages that never come). On another topic (the sim does not read `events`) a claim may not
+        run more than CLAIM_STEP past the last accepted one. A refused claim keeps that bound's value (what was
+        received, or the last accepted claim); a key or value of the wrong type is left out. The honest map is
+        returned as it came (the same object)."""
+        conn = self._conn_for_peer(source)
+        heard = conn.topics if conn is not None else ()
+        seen, claims = self._last_seen, self._claims
+        bad: list[str] | None = None
+        for t, c in published.items() if type(published) is dict else ():
+            if type(t) is not str or type(c) is not int or not 0 <= c < SEQ_LIMIT:
+                bad = bad or []
+                bad.append(f"'{str(t)[:64]}': {str(c)[:64]} is not a topic and a seq")
+                continue
+            key = (source, t)
+            if t in heard:
+                limit = seen.get(key, 0)
+                if c > limit:
+                    bad = bad or []
+                    bad.append(f"'{t}' up to seq {c}, but {limit} is the last received from it")
+            else:
+                limit = claims.get(key, 0) + CLAIM_STEP
+                if c > limit:
+                    bad = bad or []
+                    bad.append(f"'{t}' up to seq {c}, more than {CLAIM_STEP} past its last claim "
+                               f"{limit - CLAIM_STEP}")
+                else:
+                    claims[key] = c
+        if bad is None:
+            return published, []
+        self.hostile["claims_refused"] += len(bad)
+        out: dict[str, int] = {}
+        for t, c in published.items() if type(published) is dict else ():
+            if type(t) is not str or type(c) is not int or not 0 <= c < SEQ_LIMIT:
+                continue
+            key = (source, t)
+            if t in heard:
+                out[t] = min(c, seen.get(key, 0))
+            else:
+                out[t] = claims.get(key, 0) if c > claims.get(key, 0) + CLAIM_STEP else c
+        return out, bad
+
     def published_seqs(self) -> dict[str, int]:
         return {t: s for t, s in self._seq.items() if not t.startswith("_")}
 
@@ -402,21 +576,83 @@ class Bus:
     def _service_xpub(self) -> None:
         """Read subscription notices; re-send the last value of latest-value topics to a newcomer."""
         assert self.pub is not None
-        while True:
+        self._read_notices(self.pub, self.subscriptions)
+        if self._resend_due:
+            self._flush_resends()
+
+    def _read_notices(self, sock: zmq.Socket, subs: dict[str, int]) -> None:
+        """Count the subscription notices waiting on XPUB ``sock`` into ``subs``; a subscription to a latest-value
+        topic makes its last value due for a re-send (_flush_resends). A notice that is not one (`\x01` or
+        `\x00` and a topic this node publishes) is refused and counted, never acted on."""
+        for _ in range(XPUB_DRAIN):
             try:
-                note = self.pub.recv(zmq.NOBLOCK)
+                note = sock.recv(_NOBLOCK)
             except zmq.Again:
                 return
-            if not note:
+            topic = self._notice_topic(note)
+            if topic is None:
                 continue
-            topic = note[1:].decode(errors="replace")
             if note[0] == 1:
-                self.subscriptions[topic] = self.subscriptions.get(topic, 0) + 1
-                last = self._last_payload.get(topic)
-                if last is not None:
-                    self.pub.send_multipart((topic.encode(), last))
-            elif note[0] == 0:
-                self.subscriptions[topic] = max(0, self.subscriptions.get(topic, 0) - 1)
+                subs[topic] = subs.get(topic, 0) + 1
+                if topic not in self._last_payload:
+                    continue
+                if topic not in self._resend_due:
+                    self._resend_due.add(topic)
+                    continue
+                # a re-send of this topic is due already: this newcomer gets that one
+                n = self.hostile["resends_merged"] = self.hostile.get("resends_merged", 0) + 1
+                if n == 1000 or n % 100000 == 0:
+                    log.warning("%s: subscriptions to '%s' keep arriving (a subscribe/unsubscribe loop?): its "
+                                "latest value is re-sent at most every %g s (%d re-sends merged so far)",
+                                self.node_id, topic, RESEND_MIN_S, n)
+            else:
+                subs[topic] = max(0, subs.get(topic, 0) - 1)
+
+    def _notice_topic(self, note: bytes) -> str | None:
+        """The topic of a subscription notice, or None (refused: counted, one log line for the first)."""
+        why = None
+        if not note or note[0] not in (0, 1):
+            why = "not a subscription notice"
+        else:
+            try:
+                topic = note[1:].decode()
+            except UnicodeDecodeError:
+                topic, why = "", "a topic name that is not UTF-8"
+            pubs = self._publishes
+            if why is None and pubs is not None and topic not in pubs and topic not in self._seq \
+                    and not (topic == "" or any(t.startswith(topic) for t in pubs)):
+                why = f"topic '{topic[:64]}', which this node does not publish"
+            if why is None:
+                return topic
+        n = self.hostile["notices_refused"] = self.hostile["notices_refused"] + 1
+        if n == 1 or n % 10000 == 0:
+            log.warning("%s: refused a subscription notice on its publisher socket: %s (%d so far)",
+                        self.node_id, why, n)
+        return None
+
+    def _notice_sock(self) -> Any:
+        """The XPUB whose subscribers the latest-value re-sends go to."""
+        return self.pub
+
+    def _flush_resends(self, now: float | None = None) -> None:
+        """Re-send the last value of each topic a newcomer subscribed to, at most once per RESEND_MIN_S per topic
+        (a re-send goes to every subscriber); a topic re-sent too recently waits for the end of its interval."""
+        sock = self._notice_sock()
+        if sock is None:
+            self._resend_due.clear()
+            return
+        if now is None:
+            now = time.monotonic()
+        for topic in list(self._resend_due):
+            at = self._resent_at.get(topic)
+            if at is not None and now - at < RESEND_MIN_S:
+                continue
+            self._resend_due.discard(topic)
+            last = self._last_payload.get(topic)
+            if last is None:
+                continue
+            self._resent_at[topic] = now
+            sock.send_multipart((topic.encode(), last))
 
     def _accept(self, frames: list[bytes], now: float, msg: dict[str, Any] | None = None
                 ) -> tuple[str, dict[str, Any]] | None:
@@ -473,6 +709,8 @@ class Bus:
             self._count_malformed(topic, f"topic '{topic}': field 'seq': {seq} is not in 1 .. 2**63-1")
             return None
         self.peer_last_heard[src] = now
+        if self._cut_pending:
+            self._cut_message(st, (src, topic), seq)
         if not self._track(st, (src, topic), seq):
             return None
         st.received += 1
@@ -522,6 +760,10 @@ class Bus:
         """
         # zmq_poll on the raw item list: pyzmq's getsockopt(EVENTS) and recv_multipart look each option up in
         # a Python enum (~0.5 us a call), which added up to a third of this runtime's per-message cost
+        if self._resend_due:
+            self._flush_resends()
+        if self._conns and time.monotonic() >= self._next_check:  # a connection cut off gets no traffic
+            self.check_connections()
         spin = spin_us > 0.0 and timeout_ms > 0.0
         ready = _zmq_poll(self._poll_items, 0) if spin or timeout_ms < 1.0 else None
         if not ready and spin:
@@ -668,8 +910,22 @@ class Bus:
 
     def close(self) -> None:
         for c in self._conns.values():
+            _close_monitor(c)
             c.sock.close(linger=0)
         if self.pub is not None:
             self.pub.close(linger=200)
         if self._auth is not None:
             self._auth.stop()
+
+
+def _close_monitor(conn: Any) -> None:
+    """End a connection's socket monitor (before its socket closes)."""
+    mon = getattr(conn, "monitor", None)
+    if mon is None:
+        return
+    conn.monitor = None
+    try:
+        conn.sock.disable_monitor()
+    except zmq.ZMQError:
+        pass
+    mon.close(linger=0)

@@ -27,7 +27,7 @@ import greenlet
 import zmq
 
 from gambol import codec
-from gambol.bus import LATEST, QUEUED, Bus, TopicStats, _Conn
+from gambol.bus import LATEST, QUEUED, XPUB_MAX_NOTICE, Bus, TopicStats, _close_monitor, _Conn
 from gambol.node import Spin
 
 _zmq_poll = zmq.zmq_poll
@@ -233,9 +233,11 @@ class LocalBus(Bus):
 
     def __init__(self, hub: Hub, node_id: str, bind: str | None, subscribe: dict[str, list[str]] | None = None, *,
                  policies: dict[str, str] | None = None, peers: dict[str, str] | None = None,
-                 strict_kinds: bool = False, external_subscribers: bool = False, namespace: str = "") -> None:
+                 strict_kinds: bool = False, external_subscribers: bool = False, namespace: str = "",
+                 publishes: Iterable[str] | None = None) -> None:
         """``external_subscribers``: a node that is a process subscribes to this one (bind a real XPUB too).
-        ``namespace``: bound to one character, as Bus (its topics by their plain names; docs/multi.md)."""
+        ``namespace``: bound to one character, as Bus (its topics by their plain names; docs/multi.md).
+        ``publishes``: as Bus (the subscriptions its real XPUB accepts)."""
         self.hub = hub
         self.node_id = node_id
         self._bind_namespace(namespace)
@@ -255,6 +257,7 @@ class LocalBus(Bus):
         self.spin_hits = 0
         self.tick_budget = False
         self.exempt_peers: set[str] = set()
+        self._init_guards(publishes)
         self._auth = None
         self._curve = None
         self.endpoint = bind
@@ -271,9 +274,11 @@ class LocalBus(Bus):
                 self._xpub = self.ctx.socket(zmq.XPUB)
                 self._xpub.setsockopt(zmq.XPUB_VERBOSE, 1)
                 self._xpub.setsockopt(zmq.LINGER, 200)
+                self._xpub.setsockopt(zmq.MAXMSGSIZE, XPUB_MAX_NOTICE)  # subscription notices only
                 self._xpub.setsockopt(zmq.SNDHWM, max(codec.topic(t).hwm for t in (*self.policies, "events", "_hb")))
                 self._xpub.bind(bind)
         self._peer_of: dict[str, str] = {ep: p for p, ep in (peers or {}).items()}
+        self._ep_of: dict[str, str] = dict(peers or {})
         self._named = set(self._peer_of.values())
         self._conns: dict[str, _Conn] = {}       # zmq connections to nodes that are processes
         self._conn_of_sock: dict[zmq.Socket, _Conn] = {}
@@ -409,22 +414,18 @@ class LocalBus(Bus):
     def _service_xpub(self) -> None:
         """As Bus._service_xpub, counting into the processes' share of ``subscriptions``."""
         assert self._xpub is not None
-        while True:
-            try:
-                note = self._xpub.recv(zmq.NOBLOCK)
-            except zmq.Again:
-                return
-            if not note:
-                continue
-            topic = note[1:].decode(errors="replace")
-            subs = self._zsubscriptions
-            if note[0] == 1:
-                subs[topic] = subs.get(topic, 0) + 1
-                last = self._last_payload.get(topic)
-                if last is not None:
-                    self._xpub.send_multipart((topic.encode(), last))
-            elif note[0] == 0:
-                subs[topic] = max(0, subs.get(topic, 0) - 1)
+        self._read_notices(self._xpub, self._zsubscriptions)
+        if self._resend_due:
+            self._flush_resends()
+
+    def _notice_sock(self) -> Any:
+        return self._xpub
+
+    def _conn_for_peer(self, peer: str) -> Any:
+        ep = self._ep_of.get(peer)
+        if ep is None:
+            return None
+        return self._lconns.get(ep) or self._conns.get(ep)
 
     def resend_latest(self, topic: str, conn: _LocalConn) -> None:
         """A newcomer subscribed: it gets the last value of a latest-value topic, as the XPUB re-send does."""
@@ -498,6 +499,7 @@ class LocalBus(Bus):
         if self.endpoint and self.hub.publishers.get(self.endpoint) is self:
             del self.hub.publishers[self.endpoint]
         for c in self._conns.values():
+            _close_monitor(c)
             c.sock.close(linger=0)
         if self._xpub is not None:
             self._xpub.close(linger=200)

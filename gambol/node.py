@@ -354,6 +354,7 @@ class Node:
         self._status = "configuring"
         self._callback_errors = 0
         self._pending: list[tuple[str, dict[str, Any]]] = []
+        self._given_up: dict[tuple[str, str], int] = {}  # lockstep barrier keys given up on, at which seq
         self.report: dict[str, Any] = {}  # node-specific results, copied into the run report
 
     # -- the lifecycle hooks a node overrides ----------------------------------------------------
@@ -432,16 +433,50 @@ class Node:
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
         policies = dict(self.OUTPUTS)
         policies.update(cfg.get("policies") or {})
+        # what its XPUB takes subscriptions to: what it declares and what the graph wires from it
+        publishes = {*self.OUTPUTS, *policies, *(cfg.get("publishes") or ()), *(cfg.get("expect") or {})}
         # peers: who binds each endpoint, so the bus knows a message's real sender by its connection
         return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve,
                    io_cpus=cfg.get("io_cpus"), peers=cfg.get("peers") or {}, strict_kinds=True,
-                   namespace=str(cfg.get("character") or ""))  # bound to one character (docs/multi.md)
+                   namespace=str(cfg.get("character") or ""),  # bound to one character (docs/multi.md)
+                   publishes=publishes)
 
     def _heartbeat(self) -> None:
         if self.bus is not None and self.bus.pub is not None:
             self.bus.publish("_hb", "Heartbeat", self.sim_time, {
                 "node": self.id, "pid": os.getpid(), "status": self._status,
                 "topics": self.bus.topic_stats()})
+        if self.bus is not None:
+            self.bus.check_connections()  # a connection ZeroMQ closed for good is counted and made again
+        now = time.monotonic()
+        last, self._hb_last = self._hb_last, now
+        if last and now - last > self._peer_timeout + self._hb_period:
+            # this node's own loop was late (it was stopped, SIGSTOP, or starved): it was the silent one, so
+            # its peers get peer_timeout_s from now before they are called silent
+            self._peers_from = now
+            self.log.info("this node's own loop was %.1f s late (stopped or starved): peers not blamed for it",
+                          now - last)
+        self._next_hb = now + self._hb_period
+
+    _next_hb = 0.0
+    _hb_period = 0.2
+    _hb_last = 0.0
+
+    def _check_peers(self, now: float) -> None:
+        """At a heartbeat: log a peer not heard from for peer_timeout_s, once (until it is heard again); not
+        counting the time this node's own loop was stopped (_heartbeat)."""
+        assert self.bus is not None
+        timeout = self._peer_timeout
+        lost = self._lost_peers
+        for peer, heard in self.bus.peer_last_heard.items():
+            if now - heard <= timeout:
+                lost.discard(peer)
+            elif now - max(heard, self._peers_from) > timeout and peer not in lost:
+                lost.add(peer)
+                self.log.warning("peer '%s' silent for %.1f s", peer, now - heard)
+
+    _peer_timeout = 1.0
+    _peers_from = 0.0
 
     def _dispatch(self, topic: str, msg: dict[str, Any]) -> None:
         try:
@@ -465,22 +500,18 @@ class Node:
         if not self._ticking:  # the first state: the sim is ticking now, spinning pays from here on
             self._ticking = True
             self.spin.rebase(self.bus)
-        barrier = state.get("barrier") or {}
-        behind = self.bus.barrier_behind(barrier, self.id)
-        deadline = None
-        while behind:
-            if deadline is None:
-                deadline = time.monotonic() + float(self.config.get("lockstep_timeout_s", 2.0))
-            if not self._running:
+        while True:
+            newer = self._wait_barrier(state)
+            if newer is None:
                 break
-            if time.monotonic() > deadline:
-                self.log.warning("lockstep barrier: still missing %s at tick %s", list(behind), state.get("tick"))
-                break
-            for topic, msg in self.bus.poll(20, self.spin.us(self.bus)):
-                if topic == "state":
-                    self.log.warning("a newer state arrived while waiting for a barrier")
-                self._pending.append((topic, msg))
-            behind = self.bus.barrier_behind(barrier, self.id)
+            # the sim stepped on without this node's ack (it counts it as stalled): this state is superseded, the
+            # newer one is answered instead, and that answer takes the node back into the lockstep
+            self.superseded_states += 1
+            if self.superseded_states <= 5 or self.superseded_states % 1000 == 0:
+                self.log.warning("lockstep: the state of tick %s arrived while this node waited for the barrier of "
+                                 "tick %s: the sim went on without it; answering tick %s (%d skipped so far)",
+                                 newer.get("tick"), state.get("tick"), newer.get("tick"), self.superseded_states)
+            state = newer
         # Only what was made before this state belongs to it: a message stamped at this state's time (another
         # participant's answer to it) waits for the next state, whether it arrived before or after this one.
         now = state["time"]
@@ -495,6 +526,71 @@ class Node:
         self.bus.publish("_ack", "Ack", self.sim_time,
                          {"tick": state["tick"], "published": self.bus.published_seqs()})
         trace.mark("c_acked")
+
+    def _wait_barrier(self, state: dict[str, Any]) -> dict[str, Any] | None:
+        """Wait for what ``state``'s barrier names (docs/protocol.md section 8), up to lockstep_timeout_s, keeping
+        what arrives pending. Returns a newer state if one arrived meanwhile (the sim did not wait for this node).
+
+        A (source, topic) still missing at the timeout is given up: named in one warning (the source that did
+        not send what the barrier said it had, not this node, is at fault) and not waited for again until that
+        source has sent that far, so one lying or lost source costs one timeout, not one every tick."""
+        assert self.bus is not None
+        barrier = state.get("barrier") or {}
+        behind = self.bus.barrier_behind(barrier, self.id)
+        if behind and self._given_up:
+            behind = self._not_given_up(behind)
+        deadline = None
+        while behind:
+            now = time.monotonic()
+            if deadline is None:
+                deadline = now + float(self.config.get("lockstep_timeout_s", 2.0))
+            if not self._running:
+                break
+            if now >= self._next_hb:  # waiting: still alive, and saying so (the supervisor blames the right node)
+                self._heartbeat()
+            if now > deadline:
+                self._give_up(behind, state)
+                break
+            newer = None
+            for topic, msg in self.bus.poll(20, self.spin.us(self.bus)):
+                if topic == "state":
+                    newer = msg  # (a poll's batch holds the newest state of the sim only)
+                elif topic != "_hb":
+                    self._pending.append((topic, msg))
+            if newer is not None:
+                return newer
+            behind = self.bus.barrier_behind(barrier, self.id)
+            if behind and self._given_up:
+                behind = self._not_given_up(behind)
+        return None
+
+    def _not_given_up(self, behind: dict[tuple[str, str], int]) -> dict[tuple[str, str], int]:
+        """``behind`` without the (source, topic) given up on, unless that source has since sent that far."""
+        assert self.bus is not None
+        out = {}
+        for key, seq in behind.items():
+            level = self._given_up.get(key)
+            if level is not None:
+                if self.bus.last_seen(*key) < level:
+                    continue
+                del self._given_up[key]
+            out[key] = seq
+        return out
+
+    def _give_up(self, behind: dict[tuple[str, str], int], state: dict[str, Any]) -> None:
+        assert self.bus is not None
+        timeout = float(self.config.get("lockstep_timeout_s", 2.0))
+        for (src, topic), seq in sorted(behind.items()):
+            self._given_up[(src, topic)] = seq
+            got = self.bus.last_seen(src, topic)
+            message = (f"lockstep barrier of tick {state.get('tick')}: '{src}' acked '{topic}' up to seq {seq}, but "
+                       f"only {got} arrived here in {timeout:g} s; not waiting for '{src}' on '{topic}' again until "
+                       f"it sends that far")
+            self.log.warning("%s", message)
+            self.event("warning", message=message, source=src, topic=topic)
+        self.report["lockstep_barriers_given_up"] = self.report.get("lockstep_barriers_given_up", 0) + len(behind)
+
+    superseded_states = 0
 
     def run(self) -> int:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
@@ -517,24 +613,24 @@ class Node:
         if short:
             self.log.warning("handshake timed out; subscribers missing per topic: %s", short)
         self._status = "active"
+        self._hb_period = hb_period
+        self._peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
+        self._lost_peers: set[str] = set()
         self.activate()
         self._heartbeat()
-        next_hb = time.monotonic() + hb_period
         period = 1.0 / self.RATE if self.RATE else None
         next_update = time.monotonic() if period else float("inf")
-        peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
-        lost: set[str] = set()
         while self._running:
             if self.TICKS:
                 if not self.tick():
                     break
                 now = time.monotonic()
-                if now >= next_hb:
+                if now >= self._next_hb:
                     self._heartbeat()
-                    next_hb = now + hb_period
+                    self._check_peers(now)
                 continue
             now = time.monotonic()
-            wake = min(next_hb, next_update)
+            wake = min(self._next_hb, next_update)
             msgs = self.bus.poll(max(0.0, (wake - now) * 1000.0), self.spin.us(self.bus))
             if self.lockstep:
                 # Everything of the batch is pending before any state of it is delivered: a command that
@@ -556,15 +652,9 @@ class Node:
                     if self._callback_errors <= 20:
                         self.event("error", message=f"update: {type(exc).__name__}: {exc}")
                 next_update = max(next_update + period, now) if period else float("inf")
-            if now >= next_hb:
+            if now >= self._next_hb:
                 self._heartbeat()
-                next_hb = now + hb_period
-                for peer, heard in self.bus.peer_last_heard.items():
-                    if now - heard > peer_timeout and peer not in lost:
-                        lost.add(peer)
-                        self.log.warning("peer '%s' silent for %.1f s", peer, now - heard)
-                    elif now - heard <= peer_timeout:
-                        lost.discard(peer)
+                self._check_peers(now)
         self._status = "finalizing"
         try:
             self.deactivate()
@@ -642,6 +732,12 @@ class Node:
                 "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
                 "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
                 "io_cpus": self.config.get("io_cpus"), "priority": self.priority}
+        hostile = self.bus.hostile_counts()
+        if hostile:  # what misbehaving peers did to this node's bus (refused notices and claims, cut connections)
+            data["bus"] = hostile
+            self.report["bus"] = hostile
+        if self.superseded_states:
+            self.report["lockstep_states_skipped"] = self.superseded_states
         if self.report:
             data["report"] = self.report
         tmp = out / f".{self.id}.json.tmp"

@@ -35,7 +35,7 @@ from gambol.node import (
     set_normal_priority,
     spin_setting,
 )
-from gambol.sim.commands import CommandError, apply_command, bounds_fields
+from gambol.sim.commands import CommandError, apply_command, bounds_fields, short_repr
 from gambol.sim.pacing import Pacing
 
 SIM_PARAMS = {
@@ -193,31 +193,48 @@ class SimNode(Node):
     # -- commands ----------------------------------------------------------------------------------
     def _apply(self, topic: str, msg: dict[str, Any]) -> None:
         world, claims, base = self.world, self.claims, topic
-        if self.multi is not None:
-            cid, base = split_character_topic(topic)
-            if cid in self.multi.worlds:
-                world, claims = self.multi[cid], self.claims_by.get(cid, {})
-            elif base == "commands" and not Pacing.handles(msg):
-                for w in self.multi.worlds.values():     # a global command (reset): every character
-                    self._apply_one(w, base, topic, msg, {})
+        try:
+            if self.multi is not None:
+                cid, base = split_character_topic(topic)
+                if cid in self.multi.worlds:
+                    world, claims = self.multi[cid], self.claims_by.get(cid, {})
+                elif base == "commands" and not Pacing.handles(msg):
+                    for w in self.multi.worlds.values():     # a global command (reset): every character
+                        self._apply_one(w, base, topic, msg, {})
+                    return
+            if base == "commands" and Pacing.handles(msg):
+                self.pacing.apply(msg, self.world.emit)
                 return
-        if base == "commands" and Pacing.handles(msg):
-            self.pacing.apply(msg, self.world.emit)
-            return
-        self._apply_one(world, base, topic, msg, claims)
+            self._apply_one(world, base, topic, msg, claims)
+        except Exception as exc:  # last line of defence: a bug on one command's path refuses that command only
+            op = _said(msg.get("op")) + (f" {_said(msg.get('name'))}" if msg.get("op") == "command" else "")
+            try:
+                why = f"{type(exc).__name__}: {' '.join(str(exc)[:200].split())}"  # one line
+            except Exception:
+                why = type(exc).__name__
+            if self._reject(world, topic, msg, why, op=op):  # one line in the log; the traceback with --debug
+                self.log.error("%s from '%s' (op %s) rejected: %s", topic, msg.get("source", ""), op, why,
+                               exc_info=os.environ.get("GAMBOL_DEBUG", "") not in ("", "0"))
 
     def _apply_one(self, world: Any, base: str, topic: str, msg: dict[str, Any], claims: dict) -> None:
         try:
             apply_command(world, base, msg, claims, self.standby)
         except CommandError as exc:
-            self.rejected += 1
-            src = msg["source"]
-            n = self.rejected_by[(src, topic)] = self.rejected_by.get((src, topic), 0) + 1
-            # every rejection is counted; a node that floods bad commands gets an event for its first 20 and then
-            # one per 1000, so it cannot flood the report (and the sim's tick) with error events
-            if n <= 20 or n % 1000 == 0:
-                world.emit("error", message=f"{topic} from '{src}' rejected: {exc}", topic=topic, source=src,
-                       rejected=n, **bounds_fields(exc))
+            self._reject(world, topic, msg, str(exc), **bounds_fields(exc))
+
+    def _reject(self, world: Any, topic: str, msg: dict[str, Any], why: str, **fields: Any) -> bool:
+        """Count a refused command; True when it got its `error` event (not every one of a flood does)."""
+        self.rejected += 1
+        src = msg.get("source", "")
+        n = self.rejected_by[(src, topic)] = self.rejected_by.get((src, topic), 0) + 1
+        # every rejection is counted; a node that floods bad commands gets an event for its first 20 and then
+        # one per 1000, so it cannot flood the report (and the sim's tick) with error events
+        if n <= 20 or n % 1000 == 0:
+            op = f" (op {fields['op']})" if "op" in fields else ""
+            world.emit("error", message=f"{topic} from '{src}'{op} rejected: {why}", topic=topic, source=src,
+                       rejected=n, **fields)
+            return True
+        return False
 
     # -- one tick ----------------------------------------------------------------------------------
     def _publish_state(self) -> None:
@@ -251,8 +268,21 @@ class SimNode(Node):
             for topic, msg in self.bus.poll(5 if waiting else 0, self.spin.us(self.bus)):
                 if topic == "_ack":
                     src = msg["source"]
+                    # what the ack says was published, as far as it can be true (Bus.check_claims): a claim past
+                    # what the sim received from it would make every participant wait for messages that never come
+                    published, refused = self.bus.check_claims(src, msg["published"])
+                    if refused:
+                        by = self.report.setdefault("lockstep_refused_claims", {})
+                        n = by[src] = by.get(src, 0) + len(refused)
+                        if n == len(refused) or n % 1000 < len(refused):
+                            why = "; ".join(refused)
+                            self.log.warning("lockstep participant '%s' acked tick %s claiming %s: refused (%d so "
+                                             "far)", src, msg["tick"], why, n)
+                            self.world.emit("error", message=f"lockstep participant '{src}' acked tick {msg['tick']} "
+                                            f"claiming {why}: refused, the barrier keeps what was received",
+                                            node=src, refused=n)
                     if msg["tick"] == tick:
-                        barrier[src] = msg["published"]
+                        barrier[src] = published
                         waiting.discard(src)
                     if src in self.stalled and msg["tick"] >= tick - 1:
                         # answering the current (or the previous) tick again: wait for it from the next tick on
@@ -279,11 +309,19 @@ class SimNode(Node):
         assert self.bus is not None
         deadline = self.t0 + (self.ticks_run + 1) * self.wall_dt
         slack = deadline - time.monotonic()  # what this tick's work left of its period
+        # the runtime heartbeats between ticks; a period longer than the heartbeat's (slow motion: 1 s a tick at
+        # speed 0.01) also heartbeats while it waits, as a pause does (_wait_paused)
+        hb_at = time.monotonic() + self.hb_period
         while True:
-            left = deadline - time.monotonic()
-            self.inbox.extend(m for m in self.bus.poll(max(0.0, left * 1000.0)) if m[0] not in ("_hb", "_ack"))
+            now = time.monotonic()
+            left = deadline - now
+            wait = min(left, hb_at - now)
+            self.inbox.extend(m for m in self.bus.poll(max(0.0, wait * 1000.0)) if m[0] not in ("_hb", "_ack"))
             if left <= 0:
                 break
+            if time.monotonic() >= hb_at:
+                self._heartbeat()
+                hb_at = time.monotonic() + self.hb_period
         lateness = time.monotonic() - deadline
         self.max_lateness = max(self.max_lateness, lateness)
         if lateness > 0.5 * self.wall_dt:
@@ -419,6 +457,11 @@ class SimNode(Node):
         tmp = self.run_dir / ".sim_final.json.tmp"
         tmp.write_text(json.dumps(final, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
         tmp.replace(self.run_dir / "sim_final.json")
+
+
+def _said(value: Any) -> str:
+    """A name a sender wrote (an op), for an error text: as is if a short string, else shortened (short_repr)."""
+    return value[:60] if isinstance(value, str) else short_repr(value, 60)
 
 
 def _rss_mb(field: str = "VmRSS") -> float | None:
