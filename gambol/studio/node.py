@@ -34,6 +34,66 @@ from .server import WebServer
 from .session import EFFECTORS, Session, StudioError
 
 MODES = ("dynamic", "pinned", "off")
+MIRRORS = ("left_to_right", "right_to_left")
+MAX_TEXT = 200            # a name in a request (pose, joint, sequence, state): as gambol.sim.poses.MAX_NAME_CHARS
+MAX_WHERE = 4096          # the file label a sequence check reports its errors under
+_REQUIRED = object()
+
+
+class _Args:
+    """A request's arguments, each checked for its type before any handler sees it (a wrong one: StudioError
+    naming the argument; the reply names the op)."""
+
+    def __init__(self, r: dict[str, Any]) -> None:
+        self.r = r
+
+    def _get(self, key: str, default: Any) -> Any:
+        if key not in self.r or (self.r[key] is None and default is not _REQUIRED):
+            if default is _REQUIRED:
+                raise StudioError(f"`{key}` is missing")
+            return default
+        return self.r[key]
+
+    @staticmethod
+    def _kind(v: Any) -> str:
+        return "null" if v is None else {bool: "true/false", str: "text", int: "a number", float: "a number",
+                                         dict: "an object", list: "a list"}.get(type(v), type(v).__name__)
+
+    def text(self, key: str, default: Any = _REQUIRED, limit: int = MAX_TEXT) -> Any:
+        v = self._get(key, default)
+        if v is default and default is not _REQUIRED:
+            return v
+        if not isinstance(v, str):
+            raise StudioError(f"`{key}` must be a text, got {self._kind(v)}")
+        if len(v) > limit:
+            raise StudioError(f"`{key}` is {len(v)} characters long (at most {limit})")
+        return v
+
+    def number(self, key: str, default: Any = _REQUIRED) -> Any:
+        v = self._get(key, default)
+        if v is default and default is not _REQUIRED:
+            return v
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise StudioError(f"`{key}` must be a finite number, got {str(v)[:40]!r} ({self._kind(v)})")
+        return v
+
+    def mapping(self, key: str) -> dict[str, Any]:
+        v = self._get(key, _REQUIRED)
+        if not isinstance(v, dict):
+            raise StudioError(f"`{key}` must be an object, got {self._kind(v)}")
+        return v
+
+    def texts(self, key: str) -> list[str]:
+        v = self._get(key, _REQUIRED)
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise StudioError(f"`{key}` must be a list of texts, got {self._kind(v)}")
+        return v
+
+    def choice(self, key: str, choices: tuple[str, ...], default: Any = _REQUIRED) -> str:
+        v = self._get(key, default)
+        if v not in choices or not isinstance(v, str):
+            raise StudioError(f"`{key}` must be one of {', '.join(choices)}, got {str(v)[:60]!r}")
+        return v
 RENEW_TICKS = 10          # the preview's targets are renewed every 10 ticks (expiry 0.5 s)
 PIN_RENEW_S = 50.0        # cut_forces hold lasts at most 60 s: renewed before it lapses
 
@@ -133,6 +193,7 @@ class StudioNode(Node):
 
     def deactivate(self) -> None:
         self.report.update({"frames": self.frames, "dropped_frames": self.server.dropped,
+                            "bad_requests": self.server.bad_requests, "http_errors": self.server.http_errors,
                             "transitions": len(self.history), "poses_broadcast": self.poses_broadcast,
                             "poses_dirty": sum(d.dirty for d in self.session.docs.values())})
 
@@ -171,48 +232,73 @@ class StudioNode(Node):
         return {j: m.body(int(m.jnt_bodyid[m.joint(j).id])).name for j in self.session.joint_names}
 
     def handle(self, req: dict[str, Any]) -> dict[str, Any]:
-        op = str(req.get("op", ""))
+        """One request of the page: {"ok": true, "result": ...}, or {"ok": false, "error": "<op>: why"}."""
+        op = req.get("op", "")
+        if not isinstance(op, str) or not op or len(op) > 60:
+            return {"ok": False, "error": f"bad request: `op` must be the name of a request, got {str(op)[:60]!r}"}
         try:
             return {"ok": True, "result": self._handle(op, req)}
         except (StudioError, ValueError, KeyError, TypeError) as exc:
             msg = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
-            return {"ok": False, "error": msg}
+            return {"ok": False, "error": f"{op}: {msg}"}
+        except RecursionError:
+            return {"ok": False, "error": f"{op}: the request is nested too deeply"}
 
     def _handle(self, op: str, r: dict[str, Any]) -> Any:
-        s = self.session
-        simple = {"pose.open": lambda: s.open(r["name"]), "pose.new": lambda: s.new(r["name"], r.get("base", "Stand")),
-                  "pose.duplicate": lambda: s.duplicate(r["name"], r["new_name"]),
-                  "pose.rename": lambda: s.rename(r["name"], r["new_name"]),
-                  "pose.delete": lambda: s.delete(r["name"]),
-                  "pose.set_joint": lambda: s.set_joint(r["joint"], float(r["deg"])),
-                  "pose.set_joints": lambda: s.set_joints(dict(r["angles"])),
-                  "pose.set_gain": lambda: s.set_gain(r["joint"], r.get("ks"), r.get("kd")),
-                  "pose.set": lambda: s.set_setting(r["key"], r.get("value")),
-                  "pose.mirror": lambda: s.mirror(r.get("direction", "left_to_right")),
-                  "pose.undo": s.undo, "pose.redo": s.redo, "pose.save": lambda: self._save(r.get("name")),
+        s, a = self.session, _Args(r)
+        simple = {"pose.open": lambda: s.open(a.text("name")),
+                  "pose.new": lambda: s.new(a.text("name"), a.text("base", None) if "base" in r else "Stand"),
+                  "pose.duplicate": lambda: s.duplicate(a.text("name"), a.text("new_name")),
+                  "pose.rename": lambda: s.rename(a.text("name"), a.text("new_name")),
+                  "pose.delete": lambda: s.delete(a.text("name")),
+                  "pose.set_joint": lambda: s.set_joint(a.text("joint"), r.get("deg")),
+                  "pose.set_joints": lambda: s.set_joints(a.mapping("angles")),
+                  "pose.set_gain": lambda: s.set_gain(a.text("joint"), r.get("ks"), r.get("kd")),
+                  "pose.set": lambda: s.set_setting(a.text("key"), r.get("value")),
+                  "pose.mirror": lambda: s.mirror(a.choice("direction", MIRRORS, "left_to_right")),
+                  "pose.undo": s.undo, "pose.redo": s.redo,
+                  "pose.save": lambda: self._save(a.text("name", None)),
                   "pose.state": s.state, "pose.balance": s.balance,
-                  "pose.effector": lambda: {"effector": r["effector"], "pos": s.effector_position(r["effector"])},
-                  "pose.ik": lambda: s.ik(r["effector"], list(r["target"])),
+                  "pose.effector": lambda: {"effector": a.choice("effector", EFFECTORS),
+                                            "pos": s.effector_position(a.choice("effector", EFFECTORS))},
+                  "pose.ik": lambda: s.ik(a.choice("effector", EFFECTORS), self._target(r)),
                   "seq.list": lambda: seqs.sequence_files(self.project),
-                  "seq.open": lambda: seqs.open_file(r["name"], self._catalog(), self.project),
-                  "seq.save": lambda: seqs.save(r["name"], r["doc"], self._catalog(), self.project),
+                  "seq.open": lambda: seqs.open_file(a.text("name"), self._catalog(), self.project),
+                  "seq.save": lambda: seqs.save(a.text("name"), a.mapping("doc"), self._catalog(), self.project),
                   "seq.poses": lambda: sorted(s.docs),
-                  "pose.thumbs": lambda: s.thumbnails(list(r["names"]))}
+                  "pose.thumbs": lambda: s.thumbnails(a.texts("names"))}
         if op in simple:
             return simple[op]()
-        if op == "seq.check":
-            errors, book = seqs.check(r["doc"], self._catalog(), r.get("where") or "<editor>")
-            return {"errors": errors, "graph": seqs.graph(r["doc"], book)}
-        if op == "seq.run":
-            errors, _book = seqs.check(r["doc"], self._catalog(), r.get("where") or "<editor>")
+        if op in ("seq.check", "seq.run"):
+            doc, where = a.mapping("doc"), a.text("where", None, limit=MAX_WHERE) or "<editor>"
+            errors, book = seqs.check(doc, self._catalog(), where)
+            if op == "seq.check":
+                return {"errors": errors, "graph": seqs.graph(doc, book)}
             if errors:
                 raise StudioError(errors[0])
-        if op == "preview.mode" and r.get("mode") not in MODES:
-            raise StudioError(f"preview mode {r.get('mode')!r}: one of {', '.join(MODES)}")
+            sequence, state = a.text("sequence", None), a.text("state", None)
+            if sequence and sequence not in book.sequences:
+                raise StudioError(f"no sequence {sequence!r} in the file (sequences: {', '.join(book.sequences)})")
+            states = book.sequences[sequence or book.first].states
+            if state and state not in states:
+                raise StudioError(f"no state {state!r} in sequence {sequence or book.first!r} "
+                                  f"(states: {', '.join(states)})")
+        if op == "preview.mode":
+            r = {**r, "mode": a.choice("mode", MODES)}
+        if op == "bench.mark":
+            r = {"n": a.number("n", None)}
         if op in ("preview.mode", "preview.reset", "seq.run", "seq.stop", "bench.mark"):
             self.ops.put((op, r))
             return {"queued": op}
         raise StudioError(f"unknown request {op!r}")
+
+    @staticmethod
+    def _target(r: dict[str, Any]) -> list[float]:
+        t = r.get("target")
+        if not isinstance(t, list) or len(t) != 3 or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in t):
+            raise StudioError(f"IK `target` must be three finite numbers (x, y, z metres), got {str(t)[:80]}")
+        return [float(v) for v in t]
 
     def _save(self, name: str | None) -> dict[str, Any]:
         """Save, then (node thread) tell every running node: a changed pose reaches them all at once."""

@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-from gambol.project import names_in, sequence_dir
+from gambol.project import find_in, names_in, sequence_dir
 from gambol.sequence.loader import SEQUENCES_DIR, TRIGGERS, find_sequence_file, load_book
 from gambol.yamlio import YamlError
 from gambol.yamlio import loads as load_yaml_text
@@ -41,19 +41,28 @@ def sequence_files(project: Path) -> list[dict[str, str]]:
            [{"name": n, "origin": "shipped"} for n in shipped if n not in mine]
 
 
+def _dict(x: Any) -> dict[str, Any]:
+    return x if isinstance(x, dict) else {}
+
+
+def _list(x: Any) -> list[Any]:
+    return x if isinstance(x, list) else []
+
+
 def label(t: dict[str, Any]) -> str:
     """What a transition's edge says: its event (and the timer guard)."""
     after = t.get("after")
     parts = []
     kind = next((k for k in TRIGGERS if k in t), None)
     if kind == "contact":
-        c = t["contact"] or {}
+        c = _dict(t["contact"])
         parts.append(f"contact {c.get('a', '?')}/{c.get('b', '?')}"
                      + (f" >= {c['min_force']:g} N" if isinstance(c.get("min_force"), int | float) else ""))
     elif kind is not None:
         parts.append(f"{kind} {t[kind]}")
     if after is not None:
-        parts.insert(0, f"after {after:g} s" if kind else f"timer {after:g} s")
+        a = f"{after:g}" if isinstance(after, int | float) else str(after)[:40]
+        parts.insert(0, f"after {a} s" if kind else f"timer {a} s")
     if t.get("if"):
         parts.append(f"if {t['if']}")
     return ", ".join(parts) or "?"
@@ -61,22 +70,27 @@ def label(t: dict[str, Any]) -> str:
 
 def graph(doc: dict[str, Any], book: Any = None) -> dict[str, Any]:
     """{sequences: {name: {start, states: [..], edges: [{from, to, label, kind, index, mirrored}]}}}."""
-    out: dict[str, Any] = {}
-    for sname, seq in (doc.get("sequences") or {}).items():
-        states = seq.get("states") or {}
+    out: dict[str, Any] = {}   # a malformed part (the loader's errors say what) is drawn as far as it goes
+    for sname, seq in _dict(_dict(doc).get("sequences")).items():
+        seq = _dict(seq)
+        states = _dict(seq.get("states"))
         edges = []
         for st_name, st in states.items():
-            for i, t in enumerate((st or {}).get("transitions") or []):
+            for i, t in enumerate(_list(_dict(st).get("transitions"))):
+                if not isinstance(t, dict):
+                    continue
                 edges.append({"from": st_name, "to": t.get("to") or f"sequence {t.get('sequence')}",
                               "label": label(t), "kind": next((k for k in TRIGGERS if k in t), "timer"),
                               "index": i, "mirrored": False})
-        for i, t in enumerate(seq.get("transitions") or []):
+        for i, t in enumerate(_list(seq.get("transitions"))):
+            if not isinstance(t, dict):
+                continue
             edges.append({"from": "*", "to": t.get("to") or f"sequence {t.get('sequence')}", "label": label(t),
                           "kind": next((k for k in TRIGGERS if k in t), "timer"), "index": i, "mirrored": False})
         spec = book.sequences.get(sname) if book is not None else None
         if spec is not None:  # transitions a mirrored state inherits (the sequencer runs them)
             for st_name, st in states.items():
-                if (st or {}).get("mirror_of") and not (st or {}).get("transitions") and st_name in spec.states:
+                if _dict(st).get("mirror_of") and not _dict(st).get("transitions") and st_name in spec.states:
                     for t in spec.states[st_name].transitions:
                         edges.append({"from": st_name, "to": t.to or f"sequence {t.sequence}",
                                       "label": _spec_label(t), "kind": t.trigger.kind if t.trigger else "timer",
@@ -99,12 +113,43 @@ def _spec_label(t: Any) -> str:
     return label(d) + " (mirrored)"
 
 
+def _inside(path: Path, folder: Path) -> bool:
+    try:
+        path.relative_to(folder.resolve())
+        return True
+    except ValueError:
+        return False
+
+
+def find_file(name: str, project: Path) -> Path:
+    """The sequence file ``name`` names, only ever in the project folder or the shipped library: a bare name
+    (`walk2d`, `walk2d.yaml`) in `<project>/sequences/` then the shipped ones; a path (relative to the project, or
+    absolute) only when it resolves, links followed, to a .yaml file inside one of the two."""
+    p = Path(name)
+    shipped_names = ", ".join(sorted(q.stem for q in SEQUENCES_DIR.glob("*.yaml"))) or "none"
+    if not name or "\0" in name:
+        raise ValueError(f"sequence file {name!r}: no such file")
+    if not p.is_absolute() and p.parent == Path("."):
+        found = find_in(sequence_dir(project), p) or find_in(SEQUENCES_DIR, p)
+        if found is None:
+            raise ValueError(f"{name}: no such sequence file (in {sequence_dir(project)}, or shipped: "
+                             f"{shipped_names})")
+        return found
+    resolved = (p if p.is_absolute() else project / p).resolve()
+    if not (_inside(resolved, project) or _inside(resolved, SEQUENCES_DIR)):
+        raise ValueError(f"{name}: the studio opens sequence files of the project ({project}) or the shipped "
+                         f"library only ({shipped_names})")
+    if resolved.suffix not in (".yaml", ".yml") or not resolved.is_file():
+        raise ValueError(f"{name}: no such sequence file (a .yaml file)")
+    return resolved
+
+
 def open_file(name: str, catalog: Any, project: Path) -> dict[str, Any]:
     """A sequence file for the editor: its form, its graph, and the loader's verdict (file:line errors)."""
-    path = find_sequence_file(name)
+    path = find_file(name, project)
     text = path.read_text()
     result: dict[str, Any] = {"name": Path(path).stem, "path": str(path), "errors": [],
-                              "origin": "project" if str(path).startswith(str(project)) else "shipped"}
+                              "origin": "project" if _inside(path.resolve(), project) else "shipped"}
     try:  # gambol's reader: `on:` stays the word on (YAML 1.1 would make it the key True), errors name the line
         doc = plain(load_yaml_text(text, str(path))) or {}
     except YamlError as exc:
@@ -130,8 +175,9 @@ def check(doc: dict[str, Any], catalog: Any, where: str) -> tuple[list[str], Any
 
 def save(name: str, doc: dict[str, Any], catalog: Any, project: Path) -> dict[str, Any]:
     """Check, then write ``<project>/sequences/<name>.yaml`` (never a shipped file)."""
-    if not name or not name.replace("_", "").replace("-", "").isalnum():
-        raise ValueError(f"sequence file name {name!r}: letters, digits, - and _ only")
+    if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum() \
+            or not name.isascii() or len(name) > 200:
+        raise ValueError(f"sequence file name {str(name)[:60]!r}: letters, digits, - and _ only (at most 200)")
     path = project / "sequences" / f"{name}.yaml"
     errors, _book = check(doc, catalog, str(path))
     if errors:

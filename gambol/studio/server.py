@@ -2,8 +2,13 @@
 
 aiohttp runs on its own thread with its own asyncio loop. Requests from the page are handled there by the
 studio's `handle(message) -> reply` (edits of the pose session, sequence files); the node thread pushes the
-live state with `broadcast`, which is safe from any thread. Every WebSocket and the page itself need the token
-(as Jupyter does): another local user or a web page in the browser cannot drive the character.
+live state with `broadcast`, which is safe from any thread. Every WebSocket and the page itself (`/` and
+`/static/index.html`) need the token (as Jupyter does): another local user or a web page in the browser cannot
+drive the character. The scripts and style sheet under `/static/` hold no data and are served to anyone.
+
+Bad input never shows a traceback (only with GAMBOL_DEBUG=1): a malformed HTTP request is one log line (aiohttp's
+own error logging goes through `_OneLine`); a bad WebSocket request gets `{"ok": false, "error": "<op>: ..."}`
+and the socket stays open; every reply and frame is strict JSON (a non-finite number is sent as null).
 """
 
 from __future__ import annotations
@@ -11,6 +16,8 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import math
+import os
 import secrets
 import threading
 from collections.abc import Callable
@@ -21,6 +28,38 @@ from aiohttp import WSMsgType, web
 
 STATIC = Path(__file__).with_name("static")
 log = logging.getLogger("gambol.studio.server")
+MAX_LOGGED = 200          # bad requests logged one line each; past this, every 1000th (all are counted)
+
+
+def _debugging() -> bool:
+    return os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+
+
+def _one_line(text: str, limit: int = 200) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+class _OneLine(logging.Filter):
+    """aiohttp's request errors (a 100 KB header: LineTooLong, a handler's exception) as one line each, with no
+    traceback unless GAMBOL_DEBUG=1; counted in the server's `http_errors`."""
+
+    def __init__(self, server: WebServer) -> None:
+        super().__init__()
+        self.server = server
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno < logging.WARNING:
+            return True
+        self.server.http_errors += 1
+        if record.exc_info and not _debugging():
+            exc = record.exc_info[1]
+            record.msg = f"{record.getMessage()}: {type(exc).__name__}: {_one_line(str(exc))}"
+            record.args = None
+            record.exc_info = None
+            record.exc_text = None
+        n = self.server.http_errors
+        return n <= MAX_LOGGED or n % 1000 == 0
 
 
 class WebServer:
@@ -34,6 +73,12 @@ class WebServer:
         self.ready = threading.Event()
         self.error: BaseException | None = None
         self.dropped = 0          # frames not sent because a client was still busy with the last one
+        self.bad_requests = 0     # WebSocket requests refused as malformed, or that failed unexpectedly
+        self.http_errors = 0      # HTTP requests aiohttp could not handle (logged one line each)
+        self.http_log = logging.getLogger("gambol.studio.http")
+        for f in [f for f in self.http_log.filters if isinstance(f, _OneLine)]:
+            self.http_log.removeFilter(f)   # one server per process: the latest counts
+        self.http_log.addFilter(_OneLine(self))
         self._runner: web.AppRunner | None = None
         self._thread: threading.Thread | None = None
 
@@ -83,11 +128,12 @@ class WebServer:
         self.loop.run_forever()
 
     async def _serve(self) -> None:
-        app = web.Application()
+        app = web.Application(logger=self.http_log)
         app.router.add_get("/", self._index)
+        app.router.add_get("/static/index.html", self._index)   # the page opens the socket: token needed here too
         app.router.add_get("/ws", self._ws)
         app.router.add_static("/static/", STATIC)
-        self._runner = web.AppRunner(app, access_log=None)
+        self._runner = web.AppRunner(app, access_log=None, logger=self.http_log)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
@@ -119,19 +165,44 @@ class WebServer:
                 if msg.type != WSMsgType.TEXT:
                     continue
                 try:
-                    req = json.loads(msg.data)
+                    req = json.loads(msg.data, parse_constant=_not_json)
                     if not isinstance(req, dict):
-                        raise ValueError("a request is a JSON object")
-                except ValueError as exc:
-                    await ws.send_str(json.dumps({"re": None, "ok": False, "error": f"bad request: {exc}"}))
+                        raise ValueError(f"a request is a JSON object, got {type(req).__name__}")
+                except (ValueError, RecursionError) as exc:
+                    why = "nested too deeply" if isinstance(exc, RecursionError) else _one_line(str(exc))
+                    self._bad(None, f"bad request: {why}")
+                    await ws.send_str(json.dumps({"re": None, "ok": False, "error": f"bad request: {why}"}))
                     continue
-                # off the event loop: an IK solve or a balance check must not hold up the frames of the view
-                reply = await asyncio.get_running_loop().run_in_executor(None, self.handle, req)
-                reply["re"] = req.get("id")
-                await ws.send_str(json.dumps(reply, default=_jsonable))
+                await ws.send_str(await self._answer(req))
         finally:
             self.clients.pop(ws, None)
         return ws
+
+    async def _answer(self, req: dict[str, Any]) -> str:
+        """The reply to one request, as strict JSON text; whatever goes wrong is a reply naming the op."""
+        rid = req.get("id")
+        if not isinstance(rid, str | int | float | type(None)) or isinstance(rid, bool):
+            rid = None
+        op = req.get("op")
+        op = op[:60] if isinstance(op, str) else repr(op)[:60]
+        try:
+            # off the event loop: an IK solve or a balance check must not hold up the frames of the view
+            reply = await asyncio.get_running_loop().run_in_executor(None, self.handle, req)
+            reply = dict(reply)
+            reply["re"] = rid
+            return _dumps(reply)
+        except Exception as exc:  # noqa: BLE001 - the socket stays open; the page is told, the log has a line
+            if _debugging():
+                log.exception("studio request %s failed", op)
+            why = "nested too deeply" if isinstance(exc, RecursionError) else \
+                f"{type(exc).__name__}: {_one_line(str(exc))}"
+            self._bad(op, why)
+            return json.dumps({"re": rid, "ok": False, "error": f"{op}: {why}"})
+
+    def _bad(self, op: str | None, why: str) -> None:
+        self.bad_requests += 1
+        if self.bad_requests <= MAX_LOGGED or self.bad_requests % 1000 == 0:
+            log.warning("studio request %s refused (%d so far): %s", op or "?", self.bad_requests, why)
 
     # ---- pushing ---------------------------------------------------------------------------------------
     def broadcast(self, message: dict[str, Any]) -> None:
@@ -140,7 +211,7 @@ class WebServer:
         loop = self.loop
         if loop is None or not self.clients:
             return
-        text = json.dumps(message, default=_jsonable)
+        text = _dumps(message)
         loop.call_soon_threadsafe(self._send_all, text)
 
     def _send_all(self, text: str) -> None:
@@ -150,10 +221,41 @@ class WebServer:
             if transport is not None and transport.get_write_buffer_size() > 256 * 1024:
                 self.dropped += 1
                 continue
-            asyncio.ensure_future(ws.send_str(text))
+            asyncio.ensure_future(ws.send_str(text)).add_done_callback(_quiet)
+
+
+def _not_json(word: str) -> Any:
+    raise ValueError(f"{word} is not JSON (a number must be finite)")
+
+
+def _quiet(fut: asyncio.Future) -> None:
+    """A frame to a page that closed meanwhile: nothing to tell (no 'exception never retrieved' traceback)."""
+    if not fut.cancelled():
+        fut.exception()
 
 
 def _jsonable(o: Any) -> Any:
     if hasattr(o, "tolist"):
         return o.tolist()
     return str(o)
+
+
+def _finite(x: Any) -> Any:
+    """``x`` with every non-finite float as None (what strict JSON can carry)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if hasattr(x, "tolist"):
+        return _finite(x.tolist())
+    return x
+
+
+def _dumps(message: dict[str, Any]) -> str:
+    """Strict JSON (JSON.parse rejects a bare NaN): a non-finite number is sent as null."""
+    try:
+        return json.dumps(message, default=_jsonable, allow_nan=False)
+    except ValueError:
+        return json.dumps(_finite(message), default=_jsonable, allow_nan=False)

@@ -12,6 +12,7 @@ import contextlib
 import copy
 import json
 import math
+import re
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,13 +22,46 @@ import numpy as np
 
 from gambol.sim.ik import ik_solve
 from gambol.sim.model import CharacterModel, PosedModel
-from gambol.sim.poses import PoseLibrary, pose_files_in, project_pose_files, read_pose_files
+from gambol.sim.poses import (
+    MAX_NAME_CHARS,
+    POSE_KEYS,
+    PoseLibrary,
+    pose_files_in,
+    project_pose_files,
+    read_pose_files,
+)
 from gambol.yamlio import YamlError
 
 from . import yamlsave
 
 EFFECTORS = ("right_hand", "left_hand", "right_foot", "left_foot", "head")
 UNDO_DEPTH = 200
+MAX_THUMBS = 256          # poses per thumbnail request (each is a kinematics pass under the session's lock)
+MAX_DOC_CHARS = 4096      # a pose's `doc:` text
+MAX_IK_M = 100.0          # an IK target this far from the character's frame (metres) is a mistake, not a reach
+NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def _short(x: object, n: int = 60) -> str:
+    """repr of ``x``, cut to ``n`` characters (a 100 KB name in a message helps no one)."""
+    text = repr(x)
+    return text if len(text) <= n else text[:n] + f"... ({len(str(x))} characters)"
+
+
+def _degrees(joint: str, value: object) -> float:
+    """A joint angle from the page: a finite number, or StudioError naming the joint."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise StudioError(f"{joint}: {_short(value)} is not a finite number of degrees")
+    return float(value)
+
+
+def _optional_number(what: str, value: object) -> float | None:
+    """None (or an empty field) or a finite number; StudioError naming ``what`` otherwise."""
+    if value is None or value == "":
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise StudioError(f"{what}: must be a finite number, got {_short(value)}")
+    return float(value)
 
 
 @contextlib.contextmanager
@@ -210,7 +244,7 @@ class Session:
     def get(self, name: str | None = None) -> PoseDoc:
         name = name or self.current
         if name is None or name not in self.docs:
-            raise StudioError(f"no pose {name!r} (poses: {', '.join(sorted(self.docs))})")
+            raise StudioError(f"no pose {_short(name)} (poses: {', '.join(sorted(self.docs))})")
         return self.docs[name]
 
     def full_angles_deg(self, name: str | None = None) -> dict[str, float]:
@@ -242,6 +276,9 @@ class Session:
 
     # ---- edits ---------------------------------------------------------------------------------------
     def _edit(self, name: str, after: PoseDoc | None, before: PoseDoc | None = None, record: bool = True) -> None:
+        bad = sorted(j for j, v in (after.angles.items() if after is not None else ()) if not math.isfinite(v))
+        if bad:   # the last net: no edit puts a NaN into a pose (a save could not write it, JSON cannot carry it)
+            raise StudioError(f"{name}: {', '.join(bad)}: not a finite angle; the edit is refused")
         before = before if before is not None else copy.deepcopy(self.docs.get(name))
         if after is None:
             self.docs.pop(name, None)
@@ -311,8 +348,14 @@ class Session:
             return self.state()
 
     def _check_name(self, name: str) -> None:
-        if not name or not name.replace("_", "").isalnum() or not name[0].isalpha():
-            raise StudioError(f"pose name {name!r}: letters, digits and _ only, starting with a letter")
+        """A new pose's name: ASCII letters, digits and _, starting with a letter, 1..MAX_NAME_CHARS long and not a
+        pose key (the limits a `pose` event's name has: gambol.sim.poses.pose_from_event)."""
+        if not isinstance(name, str) or not NAME_RE.fullmatch(name):
+            raise StudioError(f"pose name {_short(name)}: letters, digits and _ only, starting with a letter")
+        if len(name) > MAX_NAME_CHARS:
+            raise StudioError(f"pose name {_short(name)}: at most {MAX_NAME_CHARS} characters")
+        if name in POSE_KEYS:
+            raise StudioError(f"pose name {name!r} is a pose key ({', '.join(sorted(POSE_KEYS))}): choose another")
         if name in self.docs:
             raise StudioError(f"a pose named {name!r} exists already")
 
@@ -323,9 +366,8 @@ class Session:
     def set_joint(self, joint: str, degrees: float) -> dict[str, Any]:
         with self.lock:
             if joint not in self.lo_deg:
-                raise StudioError(f"unknown joint {joint!r}")
-            if not isinstance(degrees, (int, float)) or not math.isfinite(degrees):
-                raise StudioError(f"{joint}: {degrees!r} is not a number of degrees")
+                raise StudioError(f"unknown joint {_short(joint)}")
+            degrees = _degrees(joint, degrees)
             doc = self._mutate()
             doc.angles = {**self.full_angles_deg(), **doc.angles}
             doc.angles[joint] = round(min(max(float(degrees), self.lo_deg[joint]), self.hi_deg[joint]), 3)
@@ -334,26 +376,31 @@ class Session:
 
     def set_joints(self, angles: dict[str, float]) -> dict[str, Any]:
         with self.lock:
+            if not isinstance(angles, dict):
+                raise StudioError(f"angles must map joint -> degrees, got {type(angles).__name__}")
+            checked = {}
+            for j, v in angles.items():   # all checked before any is set: a bad one changes nothing
+                if j not in self.lo_deg:
+                    raise StudioError(f"unknown joint {_short(j)}")
+                checked[j] = _degrees(j, v)
             doc = self._mutate()
             doc.angles = {**self.full_angles_deg(), **doc.angles}
-            for j, v in angles.items():
-                if j not in self.lo_deg:
-                    raise StudioError(f"unknown joint {j!r}")
-                doc.angles[j] = round(min(max(float(v), self.lo_deg[j]), self.hi_deg[j]), 3)
+            for j, v in checked.items():
+                doc.angles[j] = round(min(max(v, self.lo_deg[j]), self.hi_deg[j]), 3)
             self._edit(doc.name, doc)
             return self.state()
 
     def set_gain(self, joint: str, ks: float | None, kd: float | None) -> dict[str, Any]:
         with self.lock:
             if joint not in self.lo_deg:
-                raise StudioError(f"unknown joint {joint!r}")
+                raise StudioError(f"unknown joint {_short(joint)}")
             doc = self._mutate()
             g: dict[str, float] = {}
             for k, v in (("ks", ks), ("kd", kd)):
-                if v is None or v == "":
+                v = _optional_number(f"{joint} {k}", v)
+                if v is None:
                     continue
-                v = float(v)
-                if not math.isfinite(v) or v < 0:
+                if v < 0:
                     raise StudioError(f"{joint} {k}: must be a number >= 0, got {v!r}")
                 g[k] = v
             if g:
@@ -367,18 +414,20 @@ class Session:
         with self.lock:
             doc = self._mutate()
             if key == "pose_gain":
-                v = float(value)
-                if not math.isfinite(v) or v < 0 or v > 100:
-                    raise StudioError(f"pose gain must be between 0 and 100, got {value!r}")
+                v = _optional_number("pose gain", value)
+                if v is None or v < 0 or v > 100:
+                    raise StudioError(f"pose gain must be between 0 and 100, got {_short(value)}")
                 doc.pose_gain = v
             elif key == "blend":
-                doc.blend = None if value in (None, "") else float(value)
+                doc.blend = _optional_number("blend", value)
                 if doc.blend is not None and not 0 <= doc.blend <= 10:
                     raise StudioError(f"blend must be between 0 and 10 s, got {value!r}")
             elif key == "doc":
-                doc.doc = str(value)
+                if not isinstance(value, str) or len(value) > MAX_DOC_CHARS:
+                    raise StudioError(f"doc must be a text of at most {MAX_DOC_CHARS} characters, got {_short(value)}")
+                doc.doc = value
             else:
-                raise StudioError(f"unknown pose setting {key!r}")
+                raise StudioError(f"unknown pose setting {_short(key)}")
             self._edit(doc.name, doc)
             return self.state()
 
@@ -449,8 +498,9 @@ class Session:
             if effector not in EFFECTORS:
                 raise StudioError(f"unknown effector {effector!r} (effectors: {', '.join(EFFECTORS)})")
             t = [float(v) for v in target]
-            if len(t) != 3 or not all(math.isfinite(v) for v in t):
-                raise StudioError(f"IK target must be three numbers (x, y, z metres), got {target!r}")
+            if len(t) != 3 or not all(math.isfinite(v) and abs(v) <= MAX_IK_M for v in t):
+                raise StudioError(f"IK target must be three numbers (x, y, z metres, each within +-{MAX_IK_M:g}), "
+                                  f"got {_short(target, 80)}")
             full = self.full_angles_deg()
             self._place(full)
             site, chain = self.model.effector(effector)
@@ -479,11 +529,14 @@ class Session:
         """A side-view stick figure per pose (forward, up; metres): the sequence graph's state thumbnails."""
         import mujoco
 
+        if len(names) > MAX_THUMBS:
+            raise StudioError(f"{len(names)} poses asked for: at most {MAX_THUMBS} per request (ask again for the "
+                              "rest)")
         out: dict[str, list[list[float]]] = {}
         with self.lock:
             m, d = self.model.model, self.preview.data
             bodies = [self.model.body_id(b) for b in self.model.character_bodies]
-            for name in names:
+            for name in dict.fromkeys(names):
                 if name not in self.docs:
                     continue
                 self._place(self.full_angles_deg(name))
@@ -559,6 +612,9 @@ class Session:
             n = 0
             for d in body.get("dirty", []):
                 doc = PoseDoc.from_json(d)
+                bad = sorted(j for j, v in doc.angles.items() if not math.isfinite(v))
+                if bad:
+                    raise ValueError(f"pose {_short(doc.name)}: {', '.join(bad)} not a finite angle")
                 doc.renamed_from = d.get("renamed_from")
                 doc.dirty = True
                 self.docs[doc.name] = doc

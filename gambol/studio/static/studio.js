@@ -274,7 +274,8 @@ async function loadThumbs() {
   const poses = new Set();
   for (const sq of Object.values(S.seq.sequences || {})) for (const st of Object.values(sq.states || {})) if (st && st.pose) poses.add(st.pose);
   const need = [...poses].filter((p) => !S.thumbs[p]);
-  if (need.length) Object.assign(S.thumbs, await call("pose.thumbs", { names: need }));
+  for (let i = 0; i < need.length; i += 256)   // the studio answers at most 256 poses per request
+    Object.assign(S.thumbs, await call("pose.thumbs", { names: need.slice(i, i + 256) }));
 }
 async function recheck() {
   const r = await call("seq.check", { doc: S.seq, where: S.seqPath || S.seqName });
