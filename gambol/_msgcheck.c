@@ -10,9 +10,14 @@
 
    A Checker is built once per message kind from its field table:
      Checker(fields, slow_exc, dtype, f64s_default)
-   fields: a tuple of (name, type, required, default) in the schema's order (header fields first); type one
-   of int bool str float f64s strs ints map maps any; default: the value an absent optional field gets (not
-   used for f64s: f64s_default(default) is called each time, a fresh array as the Python path makes). */
+   fields: a tuple of (name, type, required, default[, finite, size_k, size_ref, multiple_of, empty_ok]) in the
+   schema's order (header fields first); type one of int bool str float f64s strs ints map maps any; default:
+   the value an absent optional field gets (not used for f64s: f64s_default(default) is called each time, a
+   fresh array as the Python path makes). The schema's checks on values (messages/schema.yaml): finite (a float
+   or every value of an f64s is not NaN or +-inf), size_k and size_ref (the field has size_k values, or size_k
+   per item of the list field size_ref; 0: no size), multiple_of (a whole number of groups of that many values;
+   0 or 1: any), empty_ok (an empty value passes the size checks). Sizes are checked after every field's type,
+   as codec._decode_checked does. */
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -21,6 +26,7 @@
 #include <numpy/arrayobject.h>
 
 #include <stddef.h>
+#include <stdint.h>
 #include <string.h>
 
 enum { T_INT, T_BOOL, T_STR, T_FLOAT, T_F64S, T_STRS, T_INTS, T_MAP, T_MAPS, T_ANY };
@@ -30,6 +36,11 @@ typedef struct {
   int type;
   int required;
   PyObject* dflt;
+  int finite;
+  Py_ssize_t size_k;
+  PyObject* size_ref; /* str, or NULL: exactly size_k values */
+  Py_ssize_t multiple_of;
+  int empty_ok;
 } FieldSpec;
 
 typedef struct {
@@ -84,6 +95,22 @@ static PyObject* f64s_array(Checker* self, PyObject* v) {
   return arr;
 }
 
+/* 1 when none of the n little-endian float64 at p is NaN or +-inf (exponent bits all set). One pass without a
+   branch per value: a State's nine arrays (a few hundred values) cost well under a microsecond. */
+static int all_finite(const char* p, Py_ssize_t n) {
+  const uint64_t exp = 0x7ff0000000000000ULL;
+  uint64_t bad = 0;
+  for (Py_ssize_t i = 0; i < n; i++) {
+    uint64_t bits;
+    memcpy(&bits, p + 8 * i, 8);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    bits = __builtin_bswap64(bits);
+#endif
+    bad |= (uint64_t)((bits & exp) == exp);
+  }
+  return !bad;
+}
+
 /* Check (and convert) one present value; 0 fine, 1 slow, -1 error. */
 static int check_value(Checker* self, PyObject* o, FieldSpec* f, PyObject* v) {
   switch (f->type) {
@@ -94,7 +121,7 @@ static int check_value(Checker* self, PyObject* o, FieldSpec* f, PyObject* v) {
     case T_STR:
       return PyUnicode_CheckExact(v) ? 0 : 1;
     case T_FLOAT:
-      if (PyFloat_CheckExact(v)) return 0;
+      if (PyFloat_CheckExact(v)) return f->finite && !isfinite(PyFloat_AS_DOUBLE(v)) ? 1 : 0;
       if (PyLong_CheckExact(v)) {
         /* float(v): msgpack's ints fit 64 bits, so this never overflows, and rounds as float() does */
         PyObject* fv = PyNumber_Float(v);
@@ -110,7 +137,9 @@ static int check_value(Checker* self, PyObject* o, FieldSpec* f, PyObject* v) {
       if (!arr) return -1;
       int rc = PyDict_SetItem(o, f->name, arr);
       Py_DECREF(arr);
-      return rc < 0 ? -1 : 0;
+      if (rc < 0) return -1;
+      /* checked once converted, as the Python path does: a refusal leaves the same map */
+      return f->finite && !all_finite(PyBytes_AS_STRING(v), PyBytes_GET_SIZE(v) / 8) ? 1 : 0;
     }
     case T_STRS:
       return PyList_CheckExact(v) ? all_exact(v, &PyUnicode_Type) : 1;
@@ -123,6 +152,34 @@ static int check_value(Checker* self, PyObject* o, FieldSpec* f, PyObject* v) {
     default:
       return 0;
   }
+}
+
+/* The number of items of a checked value (a list, or an f64s as its array); -1: neither. */
+static Py_ssize_t length_of(PyObject* v) {
+  if (PyList_CheckExact(v)) return PyList_GET_SIZE(v);
+  if (PyArray_Check(v) && PyArray_NDIM((PyArrayObject*)v) == 1) return PyArray_DIM((PyArrayObject*)v, 0);
+  return -1;
+}
+
+/* The field's size and multiple_of; 0 fine, 1 slow, -1 error. */
+static int check_size(PyObject* o, FieldSpec* f) {
+  PyObject* v = PyDict_GetItemWithError(o, f->name); /* borrowed */
+  if (!v) return PyErr_Occurred() ? -1 : 1;
+  Py_ssize_t n = length_of(v);
+  if (n < 0) return 1;
+  if (n == 0 && f->empty_ok) return 0;
+  if (f->size_k > 0) {
+    Py_ssize_t want = f->size_k;
+    if (f->size_ref) {
+      PyObject* r = PyDict_GetItemWithError(o, f->size_ref);
+      if (!r) return PyErr_Occurred() ? -1 : 1;
+      if (!PyList_CheckExact(r)) return 1;
+      want *= PyList_GET_SIZE(r);
+    }
+    if (n != want) return 1;
+  }
+  if (f->multiple_of > 1 && n % f->multiple_of) return 1;
+  return 0;
 }
 
 static PyObject* checker_check(Checker* self, PyObject* o) {
@@ -153,6 +210,13 @@ static PyObject* checker_check(Checker* self, PyObject* o) {
     if (rc > 0) goto slow;
   }
   if (PyDict_GET_SIZE(o) != self->n) goto slow;
+  for (Py_ssize_t i = 0; i < self->n; i++) { /* sizes, once every field has its type */
+    FieldSpec* f = &self->fields[i];
+    if (f->size_k == 0 && f->multiple_of < 2) continue;
+    int rc = check_size(o, f);
+    if (rc < 0) return NULL;
+    if (rc > 0) goto slow;
+  }
   Py_INCREF(o);
   return o;
 slow:
@@ -175,6 +239,7 @@ static void checker_dealloc(Checker* self) {
     for (Py_ssize_t i = 0; i < self->n; i++) {
       Py_XDECREF(self->fields[i].name);
       Py_XDECREF(self->fields[i].dflt);
+      Py_XDECREF(self->fields[i].size_ref);
     }
     PyMem_Free(self->fields);
   }
@@ -214,11 +279,20 @@ static PyObject* checker_new(PyTypeObject* type, PyObject* args, PyObject* kwds)
     return PyErr_NoMemory();
   }
   for (Py_ssize_t i = 0; i < n; i++) {
-    PyObject *name, *tname, *dflt;
-    int required;
+    PyObject *name, *tname, *dflt, *size_ref = Py_None;
+    int required, finite = 0, empty_ok = 0;
+    Py_ssize_t size_k = 0, multiple_of = 0;
     PyObject* item = PyTuple_GET_ITEM(fields, i);
-    if (!PyTuple_Check(item) || !PyArg_ParseTuple(item, "UUpO", &name, &tname, &required, &dflt)) {
-      if (!PyErr_Occurred()) PyErr_SetString(PyExc_TypeError, "Checker: a field is (name, type, required, default)");
+    if (!PyTuple_Check(item) || !PyArg_ParseTuple(item, "UUpO|pnOnp", &name, &tname, &required, &dflt, &finite,
+                                                  &size_k, &size_ref, &multiple_of, &empty_ok)) {
+      if (!PyErr_Occurred())
+        PyErr_SetString(PyExc_TypeError, "Checker: a field is (name, type, required, default[, finite, size_k, "
+                                         "size_ref, multiple_of, empty_ok])");
+      Py_DECREF(self);
+      return NULL;
+    }
+    if (size_k < 0 || multiple_of < 0 || (size_ref != Py_None && !PyUnicode_Check(size_ref))) {
+      PyErr_SetString(PyExc_ValueError, "Checker: size_k and multiple_of are >= 0, size_ref a name or None");
       Py_DECREF(self);
       return NULL;
     }
@@ -234,6 +308,15 @@ static PyObject* checker_new(PyTypeObject* type, PyObject* args, PyObject* kwds)
     self->fields[i].required = required;
     Py_INCREF(dflt);
     self->fields[i].dflt = dflt;
+    self->fields[i].finite = finite;
+    self->fields[i].size_k = size_k;
+    self->fields[i].multiple_of = multiple_of;
+    self->fields[i].empty_ok = empty_ok;
+    if (size_ref != Py_None) {
+      Py_INCREF(size_ref);
+      PyUnicode_InternInPlace(&size_ref);
+      self->fields[i].size_ref = size_ref;
+    }
     self->n = i + 1;
   }
   self->n = n;

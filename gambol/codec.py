@@ -7,6 +7,7 @@ on the payload bytes, so decoding a state message does not copy its arrays).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
@@ -41,6 +42,14 @@ class Field:
     type: str
     required: bool
     default: Any
+    finite: bool = False  # schema `finite: true`: NaN and +-inf refused (float, f64s)
+    size: tuple[int, str | None] | None = None  # schema `size`: (K, NAME) K per name of NAME, (N, None) exactly N
+    multiple_of: int = 0  # schema `multiple_of`: a whole number of groups of this many values (0: any)
+
+    @property
+    def empty_ok(self) -> bool:
+        """An optional field whose default is empty may be empty whatever its size says."""
+        return not self.required and self.default in ("", None, [])
 
 
 @dataclass(frozen=True)
@@ -59,6 +68,34 @@ def _default_value(ftype: str, raw: Any) -> Any:
     return raw
 
 
+def _field(where: str, fname: str, fdef: dict[str, Any]) -> Field:
+    """One field of the schema, with its checks on values (`finite`, `size`, `multiple_of`)."""
+    if fdef["type"] not in TYPES:
+        raise ValueError(f"schema.yaml: {where}.{fname}: unknown type {fdef['type']!r}")
+    t = fdef["type"]
+    required = "default" not in fdef
+    finite = fdef.get("finite", False)
+    if finite not in (True, False) or (finite and t not in ("float", "f64s")):
+        raise ValueError(f"schema.yaml: {where}.{fname}: finite must be true or false, on a float or f64s field")
+    size, raw = None, fdef.get("size")
+    if raw is not None:
+        if t not in ("f64s", "ints", "strs"):
+            raise ValueError(f"schema.yaml: {where}.{fname}: size is for f64s, ints and strs fields")
+        if isinstance(raw, str):
+            size = (1, raw)
+        elif isinstance(raw, int) and not isinstance(raw, bool) and raw > 0:
+            size = (raw, None)
+        elif (isinstance(raw, list) and len(raw) == 2 and isinstance(raw[0], int) and not isinstance(raw[0], bool)
+              and raw[0] > 0 and isinstance(raw[1], str)):
+            size = (raw[0], raw[1])
+        else:
+            raise ValueError(f"schema.yaml: {where}.{fname}: size must be N, NAME or [K, NAME], got {raw!r}")
+    mult = fdef.get("multiple_of", 0)
+    if isinstance(mult, bool) or not isinstance(mult, int) or mult < 0:
+        raise ValueError(f"schema.yaml: {where}.{fname}: multiple_of must be a positive integer")
+    return Field(fname, t, required, None if required else fdef["default"], bool(finite), size, mult)
+
+
 @cache
 def schema() -> dict[str, Kind]:
     """The message kinds, parsed once from the packaged schema file."""
@@ -66,14 +103,30 @@ def schema() -> dict[str, Kind]:
     doc = yaml.safe_load(text)
     kinds: dict[str, Kind] = {}
     for kname, kdef in doc["kinds"].items():
-        fields = []
-        for fname, fdef in (kdef.get("fields") or {}).items():
-            if fdef["type"] not in TYPES:
-                raise ValueError(f"schema.yaml: {kname}.{fname}: unknown type {fdef['type']!r}")
-            required = "default" not in fdef
-            fields.append(Field(fname, fdef["type"], required, None if required else fdef["default"]))
+        fields = [_field(kname, fname, fdef) for fname, fdef in (kdef.get("fields") or {}).items()]
+        types = {f.name: f.type for f in fields}
+        for f in fields:
+            if f.size is not None and f.size[1] is not None and types.get(f.size[1]) != "strs":
+                raise ValueError(f"schema.yaml: {kname}.{f.name}: size names {f.size[1]!r}, not a strs field of "
+                                 f"{kname}")
         kinds[kname] = Kind(kname, tuple(fields))
     return kinds
+
+
+def _size_error(topic: str, obj: dict[str, Any], f: Field) -> DecodeError | None:
+    """The refusal of ``obj[f.name]`` if its length breaks the field's `size` or `multiple_of`, else None."""
+    n = len(obj[f.name])
+    if n == 0 and f.empty_ok:
+        return None
+    if f.size is not None:
+        k, ref = f.size
+        want = k if ref is None else k * len(obj[ref])
+        if n != want:
+            per = "" if ref is None else f" ({k} per name of '{ref}', which has {len(obj[ref])})"
+            return DecodeError(topic, f.name, f"{n} values, expected {want}{per}")
+    if f.multiple_of > 1 and n % f.multiple_of:
+        return DecodeError(topic, f.name, f"{n} values, not a multiple of {f.multiple_of}")
+    return None
 
 
 def _check(topic: str, field: Field, value: Any) -> Any:
@@ -84,8 +137,10 @@ def _check(topic: str, field: Field, value: Any) -> Any:
         ok = isinstance(value, int) and not isinstance(value, bool)
     elif t == "float":
         if isinstance(value, int) and not isinstance(value, bool):
-            return float(value)
+            return float(value)  # a msgpack int (64 bits) is a finite float
         ok = isinstance(value, float)
+        if ok and field.finite and not math.isfinite(value):
+            raise DecodeError(topic, field.name, f"{value!r} is not finite")
     elif t == "bool":
         ok = isinstance(value, bool)
     elif t == "str":
@@ -95,7 +150,13 @@ def _check(topic: str, field: Field, value: Any) -> Any:
             raise DecodeError(topic, field.name, f"expected f64s (bin), got {type(value).__name__}")
         if len(value) % 8:
             raise DecodeError(topic, field.name, f"f64s length {len(value)} is not a multiple of 8")
-        return np.frombuffer(value, dtype="<f8")
+        arr = np.frombuffer(value, dtype="<f8")
+        if field.finite:
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                raise DecodeError(topic, field.name, f"value {int(bad[0])} of {arr.size} is {float(arr[bad[0]])!r}, "
+                                  "not finite")
+        return arr
     elif t == "strs":
         ok = isinstance(value, list) and all(isinstance(v, str) for v in value)
     elif t == "ints":
@@ -111,10 +172,10 @@ def _check(topic: str, field: Field, value: Any) -> Any:
     return value
 
 
-_HEADER = (
+_HEADER = (  # the schema's `header` (a stamp that is not finite is malformed; tests/test_codec_values.py: they agree)
     Field("kind", "str", True, None),
     Field("seq", "int", True, None),
-    Field("stamp", "float", True, None),
+    Field("stamp", "float", True, None, finite=True),
     Field("source", "str", True, None),
 )
 
@@ -159,6 +220,11 @@ def _decode_checked(topic: str, obj: Any) -> dict[str, Any]:
     if len(obj) != len(kind.fields) + 4:
         extra = sorted(set(obj) - kind.names - set(HEADER_FIELDS))
         raise DecodeError(topic, extra[0], f"not a field of {kind.name}")
+    for f in kind.fields:  # sizes last, once every field has its type (a size may refer to a later field)
+        if f.size is not None or f.multiple_of > 1:
+            err = _size_error(topic, obj, f)
+            if err is not None:
+                raise err
     return obj
 
 
@@ -197,7 +263,8 @@ def _fast_decoder(kind: Kind) -> Any:
     tests, conversions and _Slow as the Python one below, tests/test_msgcheck.py), else in Python."""
     if _msgcheck is None:
         return _fast_decoder_py(kind)
-    fields = tuple((f.name, f.type, f.required, f.default) for f in list(_HEADER) + list(kind.fields))
+    fields = tuple((f.name, f.type, f.required, f.default, f.finite, *(f.size or (0, None)), f.multiple_of, f.empty_ok)
+                   for f in list(_HEADER) + list(kind.fields))
     return _msgcheck.Checker(fields, _Slow, _LE_F8, _f64s_default)
 
 
@@ -217,7 +284,8 @@ def _fast_decoder_py(kind: Kind) -> Any:
     it does not expect; the full checks then decide, so the two give the same result for valid input."""
     fields = list(_HEADER) + list(kind.fields)
     env: dict[str, Any] = {"_Slow": _Slow, "_M": _MISSING, "_frombuffer": np.frombuffer, "_LE_F8": _LE_F8,
-                           "_STR": _STR, "_INT": _INT, "_DICT": _DICT, "_dflt": _default_value}
+                           "_STR": _STR, "_INT": _INT, "_DICT": _DICT, "_dflt": _default_value,
+                           "_isfinite": math.isfinite, "_npfinite": np.isfinite}
     lines = ["def check(o):", f"    if len(o) > {len(fields)}: raise _Slow", "    g = o.get"]
     for i, f in enumerate(fields):
         lines.append(f"    v = g({f.name!r}, _M)")
@@ -232,7 +300,24 @@ def _fast_decoder_py(kind: Kind) -> Any:
         check = _CHECK_SRC[f.type].format(n=f.name)
         if check:
             lines.append("    " + check)
-    lines += [f"    if len(o) != {len(fields)}: raise _Slow", "    return o"]
+        if f.finite and f.type == "float":
+            lines.append("    elif not _isfinite(v): raise _Slow")
+        elif f.finite:  # f64s: checked once converted (as _msgcheck.c does)
+            lines.append(f"    if not _npfinite(o[{f.name!r}]).all(): raise _Slow")
+    lines.append(f"    if len(o) != {len(fields)}: raise _Slow")
+    for f in fields:  # sizes last, as _decode_checked checks them
+        if f.size is None and f.multiple_of < 2:
+            continue
+        lines.append(f"    n = len(o[{f.name!r}])")
+        tests = []
+        if f.size is not None:
+            k, ref = f.size
+            tests.append(f"n != {k}" if ref is None else f"n != {k} * len(o[{ref!r}])")
+        if f.multiple_of > 1:
+            tests.append(f"n % {f.multiple_of}")
+        cond = " or ".join(tests)
+        lines.append(f"    if n and ({cond}): raise _Slow" if f.empty_ok else f"    if {cond}: raise _Slow")
+    lines.append("    return o")
     exec("\n".join(lines), env)  # noqa: S102 - source built above from the schema's names and fixed snippets
     return env["check"]
 

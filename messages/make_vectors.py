@@ -116,6 +116,48 @@ def main() -> None:
     write_raw("bad_f64s_type", "targets", {"kind": "PoseTarget", "seq": 1, "stamp": 0.0, "source": "x",
                                            "layer": "script", "joints": ["a"], "q": [0.5]}, "q")
     write_raw("bad_bool_as_int", "ack", {"kind": "Ack", "seq": 1, "stamp": 0.0, "source": "x", "tick": True}, "tick")
+    # A stamp that is not finite (schema header `finite: true`): a lockstep receiver would never apply a NaN one
+    # and keep a +inf one queued for ever.
+    write_raw("bad_stamp_nan", "attach", {**base, "stamp": math.nan}, "stamp")
+    write_raw("bad_stamp_inf", "attach", {**base, "stamp": math.inf}, "stamp")
+    write_raw("bad_stamp_neg_inf", "targets", {"kind": "PoseTarget", "seq": 1, "stamp": -math.inf, "source": "x",
+                                               "layer": "script", "joints": ["a"], "q": f64([0.5])}, "stamp")
+    # State: its physical values finite, its arrays the sizes its names give (schema `finite`, `size`).
+    one = {"tick": 1, "time": 0.01, "joint_names": ["a", "b"], "q": f64([0.1, 0.2]), "dq": f64([0.0, 0.0]),
+           "body_names": ["Pelvis"], "body_pos": f64([0.0, 0.0, 1.0]), "body_quat": f64([1.0, 0.0, 0.0, 0.0]),
+           "com": f64([0.0, 0.0, 0.9]), "com_vel": f64([0.0, 0.0, 0.0])}
+    write_valid("state_optionals_empty", "state", "State", one)  # target, owner, root_vel, support: empty
+    st = {"kind": "State", "seq": 2, "stamp": 0.01, "source": "sim", **one}
+    nan, inf = math.nan, math.inf
+    for name, change, field in [
+        ("bad_state_time_nan", {"time": nan}, "time"),
+        ("bad_state_time_inf", {"time": inf}, "time"),
+        ("bad_state_q_nan", {"q": f64([0.1, nan])}, "q"),
+        ("bad_state_dq_inf", {"dq": f64([-inf, 0.0])}, "dq"),
+        ("bad_state_com_nan", {"com": f64([nan, inf, -inf])}, "com"),
+        ("bad_state_com_vel_inf", {"com_vel": f64([0.0, inf, 0.0])}, "com_vel"),
+        ("bad_state_body_pos_nan", {"body_pos": f64([0.0, nan, 1.0])}, "body_pos"),
+        ("bad_state_body_quat_nan", {"body_quat": f64([nan, 0.0, 0.0, 0.0])}, "body_quat"),
+        ("bad_state_target_nan", {"target": f64([nan, 0.0])}, "target"),
+        ("bad_state_root_vel_inf", {"root_vel": f64([0.0] * 5 + [inf])}, "root_vel"),
+        ("bad_state_support_nan", {"support": f64([0.0, nan])}, "support"),
+        ("bad_state_standing_height_nan", {"standing_height": nan}, "standing_height"),
+        ("bad_state_q_short", {"q": f64([0.1])}, "q"),
+        ("bad_state_dq_long", {"dq": f64([0.0] * 3)}, "dq"),
+        ("bad_state_body_pos_len1", {"body_pos": f64([1.0])}, "body_pos"),
+        ("bad_state_body_quat_len3", {"body_quat": f64([1.0, 0.0, 0.0])}, "body_quat"),
+        ("bad_state_com_empty", {"com": f64([])}, "com"),
+        ("bad_state_com_vel_len4", {"com_vel": f64([0.0] * 4)}, "com_vel"),
+        ("bad_state_target_len1", {"target": f64([0.0])}, "target"),
+        ("bad_state_owner_len3", {"owner": [0, 0, 0]}, "owner"),
+        ("bad_state_root_vel_len3", {"root_vel": f64([0.0] * 3)}, "root_vel"),
+        ("bad_state_support_odd", {"support": f64([0.1, 0.1, -0.1])}, "support"),
+        ("bad_state_joint_names_long", {"joint_names": ["a", "b", "c"]}, "q"),  # the first array it sizes
+        # several faults: a value that is not finite is named before a size (every field's type first)
+        ("bad_state_short_then_nan", {"q": f64([0.1]), "com_vel": f64([nan, 0.0, 0.0])}, "com_vel"),
+        ("bad_state_nan_stamp_first", {"stamp": nan, "time": nan}, "stamp"),
+    ]:
+        write_raw(name, "state", {**st, **change}, field)
     print(f"wrote {len(list(OUT.glob('*.msgpack')))} vectors to {OUT}")
 
 

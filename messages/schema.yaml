@@ -13,6 +13,14 @@
 #   map      msgpack map with str keys and any values
 #   maps     msgpack array of map
 #   any      any msgpack value
+# Checks on values (decoders refuse a message that breaks one, as malformed, naming the field):
+#   finite: true     (float, f64s) every value is finite: NaN, +inf and -inf are refused
+#   size: N          (f64s, ints, strs) exactly N values
+#   size: NAME       as many values as the strs field NAME of the same kind has names
+#   size: [K, NAME]  K values per name of NAME (body_pos: 3 per body)
+#   multiple_of: K   a whole number of groups of K values (support: 2 per vertex)
+#   An optional field whose default is empty may also be empty (a sender that does not fill it in). Sizes are
+#   checked after every field's type, in schema order; no field has a size cap beyond the topic's max_bytes.
 # A field with `default` is optional: a decoder fills in the default when it is absent. A field with
 # no default is required. A payload with an unknown kind, a missing required field, a value of the
 # wrong type, or a field its kind does not declare is rejected by the decoder, which names the topic
@@ -59,7 +67,7 @@ character_topics: [state, targets, physics, attach, commands, actions, input/raw
 header:
   kind: {type: str, doc: "message kind, one of the names below"}
   seq: {type: int, doc: "per (source, topic) sequence number, starting at 1, +1 per message"}
-  stamp: {type: float, doc: "simulation time in seconds when the message was made"}
+  stamp: {type: float, finite: true, doc: "simulation time in seconds when the message was made"}
   source: {type: str, doc: "id of the publishing node"}
 
 kinds:
@@ -67,24 +75,24 @@ kinds:
     doc: "Character and scene state, published by the simulation node every control tick."
     fields:
       tick: {type: int, doc: "control tick number, 0 at start"}
-      time: {type: float, doc: "simulation time in seconds"}
+      time: {type: float, finite: true, doc: "simulation time in seconds"}
       joint_names: {type: strs, doc: "actuated joints, in the order of q, dq, target"}
-      q: {type: f64s, doc: "joint angles (rad)"}
-      dq: {type: f64s, doc: "joint velocities (rad/s)"}
-      target: {type: f64s, default: "", doc: "applied (arbitrated, blended) target angle per joint (rad)"}
-      owner: {type: ints, default: [], doc: "per joint: index into `layers` of the layer driving it, -1 = hold"}
+      q: {type: f64s, finite: true, size: joint_names, doc: "joint angles (rad)"}
+      dq: {type: f64s, finite: true, size: joint_names, doc: "joint velocities (rad/s)"}
+      target: {type: f64s, default: "", finite: true, size: joint_names, doc: "applied (arbitrated, blended) target angle per joint (rad)"}
+      owner: {type: ints, default: [], size: joint_names, doc: "per joint: index into `layers` of the layer driving it, -1 = hold"}
       layers: {type: strs, default: [], doc: "layer names, lowest priority first"}
       body_names: {type: strs, doc: "bodies, in the order of body_pos and body_quat"}
-      body_pos: {type: f64s, doc: "world positions, 3 per body (m)"}
-      body_quat: {type: f64s, doc: "world orientations, 4 per body (w, x, y, z)"}
-      root_vel: {type: f64s, default: "", doc: "root linear (3) and angular (3) velocity, world frame"}
-      com: {type: f64s, doc: "character centre of mass (3)"}
-      com_vel: {type: f64s, doc: "centre-of-mass velocity (3)"}
-      support: {type: f64s, default: "", doc: "support polygon in the ground plane, 2 per vertex (x, y), convex, CCW"}
+      body_pos: {type: f64s, finite: true, size: [3, body_names], doc: "world positions, 3 per body (m)"}
+      body_quat: {type: f64s, finite: true, size: [4, body_names], doc: "world orientations, 4 per body (w, x, y, z)"}
+      root_vel: {type: f64s, default: "", finite: true, size: 6, doc: "root linear (3) and angular (3) velocity, world frame"}
+      com: {type: f64s, finite: true, size: 3, doc: "character centre of mass (3)"}
+      com_vel: {type: f64s, finite: true, size: 3, doc: "centre-of-mass velocity (3)"}
+      support: {type: f64s, default: "", finite: true, multiple_of: 2, doc: "support polygon in the ground plane, 2 per vertex (x, y), convex, CCW"}
       contacts: {type: maps, default: [], doc: "active contacts: {a: body, b: body, force: N (normal), pos: [x,y,z]}"}
       attachments: {type: maps, default: [], doc: "active attachments: {link, obj}"}
       modifiers: {type: map, default: {}, doc: "active physics modifiers by name, with their settings"}
-      standing_height: {type: float, default: 0.0, doc: "pelvis height when standing (m), for fall detection"}
+      standing_height: {type: float, default: 0.0, finite: true, doc: "pelvis height when standing (m), for fall detection"}
       barrier: {type: map, default: {}, doc: "lockstep only: {node: {topic: seq}} published before this tick"}
 
   PoseTarget:

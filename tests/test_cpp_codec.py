@@ -91,13 +91,37 @@ def rand_value(rng: random.Random, ftype: str) -> Any:
     return rand_tree(rng)
 
 
-def rand_message(rng: random.Random) -> tuple[str, dict[str, Any], int, float, str]:
-    kind = rng.choice(sorted(codec.schema()))
+def rand_message(rng: random.Random, kind: str = "") -> tuple[str, dict[str, Any], int, float, str]:
+    kind = kind or rng.choice(sorted(codec.schema()))
     fields = {}
     for f in codec.schema()[kind].fields:
         if f.required or rng.random() < 0.7:
             fields[f.name] = rand_value(rng, f.type)
+    fit_checks(rng, kind, fields)
     return kind, fields, rng.choice([1, 2, 127, 128, 70000, 2**40]), rng.choice(FLOATS[:7] + [12.5]), rand_text(rng)
+
+
+def fit_checks(rng: random.Random, kind: str, fields: dict[str, Any]) -> None:
+    """Make the values pass the schema's checks on values (finite, size, multiple_of): a valid message."""
+    for f in codec.schema()[kind].fields:
+        if f.name not in fields:
+            continue
+        if f.finite and f.type == "float" and not math.isfinite(fields[f.name]):
+            fields[f.name] = rng.choice(FLOATS[:7] + [2.0**53])
+        if f.size is None and f.multiple_of < 2:
+            continue
+        n = len(fields[f.name])
+        if f.size is not None:
+            k, ref = f.size
+            n = k if ref is None else k * len(fields[ref])
+            if f.empty_ok and rng.random() < 0.3:
+                n = 0
+        if f.multiple_of > 1:
+            n -= n % f.multiple_of
+        if f.type == "f64s":
+            fields[f.name] = np.random.default_rng(rng.randrange(2**32)).uniform(-5, 5, n)
+        else:
+            fields[f.name] = [rand_text(rng) if f.type == "strs" else rng.choice(INTS) for _ in range(n)]
 
 
 def test_random_valid_messages_reencode_to_pythons_bytes(cpp_bin: Path) -> None:
@@ -157,8 +181,8 @@ def python_error_field(topic: str, payload: bytes) -> str | None:
 def test_broken_payloads_name_the_same_field_as_python(cpp_bin: Path) -> None:
     rng = random.Random(7)
     cases: list[tuple[str, bytes]] = []
-    for _ in range(500):
-        kind, fields, seq, stamp, source = rand_message(rng)
+    for i in range(700):  # the last 200 States: the kind with checks on values (finite, size)
+        kind, fields, seq, stamp, source = rand_message(rng, "State" if i >= 500 else "")
         spec = codec.schema()[kind]
         raw: dict[Any, Any] = {"kind": kind, "seq": seq, "stamp": stamp, "source": source}
         for f in spec.fields:
@@ -166,7 +190,7 @@ def test_broken_payloads_name_the_same_field_as_python(cpp_bin: Path) -> None:
                 v = fields[f.name]
                 raw[f.name] = v.tobytes() if isinstance(v, np.ndarray) else v
         for _ in range(rng.choice([1, 1, 2, 3])):  # one fault, or several: which one is named matters
-            fault = rng.choice(["drop", "extra", "wrong", "wrong", "kind", "header"])
+            fault = rng.choice(["drop", "extra", "wrong", "wrong", "kind", "header", "nonfinite", "resize"])
             names = [f for f in spec.fields]
             if fault == "drop" and names:
                 raw.pop(rng.choice(names).name, None)
@@ -176,6 +200,24 @@ def test_broken_payloads_name_the_same_field_as_python(cpp_bin: Path) -> None:
                 f = rng.choice(names)
                 if WRONG[f.type]:
                     raw[f.name] = rng.choice(WRONG[f.type])
+            elif fault == "nonfinite":  # a value the schema wants finite (the stamp, State's physical state)
+                f = rng.choice([f for f in spec.fields if f.finite] + [codec._HEADER[2]])
+                bad = rng.choice([math.nan, math.inf, -math.inf])
+                if f.type == "float":
+                    raw[f.name] = bad
+                else:
+                    vals = np.frombuffer(raw.get(f.name, b""), "<f8").copy() if isinstance(raw.get(f.name), bytes) \
+                        else np.zeros(0)
+                    raw[f.name] = np.append(vals, bad)[-max(1, len(vals)):].tobytes()
+            elif fault == "resize":  # an array of the wrong size, or names that no longer fit the arrays
+                sized = [f for f in spec.fields if f.size is not None or f.multiple_of > 1]
+                if sized:
+                    f = rng.choice(sized + [f for f in spec.fields if f.type == "strs"])
+                    v = raw.get(f.name)
+                    if isinstance(v, bytes):
+                        raw[f.name] = v + b"\x00" * 8 if rng.random() < 0.5 or not v else v[:-8]
+                    elif isinstance(v, list):
+                        raw[f.name] = v + v[:1] if rng.random() < 0.5 or not v else v[:-1]
             elif fault == "kind":
                 raw["kind"] = rng.choice(["Teleport", "state", 5, None, ""])
             elif fault == "header":

@@ -149,3 +149,44 @@ def test_the_checker_refuses_a_bad_construction_and_a_bad_call() -> None:
     with pytest.raises(codec._Slow):
         check([("a", 1)])  # not a dict
     assert check({"a": 1}) == {"a": 1}
+
+
+@needs_c
+def test_the_checker_applies_finite_and_sizes_as_the_python_path() -> None:
+    """The schema's checks on values in C (finite, size, multiple_of, empty_ok) refuse what the generated
+    Python path refuses, on a State made to break each of them."""
+    kind = codec.schema()["State"]
+    c_check, py_check = codec._fast_decoder(kind), codec._fast_decoder_py(kind)
+    base = msgpack.unpackb((resources.files("gambol.messages") / "vectors" / "state_full.msgpack").read_bytes(),
+                           raw=False)
+    cases = [{}, {"stamp": float("nan")}, {"stamp": float("inf")}, {"time": float("-inf")}, {"stamp": 3},
+             {"standing_height": float("nan")}, {"target": b"", "owner": [], "root_vel": b"", "support": b""},
+             {"support": np.zeros(3).tobytes()}, {"owner": [0]}, {"body_names": ["a"]}, {"joint_names": []},
+             {"com": np.array([0.0, 1e308, np.nan]).tobytes()}, {"root_vel": np.zeros(7).tobytes()}]
+    for f in kind.fields:
+        if f.type == "f64s":
+            vals = np.frombuffer(base[f.name], "<f8")
+            cases += [{f.name: np.append(vals, 0.0).tobytes()},
+                      {f.name: np.append(vals, np.inf).tobytes()},
+                      {f.name: np.append(vals[1:], np.nan).tobytes()}]
+    outcomes = set()
+    for change in cases:
+        msg = {**base, **change}
+        rc, oc = _outcome(c_check, copy.deepcopy(msg))
+        rp, op = _outcome(py_check, copy.deepcopy(msg))
+        assert rc == rp, f"{change}: C says {rc}, Python says {rp}"
+        assert _same(oc, op), change
+        outcomes.add(rc)
+    assert outcomes == {"ok", "slow"}
+    from gambol import _msgcheck
+
+    with pytest.raises(ValueError, match="size_k"):
+        _msgcheck.Checker((("a", "f64s", True, None, True, -1, None, 0, False),), codec._Slow, codec._LE_F8,
+                          codec._f64s_default)
+    sized = _msgcheck.Checker((("n", "strs", True, None), ("a", "f64s", True, None, True, 2, "n", 0, False)),
+                              codec._Slow, codec._LE_F8, codec._f64s_default)
+    assert sized({"n": ["x"], "a": np.zeros(2).tobytes()})["a"].tolist() == [0.0, 0.0]
+    for bad in ({"n": ["x"], "a": np.zeros(3).tobytes()}, {"n": "x", "a": np.zeros(2).tobytes()},
+                {"n": ["x"], "a": np.array([0.0, np.nan]).tobytes()}):
+        with pytest.raises(codec._Slow):
+            sized(bad)

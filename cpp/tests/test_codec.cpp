@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -198,3 +199,63 @@ TEST(Codec, StructDefaultsAreTheSchemaDefaults) {
 }
 
 }  // namespace
+
+namespace {
+gambol::msg::State one_body_state() {
+  gambol::msg::State s;
+  s.seq = 1;
+  s.stamp = 0.5;
+  s.source = "sim";
+  s.time = 0.5;
+  s.joint_names = {"a", "b"};
+  s.q = {0.1, 0.2};
+  s.dq = {0.0, 0.0};
+  s.body_names = {"Pelvis"};
+  s.body_pos = {0.0, 0.0, 1.0};
+  s.body_quat = {1.0, 0.0, 0.0, 0.0};
+  s.com = {0.0, 0.0, 0.9};
+  s.com_vel = {0.0, 0.0, 0.0};
+  return s;
+}
+
+std::string refused_field(const gambol::msg::State& s) {
+  try {
+    gambol::decode_as<gambol::msg::State>("state", gambol::encode(s));
+  } catch (const gambol::DecodeError& e) {
+    return e.field();
+  }
+  return "";
+}
+}  // namespace
+
+TEST(Codec, StateValuesMustBeFiniteAndFitTheirNames) {
+  // the schema's `finite` and `size` (messages/schema.yaml); the shared vectors hold more of them
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(refused_field(one_body_state()), "");
+  auto s = one_body_state();
+  s.stamp = nan;
+  EXPECT_EQ(refused_field(s), "stamp");
+  s = one_body_state();
+  s.stamp = -inf;
+  EXPECT_EQ(refused_field(s), "stamp");
+  s = one_body_state();
+  s.com = {nan, inf, -inf};
+  EXPECT_EQ(refused_field(s), "com");
+  s = one_body_state();
+  s.body_pos = {1.0};  // one value for one body: a State that once made a controller's reshape throw
+  EXPECT_EQ(refused_field(s), "body_pos");
+  s = one_body_state();
+  s.joint_names.push_back("c");
+  EXPECT_EQ(refused_field(s), "q");
+  s = one_body_state();
+  s.support = {0.1, 0.1, 0.2};
+  EXPECT_EQ(refused_field(s), "support");
+  s = one_body_state();
+  s.root_vel = std::vector<double>(6, 0.0);
+  s.target = {0.0, 0.0};
+  s.owner = {0, -1};
+  s.standing_height = std::numeric_limits<double>::max();
+  EXPECT_EQ(refused_field(s), "");
+  s.standing_height = nan;
+  EXPECT_EQ(refused_field(s), "standing_height");
+}

@@ -58,6 +58,38 @@ class FieldDef:
     required: bool
     default: Any
     doc: str
+    finite: bool = False                      # `finite: true`: NaN and +-inf refused
+    size: tuple[int, str | None] | None = None  # `size`: (K, NAME) K per name of NAME, (N, None) exactly N
+    multiple_of: int = 0                      # `multiple_of`: a whole number of groups of this many values
+
+    @property
+    def empty_ok(self) -> bool:
+        """An optional field whose default is empty may be empty whatever its size says (as gambol/codec.py)."""
+        return not self.required and self.default in ("", None, [])
+
+
+def _value_checks(fd: dict[str, Any], ftype: str, line: int, where: str, what: str) -> tuple[bool, Any, int]:
+    """A field's `finite`, `size` and `multiple_of` (messages/schema.yaml), checked as gambol/codec.py does."""
+    finite = fd.get("finite", False)
+    if finite not in (True, False) or (finite and ftype not in ("float", "f64s")):
+        raise SchemaError(f"{where}:{line}: {what}: finite must be true or false, on a float or f64s field")
+    size, raw = None, fd.get("size")
+    if raw is not None:
+        if ftype not in ("f64s", "ints", "strs"):
+            raise SchemaError(f"{where}:{line}: {what}: size is for f64s, ints and strs fields")
+        if isinstance(raw, str):
+            size = (1, raw)
+        elif isinstance(raw, int) and not isinstance(raw, bool) and raw > 0:
+            size = (raw, None)
+        elif (isinstance(raw, list) and len(raw) == 2 and isinstance(raw[0], int) and not isinstance(raw[0], bool)
+              and raw[0] > 0 and isinstance(raw[1], str)):
+            size = (raw[0], raw[1])
+        else:
+            raise SchemaError(f"{where}:{line}: {what}: size must be N, NAME or [K, NAME], got {raw!r}")
+    mult = fd.get("multiple_of", 0)
+    if isinstance(mult, bool) or not isinstance(mult, int) or mult < 0:
+        raise SchemaError(f"{where}:{line}: {what}: multiple_of must be a positive integer")
+    return bool(finite), size, mult
 
 
 @dataclass
@@ -176,7 +208,14 @@ def load_schema(path: Path) -> list[KindDef]:
                     raise SchemaError(f"{where}:{fline}: {kname}.{fname}: unknown type {fd['type']!r} "
                                       f"(known: {', '.join(CPP_TYPES)})")
                 required = "default" not in fd
-                fields.append(FieldDef(fname, fd["type"], required, fd.get("default"), str(fd.get("doc", ""))))
+                finite, size, mult = _value_checks(fd, fd["type"], fline, where, f"{kname}.{fname}")
+                fields.append(FieldDef(fname, fd["type"], required, fd.get("default"), str(fd.get("doc", "")),
+                                       finite, size, mult))
+        types = {f.name: f.type for f in fields}
+        for f in fields:
+            if f.size is not None and f.size[1] is not None and types.get(f.size[1]) != "strs":
+                raise SchemaError(f"{where}:{kline}: {kname}.{f.name}: size names {f.size[1]!r}, not a strs field "
+                                  f"of {kname}")
         kinds.append(KindDef(kname, str(doc), fields))
     return kinds
 
@@ -344,7 +383,7 @@ def generate(kinds: list[KindDef], schema_name: str, extras: Extras | None = Non
         w(f"  static const std::array<::gambol::wire::FieldSpec, {len(k.fields)}> table{{{{")
         for f in k.fields:
             w(f"      {{{cpp_string(f.name)}, ::gambol::FieldType::{FIELD_TYPE_ENUM[f.type]}, "
-              f"{'true' if f.required else 'false'}}},")
+              f"{'true' if f.required else 'false'}, {'true' if f.finite else 'false'}}},")
         w("  }};")
         w("  return table;")
         w("}")
@@ -370,6 +409,17 @@ def generate(kinds: list[KindDef], schema_name: str, extras: Extras | None = Non
             w("  (void)r; (void)m;")
         for i, f in enumerate(k.fields):
             w(f"  r.read(msg::{k.name}::fields()[{i}], m.{f.name});")
+        w("}")
+        w("/// The schema's sizes (`size`, `multiple_of`), after every field's type, in schema order.")
+        w(f"inline void check_sizes(const Reader& r, const msg::{k.name}& m) {{")
+        sized = [f for f in k.fields if f.size is not None or f.multiple_of > 1]
+        if not sized:
+            w("  (void)r; (void)m;")
+        for f in sized:
+            kk, ref = f.size if f.size is not None else (0, None)
+            ref_arg = f"{cpp_string(ref)}, m.{ref}.size()" if ref else "nullptr, 0"
+            w(f"  r.check_size({cpp_string(f.name)}, m.{f.name}.size(), {kk}, {ref_arg}, {f.multiple_of}, "
+              f"{'true' if f.empty_ok else 'false'});")
         w("}")
         w(f"inline void write_fields(Writer& w, const msg::{k.name}& m) {{")
         if not k.fields:

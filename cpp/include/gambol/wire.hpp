@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <deque>
@@ -77,7 +78,11 @@ struct FieldSpec {
   const char* name;
   FieldType type;
   bool required;
+  bool finite = false;  ///< schema `finite: true`: NaN and +-inf are refused (float, f64s)
 };
+
+/// A value that is not finite as Python's repr writes it (the refusals read like gambol/codec.py's).
+inline std::string nonfinite_repr(double d) { return std::isnan(d) ? "nan" : d > 0 ? "inf" : "-inf"; }
 
 /// Strict UTF-8 (no overlongs, no surrogates, nothing above U+10FFFF), as Python's decoder.
 inline bool valid_utf8(const char* data, std::size_t n) {
@@ -204,7 +209,26 @@ class Reader {
       std::sort(extra.begin(), extra.end());
       fail(std::string(extra.empty() ? std::string_view() : extra.front()), "not a field of " + kind_);
     }
+    check_sizes(*this, m);  // generated per kind (messages.hpp): the schema's `size` / `multiple_of`
     return m;
+  }
+
+  /// A field of n values against the schema's size (k values, or k per name of `ref`, which has ref_n; k 0:
+  /// none) and multiple_of; an empty value passes when empty_ok. Refused as gambol/codec.py refuses it.
+  void check_size(const char* name, std::size_t n, std::size_t k, const char* ref, std::size_t ref_n,
+                  std::size_t multiple_of, bool empty_ok) const {
+    if (n == 0 && empty_ok) return;
+    if (k > 0) {
+      const std::size_t want = ref ? k * ref_n : k;
+      if (n != want) {
+        std::string per = ref ? " (" + std::to_string(k) + " per name of '" + ref + "', which has " +
+                                    std::to_string(ref_n) + ")"
+                              : "";
+        fail(name, std::to_string(n) + " values, expected " + std::to_string(want) + per);
+      }
+    }
+    if (multiple_of > 1 && n % multiple_of)
+      fail(name, std::to_string(n) + " values, not a multiple of " + std::to_string(multiple_of));
   }
 
   template <class Out>
@@ -266,7 +290,7 @@ class Reader {
     return v;
   }
   double header_float(const char* name) const {
-    FieldSpec f{name, FieldType::Float, true};
+    FieldSpec f{name, FieldType::Float, true, true};  // the stamp: schema header `finite: true`
     double v = 0;
     convert(f, header(name), v);
     return v;
@@ -289,7 +313,10 @@ class Reader {
   void convert(const FieldSpec& f, const msgpack::object& o, double& out) const {
     switch (o.type) {
       case msgpack::type::FLOAT32:
-      case msgpack::type::FLOAT64: out = o.via.f64; return;
+      case msgpack::type::FLOAT64:
+        out = o.via.f64;
+        if (f.finite && !std::isfinite(out)) fail(f.name, nonfinite_repr(out) + " is not finite");
+        return;
       case msgpack::type::POSITIVE_INTEGER: out = static_cast<double>(o.via.u64); return;  // widened
       case msgpack::type::NEGATIVE_INTEGER: out = static_cast<double>(o.via.i64); return;
       default: wrong(f, o);
@@ -320,6 +347,11 @@ class Reader {
 #else
     if (n) std::memcpy(out.data(), o.via.bin.ptr, n);  // the wire is little-endian float64, like this host
 #endif
+    if (f.finite)
+      for (std::size_t i = 0; i < out.size(); ++i)
+        if (!std::isfinite(out[i]))
+          fail(f.name, "value " + std::to_string(i) + " of " + std::to_string(out.size()) + " is " +
+                           nonfinite_repr(out[i]) + ", not finite");
   }
 
   void convert(const FieldSpec& f, const msgpack::object& o, std::vector<std::string>& out) const {
