@@ -10,11 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-
-def debugging() -> bool:
-    """`--debug` was given (main() sets GAMBOL_DEBUG): a command that prints its own one-line errors re-raises
-    instead, so the traceback shows."""
-    return os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
+from gambol.debug import debugging
 
 
 def shipped_launch_files() -> dict[str, str]:

@@ -32,6 +32,7 @@ from typing import Any, ClassVar
 from gambol import params as params_mod
 from gambol import trace
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
+from gambol.debug import debugging, one_line, raised_at
 from gambol.params import Param
 
 __all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "Placement", "spin_setting"]
@@ -353,6 +354,7 @@ class Node:
         self._running = True
         self._status = "configuring"
         self._callback_errors = 0
+        self._callback_seen: dict[tuple[str, str, str], int] = {}  # (callback, type, where) -> times
         self._pending: list[tuple[str, dict[str, Any]]] = []
         self._given_up: dict[tuple[str, str], int] = {}  # lockstep barrier keys given up on, at which seq
         self.report: dict[str, Any] = {}  # node-specific results, copied into the run report
@@ -488,11 +490,21 @@ class Node:
             else:
                 self.on_message(topic, msg)
         except Exception as exc:  # a node's bug must not kill the graph: report it and go on
-            self._callback_errors += 1
-            tb = traceback.format_exc()
-            self.log.error("callback on topic '%s' raised:\n%s", topic, tb)
-            if self._callback_errors <= 20:
-                self.event("error", message=f"{type(exc).__name__}: {exc}", topic=topic, traceback=tb[-2000:])
+            self._callback_failed(f"callback on topic '{topic}'", exc, "", topic=topic)
+
+    def _callback_failed(self, what: str, exc: Exception, prefix: str, **data: Any) -> None:
+        """A callback raised: counted; one log line for each distinct error (its type and where it was raised),
+        then one per 1000 repeats (the same bug raises every tick); the traceback in the log only with --debug,
+        in the first 20 `error` events always (the run report keeps them)."""
+        self._callback_errors += 1
+        tb = traceback.format_exc()
+        key = (what, type(exc).__name__, raised_at(exc))  # the same bug, whatever its message says this time
+        n = self._callback_seen[key] = self._callback_seen.get(key, 0) + 1
+        if n == 1 or n % 1000 == 0:
+            again = f" ({n} times)" if n > 1 else ""
+            self.log.error("%s raised %s%s%s", what, one_line(exc), again, "\n" + tb if debugging() else "")
+        if self._callback_errors <= 20:
+            self.event("error", message=f"{prefix}{type(exc).__name__}: {exc}", traceback=tb[-2000:], **data)
 
     def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
         """Honour the barrier: wait for what the state says was published before it, then deliver in order."""
@@ -647,10 +659,7 @@ class Node:
                 try:
                     self.update(now)
                 except Exception as exc:
-                    self._callback_errors += 1
-                    self.log.error("update raised:\n%s", traceback.format_exc())
-                    if self._callback_errors <= 20:
-                        self.event("error", message=f"update: {type(exc).__name__}: {exc}")
+                    self._callback_failed("update", exc, "update: ")
                 next_update = max(next_update + period, now) if period else float("inf")
             if now >= self._next_hb:
                 self._heartbeat()
@@ -664,6 +673,10 @@ class Node:
             trace.dump(self.id)
             self.shutdown()
             self.bus.close()
+        if self._callback_errors and not self.exit_code:
+            # it kept running, but a callback that raised is a bug the run must not pass over: the node fails
+            self.log.error("%d callback error(s) in this run: exit 1", self._callback_errors)
+            return 1
         return self.exit_code
 
     def wait_subscribers(self, expect: dict[str, int], timeout_s: float) -> dict[str, int]:

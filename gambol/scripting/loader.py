@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import builtins
 import inspect
-import os
 import signal
 import threading
 import traceback
@@ -17,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+
+from gambol.debug import debugging
 
 
 class ScriptError(Exception):
@@ -46,11 +47,6 @@ def script_location(tb: TracebackType | None, path: Path) -> str:
     if frames:
         return f"{frames[-1].filename}:{frames[-1].lineno}"
     return target
-
-
-def debugging() -> bool:
-    """`--debug` / GAMBOL_DEBUG=1: error reports carry the full traceback, the toolkit's own frames included."""
-    return os.environ.get("GAMBOL_DEBUG", "") not in ("", "0")
 
 
 def script_fault(exc: BaseException, worker: bool = False) -> bool:
