@@ -743,7 +743,11 @@ class Bus:
         st.malformed += 1
         st.dropped += 1
         if st.malformed <= 5 or st.malformed % 1000 == 0:
-            log.warning("%s: dropped a malformed message (%d so far): %s", self.node_id, st.malformed, reason)
+            # who sent it is the connection it came in on (a malformed message's own `source` proves nothing)
+            conn = self._cur
+            sender = "" if conn is None else f" from {conn.peer or 'an unnamed peer'} ({conn.endpoint})"
+            log.warning("%s: dropped a malformed message%s (%d so far): %s", self.node_id, sender, st.malformed,
+                        reason)
         self.errors.append(reason)
         del self.errors[:-50]
 

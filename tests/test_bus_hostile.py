@@ -288,3 +288,20 @@ def test_a_lying_participant_does_not_freeze_the_others(tmp_path: Path, launch) 
     assert m["lockstep_refused_claims"]["liar"] >= 2
     assert any(e.get("kind") == "error" and e.get("node") == "liar" and "claiming 'commands'" in e["message"]
                for e in rep["events"])
+
+
+def test_a_malformed_message_is_logged_naming_the_connection_it_came_in_on(tmp: Path, caplog) -> None:
+    """A malformed message's `source` proves nothing: the log names the peer whose connection carried it."""
+    ep = f"ipc://{tmp}/p.pub"
+    pub = Bus("alice", ep, policies={"x": "queued"})
+    sub = Bus("s", None, {"x": [ep]}, peers={"alice": ep})
+    try:
+        assert not pub.wait_subscribers({"x": 1}, 10)
+        caplog.set_level(logging.WARNING, logger="gambol.bus")
+        pub.pub.send_multipart((b"x", b"\xc1 not msgpack"))
+        _until(lambda: sub.stats["x"].malformed == 1, [sub])
+        lines = [r.getMessage() for r in caplog.records if "malformed" in r.getMessage()]
+        assert len(lines) == 1 and f"from alice ({ep})" in lines[0], lines
+    finally:
+        sub.close()
+        pub.close()
