@@ -57,6 +57,35 @@ def load_pose_library(character: str, joint_names: list[str], files: list[PoseFi
     return lib.load_parsed(files)
 
 
+def check_hold_params(params: dict[str, Any]) -> None:
+    """Before anything starts (gambol launch): the character's pose files read and `pose` among their poses.
+    Only the names are checked (the joints are the sim's, known at the first state); a pose file that cannot be
+    read, or an unknown character, is refused with its own words. Raises ValueError with ``path`` (the param)."""
+    from gambol.sim.poses import PoseLibrary, UnknownPoseError
+
+    files = read_pose_library(str(params["character"]))
+    names: set[str] = set()
+    for f in files:
+        if f.error is not None:
+            raise _HoldParamError(("character",), str(f.error))
+    for layer in sorted({f.layer for f in files}):
+        lib, raw = PoseLibrary([], np.zeros(0), np.zeros(0), {}), {}   # names only: no joints needed
+        try:
+            for f in (f for f in files if f.layer == layer):
+                lib._collect(f.data, f.path, raw)
+        except ValueError as exc:
+            raise _HoldParamError(("character",), str(exc)) from None
+        names.update(raw)
+    if params["pose"] not in names:
+        raise _HoldParamError(("pose",), str(UnknownPoseError(str(params["pose"]), sorted(names))))
+
+
+class _HoldParamError(ValueError):
+    def __init__(self, path: tuple[str, ...], message: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class HoldPose(Controller):
     name = "hold"
 

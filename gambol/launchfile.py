@@ -217,6 +217,63 @@ def _standby_spec(primary: NodeSpec, nd: LineDict, seen: dict[str, int]) -> tupl
     return spec, where
 
 
+def _raised_at(exc: BaseException) -> str:
+    """``FILE:LINE: `` of where ``exc`` was raised (its innermost frame outside the import machinery)."""
+    import traceback
+
+    if isinstance(exc, SyntaxError) and exc.filename:
+        return f"{exc.filename}:{exc.lineno or 0}: "
+    frames = [f for f in traceback.extract_tb(exc.__traceback__) if not f.filename.startswith("<frozen")
+              and "importlib" not in Path(f.filename).parts]
+    return f"{frames[-1].filename}:{frames[-1].lineno}: " if frames else ""
+
+
+def _load_node(modname: str, where: str) -> tuple[type, dict[str, Any]]:
+    """The node class of ``modname`` and its description. Whatever its module does at import (raises, exits,
+    recurses) is one line naming the module's file and line, never a traceback (``--debug`` shows it)."""
+    from gambol.cli import debugging
+
+    try:
+        cls = load_node_class(modname)
+    except ModuleNotFoundError as exc:
+        missing = exc.name or ""
+        target = resolve_module(modname)
+        if missing and (target == missing or target.startswith(missing + ".")):   # the node's module itself
+            raise LaunchError(f"{where}: unknown node '{modname}' ({exc})") from None
+        if debugging():
+            raise
+        raise LaunchError(f"{where}: cannot load node '{modname}': {_raised_at(exc)}{exc}") from None
+    except (ImportError, AttributeError) as exc:
+        if debugging():
+            raise
+        raise LaunchError(f"{where}: cannot load node '{modname}': {exc}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # noqa: BLE001 - the module's own code failed at import (SystemExit too)
+        if debugging():
+            raise
+        text = " ".join(str(exc.msg if isinstance(exc, SyntaxError) else exc).split())
+        text = text if len(text) <= 300 else text[:297] + "..."
+        raise LaunchError(f"{where}: cannot load node '{modname}': {_raised_at(exc)}{type(exc).__name__}"
+                          f"{': ' + text if text else ''}") from None
+    params = getattr(cls, "PARAMS", None)
+    if not isinstance(params, dict):
+        raise LaunchError(f"{where}: node '{modname}': PARAMS must be a mapping NAME: Param(...), got "
+                          f"{type(params).__name__}")
+    for name, param in params.items():
+        if not isinstance(name, str) or not isinstance(param, params_mod.Param):
+            raise LaunchError(f"{where}: node '{modname}': PARAMS[{name!r}] must be a Param(type, default, doc), "
+                              f"got {type(param).__name__} ({param!r:.60})")
+    try:
+        desc = cls.describe()
+    except Exception as exc:  # noqa: BLE001 - a node class of the user's that cannot describe itself
+        if debugging():
+            raise
+        raise LaunchError(f"{where}: node '{modname}': cannot describe itself: {_raised_at(exc)}"
+                          f"{type(exc).__name__}: {exc}") from None
+    return cls, desc
+
+
 def _describe_exec(path: str, where: str) -> dict[str, Any]:
     try:
         out = subprocess.run([path, "--describe"], capture_output=True, text=True, timeout=20)
@@ -249,11 +306,27 @@ def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Para
 
 
 class Overrides(dict):
-    """``--set`` overrides grouped by node; ``args[(node, param)]`` is the argument that gave each (for errors)."""
+    """``--set`` overrides grouped by node; ``args[(node, param)]`` is the argument that gave each (for errors).
+
+    A command that builds its launch file from its own options (gambol studio) passes them here with `add`,
+    naming the option as the origin (``--port 99999``): a bad value is then blamed on that option, not on a
+    line of a file the user never wrote."""
 
     def __init__(self) -> None:
         super().__init__()
         self.args: dict[tuple[str, str], str] = {}
+        self.origins: dict[tuple[str, str], str] = {}
+
+    def add(self, node_id: str, param: str, value: Any, origin: str) -> None:
+        """Override ``node_id.param`` with ``value``; errors name ``origin`` (say, ``--port 99999``) verbatim."""
+        self.setdefault(node_id, {})[param] = value
+        self.origins[(node_id, param)] = origin
+
+    def label(self, node_id: str, param: str) -> str:
+        """How an error names the override of ``node_id.param``."""
+        if (node_id, param) in self.origins:
+            return self.origins[(node_id, param)]
+        return f"--set {self.args.get((node_id, param), f'{node_id}.{param}=...')!r}"
 
 
 def parse_set(items: list[str]) -> Overrides:
@@ -297,10 +370,18 @@ def _finite_number(doc: LineDict, key: str, what: str, *, positive: bool = True)
     return float(value)
 
 
+# The longest run a launch file's `duration:`, `--duration` or the sim's `duration` param may ask for: 1e6
+# simulated seconds (11.6 days; at 500 Hz, 5e8 physics steps). More is a typo, or a number that would print
+# with 300 digits in the run's summary.
+MAX_DURATION = 1e6
+
+
 def check_duration(value: float | None, where: str = "--duration") -> float | None:
-    """A duration given on the command line: finite and > 0."""
+    """A duration given on the command line: finite, > 0 and at most MAX_DURATION."""
     if value is not None and not (math.isfinite(value) and value > 0):
         raise LaunchError(f"{where} {value:g}: the duration must be a finite number of seconds > 0")
+    if value is not None and value > MAX_DURATION:
+        raise LaunchError(f"{where} {value:g}: the duration is at most {MAX_DURATION:g} simulated seconds")
     return value
 
 
@@ -336,14 +417,48 @@ def _line_at(params: Any, path: tuple[Any, ...], default: int) -> int:
 
 
 def _blame(param: str | None, path: tuple[Any, ...], nd: LineDict, mine: dict[str, Any],
-           set_args: dict[tuple[str, str], str], file: Path) -> str:
-    """Where a node's bad param came from: its `--set` argument, or its line in the launch file."""
+           labels: Overrides, file: Path) -> str:
+    """Where a node's bad param came from: its `--set` argument (or the option that gave it), or its line in
+    the launch file."""
     node_id, pmap = nd.get("id"), nd.get("params")
     if param in mine:
-        return f"--set {set_args.get((node_id, param), f'{node_id}.{param}=...')!r}"
+        return labels.label(str(node_id), param)
     if param is not None and isinstance(pmap, LineDict) and param in pmap:
         return f"{file}:{_line_at(pmap, (param, *path), nd.line_of('params'))}"
     return nd.where("params" if "params" in nd else "node")
+
+
+def _culprit(check: Any, check_kw: dict[str, Any], spec: dict[str, params_mod.Param], base: dict[str, Any],
+             mine: dict[str, Any]) -> str | None:
+    """The override that makes a node's `check` fail, when the params without the overrides pass it (None:
+    they fail alone, the file is to blame). Run only on the error path."""
+
+    def fails(given: dict[str, Any]) -> bool:
+        try:
+            check(params_mod.resolve(spec, given), **check_kw)
+        except params_mod.ParamError:
+            return False     # not the check's failure (a required param only an override gives)
+        except Exception:  # noqa: BLE001 - any failure of the check: what the launch error reported
+            return True
+        return False
+
+    if fails(base):
+        return None
+    for name in mine:
+        if fails({**base, name: mine[name]}):
+            return name
+    return next(iter(mine))     # only together: the first of them
+
+
+def _takes(func: Any, keyword: str) -> bool:
+    """``func`` accepts the keyword argument (a node's `check` may take `launch_file`, to find files relative
+    to it)."""
+    import inspect
+
+    try:
+        return keyword in inspect.signature(func).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 def _list_of_names(nd: LineDict, key: str, what: str) -> list[str]:
@@ -449,7 +564,9 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
     nodes_raw = doc.get("nodes")
     if not isinstance(nodes_raw, list) or not nodes_raw:
         raise LaunchError(f"{doc.where('nodes')}: 'nodes' must be a non-empty list")
-    set_args = dict(getattr(overrides, "args", {}) or {})
+    labels = Overrides()
+    labels.args.update(getattr(overrides, "args", {}) or {})
+    labels.origins.update(getattr(overrides, "origins", {}) or {})
     overrides = {k: dict(v) for k, v in (overrides or {}).items()}
     transport = doc.get("transport", "ipc")
     if transport not in ("ipc", "tcp"):
@@ -484,13 +601,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             if not all(part.isidentifier() for part in modname.replace(":", ".").split(".")):
                 raise LaunchError(f"{nd.where('node')}: node '{modname}' is not a module name like sim or "
                                   "my_pkg.my_node[:Class]")
-            try:
-                cls = load_node_class(modname)
-            except ModuleNotFoundError as exc:
-                raise LaunchError(f"{nd.where('node')}: unknown node '{modname}' ({exc})") from None
-            except (ImportError, AttributeError) as exc:
-                raise LaunchError(f"{nd.where('node')}: cannot load node '{modname}': {exc}") from None
-            desc = cls.describe()
+            cls, desc = _load_node(modname, nd.where("node"))
             spec = cls.PARAMS
             argv = [sys.executable, "-m", "gambol.runner", modname if ":" in modname else resolve_module(modname)]
             executable = argv[-1]
@@ -516,7 +627,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                   filed: dict = filed) -> str:
             if param in filed and param not in mine:  # from a params file: its line
                 return filed[param][1]
-            return _blame(param, path, nd, mine, set_args, file)
+            return _blame(param, path, nd, mine, labels, file)
 
         try:
             resolved = params_mod.resolve(spec, given)
@@ -524,12 +635,22 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             raise LaunchError(f"{blame(exc.param)}: node '{node_id}': {exc}") from None
         check = getattr(cls, "check", None) if "node" in nd else None
         if callable(check):  # a node may validate its files (poses, sequences, mappings) before anything starts
+            check_kw = {"launch_file": str(file)} if _takes(check, "launch_file") else {}
             try:
-                check(resolved)
+                check(resolved, **check_kw)
             except RecursionError:
                 raise LaunchError(f"{blame(None)}: node '{node_id}': a param nests too deeply") from None
             except Exception as exc:
                 path = tuple(getattr(exc, "path", ()) or ())
+                if not (path and isinstance(path[0], str)):
+                    path = ()
+                if mine and (not path or path[0] not in mine):
+                    # the check named no param, or one the overrides did not set: an override may still be the
+                    # cause (a --set scene that breaks the world): the params without it tell
+                    culprit = _culprit(check, check_kw, spec, {k: v for k, v in given.items() if k not in mine},
+                                       mine)
+                    if culprit is not None:
+                        path = (culprit,)
                 where = blame(path[0], path[1:]) if path else blame(None)
                 message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
                 raise LaunchError(f"{where}: node '{node_id}': {message}") from None
@@ -570,9 +691,12 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
         raise LaunchError(f"{where}: params file: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
     if overrides:
         bad = sorted(overrides)[0]
-        arg = set_args.get((bad, sorted(overrides[bad])[0]), f"{bad}.…")
-        raise LaunchError(f"--set {arg!r}: no node '{bad}' in {file} (nodes: {', '.join(seen)})")
+        raise LaunchError(f"{labels.label(bad, sorted(overrides[bad])[0])}: no node '{bad}' in {file} "
+                          f"(nodes: {', '.join(seen)})")
     duration = None if doc.get("duration") is None else _finite_number(doc, "duration", "simulated seconds")
+    if duration is not None and duration > MAX_DURATION:
+        raise LaunchError(f"{doc.where('duration')}: duration is at most {MAX_DURATION:g} simulated seconds, "
+                          f"got {duration:g}")
     settings = {k: _finite_number(doc, k, "wall seconds") for k in ("lockstep_timeout_s", "handshake_timeout_s",
                                                                   "heartbeat_s", "peer_timeout_s") if k in doc}
     for key in ("name", "description", "host"):

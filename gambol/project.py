@@ -34,6 +34,28 @@ def use_project(folder: str | Path | None) -> Path | None:
     return path
 
 
+LAYER_DIRS = ("poses", "sequences", "launch")
+
+
+def check_project(folder: str | Path, origin: str, must_exist: bool = True) -> Path:
+    """A project folder named by the user (``origin``: `--project DIR` or `GAMBOL_PROJECT=DIR`), resolved.
+    Raises ValueError, naming the origin, for a folder that does not exist (unless ``must_exist`` is false: the
+    studio makes it when it first saves), a file, or a `poses`, `sequences` or `launch` in it that is not a
+    folder: a mistyped path would otherwise leave the project silently out."""
+    path = Path(folder).expanduser().resolve()
+    if not path.exists():
+        if must_exist:
+            raise ValueError(f"{origin}: no such folder")
+        return path
+    if not path.is_dir():
+        raise ValueError(f"{origin}: not a folder (a project folder holds poses/, sequences/, launch/)")
+    for name in LAYER_DIRS:
+        sub = path / name
+        if sub.exists() and not sub.is_dir():
+            raise ValueError(f"{origin}: {sub} is not a folder (the project's {name} live in a folder of that name)")
+    return path
+
+
 def pose_dir(character: str, project: Path | None = None) -> Path | None:
     """Where the project keeps the poses of ``character`` (it may not exist yet)."""
     root = project or project_dir()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,12 @@ class YamlError(ValueError):
 # returned (see `loads`). tests/test_yamlio.py checks that both bases agree, line bookkeeping included.
 REFERENCE_BASE: type = yaml.SafeLoader
 FAST_BASE: type | None = getattr(yaml, "CSafeLoader", None) if getattr(yaml, "__with_libyaml__", False) else None
+
+
+# YAML 1.1 (PyYAML) reads a float only with a dot and a signed exponent: `1.0e+300` is a number, `1e300`,
+# `1.5e3` and `1e-3` are strings. YAML 1.2 (and every user) reads them all as numbers: so do we, in every file
+# and `--set` value (a param that wants a number then gets one; before, the same value was refused as a string).
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
 
 
 def _loader(file: str, base: type = REFERENCE_BASE) -> type:
@@ -105,6 +112,7 @@ def _loader(file: str, base: type = REFERENCE_BASE) -> type:
         lst.lines = [v.start_mark.line + 1 for v in node.value]
         return lst
 
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789."))
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, sequence)
     return Loader
@@ -160,10 +168,50 @@ def loads(text: str, file: str = "<string>") -> Any:
     return loads_with(REFERENCE_BASE, text, file)
 
 
+# The largest YAML file `load` reads (launch files, params files, poses, sequences): the shipped ones are a few
+# kB, a whole pose library well under 1 MiB. Bigger is a mistake (a log, a disk image), refused before reading.
+MAX_FILE_BYTES = 16 * 1024 * 1024
+
+
+def read_text_file(path: str | Path, max_bytes: int = MAX_FILE_BYTES, what: str = "YAML") -> str:
+    """The text of a regular file of at most ``max_bytes``. A FIFO, a device (/dev/zero), a socket or a folder
+    is refused without reading (a FIFO would block, a device never end), and so is a bigger file, naming it."""
+    import os
+    import stat
+
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except OSError as exc:
+        raise YamlError(f"{p}: cannot read: {exc.strerror}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise YamlError(f"{p}: a folder, not a {what} file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode)
+                or stat.S_ISBLK(st.st_mode) else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise YamlError(f"{p}: {kind}, not a {what} file (only regular files are read)")
+    if st.st_size > max_bytes:
+        raise YamlError(f"{p}: {st.st_size} bytes, more than a {what} file may hold ({max_bytes // (1024 * 1024)} "
+                        "MiB)")
+    try:
+        with open(p, "rb") as f:   # no more than the cap, even if the file grows meanwhile
+            data = f.read(max_bytes + 1)
+    except OSError as exc:
+        raise YamlError(f"{p}: cannot read: {exc.strerror}") from None
+    if len(data) > max_bytes:
+        raise YamlError(f"{p}: more than a {what} file may hold ({max_bytes // (1024 * 1024)} MiB)")
+    try:
+        # universal newlines, as Path.read_text: a CRLF file parses (and counts lines) as before
+        return data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")
+    except UnicodeDecodeError as exc:
+        raise YamlError(f"{p}: not a YAML text file (byte {exc.object[exc.start]:#04x} at {exc.start} is not "
+                        "UTF-8)") from None
+
+
 def load(path: str | Path) -> Any:
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text_file(p)
     except OSError as exc:
         raise YamlError(f"{p}: cannot read: {exc.strerror}") from None
     except UnicodeDecodeError as exc:

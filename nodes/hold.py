@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from gambol.control import Controller, ControllerNode
-from gambol.hold import HoldPose, load_pose_library, read_pose_library
+from gambol.hold import HoldPose, check_hold_params, load_pose_library, read_pose_library
 from gambol.node import Param
 
 __all__ = ["HoldNode", "HoldPose", "load_pose_library", "read_pose_library", "NODE"]
@@ -20,6 +20,11 @@ class HoldNode(ControllerNode):
         "expiry": Param("float", 0.3, "seconds until the targets lapse unless renewed", min=0.0),
         "every": Param("int", 1, "send every N control ticks", min=1),
     }
+
+    @classmethod
+    def check(cls, params: dict) -> None:
+        """Before anything starts (gambol launch): `pose` is one of the character's poses."""
+        check_hold_params(params)
 
     def make_controller(self) -> Controller:
         p = self.params

@@ -16,6 +16,7 @@ See docs/scripting.md.
 
 from __future__ import annotations
 
+import ast
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,89 @@ from gambol.scripting.loader import ScriptError
 from gambol.scripting.mirror import ModelMirror
 
 SPEC_KEYS = {"file", "class", "character", "name", "params", "active"}
+SPEC_TYPES = {"class": (str, "a class name"), "character": (str, "a character name"), "name": (str, "a name"),
+              "params": (dict, "a mapping NAME: VALUE"), "active": (bool, "true or false")}
+
+
+class SpecError(ValueError):
+    """A bad controller entry; ``path`` is where it is in the params (`gambol launch` names its line)."""
+
+    def __init__(self, message: str, path: tuple[Any, ...]) -> None:
+        super().__init__(message)
+        self.path = path
+
+
+def _top_level_names(tree: ast.Module) -> set[str] | None:
+    """Names a script binds at module level (classes, assignments, imports); None when a `from x import *`
+    makes that unknowable."""
+    names: set[str] = set()
+
+    def visit(node: ast.AST) -> bool:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+                names.add(child.name)
+                continue
+            if isinstance(child, ast.Lambda):
+                continue
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                for alias in child.names:
+                    if alias.name == "*":
+                        return False
+                    names.add((alias.asname or alias.name).split(".")[0])
+            elif isinstance(child, ast.Name) and isinstance(child.ctx, ast.Store):
+                names.add(child.id)
+            if not visit(child):
+                return False
+        return True
+
+    return names if visit(tree) else None
+
+
+def _check_class(path: Path, cls: str, where: str, at: tuple[Any, ...]) -> None:
+    """`class:` names a class the script defines: checked from its text, without running it (a script that does
+    not parse is left to the host, which reports it and loads it once it is fixed)."""
+    try:
+        tree = ast.parse(path.read_bytes(), str(path))
+    except (SyntaxError, ValueError, OSError, RecursionError):
+        return
+    names = _top_level_names(tree)
+    if names is not None and cls not in names:
+        classes = sorted(n.name for n in tree.body if isinstance(n, ast.ClassDef))
+        raise SpecError(f"{where}: no class {cls!r} in {path} (classes: {', '.join(classes) or 'none'})",
+                        (*at, "class"))
+
+
+def controller_specs(entries: list[Any], key: str, bases: list[Path], active: bool,
+                     check_classes: bool = False) -> list[ControllerSpec]:
+    """The `controllers` / `library` entries as specs; SpecError (a ValueError) names the first bad one."""
+    out = []
+    for i, raw in enumerate(entries):
+        where = f"param '{key}'[{i}]"
+        if isinstance(raw, str):
+            raw = {"file": raw}
+        if not isinstance(raw, dict) or "file" not in raw:
+            raise SpecError(f"{where}: each controller is {{file, class, character, name, params}}, got {raw!r}",
+                            (key, i))
+        unknown = sorted(set(raw) - SPEC_KEYS, key=str)
+        if unknown:
+            raise SpecError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(SPEC_KEYS))})",
+                            (key, i, unknown[0]))
+        if not isinstance(raw["file"], str) or not raw["file"]:
+            raise SpecError(f"{where}: 'file' must be a script path, got {raw['file']!r}", (key, i, "file"))
+        for k, (typ, what) in SPEC_TYPES.items():
+            if raw.get(k) is not None and not isinstance(raw[k], typ):
+                raise SpecError(f"{where}: '{k}' must be {what}, got {raw[k]!r}", (key, i, k))
+        try:
+            path = resolve_script(raw["file"], bases)
+        except ScriptError as exc:
+            raise SpecError(f"{where}: {exc}", (key, i, "file")) from None
+        if not path.is_file():
+            raise SpecError(f"{where}: controller script {raw['file']!r} not found", (key, i, "file"))
+        if check_classes and raw.get("class"):
+            _check_class(path, raw["class"], where, (key, i))
+        out.append(ControllerSpec(path, raw.get("class"), str(raw.get("character", "")), str(raw.get("name", "")),
+                                  dict(raw.get("params") or {}), bool(raw.get("active", active)), where))
+    return out
 
 
 class ScriptsNode(ControllerNode):
@@ -57,37 +141,31 @@ class ScriptsNode(ControllerNode):
     INPUTS = {"state": True, "events": False, "commands": False, "actions": False}
     OUTPUTS = {"targets": QUEUED, "physics": QUEUED, "attach": QUEUED, "commands": QUEUED}
 
+    @classmethod
+    def check(cls, params: dict[str, Any], launch_file: str | None = None) -> None:
+        """Before anything starts (gambol launch): each controller entry's shape, that its script exists and
+        that the class it names is defined there."""
+        bases = cls._bases_for(launch_file, params["search"])
+        for key, active in (("controllers", True), ("library", False)):
+            controller_specs(params[key], key, bases, active, check_classes=True)
+
+    @staticmethod
+    def _bases_for(launch: str | None, search: list[Any]) -> list[Path]:
+        bases: list[Path] = []
+        if launch:
+            bases += [Path(launch).resolve().parent, Path(launch).resolve().parent.parent]
+        bases += [Path(str(p)) for p in search]
+        bases += [controllers_dir(), controllers_dir().parent, Path.cwd()]
+        return bases
+
     def _sim_params(self) -> dict[str, Any]:
         return dict(self.config.get("sim_params") or {})
 
     def _bases(self) -> list[Path]:
-        bases: list[Path] = []
-        launch = self.config.get("launch_file")
-        if launch:
-            bases += [Path(launch).resolve().parent, Path(launch).resolve().parent.parent]
-        bases += [Path(p) for p in self.params["search"]]
-        bases += [controllers_dir(), controllers_dir().parent, Path.cwd()]
-        return bases
+        return self._bases_for(self.config.get("launch_file"), self.params["search"])
 
     def _specs(self, key: str, active: bool) -> list[ControllerSpec]:
-        out = []
-        bases = self._bases()
-        for i, raw in enumerate(self.params[key]):
-            where = f"param '{key}'[{i}]"
-            if isinstance(raw, str):
-                raw = {"file": raw}
-            if not isinstance(raw, dict) or "file" not in raw:
-                raise ValueError(f"{where}: each controller is {{file, class, character, name, params}}, got {raw!r}")
-            unknown = sorted(set(raw) - SPEC_KEYS)
-            if unknown:
-                raise ValueError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(sorted(SPEC_KEYS))})")
-            try:
-                path = resolve_script(raw["file"], bases)
-            except ScriptError as exc:
-                raise ValueError(f"{where}: {exc}") from None
-            out.append(ControllerSpec(path, raw.get("class"), str(raw.get("character", "")), str(raw.get("name", "")),
-                                      dict(raw.get("params") or {}), bool(raw.get("active", active)), where))
-        return out
+        return controller_specs(self.params[key], key, self._bases(), active)
 
     def make_controller(self) -> ScriptHost:
         p = self.params

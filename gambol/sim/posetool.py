@@ -391,7 +391,13 @@ def run(args: argparse.Namespace) -> int:
         text += "".join(f"\nwarning: {m}" for m in w.poses.warnings)
         _print({"poses": rows, "warnings": w.poses.warnings}, as_json, text)
     elif cmd == "ik":
-        text, info = ik_pose(args.name, args.effector, args.target, base=args.base, character=args.character)
+        if not all(math.isfinite(x) for x in args.target):   # a nan/inf target would be solved into .nan angles
+            raise ValueError(f"--target {' '.join(f'{x:g}' for x in args.target)}: the target must be three finite "
+                             "numbers X Y Z (m, world frame)")
+        try:
+            text, info = ik_pose(args.name, args.effector, args.target, base=args.base, character=args.character)
+        except KeyError as exc:     # an unknown effector or base pose: its own words, not the KeyError's repr
+            raise ValueError(str(exc.args[0]) if exc.args else str(exc)) from None
         if args.out:
             out = Path(args.out)
             if out.exists() and not args.force:
