@@ -11,6 +11,7 @@ import sys
 import urllib.error
 import urllib.request
 
+import pytest
 from studio_support import end, gambol_cmd, need_browser, wait_for
 
 
@@ -82,3 +83,17 @@ def test_studio_over_a_launch_file_runs_its_nodes_too(tmp_path):
         assert cfg["params"]["mode"] == "off"   # the walk shows; the animator turns the preview on
     finally:
         end(proc)
+
+
+@pytest.mark.parametrize("option, says", [
+    (["--port", "99999"], "--port 99999: node 'studio': param 'port': 99999 is above the maximum 65535"),
+    (["--character", "nobody"], "--character nobody: node 'sim': unknown character 'nobody'"),
+    (["--scene", "nowhere"], "--scene nowhere: node 'sim': unknown scene 'nowhere'"),
+])
+def test_a_bad_studio_option_is_blamed_on_the_option(tmp_path, option, says):
+    # the studio writes a launch file from its options: an error names the option, not that temporary file
+    out = subprocess.run(gambol_cmd("studio", "--project", str(tmp_path), "--no-browser", "--duration", "1",
+                                    *option), capture_output=True, text=True, timeout=120,
+                         env=dict(os.environ, GAMBOL_PROJECT=""))
+    assert out.returncode == 2, out.stderr
+    assert says in out.stderr and "studio.yaml" not in out.stderr, out.stderr

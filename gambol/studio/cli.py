@@ -85,6 +85,20 @@ def project_poses_load(character: str, project: Path) -> bool:
             os.environ["GAMBOL_PROJECT"] = saved
 
 
+def studio_overrides(args: argparse.Namespace) -> Any:
+    """The studio's own options as overrides of the launch file it writes, so that a bad value is blamed on the
+    option (``--port 99999``), not on a line of that temporary file."""
+    from gambol.launchfile import Overrides
+
+    ov = Overrides()
+    ov.add("studio", "port", int(args.port), f"--port {args.port}")
+    if not args.launch:  # with a LAUNCH file its sim's character and scene are the file's
+        for node in ("sim", "studio"):
+            ov.add(node, "character", args.character, f"--character {args.character}")
+            ov.add(node, "scene", args.scene, f"--scene {args.scene}")
+    return ov
+
+
 def run(args: argparse.Namespace) -> int:
     from gambol import launchfile, supervisor
     from gambol.project import project_dir, use_project
@@ -98,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
         lf.write_text(yaml.safe_dump(spec, sort_keys=False))
         if not project_poses_load(args.character, project):
             use_project(None)   # checked against the shipped poses, as the sim will start (studio_graph_spec)
-        graph = launchfile.load(lf, {}, lockstep=None)
+        graph = launchfile.load(lf, studio_overrides(args), lockstep=None)
         use_project(project)
         launchfile.check_duration(args.duration)
     except (launchfile.LaunchError, ValueError) as exc:
