@@ -367,3 +367,27 @@ def test_hostile_scripts_in_a_graph_fault_alone_and_the_host_ends(hostile_run):
     assert not [e for e in over if e["controller"] == "Quiet" and e["t"] >= hang_at], over
     # the sim took the layer's targets throughout: the bad offset never reached it
     assert not [e for e in ev if e["source"] == "sim" and e["kind"] == "error" and e.get("topic") == "targets"]
+
+
+def test_a_script_that_cannot_load_at_start_fails_the_run_naming_its_file(launch, tmp_path):
+    # the host runs on (a fixed file is loaded by hot reload), but the run says the controller failed
+    bad = tmp_path / "syntax.py"
+    bad.write_text("class Bad\n    def step(self):\n        pass\n")
+    graph = tmp_path / "bad.yaml"
+    graph.write_text(textwrap.dedent(f"""\
+        name: badscript
+        duration: 0.5
+        nodes:
+          - id: sim
+            node: sim
+            params: {{scene: flat, initial_pose: Stand, seed: 0}}
+          - id: scripts
+            node: scripts
+            params: {{controllers: [{{file: {bad}}}]}}
+        """))
+    run = launch(str(graph), "--headless", "--lockstep")
+    assert run.wait(120) == 1, run.output()
+    failed = run.report()["failed_controllers"]
+    assert [(c["controller"], c["reason"]) for c in failed] == [("syntax", "load")], failed
+    out = run.output()
+    assert "Traceback" not in out and "syntax.py:1" in out, out[-3000:]

@@ -215,9 +215,11 @@ class ScriptHost(Controller):
             self._check_character(spec)
             slot = self._new_slot(spec)
             if spec.active and not self._load(slot):
-                # reported; the host runs on and loads the script once its file is fixed (hot reload)
+                # reported; the host runs on and loads the script once its file is fixed (hot reload). It failed:
+                # said as a controller's fault (the run's failed_controllers, its exit code), not only logged
                 slot.status = "error"
                 slot.bad_mtime = _mtime(spec.file)
+                self._event("controller", controller=slot.name, what="failed", reason="load", file=str(spec.file))
 
     # ---- set-up ----------------------------------------------------------------------------------------
     def _check_character(self, spec: ControllerSpec) -> None:
