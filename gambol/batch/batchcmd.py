@@ -17,9 +17,11 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="launch file path or the name of a shipped one")
     p.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                    help="an override for every run (YAML value)")
-    p.add_argument("--duration", type=float, help="simulated seconds per run (default: the launch file's)")
+    p.add_argument("--duration", type=float, help="simulated seconds per run (default: the launch file's; at most "
+                   "what gambol launch takes)")
     p.add_argument("--jobs", type=int,
-                   help="runs at once (default: this machine's CPU count; on Ray: the cluster's CPUs)")
+                   help="runs at once (default: this machine's CPU count; on Ray: the cluster's CPUs; at most "
+                        f"{core.MAX_JOBS} local)")
     p.add_argument("--timeout", type=float, help="wall seconds before a run counts as hung and is killed "
                    "(default: max(120, 20 x duration))")
     p.add_argument("--runner", choices=("auto", *RUNNERS), default="auto",
@@ -45,6 +47,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fields", help="report fields of the table, dotted paths, comma-separated "
                    f"(default: {','.join(table.DEFAULT_FIELDS)})")
     p.add_argument("--retry-failed", action="store_true", help="on resume, run failed and hung runs again too")
+    p.add_argument("--max-runs", type=int, default=grid.MAX_RUNS, metavar="N",
+                   help=f"refuse a grid of more runs than this (default {grid.MAX_RUNS}; counted before any is made)")
+
+
+def check_jobs(args: argparse.Namespace) -> None:
+    """--jobs: at least 1 (0 is not 'the default'), and a bounded number of local worker processes."""
+    if args.jobs is None:
+        return
+    if args.jobs < 1:
+        raise core.BatchError(f"--jobs {args.jobs}: at least 1")
+    if not args.ray and args.jobs > core.MAX_JOBS:
+        raise core.BatchError(f"--jobs {args.jobs}: at most {core.MAX_JOBS} local worker processes")
 
 
 def runner_of(args: argparse.Namespace) -> str:
@@ -62,8 +76,11 @@ def backend_of(args: argparse.Namespace, plan: core.Plan) -> core.Backend:
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"batch-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
+        check_jobs(args)
+        if args.max_runs < 1:
+            raise core.BatchError(f"--max-runs {args.max_runs}: at least 1")
         plan = core.make_plan(args.file, args.grid, args.set, args.seeds, args.duration, runner_of(args),
-                              table.parse_fields(args.fields), args.timeout)
+                              table.parse_fields(args.fields), args.timeout, max_runs=args.max_runs)
         backend = backend_of(args, plan)
     except (grid.GridError, core.BatchError, ValueError) as exc:
         print(f"gambol batch: {exc}", file=sys.stderr)

@@ -7,6 +7,7 @@ import concurrent.futures as cf
 import fcntl
 import hashlib
 import json
+import math
 import os
 import signal
 import threading
@@ -23,6 +24,7 @@ from gambol.batch.progress import Progress
 
 FINAL = ("ok", "failed", "timeout", "lost")   # how a recorded run ended
 MAX_ATTEMPTS = 2                               # a lost run (its worker died) is tried once more
+MAX_JOBS = 256                                 # local worker processes at once
 
 
 class BatchError(ValueError):
@@ -62,9 +64,9 @@ class Plan:
                 "runner": self.runner, "key": run.key, "index": run.index}
 
 
-def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis]) -> None:
+def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], option: str = "--grid") -> None:
     """Load the launch file once per distinct axis value (not once per combination), so a bad value is refused
-    naming its --grid argument before any run starts."""
+    naming its --grid argument (``option``) before any run starts."""
     from gambol import launchfile
 
     if not runs:
@@ -84,23 +86,30 @@ def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis]) 
             try:
                 launchfile.load(launch, launchfile.parse_set(sets), lockstep=True)
             except launchfile.LaunchError as exc:
-                where = f"--grid {axis.key}={json.dumps(value)}: " if axis is not None else ""
+                where = f"{option} {axis.key}={json.dumps(value)}: " if axis is not None else ""
                 raise BatchError(f"{where}{exc}") from None
 
 
 def make_plan(launch: str, grid_items: list[str], set_items: list[str], seeds: str | None,
               duration: float | None, runner: str, fields: list[str], timeout: float | None = None,
-              check: bool = True) -> Plan:
+              check: bool = True, max_runs: int = grid_mod.MAX_RUNS) -> Plan:
     from gambol import launchfile
 
+    launchfile.check_duration(duration)  # the numbers first: refused before a big grid is built
+    check_timeout(timeout)
     path = launchfile.find_launch_file(launch).resolve()
     axes = grid_mod.parse_grid(grid_items)
     sets = grid_mod.parse_sets(set_items)
-    runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds))
+    runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds, limit=max_runs), limit=max_runs)
     if check:
         validate(path, runs, axes)
     label_keys = [a.key for a in axes] + (["sim.seed"] if seeds else [])
     return plan_of(path, runs, label_keys, duration, runner, fields, timeout)
+
+
+def check_timeout(timeout: float | None) -> None:
+    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
+        raise BatchError(f"--timeout {timeout:g}: must be a finite number of wall seconds > 0")
 
 
 def plan_of(path: Path, runs: list[grid_mod.Run], label_keys: list[str], duration: float | None, runner: str,
@@ -108,11 +117,14 @@ def plan_of(path: Path, runs: list[grid_mod.Run], label_keys: list[str], duratio
     """A plan for runs already made (gambol tune makes its own): the duration settled, the runs keyed."""
     from gambol import launchfile
 
+    where = "--duration"
     if duration is None:
         duration = launchfile.load(path, lockstep=True).duration
+        where = f"{path}: duration"
     if duration is None:
         raise BatchError(f"{path}: the launch file sets no duration: give --duration S (a batch run must end)")
-    launchfile.check_duration(duration)
+    launchfile.check_duration(duration, where)  # gambol launch's limits (finite, > 0, at most MAX_DURATION)
+    check_timeout(timeout)
     context = {"launch": launch_digest(path), "duration": duration, "runner": runner}
     for r in runs:
         r.key = grid_mod.run_key(r.overrides, context)

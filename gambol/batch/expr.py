@@ -20,10 +20,26 @@ _BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, as
 _CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
         ast.Eq: operator.eq, ast.NotEq: operator.ne}
 _FUNCS = {"min": min, "max": max, "abs": abs}
+MAX_CHARS = 2000   # an objective's length
+MAX_DEPTH = 100    # how deeply its operations nest (parsed, checked and evaluated recursively)
 
 
 class ExprError(ValueError):
     """A refused expression, or a field it names that a report does not have."""
+
+
+def _depth(tree: ast.AST) -> int:
+    """How deeply the nodes of ``tree`` nest (without recursion: the tree may be very deep)."""
+    deepest, stack = 0, [(tree, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((c, d + 1) for c in ast.iter_child_nodes(node))
+    return deepest
+
+
+def _short(text: str, width: int = 60) -> str:
+    return repr(text) if len(text) <= width else repr(text[:width]) + "..."
 
 
 def _path(node: ast.AST) -> str | None:
@@ -43,10 +59,17 @@ def _path(node: ast.AST) -> str | None:
 class Expr:
     def __init__(self, text: str) -> None:
         self.text = text
+        if len(text) > MAX_CHARS:
+            raise ExprError(f"objective too complex: {len(text)} characters (at most {MAX_CHARS})")
         try:
             self.tree = ast.parse(text.strip(), mode="eval")
         except SyntaxError as exc:
             raise ExprError(f"objective {text!r}: not an expression ({exc.msg} at column {exc.offset})") from None
+        except (RecursionError, MemoryError):
+            raise ExprError(f"objective too complex: nested more than the parser takes ({_short(text)})") from None
+        if _depth(self.tree) > MAX_DEPTH:
+            raise ExprError(f"objective too complex: its operations nest more than {MAX_DEPTH} deep "
+                            f"({_short(text)})")
         self.fields: list[str] = []
         self._check(self.tree.body)
 

@@ -28,8 +28,27 @@ DIRECTION_DEG = {"+x": 0.0, "+x+y": 45.0, "+y": 90.0, "-x+y": 135.0, "-x": 180.0
                  "+x-y": 315.0}
 
 
+# the most runs one batch (or one generation of a tune) makes: 100000 runs of a few seconds are days on one
+# machine; `gambol batch --max-runs N` raises it (counted before any run is built: a huge grid is refused at once)
+MAX_RUNS = 100_000
+
+
 class GridError(ValueError):
     """A mistake in a --grid/--set/--seeds argument, naming the argument."""
+
+
+def _non_finite(value: Any) -> float | None:
+    """The first NaN or infinity in a YAML value (lists and mappings searched), else None."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, float) and not math.isfinite(v):
+            return v
+        if isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+    return None
 
 
 @dataclass
@@ -68,15 +87,19 @@ def _yaml(raw: str, where: str) -> Any:
         raise GridError(f"{where}: not a YAML value: {exc}") from None
 
 
-def parse_grid(items: list[str]) -> list[Axis]:
+def parse_grid(items: list[str], option: str = "--grid") -> list[Axis]:
+    """``option``: the argument the items came from (gambol tune's --holdout takes the same), for errors."""
     axes: list[Axis] = []
     for item in items:
-        key, raw = _split_key(item, "--grid")
-        values = _yaml(raw, f"--grid {key}")
+        key, raw = _split_key(item, option)
+        values = _yaml(raw, f"{option} {key}")
         if not isinstance(values, list) or not values:
-            raise GridError(f"--grid {item!r}: the value is a non-empty YAML list, like [1, 2, 3]")
+            raise GridError(f"{option} {item!r}: the value is a non-empty YAML list, like [1, 2, 3]")
+        bad = _non_finite(values)
+        if bad is not None:
+            raise GridError(f"{option} {key}: must be a finite number, got {bad}")
         if any(a.key == key for a in axes):
-            raise GridError(f"--grid {item!r}: {key} is already a grid axis")
+            raise GridError(f"{option} {item!r}: {key} is already a grid axis")
         axes.append(Axis(key, values, item))
     return axes
 
@@ -86,11 +109,14 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, raw = _split_key(item, "--set")
         out[key] = _yaml(raw, f"--set {key}")
+        bad = _non_finite(out[key])
+        if bad is not None:
+            raise GridError(f"--set {key}: must be a finite number, got {bad}")
     return out
 
 
-def parse_seeds(text: str | int | None) -> list[int]:
-    """`N` (0..N-1), `a..b` (inclusive) or `a,b,c`."""
+def parse_seeds(text: str | int | None, option: str = "--seeds", limit: int = MAX_RUNS) -> list[int]:
+    """`N` (0..N-1), `a..b` (inclusive) or `a,b,c`; more than ``limit`` seeds are refused before any is made."""
     if text is None:
         return []
     s = str(text).strip()
@@ -99,26 +125,46 @@ def parse_seeds(text: str | int | None) -> list[int]:
             lo, hi = (int(x) for x in s.split("..", 1))
             if hi < lo:
                 raise ValueError
-            return list(range(lo, hi + 1))
-        if "," in s:
+        elif "," in s:
             return [int(x) for x in s.split(",") if x.strip()]
-        n = int(s)
+        else:
+            n = int(s)
     except ValueError:
-        raise GridError(f"--seeds {s!r}: expected N (0..N-1), A..B or A,B,C") from None
+        raise GridError(f"{option} {s!r}: expected N (0..N-1), A..B or A,B,C") from None
+    if ".." in s:
+        _check_count(hi - lo + 1, f"{option} {s!r}: {hi - lo + 1} seeds", limit)
+        return list(range(lo, hi + 1))
     if n < 1:
-        raise GridError(f"--seeds {s!r}: at least 1")
+        raise GridError(f"{option} {s!r}: at least 1")
+    _check_count(n, f"{option} {s!r}: {n} seeds", limit)
     return list(range(n))
 
 
-def build_runs(axes: list[Axis], sets: dict[str, Any], seeds: list[int]) -> list[Run]:
-    """Every combination, the first axis varying slowest and the seed fastest (row order of the table)."""
+def _check_count(n: int, what: str, limit: int) -> None:
+    if n > limit:
+        raise GridError(f"{what}: more than the {limit} runs a batch takes (gambol batch --max-runs N raises "
+                        "the limit)")
+
+
+def count_runs(axes: list[Axis], seeds: list[int]) -> int:
+    """How many runs the grid makes, without making them."""
+    return math.prod(len(a.values) for a in axes) * (len(seeds) or 1)
+
+
+def build_runs(axes: list[Axis], sets: dict[str, Any], seeds: list[int], *, option: str = "--grid",
+               seeds_option: str = "--seeds", limit: int = MAX_RUNS) -> list[Run]:
+    """Every combination, the first axis varying slowest and the seed fastest (row order of the table); more
+    than ``limit`` runs are refused before any is made."""
     for a in axes:
         if a.key in sets:
-            raise GridError(f"--grid {a.arg!r}: {a.key} is also given by --set")
+            raise GridError(f"{option} {a.arg!r}: {a.key} is also given by --set")
         if seeds and a.key == "sim.seed":
-            raise GridError(f"--grid {a.arg!r}: sim.seed is also given by --seeds")
+            raise GridError(f"{option} {a.arg!r}: sim.seed is also given by {seeds_option}")
     if seeds and "sim.seed" in sets:
-        raise GridError("--seeds and --set sim.seed=...: give the seed one way")
+        raise GridError(f"{seeds_option} and --set sim.seed=...: give the seed one way")
+    n = count_runs(axes, seeds)
+    sizes = [str(len(a.values)) for a in axes] + ([f"{len(seeds)} seeds"] if seeds else [])
+    _check_count(n, f"{n} runs ({' x '.join(sizes)})", limit)
     combos = itertools.product(*[a.values for a in axes], *([seeds] if seeds else []))
     runs = []
     for i, combo in enumerate(combos):

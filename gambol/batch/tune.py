@@ -22,6 +22,9 @@ from gambol.batch.expr import Expr, ExprError
 
 AGGREGATES = {"min": min, "max": max, "mean": statistics.fmean, "median": statistics.median}
 PENALTY = 1e6   # a failed run's objective in the minimised space: worse than any real value
+MAX_POPSIZE = 1000
+MAX_GENERATIONS = 10_000
+MAX_CMA_SEED = 2**32 - 1   # numpy's seeds; 0 is not one: cma takes it for "a seed from the clock"
 
 
 class TuneError(ValueError):
@@ -103,10 +106,25 @@ class Scenarios:
     label_keys: list[str]
 
 
-def scenarios(grid_items: list[str], seeds: str | None, sets: dict[str, Any]) -> Scenarios:
-    axes = grid_mod.parse_grid(grid_items)
-    runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds))
+def scenarios(grid_items: list[str], seeds: str | None, sets: dict[str, Any], option: str = "--grid",
+              seeds_option: str = "--seeds") -> Scenarios:
+    """``option``/``seeds_option``: the arguments the items came from (--holdout, --holdout-seeds), for errors."""
+    axes = grid_mod.parse_grid(grid_items, option)
+    runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds, seeds_option), option=option,
+                               seeds_option=seeds_option)
     return Scenarios(runs, [a.key for a in axes] + (["sim.seed"] if seeds else []))
+
+
+def check_search(generations: int, popsize: int, sigma: float, seed: int) -> None:
+    """The CMA-ES settings of a tune, each refused naming its option."""
+    if not 1 <= generations <= MAX_GENERATIONS:
+        raise TuneError(f"--generations {generations}: must be 1 to {MAX_GENERATIONS}")
+    if not 2 <= popsize <= MAX_POPSIZE:
+        raise TuneError(f"--popsize {popsize}: must be 2 to {MAX_POPSIZE}")
+    if not (math.isfinite(sigma) and 0 < sigma <= 1):
+        raise TuneError(f"--sigma {sigma:g}: must be > 0 and at most 1 (a fraction of each param's range)")
+    if not 1 <= seed <= MAX_CMA_SEED:
+        raise TuneError(f"--cma-seed {seed}: must be 1 to 2**32 - 1")
 
 
 class Tuner:
@@ -120,6 +138,7 @@ class Tuner:
         self.duration, self.runner, self.timeout = duration, runner, timeout
         self.backend, self.out, self.progress, self.log = backend, out, progress, log
         self.history: list[dict[str, Any]] = []
+        self.counts = {"runs": 0, "failed": 0, "nonfinite": 0}  # of the search's training runs
 
     # -- evaluating candidates ---------------------------------------------------------------------------
     def _runs(self, cands: list[dict[str, Any]], sc: Scenarios) -> tuple[list[grid_mod.Run], list[str]]:
@@ -132,14 +151,15 @@ class Tuner:
 
     def evaluate(self, cands: list[dict[str, Any]], sc: Scenarios, folder: str) -> list[dict[str, Any]]:
         """Run every candidate on every scenario (one batch); per candidate: the per-run values and the
-        aggregate (None when any run failed)."""
+        aggregate (None when any run failed; a run whose objective is NaN or infinite counts as failed, and
+        in ``nonfinite``)."""
         runs, labels = self._runs(cands, sc)
         plan = core.plan_of(self.launch, runs, labels, self.duration, self.runner, self.objective.fields,
                             self.timeout)
         res = core.run(plan, self.backend, self.out / folder, progress=self.progress)
         if res.interrupted:
             raise KeyboardInterrupt
-        per: list[dict[str, Any]] = [{"values": [], "failed": 0} for _ in cands]
+        per: list[dict[str, Any]] = [{"values": [], "failed": 0, "nonfinite": 0} for _ in cands]
         for r, row in zip(runs, res.rows, strict=True):
             c = per[r.labels["candidate"]]
             if row["status"] != "ok":
@@ -147,10 +167,16 @@ class Tuner:
                 c["values"].append(None)
                 continue
             report = json.loads((self.out / folder / "runs" / r.key / "report.json").read_text())
-            c["values"].append(self.objective(report))  # a field a report lacks: ExprError, the tune stops
+            value = self.objective(report)  # a field a report lacks: ExprError, the tune stops
+            if not math.isfinite(value):   # 0/0, 1/0: no value to compare; the run is a failed one
+                c["failed"] += 1
+                c["nonfinite"] += 1
+                value = None
+            c["values"].append(value)
         for c in per:
             vals = c["values"]
-            c["objective"] = None if c["failed"] or not vals else AGGREGATES[self.aggregate](vals)
+            agg = None if c["failed"] or not vals else AGGREGATES[self.aggregate](vals)
+            c["objective"] = agg if agg is None or math.isfinite(agg) else None
         return per
 
     def _cost(self, objective: float | None) -> float:
@@ -181,6 +207,9 @@ class Tuner:
             xs = es.ask()
             cands = [self.values_of(list(x)) for x in xs]
             per = self.evaluate(cands, self.train, f"gen-{g:03d}")
+            for key in ("failed", "nonfinite"):
+                self.counts[key] += sum(c[key] for c in per)
+            self.counts["runs"] += len(per) * len(self.train.runs)
             costs = [self._cost(c["objective"]) for c in per]
             es.tell(xs, costs)
             for ci, (cand, c) in enumerate(zip(cands, per, strict=True)):
@@ -191,10 +220,18 @@ class Tuner:
                     best = (cost, cand, c["objective"])
             objs = [c["objective"] for c in per if c["objective"] is not None]
             top = (max(objs) if self.goal == "max" else min(objs)) if objs else None
+            nonfinite = sum(c["nonfinite"] for c in per)
             self.log(f"gambol tune: generation {g + 1}/{generations}: best {_fmt(top)}"
                      f", median {_fmt(statistics.median(objs)) if objs else '-'}; best so far {_fmt(best[2])} "
-                     f"({time.monotonic() - t0:.0f} s)")
+                     f"({time.monotonic() - t0:.0f} s)"
+                     + (f"; {nonfinite} runs gave a non-finite objective (counted as failed)" if nonfinite else ""))
         assert best is not None
+        if best[2] is None:  # no candidate ever had a value: there is nothing to tune towards
+            n = self.counts
+            raise TuneError(f"no candidate got an objective in {generations} generations: of {n['runs']} training "
+                            f"runs, {n['nonfinite']} gave a non-finite objective ({self.objective.text!r}) and "
+                            f"{n['failed'] - n['nonfinite']} failed (their reports and worker logs are in "
+                            f"{self.out}); no params written")
         base_train = self.evaluate([self.baseline()], self.train, "baseline-train")[0]
         checks = self.evaluate([self.baseline(), best[1]], self.holdout, "holdout")
         return {"best": best[1], "train": {"tuned": best[2], "baseline": base_train["objective"]},

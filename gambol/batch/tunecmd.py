@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from gambol.batch import core, grid, tune
-from gambol.batch.batchcmd import add_common, runner_of
+from gambol.batch.batchcmd import add_common, check_jobs, runner_of
 from gambol.batch.expr import Expr, ExprError
 
 
@@ -30,10 +30,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--holdout", action="append", default=[], metavar="NODE.PARAM=YAML_LIST",
                    help="held-out scenarios (default: the training grid)")
     p.add_argument("--holdout-seeds", help="held-out seeds (default: the training seeds)")
-    p.add_argument("--generations", type=int, default=8)
-    p.add_argument("--popsize", type=int, default=8)
-    p.add_argument("--sigma", type=float, default=0.25, help="CMA's initial step, as a fraction of each range")
-    p.add_argument("--cma-seed", type=int, default=1, help="CMA's random seed (the same seed: the same tune)")
+    p.add_argument("--generations", type=int, default=8, help=f"1 to {tune.MAX_GENERATIONS}")
+    p.add_argument("--popsize", type=int, default=8, help=f"candidates a generation, 2 to {tune.MAX_POPSIZE}")
+    p.add_argument("--sigma", type=float, default=0.25,
+                   help="CMA's initial step, as a fraction of each range (> 0, at most 1)")
+    p.add_argument("--cma-seed", type=int, default=1,
+                   help=f"CMA's random seed, 1 to {tune.MAX_CMA_SEED} (the same seed: the same tune)")
     p.add_argument("--out", help="folder for the runs, history, plot and tuned.params.yaml (default: tune-DATE)")
 
 
@@ -53,17 +55,25 @@ def run(args: argparse.Namespace) -> int:
             if p.key in sets:
                 raise tune.TuneError(f"--param {p.key}: also given by --set")
         objective = Expr(args.objective)
-        if args.generations < 1 or args.popsize < 2:
-            raise tune.TuneError("--generations at least 1, --popsize at least 2")
+        tune.check_search(args.generations, args.popsize, args.sigma, args.cma_seed)
+        check_jobs(args)
+        # held-out scenarios default to the training ones: an error names the option that gave them
+        ho_grid, ho_opt = (args.holdout, "--holdout") if args.holdout else (args.grid, "--grid")
+        ho_seeds, ho_seeds_opt = ((args.holdout_seeds, "--holdout-seeds") if args.holdout_seeds
+                                  else (args.seeds, "--seeds"))
         train = tune.scenarios(args.grid, args.seeds, sets)
-        holdout = tune.scenarios(args.holdout or args.grid, args.holdout_seeds or args.seeds, sets)
+        holdout = tune.scenarios(ho_grid, ho_seeds, sets, option=ho_opt, seeds_option=ho_seeds_opt)
+        if args.popsize * len(train.runs) > grid.MAX_RUNS:
+            raise tune.TuneError(f"--popsize {args.popsize} x {len(train.runs)} training runs: more than the "
+                                 f"{grid.MAX_RUNS} runs a generation takes")
         core.validate(path, train.runs, grid.parse_grid(args.grid))
-        core.validate(path, holdout.runs, grid.parse_grid(args.holdout or args.grid))
+        core.validate(path, holdout.runs, grid.parse_grid(ho_grid, ho_opt), ho_opt)
         runner = runner_of(args)
+        # the duration and --timeout, refused now rather than when the first generation starts
+        probe = core.plan_of(path, train.runs[:1], [], args.duration, runner, [], args.timeout)
         if args.ray:
             from gambol.batch.raybackend import RayBackend
 
-            probe = core.plan_of(path, train.runs[:1], [], args.duration, runner, [], args.timeout)
             backend: core.Backend = RayBackend(args.ray, probe, jobs=args.jobs)
         else:
             backend = core.LocalBackend(args.jobs or os.cpu_count() or 1, fresh=args.fresh_workers)

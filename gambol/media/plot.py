@@ -143,13 +143,58 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dpi", type=int, default=110)
 
 
+MAX_DPI = 1000  # the figure is about 10 x 12 inches: 1000 dpi is a 10000 x 12000 pixel picture
+
+
+def check_out(out: str | Path) -> Path:
+    """The picture file to write: not a folder, a format matplotlib writes; no extension: PNG, named so."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    p = Path(out)
+    if p.is_dir():
+        raise ValueError(f"--out {out}: is a directory; give the picture's file name, like {p / 'plot.png'}")
+    if not p.suffix:
+        return p.with_name(p.name + ".png")  # what matplotlib writes for a name without an extension
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if p.suffix[1:].lower() not in formats:
+        raise ValueError(f"--out {out}: unknown picture format {p.suffix!r} (formats: {', '.join(sorted(formats))})")
+    return p
+
+
+def check_args(args: argparse.Namespace) -> None:
+    import math
+
+    for option, v in (("--start", args.start), ("--end", args.end)):
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"{option} {v:g}: must be a finite number of simulated seconds")
+    if args.start is not None and args.end is not None and args.end < args.start:
+        raise ValueError(f"--end {args.end:g} is before --start {args.start:g}")
+    if not 1 <= args.dpi <= MAX_DPI:
+        raise ValueError(f"--dpi {args.dpi}: must be 1 to {MAX_DPI}")
+
+
+def check_events(kinds: list[str] | None, series: dict[str, Any]) -> None:
+    """Every kind of --events is one the log has ('all' marks every one)."""
+    have = sorted({str(e["kind"]) for e in series["events"]})
+    unknown = [k for k in kinds or [] if k != "all" and k not in have]
+    if unknown:
+        raise ValueError(f"--events {' '.join(unknown)}: no event of that kind in the log (kinds in it: "
+                         f"{', '.join(have) or 'none'}; 'all' marks every one)")
+
+
 def run(args: argparse.Namespace) -> int:
     from gambol.recording import LogError
 
     try:
+        check_args(args)
+        out = check_out(args.out)
         series = load_series(args.log, args.joints, args.root, args.start, args.end)
+        check_events(args.events, series)
         title = f"{Path(args.log).name}: {series['t'][0]:.2f}-{series['t'][-1]:.2f} s"
-        res = plot_series(series, args.out, event_kinds=args.events, title=title, dpi=args.dpi)
+        res = plot_series(series, out, event_kinds=args.events, title=title, dpi=args.dpi)
     except (OSError, ValueError, LogError) as exc:
         print(f"gambol plot: {exc}", file=sys.stderr)
         return 2

@@ -233,6 +233,28 @@ def state_index(reader: Any, source: str | None = None, start: float | None = No
     return out
 
 
+MAX_FPS = 1000.0        # frames per simulated second of `render` and `export`
+MAX_FRAMES = 1_000_000  # frames of one render or export (9 hours at 30 fps)
+MAX_SIZE = 8192         # pixels a side: MuJoCo's offscreen buffer (GL's renderbuffer) and H.264's largest level
+VIDEO_FORMATS = (".mp4", ".m4v", ".mkv", ".mov", ".avi")  # containers ffmpeg writes H.264 into
+
+
+def check_fps(fps: float, option: str = "--fps") -> float:
+    """A frame rate from the command line (or a recorder's export_fps): finite, > 0 and at most MAX_FPS."""
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise ValueError(f"{option} {fps:g}: must be a number > 0 and at most {MAX_FPS:g} frames per second")
+    return fps
+
+
+def check_span(start: float | None, end: float | None, first: str = "--start", last: str = "--end") -> None:
+    """--start/--end (or --from/--to): finite, the start not after the end."""
+    for option, v in ((first, start), (last, end)):
+        if v is not None and not math.isfinite(v):
+            raise ValueError(f"{option} {v:g}: must be a finite number of simulated seconds")
+    if start is not None and end is not None and end < start:
+        raise ValueError(f"{last} ({end:g}) is before {first} ({start:g})")
+
+
 def frame_times(states: list[tuple[float, int]], fps: float, start: float | None,
                 end: float | None) -> np.ndarray:
     if not states:
@@ -241,8 +263,23 @@ def frame_times(states: list[tuple[float, int]], fps: float, start: float | None
     t1 = states[-1][0] if end is None else min(end, states[-1][0])
     if t1 < t0:
         return np.zeros(0)
-    n = int(math.floor((t1 - t0) * fps + 1e-9)) + 1
+    span = (t1 - t0) * fps + 1e-9
+    if not span < MAX_FRAMES:  # (also a log whose stamps are not finite)
+        raise ValueError(f"{span:.0f} frames ({t1 - t0:g} s at {fps:g} fps): more than the {MAX_FRAMES} one file "
+                         "takes; give a lower --fps or a shorter span")
+    n = int(math.floor(span)) + 1
     return t0 + np.arange(n) / fps
+
+
+def check_video_out(out: str | Path) -> Path:
+    """The video file to write: a container ffmpeg puts H.264 in, not a folder; its folder is made."""
+    p = Path(out)
+    if p.is_dir():
+        raise ValueError(f"--out {out}: is a directory; give the video's file name, like {p / 'run.mp4'}")
+    if p.suffix.lower() not in VIDEO_FORMATS:
+        raise ValueError(f"--out {out}: unknown video format {p.suffix or '(no extension)'!r}; give a file ending "
+                         f"in {', '.join(VIDEO_FORMATS)}")
+    return p
 
 
 def states_for_frames(reader: Any, states: list[tuple[float, int]], times: np.ndarray) -> Iterator[dict[str, Any]]:
@@ -291,9 +328,15 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
 
     from gambol.recording import LogReader, sim_node
 
+    check_fps(fps)
+    check_span(start, end)
+    if not (0 < width <= MAX_SIZE and 0 < height <= MAX_SIZE):
+        raise ValueError(f"--width/--height {width}x{height}: each must be 1 to {MAX_SIZE} pixels (MuJoCo's "
+                         "offscreen buffer)")
     if width % 2 or height % 2:
         raise ValueError(f"--width/--height must be even for H.264 (got {width}x{height})")
-    _mujoco()  # before gambol.sim imports it: EGL offscreen
+    out = check_video_out(out)
+    mujoco = _mujoco()  # before gambol.sim imports it: EGL offscreen
     with LogReader(log_path) as reader:
         found = sim_node(reader.header)
         if found is None:
@@ -305,7 +348,13 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
             raise ValueError(f"{log_path}: no state messages from '{sim_id}'"
                              + (f" between {start} and {end} s" if start is not None or end is not None else ""))
         times = frame_times(states, fps, start, end)
-        framer = Framer(world_from_sim_params(params), width, height, camera, nice=nice)
+        world = world_from_sim_params(params)
+        try:
+            framer = Framer(world, width, height, camera, nice=nice)
+        except mujoco.FatalError as exc:  # the GL of this machine takes less than MAX_SIZE
+            raise ValueError(f"--width/--height {width}x{height}: MuJoCo cannot make an offscreen buffer that "
+                             f"large here ({exc}); give a smaller size") from None
+        out.parent.mkdir(parents=True, exist_ok=True)
         bar = Progress(len(times)) if progress else None
         writer = imageio_ffmpeg.write_frames(str(out), (width, height), fps=fps, codec="libx264",
                                              macro_block_size=2, quality=7)
@@ -339,10 +388,10 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
 # =================================================================================================
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="a log written by 'gambol launch --record'")
-    p.add_argument("--out", required=True, help="the mp4 to write")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--out", required=True, help=f"the video to write ({', '.join(VIDEO_FORMATS)}; H.264)")
+    p.add_argument("--fps", type=float, default=30.0, help=f"frames per simulated second (at most {MAX_FPS:g})")
+    p.add_argument("--width", type=int, default=640, help=f"pixels, even, at most {MAX_SIZE}")
+    p.add_argument("--height", type=int, default=480, help=f"pixels, even, at most {MAX_SIZE}")
     p.add_argument("--camera", default="track",
                    help="track (follow the pelvis, default) | fixed | the name of a camera in the model")
     p.add_argument("--azimuth", type=float, default=135.0, help="camera azimuth (deg) for track/fixed")
@@ -357,9 +406,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from gambol.recording import LogError
 
-    if args.fps <= 0 or args.width <= 0 or args.height <= 0:
-        print("gambol render: --fps, --width and --height must be positive", file=sys.stderr)
+    if args.width <= 0 or args.height <= 0:
+        print("gambol render: --width and --height must be positive", file=sys.stderr)
         return 2
+    for option, v in (("--azimuth", args.azimuth), ("--elevation", args.elevation), ("--distance", args.distance)):
+        if not math.isfinite(v):
+            print(f"gambol render: {option} {v:g}: must be a finite number", file=sys.stderr)
+            return 2
     cam = CameraSpec(args.camera, args.azimuth, args.elevation, args.distance)
     try:
         res = render_log(args.log, args.out, fps=args.fps, width=args.width, height=args.height, camera=cam,

@@ -21,6 +21,8 @@ from .skeleton import Skeleton
 
 ROT_ORDER = "YXZ"
 _FRAMES_FIELD = 12  # the frame count is patched in place at the end: a fixed-width field
+MAX_DEPTH = 256     # JOINTs nested in each other (a human skeleton is about 10 deep)
+_FRAMES_SLACK = 10_000  # frames a `Frames:` count may announce beyond what the file can hold (see read_bvh)
 
 
 class BvhError(ValueError):
@@ -142,6 +144,9 @@ class BvhClip:
                 except ValueError:
                     bad = next(p for p in parts if not _is_float(p))
                     raise BvhError(f"{self.path}:{lineno}: frame {got + 1}: {bad!r} is not a number") from None
+                if not np.isfinite(vals).all():
+                    bad = parts[int(np.argmin(np.isfinite(vals)))]
+                    raise BvhError(f"{self.path}:{lineno}: frame {got + 1}: {bad!r} is not a finite number")
                 got += 1
                 yield vals
             if got < self.n_frames:
@@ -202,6 +207,7 @@ class _Tokens:
         self.path, self.fh = path, fh
         self.line = 0
         self.buf: list[str] = []
+        self.names: set[str] = set()  # of the joints so far
 
     def next(self, what: str) -> str:
         while not self.buf:
@@ -228,7 +234,10 @@ class _Tokens:
         tok = self.next(what)
         if not _is_float(tok):
             raise self.error(f"{what}: {tok!r} is not a number")
-        return float(tok)
+        value = float(tok)
+        if not np.isfinite(value):
+            raise self.error(f"{what}: {tok!r} is not a finite number")
+        return value
 
 
 def read_bvh(path: str | Path) -> BvhClip:
@@ -246,12 +255,13 @@ def read_bvh(path: str | Path) -> BvhClip:
         tok = t.next("ROOT")
         if tok != "ROOT":
             raise t.error(f"expected ROOT, found {tok!r}")
-        _joint(t, joints, -1)
+        _joint(t, joints, -1, 0)
         tok = t.next("MOTION")
         if tok != "MOTION":
             raise t.error(f"expected MOTION (or the end of the hierarchy was misplaced), found {tok!r}")
         t.expect("Frames:")
         nf = t.number("the frame count")
+        frames_line = t.line
         if nf < 0 or nf != int(nf):
             raise t.error(f"the frame count must be a whole number >= 0, not {nf:g}")
         t.expect("Frame")
@@ -262,17 +272,28 @@ def read_bvh(path: str | Path) -> BvhClip:
         if t.buf:
             raise t.error(f"unexpected {t.buf[0]!r} after the frame time")
         motion_line = t.line + 1
+        # every frame is a line of at least one character and a separator per channel: a count far beyond what
+        # the rest of the file can hold is refused here, before anything is sized by it (a few more than it
+        # holds: frames() says where the file ends, which says more)
+        n_ch = sum(len(j.channels) for j in joints)
+        room = (path.stat().st_size - fh.tell() + 1) // (2 * max(1, n_ch))
+        if nf > room + _FRAMES_SLACK:
+            raise BvhError(f"{path}:{frames_line}: 'Frames: {nf:.0f}', but the rest of the file holds at most "
+                           f"{room} frames of the hierarchy's {n_ch} channels")
     return BvhClip(path, joints, int(nf), ft, motion_line)
 
 
-def _joint(t: _Tokens, joints: list[BvhJoint], parent: int) -> None:
+def _joint(t: _Tokens, joints: list[BvhJoint], parent: int, depth: int) -> None:
+    if depth > MAX_DEPTH:
+        raise t.error(f"hierarchy nested too deeply (more than {MAX_DEPTH} levels of JOINT)")
     name_parts = t.rest_of_line()
     if not name_parts:
         raise t.error("a joint needs a name")
     line = t.line
     name = " ".join(name_parts)
-    if any(j.name == name for j in joints):
+    if name in t.names:
         raise t.error(f"joint {name!r} appears twice")
+    t.names.add(name)
     t.expect("{")
     t.expect("OFFSET")
     off = np.array([t.number("OFFSET x"), t.number("OFFSET y"), t.number("OFFSET z")])
@@ -295,7 +316,7 @@ def _joint(t: _Tokens, joints: list[BvhJoint], parent: int) -> None:
         if tok == "}":
             return
         if tok == "JOINT":
-            _joint(t, joints, me)
+            _joint(t, joints, me, depth + 1)
         elif tok == "End":
             t.expect("Site")
             t.expect("{")

@@ -35,13 +35,17 @@ def _poses(frames: Any, props: list[str]) -> Iterator[tuple[np.ndarray, np.ndarr
 def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: float | None = None,
                end: float | None = None, character: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Export a log; returns {out, format, frames, sim_span, wall_time, ...}."""
-    from gambol.media.render import Progress
+    from gambol.media.render import Progress, check_fps, check_span
 
+    check_fps(fps)  # before anything is made (open_log checks them again for its other callers)
+    check_span(start, end, "--from", "--to")
     out = Path(out)
     fmt = out.suffix.lower()
     if fmt not in FORMATS:
         raise ValueError(f"--out {out}: unknown format {out.suffix or '(no extension)'!r}; "
                          f"give a file ending in {', '.join(FORMATS)}")
+    if out.is_dir():
+        raise ValueError(f"--out {out}: is a directory, not a file")
     if fmt == ".rrd":
         from . import rrd  # before reading the log: a missing rerun-sdk is said at once
 
@@ -120,7 +124,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="a log written by 'gambol launch --record'")
     p.add_argument("--out", required=True, help="run.bvh (Blender, Maya, MotionBuilder), run.glb (glTF 2.0 binary) "
                    "or run.rrd (a Rerun recording)")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30, at most 1000)")
     p.add_argument("--from", dest="start", type=float, help="first simulated second")
     p.add_argument("--to", dest="end", type=float, help="last simulated second")
     p.add_argument("--character", help="id of the sim node whose character to export (default: the log's 'sim')")

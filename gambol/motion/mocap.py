@@ -418,8 +418,9 @@ def run(args: argparse.Namespace) -> int:
 
     from gambol.cli import debugging
 
-    if args.key_every <= 0:
-        print("gambol mocap import: --key-every must be > 0", file=sys.stderr)
+    if not (math.isfinite(args.key_every) and args.key_every > 0):
+        print(f"gambol mocap import: --key-every {args.key_every:g}: must be a finite number of seconds > 0",
+              file=sys.stderr)
         return 2
     try:
         info = import_clip(args.clip, args.out, character=args.character, map_path=args.map,

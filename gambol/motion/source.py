@@ -39,14 +39,12 @@ def open_log(path: str | Path, *, fps: float = 30.0, start: float | None = None,
              character: str | None = None, with_events: bool = False) -> LogFrames:
     """The frames to export. ``character``: the id of the sim node whose character to take (default: the
     log's simulation node, id ``sim``)."""
-    from gambol.media.render import frame_times, state_index
+    from gambol.media.render import check_fps, check_span, frame_times, state_index
     from gambol.recording import LogReader, sim_node
     from gambol.sim.model import CharacterModel
 
-    if fps <= 0:
-        raise ValueError(f"--fps must be > 0, not {fps:g}")
-    if start is not None and end is not None and end < start:
-        raise ValueError(f"--to ({end:g}) is before --from ({start:g})")
+    check_fps(fps)
+    check_span(start, end, "--from", "--to")
     reader = LogReader(path)
     try:
         nodes = reader.header.get("nodes") or {}
