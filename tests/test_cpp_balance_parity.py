@@ -30,6 +30,7 @@ from test_cpp_balance_support import (
     record_states,
 )
 
+from gambol import codec
 from gambol.params import ParamError
 from gambol.reactive.balance import BalanceController
 from gambol.reactive.scenarios import push_spec
@@ -282,3 +283,25 @@ def test_a_state_it_cannot_use_faults_both_the_same_way(balance_bin: Path, recor
     assert all(not t.targets for t in py[21:]), "a faulted controller stays off"
     assert ctrl.faulted and stats["report"]["faulted"] is True
 
+
+
+def test_switches_are_timed_at_the_latest_state_not_the_senders_stamp(balance_bin: Path, recording: list) -> None:
+    # a realtime input node keeps only the first State: its Actions' stamps stay at that time (here 0). Both
+    # ports time a switch at their own latest State (gambol/control.py ControllerRuntime.on_command,
+    # gambol/reactive/base.py on_command, cpp/include/gambol/reactive.hpp handle_command), never the stamp
+    ops = {30: ["deactivate"], 50: ["activate"], 80: [action("toggle_reactive")], 90: [action("toggle_reactive")],
+           100: [action("select_reactive", controller="fall")]}
+    states = recording[:120]
+    commands, barriers = _with_commands(ops)
+    payloads = encode_states(states, barriers)
+    _py, ctrl = python_replay(payloads, commands, {"activation": "interactive"})
+    with cpp_balance(balance_bin, {"activation": "interactive"}) as node:
+        for i, payload in enumerate(payloads):   # every command stamped 0: a stale sender's clock
+            node.tick(payload, codec.decode("state", payload)["tick"], commands.get(i, []), stamp=0.0)
+        stats = node.stop()
+    expected = [(what, float(states[i - 1]["time"])) for i, what in
+                [(30, "deactivated"), (50, "activated"), (80, "deactivated"), (90, "activated"),
+                 (100, "deactivated")]]   # delivered before State i: the latest State is i - 1's
+    assert expected[0][1] > 0.0
+    assert [(s["what"], s["t"]) for s in ctrl.switches] == expected
+    assert [(s["what"], s["t"]) for s in stats["report"]["switches"]] == expected

@@ -67,10 +67,10 @@ nodes:
     params: {{mapping: {path}, backends: [sdl]}}
 """)
     run = launch(str(launch_file), "--headless", "--lockstep", "--duration", "0.5", env={"SDL_VIDEODRIVER": "dummy"})
-    assert run.wait(120) != 0
-    rep = run.report()
-    assert rep["nodes"]["input"]["exit_code"] == 2 and rep["nodes"]["input"]["status"] == "failed"
-    errors = [e for e in rep["events"] if e["kind"] == "error" and e["source"] == "input"]
-    assert len(errors) == 1 and f"{path}:{line}" in errors[0]["message"] and "moonwalk" in errors[0]["message"]
-    assert f"{path}:{line}" in run.output()
+    # refused at launch (InputNode.check), before any node starts: one line naming the launch file's line and
+    # the mapping's file:line, exit 2, no run (tests/test_input_mapping_launch.py)
+    assert run.wait(120) == 2
+    out = run.output()
+    assert f"{launch_file}:9: node 'input': {path}:{line}: " in out and "moonwalk" in out, out
+    assert "Traceback" not in out and not run.report_path.exists()
     assert not run.leftover()

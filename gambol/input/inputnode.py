@@ -61,6 +61,14 @@ def resolve_session(name: str | None) -> Path | None:
     return shipped if shipped.exists() else p
 
 
+class _ParamCheckError(ValueError):
+    """A launch-time refusal of the input node's params; ``path[0]`` names the param (the launcher's blame)."""
+
+    def __init__(self, message: str, param: str) -> None:
+        super().__init__(message)
+        self.path = (param,)
+
+
 class _BenchPresser:
     """Latency bench mode: a thread presses buttons of a virtual pad at random moments (as a real pad
     would, asynchronously to the poll loop) and remembers when (time.monotonic, comparable across
@@ -220,6 +228,36 @@ class InputNode(Node):
     OUTPUTS = {"input/raw": LATEST, "actions": QUEUED}
     RATE = 500.0
     LOCKSTEP = True
+
+    @classmethod
+    def check(cls, params: dict[str, Any]) -> None:
+        """Before anything starts (gambol launch): the backends, the mapping file (loaded and validated as
+        `configure` loads it: its errors name file:line) and that a replay session exists. Each error carries
+        the param it is about (``path``), so the launcher blames that param's line or `--set` argument."""
+        from gambol.input import MappingError, load_mapping
+        from gambol.input.source import BACKENDS
+
+        backends = list(params["backends"])
+        unknown = [b for b in backends if b not in BACKENDS]
+        if unknown:
+            raise _ParamCheckError(f"unknown input backend(s) {unknown} (known: {', '.join(BACKENDS)})",
+                                   "backends")
+        mapping = resolve_mapping(params["mapping"])
+        name = str(params["mapping"])
+        if mapping is not None and mapping.parent == _assets_input() and not mapping.exists() and "/" not in name:
+            shipped = ", ".join(sorted(f.stem for f in _assets_input().glob("*.yaml")))
+            raise _ParamCheckError(f"no mapping {name!r}: not a file, nor a shipped mapping ({shipped})", "mapping")
+        try:
+            if mapping is not None:   # the shipped default is tested with the package (and costs a pygame import)
+                load_mapping(mapping)
+        except MappingError as exc:
+            raise _ParamCheckError(str(exc), "mapping") from None
+        if params["replay"] is not None:
+            replay = resolve_session(params["replay"])
+            if replay is not None and not replay.exists():
+                raise _ParamCheckError(f"replay session {params['replay']!r} not found ({replay})", "replay")
+            if "sdl" not in backends:
+                raise _ParamCheckError("replay drives a virtual SDL pad: it needs the sdl backend", "backends")
 
     # -- lifecycle -------------------------------------------------------------------------------
     def configure(self) -> None:

@@ -8,6 +8,7 @@ frame into a memory-mapped file of the announced size.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -67,23 +68,63 @@ class ClipWriter:
         self.path.write_text(yaml.safe_dump(header, sort_keys=False, width=120))
 
 
+MAX_HEADER_BYTES = 16 * 1024 * 1024   # a header is a few kB (its frames are in the .npy): more is not one
+
+
+def _header_text(path: Path) -> str:
+    """The text of a clip header: a regular UTF-8 file of at most MAX_HEADER_BYTES. A device (/dev/zero), a FIFO
+    or a folder is refused without reading (it would never end, or block); a binary file names itself."""
+    import os
+    import stat
+
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise ClipError(f"{path}: not a clip header ({kind})")
+    with open(path, "rb") as f:
+        data = f.read(MAX_HEADER_BYTES + 1)
+    if len(data) > MAX_HEADER_BYTES:
+        raise ClipError(f"{path}: not a clip header (more than {MAX_HEADER_BYTES // (1024 * 1024)} MiB)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ClipError(f"{path}: not a clip header (a binary file: byte {exc.object[exc.start]:#04x} at "
+                        f"{exc.start} is not UTF-8 text)") from None
+
+
 class Clip:
     """A clip opened for sampling: ``sample(t)`` interpolates linearly between the frames around ``t``."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         try:
-            head = yaml.safe_load(self.path.read_text())
+            head = yaml.safe_load(_header_text(self.path))
         except OSError as exc:
             raise ClipError(f"{self.path}: cannot read the clip: {exc.strerror or exc}") from None
-        except yaml.YAMLError as exc:
-            raise ClipError(f"{self.path}: not a clip header ({exc})") from None
+        except yaml.YAMLError as exc:   # one line: where and what (PyYAML's text spans several)
+            mark = getattr(exc, "problem_mark", None)
+            at = f":{mark.line + 1}" if mark is not None else ""
+            what = " ".join(str(getattr(exc, "problem", None) or exc).split())
+            raise ClipError(f"{self.path}{at}: not a clip header (not YAML: {what})") from None
+        if head is None:
+            raise ClipError(f"{self.path}: an empty file, not a clip header (format: {FORMAT})")
         if not isinstance(head, dict) or head.get("format") != FORMAT:
             raise ClipError(f"{self.path}: not a gambol clip header (format: {FORMAT})")
         self.header: dict[str, Any] = head
-        self.joints: list[str] = [str(j) for j in head.get("joints") or []]
-        self.frame_time = float(head["frame_time"])
-        data = self.path.parent / str(head["data"])
+        joints, frame_time, data_name = head.get("joints") or [], head.get("frame_time"), head.get("data")
+        if not isinstance(joints, list):
+            raise ClipError(f"{self.path}: `joints` must be a list of joint names, got {joints!r:.60}")
+        try:   # a number (or a numeric string: YAML 1.1 reads `1e-2` as one), as float() always took it
+            dt = math.nan if isinstance(frame_time, bool) else float(frame_time)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            dt = math.nan
+        if not (math.isfinite(dt) and dt > 0):
+            raise ClipError(f"{self.path}: `frame_time` must be a number of seconds > 0, got {frame_time!r:.60}")
+        if not isinstance(data_name, str) or not data_name:
+            raise ClipError(f"{self.path}: `data` must name the clip's .npy file, got {data_name!r:.60}")
+        self.joints: list[str] = [str(j) for j in joints]
+        self.frame_time = dt
+        data = self.path.parent / data_name
         try:
             self.data = np.load(data, mmap_mode="r")  # paged in as it plays, never read whole
         except (OSError, ValueError) as exc:

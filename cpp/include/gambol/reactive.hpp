@@ -254,25 +254,28 @@ class ReactiveController : public Node {
     }
   }
 
-  // ControllerNode.on_message + ReactiveController.on_command
+  // ControllerNode.on_message + ReactiveController.on_command. A switch is timed at this node's latest State
+  // (std::nullopt: set_controller_active's view_time_), not the sender's stamp: a realtime input node keeps
+  // only the first State, so its stamp stays at that time (in lockstep the two are the same); as
+  // gambol/control.py ControllerRuntime.on_command and gambol/reactive/base.py on_command.
   void handle_command(const Received& r, bool from_actions) {
     if (const auto* c = std::get_if<msg::ControllerCommand>(&r.msg)) {
       if (!from_actions && c->target != id() && c->target != "*") return;
       if (!interactive()) return;
       if (c->op != "activate" && c->op != "deactivate" && c->op != "toggle") return;
       if (!c->name.empty() && c->name != label() && c->name != name_) return;
-      command(c->op, "command from " + c->source, c->stamp);
+      command(c->op, "command from " + c->source, std::nullopt);
     } else if (const auto* a = std::get_if<msg::Action>(&r.msg)) {
       if (!from_actions) return;   // an Action on `commands` has no target: not addressed to us
       if (!interactive()) return;
       if (a->name == "toggle_reactive" && a->value > 0.5) {
-        command("toggle", "action toggle_reactive", a->stamp);
+        command("toggle", "action toggle_reactive", std::nullopt);
       } else if (a->name == "select_reactive") {
         std::string chosen;
         if (a->args.is_object() && a->args.contains("controller") && a->args["controller"].is_string())
           chosen = a->args["controller"].get<std::string>();
         command(chosen == label() || chosen == name_ ? "activate" : "deactivate",
-                "action select_reactive " + chosen, a->stamp);
+                "action select_reactive " + chosen, std::nullopt);
       }
     }
   }
