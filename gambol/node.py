@@ -44,6 +44,9 @@ __all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US",
 # default. Config key spin_us, or the GAMBOL_SPIN_US environment variable, sets it for a node (0: never spin).
 DEFAULT_SPIN_US = 500.0
 SPIN_ENV = "GAMBOL_SPIN_US"
+# Lockstep: messages held for a later State (stamped at or after the current one's time) at most; an honest graph
+# holds a few per tick. The same limit in cpp/include/gambol/node.hpp (kPendingLimit).
+PENDING_LIMIT = 4096
 
 
 def spin_setting(config: dict[str, Any], default: float) -> float:
@@ -356,6 +359,7 @@ class Node:
         self._callback_errors = 0
         self._callback_seen: dict[tuple[str, str, str], int] = {}  # (callback, type, where) -> times
         self._pending: list[tuple[str, dict[str, Any]]] = []
+        self.held_dropped = 0  # messages dropped from _pending over PENDING_LIMIT (_drop_far_ahead)
         self._given_up: dict[tuple[str, str], int] = {}  # lockstep barrier keys given up on, at which seq
         self.report: dict[str, Any] = {}  # node-specific results, copied into the run report
 
@@ -506,6 +510,24 @@ class Node:
         if self._callback_errors <= 20:
             self.event("error", message=f"{prefix}{type(exc).__name__}: {exc}", traceback=tb[-2000:], **data)
 
+    def _drop_far_ahead(self) -> None:
+        """More messages held for later States than any honest graph makes: the ones stamped furthest ahead (a
+        sender stamping far in the future, or a flood) are dropped and counted, so the wait list cannot grow
+        without bound (each would be held until the sim's time reached its stamp)."""
+        self._pending.sort(key=lambda tm: tm[1]["stamp"])
+        extra, self._pending = self._pending[PENDING_LIMIT:], self._pending[:PENDING_LIMIT]
+        assert self.bus is not None
+        for topic, _msg in extra:
+            st = self.bus.stats.get(topic)  # (a node bound to a character counts under the wire name: held_dropped)
+            if st is not None:
+                st.dropped += 1
+        self.held_dropped += len(extra)
+        if self.held_dropped == len(extra) or self.held_dropped % 1000 < len(extra):
+            first = extra[0][1]
+            self.log.warning("lockstep: over %d messages held for later states: dropped the %d stamped furthest "
+                             "ahead (from t=%g, e.g. '%s' on %s; %d so far)", PENDING_LIMIT, len(extra),
+                             first["stamp"], first.get("source", ""), extra[0][0], self.held_dropped)
+
     def _deliver_lockstep_state(self, state: dict[str, Any]) -> None:
         """Honour the barrier: wait for what the state says was published before it, then deliver in order."""
         assert self.bus is not None
@@ -529,6 +551,8 @@ class Node:
         now = state["time"]
         ready = [tm for tm in self._pending if tm[1]["stamp"] < now]
         self._pending = [tm for tm in self._pending if tm[1]["stamp"] >= now]
+        if len(self._pending) > PENDING_LIMIT:
+            self._drop_far_ahead()
         ready.sort(key=lambda tm: (tm[1]["source"], tm[0], tm[1]["seq"]))
         for topic, msg in ready:
             self._dispatch(topic, msg)
@@ -745,6 +769,8 @@ class Node:
                 "topics": self.bus.topic_stats(), "callback_errors": self._callback_errors,
                 "bus_errors": self.bus.errors[-10:], "spin": self.spin.report(), "cpus": self.cpus,
                 "io_cpus": self.config.get("io_cpus"), "priority": self.priority}
+        if self.held_dropped:  # lockstep messages dropped for being held past PENDING_LIMIT (_drop_far_ahead)
+            data["held_dropped"] = self.report["held_dropped"] = self.held_dropped
         hostile = self.bus.hostile_counts()
         if hostile:  # what misbehaving peers did to this node's bus (refused notices and claims, cut connections)
             data["bus"] = hostile

@@ -19,7 +19,7 @@ import yaml
 import zmq
 
 from gambol import codec
-from gambol.bus import RESEND_MIN_S, XPUB_MAX_NOTICE, Bus
+from gambol.bus import RESEND_MIN_S, XPUB_MAX_NOTICE, Bus, TopicStats
 from gambol.node import Node
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -305,3 +305,30 @@ def test_a_malformed_message_is_logged_naming_the_connection_it_came_in_on(tmp: 
     finally:
         sub.close()
         pub.close()
+
+
+def test_messages_held_for_later_states_are_bounded_and_the_far_ahead_ones_dropped(tmp: Path, caplog) -> None:
+    """A sender stamping far in the future (finite: 1e300) has each message held until the sim's time gets there:
+    past PENDING_LIMIT the ones stamped furthest ahead are dropped and counted; the rest is delivered as ever."""
+    from gambol.node import PENDING_LIMIT
+
+    me_ep = f"ipc://{tmp}/me.pub"
+    node = _Participant({"id": "me", "lockstep": True, "lockstep_participant": True, "bind": me_ep,
+                         "subscribe": {"state": [], "events": []}})
+    node.bus = node._make_bus()
+    got: list[float] = []
+    node.on_message = lambda topic, msg: got.append(msg["stamp"])  # type: ignore[method-assign]
+    try:
+        node.bus.stats.setdefault("events", TopicStats())
+        caplog.set_level(logging.WARNING)
+        honest = [("events", {"stamp": 0.01, "source": "a", "seq": 1})]
+        flood = [("events", {"stamp": 1e300, "source": "b", "seq": i}) for i in range(PENDING_LIMIT + 50)]
+        node._pending = honest + flood
+        node._deliver_lockstep_state({"tick": 1, "time": 0.005, "barrier": {}})
+        assert got == [] and len(node._pending) == PENDING_LIMIT          # the honest one kept, the flood cut
+        assert node.held_dropped == 51 and node.bus.stats["events"].dropped == 51
+        assert any("dropped the 51 stamped furthest ahead" in r.getMessage() for r in caplog.records)
+        node._deliver_lockstep_state({"tick": 2, "time": 0.02, "barrier": {}})
+        assert got == [0.01]                                               # delivered at its time, as ever
+    finally:
+        node.bus.close()

@@ -474,3 +474,24 @@ def test_lockstep_holds_a_message_stamped_at_the_states_time_for_the_next_state(
         topic, ack = next_of("targets", "_ack")
         assert topic == "_ack" and ack["tick"] == 2
         assert node.terminate() == 0
+
+
+def test_lockstep_bounds_the_messages_held_for_later_states(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
+    """As gambol/node.py (tests/test_bus_hostile.py): a sender stamping far ahead has each message held until the
+    sim's time gets there; past the limit the ones stamped furthest ahead are dropped and counted."""
+    sim, director, cfg, next_of = lockstep_hold(run_dir, ctx)
+    over = 4096 + 7
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        sim.wait_subscription("state")
+        director.wait_subscription("commands")
+        sim.expect("_hb")
+        for _ in range(over):
+            director.publish("commands", "ControllerCommand", stamp=1e300, target="hold", op="deactivate")
+        sim.publish("state", "State", barrier={"director": {"commands": over}}, **state_fields(0))
+        topic, t = next_of("targets", "_ack")
+        assert topic == "targets" and not t["release"], "a command stamped 1e300 was delivered"
+        assert next_of("targets", "_ack")[1]["tick"] == 0
+        assert node.terminate() == 0
+    stats = read_stats(run_dir)
+    assert stats["held_dropped"] == 7 and stats["topics"]["commands"]["dropped"] == 7, stats
+    assert stats["topics"]["commands"]["received"] == over

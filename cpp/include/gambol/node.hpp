@@ -78,6 +78,8 @@ inline Policy default_policy(const std::string& topic) {
 /// A seq jump of more than this is no plausible loss: it counts as one gap of at most this many lost
 /// messages and becomes the new baseline, so a hostile or corrupt counter cannot overflow `dropped`.
 inline constexpr std::int64_t kMaxGap = std::int64_t{1} << 32;
+/// Lockstep: messages held for a later State at most (gambol/node.py PENDING_LIMIT).
+inline constexpr std::size_t kPendingLimit = 4096;
 
 /// (source, seq) from the first bytes of a msgpack payload whose map starts with the header fields (the
 /// encoders write them first), as gambol/bus.py's _peek_header: used for an oversized payload, which is
@@ -1132,6 +1134,25 @@ class Node {
     }
   }
 
+  /// More messages held for later States than an honest graph makes (a sender stamping far ahead, a flood):
+  /// the ones stamped furthest ahead are dropped and counted, so the wait list cannot grow without bound
+  /// (as gambol/node.py's _drop_far_ahead).
+  void drop_far_ahead() {
+    std::stable_sort(pending_.begin(), pending_.end(),
+                     [](const Received& a, const Received& b) { return a.stamp < b.stamp; });
+    const std::size_t extra = pending_.size() - kPendingLimit;
+    const Received& first = pending_[kPendingLimit];
+    const double from = first.stamp;
+    const std::string who = first.source, topic = first.topic;
+    for (std::size_t i = kPendingLimit; i < pending_.size(); ++i) ++stats_[wire(pending_[i].topic)].dropped;
+    pending_.resize(kPendingLimit);
+    held_dropped_ += static_cast<std::int64_t>(extra);
+    if (held_dropped_ == static_cast<std::int64_t>(extra) || held_dropped_ % 1000 < static_cast<std::int64_t>(extra))
+      log_warning("lockstep: over " + std::to_string(kPendingLimit) + " messages held for later states: dropped the " +
+                  std::to_string(extra) + " stamped furthest ahead (from t=" + std::to_string(from) + ", e.g. '" + who +
+                  "' on " + topic + "; " + std::to_string(held_dropped_) + " so far)");
+  }
+
   /// Lockstep: wait for what the state's barrier says was published before it, deliver that in
   /// (source, topic, seq) order, then the state, then ack the tick.
   void deliver_lockstep_state(Received state) {
@@ -1186,6 +1207,7 @@ class Node {
       std::vector<Received> now_due, later;
       for (auto& r : pending_) (r.stamp < s.time ? now_due : later).push_back(std::move(r));
       pending_.swap(later);
+      if (pending_.size() > kPendingLimit) drop_far_ahead();
       for (const auto& r : now_due) dispatch(r);
       dispatch(st);
       msg::Ack ack;
@@ -1273,6 +1295,10 @@ class Node {
     if (const char* run = std::getenv("GAMBOL_RUN_ID")) d["run_id"] = std::string(run);
     d["topics"] = stats_json();
     d["callback_errors"] = callback_errors_;
+    if (held_dropped_) {  // as gambol/node.py: only when some were dropped (honest reports stay as they were)
+      d["held_dropped"] = held_dropped_;
+      report_["held_dropped"] = held_dropped_;
+    }
     Value errs = Value::array();
     for (std::size_t i = bus_errors_.size() > 10 ? bus_errors_.size() - 10 : 0; i < bus_errors_.size(); ++i)
       errs.push_back(bus_errors_[i]);
@@ -1423,6 +1449,7 @@ class Node {
   std::map<std::string, Peer> peers_;
   SeqTracker seqs_;
   std::vector<Received> pending_;
+  std::int64_t held_dropped_ = 0;  ///< messages dropped from pending_ over kPendingLimit (drop_far_ahead)
   std::deque<std::string> bus_errors_;
   std::int64_t callback_errors_ = 0;
   Value report_ = Value::object();
