@@ -485,8 +485,14 @@ def test_lockstep_bounds_the_messages_held_for_later_states(cpp_bin: Path, run_d
         sim.wait_subscription("state")
         director.wait_subscription("commands")
         sim.expect("_hb")
-        for _ in range(over):
-            director.publish("commands", "ControllerCommand", stamp=1e300, target="hold", op="deactivate")
+        sent = 0
+        while sent < over:  # in rounds the node has taken (its heartbeat counts them): no high-water-mark drops
+            for _ in range(min(500, over - sent)):
+                director.publish("commands", "ControllerCommand", stamp=1e300, target="hold", op="deactivate")
+                sent += 1
+            deadline = time.monotonic() + 60
+            while sim.expect("_hb")["topics"].get("commands", {}).get("received", 0) < sent:
+                assert time.monotonic() < deadline, f"the node did not take {sent} commands"
         sim.publish("state", "State", barrier={"director": {"commands": over}}, **state_fields(0))
         topic, t = next_of("targets", "_ack")
         assert topic == "targets" and not t["release"], "a command stamped 1e300 was delivered"
