@@ -428,9 +428,16 @@ class Node:
     def _on_signal(self, signum: int, _frame: Any = None) -> None:
         """SIGINT/SIGTERM: end the loop. Before the node is active (configure, the handshake: SIGTERM from the
         supervisor, or from the kernel at the supervisor's death) there is nothing to flush, so it leaves at
-        once rather than sit out a handshake whose peers are gone (it waited up to handshake_timeout_s)."""
+        once rather than sit out a handshake whose peers are gone (it waited up to handshake_timeout_s). A node
+        already in its handshake writes its stats first: the report still says where it ran, at what priority
+        and what it received (a short realtime run can end while a starved node is still in its handshake)."""
         self._running = False
         if self._status == "configuring":
+            if self.bus is not None:
+                try:
+                    self.write_stats()
+                except OSError:  # a run dir gone with its supervisor: nothing to write to, leave all the same
+                    pass
             end_by_sigterm()
 
     # -- the loop --------------------------------------------------------------------------------

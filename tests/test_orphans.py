@@ -81,3 +81,30 @@ def test_nodes_in_handshake_end_with_a_killed_supervisor() -> None:
         assert max(gone.values()) < 10.0, gone
     finally:
         launched.stop()
+
+
+def test_a_node_stopped_in_its_handshake_still_reports_where_it_ran() -> None:
+    """A short realtime run can end while a starved node is still in its handshake (CI: a 0.5 s run next to two
+    real-time nodes on 2 cores). Such a node used to leave without its stats: the report had no runtime for it.
+    Here the ghost never subscribes, so the balance controller waits in its handshake until Ctrl-C."""
+    tmp = Path(tempfile_short())
+    path = _graph(tmp, with_cpp=False)
+    path.write_text(path.read_text().replace("lockstep: true\n", ""))    # realtime: the live path's stop
+    run_dir = tmp / "run"
+    launched = Launched([str(path), "--headless"], run_dir)
+    try:
+        launched.wait_graph(120.0)
+        deadline = time.monotonic() + 120.0
+        while not (run_dir / "balance.pub").exists():   # bound: past configure, in its handshake
+            assert time.monotonic() < deadline, launched.output(tail=True)
+            time.sleep(0.05)  # polling for a file the node makes; not synchronising
+        launched.proc.send_signal(signal.SIGINT)
+        assert launched.wait(60) == 0, launched.output()
+        report = launched.report()
+        assert report["nodes"]["balance"]["status"] == "stopped", report["nodes"]
+        runtime = report["node_runtime"]
+        assert runtime["balance"]["priority"] == "normal", runtime
+        stats = json.loads((run_dir / "stats" / "balance.json").read_text())
+        assert stats["node"] == "balance" and "state" in stats["topics"], stats
+    finally:
+        launched.stop()

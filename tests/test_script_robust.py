@@ -1,7 +1,10 @@
 """A script that raises, one that is slow, a hot reload and broken reloads, through the real graph.
 
-The reloading controller edits its own file while the graph runs (the host checks file times on the wall
-clock), so the test needs no timing of its own."""
+The reloading controller edits its own file while the graph runs. The host looks at file times on the wall
+clock (every 20 ms here), and a lockstep run can do 0.8 simulated seconds in 20 ms: so after each edit the
+script waits, as a person would, until the host has surely looked (60 ms of wall time, then one more step)
+before it edits again, and the test needs no timing of its own. Without that wait, CI once saw the last two
+edits fall between two looks: one `reload_failed` instead of two."""
 
 from __future__ import annotations
 
@@ -35,6 +38,7 @@ SLOW = textwrap.dedent('''
 ''')
 
 RELOADER_V = textwrap.dedent('''
+    import time
     from pathlib import Path
 
     VERSION = {version}
@@ -44,12 +48,31 @@ RELOADER_V = textwrap.dedent('''
         def start(self):
             emitEvent("reloader_start", version=VERSION)
             self.wrote = False
+            self.edited = None      # wall time of this version's last edit of its file
+            self.seen = True        # the host has looked at the file since that edit
+
+        def edit(self, text):
+            Path(__file__).write_text(text)
+            self.edited, self.seen = time.monotonic(), False
+
+        def settle(self):
+            """Whether the host has looked at the file since the last edit. It looks at the start of a step
+            once 20 ms have passed since its last look: a step that begins after one that found 60 ms gone is
+            past a look. Until then each step waits 10 ms (under the 30 ms budget)."""
+            if self.seen:
+                return True
+            if time.monotonic() - self.edited >= 0.06:
+                self.seen = True    # from the next step on
+            else:
+                time.sleep(0.01)
+            return False
 
         def step(self):
             emitEvent("reloader_alive", version=VERSION)
-            if NEXT and getTime() >= {write_at} and not self.wrote:
+            self.ready = self.settle()
+            if NEXT and getTime() >= {write_at} and not self.wrote and self.ready:
                 self.wrote = True
-                Path(__file__).write_text(NEXT)
+                self.edit(NEXT)
 ''')
 
 BROKEN_SYNTAX = "class Reloader:\n    def step(self)\n        pass\n"
@@ -77,9 +100,9 @@ def reloader_source() -> str:
 
         def _step(self):
             _orig_step(self)
-            if getTime() >= 1.2 and not getattr(self, "wrote2", False):
+            if getTime() >= 1.2 and not getattr(self, "wrote2", False) and self.ready:
                 self.wrote2 = True
-                Path(__file__).write_text(RAISING)
+                self.edit(RAISING)
 
         Reloader.step = _step
     ''')
