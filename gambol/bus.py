@@ -673,12 +673,7 @@ class Bus:
             st.oversize += 1
             self._count_bad(st, topic, f"topic '{topic}': payload of {size} bytes is over the topic's "
                             f"max_bytes {spec.max_bytes}", st.oversize)
-            # its seq, if the header says one and the sender is the connection's: the next message then shows no
-            # gap for this one (it is counted once, as oversize)
-            head = _peek_header(frames[1][:_PEEK_OVER])
-            conn = self._cur
-            if head is not None and conn is not None and head[0] == conn.peer:
-                self._track(st, (head[0], topic), head[1])
+            self._track_dropped(st, topic, _peek_header(frames[1][:_PEEK_OVER]))
             if size > _TRIM_OVER:
                 frames[1] = b""
                 self._trim_due = True  # once the frame is freed (end of this poll)
@@ -690,10 +685,12 @@ class Bus:
                 msg = codec.decode(topic, frames[1])
             except codec.DecodeError as exc:
                 self._count_malformed(topic, str(exc))
+                self._track_dropped(st, topic, _peek_header(frames[1][:_PEEK_OVER]))
                 return None
         if self.strict_kinds and spec.kind and msg["kind"] != spec.kind:
             self._count_malformed(topic, f"topic '{topic}': field 'kind': expected {spec.kind} on this topic, "
                                   f"got {msg['kind']}")
+            self._track_dropped(st, topic, (msg["source"], msg["seq"]))
             return None
         src = msg["source"]
         conn = self._cur
@@ -715,6 +712,18 @@ class Bus:
             return None
         st.received += 1
         return topic, msg
+
+    def _track_dropped(self, st: TopicStats, topic: str, head: tuple[str, int] | None) -> None:
+        """A message dropped as oversize or malformed, sent by the connection's own peer, whose header names the
+        seq that comes next: it is tracked, so the next message shows no gap for it (it is counted once, as what
+        it was). Any other seq it names is not believed: a broken message must not move the baseline."""
+        conn = self._cur
+        if head is None or conn is None or head[0] != conn.peer:
+            return
+        key = (head[0], topic)
+        last = self._last_seen.get(key)
+        if last is not None and head[1] == last + 1:
+            self._last_seen[key] = head[1]
 
     def _track(self, st: TopicStats, key: tuple[str, str], seq: int) -> bool:
         """Sequence bookkeeping of one message from a checked sender; False for a duplicate (to be ignored)."""

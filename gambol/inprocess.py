@@ -179,11 +179,10 @@ class InProcessSupervisor(Supervisor):
 
     def _node_bus(self, node: Any) -> LocalBus:
         cfg = node.config
-        policies = dict(type(node).OUTPUTS)
-        policies.update(cfg.get("policies") or {})
+        policies = node.bus_policies()
         return LocalBus(self.hub, node.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies,
                         peers=cfg.get("peers") or {}, strict_kinds=True, external_subscribers=node.id in self.served,
-                        namespace=str(cfg.get("character") or ""))
+                        namespace=str(cfg.get("character") or ""), publishes=node.bus_publishes(policies))
 
     def _stop_all(self, bus: Bus, grace_s: float = 5.0) -> None:
         super()._stop_all(bus, grace_s)

@@ -441,18 +441,27 @@ class Node:
             end_by_sigterm()
 
     # -- the loop --------------------------------------------------------------------------------
+    def bus_policies(self) -> dict[str, str]:
+        """Its topics' delivery policies: what it declares, then the launch file's."""
+        policies = dict(self.OUTPUTS)
+        policies.update(self.config.get("policies") or {})
+        return policies
+
+    def bus_publishes(self, policies: dict[str, str]) -> set[str]:
+        """What its XPUB takes subscriptions to: what it declares and what the graph wires from it (the same
+        for a process's Bus and an in-process LocalBus: gambol.inprocess)."""
+        cfg = self.config
+        return {*self.OUTPUTS, *policies, *(cfg.get("publishes") or ()), *(cfg.get("expect") or {})}
+
     def _make_bus(self) -> Bus:
         cfg = self.config
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
-        policies = dict(self.OUTPUTS)
-        policies.update(cfg.get("policies") or {})
-        # what its XPUB takes subscriptions to: what it declares and what the graph wires from it
-        publishes = {*self.OUTPUTS, *policies, *(cfg.get("publishes") or ()), *(cfg.get("expect") or {})}
+        policies = self.bus_policies()
         # peers: who binds each endpoint, so the bus knows a message's real sender by its connection
         return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies, curve=curve,
                    io_cpus=cfg.get("io_cpus"), peers=cfg.get("peers") or {}, strict_kinds=True,
                    namespace=str(cfg.get("character") or ""),  # bound to one character (docs/multi.md)
-                   publishes=publishes)
+                   publishes=self.bus_publishes(policies))
 
     def _heartbeat(self) -> None:
         if self.bus is not None and self.bus.pub is not None:

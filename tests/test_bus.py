@@ -287,6 +287,43 @@ def test_an_oversized_payload_is_dropped_uncopied_and_counted_once(tmp: Path) ->
         sub.close()
 
 
+def test_a_malformed_message_is_counted_once_not_also_as_the_next_messages_gap(tmp: Path) -> None:
+    """A malformed message from the connection's own peer that names the next seq used it: the next one is no gap.
+    One of another kind on the topic (strict kinds), the same. A wild seq is not believed (no restart, no gap);
+    a malformed header names no seq: the next one is a gap."""
+    ep = f"ipc://{tmp}/p.pub"
+    pub = Bus("p", ep, policies={"targets": "queued"})
+    sub = Bus("s", None, {"targets": [ep]}, peers={"p": ep}, strict_kinds=True)
+    try:
+        assert not pub.wait_subscribers({"targets": 1}, 10)
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        bad = msgpack.unpackb(_target(pub.claim_seq("targets"), "p"))
+        bad["joints"] = 5                       # the header is fine, a field is not
+        pub.send_raw("targets", msgpack.packb(bad))
+        pub.send_raw("targets", codec.encode("Ping", pub.claim_seq("targets"), 0.0, "p", {"n": 1}))
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        got = recv_until(sub, lambda g: len(g) >= 2)
+        assert [m["seq"] for _, m in got] == [1, 4]
+        st = sub.stats["targets"]
+        assert st.malformed == 2 and st.dropped == 2 and st.gaps == 0, st
+        wild = msgpack.unpackb(_target(99, "p"))
+        wild["joints"] = 5                      # a wild seq: not believed, the baseline stays
+        pub.send_raw("targets", msgpack.packb(wild))
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        got = recv_until(sub, lambda g: len(g) >= 1)
+        assert [m["seq"] for _, m in got] == [5]
+        assert st.malformed == 3 and st.dropped == 3 and st.gaps == 0 and st.restarts == 0, st
+        pub.claim_seq("targets")
+        pub.send_raw("targets", b"\x81\xa4kind\xc1")   # no header to read: its seq is unknown
+        pub.send_raw("targets", _target(pub.claim_seq("targets"), "p"))
+        got = recv_until(sub, lambda g: len(g) >= 1)
+        assert [m["seq"] for _, m in got] == [7]
+        assert st.malformed == 4 and st.gaps == 1 and st.dropped == 5, st  # the gap's one message, counted twice
+    finally:
+        pub.close()
+        sub.close()
+
+
 def test_a_flooding_connection_waits_for_the_next_tick_past_its_burst(tmp: Path) -> None:
     flood_ep, good_ep = f"ipc://{tmp}/f.pub", f"ipc://{tmp}/g.pub"
     flood = Bus("f", flood_ep, policies={"targets": "queued"})

@@ -332,3 +332,45 @@ def test_messages_held_for_later_states_are_bounded_and_the_far_ahead_ones_dropp
         assert got == [0.01]                                               # delivered at its time, as ever
     finally:
         node.bus.close()
+
+
+FOREIGN_SUBSCRIBER = """#!{python}
+# A node that is a process, beside an in-process graph: it subscribes to the sim's State, and to topics the sim
+# does not publish. The in-process sim's real XPUB (for such peers) must refuse those as a process's sim does.
+import json, os, sys, time
+if "--describe" in sys.argv:
+    print(json.dumps({{"params": {{}}, "inputs": ["state"], "required_inputs": [], "outputs": [],
+                      "policies": {{}}, "lockstep": False, "doc": "subscribes to foreign topics"}}))
+    sys.exit(0)
+import zmq
+ep = json.load(open(os.environ["GAMBOL_NODE_CONFIG"]))["subscribe"]["state"][0]
+sock = zmq.Context().socket(zmq.XSUB)
+sock.connect(ep)
+for topic in (b"state", b"_hb", b"events"):   # what a node's handshake expects of its subscribers
+    sock.send(b"\\x01" + topic)
+for i in range(10):
+    sock.send(b"\\x01nope%d" % i)
+while True:
+    time.sleep(1)
+"""
+
+
+def test_an_in_process_sim_refuses_foreign_subscriptions_from_a_process(tmp_path: Path, launch) -> None:
+    """Its LocalBus was made without the topics it publishes: its XPUB took any subscription (and grew with
+    them). Now it refuses them as gambol.bus.Bus does, and counts them."""
+    import stat
+    import sys
+
+    exe = tmp_path / "foreign.py"
+    exe.write_text(FOREIGN_SUBSCRIBER.format(python=sys.executable))
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    path = tmp_path / "foreign.yaml"
+    path.write_text("name: foreign\nlockstep: true\nduration: 0.5\nnodes:\n"
+                    "  - id: sim\n    node: sim\n    params: {scene: flat, initial_pose: Stand}\n"
+                    "  - id: hold\n    node: hold\n"
+                    f"  - id: foreign\n    exec: {exe}\n")
+    run = launch(str(path), "--headless", "--in-process", "--quiet")
+    assert run.wait(300) == 0, run.output()
+    rep = run.report()
+    assert rep["node_reports"]["sim"]["bus"]["notices_refused"] == 10, rep["node_reports"]["sim"]
+    assert rep["sim_time"] >= 0.5

@@ -243,6 +243,40 @@ def test_hold_against_a_python_sim(cpp_bin: Path, run_dir: Path, ctx: zmq.Contex
     assert "malformed" in node.output()
 
 
+def test_a_malformed_message_naming_the_next_seq_is_not_also_a_gap(cpp_bin: Path, run_dir: Path,
+                                                                    ctx: zmq.Context) -> None:
+    """As gambol/bus.py: a malformed State, or one of the wrong kind, from the sim's own connection that names
+    the next seq is counted once (malformed), not again as the next State's gap; one naming a wild seq (99)
+    does not move the baseline (no restart, and the next State is no gap either)."""
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets")
+    with node_process(cpp_bin / "gambol_hold", hold_config(run_dir), run_dir) as node:
+        sim.wait_subscription("state")
+        sim.wait_subscription("_hb")
+        for tick in range(3):
+            sim.publish("state", "State", stamp=0.01 * tick, **state_fields(tick))
+            sim.expect("targets")
+
+        def broken(seq: int) -> bytes:
+            fields = {k: (v.tobytes() if isinstance(v, np.ndarray) else v) for k, v in state_fields(3).items()
+                      if k != "q"}
+            return msgpack.packb({"kind": "State", "seq": seq, "stamp": 0.03, "source": "sim", **fields},
+                                 use_bin_type=True)
+
+        sim.send_raw(b"state", broken(4))                                     # the schema: no q
+        sim.send_raw(b"state", codec.encode("Ping", 5, 0.04, "sim", {"n": 1}))  # the kind
+        sim.send_raw(b"state", broken(99))                                    # a wild seq
+        sim.publish("state", "State", seq=6, stamp=0.06, **state_fields(6))
+        assert sim.expect("targets")["stamp"] == pytest.approx(0.06)
+        deadline = time.monotonic() + WAIT
+        while True:
+            c = sim.expect("_hb")["topics"].get("state", {})
+            if c.get("received") == 4 or time.monotonic() > deadline:
+                break
+        assert (c["received"], c["malformed"], c["dropped"], c["gaps"], c["restarts"]) == (4, 3, 3, 0, 0), c
+        assert node.terminate() == 0
+
+
 def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
     sim = Peer(ctx, "sim", ep(run_dir, "sim"))
     sim.connect(ep(run_dir, "hold"), "_hb", "targets")

@@ -431,7 +431,12 @@ class SeqTracker {
     ++st.received;
     return true;
   }
-  /// The bookkeeping without counting a delivery (an oversized message: dropped, but its seq is seen).
+  /// Whether ``seq`` is the one that comes next from this sender (a baseline exists and seq follows it).
+  bool next_is(const std::string& source, const std::string& topic, std::int64_t seq) const {
+    auto it = last_.find(std::make_pair(source, topic));
+    return it != last_.end() && seq == it->second + 1;
+  }
+  /// The bookkeeping without counting a delivery (a dropped message whose seq is seen: Node::track_dropped).
   bool track(const std::string& source, const std::string& topic, std::int64_t seq, TopicStats& st) {
     auto key = std::make_pair(source, topic);
     auto it = last_.find(key);
@@ -1025,9 +1030,7 @@ class Node {
       ++st.oversize;
       count_bad(st, "topic '" + topic + "': payload of " + std::to_string(frames[1].size()) +
                         " bytes is over the topic's max_bytes " + std::to_string(spec.max_bytes), st.oversize);
-      // its seq, if the header says one and the sender is the connection's: counted once, not again as a gap
-      auto head = peek_header(static_cast<const unsigned char*>(frames[1].data()), std::min<std::size_t>(frames[1].size(), 256));
-      if (head && !conn.peer.empty() && head->first == conn.peer) seqs_.track(head->first, topic, head->second, st);
+      track_dropped(frames[1], topic, conn, st);
       return std::nullopt;
     }
     Received r;
@@ -1036,6 +1039,7 @@ class Node {
       r.msg = decode(topic, frames[1].data(), frames[1].size());
     } catch (const DecodeError& e) {
       count_malformed(topic, e.what());
+      track_dropped(frames[1], topic, conn, st);
       return std::nullopt;
     }
     const Input* in = input(local(topic));
@@ -1043,6 +1047,7 @@ class Node {
     if (!want.empty() && kind_of(r.msg) != want) {
       count_malformed(topic, DecodeError(topic, "kind", "expected " + want + " on this topic, got " +
                                                             std::string(kind_of(r.msg))).what());
+      track_dropped(frames[1], topic, conn, st);
       return std::nullopt;
     }
     r.source = source_of(r.msg);
@@ -1069,6 +1074,15 @@ class Node {
     if (!seqs_.accept(r.source, topic, r.seq, st)) return std::nullopt;
     r.topic = local(topic);  // the node's own name for it (its callbacks); counted above under the wire name
     return r;
+  }
+
+  /// A message dropped as oversize or malformed, sent by the connection's own peer, whose header names the seq
+  /// that comes next: tracked, so the next message shows no gap for it (counted once, as what it was). Any other
+  /// seq it names is not believed: a broken message must not move the baseline (gambol/bus.py's too).
+  void track_dropped(const zmq::message_t& payload, const std::string& topic, const Conn& conn, TopicStats& st) {
+    auto head = peek_header(static_cast<const unsigned char*>(payload.data()), std::min<std::size_t>(payload.size(), 256));
+    if (head && !conn.peer.empty() && head->first == conn.peer && seqs_.next_is(head->first, topic, head->second))
+      seqs_.track(head->first, topic, head->second, st);
   }
 
   void count_bad(TopicStats& st, const std::string& reason, std::int64_t n) {
