@@ -133,6 +133,26 @@ def test_explicit_map_retargets_axis_sign_and_offset(tmp_path):
     assert math.degrees(clip.sample(clip.frame_time)[0]) == pytest.approx(27.0, abs=1e-3)
 
 
+def test_a_clip_that_fails_part_way_leaves_no_files_and_keeps_an_earlier_import(tmp_path):
+    """A clip whose last frame is cut off fails after its first frame was retargeted and written. It used to leave
+    a half-written reference clip, its .npy and a keys temp file, over the files of the last good import."""
+    clip_path = tmp_path / "c.bvh"
+    clip_path.write_text(GOOD)
+    m = tmp_path / "map.yaml"
+    m.write_text("joints:\n  Pelvis: Pelvis\n  RightShin: {joints: {right_knee: {axis: y, sign: 1}}}\n")
+    out = tmp_path / "o"
+    info = import_clip(clip_path, out, character="humanoid", map_path=m, balance_feedback=False)
+    good = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert set(good) == {"c_ref.yaml", "c_ref.npy", "c.yaml", "c_launch.yaml"} and info["frames"] == 2
+    clip_path.write_text(GOOD.rsplit("\n", 2)[0] + "\n")   # the same clip, its last frame gone
+    with pytest.raises(BvhError, match="ends after 1 of 2 frames"):
+        import_clip(clip_path, out, character="humanoid", map_path=m, balance_feedback=False)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == good   # nothing new, nothing half-written
+    r = _gambol("mocap", "import", str(clip_path), "--map", str(m), "--character", "humanoid", "--out", str(out))
+    assert r.returncode == 2 and "ends after 1 of 2 frames" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == good
+
+
 def test_long_clip_streams(tmp_path):
     """Reading a clip's frames holds one frame at a time (peak memory far below the file), and the
     sequencer's reference clip is memory-mapped, not loaded."""

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import shutil
 import sys
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -217,8 +220,6 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     """Retarget a BVH clip; returns {sequence_file, reference, launch, frames, keys, duration, ...}."""
     from gambol.sim.model import CharacterModel
 
-    from .clip import ClipWriter
-
     clip = read_bvh(clip_path)
     if clip.n_frames < 1:
         raise BvhError(f"{clip.path}:{clip.motion_line - 1}: the clip has no frames")
@@ -229,17 +230,38 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     driven = sorted({j for b in jm.bodies for j in sk.bones[sk.index[b]].hinges}
                     | {r.joint for rules in jm.rules.values() for r in rules}, key=cm.joint_names.index)
     di = [cm.joint_names.index(j) for j in driven]
-    lo = np.array([cm.joints.lo[i] for i in di])
-    hi = np.array([cm.joints.hi[i] for i in di])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = clip.path.stem
     ref_path = out / f"{stem}_ref.yaml"
     seq_path = out / f"{stem}.yaml"
     launch_path = out / f"{stem}_launch.yaml"
+    # everything is written into a staging folder beside the outputs and moved into place only once the whole
+    # clip went through: a clip that fails at frame 9000 (a NaN at its file:line) leaves no half-written files,
+    # and the files of an earlier good import of the same clip stay as they were
+    stage = Path(tempfile.mkdtemp(prefix=f".{stem}.import-", dir=out))
+    try:
+        result = _write_outputs(clip, cm, jm, rt, driven, di, stage, ref_path, seq_path, launch_path, key_every,
+                                planar, balance_feedback, scene, progress)
+        for name in (ref_path.with_suffix(".npy").name, ref_path.name, seq_path.name, launch_path.name):
+            os.replace(stage / name, out / name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return result
+
+
+def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven: list[str], di: list[int],
+                   stage: Path, ref_path: Path, seq_path: Path, launch_path: Path, key_every: float, planar: bool,
+                   balance_feedback: bool, scene: str, progress: bool) -> dict[str, Any]:
+    """import_clip's files, written into ``stage`` under their final names (the text names the final paths)."""
+    from .clip import ClipWriter
+
+    stem = clip.path.stem
+    lo = np.array([cm.joints.lo[i] for i in di])
+    hi = np.array([cm.joints.hi[i] for i in di])
     # each joint's PD lag kd/ks (pose gain 1): the tracking states sample the clip that much ahead
     lead = [float(cm.joints.kd[i] / cm.joints.ks[i]) if cm.joints.ks[i] > 0 else 0.0 for i in di]
-    writer = ClipWriter(ref_path, driven, clip.frame_time, clip.n_frames, character=cm.source.name,
+    writer = ClipWriter(stage / ref_path.name, driven, clip.frame_time, clip.n_frames, character=cm.source.name,
                         source=str(clip.path), lead=lead, root=True)
     bar = None
     if progress:
@@ -250,7 +272,7 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     stance: list[int] = []      # per frame: the lower foot (0 right, 1 left): a byte and a float a frame
     pitch: list[float] = []
     step = max(1, int(round(key_every / clip.frame_time)))
-    keys_tmp = seq_path.with_suffix(".keys.tmp")
+    keys_tmp = stage / "keys.tmp"
     clipped = 0
     n_keys = 0
     root_start = root_end = None
@@ -285,7 +307,7 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
             "      Hold: {stop: true}\n",
             "  keys:\n", f"    doc: the clip as {n_keys} keyframes every {dt_key:g} s\n", enter,
             f"    defaults: {{blend: {dt_key:.6f}}}\n", "    states:\n"]
-    with open(seq_path, "w") as fh:
+    with open(stage / seq_path.name, "w") as fh:
         fh.writelines(text)
         with open(keys_tmp) as kf:
             k = 0
@@ -297,7 +319,7 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
                     k += 1
         fh.write("      End: {stop: true}\n")
     keys_tmp.unlink()
-    launch_path.write_text(
+    (stage / launch_path.name).write_text(
         f"# run the imported clip: gambol launch {launch_path} --headless --lockstep\n"
         f"name: {stem}\ndescription: the mocap clip {stem} tracked in physics\n"
         f"duration: {frames * clip.frame_time + 1.0:.3f}\n"
