@@ -236,3 +236,57 @@ def test_bad_pose_file_shows_file_and_line(tmp_path, bad):
         page.fill("#n-right_elbow", "30")
         page.press("#n-right_elbow", "Enter")
         page.wait_for_function("window.studio.pose.full.right_elbow === 30")
+
+
+DROP_THE_SOCKET = """async () => {
+    // a bug in a page (or an attacker) sends a message over the studio's 8 MiB limit: the studio closes the socket
+    const ws = window.studio.ws;
+    const closed = new Promise((resolve) => ws.addEventListener("close", resolve));
+    ws.send("x".repeat(9 * 1024 * 1024));
+    const pending = request("pose.balance").then(() => "answered", (e) => e.message);  // sent after it: never read
+    const late = new Promise((resolve) => setTimeout(() => resolve("neither answered nor refused in 10 s"), 10000));
+    await Promise.race([closed, late]);
+    const during = await Promise.race([request("pose.balance").then(() => "answered", (e) => e.message), late]);
+    return [await Promise.race([pending, late]), during];
+}"""
+
+
+def test_a_dropped_socket_is_said_and_made_again_and_no_click_is_lost_silently(tmp_path):
+    """The page used to show "disconnected" for good: what it had asked was never answered nor refused, and what
+    a person clicked afterwards went into a closed socket without a word. Now each is refused in the status line,
+    the page reconnects (the studio's hello rebuilds the editors) and the next save works."""
+    project = tmp_path / "project"
+    with studio_page(tmp_path) as page:
+        page.fill("#pose-name-input", "Stretch")
+        page.click("#btn-new")
+        page.wait_for_function("window.studio.pose && window.studio.pose.current === 'Stretch'")
+        pending, during = page.evaluate(DROP_THE_SOCKET)
+        # the close code says why when its frame arrives before the connection goes (1009); on a busy machine
+        # the page may still be sending, and it only sees the connection break (1006)
+        why = ("(a message over the studio's 8 MiB limit)",
+               "(it broke: the studio stopped, the network dropped, or the studio refused what was sent)")
+        assert pending in [f"pose.balance: not done: the connection closed {w}" for w in why], pending
+        assert during == "pose.balance: not done: not connected to the studio (reconnecting)"
+        assert page.evaluate("window.studio.disconnects") == 1
+        errors = page.evaluate("window.studio.errors")
+        assert any(f"the connection to the studio closed {w}; reconnecting" in e for e in errors for w in why), errors
+        page.wait_for_function("window.studio.hellos === 2 && document.getElementById('conn').textContent === 'live'",
+                               timeout=30000)
+        assert page.evaluate("window.studio.pose.current") == "Stretch"   # the studio kept the session
+        # a request the page itself makes too big is refused before it is sent: the socket stays
+        big = page.evaluate("request('seq.check', {doc: {doc: 'x'.repeat(9 * 1024 * 1024)}})"
+                            ".then(() => 'answered', (e) => e.message)")
+        assert big == "seq.check: not sent: the request is 9.0 MiB, over the studio's 8 MiB limit", big
+        assert page.evaluate("window.studio.disconnects") == 1
+        box = page.locator("#s-right_elbow").bounding_box()
+        page.mouse.click(box["x"] + 0.7 * box["width"], box["y"] + box["height"] / 2)
+        page.wait_for_function("Math.abs(window.studio.pose.full.right_elbow - "
+                               "(+document.getElementById('s-right_elbow').value)) < 0.01", timeout=10000)
+        elbow = float(page.input_value("#s-right_elbow"))
+        page.click("#btn-save")
+        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved Stretch')",
+                               timeout=20000)
+        page.screenshot(path=str(tmp_path / "reconnected.png"))
+        assert page.errors == []
+    saved = yaml.safe_load((project / "poses" / "humanoid" / "studio.yaml").read_text())
+    assert abs(saved["Stretch"]["joints"]["right_elbow"] - elbow) < 0.01, saved

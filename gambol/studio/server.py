@@ -162,6 +162,9 @@ class WebServer:
             if self.on_connect is not None:
                 await ws.send_str(json.dumps({"type": "hello", **self.on_connect()}))
             async for msg in ws:
+                if msg.type == WSMsgType.ERROR:  # e.g. a message over max_msg_size: aiohttp closes it (1009)
+                    self._bad(None, f"the page's socket closed: {_one_line(str(ws.exception()))}")
+                    continue
                 if msg.type != WSMsgType.TEXT:
                     continue
                 try:

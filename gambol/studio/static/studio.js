@@ -6,28 +6,60 @@ const token = new URLSearchParams(location.search).get("token") || "";
 const S = {            // everything the page knows; window.studio exposes it to tests and the bench
   ws: null, nextId: 1, waiting: {}, hello: null, pose: null, view: null, frames: 0, lastFrame: null,
   chart: [], chartJoints: ["right_elbow", "right_shoulder_x"], seq: null, seqName: null, selState: null,
-  selEdge: null, thumbs: {}, active: null, errors: [], marks: {},
+  selEdge: null, thumbs: {}, active: null, errors: [], marks: {}, connections: 0, disconnects: 0,
 };
 window.studio = S;
 
 function status(text, ok) { const el = $("status"); el.textContent = text || ""; el.className = ok ? "ok" : ""; if (!ok && text) S.errors.push(text); }
 
+const MAX_REQUEST_CHARS = 8 * 1024 * 1024 / 3;  // the server's 8 MiB in UTF-8 bytes, whatever the characters
 function request(op, args = {}) {
+  // a closed socket drops what is sent without a word: refuse here instead, so no click is lost silently
+  if (!S.ws || S.ws.readyState !== WebSocket.OPEN)
+    return Promise.reject(new Error(`${op}: not done: not connected to the studio (reconnecting)`));
+  const id = S.nextId++;
+  const text = JSON.stringify({ id, op, ...args });
+  if (text.length > MAX_REQUEST_CHARS)   // the studio would close the socket on it (max_msg_size): say so instead
+    return Promise.reject(new Error(`${op}: not sent: the request is ${(text.length / 1048576).toFixed(1)} MiB, ` +
+                                    "over the studio's 8 MiB limit"));
   return new Promise((resolve, reject) => {
-    const id = S.nextId++;
-    S.waiting[id] = { resolve, reject };
-    S.ws.send(JSON.stringify({ id, op, ...args }));
+    S.waiting[id] = { resolve, reject, op };
+    S.ws.send(text);
   });
 }
 async function call(op, args) {
   try { return await request(op, args); } catch (e) { status(String(e.message || e)); throw e; }
 }
 
+function pill(text, kind) { $("conn").textContent = text; $("conn").className = `pill ${kind}`; }
+
+function closeReason(ev) {
+  if (ev.code === 1009) return " (a message over the studio's 8 MiB limit)";
+  if (ev.code === 1006) return " (it broke: the studio stopped, the network dropped, or the studio refused what was sent)";
+  return ev.reason ? ` (${ev.reason})` : ` (code ${ev.code})`;
+}
+
+let retryMs = 500;   // the wait before the next connection attempt: doubled up to 5 s, back to 0.5 s once live
 function connect() {
   const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
   S.ws = ws;
-  ws.onopen = () => { $("conn").textContent = "live"; $("conn").className = "pill good"; };
-  ws.onclose = () => { $("conn").textContent = "disconnected"; $("conn").className = "pill bad"; };
+  ws.onopen = () => {
+    retryMs = 500;
+    pill("live", "good");
+    if (S.connections++ > 0) status("reconnected to the studio", true);   // its hello brings the editors back
+  };
+  ws.onclose = (ev) => {
+    if (S.ws !== ws) return;
+    // what was asked and not answered is not done: each asker hears so (a save must not vanish)
+    const why = closeReason(ev);
+    for (const w of Object.values(S.waiting)) w.reject(new Error(`${w.op}: not done: the connection closed${why}`));
+    S.waiting = {};
+    S.disconnects++;
+    pill("reconnecting", "bad");
+    status(`the connection to the studio closed${why}; reconnecting`);
+    setTimeout(connect, retryMs);
+    retryMs = Math.min(retryMs * 2, 5000);
+  };
   ws.onmessage = (ev) => {
     const m = JSON.parse(ev.data);
     if (m.re !== undefined && m.type === undefined) {
@@ -46,6 +78,7 @@ function connect() {
 // ---------------------------------------------------------------- hello: build the editors
 function onHello(h) {
   S.hello = h;
+  S.hellos = (S.hellos || 0) + 1;
   S.view.setModel(h);
   S.view.preset("front");
   $("mode").value = h.mode;
