@@ -47,6 +47,19 @@ def _states_at(log: Path, t_min: float):
     raise AssertionError(f"no state at t >= {t_min} in {log}")
 
 
+def _click_elbow_and_save(page, fraction: float, pose: str) -> float:
+    """The right elbow's slider clicked at ``fraction`` of its track, then Save: the angle the page shows."""
+    box = page.locator("#s-right_elbow").bounding_box()
+    page.mouse.click(box["x"] + fraction * box["width"], box["y"] + box["height"] / 2)
+    page.wait_for_function("Math.abs(window.studio.pose.full.right_elbow - "
+                           "(+document.getElementById('s-right_elbow').value)) < 0.01", timeout=10000)
+    elbow = float(page.input_value("#s-right_elbow"))
+    page.click("#btn-save")
+    page.wait_for_function(f"document.getElementById('status').textContent.startsWith('saved {pose}')",
+                           timeout=20000)
+    return elbow
+
+
 def test_wave_pose_made_in_the_ui(tmp_path):
     project = tmp_path / "project"   # studio_page makes it
     with studio_page(tmp_path) as page:
@@ -68,14 +81,7 @@ def test_wave_pose_made_in_the_ui(tmp_path):
         page.wait_for_function("window.studio.pose.full.right_shoulder_x > 20", timeout=20000)
         ik_angles = page.evaluate("window.studio.pose.full")
         # then one slider: the right elbow, clicked at 40 % of its track
-        box = page.locator("#s-right_elbow").bounding_box()
-        page.mouse.click(box["x"] + 0.4 * box["width"], box["y"] + box["height"] / 2)
-        page.wait_for_function("Math.abs(window.studio.pose.full.right_elbow - "
-                               "(+document.getElementById('s-right_elbow').value)) < 0.01", timeout=10000)
-        elbow = float(page.input_value("#s-right_elbow"))
-        page.click("#btn-save")
-        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved Wave')",
-                               timeout=20000)
+        elbow = _click_elbow_and_save(page, 0.4, "Wave")
         page.screenshot(path=str(tmp_path / "pose_editor.png"))
         assert page.errors == []
     saved = project / "poses" / "humanoid" / "studio.yaml"
@@ -278,14 +284,7 @@ def test_a_dropped_socket_is_said_and_made_again_and_no_click_is_lost_silently(t
                             ".then(() => 'answered', (e) => e.message)")
         assert big == "seq.check: not sent: the request is 9.0 MiB, over the studio's 8 MiB limit", big
         assert page.evaluate("window.studio.disconnects") == 1
-        box = page.locator("#s-right_elbow").bounding_box()
-        page.mouse.click(box["x"] + 0.7 * box["width"], box["y"] + box["height"] / 2)
-        page.wait_for_function("Math.abs(window.studio.pose.full.right_elbow - "
-                               "(+document.getElementById('s-right_elbow').value)) < 0.01", timeout=10000)
-        elbow = float(page.input_value("#s-right_elbow"))
-        page.click("#btn-save")
-        page.wait_for_function("document.getElementById('status').textContent.startsWith('saved Stretch')",
-                               timeout=20000)
+        elbow = _click_elbow_and_save(page, 0.7, "Stretch")
         page.screenshot(path=str(tmp_path / "reconnected.png"))
         assert page.errors == []
     saved = yaml.safe_load((project / "poses" / "humanoid" / "studio.yaml").read_text())
