@@ -165,15 +165,21 @@ def _cmd_keys(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_bench(args: argparse.Namespace) -> int:
-    try:
-        mod = importlib.import_module(f"gambol.benches.{args.name}")
-    except ModuleNotFoundError:
-        from gambol import benches
+def bench_names() -> list[str]:
+    """The benchmarks `gambol bench NAME` runs: the modules of bench/ with a top-level `run` (the others there,
+    e.g. report_tables.py, tick_parts.py, are scripts and building blocks, not benchmarks)."""
+    from gambol import benches
 
-        names = sorted(p.stem for p in Path(benches.__file__).parent.glob("*.py") if not p.stem.startswith("_"))
+    return sorted(p.stem for p in Path(benches.__file__).parent.glob("*.py")
+                  if not p.stem.startswith("_") and "\ndef run(" in p.read_text(encoding="utf-8"))
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    names = bench_names()
+    if args.name not in names:  # not an import of whatever module the name finds: a helper has no run()
         print(f"gambol bench: unknown benchmark '{args.name}' (known: {', '.join(names)})", file=sys.stderr)
         return 2
+    mod = importlib.import_module(f"gambol.benches.{args.name}")
     extra: dict[str, Any] = {"params_file": args.params} if args.params else {}     # push only: balance params
     if args.turned:
         extra["turned"] = True                                   # push only: the held-out directions
@@ -245,7 +251,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)")
-    p.add_argument("name", help="bus | sim | push | input | walk | studio | demos")
+    p.add_argument("name", help="bus | sim | push | getup | input | walk | studio | demos | scale | batch | "
+                   "push_roles")
     p.add_argument("--json", action="store_true", help="print one JSON object only")
     p.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     p.add_argument("--params", help="push: balance params file (e.g. launch/params/stepping.yaml)")
