@@ -77,6 +77,10 @@ def check_hold_params(params: dict[str, Any]) -> None:
             raise _HoldParamError(("character",), str(exc)) from None
         names.update(raw)
     if params["pose"] not in names:
+        if not files:   # a bare MJCF, or a character.yaml without `poses:`: there is no library at all
+            raise _HoldParamError(("pose",), f"pose {params['pose']!r}: character {params['character']!r} has no "
+                                  f"poses; give it a character.yaml with `poses:` (a folder of pose files, "
+                                  f"docs/character.md, docs/poses.md)")
         raise _HoldParamError(("pose",), str(UnknownPoseError(str(params["pose"]), sorted(names))))
 
 
@@ -105,7 +109,18 @@ class HoldPose(Controller):
     def activate(self, reason: str) -> None:
         # Only the resolution against the sim's joints (self.joints: it claims them all) is left for the first
         # state; an error in a pose file (file:line) is raised here, a fault the runtime reports.
-        self.library = load_pose_library(self.character, self.joints, self.pose_files)
+        from gambol.sim.poses import PoseError
+
+        try:
+            self.library = load_pose_library(self.character, self.joints, self.pose_files)
+        except PoseError as exc:
+            if "unknown joint" not in exc.detail:
+                raise
+            # the usual cause: the sim was given another character (--set sim.character=...) and this node
+            # still reads the pose library of its own `character:` param (default humanoid)
+            raise PoseError(exc.path, exc.line, f"{exc.detail}; this node reads the poses of character "
+                            f"{self.character!r} (its `character:` param): if the sim runs another character, "
+                            f"give this node the same (--set NODE.character=...)") from None
         self.pose = self.library.get(self.pose_name)
 
     def on_event(self, event: dict[str, Any], out: Outbox) -> None:

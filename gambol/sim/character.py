@@ -29,11 +29,13 @@ from gambol.sim.charconfig import (  # noqa: F401 - re-exports
     _line,
     _load_config,
     _source_from_yaml,
+    check_mirror_names,
     mirror_map,
     resolve_character,
     resolve_scene,
     yaml_error,
 )
+from gambol.suggest import did_you_mean
 
 GRAVITY = 9.81
 PD_PREFIX = "pd_"
@@ -124,7 +126,11 @@ def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: lis
                     ) -> tuple[mujoco.MjSpec, str, list[str], list[str], dict[str, str]]:
     """The character's spec ready to attach: floor and lights dropped, assets that clash renamed, every hinge
     with a PD actuator. Returns (spec, root, bodies, hinge joints, {joint: PD actuator}), names unprefixed."""
-    char, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(source.mjcf))
+    try:
+        char, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(source.mjcf))
+    except ValueError as exc:   # not XML, an empty file, a missing <include>: MuJoCo's words, on one line
+        text = " ".join(str(exc).split())
+        raise CharacterError(f"{source.mjcf}: MuJoCo cannot read this MJCF file: {text}") from None
     messages += msg
     # The scene owns the floor and the lights: a character file's own floor would double it.
     for element in list(char.worldbody.geoms) + list(char.worldbody.lights):
@@ -137,19 +143,42 @@ def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: lis
     top = list(char.worldbody.bodies)
     if not top:
         raise CharacterError(f"{source.mjcf}: the character has no bodies")
-    root = source.cfg.get("root") or _find_free_root(top) or top[0].name
     character_bodies = [name for body in top for name in _body_tree_names(body)]
+    named_root = source.cfg.get("root")
+    if named_root and named_root not in character_bodies:
+        raise yaml_error(source.cfg_path or source.mjcf, _line(source.cfg, "root"),
+                         f"root: {named_root!r} is not a body of {source.mjcf.name}"
+                         f"{did_you_mean(str(named_root), character_bodies)}")
+    free = [b for b in char.bodies if any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in b.joints)]
+    root = named_root or _find_free_root(top) or top[0].name
+    if len(free) > 1 and not named_root:
+        messages.append(f"{len(free)} bodies have a free joint ({', '.join(b.name or '?' for b in free)}): the "
+                        f"root is {root!r}, the others move with the character (name another with `root:` in "
+                        f"character.yaml)")
 
     hinge_joints = [j.name for j in char.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE and j.name]
     unnamed = [j for j in char.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE and not j.name]
     if unnamed:
         messages.append(f"{len(unnamed)} unnamed hinge joints are left passive")
+    passive = [j for j in char.joints if j.type in (mujoco.mjtJoint.mjJNT_BALL, mujoco.mjtJoint.mjJNT_SLIDE)]
+    if not hinge_joints:
+        kinds = f" (it has {_joint_kinds(passive)} joints: gambol drives hinges only)" if passive else ""
+        raise CharacterError(f"{source.mjcf}: the character has no named hinge joints to drive{kinds}; give each "
+                             f"moving part a named <joint type=\"hinge\"> (a ball joint = three hinges about "
+                             f"x, y, z on the same body)")
+    if passive:
+        names = ", ".join(j.name or "?" for j in passive[:8]) + (" ..." if len(passive) > 8 else "")
+        messages.append(f"{_joint_kinds(passive)} joints are left passive (gambol drives hinges only): {names}")
 
     pd: dict[str, str] = {}
     for act in char.actuators:
         if _is_pd_actuator(act) and act.target in hinge_joints and act.target not in pd:
             act.gear = [1.0, 0, 0, 0, 0, 0]   # the World writes kp/kv for torque = kp*(ctrl-q) - kv*qdot
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            if not act.forcerange[0] < act.forcerange[1]:
+                # a <position>/<velocity> actuator without forcerange: MuJoCo refuses a force limit of (0, 0);
+                # the real limits are written after compiling (as for the actuators added below)
+                act.forcerange = [-1.0, 1.0]
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
             if not act.name:
                 act.name = f"{PD_PREFIX}{act.target}"
@@ -180,6 +209,13 @@ def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: lis
     return char, str(root), character_bodies, hinge_joints, pd
 
 
+def _joint_kinds(joints: list) -> str:
+    """`2 ball and 1 slide` for a list of MjsJoint."""
+    kinds = [(sum(j.type == t for j in joints), n) for t, n in ((mujoco.mjtJoint.mjJNT_BALL, "ball"),
+                                                                 (mujoco.mjtJoint.mjJNT_SLIDE, "slide"))]
+    return " and ".join(f"{k} {n}" for k, n in kinds if k)
+
+
 def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Composition:
     """Attach the character to the scene (names unchanged), make sure every hinge has a PD actuator."""
     messages: list[str] = []
@@ -189,7 +225,8 @@ def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Com
     scene_bodies = [name for body in scene.worldbody.bodies for name in _body_tree_names(body)]
     clash = sorted(set(character_bodies) & set(scene_bodies))
     if clash:
-        raise CharacterError(f"body names used by both scene {scene_path.name} and character: {clash}")
+        raise CharacterError(f"{source.mjcf}: body names used by both scene {scene_path.name} and the character: "
+                             f"{', '.join(clash)} (rename them in the character file)")
 
     frame = scene.worldbody.add_frame()
     _, msg = _quiet_mujoco(scene.attach, char, prefix="", frame=frame)
@@ -210,11 +247,14 @@ def _find_free_root(bodies: list[mujoco.MjsBody]) -> str | None:
     return None
 
 
-def compile_spec(spec: mujoco.MjSpec) -> tuple[mujoco.MjModel, list[str]]:
+def compile_spec(spec: mujoco.MjSpec, what: str = "") -> tuple[mujoco.MjModel, list[str]]:
+    """``what``: the files composed (`scene flat.xml with character /x/y.xml`), named in the error."""
     try:
         return _quiet_mujoco(spec.compile)
     except ValueError as exc:
-        raise CharacterError(f"MuJoCo could not compile the composed model: {exc}") from exc
+        text = " ".join(str(exc).split())
+        where = f"{what}: " if what else ""
+        raise CharacterError(f"{where}MuJoCo could not compile the composed model: {text}") from exc
 
 
 # --------------------------------------------------------------------------------------------------------

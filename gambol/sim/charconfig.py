@@ -5,6 +5,7 @@ physics engine (~175 ms cold, glfw included). gambol.sim.character re-exports al
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,9 @@ CONFIG_KEYS = {
     "handback_blend", "notes", "roles",
 }
 JOINT_KEYS = {"ks", "kd", "torque", "limb"}
+GAIN_KEYS = ("ks", "kd", "torque")                                       # `defaults:` and each joint's gains
+LIMIT_SPRING_KEYS = ("kse", "kse2", "kde", "exp_clip", "margin_deg")     # `limit_springs:`
+HOLD_KEYS = ("gain", "damping")                                          # `hold:`
 
 
 def yaml_error(path: str | Path | None, line: int | None, message: str) -> YamlError:
@@ -74,8 +78,17 @@ def resolve_character(character: str | Path) -> CharacterSource:
     An MJCF file gets the character.yaml next to it only if that yaml names it in `mjcf:`.
     """
     path = Path(character)
+    if path.exists() and not path.is_file() and not path.is_dir():
+        raise CharacterError(f"character {path}: not a regular file (a FIFO, device or socket); give an MJCF "
+                             f".xml file, a character.yaml or a folder holding one")
     if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise CharacterError(f"character file not found: {path}")
         return _source_from_yaml(path)
+    if path.suffix.lower() == ".urdf":
+        raise CharacterError(f"character {path}: a URDF file; gambol reads MJCF (.xml): convert it first "
+                             f"(m = mujoco.MjModel.from_xml_path('{path.name}'); "
+                             f"mujoco.mj_saveLastXML('{path.stem}.xml', m)) and add a free joint to its root")
     if path.suffix == ".xml":
         if not path.is_file():
             raise CharacterError(f"character file not found: {path}")
@@ -85,11 +98,25 @@ def resolve_character(character: str | Path) -> CharacterSource:
             if _mjcf_path(sibling, cfg, cfg.get("mjcf", "")) == path.resolve():
                 return _source_from_yaml(sibling, cfg)
         return CharacterSource(name=path.stem, mjcf=path.resolve())
-    folder = path if path.is_dir() else CHARACTERS_DIR / str(character)
-    yaml_path = folder / "character.yaml"
+    if path.is_dir():
+        if not (path / "character.yaml").is_file():
+            raise CharacterError(f"character {path}: a folder without character.yaml; give the MJCF .xml file "
+                                 f"itself, or add a character.yaml naming it in `mjcf:` (docs/character.md)")
+        return _source_from_yaml(path / "character.yaml")
+    if path.is_file():
+        raise CharacterError(f"character {path}: not a character file ({path.suffix or 'no suffix'}); give an "
+                             f"MJCF .xml file, a character.yaml or a folder holding one")
+    known = sorted(p.name for p in CHARACTERS_DIR.iterdir() if (p / "character.yaml").is_file())
+    name = str(character)
+    if not name or "/" in name or "\\" in name or name.startswith("."):
+        raise CharacterError(f"character not found: {name!r} (no such file or folder); shipped characters: "
+                             f"{', '.join(known)}")
+    yaml_path = CHARACTERS_DIR / name / "character.yaml"
     if not yaml_path.is_file():
-        known = sorted(p.name for p in CHARACTERS_DIR.iterdir() if (p / "character.yaml").is_file())
-        raise CharacterError(f"unknown character {character!r}; shipped characters: {', '.join(known)}")
+        from gambol.suggest import did_you_mean
+
+        raise CharacterError(f"unknown character {name!r}{did_you_mean(name, known)}; shipped characters: "
+                             f"{', '.join(known)}; or give a path to an MJCF .xml file")
     return _source_from_yaml(yaml_path)
 
 
@@ -147,12 +174,85 @@ def _load_config(yaml_path: Path) -> dict[str, Any]:
         for key, value in settings.items():
             if key not in JOINT_KEYS:
                 raise yaml_error(yaml_path, _line(settings, key), f"joint {name!r}: unknown setting {key!r}")
-            if key != "limb" and (not isinstance(value, (int, float)) or value < 0):
+            if key != "limb" and not _number_at_least(value, 0.0):
                 raise yaml_error(yaml_path, _line(settings, key),
-                                f"joint {name!r}: {key} must be a number >= 0, got {value!r}")
+                                f"joint {name!r}: {key} must be a finite number >= 0, got {value!r}")
+    for section, keys in (("defaults", GAIN_KEYS), ("limit_springs", LIMIT_SPRING_KEYS), ("hold", HOLD_KEYS)):
+        table = cfg.get(section)
+        if table is None:
+            continue
+        if not isinstance(table, dict):
+            raise yaml_error(yaml_path, _line(cfg, section), f"`{section}:` must be a mapping of {', '.join(keys)}")
+        for key, value in table.items():
+            if key not in keys:
+                raise yaml_error(yaml_path, _line(table, key),
+                                 f"{section}: unknown key {key!r} (known: {', '.join(keys)})")
+            if not _number_at_least(value, 0.0):
+                raise yaml_error(yaml_path, _line(table, key),
+                                 f"{section}: {key} must be a finite number >= 0, got {value!r}")
+    for key, low, what in (("settle", 0.0, ">= 0 (seconds)"), ("handback_blend", 0.0, ">= 0 (seconds)"),
+                           ("standing_height", None, "> 0 (metres)")):
+        if key in cfg and not _number_at_least(cfg[key], low):
+            raise yaml_error(yaml_path, _line(cfg, key), f"{key} must be a finite number {what}, got {cfg[key]!r}")
+    for key in ("name", "root", "initial_pose", "poses"):
+        if key in cfg and not isinstance(cfg[key], str):
+            raise yaml_error(yaml_path, _line(cfg, key), f"{key} must be a name, got {cfg[key]!r}")
     if cfg.get("kd_scaling", "none") not in ("none", "sqrt"):
         raise yaml_error(yaml_path, _line(cfg, "kd_scaling"), "kd_scaling must be `none` or `sqrt`")
+    _check_mirror_shape(yaml_path, cfg)
+    if "poses" in cfg and not (yaml_path.parent / cfg["poses"]).is_dir():
+        raise yaml_error(yaml_path, _line(cfg, "poses"),
+                         f"poses: folder not found: {(yaml_path.parent / cfg['poses']).resolve()}")
     return cfg
+
+
+def _check_mirror_shape(yaml_path: Path, cfg: dict[str, Any]) -> None:
+    """`mirror: {swap: [[a, b]], negate: [joint, ...], map: {joint: [joint, sign]}}` (names checked at load)."""
+    mirror = cfg.get("mirror")
+    if mirror is None:
+        return
+    line = _line(cfg, "mirror")
+    if not isinstance(mirror, dict):
+        raise yaml_error(yaml_path, line, "`mirror:` must be a mapping {swap, negate, map}")
+    for key in mirror:
+        if key not in ("swap", "negate", "map"):
+            raise yaml_error(yaml_path, _line(mirror, key), f"mirror: unknown key {key!r} (known: swap, negate, map)")
+    swap = mirror.get("swap", [])
+    if not isinstance(swap, list) or not all(isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p)
+                                             for p in swap):
+        raise yaml_error(yaml_path, _line(mirror, "swap"), "mirror: swap must be a list of name prefix pairs, "
+                         "like [[right_, left_]]")
+    negate = mirror.get("negate", [])
+    if not isinstance(negate, list) or not all(isinstance(x, str) for x in negate):
+        raise yaml_error(yaml_path, _line(mirror, "negate"), "mirror: negate must be a list of joint names")
+    table = mirror.get("map") or {}
+    if not isinstance(table, dict):
+        raise yaml_error(yaml_path, _line(mirror, "map"), "mirror: map must map joint -> [joint, sign]")
+    for name, value in table.items():
+        if not (isinstance(value, list) and len(value) == 2 and isinstance(value[0], str)
+                and value[1] in (1, -1) and not isinstance(value[1], bool)):
+            raise yaml_error(yaml_path, _line(table, name), f"mirror: map: {name!r} must be [joint, 1] or "
+                             f"[joint, -1], got {value!r}")
+
+
+def check_mirror_names(source: CharacterSource, joint_names: list[str]) -> None:
+    """Every joint `mirror: negate/map` names is an actuated joint of the character (else file:line)."""
+    mirror = source.cfg.get("mirror") or {}
+    known = set(joint_names)
+    path = source.cfg_path or source.mjcf
+    table = mirror.get("map") or {}
+    named = [(n, _line(mirror, "negate"), "negate") for n in mirror.get("negate", [])]
+    named += [(n, _line(table, n), "map") for n in table] + [(v[0], _line(table, n), "map") for n, v in table.items()]
+    for name, line, key in named:
+        if name not in known:
+            raise yaml_error(path, line, f"mirror: {key}: {name!r} is not an actuated joint of {source.mjcf.name}")
+
+
+def _number_at_least(value: Any, low: float | None) -> bool:
+    """A finite int or float (not a bool) >= low; None: > 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return False
+    return value > 0 if low is None else value >= low
 
 
 def mirror_map(cfg: dict[str, Any], joint_names: list[str]) -> dict[str, tuple[str, float]]:

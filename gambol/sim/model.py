@@ -19,6 +19,7 @@ from gambol.suggest import did_you_mean
 from . import attach, modifiers
 from .character import (
     build_joint_table,
+    check_mirror_names,
     compile_spec,
     compose,
     lowest_point,
@@ -39,6 +40,17 @@ class UnknownBodyError(KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+def _modifier_cfg(comp: Any, cfg: dict[str, Any]) -> dict[str, Any]:
+    """The character config the modifiers get: a character fixed to the world (no free joint, no `root:`) has
+    them told its root (its top body); otherwise they would find none, or a prop's free joint."""
+    if cfg.get("root"):
+        return cfg
+    body = comp.spec.body(comp.root_body)
+    if body is not None and any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in body.joints):
+        return cfg
+    return {**cfg, "root": comp.root_body}
 
 
 class CharacterModel:
@@ -76,10 +88,11 @@ class CharacterModel:
         else:
             if gravity is not None:
                 comp.spec.option.gravity = list(map(float, gravity))
-            modifiers.prepare_spec(comp.spec, self.character_cfg)
+            modifiers.prepare_spec(comp.spec, _modifier_cfg(comp, self.character_cfg))
             attach.prepare_spec(comp.spec, list(comp.character_bodies), list(comp.prop_bodies))
             self.spec = comp.spec
-            self.model, msgs = compile_spec(comp.spec)
+            self.model, msgs = compile_spec(comp.spec, f"scene {self.scene_path.name} with character "
+                                                       f"{self.source.mjcf}")
             self.load_warnings += msgs
         m = self.model
 
@@ -116,6 +129,7 @@ class CharacterModel:
         self.joint_names: list[str] = list(self.joints.names)
         self._joint_index = {n: i for i, n in enumerate(self.joint_names)}
         self.n_joints = len(self.joint_names)
+        check_mirror_names(self.source, self.joint_names)
         self.mirror = mirror_map(self.character_cfg, self.joint_names)
         self.roles = Roles.from_source(self.source)
         self.roles.check_names([self.view_name(n) for n in self.character_bodies], self.joint_names,

@@ -205,7 +205,8 @@ class World:
         self.mirror = cm.mirror
         self._qsel = _as_slice(jt.qadr)
         self._dsel = _as_slice(jt.dadr)
-        self._mid = np.where(jt.limited, 0.5 * (jt.lo + jt.hi), 0.0)
+        with np.errstate(invalid="ignore"):     # unlimited joints: -inf + inf (not used: np.where picks 0)
+            self._mid = np.where(jt.limited, 0.5 * (jt.lo + jt.hi), 0.0)
         self._half = np.where(jt.limited, 0.5 * (jt.hi - jt.lo), np.inf)
         a = jt.act_ids
         self._act = slice(int(a[0]), int(a[0]) + len(a)) if len(a) and np.array_equal(
