@@ -326,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         print(f"gambol {where}: {exc}", file=sys.stderr)
-        return 1
+        return exc.code
     except Exception as exc:  # noqa: BLE001 - the one place that turns any failure into one line
         if debug:
             raise

@@ -34,7 +34,13 @@ ARRAY_SHOWN = 6  # values of a long array that echo prints before its summary
 
 
 class CliError(Exception):
-    """A user-facing failure: the CLI prints the message alone (no traceback) and exits 1."""
+    """A user-facing failure: the CLI prints the message alone (no traceback) and exits with ``code``: 1 for
+    the state of things (no graph running, an unreadable graph.json), 2 for a mistake in what was asked (a topic
+    no node publishes, a field a message lacks: docs/cli.md's exit codes)."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
 
 
 def _json_type(v: Any) -> str:
@@ -170,7 +176,7 @@ def _subscribe(g: dict[str, Any], topic: str):
     if not info or not info.get("endpoints"):
         published = sorted(t for t, i in g["topics"].items() if i.get("endpoints"))
         raise CliError(f"no node publishes topic '{topic}'{did_you_mean(topic, published)} "
-                       f"(published topics: {', '.join(published)})")
+                       f"(published topics: {', '.join(published)})", code=2)
     from gambol.bus import Bus
 
     return Bus(f"_cli{_pid()}", None, {topic: info["endpoints"]})
@@ -283,7 +289,7 @@ def pick_field(msg: dict[str, Any], field: str) -> Any:
         else:
             known = list(cur) if isinstance(cur, dict) else []
             raise CliError(f"message {msg.get('kind', '?')} has no field '{field}'{did_you_mean(part, known)}"
-                           + (f" (fields: {', '.join(known)})" if known else ""))
+                           + (f" (fields: {', '.join(known)})" if known else ""), code=2)
     return cur
 
 

@@ -232,3 +232,23 @@ def test_a_body_named_like_a_scene_body_is_refused_naming_the_file(tmp_path: Pat
     with pytest.raises(CharacterError) as err:
         CharacterModel.load(path, "dunk")
     assert str(err.value).startswith(f"{path}: body names used by both scene dunk.xml and the character: Ball")
+
+
+def test_pose_tools_on_a_character_without_poses_say_what_gives_it_some(tmp_path: Path) -> None:
+    """`gambol pose check/snapshot Stand --character bare.xml` said `unknown pose 'Stand'; known poses: (none)`."""
+    path = _good(tmp_path)
+    for sub in (["check", "Stand"], ["snapshot", "Stand", "--out", str(tmp_path / "s.png")]):
+        out = _gambol("pose", *sub, "--character", str(path))
+        err = out.stderr.strip()
+        assert out.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert "this character has no poses" in err and "character.yaml" in err and "(none)" not in err, err
+
+
+def test_pose_ik_onto_an_existing_file_names_the_command_and_the_option(tmp_path: Path) -> None:
+    out_file = tmp_path / "ik.yaml"
+    out_file.write_text("kept: true\n")
+    out = _gambol("pose", "ik", "Reach", "--effector", "right_hand", "--target", "0.3", "0", "1",
+                  "--out", str(out_file))
+    assert out.returncode == 2 and out.stderr.strip() == (f"gambol pose ik: error: --out {out_file}: the file "
+                                                          "exists (--force overwrites it)"), out.stderr
+    assert out_file.read_text() == "kept: true\n"

@@ -189,10 +189,12 @@ def test_introspection_of_a_live_graph(launch, tmp_path: Path) -> None:
     field = ok("topic", "echo", "state", "--count", "3", "--field", "time")
     times = [float(x) for x in field.split("---") if x.strip()]
     assert len(times) == 3 and times == sorted(times), field
-    bad = one_line_error(run("topic", "echo", "state", "--once", "--field", "tme", "--run-dir", rd))
-    assert "no field 'tme'" in bad and "did you mean 'time'" in bad, bad
-    typo = one_line_error(run("topic", "echo", "stat", "--run-dir", rd))
-    assert "did you mean 'state'" in typo, typo
+    bad_out = run("topic", "echo", "state", "--once", "--field", "tme", "--run-dir", rd)
+    bad = one_line_error(bad_out)
+    assert "no field 'tme'" in bad and "did you mean 'time'" in bad and bad_out.returncode == 2, bad
+    typo_out = run("topic", "echo", "stat", "--run-dir", rd)
+    typo = one_line_error(typo_out)
+    assert "did you mean 'state'" in typo and typo_out.returncode == 2, typo   # a mistake in what was asked
 
     hz = ok("topic", "hz", "state", "--count", "3").strip().splitlines()
     assert len(hz) == 3 and all(ln.startswith("state: rate ") and "jitter" in ln and "gaps" in ln for ln in hz), hz

@@ -52,8 +52,11 @@ class PoseError(YamlError):
 class UnknownPoseError(KeyError):
     def __init__(self, name: str, known: list[str]):
         self.name = name
-        super().__init__(f"unknown pose {name!r}{did_you_mean(name, known)}; known poses: "
-                         f"{', '.join(known) or '(none)'}")
+        if not known:  # a bare MJCF, or a character.yaml without `poses:`: say what gives it poses
+            super().__init__(f"unknown pose {name!r}: this character has no poses (a character.yaml beside its "
+                             f"MJCF with `poses:`, a folder of pose files, gives it some: docs/character.md)")
+            return
+        super().__init__(f"unknown pose {name!r}{did_you_mean(name, known)}; known poses: {', '.join(known)}")
 
     def __str__(self) -> str:
         return str(self.args[0])

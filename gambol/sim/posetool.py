@@ -401,7 +401,7 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             out = Path(args.out)
             if out.exists() and not args.force:
-                print(f"error: {out} exists (use --force to overwrite)", file=sys.stderr)
+                print(f"gambol pose ik: error: --out {out}: the file exists (--force overwrites it)", file=sys.stderr)
                 return 2
             out.write_text(text)
         reached = "reached" if info["reached"] else "not reached"
