@@ -42,6 +42,7 @@ import numpy as np
 from gambol import codec
 from gambol.node import QUEUED, Node, Param
 from gambol.params import resolve
+from gambol.suggest import did_you_mean
 
 # topic -> message kind, for what controllers may send (the kinds come from the schema's topic table)
 TOPIC_KIND = {t: codec.topic(t).kind for t in ("targets", "physics", "attach", "commands", "events")}
@@ -147,8 +148,14 @@ def params_from_yaml(path: str | Path) -> dict[str, Param]:
 def resolve_claims(patterns: Iterable[str], joint_names: Iterable[str],
                    roles: dict[str, list[str]] | None = None, where: str = "") -> frozenset[str]:
     """The joints that ``patterns`` claim among ``joint_names``: names, globs (``*_knee``) or ``@role`` (the
-    joints a character's role maps to). Done once, at activation; an unknown role is an error naming it."""
+    joints a character's role maps to). Done once, at activation; an unknown role is an error naming it.
+
+    Against the joints of the sim's character (``joint_names`` not empty): a name that is none of them is an
+    error naming it (with a did-you-mean), as are patterns that together claim no joint at all (the controller
+    would drive nothing). A glob or role matching nothing beside others that match is not: a controller's CLAIMS
+    may be written for several characters. An empty ``patterns`` claims nothing, by design."""
     names = list(joint_names)
+    patterns = list(patterns)
     got: set[str] = set()
     for pat in patterns:
         if pat.startswith("@"):
@@ -158,9 +165,20 @@ def resolve_claims(patterns: Iterable[str], joint_names: Iterable[str],
             got.update(j for j in roles[pat[1:]] if j in names)
         elif any(c in pat for c in "*?["):
             got.update(fnmatch.filter(names, pat))
-        else:                     # a name is claimed even if the State lacks it (the sim refuses unknown joints)
+        elif names and pat not in names:
+            raise ValueError(f"{where or 'claims'}: claims joint {pat!r}, which the sim's character does not have"
+                             f"{did_you_mean(pat, names)} (joints: {_joint_list(names)}); set the controller's "
+                             "`claims` param or run it on a character with that joint")
+        else:                     # a State without joint names (a test's): the sim refuses unknown joints
             got.add(pat)
+    if names and patterns and not got:
+        raise ValueError(f"{where or 'claims'}: its claims {patterns} match no joint of the sim's character "
+                         f"(joints: {_joint_list(names)}); set the controller's `claims` param")
     return frozenset(got)
+
+
+def _joint_list(names: list[str], most: int = 30) -> str:
+    return ", ".join(names[:most]) + (f", ... ({len(names)} joints)" if len(names) > most else "")
 
 
 class Controller:
@@ -294,7 +312,11 @@ class ControllerRuntime:
         if names is not self._names and names != self._names:
             self._names = names
             if self.controller.claimed is not None:       # the model changed under an active controller
-                self._resolve(state)
+                try:
+                    self._resolve(state)
+                except ValueError as exc:                  # a claim the new model lacks: as a raising step
+                    self.fail(exc, out, t)
+                    return
         else:
             self._names = names
         if not self.started:

@@ -46,6 +46,9 @@ REPORT_MAX_DEPTH = 64  # the whole report (the node files it holds included)
 
 log = logging.getLogger("gambol.supervisor")
 SUPERVISOR_ID = "_supervisor"
+# A node's exit code for "a mistake in what was asked" (docs/cli.md): its configure refused its params, character
+# or files. The supervisor never respawns it: the same input would be refused again (docs/nodes.md, `respawn`).
+REFUSED_INPUT_EXIT = 2
 
 
 def make_run_dir(run_dir: str | None) -> Path:
@@ -403,7 +406,12 @@ class Supervisor:
                 pol = ch.spec.respawn
                 wants = pol.policy == "always" or (failed and pol.policy == "on-failure")
                 if not self.stopping and cid != "sim" and wants:
-                    if ch.restarts < pol.max_retries:
+                    if rc == REFUSED_INPUT_EXIT:
+                        self._event("node", node=cid, what="gave_up", restarts=ch.restarts,
+                                    reason="refused its input (exit code 2)")
+                        self._say(f"[supervisor] node '{cid}' refused its input (exit code 2, its error above); "
+                                  "not respawning it: a restart would be refused the same way")
+                    elif ch.restarts < pol.max_retries:
                         ch.respawn_at = now + pol.backoff_s * (2 ** ch.restarts)
                         ch.status = "respawning"
                     else:

@@ -34,6 +34,7 @@ from .character import (
     resolve_character,
     resolve_scene,
 )
+from .model import _modifier_cfg
 
 CHARACTER_ID = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
 
@@ -130,6 +131,36 @@ def _heading_quat(deg: float) -> list[float]:
     return [math.cos(half), 0.0, 0.0, math.sin(half)]
 
 
+@dataclass
+class _CharSpec:
+    """What gambol.sim.model._modifier_cfg reads of a composition: one character's own spec and root body."""
+
+    spec: mujoco.MjSpec
+    root_body: str
+
+
+def _compile_scene(spec: mujoco.MjSpec, scene_path: Path, entries: list[CharacterEntry],
+                   sources: dict[str, CharacterSource]) -> tuple[mujoco.MjModel, list[str]]:
+    """compile_spec with the scene and every character file named in an error; when the error is one
+    character's own (a missing mesh or texture: that file does not compile alone either), that character's."""
+    what = f"scene {scene_path.name} with characters " + ", ".join(f"{e.id} ({sources[e.id].mjcf})" for e in entries)
+    try:
+        return compile_spec(spec, what)
+    except CharacterError:
+        # the error path only: each character file read again and compiled alone, to name the culprit (an
+        # attached spec cannot be compiled on its own)
+        for e in entries:
+            alone, _ = _quiet_mujoco(mujoco.MjSpec.from_file, str(scene_path))
+            char, *_ = _load_character(alone, sources[e.id], [])
+            try:
+                _quiet_mujoco(char.compile)
+            except ValueError as exc:
+                text = " ".join(str(exc).split())
+                raise CharacterError(f"{sources[e.id].mjcf}: MuJoCo could not compile character {e.id} of "
+                                     f"the scene {scene_path.name}: {text}") from None
+        raise
+
+
 def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: float = 0.002,
                 gravity: list[float] | None = None) -> SceneBuild:
     """Compose the scene and every character (prefix `id/`, placed at pos with heading), compile once."""
@@ -147,7 +178,8 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
         char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs)
         # the run-time switches' machinery (planar rail, hold welds, dormant skis) per character, inside its own
         # spec: attached with its prefix (`red/gambol_rail`), so planar mode and force cuts apply to one character
-        modifiers.prepare_spec(char, source.cfg)
+        # a character fixed to the world (no free joint) has them told its root, as one alone (model.py)
+        modifiers.prepare_spec(char, _modifier_cfg(_CharSpec(char, root), source.cfg))
         prefix = f"{e.id}/"
         _collide_with_others(char, entries.index(e), len(entries))
         frame = spec.worldbody.add_frame(pos=[e.pos[0], e.pos[1], 0.0], quat=_heading_quat(e.heading_deg))
@@ -160,13 +192,13 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
         sources[e.id] = source
         comps[e.id] = Composition(spec=spec, character_bodies=full, prop_bodies=scene_bodies,
                                   root_body=prefix + root, hinge_joints=hinges, pd_actuators=pd,
-                                  warnings=[f"{e.id}: {m}" for m in char_msgs], prefix=prefix)
+                                  warnings=list(char_msgs), prefix=prefix)   # MultiWorld says whose
         all_bodies += full
     spec.option.timestep = physics_dt
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     if gravity is not None:
         spec.option.gravity = list(map(float, gravity))
-    model, msgs = compile_spec(spec)
+    model, msgs = _compile_scene(spec, scene_path, entries, sources)
     messages += msgs
     return SceneBuild(scene_path, spec, model, sources, comps, [e.id for e in entries], all_bodies, messages)
 
