@@ -182,3 +182,20 @@ def test_a_character_without_a_free_joint_loads_beside_another(tmp_path: Path) -
     assert float(arm.data.xpos[arm.root_id, 2]) == pytest.approx(0.5)
     # each warning said once, with whose it is ("arm: arm: ..." before)
     assert mw.load_warnings and not any(w.startswith("arm: arm:") for w in mw.load_warnings), mw.load_warnings
+
+
+def test_the_cpp_runtime_fails_a_controller_whose_claim_names_no_joint(tmp_path: Path) -> None:
+    """As resolve_claims in Python: nod_cpp on a character without `neck_y` used to log a warning and run on,
+    driving nothing, exit 0. Now it fails (an `error` event naming the joint), and so does the run."""
+    binary = ROOT / "cpp" / "build" / "bin" / "gambol_nod"
+    if not binary.exists():
+        pytest.fail("the C++ nodes are not built (cmake -S cpp -B cpp/build && cmake --build cpp/build)")
+    graph = ("name: nodc\nduration: 0.5\nnodes:\n  - id: sim\n    node: sim\n"
+             f"    params: {{scene: flat, character: {_char(tmp_path)}}}\n"
+             f"  - id: nod\n    exec: {binary}\n    params: {{engage_blend: 0.0}}\n")
+    r, report = _launch(tmp_path, graph)
+    assert r.returncode == 1, r.stderr[-2000:]
+    assert [c["controller"] for c in report["failed_controllers"]] == ["nod"], report["failed_controllers"]
+    errors = [e["message"] for e in report["events"] if e["kind"] == "error" and e.get("controller") == "nod"]
+    assert len(errors) == 1 and "claims joint 'neck_y', which the sim's character does not have (joints: h)" \
+        in errors[0], errors

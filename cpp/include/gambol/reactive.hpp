@@ -162,8 +162,27 @@ class ReactiveController : public Node {
 
   static bool is_glob(const std::string& p) { return p.find_first_of("*?[") != std::string::npos; }
 
-  // gambol.control.resolve_claims: names (claimed even if the State lacks them: the sim decides) and globs
-  // matched against the State's joint names. Run when the names change (once per run), not per target.
+  // gambol.control.resolve_claims: names and globs matched against the State's joint names. Run when the names
+  // change (once per run), not per target. Against a State with joint names, a name that is none of them, or
+  // claims that together match no joint, is the controller's error (the text; empty: fine), as in Python.
+  std::string claims_error(const msg::State& s) const {
+    if (s.joint_names.empty() || claims_in_use_.empty()) return "";
+    std::string joints;
+    for (std::size_t i = 0; i < s.joint_names.size() && i < 30; ++i) joints += (i ? ", " : "") + s.joint_names[i];
+    if (s.joint_names.size() > 30) joints += ", ... (" + std::to_string(s.joint_names.size()) + " joints)";
+    for (const auto& pat : claims_in_use_)
+      if (!is_glob(pat) && std::find(s.joint_names.begin(), s.joint_names.end(), pat) == s.joint_names.end())
+        return label() + ": claims joint '" + pat + "', which the sim's character does not have (joints: " + joints +
+               "); set the controller's `claims` param or run it on a character with that joint";
+    if (claimed_list_.empty()) {
+      std::string list;
+      for (const auto& c : claims_in_use_) list += (list.empty() ? "" : ", ") + c;
+      return label() + ": its claims [" + list + "] match no joint of the sim's character (joints: " + joints +
+             "); set the controller's `claims` param";
+    }
+    return "";
+  }
+
   void resolve_claims(const msg::State& s) {
     claimed_.clear();
     claimed_list_.clear();
@@ -285,6 +304,16 @@ class ReactiveController : public Node {
     if (!claims_resolved_ || s.joint_names != claim_names_) {
       resolve_claims(s);
       claims_resolved_ = true;
+      const std::string bad = claims_error(s);
+      if (!bad.empty() && !faulted_) {   // it would drive nothing, or not what it says: a fault, reported once
+        faulted_ = true;
+        Value d = Value::object();
+        d["controller"] = label();
+        d["message"] = "ValueError: " + bad;
+        log_error(bad);
+        event("error", d);
+        fail("error", s.time);
+      }
     }
     StateView view(s, index_);
     have_view_ = true;
