@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from gambol import codec
+from gambol.suggest import did_you_mean
 from gambol.yamlio import LineDict, LineList, YamlError
 from gambol.yamlio import load as load_yaml_file
 from gambol.yamlio import loads as load_yaml_text
@@ -62,7 +63,29 @@ STATE_KEYS = {"doc", "pose", "mirror_of", "joints", "blend", "pose_gain", "gains
 MIRROR_KEYS = {"doc", "mirror_of", "blend", "pose_gain", "enter", "exit", "transitions", "stop", "release", "key"}
 TRANSITION_KEYS = {"to", "sequence", "after", "if", "doc", "args", "match", "level", "active", *TRIGGERS}
 ACTION_KINDS = ("physics", "attach", "detach", "push", "command")
+COMMAND_OPS = ("select", "activate", "deactivate", "toggle", "mode", "command")   # ControllerCommand.op
 DEFAULT_BLEND = 0.1
+MAX_LISTED = 20            # names shown after "unknown X" (a file of 10000 states must not print them all)
+MAX_ARG_VALUES = 10_000    # values in one `args:` / `match:` (YAML aliases can make a few lines expand to millions)
+MAX_FEEDBACK_GAIN = 1e3    # |cd|, |cv| (rad per m, per m/s) and upright `gain`: the shipped ones are at most 4
+MAX_LEAN_DEG = 90.0        # an upright pitch / roll goal beyond this is a body lying down, not a lean
+MAX_TURN_RATE_DEG = 3600.0  # steer.turn_rate (deg/s at full stick; walk3d's is 20)
+
+
+def _sim_bound(field: str) -> tuple[float, float]:
+    """(lowest, highest) the simulation accepts for a PoseTarget / push field (gambol.sim.commands.BOUNDS): a
+    file asking for more is refused at load, not by the sim on every tick."""
+    try:
+        from gambol.sim.commands import BOUNDS
+    except ImportError:  # pragma: no cover - the loader works without the sim package
+        return -math.inf, math.inf
+    b = BOUNDS.get(field)
+    return (-math.inf, math.inf) if b is None else (b.lo, b.hi)
+
+
+KS_MAX, KD_MAX = _sim_bound("targets.ks")[1], _sim_bound("targets.kd")[1]     # N m/rad, N m s/rad
+POSE_GAIN_MAX, BLEND_MAX = _sim_bound("targets.pose_gain")[1], _sim_bound("targets.blend")[1]
+PUSH_FORCE_MAX, PUSH_DURATION_MAX = _sim_bound("physics.push.force")[1], _sim_bound("physics.push.duration")[1]
 
 
 class SequenceError(YamlError):
@@ -71,6 +94,21 @@ class SequenceError(YamlError):
 
 def _fail(where: str, message: str) -> SequenceError:
     return SequenceError(f"{where}: {message}")
+
+
+def _listed(names: Any) -> str:
+    """Names for an error message, at most MAX_LISTED of them."""
+    names = [str(n) for n in names]
+    if len(names) <= MAX_LISTED:
+        return ", ".join(names) or "none"
+    return ", ".join(names[:MAX_LISTED]) + f", ... ({len(names) - MAX_LISTED} more)"
+
+
+def _unknown(what: str, name: Any, known: Any) -> str:
+    """`unknown WHAT 'name' (did you mean 'x'?) (WHATs: a, b, ...)`-style text: the closest names first."""
+    known = [str(k) for k in known]
+    hint = did_you_mean(str(name), known) if isinstance(name, str) else ""
+    return f"unknown {what} {name!r}{hint}"
 
 
 def find_sequence_file(name: str | Path) -> Path:
@@ -94,8 +132,13 @@ def find_sequence_file(name: str | Path) -> Path:
             return Path(str(res))
     except (ModuleNotFoundError, FileNotFoundError):  # pragma: no cover
         pass
+    if p.exists():  # a folder, a FIFO, a device: say what it is (read_text_file's words), without reading it
+        from gambol.yamlio import read_text_file
+
+        read_text_file(p)
     known = sorted(q.stem for q in SEQUENCES_DIR.glob("*.yaml")) if SEQUENCES_DIR.is_dir() else []
-    raise SequenceError(f"{name}: no such sequence file (shipped: {', '.join(known) or 'none'})")
+    raise SequenceError(f"{name}: no such sequence file{did_you_mean(p.stem, known)} "
+                        f"(shipped: {', '.join(known) or 'none'})")
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -130,17 +173,31 @@ def _list(value: Any, where: str, what: str) -> LineList:
 def _keys(d: LineDict, allowed: set[str], what: str) -> None:
     for key in d:
         if key not in allowed:
-            raise _fail(d.where(key), f"{what}: unknown key {key!r} (known: {', '.join(sorted(allowed))})")
+            raise _fail(d.where(key), f"{what}: {_unknown('key', key, allowed)} (known: {', '.join(sorted(allowed))})")
 
 
-def _number(value: Any, where: str, what: str, lo: float | None = None, lo_open: bool = False) -> float:
+def _number(value: Any, where: str, what: str, lo: float | None = None, lo_open: bool = False,
+            hi: float | None = None) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise _fail(where, f"{what} must be a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer literal beyond any float (10**400)
+        raise _fail(where, f"{what} must be finite, got an integer of {value.bit_length()} bits") from None
     if not math.isfinite(v):
         raise _fail(where, f"{what} must be finite, got {value!r}")
     if lo is not None and (v < lo or (lo_open and v <= lo)):
         raise _fail(where, f"{what} must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise _fail(where, f"{what} must be at most {hi:g}, got {v:g}")
+    return v
+
+
+def _magnitude(value: Any, where: str, what: str, limit: float) -> float:
+    """A finite number with |value| <= limit."""
+    v = _number(value, where, what)
+    if abs(v) > limit:
+        raise _fail(where, f"{what} must be within [-{limit:g}, {limit:g}], got {v:g}")
     return v
 
 
@@ -179,6 +236,11 @@ class _FileLoader:
             declared[str(name)] = (_bool(value, flags.where(name), f"flag {name!r}"), flags.where(name))
             self.flags.setdefault(str(name), declared[str(name)][0])
         self.file_flags = set(declared)
+        if "character" in d:   # the character the file's names are written for: another one is a mistake
+            who = _str(d["character"], d.where("character"), "character")
+            if who != self.cat.character:
+                raise _fail(d.where("character"), f"the file is written for character {who!r}, the sequencer runs "
+                            f"{self.cat.character!r} (its `character` param)")
         self.sensors = self._sensors(_mapping(d.get("sensors"), d.where("sensors"), "sensors"))
         seqs = d.get("sequences")
         if seqs is None:
@@ -208,14 +270,15 @@ class _FileLoader:
                     kinds = ", ".join(k for k in conditions.KINDS if k != "sim")
                     raise _fail(where, f"sensor {name!r} needs `kind:` ({kinds}) or `from: sim`")
                 kind = raw["kind"]
-                if kind not in conditions.KINDS or kind == "sim":
-                    raise _fail(raw.where("kind"), f"sensor {name!r}: unknown kind {kind!r} (kinds: "
+                if not isinstance(kind, str) or kind not in conditions.KINDS or kind == "sim":
+                    known = [k for k in conditions.KINDS if k != "sim"]
+                    raise _fail(raw.where("kind"), f"sensor {name!r}: {_unknown('kind', kind, known)} (kinds: "
                                 f"{', '.join(k for k in conditions.KINDS if k != 'sim')}, or `from: sim`)")
             spec = conditions.PARAMS[kind]
             for key, value in params.items():
                 kw = raw.where(key)
                 if key not in spec:
-                    raise _fail(kw, f"sensor {name!r} ({kind}): unknown parameter {key!r} "
+                    raise _fail(kw, f"sensor {name!r} ({kind}): {_unknown('parameter', key, spec)} "
                                 f"(known: {', '.join(sorted(spec)) or 'none'})")
                 params[key] = self._sensor_value(spec[key][1], value, kw, f"sensor {name!r}: {key}")
             for key, (required, _t) in spec.items():
@@ -225,8 +288,24 @@ class _FileLoader:
                 raise _fail(where, f"sensor {name!r} ({kind}) needs exactly one of `height:` (m) or `fraction:`")
             if kind == "com_velocity" and "above" not in params and "below" not in params:
                 raise _fail(where, f"sensor {name!r} (com_velocity) needs `above:` and/or `below:` (m/s)")
+            self._sensor_sense(name, kind, params, raw)
             out[str(name)] = SensorSpec(str(name), kind, where, params, str(params.pop("event", "sensor")))
         return out
+
+    def _sensor_sense(self, name: str, kind: str, params: dict[str, Any], raw: LineDict) -> None:
+        """Values that would make a sensor never (or always) active: refused, naming the parameter."""
+        for key in ("hysteresis", "force", "min_force", "fraction"):
+            if key in params and params[key] < 0:
+                raise _fail(raw.where(key), f"sensor {name!r}: {key} must be >= 0, got {params[key]:g}")
+        if kind == "near" and params["distance"] <= 0:
+            raise _fail(raw.where("distance"), f"sensor {name!r}: distance must be > 0 (m), got "
+                        f"{params['distance']:g}: the bodies could never be that close")
+        if kind == "region" and bool(np.any(params["lo"] > params["hi"])):
+            raise _fail(raw.where("lo"), f"sensor {name!r}: lo {params['lo'].tolist()} is above hi "
+                        f"{params['hi'].tolist()} on some axis: the region is empty")
+        if kind == "com_velocity" and "above" in params and "below" in params and params["above"] >= params["below"]:
+            raise _fail(raw.where("above"), f"sensor {name!r}: above ({params['above']:g}) must be below `below` "
+                        f"({params['below']:g}): no speed is both")
 
     def _sensor_value(self, kind: str, value: Any, where: str, what: str) -> Any:
         if kind == "number":
@@ -250,17 +329,23 @@ class _FileLoader:
         if real:
             body = self.cat.link_body(name)
             if body not in self.cat.body_names:
-                raise _fail(where, f"{what}: unknown body {name!r} (bodies: {', '.join(self.cat.body_names)})")
+                raise _fail(where, f"{what}: {_unknown('body', name, self._body_choices())} "
+                            f"(bodies: {', '.join(self.cat.body_names)})")
             return body
         if not self.cat.is_body(self.cat.link_body(name)):
-            raise _fail(where, f"{what}: unknown body {name!r} (bodies: {', '.join(self.cat.body_names)}; "
+            known = [*self._body_choices(), *GROUND_NAMES, "skeleton"]
+            raise _fail(where, f"{what}: {_unknown('body', name, known)} (bodies: {', '.join(self.cat.body_names)}; "
                         f"also {', '.join(GROUND_NAMES)} for the ground, * for any, skeleton for the character)")
         return self.cat.link_body(name)
+
+    def _body_choices(self) -> list[str]:
+        return [*self.cat.body_names, *(self.cat.link_aliases or {})]
 
     def _joint(self, value: Any, where: str, what: str) -> str:
         name = _str(value, where, what)
         if name not in self.cat.joint_names:
-            raise _fail(where, f"{what}: unknown joint {name!r} (joints: {', '.join(self.cat.joint_names)})")
+            raise _fail(where, f"{what}: {_unknown('joint', name, self.cat.joint_names)} "
+                        f"(joints: {', '.join(self.cat.joint_names)})")
         return name
 
     def _guard(self, value: Any, where: str) -> Guard:
@@ -273,7 +358,7 @@ class _FileLoader:
         else:
             raise _fail(where, f"if: expected `FLAG` or `not FLAG`, got {text!r}")
         if flag not in self.file_flags:
-            raise _fail(where, f"if: unknown flag {flag!r} (declare it under `flags:`; "
+            raise _fail(where, f"if: {_unknown('flag', flag, self.file_flags)} (declare it under `flags:`; "
                         f"declared: {', '.join(sorted(self.file_flags)) or 'none'})")
         return Guard(flag, want)
 
@@ -287,9 +372,13 @@ class _FileLoader:
         defaults = _mapping(d.get("defaults"), d.where("defaults"), "defaults")
         _keys(defaults, DEFAULT_KEYS, f"sequence {name!r} defaults")
         layer = d.get("layer", "keyframe")
-        if layer not in LAYERS:
-            raise _fail(d.where("layer"), f"layer must be one of {', '.join(LAYERS)}, got {layer!r}")
-        expiry = _number(d.get("expiry", 0.3), d.where("expiry"), "expiry", 0.0, lo_open=True)
+        if not isinstance(layer, str) or layer not in LAYERS:
+            raise _fail(d.where("layer"), f"layer must be one of {', '.join(LAYERS)}, got {layer!r}"
+                        f"{did_you_mean(layer, LAYERS) if isinstance(layer, str) else ''}")
+        if not isinstance(d.get("doc", ""), str):
+            raise _fail(d.where("doc"), f"sequence {name!r}: doc must be text, got {type(d['doc']).__name__}")
+        expiry = _number(d.get("expiry", 0.3), d.where("expiry"), "expiry", 0.0, lo_open=True,
+                         hi=_sim_bound("targets.expiry")[1])
         states: dict[str, StateSpec] = {}
         mirrors: list[tuple[str, LineDict]] = []
         for sname, raw in states_raw.items():
@@ -302,12 +391,15 @@ class _FileLoader:
         partner: dict[str, str] = {}
         for sname, raw in mirrors:
             src = _str(raw["mirror_of"], raw.where("mirror_of"), "mirror_of")
+            if src == sname:
+                raise _fail(raw.where("mirror_of"), f"state {sname!r}: mirror_of names the state itself; mirror "
+                            "another state")
             if src not in states:
                 if src in dict(mirrors):
                     raise _fail(raw.where("mirror_of"), f"state {sname!r}: mirror_of {src!r} is itself a mirror; "
                                 "mirror the original state")
-                raise _fail(raw.where("mirror_of"), f"state {sname!r}: mirror_of names unknown state {src!r} "
-                            f"(states: {', '.join(states_raw)})")
+                raise _fail(raw.where("mirror_of"), f"state {sname!r}: mirror_of names "
+                            f"{_unknown('state', src, states)} (states: {_listed(states_raw)})")
             if src in partner:
                 raise _fail(raw.where("mirror_of"), f"state {sname!r}: {src!r} already has a mirror "
                             f"({partner[src]!r})")
@@ -316,10 +408,10 @@ class _FileLoader:
             states[sname] = self._mirror_state(sname, raw, states_raw.where(sname), states[raw["mirror_of"]],
                                                partner)
         ordered = {str(s): states[str(s)] for s in states_raw}
-        start = d.get("start", next(iter(states_raw)))
+        start = _str(d["start"], d.where("start"), "start") if "start" in d else next(iter(ordered))
         if start not in ordered:
-            raise _fail(d.where("start"), f"sequence {name!r}: start state {start!r} is not one of its states "
-                        f"({', '.join(ordered)})")
+            raise _fail(d.where("start"), f"sequence {name!r}: start state {start!r} is not one of its states"
+                        f"{did_you_mean(start, ordered)} ({_listed(ordered)})")
         seq = SequenceSpec(name=name, where=where, file=self.file, start=str(start), states=ordered,
                            transitions=self._transitions(d.get("transitions"), d.where("transitions")),
                            enter=self._actions(d.get("enter"), d.where("enter")),
@@ -349,14 +441,14 @@ class _FileLoader:
         for key in ("lean_per_speed", "lean_range"):
             if key not in d:
                 raise _fail(where, f"sequence {name!r} steer: needs `{key}`")
-        per = _number(d["lean_per_speed"], d.where("lean_per_speed"), "steer.lean_per_speed")
+        per = _magnitude(d["lean_per_speed"], d.where("lean_per_speed"), "steer.lean_per_speed", 2 * MAX_LEAN_DEG)
         rng = _list(d["lean_range"], d.where("lean_range"), "steer.lean_range")
         if len(rng) != 2:
             raise _fail(d.where("lean_range"), "steer.lean_range is [lowest, highest] lean in degrees")
-        lo, hi = (_number(v, rng.where(i), "steer.lean_range") for i, v in enumerate(rng))
+        lo, hi = (_magnitude(v, rng.where(i), "steer.lean_range", MAX_LEAN_DEG) for i, v in enumerate(rng))
         if not lo < hi:
             raise _fail(d.where("lean_range"), f"steer.lean_range: lowest ({lo:g}) must be below highest ({hi:g})")
-        turn = _number(d.get("turn_rate", 0.0), d.where("turn_rate"), "steer.turn_rate", 0.0)
+        turn = _number(d.get("turn_rate", 0.0), d.where("turn_rate"), "steer.turn_rate", 0.0, hi=MAX_TURN_RATE_DEG)
         return SteerSpec(math.radians(per), math.radians(lo), math.radians(hi), where, math.radians(turn))
 
     # -- a state ---------------------------------------------------------------------------------------
@@ -373,7 +465,7 @@ class _FileLoader:
         if "pose" in d:
             pose_name = _str(d["pose"], d.where("pose"), "pose")
             if pose_name not in self.cat.poses:
-                raise _fail(d.where("pose"), f"state {name!r}: unknown pose {pose_name!r} "
+                raise _fail(d.where("pose"), f"state {name!r}: {_unknown('pose', pose_name, self.cat.poses.names())} "
                             f"(poses: {', '.join(self.cat.poses.names())})")
             pose = self.cat.pose(pose_name)
             for j, q, ks, kd in zip(pose.joints, pose.q_rad, pose.ks, pose.kd, strict=True):
@@ -406,15 +498,18 @@ class _FileLoader:
             q, ks, kd = joints.get(j, (math.nan, math.nan, math.nan))
             if math.isnan(q):
                 raise _fail(gw, f"state {name!r}: gains for {j}, which the state's pose does not set")
-            ks = _number(g["ks"], g.where("ks"), f"{j} ks", 0.0) if "ks" in g else ks
-            kd = _number(g["kd"], g.where("kd"), f"{j} kd", 0.0) if "kd" in g else kd
+            ks = _number(g["ks"], g.where("ks"), f"{j} ks", 0.0, hi=KS_MAX) if "ks" in g else ks
+            kd = _number(g["kd"], g.where("kd"), f"{j} kd", 0.0, hi=KD_MAX) if "kd" in g else kd
             joints[j] = (q, ks, kd)
         value, src = pick("pose_gain")
         if value is not None:
-            pose_gain = _number(value, _where(src, "pose_gain"), "pose_gain", 0.0)
+            pose_gain = _number(value, _where(src, "pose_gain"), "pose_gain", 0.0, hi=POSE_GAIN_MAX)
+        elif pose_gain > POSE_GAIN_MAX:  # the pose library's value: the sim would refuse every target of the state
+            raise _fail(d.where("pose"), f"state {name!r}: pose {pose_name!r} has pose_gain {pose_gain:g}, more "
+                        f"than the simulation takes ({POSE_GAIN_MAX:g}); set `pose_gain:` in the state")
         value, src = pick("blend")
         if value is not None:
-            blend = _number(value, _where(src, "blend"), "blend", 0.0)
+            blend = _number(value, _where(src, "blend"), "blend", 0.0, hi=BLEND_MAX)
         value, src = pick("feedback")
         feedback = self._feedback(value, _where(src, "feedback"), name)
         for term in feedback:
@@ -424,6 +519,11 @@ class _FileLoader:
         value, src = pick("key")
         key = self._key(value, _where(src, "key"), joints)
         order = tuple(j for j in self.cat.joint_names if j in joints)
+        for j in order:   # a pose library's gains (the state's own were checked above)
+            _q, ks, kd = joints[j]
+            if ks > KS_MAX or kd > KD_MAX:
+                raise _fail(d.where("pose") if "pose" in d else where, f"state {name!r}: {j} gains ks {ks:g}, kd "
+                            f"{kd:g} are beyond what the simulation takes (ks <= {KS_MAX:g}, kd <= {KD_MAX:g})")
         stop = _bool(d.get("stop", False), d.where("stop"), "stop")
         release = _bool(d.get("release", False), d.where("release"), "release")
         if release and not stop:
@@ -507,6 +607,9 @@ class _FileLoader:
                 if refs is None:
                     raise _fail(p.where(), "balance needs `ref:` (the stance foot, or a list of bodies)")
                 refs = refs if isinstance(refs, list) else [refs]
+                if not refs:
+                    raise _fail(p.where("ref"), "balance ref: an empty list (name the stance foot, or bodies to "
+                                "average)")
                 ref = tuple(self._body(r, p.where("ref"), "balance ref", real=True) for r in refs)
                 axis = p.get("axis", "forward")
                 if axis not in ("forward", "left"):
@@ -538,8 +641,9 @@ class _FileLoader:
                 for k in ("cd", "cv"):
                     if k not in p:
                         raise _fail(p.where(), f"balance needs `{k}:` (rad per m, rad per m/s)")
-                terms.append(Balance(joint, ref, _number(p["cd"], p.where("cd"), "cd"),
-                                     _number(p["cv"], p.where("cv"), "cv"), str(axis), str(frame), lo, hi, band))
+                terms.append(Balance(joint, ref, _magnitude(p["cd"], p.where("cd"), "cd", MAX_FEEDBACK_GAIN),
+                                     _magnitude(p["cv"], p.where("cv"), "cv", MAX_FEEDBACK_GAIN), str(axis),
+                                     str(frame), lo, hi, band))
             else:
                 _keys(p, {"joint", "axis", "pitch", "roll", "track", "kp", "kd", "joint_kd", "max_torque", "add",
                           "gain"},
@@ -555,15 +659,20 @@ class _FileLoader:
                     if key in p and axis != only:
                         raise _fail(p.where(key), f"upright: `{key}` is for axis {only}, this term has axis {axis}")
                 goal = p.get("roll", 0.0) if axis == "roll" else p.get("pitch", 0.0)
+                add = _bool(p.get("add", False), p.where("add"), "add")
+                if "gain" in p and not add:
+                    raise _fail(p.where("gain"), "upright: `gain` only goes with `add: true` (without it the term "
+                                "holds the attitude with kp and kd)")
                 terms.append(Upright(
-                    joint, math.radians(_number(goal, p.where(axis if axis != "yaw" else "joint"), axis)),
-                    _number(p.get("kp", 800.0), p.where("kp"), "kp", 0.0, lo_open=True),
-                    _number(p.get("kd", 100.0), p.where("kd"), "kd", 0.0),
-                    _number(p.get("joint_kd", 10.0), p.where("joint_kd"), "joint_kd", 0.0),
-                    _number(p.get("max_torque", 300.0), p.where("max_torque"), "max_torque", 0.0, lo_open=True),
-                    str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0),
-                    _bool(p.get("add", False), p.where("add"), "add"),
-                    _number(p.get("gain", 1.0), p.where("gain"), "gain", 0.0)))
+                    joint, math.radians(_magnitude(goal, p.where(axis if axis != "yaw" else "joint"), axis,
+                                                   MAX_LEAN_DEG)),
+                    _number(p.get("kp", 800.0), p.where("kp"), "kp", 0.0, lo_open=True, hi=KS_MAX),
+                    _number(p.get("kd", 100.0), p.where("kd"), "kd", 0.0, hi=KD_MAX),
+                    _number(p.get("joint_kd", 10.0), p.where("joint_kd"), "joint_kd", 0.0, hi=KD_MAX),
+                    _number(p.get("max_torque", 300.0), p.where("max_torque"), "max_torque", 0.0, lo_open=True,
+                            hi=_sim_bound("targets.tau")[1]),
+                    str(axis), _number(p.get("track", 0.0), p.where("track"), "track", 0.0, hi=MAX_FEEDBACK_GAIN),
+                    add, _number(p.get("gain", 1.0), p.where("gain"), "gain", 0.0, hi=MAX_FEEDBACK_GAIN)))
         # one term per joint, except a banded balance term (a push response), which adds to a balance term
         joints = [t.joint for t in terms if not (isinstance(t, Balance) and t.band is not None)]
         banded = [t.joint for t in terms if isinstance(t, Balance) and t.band is not None]
@@ -632,9 +741,9 @@ class _FileLoader:
             key = self._key(d["key"], d.where("key"), dict.fromkeys(joints))
         return StateSpec(
             name=name, where=where, pose=src.pose, joints=joints, q=q, ks=ks, kd=kd,
-            pose_gain=_number(d["pose_gain"], d.where("pose_gain"), "pose_gain", 0.0) if "pose_gain" in d
-            else src.pose_gain,
-            blend=_number(d["blend"], d.where("blend"), "blend", 0.0) if "blend" in d else src.blend,
+            pose_gain=_number(d["pose_gain"], d.where("pose_gain"), "pose_gain", 0.0, hi=POSE_GAIN_MAX)
+            if "pose_gain" in d else src.pose_gain,
+            blend=_number(d["blend"], d.where("blend"), "blend", 0.0, hi=BLEND_MAX) if "blend" in d else src.blend,
             feedback=feedback,
             enter=(self._actions(d["enter"], d.where("enter")) if "enter" in d
                    else [mirror_action(a) for a in src.enter]),
@@ -678,16 +787,16 @@ class _FileLoader:
                 if k not in c:
                     raise _fail(kw, f"contact needs `{k}:` (a body name)")
             phase = c.get("phase", "begin")
-            if phase not in CONTACT_PHASES:
+            if not isinstance(phase, str) or phase not in CONTACT_PHASES:
                 raise _fail(c.where("phase"), f"contact phase must be one of {', '.join(CONTACT_PHASES)}, "
-                            f"got {phase!r}")
+                            f"got {phase!r}{did_you_mean(phase, CONTACT_PHASES) if isinstance(phase, str) else ''}")
             trig = Trigger("contact", contact=Contact(
                 self._body(c["a"], c.where("a"), "contact a"), self._body(c["b"], c.where("b"), "contact b"),
                 _number(c.get("min_force", 0.0), c.where("min_force"), "min_force", 0.0), str(phase)))
         elif kind == "sensor":
             name = _str(value, kw, "sensor")
             if name not in self.sensors:
-                raise _fail(kw, f"unknown sensor {name!r} (declare it under `sensors:`; declared: "
+                raise _fail(kw, f"{_unknown('sensor', name, self.sensors)} (declare it under `sensors:`; declared: "
                             f"{', '.join(self.sensors) or 'none'})")
             level = _bool(d.get("level", False), d.where("level"), "level")
             if level and self.sensors[name].kind == "sim":
@@ -699,11 +808,15 @@ class _FileLoader:
         elif kind == "event":
             name = _str(value, kw, "event")
             if name not in EVENT_KINDS:
-                raise _fail(kw, f"unknown event kind {name!r} (kinds: {', '.join(EVENT_KINDS)})")
-            trig = Trigger("event", name, match=dict(_mapping(d.get("match"), d.where("match"), "match")))
+                raise _fail(kw, f"{_unknown('event kind', name, EVENT_KINDS)} (kinds: {', '.join(EVENT_KINDS)})")
+            match = _mapping(d.get("match"), d.where("match"), "match")
+            _plain(match, d.where("match"), "match")   # refuses an alias bomb
+            trig = Trigger("event", name, match=dict(match))
         else:
             name = _str(value, kw, kind)
-            trig = Trigger(kind, name, match=dict(_mapping(d.get("args"), d.where("args"), "args")))
+            args = _mapping(d.get("args"), d.where("args"), "args")
+            _plain(args, d.where("args"), "args")
+            trig = Trigger(kind, name, match=dict(args))
         return Transition(to, seq, after, trig, guard, where)
 
     # -- actions ---------------------------------------------------------------------------------------------
@@ -722,10 +835,11 @@ class _FileLoader:
             _keys(d, {"physics", "body", "args", "if", "doc"}, "physics action")
             op = _str(d["physics"], kw, "physics")
             if op not in PHYSICS_OPS:
-                raise _fail(kw, f"unknown physics op {op!r} (ops: {', '.join(PHYSICS_OPS)})")
+                raise _fail(kw, f"{_unknown('physics op', op, PHYSICS_OPS)} (ops: {', '.join(PHYSICS_OPS)})")
             body = self._body(d["body"], d.where("body"), "physics body", real=True) if "body" in d else ""
             args = _mapping(d.get("args"), d.where("args"), "args")
-            return Action("physics", {"op": op, "body": body, "args": _plain(args)}, where, guard)
+            return Action("physics", {"op": op, "body": body, "args": _plain(args, d.where("args"), "args")}, where,
+                          guard)
         _keys(d, {kind, "if", "doc"}, f"{kind} action")
         f = _mapping(d[kind], kw, kind)
         if kind in ("attach", "detach"):
@@ -744,20 +858,30 @@ class _FileLoader:
             if not isinstance(force, list) or len(force) != 3:
                 raise _fail(f.where("force"), "push force must be [fx, fy, fz] (N)")
             force = [_number(v, f.where("force"), "force") for v in force]
-            duration = _number(f.get("duration", 0.2), f.where("duration"), "duration", 0.0, lo_open=True)
+            if math.hypot(*force) > PUSH_FORCE_MAX:
+                raise _fail(f.where("force"), f"push force: {math.hypot(*force):g} N, more than the simulation takes "
+                            f"({PUSH_FORCE_MAX:g} N)")
+            duration = _number(f.get("duration", 0.2), f.where("duration"), "duration", 0.0, lo_open=True,
+                               hi=PUSH_DURATION_MAX)
             return Action("push", {"body": body, "force": force, "duration": duration}, where, guard)
         _keys(f, {"target", "op", "name", "args"}, "command")
+        op = _str(f.get("op"), f.where("op"), "op")
+        if op not in COMMAND_OPS:
+            raise _fail(f.where("op"), f"command: {_unknown('op', op, COMMAND_OPS)} (ops: {', '.join(COMMAND_OPS)})")
+        cname = f.get("name", "")
+        if not isinstance(cname, str):
+            raise _fail(f.where("name"), f"command name must be a name (a string), got {cname!r}")
         return Action("command", {"target": _str(f.get("target", "*"), f.where("target"), "target"),
-                                  "op": _str(f.get("op"), f.where("op"), "op"),
-                                  "name": str(f.get("name", "")),
-                                  "args": _plain(_mapping(f.get("args"), f.where("args"), "args"))}, where, guard)
+                                  "op": op, "name": cname,
+                                  "args": _plain(_mapping(f.get("args"), f.where("args"), "args"), f.where("args"),
+                                                 "args")}, where, guard)
 
     # -- names inside one sequence ----------------------------------------------------------------------------
     def _check_names(self, seq: SequenceSpec) -> None:
         for t in _all_transitions(seq):
             if t.to and t.to not in seq.states:
-                raise _fail(t.where, f"transition to unknown state {t.to!r} (states of {seq.name!r}: "
-                            f"{', '.join(seq.states)})")
+                raise _fail(t.where, f"transition to {_unknown('state', t.to, seq.states)} (states of {seq.name!r}: "
+                            f"{_listed(seq.states)})")
 
 
 def _key_name(k: Any) -> str:
@@ -769,12 +893,22 @@ def _key_name(k: Any) -> str:
     return str(k)
 
 
-def _plain(d: Any) -> Any:
-    if isinstance(d, dict):
-        return {_key_name(k): _plain(v) for k, v in d.items()}
-    if isinstance(d, list):
-        return [_plain(v) for v in d]
-    return d
+def _plain(d: Any, where: str = "?", what: str = "args") -> Any:
+    """Plain dicts and lists (`on` / `off` keys restored), refusing more than MAX_ARG_VALUES values: YAML
+    aliases let a few lines name millions (a "billion laughs" file), which would be copied and sent."""
+    budget = [MAX_ARG_VALUES]
+
+    def walk(x: Any) -> Any:
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise _fail(where, f"{what}: more than {MAX_ARG_VALUES} values (YAML aliases expanding?)")
+        if isinstance(x, dict):
+            return {_key_name(k): walk(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [walk(v) for v in x]
+        return x
+
+    return walk(d)
 
 
 def _all_transitions(seq: SequenceSpec):
@@ -812,21 +946,33 @@ def check_graph(seq: SequenceSpec) -> None:
     color: dict[str, int] = {}
     path: list[tuple[str, Transition | None]] = []
 
-    def visit(node: str) -> None:
-        color[node] = 1
-        for t in edges[node]:
-            path.append((node, t))
+    def visit(root: str) -> None:
+        # depth first without recursion (a file may chain thousands of states); `path` holds the edges taken
+        color[root] = 1
+        stack = [(root, iter(edges[root]))]
+        while stack:
+            node, todo = stack[-1]
+            t = next(todo, None)
+            if t is None:
+                color[node] = 2
+                stack.pop()
+                if path:
+                    path.pop()
+                continue
             if color.get(t.to) == 1:
+                path.append((node, t))
                 names = [n for n, _ in path]
                 cycle = names[names.index(t.to):] + [t.to]
                 first = next(tr for n, tr in path if n == t.to) if t.to in names else t
+                if len(cycle) > MAX_LISTED:   # a long ring: its start and end
+                    cycle = [*cycle[:10], f"... ({len(cycle) - 13} more)", *cycle[-3:]]
                 raise _fail(first.where if first else seq.states[t.to].where,
                             f"sequence {seq.name!r}: zero-duration cycle {' -> '.join(cycle)}: no transition on it "
                             "waits (`after:`) or needs an event; it could loop without time passing")
             if color.get(t.to, 0) == 0:
-                visit(t.to)
-            path.pop()
-        color[node] = 2
+                path.append((node, t))
+                color[t.to] = 1
+                stack.append((t.to, iter(edges[t.to])))
 
     for name in seq.states:
         if color.get(name, 0) == 0:
@@ -876,8 +1022,8 @@ def load_book(files: list[str | Path], catalog: Catalog, flags: dict[str, Any] |
     for seq in sequences.values():
         for t in _all_transitions(seq):
             if t.sequence and t.sequence not in sequences:
-                raise _fail(t.where, f"transition to unknown sequence {t.sequence!r} (sequences: "
-                            f"{', '.join(sequences)})")
+                raise _fail(t.where, f"transition to {_unknown('sequence', t.sequence, sequences)} (sequences: "
+                            f"{_listed(sequences)})")
         check_graph(seq)
     return Book(sequences=sequences, flags=merged, files=[f for f, _ in sources],
                 first=next(n for n in names if n))

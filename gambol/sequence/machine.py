@@ -23,6 +23,7 @@ import numpy as np
 
 from gambol.control import Controller, Outbox
 from gambol.sim.poses import POSE_EVENT, PoseEventError, apply_pose_event
+from gambol.suggest import did_you_mean
 
 from . import conditions
 from .catalog import Catalog, repose_states
@@ -33,6 +34,8 @@ from .view import Names, StateView
 log = logging.getLogger(__name__)
 
 MAX_VISITS = 400           # state visits kept in the report (the rest are counted)
+MAX_STEER = 1000.0         # |speed| and |turn| of a steer request (the stick gives at most max_speed, max_turn)
+OPS = ("select", "activate", "deactivate", "toggle", "command")   # ControllerCommand ops the sequencer takes
 
 
 @dataclass
@@ -193,6 +196,10 @@ class Sequencer(Controller):
                 out.event("error", self.now, message=f"steer: {what} must be a finite number, got {v!r}",
                           source=self.ident)
                 return
+            if abs(float(v)) > MAX_STEER:   # the heading goal would run off to infinity, the lean to its limit
+                out.event("error", self.now, message=f"steer: {what} must be within [-{MAX_STEER:g}, "
+                          f"{MAX_STEER:g}], got {float(v):g}", source=self.ident)
+                return
         self.steer_speed = float(speed)
         self.steer_turn = float(turn)
         self.steer_commands += 1
@@ -244,12 +251,15 @@ class Sequencer(Controller):
     def _control(self, op: str, name: str, args: dict[str, Any], view: StateView, out: Outbox) -> None:
         if op == "select":
             if name not in self.book.sequences:
-                out.event("error", view.time, message=f"select: unknown sequence {name!r} "
-                          f"(sequences: {', '.join(self.book.sequences)})", source=self.ident)
+                out.event("error", view.time, message=f"select: unknown sequence {name!r}"
+                          f"{did_you_mean(name, self.book.sequences)} (sequences: {', '.join(self.book.sequences)})",
+                          source=self.ident)
                 return
             state = args.get("state")
-            if state is not None and state not in self.book.sequences[name].states:
-                out.event("error", view.time, message=f"select: sequence {name!r} has no state {state!r}",
+            states = self.book.sequences[name].states
+            if state is not None and (not isinstance(state, str) or state not in states):
+                hint = did_you_mean(state, states) if isinstance(state, str) else ""
+                out.event("error", view.time, message=f"select: sequence {name!r} has no state {state!r}{hint}",
                           source=self.ident)
                 return
             self.active = True
@@ -271,7 +281,9 @@ class Sequencer(Controller):
                 out.event("controller", view.time, controller=self.ident, what="deactivated", reason="command",
                           node=self.ident)
         else:
-            out.event("error", view.time, message=f"sequencer: unknown command op {name!r}", source=self.ident)
+            hint = did_you_mean(str(name), OPS)
+            out.event("error", view.time, source=self.ident,
+                      message=f"sequencer: unknown command op {name!r}{hint} (ops: {', '.join(OPS)})")
 
     def _layer(self) -> str:
         return self.seq.layer if self.seq is not None else "keyframe"
