@@ -112,7 +112,15 @@ def _loader(file: str, base: type = REFERENCE_BASE) -> type:
         lst.lines = [v.start_mark.line + 1 for v in node.value]
         return lst
 
+    def integer(loader: yaml.constructor.SafeConstructor, node: yaml.ScalarNode) -> int:
+        try:
+            return base.construct_yaml_int(loader, node)
+        except ValueError:  # over Python's 4300-digit limit for int(str): no number a file of ours means
+            raise YamlError(f"{file}:{node.start_mark.line + 1}: an integer of {len(node.value)} digits is not a "
+                            "number this file can mean") from None
+
     Loader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT, list("-+0123456789."))
+    Loader.add_constructor("tag:yaml.org,2002:int", integer)
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, sequence)
     return Loader

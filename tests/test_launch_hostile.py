@@ -303,3 +303,13 @@ def test_project_must_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture,
     monkeypatch.setenv("GAMBOL_PROJECT", "/nonexistent")
     assert cli.main(["pose", "list"]) == 2
     assert _one_line(capsys.readouterr().err) == "gambol: GAMBOL_PROJECT=/nonexistent: no such folder"
+
+
+def test_an_integer_over_pythons_digit_limit_names_file_and_line(tmp_path: Path) -> None:
+    """int() refuses more than 4300 digits with a ValueError that named no file (the YAML loader let it out)."""
+    path = tmp_path / "huge.yaml"
+    path.write_text("name: g\nduration: " + "9" * 5000 + "\nnodes: []\n")
+    for load in (yamlio.load, launchfile.load):
+        with pytest.raises(ValueError, match=rf"^{path}:2: an integer of 5000 digits is not a number"):
+            load(path)
+    assert yamlio.loads("a: 0x1f\nb: -1_000\nc: 017\n") == {"a": 31, "b": -1000, "c": 15}   # the others stay
