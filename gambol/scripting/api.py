@@ -46,11 +46,51 @@ def twin(camel: str) -> Callable:
     return mark
 
 
+# what a script may call at import (module level): facts of the character that need no State
+STATIC_API = frozenset({"getPoseNames", "getPoseAngles"})
+
+
+def _guarded(fn: Callable, camel: str) -> Callable:
+    """fn, refusing calls made while the script's module is being imported (no State yet: positions, angles and
+    time would be made up, targets set before the controller exists)."""
+    import functools
+
+    @functools.wraps(fn)
+    def call(self, *args: Any, **kwargs: Any) -> Any:
+        if self._ctx.phase == "import":
+            raise ScriptAPIError(f"{camel}: called while the script loads (at module level or in __init__), "
+                                 "before the controller runs: call it in start() or step()")
+        try:
+            return fn(self, *args, **kwargs)
+        except TypeError as exc:
+            # arguments that do not fit the function (getTime(3), a misspelt keyword): said with its signature
+            # instead of the method's internal name
+            import inspect
+
+            try:
+                sig = inspect.signature(fn)
+                sig.bind(self, *args, **kwargs)
+            except TypeError as bad:
+                empty = inspect.Parameter.empty
+                shown = str(sig.replace(parameters=[q.replace(annotation=empty) for q in sig.parameters.values()
+                                                    if q.name != "self"], return_annotation=empty))
+                raise ScriptAPIError(f"{camel}{shown}: {bad}") from None
+            except ValueError:
+                pass
+            raise exc from None
+
+    return call
+
+
 def with_twins(cls: type) -> type:
-    """Class decorator: bind every method marked with @twin under its camelCase name too."""
-    for fn in list(vars(cls).values()):
+    """Class decorator: bind every method marked with @twin under its camelCase name too (guarded against calls
+    at import time, but for STATIC_API)."""
+    for name, fn in list(vars(cls).items()):
         camel = getattr(fn, _TWIN_ATTR, None)
         if camel:
+            if camel not in STATIC_API:
+                fn = _guarded(fn, camel)
+                setattr(cls, name, fn)
             setattr(cls, camel, fn)
     return cls
 
@@ -65,15 +105,87 @@ class ScriptAPIError(ValueError):
     """A script called the API with something it cannot do (unknown name, bad value)."""
 
 
-def _vec3(value: Any, what: str) -> np.ndarray:
+def _short(value: Any) -> str:
+    """A bounded repr for error messages (a 10 MB string or a cyclic dict must not become the message)."""
+    from gambol.sim.commands import short_repr
+
+    return short_repr(value)
+
+
+def _name(value: Any, what: str, kind: str = "name") -> str:
+    """A name argument: a non-empty string (a number, a list or None is an error naming the argument)."""
+    if isinstance(value, str) and value:
+        return value
+    article = "an" if kind[:1] in "aeiou" else "a"
+    raise ScriptAPIError(f"{what}: expected {article} {kind} (a string), got {_short(value)} "
+                         f"({type(value).__name__})")
+
+
+def _unknown(what: str, kind: str, name: str, known: Iterable[str], listed: str = "") -> ScriptAPIError:
+    """'unknown KIND NAME (did you mean ...?); KNOWN: ...' as a ScriptAPIError."""
+    from gambol.suggest import did_you_mean
+
+    known = list(known)
+    return ScriptAPIError(f"{what}: unknown {kind} {name!r}{did_you_mean(name, known)}; "
+                          f"{listed or kind + 's'}: {', '.join(known) or 'none'}")
+
+
+def _number(value: Any, what: str, lo: float = -math.inf, hi: float = math.inf, unit: str = "") -> float:
+    """A number argument: int, float or a numpy scalar (not a string, a bool, None or a list), finite, in [lo, hi]."""
+    if type(value) is float and lo <= value <= hi and -math.inf < value < math.inf:   # the common case, cheap
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ScriptAPIError(f"{what}: expected a number, got {_short(value)} ({type(value).__name__})")
+    v = float(value)
+    if not math.isfinite(v) or v < lo or v > hi:
+        rng = f" in [{lo:g}, {hi:g}]" if math.isfinite(hi) else f" >= {lo:g}" if math.isfinite(lo) else ""
+        raise ScriptAPIError(f"{what}: expected a finite number{rng}{' ' + unit if unit else ''}, got {v!r}")
+    return v
+
+
+# the bounds the sim puts on what the script layer sends (gambol.sim.commands BOUNDS): checked at the call, so a
+# bad value is the script's error at its line, not every target of the layer refused by the sim tick after tick
+MAX_BLEND_S = 60.0       # targets.blend
+MAX_KS = 1e5             # targets.ks (N m/rad)
+MAX_KD = 1e4             # targets.kd (N m s/rad)
+MAX_POSE_GAIN = 100.0    # targets.pose_gain
+MAX_COORD_M = 1e6        # a position farther than this is a mistake (and its squares overflow)
+
+
+def _blend(value: Any, what: str) -> float:
+    return _number(value, f"{what} blend", 0.0, MAX_BLEND_S, "s")
+
+
+def _vec3(value: Any, what: str, limit: float = MAX_COORD_M) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ScriptAPIError(f"{what}: expected three numbers [x, y, z], got {value!r}") from None
+        raise ScriptAPIError(f"{what}: expected three numbers [x, y, z], got {_short(value)}") from None
     # finiteness per item on plain floats: the same answer as np.all(np.isfinite(arr)), a few us cheaper a call
     if arr.size != 3 or not all(map(math.isfinite, arr.tolist())):
-        raise ScriptAPIError(f"{what}: expected three finite numbers [x, y, z], got {value!r}")
+        raise ScriptAPIError(f"{what}: expected three finite numbers [x, y, z], got {_short(value)}")
+    if not all(abs(v) <= limit for v in arr.tolist()):
+        raise ScriptAPIError(f"{what}: {_short(value)} is beyond {limit:g} in a coordinate")
     return arr
+
+
+_LIMITS: dict[str, tuple[int, int]] = {}
+
+
+def _limits(topic: str) -> tuple[int, int]:
+    """(burst, max_bytes) of a topic (messages/schema.yaml): the most messages a script may send on it in one
+    call, and the largest one (the bus drops more, and bigger ones)."""
+    lim = _LIMITS.get(topic)
+    if lim is None:
+        from gambol import codec
+
+        try:
+            spec = codec.topic(topic)
+            lim = (max(int(spec.burst), 1), int(spec.max_bytes))
+        except (KeyError, ValueError):
+            lim = (1000, 65536)
+        _LIMITS[topic] = lim
+    return lim
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -108,6 +220,9 @@ class ScriptContext:
         self.last_ik: IKSolution | None = None
         self.phase = "step"                           # start | step | reload: what the host is calling
         self.prev_positions: dict[str, tuple[float, np.ndarray]] = {}   # getVelocity's last samples
+        self.script_path = ""                         # the script file (set by the host): file:line of a call
+        self.sent_now: dict[str, int] = {}            # messages per topic in this call (capped at the topic's burst)
+        self.warned: set[tuple[str, str]] = set()     # (what, joint) a warning was given for (once each)
         self.skeleton = Skeleton(self)
 
     # ---- the host's side ---------------------------------------------------------------------------
@@ -125,6 +240,7 @@ class ScriptContext:
         self.events.clear()
         self.actions.clear()
         self.began.clear()
+        self.sent_now.clear()
 
     def add_event(self, ev: dict[str, Any]) -> None:
         mine = self.mirror.character_id
@@ -142,7 +258,29 @@ class ScriptContext:
         self.action_values[str(action.get("name", ""))] = float(action.get("value", 1.0))
 
     def send(self, topic: str, kind: str, **fields: Any) -> None:
+        if topic != "log":   # (a log line is written by the host itself)
+            n = self.sent_now.get(topic, 0) + 1
+            self.sent_now[topic] = n
+            limit, max_bytes = _limits(topic)
+            if n > limit:     # more would be dropped by the bus (its queue, the topic's burst): an error, not a loss
+                raise ScriptAPIError(f"{self.calling()}: more than {limit} messages on topic {topic!r} in one "
+                                     f"{self.phase}() call (the topic's burst); the rest would be lost")
+            import msgpack
+
+            size = len(msgpack.packb(fields))
+            if size > max_bytes - 1024:     # (room for the envelope: source, seq, stamp)
+                raise ScriptAPIError(f"{self.calling()}: a message of {size} bytes, more than topic {topic!r} "
+                                     f"carries ({max_bytes} bytes); it would be dropped")
         self.outgoing.append((topic, kind, fields))
+
+    def warn(self, key: tuple[str, str], message: str) -> None:
+        """A `warning` event (once per key for this controller) naming the script's file:line."""
+        if key in self.warned:
+            return
+        self.warned.add(key)
+        where = self.where()
+        self.outgoing.append(("events", "Event", {"event": "warning", "t": self.now, "data": {
+            "controller": self.name, "message": message + (f" at {where}" if where else ""), "where": where}}))
 
     @property
     def now(self) -> float:
@@ -159,31 +297,71 @@ class ScriptContext:
         return np.asarray(t, dtype=float)
 
     # ---- names ---------------------------------------------------------------------------------------
-    def joint(self, name: str) -> int:
-        i = self.mirror.joint_index.get(name)
+    def joint(self, name: str, what: str = "") -> int:
+        i = self.mirror.joint_index.get(name) if isinstance(name, str) else None
         if i is None:
-            raise ScriptAPIError(f"unknown joint {name!r}; joints: {', '.join(self.mirror.joint_names)}")
+            what = what or self.calling()
+            _name(name, what, "joint name")
+            raise _unknown(what, "joint", name, self.mirror.joint_names)
         return i
 
-    def joints_matching(self, pattern: str | Iterable[str]) -> np.ndarray:
-        pats = [pattern] if isinstance(pattern, str) else list(pattern)
+    def joints_matching(self, pattern: str | Iterable[str], what: str = "") -> np.ndarray:
+        what = what or self.calling()
+        if isinstance(pattern, str):
+            pats = [pattern]
+        elif isinstance(pattern, list | tuple | set | frozenset) and pattern:
+            pats = [_name(p, what, "joint name or glob pattern") for p in pattern]
+        else:
+            raise ScriptAPIError(f"{what}: expected a joint name, a glob pattern ('right_*') or a list of them, got "
+                                 f"{_short(pattern)} ({type(pattern).__name__})")
         idx = [i for i, n in enumerate(self.mirror.joint_names) if any(fnmatch.fnmatchcase(n, p) for p in pats)]
         if not idx:
-            raise ScriptAPIError(f"no joint matches {pattern!r}; joints: {', '.join(self.mirror.joint_names)}")
+            from gambol.suggest import did_you_mean
+
+            hint = did_you_mean(pats[0], self.mirror.joint_names) if len(pats) == 1 else ""
+            raise ScriptAPIError(f"{what}: no joint matches {pattern!r}{hint}; joints: "
+                                 f"{', '.join(self.mirror.joint_names)}")
         return np.array(idx, dtype=int)
+
+    @staticmethod
+    def calling() -> str:
+        """The API function the script called (for an error message): the outermost API frame on the stack."""
+        import sys
+
+        f, name = sys._getframe(1), ""
+        while f is not None:
+            code = f.f_code
+            if code.co_filename == __file__ and code.co_name in _API_NAMES:
+                name = _API_NAMES[code.co_name]
+            f = f.f_back
+        return name or "script API"
+
+    def where(self) -> str:
+        """file:line of the innermost frame in the script that is calling (empty if none is on the stack)."""
+        import sys
+
+        f = sys._getframe(1)
+        while f is not None:
+            if self.script_path and f.f_code.co_filename == self.script_path:
+                return f"{self.script_path}:{f.f_lineno}"
+            f = f.f_back
+        return ""
 
     def attach_body(self, link: str, what: str = "link") -> str:
         """The body an attachment link names (aliases first, as the sim resolves them, then body roles such
         as `right_hand`). A name that is no body of the character is a ScriptAPIError here and now, not a
         message the simulation rejects later."""
         if not isinstance(link, str) or not link:
-            raise ScriptAPIError(f"{what}: link must be a body name, got {link!r}")
+            raise ScriptAPIError(f"{what}: link must be a body name, got {_short(link)}")
         body = self.mirror.world.link_body(link)
         if body not in self.mirror.character_set:
+            from gambol.suggest import did_you_mean
+
             cm = self.mirror.world
             aliases = sorted(cm.character_cfg.get("link_aliases") or {})
+            hint = did_you_mean(link, [*self.mirror.character_bodies, *aliases, *cm.roles.body_roles()])
             raise ScriptAPIError(
-                f"{what}: {link!r} is not a link of character {cm.source.name!r} (links: "
+                f"{what}: {link!r} is not a link of character {cm.source.name!r}{hint} (links: "
                 f"{', '.join(self.mirror.character_bodies)}; aliases: {', '.join(aliases) or 'none'}; roles: "
                 f"{', '.join(cm.roles.body_roles()) or 'none'})")
         return body
@@ -193,13 +371,16 @@ class ScriptContext:
         welds (the same model the sim compiled): unknown objects fail in the script, at once."""
         body = self.attach_body(link, what)
         if not isinstance(obj, str) or not obj:
-            raise ScriptAPIError(f"{what}: obj must be a body name, got {obj!r}")
+            raise ScriptAPIError(f"{what}: obj must be a body name, got {_short(obj)}")
         import mujoco
 
         from gambol.sim.attach import eq_name
+        from gambol.suggest import did_you_mean
 
         if mujoco.mj_name2id(self.mirror.model, mujoco.mjtObj.mjOBJ_EQUALITY, eq_name(body, obj)) < 0:
-            raise ScriptAPIError(f"{what}: {obj!r} cannot be attached to {link!r} (attachable objects: "
+            why = " (a link cannot be attached to itself)" if self.mirror.world.link_body(obj) == body else \
+                did_you_mean(obj, self.mirror.prop_bodies)
+            raise ScriptAPIError(f"{what}: {obj!r} cannot be attached to {link!r}{why} (attachable objects: "
                                  f"{', '.join(self.mirror.prop_bodies) or 'none'})")
         aliases = self.mirror.world.character_cfg.get("link_aliases") or {}
         # the sim resolves bodies and link_aliases itself; a role name it would not know goes as the body
@@ -210,7 +391,7 @@ class ScriptContext:
         if isinstance(who, Skeleton):
             return set(self.mirror.character_bodies), set()
         if not isinstance(who, str) or not who:
-            raise ScriptAPIError(f"{what}: expected a body name, a geom name or skeleton, got {who!r}")
+            raise ScriptAPIError(f"{what}: expected a body name, a geom name or skeleton, got {_short(who)}")
         if who in ("*", "any"):
             return None, set()
         m = self.mirror
@@ -224,7 +405,7 @@ class ScriptContext:
         alias = m.world.link_body(who)
         if alias != who and m.body_id(alias) >= 0:
             return {alias}, set()
-        raise ScriptAPIError(f"{what}: unknown body or geom {who!r}; bodies: {', '.join(m.known_names())}")
+        raise _unknown(what, "body or geom", who, m.known_names(), "bodies")
 
     # ---- queries used by the API -----------------------------------------------------------------------
     def contacts(self) -> list[dict[str, Any]]:
@@ -232,6 +413,15 @@ class ScriptContext:
 
     def body_pos(self, name: str) -> np.ndarray:
         return self.mirror.position(self.state, name)
+
+    def position(self, name: Any, what: str) -> np.ndarray:
+        """body_pos of a name a script gave: a name that is no string, or no body, site or geom, is a
+        ScriptAPIError naming the call (with the closest names)."""
+        _name(name, what, "body or site name")
+        try:
+            return self.mirror.position(self.state, name)
+        except KeyError:
+            raise _unknown(what, "body or site", name, self.mirror.known_names(), "bodies and sites") from None
 
     def supported(self) -> bool:
         """The character stands or lies on the ground (the world body: floor), or stands on a fixed part
@@ -291,13 +481,17 @@ class Skeleton:
         default_blend). gain: ks_pose (default: the pose file's pose_gain)."""
         ctx = self._ctx
         poses = ctx.mirror.world.poses
-        if name not in poses:
-            raise ScriptAPIError(f"setTargetPose: unknown pose {name!r}; poses: {', '.join(poses.names())}")
+        if not isinstance(name, str) or name not in poses:
+            _name(name, "setTargetPose", "pose name")
+            raise _unknown("setTargetPose", "pose", name, poses.names())
         pose = poses.get(name)
         idx = np.array([ctx.joint(j) for j in pose.joints], dtype=int)
-        pg = float(pose.pose_gain if gain is None else gain)
-        if not (pg >= 0 and math.isfinite(pg)):
-            raise ScriptAPIError(f"setTargetPose: gain must be a finite number >= 0, got {gain!r}")
+        if gain is None:
+            pg = float(pose.pose_gain)
+        else:
+            pg = float(_number(gain, "setTargetPose gain", 0.0, MAX_POSE_GAIN))
+        if blend is not None:
+            _blend(blend, "setTargetPose")
         m = ctx.mirror
         ks_j = np.where(np.isnan(pose.ks), m.ks_joint[idx], pose.ks)
         kd_j = np.where(np.isnan(pose.kd), m.kd_joint[idx], pose.kd)
@@ -320,8 +514,9 @@ class Skeleton:
     def get_pose_angles(self, name: str, degrees: bool = False) -> dict[str, float]:
         """{joint: angle} of a pose in the library (radians, or degrees)."""
         poses = self._ctx.mirror.world.poses
-        if name not in poses:
-            raise ScriptAPIError(f"getPoseAngles: unknown pose {name!r}; poses: {', '.join(poses.names())}")
+        if not isinstance(name, str) or name not in poses:
+            _name(name, "getPoseAngles", "pose name")
+            raise _unknown("getPoseAngles", "pose", name, poses.names())
         angles = poses.get(name).as_dict()
         return {j: math.degrees(v) for j, v in angles.items()} if degrees else angles
 
@@ -334,7 +529,7 @@ class Skeleton:
     def release_joints(self, joints: str | Iterable[str] | None = None) -> None:
         """Stop driving joints (glob patterns; default: all) so the layers below take them back."""
         ctx = self._ctx
-        idx = None if joints is None else ctx.joints_matching(joints)
+        idx = None if joints is None else ctx.joints_matching(joints, "releaseJoints")
         ctx.book.release(idx)
 
     # ---- IK --------------------------------------------------------------------------------------------
@@ -350,10 +545,19 @@ class Skeleton:
         stretched toward it)."""
         ctx = self._ctx
         target = _vec3(position, "setIKTarget position")
+        _name(effector, "setIKTarget effector", "effector name")
+        if isinstance(chain, str):
+            chain = [chain]          # one joint
+        if chain is not None:
+            if not isinstance(chain, list | tuple) or not chain:
+                raise ScriptAPIError(f"setIKTarget: chain must be a non-empty list of joint names, got "
+                                     f"{_short(chain)}")
+            chain = [self._ctx.mirror.joint_names[ctx.joint(j, "setIKTarget chain")] for j in chain]
+        blend = _blend(blend, "setIKTarget")
         try:
             sol = ctx.mirror.solve_ik(ctx.state, effector, target, chain=chain)
         except KeyError as exc:
-            raise ScriptAPIError(f"setIKTarget: {exc.args[0] if exc.args else exc}") from None
+            raise _effector_error(ctx, "setIKTarget", effector, exc) from None
         idx = np.array([ctx.joint(j) for j in sol.chain], dtype=int)
         q = np.array([sol.angles[j] for j in sol.chain])
         book, m = ctx.book, ctx.mirror
@@ -385,8 +589,13 @@ class Skeleton:
     def get_ik_error(self, effector: str = "RightHand") -> float:
         """Distance (m) in the live simulation from the effector to its last IK target (nan: no target)."""
         ctx = self._ctx
-        entry = ctx.ik_targets.get(effector)
+        entry = ctx.ik_targets.get(effector) if isinstance(effector, str) else None
         if entry is None:
+            _name(effector, "getIKError", "effector name")
+            try:                 # a name that is no effector is an error; a known one without a target: nan
+                ctx.mirror.world.effector(effector)
+            except KeyError as exc:
+                raise _effector_error(ctx, "getIKError", effector, exc) from None
             return math.nan
         target, site = entry
         return norm(ctx.mirror.position(ctx.state, site) - target)
@@ -414,7 +623,7 @@ class Skeleton:
         """True if the object is attached to the link (as the simulation reports it, or as this controller
         asked for it in the last few ticks)."""
         ctx = self._ctx
-        key = (ctx.attach_body(link), str(obj))
+        key = (ctx.attach_check(link, obj, "isLinkAttached")[0], str(obj))
         if key in ctx.pending:
             return ctx.pending[key][0]
         return any((a.get("link"), a.get("obj")) == key for a in ctx.state.get("attachments") or ())
@@ -429,7 +638,7 @@ class Skeleton:
     def get_joint_angle(self, name: str, degrees: bool = False) -> float:
         """Current angle of a joint (radians, or degrees)."""
         ctx = self._ctx
-        v = float(np.asarray(ctx.state.get("q"), dtype=float)[ctx.joint(name)])
+        v = float(np.asarray(ctx.state.get("q"), dtype=float)[ctx.joint(name, "getJointAngle")])
         return math.degrees(v) if degrees else v
 
     @twin("getJointAngles")
@@ -443,7 +652,7 @@ class Skeleton:
     def get_joint_velocity(self, name: str) -> float:
         """Current angular velocity of a joint (rad/s)."""
         ctx = self._ctx
-        return float(np.asarray(ctx.state.get("dq"), dtype=float)[ctx.joint(name)])
+        return float(np.asarray(ctx.state.get("dq"), dtype=float)[ctx.joint(name, "getJointVelocity")])
 
     @twin("getJointTarget")
     def get_joint_target(self, name: str, degrees: bool = False) -> float:
@@ -452,28 +661,32 @@ class Skeleton:
         t = ctx.applied_targets()
         if t is None:
             raise ScriptAPIError("getJointTarget: the state carries no targets")
-        v = float(t[ctx.joint(name)])
+        v = float(t[ctx.joint(name, "getJointTarget")])
         return math.degrees(v) if degrees else v
 
     @twin("setJointAngle")
     def set_joint_angle(self, name: str, angle: float, degrees: bool = False, blend: float = 0.0) -> None:
         """Set the target angle of one joint (radians, or degrees)."""
+        _name(name, "setJointAngle", "joint name")
         self.set_joint_angles({name: angle}, degrees=degrees, blend=blend)
 
     @twin("setJointAngles")
     def set_joint_angles(self, angles: dict[str, float], degrees: bool = False, blend: float = 0.0) -> None:
         """Set target angles {joint: angle} (radians, or degrees); other joints keep their targets."""
         ctx = self._ctx
+        what = ctx.calling()
         if not isinstance(angles, dict) or not angles:
-            raise ScriptAPIError(f"setJointAngles: expected {{joint: angle}}, got {angles!r}")
-        idx = np.array([ctx.joint(j) for j in angles], dtype=int)
-        q = np.array([float(v) for v in angles.values()])
-        if not np.all(np.isfinite(q)):
-            raise ScriptAPIError(f"setJointAngles: angles must be finite, got {angles!r}")
+            raise ScriptAPIError(f"{what}: expected {{joint: angle}}, got {_short(angles)}")
+        idx = np.array([ctx.joint(j, what) for j in angles], dtype=int)
+        q = np.array([_checked_angle(v, j, what) for j, v in angles.items()])
+        blend = _blend(blend, what)
         if degrees:
             q = np.radians(q)
         m, book = ctx.mirror, ctx.book
+        raw = q
         q = np.clip(q, m.lo[idx], m.hi[idx])
+        if (q != raw).any():   # (NaN cannot be here: the angles were checked finite)
+            _warn_clamped(ctx, what, idx, raw, degrees)
         ks = np.where(book.driven[idx], book.ks[idx], m.ks_joint[idx])
         kd = np.where(book.driven[idx], book.kd[idx], m.kd_joint[idx])
         book.set(idx, q, ks, kd, ctx.now, blend, ctx.applied_targets())
@@ -485,11 +698,9 @@ class Skeleton:
         drive yet is taken at the target it has now. clearJointOffsets() removes them."""
         ctx = self._ctx
         if not isinstance(offsets, dict):
-            raise ScriptAPIError(f"setJointOffsets: expected {{joint: angle}}, got {offsets!r}")
-        idx = np.array([ctx.joint(j) for j in offsets], dtype=int)
-        d = np.array([float(v) for v in offsets.values()])
-        if not np.all(np.isfinite(d)):
-            raise ScriptAPIError(f"setJointOffsets: offsets must be finite, got {offsets!r}")
+            raise ScriptAPIError(f"setJointOffsets: expected {{joint: angle}}, got {_short(offsets)}")
+        idx = np.array([ctx.joint(j, "setJointOffsets") for j in offsets], dtype=int)
+        d = np.array([_checked_angle(v, j, "setJointOffsets", "offset") for j, v in offsets.items()], dtype=float)
         if degrees:
             d = np.radians(d)
         book, m = ctx.book, ctx.mirror
@@ -516,7 +727,8 @@ class Skeleton:
     def clear_joint_offsets(self, joints: str | Iterable[str] | None = None) -> None:
         """Remove joint offsets (glob patterns; default: all)."""
         ctx = self._ctx
-        idx = np.arange(len(ctx.mirror.joint_names)) if joints is None else ctx.joints_matching(joints)
+        idx = np.arange(len(ctx.mirror.joint_names)) if joints is None else \
+            ctx.joints_matching(joints, "clearJointOffsets")
         ctx.book.offset[idx] = 0.0
 
     @twin("setGain")
@@ -524,10 +736,10 @@ class Skeleton:
         """Override ks_joint (N m/rad) and/or kd (N m s/rad) of joints (glob patterns like 'right_*') for
         this controller's targets; None leaves that gain alone. Use resetGains() to go back."""
         ctx = self._ctx
-        idx = ctx.joints_matching(joints)
-        for what, v in (("ks", ks), ("kd", kd)):
-            if v is not None and not (float(v) >= 0 and math.isfinite(float(v))):
-                raise ScriptAPIError(f"setGain: {what} must be a finite number >= 0, got {v!r}")
+        idx = ctx.joints_matching(joints, "setGain")
+        for what, v, top, unit in (("ks", ks, MAX_KS, "N m/rad"), ("kd", kd, MAX_KD, "N m s/rad")):
+            if v is not None:
+                _number(v, f"setGain {what}", 0.0, top, unit)
         if ks is not None:
             ctx.book.ks_override[idx] = float(ks)
         if kd is not None:
@@ -537,7 +749,7 @@ class Skeleton:
     def get_gain(self, joint: str) -> tuple[float, float]:
         """(ks, kd) this controller sends for a joint (its pose's gains, overrides, times the pose gain)."""
         ctx = self._ctx
-        i = ctx.joint(joint)
+        i = ctx.joint(joint, "getGain")
         b = ctx.book
         ks = b.ks[i] if b.driven[i] else ctx.mirror.ks_joint[i]
         kd = b.kd[i] if b.driven[i] else ctx.mirror.kd_joint[i]
@@ -548,9 +760,7 @@ class Skeleton:
     @twin("setPoseGain")
     def set_pose_gain(self, scale: float) -> None:
         """Scale the stiffness of all this controller's targets (ks_pose of paper eq. 3; 1 = as posed)."""
-        s = float(scale)
-        if not (s >= 0 and math.isfinite(s)):
-            raise ScriptAPIError(f"setPoseGain: expected a finite number >= 0, got {scale!r}")
+        s = float(_number(scale, "setPoseGain", 0.0, MAX_POSE_GAIN))
         self._ctx.book.gain_scale = s
 
     @twin("resetGains")
@@ -565,16 +775,17 @@ class Skeleton:
     @twin("getLinkPosition")
     def get_link_position(self, link: str) -> np.ndarray:
         """World position [x, y, z] of a link (body) of the character, or of one of its sites."""
-        return self._ctx.body_pos(link)
+        return self._ctx.position(link, "getLinkPosition")
 
     @twin("getLinkOrientation")
     def get_link_orientation(self, link: str) -> np.ndarray:
         """World orientation of a link as a quaternion [w, x, y, z]."""
         ctx = self._ctx
         names = list(ctx.state.get("body_names") or ())
+        _name(link, "getLinkOrientation", "link name")
         body = link if link in names else ctx.mirror.world.link_body(link)
         if body not in names:
-            raise ScriptAPIError(f"getLinkOrientation: unknown link {link!r}")
+            raise _unknown("getLinkOrientation", "link", link, names or ctx.mirror.character_bodies, "bodies")
         i = names.index(body)
         return np.asarray(ctx.state["body_quat"], dtype=float)[4 * i:4 * i + 4].copy()
 
@@ -630,6 +841,7 @@ class Skeleton:
         """Contacts of the character with other objects or characters (not the ground): a list of
         {link, by, force (N), pos}, strongest first."""
         ctx = self._ctx
+        min_force = _number(min_force, "getImpacts min_force", 0.0)
         mine = ctx.mirror.character_set
         out = []
         for c in ctx.contacts():
@@ -650,6 +862,7 @@ class Skeleton:
         """Impacts that began since the previous step (the sim's `impact` events, docs/multi.md): who hit which
         body, with what force and impulse: [{body, by, by_character, force (N), impulse (N s), pos, t}],
         strongest first. `by_character` is "" for an object of the scene."""
+        min_force = _number(min_force, "impactedBy min_force", 0.0)
         out = []
         events = self._ctx.events
         if not any(ev.get("event") == "impact" for ev in events):
@@ -680,11 +893,15 @@ class Skeleton:
     def is_impacted(self, by: str | None = None, min_force: float = 1.0) -> bool:
         """True if another object or character (`by`: a body name, default any) pushes on the character
         with at least `min_force` newtons."""
+        if by is not None:
+            self._ctx.body_set(by, "isImpacted by")
         return any(by is None or e["by"] == by for e in self.get_impacts(min_force))
 
     @twin("getImpactForce")
     def get_impact_force(self, by: str | None = None) -> float:
         """Total normal force (N) other objects (or `by`) exert on the character now."""
+        if by is not None:
+            self._ctx.body_set(by, "getImpactForce by")
         return float(sum(e["force"] for e in self.get_impacts() if by is None or e["by"] == by))
 
     @twin("getFacing")
@@ -709,6 +926,51 @@ class Skeleton:
 # ------------------------------------------------------------------------------------------------------
 # module functions
 # ------------------------------------------------------------------------------------------------------
+def _effector_error(ctx: ScriptContext, what: str, name: str, exc: KeyError) -> ScriptAPIError:
+    """The world's 'unknown effector' (or chain) error for a script, with the closest names."""
+    from gambol.suggest import did_you_mean
+
+    text = str(exc.args[0]) if exc.args else str(exc)
+    w = ctx.mirror.world
+    known = [*(w.character_cfg.get("effectors") or {}), *w.roles.body_roles(), *ctx.mirror.character_bodies,
+             *(w.character_cfg.get("link_aliases") or {})]
+    hint = did_you_mean(name, known) if text.startswith("unknown effector") else ""
+    if hint:
+        text = text.replace(f"unknown effector {name!r}", f"unknown effector {name!r}{hint}", 1)
+    return ScriptAPIError(f"{what}: {text}")
+
+
+def _checked_angle(value: Any, joint: str, what: str, kind: str = "angle") -> float:
+    """An angle (or offset) a script gave for a joint: a number, finite."""
+    if type(value) is float and -math.inf < value < math.inf:   # the common case, cheap (NaN fails it)
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ScriptAPIError(f"{what}: the {kind} for {joint!r} must be a number, got {_short(value)} "
+                             f"({type(value).__name__})")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ScriptAPIError(f"{what}: {kind}s must be finite, got {v!r} for {joint!r}")
+    return v
+
+
+def _warn_clamped(ctx: ScriptContext, what: str, idx: np.ndarray, raw: np.ndarray, degrees: bool) -> None:
+    """A target outside the joint's range is held at its limit (as before); the script is told once per joint,
+    with a hint when the value reads as degrees given as radians."""
+    m = ctx.mirror
+    for k, j in enumerate(idx.tolist()):
+        v, lo, hi = float(raw[k]), float(m.lo[j]), float(m.hi[j])
+        if lo <= v <= hi:
+            continue
+        name = m.joint_names[j]
+        unit, conv = ("deg", math.degrees) if degrees else ("rad", float)
+        given = math.degrees(v) if degrees else v
+        hint = ""
+        if not degrees and lo <= math.radians(v) <= hi and abs(v) > 2 * math.pi:
+            hint = f" (degrees? pass degrees=True: {v:g} deg is inside the range)"
+        ctx.warn((what, name), f"{what}: {given:g} {unit} for {name!r} is outside its range "
+                              f"[{conv(lo):.4g}, {conv(hi):.4g}] {unit}: held at the limit{hint}")
+
+
 def is_colliding_impl(ctx: ScriptContext, a: Any, b: Any) -> bool:
     bodies_a, geoms_a = ctx.body_set(a, "isColliding")
     bodies_b, geoms_b = ctx.body_set(b, "isColliding")
@@ -755,17 +1017,14 @@ class _Functions:
     @twin("getPosition")
     def get_position(self, name: str) -> np.ndarray:
         """World position [x, y, z] of any body or site, of the character or the scene (e.g. "Rim")."""
-        try:
-            return self._ctx.body_pos(name)
-        except KeyError as exc:
-            raise ScriptAPIError(str(exc.args[0]) if exc.args else str(exc)) from None
+        return self._ctx.position(name, "getPosition")
 
     @twin("getVelocity")
     def get_velocity(self, name: str) -> np.ndarray:
         """Linear velocity [vx, vy, vz] of a body: its displacement since this function last looked at it,
         over the time between (zeros the first time)."""
         ctx = self._ctx
-        p = ctx.body_pos(name)
+        p = ctx.position(name, "getVelocity")
         last = ctx.prev_positions.get(name)
         ctx.prev_positions[name] = (ctx.now, p)
         if last is None or ctx.now <= last[0]:
@@ -791,23 +1050,27 @@ class _Functions:
         """True if the scene has a body called `name` and, with `within` (m), it is that close to `of`
         (a body name, default the character's root)."""
         ctx = self._ctx
+        _name(name, "isPresent", "body name")
+        if within is not None:
+            within = _number(within, "isPresent within", 0.0, unit="m")
+        ref = ctx.mirror.root if of is None or isinstance(of, Skeleton) else _name(of, "isPresent of", "body name")
         if name not in (ctx.state.get("body_names") or ()):
             return False
         if within is None:
             return True
-        ref = ctx.mirror.root if of is None or isinstance(of, Skeleton) else str(of)
-        return norm(ctx.body_pos(name) - ctx.body_pos(ref)) <= float(within)
+        return norm(ctx.body_pos(name) - ctx.position(ref, "isPresent of")) <= within
 
     @twin("getNearbyObjects")
     def get_nearby_objects(self, radius: float = 1.0, of: Any = None) -> list[str]:
         """Scene bodies (not the character) whose origin is within `radius` m of `of` (default: any
         body of the character), nearest first."""
         ctx = self._ctx
+        radius = _number(radius, "getNearbyObjects radius", 0.0, unit="m")
         mine = ctx.mirror.character_set
         if of is None or isinstance(of, Skeleton):
             refs = [ctx.body_pos(b) for b in ctx.mirror.character_bodies]
         else:
-            refs = [ctx.body_pos(str(of))]
+            refs = [ctx.position(of, "getNearbyObjects of")]
         out = []
         for n in ctx.state.get("body_names") or ():
             if n in mine:
@@ -821,7 +1084,7 @@ class _Functions:
     @twin("getDistance")
     def get_distance(self, a: str, b: str) -> float:
         """Distance (m) between two bodies or sites."""
-        return norm(self._ctx.body_pos(a) - self._ctx.body_pos(b))
+        return norm(self._ctx.position(a, "getDistance") - self._ctx.position(b, "getDistance"))
 
     # ---- time, input, events ---------------------------------------------------------------------------
     @twin("getTime")
@@ -838,11 +1101,13 @@ class _Functions:
     @twin("getAction")
     def get_action(self, name: str) -> float:
         """Latest value of an input action (1/0 for buttons, [-1, 1] for axes; 0 if never seen)."""
+        _name(name, "getAction", "action name")
         return float(self._ctx.action_values.get(name, 0.0))
 
     @twin("wasActionPressed")
     def was_action_pressed(self, name: str) -> bool:
         """True if the action arrived with a value >= 0.5 since the previous step."""
+        _name(name, "wasActionPressed", "action name")
         return any(a.get("name") == name and float(a.get("value", 1.0)) >= 0.5 for a in self._ctx.actions)
 
     @twin("getActions")
@@ -854,6 +1119,8 @@ class _Functions:
     @twin("getEvents")
     def get_events(self, kind: str | None = None) -> list[dict[str, Any]]:
         """Events {kind, t, ...} (contacts, sensors, score, pose, ...) since the previous step."""
+        if kind is not None:
+            _name(kind, "getEvents", "event kind")
         out = []
         for e in self._ctx.events:
             if kind is None or e.get("event") == kind:
@@ -863,17 +1130,29 @@ class _Functions:
 
     @twin("emitEvent")
     def emit_event(self, kind: str, **data: Any) -> None:
-        """Publish an event of your own (it lands in the run report)."""
-        self._ctx.send("events", "Event", event=str(kind), t=self._ctx.now,
-                       data={"controller": self._ctx.name, **_plain(data)})
+        """Publish an event of your own (it lands in the run report). Its data: numbers, strings, bools, None,
+        lists, dicts and numpy arrays (anything else is a ScriptAPIError naming the field); `controller` is
+        set to this controller's name."""
+        ctx = self._ctx
+        kind = _name(kind, "emitEvent", "event kind")
+        if kind in RESERVED_EVENTS:
+            raise ScriptAPIError(f"emitEvent: kind {kind!r} is the host's own (controller starts, stops and "
+                                 f"faults: what the run's failed_controllers are made of); use another kind")
+        if "controller" in data:
+            raise ScriptAPIError(f"emitEvent: 'controller' is set by the host (to {ctx.name!r}); name the field "
+                                 "otherwise")
+        ctx.send("events", "Event", event=kind, t=ctx.now,
+                 data={"controller": ctx.name, **_plain(data, "emitEvent")})
 
     # ---- physics modifiers (paper section 4) ----------------------------------------------------------
     @twin("setPlanar")
     def set_planar(self, on: bool = True, ramp: float | None = None, normal: Any = None) -> None:
         """Constrain the character to its sagittal plane (2D) or release it (3D)."""
+        if not isinstance(on, bool | np.bool_) and on not in (0, 1):
+            raise ScriptAPIError(f"setPlanar: on must be True or False, got {_short(on)} ({type(on).__name__})")
         args: dict[str, Any] = {"on": bool(on)}
         if ramp is not None:
-            args["ramp"] = float(ramp)
+            args["ramp"] = _number(ramp, "setPlanar ramp", 0.0, MAX_BLEND_S, "s")
         if normal is not None:
             args["normal"] = [float(v) for v in _vec3(normal, "setPlanar normal")]
         self._physics("planar", "", args)
@@ -881,36 +1160,41 @@ class _Functions:
     @twin("cutForces")
     def cut_forces(self, body: str = "Pelvis", duration: float = 0.3, **args: Any) -> None:
         """Eliminate the forces that impact a body (default the root) for `duration` s (figure 3)."""
-        self._physics("cut_forces", body, {"duration": float(duration), **args})
+        self._physics("cut_forces", self._body(body, "cutForces"),
+                      {"duration": _duration(duration, "cutForces"), **args})
 
     @twin("swapGeometry")
     def swap_geometry(self, variant: str = "ski", blend: float | None = None) -> None:
         """Change the collision geometry: 'ski' (long feet) or 'normal' (figure 4)."""
-        args: dict[str, Any] = {"variant": str(variant)}
+        args: dict[str, Any] = {"variant": _name(variant, "swapGeometry", "variant ('ski' or 'normal')")}
         if blend is not None:
-            args["blend"] = float(blend)
+            args["blend"] = _blend(blend, "swapGeometry")
         self._physics("geometry", "", args)
 
     @twin("setGravity")
     def set_gravity(self, scale: float) -> None:
         """Scale gravity (1 = normal, 0.5 = half); applies to the whole scene."""
-        self._physics("gravity", "", {"scale": float(scale)})
+        self._physics("gravity", "", {"scale": _number(scale, "setGravity", -10.0, 10.0)})
 
     @twin("scaleMass")
     def scale_mass(self, body: str, scale: float) -> None:
         """Scale the mass (and inertia) of a body."""
-        self._physics("mass_scale", body, {"scale": float(scale)})
+        self._physics("mass_scale", self._body(body, "scaleMass"), {"scale": _number(scale, "scaleMass scale")})
 
     @twin("scaleAxis")
     def scale_axis(self, body: str, axes: str, scale: float = 0.0, **args: Any) -> None:
         """Reduce (0..1) the accelerations of a body along some axes ('xyz' letters), e.g. sideways."""
-        self._physics("axis_scale", body, {"axes": axes, "scale": float(scale), **args})
+        self._physics("axis_scale", self._body(body, "scaleAxis"),
+                      {"axes": axes, "scale": _number(scale, "scaleAxis scale"), **args})
 
     @twin("push")
     def push(self, body: str, force: Any, duration: float = 0.2) -> None:
         """Push a body with a world-frame force [fx, fy, fz] (N) for `duration` s."""
         f = _vec3(force, "push force")
-        self._physics("push", body, {"force": [float(v) for v in f], "duration": float(duration)})
+        if norm(f) > MAX_PUSH_N:
+            raise ScriptAPIError(f"push: force {_short(force)} is {norm(f):.4g} N, more than {MAX_PUSH_N:g} N")
+        self._physics("push", self._body(body, "push"),
+                      {"force": [float(v) for v in f], "duration": _duration(duration, "push")})
 
     @twin("resetPhysics")
     def reset_physics(self) -> None:
@@ -920,30 +1204,51 @@ class _Functions:
     @twin("physics")
     def physics(self, op: str, body: str = "", **args: Any) -> None:
         """Any PhysicsCommand (docs/physics.md): physics("cut_forces", "Pelvis", duration=0.5)."""
-        self._physics(op, body, args)
+        self._physics(_name(op, "physics", "op"), self._body(body, "physics") if body else "", args)
+
+    def _body(self, body: Any, what: str) -> str:
+        """A body a physics modifier names: a body of the scene (or a link alias), checked here (the sim would
+        refuse it a tick later, without the script's line)."""
+        m = self._ctx.mirror
+        _name(body, what, "body name")
+        if m.body_id(body) >= 0 or m.body_id(m.world.link_body(body)) >= 0:
+            return body
+        bodies = [n for n in m.known_names() if m.body_id(n) >= 0]
+        raise _unknown(what, "body", body, bodies, "bodies")
 
     def _physics(self, op: str, body: str, args: dict[str, Any]) -> None:
-        self._ctx.send("physics", "PhysicsCommand", op=str(op), body=str(body or ""), args=_plain(args))
+        self._ctx.send("physics", "PhysicsCommand", op=str(op), body=str(body or ""),
+                       args=_plain(args, self._ctx.calling()))
 
     # ---- sequences and controllers ---------------------------------------------------------------------
     @twin("playSequence")
     def play_sequence(self, name: str, target: str = "sequencer", **args: Any) -> None:
         """Start a pose sequence on the sequencer node (ControllerCommand select)."""
-        self._ctx.send("commands", "ControllerCommand", target=target, op="select", name=str(name), args=_plain(args))
+        self._ctx.send("commands", "ControllerCommand", target=_name(target, "playSequence target", "node id"),
+                       op="select", name=_name(name, "playSequence", "sequence name"),
+                       args=_plain(args, "playSequence"))
 
     @twin("stopSequence")
     def stop_sequence(self, name: str = "", target: str = "sequencer") -> None:
         """Stop a pose sequence (or the running one) on the sequencer node."""
-        self._ctx.send("commands", "ControllerCommand", target=target, op="deactivate", name=str(name), args={})
+        if name != "":
+            _name(name, "stopSequence", "sequence name")
+        self._ctx.send("commands", "ControllerCommand", target=_name(target, "stopSequence target", "node id"),
+                       op="deactivate", name=name, args={})
 
     @twin("sendCommand")
     def send_command(self, target: str, op: str, name: str = "", **args: Any) -> None:
         """Any ControllerCommand {target, op, name, args} to another node (or '*')."""
         ctx = self._ctx
+        target, op = _name(target, "sendCommand target", "node id"), _name(op, "sendCommand op", "op")
+        if name != "":
+            _name(name, "sendCommand", "name")
         if target == ctx.host_id and op in ("select", "activate", "deactivate", "toggle"):
-            ctx.local_commands.append({"op": op, "name": str(name), "args": _plain(args), "by": ctx.name})
+            ctx.local_commands.append({"op": op, "name": str(name), "args": _plain(args, "sendCommand"),
+                                       "by": ctx.name})
             return
-        ctx.send("commands", "ControllerCommand", target=str(target), op=str(op), name=str(name), args=_plain(args))
+        ctx.send("commands", "ControllerCommand", target=str(target), op=str(op), name=str(name),
+                 args=_plain(args, "sendCommand"))
 
     @twin("selectController")
     def select_controller(self, name: str, keep: bool = False, below: bool = False, **args: Any) -> None:
@@ -951,35 +1256,72 @@ class _Functions:
         character. keep=False stops the character's other controllers (this one too); keep=True runs it
         alongside them, and on joints both drive the newer one wins, unless below=True (then this
         controller keeps the last word on the joints it sets)."""
+        _name(name, "selectController", "controller name")
         self._ctx.local_commands.append({"op": "activate" if keep else "select", "name": str(name),
-                                         "args": {**_plain(args), "below": bool(below)}, "by": self._ctx.name})
+                                         "args": {**_plain(args, "selectController"), "below": bool(below)},
+                                         "by": self._ctx.name})
 
     @twin("stopController")
     def stop_controller(self, name: str | None = None) -> None:
         """Stop a controller of this host (default: this one); its targets are released."""
+        if name is not None:
+            _name(name, "stopController", "controller name")
         self._ctx.local_commands.append({"op": "deactivate", "name": name or self._ctx.name, "args": {},
                                          "by": self._ctx.name})
 
     @twin("log")
     def log(self, *parts: Any) -> None:
-        """Write a line to the host's log (shown by gambol launch)."""
-        self._ctx.send("log", "", text=" ".join(str(p) for p in parts))
+        """Write a line to the host's log (shown by gambol launch; at most MAX_LOG_CHARS characters)."""
+        text = " ".join(str(p) for p in parts)
+        if len(text) > MAX_LOG_CHARS:
+            text = f"{text[:MAX_LOG_CHARS]}... ({len(text) - MAX_LOG_CHARS} more characters)"
+        self._ctx.send("log", "", text=text)
 
 
-def _plain(value: Any) -> Any:
-    """msgpack-friendly copy: numpy arrays and scalars become lists and floats."""
+RESERVED_EVENTS = frozenset({"controller"})   # kinds the host (and the run's failed_controllers) own
+MAX_PUSH_N = 1e4          # physics.push.force
+MAX_LOG_CHARS = 10_000    # a log line longer than this is cut (a 10 MB string would flood the console)
+MAX_DEPTH = 32            # event data nested deeper than this (a cyclic dict) is refused
+
+
+def _duration(value: Any, what: str) -> float:
+    v = _number(value, f"{what} duration", unit="s")
+    if not 0.0 < v <= MAX_BLEND_S:
+        raise ScriptAPIError(f"{what} duration: expected a number in (0, {MAX_BLEND_S:g}] s, got {v!r}")
+    return v
+
+
+def _plain(value: Any, what: str = "", path: str = "", depth: int = 0) -> Any:
+    """msgpack-friendly copy: numpy arrays and scalars become lists and floats. Anything a message cannot carry
+    (an object, a set, a cycle, an integer beyond 64 bits) is a ScriptAPIError naming where it is."""
+    if value is None or isinstance(value, bool | str | float | bytes):
+        return value
+    if isinstance(value, int):
+        if not -(2 ** 63) <= value < 2 ** 64:
+            raise ScriptAPIError(f"{what}: {path or 'value'} = {_short(value)} does not fit in 64 bits")
+        return value
+    if depth >= MAX_DEPTH:
+        raise ScriptAPIError(f"{what}: {path or 'value'} is nested more than {MAX_DEPTH} levels deep (a dict or "
+                             "list that contains itself?)")
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): _plain(v, what, f"{path}[{k!r}]" if path else str(k), depth + 1) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
+        return [_plain(v, what, f"{path}[{i}]", depth + 1) for i, v in enumerate(value)]
     if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
+        return [_plain(v, what, f"{path}[{i}]", depth + 1) for i, v in enumerate(value.tolist())]
     if isinstance(value, np.generic):
-        return value.item()
-    return value
+        item = value.item()
+        if not isinstance(item, np.generic):
+            return _plain(item, what, path, depth + 1)
+    raise ScriptAPIError(f"{what}: {path or 'value'} is a {type(value).__name__} ({_short(value)}), which a "
+                         "message cannot carry: use numbers, strings, bools, None, lists, dicts or numpy arrays")
 
 
 with_twins(_Functions)
+
+
+# snake_case method name -> the camelCase name a script calls (ScriptContext.calling names it in errors)
+_API_NAMES = {snake: camel for camel, snake in twin_pairs(Skeleton) + twin_pairs(_Functions)}
 
 
 def function_names() -> list[tuple[str, str]]:

@@ -18,6 +18,7 @@ joints are released to the layers below. The host itself keeps running.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import copy
 import logging
 import math
@@ -25,7 +26,7 @@ import queue
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -35,7 +36,7 @@ import numpy as np
 
 from gambol.control import Controller, Outbox
 
-from .api import ScriptContext, build_namespace
+from .api import MAX_KD, MAX_KS, ScriptContext, build_namespace
 from .loader import ScriptError, debugging, describe_exception, load_script, script_fault
 from .mirror import ModelMirror
 from .targets import merge
@@ -149,6 +150,17 @@ class Slot:
         return self.future is not None and not self.future.done()
 
 
+@contextlib.contextmanager
+def _importing(ctx: ScriptContext, path: Path) -> Iterator[None]:
+    """While a script's module runs (and its class is made) the API refuses calls that need a State (phase
+    `import`); the context learns the script's path (file:line of its warnings)."""
+    phase, ctx.phase, ctx.script_path = ctx.phase, "import", str(path)
+    try:
+        yield
+    finally:
+        ctx.phase = phase if phase != "import" else "step"
+
+
 def _mtime(path: Path) -> int | None:
     try:
         return Path(path).stat().st_mtime_ns
@@ -211,6 +223,7 @@ class ScriptHost(Controller):
         self.events_out = 0
         self.targets_clamped = 0                   # ticks a merged target was held inside the sim's bounds
         self.last_clamp_report = -np.inf
+        self.last_gain_report = -np.inf
         for spec in specs:
             self._check_character(spec)
             slot = self._new_slot(spec)
@@ -237,8 +250,9 @@ class ScriptHost(Controller):
     def _load(self, slot: Slot) -> bool:
         """(Re)load a slot's script into a fresh instance. On failure the slot keeps what it had."""
         try:
-            loaded = load_script(slot.spec.file, slot.spec.cls, build_namespace(slot.ctx))
-            instance = loaded.cls()
+            with _importing(slot.ctx, Path(slot.spec.file).resolve()):
+                loaded = load_script(slot.spec.file, slot.spec.cls, build_namespace(slot.ctx))
+                instance = loaded.cls()
             for k, v in slot.spec.params.items():
                 setattr(instance, k, v)
         except ScriptError as exc:
@@ -533,8 +547,9 @@ class ScriptHost(Controller):
                  dict(ctx.ik_targets))
         ns = build_namespace(ctx)
         try:
-            loaded = load_script(slot.loaded.path, slot.spec.cls or slot.loaded.class_name, ns)
-            instance = loaded.cls()
+            with _importing(ctx, slot.loaded.path):
+                loaded = load_script(slot.loaded.path, slot.spec.cls or slot.loaded.class_name, ns)
+                instance = loaded.cls()
             for k, v in slot.spec.params.items():
                 setattr(instance, k, v)
             if self.state:
@@ -687,6 +702,8 @@ class ScriptHost(Controller):
         it: such a joint is held at its limit instead, and that is reported (an `error` event naming the
         joints and the controllers that drive them, at most one a simulated second)."""
         bad = np.nonzero(np.abs(merged.q) > Q_LIMIT)[0]
+        if merged.ks.max() > MAX_KS or merged.kd.max() > MAX_KD:
+            self._keep_gains_in_bounds(merged, live, t, out)
         if not len(bad):
             return
         names = self.mirror.joint_names
@@ -696,13 +713,35 @@ class ScriptHost(Controller):
         if t - self.last_clamp_report < 1.0:
             return
         self.last_clamp_report = t
+        self._bounds_event(out, t, idx.tolist(), live, "targets of {joints} (controller {owners}) beyond "
+                           f"+-{Q_LIMIT:.4g} rad (a joint offset on top of its target): held at the joint's limit")
+
+    def _bounds_event(self, out: Outbox, t: float, idx: list[int], live: list[Slot], message: str) -> None:
+        """A `target_bounds` error event: the joints held at a bound and the controllers driving them."""
+        names = self.mirror.joint_names
         owners = sorted({next((s.name for s in reversed(live) if s.ctx.book.driven[j]), "?") for j in idx})
         joints = [names[j] for j in idx]
         self._emit(out, "events", "Event", {"event": "error", "t": t, "data": {
             "node": self.host_id, "what": "target_bounds", "joints": joints, "controllers": owners,
             "clamped": self.targets_clamped,
-            "message": f"targets of {', '.join(joints)} (controller {', '.join(owners)}) beyond +-{Q_LIMIT:.4g} rad "
-                       "(a joint offset on top of its target): held at the joint's limit"}})
+            "message": message.format(joints=", ".join(joints), owners=", ".join(owners))}})
+
+    def _keep_gains_in_bounds(self, merged: Any, live: list[Slot], t: float, out: Outbox) -> None:
+        """Gains each inside what the API takes can multiply past the sim's bounds (setGain ks 1e5 times
+        setPoseGain 50): such a gain is held at the bound (the whole layer would be refused), and that is reported
+        as the targets beyond one turn are (`target_bounds`, at most one a simulated second)."""
+        hot = np.nonzero((merged.ks > MAX_KS) | (merged.kd > MAX_KD))[0]
+        np.minimum(merged.ks, MAX_KS, out=merged.ks)
+        np.minimum(merged.kd, MAX_KD, out=merged.kd)
+        self.targets_clamped += 1
+        if t - self.last_gain_report < 1.0:
+            return
+        self.last_gain_report = t
+        names = self.mirror.joint_names
+        self._bounds_event(out, t, [names.index(merged.joints[k]) for k in hot], live,
+                           "gains of {joints} (controller {owners}) beyond the sim's ks <= "
+                           f"{MAX_KS:g} N m/rad, kd <= {MAX_KD:g} N m s/rad (setGain times setPoseGain): held at "
+                           "the bound")
 
     def _flush(self, out: Outbox) -> None:
         for slot in self.slots:
@@ -718,6 +757,8 @@ class ScriptHost(Controller):
             return
         if topic == "events":
             self.events_out += 1
+            if fields["event"] == "warning":     # (a script's warning: on the console too, once each)
+                self.log.warning("%s", fields.get("data", {}).get("message", ""))
             out.event(fields["event"], fields["t"], **fields.get("data", {}))
         else:
             out.messages.append((topic, kind, fields))

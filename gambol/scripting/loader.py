@@ -101,16 +101,16 @@ def load_script(path: Path, class_name: str | None, api_globals: dict[str, Any])
     Raises ScriptError (file:line) for a missing file, a syntax error, an exception at import time,
     or a missing/ambiguous class."""
     path = Path(path).resolve()
-    try:
-        source = path.read_text()
-        mtime = path.stat().st_mtime_ns
-    except OSError as exc:
-        raise ScriptError(f"cannot read controller script: {exc.strerror}", str(path)) from None
+    source, mtime = read_script(path)
     module_name = f"gambol_script.{path.stem}"
     try:
         code = compile(source, str(path), "exec")
     except SyntaxError as exc:
+        if exc.filename != str(path):    # (null bytes: a SyntaxError of no file)
+            raise ScriptError(f"SyntaxError: {exc.msg}", f"{path}:{exc.lineno or 1}") from None
         raise describe_exception(exc, path, "load") from None
+    except (ValueError, RecursionError, MemoryError) as exc:   # null bytes; nesting too deep to compile
+        raise ScriptError(f"cannot compile controller script: {type(exc).__name__}: {exc}", str(path)) from None
     ns: dict[str, Any] = {"__name__": module_name, "__file__": str(path), "__builtins__": builtins}
     ns.update(api_globals)
     try:
@@ -130,10 +130,93 @@ def load_script(path: Path, class_name: str | None, api_globals: dict[str, Any])
     else:
         if len(classes) != 1:
             found = ", ".join(c.__name__ for c in classes) or "none"
+            others = [v.__name__ for v in ns.values() if inspect.isclass(v) and v.__module__ == module_name
+                      and v not in classes]
+            if not classes:
+                raise ScriptError("no controller class in the script (a class with a step() method)"
+                                  + (f"; classes without step(): {', '.join(others)}" if others else ""),
+                                  f"{path}:1")
             raise ScriptError(f"say which class to run: the script defines {len(classes)} controller classes "
                               f"({found})", f"{path}:1")
         cls = classes[0]
+    check_controller_class(cls, path)
     return LoadedScript(path, mtime, ns, cls, cls.__name__)
+
+
+# a controller script bigger than this is a mistake (a log, a data dump): refused before it is read
+MAX_SCRIPT_BYTES = 4 * 1024 * 1024
+
+
+def read_script(path: Path) -> tuple[str, int]:
+    """(text, mtime_ns) of a script: a regular UTF-8 text file of at most MAX_SCRIPT_BYTES. A folder, a FIFO, a
+    binary file or a 50 MB one is a ScriptError before it is read or compiled (compiling 50 MB takes a minute)."""
+    import stat
+
+    try:
+        st = path.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise ScriptError("a folder, not a controller script file", str(path))
+        if not stat.S_ISREG(st.st_mode):
+            raise ScriptError("not a regular file (a FIFO, a device or a socket is not read)", str(path))
+        if st.st_size > MAX_SCRIPT_BYTES:
+            raise ScriptError(f"{st.st_size} bytes, more than a controller script may hold "
+                              f"({MAX_SCRIPT_BYTES // (1024 * 1024)} MiB)", str(path))
+        with open(path, "rb") as f:
+            data = f.read(MAX_SCRIPT_BYTES + 1)
+    except OSError as exc:
+        raise ScriptError(f"cannot read controller script: {exc.strerror}", str(path)) from None
+    if len(data) > MAX_SCRIPT_BYTES:
+        raise ScriptError(f"more than a controller script may hold ({MAX_SCRIPT_BYTES // (1024 * 1024)} MiB)",
+                          str(path))
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ScriptError(f"not a Python text file (byte {data[exc.start]:#04x} is not UTF-8)",
+                          f"{path}:{line}") from None
+    # universal newlines, as Path.read_text: line numbers as before
+    return text.replace("\r\n", "\n").replace("\r", "\n"), st.st_mtime_ns
+
+
+def check_controller_class(cls: type, path: Path) -> None:
+    """The host calls ``cls()``, ``start()`` and ``step()`` with no arguments, and runs what they do: a class it
+    cannot call so (step(self, extra), __init__(self, x)), a start that is no method, or a step that is a generator
+    or a coroutine (its body would never run) is a ScriptError at the method's line, when the script loads."""
+    for name in ("__init__", "start", "step"):
+        raw = inspect.getattr_static(cls, name, None)
+        if raw is None or (name == "__init__" and raw is object.__init__):
+            continue
+        fn = getattr(cls, name)
+        where = _def_where(fn, cls, path)
+        if not callable(fn):
+            raise ScriptError(f"{cls.__name__}.{name} is a {type(fn).__name__}, not a method", where)
+        target = raw.__func__ if isinstance(raw, staticmethod | classmethod) else fn
+        if name != "__init__" and (inspect.isgeneratorfunction(target) or inspect.iscoroutinefunction(target)
+                                   or inspect.isasyncgenfunction(target)):
+            kind = "a generator (it has `yield`)" if inspect.isgeneratorfunction(target) else "async"
+            raise ScriptError(f"{cls.__name__}.{name}() is {kind}: the host calls it and would never run its body; "
+                              "make it a plain method", where)
+        try:
+            sig = inspect.signature(fn)
+        except (TypeError, ValueError):     # a builtin or C callable: nothing to check
+            continue
+        try:
+            if isinstance(raw, staticmethod | classmethod):
+                sig.bind()
+            else:
+                sig.bind(None)               # self
+        except TypeError:
+            shown = "__init__" if name == "__init__" else f"{name}()"
+            raise ScriptError(f"{cls.__name__}.{shown} takes arguments {sig}, but the host calls it with none "
+                              f"(params: from the launch file are set as attributes after __init__)",
+                              where) from None
+
+
+def _def_where(fn: Any, cls: type, path: Path) -> str:
+    code = getattr(getattr(fn, "__func__", fn), "__code__", None)
+    if code is not None and code.co_filename == str(path):
+        return f"{path}:{code.co_firstlineno}"
+    return _class_where(cls, path)
 
 
 def _class_where(cls: type, path: Path) -> str:

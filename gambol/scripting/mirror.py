@@ -86,7 +86,10 @@ class ModelMirror:
         self._names_key: tuple | None = None
 
     # ---- names ---------------------------------------------------------------------------------------
+    # (a name that is no string is no body, site or geom: mujoco.mj_name2id(model, type, None) crashes the process)
     def body_id(self, name: str) -> int:
+        if not isinstance(name, str):
+            return -1
         if self.others or self.character_model.prefix:     # names as this character sees them
             try:
                 return self.character_model.body_id(name)
@@ -95,10 +98,10 @@ class ModelMirror:
         return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
 
     def site_id(self, name: str) -> int:
-        return self.character_model.site_id(name)
+        return self.character_model.site_id(name) if isinstance(name, str) else -1
 
     def geom_id(self, name: str) -> int:
-        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, name) if isinstance(name, str) else -1
 
     def link_body(self, link: str) -> str:
         """A link name with character aliases applied, but only when it is not a body itself."""
@@ -160,6 +163,8 @@ class ModelMirror:
 
     def position(self, state: dict[str, Any], name: str) -> np.ndarray:
         """World position of a body (exact, from State), site or geom (from the posed mirror)."""
+        if not isinstance(name, str):
+            raise KeyError(f"getPosition: expected a body, site or geom name, got {type(name).__name__}")
         p = self.state_body_pos(state, name)
         if p is not None:
             return p

@@ -68,9 +68,13 @@ def _top_level_names(tree: ast.Module) -> set[str] | None:
 def _check_class(path: Path, cls: str, where: str, at: tuple[Any, ...]) -> None:
     """`class:` names a class the script defines: checked from its text, without running it (a script that does
     not parse is left to the host, which reports it and loads it once it is fixed)."""
+    from gambol.scripting.loader import MAX_SCRIPT_BYTES
+
     try:
+        if path.stat().st_size > MAX_SCRIPT_BYTES:   # refused by the host when it loads it, not parsed here
+            return
         tree = ast.parse(path.read_bytes(), str(path))
-    except (SyntaxError, ValueError, OSError, RecursionError):
+    except (SyntaxError, ValueError, OSError, RecursionError, MemoryError):
         return
     names = _top_level_names(tree)
     if names is not None and cls not in names:
@@ -103,6 +107,9 @@ def controller_specs(entries: list[Any], key: str, bases: list[Path], active: bo
             path = resolve_script(raw["file"], bases)
         except ScriptError as exc:
             raise SpecError(f"{where}: {exc}", (key, i, "file")) from None
+        if path.is_dir():
+            raise SpecError(f"{where}: controller script {raw['file']!r} is a folder, not a script file",
+                            (key, i, "file"))
         if not path.is_file():
             raise SpecError(f"{where}: controller script {raw['file']!r} not found", (key, i, "file"))
         if check_classes and raw.get("class"):
