@@ -88,7 +88,8 @@ def run_stand(base: Path, display: str, seconds: float, viewer: bool, *, file: P
     if viewer:
         v = rep["node_reports"].get("viewer") or {}
         out.update({"viewer_frames": v.get("frames"), "viewer_states_seen": v.get("states_seen"),
-                    "viewer_headless": v.get("headless"), "viewer_draw_ms": v.get("sync_ms_mean")})
+                    "viewer_headless": v.get("headless"), "viewer_draw_ms": v.get("sync_ms_mean"),
+                    "viewer_first_frame_t": v.get("first_frame_t")})
     return out
 
 
@@ -108,8 +109,11 @@ def test_a_viewer_under_xvfb_does_not_slow_a_realtime_run(short_tmp: Path) -> No
     with xvfb() as display:
         plain = run_stand(short_tmp, display, 2.0, viewer=False)
         seen = run_stand(short_tmp, display, 2.0, viewer=True)
-    # it drew while the sim ran (fewer frames than asked when the machine is busy: that is the viewer yielding)
+    # it drew while the sim ran (fewer frames than asked when the machine is busy: that is the viewer yielding),
+    # from the run's start: the window opens before the handshake, so the sim starts once it is up (it opened
+    # after it, and on a busy machine a window 1.5 s late drew 2 frames of a 2 s run)
     assert seen["viewer_headless"] is False and seen["viewer_frames"] >= 5, seen
+    assert seen["viewer_first_frame_t"] is not None and seen["viewer_first_frame_t"] < 1.0, seen
     assert plain["realtime_factor"] > 0.95, plain
     # the physics keeps the wall clock with the viewer drawing next to it
     assert seen["realtime_factor"] > 0.95 * plain["realtime_factor"], (plain, seen)

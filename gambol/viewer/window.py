@@ -97,6 +97,11 @@ class ViewerWindow(Node):
         self._new_state = threading.Event()
         self._drawing = False
         self._drawer: threading.Thread | None = None
+        self.first_frame_t: float | None = None
+        # The window opens here, before the bus and its handshake: the sim waits for this node's subscription,
+        # so a realtime run starts once the window is up and the viewer shows it from t=0 (opened in activate,
+        # a window slow to appear, 1-2 s under software GL on a busy machine, missed the start of the run).
+        self._open_window()
 
     def _configure_multi(self, chars: list[dict[str, Any]]) -> None:
         """The scene with every character, each placed in its start pose; `self.world` is the first one's view
@@ -141,7 +146,7 @@ class ViewerWindow(Node):
             groups.setdefault(limb, []).append(name)
         return groups
 
-    def activate(self) -> None:
+    def _open_window(self) -> None:
         if not has_display():
             self._go_headless("no display (DISPLAY and WAYLAND_DISPLAY are unset)")
             return
@@ -162,6 +167,10 @@ class ViewerWindow(Node):
             return
         self._aim_camera()
         self.log.info("viewer window open in %.2f s (%d joint groups in the overlay)", self._open_s, len(self.limbs))
+
+    def activate(self) -> None:
+        if self.handle is None:
+            return
         # Drawing waits on the viewer's GL thread (a frame per overlay change on software GL): do it off the
         # node's loop, which keeps receiving (latest state only) and heartbeating. The waits release the GIL.
         self._drawing = True
@@ -368,6 +377,7 @@ class ViewerWindow(Node):
             handle.sync()
             self.frames += 1
             if self.frames == 1:
+                self.first_frame_t = float(st["time"])
                 self.log.info("first frame drawn (t=%.3f s)", st["time"])
             dt = time.monotonic() - t0
             self._sync_s += dt
@@ -385,6 +395,7 @@ class ViewerWindow(Node):
                             "cheat_sheet_shown": self.controls.help,
                             "sync_ms_mean": 1e3 * self._sync_s / max(1, self.frames),
                             "sync_ms_max": 1e3 * self._sync_max, "open_s": self._open_s,
+                            "first_frame_t": self.first_frame_t,   # sim time of the first frame (None: none)
                             "headless": self.report.get("headless", False)})
 
     def shutdown(self) -> None:
