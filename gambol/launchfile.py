@@ -638,8 +638,9 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             check_kw = {"launch_file": str(file)} if _takes(check, "launch_file") else {}
             try:
                 check(resolved, **check_kw)
-            except RecursionError:
-                raise LaunchError(f"{blame(None)}: node '{node_id}': a param nests too deeply") from None
+            except RecursionError:   # a nested param, or a file it names, deeper than the check can follow
+                raise LaunchError(f"{blame(None)}: node '{node_id}': its check of the params and the files they name "
+                                  "went too deep (a param or a file nested too deeply?)") from None
             except Exception as exc:
                 path = tuple(getattr(exc, "path", ()) or ())
                 if not (path and isinstance(path[0], str)):
