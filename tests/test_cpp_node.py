@@ -280,14 +280,12 @@ def test_a_malformed_message_naming_the_next_seq_is_not_also_a_gap(cpp_bin: Path
 def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ctx: zmq.Context) -> None:
     sim = Peer(ctx, "sim", ep(run_dir, "sim"))
     sim.connect(ep(run_dir, "hold"), "_hb", "targets")
-    cfg = hold_config(run_dir, params={"joints": ["right_knee", "tail"], "angles_deg": [5.0, 0.0]})
+    cfg = hold_config(run_dir, params={"joints": ["right_knee", "left_knee"], "angles_deg": [5.0, 0.0]})
     with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
         sim.wait_subscription("state")
         sim.expect("_hb")
         sim.publish("state", "State", **state_fields(0))
         first = sim.expect("targets")
-        # A claimed joint the character lacks is reported (the sim decides what to do with it).
-        node.wait_output("claimed joint 'tail' is not among the state's joint_names")
         late = ctx.socket(zmq.SUB)
         late.setsockopt(zmq.LINGER, 0)
         try:
@@ -302,6 +300,27 @@ def test_late_subscriber_gets_the_latest_target(cpp_bin: Path, run_dir: Path, ct
         # The others see the re-send as a duplicate seq (the receiver drops it).
         dup = sim.expect("targets")
         assert dup["seq"] == first["seq"]
+        assert node.terminate() == 0
+
+
+def test_a_claimed_joint_the_character_lacks_fails_the_controller(cpp_bin: Path, run_dir: Path,
+                                                                   ctx: zmq.Context) -> None:
+    """As gambol.control.resolve_claims: it used to be a warning and the controller drove the rest (or nothing)."""
+    sim = Peer(ctx, "sim", ep(run_dir, "sim"))
+    sim.connect(ep(run_dir, "hold"), "_hb", "targets", "events")
+    cfg = hold_config(run_dir, params={"joints": ["right_knee", "tail"], "angles_deg": [5.0, 0.0]})
+    with node_process(cpp_bin / "gambol_hold", cfg, run_dir) as node:
+        sim.wait_subscription("state")
+        sim.expect("_hb")
+        sim.publish("state", "State", **state_fields(0))
+        err = sim.expect("events")
+        while err["event"] != "error":
+            err = sim.expect("events")
+        assert "claims joint 'tail', which the sim's character does not have" in err["data"]["message"], err
+        failed = sim.expect("events")
+        while not (failed["event"] == "controller" and failed["data"].get("what") == "failed"):
+            failed = sim.expect("events")
+        assert sim.recv(timeout=0.3, topic="targets") is None   # it drives nothing
         assert node.terminate() == 0
 
 

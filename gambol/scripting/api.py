@@ -325,22 +325,23 @@ class ScriptContext:
 
     @staticmethod
     def calling() -> str:
-        """The API function the script called (for an error message): the outermost API frame on the stack."""
-        import sys
+        """The API function the script called (for an error message): the outermost API frame of the calls in
+        this module that lead here (the walk stops at the first frame outside it: a few frames, not the stack)."""
+        import inspect
 
-        f, name = sys._getframe(1), ""
-        while f is not None:
-            code = f.f_code
-            if code.co_filename == __file__ and code.co_name in _API_NAMES:
-                name = _API_NAMES[code.co_name]
+        frame = inspect.currentframe()
+        f, name = frame.f_back if frame is not None else None, ""
+        while f is not None and f.f_code.co_filename == __file__:
+            name = _API_NAMES.get(f.f_code.co_name, name)
             f = f.f_back
         return name or "script API"
 
     def where(self) -> str:
         """file:line of the innermost frame in the script that is calling (empty if none is on the stack)."""
-        import sys
+        import inspect
 
-        f = sys._getframe(1)
+        frame = inspect.currentframe()
+        f = frame.f_back if frame is not None else None
         while f is not None:
             if self.script_path and f.f_code.co_filename == self.script_path:
                 return f"{self.script_path}:{f.f_lineno}"
