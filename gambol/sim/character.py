@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +55,9 @@ class Composition:
     hinge_joints: list[str]
     pd_actuators: dict[str, str]      # joint -> actuator name
     warnings: list[str]
+    # what gambol did that the character.yaml asked for (PD actuators for the joints it sets gains of): said in
+    # the run report's load_notes, not as a warning
+    notes: list[str] = field(default_factory=list)
     # several characters in one scene (gambol.sim.multi): the model names of this character's joints and
     # actuators carry this prefix (`red/`); hinge_joints and pd_actuators stay unprefixed, bodies are prefixed
     prefix: str = ""
@@ -122,8 +125,8 @@ def _is_pd_actuator(act: mujoco.MjsActuator) -> bool:
             and act.biastype == mujoco.mjtBias.mjBIAS_AFFINE and act.dyntype == mujoco.mjtDyn.mjDYN_NONE)
 
 
-def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: list[str]
-                    ) -> tuple[mujoco.MjSpec, str, list[str], list[str], dict[str, str]]:
+def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: list[str],
+                    notes: list[str] | None = None) -> tuple[mujoco.MjSpec, str, list[str], list[str], dict[str, str]]:
     """The character's spec ready to attach: floor and lights dropped, assets that clash renamed, every hinge
     with a PD actuator. Returns (spec, root, bodies, hinge joints, {joint: PD actuator}), names unprefixed."""
     try:
@@ -205,7 +208,11 @@ def _load_character(scene: mujoco.MjSpec, source: CharacterSource, messages: lis
         names_taken.add(name)
         added += 1
     if added:
-        messages.append(f"added {added} PD actuators (the file had none of the right kind for those joints)")
+        # asked for when a character.yaml sets the gains of its joints (dm_humanoid's: its motors are too weak to
+        # stand): a note; for a bare MJCF a warning (its own motors are left at ctrl 0)
+        asked = source.cfg_path is not None and bool(source.cfg.get("defaults") or source.cfg.get("joints"))
+        said = notes if asked and notes is not None else messages
+        said.append(f"added {added} PD actuators (the file had none of the right kind for those joints)")
     return char, str(root), character_bodies, hinge_joints, pd
 
 
@@ -219,9 +226,10 @@ def _joint_kinds(joints: list) -> str:
 def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Composition:
     """Attach the character to the scene (names unchanged), make sure every hinge has a PD actuator."""
     messages: list[str] = []
+    notes: list[str] = []
     scene, msg = _quiet_mujoco(mujoco.MjSpec.from_file, str(scene_path))
     messages += msg
-    char, root, character_bodies, hinge_joints, pd = _load_character(scene, source, messages)
+    char, root, character_bodies, hinge_joints, pd = _load_character(scene, source, messages, notes)
     scene_bodies = [name for body in scene.worldbody.bodies for name in _body_tree_names(body)]
     clash = sorted(set(character_bodies) & set(scene_bodies))
     if clash:
@@ -234,7 +242,8 @@ def compose(scene_path: Path, source: CharacterSource, physics_dt: float) -> Com
     scene.option.timestep = physics_dt
     scene.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     return Composition(spec=scene, character_bodies=character_bodies, prop_bodies=scene_bodies,
-                       root_body=str(root), hinge_joints=hinge_joints, pd_actuators=pd, warnings=messages)
+                       root_body=str(root), hinge_joints=hinge_joints, pd_actuators=pd, warnings=messages,
+                       notes=notes)
 
 
 def _find_free_root(bodies: list[mujoco.MjsBody]) -> str | None:

@@ -82,6 +82,7 @@ class CharacterModel:
         self._view: dict[str, int] = {}
         self.composition = comp
         self.load_warnings: list[str] = list(comp.warnings)
+        self.load_notes: list[str] = list(comp.notes)
         if shared is not None:
             self.spec = shared.spec
             self.model = shared.model

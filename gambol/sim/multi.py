@@ -175,7 +175,8 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
     for e in entries:
         source = resolve_character(e.character)
         char_msgs: list[str] = []
-        char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs)
+        char_notes: list[str] = []
+        char, root, bodies, hinges, pd = _load_character(spec, source, char_msgs, char_notes)
         # the run-time switches' machinery (planar rail, hold welds, dormant skis) per character, inside its own
         # spec: attached with its prefix (`red/gambol_rail`), so planar mode and force cuts apply to one character
         # a character fixed to the world (no free joint) has them told its root, as one alone (model.py)
@@ -192,7 +193,8 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
         sources[e.id] = source
         comps[e.id] = Composition(spec=spec, character_bodies=full, prop_bodies=scene_bodies,
                                   root_body=prefix + root, hinge_joints=hinges, pd_actuators=pd,
-                                  warnings=list(char_msgs), prefix=prefix)   # MultiWorld says whose
+                                  warnings=list(char_msgs), notes=char_notes,   # MultiWorld says whose
+                                  prefix=prefix)
         all_bodies += full
     spec.option.timestep = physics_dt
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -254,6 +256,7 @@ class MultiWorld:
             self.worlds[e.id]._finish_init(e.pushes)
         for cid in self.order:
             self.load_warnings += [f"{cid}: {w}" for w in self.worlds[cid].load_warnings]
+        self.load_notes = [f"{cid}: {n}" for cid in self.order for n in self.worlds[cid].load_notes]
 
     def __getitem__(self, cid: str):
         return self.worlds[cid]

@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import re
 import time
 from typing import Any
 
@@ -161,10 +160,10 @@ class SimNode(Node):
         # what the World did with what it was given (ball joints kept passive, an initial pose skipped, a fall
         # while settling, ...): each said once here and kept in the run report (node_reports.sim.load_warnings);
         # what a character.yaml asked for is a note (load_notes), not a warning
-        warnings, notes = self._load_messages()
+        warnings = list(self.world.load_warnings)
         self.report["load_warnings"] = warnings
-        if notes:
-            self.report["load_notes"] = notes
+        if self.world.load_notes:
+            self.report["load_notes"] = list(self.world.load_notes)
         for message in warnings:
             self.log.warning("%s", message)
         self.participants: list[str] = list(self.config.get("lockstep_participants") or [])
@@ -184,21 +183,6 @@ class SimNode(Node):
         self.crashed = False
         self.pacing = Pacing(p["realtime_factor"], bool(self.config.get("lockstep")))  # pause/step/speed
         self.tick_s = 0.0  # wall time of the last physics tick (the cause of a resynchronisation)
-
-    def _load_messages(self) -> tuple[list[str], list[str]]:
-        """The World's load_warnings as (warnings, notes). A note: PD actuators added to a character whose
-        character.yaml sets the gains of its joints (`defaults:`/`joints:`, as dm_humanoid's, whose motors are
-        too weak to stand): its author asked for them. With several characters a message starts `ID: `."""
-        worlds = self.multi.worlds if self.multi is not None else {"": self.world}
-        warnings: list[str] = []
-        notes: list[str] = []
-        for message in self.world.load_warnings:
-            cid, text = message.split(": ", 1) if self.multi is not None and ": " in message else ("", message)
-            source = getattr(worlds.get(cid), "source", None)
-            asked = source is not None and source.cfg_path is not None and bool(
-                source.cfg.get("defaults") or source.cfg.get("joints"))
-            (notes if asked and _ADDED_PD.match(text) else warnings).append(message)
-        return warnings, notes
 
     def activate(self) -> None:
         self.lockstep_clock = bool(self.config.get("lockstep"))
@@ -482,10 +466,6 @@ class SimNode(Node):
         tmp = self.run_dir / ".sim_final.json.tmp"
         tmp.write_text(json.dumps(final, default=lambda o: o.tolist() if isinstance(o, np.ndarray) else str(o)))
         tmp.replace(self.run_dir / "sim_final.json")
-
-
-# gambol.sim.character._load_character's words for the PD actuators it added to a character's hinges
-_ADDED_PD = re.compile(r"added \d+ PD actuators \(")
 
 
 def _said(value: Any) -> str:

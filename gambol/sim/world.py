@@ -157,6 +157,7 @@ class World:
         self.source = cm.source
         self.character_cfg: dict[str, Any] = cm.character_cfg
         self.load_warnings: list[str] = cm.load_warnings
+        self.load_notes: list[str] = cm.load_notes
         self.spec = cm.spec
         self.model = cm.model
         self.roles = cm.roles
