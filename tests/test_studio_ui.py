@@ -283,6 +283,10 @@ def test_a_dropped_socket_is_said_and_made_again_and_no_click_is_lost_silently(t
         big = page.evaluate("request('seq.check', {doc: {doc: 'x'.repeat(9 * 1024 * 1024)}})"
                             ".then(() => 'answered', (e) => e.message)")
         assert big == "seq.check: not sent: the request is 9.0 MiB, over the studio's 8 MiB limit", big
+        # one of 4 MiB is under the limit in bytes (it was refused by a count of characters): sent and answered
+        mid = page.evaluate("request('seq.check', {doc: {doc: 'x'.repeat(4 * 1024 * 1024)}})"
+                            ".then(() => 'answered', (e) => e.message)")
+        assert "not sent" not in mid and "connection closed" not in mid, mid
         assert page.evaluate("window.studio.disconnects") == 1
         elbow = _click_elbow_and_save(page, 0.7, "Stretch")
         page.screenshot(path=str(tmp_path / "reconnected.png"))

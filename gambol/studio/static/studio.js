@@ -12,15 +12,18 @@ window.studio = S;
 
 function status(text, ok) { const el = $("status"); el.textContent = text || ""; el.className = ok ? "ok" : ""; if (!ok && text) S.errors.push(text); }
 
-const MAX_REQUEST_CHARS = 8 * 1024 * 1024 / 3;  // the server's 8 MiB in UTF-8 bytes, whatever the characters
+const MAX_REQUEST_BYTES = 8 * 1024 * 1024;  // the studio's max_msg_size (gambol/studio/server.py)
 function request(op, args = {}) {
   // a closed socket drops what is sent without a word: refuse here instead, so no click is lost silently
   if (!S.ws || S.ws.readyState !== WebSocket.OPEN)
     return Promise.reject(new Error(`${op}: not done: not connected to the studio (reconnecting)`));
   const id = S.nextId++;
   const text = JSON.stringify({ id, op, ...args });
-  if (text.length > MAX_REQUEST_CHARS)   // the studio would close the socket on it (max_msg_size): say so instead
-    return Promise.reject(new Error(`${op}: not sent: the request is ${(text.length / 1048576).toFixed(1)} MiB, ` +
+  // the studio would close the socket on a message over its limit: say so instead. Its UTF-8 bytes are counted
+  // only when they could be over it (a character is at most 3 bytes of UTF-8 per UTF-16 unit)
+  const bytes = text.length > MAX_REQUEST_BYTES / 3 ? new TextEncoder().encode(text).length : 0;
+  if (bytes > MAX_REQUEST_BYTES)
+    return Promise.reject(new Error(`${op}: not sent: the request is ${(bytes / 1048576).toFixed(1)} MiB, ` +
                                     "over the studio's 8 MiB limit"));
   return new Promise((resolve, reject) => {
     S.waiting[id] = { resolve, reject, op };
