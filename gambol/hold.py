@@ -109,13 +109,11 @@ class HoldPose(Controller):
     def activate(self, reason: str) -> None:
         # Only the resolution against the sim's joints (self.joints: it claims them all) is left for the first
         # state; an error in a pose file (file:line) is raised here, a fault the runtime reports.
-        from gambol.sim.poses import PoseError
+        from gambol.sim.poses import PoseError, UnknownJointInPoseError
 
         try:
             self.library = load_pose_library(self.character, self.joints, self.pose_files)
-        except PoseError as exc:
-            if "unknown joint" not in exc.detail:
-                raise
+        except UnknownJointInPoseError as exc:
             # the usual cause: the sim was given another character (--set sim.character=...) and this node
             # still reads the pose library of its own `character:` param (default humanoid)
             raise PoseError(exc.path, exc.line, f"{exc.detail}; this node reads the poses of character "

@@ -49,6 +49,10 @@ class PoseError(YamlError):
         super().__init__(f"{path}:{line}: {message}" if line else f"{path}: {message}")
 
 
+class UnknownJointInPoseError(PoseError):
+    """A pose names a joint the character does not have (often: the poses of another character)."""
+
+
 class UnknownPoseError(KeyError):
     def __init__(self, name: str, known: list[str]):
         self.name = name
@@ -259,7 +263,7 @@ class PoseLibrary:
             if joint not in index and joint in self.aliases:
                 joint, sign = self.aliases[joint]      # a role (right_knee_flexion): its joint and sign
             if joint not in index:
-                raise PoseError(path, line, f"pose {name!r}: unknown joint {joint!r}"
+                raise UnknownJointInPoseError(path, line, f"pose {name!r}: unknown joint {joint!r}"
                                 f" (joints: {', '.join(self.joint_names)})")
             j_ks = j_kd = math.nan
             if isinstance(value, LineDict):
