@@ -34,6 +34,7 @@ from gambol import trace
 from gambol.bus import LATEST, QUEUED, Bus, CurveConfig
 from gambol.debug import debugging, one_line, raised_at
 from gambol.params import Param
+from gambol.rundirs import GraphWatch
 
 __all__ = ["Node", "Param", "LATEST", "QUEUED", "NodeConfig", "DEFAULT_SPIN_US", "Spin", "Placement", "spin_setting"]
 
@@ -724,11 +725,19 @@ class Node:
         death signal covers that too; this is the check for where it is unavailable)."""
         assert self.bus is not None
         deadline = time.monotonic() + timeout_s
+        watch = GraphWatch(self.run_dir) if self.config.get("run_dir") else None
+        told: set[str] = set()
         while True:
             left = deadline - time.monotonic()
             short = self.bus.wait_subscribers(expect, max(0.0, min(0.25, left)))
             if not short or left <= 0:
                 return short
+            if watch is not None:
+                # a peer that ended before subscribing (its configure failed) never will: not waited for
+                expect, gone = watch.expected_now(expect, self.config.get("bind"))
+                for nid in sorted(set(gone) - told):
+                    self.log.info("handshake: not waiting for '%s' (it %s)", nid, gone[nid])
+                told |= set(gone)
             if parent_gone():
                 end_by_sigterm()
 

@@ -80,6 +80,65 @@ def run_dir_locked(run_dir: Path) -> bool | None:
         os.close(fd)
 
 
+ENDED = ("exited", "failed")  # graph.json statuses of a node that is gone for good (not "respawning")
+
+
+class GraphWatch:
+    """A node's view of its run's graph.json, to stop waiting for peers that have ended: a controller whose
+    configure failed never subscribes, so the sim's handshake would wait out its timeout (20 s) and its lockstep
+    barrier another `lockstep_timeout_s`. The supervisor rewrites the file (atomically) on every status change;
+    it is parsed again only when it changed."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / "graph.json"
+        self._stamp: tuple[int, int] | None = None
+        self._nodes: dict[str, Any] = {}
+
+    def _nodes_now(self) -> dict[str, Any]:
+        try:
+            st = self.path.stat()
+        except OSError:
+            return self._nodes
+        stamp = (st.st_mtime_ns, st.st_size)
+        if stamp != self._stamp:
+            try:
+                nodes = json.loads(self.path.read_text()).get("nodes")
+            except (OSError, ValueError, AttributeError):
+                return self._nodes  # not ours to judge: keep what was known
+            if isinstance(nodes, dict):
+                self._nodes = {k: v for k, v in nodes.items() if isinstance(v, dict)}
+            self._stamp = stamp
+        return self._nodes
+
+    def ended(self) -> dict[str, str]:
+        """Node id -> how it ended ("failed, exit code 2"), for every node that has ended for good."""
+        out = {}
+        for nid, node in self._nodes_now().items():
+            if node.get("status") in ENDED:
+                rc = node.get("exit_code")
+                out[nid] = f"{node['status']}, exit code {rc}" if isinstance(rc, int) else str(node["status"])
+        return out
+
+    def expected_now(self, expect: dict[str, int], endpoint: str | None) -> tuple[dict[str, int], dict[str, str]]:
+        """``expect`` (subscribers per topic of the node bound at ``endpoint``) less the subscriptions of nodes
+        that have ended; and those nodes with how they ended."""
+        ended = self.ended()
+        if not ended or not endpoint:
+            return expect, {}
+        nodes = self._nodes_now()
+        gone: dict[str, str] = {}
+        out = dict(expect)
+        for nid, how in ended.items():
+            subs = nodes[nid].get("subscribes")
+            if not isinstance(subs, dict):
+                continue
+            for topic, endpoints in subs.items():
+                if topic in out and isinstance(endpoints, list) and endpoint in endpoints:
+                    out[topic] = max(0, out[topic] - 1)
+                    gone[nid] = how
+        return out, gone
+
+
 def _is_default_run_dir(d: Path) -> bool:
     """Names make_run_dir gives: DATE-TIME-PID (20261220-153012-4242)."""
     parts = d.name.split("-")

@@ -331,7 +331,7 @@ class Supervisor:
             cfg = json.loads(ch.config_path.read_text())
             nodes[cid] = {
                 "pid": ch.proc.pid if ch.proc else None, "executable": ch.spec.executable,
-                "argv": ch.spec.argv, "status": ch.status, "restarts": ch.restarts,
+                "argv": ch.spec.argv, "status": ch.status, "restarts": ch.restarts, "exit_code": ch.exit_code,
                 "publishes": {t: cfg["bind"] for t in ch.spec.outputs}, "subscribes": cfg["subscribe"],
             }
             for t in ch.spec.outputs:

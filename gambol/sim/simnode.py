@@ -35,8 +35,14 @@ from gambol.node import (
     set_normal_priority,
     spin_setting,
 )
+from gambol.rundirs import GraphWatch
 from gambol.sim.commands import CommandError, apply_command, bounds_fields, short_repr
 from gambol.sim.pacing import Pacing
+
+# a lockstep barrier still waiting this long (a normal answer takes under a millisecond) looks whether a
+# participant has ended (graph.json), and so again every as long
+ENDED_LOOK_S = 0.05
+
 
 SIM_PARAMS = {
     "scene": Param("str", "flat", "scene name (gambol/assets/scenes) or MJCF path"),
@@ -171,6 +177,8 @@ class SimNode(Node):
         # hundred microseconds); realtime: block (the wait is the rest of the control period)
         self.spin = Spin(spin_setting(self.config, DEFAULT_SPIN_US if self.config.get("lockstep") else 0.0))
         self.stalled: set[str] = set()
+        # graph.json says which participants have ended: the barrier stops waiting for them at once
+        self.graph_watch = GraphWatch(self.run_dir) if self.config.get("run_dir") else None
         self.inbox: list[tuple[str, dict[str, Any]]] = []
         self.events_out: list[dict[str, Any]] = []  # drained from the World, not yet published
         self.hash = hashlib.sha256()
@@ -272,7 +280,9 @@ class SimNode(Node):
         assert self.bus is not None
         waiting = {p for p in self.participants if p not in self.stalled}
         barrier: dict[str, Any] = {}
-        deadline = time.monotonic() + self.params["lockstep_timeout_s"]
+        start = time.monotonic()
+        deadline = start + self.params["lockstep_timeout_s"]
+        next_look = start + ENDED_LOOK_S
         while self._running:
             for topic, msg in self.bus.poll(5 if waiting else 0, self.spin.us(self.bus)):
                 if topic == "_ack":
@@ -305,6 +315,18 @@ class SimNode(Node):
             if now >= self.next_hb:  # waiting out a stalled participant: still alive, and saying so
                 self._heartbeat()
                 self.next_hb = now + self.hb_period
+            if now >= next_look and self.graph_watch is not None:  # a wait past a normal answer's time
+                next_look = now + ENDED_LOOK_S
+                ended = self.graph_watch.ended()
+                for p in sorted(waiting & ended.keys()):
+                    waiting.discard(p)
+                    self.stalled.add(p)
+                    self.stall_events += 1
+                    self.world.emit("error" if ended[p].startswith("failed") else "warning",
+                                    message=f"lockstep participant '{p}' has ended ({ended[p]}); stepping "
+                                    "without it", node=p)
+                if not waiting:
+                    break
             if now > deadline:
                 for p in sorted(waiting):
                     self.stalled.add(p)
