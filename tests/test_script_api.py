@@ -88,9 +88,16 @@ PROBE = textwrap.dedent('''
                 skeleton.setJointOffsets({"right_knee": 0.05})
                 skeleton.setPoseGain(1.0)
                 skeleton.resetGains()
-                playSequence("NoSuchSequence")
-                stopSequence()
-                sendCommand("nobody", "command", "ping")
+                # this graph has no sequencer and no node 'nobody': each is refused at the call
+                for refused in (lambda: playSequence("NoSuchSequence"), lambda: stopSequence(),
+                                lambda: sendCommand("nobody", "command", "ping")):
+                    try:
+                        refused()
+                    except Exception as exc:
+                        rec("refused_command", str(exc))
+                sendCommand("director2", "command", "ping")
+                sendCommand("director2", "command", "reload")
+                sendCommand("*", "command", "ping")
             if self.once("t1", t, 0.05):
                 rec("getTimeStep", getTimeStep())
                 rec("isOnGround", skeleton.isOnGround())
@@ -272,6 +279,10 @@ def test_commands_took_effect_in_the_simulation(probe_report):
     states = [(e.get("controller"), e.get("what")) for e in ev if e["kind"] == "controller"]
     assert ("Helper", "activated") in states and ("Helper", "deactivated") in states
     assert any(e["kind"] == "helper_step" for e in ev)
+    refused = [e["value"] for e in probes(probe_report)["refused_command"]]
+    assert [r.split(";")[0] for r in refused] == ["playSequence target: unknown node 'sequencer'",
+                                                  "stopSequence target: unknown node 'sequencer'",
+                                                  "sendCommand target: unknown node 'nobody'"], refused
     # commands for other nodes went out on the bus, and another node's command reached this host
     assert probe_report["topics"]["commands"]["published"] >= 4
     afar = [e for e in ev if e["kind"] == "from_afar_started"]

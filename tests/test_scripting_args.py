@@ -338,3 +338,32 @@ def test_in_the_graph_bad_arguments_fault_their_script_and_the_host_lives(launch
     assert f"{(tmp_path / 'nonename.py').resolve()}:4" in out and f"{(tmp_path / 'objevent.py').resolve()}:4" in out
     ticks = [e["t"] for e in report["events"] if e["kind"] == "tick"]
     assert len(ticks) >= 99 and max(ticks) > 0.9        # the other script lost no tick
+
+
+# -- commands to a node the graph does not have (playSequence with no sequencer was published to no one) -------
+def _run_in_graph(d: Path, f: Path, nodes: set[str]) -> tuple[Harness, ScriptHost]:
+    t = d / "ticker.py"
+    t.write_text(TICKER)
+    host = ScriptHost(mirror(), [ControllerSpec(f, "P"), ControllerSpec(t, "Ticker")], reload_check_s=0,
+                      step_budget_ms=0, graph_nodes=nodes)
+    h = Harness(World("dunk", "humanoid"), [("scripts", host)])
+    h.run(0.05)
+    return h, host
+
+
+@pytest.mark.parametrize("call,text", [
+    ('playSequence("Walk")', "playSequence target: unknown node 'sequencer'; the graph's nodes: scripts, sim"),
+    ('stopSequence()', "stopSequence target: unknown node 'sequencer'"),
+    ('sendCommand("balanse", "activate")', "sendCommand target: unknown node 'balanse' (did you mean 'balance'?)"),
+])
+def test_a_command_to_a_node_the_graph_lacks_is_refused_at_the_call(tmp_path: Path, call: str, text: str) -> None:
+    nodes = {"sim", "scripts"} | ({"balance"} if "balanse" in call else set())
+    h, host = _run_in_graph(tmp_path, one_call(tmp_path, call), nodes)
+    assert_faulted_alone(h, host, tmp_path / "p.py", 5, text)
+
+
+def test_commands_to_the_graphs_nodes_and_to_every_node_pass(tmp_path: Path) -> None:
+    f = one_call(tmp_path, 'playSequence("Walk")\nsendCommand("*", "ping")\nstopSequence("Walk", target="seq2")')
+    h, host = _run_in_graph(tmp_path, f, {"sim", "scripts", "sequencer", "seq2"})
+    assert not faults(h) and {s.name: s.status for s in host.slots} == {"P": "running", "Ticker": "running"}
+    assert sum(e["kind"] == "alive" for e in h.events) >= 1

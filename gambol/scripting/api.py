@@ -198,8 +198,10 @@ class ScriptContext:
     PENDING_TICKS = 3   # an attach/detach a script sent counts until a State this many ticks later denies it
 
     def __init__(self, name: str, character: str, mirror: ModelMirror, host_id: str = "scripts",
-                 default_blend: float = 0.1, ik_gravity: bool = True, ik_rate: float = 3.0):
+                 default_blend: float = 0.1, ik_gravity: bool = True, ik_rate: float = 3.0,
+                 graph_nodes: frozenset[str] | None = None):
         self.name = name
+        self.graph_nodes = graph_nodes   # the graph's node ids (None: not known): commands' targets are checked
         self.character = character
         self.mirror = mirror
         self.host_id = host_id
@@ -1225,7 +1227,7 @@ class _Functions:
     @twin("playSequence")
     def play_sequence(self, name: str, target: str = "sequencer", **args: Any) -> None:
         """Start a pose sequence on the sequencer node (ControllerCommand select)."""
-        self._ctx.send("commands", "ControllerCommand", target=_name(target, "playSequence target", "node id"),
+        self._ctx.send("commands", "ControllerCommand", target=self._target(target, "playSequence"),
                        op="select", name=_name(name, "playSequence", "sequence name"),
                        args=_plain(args, "playSequence"))
 
@@ -1234,14 +1236,23 @@ class _Functions:
         """Stop a pose sequence (or the running one) on the sequencer node."""
         if name != "":
             _name(name, "stopSequence", "sequence name")
-        self._ctx.send("commands", "ControllerCommand", target=_name(target, "stopSequence target", "node id"),
+        self._ctx.send("commands", "ControllerCommand", target=self._target(target, "stopSequence"),
                        op="deactivate", name=name, args={})
+
+    def _target(self, target: Any, what: str) -> str:
+        """The node a command goes to: one of the graph's nodes (or '*', every node). A command to a node the
+        graph does not have would be published to no one, silently."""
+        target = _name(target, f"{what} target", "node id")
+        nodes = self._ctx.graph_nodes
+        if nodes is None or target == "*" or target in nodes:
+            return target
+        raise _unknown(f"{what} target", "node", target, sorted(nodes), "the graph's nodes")
 
     @twin("sendCommand")
     def send_command(self, target: str, op: str, name: str = "", **args: Any) -> None:
         """Any ControllerCommand {target, op, name, args} to another node (or '*')."""
         ctx = self._ctx
-        target, op = _name(target, "sendCommand target", "node id"), _name(op, "sendCommand op", "op")
+        target, op = self._target(target, "sendCommand"), _name(op, "sendCommand op", "op")
         if name != "":
             _name(name, "sendCommand", "name")
         if target == ctx.host_id and op in ("select", "activate", "deactivate", "toggle"):

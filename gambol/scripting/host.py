@@ -26,7 +26,7 @@ import queue
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -196,8 +196,12 @@ class ScriptHost(Controller):
                  host_id: str = "scripts", rate: float = 0.0, expiry: float = 0.3, step_budget_ms: float = 10.0,
                  reload_check_s: float = 0.5, synchronous: bool = True, default_blend: float = 0.1,
                  release_blend: float = 0.2, ik_gravity: bool = True, ik_rate: float = 3.0, search: list[Path] = (),
-                 clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None):
+                 clock: Callable[[], float] = time.monotonic, logger: logging.Logger | None = None,
+                 graph_nodes: Iterable[str] | None = None):
+        """``graph_nodes``: the ids of the graph's nodes (None: not known, e.g. a host run by a tool): a command a
+        script sends to a node the graph does not have is refused at the call."""
         self.mirror = mirror
+        self.graph_nodes = frozenset(graph_nodes) if graph_nodes is not None else None
         self.character = mirror.world.source.name
         self.poses_changed = self.poses_refused = 0    # `pose` events (the studio's saves) applied / refused
         self.host_id = host_id
@@ -242,7 +246,7 @@ class ScriptHost(Controller):
 
     def _new_slot(self, spec: ControllerSpec) -> Slot:
         ctx = ScriptContext(spec.label(), self.character, self.mirror, self.host_id, self.default_blend,
-                            self.ik_gravity, self.ik_rate)
+                            self.ik_gravity, self.ik_rate, self.graph_nodes)
         slot = Slot(spec, ctx)
         self.slots.append(slot)
         return slot

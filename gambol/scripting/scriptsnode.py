@@ -190,7 +190,7 @@ class ScriptsNode(ControllerNode):
                               reload_check_s=p["reload_check_s"], synchronous=not threads,
                               default_blend=p["default_blend"], release_blend=p["release_blend"],
                               ik_gravity=p["ik_gravity"], ik_rate=p["ik_rate"], search=self._bases(),
-                              logger=self.log)
+                              logger=self.log, graph_nodes=self.config.get("graph_nodes"))
         except ScriptError as exc:
             raise ValueError(str(exc)) from None
         return host
