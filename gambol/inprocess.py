@@ -17,6 +17,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -25,12 +26,17 @@ from gambol import launchfile
 from gambol.bus import Bus
 from gambol.inprocess_bus import Hub, LocalBus, _Task
 from gambol.launchfile import Graph, NodeSpec
-from gambol.node import DEFAULT_SPIN_US, RUN_ID_ENV, spin_setting
+from gambol.node import DEFAULT_SPIN_US, RUN_ID_ENV, spin_setting, thread_failed_line
 from gambol.supervisor import SUPERVISOR_ID, Child, Supervisor, make_run_dir
 
 __all__ = ["run", "run_graph", "InProcessSupervisor", "python_module"]
 
 log = logging.getLogger("gambol.inprocess")
+
+
+def _thread_failed(args: Any) -> None:
+    if args.exc_type is not SystemExit:
+        log.error("%s", thread_failed_line(args))
 
 
 def python_module(spec: NodeSpec) -> str | None:
@@ -212,10 +218,15 @@ class InProcessSupervisor(Supervisor):
                         t.kill_requested = signal.SIGKILL
             return 0
 
+        # a thread a node started that raised: one line, not a traceback (whose node it was cannot be told in one
+        # process; a refused publish from it is counted by its node, gambol.node.ForeignThreadPublish)
+        saved_hook = threading.excepthook
+        threading.excepthook = _thread_failed
         try:
             self.hub.spawn(SUPERVISOR_ID, supervise)
             self.hub.run()
         finally:
+            threading.excepthook = saved_hook
             root.removeHandler(handler)
             for k, v in saved.items():
                 if v is None:

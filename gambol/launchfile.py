@@ -9,6 +9,7 @@ that publishes that topic.
 from __future__ import annotations
 
 import copy
+import importlib
 import json
 import math
 import os
@@ -115,18 +116,57 @@ def _character_key(nd: LineDict) -> str:
         return ""
     value = nd["character"]
     if not isinstance(value, str) or not value or not value.replace("_", "").isalnum() or not value[0].isalpha():
-        raise LaunchError(f"{nd.where('character')}: 'character' names one of the sim's characters, like red")
+        raise LaunchError(f"{nd.where('character')}: 'character' names one of the sim's characters, like red, "
+                          f"got {value!r}")
+    if nd.get("id") == "sim":
+        raise LaunchError(f"{nd.where('character')}: the sim holds every character (its `characters` list): "
+                          "'character' binds a controller node to one of them, not the sim")
     return value
 
 
 def _check_characters(specs: list[NodeSpec], nodes_raw: Any, file: Path) -> None:
-    """A node bound to a character needs that character in the sim's `characters` list."""
+    """The multi-character checks of the graph (docs/multi.md): a node bound to a character needs that character
+    in the sim's `characters` list; a node publishes no other character's topics and no character's State (the
+    sim's). The characters' entries themselves are the sim's params' check (gambol.sim.check)."""
+    from gambol import codec
+    from gambol.suggest import did_you_mean
+
+    raw = {nd.get("id"): nd for nd in nodes_raw if isinstance(nd, LineDict)}
     sim = next((n for n in specs if n.id == "sim"), None)
-    ids = [str(c.get("id")) for c in (sim.params.get("characters") or []) if isinstance(c, dict)] if sim else []
+    sim_nd = raw.get("sim")
+    pmap = sim_nd.get("params") if isinstance(sim_nd, LineDict) else None
+    chars = sim.params.get("characters") if sim is not None else None
+    if isinstance(pmap, LineDict) and isinstance(pmap.get("characters"), list) and not pmap["characters"] \
+            and not chars:
+        raise LaunchError(f"{pmap.where('characters')}: node 'sim': 'characters' is an empty list: list the "
+                          "characters ({id: red, ...}), or leave the key out for the single-character sim")
+    ids = [str(c.get("id")) for c in (chars or []) if isinstance(c, dict)]
     for n in specs:
+        nd = raw.get(n.id)
+        where = nd.where("character") if isinstance(nd, LineDict) and "character" in nd else f"{file}:{n.line}"
         if n.character and n.character not in ids:
-            known = f"the sim's characters: {', '.join(ids)}" if ids else "the sim has no `characters` list"
-            raise LaunchError(f"{file}:{n.line}: node '{n.id}' is bound to character '{n.character}' ({known})")
+            known = f"the sim's characters: {', '.join(ids)}" if ids else \
+                "the sim has no `characters` list" if sim is not None else "the graph has no sim node"
+            raise LaunchError(f"{where}: node '{n.id}' is bound to character '{n.character}'"
+                              f"{did_you_mean(n.character, ids)} ({known})")
+        if n.id == "sim" or not ids:
+            continue
+        plain = [t for t in n.required_inputs if t in codec.character_topics()
+                 and not any(t in o.outputs for o in specs if o.id != n.id)] if not n.character else []
+        if plain:
+            raise LaunchError(f"{file}:{n.line}: node '{n.id}' needs topic '{plain[0]}', which exists once per "
+                              f"character here ({', '.join(f'{c}/{plain[0]}' for c in ids)}): bind the node to "
+                              f"one with `character: {ids[0]}` (docs/multi.md)")
+        for topic in n.outputs:
+            ns, base = codec.split_character_topic(topic)
+            if ns not in ids:
+                continue
+            if base == "state":
+                raise LaunchError(f"{file}:{n.line}: node '{n.id}' publishes '{topic}': only the sim publishes a "
+                                  "character's State")
+            if n.character and ns != n.character:
+                raise LaunchError(f"{where}: node '{n.id}' is bound to character '{n.character}' but publishes "
+                                  f"'{topic}', character {ns}'s topic: a bound node drives its own character only")
 
 
 def available_cpus() -> list[int]:
@@ -234,12 +274,30 @@ def _load_node(modname: str, where: str) -> tuple[type, dict[str, Any]]:
     from gambol.cli import debugging
 
     try:
-        cls = load_node_class(modname)
+        try:
+            cls = load_node_class(modname)
+        except ModuleNotFoundError as exc:
+            missing = exc.name or ""
+            target = resolve_module(modname)
+            if not (missing and (target == missing or target.startswith(missing + "."))):
+                raise
+            # the node's module itself: a user's node next to the launch file or in the project's nodes/
+            found = _user_node_dir(target.split(".")[0], where)
+            if found is None:
+                raise LaunchError(f"{where}: {_unknown_node(modname, target, where)}") from None
+            if str(found) not in sys.path:
+                sys.path.append(str(found))   # after the installed packages: a user's file never shadows them
+            importlib.invalidate_caches()
+            cls = load_node_class(modname)
+        clash = _user_node_dir(modname.split(":")[0], where) if resolve_module(modname).startswith("gambol.nodes.") \
+            else None
+        if clash is not None:
+            name = modname.split(":")[0]
+            raise LaunchError(f"{where}: node '{name}' is a shipped node, and {clash / name}.py has its name: "
+                              f"rename yours (node: my_{name}) to run it")
+    except LaunchError:
+        raise
     except ModuleNotFoundError as exc:
-        missing = exc.name or ""
-        target = resolve_module(modname)
-        if missing and (target == missing or target.startswith(missing + ".")):   # the node's module itself
-            raise LaunchError(f"{where}: unknown node '{modname}' ({exc})") from None
         if debugging():
             raise
         raise LaunchError(f"{where}: cannot load node '{modname}': {_raised_at(exc)}{exc}") from None
@@ -264,6 +322,9 @@ def _load_node(modname: str, where: str) -> tuple[type, dict[str, Any]]:
         if not isinstance(name, str) or not isinstance(param, params_mod.Param):
             raise LaunchError(f"{where}: node '{modname}': PARAMS[{name!r}] must be a Param(type, default, doc), "
                               f"got {type(param).__name__} ({param!r:.60})")
+    problem = _declaration_problem(cls)
+    if problem:
+        raise LaunchError(f"{where}: node '{modname}': {_class_at(cls)}{problem}")
     try:
         desc = cls.describe()
     except Exception as exc:  # noqa: BLE001 - a node class of the user's that cannot describe itself
@@ -274,26 +335,166 @@ def _load_node(modname: str, where: str) -> tuple[type, dict[str, Any]]:
     return cls, desc
 
 
+# The fastest a node's update() may be asked to run (its RATE, Hz): more is a busy loop, not a rate.
+MAX_NODE_RATE = 10000.0
+
+
+def _user_node_dir(name: str, where: str) -> Path | None:
+    """The folder holding a user's node module ``name`` (``name.py`` or a package ``name/``): the launch file's
+    folder, then the project's ``nodes/`` (docs/nodes.md "Where a node goes"); None: neither has it."""
+    from gambol.project import node_dir
+
+    for folder in (Path(where.rsplit(":", 1)[0]).parent, node_dir()):
+        if folder is not None and name and ((folder / f"{name}.py").is_file()
+                                            or (folder / name / "__init__.py").is_file()):
+            return folder.resolve()
+    return None
+
+
+def _unknown_node(modname: str, target: str, where: str) -> str:
+    from gambol.project import node_dir
+    from gambol.runner import shipped_nodes
+    from gambol.suggest import did_you_mean
+
+    top = target.split(".")[0]
+    folders = [str(Path(where.rsplit(":", 1)[0]).parent)] + ([str(node_dir())] if node_dir() else [])
+    if "." in modname.split(":")[0]:
+        return (f"unknown node '{modname}': no module '{top}' where Python looks (sys.path), nor {top}.py or {top}/ "
+                f"in {' or '.join(folders)}")
+    mine = [f.stem for d in folders if Path(d).is_dir() for f in Path(d).glob("*.py") if f.stem.isidentifier()]
+    return (f"unknown node '{modname}'{did_you_mean(top, [*shipped_nodes(), *mine])}: not a shipped node "
+            f"({', '.join(shipped_nodes())}), nor {top}.py in {' or '.join(folders)}")
+
+
+def _class_at(cls: type) -> str:
+    """``FILE:LINE: `` of a class's definition (for a mistake in its declarations), or nothing."""
+    import inspect
+
+    try:
+        return f"{inspect.getsourcefile(cls)}:{inspect.getsourcelines(cls)[1]}: "
+    except (OSError, TypeError):
+        return ""
+
+
+def _declaration_problem(cls: type) -> str:
+    """What is wrong with a node class's declarations (PARAMS, INPUTS, OUTPUTS, RATE, LOCKSTEP, TICKS), or ''."""
+    from gambol.bus import LATEST, QUEUED
+    from gambol.node import Node
+
+    for name, param in cls.PARAMS.items():
+        if param.type not in params_mod._TYPES:
+            return f"PARAMS[{name!r}]: unknown type {param.type!r} (types: {', '.join(params_mod._TYPES)})"
+        for bound in ("min", "max"):
+            value = getattr(param, bound)
+            if value is not None and (not _is_number(value) or not math.isfinite(value)):
+                return f"PARAMS[{name!r}]: {bound} must be a finite number, got {value!r}"
+        if param.min is not None and param.max is not None and param.min > param.max:
+            return f"PARAMS[{name!r}]: min {param.min!r} is above max {param.max!r}"
+        if param.choices is not None and not isinstance(param.choices, (tuple, list)):
+            return f"PARAMS[{name!r}]: choices must be a list, got {type(param.choices).__name__}"
+        if param.default is not None:
+            try:
+                param.check(name, param.default)
+            except params_mod.ParamError as exc:
+                return f"PARAMS[{name!r}]: its default does not pass its own declaration: {exc}"
+            except TypeError as exc:   # a default that cannot be compared with its bounds
+                return f"PARAMS[{name!r}]: its default does not pass its own declaration: {exc}"
+    for attr, kind, values in (("INPUTS", "true (required) or false", (True, False)),
+                               ("OUTPUTS", f"{LATEST!r} or {QUEUED!r} (LATEST or QUEUED)", (LATEST, QUEUED))):
+        table = getattr(cls, attr, None)
+        if not isinstance(table, dict):
+            return f"{attr} must be a mapping TOPIC: {kind}, got {type(table).__name__}"
+        for topic, value in table.items():
+            if not isinstance(topic, str) or not topic:
+                return f"{attr}: {topic!r} is not a topic name"
+            if not any(value is v or (isinstance(value, str) and value == v) for v in values):
+                return f"{attr}[{topic!r}] must be {kind}, got {value!r}"
+    rate = getattr(cls, "RATE", None)
+    if rate is not None and (not _is_number(rate) or not math.isfinite(rate) or not 0 < rate <= MAX_NODE_RATE):
+        return f"RATE must be None or a number of Hz in (0, {MAX_NODE_RATE:g}], got {rate!r}"
+    for flag in ("LOCKSTEP", "TICKS"):
+        if not isinstance(getattr(cls, flag, None), bool):
+            return f"{flag} must be True or False, got {getattr(cls, flag, None)!r}"
+    if cls.TICKS and getattr(cls, "tick", None) is Node.tick:
+        return "TICKS = True needs a tick() method (one control tick; False ends the run)"
+    return ""
+
+
 def _describe_exec(path: str, where: str) -> dict[str, Any]:
     try:
         out = subprocess.run([path, "--describe"], capture_output=True, text=True, timeout=20)
     except OSError as exc:
-        raise LaunchError(f"{where}: cannot run '{path}': {exc.strerror}") from None
+        hint = " (a script needs a first line like #!/bin/sh)" if exc.errno == 8 else ""   # ENOEXEC
+        raise LaunchError(f"{where}: cannot run '{path}': {exc.strerror}{hint}") from None
     except subprocess.TimeoutExpired:
         raise LaunchError(f"{where}: '{path} --describe' did not answer in 20 s") from None
+    except UnicodeDecodeError:
+        raise LaunchError(f"{where}: '{path} --describe' printed bytes that are not UTF-8 text, not JSON") from None
     if out.returncode != 0:
-        raise LaunchError(f"{where}: '{path} --describe' failed: {out.stderr.strip()[-300:]}")
+        said = " ".join(out.stderr.split())[-300:]
+        raise LaunchError(f"{where}: '{path} --describe' failed (exit code {out.returncode})"
+                          f"{': ' + said if said else ''}")
+    if len(out.stdout) > MAX_DESCRIBE_CHARS:
+        raise LaunchError(f"{where}: '{path} --describe' printed {len(out.stdout)} characters, over the "
+                          f"{MAX_DESCRIBE_CHARS} a description may take")
     try:
-        return json.loads(out.stdout)
-    except json.JSONDecodeError:
-        raise LaunchError(f"{where}: '{path} --describe' did not print JSON") from None
+        desc = json.loads(out.stdout)
+    except (json.JSONDecodeError, RecursionError):
+        shown = " ".join(out.stdout.split())[:60]
+        raise LaunchError(f"{where}: '{path} --describe' did not print JSON "
+                          f"({'it printed ' + repr(shown) if shown else 'it printed nothing'})") from None
+    problem = _describe_problem(desc)
+    if problem:
+        raise LaunchError(f"{where}: '{path} --describe': {problem} (docs/protocol.md)")
+    return desc
+
+
+# The longest answer to `--describe` taken (characters): a node's params, topics and doc fit in a few kB.
+MAX_DESCRIBE_CHARS = 1 << 20
+
+
+def _describe_problem(desc: Any) -> str:
+    """What is wrong with the shape of an executable's `--describe` JSON, or ''."""
+    if not isinstance(desc, dict):
+        return f"expected a JSON object {{params, inputs, outputs, ...}}, got {type(desc).__name__}"
+    params = desc.get("params") or {}
+    if not isinstance(params, dict):
+        return f"'params' must be an object NAME: {{type, default, doc}}, got {type(params).__name__}"
+    for name, d in params.items():
+        if not isinstance(d, dict):
+            return f"params.{name} must be an object {{type, default, doc}}, got {type(d).__name__}"
+        if d.get("type", "any") not in params_mod._TYPES:
+            return f"params.{name}: unknown type {d.get('type')!r} (types: {', '.join(params_mod._TYPES)})"
+        for bound in ("min", "max"):
+            if d.get(bound) is not None and not (_is_number(d[bound]) and math.isfinite(d[bound])):
+                return f"params.{name}: {bound} must be a finite number, got {d[bound]!r}"
+        if d.get("choices") is not None and not isinstance(d["choices"], list):
+            return f"params.{name}: choices must be a list, got {type(d['choices']).__name__}"
+    for key in ("inputs", "required_inputs", "outputs"):
+        value = desc.get(key) or []
+        if not isinstance(value, list) or not all(isinstance(t, str) and t for t in value):
+            return f"'{key}' must be a list of topic names, got {value!r:.60}"
+    if not isinstance(desc.get("policies") or {}, dict):
+        return f"'policies' must be an object TOPIC: latest|queued, got {desc.get('policies')!r:.60}"
+    if not isinstance(desc.get("lockstep", True), bool):
+        return f"'lockstep' must be true or false, got {desc.get('lockstep')!r:.60}"
+    return ""
 
 
 def _resolve_exec(raw: str, launch_dir: Path) -> str | None:
-    for cand in (Path(raw), launch_dir / raw, Path.cwd() / raw, launch_dir.parent / raw):
+    cands = (Path(raw), launch_dir / raw, Path.cwd() / raw, launch_dir.parent / raw)
+    for cand in cands:
         if cand.is_file() and os.access(cand, os.X_OK):
             return str(cand.resolve())
-    return shutil.which(raw)
+    found = shutil.which(raw)
+    if found is None:   # there, but not something to run: say so rather than "not found"
+        for cand in cands:
+            if cand.is_dir():
+                raise LaunchError(f"executable '{raw}': {cand.resolve()} is a folder, not an executable")
+            if cand.is_file():
+                raise LaunchError(f"executable '{raw}': {cand.resolve()} is not executable "
+                                  f"(chmod +x {cand.resolve()})")
+    return found
 
 
 def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Param]:
@@ -606,7 +807,10 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
             argv = [sys.executable, "-m", "gambol.runner", modname if ":" in modname else resolve_module(modname)]
             executable = argv[-1]
         else:
-            exe = _resolve_exec(str(nd["exec"]), file.parent)
+            try:
+                exe = _resolve_exec(str(nd["exec"]), file.parent)
+            except LaunchError as exc:
+                raise LaunchError(f"{nd.where('exec')}: {exc}") from None
             if exe is None:
                 raise LaunchError(f"{nd.where('exec')}: executable '{nd['exec']}' not found "
                                   "(C++ nodes: build them first, see docs/cpp.md)")

@@ -328,6 +328,35 @@ def parent_gone() -> bool:
     return bool(want) and want.isdigit() and os.getppid() != int(want)
 
 
+_PACKAGE_DIR = str(Path(__file__).resolve().parent)
+
+
+def _failure(exc: BaseException) -> str:
+    """``Type: message (at FILE:LINE)`` (gambol.debug.one_line), and where the node's own code called in when the
+    error was raised inside gambol (a bad publish raises in the codec): the line the user has to look at."""
+    text = one_line(exc)
+    frames = traceback.extract_tb(exc.__traceback__)
+    if frames and frames[-1].filename.startswith(_PACKAGE_DIR):
+        mine = [f for f in frames if not f.filename.startswith(_PACKAGE_DIR)]
+        if mine:
+            text += f" (called from {mine[-1].filename}:{mine[-1].lineno})"
+    return text
+
+
+class ForeignThreadPublish(RuntimeError):
+    """A node's publish from a thread other than the one that runs its loop (refused: ZeroMQ sockets are not
+    thread-safe); counted as a callback error of the node when it is raised."""
+
+
+def thread_failed_line(args: Any) -> str:
+    """One line for threading.excepthook's ``args`` (the traceback only with --debug)."""
+    exc = args.exc_value
+    line = f"thread '{getattr(args.thread, 'name', '?')}' raised {_failure(exc) if exc else args.exc_type.__name__}"
+    if debugging():
+        line += "\n" + "".join(traceback.format_exception(args.exc_type, exc, args.exc_traceback))
+    return line
+
+
 class NodeConfig(dict):
     """The JSON config the supervisor writes for a node (docs/protocol.md section 3)."""
 
@@ -406,8 +435,37 @@ class Node:
         }
 
     def publish(self, topic: str, kind: str, stamp: float | None = None, **fields: Any) -> int:
-        assert self.bus is not None
-        return self.bus.publish(topic, kind, self.sim_time if stamp is None else stamp, fields)
+        if topic not in self._may_publish or threading.get_ident() != self._thread:
+            self._check_topic(topic)
+        return self.bus.publish(topic, kind, self.sim_time if stamp is None else stamp, fields)  # type: ignore[union-attr]
+
+    _may_publish: frozenset[str] = frozenset()   # the topics it publishes (_check_topic fills it at the first publish)
+    _thread: int | None = None                   # the thread that publishes (the one that runs its loop)
+
+    def _check_topic(self, topic: str) -> None:
+        """A publish on a topic not seen yet: refused before the bus exists (configure), or on a topic the node
+        does not declare (nobody is wired to it: the message would be lost without a word)."""
+        if self.bus is None:
+            raise RuntimeError(f"publish on '{topic}' before the node is connected (in configure?): publish from "
+                               "activate() on")
+        if self._thread is None:
+            self._thread = threading.get_ident()
+        elif threading.get_ident() != self._thread:   # ZeroMQ sockets are not thread-safe: it would garble the wire
+            exc = ForeignThreadPublish(f"publish on '{topic}' from another thread than the node's own: a node "
+                                       "publishes from its callbacks (hand a thread's results to update() or "
+                                       "on_state(), e.g. by a queue)")
+            # counted here, by the node it was refused to: in process, a thread's exception never reaches the node
+            self._callback_errors += 1
+            self._last_error = f"{type(exc).__name__}: {exc}, in thread '{threading.current_thread().name}'"
+            self._first_error = self._first_error or self._last_error
+            raise exc
+        self._may_publish = frozenset({*self.bus_publishes(self.bus_policies()), "events", "_hb", "_ack"})
+        if topic not in self._may_publish:
+            from gambol.suggest import did_you_mean
+
+            declared = sorted(self.OUTPUTS)
+            raise RuntimeError(f"publish on topic {topic!r}{did_you_mean(str(topic), declared)}, which the node does "
+                               f"not declare in OUTPUTS (no node would get it; OUTPUTS: {', '.join(declared) or '-'})")
 
     def event(self, kind: str, t: float | None = None, /, **data: Any) -> None:
         """Publish an `Event` (topic `events`); the supervisor puts it in the run report. ``t``: when it
@@ -512,20 +570,73 @@ class Node:
                 self.on_message(topic, msg)
         except Exception as exc:  # a node's bug must not kill the graph: report it and go on
             self._callback_failed(f"callback on topic '{topic}'", exc, "", topic=topic)
+        except BaseException as exc:  # sys.exit in a callback, a KeyboardInterrupt its code raised
+            self._callback_ended(f"callback on topic '{topic}'", exc, "", topic=topic)
+
+    def _callback_ended(self, what: str, exc: BaseException, prefix: str, **data: Any) -> None:
+        """A callback raised what is not an Exception. ``sys.exit(N)``: the node ends as it asked, through
+        deactivate and shutdown, with exit code N (one line says which callback). A KeyboardInterrupt is its own
+        code's (Ctrl-C reaches a node as a signal, its handler's, never as this; in-process, the supervisor's):
+        a callback error. Anything else (a kill in the in-process harness: GreenletExit) goes on up."""
+        if isinstance(exc, SystemExit):
+            arg = exc.code
+            code = arg if isinstance(arg, int) and not isinstance(arg, bool) else (0 if arg is None else 1)
+            at = f" (at {raised_at(exc)})" if raised_at(exc) else ""
+            (self.log.info if code == 0 else self.log.error)("%s called sys.exit(%s)%s: the node ends (exit code %d)",
+                                                             what, "" if arg is None else repr(arg)[:80], at, code)
+            self.exit_code = self.exit_code or code
+            self._running = False
+            return
+        if isinstance(exc, KeyboardInterrupt):
+            self._callback_failed(what, exc, prefix, **data)   # type: ignore[arg-type]
+            return
+        raise exc
+
+    def _hook(self, name: str, hook: Callable[[], Any]) -> None:
+        """Run a lifecycle hook (activate, deactivate, shutdown): an exception in it is a callback error (one line,
+        an `error` event, the node fails at the end), sys.exit in it ends the node; the rest of the life goes on."""
+        try:
+            hook()
+        except Exception as exc:
+            self._callback_failed(name, exc, f"{name}: ")
+        except BaseException as exc:
+            self._callback_ended(name, exc, f"{name}: ")
+
+    def _thread_failed(self, args: Any) -> None:
+        """threading.excepthook: a thread the node started raised. Counted as a callback error (the node fails at
+        the end), one line (the traceback with --debug); no event: only the node's own thread publishes."""
+        if args.exc_type is SystemExit:
+            return
+        exc = args.exc_value
+        if not isinstance(exc, ForeignThreadPublish):   # that one was counted where it was refused
+            self._callback_errors += 1
+            failure = _failure(exc) if exc else args.exc_type.__name__
+            self._last_error = f"{failure}, in thread '{getattr(args.thread, 'name', '?')}'"
+            self._first_error = self._first_error or self._last_error
+        self.log.error("%s", thread_failed_line(args))
 
     def _callback_failed(self, what: str, exc: Exception, prefix: str, **data: Any) -> None:
         """A callback raised: counted; one log line for each distinct error (its type and where it was raised),
         then one per 1000 repeats (the same bug raises every tick); the traceback in the log only with --debug,
-        in the first 20 `error` events always (the run report keeps them)."""
+        in the `error` event each of those lines is (the first 20: the run report keeps them) always."""
         self._callback_errors += 1
         tb = traceback.format_exc()
         key = (what, type(exc).__name__, raised_at(exc))  # the same bug, whatever its message says this time
         n = self._callback_seen[key] = self._callback_seen.get(key, 0) + 1
         if n == 1 or n % 1000 == 0:
             again = f" ({n} times)" if n > 1 else ""
-            self.log.error("%s raised %s%s%s", what, one_line(exc), again, "\n" + tb if debugging() else "")
-        if self._callback_errors <= 20:
-            self.event("error", message=f"{prefix}{type(exc).__name__}: {exc}", traceback=tb[-2000:], **data)
+            # the run's last line about this node (the report's `error`) names the first and the last distinct one
+            self._last_error = f"{_failure(exc)}, in {what}"
+            self._first_error = self._first_error or self._last_error
+            self.log.error("%s raised %s%s%s", what, _failure(exc), again, "\n" + tb if debugging() else "")
+            self._error_events += 1
+            if self._error_events <= 20:   # (the same bug every tick is one event, as it is one line)
+                self.event("error", message=f"{prefix}{type(exc).__name__}: {exc}", traceback=tb[-2000:],
+                           **({"times": n} if n > 1 else {}), **data)
+
+    _error_events = 0
+    _first_error = ""
+    _last_error = ""
 
     def _drop_far_ahead(self) -> None:
         """More messages held for later States than any honest graph makes: the ones stamped furthest ahead (a
@@ -647,6 +758,9 @@ class Node:
 
     def run(self) -> int:
         """Configure, handshake, activate, loop until stopped, shut down. Returns the exit code."""
+        self._thread = threading.get_ident()
+        if not self.config.get("in_process"):   # a thread of the node's that raised: one line, and the node fails
+            threading.excepthook = self._thread_failed
         if not self.config.get("in_process"):  # in one process with others (gambol.inprocess): its supervisor's
             for sig in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(sig, self._on_signal)
@@ -657,6 +771,16 @@ class Node:
             # ParamError are ValueErrors): one clear line naming file and what, no traceback; the run fails
             self.log.error("configure failed: %s", exc)
             return 2
+        except Exception as exc:  # a bug of the node's configure (not refused input): one line, where it was raised
+            self.log.error("configure failed: %s%s", _failure(exc),
+                           "\n" + traceback.format_exc() if debugging() else "")
+            return 1
+        except (SystemExit, KeyboardInterrupt) as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                self.log.error("configure failed: %s", one_line(exc))
+                return 1
+            self._callback_ended("configure", exc, "configure: ")
+            return self.exit_code
         self.bus = self._make_bus()
         self.place_main_thread()
         self.apply_priority()
@@ -669,14 +793,21 @@ class Node:
         self._hb_period = hb_period
         self._peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
         self._lost_peers: set[str] = set()
-        self.activate()
+        self._hook("activate", self.activate)
         self._heartbeat()
         period = 1.0 / self.RATE if self.RATE else None
         next_update = time.monotonic() if period else float("inf")
         while self._running:
             if self.TICKS:
-                if not self.tick():
+                try:
+                    if not self.tick():
+                        break
+                except Exception as exc:  # its clock is broken: one line (the traceback with --debug), it ends
+                    self._callback_failed("tick", exc, "tick: ")
                     break
+                except BaseException as exc:
+                    self._callback_ended("tick", exc, "tick: ")
+                    continue
                 now = time.monotonic()
                 if now >= self._next_hb:
                     self._heartbeat()
@@ -701,22 +832,26 @@ class Node:
                     self.update(now)
                 except Exception as exc:
                     self._callback_failed("update", exc, "update: ")
+                except BaseException as exc:
+                    self._callback_ended("update", exc, "update: ")
                 next_update = max(next_update + period, now) if period else float("inf")
             if now >= self._next_hb:
                 self._heartbeat()
                 self._check_peers(now)
         self._status = "finalizing"
         try:
-            self.deactivate()
+            self._hook("deactivate", self.deactivate)
         finally:
             self._heartbeat()
             self.write_stats()
             trace.dump(self.id)
-            self.shutdown()
+            self._hook("shutdown", self.shutdown)
             self.bus.close()
         if self._callback_errors and not self.exit_code:
             # it kept running, but a callback that raised is a bug the run must not pass over: the node fails
-            self.log.error("%d callback error(s) in this run: exit 1", self._callback_errors)
+            last = f"; the last: {self._last_error}" if self._last_error != self._first_error else ""
+            self.log.error("%d callback error(s) in this run (the first: %s%s): exit 1", self._callback_errors,
+                           self._first_error, last)
             return 1
         return self.exit_code
 

@@ -4,6 +4,7 @@
       poses/<character>/*.yaml    poses of that character: a pose named like a shipped one overrides it
       sequences/*.yaml            sequence files, found by name before the shipped ones
       launch/*.yaml               launch files, found by name before the shipped ones
+      nodes/*.py                  Python nodes: `node: my_node` runs nodes/my_node.py (docs/nodes.md)
 
 The folder is the `GAMBOL_PROJECT` environment variable, which `gambol --project DIR ...` and `gambol studio`
 set; the supervisor's nodes inherit it, so every tool (gambol launch, gambol pose, the sequencer, the sim)
@@ -34,13 +35,13 @@ def use_project(folder: str | Path | None) -> Path | None:
     return path
 
 
-LAYER_DIRS = ("poses", "sequences", "launch")
+LAYER_DIRS = ("poses", "sequences", "launch", "nodes")
 
 
 def check_project(folder: str | Path, origin: str, must_exist: bool = True) -> Path:
     """A project folder named by the user (``origin``: `--project DIR` or `GAMBOL_PROJECT=DIR`), resolved.
     Raises ValueError, naming the origin, for a folder that does not exist (unless ``must_exist`` is false: the
-    studio makes it when it first saves), a file, or a `poses`, `sequences` or `launch` in it that is not a
+    studio makes it when it first saves), a file, or a `poses`, `sequences`, `launch` or `nodes` in it that is not a
     folder: a mistyped path would otherwise leave the project silently out."""
     path = Path(folder).expanduser().resolve()
     if not path.exists():
@@ -48,7 +49,7 @@ def check_project(folder: str | Path, origin: str, must_exist: bool = True) -> P
             raise ValueError(f"{origin}: no such folder")
         return path
     if not path.is_dir():
-        raise ValueError(f"{origin}: not a folder (a project folder holds poses/, sequences/, launch/)")
+        raise ValueError(f"{origin}: not a folder (a project folder holds {'/, '.join(LAYER_DIRS)}/)")
     for name in LAYER_DIRS:
         sub = path / name
         if sub.exists() and not sub.is_dir():
@@ -70,6 +71,12 @@ def sequence_dir(project: Path | None = None) -> Path | None:
 def launch_dir(project: Path | None = None) -> Path | None:
     root = project or project_dir()
     return None if root is None else root / "launch"
+
+
+def node_dir(project: Path | None = None) -> Path | None:
+    """Where the project keeps its Python nodes (``nodes/my_node.py``: `node: my_node` in a launch file)."""
+    root = project or project_dir()
+    return None if root is None else root / "nodes"
 
 
 def find_in(folder: Path | None, name: str | Path, suffixes: tuple[str, ...] = (".yaml", ".yml")) -> Path | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import inspect
 import json
@@ -16,9 +17,22 @@ from gambol.params import ParamError
 
 
 def resolve_module(name: str) -> str:
-    """Short node names (``sim``) mean ``gambol.nodes.sim``."""
+    """Short node names (``sim``) mean ``gambol.nodes.sim``; a short name that is no shipped node is a module of
+    that name (a user's ``my_node.py``, found next to the launch file or in the project's ``nodes/``)."""
     module = name.split(":")[0]
-    return module if "." in module else f"gambol.nodes.{module}"
+    if "." in module:
+        return module
+    return f"gambol.nodes.{module}" if module in shipped_nodes() or not module else module
+
+
+@functools.lru_cache(maxsize=1)
+def shipped_nodes() -> list[str]:
+    """The names of the shipped nodes (the modules of gambol.nodes), without importing them."""
+    import pkgutil
+
+    import gambol.nodes
+
+    return sorted(m.name for m in pkgutil.iter_modules(gambol.nodes.__path__) if not m.name.startswith("_"))
 
 
 def load_node_class(spec: str) -> type[Node]:
@@ -26,18 +40,32 @@ def load_node_class(spec: str) -> type[Node]:
     module_name = resolve_module(spec)
     cls_name = spec.split(":")[1] if ":" in spec else None
     module = importlib.import_module(module_name)
+    found = [c for _, c in inspect.getmembers(module, inspect.isclass)
+             if issubclass(c, Node) and c is not Node and c.__module__ == module.__name__]
+    where = getattr(module, "__file__", None) or module_name
     if cls_name:
+        if not hasattr(module, cls_name):
+            from gambol.suggest import did_you_mean
+
+            names = [c.__name__ for c in found]
+            raise ImportError(f"{where}: no class '{cls_name}'{did_you_mean(cls_name, names)} (its Node classes: "
+                              f"{', '.join(names) or 'none'})")
         cls = getattr(module, cls_name)
     elif hasattr(module, "NODE"):
         cls = module.NODE
     else:
-        found = [c for _, c in inspect.getmembers(module, inspect.isclass)
-                 if issubclass(c, Node) and c is not Node and c.__module__ == module.__name__]
         if len(found) != 1:
-            raise ImportError(f"{module_name}: expected one Node subclass or a NODE attribute, found {len(found)}")
+            names = ", ".join(c.__name__ for c in found)
+            raise ImportError(f"{where}: defines no Node subclass (class MyNode(gambol.node.Node)) nor NODE = ..."
+                              if not found else
+                              f"{where}: defines {len(found)} Node subclasses ({names}): set NODE = one of them, "
+                              f"or name it in the launch file ({module_name}:{found[0].__name__})")
         cls = found[0]
     if not (isinstance(cls, type) and issubclass(cls, Node)):
-        raise ImportError(f"{spec}: {cls!r} is not a gambol Node")
+        what = f"class {cls.__name__}" if isinstance(cls, type) else f"{type(cls).__name__} {cls!r:.60}"
+        name = cls_name or "NODE"
+        raise ImportError(f"{where}: {name} is {what}, not a gambol Node class (class MyNode(gambol.node.Node), or "
+                          "gambol.control.controller_node(MyController))")
     return cls
 
 
