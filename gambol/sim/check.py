@@ -145,7 +145,8 @@ def _check_lists(p: dict[str, Any], at: tuple[Any, ...] = ()) -> None:
                                f"globs, like [right_*], got {_short(globs)}")
 
 
-def _check_claim_globs(claims: dict[str, list[str]], joints: list[str]) -> None:
+def check_claim_globs(claims: dict[str, list[str]], joints: list[str], at: tuple[Any, ...] = (),
+                      who: str = "") -> None:
     """A claim glob that matches no joint of the character is a typo: every target of that source would be
     refused, every tick."""
     import fnmatch
@@ -153,8 +154,8 @@ def _check_claim_globs(claims: dict[str, list[str]], joints: list[str]) -> None:
     for source, globs in claims.items():
         for k, pattern in enumerate(globs):
             if not any(fnmatch.fnmatchcase(j, pattern) for j in joints):
-                raise ParamProblem(("claims", source, k), f"claims: '{source}': {pattern!r} matches no joint of "
-                                   f"the character (joints: {', '.join(joints)})")
+                raise ParamProblem((*at, "claims", source, k), f"{who}claims: '{source}': {pattern!r} matches no "
+                                   f"joint of the character (joints: {', '.join(joints)})")
 
 
 def _check_on_world(p: dict[str, Any], world: dict[str, Any]) -> None:
@@ -165,17 +166,24 @@ def _check_on_world(p: dict[str, Any], world: dict[str, Any]) -> None:
     w = World(str(p["scene"]), str(p["character"]), physics_dt=1.0 / float(p["physics_rate"]),
               control_dt=1.0 / float(p["control_rate"]), initial_pose=str(p["initial_pose"]),
               **{**world, "settle": 0.0})
-    steps = [("watch", i, lambda pair=pair: w.watch_contact(pair[0], pair[1])) for i, pair in enumerate(p["watch"])]
-    steps += [("sensors", i, lambda s=s: w.add_sensor(**s)) for i, s in enumerate(p["sensors"])]
+    check_world_setup(w, p["watch"], p["sensors"], p["modifiers"])
+
+
+def check_world_setup(w: Any, watch: list, sensors: list, modifiers: list, at: tuple[Any, ...] = (),
+                      who: str = "") -> None:
+    """Apply ``watch``, ``sensors`` and ``modifiers`` to World ``w`` as the sim does; the first it refuses is a
+    ParamProblem at ``(*at, "sensors", i)``, in the World's own words (``who``: "character red: ")."""
+    steps = [("watch", i, lambda pair=pair: w.watch_contact(pair[0], pair[1])) for i, pair in enumerate(watch)]
+    steps += [("sensors", i, lambda s=s: w.add_sensor(**s)) for i, s in enumerate(sensors)]
     steps += [("modifiers", i, lambda c=c: w.modifiers.apply(c["op"], c.get("body", ""), c.get("args", {})))
-              for i, c in enumerate(p["modifiers"])]
+              for i, c in enumerate(modifiers)]
     for param, i, step in steps:
         try:
             step()
         except (ValueError, KeyError, TypeError) as exc:
             message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
             label = {"sensors": "sensor", "modifiers": "modifier"}.get(param, param)
-            raise ParamProblem((param, i), f"{label} {i + 1}: {message}") from None
+            raise ParamProblem((*at, param, i), f"{who}{label} {i + 1}: {message}") from None
 
 
 def world_keys() -> list[str]:
@@ -277,20 +285,16 @@ def check_sim_params(p: dict[str, Any]) -> None:
         if body not in bodies and aliases.get(body, body) not in bodies:
             raise ParamProblem(("pushes", i, "body"), f"push {i + 1}: unknown body {body!r}; bodies: "
                                f"{', '.join(sorted(bodies))}")
-    _check_claim_globs(p["claims"] or {}, list(joints))
+    check_claim_globs(p["claims"] or {}, list(joints))
     if p["watch"] or p["sensors"] or p["modifiers"]:
         _check_on_world(p, world)
 
 
 def _check_characters(p: dict[str, Any]) -> None:
-    from gambol.sim.charconfig import CharacterError
-    from gambol.sim.multi import build_scene, parse_characters
+    from gambol.sim.multi import check_entries, parse_characters
 
     try:
-        entries = parse_characters(p["characters"])
+        parse_characters(p["characters"])
     except ValueError as exc:
         raise ParamProblem(("characters",), str(exc)) from None
-    try:
-        build_scene(str(p["scene"]), entries, 1.0 / float(p["physics_rate"]))
-    except CharacterError as exc:
-        raise ParamProblem(("characters",), str(exc)) from None
+    check_entries(p)   # the scene, each entry's World and the characters' places, as the sim builds them

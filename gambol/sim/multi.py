@@ -37,6 +37,10 @@ from .character import (
 from .model import _modifier_cfg
 
 CHARACTER_ID = re.compile(r"^[a-z][a-z0-9_]{0,31}$")
+ENTRY_KEYS = ("id", "character", "pos", "heading_deg", "initial_pose", "pushes", "claims", "sensors", "watch",
+              "modifiers")
+MAX_CHARACTERS = 25     # collision bits 6 .. 30 (_collide_with_others)
+OVERLAP_M = 0.01        # two characters whose geoms interpenetrate deeper than this at the start are refused
 
 
 @dataclass
@@ -55,11 +59,12 @@ class CharacterEntry:
         where = f"sim.characters[{i}]"
         if not isinstance(raw, dict):
             raise ValueError(f"{where}: a map {{id, character, pos, heading_deg, initial_pose}} is needed")
-        known = {"id", "character", "pos", "heading_deg", "initial_pose", "pushes", "claims", "sensors", "watch",
-                 "modifiers"}
-        bad = sorted(set(raw) - known)
+        bad = sorted((k for k in raw if k not in ENTRY_KEYS), key=str)
         if bad:
-            raise ValueError(f"{where}: unknown key {bad[0]!r} (keys: {', '.join(sorted(known))})")
+            from gambol.suggest import did_you_mean
+
+            raise ValueError(f"{where}: unknown key {bad[0]!r}{did_you_mean(str(bad[0]), ENTRY_KEYS)} (keys: "
+                             f"{', '.join(sorted(ENTRY_KEYS))})")
         cid = raw.get("id")
         if not isinstance(cid, str) or not CHARACTER_ID.match(cid):
             raise ValueError(f"{where}.id: a lower-case name like 'red' is needed, got {cid!r}")
@@ -83,6 +88,9 @@ class CharacterEntry:
 def parse_characters(raw: Any) -> list[CharacterEntry]:
     if not isinstance(raw, list) or not raw:
         raise ValueError("sim.characters: a non-empty list of {id, character, pos, heading_deg} is needed")
+    if len(raw) > MAX_CHARACTERS:
+        raise ValueError(f"sim.characters: {len(raw)} characters; at most {MAX_CHARACTERS} share a scene (one "
+                         "collision bit each)")
     entries = [CharacterEntry.parse(r, i) for i, r in enumerate(raw)]
     seen: set[str] = set()
     for i, e in enumerate(entries):
@@ -205,6 +213,94 @@ def build_scene(scene: str | Path, entries: list[CharacterEntry], physics_dt: fl
     return SceneBuild(scene_path, spec, model, sources, comps, [e.id for e in entries], all_bodies, messages)
 
 
+class _blaming:
+    """Marks an error raised while one character's World is made with that character's id (and the entry key it
+    comes from: `initial_pose`, `pushes`), for check_entries to name the line; the error itself is unchanged."""
+
+    def __init__(self, entry: CharacterEntry, key: str = "") -> None:
+        self.entry, self.key = entry, key
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: Any, exc: BaseException | None, tb: Any) -> bool:
+        if exc is not None and not hasattr(exc, "gambol_character"):
+            try:
+                exc.gambol_character = (self.entry.id, self.key)  # type: ignore[attr-defined]
+            except AttributeError:
+                pass
+        return False
+
+
+def _overlaps(mw: MultiWorld) -> list[tuple[str, str, float]]:
+    """Pairs of characters whose geoms interpenetrate deeper than OVERLAP_M in the start pose: (a, b, depth)."""
+    m, d = mw.model, mujoco.MjData(mw.model)
+    d.qpos[:] = mw.data.qpos
+    mujoco.mj_forward(m, d)
+    owner = []
+    for b in range(m.nbody):
+        head = m.body(b).name.split("/", 1)[0]
+        owner.append(head if head in mw.worlds and "/" in m.body(b).name else "")
+    deepest: dict[tuple[str, str], float] = {}
+    for i in range(d.ncon):
+        c = d.contact[i]
+        a, b = owner[m.geom_bodyid[c.geom1]], owner[m.geom_bodyid[c.geom2]]
+        if a and b and a != b and -c.dist > OVERLAP_M:
+            key = (a, b) if mw.order.index(a) < mw.order.index(b) else (b, a)
+            deepest[key] = max(deepest.get(key, 0.0), -float(c.dist))
+    return [(a, b, depth) for (a, b), depth in deepest.items()]
+
+
+def check_entries(p: dict[str, Any]) -> None:
+    """The sim's configure of several characters (gambol.sim.simnode), before anything starts (its params' check,
+    gambol.sim.check): every character's World built as the sim builds it, without settling; each entry's
+    initial pose, pushes, claims, watches, sensors and modifiers applied to its own World; the top-level pushes to
+    the character they name; characters placed inside each other refused. Raises check.ParamProblem, its path
+    where in the sim's params the value is (``("characters", 1, "initial_pose")``)."""
+    from .check import ParamProblem, check_claim_globs, check_world_setup
+
+    chars = p["characters"]
+    raw = [{k: v for k, v in c.items() if k in ("id", "character", "pos", "heading_deg", "initial_pose", "pushes")}
+           for c in chars]
+    index = {str(c.get("id")): i for i, c in enumerate(chars)}
+    try:
+        mw = MultiWorld(str(p["scene"]), raw, physics_dt=1.0 / float(p["physics_rate"]),
+                        control_dt=1.0 / float(p["control_rate"]), ks_global=p["ks_global"], seed=p["seed"],
+                        nan_policy=p["nan_policy"], initial_pose=p["initial_pose"], **{**p["world"], "settle": 0.0})
+    except (ValueError, KeyError, TypeError) as exc:
+        message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        cid, key = getattr(exc, "gambol_character", ("", ""))
+        if not cid:
+            raise ParamProblem(("characters",), message) from None
+        i = index[cid]
+        if not key and "pose" in message and "initial_pose" in chars[i]:
+            key = "initial_pose"
+        path: tuple[Any, ...] = ("characters", i, key) if key else ("characters", i)
+        if not key and "pose" in message:
+            path = ("initial_pose",)
+        raise ParamProblem(path, f"character {cid}: {message}") from None
+    for i, c in enumerate(chars):
+        w, at, who = mw[c["id"]], ("characters", i), f"character {c['id']}: "
+        check_claim_globs(c.get("claims") or {}, list(w.joint_names), at, who)
+        check_world_setup(w, c.get("watch") or [], c.get("sensors") or [], c.get("modifiers") or [], at, who)
+    for k, push in enumerate(p.get("pushes") or []):     # top level: `blue/Torso`, the character's own World
+        cid, _, body = str(push.get("body", "")).partition("/")
+        if cid not in mw.worlds:
+            raise ParamProblem(("pushes", k, "body"), f"push {k + 1}: body {push.get('body')!r}: with several "
+                               f"characters name it CHARACTER/BODY ({', '.join(mw.order)}), or put the push in "
+                               "the character's entry")
+        try:
+            mw[cid]._schedule_push(0, {**push, "body": body})
+        except (ValueError, KeyError, TypeError) as exc:
+            message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+            raise ParamProblem(("pushes", k, "body"), f"push {k + 1}: character {cid}: {message}") from None
+    for a, b, depth in _overlaps(mw):
+        ea, eb = mw.entries[mw.order.index(a)], mw.entries[mw.order.index(b)]
+        raise ParamProblem(("characters", index[b], "pos"), f"characters {a} and {b} start inside each other "
+                           f"({depth * 100:.0f} cm deep; pos {list(ea.pos)} and {list(eb.pos)}): place them "
+                           "further apart")
+
+
 def character_model(scene: str | Path, characters: Any, character_id: str, **kwargs: Any):
     """The CharacterModel of one character of a multi-character scene (tools, the script mirror, the
     sequencer's catalog): names as that character sees them."""
@@ -242,8 +338,9 @@ class MultiWorld:
             kwargs = dict(world_kwargs)
             if e.initial_pose is not None:
                 kwargs["initial_pose"] = e.initial_pose
-            self.worlds[e.id] = World(physics_dt=physics_dt, control_dt=control_dt, shared=self,
-                                      character_id=e.id, **kwargs)
+            with _blaming(e):
+                self.worlds[e.id] = World(physics_dt=physics_dt, control_dt=control_dt, shared=self,
+                                          character_id=e.id, **kwargs)
         self.order = [e.id for e in self.entries]
         self._events: list[dict[str, Any]] = []
         first = self.worlds[self.order[0]]
@@ -253,7 +350,8 @@ class MultiWorld:
         if self.settle_time > 0:
             self._settle(self.settle_time)
         for e in self.entries:
-            self.worlds[e.id]._finish_init(e.pushes)
+            with _blaming(e, "pushes"):
+                self.worlds[e.id]._finish_init(e.pushes)
         for cid in self.order:
             self.load_warnings += [f"{cid}: {w}" for w in self.worlds[cid].load_warnings]
         self.load_notes = [f"{cid}: {n}" for cid in self.order for n in self.worlds[cid].load_notes]
@@ -358,4 +456,5 @@ class MultiWorld:
         return self.worlds[cid].root_height()
 
 
-__all__ = ["MultiWorld", "CharacterEntry", "SceneBuild", "build_scene", "parse_characters", "character_model"]
+__all__ = ["MultiWorld", "CharacterEntry", "SceneBuild", "build_scene", "parse_characters", "character_model",
+           "check_entries"]
