@@ -466,8 +466,9 @@ class Bus:
         assert self.pub is not None, f"node {self.node_id} has no publisher socket"
         if self._wire:
             topic = self._wire.get(topic, topic)
-        seq = self.claim_seq(topic)
+        seq = self._seq.get(topic, 0) + 1
         payload = codec.encode(kind, seq, stamp, self.node_id, fields)
+        self._seq[topic] = seq   # claimed once encoded: a message that cannot be encoded leaves no gap
         self.send_raw(topic, payload)
         return seq
 

@@ -400,11 +400,20 @@ def encode(kind_name: str, seq: int, stamp: float, source: str, fields: dict[str
     fast = _fast_encoders().get(kind_name)
     if fast is not None:
         try:
-            return _PACKER.pack(fast[1](seq, stamp, source, fields) if len(fields) == fast[0]
-                                else fast[2](seq, stamp, source, fields))
-        except KeyError:
-            pass  # a field missing or an unknown one given: the checks below name them
-    return _PACKER.pack(_encode_checked(kind_name, seq, stamp, source, fields))
+            wire = fast[1](seq, stamp, source, fields) if len(fields) == fast[0] \
+                else fast[2](seq, stamp, source, fields)
+        except (KeyError, TypeError, ValueError, OverflowError):
+            pass  # a field missing, an unknown one given, a value of the wrong kind: the checks below name them
+        else:
+            return _pack(kind_name, wire)
+    return _pack(kind_name, _encode_checked(kind_name, seq, stamp, source, fields))
+
+
+def _pack(kind_name: str, wire: dict[str, Any]) -> bytes:
+    try:
+        return _PACKER.pack(wire)
+    except (TypeError, ValueError, OverflowError) as exc:   # a free-form value msgpack cannot carry (a set, 2**70)
+        raise EncodeError(f"{kind_name}: {exc}") from None
 
 
 def encode_message(kind_name: str, seq: int, stamp: float, source: str,
@@ -422,11 +431,11 @@ def encode_message(kind_name: str, seq: int, stamp: float, source: str,
         try:
             wire = fast[1](seq, stamp, source, fields) if len(fields) == fast[0] \
                 else fast[2](seq, stamp, source, fields)
-        except KeyError:
-            pass  # a field missing and an unknown one given: the checks below name them
+        except (KeyError, TypeError, ValueError, OverflowError):
+            pass  # a field missing, an unknown one given, a value of the wrong kind: the checks below name them
     if wire is None:
         wire = _encode_checked(kind_name, seq, stamp, source, fields)
-    payload = _PACKER.pack(wire)
+    payload = _pack(kind_name, wire)
     try:
         return payload, _fast_decoders()[kind_name](_copy_fields(wire, _copy_plans()[kind_name]))
     except _Slow:
@@ -499,7 +508,10 @@ def _encode_checked(kind_name: str, seq: int, stamp: float, source: str, fields:
     for name, pack, required, default in plan:
         value = fields.get(name, _MISSING)
         if value is not _MISSING:
-            out[name] = pack(value)
+            try:
+                out[name] = pack(value)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise EncodeError(f"{kind_name}: field {name!r}: {exc}") from None
             used += 1
         elif required:
             raise EncodeError(f"{kind_name}: missing required field {name!r}")

@@ -362,16 +362,17 @@ class LocalBus(Bus):
 
     def publish(self, topic: str, kind: str, stamp: float, fields: dict[str, Any]) -> int:
         assert self._local_pub, f"node {self.node_id} has no publisher socket"
-        seq = self.claim_seq(topic)
         if self._wire:
             topic = self._wire.get(topic, topic)
+        seq = self._seq.get(topic, 0) + 1   # claimed once encoded, as Bus.publish
         if kind != "Heartbeat" and self.hub.subscribers.get((self.endpoint, topic)):  # type: ignore[arg-type]
             # local receivers get the message with the bytes: no msgpack round trip (codec.encode_message). Not
             # a heartbeat: copying its nested per-topic counters in Python costs more than unpacking them in C
             payload, msg = codec.encode_message(kind, seq, stamp, self.node_id, fields)
-            self._send(topic, payload, msg)
         else:
-            self._send(topic, codec.encode(kind, seq, stamp, self.node_id, fields), None)
+            payload, msg = codec.encode(kind, seq, stamp, self.node_id, fields), None
+        self._seq[topic] = seq
+        self._send(topic, payload, msg)
         return seq
 
     def send_raw(self, topic: str, payload: bytes) -> None:

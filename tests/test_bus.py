@@ -366,3 +366,21 @@ def test_the_topic_table_sets_the_policies_and_the_layers_come_from_the_schema()
     assert control.TOPIC_KIND["targets"] == t["targets"].kind == "PoseTarget"
     assert commands.LAYERS == codec.layers() == ("keyframe", "script", "reactive", "interactive")
     assert codec.topic("no/such/topic").policy == "queued"
+
+
+def test_a_message_that_cannot_be_encoded_takes_no_seq(tmp: Path) -> None:
+    """A publish refused by the codec (a field of the wrong kind) sends nothing, so it must not use up a seq: the
+    receivers would count a gap, and the lockstep barrier a message never sent."""
+    from gambol.inprocess_bus import Hub, LocalBus
+
+    buses = [Bus("tester", f"ipc://{tmp}/a.pub"), LocalBus(Hub(), "tester", f"ipc://{tmp}/b.pub")]
+    try:
+        for bus in buses:
+            assert bus.publish("ping", "Ping", 0.0, {"n": 1}) == 1
+            with pytest.raises(codec.EncodeError):
+                bus.publish("ping", "Ping", 0.0, {"n": "one"})
+            assert bus.publish("ping", "Ping", 0.0, {"n": 2}) == 2, type(bus).__name__
+            assert bus.published_seqs()["ping"] == 2
+    finally:
+        for bus in buses:
+            bus.close()

@@ -59,3 +59,15 @@ def test_f64s_round_trip_is_exact() -> None:
     values = np.array([np.pi, -0.0, 1e-300, np.inf, -np.inf, 2.0**-1074])
     out = codec.decode("t", codec.encode("Ping", 5, 1.5, "x", {"n": 1, "data": values}))
     assert out["data"].tobytes() == values.astype("<f8").tobytes()
+
+
+@pytest.mark.parametrize("fields,words", [
+    ({"n": "one"}, "Ping: field 'n': invalid literal"),
+    ({"n": None}, "Ping: field 'n':"),
+    ({"n": 1, "data": {1, 2}}, "Ping: field 'data':"),
+    ({"n": 2**70}, "Ping: Integer value out of range"),
+])
+def test_a_value_the_codec_cannot_encode_is_an_encode_error_naming_the_field(fields, words) -> None:
+    for encode in (codec.encode, codec.encode_message):
+        with pytest.raises(codec.EncodeError, match=words.replace("(", r"\(")):
+            encode("Ping", 1, 0.0, "me", fields)
