@@ -569,9 +569,14 @@ class Supervisor:
             self._collect(bus, 20)
         for ch in order:
             if ch.proc is not None and ch.proc.poll() is None:
-                self._say(f"[supervisor] node '{ch.spec.id}' did not stop in {grace_s} s; killing it")
+                line = f"[supervisor] node '{ch.spec.id}' did not stop in {grace_s} s; killing it"
+                self._say(line)
                 ch.proc.kill()
                 ch.proc.wait()
+                if ch.reader is not None:
+                    ch.reader.join(timeout=2)   # its last lines first: the report's error is why it ended
+                ch.last_error = line.split("] ", 1)[1] + (f" (its last error: {ch.last_error})" if ch.last_error
+                                                           else "")
             if ch.proc is not None:
                 rc = ch.proc.returncode
                 if ch.status == "running":

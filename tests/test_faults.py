@@ -114,3 +114,13 @@ def test_the_sim_keeps_its_heartbeat_while_it_waits_out_a_stalled_participant(la
     assert "chaos" in silent, rep["events"]
     assert "sim" not in silent, [e for e in rep["events"] if e["kind"] == "node"]
     assert rep["measurements"]["lockstep_stalls"] == 0  # it waited the stall out, as configured
+
+
+def test_a_node_killed_for_not_stopping_says_so_in_the_report(launch, tmp_path: Path) -> None:
+    """A node stuck in a callback when the run ends is killed after the supervisor's grace (5 s): its report
+    entry said only `exit_code: -9`; now its error says why it was killed."""
+    run = launch(str(_graph(tmp_path, "{hang_at: 0.3, hang_s: 600}")), "--headless", "--duration", "1")
+    assert run.wait(120) != 0, run.output()
+    node = run.report()["nodes"]["chaos"]
+    assert node["status"] == "failed" and node["exit_code"] == -9, node
+    assert "did not stop in 5.0 s; killing it" in node["error"], node
