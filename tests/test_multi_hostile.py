@@ -186,3 +186,17 @@ def test_a_refused_multi_character_file_exits_2_without_a_traceback(tmp_path: Pa
 
 def test_a_world_settle_time_is_taken_by_the_check(tmp_path: Path) -> None:
     load_launch(_write(tmp_path, SIM + "      world: {settle: 0.5, gravity: [0, 0, -9.81]}\n" + PAIR))
+
+
+@pytest.mark.parametrize("entry,needle,words", [
+    ("        - id: blue\n          pos: [1, 2, 3]\n", "pos: [1, 2, 3]", r"sim.characters\[1\].pos: \[x, y\]"),
+    ("        - id: blue\n          heading_deg: north\n", "heading_deg: north", r"sim.characters\[1\].heading_deg"),
+    ("        - id: blue\n          colour: blue\n", "colour: blue", r"sim.characters\[1\]: unknown key 'colour'"),
+    ("        - id: red\n", "- id: red", r"sim.characters\[1\].id: 'red' is used twice"),
+])
+def test_a_bad_entry_names_the_line_of_its_key_not_of_the_list(tmp_path: Path, entry: str, needle: str,
+                                                               words: str) -> None:
+    f = _write(tmp_path, SIM + "      characters:\n        - {id: red}\n" + entry)
+    lines = [i for i, line in enumerate(f.read_text().splitlines(), 1) if needle in line]
+    with pytest.raises(LaunchError, match=rf"multi.yaml:{lines[-1]}: node 'sim': {words}"):
+        load_launch(f)

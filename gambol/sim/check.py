@@ -295,6 +295,6 @@ def _check_characters(p: dict[str, Any]) -> None:
 
     try:
         parse_characters(p["characters"])
-    except ValueError as exc:
-        raise ParamProblem(("characters",), str(exc)) from None
+    except ValueError as exc:   # an EntryError says which entry and key
+        raise ParamProblem(getattr(exc, "path", ("characters",)), str(exc)) from None
     check_entries(p)   # the scene, each entry's World and the characters' places, as the sim builds them

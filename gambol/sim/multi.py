@@ -43,6 +43,15 @@ MAX_CHARACTERS = 25     # collision bits 6 .. 30 (_collide_with_others)
 OVERLAP_M = 0.01        # two characters whose geoms interpenetrate deeper than this at the start are refused
 
 
+class EntryError(ValueError):
+    """A bad `sim.characters` entry; ``path`` is where in the sim's params it is (``("characters", 1, "pos")``),
+    for the launch file's line (gambol.sim.check)."""
+
+    def __init__(self, path: tuple[Any, ...], message: str) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 @dataclass
 class CharacterEntry:
     """One character of a launch file's `sim.characters` list."""
@@ -58,29 +67,33 @@ class CharacterEntry:
     def parse(cls, raw: Any, i: int) -> CharacterEntry:
         where = f"sim.characters[{i}]"
         if not isinstance(raw, dict):
-            raise ValueError(f"{where}: a map {{id, character, pos, heading_deg, initial_pose}} is needed")
+            raise EntryError(("characters", i),
+                             f"{where}: a map {{id, character, pos, heading_deg, initial_pose}} is needed")
         bad = sorted((k for k in raw if k not in ENTRY_KEYS), key=str)
         if bad:
             from gambol.suggest import did_you_mean
 
-            raise ValueError(f"{where}: unknown key {bad[0]!r}{did_you_mean(str(bad[0]), ENTRY_KEYS)} (keys: "
-                             f"{', '.join(sorted(ENTRY_KEYS))})")
+            raise EntryError(("characters", i, bad[0]), f"{where}: unknown key {bad[0]!r}"
+                             f"{did_you_mean(str(bad[0]), ENTRY_KEYS)} (keys: {', '.join(sorted(ENTRY_KEYS))})")
         cid = raw.get("id")
         if not isinstance(cid, str) or not CHARACTER_ID.match(cid):
-            raise ValueError(f"{where}.id: a lower-case name like 'red' is needed, got {cid!r}")
+            raise EntryError(("characters", i, "id"),
+                             f"{where}.id: a lower-case name like 'red' is needed, got {cid!r}")
         pos = raw.get("pos", [0.0, 0.0])
         try:
             xy = tuple(float(v) for v in pos)
         except (TypeError, ValueError):
-            raise ValueError(f"{where}.pos: [x, y] in metres, got {pos!r}") from None
+            raise EntryError(("characters", i, "pos"), f"{where}.pos: [x, y] in metres, got {pos!r}") from None
         if len(xy) != 2 or not all(math.isfinite(v) and abs(v) < 1e4 for v in xy):
-            raise ValueError(f"{where}.pos: [x, y] in metres (finite, within 10 km), got {pos!r}")
+            raise EntryError(("characters", i, "pos"),
+                             f"{where}.pos: [x, y] in metres (finite, within 10 km), got {pos!r}")
         heading = raw.get("heading_deg", 0.0)
         if not isinstance(heading, int | float) or not math.isfinite(heading):
-            raise ValueError(f"{where}.heading_deg: a number of degrees, got {heading!r}")
+            raise EntryError(("characters", i, "heading_deg"),
+                             f"{where}.heading_deg: a number of degrees, got {heading!r}")
         pushes = raw.get("pushes", [])
         if not isinstance(pushes, list):
-            raise ValueError(f"{where}.pushes: a list of {{t, body, force, duration}}")
+            raise EntryError(("characters", i, "pushes"), f"{where}.pushes: a list of {{t, body, force, duration}}")
         return cls(cid, str(raw.get("character", "humanoid")), (xy[0], xy[1]), float(heading),
                    raw.get("initial_pose"), list(pushes))
 
@@ -95,7 +108,7 @@ def parse_characters(raw: Any) -> list[CharacterEntry]:
     seen: set[str] = set()
     for i, e in enumerate(entries):
         if e.id in seen:
-            raise ValueError(f"sim.characters[{i}].id: {e.id!r} is used twice")
+            raise EntryError(("characters", i, "id"), f"sim.characters[{i}].id: {e.id!r} is used twice")
         seen.add(e.id)
     return entries
 
@@ -457,4 +470,4 @@ class MultiWorld:
 
 
 __all__ = ["MultiWorld", "CharacterEntry", "SceneBuild", "build_scene", "parse_characters", "character_model",
-           "check_entries"]
+           "check_entries", "EntryError"]
