@@ -27,7 +27,10 @@ def _well_known_kinds() -> dict[str, str]:
     import yaml
 
     doc = yaml.safe_load(resources.files("gambol.messages").joinpath("schema.yaml").read_text())
-    return {t: row["kind"] for t, row in (doc.get("topics") or {}).items() if row.get("kind")}
+    kinds = {t: row["kind"] for t, row in (doc.get("topics") or {}).items() if row.get("kind")}
+    # a character's topics (`red/attach`, docs/multi.md) have their plain topic's kind: "*/attach" here
+    kinds.update({f"*/{t}": kinds[t] for t in doc.get("character_topics") or () if t in kinds})
+    return kinds
 
 
 ARRAY_SHOWN = 6  # values of a long array that echo prints before its summary
@@ -147,7 +150,8 @@ def topic_kinds(g: dict[str, Any], topics: list[str], wait_s: float = 0.5) -> di
     """Message kind per topic: the well-known ones by convention, others from the first message heard
     (listening at most `wait_s`; a topic nobody published on in that time stays unknown)."""
     known = _well_known_kinds()
-    kinds = {t: known[t] for t in topics if t in known}
+    kinds = {t: known.get(t) or known[f"*/{t.split('/', 1)[1]}"] for t in topics
+             if t in known or ("/" in t and f"*/{t.split('/', 1)[1]}" in known)}
     rest = [t for t in topics if t not in kinds and g["topics"].get(t, {}).get("endpoints")]
     if not rest:
         return kinds

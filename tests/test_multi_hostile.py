@@ -200,3 +200,12 @@ def test_a_bad_entry_names_the_line_of_its_key_not_of_the_list(tmp_path: Path, e
     lines = [i for i, line in enumerate(f.read_text().splitlines(), 1) if needle in line]
     with pytest.raises(LaunchError, match=rf"multi.yaml:{lines[-1]}: node 'sim': {words}"):
         load_launch(f)
+
+
+def test_topic_list_knows_the_kind_of_a_characters_quiet_topics() -> None:
+    """`gambol topic list -t` showed [?] for a character's topic nobody had published on yet (`red/attach`)."""
+    from gambol.introspect import topic_kinds
+
+    g = {"topics": {t: {"endpoints": []} for t in ("red/attach", "blue/state", "red/nonsense", "events")}}
+    kinds = topic_kinds(g, list(g["topics"]), wait_s=0.0)
+    assert kinds == {"red/attach": "Attach", "blue/state": "State", "events": "Event"}, kinds
