@@ -161,12 +161,24 @@ def _check_characters(specs: list[NodeSpec], nodes_raw: Any, file: Path) -> None
             ns, base = codec.split_character_topic(topic)
             if ns not in ids:
                 continue
-            if base == "state":
-                raise LaunchError(f"{file}:{n.line}: node '{n.id}' publishes '{topic}': only the sim publishes a "
-                                  "character's State")
             if n.character and ns != n.character:
                 raise LaunchError(f"{where}: node '{n.id}' is bound to character '{n.character}' but publishes "
                                   f"'{topic}', character {ns}'s topic: a bound node drives its own character only")
+
+
+def _check_state_publishers(specs: list[NodeSpec], file: Path) -> None:
+    """In a graph with a sim, only the sim publishes State (`state`, a character's `red/state`): another node's
+    would reach every controller beside the sim's, two States a tick (a replay graph has no sim: its replay node
+    publishes the recorded ones)."""
+    from gambol import codec
+
+    if not any(n.id == "sim" for n in specs):
+        return
+    for n in specs:
+        for topic in n.outputs if n.id != "sim" else ():
+            if codec.split_character_topic(topic)[1] == "state":
+                raise LaunchError(f"{file}:{n.line}: node '{n.id}' publishes '{topic}': only the sim publishes "
+                                  "State in a graph with a sim")
 
 
 def available_cpus() -> list[int]:
@@ -912,6 +924,7 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                   settings, _lockstep_cpus(doc))
     by_id = {n.id: n for n in specs}
     _check_characters(specs, nodes_raw, file)
+    _check_state_publishers(specs, file)
     for n in specs:
         for topic in n.required_inputs:
             if not [p for p in specs if topic in p.outputs and p.id != n.id]:

@@ -114,7 +114,7 @@ def test_a_node_bound_to_red_declaring_blues_targets_is_refused(tmp_path: Path, 
 def test_no_node_but_the_sim_publishes_a_characters_state(tmp_path: Path, forgers: str) -> None:
     f = _write(tmp_path, SIM + PAIR + f"  - id: sf\n    node: {forgers}:StateForger\n")
     with pytest.raises(LaunchError, match=rf"multi.yaml:{_line(f, 'id: sf')}: node 'sf' publishes 'red/state': "
-                                          r"only the sim publishes a character's State"):
+                                          r"only the sim publishes State in a graph with a sim"):
         load_launch(f)
     f = _write(tmp_path, SIM + PAIR + f"  - id: own\n    node: {forgers}:OwnState\n    character: blue\n")
     with pytest.raises(LaunchError, match=r"node 'own' publishes 'blue/state': only the sim"):
@@ -209,3 +209,10 @@ def test_topic_list_knows_the_kind_of_a_characters_quiet_topics() -> None:
     g = {"topics": {t: {"endpoints": []} for t in ("red/attach", "blue/state", "red/nonsense", "events")}}
     kinds = topic_kinds(g, list(g["topics"]), wait_s=0.0)
     assert kinds == {"red/attach": "Attach", "blue/state": "State", "events": "Event"}, kinds
+
+
+def test_in_a_one_character_graph_too_no_node_but_the_sim_publishes_state(tmp_path: Path, forgers: str) -> None:
+    f = _write(tmp_path, SIM + "  - id: own\n    node: " + forgers + ":OwnState\n")
+    with pytest.raises(LaunchError, match=rf"multi.yaml:{_line(f, 'id: own')}: node 'own' publishes 'state': only "
+                                          r"the sim publishes State in a graph with a sim"):
+        load_launch(f)
