@@ -862,14 +862,16 @@ class Node:
         deadline = time.monotonic() + timeout_s
         watch = GraphWatch(self.run_dir) if self.config.get("run_dir") else None
         told: set[str] = set()
+        waiting_for = expect
         while True:
             left = deadline - time.monotonic()
-            short = self.bus.wait_subscribers(expect, max(0.0, min(0.25, left)))
+            short = self.bus.wait_subscribers(waiting_for, max(0.0, min(0.25, left)))
             if not short or left <= 0:
                 return short
             if watch is not None:
-                # a peer that ended before subscribing (its configure failed) never will: not waited for
-                expect, gone = watch.expected_now(expect, self.config.get("bind"))
+                # a peer that ended before subscribing (its configure failed) never will: not waited for (from
+                # the whole `expect` each time: the ended ones are subtracted once)
+                waiting_for, gone = watch.expected_now(expect, self.config.get("bind"))
                 for nid in sorted(set(gone) - told):
                     self.log.info("handshake: not waiting for '%s' (it %s)", nid, gone[nid])
                 told |= set(gone)

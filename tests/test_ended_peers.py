@@ -138,3 +138,26 @@ def test_graph_watch_subtracts_only_ended_subscribers_of_this_endpoint(tmp_path:
     assert watch.ended() == {"a": "failed, exit code 2", "c": "exited, exit code 0"}
     _write_graph(tmp_path, {"a": {"status": "running", "subscribes": {"state": [me]}}})  # respawned
     assert watch.expected_now(expect, me) == (expect, {})
+
+
+def test_the_handshake_subtracts_an_ended_subscriber_once_however_long_it_waits(tmp_path: Path) -> None:
+    """The sim waits for two subscribers of `state`; one has ended. Each slice of the handshake must wait for the
+    other one still, not subtract the ended one again (which would stop waiting for the live one too)."""
+    from gambol.node import Node
+
+    me = "ipc://me.pub"
+    _write_graph(tmp_path, {"gone": {"status": "failed", "exit_code": 2, "subscribes": {"state": [me]}},
+                            "late": {"status": "running", "subscribes": {"state": [me]}}})
+    asked: list[dict] = []
+
+    class Bus:   # never sees a subscriber: the handshake runs its slices until its timeout
+        def wait_subscribers(self, expect: dict, timeout_s: float) -> dict:
+            asked.append(dict(expect))
+            return {t: n for t, n in expect.items() if n}
+
+    node = Node({"id": "sim", "run_dir": str(tmp_path), "bind": me})
+    node.bus = Bus()
+    short = node.wait_subscribers({"state": 2}, 0.6)
+    assert len(asked) >= 3, asked
+    assert asked[0] == {"state": 2} and all(a == {"state": 1} for a in asked[1:]), asked
+    assert short == {"state": 1}
