@@ -271,6 +271,7 @@ def check_entries(p: dict[str, Any]) -> None:
     the character they name; characters placed inside each other refused. Raises check.ParamProblem, its path
     where in the sim's params the value is (``("characters", 1, "initial_pose")``)."""
     from .check import ParamProblem, check_claim_globs, check_world_setup
+    from .poses import UnknownPoseError
 
     chars = p["characters"]
     raw = [{k: v for k, v in c.items() if k in ("id", "character", "pos", "heading_deg", "initial_pose", "pushes")}
@@ -286,11 +287,11 @@ def check_entries(p: dict[str, Any]) -> None:
         if not cid:
             raise ParamProblem(("characters",), message) from None
         i = index[cid]
-        if not key and "pose" in message and "initial_pose" in chars[i]:
-            key = "initial_pose"
+        if not key and isinstance(exc, UnknownPoseError):   # the entry's own initial_pose, else the sim's
+            key = "initial_pose" if "initial_pose" in chars[i] else ""
+            if not key:
+                raise ParamProblem(("initial_pose",), f"character {cid}: {message}") from None
         path: tuple[Any, ...] = ("characters", i, key) if key else ("characters", i)
-        if not key and "pose" in message:
-            path = ("initial_pose",)
         raise ParamProblem(path, f"character {cid}: {message}") from None
     for i, c in enumerate(chars):
         w, at, who = mw[c["id"]], ("characters", i), f"character {c['id']}: "
