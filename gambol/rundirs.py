@@ -11,6 +11,7 @@ import json
 import math
 import os
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -83,6 +84,18 @@ def run_dir_locked(run_dir: Path) -> bool | None:
 ENDED = ("exited", "failed")  # graph.json statuses of a node that is gone for good (not "respawning")
 
 
+@dataclass(frozen=True)
+class Ended:
+    """How a node ended, as graph.json says: failed or exited (code 0), and its exit code if known."""
+
+    failed: bool
+    exit_code: int | None
+
+    def __str__(self) -> str:
+        status = "failed" if self.failed else "exited"
+        return f"{status}, exit code {self.exit_code}" if self.exit_code is not None else status
+
+
 class GraphWatch:
     """A node's view of its run's graph.json, to stop waiting for peers that have ended: a controller whose
     configure failed never subscribes, so the sim's handshake would wait out its timeout (20 s) and its lockstep
@@ -110,13 +123,13 @@ class GraphWatch:
             self._stamp = stamp
         return self._nodes
 
-    def ended(self) -> dict[str, str]:
-        """Node id -> how it ended ("failed, exit code 2"), for every node that has ended for good."""
+    def ended(self) -> dict[str, Ended]:
+        """Node id -> how it ended, for every node that has ended for good."""
         out = {}
         for nid, node in self._nodes_now().items():
             if node.get("status") in ENDED:
                 rc = node.get("exit_code")
-                out[nid] = f"{node['status']}, exit code {rc}" if isinstance(rc, int) else str(node["status"])
+                out[nid] = Ended(node["status"] == "failed", rc if isinstance(rc, int) else None)
         return out
 
     def expected_now(self, expect: dict[str, int], endpoint: str | None) -> tuple[dict[str, int], dict[str, str]]:
@@ -135,7 +148,7 @@ class GraphWatch:
             for topic, endpoints in subs.items():
                 if topic in out and isinstance(endpoints, list) and endpoint in endpoints:
                     out[topic] = max(0, out[topic] - 1)
-                    gone[nid] = how
+                    gone[nid] = str(how)
         return out, gone
 
 

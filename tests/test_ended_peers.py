@@ -132,10 +132,11 @@ def test_graph_watch_subtracts_only_ended_subscribers_of_this_endpoint(tmp_path:
     })
     now, gone = watch.expected_now(expect, me)
     assert now == {"state": 2, "_hb": 1} and gone == {"a": "failed, exit code 2"}
-    assert watch.ended() == {"a": "failed, exit code 2", "c": "exited, exit code 0"}
+    assert {k: str(v) for k, v in watch.ended().items()} == {"a": "failed, exit code 2", "c": "exited, exit code 0"}
+    assert watch.ended()["a"].failed and not watch.ended()["c"].failed
     # a broken or half-written file keeps what was known rather than guessing
     (tmp_path / "graph.json").write_text("{not json")
-    assert watch.ended() == {"a": "failed, exit code 2", "c": "exited, exit code 0"}
+    assert {k: str(v) for k, v in watch.ended().items()} == {"a": "failed, exit code 2", "c": "exited, exit code 0"}
     _write_graph(tmp_path, {"a": {"status": "running", "subscribes": {"state": [me]}}})  # respawned
     assert watch.expected_now(expect, me) == (expect, {})
 

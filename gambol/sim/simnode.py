@@ -322,7 +322,7 @@ class SimNode(Node):
                     waiting.discard(p)
                     self.stalled.add(p)
                     self.stall_events += 1
-                    self.world.emit("error" if ended[p].startswith("failed") else "warning",
+                    self.world.emit("error" if ended[p].failed else "warning",
                                     message=f"lockstep participant '{p}' has ended ({ended[p]}); stepping "
                                     "without it", node=p)
                 if not waiting:
