@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"batch-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
         check_jobs(args)
+        core.check_out(out)
         if args.max_runs < 1:
             raise core.BatchError(f"--max-runs {args.max_runs}: at least 1")
         plan = core.make_plan(args.file, args.grid, args.set, args.seeds, args.duration, runner_of(args),
@@ -90,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
           f"runner, {where}) into {out}", file=sys.stderr)
     try:
         res = core.run(plan, backend, out, progress=not args.no_progress, retry_failed=args.retry_failed)
+    except core.BatchIOError as exc:   # the folder could not be written mid-batch: not a refused input
+        print(f"gambol batch: {exc}; the runs recorded before are kept: free space and the same command resumes",
+              file=sys.stderr)
+        return 1
     except core.BatchError as exc:
         print(f"gambol batch: {exc}", file=sys.stderr)
         return 2

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -29,6 +30,14 @@ MAX_JOBS = 256                                 # local worker processes at once
 
 class BatchError(ValueError):
     """A batch that cannot start (bad arguments, a folder in use): one line for the user."""
+
+
+class BatchIOError(BatchError):
+    """A batch that could not go on: its folder could not be written (the disk full, a folder made read-only)."""
+
+
+# a run's report larger than this is taken for damage (a real one is tens of kB), not read into memory
+MAX_REPORT_BYTES = 256 * 1024 * 1024
 
 
 def launch_digest(path: Path) -> str:
@@ -199,26 +208,66 @@ class LocalBackend:
 
 class Manifest:
     """manifest.jsonl in the batch folder: one line per finished run, keyed by the run's key; the last line of a
-    key wins. Appended and flushed as each run ends, so a batch killed at any point loses no finished run."""
+    key wins. Appended and flushed as each run ends, so a batch killed at any point loses no finished run.
+    A damaged line (cut by a kill or a full disk mid-write, edited by hand, junk) is skipped and counted in
+    ``damaged``: its run is simply run again."""
 
     def __init__(self, out: Path) -> None:
         self.path = out / "manifest.jsonl"
         self.entries: dict[str, dict[str, Any]] = {}
+        self.damaged = 0
+        self.ends_clean = True   # the file ends with a newline (a cut last line must not swallow the next)
         if self.path.exists():
-            for line in self.path.read_text().splitlines():
-                try:
-                    e = json.loads(line)
-                except ValueError:  # a line cut by a kill mid-write: that run is simply run again
+            try:
+                data = self.path.read_bytes()
+            except OSError as exc:
+                raise BatchError(f"{self.path}: cannot read: {exc.strerror or exc}") from None
+            self.ends_clean = not data or data.endswith(b"\n")
+            good: list[bytes] = []
+            junk: list[bytes] = []
+            for line in data.split(b"\n"):
+                if not line.strip():
                     continue
-                if isinstance(e, dict) and e.get("key"):
+                try:
+                    e = json.loads(line.decode())
+                except ValueError:  # not UTF-8, or not JSON: a cut line or junk
+                    e = None
+                if (isinstance(e, dict) and isinstance(e.get("key"), str) and e["key"]
+                        and e.get("status") in FINAL and isinstance(e.get("attempts", 0), int)
+                        and isinstance(e.get("error", ""), str)):
                     self.entries[e["key"]] = e
+                    good.append(line)
+                else:
+                    junk.append(line)
+            if junk:  # moved aside (kept, said once), so the manifest stays one entry a line
+                self.damaged = len(junk)
+                try:
+                    with open(self.damaged_path, "ab") as fh:
+                        fh.write(b"".join(ln + b"\n" for ln in junk))
+                    tmp = self.path.with_name(".manifest.jsonl.tmp")
+                    tmp.write_bytes(b"".join(ln + b"\n" for ln in good))
+                    tmp.replace(self.path)
+                    self.ends_clean = True
+                except OSError as exc:
+                    raise BatchIOError(f"{self.path}: cannot rewrite it without its damaged lines: "
+                                       f"{exc.strerror or exc}") from None
+
+    @property
+    def damaged_path(self) -> Path:
+        return self.path.with_name("manifest.damaged.jsonl")
 
     def record(self, entry: dict[str, Any]) -> None:
+        line = json.dumps(entry, sort_keys=True) + "\n"
+        try:
+            with open(self.path, "a") as fh:
+                fh.write(line if self.ends_clean else "\n" + line)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            self.ends_clean = False  # some of the line may be there
+            raise BatchIOError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        self.ends_clean = True
         self.entries[entry["key"]] = entry
-        with open(self.path, "a") as fh:
-            fh.write(json.dumps(entry, sort_keys=True) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
 
 
 def _lock(out: Path) -> int:
@@ -245,46 +294,85 @@ class Outcome:
     wall_s: float
 
 
-def rows_of(plan: Plan, out: Path, manifest: Manifest) -> list[dict[str, Any]]:
+def report_fields(out: Path, key: str, fields: list[str]) -> dict[str, Any] | None:
+    """The table's cells of a run from its report.json; None when it is missing, not a JSON object (junk,
+    cut), or larger than any real report."""
+    path = out / "runs" / key / "report.json"
+    try:
+        if path.stat().st_size > MAX_REPORT_BYTES:
+            return None
+        report = json.loads(path.read_bytes().decode())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(report, dict):
+        return None
+    return {f: table_mod.cell(table_mod.get_field(report, f)) for f in fields}
+
+
+def rows_of(plan: Plan, out: Path, manifest: Manifest,
+            cells: dict[str, dict[str, Any] | None] | None = None) -> list[dict[str, Any]]:
+    """``cells``: the report cells already read (by key), not read again."""
+    cells = cells if cells is not None else {}
     rows = []
     for r in plan.runs:
         e = manifest.entries.get(r.key)
         row: dict[str, Any] = {"index": r.index, **{k: table_mod.cell(r.labels.get(k)) for k in plan.label_keys},
                                "status": e["status"] if e else "pending", "error": (e or {}).get("error", ""),
                                "attempts": (e or {}).get("attempts", 0)}
-        report = None
+        got = None
         if e is not None and e.get("status") in ("ok", "failed"):  # a hung or lost run's leftovers say nothing
-            try:
-                report = json.loads((out / "runs" / r.key / "report.json").read_text())
-            except (OSError, ValueError):
-                report = None
+            got = cells[r.key] if r.key in cells else report_fields(out, r.key, plan.fields)
         for f in plan.fields:
-            row[f] = table_mod.cell(table_mod.get_field(report, f)) if report is not None else None
+            row[f] = got[f] if got is not None else None
         rows.append(row)
     return rows
 
 
 def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry_failed: bool = False,
-        on_result: Any = None) -> Outcome:
+        on_result: Any = None, log: Any = None) -> Outcome:
     """Run every run of ``plan`` that ``out`` has not finished; collect the table. Ctrl-C / SIGTERM stop it
     (in-flight runs are cancelled and not recorded): the same call again resumes."""
-    out.mkdir(parents=True, exist_ok=True)
-    lock_fd = _lock(out)
+    say = log or (lambda text: print(text, file=sys.stderr))
+    check_out(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock_fd = _lock(out)
+    except OSError as exc:
+        raise BatchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
     t0 = time.monotonic()
     try:
         manifest = Manifest(out)
-        (out / "batch.json").write_text(json.dumps({
-            "launch": str(plan.launch), "duration": plan.duration, "runner": plan.runner, "fields": plan.fields,
-            "labels": plan.label_keys, "runs": len(plan.runs), "context": plan.context}, indent=1))
+        before = _read_json(out / "batch.json")
+        try:
+            _write_atomic(out / "batch.json", json.dumps({
+                "launch": str(plan.launch), "duration": plan.duration, "runner": plan.runner, "fields": plan.fields,
+                "labels": plan.label_keys, "runs": len(plan.runs), "context": plan.context}, indent=1))
+        except OSError as exc:
+            raise BatchError(f"--out {out}: cannot write there: {exc.strerror or exc}") from None
+        cells: dict[str, dict[str, Any] | None] = {}
+        bad = {"reports": 0, "edited": 0}
 
         def done(r: grid_mod.Run) -> bool:
             e = manifest.entries.get(r.key)
-            if e is None or e.get("status") not in FINAL or e.get("status") == "lost":
+            if e is None or e["status"] == "lost":
                 return False
-            return not (retry_failed and e["status"] != "ok")
+            if "overrides" in e and e["overrides"] != r.overrides:  # edited by hand: not this run's answer
+                bad["edited"] += 1
+                return False
+            if retry_failed and e["status"] != "ok":
+                return False
+            if e["status"] == "ok" or e.get("report"):   # it wrote a report: the table needs it
+                got = report_fields(out, r.key, plan.fields)
+                if got is None:
+                    bad["reports"] += 1
+                    return False
+                cells[r.key] = got
+            return True
 
         todo = deque(r for r in plan.runs if not done(r))
         skipped = len(plan.runs) - len(todo)
+        for note in _resume_notes(out, plan, manifest, bad, before):
+            say(f"gambol batch: {note}")
         bar = Progress(len(plan.runs), skipped, enabled=progress)
         if skipped:
             bar.show(f"resumed: {skipped} runs already done in {out}")
@@ -321,27 +409,80 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
                         continue
                     entry = {"key": r.key, "index": r.index, "overrides": r.overrides, "status": res["status"],
                              "error": res.get("error", ""), "attempts": attempts[r.key],
-                             "wall_s": res.get("wall_s")}
+                             "wall_s": res.get("wall_s"),
+                             "report": (out / "runs" / r.key / "report.json").is_file()}
                     manifest.record(entry)
+                    cells.pop(r.key, None)
                     ran += 1
                     if on_result is not None:
                         on_result(r, entry)
                     bar.update(res["status"] == "ok", "" if res["status"] == "ok"
                                else f"run {r.index} {res['status']}: {res.get('error', '')[:100]}")
-        finally:
             stop_requested = stop.is_set()
-            if inflight:  # stopped (Ctrl-C, or an error here): those runs are not recorded, a resume runs them
+            if inflight:  # stopped: those runs are not recorded, a resume runs them
+                backend.cancel(list(inflight))
+                inflight.clear()
+            # the table is written with the handlers still ours: a Ctrl-C now is ignored (nothing is left to
+            # stop), so it cannot leave a table, a summary or a lock half-written
+            rows = rows_of(plan, out, manifest, cells)
+            cols = table_mod.columns(plan.label_keys, plan.fields)
+            summary = table_mod.summarize(rows, plan.fields)
+            summary["interrupted"] = stop_requested
+            try:
+                files = table_mod.write_table(rows, cols, out)
+                _write_atomic(out / "summary.json", json.dumps(summary, indent=1))
+            except OSError as exc:
+                raise BatchIOError(f"{out}: cannot write the table: {exc.strerror or exc}") from None
+            files.append(out / "summary.json")
+        finally:
+            if inflight:  # an error here: those runs are not recorded, a resume runs them
                 backend.cancel(list(inflight))
             for s, h in prev.items():
                 signal.signal(s, h)
             bar.close()
-        rows = rows_of(plan, out, manifest)
-        cols = table_mod.columns(plan.label_keys, plan.fields)
-        files = table_mod.write_table(rows, cols, out)
-        summary = table_mod.summarize(rows, plan.fields)
-        summary["interrupted"] = stop_requested
-        (out / "summary.json").write_text(json.dumps(summary, indent=1))
-        files.append(out / "summary.json")
         return Outcome(rows, summary, files, stop_requested, ran, skipped, time.monotonic() - t0)
     finally:
         os.close(lock_fd)
+
+
+def check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise BatchError(f"--out {out}: is a file, not a folder")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_bytes().decode()) if path.stat().st_size < 1 << 20 else None
+    except (OSError, ValueError):
+        return None
+
+
+def _resume_notes(out: Path, plan: Plan, manifest: Manifest, bad: dict[str, int], before: Any) -> list[str]:
+    """What a resume found in the folder that it does not take: said, never silently dropped or mixed in."""
+    notes = []
+    if manifest.damaged:
+        notes.append(f"{manifest.path}: {manifest.damaged} damaged line{'s' * (manifest.damaged != 1)} (cut by a "
+                     f"kill or a full disk, junk, or edited) moved to {manifest.damaged_path.name}: a run whose line "
+                     "it was runs again")
+    if bad["edited"]:
+        notes.append(f"{manifest.path}: {bad['edited']} entr{'ies' if bad['edited'] != 1 else 'y'} whose "
+                     "overrides do not match their key (edited by hand): those runs run again")
+    if bad["reports"]:
+        whose = "runs'" if bad["reports"] != 1 else "run's"
+        notes.append(f"{out / 'runs'}: {bad['reports']} finished {whose} report.json missing or damaged: those runs "
+                     "run again")
+    keys = {r.key for r in plan.runs}
+    other = sum(k not in keys for k in manifest.entries)
+    if other:
+        was = before.get("launch") if isinstance(before, dict) else None
+        why = (f"a batch of {was}" if was and was != str(plan.launch)
+               else "another grid, or a changed launch file, params file, duration or runner")
+        notes.append(f"{out}: {other} finished run{'s' * (other != 1)} in its manifest {'are' if other != 1 else 'is'}"
+                     f" not in this batch ({why}): kept there, not in this table")
+    return notes

@@ -90,8 +90,11 @@ def execute(job: dict[str, Any], out: Path, timeout: float, cancel: threading.Ev
 
 
 def _tail(path: Path, n: int = 200) -> str:
+    """The log's last non-blank line, at most ``n`` characters, from its last 64 kB (a run may log gigabytes)."""
     try:
-        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+        with open(path, "rb") as fh:
+            fh.seek(max(0, fh.seek(0, os.SEEK_END) - 65536))
+            lines = [ln for ln in fh.read().decode(errors="replace").splitlines() if ln.strip()]
     except OSError:
         return ""
     return lines[-1][-n:] if lines else ""

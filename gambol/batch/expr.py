@@ -117,8 +117,12 @@ class Expr:
         path = _path(node)
         if path is not None:
             v = get_field(report, path)
-            if v is MISSING:
-                raise ExprError(f"objective {self.text!r}: the report has no field '{path}'")
+            if v is MISSING:  # absent, or present as null (e.g. measurements.max_push_N of a run without pushes)
+                head, _, last = path.rpartition(".")
+                parent = get_field(report, head) if head else report
+                null = isinstance(parent, dict) and last in parent
+                raise ExprError(f"objective {self.text!r}: " + (f"field '{path}' is null in this run's report"
+                                                                if null else f"the report has no field '{path}'"))
             if isinstance(v, bool):
                 return float(v)
             if not isinstance(v, (int, float)):

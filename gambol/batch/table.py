@@ -87,7 +87,9 @@ def write_table(rows: list[dict[str, Any]], cols: list[str], out: Path) -> list[
             data[c] = pa.array(vals, pa.bool_())
         else:
             data[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())
-    pq.write_table(pa.table(data), out / "table.parquet")
+    tmp = out / ".table.parquet.tmp"   # never a half-written table.parquet (a kill, a full disk)
+    pq.write_table(pa.table(data), tmp)
+    tmp.replace(out / "table.parquet")
     written.append(out / "table.parquet")
     return written
 

@@ -166,8 +166,15 @@ class Tuner:
                 c["failed"] += 1
                 c["values"].append(None)
                 continue
-            report = json.loads((self.out / folder / "runs" / r.key / "report.json").read_text())
-            value = self.objective(report)  # a field a report lacks: ExprError, the tune stops
+            path = self.out / folder / "runs" / r.key / "report.json"
+            try:
+                report = json.loads(path.read_bytes().decode())
+                value = self.objective(report)  # a field a report lacks: ExprError, the tune stops
+            except ValueError as exc:  # ExprError too: naming the run whose report it was
+                raise TuneError(f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__} (run {r.index} "
+                                f"of {self.out / folder}: {path})") from None
+            except OSError as exc:
+                raise TuneError(f"{path}: cannot read run {r.index}'s report: {exc.strerror or exc}") from None
             if not math.isfinite(value):   # 0/0, 1/0: no value to compare; the run is a failed one
                 c["failed"] += 1
                 c["nonfinite"] += 1

@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         objective = Expr(args.objective)
         tune.check_search(args.generations, args.popsize, args.sigma, args.cma_seed)
         check_jobs(args)
+        core.check_out(out)
         # held-out scenarios default to the training ones: an error names the option that gave them
         ho_grid, ho_opt = (args.holdout, "--holdout") if args.holdout else (args.grid, "--grid")
         ho_seeds, ho_seeds_opt = ((args.holdout_seeds, "--holdout-seeds") if args.holdout_seeds
@@ -85,12 +86,21 @@ def run(args: argparse.Namespace) -> int:
           f"{len(train.runs)} training runs; {len(holdout.runs)} held-out runs"
           + (" (the same as the training ones: give --holdout/--holdout-seeds for a real check)" if same else ""),
           file=sys.stderr)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        backend.close()
+        print(f"gambol tune: --out {out}: cannot write there: {exc.strerror or exc}", file=sys.stderr)
+        return 2
     tuner = tune.Tuner(path, params, objective, args.aggregate, args.goal, train, holdout, args.duration, runner,
                        args.timeout, backend, out, progress=not args.no_progress,
                        log=lambda s: print(s, file=sys.stderr))
     try:
         result = tuner.run(args.generations, args.popsize, args.sigma, args.cma_seed)
+    except core.BatchIOError as exc:   # the folder could not be written mid-tune: not a refused input
+        print(f"gambol tune: {exc}; the runs recorded before are kept: free space and the same command resumes",
+              file=sys.stderr)
+        return 1
     except (tune.TuneError, ExprError, core.BatchError) as exc:
         print(f"gambol tune: {exc}", file=sys.stderr)
         return 2

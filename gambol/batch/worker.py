@@ -86,9 +86,14 @@ def do_job(job_path: Path) -> None:
     result: dict[str, Any]
     try:
         rc, report = run_job(job)
-        (out / ".report.json.tmp").write_text(json.dumps(report, default=_jsonable))
-        (out / ".report.json.tmp").replace(out / "report.json")
-        result = {"status": "ok" if rc == 0 else "failed", "rc": rc, "error": "" if rc == 0 else _error_of(rc, report)}
+        try:
+            (out / ".report.json.tmp").write_text(json.dumps(report, default=_jsonable))
+            (out / ".report.json.tmp").replace(out / "report.json")
+        except OSError as exc:  # the disk, not the run: lost (retried; a resume runs it again), never "failed"
+            result = {"status": "lost", "rc": rc, "error": f"cannot write report.json: {exc.strerror or exc}"}
+        else:
+            result = {"status": "ok" if rc == 0 else "failed", "rc": rc,
+                      "error": "" if rc == 0 else _error_of(rc, report)}
     except Exception as exc:  # noqa: BLE001 - a bad run is a row of the table, not a traceback
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         result = {"status": "failed", "rc": 2, "error": first}
