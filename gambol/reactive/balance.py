@@ -18,14 +18,16 @@ Per tick, from the State only:
 
 from __future__ import annotations
 
+import fnmatch
 import math
+import reprlib
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
 from gambol.control import params_from_yaml
-from gambol.params import Param
+from gambol.params import Param, ParamError
 from gambol.sim.roles import roles_of
 from gambol.vec import mean_rows, norm
 
@@ -51,6 +53,12 @@ from .stateview import StateView
 STAND, SWING = "stand", "swing"
 
 
+def _shown(value: Any) -> str:
+    """A value for an error message, shortened (a params file may hold anything, aliases expanded)."""
+    text = reprlib.repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 class BalanceController(ReactiveController):
     """COM-over-support balance: ankle and hip strategies, capture-point stepping."""
 
@@ -63,6 +71,7 @@ class BalanceController(ReactiveController):
     # -- setup ------------------------------------------------------------------------------------------
     def configure(self) -> None:
         p = self.params
+        self._check_shapes()
         self.crossovers = 0     # crossover steps taken (tests look at it)
         self.rear_steps = 0     # steps out of a split stance by the rear foot (rear_step; tests look at it)
         self.outside_plans = 0  # landing plans that land_outside moved (tests look at it)
@@ -105,11 +114,35 @@ class BalanceController(ReactiveController):
         self.sole_half = np.asarray(p["sole_half"], dtype=float)
         if self.sole_center.shape != (3,) or self.sole_half.shape != (2,):
             raise ValueError(f"{self.label}: sole_center needs 3 numbers and sole_half 2")
+        for j in p["posture"]:
+            if not any(fnmatch.fnmatchcase(str(j), pat) for pat in self.claims):
+                raise ParamError(f"{self.label}: param 'posture': joint {_shown(j)} is not among its claims "
+                                 f"({', '.join(self.claims)}): it could not drive it", "posture")
         self.posture = {j: math.radians(float(v)) for j, v in p["posture"].items()}
         from .character import joint_gains
         self.gains = joint_gains(p["character"])
         self.legs: dict[str, LegModel] = {}
         self.reset()
+
+    def _check_shapes(self) -> None:
+        """The list and map params are numbers of a fixed count (the schema only knows `list` and `dict`):
+        refused here, naming the param, rather than broadcast or failing in the middle of a run."""
+        p = self.params
+
+        def finite(x: Any) -> bool:
+            return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+        # (the sole message is the C++ port's, cpp/nodes/balance/balance.cpp: tests/test_cpp_balance_parity.py)
+        sole = "sole_center needs 3 numbers and sole_half 2 (finite, sole_half > 0)"
+        for name, n, what in (("sole_center", 3, sole), ("sole_half", 2, sole),
+                              ("com_offset", 2, "expected 2 finite numbers, x, y (m)")):
+            v = p[name]
+            if len(v) != n or not all(finite(x) for x in v) or (name == "sole_half" and min(v) <= 0.0):
+                raise ParamError(f"{self.label}: param {name!r}: {what}; got {_shown(v)}", name)
+        for j, v in p["posture"].items():
+            if not finite(v) or abs(v) > 180.0:
+                raise ParamError(f"{self.label}: param 'posture': joint {_shown(j)}: expected degrees, a finite "
+                                 f"number within -180..180, got {_shown(v)}", "posture")
 
     def reset(self) -> None:
         self.mode = STAND
@@ -163,6 +196,8 @@ class BalanceController(ReactiveController):
         return convex_hull(np.array(pts)) if pts else np.zeros((0, 2))
 
     def lost_reason(self, view: StateView, cp_out: float) -> str:
+        if self.ankle is not None:      # the pelvis role need not be the root, nor its z axis up (dm_cmu)
+            return self.ankle.lost_reason(view)
         p = self.params
         pel = p["pelvis"]
         tilt = math.degrees(tilt_of(view.rot(pel)))

@@ -24,8 +24,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gambol.control import ClaimError, Controller, ControllerNode, ControllerRuntime, Outbox
-from gambol.params import Param, resolve
+from gambol.control import LIFECYCLE_OPS, ClaimError, Controller, ControllerNode, ControllerRuntime, Outbox
+from gambol.params import Param, ParamError, resolve
 
 from .stateview import StateView
 
@@ -97,6 +97,7 @@ class ReactiveController(Controller):
         self._index_cache: dict = {}
         self.view: StateView | None = None
         self._view_of: Any = None           # the State self.view was built from
+        self._character_checked = False
         self.updates = 0
         self.update_s_total = 0.0
         self.update_s_max = 0.0
@@ -105,6 +106,11 @@ class ReactiveController(Controller):
                                          check_claims=self.check_claims)
         self.runtime.release_blend = self.params["release_blend"]
         self.configure()
+        if tuple(self.claims) != self.runtime.patterns:
+            # configure chose its joints (balance's ankle strategy names the character's leg joints by role):
+            # the runtime resolves and checks those, not the default CLAIMS written for the gambol humanoid
+            self.runtime.patterns = tuple(self.claims)
+            self.runtime.check_claims = self.check_claims and "*" not in self.runtime.patterns
 
     @classmethod
     def all_params(cls) -> dict[str, Param]:
@@ -195,7 +201,12 @@ class ReactiveController(Controller):
 
     def on_command(self, command: dict[str, Any], out: Outbox) -> None:
         """Actions from the pad (ControllerCommands are the runtime's): toggle_reactive, select_reactive."""
-        if "op" in command or not self.interactive:
+        if "op" in command:
+            # (a lifecycle op naming another controller is ignored, as the C++ port does: cpp/ parity tests)
+            if command["op"] not in LIFECYCLE_OPS:
+                self.refuse_command(command, out)
+            return
+        if not self.interactive:
             return
         # when it switches: the runtime's latest State time (None), not the sender's stamp: a realtime input node
         # keeps only the first State, so its stamp stays at that time (in lockstep the two are the same)
@@ -208,8 +219,45 @@ class ReactiveController(Controller):
             self.command("activate" if chosen in (self.label, self.name) else "deactivate", out,
                          f"action select_reactive {chosen}", t)
 
+    def refuse_command(self, command: dict[str, Any], out: Outbox, known: list[str] | None = None) -> None:
+        """A ControllerCommand addressed to this node by its id that it cannot act on (an unknown op, a select or
+        a switch naming what it does not have): an Event `warning` saying so, not silence. One sent to `*`
+        may be meant for another node and is left alone."""
+        if command.get("target") != self.label:
+            return
+        from gambol.suggest import did_you_mean
+
+        op, name = str(command.get("op") or ""), str(command.get("name") or "")
+        ops = ["activate", "deactivate", "toggle", "select"]
+        if op not in ops:
+            why = f"unknown op {op!r}{did_you_mean(op, ops)} (ops: {', '.join(ops)})"
+        else:
+            names = known if known is not None else [self.label]
+            why = f"op {op!r}: no {name!r} here{did_you_mean(name, names)} (names: {', '.join(names)})"
+        state = self.runtime.state
+        out.event("warning", float(state["time"]) if state is not None else 0.0, controller=self.label,
+                  message=f"{self.label}: ControllerCommand from {command.get('source', '?')} ignored: {why}")
+
+    def check_character(self, view: StateView) -> None:
+        """Once, at the first State: the bodies its `character` param's roles name are the sim's. A controller
+        given another character's params (a params file tuned for another character) fails with an error
+        saying so, not with a KeyError from deep in its control law."""
+        if self._character_checked:
+            return
+        names = set(view.body_names)
+        missing = [(k, self.params[k]) for k in ("pelvis", "torso") if isinstance(self.params.get(k), str)
+                   and self.params[k] and self.params[k] not in names]
+        if missing:
+            key, body = missing[0]
+            raise ValueError(f"{self.label}: param 'character' is {self.params.get('character')!r}, whose {key} "
+                             f"is body {body!r}, but the sim's character has no such body (bodies: "
+                             f"{', '.join(view.body_names[:12])}{', ...' if len(view.body_names) > 12 else ''}): "
+                             f"set {self.label}.character to the sim's character")
+        self._character_checked = True
+
     def step(self, state: dict[str, Any], out: Outbox) -> None:
         view = self.view_of(state)
+        self.check_character(view)
         t0 = time.perf_counter()
         try:
             targets = self.update(view)
@@ -286,6 +334,14 @@ class ReactiveController(Controller):
                 "switches": self.switches[-20:]}
 
 
+class CheckError(ValueError):
+    """A controller's configure refusing its params at launch; ``path`` names the param (and the key in it)."""
+
+    def __init__(self, message: str, path: tuple[Any, ...] = ()) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class ReactiveNode(ControllerNode):
     """Runs one ReactiveController as a graph node; subclasses set CONTROLLER. Its PARAMS are the
     controller's, so `gambol launch` validates them (FILE:LINE) before anything starts."""
@@ -301,7 +357,32 @@ class ReactiveNode(ControllerNode):
     def make_controller(self) -> ReactiveController:
         return self.CONTROLLER(self.params, label=self.id)
 
+    @classmethod
+    def check(cls, params: dict[str, Any]) -> None:
+        """`gambol launch` calls this before anything starts: the controller is built (its configure run) from
+        the params, so a param configure refuses (a ParamError: a wrong shape, a posture joint it does not
+        claim, a chain stage's unknown param, a bad get-up phase) is a launch error naming it (exit 2), not a
+        node that fails once the graph runs. The character's own faults (unknown, a role missing: a
+        CharacterError) are left to the node's configure, which reports them when the graph starts."""
+        try:
+            cls.CONTROLLER(dict(params))      # (configure assigns its own params, never mutates the values)
+        except ParamError as exc:
+            path = tuple(getattr(exc, "path", ()) or ((exc.param,) if exc.param else ()))
+            raise CheckError(str(exc), path) from None
+        except Exception:  # noqa: BLE001 - not a param's fault: the node's configure says it, as before
+            return
+
     def on_state(self, msg: dict[str, Any]) -> None:
+        ctl = self.controller
+        if not ctl._character_checked and not self.runtime.faulted:
+            # before the runtime: an inactive controller's auto_condition reads the bodies too, outside the
+            # runtime's guard of step (a KeyError there every tick); failed here, it stays off, reported once
+            try:
+                ctl.check_character(ctl.view_of(msg))
+            except ValueError as exc:
+                self.runtime.state = msg
+                self.runtime.fail(exc, self.outbox, float(msg.get("time", 0.0)))
+                self.flush()
         super().on_state(msg)
         if int(msg.get("tick", 0)) % 50 == 0:       # the report is written at the end; keep it fresh, cheaply
             self.report.update(self.controller.stats())

@@ -20,7 +20,8 @@ import time
 from typing import Any, ClassVar
 
 from gambol.control import Outbox
-from gambol.params import Param
+from gambol.params import Param, ParamError
+from gambol.suggest import did_you_mean
 
 from .balance import BalanceController
 from .base import ReactiveController
@@ -55,12 +56,24 @@ class ReactiveChain(ReactiveController):
         names = list(self.params["stages"])
         bad = [n for n in names if n not in STAGES]
         if bad or not names or len(set(names)) != len(names):
-            raise ValueError(f"{self.label}: stages must be distinct names from {', '.join(STAGES)}; got {names}")
+            raise ParamError(f"{self.label}: stages must be distinct names from {', '.join(STAGES)}; got {names}",
+                             "stages")
         self.stages: dict[str, ReactiveController] = {}
         for n in names:
             given = dict(self.params[n])
+            unknown = sorted((k for k in given if k not in STAGES[n].all_params()), key=str)
+            if unknown:
+                raise ParamError(f"{self.label}.{n}: unknown param {unknown[0]!r}"
+                                 f"{did_you_mean(str(unknown[0]), STAGES[n].all_params())} (param '{n}' holds "
+                                 f"the params of gambol.reactive.{STAGES[n].__module__.rsplit('.', 1)[-1]})", n)
             given.update({"activation": "interactive", "active": False})
-            self.stages[n] = STAGES[n](given, label=f"{self.label}.{n}")
+            try:
+                self.stages[n] = STAGES[n](given, label=f"{self.label}.{n}")
+            except ParamError as exc:
+                # named as the chain's param (`balance`, `fall`, `getup`) and the key in it, for the launch file
+                err = ParamError(str(exc), n)
+                err.path = (n, exc.param) if exc.param else (n,)  # type: ignore[attr-defined]
+                raise err from None
         self.stage = IDLE
         self.history: list[dict[str, Any]] = []
         self._forced: str | None = None
@@ -163,6 +176,7 @@ class ReactiveChain(ReactiveController):
 
     def step(self, state: dict[str, Any], out: Outbox) -> None:
         view = self.view_of(state)
+        self.check_character(view)
         t0 = time.perf_counter()
         try:
             to, why = self._next(view)
@@ -174,6 +188,12 @@ class ReactiveChain(ReactiveController):
                 stage.runtime.on_state(state, out)
         finally:
             self._count_update(t0)
+
+    def check_character(self, view: StateView) -> None:
+        if not self._character_checked:
+            for stage in self.stages.values():     # its rules read every stage's bodies, active or not
+                stage.check_character(view)
+            self._character_checked = True
 
     def release(self, out: Outbox, blend: float | None = None) -> bool:
         if self.stage != IDLE:
@@ -194,10 +214,15 @@ class ReactiveChain(ReactiveController):
             if stage in self.stages or stage == IDLE:
                 self.runtime.active = True     # a forced stage runs the chain (the stage says so when it starts)
                 self._forced = stage
+            elif command.get("op") == "select":
+                self.refuse_command(command, out, [*self.stages, IDLE])
             return
         if command.get("op") in ("activate", "deactivate", "toggle") and name in self.stages:
             self._forced = name if command["op"] != "deactivate" else IDLE
             self.runtime.active = True
+            return
+        if command.get("op") is not None:
+            self.refuse_command(command, out, [self.label, *self.stages])
             return
         super().on_command(command, out)
 

@@ -109,6 +109,9 @@ class ProtectiveFallController(ReactiveController):
         # bodies and joints by role, checked now: a missing role names the character file and the role
         p = self.params
         self.roles = roles_of(p["character"])
+        up = self.roles.up_axis()
+        # the pelvis's up axis (character.yaml `up`): z on most characters, y on dm_cmu's root
+        self._up = None if np.array_equal(up, (0.0, 0.0, 1.0)) else up
         who = f"controller {self.label!r}"
         p["pelvis"] = p["pelvis"] or self.roles.body("pelvis", who)
         p["torso"] = p["torso"] or self.roles.body("torso", who)
@@ -147,7 +150,10 @@ class ProtectiveFallController(ReactiveController):
     def fall_reason(self, view: StateView) -> str:
         p = self.params
         pel = p["pelvis"]
-        tilt = math.degrees(tilt_of(view.rot(pel)))
+        if self._up is None:
+            tilt = math.degrees(tilt_of(view.rot(pel)))
+        else:
+            tilt = math.degrees(math.acos(max(-1.0, min(1.0, float((view.rot(pel) @ self._up)[2])))))
         if tilt > p["tilt_deg"]:
             return f"pelvis tilt {tilt:.0f} deg"
         h = view.standing_height or 1.0
@@ -164,8 +170,15 @@ class ProtectiveFallController(ReactiveController):
 
     def auto_condition(self, view: StateView) -> str | None:
         if not self.active:
-            return "activate" if self.fall_reason(view) else None
+            # lying still already (after its own fall, or put down): the tilt is no fall; activating would
+            # settle and deactivate again at once, over and over
+            return "activate" if self.fall_reason(view) and not self._lying_still(view) else None
         return "deactivate" if self.settled else None
+
+    def _lying_still(self, view: StateView) -> bool:
+        h = view.standing_height or 1.0
+        return float(view.pos(self.params["pelvis"])[2]) < self.params["lying_height"] * h and \
+            norm(view.com_vel) < self.params["settle_speed"]
 
     def on_activate(self, view: StateView | None, reason: str) -> None:
         self.reset()

@@ -38,8 +38,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gambol.params import Param
+from gambol.params import Param, ParamError
 from gambol.sim.roles import roles_of
+from gambol.suggest import did_you_mean
 from gambol.vec import mean_rows, norm
 
 from .base import ReactiveController, Targets
@@ -224,17 +225,22 @@ class GetUpController(ReactiveController):
                 if self.params[which] == defaults[which]:   # not set by the user: the assisted default
                     self.params[which] = copy.deepcopy(seq)
         for which in ("prone", "supine", "side"):
+            if not self.params[which]:
+                raise ParamError(f"{self.label}: {which}: a sequence needs at least one phase", which)
             for i, ph in enumerate(self.params[which]):
                 if not isinstance(ph, dict) or "pose" not in ph:
-                    raise ValueError(f"{self.label}: {which}[{i}] must be a map with a pose")
+                    raise ParamError(f"{self.label}: {which}[{i}] must be a map with a pose", which)
                 bad = set(ph) - self._PHASE_KEYS
                 if bad:
-                    raise ValueError(f"{self.label}: {which}[{i}] ({ph.get('name', '?')}): unknown key "
-                                     f"{sorted(bad)[0]!r} (known: {', '.join(sorted(self._PHASE_KEYS))})")
+                    raise ParamError(f"{self.label}: {which}[{i}] ({ph.get('name', '?')}): unknown key "
+                                     f"{sorted(bad, key=str)[0]!r} (known: {', '.join(sorted(self._PHASE_KEYS))})",
+                                     which)
+                self._check_phase(which, i, ph)
                 bad = set(ph.get("until") or {}) - self._UNTIL_KEYS
                 if bad:
-                    raise ValueError(f"{self.label}: {which}[{i}] until: unknown condition {sorted(bad)[0]!r} "
-                                     f"(known: {', '.join(sorted(self._UNTIL_KEYS))})")
+                    raise ParamError(f"{self.label}: {which}[{i}] until: unknown condition "
+                                     f"{sorted(bad, key=str)[0]!r} (known: {', '.join(sorted(self._UNTIL_KEYS))})",
+                                     which)
         # bodies by role, checked now (a missing role: RoleError naming the character file and the role)
         p = self.params
         roles = self.roles = roles_of(p["character"])
@@ -252,6 +258,44 @@ class GetUpController(ReactiveController):
             role_joint(roles, k) in (None, (k, 1.0)) for k in CENTRAL_ROLES)
         self.reset()
 
+    def _check_phase(self, which: str, i: int, ph: dict[str, Any]) -> None:
+        """A phase's values, checked at configure (they are read only once the get-up runs, seconds after a
+        fall: a bad one then faults the chain with the character on the floor). ParamError naming the param."""
+        where = f"{self.label}: {which}[{i}] ({ph.get('name', '?')})"
+
+        def number(x: Any) -> bool:
+            return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+        pose = ph["pose"]
+        if not isinstance(pose, dict):
+            raise ParamError(f"{where}: pose must be a map JOINT: degrees, got {type(pose).__name__}", which)
+        for key, v in pose.items():
+            k = str(key)
+            base = k[6:] if k.startswith("right_") else k[5:] if k.startswith("left_") else k
+            if base not in STAND_DEG:
+                names = [*STAND_DEG, *(f"{s}_{n}" for s in SIDES for n in STAND_DEG if n not in CENTRAL_ROLES)]
+                raise ParamError(f"{where}: pose: unknown joint {key!r}{did_you_mean(k, names)} (the gambol "
+                                 f"humanoid's names, with or without right_/left_: {', '.join(STAND_DEG)})", which)
+            if not number(v) or abs(v) > 360.0:
+                raise ParamError(f"{where}: pose: {key!r} must be a finite number of degrees within -360..360, "
+                                 f"got {v!r}", which)
+        for key in ("blend", "hold", "timeout", "gain", "balance", "gravity"):
+            if key in ph and (not number(ph[key]) or (key != "balance" and ph[key] < 0.0)):
+                raise ParamError(f"{where}: {key} must be a finite number" + ("" if key == "balance" else " >= 0")
+                                 + f", got {ph[key]!r}", which)
+        if ph.get("on_timeout", "next") not in ("next", "restart"):
+            raise ParamError(f"{where}: on_timeout must be next or restart, got {ph['on_timeout']!r}", which)
+        until = ph.get("until") or {}
+        if not isinstance(until, dict):
+            raise ParamError(f"{where}: until must be a map CONDITION: value, got {type(until).__name__}", which)
+        for key, v in until.items():
+            if key not in self._UNTIL_KEYS:
+                continue                        # (an unknown condition: said next, with the known ones)
+            if key in ("feet_down", "only_feet") and not isinstance(v, bool):
+                raise ParamError(f"{where}: until {key} must be true or false, got {v!r}", which)
+            if key not in ("feet_down", "only_feet") and not number(v):
+                raise ParamError(f"{where}: until {key} must be a finite number, got {v!r}", which)
+
     def _role_body(self, name: str) -> str:
         """A body named in a phase table (`Pelvis`, `Head`, `Torso`): its role's body on this character."""
         role = {"Pelvis": "pelvis", "Torso": "torso", "Head": "head"}.get(name)
@@ -264,6 +308,7 @@ class GetUpController(ReactiveController):
         self.phase_t0 = 0.0
         self.t_start = 0.0
         self.done = False
+        self.standing = False     # activated while already standing: done at once, nothing sent
         self.failed = False
         self.attempts = 0
         self.gravity = 1.0
@@ -304,7 +349,18 @@ class GetUpController(ReactiveController):
         self.reset()
         if view is not None:
             self.t_start = view.time
-            self.start_sequence(view)
+            self._begin(view)
+
+    def _begin(self, view: StateView) -> None:
+        """Start the get-up, unless the character already stands (the sequences' own end condition: it would lie
+        down first, the flatten phase throws a standing body to the floor): then it is done at once, sends no
+        targets and says so (event getup {what: getup_done, reason: already standing})."""
+        if self.condition_met(view, _STANDING):
+            self.done = self.standing = True
+            self._pending_events.append(("getup_done", {"sequence": "", "seconds": 0.0,
+                                                        "reason": "already standing"}))
+            return
+        self.start_sequence(view)
 
     def on_deactivate(self, view: StateView | None, reason: str) -> None:
         if self.gravity != 1.0:
@@ -458,8 +514,10 @@ class GetUpController(ReactiveController):
 
     # -- control ------------------------------------------------------------------------------------------
     def update(self, view: StateView) -> Targets | None:
-        if not self.sequence:
-            self.start_sequence(view)
+        if not self.sequence and not self.standing:
+            self._begin(view)
+        if self.standing:
+            return None
         ph = self.sequence[self.phase]
         t_in = view.time - self.phase_t0
         if t_in >= float(ph.get("hold", 0.5)) and self.condition_met(view, ph.get("until") or {}):
