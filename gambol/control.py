@@ -330,7 +330,11 @@ class ControllerRuntime:
                     self.fail(exc, out, t)
                     return
         if self.automatic and not self.faulted:
-            want = self.controller.auto_condition(self.controller.view_of(state))
+            try:
+                want = self.controller.auto_condition(self.controller.view_of(state))
+            except Exception as exc:  # as a raising step: reported once, the controller faulted (not every tick)
+                self.fail(exc, out, t)
+                return
             if want == "activate":
                 self.switch(True, "automatic", out, t)
             elif want == "deactivate":

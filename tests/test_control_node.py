@@ -42,3 +42,24 @@ def test_commands_reach_only_their_target() -> None:
     n.on_message("commands", {"target": "seq", "op": "select", "name": "b", "source": "director"})
     n.on_message("commands", {"target": "*", "op": "select", "name": "c", "source": "director"})
     assert n.controller.seen == ["b", "c"]
+
+
+def test_an_auto_condition_that_raises_faults_the_controller_once() -> None:
+    """A controller's auto_condition runs before its step, outside the step's guard: one that raised did so on
+    every State (the node's callback error, every tick). It is a fault as a raising step is: one error event,
+    the controller off."""
+    from gambol.control import Controller, ControllerRuntime, Outbox
+
+    class Broken(Controller):
+        name = "broken"
+
+        def auto_condition(self, state):
+            raise KeyError("State has no body 'Pelvis'")
+
+    rt = ControllerRuntime(Broken(), "broken", active=False, activation="automatic", claims=["*"])
+    out = Outbox()
+    for tick in range(5):
+        rt.on_state({"time": 0.01 * tick, "tick": tick, "joint_names": ["a"]}, out)
+    errors = [m for m in out.messages if m[0] == "events" and m[2].get("event") == "error"]
+    assert len(errors) == 1 and "State has no body 'Pelvis'" in errors[0][2]["data"]["message"], out.messages
+    assert rt.faulted and not rt.active
