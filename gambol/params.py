@@ -76,7 +76,10 @@ def resolve(spec: dict[str, Param], given: dict[str, Any], where: str = "") -> d
     prefix = f"{where}: " if where else ""
     unknown = sorted(set(given) - set(spec), key=str)
     if unknown:
-        raise ParamError(f"{prefix}unknown param {unknown[0]!r} (known: {', '.join(sorted(spec)) or 'none'})",
+        from gambol.suggest import did_you_mean
+
+        raise ParamError(f"{prefix}unknown param {unknown[0]!r}{did_you_mean(str(unknown[0]), list(spec))} "
+                         f"(known: {', '.join(sorted(spec)) or 'none'})",
                          unknown[0] if isinstance(unknown[0], str) else None)
     out: dict[str, Any] = {}
     for name, p in spec.items():

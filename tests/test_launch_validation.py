@@ -81,6 +81,7 @@ SET_CASES = [
     ("sim.control_rate=70", "does not divide"),
     ("sim.duration=-1", "duration must be"),
     ("sim.bogus=1", "unknown param 'bogus'"),
+    ("sim.physics_rat=500", "unknown param 'physics_rat' (did you mean 'physics_rate'?)"),
     ("sim.world={bogus: 1}", "unknown world key"),
     ("nobody.x=1", "no node 'nobody'"),
 ]
