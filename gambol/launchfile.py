@@ -553,7 +553,7 @@ def parse_set(items: list[str]) -> Overrides:
         if not node_id or not pname:
             raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         try:
-            value = yamlio.plain(yamlio.loads(raw, f"--set {key}"))
+            value = yamlio.plain(yamlio.loads(raw, f"--set {key}"), f"--set {key}")
         except yamlio.YamlError as exc:
             raise LaunchError(f"--set {item!r}: not a YAML value: {exc}") from None
         out.setdefault(node_id, {})[pname] = value
@@ -757,7 +757,12 @@ def _params_files(doc: LineDict, file: Path) -> dict[str, dict[str, tuple[Any, s
             if not isinstance(pmap, LineDict):
                 raise LaunchError(f"{pf.where(node_id)}: '{node_id}': expected a mapping PARAM: VALUE")
             for pname, value in pmap.items():
-                out.setdefault(str(node_id), {})[str(pname)] = (yamlio.plain(value), pmap.where(pname))
+                where = pmap.where(pname)
+                try:
+                    value = yamlio.plain(value, f"{where}: {node_id}.{pname}")
+                    out.setdefault(str(node_id), {})[str(pname)] = (value, where)
+                except yamlio.YamlError as exc:
+                    raise LaunchError(str(exc)) from None
     return out
 
 

@@ -228,10 +228,24 @@ def load(path: str | Path) -> Any:
     return loads(text, str(p))
 
 
-def plain(obj: Any) -> Any:
-    """Strip the line bookkeeping (for JSON, msgpack)."""
-    if isinstance(obj, dict):
-        return {k: plain(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [plain(v) for v in obj]
-    return obj
+# values one plain() copy may hold: YAML aliases let a few lines name 10**8 values (a "billion laughs" file took
+# `gambol launch` 41 s and 2.3 GB before it could say what was wrong); no honest file comes near
+MAX_PLAIN_VALUES = 1_000_000
+
+
+def plain(obj: Any, where: str = "", max_values: int = MAX_PLAIN_VALUES) -> Any:
+    """Strip the line bookkeeping (for JSON, msgpack); more than ``max_values`` values is a YamlError naming
+    ``where`` (aliases expanding)."""
+    budget = [max_values]
+
+    def walk(x: Any) -> Any:
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise YamlError(f"{where or 'YAML'}: more than {max_values} values (YAML aliases expanding?)")
+        if isinstance(x, dict):
+            return {k: walk(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [walk(v) for v in x]
+        return x
+
+    return walk(obj)

@@ -313,3 +313,14 @@ def test_an_integer_over_pythons_digit_limit_names_file_and_line(tmp_path: Path)
         with pytest.raises(ValueError, match=rf"^{path}:2: an integer of 5000 digits is not a number"):
             load(path)
     assert yamlio.loads("a: 0x1f\nb: -1_000\nc: 017\n") == {"a": 31, "b": -1000, "c": 15}   # the others stay
+
+
+def test_an_alias_bomb_in_a_params_file_is_refused_at_once(tmp_path: Path) -> None:
+    """A params file whose aliases name 10**8 values took 41 s and 2.3 GB before the refusal."""
+
+    (tmp_path / "p.yaml").write_text("sim:\n  watch: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"  x{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 8)))
+    lf = tmp_path / "g.yaml"
+    lf.write_text("name: b\nparams_files: [p.yaml]\nnodes:\n  - id: sim\n    node: sim\n")
+    with pytest.raises(launchfile.LaunchError, match=r"p.yaml:7: sim.x5: more than 1000000 values"):
+        launchfile.load(lf)

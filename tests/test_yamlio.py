@@ -180,3 +180,16 @@ def test_without_libyaml_the_reference_parses(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setattr(yamlio, "FAST_BASE", None)
     assert public(GOOD[4]) == reference(GOOD[4])
     assert public(BAD[0]) == reference(BAD[0])
+
+
+def test_plain_refuses_an_alias_bomb_naming_where() -> None:
+    """A few lines of aliases name 10**8 values: copying them took `gambol launch` 41 s and 2.3 GB (a params
+    file) before it could say anything. plain() refuses past a million values, naming where."""
+    from gambol.yamlio import plain
+
+    text = "a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]\n" for i in range(1, 8))
+    doc = loads(text, "bomb.yaml")
+    with pytest.raises(YamlError, match=r"^bomb.yaml:8: sim.a7: more than 1000000 values \(YAML aliases"):
+        plain(doc["a7"], "bomb.yaml:8: sim.a7")
+    assert plain(doc["a4"]) == [[[[[1] * 10] * 10] * 10] * 10] * 10    # 10**5 values: an honest file's size
