@@ -57,6 +57,11 @@ def record_crc(topic: str, payload: bytes, wall: float, stamp: float) -> int:
 # =================================================================================================
 # writing
 # =================================================================================================
+# how far past a span's end (sim seconds) a reader goes on looking for records stamped inside it: the recorder
+# logs in arrival order, and one publisher's stream can lag another's by a few ticks (ZeroMQ's fair queueing)
+ARRIVAL_SLACK_S = 1.0
+
+
 class LogWriter:
     """Append records to a log; ``close()`` writes the summary and trailer. Not thread-safe."""
 
@@ -329,7 +334,11 @@ class LogReader:
                 rec = Record(number, at, obj[1], obj[2], obj[3], obj[4])
                 number += 1
                 if end is not None and rec.stamp > end:
-                    break
+                    # records are in arrival order, one publisher's stream beside another's: a State stamped
+                    # `end` can come after another node's messages stamped past it (seen: 4 ticks late)
+                    if rec.stamp > end + ARRIVAL_SLACK_S:
+                        break
+                    continue
                 if (wanted is None or rec.topic in wanted) and (start is None or rec.stamp >= start):
                     yield rec
             elif tag == TAG_INDEX and not self.closed_cleanly:

@@ -161,3 +161,20 @@ def test_not_a_log_is_refused_naming_the_file(short_tmp: Path) -> None:
     out = subprocess.run([sys.executable, "-m", "gambol.cli", "replay", str(junk)], capture_output=True, text=True,
                          timeout=30, cwd=ROOT, env={**os.environ})
     assert out.returncode == 2 and "junk.log: not a gambol log" in out.stderr
+
+
+def test_a_span_ends_by_stamp_not_by_the_first_record_past_it(tmp_path: Path) -> None:
+    """The recorder logs in arrival order: a controller's targets stamped 2.00-2.03 came before the sim's State
+    stamped 2.00 (a lockstep walk2d log of the CI), and a reader stopped at the first record past `end`, so an
+    export `--to 2` lost its last frame (30 frames, not 31)."""
+    path = tmp_path / "late.log"
+    header = {"launch": "synthetic", "name": "synthetic", "start_time": 0.0, "nodes": {}}
+    w = LogWriter(path, header, index_every=50, index_period_s=0.0)
+    order = [("state", 1.99), ("targets", 2.0), ("targets", 2.01), ("targets", 2.03), ("state", 2.0),
+             ("state", 2.01), ("state", 3.5), ("state", 1.5)]   # the last: past the slack, not looked for
+    for n, (topic, t) in enumerate(order):
+        w.write(topic, codec.encode("Ping", n + 1, t, "x", {"n": n}), t, 1000.0 + n)
+    w.close()
+    with LogReader(path) as r:
+        got = [(rec.topic, rec.stamp) for rec in r.records(topics=["state"], start=1.9, end=2.0)]
+    assert got == [("state", 1.99), ("state", 2.0)], got
