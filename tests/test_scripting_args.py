@@ -40,11 +40,11 @@ def one_call(d: Path, code: str) -> Path:
     return f
 
 
-def run(d: Path, f: Path, seconds: float = 0.05) -> tuple[Harness, ScriptHost]:
+def run(d: Path, f: Path, seconds: float = 0.05, graph_nodes: set[str] | None = None) -> tuple[Harness, ScriptHost]:
     t = d / "ticker.py"
     t.write_text(TICKER)
     host = ScriptHost(mirror(), [ControllerSpec(f, "P"), ControllerSpec(t, "Ticker")], reload_check_s=0,
-                      step_budget_ms=0)
+                      step_budget_ms=0, graph_nodes=graph_nodes)
     h = Harness(World("dunk", "humanoid"), [("scripts", host)])
     h.run(seconds)
     return h, host
@@ -341,16 +341,6 @@ def test_in_the_graph_bad_arguments_fault_their_script_and_the_host_lives(launch
 
 
 # -- commands to a node the graph does not have (playSequence with no sequencer was published to no one) -------
-def _run_in_graph(d: Path, f: Path, nodes: set[str]) -> tuple[Harness, ScriptHost]:
-    t = d / "ticker.py"
-    t.write_text(TICKER)
-    host = ScriptHost(mirror(), [ControllerSpec(f, "P"), ControllerSpec(t, "Ticker")], reload_check_s=0,
-                      step_budget_ms=0, graph_nodes=nodes)
-    h = Harness(World("dunk", "humanoid"), [("scripts", host)])
-    h.run(0.05)
-    return h, host
-
-
 @pytest.mark.parametrize("call,text", [
     ('playSequence("Walk")', "playSequence target: unknown node 'sequencer'; the graph's nodes: scripts, sim"),
     ('stopSequence()', "stopSequence target: unknown node 'sequencer'"),
@@ -358,12 +348,12 @@ def _run_in_graph(d: Path, f: Path, nodes: set[str]) -> tuple[Harness, ScriptHos
 ])
 def test_a_command_to_a_node_the_graph_lacks_is_refused_at_the_call(tmp_path: Path, call: str, text: str) -> None:
     nodes = {"sim", "scripts"} | ({"balance"} if "balanse" in call else set())
-    h, host = _run_in_graph(tmp_path, one_call(tmp_path, call), nodes)
+    h, host = run(tmp_path, one_call(tmp_path, call), graph_nodes=nodes)
     assert_faulted_alone(h, host, tmp_path / "p.py", 5, text)
 
 
 def test_commands_to_the_graphs_nodes_and_to_every_node_pass(tmp_path: Path) -> None:
     f = one_call(tmp_path, 'playSequence("Walk")\nsendCommand("*", "ping")\nstopSequence("Walk", target="seq2")')
-    h, host = _run_in_graph(tmp_path, f, {"sim", "scripts", "sequencer", "seq2"})
+    h, host = run(tmp_path, f, graph_nodes={"sim", "scripts", "sequencer", "seq2"})
     assert not faults(h) and {s.name: s.status for s in host.slots} == {"P": "running", "Ticker": "running"}
     assert sum(e["kind"] == "alive" for e in h.events) >= 1
