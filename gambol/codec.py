@@ -371,13 +371,21 @@ def _packer_for(field: Field):
     def strs(v: Any) -> list:
         return v if type(v) is list else [str(x) for x in v]
 
+    def whole(v: Any) -> int:
+        # int() alone would take 7.9 as 7, True as 1 and "7" as 7: a value of the wrong kind is refused instead
+        if type(v) is int:
+            return v
+        if isinstance(v, bool | str | bytes) or (isinstance(v, float | np.floating) and not float(v).is_integer()):
+            raise TypeError(f"expected an integer, got {v!r:.40}")
+        return int(v)
+
     def ints(v: Any) -> list:
-        return v if type(v) is list and (not v or set(map(type, v)) == _INT) else [int(x) for x in v]
+        return v if type(v) is list and (not v or set(map(type, v)) == _INT) else [whole(x) for x in v]
 
     def free(v: Any) -> Any:
         return _plain(v) if v else v
 
-    return {"f64s": f64s, "float": float, "int": int, "strs": strs, "ints": ints, "map": free, "maps": free,
+    return {"f64s": f64s, "float": float, "int": whole, "strs": strs, "ints": ints, "map": free, "maps": free,
             "any": free}.get(t, lambda v: v)
 
 
@@ -522,7 +530,7 @@ def _encode_checked(kind_name: str, seq: int, stamp: float, source: str, fields:
     return out
 
 
-_PACK_SRC = {"f64s": "_p{i}(f[{n!r}])", "float": "float(f[{n!r}])", "int": "int(f[{n!r}])", "str": "f[{n!r}]",
+_PACK_SRC = {"f64s": "_p{i}(f[{n!r}])", "float": "float(f[{n!r}])", "int": "_p{i}(f[{n!r}])", "str": "f[{n!r}]",
              "bool": "f[{n!r}]"}
 
 
@@ -542,7 +550,7 @@ def _fast_encoders() -> dict[str, tuple[int, Any, Any]]:
         some = ["def build_some(seq, stamp, source, f):", "    g = f.get", "    used = 0"]
         for i, f in enumerate(kind.fields):
             src = _PACK_SRC.get(f.type)
-            if src is None or f.type == "f64s":
+            if src is None or f.type in ("f64s", "int"):
                 env[f"_p{i}"] = _packer_for(f)
                 src = "_p{i}(f[{n!r}])"
             items.append(f"{f.name!r}: " + src.format(i=i, n=f.name))

@@ -62,7 +62,10 @@ def test_f64s_round_trip_is_exact() -> None:
 
 
 @pytest.mark.parametrize("fields,words", [
-    ({"n": "one"}, "Ping: field 'n': invalid literal"),
+    ({"n": "one"}, "Ping: field 'n': expected an integer, got 'one'"),
+    ({"n": "7"}, "Ping: field 'n': expected an integer, got '7'"),      # int() took it for 7
+    ({"n": 7.9}, "Ping: field 'n': expected an integer, got 7.9"),      # int() took it for 7
+    ({"n": True}, "Ping: field 'n': expected an integer, got True"),    # int() took it for 1
     ({"n": None}, "Ping: field 'n':"),
     ({"n": 1, "data": {1, 2}}, "Ping: field 'data':"),
     ({"n": 2**70}, "Ping: Integer value out of range"),
@@ -71,3 +74,9 @@ def test_a_value_the_codec_cannot_encode_is_an_encode_error_naming_the_field(fie
     for encode in (codec.encode, codec.encode_message):
         with pytest.raises(codec.EncodeError, match=words.replace("(", r"\(")):
             encode("Ping", 1, 0.0, "me", fields)
+
+
+def test_whole_numbers_of_any_integer_kind_still_encode_as_ints() -> None:
+    for v in (7, np.int64(7), np.int32(7), 7.0, np.float64(7.0)):
+        msg = codec.decode("ping", codec.encode("Ping", 1, 0.0, "me", {"n": v}))
+        assert msg["n"] == 7 and type(msg["n"]) is int, v
