@@ -228,7 +228,7 @@ class ReactiveController(Controller):
         from gambol.suggest import did_you_mean
 
         op, name = str(command.get("op") or ""), str(command.get("name") or "")
-        ops = ["activate", "deactivate", "toggle", "select"]
+        ops = [*LIFECYCLE_OPS, "select"]
         if op not in ops:
             why = f"unknown op {op!r}{did_you_mean(op, ops)} (ops: {', '.join(ops)})"
         else:

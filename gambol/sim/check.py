@@ -24,6 +24,11 @@ SENSOR_NUMBERS = ("height", "hysteresis", "force")
 SENSOR_VECTORS = ("lo", "hi")
 
 
+def error_words(exc: BaseException) -> str:
+    """What an error says (a KeyError's str() would quote its message)."""
+    return str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+
+
 class ParamProblem(ValueError):
     """A bad sim param; ``path`` is where in the params it is (param name, then list indices / keys)."""
 
@@ -181,7 +186,7 @@ def check_world_setup(w: Any, watch: list, sensors: list, modifiers: list, at: t
         try:
             step()
         except (ValueError, KeyError, TypeError) as exc:
-            message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+            message = error_words(exc)
             label = {"sensors": "sensor", "modifiers": "modifier"}.get(param, param)
             raise ParamProblem((*at, param, i), f"{who}{label} {i + 1}: {message}") from None
 

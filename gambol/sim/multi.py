@@ -270,7 +270,7 @@ def check_entries(p: dict[str, Any]) -> None:
     initial pose, pushes, claims, watches, sensors and modifiers applied to its own World; the top-level pushes to
     the character they name; characters placed inside each other refused. Raises check.ParamProblem, its path
     where in the sim's params the value is (``("characters", 1, "initial_pose")``)."""
-    from .check import ParamProblem, check_claim_globs, check_world_setup
+    from .check import ParamProblem, check_claim_globs, check_world_setup, error_words
     from .poses import UnknownPoseError
 
     chars = p["characters"]
@@ -282,7 +282,7 @@ def check_entries(p: dict[str, Any]) -> None:
                         control_dt=1.0 / float(p["control_rate"]), ks_global=p["ks_global"], seed=p["seed"],
                         nan_policy=p["nan_policy"], initial_pose=p["initial_pose"], **{**p["world"], "settle": 0.0})
     except (ValueError, KeyError, TypeError) as exc:
-        message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+        message = error_words(exc)
         cid, key = getattr(exc, "gambol_character", ("", ""))
         if not cid:
             raise ParamProblem(("characters",), message) from None
@@ -306,7 +306,7 @@ def check_entries(p: dict[str, Any]) -> None:
         try:
             mw[cid]._schedule_push(0, {**push, "body": body})
         except (ValueError, KeyError, TypeError) as exc:
-            message = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
+            message = error_words(exc)
             raise ParamProblem(("pushes", k, "body"), f"push {k + 1}: character {cid}: {message}") from None
     for a, b, depth in _overlaps(mw):
         ea, eb = mw.entries[mw.order.index(a)], mw.entries[mw.order.index(b)]
