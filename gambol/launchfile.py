@@ -429,6 +429,48 @@ def _declaration_problem(cls: type) -> str:
             return f"{flag} must be True or False, got {getattr(cls, flag, None)!r}"
     if cls.TICKS and getattr(cls, "tick", None) is Node.tick:
         return "TICKS = True needs a tick() method (one control tick; False ends the run)"
+    return _hook_problem(cls)
+
+
+# The hooks a Python node overrides (gambol.node.Node) and how many arguments the runtime passes each.
+NODE_HOOKS = {"configure": 0, "activate": 0, "on_message": 2, "on_state": 1, "update": 1, "tick": 0,
+              "deactivate": 0, "shutdown": 0}
+# What a C++ node (cpp/include/gambol/node.hpp) or a ros2_control controller calls the same hooks: a Python node
+# with one of these and not the hook itself would never be called (a silent no-op).
+OTHER_API_HOOKS = {"on_configure": "configure", "on_activate": "activate", "on_deactivate": "deactivate",
+                   "on_shutdown": "shutdown", "on_cleanup": "shutdown", "on_init": "configure",
+                   "on_timer": "update", "on_update": "update", "on_tick": "tick", "on_msg": "on_message",
+                   "on_messages": "on_message", "on_states": "on_state"}
+
+
+def _hook_problem(cls: type) -> str:
+    """A hook overridden with a signature the runtime cannot call, or a method named like a hook (another API's
+    name, a near miss) where the hook itself is not overridden: either would fail or do nothing at run time."""
+    import difflib
+    import inspect
+
+    from gambol.node import Node
+
+    own = {name: value for klass in reversed(cls.__mro__) if klass not in Node.__mro__
+           for name, value in vars(klass).items()}
+    for hook, nargs in NODE_HOOKS.items():
+        fn = own.get(hook)
+        if fn is None or not callable(fn):
+            continue
+        try:
+            inspect.signature(fn).bind(None, *range(nargs))
+        except TypeError:
+            args = ", ".join(inspect.signature(getattr(Node, hook)).parameters)
+            return f"{hook}() must take ({args}): the runtime calls it with {nargs} argument(s) after self"
+        except ValueError:  # a callable without a signature (a builtin): nothing to check
+            continue
+    for name, value in own.items():
+        if name in NODE_HOOKS or name.startswith("__") or not callable(value):
+            continue
+        meant = OTHER_API_HOOKS.get(name) or next(iter(difflib.get_close_matches(name, NODE_HOOKS, 1, 0.85)), None)
+        if meant is not None and meant not in own:
+            return (f"method {name}() is not a hook of a Python node and would never be called: did you mean "
+                    f"{meant}()? (hooks: {', '.join(NODE_HOOKS)}; docs/nodes.md)")
     return ""
 
 

@@ -105,6 +105,15 @@ DECLS = [
     ("RATE = 1e9", "RATE must be None or a number of Hz"),
     ('LOCKSTEP = "no"', "LOCKSTEP must be True or False"),
     ("TICKS = True", "TICKS = True needs a tick() method"),
+    # hooks by another API's name or misspelt: never called, the node silently does nothing
+    ("def on_configure(self):\n        pass", "on_configure() is not a hook of a Python node and would never be "
+     "called: did you mean configure()?"),
+    ("def on_timer(self, now):\n        pass", "did you mean update()?"),
+    ("def on_stat(self, msg):\n        pass", "on_stat() is not a hook of a Python node"),
+    # a hook the runtime cannot call with its arguments (a TypeError at the first State, not at launch)
+    ("def on_state(self):\n        pass", "on_state() must take (self, msg): the runtime calls it with 1"),
+    ("def on_message(self, msg):\n        pass", "on_message() must take (self, topic, msg)"),
+    ("def update(self):\n        pass", "update() must take (self, now)"),
 ]
 
 
@@ -114,6 +123,27 @@ def test_bad_declarations_are_refused_naming_the_class(folder: Path, decl: str, 
     _mod(folder, name, f"class Mine(Node):\n    INPUTS = {{'state': True}}\n    {decl}\n")
     text = _refused(_graph(folder, name))
     assert f"{name}.py:2: " in text and words in text, text      # the class's file and line
+
+
+def test_hooks_that_are_fine_are_not_refused(folder: Path) -> None:
+    """A hook with defaults or *args, a helper named like no hook, and on_configure beside configure (a helper
+    it calls) pass."""
+    name = f"okhooks_{os.getpid()}"
+    _mod(folder, name, """
+class Mine(Node):
+    INPUTS = {"state": True}
+    def configure(self):
+        self.on_configure()
+    def on_configure(self):
+        pass
+    def on_state(self, msg, extra=None):
+        pass
+    def on_message(self, *args):
+        pass
+    def on_impact(self, msg):
+        pass
+""")
+    launchfile.load(_graph(folder, name))
 
 
 # -- 3. exec nodes ------------------------------------------------------------------------------------------
