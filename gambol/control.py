@@ -560,6 +560,7 @@ def controller_node(cls: type[Controller]) -> type[ControllerNode]:
             return ControllerRuntime(controller, self.id, active=p["active"], activation=p["activation"],
                                      claims=p["claims"])
 
+    _Node.CONTROLLER = cls  # type: ignore[attr-defined]  # (the launch check reads its hooks)
     _Node.__name__ = _Node.__qualname__ = f"{cls.__name__}Node"
     _Node.__module__ = cls.__module__
     return _Node

@@ -337,6 +337,10 @@ def _load_node(modname: str, where: str) -> tuple[type, dict[str, Any]]:
     problem = _declaration_problem(cls)
     if problem:
         raise LaunchError(f"{where}: node '{modname}': {_class_at(cls)}{problem}")
+    ctl = getattr(cls, "CONTROLLER", None)   # a controller_node(Controller class): its hooks too
+    problem = _controller_hook_problem(ctl) if isinstance(ctl, type) else ""
+    if problem:
+        raise LaunchError(f"{where}: node '{modname}': {_class_at(ctl)}{problem}")
     try:
         desc = cls.describe()
     except Exception as exc:  # noqa: BLE001 - a node class of the user's that cannot describe itself
@@ -443,34 +447,60 @@ OTHER_API_HOOKS = {"on_configure": "configure", "on_activate": "activate", "on_d
                    "on_messages": "on_message", "on_states": "on_state"}
 
 
+# The same for a Controller (gambol.control.Controller), which controller_node(cls) makes a node of.
+CONTROLLER_HOOKS = {"prepare": 0, "activate": 1, "start": 2, "step": 2, "deactivate": 1, "report": 0,
+                    "view_of": 1, "auto_condition": 1, "release": 1, "select": 3, "on_event": 2, "on_command": 2}
+OTHER_API_CONTROLLER_HOOKS = {"on_step": "step", "update": "step", "on_update": "step", "tick": "step",
+                              "on_state": "step", "on_activate": "activate", "on_deactivate": "deactivate",
+                              "configure": "prepare", "on_configure": "prepare", "on_message": "on_event"}
+
+
 def _hook_problem(cls: type) -> str:
+    from gambol.node import Node
+
+    return _hooks_problem(cls, Node, NODE_HOOKS, OTHER_API_HOOKS, "a Python node", "docs/nodes.md")
+
+
+def _controller_hook_problem(cls: type) -> str:
+    from gambol.control import Controller
+
+    if not issubclass(cls, Controller):
+        return ""
+    return _hooks_problem(cls, Controller, CONTROLLER_HOOKS, OTHER_API_CONTROLLER_HOOKS, "a Controller",
+                          "docs/controllers.md")
+
+
+def _hooks_problem(cls: type, base: type, hooks: dict[str, int], other: dict[str, str], what: str,
+                   doc: str) -> str:
     """A hook overridden with a signature the runtime cannot call, or a method named like a hook (another API's
     name, a near miss) where the hook itself is not overridden: either would fail or do nothing at run time."""
     import difflib
     import inspect
 
-    from gambol.node import Node
-
-    own = {name: value for klass in reversed(cls.__mro__) if klass not in Node.__mro__
+    # only what the user's classes define: gambol's own classes (the base, and subclasses with contracts of
+    # their own, as the reactive controllers' configure) define hooks and helpers, never mistakes
+    ours = [k for k in cls.__mro__ if k.__module__.split(".")[0] == "gambol" or k is object]
+    known = {name for k in ours for name in vars(k)}
+    own = {name: value for klass in reversed(cls.__mro__) if klass not in ours
            for name, value in vars(klass).items()}
-    for hook, nargs in NODE_HOOKS.items():
+    for hook, nargs in hooks.items():
         fn = own.get(hook)
         if fn is None or not callable(fn):
             continue
         try:
             inspect.signature(fn).bind(None, *range(nargs))
         except TypeError:
-            args = ", ".join(inspect.signature(getattr(Node, hook)).parameters)
+            args = ", ".join(inspect.signature(getattr(base, hook)).parameters)  # (the base's own names)
             return f"{hook}() must take ({args}): the runtime calls it with {nargs} argument(s) after self"
         except ValueError:  # a callable without a signature (a builtin): nothing to check
             continue
     for name, value in own.items():
-        if name in NODE_HOOKS or name.startswith("__") or not callable(value):
+        if name in hooks or name in known or name.startswith("__") or not callable(value):
             continue
-        meant = OTHER_API_HOOKS.get(name) or next(iter(difflib.get_close_matches(name, NODE_HOOKS, 1, 0.85)), None)
+        meant = other.get(name) or next(iter(difflib.get_close_matches(name, hooks, 1, 0.85)), None)
         if meant is not None and meant not in own:
-            return (f"method {name}() is not a hook of a Python node and would never be called: did you mean "
-                    f"{meant}()? (hooks: {', '.join(NODE_HOOKS)}; docs/nodes.md)")
+            return (f"method {name}() is not a hook of {what} and would never be called: did you mean "
+                    f"{meant}()? (hooks: {', '.join(hooks)}; {doc})")
     return ""
 
 

@@ -229,3 +229,31 @@ def test_a_failing_callback_is_one_line_and_the_graph_goes_on(tmp_path: Path, na
     assert words in node.get("error", ""), node                        # the report says what happened
     if name not in ("in-configure", "thread"):
         assert f"cb_{abs(hash(body)) % 10**8}.py:" in node["error"], node   # and where
+
+
+CTL_HEAD = "from gambol.control import Controller, controller_node\n"
+CTL_MISTAKES = [
+    ("def on_step(self, state, out):\n        pass", "on_step() is not a hook of a Controller and would never be "
+     "called: did you mean step()?"),
+    ("def update(self, state, out):\n        pass", "did you mean step()?"),
+    ("def step(self, state):\n        pass", "step() must take (self, state, out): the runtime calls it with 2"),
+    ("def activate(self):\n        pass", "activate() must take (self, reason)"),
+]
+
+
+@pytest.mark.parametrize("body,words", CTL_MISTAKES, ids=[w[:20] for _, w in CTL_MISTAKES])
+def test_a_controllers_misnamed_or_mistyped_hook_is_refused_at_launch(folder: Path, body: str, words: str) -> None:
+    """controller_node(Mine): the Controller's hooks are checked as a node's are, naming the Controller's line."""
+    name = f"ctlhook_{os.getpid()}_{abs(hash(body)) % 10**6}"
+    (folder / f"{name}.py").write_text(CTL_HEAD + f"class Mine(Controller):\n    name = 'mine'\n    {body}\n\n\n"
+                                       "NODE = controller_node(Mine)\n")
+    text = _refused(_graph(folder, name))
+    assert f"{name}.py:2: " in text and words in text, text
+
+
+def test_a_controller_with_a_helper_named_update_beside_step_passes(folder: Path) -> None:
+    name = f"ctlok_{os.getpid()}"
+    (folder / f"{name}.py").write_text(CTL_HEAD + "class Mine(Controller):\n    name = 'mine'\n"
+                                       "    def step(self, state, out):\n        self.update(state)\n"
+                                       "    def update(self, state):\n        pass\n\n\nNODE = controller_node(Mine)\n")
+    launchfile.load(_graph(folder, name))
