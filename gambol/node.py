@@ -48,6 +48,8 @@ SPIN_ENV = "GAMBOL_SPIN_US"
 # Lockstep: messages held for a later State (stamped at or after the current one's time) at most; an honest graph
 # holds a few per tick. The same limit in cpp/include/gambol/node.hpp (kPendingLimit).
 PENDING_LIMIT = 4096
+# A handshake still short of subscribers after this long says once what it waits for (a node slow to configure).
+HANDSHAKE_SAY_S = 2.0
 
 
 def spin_setting(config: dict[str, Any], default: float) -> float:
@@ -788,7 +790,8 @@ class Node:
         expect = self.config.get("expect") or {}
         short = self.wait_subscribers(expect, float(self.config.get("handshake_timeout_s", 20.0)))
         if short:
-            self.log.warning("handshake timed out; subscribers missing per topic: %s", short)
+            self.log.warning("handshake timed out; subscribers missing per topic: %s%s", short,
+                             self._awaited(short))
         self._status = "active"
         self._hb_period = hb_period
         self._peer_timeout = float(self.config.get("peer_timeout_s", 1.0))
@@ -863,11 +866,16 @@ class Node:
         watch = GraphWatch(self.run_dir) if self.config.get("run_dir") else None
         told: set[str] = set()
         waiting_for = expect
+        say_at = time.monotonic() + HANDSHAKE_SAY_S
         while True:
             left = deadline - time.monotonic()
             short = self.bus.wait_subscribers(waiting_for, max(0.0, min(0.25, left)))
             if not short or left <= 0:
                 return short
+            if say_at and time.monotonic() >= say_at:  # a long wait says once what it waits for, and how long
+                say_at = 0.0
+                self.log.info("handshake: still waiting for subscribers %s%s; up to %.0f s more "
+                              "(handshake_timeout_s)", short, self._awaited(short, watch), max(0.0, left))
             if watch is not None:
                 # a peer that ended before subscribing (its configure failed) never will: not waited for (from
                 # the whole `expect` each time: the ended ones are subtracted once)
@@ -877,6 +885,14 @@ class Node:
                 told |= set(gone)
             if parent_gone():
                 end_by_sigterm()
+
+    def _awaited(self, short: dict[str, int], watch: GraphWatch | None = None) -> str:
+        """`` (subscribers expected from: a, b)``: the graph's live nodes that subscribe to the topics a handshake
+        is short of (the ones not there yet are among them), or nothing where the run has no graph.json."""
+        if watch is None:
+            watch = GraphWatch(self.run_dir) if self.config.get("run_dir") else None
+        names = watch.subscribers_of(short, self.config.get("bind")) if watch is not None else []
+        return f" (subscribers expected from: {', '.join(names)})" if names else ""
 
     def place_main_thread(self) -> None:
         """Run this node's main thread on the CPUs of config key ``cpus`` (the launch file's, or the lockstep

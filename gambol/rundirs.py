@@ -11,6 +11,7 @@ import json
 import math
 import os
 import shutil
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -131,6 +132,20 @@ class GraphWatch:
                 rc = node.get("exit_code")
                 out[nid] = Ended(node["status"] == "failed", rc if isinstance(rc, int) else None)
         return out
+
+    def subscribers_of(self, topics: Iterable[str], endpoint: str | None) -> list[str]:
+        """The nodes of the graph that subscribe to any of ``topics`` from the node bound at ``endpoint`` and have
+        not ended (who a handshake that is short of subscribers may be waiting for), sorted."""
+        ended = self.ended()
+        want = set(topics)
+        out = set()
+        for nid, node in self._nodes_now().items():
+            subs = node.get("subscribes")
+            if nid in ended or not isinstance(subs, dict):
+                continue
+            if any(t in want and isinstance(eps, list) and endpoint in eps for t, eps in subs.items()):
+                out.add(nid)
+        return sorted(out)
 
     def expected_now(self, expect: dict[str, int], endpoint: str | None) -> tuple[dict[str, int], dict[str, str]]:
         """``expect`` (subscribers per topic of the node bound at ``endpoint``) less the subscriptions of nodes

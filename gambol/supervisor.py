@@ -549,7 +549,7 @@ class Supervisor:
     def _progress(self) -> None:
         """A status line every few seconds on long runs: sim time, speed, nodes."""
         wall = time.monotonic() - self.started_wall
-        total = f"/{self.duration:.0f}" if self.duration else ""
+        total = f"/{self.duration:g}" if self.duration else ""
         running = sum(c.status == "running" for c in self.children.values())
         self._say(f"[supervisor] t={self.sim_time:.1f}{total} s simulated in {wall:.0f} s wall "
                   f"({self.sim_time / wall:.2f}x), {running}/{len(self.children)} nodes running")

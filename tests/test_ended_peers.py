@@ -162,3 +162,41 @@ def test_the_handshake_subtracts_an_ended_subscriber_once_however_long_it_waits(
     assert len(asked) >= 3, asked
     assert asked[0] == {"state": 2} and all(a == {"state": 1} for a in asked[1:]), asked
     assert short == {"state": 1}
+
+
+SLOW_NODE = '''
+import time
+from gambol.node import QUEUED, Node
+class Slow(Node):
+    INPUTS = {"state": True}
+    OUTPUTS = {"targets": QUEUED}
+    def configure(self):
+        time.sleep(60)   # a configure that takes long (a big file to read, a model to build)
+'''
+
+
+def test_a_long_handshake_names_the_node_it_waits_for(tmp_path: Path) -> None:
+    """A node slow to configure holds the sim's handshake: the sim says after a while whom it waits for (the
+    graph's nodes that subscribe to what is missing) and how long it will, and names them again at the timeout,
+    instead of only counting missing subscribers per topic."""
+    name = f"slowcfg_{os.getpid()}"
+    (tmp_path / f"{name}.py").write_text(SLOW_NODE)
+    lf = tmp_path / "graph.yaml"
+    lf.write_text(textwrap.dedent(f"""\
+        name: slow
+        duration: 0.2
+        handshake_timeout_s: 4
+        lockstep_timeout_s: 0.5
+        nodes:
+          - id: sim
+            node: sim
+            params: {{scene: flat}}
+          - id: ctl
+            node: {name}
+        """))
+    r, _report = _launch(tmp_path, lf)
+    out = r.stdout + r.stderr
+    assert "handshake: still waiting for subscribers" in out and "(subscribers expected from: ctl)" in out, out
+    assert "up to " in out and "s more (handshake_timeout_s)" in out, out
+    timed_out = [ln for ln in out.splitlines() if "handshake timed out" in ln]
+    assert timed_out and "(subscribers expected from: ctl)" in timed_out[0], out
