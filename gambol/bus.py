@@ -14,7 +14,7 @@ import logging
 import os
 import select
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -197,6 +197,7 @@ class Bus:
         strict_kinds: bool = False,
         namespace: str = "",
         publishes: Iterable[str] | None = None,
+        sink: Callable[[str, bytes, dict[str, Any]], None] | None = None,
     ) -> None:
         self.node_id = node_id
         # bound to one character (docs/multi.md): the node says `state`, `targets`, ...; on the wire (and in
@@ -211,6 +212,7 @@ class Bus:
             self.ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, int(cpu))
         self.policies = {**DEFAULT_POLICIES, **(policies or {})}
         self.strict_kinds = strict_kinds
+        self.sink = sink  # (topic, payload, message) of every accepted message: the recorder's log
         self.stats: dict[str, TopicStats] = {}
         self._seq: dict[str, int] = {}
         self._last_payload: dict[str, bytes] = {}
@@ -712,6 +714,8 @@ class Bus:
         if not self._track(st, (src, topic), seq):
             return None
         st.received += 1
+        if self.sink is not None:
+            self.sink(topic, frames[1], msg)
         return topic, msg
 
     def _track_dropped(self, st: TopicStats, topic: str, head: tuple[str, int] | None) -> None:

@@ -188,7 +188,8 @@ class InProcessSupervisor(Supervisor):
         policies = node.bus_policies()
         return LocalBus(self.hub, node.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=policies,
                         peers=cfg.get("peers") or {}, strict_kinds=True, external_subscribers=node.id in self.served,
-                        namespace=str(cfg.get("character") or ""), publishes=node.bus_publishes(policies))
+                        namespace=str(cfg.get("character") or ""), publishes=node.bus_publishes(policies),
+                        sink=node.bus_sink())
 
     def _stop_all(self, bus: Bus, grace_s: float = 5.0) -> None:
         super()._stop_all(bus, grace_s)

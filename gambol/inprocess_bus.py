@@ -234,10 +234,11 @@ class LocalBus(Bus):
     def __init__(self, hub: Hub, node_id: str, bind: str | None, subscribe: dict[str, list[str]] | None = None, *,
                  policies: dict[str, str] | None = None, peers: dict[str, str] | None = None,
                  strict_kinds: bool = False, external_subscribers: bool = False, namespace: str = "",
-                 publishes: Iterable[str] | None = None) -> None:
+                 publishes: Iterable[str] | None = None,
+                 sink: Callable[[str, bytes, dict[str, Any]], None] | None = None) -> None:
         """``external_subscribers``: a node that is a process subscribes to this one (bind a real XPUB too).
         ``namespace``: bound to one character, as Bus (its topics by their plain names; docs/multi.md).
-        ``publishes``: as Bus (the subscriptions its real XPUB accepts)."""
+        ``publishes``: as Bus (the subscriptions its real XPUB accepts). ``sink``: as Bus's."""
         self.hub = hub
         self.node_id = node_id
         self._bind_namespace(namespace)
@@ -245,6 +246,7 @@ class LocalBus(Bus):
             policies = {self._wire.get(t, t): p for t, p in policies.items()}
         self.policies = {**_default_policies(), **(policies or {})}
         self.strict_kinds = strict_kinds
+        self.sink = sink  # as Bus's (the recorder's log): every accepted message, in process too
         self.stats: dict[str, TopicStats] = {}
         self._seq: dict[str, int] = {}
         self._last_payload: dict[str, bytes] = {}

@@ -514,6 +514,11 @@ class Node:
         cfg = self.config
         return {*self.OUTPUTS, *policies, *(cfg.get("publishes") or ()), *(cfg.get("expect") or {})}
 
+    def bus_sink(self) -> Callable[[str, bytes, dict[str, Any]], None] | None:
+        """A callable handed (topic, payload, message) of every message its bus accepts (the recorder's log),
+        whichever bus the node runs on (a process's Bus, an in-process LocalBus), or None."""
+        return None
+
     def _make_bus(self) -> Bus:
         cfg = self.config
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None

@@ -20,20 +20,6 @@ from gambol.recording import LogWriter
 HEADER_KEYS = ("executable", "params", "publishes", "policies", "lockstep")
 
 
-class RecordingBus(Bus):
-    """A Bus that hands every accepted message's raw payload to ``sink`` before it is decoded for the node."""
-
-    def __init__(self, *args: Any, sink: Any, **kw: Any) -> None:
-        self.sink = sink
-        super().__init__(*args, **kw)
-
-    def _accept(self, frames: list[bytes], now: float):
-        got = super()._accept(frames, now)
-        if got is not None:
-            self.sink(got[0], frames[1], got[1])
-        return got
-
-
 class Recorder(Node):
     """Logs every subscribed topic to a file (raw payloads, wall time, stamps, a seekable index)."""
 
@@ -77,12 +63,16 @@ class Recorder(Node):
     def _make_bus(self) -> Bus:
         cfg = self.config
         curve = CurveConfig.from_dict(cfg["curve"]) if cfg.get("curve") else None
-        subscribe = cfg.get("subscribe") or {}
-        # Queued on the receiving side for every topic: a latest-value receiver would discard superseded states.
-        policies = {t: QUEUED for t in subscribe}
         # peers: a message is logged under its real sender (a forged source is counted and dropped, not logged)
-        return RecordingBus(self.id, cfg.get("bind"), subscribe, policies=policies, curve=curve, sink=self._record,
-                            peers=cfg.get("peers") or {})
+        return Bus(self.id, cfg.get("bind"), cfg.get("subscribe") or {}, policies=self.bus_policies(), curve=curve,
+                   sink=self._record, peers=cfg.get("peers") or {})
+
+    def bus_policies(self) -> dict[str, str]:
+        # Queued on the receiving side for every topic: a latest-value receiver would discard superseded states.
+        return {t: QUEUED for t in self.config.get("subscribe") or {}}
+
+    def bus_sink(self) -> Any:
+        return self._record   # in process (gambol.inprocess) as in a process: every accepted message logged
 
     def _record(self, topic: str, payload: bytes, msg: dict[str, Any]) -> None:
         if self.writer.closed:

@@ -3,8 +3,8 @@ the subscribed topics, byte for byte, into a seekable log) to the node runtime. 
 
 from __future__ import annotations
 
-from gambol.recorder import Recorder, RecordingBus
+from gambol.recorder import Recorder
 
-__all__ = ["Recorder", "RecordingBus", "NODE"]
+__all__ = ["Recorder", "NODE"]
 
 NODE = Recorder

@@ -157,3 +157,30 @@ def test_a_killed_recorder_leaves_a_log_readable_to_its_last_complete_record(lau
     assert len(recs) >= 20
     seqs = [rec.decode()["seq"] for rec in recs]
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # every state up to the kill, none lost
+
+
+def test_in_process_record_logs_what_the_graph_logs(tmp_path: Path) -> None:
+    """`--in-process --record`: the recorder on the in-process bus logs every message (it wrote a header and
+    no record: its bus was swapped for a LocalBus without the log's sink), the States byte for byte those of
+    the multi-process graph's log in lockstep, and the run report says how many it wrote."""
+    logs, reports = {}, {}
+    for mode in ("graph", "in_process"):
+        logs[mode], reports[mode] = tmp_path / f"{mode}.log", tmp_path / f"{mode}.json"
+        r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", "walk2d", "--headless", "--lockstep",
+                            "--duration", "0.5", "--quiet", "--record", str(logs[mode]), "--report",
+                            str(reports[mode]), *(["--in-process"] if mode == "in_process" else [])],
+                           capture_output=True, text=True, timeout=300, cwd=ROOT,
+                           env={**os.environ, "MUJOCO_GL": "egl"})
+        assert r.returncode == 0, r.stdout + r.stderr
+
+    def states(path: Path) -> list[bytes]:
+        with LogReader(path) as reader:
+            return [rec.payload for rec in reader.records(topics=["state"])]
+
+    got, want = states(logs["in_process"]), states(logs["graph"])
+    assert len(want) == 51 and got == want
+    with LogReader(logs["in_process"]) as reader:
+        topics = Counter(rec.topic for rec in reader.records())
+    assert topics["targets"] == 51 and topics["events"] > 0, topics
+    rec = json.loads(reports["in_process"].read_text())["node_reports"]["recorder"]
+    assert rec["records"] == sum(topics.values()) and rec["topics"]["state"]["written"] == 51, rec
