@@ -442,6 +442,40 @@ def sim_node(header: dict[str, Any]) -> tuple[str, dict[str, Any]] | None:
     return None
 
 
+def log_character(header: dict[str, Any], character: str | None, path: str | Path, what: str,
+                  option: str = "--character") -> tuple[str, str, dict[str, Any]]:
+    """Whose States a log reader takes: (sim node id, the State's topic, the sim params that build that
+    character's model). One character: the log's sim (``character`` may name another sim node of the log).
+    Several (`sim.characters`, docs/multi.md): ``character`` is one of their ids, its States are on
+    ``ID/state`` and its model is the entry's character; without it, an error listing them (``what``: what is
+    made of one character, e.g. "BVH file")."""
+    from gambol.suggest import did_you_mean
+
+    nodes = header.get("nodes") or {}
+    found = sim_node(header)
+    if character is not None and character in nodes and (found is None or character != found[0]):
+        return character, "state", dict(nodes[character].get("params") or {})   # another sim node of the log
+    if found is None:
+        raise ValueError(f"{path}: the log header names no simulation node (id 'sim')"
+                         + (f"; give {option}" if option else ""))
+    sim_id, params = found
+    entries = [c for c in params.get("characters") or [] if isinstance(c, dict) and c.get("id")]
+    if not entries:
+        if character is not None and character != sim_id:
+            raise ValueError(f"{path}: no node {character!r} in the log (nodes: {', '.join(nodes) or '-'})")
+        return sim_id, "state", params
+    ids = [str(c["id"]) for c in entries]
+    if character is None or character == sim_id:
+        raise ValueError(f"{path}: the log has {len(ids)} characters ({', '.join(ids)}): give {option} "
+                         f"{ids[0]} (one character per {what})")
+    if character not in ids:
+        raise ValueError(f"{path}: no character {character!r} in the log{did_you_mean(character, ids)} "
+                         f"(characters: {', '.join(ids)})")
+    entry = entries[ids.index(character)]
+    own = {k: entry[k] for k in ("character", "initial_pose") if entry.get(k) is not None}
+    return sim_id, f"{character}/state", {**{k: v for k, v in params.items() if k != "characters"}, **own}
+
+
 # =================================================================================================
 # the recorder in a graph (`gambol launch --record`)
 # =================================================================================================

@@ -20,13 +20,19 @@ FALL_FRACTION = 0.6  # SPEC: `fall` when the pelvis drops below 60 % of its stan
 
 
 def load_series(log_path: str | Path, joints: list[str] | None = None, root: str | None = None,
-                start: float | None = None, end: float | None = None) -> dict[str, Any]:
-    """Time series from a log: t, q/target per joint (rad), com (n, 3), root height, standing height, events."""
-    from gambol.recording import LogReader, sim_node
+                start: float | None = None, end: float | None = None,
+                character: str | None = None) -> dict[str, Any]:
+    """Time series from a log: t, q/target per joint (rad), com (n, 3), root height, standing height, events.
+    ``character``: of a log of several characters, whose (its id); else the sim node's (default: the log's)."""
+    from gambol.recording import LogReader, log_character, sim_node
 
     with LogReader(log_path) as reader:
-        found = sim_node(reader.header)
-        sim_id = found[0] if found else None
+        sim_id: str | None = None
+        topic = "state"
+        if character is not None or sim_node(reader.header) is not None:  # (else any State of the log)
+            sim_id, topic, _params = log_character(reader.header, character, log_path, "plot")
+        # one character of several: its own events (the sim's that name it, its nodes'), and the scene's
+        others = _other_characters_nodes(reader.header, topic.split("/")[0]) if topic != "state" else None
         t: list[float] = []
         q: list[np.ndarray] = []
         target: list[np.ndarray] = []
@@ -37,9 +43,11 @@ def load_series(log_path: str | Path, joints: list[str] | None = None, root: str
         standing = 0.0
         root_idx: int | None = None
         root_name = root
-        for rec in reader.records(topics=["state", "events"], start=start, end=end):
+        for rec in reader.records(topics=[topic, "events"], start=start, end=end):
             msg = rec.decode()
             if rec.topic == "events":
+                if others is not None and (msg["source"] in others[0] or msg["data"].get("character") in others[1]):
+                    continue
                 events.append({"t": msg["t"], "kind": msg["event"], "source": msg["source"], **msg["data"]})
                 continue
             if sim_id is not None and msg["source"] != sim_id:
@@ -131,6 +139,18 @@ def plot_series(series: dict[str, Any], out: str | Path, *, event_kinds: list[st
     return {"out": str(out), "states": len(t), "events_shown": len(shown), "joints": joints}
 
 
+def _other_characters_nodes(header: dict[str, Any], cid: str) -> tuple[set[str], set[str]]:
+    """(the nodes bound to another character: what they publish is that character's, the other characters' ids)
+    of a log of several characters."""
+    nodes = header.get("nodes") or {}
+    ids = {str(t).split("/")[0] for info in nodes.values() for t in info.get("publishes") or [] if "/" in str(t)}
+    ids.discard(cid)
+    bound = {nid for nid, info in nodes.items()
+             if any(str(t).split("/")[0] in ids for t in info.get("publishes") or [] if "/" in str(t))
+             and not any(str(t).startswith(cid + "/") for t in info.get("publishes") or [])}
+    return bound, ids
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", help="a log written by 'gambol launch --record'")
     p.add_argument("--out", required=True, help="the PNG to write")
@@ -141,6 +161,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start", type=float, help="first simulated second")
     p.add_argument("--end", type=float, help="last simulated second")
     p.add_argument("--dpi", type=int, default=110)
+    p.add_argument("--character", help="of a log of several characters (sim.characters), the id of the one to plot")
 
 
 MAX_DPI = 1000  # the figure is about 10 x 12 inches: 1000 dpi is a 10000 x 12000 pixel picture
@@ -191,9 +212,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_args(args)
         out = check_out(args.out)
-        series = load_series(args.log, args.joints, args.root, args.start, args.end)
+        series = load_series(args.log, args.joints, args.root, args.start, args.end, args.character)
         check_events(args.events, series)
-        title = f"{Path(args.log).name}: {series['t'][0]:.2f}-{series['t'][-1]:.2f} s"
+        title = (f"{Path(args.log).name}{' (' + args.character + ')' if args.character else ''}: "
+                 f"{series['t'][0]:.2f}-{series['t'][-1]:.2f} s")
         res = plot_series(series, out, event_kinds=args.events, title=title, dpi=args.dpi)
     except (OSError, ValueError, LogError) as exc:
         print(f"gambol plot: {exc}", file=sys.stderr)

@@ -76,6 +76,42 @@ def world_from_sim_params(params: dict[str, Any]):
     return world
 
 
+# several characters (docs/multi.md): each drawn in its own colour, so the pair can be told apart
+CHARACTER_COLORS = ((0.85, 0.25, 0.2), (0.2, 0.4, 0.9), (0.2, 0.75, 0.3), (0.9, 0.75, 0.2))
+CHARACTER_COLOR_NAMES = ("red", "blue", "green", "gold")
+
+
+def scene_of_characters(params: dict[str, Any], tint: bool = True) -> tuple[Any, list[str]]:
+    """The scene of a sim with several characters (`sim.characters`) as the sim builds it, each character placed
+    in its start pose: a PosedModel viewed as the first character (its joint groups, its root), and the ids in
+    order. ``tint``: each character's geoms in its colour of CHARACTER_COLORS (this copy of the model only)."""
+    from gambol.sim.model import CharacterModel, PosedModel
+    from gambol.sim.multi import build_scene, parse_characters
+
+    entries = parse_characters(params.get("characters"))
+    build = build_scene(params.get("scene", "flat"), entries, 1.0 / float(params.get("physics_rate", 500.0)))
+    ids = [e.id for e in entries]
+    posed = None
+    for e in entries:
+        cm = CharacterModel(shared=build, character_id=e.id)
+        pose = e.initial_pose or params.get("initial_pose")
+        angles = cm.pose_angles(pose) if pose else None
+        if posed is None:
+            posed = PosedModel(cm, angles)
+        else:
+            cm.stand_qpos(posed.data, angles or {})
+    assert posed is not None
+    if tint:
+        m = posed.model
+        for i, cid in enumerate(ids):
+            bodies = {int(posed.character_model.body_id(b)) for b in build.comps[cid].character_bodies}
+            for g in range(m.ngeom):
+                if int(m.geom_bodyid[g]) in bodies and m.geom_rgba[g, 3] > 0:
+                    m.geom_matid[g] = -1
+                    m.geom_rgba[g, :3] = CHARACTER_COLORS[i % len(CHARACTER_COLORS)]
+    return posed, ids
+
+
 class StatePoser:
     """Writes a `State` message into an ``MjData``: joint angles by name, free bodies from their poses."""
 
@@ -175,19 +211,28 @@ class Framer:
     """Poses a model from states and draws frames with a tracking (or fixed, or named) camera."""
 
     def __init__(self, world: Any, width: int, height: int, camera: CameraSpec | None = None,
-                 nice: bool = False) -> None:
+                 nice: bool = False, characters: list[str] | None = None) -> None:
+        """``characters``: the ids of a scene of several (scene_of_characters; frames then take a State per
+        character, and the tracking camera follows the middle of their roots)."""
         mujoco = self.mj = _mujoco()
         self.world = world
         self.model = world.model
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = world.data.qpos
         self.poser = StatePoser(self.model)
+        self.posers = {c: StatePoser(self.model, prefix=f"{c}/") for c in characters or []}
         self.renderer = make_renderer(self.model, width, height, nice=nice)
         self.spec = camera or CameraSpec()
         self.root_id = int(world.root_id)
+        self.root_ids = [self.root_id]
+        if characters:   # the first character's root is `red/Pelvis`: the others' are named alike
+            own = self.model.body(self.root_id).name.split("/", 1)[-1]
+            self.root_ids = [int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"{c}/{own}"))
+                             for c in characters]
+            self.root_ids = [r for r in self.root_ids if r >= 0] or [self.root_id]
         self.cam: Any  # an MjvCamera (track, fixed) or a model camera id
         mujoco.mj_kinematics(self.model, self.data)
-        start = self.data.xpos[self.root_id].copy()
+        start = self._roots()
         self._lookat_z = self.spec.height if self.spec.height is not None else 0.85 * float(start[2])
         if self.spec.mode in ("track", "fixed"):
             cam = mujoco.MjvCamera()
@@ -204,12 +249,23 @@ class Framer:
                                  f"(cameras: {', '.join(names) or 'none'})")
             self.cam = cid
 
+    def _roots(self) -> np.ndarray:
+        return np.mean([self.data.xpos[r] for r in self.root_ids], axis=0)
+
     def frame(self, state: dict[str, Any] | None) -> np.ndarray:
-        """An RGB frame (height, width, 3) of ``state`` (None: the model as it is)."""
-        if state is not None:
+        """An RGB frame (height, width, 3) of ``state`` (None: the model as it is); with several characters,
+        ``state`` maps each id to its State (one missing: drawn where it was)."""
+        if state is not None and self.posers:
+            for cid, st in state.items():
+                self.posers[cid].apply(self.data, st, kinematics=False)
+            mj = self.mj
+            mj.mj_kinematics(self.model, self.data)
+            mj.mj_comPos(self.model, self.data)
+            mj.mj_camlight(self.model, self.data)
+        elif state is not None:
             self.poser.apply(self.data, state)
         if self.spec.mode == "track":
-            root = self.data.xpos[self.root_id]
+            root = self._roots()
             self.cam.lookat[:] = [root[0], root[1], self._lookat_z]  # height fixed: no bobbing with the hips
         self.renderer.update_scene(self.data, camera=self.cam)
         return self.renderer.render()
@@ -222,12 +278,13 @@ class Framer:
 # frames of a log
 # =================================================================================================
 def state_index(reader: Any, source: str | None = None, start: float | None = None,
-                end: float | None = None) -> list[tuple[float, int]]:
-    """(sim time, byte offset) of every `state` record from ``source`` (None: any) in [start, end]."""
+                end: float | None = None, topic: str = "state") -> list[tuple[float, int]]:
+    """(sim time, byte offset) of every State record on ``topic`` (``red/state``: one character of several)
+    from ``source`` (None: any) in [start, end]."""
     from gambol.recording import source_of
 
     out = []
-    for rec in reader.records(topics=["state"], start=start, end=end):
+    for rec in reader.records(topics=[topic], start=start, end=end):
         if source is None or source_of(rec.payload) == source:
             out.append((rec.stamp, rec.offset))
     return out
@@ -293,6 +350,14 @@ def states_for_frames(reader: Any, states: list[tuple[float, int]], times: np.nd
         yield cached[1]
 
 
+def _frames_of_characters(reader: Any, index: dict[str, list[tuple[float, int]]],
+                          times: np.ndarray) -> Iterator[dict[str, dict[str, Any]]]:
+    """Per frame time, each character's State at or just before it (a character without States: left out)."""
+    streams = {c: states_for_frames(reader, st, times) for c, st in index.items() if st}
+    for _ in range(len(times)):
+        yield {c: next(it) for c, it in streams.items()}
+
+
 class Progress:
     """frames done/total with an ETA on stderr: one updating line on a terminal, a line per 10 % otherwise."""
 
@@ -343,14 +408,24 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
             raise ValueError(f"{log_path}: the log header names no simulation node (id 'sim'): cannot rebuild "
                              "the scene")
         sim_id, params = found
-        states = state_index(reader, sim_id, start, end)
+        ids: list[str] = []
+        if params.get("characters"):   # several characters: the whole scene, each posed from its own State
+            world, ids = scene_of_characters(params)
+            index = {c: state_index(reader, sim_id, start, end, f"{c}/state") for c in ids}
+            states = index[ids[0]]
+        else:
+            states = state_index(reader, sim_id, start, end)
         if not states:
             raise ValueError(f"{log_path}: no state messages from '{sim_id}'"
                              + (f" between {start} and {end} s" if start is not None or end is not None else ""))
         times = frame_times(states, fps, start, end)
-        world = world_from_sim_params(params)
+        if ids:
+            frames: Iterator[Any] = _frames_of_characters(reader, index, times)
+        else:
+            world = world_from_sim_params(params)
+            frames = states_for_frames(reader, states, times)
         try:
-            framer = Framer(world, width, height, camera, nice=nice)
+            framer = Framer(world, width, height, camera, nice=nice, characters=ids)
         except mujoco.FatalError as exc:  # the GL of this machine takes less than MAX_SIZE
             raise ValueError(f"--width/--height {width}x{height}: MuJoCo cannot make an offscreen buffer that "
                              f"large here ({exc}); give a smaller size") from None
@@ -362,7 +437,7 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
         t0 = time.monotonic()
         render_s = 0.0
         try:
-            for i, st in enumerate(states_for_frames(reader, states, times)):
+            for i, st in enumerate(frames):
                 r0 = time.monotonic()
                 img = framer.frame(st)
                 render_s += time.monotonic() - r0

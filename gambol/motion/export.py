@@ -127,7 +127,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30, at most 1000)")
     p.add_argument("--from", dest="start", type=float, help="first simulated second")
     p.add_argument("--to", dest="end", type=float, help="last simulated second")
-    p.add_argument("--character", help="id of the sim node whose character to export (default: the log's 'sim')")
+    p.add_argument("--character", help="of a log of several characters (sim.characters), the id of the one to "
+                   "export (red); else the id of the sim node whose character to export (default: the log's 'sim')")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
 
 

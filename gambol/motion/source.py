@@ -37,29 +37,21 @@ class LogFrames:
 
 def open_log(path: str | Path, *, fps: float = 30.0, start: float | None = None, end: float | None = None,
              character: str | None = None, with_events: bool = False) -> LogFrames:
-    """The frames to export. ``character``: the id of the sim node whose character to take (default: the
-    log's simulation node, id ``sim``)."""
+    """The frames to export. ``character``: of a log of several characters, the one to take (its id, `red`);
+    else the id of the sim node whose character to take (default: the log's simulation node, id ``sim``)."""
     from gambol.media.render import check_fps, check_span, frame_times, state_index
-    from gambol.recording import LogReader, sim_node
+    from gambol.recording import LogReader, log_character
     from gambol.sim.model import CharacterModel
 
     check_fps(fps)
     check_span(start, end, "--from", "--to")
     reader = LogReader(path)
     try:
-        nodes = reader.header.get("nodes") or {}
-        if character is not None:
-            if character not in nodes:
-                raise ValueError(f"{path}: no node {character!r} in the log (nodes: {', '.join(nodes) or '-'})")
-            sim_id, params = character, dict(nodes[character].get("params") or {})
-        else:
-            found = sim_node(reader.header)
-            if found is None:
-                raise ValueError(f"{path}: the log header names no simulation node (id 'sim'); give --character")
-            sim_id, params = found
-        states = state_index(reader, sim_id, start, end)
+        sim_id, topic, params = log_character(reader.header, character, path, "export")
+        states = state_index(reader, sim_id, start, end, topic)
         if not states:
-            raise ValueError(f"{path}: no state messages from {sim_id!r}"
+            whose = f"{sim_id!r}" + (f" on {topic}" if topic != "state" else "")
+            raise ValueError(f"{path}: no state messages from {whose}"
                              + (f" between {start} and {end} s" if start is not None or end is not None else ""))
         times = frame_times(states, fps, start, end)
         cm = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"),

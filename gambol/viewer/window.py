@@ -20,6 +20,7 @@ import time
 from collections import Counter, deque
 from typing import Any
 
+from gambol.media.render import CHARACTER_COLOR_NAMES
 from gambol.node import Node
 from gambol.viewer.cheatsheet import cheat_sheet
 from gambol.viewer.controls import Controls
@@ -29,8 +30,6 @@ _MODEL_PARAMS = ("scene", "character", "initial_pose", "physics_rate", "control_
                  "characters")
 
 
-COLORS = ((0.85, 0.25, 0.2), (0.2, 0.4, 0.9), (0.2, 0.75, 0.3), (0.9, 0.75, 0.2))   # several characters
-COLOR_NAMES = ("red", "blue", "green", "gold")
 
 
 def has_display() -> bool:
@@ -104,38 +103,12 @@ class ViewerWindow(Node):
         self._open_window()
 
     def _configure_multi(self, chars: list[dict[str, Any]]) -> None:
-        """The scene with every character, each placed in its start pose; `self.world` is the first one's view
-        (joint groups, camera). Its States come on CHARACTER/state (the viewer's `characters` param wires them)."""
-        from gambol.sim.model import CharacterModel, PosedModel
-        from gambol.sim.multi import build_scene, parse_characters
+        """The scene with every character, each placed in its start pose and in its own colour; `self.world` is
+        the first one's view (joint groups, camera). Its States come on CHARACTER/state (the viewer's
+        `characters` param wires them)."""
+        from gambol.media.render import scene_of_characters
 
-        params = self._model_params()
-        entries = parse_characters(chars)
-        build = build_scene(params.get("scene", "flat"), entries, 1.0 / float(params.get("physics_rate", 500.0)))
-        self.characters = [e.id for e in entries]
-        posed = None
-        for e in entries:
-            cm = CharacterModel(shared=build, character_id=e.id)
-            pose = e.initial_pose or params.get("initial_pose")
-            angles = cm.pose_angles(pose) if pose else None
-            if posed is None:
-                posed = PosedModel(cm, angles)
-            else:
-                cm.stand_qpos(posed.data, angles or {})
-        self.world = posed
-        self._tint(build)
-
-    def _tint(self, build: Any) -> None:
-        """Each character in its own colour (the viewer's copy of the model only), so the pair can be told
-        apart; the overlay names the colours."""
-        m = self.world.model
-        for i, cid in enumerate(self.characters):
-            ids = {int(mujoco_id) for mujoco_id in (self.world.character_model.body_id(b)
-                                                    for b in build.comps[cid].character_bodies)}
-            for g in range(m.ngeom):
-                if int(m.geom_bodyid[g]) in ids and m.geom_rgba[g, 3] > 0:
-                    m.geom_matid[g] = -1
-                    m.geom_rgba[g, :3] = COLORS[i % len(COLORS)]
+        self.world, self.characters = scene_of_characters(self._model_params())
 
     def _joint_groups(self) -> dict[str, list[str]]:
         """Joint groups for the overlay: the character's `limb:` of each joint (one group per joint if none)."""
@@ -310,7 +283,8 @@ class ViewerWindow(Node):
                 cst = self.latest_by.get(c)
                 if cst is not None:
                     left, right = self.character_overlay(cst, with_time=i == 0)
-                    cols.append((f"[{c}]\n{left}", f"{COLOR_NAMES[i % len(COLORS)]}\n{right}"))
+                    color = CHARACTER_COLOR_NAMES[i % len(CHARACTER_COLOR_NAMES)]
+                    cols.append((f"[{c}]\n{left}", f"{color}\n{right}"))
             if cols:
                 out.append((mujoco.mjtGridPos.mjGRID_TOPLEFT, cols[0] if len(cols) < 3 else
                             ("\n".join(c[0] for c in cols[::2]), "\n".join(c[1] for c in cols[::2]))))
