@@ -1,10 +1,10 @@
 """Build hook for the optional C extensions: gambol.sim._statepack (the State message packed in C),
 gambol.sim._simtick (World.tick's per-tick bookkeeping) and gambol._msgcheck (a received message's checks).
 
-Everything else is in pyproject.toml. The extensions need only MuJoCo's and numpy's headers (from their
-wheels, build requirements) and a C compiler; `optional=True` means a machine without a compiler still installs
-the package, which then packs the State, does the tick's bookkeeping and checks messages in Python (slower, the
-same results; `gambol bench sim` and `gambol bench demos` report which path ran).
+Everything else is in pyproject.toml (but the license, see there). The extensions need only MuJoCo's and numpy's
+headers (from their wheels, build requirements) and a C compiler; `optional=True` means a machine without a
+compiler still installs the package, which then packs the State, does the tick's bookkeeping and checks messages
+in Python (slower, the same results; `gambol bench sim` and `gambol bench demos` report which path ran).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ def _numpy_include() -> list[str]:
 
 
 setup(
+    license="Apache-2.0",  # pyproject.toml: dynamic (setuptools 65 to 84+ take it from here without a warning)
     ext_modules=[
         Extension(
             "gambol.sim._statepack",
