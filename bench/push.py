@@ -156,6 +156,14 @@ def load_params(path: str | Path) -> dict[str, Any]:
     import yaml
 
     path = Path(path)
+    if not path.exists() and not path.is_absolute() and path.parts[:1] == ("launch",):
+        # the shipped params files, as the docs name them (launch/params/stepping.yaml), from any folder: an
+        # installed gambol has them in its package (gambol.launch), not in a launch/ folder beside the user
+        from importlib import resources
+
+        shipped = resources.files("gambol.launch").joinpath(*path.parts[1:])
+        if shipped.is_file():
+            path = Path(str(shipped))
     try:
         doc = yaml.safe_load(path.read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:  # missing, binary or not YAML: name the file

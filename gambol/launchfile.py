@@ -902,7 +902,8 @@ def load(path: str | Path, overrides: dict[str, dict[str, Any]] | None = None,
                 raise LaunchError(f"{nd.where('exec')}: {exc}") from None
             if exe is None:
                 raise LaunchError(f"{nd.where('exec')}: executable '{nd['exec']}' not found "
-                                  "(C++ nodes: build them first, see docs/cpp.md)")
+                                  "(a C++ node: build it first with python3 cpp/tools/build.py in a gambol "
+                                  "checkout or unpacked sdist, and launch from that folder; docs/cpp.md)")
             desc = _describe_exec(exe, nd.where("exec"))
             spec = _param_spec_from_describe(desc)
             argv = [exe, *[str(a) for a in (nd.get("args") or [])]]

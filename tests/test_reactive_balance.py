@@ -270,3 +270,18 @@ def test_bench_params_file_is_checked_and_names_the_file(tmp_path: Path) -> None
     with pytest.raises(ValueError, match="bad.params.yaml: cannot read"):
         load_params(bad)
     assert _stepping_set()["rear_step"] is True
+
+
+def test_the_shipped_params_file_is_found_by_its_documented_name_from_any_folder(tmp_path, monkeypatch) -> None:
+    """`gambol bench push --params launch/params/stepping.yaml` (the option's help) from a folder without a
+    launch/ of its own, as an installed gambol's user runs it: the shipped file (gambol.launch); a path that is
+    there wins, and a missing one is still an error naming it."""
+    from gambol.benches.push import load_params
+
+    monkeypatch.chdir(tmp_path)
+    assert load_params("launch/params/stepping.yaml")["side_step"] is True
+    (tmp_path / "launch" / "params").mkdir(parents=True)
+    (tmp_path / "launch" / "params" / "stepping.yaml").write_text("balance: {side_step: false}\n")
+    assert load_params("launch/params/stepping.yaml") == {"side_step": False}
+    with pytest.raises(ValueError, match="launch/params/nope.yaml: cannot read the params file"):
+        load_params("launch/params/nope.yaml")

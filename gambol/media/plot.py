@@ -84,9 +84,9 @@ def load_series(log_path: str | Path, joints: list[str] | None = None, root: str
 
 def plot_series(series: dict[str, Any], out: str | Path, *, event_kinds: list[str] | None = None,
                 title: str = "", dpi: int = 110) -> dict[str, Any]:
-    import matplotlib
+    from gambol.media import require
 
-    matplotlib.use("Agg")
+    require("matplotlib", "gambol plot").use("Agg")
     import matplotlib.pyplot as plt
 
     t = series["t"]
@@ -169,9 +169,9 @@ MAX_DPI = 1000  # the figure is about 10 x 12 inches: 1000 dpi is a 10000 x 1200
 
 def check_out(out: str | Path) -> Path:
     """The picture file to write: not a folder, a format matplotlib writes; no extension: PNG, named so."""
-    import matplotlib
+    from gambol.media import require
 
-    matplotlib.use("Agg")
+    require("matplotlib", "gambol plot").use("Agg")
     from matplotlib.backend_bases import FigureCanvasBase
 
     p = Path(out)

@@ -389,7 +389,9 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
                nice: bool = False, progress: bool = True,
                on_frame: Callable[[int, np.ndarray], None] | None = None) -> dict[str, Any]:
     """Render a log to an mp4 (libx264); returns {frames, seconds, ms_per_frame, ...}."""
-    import imageio_ffmpeg
+    from gambol.media import require
+
+    imageio_ffmpeg = require("imageio_ffmpeg", "gambol render")
 
     from gambol.recording import LogReader, sim_node
 

@@ -296,7 +296,9 @@ def _headless_gl():
 def render_pose(name: str, out: str | Path, character: str = "humanoid", scene: str = "flat",
                 width: int = 640, height: int = 480, camera: str = "iso") -> Path:
     """Render a PNG of a pose placed flat-footed (MuJoCo offscreen renderer; headless: EGL)."""
-    import imageio.v3 as iio
+    from gambol.media import require
+
+    iio = require("imageio.v3", "gambol pose snapshot")
 
     w = Preview(character, scene)
     pose: Pose = w.poses.get(name)
