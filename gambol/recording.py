@@ -454,7 +454,8 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
     nodes = header.get("nodes") or {}
     found = sim_node(header)
     if character is not None and character in nodes and (found is None or character != found[0]):
-        return character, "state", dict(nodes[character].get("params") or {})   # another sim node of the log
+        own = nodes[character].get("params")   # another sim node of the log
+        return character, "state", _named_model(dict(own) if isinstance(own, dict) else {}, path, character)
     if found is None:
         raise ValueError(f"{path}: the log header names no simulation node (id 'sim')"
                          + (f"; give {option}" if option else ""))
@@ -463,7 +464,7 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
     if not entries:
         if character is not None and character != sim_id:
             raise ValueError(f"{path}: no node {character!r} in the log (nodes: {', '.join(nodes) or '-'})")
-        return sim_id, "state", params
+        return sim_id, "state", _named_model(params, path, sim_id)
     ids = [str(c["id"]) for c in entries]
     if character is None or character == sim_id:
         raise ValueError(f"{path}: the log has {len(ids)} characters ({', '.join(ids)}): give {option} "
@@ -473,7 +474,17 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
                          f"(characters: {', '.join(ids)})")
     entry = entries[ids.index(character)]
     own = {k: entry[k] for k in ("character", "initial_pose") if entry.get(k) is not None}
-    return sim_id, f"{character}/state", {**{k: v for k, v in params.items() if k != "characters"}, **own}
+    return sim_id, f"{character}/state", _named_model({**{k: v for k, v in params.items() if k != "characters"},
+                                                       **own}, path, character)
+
+
+def _named_model(params: dict[str, Any], path: str | Path, who: str) -> dict[str, Any]:
+    """The params, once their scene and character are names or paths (a damaged or forged header's are not)."""
+    for key in ("scene", "character", "initial_pose"):
+        value = params.get(key)
+        if value is not None and not isinstance(value, str):
+            raise ValueError(f"{path}: the log header's {key} of {who} is {str(value)[:40]!r}, not a name or a path")
+    return params
 
 
 # =================================================================================================

@@ -103,3 +103,25 @@ def test_render_draws_both_characters_each_in_its_colour(spar_log: Path, tmp_pat
     assert red.sum() > 300 and blue.sum() > 300, (red.sum(), blue.sum())   # both drawn, told apart
     cols = {k: np.flatnonzero(m.any(axis=0)) for k, m in (("red", red), ("blue", blue))}
     assert abs(cols["red"].mean() - cols["blue"].mean()) > 10              # side by side, not one on the other
+
+
+def test_a_forged_header_is_one_line_naming_the_log(spar_log: Path, tmp_path: Path) -> None:
+    """A damaged or forged header (an entry's character a number, a position a word): one line naming the log,
+    not a TypeError from the model builder."""
+    from gambol.recording import LogWriter
+
+    with LogReader(spar_log) as reader:
+        header, records = reader.header, [(r.topic, r.payload, r.stamp) for r in reader.records()]
+    header["nodes"]["sim"]["params"]["characters"] = [{"id": "red", "character": 7}, {"id": "blue", "pos": "far"}]
+    forged = tmp_path / "forged.log"
+    w = LogWriter(forged, header)
+    for topic, payload, stamp in records:
+        w.write(topic, payload, stamp)
+    w.close({})
+    for args, words in ((["export", str(forged), "--out", str(tmp_path / "x.bvh"), "--character", "red"],
+                         "the log header's character of red is '7', not a name or a path"),
+                        (["render", str(forged), "--out", str(tmp_path / "x.mp4")],
+                         "cannot rebuild the scene from the log header: sim.characters[1].pos")):
+        r = _gambol(*args)
+        lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert r.returncode == 2 and len(lines) == 1 and words in lines[0] and str(forged) in lines[0], r.stderr

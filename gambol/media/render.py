@@ -412,7 +412,10 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
         sim_id, params = found
         ids: list[str] = []
         if params.get("characters"):   # several characters: the whole scene, each posed from its own State
-            world, ids = scene_of_characters(params)
+            try:
+                world, ids = scene_of_characters(params)
+            except (ValueError, TypeError, KeyError) as exc:   # a damaged or forged header
+                raise ValueError(f"{log_path}: cannot rebuild the scene from the log header: {exc}") from None
             index = {c: state_index(reader, sim_id, start, end, f"{c}/state") for c in ids}
             states = index[ids[0]]
         else:
