@@ -455,7 +455,7 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
     found = sim_node(header)
     if character is not None and character in nodes and (found is None or character != found[0]):
         own = nodes[character].get("params")   # another sim node of the log
-        return character, "state", _named_model(dict(own) if isinstance(own, dict) else {}, path, character)
+        return character, "state", named_model(dict(own) if isinstance(own, dict) else {}, path, character)
     if found is None:
         raise ValueError(f"{path}: the log header names no simulation node (id 'sim')"
                          + (f"; give {option}" if option else ""))
@@ -464,7 +464,7 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
     if not entries:
         if character is not None and character != sim_id:
             raise ValueError(f"{path}: no node {character!r} in the log (nodes: {', '.join(nodes) or '-'})")
-        return sim_id, "state", _named_model(params, path, sim_id)
+        return sim_id, "state", named_model(params, path, sim_id)
     ids = [str(c["id"]) for c in entries]
     if character is None or character == sim_id:
         raise ValueError(f"{path}: the log has {len(ids)} characters ({', '.join(ids)}): give {option} "
@@ -474,11 +474,11 @@ def log_character(header: dict[str, Any], character: str | None, path: str | Pat
                          f"(characters: {', '.join(ids)})")
     entry = entries[ids.index(character)]
     own = {k: entry[k] for k in ("character", "initial_pose") if entry.get(k) is not None}
-    return sim_id, f"{character}/state", _named_model({**{k: v for k, v in params.items() if k != "characters"},
+    return sim_id, f"{character}/state", named_model({**{k: v for k, v in params.items() if k != "characters"},
                                                        **own}, path, character)
 
 
-def _named_model(params: dict[str, Any], path: str | Path, who: str) -> dict[str, Any]:
+def named_model(params: dict[str, Any], path: str | Path, who: str) -> dict[str, Any]:
     """The params, once their scene and character are names or paths (a damaged or forged header's are not)."""
     for key in ("scene", "character", "initial_pose"):
         value = params.get(key)

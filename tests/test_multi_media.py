@@ -125,3 +125,25 @@ def test_a_forged_header_is_one_line_naming_the_log(spar_log: Path, tmp_path: Pa
         r = _gambol(*args)
         lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
         assert r.returncode == 2 and len(lines) == 1 and words in lines[0] and str(forged) in lines[0], r.stderr
+
+
+def test_a_forged_single_character_header_is_one_line_too(tmp_path: Path) -> None:
+    from test_recorder_damage import make_log
+
+    from gambol.recording import LogWriter
+
+    log = tmp_path / "one.log"
+    make_log(log, seconds=0.2)
+    with LogReader(log) as reader:
+        header, records = reader.header, [(r.topic, r.payload, r.stamp) for r in reader.records()]
+    header["nodes"]["sim"]["params"]["character"] = 7
+    forged = tmp_path / "forged1.log"
+    w = LogWriter(forged, header)
+    for topic, payload, stamp in records:
+        w.write(topic, payload, stamp)
+    w.close({})
+    for args in (["render", str(forged), "--out", str(tmp_path / "x.mp4")],
+                 ["export", str(forged), "--out", str(tmp_path / "x.bvh")]):
+        r = _gambol(*args)
+        assert r.returncode == 2 and "the log header's character of sim is '7', not a name or a path" in r.stderr, \
+            r.stderr

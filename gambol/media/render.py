@@ -393,7 +393,7 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
 
     imageio_ffmpeg = require("imageio_ffmpeg", "gambol render")
 
-    from gambol.recording import LogReader, sim_node
+    from gambol.recording import LogReader, named_model, sim_node
 
     check_fps(fps)
     check_span(start, end)
@@ -427,7 +427,7 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
         if ids:
             frames: Iterator[Any] = _frames_of_characters(reader, index, times)
         else:
-            world = world_from_sim_params(params)
+            world = world_from_sim_params(named_model(params, log_path, sim_id))
             frames = states_for_frames(reader, states, times)
         try:
             framer = Framer(world, width, height, camera, nice=nice, characters=ids)
