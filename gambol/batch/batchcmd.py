@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -53,12 +54,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def check_jobs(args: argparse.Namespace) -> None:
     """--jobs: at least 1 (0 is not 'the default'), and a bounded number of local worker processes."""
+    check_ray(args.ray)
     if args.jobs is None:
         return
     if args.jobs < 1:
         raise core.BatchError(f"--jobs {args.jobs}: at least 1")
     if not args.ray and args.jobs > core.MAX_JOBS:
         raise core.BatchError(f"--jobs {args.jobs}: at most {core.MAX_JOBS} local worker processes")
+
+
+def check_ray(address: str | None) -> None:
+    """--ray: 'local', 'auto' (the cluster `ray start` made on this machine) or [ray://]HOST:PORT; refused before
+    Ray is imported (or found missing)."""
+    if address is None or address in ("local", "auto"):
+        return
+    m = re.fullmatch(r"(ray://)?([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})", address)
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise core.BatchError(f"--ray {address!r}: expected HOST:PORT (like 10.0.0.5:6379), 'auto' or 'local'")
 
 
 def runner_of(args: argparse.Namespace) -> str:
@@ -87,6 +99,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"gambol batch: {exc}", file=sys.stderr)
         return 2
     where = f"Ray {args.ray}" if args.ray else f"{backend.capacity} local job{'s' * (backend.capacity != 1)}"
+    same = len(plan.runs) - len(core.distinct_runs(plan.runs))
+    if same:
+        print(f"gambol batch: {same} of the {len(plan.runs)} runs are the same run as an earlier one (the same "
+              "overrides, like push.direction +y and 90, or a value twice): each is run once, its rows share the "
+              "result", file=sys.stderr)
     print(f"gambol batch: {len(plan.runs)} runs of {plan.launch.name} ({plan.duration:g} s each, {plan.runner} "
           f"runner, {where}) into {out}", file=sys.stderr)
     try:
@@ -101,6 +118,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         backend.close()
     print(table.summary_text(res.summary), file=sys.stderr)
+    if args.fields:
+        for note in _absent_fields(plan, out, res.rows):
+            print(f"gambol batch: {note}", file=sys.stderr)
     print(f"gambol batch: {res.ran} ran, {res.skipped} already done, in {res.wall_s:.1f} s; table: "
           + ", ".join(str(f) for f in res.files), file=sys.stderr)
     if res.interrupted:
@@ -108,3 +128,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"gambol batch: interrupted with {left} runs left: the same command resumes", file=sys.stderr)
         return 130
     return 0 if res.summary["failed"] == 0 else 1
+
+
+def _absent_fields(plan: core.Plan, out: Path, rows: list[dict]) -> list[str]:
+    """--fields that no ok run's report has (a typo is an empty column, said with the closest names)."""
+    import json
+
+    ok = [r for r, row in zip(plan.runs, rows, strict=True) if row["status"] == "ok"]
+    empty = [f for f in plan.fields if all(row[f] is None for row in rows if row["status"] == "ok")]
+    if not ok or not empty:
+        return []
+    try:
+        report = json.loads((out / "runs" / ok[0].key / "report.json").read_bytes().decode())
+    except (OSError, ValueError):
+        return []
+    return [f"--fields {f}: no run's report has this field: its column is empty{table.suggest(report, f)}"
+            for f in empty if not table.has_field(report, f)]
+

@@ -369,11 +369,14 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
                 cells[r.key] = got
             return True
 
-        todo = deque(r for r in plan.runs if not done(r))
-        skipped = len(plan.runs) - len(todo)
+        # runs with the same key are one run (`push.direction=[+y, 90]`, two tune candidates alike): run once,
+        # into its one folder; every such row shows its result
+        distinct = distinct_runs(plan.runs)
+        todo = deque(r for r in distinct if not done(r))
+        skipped = len(distinct) - len(todo)
         for note in _resume_notes(out, plan, manifest, bad, before):
             say(f"gambol batch: {note}")
-        bar = Progress(len(plan.runs), skipped, enabled=progress)
+        bar = Progress(len(distinct), skipped, enabled=progress)
         if skipped:
             bar.show(f"resumed: {skipped} runs already done in {out}")
         attempts: dict[str, int] = {}
@@ -443,6 +446,17 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
         return Outcome(rows, summary, files, stop_requested, ran, skipped, time.monotonic() - t0)
     finally:
         os.close(lock_fd)
+
+
+def distinct_runs(runs: list[grid_mod.Run]) -> list[grid_mod.Run]:
+    """The runs with the first of each key, in order (all of them when no two are alike)."""
+    seen: set[str] = set()
+    out = []
+    for r in runs:
+        if r.key not in seen:
+            seen.add(r.key)
+            out.append(r)
+    return out
 
 
 def check_out(out: Path) -> None:

@@ -127,6 +127,7 @@ class Worker:
                     self.proc.wait(timeout=10)
                 except (OSError, subprocess.TimeoutExpired):
                     _kill_group(self.proc)
+            _release(self.proc)
             self.proc = None
 
     def execute(self, job: dict[str, Any], out: Path, timeout: float,
@@ -175,12 +176,23 @@ class Worker:
             if proc.poll() is None:
                 _kill_group(proc)
             self.proc = None
+            _release(proc)
         base = {"rc": proc.returncode, "wall_s": round(wall, 3), "pid": proc.pid}
         if status == "cancelled":
             return {**base, "status": "cancelled", "error": "the batch was stopped"}
         if status == "timeout":
             return {**base, "status": "timeout", "error": f"no result in {timeout:g} s (hung): killed"}
         return _outcome(out, proc, base)
+
+
+def _release(proc: subprocess.Popen) -> None:
+    """Close our ends of an ended worker's pipes (else each is an unclosed file when it is collected)."""
+    for pipe in (proc.stdin, proc.stdout):
+        try:
+            if pipe is not None:
+                pipe.close()
+        except OSError:
+            pass
 
 
 def _outcome(out: Path, proc: subprocess.Popen, base: dict[str, Any]) -> dict[str, Any]:

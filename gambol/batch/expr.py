@@ -14,7 +14,7 @@ import math
 import operator
 from typing import Any
 
-from gambol.batch.table import MISSING, get_field
+from gambol.batch.table import MISSING, get_field, suggest
 
 _BIN = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 _CMP = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
@@ -87,6 +87,13 @@ class Expr:
         if isinstance(node, ast.Constant):
             if not isinstance(node.value, (int, float)):
                 raise self._refuse(node, f"the constant {node.value!r}")
+            try:
+                finite = math.isfinite(float(node.value))
+            except OverflowError:   # an int beyond any float: 1000...0 (309 digits)
+                finite = False
+            if not finite:
+                raise ExprError(f"objective {_short(self.text)}: the number at column {node.col_offset + 1} is not "
+                                "a finite float")
             return
         if isinstance(node, ast.BinOp) and type(node.op) in _BIN:
             self._check(node.left)
@@ -105,6 +112,8 @@ class Expr:
             return
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _FUNCS \
                 and not node.keywords and node.args and not any(isinstance(a, ast.Starred) for a in node.args):
+            if node.func.id == "abs" and len(node.args) != 1:
+                raise self._refuse(node, f"abs() of {len(node.args)} values")
             for a in node.args:
                 self._check(a)
             return
@@ -122,12 +131,16 @@ class Expr:
                 parent = get_field(report, head) if head else report
                 null = isinstance(parent, dict) and last in parent
                 raise ExprError(f"objective {self.text!r}: " + (f"field '{path}' is null in this run's report"
-                                                                if null else f"the report has no field '{path}'"))
+                                                                if null else f"the report has no field '{path}'"
+                                                                + suggest(report, path)))
             if isinstance(v, bool):
                 return float(v)
             if not isinstance(v, (int, float)):
                 raise ExprError(f"objective {self.text!r}: field '{path}' is {type(v).__name__}, not a number")
-            return float(v)
+            try:
+                return float(v)
+            except OverflowError:
+                raise ExprError(f"objective {self.text!r}: field '{path}' is an integer beyond a float") from None
         if isinstance(node, ast.Constant):
             return float(node.value)
         if isinstance(node, ast.BinOp):
@@ -135,22 +148,30 @@ class Expr:
             if isinstance(node.op, ast.Div) and b == 0:
                 return math.copysign(math.inf, a) if a else math.nan
             return _BIN[type(node.op)](a, b)
+        # a NaN operand makes the result NaN (a run without a value, penalised), never a quiet 0 or 1, and
+        # min/max of a NaN do not depend on the order of their arguments
         if isinstance(node, ast.UnaryOp):
             v = self._eval(node.operand, report)
-            return float(not v) if isinstance(node.op, ast.Not) else (-v if isinstance(node.op, ast.USub) else v)
+            if isinstance(node.op, ast.Not):
+                return v if math.isnan(v) else float(not v)
+            return -v if isinstance(node.op, ast.USub) else v
         if isinstance(node, ast.Compare):
-            left = self._eval(node.left, report)
-            for op, comp in zip(node.ops, node.comparators, strict=True):
-                right = self._eval(comp, report)
+            vals = [self._eval(n, report) for n in (node.left, *node.comparators)]
+            if any(math.isnan(v) for v in vals):
+                return math.nan
+            for op, left, right in zip(node.ops, vals, vals[1:], strict=False):
                 if not _CMP[type(op)](left, right):
                     return 0.0
-                left = right
             return 1.0
         if isinstance(node, ast.BoolOp):
             vals = [self._eval(n, report) for n in node.values]
+            if any(math.isnan(v) for v in vals):
+                return math.nan
             return float(all(vals) if isinstance(node.op, ast.And) else any(vals))
         if isinstance(node, ast.Call):
             args = [self._eval(a, report) for a in node.args]
+            if any(math.isnan(a) for a in args):
+                return math.nan
             fn = _FUNCS[node.func.id]  # type: ignore[attr-defined]
             return float(fn(*args) if len(args) > 1 or fn is abs else args[0])
         raise ExprError(f"objective {self.text!r}: cannot evaluate {type(node).__name__}")

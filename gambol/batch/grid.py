@@ -126,11 +126,23 @@ def parse_seeds(text: str | int | None, option: str = "--seeds", limit: int = MA
             if hi < lo:
                 raise ValueError
         elif "," in s:
-            return [int(x) for x in s.split(",") if x.strip()]
+            seeds = [int(x) for x in s.split(",")]   # an empty element ('1,,2', '3,') is a mistake too
         else:
             n = int(s)
     except ValueError:
         raise GridError(f"{option} {s!r}: expected N (0..N-1), A..B or A,B,C") from None
+    if "," in s and ".." not in s:
+        seen: set[int] = set()
+        for x in seeds:
+            if x in seen:
+                raise GridError(f"{option} {s!r}: seed {x} is given twice (the same run twice)")
+            seen.add(x)
+        if min(seeds) < 0:
+            raise GridError(f"{option} {s!r}: a seed is >= 0, got {min(seeds)}")
+        _check_count(len(seeds), f"{option} {s!r}: {len(seeds)} seeds", limit)
+        return seeds
+    if ".." in s and lo < 0:
+        raise GridError(f"{option} {s!r}: a seed is >= 0, got {lo}")
     if ".." in s:
         _check_count(hi - lo + 1, f"{option} {s!r}: {hi - lo + 1} seeds", limit)
         return list(range(lo, hi + 1))

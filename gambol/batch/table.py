@@ -39,6 +39,41 @@ def get_field(report: dict[str, Any], path: str) -> Any:
     return node
 
 
+def has_field(report: Any, path: str) -> bool:
+    """Whether the report has the dotted path at all (a null value counts: it is there)."""
+    head, _, last = path.rpartition(".")
+    parent = get_field(report, head) if head else report
+    if isinstance(parent, dict):
+        return last in parent
+    return isinstance(parent, list) and last.lstrip("-").isdigit() and -len(parent) <= int(last) < len(parent)
+
+
+def suggest(report: Any, path: str) -> str:
+    """For a dotted path the report lacks: ' (did you mean 'a.b'?)' naming the closest keys where the path
+    leaves the report, or what is there instead; '' when nothing is close."""
+    import difflib
+
+    node: Any = report
+    parts = path.split(".")
+    for i, part in enumerate(parts):
+        head = ".".join(parts[:i])
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.lstrip("-").isdigit() and -len(node) <= int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict):
+            near = difflib.get_close_matches(part, [str(k) for k in node], n=3, cutoff=0.6)
+            if not near:
+                return ""
+            return " (did you mean " + " or ".join(repr(".".join([*parts[:i], k])) for k in near) + "?)"
+        elif isinstance(node, list):
+            return f" ('{head}' is a list of {len(node)})"
+        else:
+            kind = {bool: "a boolean", int: "a number", float: "a number", str: "a string"}.get(type(node), "null")
+            return f" ('{head}' is {kind}, with no fields)" if head else ""
+    return ""
+
+
 def cell(value: Any) -> Any:
     """A table cell: scalars as they are, lists and mappings as compact JSON."""
     if isinstance(value, (dict, list, tuple)):
@@ -80,7 +115,9 @@ def write_table(rows: list[dict[str, Any]], cols: list[str], out: Path) -> list[
     for c in cols:
         vals = [r.get(c) for r in rows]
         kinds = {type(v) for v in vals if v is not None}
-        if kinds and kinds <= {int, float} and not any(isinstance(v, bool) for v in vals):
+        if kinds == {int} and any(v is not None and not -2**63 <= v < 2**63 for v in vals):
+            data[c] = pa.array([None if v is None else str(v) for v in vals], pa.string())  # beyond int64: text
+        elif kinds and kinds <= {int, float} and not any(isinstance(v, bool) for v in vals):
             data[c] = pa.array([None if v is None else float(v) for v in vals], pa.float64()) if float in kinds \
                 else pa.array(vals, pa.int64())
         elif kinds == {bool}:

@@ -6,6 +6,7 @@ values on held-out scenarios; the tuned values written as a params file a launch
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import shlex
@@ -46,9 +47,14 @@ class TParam:
         return f"{self.node}.{self.name}"
 
     def value(self, u: float) -> float | int:
-        """From CMA's [0, 1] to the param's range."""
+        """From CMA's [0, 1] to the param's range: rounded to 6 decimals (more for a range narrower than 0.01,
+        so a range like 1e-7..2e-7 is not rounded to 0), never outside LO..HI."""
         v = self.lo + min(1.0, max(0.0, float(u))) * (self.hi - self.lo)
-        return int(round(v)) if self.is_int else round(v, 6)
+        if self.is_int:
+            return int(round(v))   # LO and HI are whole numbers (parse_param): inside them
+        width = self.hi - self.lo
+        digits = 6 if width >= 0.01 else 4 - math.floor(math.log10(width))
+        return min(self.hi, max(self.lo, round(v, digits)))
 
     def unit(self, v: float) -> float:
         return (min(self.hi, max(self.lo, v)) - self.lo) / (self.hi - self.lo)
@@ -73,6 +79,8 @@ def parse_param(item: str, graph: Any) -> TParam:
         raise TuneError(f"{head}: expected NODE.PARAM=LO..HI, like balance.kp_com=1.5..4")
     key, rng = item.split("=", 1)
     node_id, _, name = key.partition(".")
+    if not node_id or not name:
+        raise TuneError(f"{head}: expected NODE.PARAM=LO..HI, like balance.kp_com=1.5..4")
     try:
         spec = graph.node(node_id)
     except KeyError:
@@ -91,6 +99,10 @@ def parse_param(item: str, graph: Any) -> TParam:
         raise TuneError(f"{head}: LO..HI must be two numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise TuneError(f"{head}: the range must be finite with LO < HI")
+    if not math.isfinite(hi - lo):
+        raise TuneError(f"{head}: the range is wider than a float holds")
+    if p.type == "int" and not (lo.is_integer() and hi.is_integer()):
+        raise TuneError(f"{head}: {key} is an int param: LO and HI must be whole numbers")
     if p.min is not None and lo < p.min:
         raise TuneError(f"{head}: LO {lo:g} is below {key}'s declared minimum {p.min:g}")
     if p.max is not None and hi > p.max:
@@ -139,6 +151,8 @@ class Tuner:
         self.backend, self.out, self.progress, self.log = backend, out, progress, log
         self.history: list[dict[str, Any]] = []
         self.counts = {"runs": 0, "failed": 0, "nonfinite": 0}  # of the search's training runs
+        self.best: tuple[float, dict[str, Any], float | None] | None = None   # (cost, values, objective) so far
+        self.first_error = ""   # the first failed training run's error: said when no candidate gets a value
 
     # -- evaluating candidates ---------------------------------------------------------------------------
     def _runs(self, cands: list[dict[str, Any]], sc: Scenarios) -> tuple[list[grid_mod.Run], list[str]]:
@@ -163,6 +177,9 @@ class Tuner:
         for r, row in zip(runs, res.rows, strict=True):
             c = per[r.labels["candidate"]]
             if row["status"] != "ok":
+                if not self.first_error:
+                    self.first_error = (f"run {r.index} of {self.out / folder} {row['status']}: "
+                                        f"{str(row.get('error') or '')[:300]}")
                 c["failed"] += 1
                 c["values"].append(None)
                 continue
@@ -176,6 +193,8 @@ class Tuner:
             except OSError as exc:
                 raise TuneError(f"{path}: cannot read run {r.index}'s report: {exc.strerror or exc}") from None
             if not math.isfinite(value):   # 0/0, 1/0: no value to compare; the run is a failed one
+                if not self.first_error:
+                    self.first_error = f"run {r.index} of {self.out / folder}: the objective is {value}"
                 c["failed"] += 1
                 c["nonfinite"] += 1
                 value = None
@@ -218,27 +237,35 @@ class Tuner:
                 self.counts[key] += sum(c[key] for c in per)
             self.counts["runs"] += len(per) * len(self.train.runs)
             costs = [self._cost(c["objective"]) for c in per]
+            real = [x for x, c in zip(costs, per, strict=True) if c["objective"] is not None]
+            if real and max(real) >= PENALTY:  # objectives beyond 1e6: a failed candidate must still rank last
+                worst = max(real)
+                costs = [worst + abs(worst) * 1e-6 + 1 if c["objective"] is None else x
+                         for x, c in zip(costs, per, strict=True)]
             es.tell(xs, costs)
             for ci, (cand, c) in enumerate(zip(cands, per, strict=True)):
                 self.history.append({"generation": g, "candidate": ci, **cand, "objective": c["objective"],
                                      "failed_runs": c["failed"]})
                 cost = self._cost(c["objective"])
-                if best is None or cost < best[0]:
+                if best is None or (c["objective"] is not None and (best[2] is None or cost < best[0])):
                     best = (cost, cand, c["objective"])
+            self.best = best
             objs = [c["objective"] for c in per if c["objective"] is not None]
             top = (max(objs) if self.goal == "max" else min(objs)) if objs else None
             nonfinite = sum(c["nonfinite"] for c in per)
+            failed = sum(c["failed"] for c in per) - nonfinite
             self.log(f"gambol tune: generation {g + 1}/{generations}: best {_fmt(top)}"
                      f", median {_fmt(statistics.median(objs)) if objs else '-'}; best so far {_fmt(best[2])} "
                      f"({time.monotonic() - t0:.0f} s)"
+                     + (f"; {failed} of {len(per) * len(self.train.runs)} runs failed" if failed else "")
                      + (f"; {nonfinite} runs gave a non-finite objective (counted as failed)" if nonfinite else ""))
+            if best[2] is None:  # no candidate has a value: the search has nothing to go on; more is the same
+                n = self.counts
+                raise TuneError(f"no candidate got an objective in generation {g + 1}: of its {n['runs']} training "
+                                f"runs, {n['nonfinite']} gave a non-finite objective ({self.objective.text!r}) and "
+                                f"{n['failed'] - n['nonfinite']} failed (first: {self.first_error}; the reports and "
+                                f"worker logs are in {self.out}); stopped, no params written")
         assert best is not None
-        if best[2] is None:  # no candidate ever had a value: there is nothing to tune towards
-            n = self.counts
-            raise TuneError(f"no candidate got an objective in {generations} generations: of {n['runs']} training "
-                            f"runs, {n['nonfinite']} gave a non-finite objective ({self.objective.text!r}) and "
-                            f"{n['failed'] - n['nonfinite']} failed (their reports and worker logs are in "
-                            f"{self.out}); no params written")
         base_train = self.evaluate([self.baseline()], self.train, "baseline-train")[0]
         checks = self.evaluate([self.baseline(), best[1]], self.holdout, "holdout")
         return {"best": best[1], "train": {"tuned": best[2], "baseline": base_train["objective"]},
@@ -265,15 +292,10 @@ def write_outputs(out: Path, tuner: Tuner, result: dict[str, Any], argv: list[st
     for node, ps in by_node.items():
         lines.append(f"{node}:")
         lines += [f"  {k}: {json.dumps(v)}" for k, v in ps.items()]
-    (out / "tuned.params.yaml").write_text("\n".join(lines) + "\n")
+    core._write_atomic(out / "tuned.params.yaml", "\n".join(lines) + "\n")
     files.append(out / "tuned.params.yaml")
-    keys = ["generation", "candidate", *[p.key for p in tuner.params], "objective", "failed_runs"]
-    with open(out / "history.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, keys, lineterminator="\n")
-        w.writeheader()
-        w.writerows(tuner.history)
-    files.append(out / "history.csv")
-    (out / "result.json").write_text(json.dumps(result, indent=1))
+    files.append(write_history(out, tuner))
+    core._write_atomic(out / "result.json", json.dumps(result, indent=1))
     files.append(out / "result.json")
     png = plot(out, tuner, result)
     if png is not None:
@@ -281,8 +303,30 @@ def write_outputs(out: Path, tuner: Tuner, result: dict[str, Any], argv: list[st
     return files
 
 
+def write_history(out: Path, tuner: Tuner) -> Path:
+    """history.csv: every candidate of the generations run so far (whole or not at all)."""
+    keys = ["generation", "candidate", *[p.key for p in tuner.params], "objective", "failed_runs"]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, keys, lineterminator="\n")
+    w.writeheader()
+    w.writerows(tuner.history)
+    core._write_atomic(out / "history.csv", buf.getvalue())
+    return out / "history.csv"
+
+
+def flat(tuner: Tuner) -> float | None:
+    """The objective when every candidate of the search got the same one (a constant objective), else None."""
+    objs = {h["objective"] for h in tuner.history if h["objective"] is not None}
+    n = sum(h["objective"] is not None for h in tuner.history)
+    return next(iter(objs)) if len(objs) == 1 and n > 1 else None
+
+
+PLOT_MISSING = "no objective.png: matplotlib is not installed (pip install 'gambol[media]')"
+
+
 def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
-    """The objective by generation: every candidate, the generation's best, the launch file's value."""
+    """The objective by generation: every candidate, the generation's best, the launch file's value. None
+    without matplotlib (an earlier tune's objective.png there is removed: it would not be this tune's)."""
     try:
         import matplotlib
 
@@ -290,6 +334,7 @@ def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
         import matplotlib.pyplot as plt
         import matplotlib.ticker
     except ImportError:
+        (out / "objective.png").unlink(missing_ok=True)
         return None
     gens = sorted({h["generation"] for h in tuner.history})
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=100)
@@ -311,8 +356,13 @@ def plot(out: Path, tuner: Tuner, result: dict[str, Any]) -> Path | None:
     ax.set_title(title, fontsize=9)
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "objective.png")
-    plt.close(fig)
+    tmp = out / ".objective.png.tmp"
+    try:
+        fig.savefig(tmp, format="png")
+        tmp.replace(out / "objective.png")
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
     return out / "objective.png"
 
 

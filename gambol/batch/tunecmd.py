@@ -64,6 +64,17 @@ def run(args: argparse.Namespace) -> int:
                                   else (args.seeds, "--seeds"))
         train = tune.scenarios(args.grid, args.seeds, sets)
         holdout = tune.scenarios(ho_grid, ho_seeds, sets, option=ho_opt, seeds_option=ho_seeds_opt)
+        # a tuned param that is also a scenario key would silently replace the scenario's values
+        swept: dict[str, str] = {}   # NODE.PARAM -> what sweeps it
+        for opt, items, seeds_opt, seeds in (("--grid", args.grid, "--seeds", args.seeds),
+                                             (ho_opt, ho_grid, ho_seeds_opt, ho_seeds)):
+            for a in grid.parse_grid(items, opt):
+                swept.setdefault(a.key, f"a {opt} axis")
+            if seeds:
+                swept.setdefault("sim.seed", f"given by {seeds_opt}")
+        for p in params:
+            if p.key in swept:
+                raise tune.TuneError(f"--param {p.key}: also {swept[p.key]}; a param is tuned or swept, not both")
         if args.popsize * len(train.runs) > grid.MAX_RUNS:
             raise tune.TuneError(f"--popsize {args.popsize} x {len(train.runs)} training runs: more than the "
                                  f"{grid.MAX_RUNS} runs a generation takes")
@@ -105,11 +116,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"gambol tune: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("gambol tune: interrupted; the same command resumes (finished runs are kept)", file=sys.stderr)
+        print("gambol tune: interrupted; the same command resumes (finished runs are kept)"
+              + _partial(out, tuner), file=sys.stderr)
         return 130
     finally:
         backend.close()
-    files = tune.write_outputs(out, tuner, result, sys.argv[1:])
+    replaced = (out / "tuned.params.yaml").exists()
+    try:
+        files = tune.write_outputs(out, tuner, result, sys.argv[1:])
+    except OSError as exc:
+        print(f"gambol tune: {exc.filename2 or exc.filename or out}: cannot write: {exc.strerror or exc}; the runs "
+              "are kept: the same command writes the results again", file=sys.stderr)
+        return 1
+    if replaced:
+        print(f"gambol tune: {out / 'tuned.params.yaml'}: replaced the earlier tune's", file=sys.stderr)
+    if not any(f.name == "objective.png" for f in files):
+        print(f"gambol tune: {tune.PLOT_MISSING}", file=sys.stderr)
+    same = tune.flat(tuner)
+    if same is not None:
+        print(f"gambol tune: every candidate got the same objective ({tune._fmt(same)}): the objective does not "
+              "depend on these params here, so the tuned values are no better than any others", file=sys.stderr)
     hb, ht = result["holdout"]["baseline"]["objective"], result["holdout"]["tuned"]["objective"]
     print(f"gambol tune: best {result['best']}; training {tune._fmt(result['train']['tuned'])} (launch file's "
           f"values {tune._fmt(result['train']['baseline'])}); held out {tune._fmt(ht)} (launch file's values "
@@ -118,3 +144,18 @@ def run(args: argparse.Namespace) -> int:
     print(f"gambol tune: the tuned values {'win' if wins else 'do not win'} on the held-out scenarios; wrote "
           + ", ".join(str(f) for f in files), file=sys.stderr)
     return 0
+
+
+def _partial(out: Path, tuner: tune.Tuner) -> str:
+    """What an interrupted tune leaves: the finished generations' history and the best candidate so far."""
+    if not tuner.history:
+        return ""
+    try:
+        path = tune.write_history(out, tuner)
+    except OSError as exc:
+        return f"; history not written: {exc.strerror or exc}"
+    gens = tuner.history[-1]["generation"] + 1
+    best = tuner.best
+    got = f"best so far {best[1]} ({tune._fmt(best[2])})" if best is not None and best[2] is not None \
+        else "no candidate with an objective yet"
+    return f"; after {gens} finished generation{'s' * (gens != 1)}: {got}; their candidates in {path}"
