@@ -160,7 +160,11 @@ def _cmd_graph(args: argparse.Namespace) -> int:
 def _cmd_keys(args: argparse.Namespace) -> int:
     from gambol.keys import make_keys
 
-    d = make_keys(args.dir, args.clients)
+    try:
+        d = make_keys(args.dir, args.clients, force=args.force)
+    except (ValueError, OSError) as exc:
+        print(f"gambol keys: {exc}", file=sys.stderr)
+        return 2
     print(f"wrote CURVE keys to {d}: server.key, client.key, allowed/*.pub; name the folder as 'curve: {d}'")
     return 0
 
@@ -247,7 +251,9 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
     p = sub.add_parser("keys", help="make CURVE keys for a graph across hosts")
     p.add_argument("dir")
-    p.add_argument("--clients", type=int, default=0, help="extra client keypairs to make")
+    p.add_argument("--clients", type=int, default=0, help="extra client keypairs to make (0 to 1000)")
+    p.add_argument("--force", action="store_true", help="replace the keys DIR already holds (every host that has "
+                   "the old ones is locked out)")
     p.set_defaults(func=_cmd_keys)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)")

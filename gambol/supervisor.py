@@ -321,7 +321,10 @@ class Supervisor:
             keys_dir = Path(self.graph.file).parent / keys_dir
         from gambol.keys import load_curve_config
 
-        return load_curve_config(keys_dir)
+        try:
+            return load_curve_config(keys_dir)
+        except ValueError as exc:   # missing, malformed or not private: one line naming the key file
+            raise launchfile.LaunchError(f"{self.graph.file}: curve: {exc}") from None
 
     # -- graph.json ----------------------------------------------------------------------------------
     def write_graph(self) -> None:
