@@ -153,6 +153,34 @@ def test_a_clip_that_fails_part_way_leaves_no_files_and_keeps_an_earlier_import(
     assert {p.name: p.read_bytes() for p in out.iterdir()} == good
 
 
+def test_an_edited_import_is_not_overwritten_by_a_new_one(tmp_path):
+    """An animator tweaks the imported sequence, then imports again (another map, another key spacing): the
+    edit used to be overwritten silently. An untouched import is replaced freely; an edited one only with
+    --force, and the refusal comes before any work, leaving every file as it was."""
+    clip_path = tmp_path / "c.bvh"
+    clip_path.write_text(GOOD)
+    m = tmp_path / "map.yaml"
+    m.write_text("joints:\n  Pelvis: Pelvis\n  RightShin: {joints: {right_knee: {axis: y, sign: 1}}}\n")
+    out = tmp_path / "o"
+    import_clip(clip_path, out, character="humanoid", map_path=m, balance_feedback=False)
+    import_clip(clip_path, out, character="humanoid", map_path=m, balance_feedback=False, key_every=0.2)  # untouched
+    seq = out / "c.yaml"
+    seq.write_text(seq.read_text().replace("doc: mocap clip", "doc: my tweaked clip"))
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    r = _gambol("mocap", "import", str(clip_path), "--map", str(m), "--character", "humanoid", "--out", str(out))
+    assert r.returncode == 2 and f"{seq}: changed since gambol mocap import wrote it" in r.stderr, r.stderr
+    assert "--force" in r.stderr and {p.name: p.read_bytes() for p in out.iterdir()} == before
+    (out / "c_launch.yaml").write_text("name: mine\n")   # the launch file too (its seal gone)
+    seq.write_text(before["c.yaml"].decode().replace("doc: my tweaked clip", "doc: mocap clip"))
+    with pytest.raises(ValueError, match="c_launch.yaml: changed since"):
+        import_clip(clip_path, out, character="humanoid", map_path=m, balance_feedback=False)
+    r = _gambol("mocap", "import", str(clip_path), "--map", str(m), "--character", "humanoid", "--out", str(out),
+                "--force")
+    assert r.returncode == 0 and "my tweaked clip" not in seq.read_text(), r.stderr
+    r = _gambol("launch", str(out / "c_launch.yaml"), "--headless", "--lockstep", "--duration", "0.1")
+    assert r.returncode == 0, r.stderr   # the seal is a comment: the sequence and the launch file still load
+
+
 def test_long_clip_streams(tmp_path):
     """Reading a clip's frames holds one frame at a time (peak memory far below the file), and the
     sequencer's reference clip is memory-mapped, not loaded."""

@@ -216,10 +216,18 @@ class Retargeter:
 def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = "humanoid",
                 map_path: str | Path | None = None, key_every: float = 0.1, planar: bool = False,
                 balance_feedback: bool = True,
-                scene: str = "flat", progress: bool = False) -> dict[str, Any]:
-    """Retarget a BVH clip; returns {sequence_file, reference, launch, frames, keys, duration, ...}."""
+                scene: str = "flat", progress: bool = False, force: bool = False) -> dict[str, Any]:
+    """Retarget a BVH clip; returns {sequence_file, reference, launch, frames, keys, duration, ...}. An earlier
+    import's sequence or launch file that was edited since (its seal does not match) is not overwritten unless
+    ``force``: ValueError naming it, before anything is done."""
     from gambol.sim.model import CharacterModel
 
+    stem_out = Path(out_dir) / Path(clip_path).stem
+    if not force:
+        edited = [p for p in (stem_out.with_suffix(".yaml"), Path(f"{stem_out}_launch.yaml")) if _edited(p)]
+        if edited:
+            raise ValueError(f"{edited[0]}: changed since gambol mocap import wrote it (or not written by it): a new "
+                             "import would overwrite it; give --force to replace it, or another --out")
     clip = read_bvh(clip_path)
     if clip.n_frames < 1:
         raise BvhError(f"{clip.path}:{clip.motion_line - 1}: the clip has no frames")
@@ -248,6 +256,34 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return result
+
+
+SEAL = "# gambol mocap import seal: "   # the last line of a file it wrote: the sha256 of the lines above
+
+
+def _seal(path: Path) -> None:
+    """End a written file with its seal, so a later import can tell whether someone edited it since."""
+    import hashlib
+
+    body = path.read_bytes()
+    with open(path, "a") as fh:
+        fh.write(f"{SEAL}{hashlib.sha256(body).hexdigest()}\n")
+
+
+def _edited(path: Path) -> bool:
+    """Whether ``path`` exists and is not as an import wrote it (edited since, or never an import's)."""
+    import hashlib
+
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True
+    body, _, last = data.rstrip(b"\n").rpartition(b"\n")
+    if not last.startswith(SEAL.encode()):
+        return True
+    return last[len(SEAL):].decode(errors="replace").strip() != hashlib.sha256(body + b"\n").hexdigest()
 
 
 def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven: list[str], di: list[int],
@@ -318,6 +354,7 @@ def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven:
                     fh.write(f"        transitions: [{{after: {dt_key:.6f}, to: {nxt}}}]\n")
                     k += 1
         fh.write("      End: {stop: true}\n")
+    _seal(stage / seq_path.name)
     keys_tmp.unlink()
     (stage / launch_path.name).write_text(
         f"# run the imported clip: gambol launch {launch_path} --headless --lockstep\n"
@@ -328,6 +365,7 @@ def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven:
         "  - id: sequencer\n    node: sequencer\n    ends_graph: true\n    params:\n"
         f"      sequences: [{seq_path.resolve()}]\n      start: track\n      scene: {scene}\n"
         f"      character: {cm.source.name}\n")
+    _seal(stage / launch_path.name)
     assert root_start is not None and root_end is not None
     return {"sequence_file": str(seq_path), "reference": str(ref_path), "launch": str(launch_path),
             "frames": frames, "keys": n_keys, "duration": (frames - 1) * clip.frame_time, "joints": driven,
@@ -433,6 +471,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="track without the stance-hip upright feedback (plain PD tracking of the clip)")
     q.add_argument("--scene", default="flat")
     q.add_argument("--json", action="store_true")
+    q.add_argument("--force", action="store_true",
+                   help="overwrite an earlier import's sequence and launch files even if they were edited since")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -447,7 +487,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         info = import_clip(args.clip, args.out, character=args.character, map_path=args.map,
                            key_every=args.key_every, planar=args.planar, balance_feedback=not args.no_balance,
-                           scene=args.scene, progress=True)
+                           scene=args.scene, progress=True, force=args.force)
     except (BvhError, MapError, OSError, ValueError, KeyError) as exc:
         if debugging():
             raise
