@@ -295,3 +295,38 @@ def test_launch_refuses_a_gain_the_sim_would_reject_every_tick(tmp_path):
     assert len(lines) == 1 and f"{seq}:4: pose_gain must be at most 100" in lines[0], r.stderr
     assert "Traceback" not in r.stderr + r.stdout
     assert not Path(tmp_path / "gain.json").exists()
+
+
+@pytest.mark.parametrize("action, words", [
+    ("{physics: gravity, args: {scale: 1000}}", "physics: gravity: args.scale = 1000 is outside [-10, 10]"),
+    ("{physics: axis_scale, args: {}}", "physics: axis_scale: args.axes is required"),
+    ("{physics: planar, args: {normal: [1e308, 0, 0]}, if: low}", "physics.args.normal[0]"),   # guarded: checked too
+])
+def test_launch_refuses_a_physics_action_the_sim_would_refuse(tmp_path, action, words):
+    """A state's physics action with values the sim refuses was found only when the state ran (an `error` event,
+    the run going on); now at launch, at the action's file:line, as the sim's start-up modifiers are."""
+    seq = tmp_path / "phys.yaml"
+    flags = "flags: {low: false}\n" if "if: low" in action else ""
+    seq.write_text(f"{flags}sequences:\n  s:\n    states:\n"
+                   f"      A: {{pose: Stand, enter: [{action}], transitions: [{{after: 1, to: B}}]}}\n"
+                   "      B: {pose: Crouch, stop: true}\n")
+    launch = tmp_path / "phys_launch.yaml"
+    launch.write_text(textwrap.dedent(f"""\
+        name: phys
+        nodes:
+          - id: sim
+            node: sim
+            params: {{scene: flat, initial_pose: Stand, seed: 0}}
+          - id: sequencer
+            node: sequencer
+            ends_graph: true
+            params: {{sequences: [{seq}], start: s}}
+    """))
+    env = {**os.environ, "MUJOCO_GL": "egl", "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
+    env.pop("GAMBOL_DEBUG", None)
+    r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", str(launch), "--headless", "--lockstep",
+                        "--duration", "1"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    line = 5 if flags else 4
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert f"{seq}:{line}: " in lines[0] and words in lines[0] and "(the sim would refuse it)" in lines[0], lines[0]
