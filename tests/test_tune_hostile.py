@@ -246,3 +246,19 @@ def test_no_matplotlib_a_flat_objective_and_results_that_cannot_be_written(tmp_p
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     assert "tuned.params.yaml: cannot write" in r.stderr and "the runs are kept" in r.stderr
     assert json.loads((out / "gen-000" / "summary.json").read_text())["ok"] == 2
+
+
+def test_sigterm_between_generations_is_an_interrupt_too(tmp_path: Path) -> None:
+    """A scheduler's SIGTERM while CMA-ES picks the next generation (no batch of runs and its own handler is
+    active then) ended the tune at once, without the finished generations or the resume line; now it is as
+    Ctrl-C. The SIGTERM is sent from inside the search, after the first generation, where it lands for sure."""
+    pre = ("import os, signal\nfrom gambol.batch import tune\n_log = tune.Tuner.__init__\n"
+           "def init(self, *a, **k):\n    _log(self, *a, **k)\n    say = self.log\n"
+           "    def log(s):\n        say(s)\n        if 'generation 1/' in s:\n"
+           "            os.kill(os.getpid(), signal.SIGTERM)\n    self.log = log\n"
+           "tune.Tuner.__init__ = init")
+    r = gambol(*TUNE, "--objective", "measurements.falls", "--generations", "3", "--popsize", "2",
+               "--out", str(tmp_path / "t"), pre=pre)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert "gambol tune: interrupted; the same command resumes" in r.stderr, r.stderr
+    assert (tmp_path / "t" / "history.csv").is_file()

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -106,6 +108,10 @@ def run(args: argparse.Namespace) -> int:
     tuner = tune.Tuner(path, params, objective, args.aggregate, args.goal, train, holdout, args.duration, runner,
                        args.timeout, backend, out, progress=not args.no_progress,
                        log=lambda s: print(s, file=sys.stderr))
+    # SIGTERM (a scheduler ending the job) as Ctrl-C: between generations too, not only inside a batch of runs
+    # (whose own handler stops it cleanly): the finished generations are kept and said
+    previous = signal.signal(signal.SIGTERM, _as_interrupt) if threading.current_thread() is threading.main_thread() \
+        else None
     try:
         result = tuner.run(args.generations, args.popsize, args.sigma, args.cma_seed)
     except core.BatchIOError as exc:   # the folder could not be written mid-tune: not a refused input
@@ -120,6 +126,8 @@ def run(args: argparse.Namespace) -> int:
               + _partial(out, tuner), file=sys.stderr)
         return 130
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
         backend.close()
     replaced = (out / "tuned.params.yaml").exists()
     try:
@@ -144,6 +152,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"gambol tune: the tuned values {'win' if wins else 'do not win'} on the held-out scenarios; wrote "
           + ", ".join(str(f) for f in files), file=sys.stderr)
     return 0
+
+
+def _as_interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _partial(out: Path, tuner: tune.Tuner) -> str:
