@@ -367,6 +367,8 @@ struct NodeConfig {
   }
 
   static NodeConfig load(const std::string& path) {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) throw ConfigError("node config " + path + ": is a folder, not a file");
     std::ifstream in(path);
     if (!in) throw ConfigError("node config " + path + ": cannot read it: " + std::strerror(errno));
     std::stringstream ss;
@@ -375,6 +377,25 @@ struct NodeConfig {
     try {
       j = Value::parse(ss.str());
     } catch (const nlohmann::json::parse_error& e) {
+      // Python's json writes a non-finite float as NaN / Infinity, which is not JSON: name the key it was under
+      const std::string text = ss.str();
+      const std::size_t at = e.byte > 0 ? std::min<std::size_t>(e.byte - 1, text.size()) : 0;
+      std::size_t tok = at;
+      while (tok > 0 && std::isalpha(static_cast<unsigned char>(text[tok - 1]))) --tok;
+      if (tok > 0 && text[tok - 1] == '-') --tok;
+      for (const char* word : {"NaN", "Infinity", "-Infinity"}) {
+        if (text.compare(tok, std::strlen(word), word) != 0) continue;
+        std::string key;
+        const std::size_t colon = text.rfind("\":", tok);
+        if (colon != std::string::npos) {
+          const std::size_t open = text.rfind('"', colon - 1);
+          if (open != std::string::npos) key = text.substr(open + 1, colon - open - 1);
+        }
+        throw ConfigError("node config " + path + ": " + (key.empty() ? "a value" : "'" + key + "'") + " holds " +
+                          word + ", a non-finite number JSON cannot carry (give a finite number)");
+      }
+      throw ConfigError("node config " + path + ": not JSON: " + e.what());
+    } catch (const nlohmann::json::exception& e) {   // out_of_range: a number like 1e400
       throw ConfigError("node config " + path + ": not JSON: " + e.what());
     }
     return parse(j, path);
@@ -501,6 +522,10 @@ class Node {
       std::string a = argv[i];
       if (a == "--describe") describe_only = true;
       else if (a == "--config" && i + 1 < argc) config_path = argv[++i];
+      else if (a == "--config") {
+        std::cerr << prog << ": --config needs a FILE (usage: " << prog << " [--config FILE] [--describe])\n";
+        return 2;
+      }
       else if (a.rfind("--config=", 0) == 0) config_path = a.substr(9);
       else if (a == "--help" || a == "-h") {
         std::cout << "usage: " << prog << " [--config FILE] [--describe]\n"
@@ -585,6 +610,10 @@ class Node {
   void param(const std::string& name, T& storage, const std::string& doc, ParamOptions options = {}) {
     params_.declare(name, storage, doc, std::move(options));
   }
+
+  /// The options of a declared param, to constrain it after its declaration (a generated params struct's:
+  /// `param_options("com_offset").length = 2;`); `--describe` reports them, so `gambol launch` can too.
+  ParamOptions& param_options(const std::string& name) { return params_.options(name); }
 
   /// Declare an input topic whose messages must be of kind M (another kind counts as dropped).
   template <class M>
@@ -736,6 +765,17 @@ class Node {
     std::string peer;  ///< the node the config names for this endpoint; "" = not named (a tool)
     std::unique_ptr<zmq::socket_t> sock;
     std::set<std::string> topics;
+    /// ZeroMQ's socket monitor of `sock` (disconnects, retries: check_connections); closed before `sock`
+    std::unique_ptr<zmq::socket_t> mon;
+    std::optional<double> down_since;   ///< a disconnect with no retry seen since
+    std::int64_t cuts = 0;              ///< times ZeroMQ closed it for good and this node reconnected it
+    ~Conn() {
+      if (mon && sock) zmq_socket_monitor(sock->handle(), nullptr, 0);
+      mon.reset();
+    }
+    Conn() = default;
+    Conn(Conn&&) = default;
+    Conn& operator=(Conn&&) = default;
   };
 
   void add_input(const std::string& topic, std::string kind, bool required, std::function<void(const Received&)> cb) {
@@ -878,6 +918,15 @@ class Node {
       }
       for (const auto& t : ts)
         if (c.topics.insert(t).second) c.sock->set(zmq::sockopt::subscribe, t);
+      // a frame over ZMQ_MAXMSGSIZE makes libzmq close the connection and not reconnect (the sender would be
+      // cut off for the rest of the run, nothing counted): its monitor says so (check_connections)
+      const std::string mon_ep = "inproc://gambol-conn-monitor-" + std::to_string(conns_.size());
+      if (zmq_socket_monitor(c.sock->handle(), mon_ep.c_str(),
+                             ZMQ_EVENT_DISCONNECTED | ZMQ_EVENT_CONNECT_RETRIED | ZMQ_EVENT_HANDSHAKE_SUCCEEDED) == 0) {
+        c.mon = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::pair);
+        c.mon->set(zmq::sockopt::linger, 0);
+        c.mon->connect(mon_ep);
+      }
       c.sock->connect(ep);
       conns_.push_back(std::move(c));
     }
@@ -1273,9 +1322,54 @@ class Node {
   /// Heartbeats and peer liveness; called from the loop and while waiting for a lockstep barrier.
   void housekeeping(double t) {
     check_peers(t);
+    check_connections(t);
     if (running_ && t >= next_hb_) {
       heartbeat();
       next_hb_ = t + cfg_.heartbeat_s;
+    }
+  }
+
+  /// gambol/bus.py check_connections: a connection ZeroMQ closed for good (a disconnect its monitor reported
+  /// with no retry after it, at the check before this one) is counted (`connection_cuts`), logged, connected
+  /// again; what the sender sent meanwhile shows as a gap on its next message. At most every 0.2 s.
+  void check_connections(double t) {
+    if (t < next_conn_check_) return;
+    next_conn_check_ = t + 0.2;
+    for (auto& c : conns_) {
+      if (!c.mon) continue;
+      while (true) {
+        std::vector<zmq::message_t> frames;
+        std::optional<std::size_t> got;
+        try {
+          got = zmq::recv_multipart(*c.mon, std::back_inserter(frames), zmq::recv_flags::dontwait);
+        } catch (const zmq::error_t&) {
+          break;
+        }
+        if (!got) break;
+        std::uint16_t ev = 0;
+        if (!frames.empty() && frames[0].size() >= 2) std::memcpy(&ev, frames[0].data(), 2);
+        if (ev == ZMQ_EVENT_DISCONNECTED) c.down_since = t;
+        else c.down_since.reset();   // ZeroMQ retries by itself, or the connection is up
+      }
+      if (c.down_since && *c.down_since < t) {   // down since an earlier check: cut for good
+        c.down_since.reset();
+        ++c.cuts;
+        ++connection_cuts_;
+        const std::string who = c.peer.empty() ? "an unnamed publisher" : "'" + c.peer + "'";
+        const std::string reason = "the connection from " + who + " (" + c.endpoint +
+                                   ") was closed by ZeroMQ: a message over the " +
+                                   std::to_string(msg::kTopicDefaults.max_bytes) +
+                                   " byte ceiling (ZMQ_MAXMSGSIZE) or a protocol error; reconnected, the message is "
+                                   "dropped and what " + who + " sent meanwhile is counted as a gap";
+        if (c.cuts == 1 || c.cuts % 100 == 0) log_warning(reason + " (" + std::to_string(c.cuts) + " so far)");
+        bus_errors_.push_back(reason);
+        if (bus_errors_.size() > 50) bus_errors_.pop_front();
+        try {
+          c.sock->disconnect(c.endpoint);
+        } catch (const zmq::error_t&) {   // ZeroMQ already forgot it
+        }
+        c.sock->connect(c.endpoint);   // the SUB sends its subscriptions again on the new connection
+      }
     }
   }
 
@@ -1309,6 +1403,12 @@ class Node {
     if (const char* run = std::getenv("GAMBOL_RUN_ID")) d["run_id"] = std::string(run);
     d["topics"] = stats_json();
     d["callback_errors"] = callback_errors_;
+    if (connection_cuts_) {   // as gambol/node.py's `bus`: only when a peer misbehaved
+      Value bus = Value::object();
+      bus["connection_cuts"] = connection_cuts_;
+      d["bus"] = bus;
+      report_["bus"] = bus;
+    }
     if (held_dropped_) {  // as gambol/node.py: only when some were dropped (honest reports stay as they were)
       d["held_dropped"] = held_dropped_;
       report_["held_dropped"] = held_dropped_;
@@ -1463,6 +1563,8 @@ class Node {
   std::map<std::string, Peer> peers_;
   SeqTracker seqs_;
   std::vector<Received> pending_;
+  std::int64_t connection_cuts_ = 0;   ///< connections ZeroMQ closed for good, reconnected (check_connections)
+  double next_conn_check_ = 0.0;
   std::int64_t held_dropped_ = 0;  ///< messages dropped from pending_ over kPendingLimit (drop_far_ahead)
   std::deque<std::string> bus_errors_;
   std::int64_t callback_errors_ = 0;

@@ -5,6 +5,7 @@
 #include "gambol/wire.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <memory>
 #include <optional>
@@ -32,6 +33,14 @@ struct ParamOptions {
   std::optional<double> max;
   std::vector<Value> choices;    ///< the value must be one of these
   bool required = false;         ///< the launch file must give it
+  /// A list of exactly this many items (`--describe`: "length"; set with Node::param_options after declaring,
+  /// e.g. from a generated params struct: com_offset is x, y).
+  std::optional<std::size_t> length;
+  std::string length_doc;   ///< what a wrong count is told (default: "expected N items")
+  /// A dict whose values are numbers, each within value_min..value_max (`--describe`: "values": {type, min, max}).
+  bool number_values = false;
+  std::optional<double> value_min;
+  std::optional<double> value_max;
 };
 
 /// Shorthands: param("expiry", expiry_, "doc", gambol::at_least(0.0)).
@@ -55,6 +64,59 @@ inline ParamOptions required() {
   ParamOptions o;
   o.required = true;
   return o;
+}
+
+/// gambol/suggest.py's did_you_mean: `` (did you mean 'expiry'?)`` or "" when no known name is close
+/// (difflib.get_close_matches, case-insensitive, cutoff 0.6, at most 3, best first).
+inline std::string did_you_mean(const std::string& name, const std::vector<std::string>& known) {
+  auto lower = [](std::string t) {
+    for (auto& c : t) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return t;
+  };
+  // difflib.SequenceMatcher(None, a=candidate, b=word).ratio(): matching blocks by longest common substring,
+  // the earliest in a (then in b) on ties, recursively left and right of it (no junk: the strings are short)
+  struct Ratio {
+    const std::string &a, &b;
+    std::size_t matches(std::size_t alo, std::size_t ahi, std::size_t blo, std::size_t bhi) const {
+      std::size_t bi = alo, bj = blo, k = 0;
+      for (std::size_t i = alo; i < ahi; ++i)
+        for (std::size_t j = blo; j < bhi; ++j) {
+          std::size_t n = 0;
+          while (i + n < ahi && j + n < bhi && a[i + n] == b[j + n]) ++n;
+          if (n > k) bi = i, bj = j, k = n;
+        }
+      if (k == 0) return 0;
+      return k + matches(alo, bi, blo, bj) + matches(bi + k, ahi, bj + k, bhi);
+    }
+  };
+  const std::string word = lower(name);
+  std::vector<std::pair<double, std::string>> scored;   // (score, lower-case name)
+  std::vector<std::pair<std::string, std::string>> by_lower;
+  for (const auto& k : known) {
+    const std::string l = lower(k);
+    bool seen = false;
+    for (const auto& [bl, orig] : by_lower) seen = seen || bl == l;
+    if (seen) continue;
+    by_lower.emplace_back(l, k);
+    const std::size_t total = l.size() + word.size();
+    // difflib's real_quick_ratio, an upper bound: names of very different lengths are never close (and a
+    // megabyte-long unknown name costs nothing)
+    if (total && 2.0 * static_cast<double>(std::min(l.size(), word.size())) / static_cast<double>(total) < 0.6)
+      continue;
+    const double r = total ? 2.0 * static_cast<double>(Ratio{l, word}.matches(0, l.size(), 0, word.size())) /
+                                 static_cast<double>(total)
+                           : 1.0;
+    if (r >= 0.6) scored.emplace_back(r, l);
+  }
+  std::sort(scored.begin(), scored.end(), [](const auto& x, const auto& y) { return x > y; });   // heapq.nlargest
+  if (scored.size() > 3) scored.resize(3);
+  if (scored.empty()) return "";
+  std::string out = " (did you mean ";
+  for (std::size_t i = 0; i < scored.size(); ++i) {
+    for (const auto& [bl, orig] : by_lower)
+      if (bl == scored[i].second) out += (i ? " or '" : "'") + orig + "'";
+  }
+  return out + "?)";
 }
 
 namespace detail {
@@ -133,8 +195,18 @@ inline void read(const std::string& n, const Value& v, std::string& out, const P
   if (!v.is_string()) bad(n, "str", v);
   out = v.get<std::string>();
 }
-inline void read(const std::string& n, const Value& v, std::vector<std::string>& out, const ParamOptions&) {
+inline void check_length(const std::string& n, const Value& v, const ParamOptions& o) {
+  if (o.length && v.size() != *o.length) {
+    std::string text = v.dump();
+    if (text.size() > 60) text = text.substr(0, 57) + "...";
+    const std::string what = o.length_doc.empty() ? "expected " + std::to_string(*o.length) + " items" : o.length_doc;
+    throw ParamError("param '" + n + "': " + what + "; got " + text);
+  }
+}
+
+inline void read(const std::string& n, const Value& v, std::vector<std::string>& out, const ParamOptions& o) {
   if (!v.is_array()) bad(n, "list", v);
+  check_length(n, v, o);
   out.clear();
   for (std::size_t i = 0; i < v.size(); ++i) {
     if (!v[i].is_string()) bad(n, "str", v[i], "item " + std::to_string(i) + ": ");
@@ -143,6 +215,7 @@ inline void read(const std::string& n, const Value& v, std::vector<std::string>&
 }
 inline void read(const std::string& n, const Value& v, std::vector<double>& out, const ParamOptions& o) {
   if (!v.is_array()) bad(n, "list", v);
+  check_length(n, v, o);
   out.clear();
   for (std::size_t i = 0; i < v.size(); ++i) {
     const std::string where = "item " + std::to_string(i) + ": ";
@@ -152,6 +225,7 @@ inline void read(const std::string& n, const Value& v, std::vector<double>& out,
 }
 inline void read(const std::string& n, const Value& v, std::vector<std::int64_t>& out, const ParamOptions& o) {
   if (!v.is_array()) bad(n, "list", v);
+  check_length(n, v, o);
   out.clear();
   for (std::size_t i = 0; i < v.size(); ++i) {
     const std::string where = "item " + std::to_string(i) + ": ";
@@ -193,6 +267,14 @@ class Param {
     if (options_.required) d["required"] = true;
     if (options_.min) d["min"] = *options_.min;
     if (options_.max) d["max"] = *options_.max;
+    if (options_.length) d["length"] = *options_.length;
+    if (options_.number_values) {
+      Value values = Value::object();
+      values["type"] = "float";
+      if (options_.value_min) values["min"] = *options_.value_min;
+      if (options_.value_max) values["max"] = *options_.value_max;
+      d["values"] = values;
+    }
     return d;
   }
 
@@ -205,6 +287,7 @@ class Param {
   std::string name_, doc_;
   ParamOptions options_;
   Value default_;
+  friend class ParamSet;   // ParamSet::options: constraints added after the declaration
 };
 
 /// A parameter bound to a variable of type T (the variable's value at declaration is the default).
@@ -237,6 +320,16 @@ class BoundParam<Value> final : public Param {
   void store(const Value& v) override {
     if (std::string(type_) == "dict" && !v.is_object()) detail::bad(name(), "dict", v);
     if (std::string(type_) == "list" && !v.is_array()) detail::bad(name(), "list", v);
+    if (v.is_array()) detail::check_length(name(), v, options());
+    if (options().number_values && v.is_object())
+      for (const auto& [k, x] : v.items()) {
+        const std::string where = "'" + k + "': ";
+        detail::as_float(name(), x, where);
+        ParamOptions range;
+        range.min = options().value_min;
+        range.max = options().value_max;
+        detail::check_range(name(), x.get<double>(), range, where);
+      }
     *target_ = v;
   }
   Value* target_;
@@ -267,7 +360,10 @@ class ParamSet {
       std::sort(known.begin(), known.end());
       std::string list;
       for (const auto& k : known) list += (list.empty() ? "" : ", ") + k;
-      throw ParamError("unknown param '" + unknown.front() + "' (known: " + (list.empty() ? "none" : list) + ")");
+      std::string shown = unknown.front();   // (a megabyte-long key is not echoed whole)
+      if (shown.size() > 80) shown = shown.substr(0, 77) + "...";
+      throw ParamError("unknown param '" + shown + "'" + did_you_mean(unknown.front(), known) +
+                       " (known: " + (list.empty() ? "none" : list) + ")");
     }
     for (const auto& p : params_) {
       if (given.contains(p->name())) p->set(given.at(p->name()));
@@ -279,6 +375,13 @@ class ParamSet {
     Value d = Value::object();
     for (const auto& p : params_) d[p->name()] = p->describe();
     return d;
+  }
+
+  /// The options of a declared param, to add constraints after its declaration (std::logic_error if unknown).
+  ParamOptions& options(const std::string& name) {
+    for (const auto& p : params_)
+      if (p->name() == name) return p->options_;
+    throw std::logic_error("no param '" + name + "' declared");
   }
 
   const Param* find(const std::string& name) const {

@@ -128,6 +128,9 @@ class ReactiveController : public Node {
   /// The claims used when the `claims` param is empty (set them in configure(), e.g. from a `joints` param).
   void set_default_claims(std::vector<std::string> claims) { default_claims_ = std::move(claims); }
 
+  /// The claim patterns in use: the `claims` param, or the defaults when it is empty (from configure() on).
+  std::vector<std::string> claim_patterns() const { return claims_.empty() ? default_claims_ : claims_; }
+
   /// The claimed joints of the current State, in its order (resolved once, when the joint names change).
   const std::vector<std::string>& claimed_joints() const { return claimed_list_; }
 
@@ -280,8 +283,11 @@ class ReactiveController : public Node {
   void handle_command(const Received& r, bool from_actions) {
     if (const auto* c = std::get_if<msg::ControllerCommand>(&r.msg)) {
       if (!from_actions && c->target != id() && c->target != "*") return;
+      if (c->op != "activate" && c->op != "deactivate" && c->op != "toggle") {
+        refuse_command(*c);
+        return;
+      }
       if (!interactive()) return;
-      if (c->op != "activate" && c->op != "deactivate" && c->op != "toggle") return;
       if (!c->name.empty() && c->name != label() && c->name != name_) return;
       command(c->op, "command from " + c->source, std::nullopt);
     } else if (const auto* a = std::get_if<msg::Action>(&r.msg)) {
@@ -297,6 +303,32 @@ class ReactiveController : public Node {
                 "action select_reactive " + chosen, std::nullopt);
       }
     }
+  }
+
+  // gambol/reactive/base.py refuse_command: a ControllerCommand addressed to this node by its id that it cannot
+  // act on (an unknown op, a select) is a `warning` event saying so, not silence; one sent to `*` may be meant
+  // for another node. Counted (report `refused_commands`); the first kMaxRefusalEvents are events and log lines.
+  static constexpr std::int64_t kMaxRefusalEvents = 20;
+  void refuse_command(const msg::ControllerCommand& c) {
+    if (c.target != label()) return;
+    const std::vector<std::string> ops{"activate", "deactivate", "toggle", "select"};
+    std::string why;
+    if (std::find(ops.begin(), ops.end(), c.op) == ops.end()) {
+      why = "unknown op '" + c.op + "'" + did_you_mean(c.op, ops) + " (ops: activate, deactivate, toggle, select)";
+    } else {
+      why = "op '" + c.op + "': no '" + c.name + "' here" + did_you_mean(c.name, {label()}) + " (names: " + label() +
+            ")";
+    }
+    ++refused_commands_;
+    if (refused_commands_ > kMaxRefusalEvents) return;
+    const std::string message = label() + ": ControllerCommand from " + c.source + " ignored: " + why;
+    log_warning(message + (refused_commands_ == kMaxRefusalEvents
+                               ? " (the next refused commands are only counted: report 'refused_commands')"
+                               : ""));
+    Value d = Value::object();
+    d["controller"] = label();
+    d["message"] = message;
+    event("warning", d);
   }
 
   // ReactiveController.step
@@ -451,6 +483,7 @@ class ReactiveController : public Node {
     for (std::size_t i = switches_.size() > 20 ? switches_.size() - 20 : 0; i < switches_.size(); ++i)
       sw.push_back(switches_[i]);
     r["switches"] = sw;
+    r["refused_commands"] = refused_commands_;
     r["language"] = "c++";
   }
 
@@ -464,6 +497,7 @@ class ReactiveController : public Node {
   double release_blend_ = 0.2;
   std::vector<std::string> claims_;
   // contract state
+  std::int64_t refused_commands_ = 0;   // ControllerCommands addressed to it that it could not act on
   std::vector<std::string> claims_in_use_;
   std::set<std::string> claimed_;
   std::vector<std::string> claimed_list_;

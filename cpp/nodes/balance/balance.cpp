@@ -19,11 +19,13 @@
 #include "gambol/state_view.hpp"
 
 #include <cmath>
+#include <fnmatch.h>
 #include <cstdio>
 #include <map>
 #include <optional>
 #include <set>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace balance {
@@ -41,6 +43,19 @@ class Balance : public ReactiveController {
     // the params (names, types, defaults, ranges, docs) come from gambol/reactive/balance.params.yaml,
     // the file the Python controller reads: generated into balance_params.hpp (cpp/tools/gen_params.py)
     p_.declare([this](auto&&... a) { this->param(std::forward<decltype(a)>(a)...); });
+    // the shapes the schema's `list` and `dict` cannot say (Python: BalanceController._check_shapes, whose words
+    // these are), in `--describe` too: a bad com_offset or posture is refused at params, naming it
+    const char* sole = "sole_center needs 3 numbers and sole_half 2 (finite, sole_half > 0)";
+    for (const auto& [name, n, what] : {std::tuple<const char*, std::size_t, const char*>{"sole_center", 3, sole},
+                                        {"sole_half", 2, sole},
+                                        {"com_offset", 2, "expected 2 finite numbers, x, y (m)"}}) {
+      param_options(name).length = n;
+      param_options(name).length_doc = what;
+    }
+    ParamOptions& posture = param_options("posture");
+    posture.number_values = true;
+    posture.value_min = -180.0;
+    posture.value_max = 180.0;
   }
 
  protected:
@@ -58,14 +73,24 @@ class Balance : public ReactiveController {
     for (const char* side : {"right", "left"}) legs_names_.push_back(LegNames::from_roles(roles_, side, who));
     for (const auto& n : legs_names_)
       for (const auto* b : {&n.thigh, &n.shin, &n.foot}) leg_bodies_.insert(*b);
-    if (p_.sole_center.size() != 3 || p_.sole_half.size() != 2)
-      throw gambol::ConfigError(label() + ": sole_center needs 3 numbers and sole_half 2");
+    if (p_.sole_center.size() != 3 || p_.sole_half.size() != 2 || !(p_.sole_half[0] > 0.0 && p_.sole_half[1] > 0.0))
+      throw gambol::ConfigError(label() + ": sole_center needs 3 numbers and sole_half 2 (finite, sole_half > 0)");
     if (p_.com_offset.size() != 2) throw gambol::ConfigError(label() + ": com_offset needs 2 numbers");
     sole_center_ = {p_.sole_center[0], p_.sole_center[1], p_.sole_center[2]};
     sole_half_ = {p_.sole_half[0], p_.sole_half[1]};
     com_offset_ = {p_.com_offset[0], p_.com_offset[1]};
+    const std::vector<std::string> claims = claim_patterns();
     for (const auto& [j, v] : p_.posture.items()) {
       if (!v.is_number()) throw gambol::ConfigError("param 'posture': '" + j + "' must be a number (deg)");
+      // (Python: BalanceController.configure) a posture joint it does not claim: it could not drive it
+      bool claimed = false;
+      for (const auto& pat : claims) claimed = claimed || fnmatch(pat.c_str(), j.c_str(), 0) == 0;
+      if (!claimed) {
+        std::string all;
+        for (const auto& pat : claims) all += (all.empty() ? "" : ", ") + pat;
+        throw gambol::ConfigError(label() + ": param 'posture': joint '" + j + "' is not among its claims (" + all +
+                                  "): it could not drive it");
+      }
       posture_.set(j, radians(v.get<double>()));
     }
     gains_ = joint_gains(p_.character);
