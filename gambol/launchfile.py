@@ -554,6 +554,16 @@ def _describe_problem(desc: Any) -> str:
                 return f"params.{name}: {bound} must be a finite number, got {d[bound]!r}"
         if d.get("choices") is not None and not isinstance(d["choices"], list):
             return f"params.{name}: choices must be a list, got {type(d['choices']).__name__}"
+        n = d.get("length")
+        if n is not None and (not isinstance(n, int) or isinstance(n, bool) or not 0 < n <= 1000):
+            return f"params.{name}: length must be a whole number 1 to 1000, got {n!r:.40}"
+        vals = d.get("values")
+        if vals is not None:
+            if not isinstance(vals, dict) or vals.get("type", "any") not in params_mod._TYPES:
+                return f"params.{name}: values must be an object {{type, min, max}}, got {vals!r:.60}"
+            for bound in ("min", "max"):
+                if vals.get(bound) is not None and not (_is_number(vals[bound]) and math.isfinite(vals[bound])):
+                    return f"params.{name}: values.{bound} must be a finite number, got {vals[bound]!r}"
     for key in ("inputs", "required_inputs", "outputs"):
         value = desc.get(key) or []
         if not isinstance(value, list) or not all(isinstance(t, str) and t for t in value):
@@ -584,9 +594,13 @@ def _resolve_exec(raw: str, launch_dir: Path) -> str | None:
 def _param_spec_from_describe(desc: dict[str, Any]) -> dict[str, params_mod.Param]:
     spec = {}
     for name, d in (desc.get("params") or {}).items():
+        vals = d.get("values")
         spec[name] = params_mod.Param(d.get("type", "any"), d.get("default"), d.get("doc", ""),
                                       tuple(d["choices"]) if d.get("choices") else None,
-                                      min=d.get("min"), max=d.get("max"), required=bool(d.get("required")))
+                                      min=d.get("min"), max=d.get("max"), required=bool(d.get("required")),
+                                      length=d.get("length"),
+                                      values=params_mod.Param(vals.get("type", "any"), min=vals.get("min"),
+                                                              max=vals.get("max")) if vals else None)
     return spec
 
 

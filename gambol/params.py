@@ -34,6 +34,8 @@ class Param:
     min: float | None = None
     max: float | None = None
     required: bool = False
+    length: int | None = None        # a list of exactly this many finite numbers (a C++ node's com_offset: 2)
+    values: Param | None = None      # a dict's every value checked by this (a C++ node's posture: deg in a range)
 
     def check(self, name: str, value: Any) -> Any:
         if value is None and not self.required and self.default is None:
@@ -54,12 +56,18 @@ class Param:
                 raise ParamError(f"param '{name}': must be a finite number, got {value!r}", name)
         if self.type == "list":
             value = list(value)
+            if self.length is not None and (len(value) != self.length or not all(_finite_number(v) for v in value)):
+                shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+                raise ParamError(f"param '{name}': expected {self.length} finite numbers, got {shown}", name)
+        if self.type == "dict" and self.values is not None:
+            value = {k: self.values.check(f"{name}.{k}", v) for k, v in value.items()}
         if self.choices is not None and value not in self.choices:
             raise ParamError(f"param '{name}': {value!r} is not one of {list(self.choices)}", name)
-        if self.min is not None and value < self.min:
-            raise ParamError(f"param '{name}': {value!r} is below the minimum {self.min}", name)
-        if self.max is not None and value > self.max:
-            raise ParamError(f"param '{name}': {value!r} is above the maximum {self.max}", name)
+        if self.type in ("int", "float"):   # (bounds mean nothing to a list or a dict: their items have theirs)
+            if self.min is not None and value < self.min:
+                raise ParamError(f"param '{name}': {value!r} is below the minimum {self.min}", name)
+            if self.max is not None and value > self.max:
+                raise ParamError(f"param '{name}': {value!r} is above the maximum {self.max}", name)
         return value
 
     def describe(self) -> dict[str, Any]:
@@ -68,7 +76,16 @@ class Param:
             d["choices"] = list(self.choices)
         if self.required:
             d["required"] = True
+        if self.length is not None:
+            d["length"] = self.length
+        if self.values is not None:
+            d["values"] = {k: v for k, v in (("type", self.values.type), ("min", self.values.min),
+                                              ("max", self.values.max)) if v is not None}
         return d
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def resolve(spec: dict[str, Param], given: dict[str, Any], where: str = "") -> dict[str, Any]:

@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -307,3 +308,30 @@ def test_balance_cpp_killed_mid_run_is_respawned_and_the_run_goes_on(launch) -> 
     assert r["sim_time"] == pytest.approx(3.0), "the sim went on"
     assert r["nodes"]["balance"]["restarts"] == 1, r["nodes"]["balance"]
     assert r["node_reports"]["balance"]["language"] == "c++"
+
+
+# -- the shapes the C++ node declares, checked at launch (gambol.params.Param length/values) ------------------------
+@pytest.mark.parametrize("value, words", [
+    ("[1, 2, 3]", "param 'com_offset': expected 2 finite numbers, got [1, 2, 3]"),
+    ("[1, .nan]", "param 'com_offset': expected 2 finite numbers, got [1, nan]"),
+    ("[a, b]", "param 'com_offset': expected 2 finite numbers"),
+])
+def test_a_bad_list_shape_is_refused_at_launch_not_by_the_running_node(value: str, words: str) -> None:
+    """A C++ node's com_offset of the wrong shape was refused only by the node at its configure (exit 2, the run
+    going on without it); its --describe says the length, and `gambol launch` refuses it before anything starts,
+    as it does for the Python node."""
+    built_bin_dir()
+    r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", "balance_cpp", "--headless", "--lockstep",
+                        "--duration", "0.2", "--set", f"balance.com_offset={value}"], capture_output=True, text=True,
+                       timeout=WAIT, cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"})
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1 and words in lines[0], r.stderr
+    assert "node 'balance'" in lines[0] and "graph 'balance" not in r.stdout + r.stderr    # nothing started
+
+
+def test_a_posture_value_out_of_range_is_refused_at_launch() -> None:
+    built_bin_dir()
+    r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", "balance_cpp", "--headless", "--lockstep",
+                        "--duration", "0.2", "--set", "balance.posture={waist_y: 200}"], capture_output=True,
+                       text=True, timeout=WAIT, cwd=ROOT, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert r.returncode == 2 and "param 'posture.waist_y': 200.0 is above the maximum 180.0" in r.stderr, r.stderr
