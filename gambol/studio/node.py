@@ -94,6 +94,9 @@ class _Args:
         if v not in choices or not isinstance(v, str):
             raise StudioError(f"`{key}` must be one of {', '.join(choices)}, got {str(v)[:60]!r}")
         return v
+# edits that name the pose the page shows (`pose`): a second page on the same studio may have opened another
+FOCUSED = ("pose.set_joint", "pose.set_joints", "pose.set_gain", "pose.set", "pose.mirror", "pose.ik",
+           "pose.effector")
 RENEW_TICKS = 10          # the preview's targets are renewed every 10 ticks (expiry 0.5 s)
 PIN_RENEW_S = 50.0        # cut_forces hold lasts at most 60 s: renewed before it lapses
 
@@ -203,7 +206,9 @@ class StudioNode(Node):
     # ---- the page's requests (web thread) --------------------------------------------------------------
     def hello(self) -> dict[str, Any]:
         s = self.session
-        return {"character": s.cname, "joints": s.joint_info, "limbs": s.limbs, "effectors": list(EFFECTORS),
+        draft, draft_error = seqs.read_draft(self.project)
+        return {"seq_draft": draft, "seq_draft_error": draft_error,
+                "character": s.cname, "joints": s.joint_info, "limbs": s.limbs, "effectors": list(EFFECTORS),
                 "geoms": self.geoms, "bodies": list(s.model.body_names),
                 "character_bodies": list(s.model.character_bodies), "root": s.model.character_root,
                 "pose": s.state(), "sequences": seqs.sequence_files(self.project), "actions": self.actions,
@@ -258,7 +263,8 @@ class StudioNode(Node):
                   "pose.mirror": lambda: s.mirror(a.choice("direction", MIRRORS, "left_to_right")),
                   "pose.undo": s.undo, "pose.redo": s.redo,
                   "pose.save": lambda: self._save(a.text("name", None)),
-                  "pose.state": s.state, "pose.balance": s.balance,
+                  "pose.state": s.state, "pose.balance": lambda: s.balance(a.text("pose", None)),
+                  "pose.view": lambda: s.state(a.text("name", None)),
                   "pose.effector": lambda: {"effector": a.choice("effector", EFFECTORS),
                                             "pos": s.effector_position(a.choice("effector", EFFECTORS))},
                   "pose.ik": lambda: s.ik(a.choice("effector", EFFECTORS), self._target(r)),
@@ -266,7 +272,10 @@ class StudioNode(Node):
                   "seq.open": lambda: seqs.open_file(a.text("name"), self._catalog(), self.project),
                   "seq.save": lambda: seqs.save(a.text("name"), a.mapping("doc"), self._catalog(), self.project),
                   "seq.poses": lambda: sorted(s.docs),
+                  "seq.draft": lambda: seqs.write_draft(self.project, self._draft(r)),
                   "pose.thumbs": lambda: s.thumbnails(a.texts("names"))}
+        if op in FOCUSED and r.get("pose") is not None:
+            s.focus(a.text("pose"))    # the edit lands on the pose the page shows (another page may have opened one)
         if op in simple:
             return simple[op]()
         if op in ("seq.check", "seq.run"):
@@ -291,6 +300,15 @@ class StudioNode(Node):
             self.ops.put((op, r))
             return {"queued": op}
         raise StudioError(f"unknown request {op!r}")
+
+    @staticmethod
+    def _draft(r: dict[str, Any]) -> dict[str, Any] | None:
+        """The page's unsaved sequence, each field checked (`doc` null: there is none any more)."""
+        if r.get("doc") is None:
+            return None
+        a = _Args(r)
+        return {"doc": a.mapping("doc"), "name": a.text("name"), "path": a.text("path", None, limit=MAX_WHERE),
+                "sequence": a.text("sequence", None), "save_name": a.text("save_name", None)}
 
     @staticmethod
     def _target(r: dict[str, Any]) -> list[float]:

@@ -8,6 +8,8 @@ state inherits (`mirror_of`), marked as such, because the sequencer runs them.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -147,7 +149,13 @@ def find_file(name: str, project: Path) -> Path:
 def open_file(name: str, catalog: Any, project: Path) -> dict[str, Any]:
     """A sequence file for the editor: its form, its graph, and the loader's verdict (file:line errors)."""
     path = find_file(name, project)
-    text = path.read_text()
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:   # a file edited by hand meanwhile: say which, not the codec's words alone
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); fix the file and open it again") \
+            from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     result: dict[str, Any] = {"name": Path(path).stem, "path": str(path), "errors": [],
                               "origin": "project" if _inside(path.resolve(), project) else "shipped"}
     try:  # gambol's reader: `on:` stays the word on (YAML 1.1 would make it the key True), errors name the line
@@ -162,6 +170,38 @@ def open_file(name: str, catalog: Any, project: Path) -> dict[str, Any]:
         result["errors"] = [str(exc)]
     result.update(doc=doc if isinstance(doc, dict) else {}, graph=graph(doc if isinstance(doc, dict) else {}, book))
     return result
+
+
+def draft_path(project: Path) -> Path:
+    """The sequence being edited and not saved yet (the page's copy, kept at every edit): a reload, a closed tab or
+    a restarted studio brings it back."""
+    return project / ".gambol-studio" / "sequence-draft.json"
+
+
+def write_draft(project: Path, draft: dict[str, Any] | None) -> dict[str, Any]:
+    """Keep the page's unsaved sequence (None: there is none any more: saved, or another file opened)."""
+    p = draft_path(project)
+    if draft is None:
+        p.unlink(missing_ok=True)
+    else:
+        yamlsave.write_atomic(p, json.dumps(plain(draft)))
+    return {"kept": draft is not None}
+
+
+def read_draft(project: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """(the unsaved sequence of the last page, None) or (None, why it was set aside: unreadable)."""
+    p = draft_path(project)
+    if not p.is_file():
+        return None, None
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+        if not isinstance(d, dict) or not isinstance(d.get("doc"), dict) or not isinstance(d.get("name"), str):
+            raise ValueError("not a draft of the studio's (doc, name)")
+        return d, None
+    except (ValueError, OSError) as exc:
+        with contextlib.suppress(OSError):
+            p.rename(p.with_suffix(".bad"))
+        return None, f"{p}: the unsaved sequence kept there is unreadable ({str(exc)[:200]}); it was set aside"
 
 
 def check(doc: dict[str, Any], catalog: Any, where: str) -> tuple[list[str], Any]:

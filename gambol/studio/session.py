@@ -265,12 +265,14 @@ class Session:
             kd = np.array([doc.gains.get(j, {}).get("kd", math.nan) for j in names], dtype=float)
             return names, q, ks, kd, float(doc.pose_gain), doc.name
 
-    def state(self) -> dict[str, Any]:
-        """What the pose editor shows."""
+    def state(self, name: str | None = None) -> dict[str, Any]:
+        """What the pose editor shows: of the current pose, or of ``name`` (a page showing another pose than the
+        one last opened, in another page, asks for its own; a pose no longer there: the current one)."""
         with self.lock:
-            doc = self.get() if self.current else None
-            return {"current": self.current, "pose": doc.as_json() if doc else None,
-                    "full": self.full_angles_deg() if doc else {}, "origin": self.origin(self.current or ""),
+            shown = name if name in self.docs else self.current
+            doc = self.get(shown) if shown else None
+            return {"current": shown, "pose": doc.as_json() if doc else None,
+                    "full": self.full_angles_deg(shown) if doc else {}, "origin": self.origin(shown or ""),
                     "poses": self.pose_list(), "can_undo": bool(self.undo_stack), "can_redo": bool(self.redo_stack),
                     "errors": self.load_errors, "version": self.version, "restored": self.restored}
 
@@ -291,6 +293,16 @@ class Session:
             self.redo_stack.clear()
         self.version += 1
         self._write_journal()
+
+    def focus(self, name: str) -> None:
+        """Make ``name`` the current pose before an edit of the page that shows it (two pages on one studio)."""
+        with self.lock:
+            if name not in self.docs:
+                raise StudioError(f"pose {_short(name)} is not in the library any more (deleted or renamed in "
+                                  "another page?): not changed")
+            if self.current != name:
+                self.current = name
+                self.version += 1
 
     def open(self, name: str) -> dict[str, Any]:
         with self.lock:
@@ -515,12 +527,12 @@ class Session:
             out["ik"] = {"error_m": float(res.error), "reached": bool(res.reached), "chain": list(chain)}
             return out
 
-    def balance(self) -> dict[str, Any]:
-        """`gambol pose check` of the current (unsaved) pose: COM margin over the feet placed flat."""
+    def balance(self, name: str | None = None) -> dict[str, Any]:
+        """`gambol pose check` of the current (unsaved) pose, or of ``name``: COM margin over the feet placed flat."""
         from gambol.sim.posetool import static_balance
 
         with self.lock:
-            angles = {j: math.radians(v) for j, v in self.full_angles_deg().items()}
+            angles = {j: math.radians(v) for j, v in self.full_angles_deg(name).items()}
             r = static_balance(angles, world=self.preview)  # type: ignore[arg-type]
             return {"margin_cm": None if math.isnan(r["margin"]) else round(100 * r["margin"], 2),
                     "support_points": r["support_points"], "com": r["com"], "support": r["support"]}

@@ -31,7 +31,29 @@ function request(op, args = {}) {
   });
 }
 async function call(op, args) {
-  try { return await request(op, args); } catch (e) { status(String(e.message || e)); throw e; }
+  try { return await request(op, args); } catch (e) { status(String(e.message || e)); e.shown = true; throw e; }
+}
+// a click's or a field's action: a refusal is said in the status line (never an uncaught error in the console)
+// and the fields are put back to what the studio holds (a field never shows a value that was refused)
+function guard(fn, putBack) {
+  return async (...args) => {
+    try { await fn(...args); } catch (e) {
+      if (!e.shown) status(String(e.message || e));
+      if (putBack) putBack(); else if (S.pose) showPose(S.pose);
+    }
+  };
+}
+// what a number field holds: a finite number, or `empty` for an empty field (undefined: empty is refused).
+// A field of type number reads "" for text it cannot parse ("abc", "1e", "--5"): that is refused, not empty
+function readNumber(el, what, empty) {
+  if (el.validity && el.validity.badInput) throw new Error(`${what}: not a number; not changed`);
+  if (el.value.trim() === "") {
+    if (empty === undefined) throw new Error(`${what}: empty; type a number (not changed)`);
+    return empty;
+  }
+  const v = Number(el.value);
+  if (!Number.isFinite(v)) throw new Error(`${what}: ${el.value.slice(0, 40)} is not a finite number; not changed`);
+  return v;
 }
 
 function pill(text, kind) { $("conn").textContent = text; $("conn").className = `pill ${kind}`; }
@@ -95,6 +117,7 @@ function onHello(h) {
   showPose(h.pose);
   if (h.pose.restored) status(`restored ${h.pose.restored} unsaved pose(s) from the autosave journal`, true);
   if (h.pose.errors && h.pose.errors.length) status(h.pose.errors.join("\n"));
+  restoreDraft(h);
   const lg = $("legend"); lg.innerHTML = "";
   for (const [k, c] of Object.entries(window.LAYER_COLORS)) lg.innerHTML += `<span style="color:${c}">&#9679; ${k}</span>`;
 }
@@ -120,8 +143,16 @@ function buildSliders(h) {
       div.appendChild(row);
       const s = row.querySelector(`#s-${name}`), n = row.querySelector(`#n-${name}`);
       s.addEventListener("input", () => { n.value = s.value; n.dataset.shown = n.value; sliderMoved(name, +s.value); });
-      n.addEventListener("change", () => { if (n.value !== "") { n.dataset.shown = n.value; setJoint(name, +n.value); } });
-      for (const k of ["ks", "kd"]) row.querySelector(`#${k}-${name}`).addEventListener("change", () => setGain(name));
+      const putBack = () => { n.value = n.dataset.shown ?? ""; };   // a refused number: the pose's value again
+      n.addEventListener("change", guard(async () => {
+        const deg = readNumber(n, `${name} degrees`), typed = n.value;
+        n.dataset.shown = n.value;
+        const st = await setJoint(name, deg);
+        const got = st.full[name];
+        if (Math.abs(got - deg) > 0.01) status(`${name}: ${typed.slice(0, 40)} deg is outside its range ` +
+                                               `${j.lo.toFixed(0)}..${j.hi.toFixed(0)}: set to ${got}`, true);
+      }, putBack));
+      for (const k of ["ks", "kd"]) row.querySelector(`#${k}-${name}`).addEventListener("change", guard(() => setGain(name)));
     }
     box.appendChild(div);
   }
@@ -134,14 +165,17 @@ function sliderMoved(joint, deg) {
   if (!S.chartJoints.includes(joint)) { S.chartJoints = [joint, ...S.chartJoints].slice(0, 3); syncChartSelect(); }
   if (inflight) { queued = [joint, deg]; return; }
   inflight = true;
-  request("pose.set_joint", { joint, deg }).then((st) => { showPose(st, joint); }).catch((e) => status(e.message))
+  request("pose.set_joint", { joint, deg, pose: shown() }).then((st) => { showPose(st, joint); }).catch((e) => status(e.message))
     .finally(() => { inflight = false; if (queued) { const q = queued; queued = null; sliderMoved(q[0], q[1]); } });
 }
-async function setJoint(joint, deg) { showPose(await call("pose.set_joint", { joint, deg })); }
-async function setGain(joint) {
-  const ks = $(`ks-${joint}`).value, kd = $(`kd-${joint}`).value;
-  showPose(await call("pose.set_gain", { joint, ks: ks === "" ? null : +ks, kd: kd === "" ? null : +kd }));
+async function setJoint(joint, deg) { const st = await call("pose.set_joint", { joint, deg, pose: shown() }); showPose(st); return st; }
+async function setGain(joint) {   // an empty field: the character's default gain
+  const ks = readNumber($(`ks-${joint}`), `${joint} ks`, null), kd = readNumber($(`kd-${joint}`), `${joint} kd`, null);
+  showPose(await call("pose.set_gain", { joint, ks, kd, pose: shown() }));
 }
+// the pose this page shows: every edit names it, so an edit from this page never lands on a pose another page
+// (a second tab on the same studio) opened meanwhile
+function shown() { return S.pose && S.pose.current ? S.pose.current : null; }
 
 function showPose(st, skipJoint) {
   S.pose = st;
@@ -173,7 +207,7 @@ function refreshBalance() {
   clearTimeout(balanceTimer);
   balanceTimer = setTimeout(async () => {
     try {
-      const b = await request("pose.balance");
+      const b = await request("pose.balance", { pose: shown() });
       const el = $("balance");
       el.textContent = b.margin_cm === null ? "margin n/a" : `margin ${b.margin_cm.toFixed(1)} cm`;
       el.className = "pill " + (b.margin_cm !== null && b.margin_cm > 0 ? "good" : "bad");
@@ -184,7 +218,7 @@ function refreshBalance() {
 
 // ---------------------------------------------------------------- pose buttons
 function bindPose() {
-  $("pose-list").addEventListener("change", async () => showPose(await call("pose.open", { name: $("pose-list").value })));
+  $("pose-list").addEventListener("change", guard(async () => showPose(await call("pose.open", { name: $("pose-list").value }))));
   const named = (op, extra) => async () => {
     const nm = $("pose-name-input").value.trim();
     try { showPose(await request(op, extra(nm))); status(`${op.split(".")[1]}: ${nm || S.pose.current}`, true); $("pose-name-input").value = ""; }
@@ -193,29 +227,45 @@ function bindPose() {
   $("btn-new").onclick = named("pose.new", (nm) => ({ name: nm, base: "Stand" }));
   $("btn-duplicate").onclick = named("pose.duplicate", (nm) => ({ name: S.pose.current, new_name: nm }));
   $("btn-rename").onclick = named("pose.rename", (nm) => ({ name: S.pose.current, new_name: nm }));
-  $("btn-delete").onclick = async () => { try { showPose(await request("pose.delete", { name: S.pose.current })); } catch (e) { status(e.message); } };
+  $("btn-delete").onclick = async () => {
+    const nm = S.pose.current;
+    try {
+      showPose(await request("pose.delete", { name: nm }));
+      status(`deleted ${nm}` + (S.run && S.run.running ? " (the running sequence keeps the poses it started with)" : ""), true);
+    } catch (e) { status(e.message); }
+  };
   $("btn-save").onclick = async () => {
     try { const st = await request("pose.save", { name: S.pose.current }); showPose(st); status(`saved ${st.current} to ${st.saved}`, true); }
     catch (e) { status(e.message); }
   };
-  $("btn-undo").onclick = async () => showPose(await call("pose.undo"));
-  $("btn-redo").onclick = async () => showPose(await call("pose.redo"));
-  $("btn-mirror-lr").onclick = async () => showPose(await call("pose.mirror", { direction: "left_to_right" }));
-  $("btn-mirror-rl").onclick = async () => showPose(await call("pose.mirror", { direction: "right_to_left" }));
-  $("pose-gain").onchange = async () => showPose(await call("pose.set", { key: "pose_gain", value: +$("pose-gain").value }));
-  $("pose-blend").onchange = async () => showPose(await call("pose.set", { key: "blend", value: $("pose-blend").value === "" ? null : +$("pose-blend").value }));
-  $("effector").onchange = () => pickEffector($("effector").value);
-  $("btn-ik").onclick = async () => {
-    const t = ["x", "y", "z"].map((a) => +$(`ik-${a}`).value);
-    const st = await call("pose.ik", { effector: $("effector").value, target: t });
+  $("btn-undo").onclick = guard(async () => showPose(await call("pose.undo")));
+  $("btn-redo").onclick = guard(async () => showPose(await call("pose.redo")));
+  $("btn-mirror-lr").onclick = guard(async () => showPose(await call("pose.mirror", { direction: "left_to_right", pose: shown() })));
+  $("btn-mirror-rl").onclick = guard(async () => showPose(await call("pose.mirror", { direction: "right_to_left", pose: shown() })));
+  // an empty or unreadable pose gain is refused (it used to be sent as 0: a limp character, without a word)
+  $("pose-gain").onchange = guard(async () => showPose(await call("pose.set", { key: "pose_gain", value: readNumber($("pose-gain"), "pose gain"), pose: shown() })));
+  $("pose-blend").onchange = guard(async () => showPose(await call("pose.set", { key: "blend", value: readNumber($("pose-blend"), "blend", null), pose: shown() })));
+  $("effector").onchange = guard(() => pickEffector($("effector").value));
+  $("btn-ik").onclick = guard(async () => {
+    const t = ["x", "y", "z"].map((a) => readNumber($(`ik-${a}`), `IK ${a}`));
+    const st = await call("pose.ik", { effector: $("effector").value, target: t, pose: shown() });
     ikDone(st);
-  };
-  $("mode").onchange = () => call("preview.mode", { mode: $("mode").value });
-  $("btn-reset").onclick = () => call("preview.reset");
+  });
+  $("mode").onchange = guard(() => call("preview.mode", { mode: $("mode").value }));
+  $("btn-reset").onclick = guard(() => call("preview.reset"));
   document.addEventListener("keydown", (ev) => {
-    if (ev.target.tagName === "INPUT") return;
-    if ((ev.ctrlKey || ev.metaKey) && ev.key === "z") { ev.preventDefault(); $(ev.shiftKey ? "btn-redo" : "btn-undo").click(); }
-    if ((ev.ctrlKey || ev.metaKey) && ev.key === "s") { ev.preventDefault(); $("btn-save").click(); }
+    // with Shift the key is "Z"; a focused slider, checkbox or list is no text field: the studio's shortcuts
+    // apply there (they used to be swallowed after a slider was moved). In a text or number field Ctrl-Z is the
+    // field's own undo; Ctrl-S commits the field first (its change is sent before the save)
+    if (!(ev.ctrlKey || ev.metaKey)) return;
+    const key = ev.key.toLowerCase(), el = ev.target;
+    const textField = el.tagName === "TEXTAREA" || (el.tagName === "INPUT" && !["range", "checkbox", "radio", "button"].includes(el.type));
+    if (key === "z" && !textField) { ev.preventDefault(); $(ev.shiftKey ? "btn-redo" : "btn-undo").click(); }
+    if (key === "s") {
+      ev.preventDefault();
+      if (textField) el.blur();
+      if (!$("pane-seq").hidden) $("btn-seq-save").click(); else $("btn-save").click();
+    }
   });
 }
 
@@ -225,7 +275,7 @@ let ikOffset = [0, 0, 0], ikBusy = false, ikPending = null;
 async function pickEffector(name, livePos) {
   $("effector").value = name;
   S.view.selectedEffector = name;
-  const r = await call("pose.effector", { effector: name });
+  const r = await call("pose.effector", { effector: name, pose: shown() });
   const live = livePos || S.view.bodyPos(S.hello.effector_links[name]) || r.pos;
   ikOffset = [r.pos[0] - live[0], r.pos[1] - live[1], r.pos[2] - live[2]];
   S.view.ikTarget = live.slice();
@@ -236,7 +286,7 @@ function dragTarget(name, live, final) {
   ["x", "y", "z"].forEach((a, i) => { $(`ik-${a}`).value = t[i].toFixed(3); });
   if (ikBusy) { ikPending = [name, live, final]; return; }
   ikBusy = true;
-  request("pose.ik", { effector: name, target: t }).then(ikDone).catch((e) => status(e.message)).finally(() => {
+  request("pose.ik", { effector: name, target: t, pose: shown() }).then(ikDone).catch((e) => status(e.message)).finally(() => {
     ikBusy = false; if (ikPending) { const p = ikPending; ikPending = null; dragTarget(...p); }
   });
 }
@@ -256,6 +306,19 @@ function onFrame(f) {
     S.chart.push(row); if (S.chart.length > 1000) S.chart.splice(0, S.chart.length - 1000);
   }
   if (f.seq) showRun(f.seq, f.history);
+  if (S.pose && f.version > S.pose.version) syncPose();
+}
+// another page on this studio (a second tab) edited or opened a pose: this page shows its own pose as the studio
+// now holds it (it used to show a stale pose, and its next edit landed on the pose the other page had opened)
+let syncing = false;
+function syncPose() {
+  if (syncing || inflight || ikBusy || Object.keys(S.waiting).length) return;
+  syncing = true;
+  const name = shown();
+  request("pose.view", { name }).then((st) => {
+    showPose(st);
+    if (name && st.current !== name) status(`${name} is not in the library any more (deleted or renamed in another page)`);
+  }).catch(() => { /* the connection's own message says it */ }).finally(() => { syncing = false; });
 }
 function syncChartSelect() { for (const o of $("chart-joints").options) o.selected = S.chartJoints.includes(o.value); }
 function drawChart() {
@@ -291,7 +354,7 @@ const EVENT_KINDS = ["pose", "contact_begin", "contact_end", "attach", "detach",
 
 async function openSeq(name) {
   const r = await call("seq.open", { name });
-  S.seq = r.doc; S.seqName = r.name; S.seqPath = r.path;
+  S.seq = r.doc; S.seqName = r.name; S.seqPath = r.path; seqClean();
   $("seq-file").textContent = r.path; $("seq-save-name").value = r.name;
   const names = Object.keys((S.seq.sequences) || {});
   S.curSeq = names[0] || null;
@@ -313,7 +376,36 @@ async function loadThumbs() {
   for (let i = 0; i < need.length; i += 256)   // the studio answers at most 256 poses per request
     Object.assign(S.thumbs, await call("pose.thumbs", { names: need.slice(i, i + 256) }));
 }
+// the sequence being edited lives in the page until it is saved: every edit (each ends in recheck) is kept by the
+// studio in the project (.gambol-studio/sequence-draft.json), so a reload, a closed tab or a restarted studio
+// loses none of it; the next page restores it, marked unsaved, and says so
+function seqDirty() {
+  S.seqDirty = true;
+  $("seq-file").textContent = `${S.seqPath || S.seqName} (unsaved)`;
+  request("seq.draft", { doc: S.seq, name: S.seqName || "untitled", path: S.seqPath || null, sequence: S.curSeq || null,
+                         save_name: $("seq-save-name").value || null })
+    .catch((e) => status(`the unsaved sequence is not kept by the studio (${e.message}): save it`));
+}
+function seqClean() { S.seqDirty = false; request("seq.draft", { doc: null }).catch(() => { /* said by the connection */ }); }
+function keepDraft(what) {   // true: the person chose to keep the unsaved sequence (nothing is dropped silently)
+  if (!S.seqDirty) return false;
+  if (window.confirm(`The sequence ${S.seqName} has unsaved edits. Discard them and ${what}?`)) return false;
+  status(`not done: ${S.seqName} has unsaved edits (save it, or confirm to discard them)`);
+  return true;
+}
+async function restoreDraft(h) {
+  if (h.seq_draft_error) status(h.seq_draft_error);
+  const d = h.seq_draft;
+  if (!d || S.seq) return;
+  S.seq = d.doc; S.seqName = d.name; S.seqPath = d.path; S.curSeq = d.sequence || Object.keys(d.doc.sequences || {})[0] || null;
+  $("seq-save-name").value = d.save_name || d.name || "";
+  fillSeqSelect(); S.selState = null;
+  try { await loadThumbs(); await recheck(); } catch (e) { /* said by call */ }
+  fillRunStates();
+  status(`restored the unsaved sequence file ${d.name} from the autosave (not saved yet)`, true);
+}
 async function recheck() {
+  if (S.seq) seqDirty();
   const r = await call("seq.check", { doc: S.seq, where: S.seqPath || S.seqName });
   $("seq-errors").textContent = (r.errors || []).join("\n");
   renderSeq(r.graph);
@@ -396,15 +488,21 @@ function showStateForm() {
   (st.transitions || []).forEach((t, i) => { html += transitionRow(t, i, states); });
   html += `<div class="row"><button id="f-tadd">Add transition</button></div></fieldset>`;
   box.innerHTML = html;
-  const upd = async (fn) => { fn(); await recheck(); showStateForm(); };
+  // an edit of the form: a refused field (not a number) changes nothing and is said; the form is drawn again
+  // from the sequence as it is, so a field never shows what was refused
+  const upd = async (fn) => {
+    try { fn(); await recheck(); } catch (e) { if (!e.shown) status(String(e.message || e)); }
+    showStateForm();
+  };
   if (!st.mirror_of) {
     $("f-pose").onchange = () => upd(() => { st.pose = $("f-pose").value || undefined; if (!st.pose) delete st.pose; });
-    $("f-blend").onchange = () => upd(() => { if ($("f-blend").value === "") delete st.blend; else st.blend = +$("f-blend").value; });
-    $("f-gain").onchange = () => upd(() => { if ($("f-gain").value === "") delete st.pose_gain; else st.pose_gain = +$("f-gain").value; });
+    $("f-blend").onchange = () => upd(() => { const v = readNumber($("f-blend"), `state ${s} blend`, null); if (v === null) delete st.blend; else st.blend = v; });
+    $("f-gain").onchange = () => upd(() => { const v = readNumber($("f-gain"), `state ${s} pose gain`, null); if (v === null) delete st.pose_gain; else st.pose_gain = v; });
     $("f-stop").onchange = () => upd(() => { if ($("f-stop").checked) st.stop = true; else delete st.stop; });
   }
   $("f-gadd").onclick = () => upd(() => {
-    const j = $("f-gj").value, g = {}; if ($("f-gks").value !== "") g.ks = +$("f-gks").value; if ($("f-gkd").value !== "") g.kd = +$("f-gkd").value;
+    const j = $("f-gj").value, g = {}, ks = readNumber($("f-gks"), `${j} ks`, null), kd = readNumber($("f-gkd"), `${j} kd`, null);
+    if (ks !== null) g.ks = ks; if (kd !== null) g.kd = kd;
     st.gains = st.gains || {}; if (Object.keys(g).length) st.gains[j] = g; else delete st.gains[j];
   });
   $("f-tadd").onclick = () => upd(() => { st.transitions = st.transitions || []; st.transitions.push({ after: 1.0, to: states.find((x) => x !== s) || s }); });
@@ -440,25 +538,26 @@ function bindTransition(st, t, i, upd) {
     else if (kind === "event") t.event = "fall";
     else if (t.after === undefined) t.after = 1.0;
   });
-  q("after").onchange = () => upd(() => { if (q("after").value === "") delete t.after; else t.after = +q("after").value; });
+  q("after").onchange = () => upd(() => { const v = readNumber(q("after"), `transition ${i + 1} after`, null); if (v === null) delete t.after; else t.after = v; });
   q("to").onchange = () => upd(() => { const v = q("to").value; delete t.to; delete t.sequence; if (v.startsWith("seq:")) t.sequence = v.slice(4); else t.to = v; });
   q("del").onclick = () => upd(() => { st.transitions.splice(i, 1); if (!st.transitions.length) delete st.transitions; });
   const kind = triggerOf(t);
-  if (kind === "contact") for (const k of ["a", "b", "force", "phase"]) q(k).onchange = () => upd(() => { t.contact = { a: q("a").value, b: q("b").value, min_force: +q("force").value, phase: q("phase").value }; });
+  if (kind === "contact") for (const k of ["a", "b", "force", "phase"]) q(k).onchange = () => upd(() => { t.contact = { a: q("a").value, b: q("b").value, min_force: readNumber(q("force"), `transition ${i + 1} min N`), phase: q("phase").value }; });
   else if (kind !== "timer") q("name").onchange = () => upd(() => { t[kind] = q("name").value; });
 }
 
 function bindSeq() {
-  $("btn-seq-open").onclick = () => openSeq($("seq-files").value);
-  $("btn-seq-new").onclick = async () => {
+  $("btn-seq-open").onclick = guard(async () => { if (keepDraft("open another file")) return; await openSeq($("seq-files").value); });
+  $("btn-seq-new").onclick = guard(async () => {
+    if (keepDraft("start a new file")) return;
     const name = $("seq-new-name").value.trim() || "untitled";
     S.seq = { doc: `made in gambol studio`, sequences: { [name]: { states: { Start: { pose: "Stand", stop: true } } } } };
     S.seqName = name; S.seqPath = `${name}.yaml (not saved)`; S.curSeq = name;
     $("seq-save-name").value = name; $("seq-file").textContent = "(new, not saved)";
     fillSeqSelect(); S.selState = "Start"; await loadThumbs(); await recheck(); showStateForm(); fillRunStates();
-  };
+  });
   $("seq-select").onchange = () => { S.curSeq = $("seq-select").value; S.selState = null; renderSeq(S.graph); showStateForm(); fillRunStates(); };
-  $("btn-add-state").onclick = async () => {
+  $("btn-add-state").onclick = guard(async () => {
     const sq = curSeq(); const name = $("state-name").value.trim();
     if (!sq || !name) { status("name the new state first"); return; }
     if (sq.states[name]) { status(`state ${name} exists already`); return; }
@@ -468,17 +567,17 @@ function bindSeq() {
     sq.states[name] = { pose: "Stand", stop: true };
     S.selState = name; $("state-name").value = "";
     await recheck(); showStateForm(); fillRunStates();
-  };
-  $("btn-del-state").onclick = async () => {
+  });
+  $("btn-del-state").onclick = guard(async () => {
     const sq = curSeq(); const s = S.selState; if (!sq || !s) return;
     delete sq.states[s];
     for (const st of Object.values(sq.states)) if (st && st.transitions) { st.transitions = st.transitions.filter((t) => t.to !== s); if (!st.transitions.length) delete st.transitions; }
     if (sq.start === s) delete sq.start;
     S.selState = null; await recheck(); showStateForm(); fillRunStates();
-  };
+  });
   $("btn-seq-save").onclick = async () => {
     const name = $("seq-save-name").value.trim();
-    try { const r = await request("seq.save", { name, doc: S.seq }); S.seqPath = r.path; S.seqName = name; $("seq-file").textContent = r.path; status(`saved ${r.path}`, true); fillSeqFiles(await request("seq.list")); }
+    try { const r = await request("seq.save", { name, doc: S.seq }); S.seqPath = r.path; S.seqName = name; seqClean(); $("seq-file").textContent = r.path; status(`saved ${r.path}`, true); fillSeqFiles(await request("seq.list")); }
     catch (e) { status(e.message); $("seq-errors").textContent = e.message; }
   };
   $("btn-run").onclick = async () => {
@@ -486,7 +585,7 @@ function bindSeq() {
     try { await request("seq.run", { doc: S.seq, sequence: S.curSeq, state: v || null, where: S.seqPath || S.seqName }); status(`running ${S.curSeq}${v ? " from " + v : ""}`, true); }
     catch (e) { status(e.message); }
   };
-  $("btn-stop").onclick = () => call("seq.stop");
+  $("btn-stop").onclick = guard(() => call("seq.stop"));
   $("run-state").onfocus = fillRunStates;
 }
 function fillRunStates() {
@@ -528,7 +627,7 @@ function loop() {
 }
 
 S.view = new View3D($("view"));
-S.view.onPickEffector = (name, pos) => pickEffector(name, pos);
+S.view.onPickEffector = (name, pos) => guard(pickEffector)(name, pos);
 S.view.onDragTarget = dragTarget;
 S.screenOfBody = (b) => { const p = S.view.bodyPos(b); return p && S.view.screenOf(p); };
 S.screenOfState = (s) => { const e = document.getElementById(`state-${s}`); if (!e) return null; const r = e.getBoundingClientRect(); return { x: r.x + r.width / 2, y: r.y + r.height / 2 }; };
