@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 
 from gambol.control import SELECT_FROM_ACTIONS, Controller, ControllerNode
 from gambol.node import Param
+from gambol.sequence.actions import check_physics_actions
 from gambol.yamlio import YamlError
 
 
@@ -38,30 +39,6 @@ def build(params: dict[str, Any], ident: str = "sequencer", world: Any = None):
     return Sequencer(book, catalog, ident=ident, sequence=start, active=bool(params.get("active", True))), catalog
 
 
-def check_physics_actions(book: Any, params: dict[str, Any]) -> None:
-    """The physics actions of every state and sequence applied, in file order, to a World of the sequencer's
-    scene and character, as the sim applies the PhysicsCommand they become: a value the sim would refuse at run
-    time (`gravity` scale 1000, `axis_scale` without axes) is a ValueError at the action's file:line now. Guarded
-    actions (`if: FLAG`) too: a flag set later sends them."""
-    actions = [a for spec in book.sequences.values()
-               for owner in (spec, *spec.states.values()) for a in (*owner.enter, *owner.exit)
-               if a.kind == "physics" and a.fields.get("op") != "push"]   # pushes: bounded by the loader
-    if not actions:
-        return
-    from gambol.sim.check import error_words
-    from gambol.sim.commands import check_modifier_args
-    from gambol.sim.world import World
-
-    world = World(params.get("scene", "flat"), params.get("character", "humanoid"), settle=0.0)
-    for a in actions:
-        op, body, args = a.fields["op"], a.fields.get("body", ""), dict(a.fields.get("args") or {})
-        try:
-            check_modifier_args(op, args)
-            world.modifiers.apply(op, body, args)
-        except (ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{a.where}: physics: {error_words(exc)} (the sim would refuse it)") from None
-
-
 class SequencerNode(ControllerNode):
     """Pose sequences with timer, contact, sensor, action and command transitions (keyframe layer)."""
 
@@ -79,7 +56,7 @@ class SequencerNode(ControllerNode):
     def check(cls, params: dict[str, Any]) -> None:
         """Validate sequence files for launch-time checks (raises with file:line)."""
         sequencer, _catalog = build(params)
-        check_physics_actions(sequencer.book, params)
+        check_physics_actions(sequencer.book, params.get("scene", "flat"), params.get("character", "humanoid"))
 
     def make_controller(self) -> Controller:
         try:

@@ -1,5 +1,6 @@
 """The sequencer node on the real bus (gambol launch --lockstep --headless): input actions and script commands as
-real messages, selection, a bad modifier refused by the sim at run time, and a bad sequence file that fails the
+real messages, selection, a bad modifier refused by the sim at run time (sent by another node: a sequence's own
+bad physics action is refused at launch, tests/test_sequence_authoring.py), and a bad sequence file that fails the
 node at configure with file:line."""
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ class Poker(Node):
 
     PARAMS: ClassVar[dict[str, Param]] = {"schedule": Param("list", [], "[{t, topic, kind, fields}]")}
     INPUTS = {"state": True}
-    OUTPUTS = {"actions": QUEUED, "commands": QUEUED}
+    OUTPUTS = {"actions": QUEUED, "commands": QUEUED, "physics": QUEUED}
 
     def configure(self) -> None:
         self.todo = sorted(self.params["schedule"], key=lambda m: m["t"])
@@ -35,7 +36,7 @@ sequences:
         transitions: [{action: wave, to: Wave}]
       Wave:
         pose: Punch
-        enter: [{physics: gravity, args: {scale: 1000}}]     # out of range: the sim refuses it
+        enter: [{physics: gravity, args: {scale: 1.0}}]
         transitions: [{command: back, to: Wait2}]
       Wait2:
         pose: Stand
@@ -76,6 +77,8 @@ def test_actions_commands_and_select_over_the_bus(launch, tmp_path):
                 " {t: 0.8, topic: commands, kind: ControllerCommand, fields: {target: sequencer, op: command,"
                 " name: back}},"
                 " {t: 1.0, topic: commands, kind: ControllerCommand, fields: {target: '*', op: select, name: nope}},"
+                " {t: 1.1, topic: physics, kind: PhysicsCommand, fields: {op: gravity, body: '',"
+                " args: {scale: 1000}}},"   # out of range: the sim refuses it at run time
                 " {t: 1.2, topic: actions, kind: Action, fields: {name: select_sequence, args: {sequence: two}}}]")
     run = launch(launch_file(tmp_path, seq, schedule), "--headless", "--lockstep")
     assert run.wait(90) == 0, run.output()
@@ -87,7 +90,8 @@ def test_actions_commands_and_select_over_the_bus(launch, tmp_path):
     # the action arrived at 0.3 s and acted on the next tick; the command for somebody else was ignored
     assert 0.3 <= tr[1]["t"] <= 0.33 and 0.8 <= tr[2]["t"] <= 0.83
     errors = [e for e in report["events"] if e["kind"] == "error"]
-    assert any("gravity" in e.get("message", "") and e.get("source") == "sim" for e in errors), errors
+    assert any("gravity" in e.get("message", "") and "1000" in e.get("message", "") and e.get("source") == "sim"
+               for e in errors), errors
     assert any("unknown sequence 'nope'" in e.get("message", "") for e in errors), errors
     node = report["node_reports"]["sequencer"]
     assert node["transitions_by_kind"] == {"action": 1, "command": 1}

@@ -262,3 +262,17 @@ def test_sigterm_between_generations_is_an_interrupt_too(tmp_path: Path) -> None
     assert r.returncode == 130, (r.returncode, r.stderr)
     assert "gambol tune: interrupted; the same command resumes" in r.stderr, r.stderr
     assert (tmp_path / "t" / "history.csv").is_file()
+
+
+def test_ctrl_c_while_a_generations_table_is_written_stops_the_tune(tmp_path: Path) -> None:
+    """A Ctrl-C that came while a generation's table was being written was held (so the table is whole) and then
+    forgotten: the tune ran on through every generation (seen in CI, fast generations). It now stops the tune once
+    the table is written. The SIGINT is sent from inside that write, where it lands for sure."""
+    pre = ("import os, signal\nfrom gambol.batch import table\n_w = table.write_table\nsent = []\n"
+           "def write(*a, **k):\n    if not sent:\n        sent.append(1)\n"
+           "        os.kill(os.getpid(), signal.SIGINT)\n"
+           "    return _w(*a, **k)\ntable.write_table = write")
+    r = gambol(*TUNE, "--objective", "measurements.falls", "--generations", "5", "--popsize", "2",
+               "--out", str(tmp_path / "t"), pre=pre)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    assert "generation 2/5" not in r.stderr and "interrupted; the same command resumes" in r.stderr, r.stderr

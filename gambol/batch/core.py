@@ -443,7 +443,9 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
             for s, h in prev.items():
                 signal.signal(s, h)
             bar.close()
-        return Outcome(rows, summary, files, stop_requested, ran, skipped, time.monotonic() - t0)
+        # a Ctrl-C while the table was written (held until it was whole) still interrupts what called the batch:
+        # a tune between generations must stop, not run on as if no one had asked
+        return Outcome(rows, summary, files, stop_requested or stop.is_set(), ran, skipped, time.monotonic() - t0)
     finally:
         os.close(lock_fd)
 

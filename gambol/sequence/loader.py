@@ -5,7 +5,7 @@ unknown poses, joints, bodies, sensors, flags, states, sequences and event kinds
 states no transition reaches, dead ends that are not `stop: true`, and cycles that could run in zero
 time (every transition of the cycle can fire on the first tick: no `after:` and only level conditions).
 Values of physics commands (PhysicsCommand args) are checked against a World at launch
-(gambol.nodes.sequencer.check_physics_actions) and by the simulation when they arrive.
+(gambol.sequence.actions.check_physics_actions) and by the simulation when they arrive.
 """
 
 from __future__ import annotations
