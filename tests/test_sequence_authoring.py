@@ -271,25 +271,30 @@ def test_runtime_commands_that_are_wrong_are_error_events(walk3d_run):
 # ---------------------------------------------------------------------------------------------------------
 # through `gambol launch`: refused before the graph starts, exit 2, one line
 # ---------------------------------------------------------------------------------------------------------
-def test_launch_refuses_a_gain_the_sim_would_reject_every_tick(tmp_path):
-    seq = tmp_path / "gain.yaml"
-    seq.write_text(two_states(a="pose_gain: 1e12, "))
-    launch = tmp_path / "gain_launch.yaml"
+def _launch_sequence(tmp_path: Path, seq: Path, scene: str) -> subprocess.CompletedProcess:
+    """`gambol launch` of the sim and a sequencer running ``seq`` (its sequence `s`) in ``scene``, 1 s."""
+    launch = tmp_path / f"{seq.stem}_launch.yaml"
     launch.write_text(textwrap.dedent(f"""\
-        name: gain
+        name: {seq.stem}
         nodes:
           - id: sim
             node: sim
-            params: {{scene: props, initial_pose: Stand, seed: 0}}
+            params: {{scene: {scene}, initial_pose: Stand, seed: 0}}
           - id: sequencer
             node: sequencer
             ends_graph: true
-            params: {{sequences: [{seq}], start: s, scene: props}}
+            params: {{sequences: [{seq}], start: s, scene: {scene}}}
     """))
     env = {**os.environ, "MUJOCO_GL": "egl", "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
     env.pop("GAMBOL_DEBUG", None)
-    r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", str(launch), "--headless", "--lockstep",
-                        "--duration", "1"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    return subprocess.run([sys.executable, "-m", "gambol.cli", "launch", str(launch), "--headless", "--lockstep",
+                           "--duration", "1"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+
+
+def test_launch_refuses_a_gain_the_sim_would_reject_every_tick(tmp_path):
+    seq = tmp_path / "gain.yaml"
+    seq.write_text(two_states(a="pose_gain: 1e12, "))
+    r = _launch_sequence(tmp_path, seq, "props")
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and f"{seq}:4: pose_gain must be at most 100" in lines[0], r.stderr
@@ -310,22 +315,7 @@ def test_launch_refuses_a_physics_action_the_sim_would_refuse(tmp_path, action, 
     seq.write_text(f"{flags}sequences:\n  s:\n    states:\n"
                    f"      A: {{pose: Stand, enter: [{action}], transitions: [{{after: 1, to: B}}]}}\n"
                    "      B: {pose: Crouch, stop: true}\n")
-    launch = tmp_path / "phys_launch.yaml"
-    launch.write_text(textwrap.dedent(f"""\
-        name: phys
-        nodes:
-          - id: sim
-            node: sim
-            params: {{scene: flat, initial_pose: Stand, seed: 0}}
-          - id: sequencer
-            node: sequencer
-            ends_graph: true
-            params: {{sequences: [{seq}], start: s}}
-    """))
-    env = {**os.environ, "MUJOCO_GL": "egl", "SDL_VIDEODRIVER": "dummy", "SDL_AUDIODRIVER": "dummy"}
-    env.pop("GAMBOL_DEBUG", None)
-    r = subprocess.run([sys.executable, "-m", "gambol.cli", "launch", str(launch), "--headless", "--lockstep",
-                        "--duration", "1"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    r = _launch_sequence(tmp_path, seq, "flat")
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     line = 5 if flags else 4
     assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
