@@ -292,6 +292,9 @@ class Outcome:
     ran: int
     skipped: int
     wall_s: float
+    # a Ctrl-C that came after the last run, while the table was written (held until it was whole): the batch had
+    # nothing left to stop, but a caller with more to do (a tune's next generation) must stop
+    stop_asked: bool = False
 
 
 def report_fields(out: Path, key: str, fields: list[str]) -> dict[str, Any] | None:
@@ -443,9 +446,8 @@ def run(plan: Plan, backend: Backend, out: Path, *, progress: bool = True, retry
             for s, h in prev.items():
                 signal.signal(s, h)
             bar.close()
-        # a Ctrl-C while the table was written (held until it was whole) still interrupts what called the batch:
-        # a tune between generations must stop, not run on as if no one had asked
-        return Outcome(rows, summary, files, stop_requested or stop.is_set(), ran, skipped, time.monotonic() - t0)
+        return Outcome(rows, summary, files, stop_requested, ran, skipped, time.monotonic() - t0,
+                       stop_asked=stop.is_set())
     finally:
         os.close(lock_fd)
 

@@ -171,7 +171,7 @@ class Tuner:
         plan = core.plan_of(self.launch, runs, labels, self.duration, self.runner, self.objective.fields,
                             self.timeout)
         res = core.run(plan, self.backend, self.out / folder, progress=self.progress)
-        if res.interrupted:
+        if res.interrupted or res.stop_asked:
             raise KeyboardInterrupt
         per: list[dict[str, Any]] = [{"values": [], "failed": 0, "nonfinite": 0} for _ in cands]
         for r, row in zip(runs, res.rows, strict=True):

@@ -108,10 +108,11 @@ def run(args: argparse.Namespace) -> int:
     tuner = tune.Tuner(path, params, objective, args.aggregate, args.goal, train, holdout, args.duration, runner,
                        args.timeout, backend, out, progress=not args.no_progress,
                        log=lambda s: print(s, file=sys.stderr))
-    # SIGTERM (a scheduler ending the job) as Ctrl-C: between generations too, not only inside a batch of runs
-    # (whose own handler stops it cleanly): the finished generations are kept and said
-    previous = signal.signal(signal.SIGTERM, _as_interrupt) if threading.current_thread() is threading.main_thread() \
-        else None
+    # Ctrl-C and SIGTERM (a scheduler ending the job) between generations too, not only inside a batch of runs
+    # (whose own handler stops it cleanly): the finished generations are kept and said. SIGINT explicitly: a
+    # process started in the background of a script inherits it ignored
+    previous = {sig: signal.signal(sig, _as_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} \
+        if threading.current_thread() is threading.main_thread() else {}
     try:
         result = tuner.run(args.generations, args.popsize, args.sigma, args.cma_seed)
     except core.BatchIOError as exc:   # the folder could not be written mid-tune: not a refused input
@@ -126,8 +127,8 @@ def run(args: argparse.Namespace) -> int:
               + _partial(out, tuner), file=sys.stderr)
         return 130
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         backend.close()
     replaced = (out / "tuned.params.yaml").exists()
     try:
