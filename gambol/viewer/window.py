@@ -58,7 +58,7 @@ class ViewerWindow(Node):
         self.characters: list[str] = []     # several characters (docs/multi.md): one State per character
         chars = self._model_params().get("characters") or []
         if chars:
-            self._configure_multi(chars)
+            self._configure_multi()
         else:
             self.world = world_from_sim_params(self._model_params())
         self.model = self.world.model
@@ -102,7 +102,7 @@ class ViewerWindow(Node):
         # a window slow to appear, 1-2 s under software GL on a busy machine, missed the start of the run).
         self._open_window()
 
-    def _configure_multi(self, chars: list[dict[str, Any]]) -> None:
+    def _configure_multi(self) -> None:
         """The scene with every character, each placed in its start pose and in its own colour; `self.world` is
         the first one's view (joint groups, camera). Its States come on CHARACTER/state (the viewer's
         `characters` param wires them)."""
