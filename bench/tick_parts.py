@@ -9,6 +9,8 @@ Parts (CPU time of the thread, microseconds per control tick; wall time beside i
 - apply: the sim applying the tick's commands (SimNode._apply_inbox: targets, physics, attach);
 - ctl:ID: node ID's callbacks (on_state / on_message: the controller, its runtime, encoding what it publishes);
 - decode: receiving (Bus._accept: msgpack decode and the checks), for every node;
+- cpp:ID: a C++ node loaded in process (gambol.inprocess_cpp): all it does itself (its runtime, its checks and
+  decoding, the controller, encoding); link: the hand-over of its mail and of what it publishes;
 - runtime: the rest (lockstep barrier and acks, the sim's loop, the local bus, the hub's switches, heartbeats).
 
 Run: python -m gambol.benches.tick_parts DEMO [--seconds S]   (prints one JSON object)
@@ -82,6 +84,7 @@ def measure(demo: str, seconds: float = 3.0, overrides: list[str] | None = None)
 
     from gambol import inprocess
     from gambol.bus import Bus
+    from gambol.inprocess_cpp import LinkedNode
     from gambol.node import Node
     from gambol.sim.multi import MultiWorld
     from gambol.sim.simnode import SimNode
@@ -97,6 +100,9 @@ def measure(demo: str, seconds: float = 3.0, overrides: list[str] | None = None)
         _wrap(meter, SimNode, "_apply_inbox", "apply"),
         _wrap(meter, Node, "_dispatch", lambda node, *_: f"ctl:{node.id}"),
         _wrap(meter, Bus, "_accept", "decode"),
+        _wrap(meter, LinkedNode, "life", lambda node: f"cpp:{node.cfg['id']}"),
+        _wrap(meter, LinkedNode, "_wait_and_deliver", "link"),
+        _wrap(meter, LinkedNode, "_send", "link"),
     ]
     # only the ticks count: the meter runs from the sim's first tick to its last
     orig_tick = SimNode.tick

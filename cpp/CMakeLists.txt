@@ -85,6 +85,16 @@ function(gambol_add_node name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${GAMBOL_BIN_DIR}")
 endfunction()
 
+# gambol_add_linked_node(NAME SOURCES...): the same node as bin/NAME.so, which an in-process graph loads instead of
+# starting the executable (include/gambol/link.h; docs/cpp.md "Loaded in process"). Target NAME_linked.
+function(gambol_add_linked_node name)
+  add_library(${name}_linked MODULE ${ARGN})
+  target_link_libraries(${name}_linked PRIVATE gambol::gambol)
+  # only the link's two functions are exported: a second node's copy of the runtime cannot bind to this one's
+  set_target_properties(${name}_linked PROPERTIES LIBRARY_OUTPUT_DIRECTORY "${GAMBOL_BIN_DIR}" OUTPUT_NAME "${name}"
+                        PREFIX "" SUFFIX ".so" CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+endfunction()
+
 # Every cpp/nodes/NAME.cpp (or cpp/nodes/NAME/*.cpp) is the node executable gambol_NAME.
 file(GLOB _gambol_node_entries CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/nodes/*")
 foreach(entry ${_gambol_node_entries})
@@ -93,15 +103,20 @@ foreach(entry ${_gambol_node_entries})
     file(GLOB _srcs CONFIGURE_DEPENDS "${entry}/*.cpp")
     if(_srcs)
       gambol_add_node(gambol_${_name} ${_srcs})
-      target_include_directories(gambol_${_name} PRIVATE "${entry}")
-      # A node folder may add its own dependencies (e.g. yaml-cpp) in node.cmake, for target GAMBOL_NODE_TARGET.
-      if(EXISTS "${entry}/node.cmake")
-        set(GAMBOL_NODE_TARGET gambol_${_name})
-        include("${entry}/node.cmake")
-      endif()
+      gambol_add_linked_node(gambol_${_name} ${_srcs})
+      # A node folder may add its own dependencies (e.g. yaml-cpp) in node.cmake, for target GAMBOL_NODE_TARGET:
+      # included once for the executable and once for its in-process twin.
+      foreach(_target gambol_${_name} gambol_${_name}_linked)
+        target_include_directories(${_target} PRIVATE "${entry}")
+        if(EXISTS "${entry}/node.cmake")
+          set(GAMBOL_NODE_TARGET ${_target})
+          include("${entry}/node.cmake")
+        endif()
+      endforeach()
     endif()
   elseif(entry MATCHES "\\.cpp$")
     gambol_add_node(gambol_${_name} "${entry}")
+    gambol_add_linked_node(gambol_${_name} "${entry}")
   endif()
 endforeach()
 

@@ -2,9 +2,10 @@
 
 ``gambol launch FILE --in-process`` and :func:`run` start the same graph the supervisor starts, wired the same
 way (the same node configs, endpoints and lockstep barrier), but every Python node runs in this process on a
-greenlet of one thread, over `gambol.inprocess_bus.LocalBus` instead of ZeroMQ sockets. Nodes that are not
-Python (``exec:``: the C++ controllers) stay processes and talk to the in-process nodes over their ipc endpoints.
-Lockstep runs give the same ``state_hash`` as the multi-process graph (tests/test_inprocess.py).
+greenlet of one thread, over `gambol.inprocess_bus.LocalBus` instead of ZeroMQ sockets. A C++ node built with its
+shared-object twin is loaded into the same thread (`gambol.inprocess_cpp`); other ``exec:`` nodes stay processes
+and talk to the in-process nodes over their ipc endpoints. Lockstep runs give the same ``state_hash`` as the
+multi-process graph (tests/test_inprocess.py).
 
 The run report has the fields of a multi-process run (gambol.supervisor.Supervisor.report), plus
 ``in_process: true``.
@@ -25,6 +26,7 @@ from typing import Any
 from gambol import launchfile
 from gambol.bus import Bus
 from gambol.inprocess_bus import Hub, LocalBus, _Task
+from gambol.inprocess_cpp import LinkedNode, twin_of
 from gambol.launchfile import Graph, NodeSpec
 from gambol.node import DEFAULT_SPIN_US, RUN_ID_ENV, spin_setting, thread_failed_line
 from gambol.supervisor import SUPERVISOR_ID, Child, Supervisor, make_run_dir
@@ -108,11 +110,14 @@ class InProcessSupervisor(Supervisor):
         super().__init__(graph, run_dir, **kw)
         self.hub = Hub()
         self.modules: dict[str, str] = {}
+        self.linked: dict[str, Path] = {}  # C++ nodes loaded as shared objects: id -> the twin
 
     # -- wiring: the supervisor's, then the in-process keys in each Python node's config -------------
     def _wire(self) -> None:
         super()._wire()
-        external = {cid for cid, ch in self.children.items() if python_module(ch.spec) is None}
+        self.linked = self._linkable()
+        external = {cid for cid, ch in self.children.items()
+                    if python_module(ch.spec) is None and cid not in self.linked}
         if self.graph.lockstep and external:
             # every in-process node waits on a process at times (the lockstep acks of a C++ controller): the
             # hub spins on those sockets as a node of a multi-process graph would (GAMBOL_SPIN_US sets it)
@@ -123,6 +128,8 @@ class InProcessSupervisor(Supervisor):
                 continue
             self.modules[cid] = mod
             self.hub.local_endpoints.add(self.endpoints[cid])
+        for cid in self.linked:
+            self.hub.local_endpoints.add(self.endpoints[cid])
         # which in-process nodes a process subscribes to (their LocalBus binds a real XPUB for it)
         self.served: set[str] = set()
         for cid in external:
@@ -130,15 +137,33 @@ class InProcessSupervisor(Supervisor):
             for eps in cfg.get("subscribe", {}).values():
                 for ep in eps:
                     for pid, pep in self.endpoints.items():
-                        if pep == ep and pid in self.modules:
+                        if pep == ep and (pid in self.modules or pid in self.linked):
                             self.served.add(pid)
-        for cid in self.modules:
+        for cid in [*self.modules, *self.linked]:
             path = self.children[cid].config_path
             cfg = json.loads(path.read_text())
             # one thread runs them all: no CPU placement, no spinning (a spin would keep the awaited node from
             # running); the supervisor's signal handlers stay
             cfg.update({"in_process": True, "cpus": None, "io_cpus": None, "spin_us": 0})
             path.write_text(json.dumps(cfg, indent=1))
+
+    def _linkable(self) -> dict[str, Path]:
+        """The C++ nodes to load in process: those with a twin whose publishers are all in this process."""
+        cands = {cid: so for cid, ch in self.children.items() if python_module(ch.spec) is None
+                 and (so := twin_of(ch.spec.argv, ch.spec.env)) is not None}
+        local_ids = {cid for cid, ch in self.children.items() if python_module(ch.spec) is not None}
+        subscribed: dict[str, set[str]] = {}
+        for cid in cands:
+            cfg = json.loads(self.children[cid].config_path.read_text())
+            eps = {ep for eps in (cfg.get("subscribe") or {}).values() for ep in eps}
+            subscribed[cid] = {pid for pid, pep in self.endpoints.items() if pep in eps} | (
+                {"?"} if eps - set(self.endpoints.values()) else set())  # an endpoint of no node: a process
+        while True:  # a candidate that listens to a process is one itself, and so on
+            gone = {cid for cid in cands if not subscribed[cid] <= local_ids | cands.keys()}
+            if not gone:
+                return cands
+            for cid in gone:
+                del cands[cid]
 
     def _make_bus(self, subscribe: dict[str, list[str]], peers: dict[str, str]) -> Bus:
         if self.curve:
@@ -149,6 +174,9 @@ class InProcessSupervisor(Supervisor):
     # -- processes ----------------------------------------------------------------------------------
     def _start(self, ch: Child) -> None:
         mod = self.modules.get(ch.spec.id)
+        if ch.spec.id in self.linked:
+            self._start_linked(ch)
+            return
         if mod is None:
             super()._start(ch)
             return
@@ -178,6 +206,17 @@ class InProcessSupervisor(Supervisor):
         task = self.hub.spawn(ch.spec.id, life)
         proc = _TaskProc(self.hub, task, None)
         ch.proc = proc  # type: ignore[assignment]
+        ch.status = "running"
+        ch.started = time.monotonic()
+        ch.exit_code = None
+        ch.reader = None
+
+    def _start_linked(self, ch: Child) -> None:
+        cfg = json.loads(ch.config_path.read_text())
+        node = LinkedNode(self.hub, self.linked[ch.spec.id], ch.config_path, cfg, ch.spec.policies,
+                          external_subscribers=ch.spec.id in self.served)
+        node.task = self.hub.spawn(ch.spec.id, node.life)
+        ch.proc = _TaskProc(self.hub, node.task, node)  # type: ignore[assignment]
         ch.status = "running"
         ch.started = time.monotonic()
         ch.exit_code = None
@@ -243,7 +282,8 @@ class InProcessSupervisor(Supervisor):
     def report(self) -> dict[str, Any]:
         rep = super().report()
         rep["in_process"] = True
-        rep["in_process_nodes"] = sorted(self.modules)
+        rep["in_process_nodes"] = sorted([*self.modules, *self.linked])
+        rep["in_process_linked"] = sorted(self.linked)  # C++ nodes loaded as shared objects
         if self.hub.spin is not None:
             # the hub's idle spin on the sockets of nodes that are processes: how often, how often it paid
             rep["in_process_spin"] = {**self.hub.spin.report(), "spins": self.hub.spins,

@@ -177,8 +177,8 @@ def test_local_bus_binds_a_character_namespace() -> None:
 
 
 @pytest.mark.parametrize("name", ["balance_cpp", "nod_cpp"])
-def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path) -> None:
-    """A graph with C++ controllers: they stay processes over ipc, the Python nodes run in process, and the
+def test_cpp_nodes_load_in_process_and_the_hash_holds(name: str, tmp_path: Path) -> None:
+    """A graph with C++ controllers: loaded as shared objects into the hub's thread (gambol.inprocess_cpp), the
     lockstep trajectory is the multi-process graph's."""
     from cpp_support import built_bin_dir
 
@@ -186,7 +186,34 @@ def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path) 
     graph = _graph_run(name, tmp_path / "graph", duration=3.0)
     local = inprocess.run(name, [], 3.0, run_dir=tmp_path / "ip")
     assert graph["exit_code"] == 0 and local["exit_code"] == 0, (graph["nodes"], local["nodes"])
-    assert local["in_process_nodes"] == ["sim"]
+    cpp = ["balance", "balance_standby"] if name == "balance_cpp" else ["nod"]
+    assert local["in_process_linked"] == cpp
+    assert local["in_process_nodes"] == sorted(["sim", *cpp])
+    assert local["measurements"]["state_hash"] == graph["measurements"]["state_hash"]
+    assert local["ticks"] == graph["ticks"] == 300
+    assert local["measurements"]["lockstep_stalls"] == 0
+    assert "in_process_spin" not in local  # nothing is a process: the hub has no socket to spin on
+    for node in cpp:  # each wrote its stats file at its shutdown as its process does, and answered as many ticks
+        linked, alone = (json.loads((tmp_path / run / "stats" / f"{node}.json").read_text())["topics"]
+                         for run in ("ip", "graph"))
+        assert linked["_ack"]["published"] == alone["_ack"]["published"] >= 300, (linked, alone)
+        assert linked["state"]["received"] == alone["state"]["received"]
+        assert local["nodes"][node]["exit_code"] == 0
+
+
+@pytest.mark.parametrize("name", ["balance_cpp", "nod_cpp"])
+def test_cpp_nodes_stay_processes_and_the_hash_holds(name: str, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """GAMBOL_CPP_IN_PROCESS=0: the C++ controllers stay processes over ipc, the Python nodes run in process, and
+    the lockstep trajectory is the multi-process graph's."""
+    from cpp_support import built_bin_dir
+
+    built_bin_dir()
+    monkeypatch.setenv("GAMBOL_CPP_IN_PROCESS", "0")
+    graph = _graph_run(name, tmp_path / "graph", duration=3.0)
+    local = inprocess.run(name, [], 3.0, run_dir=tmp_path / "ip")
+    assert graph["exit_code"] == 0 and local["exit_code"] == 0, (graph["nodes"], local["nodes"])
+    assert local["in_process_nodes"] == ["sim"] and local["in_process_linked"] == []
     assert local["measurements"]["state_hash"] == graph["measurements"]["state_hash"]
     assert local["ticks"] == graph["ticks"] == 300
     assert local["measurements"]["lockstep_stalls"] == 0

@@ -24,6 +24,7 @@
 #pragma once
 
 #include "gambol/codec.hpp"
+#include "gambol/link.h"
 #include "gambol/params.hpp"
 
 #include <zmq.hpp>
@@ -171,9 +172,23 @@ inline LogLevel log_level_from_env() {
   return LogLevel::Info;
 }
 
+/// Where log lines go instead of stderr: the host's log, when the node is loaded in process (gambol/link.h).
+struct LogTarget {
+  void (*fn)(void* ctx, int level, const char* who, const char* text) = nullptr;
+  void* ctx = nullptr;
+};
+inline LogTarget& log_target() {
+  static LogTarget t;
+  return t;
+}
+
 inline void log_line(LogLevel level, const std::string& who, const std::string& text) {
   static const LogLevel threshold = log_level_from_env();
   if (level < threshold) return;
+  if (const LogTarget& t = log_target(); t.fn) {
+    t.fn(t.ctx, static_cast<int>(level), who.c_str(), text.c_str());
+    return;
+  }
   const char* name = level == LogLevel::Debug ? "DEBUG" : level == LogLevel::Info ? "INFO"
                      : level == LogLevel::Warning ? "WARNING" : "ERROR";
   std::string line = std::string(name) + " " + who + ": " + text + "\n";
@@ -493,6 +508,9 @@ class SeqTracker {
 // The node
 
 /// A received, validated message.
+/// Thrown out of a linked node's wait when the host kills it (GAMBOL_LINK_KILLED): its life ends at once.
+struct Killed {};
+
 struct Received {
   std::string topic;
   msg::AnyMessage msg;
@@ -515,6 +533,30 @@ class Node {
   int main(int argc, char** argv) {
     block_signals();  // before any thread exists, so ZeroMQ's threads never take SIGINT/SIGTERM
     die_with_parent();
+    return life(argc, argv);
+  }
+
+  /// The same life, loaded in process (gambol/link.h): the link instead of sockets, signals and the parent's
+  /// death (the host's: a stop or a kill comes as `wait`'s answer); the process's CPUs and priority are the
+  /// host's too.
+  int main_linked(int argc, char** argv, const gambol_link* link) {
+    link_ = link;
+    log_target() = {link->log, link->ctx};
+    try {
+      return life(argc, argv);
+    } catch (const Killed&) {
+      return -9;
+    }
+  }
+
+  /// gambol_link_push: a message from the host, taken by the next poll_once as a socket's would be.
+  void link_push(std::string endpoint, std::string topic, int frames, std::string payload) {
+    link_inbox_.push_back({std::move(endpoint), std::move(topic), static_cast<std::size_t>(std::max(frames, 0)),
+                           std::move(payload)});
+  }
+
+ private:
+  int life(int argc, char** argv) {
     std::string config_path;
     bool describe_only = false;
     const std::string prog = argc > 0 ? std::filesystem::path(argv[0]).filename().string() : "node";
@@ -569,12 +611,15 @@ class Node {
     }
     try {
       return run();
+    } catch (const Killed&) {
+      throw;
     } catch (const std::exception& e) {
       log_error(std::string("fatal: ") + e.what());
       return 1;
     }
   }
 
+ public:
   /// What --describe prints (docs/protocol.md section 3, plus the keys gambol/node.py adds).
   Value describe() const {
     Value d = Value::object();
@@ -672,7 +717,7 @@ class Node {
   /// Returns the seq. Only from on_activate() on (the handshake must be over).
   template <class M>
   std::int64_t publish(const std::string& topic, M m, std::optional<double> stamp = std::nullopt) {
-    if (!pub_) throw std::logic_error("publish('" + topic + "') before the bus is up: publish from on_activate() on");
+    if (!can_publish()) throw std::logic_error("publish('" + topic + "') before the bus is up: publish from on_activate() on");
     const std::string w = wire(topic);  // bound to a character: `targets` goes out as `red/targets`
     m.seq = ++seq_out_[w];
     m.source = id_;
@@ -683,7 +728,7 @@ class Node {
 
   /// Publish an Event on `events` (the supervisor copies it into the run report).
   void event(const std::string& kind, Value data = Value::object()) {
-    if (!pub_) {
+    if (!can_publish()) {
       log_info("event " + kind + " " + data.dump());
       return;
     }
@@ -848,6 +893,12 @@ class Node {
 
   // --- sockets --------------------------------------------------------------------------------
   void open_sockets() {
+    if (link_) {  // in process: the connections without sockets (they name the endpoints and peers), no XPUB
+      if (cfg_.bind.empty() && !outputs_.empty())
+        throw ConfigError("node config " + cfg_.file + ": 'bind' is missing but this node publishes");
+      wire_connections(false);
+      return;
+    }
     ctx_ = std::make_unique<zmq::context_t>(1);
     // before the first socket: the I/O thread starts with it (lockstep placement keeps it off the sim's CPU)
     for (int cpu : cfg_.io_cpus) zmq_ctx_set(ctx_->handle(), ZMQ_THREAD_AFFINITY_CPU_ADD, cpu);
@@ -874,6 +925,11 @@ class Node {
         throw std::runtime_error("cannot bind " + cfg_.bind + ": " + e.what());
       }
     }
+    wire_connections(true);
+  }
+
+  /// The config's subscriptions: one connection per publisher endpoint (with its SUB socket unless linked).
+  void wire_connections(bool sockets) {
     // topics per endpoint first: a connection's options (RCVHWM from its topics) are set before it connects
     std::vector<std::pair<std::string, std::vector<std::string>>> by_ep;
     auto topics_of = [&](const std::string& ep) -> std::vector<std::string>& {
@@ -899,6 +955,11 @@ class Node {
       c.endpoint = ep;
       for (const auto& [peer, pep] : cfg_.peers)
         if (pep == ep) c.peer = peer;
+      if (!sockets) {
+        c.topics.insert(ts.begin(), ts.end());
+        conns_.push_back(std::move(c));
+        continue;
+      }
       int hwm = 0;
       for (const auto& t : ts) hwm = std::max(hwm, msg::topic_spec(t).hwm);
       c.sock = std::make_unique<zmq::socket_t>(*ctx_, zmq::socket_type::sub);
@@ -986,9 +1047,16 @@ class Node {
     stats_[topic];
   }
 
+  /// Whether this node has a publisher: its XPUB, or the link of a node loaded in process with a `bind`.
+  bool can_publish() const { return pub_ != nullptr || (link_ != nullptr && !cfg_.bind.empty()); }
+
   void send_raw(const std::string& topic, const std::string& payload) {
-    pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore);
-    pub_->send(zmq::buffer(payload), zmq::send_flags::none);
+    if (link_) {
+      link_->send(link_->ctx, topic.data(), topic.size(), payload.data(), payload.size());
+    } else {
+      pub_->send(zmq::buffer(topic), zmq::send_flags::sndmore);
+      pub_->send(zmq::buffer(payload), zmq::send_flags::none);
+    }
     ++stats_[topic].published;
     if (policy(topic) == Policy::Latest) last_payload_[topic] = payload;
   }
@@ -1018,6 +1086,7 @@ class Node {
 
   /// Wait for the signal fd, the XPUB (and the connections unless only_xpub); return what they had.
   std::vector<Received> poll_once(double timeout_s, bool only_xpub = false) {
+    if (link_) return poll_link(timeout_s, only_xpub);
     std::vector<zmq::pollitem_t> items;
     items.push_back({nullptr, sigfd_, ZMQ_POLLIN, 0});
     if (pub_) items.push_back({pub_->handle(), 0, ZMQ_POLLIN, 0});
@@ -1041,54 +1110,92 @@ class Node {
 
   /// Read everything a connection has; latest-value topics keep only the newest per (source, topic).
   void drain(Conn& conn, std::vector<Received>& out) {
-    std::vector<std::optional<Received>> batch;
-    std::map<std::pair<std::string, std::string>, std::size_t> latest_at;
+    Batch batch;
     const double t = now();
     for (int i = 0; i < 100000; ++i) {
       std::vector<zmq::message_t> frames;
       auto got = zmq::recv_multipart(*conn.sock, std::back_inserter(frames), zmq::recv_flags::dontwait);
       if (!got) break;
-      std::optional<Received> r = accept(frames, t, conn);
-      if (!r) continue;
-      if (policy(wire(r->topic)) == Policy::Latest) {
-        auto key = std::make_pair(r->source, r->topic);
-        auto it = latest_at.find(key);
-        if (it != latest_at.end()) {
-          batch[it->second].reset();
-          ++stats_[wire(r->topic)].superseded;
-        }
-        latest_at[key] = batch.size();
-      }
-      batch.push_back(std::move(r));
+      if (frames.empty()) continue;
+      take(batch, accept(frames[0].to_string(), frames.size(), frames.back().data(), frames.back().size(), t, conn));
     }
-    for (auto& r : batch)
-      if (r) out.push_back(std::move(*r));
+    batch.into(out);
   }
 
-  std::optional<Received> accept(const std::vector<zmq::message_t>& frames, double t, const Conn& conn) {
-    if (frames.empty()) return std::nullopt;
-    std::string topic = frames[0].to_string();
+  /// What one connection gave in one read: latest-value topics keep only the newest per (source, topic).
+  struct Batch {
+    std::vector<std::optional<Received>> items;
+    std::map<std::pair<std::string, std::string>, std::size_t> latest_at;
+    void into(std::vector<Received>& out) {
+      for (auto& r : items)
+        if (r) out.push_back(std::move(*r));
+    }
+  };
+
+  void take(Batch& batch, std::optional<Received> r) {
+    if (!r) return;
+    if (policy(wire(r->topic)) == Policy::Latest) {
+      auto key = std::make_pair(r->source, r->topic);
+      auto it = batch.latest_at.find(key);
+      if (it != batch.latest_at.end()) {
+        batch.items[it->second].reset();
+        ++stats_[wire(r->topic)].superseded;
+      }
+      batch.latest_at[key] = batch.items.size();
+    }
+    batch.items.push_back(std::move(r));
+  }
+
+  /// poll_once for a node loaded in process: the host's wait, then what it pushed, per connection as drain
+  /// reads a socket (the host's mail on an endpoint this node has no connection to is not its: dropped unread,
+  /// as a SUB socket never receives it).
+  std::vector<Received> poll_link(double timeout_s, bool only_xpub) {
+    const int answer = link_->wait(link_->ctx, this, std::max(0.0, timeout_s), only_xpub ? 0 : 1);
+    if (answer == GAMBOL_LINK_KILLED) throw Killed{};
+    if (answer == GAMBOL_LINK_STOP && !stop_) {
+      log_info("asked to stop, stopping");
+      stop_ = true;
+    }
+    std::vector<Received> out;
+    if (link_inbox_.empty()) return out;
+    std::vector<LinkMail> mail;
+    mail.swap(link_inbox_);
+    const double t = now();
+    for (auto& c : conns_) {
+      Batch batch;
+      for (const auto& m : mail)
+        if (m.endpoint == c.endpoint)
+          take(batch, accept(m.topic, m.frames, m.payload.data(), m.payload.size(), t, c));
+      batch.into(out);
+    }
+    return out;
+  }
+
+  /// Check one message (its topic frame, how many frames it came in, the last frame's bytes) as received on
+  /// `conn`: the message, or nothing (counted).
+  std::optional<Received> accept(const std::string& topic, std::size_t nframes, const void* data, std::size_t size,
+                                 double t, const Conn& conn) {
     if (!subscribed_.count(topic)) return std::nullopt;  // a prefix match of a longer name: not ours, not a drop
-    if (frames.size() != 2) {
-      count_malformed(topic, "topic '" + topic + "': expected 2 frames, got " + std::to_string(frames.size()));
+    if (nframes != 2) {
+      count_malformed(topic, "topic '" + topic + "': expected 2 frames, got " + std::to_string(nframes));
       return std::nullopt;
     }
     const msg::TopicSpec spec = msg::topic_spec(topic);
     auto& st = stats_[topic];
-    if (static_cast<std::int64_t>(frames[1].size()) > spec.max_bytes) {
+    if (static_cast<std::int64_t>(size) > spec.max_bytes) {
       ++st.oversize;
-      count_bad(st, "topic '" + topic + "': payload of " + std::to_string(frames[1].size()) +
+      count_bad(st, "topic '" + topic + "': payload of " + std::to_string(size) +
                         " bytes is over the topic's max_bytes " + std::to_string(spec.max_bytes), st.oversize);
-      track_dropped(frames[1], topic, conn, st);
+      track_dropped(data, size, topic, conn, st);
       return std::nullopt;
     }
     Received r;
     r.topic = topic;
     try {
-      r.msg = decode(topic, frames[1].data(), frames[1].size());
+      r.msg = decode(topic, data, size);
     } catch (const DecodeError& e) {
       count_malformed(topic, e.what());
-      track_dropped(frames[1], topic, conn, st);
+      track_dropped(data, size, topic, conn, st);
       return std::nullopt;
     }
     const Input* in = input(local(topic));
@@ -1096,7 +1203,7 @@ class Node {
     if (!want.empty() && kind_of(r.msg) != want) {
       count_malformed(topic, DecodeError(topic, "kind", "expected " + want + " on this topic, got " +
                                                             std::string(kind_of(r.msg))).what());
-      track_dropped(frames[1], topic, conn, st);
+      track_dropped(data, size, topic, conn, st);
       return std::nullopt;
     }
     r.source = source_of(r.msg);
@@ -1128,8 +1235,8 @@ class Node {
   /// A message dropped as oversize or malformed, sent by the connection's own peer, whose header names the seq
   /// that comes next: tracked, so the next message shows no gap for it (counted once, as what it was). Any other
   /// seq it names is not believed: a broken message must not move the baseline (gambol/bus.py's too).
-  void track_dropped(const zmq::message_t& payload, const std::string& topic, const Conn& conn, TopicStats& st) {
-    auto head = peek_header(static_cast<const unsigned char*>(payload.data()), std::min<std::size_t>(payload.size(), 256));
+  void track_dropped(const void* data, std::size_t size, const std::string& topic, const Conn& conn, TopicStats& st) {
+    auto head = peek_header(static_cast<const unsigned char*>(data), std::min<std::size_t>(size, 256));
     if (head && !conn.peer.empty() && head->first == conn.peer && seqs_.next_is(head->first, topic, head->second))
       seqs_.track(head->first, topic, head->second, st);
   }
@@ -1154,7 +1261,7 @@ class Node {
   void count_callback_error(const std::string& message, const std::string& topic) {
     ++callback_errors_;
     log_error(message);
-    if (callback_errors_ <= 20 && pub_) {
+    if (callback_errors_ <= 20 && can_publish()) {
       Value d = Value::object();
       d["message"] = message;
       if (!topic.empty()) d["topic"] = topic;
@@ -1287,6 +1394,9 @@ class Node {
     const double deadline = now() + cfg_.handshake_timeout_s;
     while (!stop_) {
       Value short_by = Value::object();
+      if (link_)   // in process: the host counts the subscribers (no XPUB notices)
+        for (const auto& [topic, n] : cfg_.expect)
+          subscriptions_[topic] = link_->subscribers(link_->ctx, topic.data(), topic.size());
       for (const auto& [topic, n] : cfg_.expect) {
         auto have = subscriptions_[topic];
         if (have < n) short_by[topic] = n - have;
@@ -1296,11 +1406,11 @@ class Node {
         return;
       }
       const double left = deadline - now();
-      if (left <= 0 || !pub_) {
+      if (left <= 0 || !can_publish()) {
         log_warning("handshake timed out; subscribers missing per topic: " + short_by.dump());
         return;
       }
-      if (parent_gone()) {
+      if (!link_ && parent_gone()) {
         log_info("the supervisor is gone; stopping");
         stop_ = true;
         return;
@@ -1310,7 +1420,7 @@ class Node {
   }
 
   void heartbeat() {
-    if (!pub_) return;
+    if (!can_publish()) return;
     msg::Heartbeat hb;
     hb.node = id_;
     hb.pid = static_cast<std::int64_t>(::getpid());
@@ -1479,8 +1589,10 @@ class Node {
 
   int run() {
     open_sockets();
-    place_main_thread();
-    apply_priority();
+    if (!link_) {  // in process, the thread and its priority are the host's
+      place_main_thread();
+      apply_priority();
+    }
     status_ = "configuring";
     handshake();
     if (!stop_) {
@@ -1569,13 +1681,32 @@ class Node {
   std::deque<std::string> bus_errors_;
   std::int64_t callback_errors_ = 0;
   Value report_ = Value::object();
+  const gambol_link* link_ = nullptr;  ///< loaded in process: the host's link instead of sockets (gambol/link.h)
+  struct LinkMail {
+    std::string endpoint, topic;
+    std::size_t frames;
+    std::string payload;
+  };
+  std::vector<LinkMail> link_inbox_;  ///< what the host pushed during its last wait
 };
 
 }  // namespace gambol
 
 /// The main() of a node executable: `GAMBOL_NODE_MAIN(MyNode)`.
-#define GAMBOL_NODE_MAIN(NodeClass)         \
-  int main(int argc, char** argv) {         \
-    NodeClass node;                         \
-    return node.main(argc, argv);           \
+/// The same node is also built as bin/gambol_NAME.so, loaded in process (gambol/link.h): the two C functions.
+#define GAMBOL_NODE_MAIN(NodeClass)                                                                              \
+  int main(int argc, char** argv) {                                                                              \
+    NodeClass node;                                                                                              \
+    return node.main(argc, argv);                                                                                \
+  }                                                                                                              \
+  extern "C" __attribute__((visibility("default"))) int gambol_node_run_linked(int argc, char** argv,           \
+                                                                               const gambol_link* link) {       \
+    NodeClass node;                                                                                              \
+    return node.main_linked(argc, argv, link);                                                                   \
+  }                                                                                                              \
+  extern "C" __attribute__((visibility("default"))) void gambol_link_push(                                      \
+      void* node, const char* ep, size_t ep_len, const char* topic, size_t topic_len, int frames,                \
+      const char* payload, size_t payload_len) {                                                                 \
+    static_cast<gambol::Node*>(node)->link_push(std::string(ep, ep_len), std::string(topic, topic_len), frames, \
+                                                std::string(payload, payload_len));                              \
   }
