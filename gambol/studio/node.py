@@ -204,14 +204,17 @@ class StudioNode(Node):
         self.server.stop()
 
     # ---- the page's requests (web thread) --------------------------------------------------------------
-    def hello(self) -> dict[str, Any]:
+    def hello(self, tab: str = "") -> dict[str, Any]:
+        """What a page gets when its socket opens (``tab``: the page's id, from the socket's URL: its own undo)."""
         s = self.session
+        with s.as_client(tab[:MAX_TEXT]):
+            pose = s.state()
         draft, draft_error = seqs.read_draft(self.project)
         return {"seq_draft": draft, "seq_draft_error": draft_error,
                 "character": s.cname, "joints": s.joint_info, "limbs": s.limbs, "effectors": list(EFFECTORS),
                 "geoms": self.geoms, "bodies": list(s.model.body_names),
                 "character_bodies": list(s.model.character_bodies), "root": s.model.character_root,
-                "pose": s.state(), "sequences": seqs.sequence_files(self.project), "actions": self.actions,
+                "pose": pose, "sequences": seqs.sequence_files(self.project), "actions": self.actions,
                 "mode": self.mode, "project": str(self.project),
                 "effector_links": self.effector_links(), "joint_bodies": self.joint_bodies()}
 
@@ -274,8 +277,12 @@ class StudioNode(Node):
                   "seq.poses": lambda: sorted(s.docs),
                   "seq.draft": lambda: seqs.write_draft(self.project, self._draft(r)),
                   "pose.thumbs": lambda: s.thumbnails(a.texts("names"))}
-        if op in FOCUSED and r.get("pose") is not None:
-            s.focus(a.text("pose"))    # the edit lands on the pose the page shows (another page may have opened one)
+        if op in simple and op.startswith("pose."):
+            # each page (tab) has its own undo history: its requests name it (`tab`, made by the page at its load)
+            with s.as_client(a.text("tab", "")):
+                if op in FOCUSED and r.get("pose") is not None:
+                    s.focus(a.text("pose"))    # the edit lands on the pose the page shows (another page may have
+                return simple[op]()            # opened another one)
         if op in simple:
             return simple[op]()
         if op in ("seq.check", "seq.run"):
@@ -395,8 +402,18 @@ class StudioNode(Node):
                 self._pin(True)
             self.sent_version = -1
         elif op == "preview.reset":
+            # the character back at its start AND the sequence run from the editor stopped: left running, it went
+            # on from its active state on a character put back in the start pose (a walk resumed mid-stride)
+            running = self.seq_info.get("sequence") if self.seq_rt is not None else None
+            self._stop_sequence()
             self.outbox.command("sim", "command", "reset")
             self.pinned_at = None          # a reset drops the modifiers: pin again on the next tick
+            self.sent_version = -1         # and the layers: the preview is sent again at once
+            said = "reset: the character is back at its start"
+            if running:
+                said += f"; the sequence {running} was stopped (Run starts it again)"
+            self.server.broadcast({"type": "mode", "mode": self.mode, "seq": self.seq_info, "said": said})
+            return
         elif op == "seq.run":
             self._start_sequence(r)
         elif op == "seq.stop":

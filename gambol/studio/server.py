@@ -64,7 +64,7 @@ class _OneLine(logging.Filter):
 
 class WebServer:
     def __init__(self, handle: Callable[[dict[str, Any]], dict[str, Any]], *, host: str = "127.0.0.1",
-                 port: int = 0, token: str | None = None, on_connect: Callable[[], dict[str, Any]] | None = None):
+                 port: int = 0, token: str | None = None, on_connect: Callable[[str], dict[str, Any]] | None = None):
         self.handle, self.host, self.port = handle, host, int(port)
         self.token = token or secrets.token_urlsafe(16)
         self.on_connect = on_connect
@@ -160,7 +160,9 @@ class WebServer:
         self.clients[ws] = request.transport
         try:
             if self.on_connect is not None:
-                await ws.send_str(json.dumps({"type": "hello", **self.on_connect()}))
+                # the page's tab id (its own undo history) comes in the socket's URL
+                tab = request.query.get("tab", "")
+                await ws.send_str(json.dumps({"type": "hello", **self.on_connect(tab)}))
             async for msg in ws:
                 if msg.type == WSMsgType.ERROR:  # e.g. a message over max_msg_size: aiohttp closes it (1009)
                     self._bad(None, f"the page's socket closed: {_one_line(str(ws.exception()))}")

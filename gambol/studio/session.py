@@ -36,6 +36,7 @@ from . import yamlsave
 
 EFFECTORS = ("right_hand", "left_hand", "right_foot", "left_foot", "head")
 UNDO_DEPTH = 200
+MAX_HISTORIES = 64        # pages (tabs) whose undo history is kept; past this, the least recently used is dropped
 MAX_THUMBS = 256          # poses per thumbnail request (each is a kinematics pass under the session's lock)
 MAX_DOC_CHARS = 4096      # a pose's `doc:` text
 MAX_IK_M = 100.0          # an IK target this far from the character's frame (metres) is a mistake, not a reach
@@ -109,8 +110,21 @@ class PoseDoc:
                    base=d.get("base"), source=str(d.get("source") or ""), dirty=bool(d.get("dirty", True)))
 
 
+@dataclass
+class History:
+    """One page's (tab's) undo and redo: (name, before, after) of each edit it made."""
+
+    undo: list[tuple[str, PoseDoc | None, PoseDoc | None]] = field(default_factory=list)
+    redo: list[tuple[str, PoseDoc | None, PoseDoc | None]] = field(default_factory=list)
+
+
 class Session:
-    """The studio's editing state for one character, in one project folder."""
+    """The studio's editing state for one character, in one project folder.
+
+    Undo and redo are per page: ``client`` (set by `as_client` for the request being handled) names the page, and
+    its own edits are all its undo takes back (only the values each changed: another page's later changes of other
+    joints stay); an undo or redo that would overwrite a value another page changed since (an edit, a save) is
+    refused, saying so (docs/studio.md)."""
 
     def __init__(self, project: str | Path, character: str = "humanoid", scene: str = "flat"):
         self.project = Path(project).resolve()
@@ -134,10 +148,123 @@ class Session:
         self.shipped_names: set[str] = set()
         self.reload()
         self.current: str | None = "Stand" if "Stand" in self.docs else next(iter(self.docs), None)
-        self.undo_stack: list[tuple[str, PoseDoc | None, PoseDoc | None]] = []  # (name, before, after)
-        self.redo_stack: list[tuple[str, PoseDoc | None, PoseDoc | None]] = []
+        self.client = ""            # the page whose request is being handled (`as_client`): whose history
+        self.histories: dict[str, History] = {}
+        self.changes: dict[str, list[tuple[str, str]]] = {}   # pose -> its last changes: (page, "edited"|"saved")
         self.version = 0            # +1 per edit: the node re-sends the preview when it changes
         self.restored = self._restore_journal()
+
+    # ---- pages (tabs) and their histories ----------------------------------------------------------------
+    @contextlib.contextmanager
+    def as_client(self, client: str):
+        """Handle a request of the page ``client`` (its tab id): its edits go to its own undo history."""
+        with self.lock:
+            saved, self.client = self.client, str(client)
+            try:
+                yield self
+            finally:
+                self.client = saved
+
+    def history(self) -> History:
+        """The undo history of the page being served (made on its first use; the least recently used past
+        MAX_HISTORIES pages is dropped)."""
+        h = self.histories.pop(self.client, None) or History()
+        self.histories[self.client] = h          # last: the most recently used
+        while len(self.histories) > MAX_HISTORIES:
+            del self.histories[next(iter(self.histories))]
+        return h
+
+    @property
+    def undo_stack(self) -> list[tuple[str, PoseDoc | None, PoseDoc | None]]:
+        return self.history().undo
+
+    @property
+    def redo_stack(self) -> list[tuple[str, PoseDoc | None, PoseDoc | None]]:
+        return self.history().redo
+
+    def _same_content(self, a: PoseDoc | None, b: PoseDoc | None) -> bool:
+        """Whether two versions of a pose hold the same angles (over Stand's), gains and settings (a save read
+        back is the same content: angles are kept to 0.001 deg)."""
+        if a is None or b is None:
+            return a is b
+        stand = self.docs["Stand"].angles if "Stand" in self.docs else {}
+        fa, fb = {**stand, **a.angles}, {**stand, **b.angles}
+        if fa.keys() != fb.keys() or any(abs(fa[j] - fb[j]) > 0.0015 for j in fa):
+            return False
+        if a.gains.keys() != b.gains.keys() or any(
+                a.gains[j].keys() != b.gains[j].keys()
+                or any(not math.isclose(a.gains[j][k], b.gains[j][k], rel_tol=1e-9) for k in a.gains[j])
+                for j in a.gains):
+            return False
+        return (math.isclose(a.pose_gain, b.pose_gain, rel_tol=1e-9) and a.blend == b.blend
+                and (a.doc or "") == (b.doc or "") and a.base == b.base)
+
+    def _take_back(self, what: str, name: str, done: PoseDoc | None, undone: PoseDoc | None) -> PoseDoc | None:
+        """The pose with one edit of this page (``undone`` -> ``done``) taken back: only what that edit changed,
+        so another page's later changes of other joints or settings stay. StudioError when another page changed
+        one of those values since (taking it back would overwrite that change), or the pose itself (made, deleted,
+        renamed: then the whole pose must be as the edit left it)."""
+        cur = self.docs.get(name)
+        if done is None or undone is None or cur is None:
+            if not self._same_content(cur, done):
+                self._refuse(what, name, [])
+            return copy.deepcopy(undone)
+
+        def close(a: float | None, b: float | None) -> bool:
+            return (a is None and b is None) or (a is not None and b is not None and abs(a - b) <= 0.0015)
+
+        out, clash = copy.deepcopy(cur), []
+        for j in dict.fromkeys([*done.angles, *undone.angles]):
+            d, u = done.angles.get(j), undone.angles.get(j)
+            if close(d, u):
+                continue
+            if not close(cur.angles.get(j), d):
+                clash.append(j)
+            elif u is None:
+                out.angles.pop(j, None)
+            else:
+                out.angles[j] = u
+        for j in dict.fromkeys([*done.gains, *undone.gains]):
+            d, u = done.gains.get(j), undone.gains.get(j)
+            if d == u:
+                continue
+            if cur.gains.get(j) != d:
+                clash.append(f"{j} ks/kd")
+            elif u is None:
+                out.gains.pop(j, None)
+            else:
+                out.gains[j] = dict(u)
+        for key in ("pose_gain", "blend", "doc", "base"):
+            d, u = getattr(done, key), getattr(undone, key)
+            if d == u:
+                continue
+            if getattr(cur, key) != d:
+                clash.append(key.replace("_", " "))
+            else:
+                setattr(out, key, u)
+        if clash:
+            self._refuse(what, name, clash)
+        out.dirty = undone.dirty if self._same_content(out, undone) else True
+        return out
+
+    def _refuse(self, what: str, name: str, clash: list[str]) -> None:
+        """StudioError: this page's edit cannot be taken back without overwriting another page's later change."""
+        how = next((k for c, k in reversed(self.changes.get(name, [])) if c != self.client), None)
+        shown = ", ".join(clash[:6]) + (f" and {len(clash) - 6} more" if len(clash) > 6 else "")
+        subject = f"{shown} of {name}" if clash else name
+        if name not in self.docs:
+            why = f"{name} was deleted or renamed since this page's edit"
+        elif how is None:
+            why = f"{subject} changed since this page's edit (the library was read again)"
+        else:
+            why = f"{subject} {'was' if len(clash) < 2 else 'were'} {how} by another page since this page's edit"
+        raise StudioError(f"not {what}ne: {why}; {what}ing it here would overwrite that (each page {what}es only "
+                          "its own edits)")
+
+    def _changed(self, name: str, how: str) -> None:
+        log = self.changes.setdefault(name, [])
+        log.append((self.client, how))
+        del log[:-UNDO_DEPTH]
 
     # ---- paths ---------------------------------------------------------------------------------------
     @property
@@ -287,6 +414,7 @@ class Session:
         else:
             after.dirty = True
             self.docs[name] = after
+        self._changed(name, "edited")
         if record:
             self.undo_stack.append((name, before, copy.deepcopy(after)))
             del self.undo_stack[:-UNDO_DEPTH]
@@ -464,19 +592,23 @@ class Session:
     def undo(self) -> dict[str, Any]:
         with self.lock:
             if not self.undo_stack:
-                raise StudioError("nothing to undo")
-            name, before, after = self.undo_stack.pop()
+                raise StudioError("nothing to undo (of this page's edits)")
+            name, before, after = self.undo_stack[-1]
+            doc = self._take_back("undo", name, after, before)   # refused: nothing changes, the step stays
+            self.undo_stack.pop()
             self.redo_stack.append((name, before, after))
-            self._apply(name, before)
+            self._apply(name, doc)
             return self.state()
 
     def redo(self) -> dict[str, Any]:
         with self.lock:
             if not self.redo_stack:
-                raise StudioError("nothing to redo")
-            name, before, after = self.redo_stack.pop()
+                raise StudioError("nothing to redo (of this page's edits)")
+            name, before, after = self.redo_stack[-1]
+            doc = self._take_back("redo", name, before, after)
+            self.redo_stack.pop()
             self.undo_stack.append((name, before, after))
-            self._apply(name, after)
+            self._apply(name, doc)
             return self.state()
 
     def _apply(self, name: str, doc: PoseDoc | None) -> None:
@@ -487,6 +619,7 @@ class Session:
         else:
             self.docs[name] = copy.deepcopy(doc)
             self.current = name
+        self._changed(name, "edited")
         self.version += 1
         self._write_journal()
 
@@ -578,6 +711,7 @@ class Session:
                                rename_from=doc.renamed_from)
             doc.dirty = False
             doc.renamed_from = None
+            self._changed(doc.name, "saved")
             self.reload()
             if self.load_errors:
                 self.docs[doc.name].dirty = True

@@ -3,12 +3,17 @@
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get("token") || "";
+// this page's id: its requests carry it, so its undo and redo are its own (another tab on the studio has its own;
+// a reload is a new page, with a new history)
+const TAB = (window.crypto && crypto.randomUUID) ? crypto.randomUUID()
+  : `${Date.now().toString(36)}-${Math.random().toString(36).slice(2)}`;
 const S = {            // everything the page knows; window.studio exposes it to tests and the bench
   ws: null, nextId: 1, waiting: {}, hello: null, pose: null, view: null, frames: 0, lastFrame: null,
   chart: [], chartJoints: ["right_elbow", "right_shoulder_x"], seq: null, seqName: null, selState: null,
   selEdge: null, thumbs: {}, active: null, errors: [], marks: {}, connections: 0, disconnects: 0,
 };
 window.studio = S;
+S.tab = TAB;
 
 function status(text, ok) { const el = $("status"); el.textContent = text || ""; el.className = ok ? "ok" : ""; if (!ok && text) S.errors.push(text); }
 
@@ -18,7 +23,7 @@ function request(op, args = {}) {
   if (!S.ws || S.ws.readyState !== WebSocket.OPEN)
     return Promise.reject(new Error(`${op}: not done: not connected to the studio (reconnecting)`));
   const id = S.nextId++;
-  const text = JSON.stringify({ id, op, ...args });
+  const text = JSON.stringify({ id, op, tab: TAB, ...args });
   // the studio would close the socket on a message over its limit: say so instead. Its UTF-8 bytes are counted
   // only when they could be over it (a character is at most 3 bytes of UTF-8 per UTF-16 unit)
   const bytes = text.length > MAX_REQUEST_BYTES / 3 ? new TextEncoder().encode(text).length : 0;
@@ -66,7 +71,7 @@ function closeReason(ev) {
 
 let retryMs = 500;   // the wait before the next connection attempt: doubled up to 5 s, back to 0.5 s once live
 function connect() {
-  const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}`);
+  const ws = new WebSocket(`ws://${location.host}/ws?token=${encodeURIComponent(token)}&tab=${encodeURIComponent(TAB)}`);
   S.ws = ws;
   ws.onopen = () => {
     retryMs = 500;
@@ -95,7 +100,11 @@ function connect() {
     if (m.type === "frame") onFrame(m);
     else if (m.type === "hello") onHello(m);
     else if (m.type === "error" || m.type === "sim_error") status((m.type === "sim_error" ? "the sim refused: " : "") + m.message);
-    else if (m.type === "mode") { $("mode").value = m.mode; }
+    else if (m.type === "mode") {
+      $("mode").value = m.mode;
+      if (m.seq) showRun(m.seq);               // a Reset stops a running sequence: the page shows it at once
+      if (m.said) status(m.said, true);
+    }
     else if (m.type === "mark") { S.marks[m.n] = m; }
   };
 }
