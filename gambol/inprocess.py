@@ -26,7 +26,7 @@ from typing import Any
 from gambol import launchfile
 from gambol.bus import Bus
 from gambol.inprocess_bus import Hub, LocalBus, _Task
-from gambol.inprocess_cpp import LinkedNode, twin_of
+from gambol.inprocess_cpp import LinkedNode, twin_of, why_not_loadable
 from gambol.launchfile import Graph, NodeSpec
 from gambol.node import DEFAULT_SPIN_US, RUN_ID_ENV, spin_setting, thread_failed_line
 from gambol.supervisor import SUPERVISOR_ID, Child, Supervisor, make_run_dir
@@ -111,6 +111,7 @@ class InProcessSupervisor(Supervisor):
         self.hub = Hub()
         self.modules: dict[str, str] = {}
         self.linked: dict[str, Path] = {}  # C++ nodes loaded as shared objects: id -> the twin
+        self.not_linked: dict[str, str] = {}  # C++ nodes whose twin could not be loaded: id -> why
 
     # -- wiring: the supervisor's, then the in-process keys in each Python node's config -------------
     def _wire(self) -> None:
@@ -151,6 +152,12 @@ class InProcessSupervisor(Supervisor):
         """The C++ nodes to load in process: those with a twin whose publishers are all in this process."""
         cands = {cid: so for cid, ch in self.children.items() if python_module(ch.spec) is None
                  and (so := twin_of(ch.spec.argv, ch.spec.env)) is not None}
+        for cid, so in list(cands.items()):
+            why = why_not_loadable(so, Path(self.children[cid].spec.argv[0]))
+            if why is not None:  # said, and the node runs as the process it always was
+                del cands[cid]
+                self.not_linked[cid] = why
+                self._say(f"[supervisor] node '{cid}' is not loaded in process: {why}; it runs as a process")
         local_ids = {cid for cid, ch in self.children.items() if python_module(ch.spec) is not None}
         subscribed: dict[str, set[str]] = {}
         for cid in cands:
@@ -284,6 +291,8 @@ class InProcessSupervisor(Supervisor):
         rep["in_process"] = True
         rep["in_process_nodes"] = sorted([*self.modules, *self.linked])
         rep["in_process_linked"] = sorted(self.linked)  # C++ nodes loaded as shared objects
+        if self.not_linked:
+            rep["in_process_not_linked"] = dict(self.not_linked)
         if self.hub.spin is not None:
             # the hub's idle spin on the sockets of nodes that are processes: how often, how often it paid
             rep["in_process_spin"] = {**self.hub.spin.report(), "spins": self.hub.spins,

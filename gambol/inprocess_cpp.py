@@ -34,6 +34,7 @@ __all__ = ["LinkedNode", "twin_of", "IN_PROCESS_ENV"]
 
 IN_PROCESS_ENV = "GAMBOL_CPP_IN_PROCESS"  # "0": C++ nodes stay processes in an in-process graph
 
+LINK_ABI = 1  # link.h's GAMBOL_LINK_ABI: the version of the calls below
 # what `wait` answers (link.h)
 GO_ON, STOP, KILLED = 0, 1, 2
 
@@ -59,12 +60,35 @@ def twin_of(argv: list[str], env: dict[str, str]) -> Path | None:
     return so if so.is_file() else None
 
 
+STALE_S = 60.0  # a twin older than its executable by more than this was not rebuilt with it
+
+
+def why_not_loadable(so: Path, exe: Path) -> str | None:
+    """Why a twin cannot stand in for its executable (None: it can): it does not load, lacks the link's functions,
+    or is older than the executable (only the executable was rebuilt: the twin would run the old code)."""
+    try:
+        if so.stat().st_mtime + STALE_S < exe.stat().st_mtime:
+            return (f"{so} is older than {exe} (only the executable was rebuilt?); rebuild both with "
+                    "cmake --build cpp/build")
+        abi = _library(so).gambol_link_abi()
+        if abi != LINK_ABI:
+            return (f"{so} was built for link version {abi}, this gambol speaks {LINK_ABI}; rebuild it with "
+                    "cmake --build cpp/build")
+    except OSError as exc:
+        return f"{so} does not load ({exc})"
+    except AttributeError as exc:  # a library without gambol_node_run_linked: not built with GAMBOL_NODE_MAIN
+        return f"{so} is not a gambol node's twin ({str(exc).split(':')[-1].strip()}; GAMBOL_NODE_MAIN writes it)"
+    return None
+
+
 def _library(path: Path) -> ctypes.PyDLL:
     """The loaded twin (once per process). PyDLL: the node runs holding the GIL, as the greenlets around it do."""
     key = str(path.resolve())
     lib = _libraries.get(key)
     if lib is None:
         lib = ctypes.PyDLL(key, mode=os.RTLD_LOCAL | os.RTLD_NOW)
+        lib.gambol_link_abi.argtypes = []
+        lib.gambol_link_abi.restype = ctypes.c_int
         lib.gambol_node_run_linked.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), ctypes.POINTER(_Link)]
         lib.gambol_node_run_linked.restype = ctypes.c_int
         lib.gambol_link_push.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p,

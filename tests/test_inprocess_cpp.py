@@ -168,3 +168,42 @@ nodes:
     assert loaded["measurements"]["lockstep_stalls"] == 0
     stats = loaded["topic_stats_by_node"]["red_balance"]
     assert stats["red/targets"]["published"] > 100 and "targets" not in stats and "blue/targets" not in stats
+
+
+OTHER_ABI = """int gambol_link_abi(void) { return 99; }
+int gambol_node_run_linked(int argc, char** argv, const void* link) { return 0; }
+void gambol_link_push(void) {}
+"""
+
+
+@pytest.mark.parametrize("twin", ["garbage", "not_a_node", "stale", "other_abi"])
+def test_a_twin_that_cannot_stand_in_is_said_and_the_node_runs_as_a_process(twin: str, bin_dir: Path,
+                                                                            tmp_path: Path) -> None:
+    """A twin that does not load, that is some other library, or that is older than its executable (only the
+    executable was rebuilt: the twin would run old code) is not loaded; the report and the terminal say why."""
+    import os
+    import time
+
+    import gambol._msgcheck as other_library
+
+    shutil.copy2(bin_dir / "gambol_nod", tmp_path / "gambol_nod")
+    so = tmp_path / "gambol_nod.so"
+    if twin == "garbage":
+        so.write_bytes(b"\x7fELF not really" * 10)
+    elif twin == "not_a_node":
+        shutil.copy(other_library.__file__, so)  # a fresh file: not older than the executable
+    elif twin == "stale":
+        shutil.copy2(bin_dir / "gambol_nod.so", so)
+        old = time.time() - 3600
+        os.utime(so, (old, old))
+    else:  # a twin built against another gambol's link.h
+        import subprocess
+
+        (tmp_path / "other.c").write_text(OTHER_ABI)
+        subprocess.run(["cc", "-shared", "-fPIC", "-o", str(so), str(tmp_path / "other.c")], check=True)
+    (tmp_path / "nod.yaml").write_text(NOD)
+    rep = inprocess.run(tmp_path / "nod.yaml", [], 1.0, run_dir=tmp_path / "run")
+    assert rep["exit_code"] == 0 and rep["in_process_linked"] == []
+    why = rep["in_process_not_linked"]["nod"]
+    assert str(so) in why and {"garbage": "does not load", "not_a_node": "not a gambol node's twin",
+                               "stale": "older than", "other_abi": "link version 99"}[twin] in why, why

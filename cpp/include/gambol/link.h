@@ -21,6 +21,10 @@
 extern "C" {
 #endif
 
+/* The version of this interface: the host loads only a twin that answers it (gambol_link_abi), so a twin built
+ * against another gambol's link.h stays a process instead of being called wrongly. Raise it on any change here. */
+#define GAMBOL_LINK_ABI 1
+
 /* What `wait` answers. */
 enum { GAMBOL_LINK_GO_ON = 0, GAMBOL_LINK_STOP = 1, GAMBOL_LINK_KILLED = 2 };
 
@@ -38,6 +42,9 @@ typedef struct gambol_link {
   /* One log line (level: 10 debug, 20 info, 30 warning, 40 error), instead of the line on stderr. */
   void (*log)(void* ctx, int level, const char* who, const char* text);
 } gambol_link;
+
+/* GAMBOL_LINK_ABI, as the twin was built. */
+int gambol_link_abi(void);
 
 /* The node's whole life over `link`; argv as the executable's (`--config FILE`). Returns its exit code. */
 int gambol_node_run_linked(int argc, char** argv, const gambol_link* link);

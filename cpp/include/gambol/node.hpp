@@ -1704,6 +1704,7 @@ class Node {
     NodeClass node;                                                                                              \
     return node.main_linked(argc, argv, link);                                                                   \
   }                                                                                                              \
+  extern "C" __attribute__((visibility("default"))) int gambol_link_abi(void) { return GAMBOL_LINK_ABI; }        \
   extern "C" __attribute__((visibility("default"))) void gambol_link_push(                                      \
       void* node, const char* ep, size_t ep_len, const char* topic, size_t topic_len, int frames,                \
       const char* payload, size_t payload_len) {                                                                 \
