@@ -3,7 +3,7 @@
 For each demo (the shipped launch files that run headless; the C++ ones when cpp/build has their executables):
 - graph_rtf: simulated seconds per wall second of the sim's loop (the report's realtime_factor), lockstep, every
   node a process (gambol.supervisor);
-- in_process_rtf: the same, every Python node in this process (gambol.inprocess; C++ nodes stay processes);
+- in_process_rtf: the same, every node in this process (gambol.inprocess; C++ nodes loaded from their .so twins);
 - bare_rtf: bare `mujoco.mj_step` of the demo's scene and character (the World the sim builds from the launch
   file's sim params, stepped with no gambol code, from its start state), in the same run; with `sim.characters`
   (spar) the scene with all its characters (the MultiWorld's one model: two humanoids' physics, not one's);
