@@ -85,14 +85,22 @@ function(gambol_add_node name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${GAMBOL_BIN_DIR}")
 endfunction()
 
-# gambol_add_linked_node(NAME SOURCES...): the same node as bin/NAME.so, which an in-process graph loads instead of
-# starting the executable (include/gambol/link.h; docs/cpp.md "Loaded in process"). Target NAME_linked.
-function(gambol_add_linked_node name)
-  add_library(${name}_linked MODULE ${ARGN})
-  target_link_libraries(${name}_linked PRIVATE gambol::gambol)
-  # only the link's two functions are exported: a second node's copy of the runtime cannot bind to this one's
+# gambol_add_node_pair(NAME SOURCES...): a node compiled once (target NAME_objects, position-independent) and linked
+# twice: the executable bin/NAME and its twin bin/NAME.so, which an in-process graph loads instead of starting the
+# executable (include/gambol/link.h; docs/cpp.md "Loaded in process"; target NAME_linked). Only the link's
+# functions are exported from the twin: a second node's copy of the runtime cannot bind to this one's.
+function(gambol_add_node_pair name)
+  add_library(${name}_objects OBJECT ${ARGN})
+  target_link_libraries(${name}_objects PUBLIC gambol::gambol)
+  set_target_properties(${name}_objects PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+                        VISIBILITY_INLINES_HIDDEN ON)
+  add_executable(${name})
+  target_link_libraries(${name} PRIVATE ${name}_objects)
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${GAMBOL_BIN_DIR}")
+  add_library(${name}_linked MODULE)
+  target_link_libraries(${name}_linked PRIVATE ${name}_objects)
   set_target_properties(${name}_linked PROPERTIES LIBRARY_OUTPUT_DIRECTORY "${GAMBOL_BIN_DIR}" OUTPUT_NAME "${name}"
-                        PREFIX "" SUFFIX ".so" CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+                        PREFIX "" SUFFIX ".so")
 endfunction()
 
 # Every cpp/nodes/NAME.cpp (or cpp/nodes/NAME/*.cpp) is the node executable gambol_NAME.
@@ -102,21 +110,17 @@ foreach(entry ${_gambol_node_entries})
   if(IS_DIRECTORY "${entry}")
     file(GLOB _srcs CONFIGURE_DEPENDS "${entry}/*.cpp")
     if(_srcs)
-      gambol_add_node(gambol_${_name} ${_srcs})
-      gambol_add_linked_node(gambol_${_name} ${_srcs})
-      # A node folder may add its own dependencies (e.g. yaml-cpp) in node.cmake, for target GAMBOL_NODE_TARGET:
-      # included once for the executable and once for its in-process twin.
-      foreach(_target gambol_${_name} gambol_${_name}_linked)
-        target_include_directories(${_target} PRIVATE "${entry}")
-        if(EXISTS "${entry}/node.cmake")
-          set(GAMBOL_NODE_TARGET ${_target})
-          include("${entry}/node.cmake")
-        endif()
-      endforeach()
+      gambol_add_node_pair(gambol_${_name} ${_srcs})
+      target_include_directories(gambol_${_name}_objects PRIVATE "${entry}")
+      # A node folder may add its own dependencies (e.g. yaml-cpp) in node.cmake, for target GAMBOL_NODE_TARGET
+      # (the objects: the executable and its twin both link what it links).
+      if(EXISTS "${entry}/node.cmake")
+        set(GAMBOL_NODE_TARGET gambol_${_name}_objects)
+        include("${entry}/node.cmake")
+      endif()
     endif()
   elseif(entry MATCHES "\\.cpp$")
-    gambol_add_node(gambol_${_name} "${entry}")
-    gambol_add_linked_node(gambol_${_name} "${entry}")
+    gambol_add_node_pair(gambol_${_name} "${entry}")
   endif()
 endforeach()
 
