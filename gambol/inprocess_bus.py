@@ -47,6 +47,8 @@ class _LocalConn:
     topics: set[str] = field(default_factory=set)
     handled: dict[str, int] = field(default_factory=dict)
     paused: bool = False
+    # its receiver reads only the bytes (a C++ node loaded in process, gambol.inprocess_cpp): no decoded message
+    raw_only: bool = False
     hwm: int = 1000  # the largest high-water mark of its topics: past it a publish to it is dropped, as ZeroMQ does
 
 
@@ -382,7 +384,8 @@ class LocalBus(Bus):
             topic = self._wire.get(topic, topic)
         conns = self.hub.subscribers.get((self.endpoint, topic))  # type: ignore[arg-type]
         msg = None
-        if conns is not None and len(conns) > 1 and len(payload) <= codec.topic(topic).max_bytes:
+        if (conns is not None and sum(not c.raw_only for c in conns) > 1
+                and len(payload) <= codec.topic(topic).max_bytes):
             # bytes packed elsewhere (the sim's State, in C) for several local receivers: decoded once here, each
             # receiver gets its own copy of the message (a bad payload: each receiver decodes and counts it)
             try:
@@ -399,7 +402,9 @@ class LocalBus(Bus):
         first = True
         for conn in self.hub.subscribers.get((self.endpoint, topic), ()):  # type: ignore[arg-type]
             if len(conn.queue) < conn.hwm:  # a subscriber that stopped reading: the receiver counts the gap
-                if first or msg is None:
+                if conn.raw_only:
+                    conn.queue.append(([tb, payload], None))
+                elif first or msg is None:
                     conn.queue.append(([tb, payload], msg))
                     first = False
                 else:  # a receiver may change its message: each has its own

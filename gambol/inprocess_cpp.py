@@ -133,6 +133,8 @@ class LinkedNode:
                             external_subscribers=self.external_subscribers,
                             namespace=str(cfg.get("character") or ""))
         self._eps = {ep: ep.encode() for ep in self.bus._lconns}
+        for conn in self.bus._lconns.values():  # the node decodes the bytes itself: senders need not decode for it
+            conn.raw_only = True
         # the callbacks live as long as the node: the C side holds their addresses
         self._callbacks = (_SEND(self._send), _WAIT(self._wait), _SUBSCRIBERS(self._subscribers), _LOG(_log))
         link = _Link(None, *self._callbacks)
