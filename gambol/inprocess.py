@@ -176,7 +176,7 @@ class InProcessSupervisor(Supervisor):
         if self.curve:
             raise launchfile.LaunchError(f"{self.graph.file}: --in-process runs no CURVE graph (its nodes share a "
                                          "process: there is no wire to encrypt); run it without --in-process")
-        return LocalBus(self.hub, SUPERVISOR_ID, None, subscribe, peers=peers)
+        return LocalBus(self.hub, SUPERVISOR_ID, None, subscribe, peers=peers, strict_kinds=True)  # as Supervisor's
 
     # -- processes ----------------------------------------------------------------------------------
     def _start(self, ch: Child) -> None:

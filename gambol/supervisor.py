@@ -438,8 +438,9 @@ class Supervisor:
                     self._take_event(msg)
                 except Exception as exc:  # noqa: BLE001 - one odd event must not end the graph
                     self.bad_events += 1
-                    self._say(f"[supervisor] an event from '{msg.get('source')}' could not be taken: "
-                              f"{type(exc).__name__}: {str(exc)[:200]} ({self.bad_events} so far)")
+                    if self.bad_events <= 5 or self.bad_events % 1000 == 0:  # counted in the report; said sparingly
+                        self._say(f"[supervisor] an event from '{msg.get('source')}' could not be taken: "
+                                  f"{type(exc).__name__}: {str(exc)[:200]} ({self.bad_events} so far)")
             elif topic == "_hb":
                 node = msg["source"]  # checked by the bus against the connection it came on; `node` is a claim
                 self.heartbeats[node] = {"status": msg["status"], "topics": msg["topics"], "pid": msg["pid"],
@@ -470,7 +471,8 @@ class Supervisor:
 
     def _make_bus(self, subscribe: dict[str, list[str]], peers: dict[str, str]) -> Bus:
         """The supervisor's own bus (events and heartbeats of every node); gambol.inprocess makes a local one."""
-        return Bus(SUPERVISOR_ID, None, subscribe, peers=peers,
+        # strict kinds: a message of another kind on `events` or `_hb` (a rogue's) is malformed, counted, dropped
+        return Bus(SUPERVISOR_ID, None, subscribe, peers=peers, strict_kinds=True,
                    curve=CurveConfig.from_dict(self.curve) if getattr(self, "curve", None) else None)
 
     def run(self) -> int:

@@ -111,3 +111,25 @@ def test_a_flood_in_realtime_is_throttled_and_the_character_stands(launch, tmp_p
     # measured, not asserted (the machine is shared): late ticks while the rogue attacked
     print(f"realtime with the rogue: late_ticks {m['late_ticks']} of {m['ticks']}, max lateness "
           f"{m['max_lateness_ms']:.1f} ms, rss {m['rss_mb']}")
+
+
+def test_a_rogue_on_events_is_dropped_as_malformed_not_taken_as_events(tmp_path: Path, monkeypatch) -> None:
+    """The rogue's targets on `events` (every node publishes events, so every node and the supervisor read them):
+    the supervisor's bus refuses their kind and counts them, instead of failing on each one as an event it could
+    not take and saying so once per message (10229 lines in process, the flood reaching it)."""
+    from gambol import inprocess
+    from gambol.supervisor import Supervisor
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    said: list[str] = []
+    monkeypatch.setattr(Supervisor, "_say", lambda self, line: said.append(line))
+    doc = yaml.safe_load((ROOT / "launch" / "stand.yaml").read_text())
+    doc["nodes"].append({**ROGUE, "params": {**ROGUE["params"], "rogue_at": 0.3, "rogue_topic": "events",
+                                             "huge_mb": 1.0, "flood": 3000, "rogue_tail_s": 0.5}})
+    path = tmp_path / "stand_rogue.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    rep = inprocess.run(path, [], 1.5, run_dir=tmp_path / "run")
+    assert rep["exit_code"] == 0
+    assert "bad_events" not in rep, rep.get("bad_events")
+    assert not [line for line in said if "could not be taken" in line]
+    assert rep["topics"]["events"]["dropped"] >= 3000
