@@ -213,3 +213,4 @@ def _log(_ctx: Any, level: int, who: bytes, text: bytes) -> None:
         logging.getLogger(who.decode(errors="replace")).log(level, "%s", text.decode(errors="replace"))
     except Exception:  # noqa: BLE001 - a log line must not break the node
         pass
+

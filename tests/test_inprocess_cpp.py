@@ -207,3 +207,4 @@ def test_a_twin_that_cannot_stand_in_is_said_and_the_node_runs_as_a_process(twin
     why = rep["in_process_not_linked"]["nod"]
     assert str(so) in why and {"garbage": "does not load", "not_a_node": "not a gambol node's twin",
                                "stale": "older than", "other_abi": "link version 99"}[twin] in why, why
+

@@ -172,21 +172,13 @@ inline LogLevel log_level_from_env() {
   return LogLevel::Info;
 }
 
-/// Where log lines go instead of stderr: the host's log, when the node is loaded in process (gambol/link.h).
-struct LogTarget {
-  void (*fn)(void* ctx, int level, const char* who, const char* text) = nullptr;
-  void* ctx = nullptr;
-};
-inline LogTarget& log_target() {
-  static LogTarget t;
-  return t;
-}
-
-inline void log_line(LogLevel level, const std::string& who, const std::string& text) {
+/// `link`: the node is loaded in process (gambol/link.h): the line goes to the host's log instead of stderr.
+inline void log_line(LogLevel level, const std::string& who, const std::string& text,
+                     const gambol_link* link = nullptr) {
   static const LogLevel threshold = log_level_from_env();
   if (level < threshold) return;
-  if (const LogTarget& t = log_target(); t.fn) {
-    t.fn(t.ctx, static_cast<int>(level), who.c_str(), text.c_str());
+  if (link) {
+    link->log(link->ctx, static_cast<int>(level), who.c_str(), text.c_str());
     return;
   }
   const char* name = level == LogLevel::Debug ? "DEBUG" : level == LogLevel::Info ? "INFO"
@@ -541,7 +533,6 @@ class Node {
   /// host's too.
   int main_linked(int argc, char** argv, const gambol_link* link) {
     link_ = link;
-    log_target() = {link->log, link->ctx};
     try {
       return life(argc, argv);
     } catch (const Killed&) {
@@ -587,13 +578,13 @@ class Node {
       if (env) config_path = env;
     }
     if (config_path.empty()) {
-      log_line(LogLevel::Error, prog, "no config (set GAMBOL_NODE_CONFIG or pass --config FILE)");
+      log_line(LogLevel::Error, prog, "no config (set GAMBOL_NODE_CONFIG or pass --config FILE)", link_);
       return 2;
     }
     try {
       cfg_ = NodeConfig::load(config_path);
     } catch (const ConfigError& e) {
-      log_line(LogLevel::Error, prog, e.what());
+      log_line(LogLevel::Error, prog, e.what(), link_);
       return 2;
     }
     id_ = cfg_.id;
@@ -788,10 +779,10 @@ class Node {
     return it != peers_.end() && !it->second.lost;
   }
 
-  void log_debug(const std::string& t) const { log_line(LogLevel::Debug, id_, t); }
-  void log_info(const std::string& t) const { log_line(LogLevel::Info, id_, t); }
-  void log_warning(const std::string& t) const { log_line(LogLevel::Warning, id_, t); }
-  void log_error(const std::string& t) const { log_line(LogLevel::Error, id_, t); }
+  void log_debug(const std::string& t) const { log_line(LogLevel::Debug, id_, t, link_); }
+  void log_info(const std::string& t) const { log_line(LogLevel::Info, id_, t, link_); }
+  void log_warning(const std::string& t) const { log_line(LogLevel::Warning, id_, t, link_); }
+  void log_error(const std::string& t) const { log_line(LogLevel::Error, id_, t, link_); }
 
  private:
   struct Input {
