@@ -208,9 +208,22 @@ class LogReader:
     """
 
     def __init__(self, path: str | Path) -> None:
+        import stat
+
         self.path = Path(path)
-        self.size = self.path.stat().st_size
-        self._fh = open(self.path, "rb")  # noqa: SIM115 - closed by close() / the context manager
+        # a folder, a FIFO (open() would wait for a writer forever) or a device is refused before it is opened
+        try:
+            st = self.path.stat()
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot read the log: {exc.strerror or exc}") from None
+        if not stat.S_ISREG(st.st_mode):
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise LogError(f"{self.path}: not a gambol log ({kind})")
+        self.size = st.st_size
+        try:
+            self._fh = open(self.path, "rb")  # noqa: SIM115 - closed by close() / the context manager
+        except OSError as exc:
+            raise LogError(f"{self.path}: cannot read the log: {exc.strerror or exc}") from None
         unpacker = self._unpacker(0)
         try:
             header = unpacker.unpack()
@@ -484,6 +497,14 @@ def named_model(params: dict[str, Any], path: str | Path, who: str) -> dict[str,
         value = params.get(key)
         if value is not None and not isinstance(value, str):
             raise ValueError(f"{path}: the log header's {key} of {who} is {str(value)[:40]!r}, not a name or a path")
+    for key in ("physics_rate", "control_rate"):   # (the model's time step is built from them)
+        value = params.get(key)
+        try:   # a number (or a numeric string, as float() always took it)
+            rate = math.nan if isinstance(value, bool) else float(value if value is not None else 1.0)
+        except (TypeError, ValueError):
+            rate = math.nan
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"{path}: the log header's {key} of {who} is {str(value)[:40]!r}, not a rate > 0")
     return params
 
 

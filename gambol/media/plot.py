@@ -24,6 +24,7 @@ def load_series(log_path: str | Path, joints: list[str] | None = None, root: str
                 character: str | None = None) -> dict[str, Any]:
     """Time series from a log: t, q/target per joint (rad), com (n, 3), root height, standing height, events.
     ``character``: of a log of several characters, whose (its id); else the sim node's (default: the log's)."""
+    from gambol.codec import DecodeError
     from gambol.recording import LogReader, log_character, sim_node
 
     with LogReader(log_path) as reader:
@@ -44,7 +45,11 @@ def load_series(log_path: str | Path, joints: list[str] | None = None, root: str
         root_idx: int | None = None
         root_name = root
         for rec in reader.records(topics=[topic, "events"], start=start, end=end):
-            msg = rec.decode()
+            try:
+                msg = rec.decode()
+            except DecodeError as exc:
+                raise ValueError(f"{log_path}: the {rec.topic!r} record at t = {rec.stamp:.3f} s (byte "
+                                 f"{rec.offset}) does not decode: {exc}") from None
             if rec.topic == "events":
                 if others is not None and (msg["source"] in others[0] or msg["data"].get("character") in others[1]):
                     continue
@@ -212,11 +217,20 @@ def run(args: argparse.Namespace) -> int:
     try:
         check_args(args)
         out = check_out(args.out)
+        from gambol.media.render import check_out_file
+
+        check_out_file(out, args.log)
         series = load_series(args.log, args.joints, args.root, args.start, args.end, args.character)
         check_events(args.events, series)
         title = (f"{Path(args.log).name}{' (' + args.character + ')' if args.character else ''}: "
                  f"{series['t'][0]:.2f}-{series['t'][-1]:.2f} s")
-        res = plot_series(series, out, event_kinds=args.events, title=title, dpi=args.dpi)
+        from gambol.media.render import make_out_folder
+
+        make_out_folder(out)
+        try:
+            res = plot_series(series, out, event_kinds=args.events, title=title, dpi=args.dpi)
+        except OSError as exc:
+            raise ValueError(f"--out {out}: cannot write it: {exc.strerror or exc}") from None
     except (OSError, ValueError, LogError) as exc:
         print(f"gambol plot: {exc}", file=sys.stderr)
         return 2

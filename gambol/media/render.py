@@ -339,14 +339,65 @@ def check_video_out(out: str | Path) -> Path:
     return p
 
 
+def check_out_file(out: Path, log: str | Path) -> None:
+    """--out may replace an earlier file, never the log it is made from nor a FIFO, device or socket."""
+    import stat
+
+    try:
+        st = out.stat()
+    except OSError:
+        return   # (not there yet: made; a folder that cannot be made or written is said when it is tried)
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"--out {out}: exists and is not a regular file; give a file name")
+    try:
+        same = os.path.samefile(out, log)
+    except OSError:
+        same = False
+    if same:
+        raise ValueError(f"--out {out}: is the log it is made from ({log}); give another file name")
+
+
+def make_out_folder(out: Path) -> None:
+    """The folder of --out, made when missing (one line naming --out when it cannot be)."""
+    for up in out.parents:   # the nearest part of it that exists must be a folder
+        if up.exists() or up.is_symlink():
+            if not up.is_dir():
+                raise ValueError(f"--out {out}: {up} is a file, not a folder")
+            break
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot make its folder {out.parent}: {exc.strerror or exc}") from None
+
+
+def span_words(start: float | None, end: float | None) -> str:
+    """' between 1 and 2 s', ' from 1 s on', ' up to 2 s' or '' (for a message about a span)."""
+    if start is not None and end is not None:
+        return f" between {start:g} and {end:g} s"
+    if start is not None:
+        return f" from {start:g} s on"
+    return f" up to {end:g} s" if end is not None else ""
+
+
+class BadState(ValueError):
+    """A State record of a log that cannot be decoded; the message names the log, the time and the byte."""
+
+
 def states_for_frames(reader: Any, states: list[tuple[float, int]], times: np.ndarray) -> Iterator[dict[str, Any]]:
-    """The decoded state at or just before each frame time."""
+    """The decoded state at or just before each frame time (BadState for one that does not decode)."""
+    from gambol.codec import DecodeError
+
     stamps = np.array([s for s, _ in states])
     picks = np.clip(np.searchsorted(stamps, times + 1e-9, side="right") - 1, 0, len(states) - 1)
     cached: tuple[int, dict[str, Any]] | None = None
     for k in picks:
         if cached is None or cached[0] != k:
-            cached = (int(k), reader.read_at(states[int(k)][1]).decode())
+            stamp, offset = states[int(k)]
+            try:
+                cached = (int(k), reader.read_at(offset).decode())
+            except DecodeError as exc:
+                raise BadState(f"{reader.path}: the State at t = {stamp:.3f} s (byte {offset}) does not decode: "
+                               f"{exc}") from None
         yield cached[1]
 
 
@@ -403,6 +454,7 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
     if width % 2 or height % 2:
         raise ValueError(f"--width/--height must be even for H.264 (got {width}x{height})")
     out = check_video_out(out)
+    check_out_file(out, log_path)
     mujoco = _mujoco()  # before gambol.sim imports it: EGL offscreen
     with LogReader(log_path) as reader:
         found = sim_node(reader.header)
@@ -421,39 +473,54 @@ def render_log(log_path: str | Path, out: str | Path, *, fps: float = 30.0, widt
         else:
             states = state_index(reader, sim_id, start, end)
         if not states:
-            raise ValueError(f"{log_path}: no state messages from '{sim_id}'"
-                             + (f" between {start} and {end} s" if start is not None or end is not None else ""))
+            raise ValueError(f"{log_path}: no state messages from '{sim_id}'{span_words(start, end)}")
         times = frame_times(states, fps, start, end)
         if ids:
             frames: Iterator[Any] = _frames_of_characters(reader, index, times)
         else:
-            world = world_from_sim_params(named_model(params, log_path, sim_id))
+            try:
+                world = world_from_sim_params(named_model(params, log_path, sim_id))
+            except (ValueError, OSError) as exc:   # a character file gone since the run, a forged header
+                if str(exc).startswith(f"{log_path}: "):
+                    raise
+                raise ValueError(f"{log_path}: cannot rebuild the scene from the log header: {exc}") from None
             frames = states_for_frames(reader, states, times)
         try:
             framer = Framer(world, width, height, camera, nice=nice, characters=ids)
         except mujoco.FatalError as exc:  # the GL of this machine takes less than MAX_SIZE
             raise ValueError(f"--width/--height {width}x{height}: MuJoCo cannot make an offscreen buffer that "
                              f"large here ({exc}); give a smaller size") from None
-        out.parent.mkdir(parents=True, exist_ok=True)
+        make_out_folder(out)
         bar = Progress(len(times)) if progress else None
-        writer = imageio_ffmpeg.write_frames(str(out), (width, height), fps=fps, codec="libx264",
-                                             macro_block_size=2, quality=7)
-        writer.send(None)
-        t0 = time.monotonic()
-        render_s = 0.0
+        # encoded under a hidden name beside --out (same extension: ffmpeg takes the container from it) and
+        # renamed onto it once complete: a render that fails part way leaves no half-written video
+        part = out.with_name(f".{out.stem}.render-{os.getpid()}{out.suffix}")
         try:
-            for i, st in enumerate(frames):
-                r0 = time.monotonic()
-                img = framer.frame(st)
-                render_s += time.monotonic() - r0
-                writer.send(np.ascontiguousarray(img))
-                if on_frame is not None:
-                    on_frame(i, img)
-                if bar:
-                    bar.update(i + 1)
+            try:   # made here first: a folder that cannot be written is one line, not ffmpeg's output and a broken pipe
+                part.touch()
+            except OSError as exc:
+                raise ValueError(f"--out {out}: cannot write it: {exc.strerror or exc}") from None
+            writer = imageio_ffmpeg.write_frames(str(part), (width, height), fps=fps, codec="libx264",
+                                                 macro_block_size=2, quality=7)
+            writer.send(None)
+            t0 = time.monotonic()
+            render_s = 0.0
+            try:
+                for i, st in enumerate(frames):
+                    r0 = time.monotonic()
+                    img = framer.frame(st)
+                    render_s += time.monotonic() - r0
+                    writer.send(np.ascontiguousarray(img))
+                    if on_frame is not None:
+                        on_frame(i, img)
+                    if bar:
+                        bar.update(i + 1)
+            finally:
+                writer.close()
+            os.replace(part, out)
         finally:
-            writer.close()
             framer.close()
+            part.unlink(missing_ok=True)
         damage = reader.damage
     wall = time.monotonic() - t0
     n = len(times)

@@ -22,6 +22,9 @@ from .skeleton import Skeleton
 ROT_ORDER = "YXZ"
 _FRAMES_FIELD = 12  # the frame count is patched in place at the end: a fixed-width field
 MAX_DEPTH = 256     # JOINTs nested in each other (a human skeleton is about 10 deep)
+MAX_JOINTS = 10_000  # joints of one hierarchy (a skeleton has tens to a few hundred; a million is an attack)
+# Frame Time: BVH files hold 1/24 to 1/1000 s; a frame time outside these bounds is not a clip's
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-5, 10.0
 _FRAMES_SLACK = 10_000  # frames a `Frames:` count may announce beyond what the file can hold (see read_bvh)
 
 
@@ -206,6 +209,7 @@ class _Tokens:
     def __init__(self, path: Path, fh: IO[str]) -> None:
         self.path, self.fh = path, fh
         self.line = 0
+        self.chars = 0   # characters read (at most the bytes: what is left of the file bounds the frames)
         self.buf: list[str] = []
         self.names: set[str] = set()  # of the joints so far
 
@@ -215,6 +219,7 @@ class _Tokens:
             if not text:
                 raise BvhError(f"{self.path}:{self.line}: the file ends where {what} was expected")
             self.line += 1
+            self.chars += len(text)
             self.buf = text.split()
         return self.buf.pop(0)
 
@@ -242,13 +247,24 @@ class _Tokens:
 
 def read_bvh(path: str | Path) -> BvhClip:
     """Parse the hierarchy and the MOTION header; frames stream from :meth:`BvhClip.frames`."""
+    import stat
+
     path = Path(path)
     try:
-        fh = open(path, encoding="utf-8", errors="replace")  # noqa: SIM115 - closed below
+        if not stat.S_ISREG(path.stat().st_mode):   # a FIFO would block open() until a writer came; a folder
+            kind = "a folder" if path.is_dir() else "not a regular file"
+            raise BvhError(f"{path}: not a BVH file ({kind})")
+        with open(path, "rb") as raw:
+            lead = raw.read(4)
+        # utf-8-sig: a byte-order mark (Windows tools write one) is skipped; newline="": a line ends at CR LF,
+        # LF or a lone CR (old Mac files) and keeps its ending, so the characters read count the file's bytes
+        fh = open(path, encoding="utf-8-sig", errors="replace", newline="")  # noqa: SIM115 - closed below
     except OSError as exc:
         raise BvhError(f"{path}: cannot read: {exc.strerror or exc}") from None
     with fh:
         t = _Tokens(path, fh)
+        if lead.startswith((b"\xff\xfe", b"\xfe\xff")):
+            raise BvhError(f"{path}:1: UTF-16 text; a BVH file is ASCII (or UTF-8): save it as UTF-8")
         if t.next("HIERARCHY") != "HIERARCHY":
             raise t.error("a BVH file starts with HIERARCHY")
         joints: list[BvhJoint] = []
@@ -269,6 +285,9 @@ def read_bvh(path: str | Path) -> BvhClip:
         ft = t.number("the frame time")
         if ft <= 0:
             raise t.error(f"the frame time must be > 0, not {ft:g}")
+        if not MIN_FRAME_TIME <= ft <= MAX_FRAME_TIME:
+            raise t.error(f"the frame time {ft:g} s is not a clip's ({MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s a "
+                          "frame)")
         if t.buf:
             raise t.error(f"unexpected {t.buf[0]!r} after the frame time")
         motion_line = t.line + 1
@@ -276,7 +295,7 @@ def read_bvh(path: str | Path) -> BvhClip:
         # the rest of the file can hold is refused here, before anything is sized by it (a few more than it
         # holds: frames() says where the file ends, which says more)
         n_ch = sum(len(j.channels) for j in joints)
-        room = (path.stat().st_size - fh.tell() + 1) // (2 * max(1, n_ch))
+        room = max(0, path.stat().st_size - t.chars + 1) // (2 * max(1, n_ch))
         if nf > room + _FRAMES_SLACK:
             raise BvhError(f"{path}:{frames_line}: 'Frames: {nf:.0f}', but the rest of the file holds at most "
                            f"{room} frames of the hierarchy's {n_ch} channels")
@@ -293,6 +312,8 @@ def _joint(t: _Tokens, joints: list[BvhJoint], parent: int, depth: int) -> None:
     name = " ".join(name_parts)
     if name in t.names:
         raise t.error(f"joint {name!r} appears twice")
+    if len(joints) >= MAX_JOINTS:
+        raise t.error(f"more than {MAX_JOINTS} joints in the hierarchy (a skeleton has tens to hundreds)")
     t.names.add(name)
     t.expect("{")
     t.expect("OFFSET")

@@ -9,6 +9,7 @@ stderr as for `gambol render`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Iterator
@@ -32,10 +33,22 @@ def _poses(frames: Any, props: list[str]) -> Iterator[tuple[np.ndarray, np.ndarr
         yield bp, br, pp, pr
 
 
+def bvh_offset_error(sk: Any, bp: np.ndarray, br: np.ndarray) -> float:
+    """How far (m) the farthest body of a frame is from where the BVH puts it: a BVH joint sits at a fixed
+    offset in its parent's frame, so a body whose hinge is not at its origin (dm_humanoid's knees and ankles)
+    swings away from it; 0 (float noise) for the shipped humanoid. The .glb has no such limit."""
+    p = np.empty_like(bp)
+    p[0] = bp[0]
+    for i in range(1, len(sk.bones)):
+        b = sk.bones[i]
+        p[i] = p[b.parent] + br[b.parent] @ b.offset
+    return float(np.linalg.norm(p - bp, axis=1).max())
+
+
 def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: float | None = None,
                end: float | None = None, character: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Export a log; returns {out, format, frames, sim_span, wall_time, ...}."""
-    from gambol.media.render import Progress, check_fps, check_span
+    from gambol.media.render import BadState, Progress, check_fps, check_out_file, check_span, make_out_folder
 
     check_fps(fps)  # before anything is made (open_log checks them again for its other callers)
     check_span(start, end, "--from", "--to")
@@ -46,13 +59,22 @@ def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: fl
                          f"give a file ending in {', '.join(FORMATS)}")
     if out.is_dir():
         raise ValueError(f"--out {out}: is a directory, not a file")
+    check_out_file(out, log)
     if fmt == ".rrd":
         from . import rrd  # before reading the log: a missing rerun-sdk is said at once
 
         rrd.require()
-    out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     frames = _open(log, fps, start, end, character, fmt)
+    try:
+        make_out_folder(out)   # (after the log is read: a refused log leaves no folder behind)
+    except BaseException:
+        frames.close()
+        raise
+    # written under a hidden name beside --out and renamed onto it only once complete: an export that fails part
+    # way (a broken State, a full disk, Ctrl-C) leaves no half-written file, and an earlier --out stays as it was
+    part = out.with_name(f".{out.stem}.export-{os.getpid()}{out.suffix}")
+    final, out = out, part
     try:
         n = len(frames.times)
         bar = Progress(n, label=f"export {fmt[1:]}") if progress else None
@@ -64,14 +86,16 @@ def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: fl
             from .bvh import BvhWriter
 
             w = BvhWriter(out, sk, fps)
+            off = 0.0
             try:
                 for k, (bp, br, _, _) in enumerate(_poses(frames, [])):
                     w.frame(bp, br)
+                    off = max(off, bvh_offset_error(sk, bp, br))
                     if upd:
                         upd(k + 1)
             finally:
                 w.close()
-            info = {"frames": w.frames, "joints": len(sk.bones)}
+            info = {"frames": w.frames, "joints": len(sk.bones), "max_offset_error_mm": round(1e3 * off, 4)}
         elif fmt == ".glb":
             from .gltf import write_glb
 
@@ -81,8 +105,21 @@ def export_log(log: str | Path, out: str | Path, *, fps: float = 30.0, start: fl
 
             info = write_rrd(out, frames, progress=upd)
         damage = frames.reader.damage
+        os.replace(part, final)
+    except BadState:
+        raise
+    except OSError as exc:
+        if exc.filename is None or Path(exc.filename) != part:
+            raise
+        # the folder is not writable, the disk is full: said of --out, not of the hidden file
+        raise ValueError(f"--out {final}: cannot write it: {exc.strerror or exc}") from None
+    except ValueError as exc:  # a State that decodes but cannot be posed (a body missing, a zero quaternion)
+        at = "" if frames.at is None else f"the State of the frame at t = {frames.at:.3f} s: "
+        raise ValueError(f"{log}: {at}{exc}") from None
     finally:
         frames.close()
+        part.unlink(missing_ok=True)
+    out = final
     return {"out": str(out), "format": fmt[1:], "fps": fps, "character": sk.character, "sim": frames.sim_id,
             "sim_span": [float(frames.times[0]), float(frames.times[-1])], "wall_time": time.monotonic() - t0,
             "log_damage": None if damage is None else str(damage), **info}
@@ -149,6 +186,10 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"gambol export: wrote {info['out']} ({info['frames']} frames at {info['fps']:g} fps, "
           f"t = {info['sim_span'][0]:.2f}..{info['sim_span'][1]:.2f} s)", file=sys.stderr)
+    if info.get("max_offset_error_mm", 0.0) > 0.01:   # (6-decimal text alone: 0.001 mm)
+        print(f"gambol export: note: {info['out']} places bodies up to {info['max_offset_error_mm']:.1f} mm from where "
+              f"they were: {info['character']}'s hinges are not all at their body's origin and a BVH joint has a "
+              "fixed offset (a .glb is exact)", file=sys.stderr)
     if info["log_damage"]:
         print(f"gambol export: the log is damaged; exported what came before: {info['log_damage']}", file=sys.stderr)
     if args.json:

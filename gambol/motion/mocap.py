@@ -129,6 +129,13 @@ def load_map(path: str | Path | None, clip: BvhClip, sk: Skeleton) -> JointMap:
     from gambol.suggest import did_you_mean
 
     char_joints = set(sk.joint_bone)
+    driven: dict[str, str] = {}   # character joint -> the clip joint that drives it (each joint takes one)
+
+    def drive(joint: str, cname: str, where: str) -> None:
+        if joint in driven:
+            raise MapError(f"{where}: joint {joint!r} is already driven by clip joint {driven[joint]!r}")
+        driven[joint] = cname
+
     for cj, target in joints.items():
         w = joints.where(cj)
         cname = clip_joint(cj, w)
@@ -140,6 +147,8 @@ def load_map(path: str | Path | None, clip: BvhClip, sk: Skeleton) -> JointMap:
                                f"{sk.character!r} (bodies: {', '.join(sk.names)})")
             if body in jm.bodies:
                 raise MapError(f"{bw}: body {body!r} is already driven by clip joint {jm.bodies[body]!r}")
+            for h in sk.bones[sk.index[body]].hinges:
+                drive(h, cname, bw)
             jm.bodies[str(body)] = cname
             continue
         if not isinstance(target, LineDict) or "joints" not in target or not isinstance(target["joints"], LineDict):
@@ -161,6 +170,7 @@ def load_map(path: str | Path | None, clip: BvhClip, sk: Skeleton) -> JointMap:
             off = spec.get("offset", 0)
             if not isinstance(off, int | float) or isinstance(off, bool):
                 raise MapError(f"{spec.where('offset')}: offset is degrees, not {off!r}")
+            drive(str(jn), cname, jw)
             rules.append(JointRule(str(jn), AXES[axis], float(sign), math.radians(float(off))))
         jm.rules[cname] = rules
     return jm
@@ -222,9 +232,16 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     ``force``: ValueError naming it, before anything is done."""
     from gambol.sim.model import CharacterModel
 
+    for up in (Path(out_dir), *Path(out_dir).parents):   # the nearest part of --out that exists must be a folder
+        if up.exists() or up.is_symlink():
+            if not up.is_dir():
+                which = "" if up == Path(out_dir) else f"{up} "
+                raise ValueError(f"--out {out_dir}: {which}is a file, not a folder")
+            break
     stem_out = Path(out_dir) / Path(clip_path).stem
     if not force:
-        edited = [p for p in (stem_out.with_suffix(".yaml"), Path(f"{stem_out}_launch.yaml")) if _edited(p)]
+        # (f"{stem}.yaml", not with_suffix: the clip walk.v2.bvh writes walk.v2.yaml)
+        edited = [p for p in (Path(f"{stem_out}.yaml"), Path(f"{stem_out}_launch.yaml")) if _edited(p)]
         if edited:
             raise ValueError(f"{edited[0]}: changed since gambol mocap import wrote it (or not written by it): a new "
                              "import would overwrite it; give --force to replace it, or another --out")
@@ -239,7 +256,10 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
                     | {r.joint for rules in jm.rules.values() for r in rules}, key=cm.joint_names.index)
     di = [cm.joint_names.index(j) for j in driven]
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--out {out}: cannot make the folder: {exc.strerror or exc}") from None
     stem = clip.path.stem
     ref_path = out / f"{stem}_ref.yaml"
     seq_path = out / f"{stem}.yaml"
@@ -256,6 +276,28 @@ def import_clip(clip_path: str | Path, out_dir: str | Path, *, character: str = 
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return result
+
+
+def _q(text: str) -> str:
+    """A string for the YAML the import writes: plain where YAML reads it back as that string, in a block and in
+    a flow collection (so every usual name is written as before), else double-quoted (a clip `clip #1.bvh`,
+    `a: b.bvh`, `[x].bvh`, `yes.bvh`: a `#` would start a comment, `yes` would read as true)."""
+    import json
+
+    import yaml
+
+    try:
+        if ("\n" not in text and text == text.strip() and yaml.safe_load(f"k: {text}") == {"k": text}
+                and yaml.safe_load(f"[{text}]") == [text]):
+            return text
+    except yaml.YAMLError:
+        pass
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _line(text: str) -> str:
+    """A name inside a comment line: on one line."""
+    return " ".join(text.splitlines())
 
 
 SEAL = "# gambol mocap import seal: "   # the last line of a file it wrote: the sha256 of the lines above
@@ -336,9 +378,10 @@ def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven:
     dt_key = step * clip.frame_time
     enter = "    enter: [{physics: planar, args: {on: true}}]\n" if planar else ""
     # keys: each state blends to its key over one key interval and moves on: linear interpolation of the keys
-    text = [f"# {stem}: imported from {clip.path.name} by gambol mocap import (docs/motion.md)\n",
-            f"doc: mocap clip {stem} for {cm.source.name}\n", "sequences:\n",
-            "  track:\n", f"    doc: stream the reference {ref_path.name} every tick ({frames} frames)\n", enter,
+    text = [f"# {_line(stem)}: imported from {_line(clip.path.name)} by gambol mocap import (docs/motion.md)\n",
+            f"doc: {_q(f'mocap clip {stem} for {cm.source.name}')}\n", "sequences:\n",
+            "  track:\n", f"    doc: {_q(f'stream the reference {ref_path.name} every tick ({frames} frames)')}\n",
+            enter,
             "    states:\n", *_track_states(ref_path.name, frames, clip.frame_time, balance, stance, pitch),
             "      Hold: {stop: true}\n",
             "  keys:\n", f"    doc: the clip as {n_keys} keyframes every {dt_key:g} s\n", enter,
@@ -357,14 +400,14 @@ def _write_outputs(clip: BvhClip, cm: Any, jm: JointMap, rt: Retargeter, driven:
     _seal(stage / seq_path.name)
     keys_tmp.unlink()
     (stage / launch_path.name).write_text(
-        f"# run the imported clip: gambol launch {launch_path} --headless --lockstep\n"
-        f"name: {stem}\ndescription: the mocap clip {stem} tracked in physics\n"
+        f"# run the imported clip: gambol launch {_line(str(launch_path))} --headless --lockstep\n"
+        f"name: {_q(stem)}\ndescription: {_q(f'the mocap clip {stem} tracked in physics')}\n"
         f"duration: {frames * clip.frame_time + 1.0:.3f}\n"
         "nodes:\n  - id: sim\n    node: sim\n    params:\n"
-        f"      scene: {scene}\n      character: {cm.source.name}\n"
+        f"      scene: {_q(scene)}\n      character: {_q(cm.source.name)}\n"
         "  - id: sequencer\n    node: sequencer\n    ends_graph: true\n    params:\n"
-        f"      sequences: [{seq_path.resolve()}]\n      start: track\n      scene: {scene}\n"
-        f"      character: {cm.source.name}\n")
+        f"      sequences: [{_q(str(seq_path.resolve()))}]\n      start: track\n      scene: {_q(scene)}\n"
+        f"      character: {_q(cm.source.name)}\n")
     _seal(stage / launch_path.name)
     assert root_start is not None and root_end is not None
     return {"sequence_file": str(seq_path), "reference": str(ref_path), "launch": str(launch_path),
@@ -438,7 +481,7 @@ def _track_states(ref: str, frames: int, dt: float, b: _Balance | None, stance: 
     phase, each holding the root's lean with the stance hip (SIMBICON's upright term) while every other joint
     follows the clip."""
     if b is None or not stance:
-        return ["      Track:\n", f"        clip: {{file: {ref}, lead: true}}\n", "        blend: 0\n",
+        return ["      Track:\n", f"        clip: {{file: {_q(ref)}, lead: true}}\n", "        blend: 0\n",
                 f"        transitions: [{{after: {(frames - 1) * dt:.6f}, to: Hold}}]\n"]
     out = []
     phases = _phases(stance, max(1, int(round(0.1 / dt))))
@@ -447,7 +490,7 @@ def _track_states(ref: str, frames: int, dt: float, b: _Balance | None, stance: 
         lean = math.degrees(float(np.mean(pitch[a:e])))
         side = "right" if s == 0 else "left"
         out += [f"      P{k}:\n", f"        doc: {side} foot stance\n",
-                f"        clip: {{file: {ref}, from: {a * dt:.6f}, lead: true, "
+                f"        clip: {{file: {_q(ref)}, from: {a * dt:.6f}, lead: true, "
                 "follow: {kx: 0.5, kv: 0.35}}\n", "        blend: 0\n",
                 f"        feedback: [{{upright: {{joint: {b.hips[s]}, pitch: {lean:.3f}, kp: 800, kd: 100, "
                 "joint_kd: 70, max_torque: 300, add: true, gain: 3}}]\n",

@@ -72,7 +72,8 @@ def write_rrd(out: Any, frames: Any, *, progress: Any = None) -> dict[str, Any]:
         k = 0
         for k, st in enumerate(frames.iter_states()):
             rec.set_time(TIMELINE, duration=float(frames.times[k]))
-            present = [n for n in bodies if n in st["body_names"]]
+            # every bone (a State without one is refused, as by the other formats); the props it has
+            present = [b.name for b in sk.bones] + [p.name for p in sk.props if p.name in st["body_names"]]
             pos, rot = sk.world_poses(st, present)
             for i, name in enumerate(present):
                 rec.log(f"world/bodies/{name}", rr.Transform3D(

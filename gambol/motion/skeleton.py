@@ -114,6 +114,10 @@ class Skeleton:
         if missing:
             raise ValueError(f"the state has no body {missing[0]!r} (bodies: {', '.join(state['body_names'])})")
         idx = [where[n] for n in names]
+        norms = np.linalg.norm(quat[idx], axis=1)
+        if not (norms > 1e-9).all():   # (a forged or broken State: no rotation, NaN everywhere after it)
+            bad = names[int(np.argmin(norms > 1e-9))]
+            raise ValueError(f"the state's body {bad!r} has a zero quaternion, not a rotation")
         return pos[idx], quat_to_mat(quat[idx])
 
     def local_rotations(self, rots: np.ndarray) -> np.ndarray:

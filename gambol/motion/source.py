@@ -25,11 +25,14 @@ class LogFrames:
     states: list[tuple[float, int]]
     reader: Any
     events: list[tuple[float, dict[str, Any]]]
+    at: float | None = None        # the time of the frame iter_states gave last (for an error's message)
 
     def iter_states(self) -> Iterator[dict[str, Any]]:
         from gambol.media.render import states_for_frames
 
-        return states_for_frames(self.reader, self.states, self.times)
+        for t, st in zip(self.times, states_for_frames(self.reader, self.states, self.times), strict=False):
+            self.at = float(t)
+            yield st
 
     def close(self) -> None:
         self.reader.close()
@@ -39,7 +42,7 @@ def open_log(path: str | Path, *, fps: float = 30.0, start: float | None = None,
              character: str | None = None, with_events: bool = False) -> LogFrames:
     """The frames to export. ``character``: of a log of several characters, the one to take (its id, `red`);
     else the id of the sim node whose character to take (default: the log's simulation node, id ``sim``)."""
-    from gambol.media.render import check_fps, check_span, frame_times, state_index
+    from gambol.media.render import check_fps, check_span, frame_times, span_words, state_index
     from gambol.recording import LogReader, log_character
     from gambol.sim.model import CharacterModel
 
@@ -51,11 +54,13 @@ def open_log(path: str | Path, *, fps: float = 30.0, start: float | None = None,
         states = state_index(reader, sim_id, start, end, topic)
         if not states:
             whose = f"{sim_id!r}" + (f" on {topic}" if topic != "state" else "")
-            raise ValueError(f"{path}: no state messages from {whose}"
-                             + (f" between {start} and {end} s" if start is not None or end is not None else ""))
+            raise ValueError(f"{path}: no state messages from {whose}{span_words(start, end)}")
         times = frame_times(states, fps, start, end)
-        cm = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"),
-                            physics_dt=1.0 / float(params.get("physics_rate", 500.0)))
+        try:
+            cm = CharacterModel(params.get("scene", "flat"), params.get("character", "humanoid"),
+                                physics_dt=1.0 / float(params.get("physics_rate", 500.0)))
+        except (ValueError, OSError) as exc:   # a character file gone since the run, a forged header
+            raise ValueError(f"{path}: cannot rebuild the character of {sim_id!r} from the log header: {exc}") from None
         events: list[tuple[float, dict[str, Any]]] = []
         if with_events:
             from gambol.codec import decode
