@@ -64,9 +64,11 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         overrides = launchfile.parse_set(args.set or [])
         graph = launchfile.load(path, overrides, lockstep=True if args.lockstep else None)
         launchfile.check_duration(args.duration)
-        for option, out in (("--record", args.record), ("--report", args.report)):
+        for option, out, kind in (("--record", args.record, "log"), ("--report", args.report, "report")):
             if out:  # refused now, not after the run
-                launchfile.check_output_path(out, option)
+                launchfile.check_output_path(out, option, kind=kind, inputs=(path,))
+        if args.export and args.record:
+            _check_exports(args.export, args.record, path)
     except (launchfile.LaunchError, ValueError) as exc:
         if debugging():
             raise
@@ -109,6 +111,30 @@ def _cmd_launch(args: argparse.Namespace) -> int:
         print(f"gambol: controller '{c['controller']}' of node '{c['node']}' failed at t={c['t']} "
               "(its error event says why)", file=sys.stderr)
     return rc
+
+
+def _check_exports(exports: list[str], record: str, launch: Path) -> None:
+    """`--export` files, refused before the run rather than after it: a format export cannot write, the log
+    itself, the launch file, or the same file twice."""
+    from gambol.launchfile import LaunchError
+    from gambol.motion.export import FORMATS
+
+    seen: set[Path] = set()
+    for out in exports:
+        p = Path(out)
+        if p.suffix.lower() not in FORMATS:
+            raise LaunchError(f"--export {out}: not a format export writes (by the file's ending: "
+                              f"{', '.join(FORMATS)})")
+        where = p.resolve()
+        if where == Path(record).resolve():
+            raise LaunchError(f"--export {out}: is the --record log itself; give another path")
+        if where == launch.resolve():
+            raise LaunchError(f"--export {out}: is the launch file this run reads; give another path")
+        if where in seen:
+            raise LaunchError(f"--export {out}: named twice")
+        seen.add(where)
+        if p.is_dir():
+            raise LaunchError(f"--export {out}: is a directory, not a file")
 
 
 def _jsonable(o: Any) -> Any:

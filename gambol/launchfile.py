@@ -684,13 +684,31 @@ def check_duration(value: float | None, where: str = "--duration") -> float | No
     return value
 
 
-def check_output_path(path: str | Path, option: str) -> Path:
+# what an existing file must start with for a run to write over it: a log (msgpack, its header's format first
+# among its first bytes) or a report (a JSON object); anything else is someone's file
+_OVERWRITES = {"log": lambda head: b"gambol-log" in head, "report": lambda head: head.lstrip()[:1] == b"{"}
+
+
+def check_output_path(path: str | Path, option: str, *, kind: str | None = None,
+                      inputs: tuple[str | Path, ...] = ()) -> Path:
     """A file the run will write (``--record``, ``--report``): refused now, naming the option, if it cannot be
-    written, rather than after the run. Creates missing parent folders (as the writers would)."""
+    written, rather than after the run. Creates missing parent folders (as the writers would). It may not be one
+    of the run's ``inputs`` (the launch file), and with ``kind`` ("log", "report") an existing non-empty file is
+    written over only if it is one of those (an earlier run's): a typo must not replace someone's file."""
     p = Path(path)
     try:
         if p.is_dir():
             raise LaunchError(f"{option} {path}: is a directory, not a file")
+        if p.is_file() and p.stat().st_size > 0:
+            for inp in inputs:
+                if Path(inp).exists() and p.samefile(inp):
+                    raise LaunchError(f"{option} {path}: is {inp}, which this run reads; give another path")
+            if kind is not None:
+                with open(p, "rb") as fh:
+                    head = fh.read(64)
+                if not _OVERWRITES[kind](head):
+                    raise LaunchError(f"{option} {path}: exists and is not a gambol {kind} (it would be written "
+                                      "over); give another path, or delete it first")
         p.parent.mkdir(parents=True, exist_ok=True)
         existed = p.exists()
         with open(p, "ab"):
