@@ -261,7 +261,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
     p.add_argument("--quiet", action="store_true", help="print fewer events")
     p.add_argument("--in-process", action="store_true",
-                   help="run every Python node in this one process (C++ nodes stay processes)")
+                   help="run every node in this one process (C++ nodes from their .so twins; docs/cpp.md)")
     p.set_defaults(func=_cmd_launch)
 
     from gambol import introspect

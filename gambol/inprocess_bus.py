@@ -9,9 +9,9 @@ ZeroMQ and a lockstep run gives the same ``state_hash`` (docs/architecture.md, "
 the payload goes the message decoding it would give, when the sender has it (codec.encode_message): the receiver
 checks that instead of unpacking the bytes again.
 
-Nodes that are not Python (``exec:``, the C++ controllers) stay processes: a LocalBus whose graph has such a peer
-also binds its real endpoint (an XPUB, for their subscriptions) and connects real SUB sockets to theirs; the hub
-waits on those sockets with ``zmq_poll`` when no greenlet can run.
+A C++ node loaded from its twin (gambol.inprocess_cpp) has a LocalBus too. Nodes that are neither stay processes: a
+LocalBus whose graph has such a peer also binds its real endpoint (an XPUB, for their subscriptions) and connects
+real SUB sockets to theirs; the hub waits on those sockets with ``zmq_poll`` when no greenlet can run.
 """
 
 from __future__ import annotations
