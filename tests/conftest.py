@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -127,6 +128,32 @@ class Launched:
     def leftover(self) -> list[int]:
         self.seen_pids.update(graph_pids(self.run_dir))
         return [p for p in self.seen_pids if _alive(p)]
+
+    @contextlib.contextmanager
+    def sim_messages(self, graph: dict, *topics: str, before: str = "the kill") -> Iterator[Iterator[list[bytes]]]:
+        """A SUB socket on the sim's ``topics`` of this running graph (``graph``: from wait_graph): yields an
+        iterator of [topic, payload] that fails the test if the graph ends while it waits (``before``: what it
+        ended before, for the message); the socket is closed when the with block ends."""
+        import zmq
+
+        ctx = zmq.Context()
+        try:
+            sub = ctx.socket(zmq.SUB)
+            sub.setsockopt(zmq.LINGER, 0)
+            for topic in topics:
+                sub.connect(graph["nodes"]["sim"]["publishes"][topic])
+            for topic in topics:
+                sub.setsockopt(zmq.SUBSCRIBE, topic.encode())
+
+            def messages() -> Iterator[list[bytes]]:
+                while True:
+                    while not sub.poll(100):
+                        assert self.proc.poll() is None, f"the graph ended before {before}:\n{self.output(tail=True)}"
+                    yield sub.recv_multipart()
+
+            yield messages()
+        finally:
+            ctx.destroy(linger=0)
 
 
 @pytest.fixture

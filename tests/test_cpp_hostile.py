@@ -19,7 +19,6 @@ from typing import Any
 import msgpack
 import numpy as np
 import pytest
-import zmq
 from cpp_support import WAIT, built_bin_dir, ep
 from test_cpp_balance_support import (
     built_balance_binary,
@@ -287,21 +286,11 @@ def test_balance_cpp_killed_mid_run_is_respawned_and_the_run_goes_on(launch) -> 
                  "--set", "sim.lockstep_timeout_s=0.5")
     graph = run.wait_graph(120, lambda g: all(g["nodes"].get(n, {}).get("pid") for n in ("sim", "balance")))
     first = graph["nodes"]["balance"]["pid"]
-    ctx = zmq.Context()
-    try:
-        sub = ctx.socket(zmq.SUB)
-        sub.setsockopt(zmq.LINGER, 0)
-        sub.connect(graph["nodes"]["sim"]["publishes"]["state"])
-        sub.setsockopt(zmq.SUBSCRIBE, b"state")
-        while True:
-            while not sub.poll(100):
-                assert run.proc.poll() is None, f"the graph ended before the kill:\n{run.output(tail=True)}"
-            topic, payload = sub.recv_multipart()
+    with run.sim_messages(graph, "state") as messages:
+        for topic, payload in messages:
             if topic == b"state" and codec.decode("state", payload)["time"] >= 1.0:
                 os.kill(first, signal.SIGKILL)
                 break
-    finally:
-        ctx.destroy(linger=0)
     graph = run.wait_graph(120, lambda g: g["nodes"]["balance"].get("pid") not in (None, first))
     assert run.wait(180) == 0, run.output(tail=True)
     r = run.report()

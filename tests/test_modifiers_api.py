@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import msgpack
 import mujoco
 import pytest
@@ -98,43 +96,52 @@ def world_path():
     return GAMBOL_HUMANOID
 
 
-def _best_time(fn, reps: int = 5) -> float:
-    """Best CPU time of a few runs (CPU time, not wall time: other processes on the box don't count)."""
-    best = float("inf")
-    for _ in range(reps):
-        t = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t)
-    return best
+def test_idle_modifiers_add_no_per_step_work(monkeypatch):
+    """With no modifier on (none yet, or after a reset) World.tick calls neither substep hook and steps a tick's
+    substeps in one mj_step call, and the modifiers install no MuJoCo callback: idle, they add no work to any
+    substep. Checked by structure, not by a stopwatch (the old bounds, under 1 us a substep and 5 % of mj_step,
+    were a timing assertion, which fails on a loaded CI machine); the cost itself is `gambol bench modifiers`
+    (docs/performance.md), beside bare mj_step in the same run."""
+    from gambol.sim.world import World
 
+    world = World("flat")
+    mods, sub = world.modifiers, world.substeps
+    calls = {"before": 0, "after": 0}
+    steps: list[int] = []
 
-def test_idle_hooks_are_near_free():
-    """With no modifier on, the two hooks cost well under a microsecond next to a ~20 us mj_step."""
-    world = gambol_world()
-    m, d, mods = world.model, world.data, world.modifiers
-    world.step(200)
-    n = 2000
+    def counted(name, hook):
+        def wrapped():
+            calls[name] += 1
+            hook()
+        return wrapped
 
-    def bare():
+    world._mod_before = counted("before", world._mod_before)   # what tick() calls around a substep
+    world._mod_after = counted("after", world._mod_after)
+    bare = mujoco.mj_step
+
+    def spy(m, d, nstep=1):
+        steps.append(nstep)
+        bare(m, d, nstep)
+
+    monkeypatch.setattr(mujoco, "mj_step", spy)
+    callbacks = sorted(n for n in dir(mujoco) if n.startswith("get_mjcb_"))
+
+    def ticks(n):
+        steps.clear()
+        calls.update(before=0, after=0)
         for _ in range(n):
-            mujoco.mj_step(m, d)
+            world.tick()
+        return list(steps), dict(calls), [n for n in callbacks if getattr(mujoco, n)() is not None]
 
-    def hooked():
-        for _ in range(n):
-            mods.before_substep()
-            mujoco.mj_step(m, d)
-            mods.after_substep()
-
-    def hooks_only():
-        for _ in range(n):
-            mods.before_substep()
-            mods.after_substep()
-
-    t_bare, t_hooked, t_hooks = _best_time(bare), _best_time(hooked), _best_time(hooks_only)
-    print(f"\nmj_step {t_bare / n * 1e6:.1f} us, with idle hooks {t_hooked / n * 1e6:.1f} us, "
-          f"hooks alone {t_hooks / n * 1e9:.0f} ns per substep")
-    assert t_hooks / n < 1e-6
-    assert t_hooks < 0.05 * t_bare
+    idle = ([sub] * 20, {"before": 0, "after": 0}, [])
+    assert mods.substep_hooks_idle()
+    assert ticks(20) == idle
+    # a modifier with per-substep work is seen by the same count (so the count can fail), then a reset drops it
+    mods.apply("axis_scale", "", {"axes": "y", "scale": 0.0})
+    assert ticks(4) == ([1] * 4 * sub, {"before": 4 * sub, "after": 4 * sub}, [])
+    mods.apply("reset", "", {})
+    assert mods.substep_hooks_idle()
+    assert ticks(20) == idle
 
 
 def test_prepared_model_steps_about_as_fast():

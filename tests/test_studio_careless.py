@@ -72,16 +72,24 @@ def _type_into(page, selector: str, text: str, then: str = "Enter") -> None:
     page.keyboard.press(then)
 
 
-def test_garbage_in_number_fields_is_refused_said_and_put_back(tmp_path):
+@contextmanager
+def _pose_at_40(tmp_path, name: str) -> Iterator[tuple[object, object]]:
+    """A studio on an empty project and one page on a new pose ``name`` with right_elbow typed to 40: (the
+    project folder, the page)."""
     need_browser()
     project = tmp_path / "project"
     project.mkdir()
     with studio(project, tmp_path / "run") as url, chromium() as ctx:
         page = ctx.new_page()
         open_studio(page, url)
-        _new_pose(page, "Careless")
+        _new_pose(page, name)
         _type_into(page, "#n-right_elbow", "40")
         page.wait_for_function("window.studio.pose.full.right_elbow === 40")
+        yield project, page
+
+
+def test_garbage_in_number_fields_is_refused_said_and_put_back(tmp_path):
+    with _pose_at_40(tmp_path, "Careless") as (_project, page):
         version = page.evaluate("window.studio.pose.version")
         # text the number field cannot read ("1e", "--5"; letters it does not even take): refused, said, put back
         for junk in ("1e", "--5", "1e400"):
@@ -125,15 +133,7 @@ def test_garbage_in_number_fields_is_refused_said_and_put_back(tmp_path):
 
 
 def test_shortcuts_work_after_a_slider_was_used(tmp_path):
-    need_browser()
-    project = tmp_path / "project"
-    project.mkdir()
-    with studio(project, tmp_path / "run") as url, chromium() as ctx:
-        page = ctx.new_page()
-        open_studio(page, url)
-        _new_pose(page, "Keys")
-        _type_into(page, "#n-right_elbow", "40")
-        page.wait_for_function("window.studio.pose.full.right_elbow === 40")
+    with _pose_at_40(tmp_path, "Keys") as (project, page):
         page.focus("#s-right_elbow")
         page.keyboard.press("ArrowRight")      # the slider by keyboard: 40.5
         page.wait_for_function("window.studio.pose.full.right_elbow === 40.5")

@@ -248,6 +248,14 @@ def test_no_matplotlib_a_flat_objective_and_results_that_cannot_be_written(tmp_p
     assert json.loads((out / "gen-000" / "summary.json").read_text())["ok"] == 2
 
 
+def signalled_tune(tmp_path: Path, pre: str, generations: int) -> subprocess.CompletedProcess:
+    """A small tune into tmp_path/t whose ``pre`` sends its process a signal from inside: it ends interrupted."""
+    r = gambol(*TUNE, "--objective", "measurements.falls", "--generations", str(generations), "--popsize", "2",
+               "--out", str(tmp_path / "t"), pre=pre)
+    assert r.returncode == 130, (r.returncode, r.stderr)
+    return r
+
+
 def test_sigterm_between_generations_is_an_interrupt_too(tmp_path: Path) -> None:
     """A scheduler's SIGTERM while CMA-ES picks the next generation (no batch of runs and its own handler is
     active then) ended the tune at once, without the finished generations or the resume line; now it is as
@@ -257,9 +265,7 @@ def test_sigterm_between_generations_is_an_interrupt_too(tmp_path: Path) -> None
            "    def log(s):\n        say(s)\n        if 'generation 1/' in s:\n"
            "            os.kill(os.getpid(), signal.SIGTERM)\n    self.log = log\n"
            "tune.Tuner.__init__ = init")
-    r = gambol(*TUNE, "--objective", "measurements.falls", "--generations", "3", "--popsize", "2",
-               "--out", str(tmp_path / "t"), pre=pre)
-    assert r.returncode == 130, (r.returncode, r.stderr)
+    r = signalled_tune(tmp_path, pre, generations=3)
     assert "gambol tune: interrupted; the same command resumes" in r.stderr, r.stderr
     assert (tmp_path / "t" / "history.csv").is_file()
 
@@ -272,7 +278,5 @@ def test_ctrl_c_while_a_generations_table_is_written_stops_the_tune(tmp_path: Pa
            "def write(*a, **k):\n    if not sent:\n        sent.append(1)\n"
            "        os.kill(os.getpid(), signal.SIGINT)\n"
            "    return _w(*a, **k)\ntable.write_table = write")
-    r = gambol(*TUNE, "--objective", "measurements.falls", "--generations", "5", "--popsize", "2",
-               "--out", str(tmp_path / "t"), pre=pre)
-    assert r.returncode == 130, (r.returncode, r.stderr)
+    r = signalled_tune(tmp_path, pre, generations=5)
     assert "generation 2/5" not in r.stderr and "interrupted; the same command resumes" in r.stderr, r.stderr

@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
         if args.max_runs < 1:
             raise core.BatchError(f"--max-runs {args.max_runs}: at least 1")
         plan = core.make_plan(args.file, args.grid, args.set, args.seeds, args.duration, runner_of(args),
-                              table.parse_fields(args.fields), args.timeout, max_runs=args.max_runs)
+                              table.parse_fields(args.fields), args.timeout, max_runs=args.max_runs,
+                              progress=None if args.no_progress else sys.stderr)
         backend = backend_of(args, plan)
     except (grid.GridError, core.BatchError, ValueError) as exc:
         print(f"gambol batch: {exc}", file=sys.stderr)

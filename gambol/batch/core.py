@@ -16,7 +16,7 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TextIO
 
 from gambol.batch import grid as grid_mod
 from gambol.batch import table as table_mod
@@ -73,15 +73,47 @@ class Plan:
                 "runner": self.runner, "key": run.key, "index": run.index}
 
 
-def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], option: str = "--grid") -> None:
+# a check of at least this many distinct values says its progress (the launch file is loaded once a value, about
+# 1 ms each: the largest axis a command line holds, some 20000 values, is 20 s of checking); fewer are silent
+CHECK_PROGRESS_MIN = 200
+
+
+class CheckProgress:
+    """`gambol batch: checking the grid against FILE: I/N distinct values` on ``stream`` while validate loads the
+    launch file once a value: redrawn in place on a terminal (each 1 %), one line each tenth in a log."""
+
+    def __init__(self, stream: TextIO, total: int, launch: Path, who: str = "gambol batch") -> None:
+        self.stream, self.total, self.launch, self.who = stream, total, launch, who
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self.shown = -1
+
+    def update(self, done: int) -> None:
+        step = done * (100 if self.tty else 10) // max(1, self.total)
+        if step == self.shown:
+            return
+        self.shown = step
+        text = f"{self.who}: checking the grid against {self.launch.name}: {done}/{self.total} distinct values"
+        self.stream.write("\r\x1b[K" + text if self.tty else text + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty and self.shown >= 0:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], option: str = "--grid",
+             progress: TextIO | None = None) -> None:
     """Load the launch file once per distinct axis value (not once per combination), so a bad value is refused
-    naming its --grid argument (``option``) before any run starts."""
+    naming its --grid argument (``option``) before any run starts. ``progress``: a stream for a CheckProgress
+    when there are at least CHECK_PROGRESS_MIN distinct values (None: silent)."""
     from gambol import launchfile
 
     if not runs:
         return
     base = runs[0].overrides
     tried: set[str] = set()
+    todo: list[tuple[grid_mod.Axis | None, Any, list[str]]] = []
     for axis in axes or [None]:
         for value in (axis.values if axis else [None]):
             over = dict(base)
@@ -92,16 +124,28 @@ def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], 
             if sig in tried:
                 continue
             tried.add(sig)
+            todo.append((axis, value, sets))
+    shown = (CheckProgress(progress, len(todo), launch)
+             if progress is not None and len(todo) >= CHECK_PROGRESS_MIN else None)
+    try:
+        for done, (axis, value, sets) in enumerate(todo):
+            if shown is not None:
+                shown.update(done)
             try:
                 launchfile.load(launch, launchfile.parse_set(sets), lockstep=True)
             except launchfile.LaunchError as exc:
                 where = f"{option} {axis.key}={json.dumps(value)}: " if axis is not None else ""
                 raise BatchError(f"{where}{exc}") from None
+        if shown is not None:
+            shown.update(len(todo))
+    finally:
+        if shown is not None:
+            shown.close()
 
 
 def make_plan(launch: str, grid_items: list[str], set_items: list[str], seeds: str | None,
               duration: float | None, runner: str, fields: list[str], timeout: float | None = None,
-              check: bool = True, max_runs: int = grid_mod.MAX_RUNS) -> Plan:
+              check: bool = True, max_runs: int = grid_mod.MAX_RUNS, progress: TextIO | None = None) -> Plan:
     from gambol import launchfile
 
     launchfile.check_duration(duration)  # the numbers first: refused before a big grid is built
@@ -111,7 +155,7 @@ def make_plan(launch: str, grid_items: list[str], set_items: list[str], seeds: s
     sets = grid_mod.parse_sets(set_items)
     runs = grid_mod.build_runs(axes, sets, grid_mod.parse_seeds(seeds, limit=max_runs), limit=max_runs)
     if check:
-        validate(path, runs, axes)
+        validate(path, runs, axes, progress=progress)
     label_keys = [a.key for a in axes] + (["sim.seed"] if seeds else [])
     return plan_of(path, runs, label_keys, duration, runner, fields, timeout)
 
