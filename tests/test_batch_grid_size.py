@@ -74,3 +74,14 @@ def test_huge_product_is_refused_before_the_check(tmp_path):
     assert r.returncode == 2
     assert r.stderr.splitlines() == ["gambol batch: 1000000000 runs (1000 x 1000 x 1000): more than the 100000 "
                                      "runs a batch takes (gambol batch --max-runs N raises the limit)"], r.stderr
+
+
+def test_a_tunes_large_grid_check_says_its_progress_too(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "gambol.cli", "tune", "stand", "--param", "sim.ks_global=0.5..2",
+                        "--objective", "sim_time", "--grid", BIG, "--out", str(tmp_path / "t")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    err = r.stderr.splitlines()
+    checking = [ln for ln in err if ln.startswith("gambol tune: checking the grid against stand.yaml: ")]
+    assert checking and checking[0].endswith(f": 0/{N + 1} distinct values"), err[:3]
+    assert "--grid sim.seed=\"x\"" in err[-1], err[-1]

@@ -26,8 +26,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, help="wall seconds before a run counts as hung and is killed "
                    "(default: max(120, 20 x duration))")
     p.add_argument("--runner", choices=("auto", *RUNNERS), default="auto",
-                   help="graph: a multi-process lockstep graph; inprocess: every Python node in one process "
-                        "(default auto: inprocess when available)")
+                   help="graph: a multi-process lockstep graph; inprocess: every node in one process, C++ nodes "
+                        "from their .so twins (default auto: inprocess when available)")
     p.add_argument("--in-process", dest="runner", action="store_const", const="inprocess",
                    help="same as --runner inprocess")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster (ADDRESS host:port, or 'local' for a "

@@ -103,7 +103,7 @@ class CheckProgress:
 
 
 def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], option: str = "--grid",
-             progress: TextIO | None = None) -> None:
+             progress: TextIO | None = None, who: str = "gambol batch") -> None:
     """Load the launch file once per distinct axis value (not once per combination), so a bad value is refused
     naming its --grid argument (``option``) before any run starts. ``progress``: a stream for a CheckProgress
     when there are at least CHECK_PROGRESS_MIN distinct values (None: silent)."""
@@ -125,7 +125,7 @@ def validate(launch: Path, runs: list[grid_mod.Run], axes: list[grid_mod.Axis], 
                 continue
             tried.add(sig)
             todo.append((axis, value, sets))
-    shown = (CheckProgress(progress, len(todo), launch)
+    shown = (CheckProgress(progress, len(todo), launch, who)
              if progress is not None and len(todo) >= CHECK_PROGRESS_MIN else None)
     try:
         for done, (axis, value, sets) in enumerate(todo):

@@ -80,8 +80,10 @@ def run(args: argparse.Namespace) -> int:
         if args.popsize * len(train.runs) > grid.MAX_RUNS:
             raise tune.TuneError(f"--popsize {args.popsize} x {len(train.runs)} training runs: more than the "
                                  f"{grid.MAX_RUNS} runs a generation takes")
-        core.validate(path, train.runs, grid.parse_grid(args.grid))
-        core.validate(path, holdout.runs, grid.parse_grid(ho_grid, ho_opt), ho_opt)
+        shown = None if args.no_progress else sys.stderr  # a big grid's check says how far it got (as batch)
+        core.validate(path, train.runs, grid.parse_grid(args.grid), progress=shown, who="gambol tune")
+        core.validate(path, holdout.runs, grid.parse_grid(ho_grid, ho_opt), ho_opt, progress=shown,
+                      who="gambol tune")
         runner = runner_of(args)
         # the duration and --timeout, refused now rather than when the first generation starts
         probe = core.plan_of(path, train.runs[:1], [], args.duration, runner, [], args.timeout)
