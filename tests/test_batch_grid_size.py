@@ -85,3 +85,12 @@ def test_a_tunes_large_grid_check_says_its_progress_too(tmp_path):
     checking = [ln for ln in err if ln.startswith("gambol tune: checking the grid against stand.yaml: ")]
     assert checking and checking[0].endswith(f": 0/{N + 1} distinct values"), err[:3]
     assert "--grid sim.seed=\"x\"" in err[-1], err[-1]
+
+
+def test_a_negative_seed_is_refused_by_the_check_not_in_the_run(tmp_path):
+    """numpy refuses a negative seed: the sim's param says so, so the grid's check refuses it before any run
+    (it passed the check and every such run failed at the sim's configure)."""
+    r = batch("--grid", "sim.seed=[0, -1]", "--out", str(tmp_path / "b"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "param 'seed': -1 is below the minimum 0" in r.stderr.splitlines()[-1], r.stderr
+    assert not (tmp_path / "b").exists()

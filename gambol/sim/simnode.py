@@ -50,7 +50,7 @@ SIM_PARAMS = {
     "physics_rate": Param("float", 500.0, "physics steps per second", min=10.0),
     "control_rate": Param("float", 100.0, "control ticks (state messages) per second", min=1.0),
     "ks_global": Param("float", 1.0, "ks_global of paper eq. 3", min=0.0),
-    "seed": Param("int", 0, "seed for every random choice in the sim"),
+    "seed": Param("int", 0, "seed for every random choice in the sim", min=0),  # numpy refuses a negative one
     "pushes": Param("list", [], "scheduled pushes: [{t, body, force: [fx, fy, fz], duration}]"),
     "duration": Param("float", None, "stop after this many simulated seconds (none: run until stopped)"),
     "initial_pose": Param("str", "Stand", "pose held at start (hold layer) and the character's start pose"),
