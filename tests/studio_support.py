@@ -28,6 +28,28 @@ def need_browser() -> str:
     return CHROMIUM
 
 
+@contextmanager
+def chromium(width: int = 1500, height: int = 950) -> Iterator[object]:
+    """A browser context; every page it opens collects its uncaught errors and console errors in ``.errors``."""
+    from playwright.sync_api import sync_playwright
+
+    exe = need_browser()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=exe, args=["--no-sandbox", "--disable-gpu"])
+        try:
+            ctx = b.new_context(viewport={"width": width, "height": height})
+
+            def watch(page):
+                page.errors = []
+                page.on("pageerror", lambda e: page.errors.append(f"uncaught: {e}"))
+                page.on("console", lambda m: page.errors.append(f"console: {m.text}") if m.type == "error" else None)
+
+            ctx.on("page", watch)
+            yield ctx
+        finally:
+            b.close()
+
+
 def gambol_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "gambol.cli", *args]
 

@@ -21,29 +21,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 import yaml
-from studio_support import need_browser, open_studio, studio, wait_for
-
-
-@contextmanager
-def chromium() -> Iterator[object]:
-    """A browser context; every page it opens collects its uncaught errors and console errors in ``.errors``."""
-    from playwright.sync_api import sync_playwright
-
-    exe = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=["--no-sandbox", "--disable-gpu"])
-        try:
-            ctx = b.new_context(viewport={"width": 1500, "height": 950})
-
-            def watch(page):
-                page.errors = []
-                page.on("pageerror", lambda e: page.errors.append(f"uncaught: {e}"))
-                page.on("console", lambda m: page.errors.append(f"console: {m.text}") if m.type == "error" else None)
-
-            ctx.on("page", watch)
-            yield ctx
-        finally:
-            b.close()
+from studio_support import chromium, need_browser, open_studio, studio, wait_for
 
 
 def _status(page) -> str:

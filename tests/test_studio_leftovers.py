@@ -13,37 +13,13 @@ Screenshots go to $GAMBOL_TEST_SHOTS (default: the test's tmp folder).
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 import yaml
-from studio_support import need_browser, open_studio, studio
+from studio_support import chromium, need_browser, open_studio, studio
 
 ROOT = "window.studio.view.bodyPos(window.studio.hello.root)"
-
-
-@contextmanager
-def chromium(width: int = 1500, height: int = 950) -> Iterator[object]:
-    """A browser context; every page it opens collects its uncaught errors and console errors in ``.errors``."""
-    from playwright.sync_api import sync_playwright
-
-    exe = need_browser()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=exe, args=["--no-sandbox", "--disable-gpu"])
-        try:
-            ctx = b.new_context(viewport={"width": width, "height": height})
-
-            def watch(page):
-                page.errors = []
-                page.on("pageerror", lambda e: page.errors.append(f"uncaught: {e}"))
-                page.on("console", lambda m: page.errors.append(f"console: {m.text}") if m.type == "error" else None)
-
-            ctx.on("page", watch)
-            yield ctx
-        finally:
-            b.close()
 
 
 def _shot(page, tmp_path: Path, name: str) -> None:
