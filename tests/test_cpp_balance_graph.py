@@ -16,7 +16,6 @@ from pathlib import Path
 import pytest
 import test_cpp_balance_support as support
 import yaml
-import zmq
 
 from gambol import codec
 from gambol.reactive.scenarios import push_spec
@@ -108,17 +107,9 @@ def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, balance_bin, w
     run = _launch(launch, which, "--duration", "6", "--set", "sim.pushes=[]", "--set", "sim.lockstep_timeout_s=0.5",
                   "--set", f"balance.expiry={expiry}", file=without_recovery(FILES[which], tmp_path))
     graph = run.wait_graph(predicate=lambda g: all(g["nodes"].get(n, {}).get("pid") for n in ("sim", "balance")))
-    ctx = zmq.Context()
-    try:
-        sub = ctx.socket(zmq.SUB)
-        sub.setsockopt(zmq.LINGER, 0)
-        sub.connect(graph["nodes"]["sim"]["publishes"]["state"])
-        sub.setsockopt(zmq.SUBSCRIBE, b"state")
-        killed_at = lapsed_at = None
-        while lapsed_at is None:
-            while not sub.poll(100):
-                assert run.proc.poll() is None, f"the graph ended before the kill:\n{run.output(tail=True)}"
-            topic, payload = sub.recv_multipart()
+    killed_at = lapsed_at = None
+    with run.sim_messages(graph, "state") as messages:
+        for topic, payload in messages:
             if topic != b"state":
                 continue
             s = codec.decode("state", payload)
@@ -129,8 +120,7 @@ def test_a_killed_balance_node_lapses_to_the_lower_layers(launch, balance_bin, w
             elif killed_at is not None and owner != "reactive":
                 lapsed_at = s["time"]
                 assert owner in ("hold", "keyframe"), owner
-    finally:
-        ctx.destroy(linger=0)
+                break
     assert run.wait() == 1, run.output(tail=True)      # gambol launch: a node failed
     assert "failed nodes" in run.output() and "'balance'" in run.output()
     r = run.report()

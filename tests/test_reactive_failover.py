@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import zmq
 from failover_support import without_recovery
 
 from gambol import codec
@@ -174,20 +173,10 @@ def test_balance_killed_mid_recovery_the_character_stands(launch, kill_t: float)
     run = launch(str(BALANCE), "--headless", "--quiet")     # realtime, the file's 150 N push at 2 s, 6 s
     graph = run.wait_graph(120, lambda g: all(g["nodes"].get(n, {}).get("pid")
                                               for n in ("sim", "balance", "balance_standby")))
-    ctx = zmq.Context()
     killed_at = None
     leader = "balance"
-    try:
-        sub = ctx.socket(zmq.SUB)
-        sub.setsockopt(zmq.LINGER, 0)
-        sub.connect(graph["nodes"]["sim"]["publishes"]["state"])
-        sub.connect(graph["nodes"]["sim"]["publishes"]["events"])
-        sub.setsockopt(zmq.SUBSCRIBE, b"state")
-        sub.setsockopt(zmq.SUBSCRIBE, b"events")
-        while killed_at is None:
-            while not sub.poll(100):
-                assert run.proc.poll() is None, f"the graph ended before the kill:\n{run.output(tail=True)}"
-            topic, payload = sub.recv_multipart()
+    with run.sim_messages(graph, "state", "events") as messages:
+        for topic, payload in messages:
             if topic == b"events":
                 ev = codec.decode("events", payload)
                 if ev["event"] == "layer" and ev["data"].get("state") == "failover":
@@ -206,8 +195,7 @@ def test_balance_killed_mid_recovery_the_character_stands(launch, kill_t: float)
                 pid = json.loads((run.run_dir / "graph.json").read_text())["nodes"][leader]["pid"]
                 os.kill(pid, signal.SIGKILL)
                 killed_at = s["time"]
-    finally:
-        ctx.destroy(linger=0)
+                break
     run.wait(180)
     r = run.report()
     m = r["measurements"]
