@@ -221,7 +221,7 @@ class InProcessSupervisor(Supervisor):
     def _start_linked(self, ch: Child) -> None:
         cfg = json.loads(ch.config_path.read_text())
         node = LinkedNode(self.hub, self.linked[ch.spec.id], ch.config_path, cfg, ch.spec.policies,
-                          external_subscribers=ch.spec.id in self.served)
+                          external_subscribers=ch.spec.id in self.served, say=self._say)
         node.task = self.hub.spawn(ch.spec.id, node.life)
         ch.proc = _TaskProc(self.hub, node.task, node)  # type: ignore[assignment]
         ch.status = "running"

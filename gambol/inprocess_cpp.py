@@ -23,6 +23,9 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+import shutil
+import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +52,13 @@ class _Link(ctypes.Structure):
                 ("log", _LOG)]
 
 
-_libraries: dict[str, ctypes.PyDLL] = {}
+# the loaded twins, by path and file (dev, inode, mtime): a twin rebuilt since is another file, loaded anew
+_libraries: dict[tuple[str, tuple[int, int, int]], ctypes.PyDLL] = {}
+
+
+def _identity(path: Path) -> tuple[int, int, int]:
+    st = path.stat()
+    return (st.st_dev, st.st_ino, st.st_mtime_ns)
 
 
 def twin_of(argv: list[str], env: dict[str, str]) -> Path | None:
@@ -82,11 +91,21 @@ def why_not_loadable(so: Path, exe: Path) -> str | None:
 
 
 def _library(path: Path) -> ctypes.PyDLL:
-    """The loaded twin (once per process). PyDLL: the node runs holding the GIL, as the greenlets around it do."""
-    key = str(path.resolve())
+    """The loaded twin (once per process and file). PyDLL: the node runs holding the GIL, as the greenlets around it
+    do. Loaded from a private copy (removed once mapped): a twin rebuilt or overwritten in place (`cp` onto it)
+    while a run uses it does not change the code under that run, and the next run in this process (a batch
+    worker's) loads the new file instead of getting the old one back from the loader."""
+    real = path.resolve()
+    key = (str(real), _identity(real))
     lib = _libraries.get(key)
     if lib is None:
-        lib = ctypes.PyDLL(key, mode=os.RTLD_LOCAL | os.RTLD_NOW)
+        with tempfile.TemporaryDirectory(prefix="gambol-twin-") as tmp:
+            private = Path(tmp) / real.name
+            shutil.copyfile(real, private)
+            try:
+                lib = ctypes.PyDLL(str(private), mode=os.RTLD_LOCAL | os.RTLD_NOW)
+            except OSError:  # e.g. a temp dir mounted noexec: the file itself (its error, if it has one, is its own)
+                lib = ctypes.PyDLL(str(real), mode=os.RTLD_LOCAL | os.RTLD_NOW)
         lib.gambol_link_abi.argtypes = []
         lib.gambol_link_abi.restype = ctypes.c_int
         lib.gambol_node_run_linked.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_char_p), ctypes.POINTER(_Link)]
@@ -98,6 +117,9 @@ def _library(path: Path) -> ctypes.PyDLL:
     return lib
 
 
+HELD_S = 1.0  # the node's own code ran this long between two waits: every other node waited for it; said
+
+
 class LinkedNode:
     """One C++ node's life in the hub (its greenlet runs :meth:`life`). Seen by the supervisor as a node object:
     ``stop()`` is its SIGTERM."""
@@ -105,8 +127,10 @@ class LinkedNode:
     _status = "running"  # gambol.inprocess._TaskProc: a stop is asked of it at any phase (the node handles it)
 
     def __init__(self, hub: Hub, so: Path, config_path: Path, cfg: dict[str, Any], policies: dict[str, str],
-                 external_subscribers: bool) -> None:
+                 external_subscribers: bool, say: Any = None) -> None:
         self.hub = hub
+        self.say = say  # the supervisor's terminal line (None: the log's warning only)
+        self._back = 0.0  # when the last wait returned to the node's code
         self.so = so
         self.config_path = config_path
         self.cfg = cfg
@@ -140,6 +164,7 @@ class LinkedNode:
         link = _Link(None, *self._callbacks)
         args = [self.so.stem.encode(), b"--config", str(self.config_path).encode()]
         argv = (ctypes.c_char_p * len(args))(*args)
+        self._back = time.monotonic()
         try:
             rc = lib.gambol_node_run_linked(len(args), argv, ctypes.byref(link))
         finally:
@@ -161,6 +186,9 @@ class LinkedNode:
 
     def _wait(self, _ctx: Any, node: int, timeout_s: float, deliver: int) -> int:
         try:
+            held = time.monotonic() - self._back
+            if held > HELD_S:  # one thread: the graph stood still meanwhile (the heartbeats said late are its)
+                self._held(held)
             return self._wait_and_deliver(node, timeout_s, bool(deliver))
         except greenlet.GreenletExit:  # the hub killed the task (grace over): end the node at once
             self.killed = True
@@ -168,6 +196,16 @@ class LinkedNode:
         except BaseException as exc:  # noqa: BLE001
             self._fail(exc)
             return STOP
+        finally:
+            self._back = time.monotonic()
+
+    def _held(self, held: float) -> None:
+        line = (f"node '{self.cfg['id']}' held the graph's one thread for {held:.1f} s in its own code (loaded in "
+                "process, every node waits for it: heartbeats are late, lockstep stalls; run it as a process "
+                f"with {IN_PROCESS_ENV}=0 to isolate it)")
+        logging.getLogger(self.cfg["id"]).warning("%s", line)
+        if self.say is not None:
+            self.say(f"[supervisor] {line}")
 
     def _wait_and_deliver(self, node: int, timeout_s: float, deliver: bool) -> int:
         bus, task = self.bus, self.task

@@ -177,8 +177,14 @@ inline void log_line(LogLevel level, const std::string& who, const std::string& 
                      const gambol_link* link = nullptr) {
   static const LogLevel threshold = log_level_from_env();
   if (level < threshold) return;
-  if (link) {
-    link->log(link->ctx, static_cast<int>(level), who.c_str(), text.c_str());
+  if (link) {  // a C string crosses: a NUL in the text would cut the rest of the line off, so it is written \x00
+    if (text.find('\0') == std::string::npos) {
+      link->log(link->ctx, static_cast<int>(level), who.c_str(), text.c_str());
+    } else {
+      std::string t;
+      for (char c : text) t += c == '\0' ? std::string("\\x00") : std::string(1, c);
+      link->log(link->ctx, static_cast<int>(level), who.c_str(), t.c_str());
+    }
     return;
   }
   const char* name = level == LogLevel::Debug ? "DEBUG" : level == LogLevel::Info ? "INFO"
@@ -537,6 +543,10 @@ class Node {
       return life(argc, argv);
     } catch (const Killed&) {
       return -9;
+    } catch (...) {  // a `throw 42` out of the node's code: it would cross into the host and abort the whole run
+      log_line(LogLevel::Error, id_.empty() ? std::string("node") : id_,
+               "fatal: an exception that is not a std::exception (the node's code threw it)", link_);
+      return 1;
     }
   }
 
@@ -888,6 +898,7 @@ class Node {
       if (cfg_.bind.empty() && !outputs_.empty())
         throw ConfigError("node config " + cfg_.file + ": 'bind' is missing but this node publishes");
       wire_connections(false);
+      link_open_ = true;  // from here on it may publish, as a process once its XPUB is bound
       return;
     }
     ctx_ = std::make_unique<zmq::context_t>(1);
@@ -1039,7 +1050,7 @@ class Node {
   }
 
   /// Whether this node has a publisher: its XPUB, or the link of a node loaded in process with a `bind`.
-  bool can_publish() const { return pub_ != nullptr || (link_ != nullptr && !cfg_.bind.empty()); }
+  bool can_publish() const { return pub_ != nullptr || (link_ != nullptr && link_open_ && !cfg_.bind.empty()); }
 
   void send_raw(const std::string& topic, const std::string& payload) {
     if (link_) {
@@ -1673,6 +1684,7 @@ class Node {
   std::int64_t callback_errors_ = 0;
   Value report_ = Value::object();
   const gambol_link* link_ = nullptr;  ///< loaded in process: the host's link instead of sockets (gambol/link.h)
+  bool link_open_ = false;  ///< loaded in process: its connections are wired (a process: its XPUB is bound)
   struct LinkMail {
     std::string endpoint, topic;
     std::size_t frames;
