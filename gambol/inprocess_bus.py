@@ -27,10 +27,11 @@ import greenlet
 import zmq
 
 from gambol import codec
-from gambol.bus import LATEST, QUEUED, XPUB_MAX_NOTICE, Bus, TopicStats, _close_monitor, _Conn
+from gambol.bus import LATEST, QUEUED, XPUB_MAX_NOTICE, Bus, TopicStats, _close_monitor, _Conn, _peek_header
 from gambol.node import Spin
 
 _zmq_poll = zmq.zmq_poll
+_PEEK_HEAD = 256  # the bytes of a payload its (source, seq) header is read from
 _NOBLOCK = int(zmq.NOBLOCK)
 
 
@@ -49,6 +50,10 @@ class _LocalConn:
     paused: bool = False
     # its receiver reads only the bytes (a C++ node loaded in process, gambol.inprocess_cpp): no decoded message
     raw_only: bool = False
+    # what a publish dropped past the high-water mark, per (source, wire topic): [first, last] seq ranges. The
+    # receiver counts a gap when a later message comes; the ones no later message reveals (a flood at the end) are
+    # added by its topic_stats, so nothing dropped here goes uncounted
+    overflow: dict[tuple[str, str], list[list[int]]] = field(default_factory=dict)
     hwm: int = 1000  # the largest high-water mark of its topics: past it a publish to it is dropped, as ZeroMQ does
 
 
@@ -409,6 +414,8 @@ class LocalBus(Bus):
                     first = False
                 else:  # a receiver may change its message: each has its own
                     conn.queue.append(([tb, payload], codec.message_copy(msg)))
+            else:
+                _overflowed(conn, topic, payload, msg)
         if self._xpub is not None:
             self._xpub.send(tb, zmq.SNDMORE)
             self._xpub.send(payload)
@@ -418,6 +425,20 @@ class LocalBus(Bus):
         st.published += 1
         if self.policies.get(topic, QUEUED) == LATEST:
             self._last_payload[topic] = payload
+
+    def topic_stats(self) -> dict[str, dict[str, int]]:
+        """As Bus's, with what local publishers dropped past this node's high-water marks and no later message
+        showed as a gap (counted once: a gap seen already is not counted again)."""
+        out = Bus.topic_stats(self)
+        for conn in self._lconns.values():
+            for (src, topic), ranges in conn.overflow.items():
+                last = self._last_seen.get((src, topic), 0)
+                unseen = sum(max(0, hi - max(lo, last + 1) + 1) for lo, hi in ranges)
+                if unseen:
+                    st = out.setdefault(topic, TopicStats().as_dict())
+                    st["dropped"] += unseen
+                    st["gaps"] = st.get("gaps", 0) + 1
+        return out
 
     def _service_xpub(self) -> None:
         """As Bus._service_xpub, counting into the processes' share of ``subscriptions``."""
@@ -513,6 +534,23 @@ class LocalBus(Bus):
             self._xpub.close(linger=200)
 
 
+def _overflowed(conn: _LocalConn, topic: str, payload: bytes, msg: dict[str, Any] | None) -> None:
+    """A message dropped for ``conn``'s full queue: its seq joins the connection's overflow ranges (the ranges a
+    receiver has passed already are let go, so a long flood keeps a few numbers, not one per message)."""
+    head = (msg["source"], msg["seq"]) if msg is not None else _peek_header(payload[:_PEEK_HEAD])
+    if head is None:
+        return
+    src, seq = head
+    ranges = conn.overflow.setdefault((src, topic), [])
+    if ranges and ranges[-1][1] + 1 == seq:
+        ranges[-1][1] = seq
+    else:
+        ranges.append([seq, seq])
+    last = conn.bus._last_seen.get((src, topic), 0)
+    while len(ranges) > 1 and ranges[0][1] <= last:
+        ranges.pop(0)
+
+
 class _LocalPub:
     """LocalBus.pub: says the node publishes, and takes the raw frames a fault-injection node sends (gambol.chaos)
     as the XPUB would: to every subscriber of the topic, unchecked here (the receivers check them)."""
@@ -525,9 +563,12 @@ class _LocalPub:
         if not fr:
             return
         bus = self.bus
-        for conn in bus.hub.subscribers.get((bus.endpoint, fr[0].decode(errors="replace")), ()):  # type: ignore
+        topic = fr[0].decode(errors="replace")
+        for conn in bus.hub.subscribers.get((bus.endpoint, topic), ()):  # type: ignore
             if len(conn.queue) < conn.hwm:
                 conn.queue.append((fr, None))
+            elif len(fr) == 2:
+                _overflowed(conn, topic, fr[1], None)
         if bus._xpub is not None:
             bus._xpub.send_multipart(fr)
 

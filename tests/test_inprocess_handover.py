@@ -204,3 +204,33 @@ def test_latest_values_and_the_tick_budget_on_the_local_path(hub: Hub) -> None:
     finally:
         a.close()
         b.close()
+
+
+def test_a_flood_past_the_high_water_mark_is_counted_even_with_no_message_after_it() -> None:
+    """A local publish past a receiver's high-water mark is dropped, as ZeroMQ does. The receiver counts a gap when
+    a later message comes; a flood at the very end has none after it, and its drops were counted nowhere (100000
+    events from a node: 10000 in the report, 0 dropped). Now its topic stats count them, and a gap seen later is
+    not counted twice."""
+    from gambol.inprocess_bus import Hub, LocalBus
+
+    hub = Hub()
+    hub.local_endpoints.update({"inproc://a", "inproc://b"})
+    pub = LocalBus(hub, "a", "inproc://a", {})
+    sub = LocalBus(hub, "b", None, {"targets": ["inproc://a"]}, peers={"a": "inproc://a"})
+    try:
+        hwm = sub._lconns["inproc://a"].hwm
+        n = hwm + 500
+        for i in range(n):
+            pub.publish("targets", "PoseTarget", 0.0, {"layer": "script", "joints": ["neck_y"], "q": [0.1 * (i % 3)]})
+        got = sub.poll(0)
+        assert len(got) == hwm
+        st = sub.topic_stats()["targets"]
+        assert st["received"] == hwm and st["dropped"] == 500, st
+        assert sub.topic_stats()["targets"]["dropped"] == 500  # asked again (a heartbeat): not added twice
+        pub.publish("targets", "PoseTarget", 0.0, {"layer": "script", "joints": ["neck_y"], "q": [0.0]})  # a later one
+        assert len(sub.poll(0)) == 1
+        st = sub.topic_stats()["targets"]
+        assert st["received"] == hwm + 1 and st["dropped"] == 500, st
+    finally:
+        sub.close()
+        pub.close()
